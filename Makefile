@@ -1,0 +1,35 @@
+# h4 — the two commands:  make demo   |   make test
+# Both set the workspace up first (make setup): .venv, pinned requirements, colcon build.
+
+SHELL := /bin/bash
+WITH_ENV := tools/with_env
+
+.PHONY: setup demo test lint unit graph bench lock clean help
+
+help:
+	@echo "make demo   set up, then run the paper's typical move, record it and analyse the bag"
+	@echo "make test   set up, then lint and run the whole test suite"
+	@echo "make setup  create .venv, install requirements.lock, colcon build (incremental)"
+	@echo "make bench  run the benchmark scripts (prints figures; not part of the tests)"
+	@echo "make lock   regenerate requirements.lock from the current .venv"
+	@echo "make clean  remove build/, install/ and log/ (keeps .venv)"
+
+setup:
+	@tools/setup.sh
+
+demo: setup
+	@$(WITH_ENV) python tools/demo.py
+
+test: setup
+	@$(WITH_ENV) ruff check src test tools
+	@$(WITH_ENV) python -m pytest
+
+bench: setup
+	@for b in test/benchmarks/bench_*.py; do echo "== $$b"; $(WITH_ENV) python $$b || exit 1; done
+
+lock:
+	@{ sed -n '1,2p' requirements.lock; .venv/bin/python -m pip freeze --exclude-editable \
+	  | .venv/bin/python tools/filter_lock.py; } > requirements.lock.new && mv requirements.lock.new requirements.lock
+
+clean:
+	rm -rf build install log

@@ -1,0 +1,31 @@
+# Enter the h4 environment:   source env.sh
+#
+# Activates .venv (made by `make setup`), puts the venv prefix on the ament and CMake prefix
+# paths (the ROS wheels install there, so this is how the ament index finds std_msgs),
+# sources the colcon workspace in install/, and keeps DDS discovery on this machine
+# (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless already set). Works from any directory.
+
+_h4_root="$(cd "$(dirname "${BASH_SOURCE[0]:-$0}")" && pwd)"
+if [ ! -x "$_h4_root/.venv/bin/python" ]; then
+    echo "h4: $_h4_root/.venv is missing: run 'make setup' first" >&2
+    return 1 2>/dev/null || exit 1
+fi
+# shellcheck disable=SC1091
+source "$_h4_root/.venv/bin/activate"
+_h4_prefix="$_h4_root/.venv"
+case ":${AMENT_PREFIX_PATH:-}:" in *":$_h4_prefix:"*) ;; *)
+    export AMENT_PREFIX_PATH="$_h4_prefix${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}" ;; esac
+case ":${CMAKE_PREFIX_PATH:-}:" in *":$_h4_prefix:"*) ;; *)
+    export CMAKE_PREFIX_PATH="$_h4_prefix${CMAKE_PREFIX_PATH:+:$CMAKE_PREFIX_PATH}" ;; esac
+if [ -f "$_h4_root/install/setup.bash" ]; then
+    # colcon's setup scripts read unset variables: relax `set -u` while sourcing them.
+    case $- in *u*) _h4_nounset=1; set +u ;; *) _h4_nounset= ;; esac
+    # shellcheck disable=SC1091
+    source "$_h4_root/install/setup.bash"
+    [ -n "$_h4_nounset" ] && set -u
+    unset _h4_nounset
+fi
+export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
+export H4_ROOT="$_h4_root"
+unset _h4_root _h4_prefix

@@ -1,0 +1,61 @@
+"""The ``main()`` shared by every h4 node: init, spin, and a clean exit on SIGINT/SIGTERM.
+
+Follows the Jazzy pattern of the ``demo_nodes_py`` talker. A node exits with status 0 on one
+SIGINT, and also on two in quick succession: once shutdown has begun, further SIGINTs are
+ignored so that destroying the node is never interrupted half way.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import traceback
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+
+if TYPE_CHECKING:
+    from rclpy.node import Node
+
+
+def run_node(
+    factory: Callable[[], Node],
+    args: Sequence[str] | None = None,
+    *,
+    threads: int = 2,
+) -> int:
+    """Create the node made by ``factory`` and spin it until shutdown.
+
+    Args:
+        factory: builds the node (called after ``rclpy.init``).
+        args: command-line arguments (ROS arguments included); default ``sys.argv``.
+        threads: executor threads; services and timers run in separate callback groups.
+
+    Returns:
+        The process exit status: 0 on a normal shutdown, 1 if the node failed to start.
+    """
+    rclpy.init(args=list(args) if args is not None else sys.argv)
+    node: Node | None = None
+    status = 0
+    try:
+        node = factory()
+        executor = MultiThreadedExecutor(num_threads=threads)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception as err:  # a node that cannot start says why, then shows where
+        print(f'[FATAL] {type(err).__name__}: {err}', file=sys.stderr)
+        traceback.print_exc()
+        status = 1
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        if node is not None:
+            close = getattr(node, 'close', None)
+            if callable(close):
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status

@@ -1,0 +1,540 @@
+"""Periodic real-time loop on absolute CLOCK_MONOTONIC deadlines (DESIGN §5).
+
+The paper's RTX process runs its control task as a periodic 1 kHz task. Here that task is a
+dedicated :class:`threading.Thread` that calls a callback every ``period`` seconds on absolute
+deadlines ``t_k = t_0 + k * period`` (ns on ``CLOCK_MONOTONIC``), shared by the controller and
+the drive node.
+
+Timing:
+    Python has no ``clock_nanosleep``, so the thread sleeps with :func:`time.sleep` to
+    ``spin_window`` before the deadline (in chunks of at most 50 ms so that :meth:`RtLoop.stop`
+    is honoured quickly) and then busy-spins on :func:`time.monotonic_ns` until the deadline.
+    The thread's timer slack is set to 1 ns (``prctl(PR_SET_TIMERSLACK)``) so that the kernel
+    does not add its default 50 µs to every sleep. A spin holds the GIL and a core, so keep
+    the window short (DESIGN §5: a real-time thread that spins for more than about 100 µs per
+    cycle starves the other nodes and the DDS threads).
+
+Overruns:
+    When a cycle ends after the next deadline (a slow callback, a late wake-up, a stalled
+    virtual machine), the missed deadlines are skipped rather than run back to back: the next
+    deadline is the first one still in the future and every skipped deadline counts as one
+    overrun. A warning goes through the ``logger`` callable at most once a second, in the
+    manner of ros2_control's controller manager ("Overrun detected!").
+
+Real-time set-up (each step is optional and reports a line instead of failing):
+    * ``priority > 0``: ``SCHED_FIFO`` at that priority for this thread only
+      (``os.sched_setscheduler`` on the thread's native id); 0 leaves the policy alone.
+    * ``lock_memory``: ``mlockall(MCL_CURRENT | MCL_FUTURE)`` through libc, so page faults do
+      not stall the loop. This is process-wide and is not undone at stop.
+    * ``switch_interval``: :func:`sys.setswitchinterval` while the loop runs. A thread that
+      wakes while another Python thread holds the GIL waits up to that interval (5 ms by
+      default in CPython) before it may force a hand-over; a short interval bounds that wait.
+      Process-wide; the previous value is restored at stop. ``None`` leaves it alone.
+
+Garbage collection (``gc_mode="slack"``, the default):
+    At start the existing objects are moved to the permanent generation (:func:`gc.freeze`),
+    so later collections never traverse the start-up heap (modules, the node, numpy). The
+    automatic collector is then disabled (:func:`gc.disable`) while any loop runs, because it
+    would otherwise fire in the middle of whichever allocation crosses the threshold — on any
+    thread, inside the callback included. Instead, after each cycle, when at least
+    ``gc_slack`` seconds remain before the next deadline, the loop runs the collection the
+    automatic collector would have run (the youngest generation whose count exceeds its
+    threshold, as given by :func:`gc.get_threshold`), so cyclic garbage of every thread of the
+    process is still reclaimed, in the loop's idle time. Collections are cheap because the
+    frozen heap is excluded. Reference counting, which frees most objects, is unaffected.
+    The collector's state is restored when the last running loop stops. ``gc_mode="off"``
+    leaves the collector alone.
+
+Statistics:
+    Per-cycle lateness (wake-up time minus deadline, s) and compute time (callback duration,
+    s) go into pre-allocated numpy ring buffers of ``window`` samples; :meth:`RtLoop.stats`
+    summarises the last window as a :class:`LoopStats`.
+
+The callback is ``callback(cycle, deadline_ns)``: ``cycle`` counts the callbacks run (0, 1,
+2, ...), ``deadline_ns`` is the absolute deadline of this cycle (ns, ``CLOCK_MONOTONIC``);
+after overruns ``(deadline_ns - start_ns) // period_ns - cycle`` equals the overruns so far.
+It must return quickly and never block on ROS. If it raises, the loop logs the exception,
+keeps it in :attr:`RtLoop.exception` and stops.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import gc
+import os
+import sys
+import threading
+import time
+from collections.abc import Callable
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = [
+    "LoopStats",
+    "RtLoop",
+    "lock_process_memory",
+    "set_fifo_priority",
+    "summarize",
+]
+
+_NS = 1_000_000_000
+_MAX_SLEEP_CHUNK_NS = 50_000_000
+_MCL_CURRENT = 1
+_MCL_FUTURE = 2
+_PR_SET_TIMERSLACK = 29
+
+Logger = Callable[[str], object]
+Callback = Callable[[int, int], object]
+
+
+class LoopStats(NamedTuple):
+    """Summary of a periodic loop over its last window (all times in s).
+
+    Attributes:
+        cycles: callbacks run since start.
+        overruns: deadlines skipped since start.
+        period: target period (s).
+        lateness_p50: median wake-up time minus deadline over the window (s).
+        lateness_p99: 99th percentile of the lateness (s).
+        lateness_max: largest lateness in the window (s).
+        compute_p50: median callback duration over the window (s).
+        compute_p99: 99th percentile of the callback duration (s).
+        compute_max: largest callback duration in the window (s).
+        samples: number of cycles in the window.
+    """
+
+    cycles: int
+    overruns: int
+    period: float
+    lateness_p50: float
+    lateness_p99: float
+    lateness_max: float
+    compute_p50: float
+    compute_p99: float
+    compute_max: float
+    samples: int
+
+
+def summarize(
+    lateness: np.ndarray, compute: np.ndarray, *, cycles: int, overruns: int, period: float
+) -> LoopStats:
+    """Summarise lateness and compute-time samples into a :class:`LoopStats`.
+
+    Args:
+        lateness: wake-up time minus deadline per cycle (s).
+        compute: callback duration per cycle (s).
+        cycles: callbacks run.
+        overruns: deadlines skipped.
+        period: target period (s).
+
+    Returns:
+        The summary; percentiles are 0.0 when there are no samples.
+
+    >>> s = summarize(np.array([0.0, 1e-5]), np.array([2e-5, 2e-5]), cycles=2, overruns=0,
+    ...               period=1e-3)
+    >>> (s.samples, s.lateness_max, s.compute_p50)
+    (2, 1e-05, 2e-05)
+    """
+    n = int(min(len(lateness), len(compute)))
+    if n == 0:
+        return LoopStats(cycles, overruns, period, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0)
+    lat = np.percentile(lateness[:n], [50.0, 99.0])
+    com = np.percentile(compute[:n], [50.0, 99.0])
+    return LoopStats(
+        cycles=cycles,
+        overruns=overruns,
+        period=period,
+        lateness_p50=float(lat[0]),
+        lateness_p99=float(lat[1]),
+        lateness_max=float(np.max(lateness[:n])),
+        compute_p50=float(com[0]),
+        compute_p99=float(com[1]),
+        compute_max=float(np.max(compute[:n])),
+        samples=n,
+    )
+
+
+def _libc() -> ctypes.CDLL | None:
+    try:
+        return ctypes.CDLL(ctypes.util.find_library("c") or None, use_errno=True)
+    except OSError:
+        return None
+
+
+def lock_process_memory() -> str | None:
+    """Lock the process's current and future pages in RAM (``mlockall``).
+
+    Returns:
+        None on success, otherwise a sentence saying why memory could not be locked.
+    """
+    libc = _libc()
+    if libc is None or not hasattr(libc, "mlockall"):
+        return "memory not locked: mlockall is not available on this system"
+    if libc.mlockall(_MCL_CURRENT | _MCL_FUTURE) != 0:
+        err = ctypes.get_errno()
+        return f"memory not locked: mlockall failed ({os.strerror(err)}, errno {err})"
+    return None
+
+
+def set_fifo_priority(priority: int, native_id: int = 0) -> str | None:
+    """Put a thread under ``SCHED_FIFO`` at ``priority``.
+
+    Args:
+        priority: SCHED_FIFO priority (1..99 on Linux).
+        native_id: the thread's kernel id (:func:`threading.get_native_id`); 0 = the caller.
+
+    Returns:
+        None on success, otherwise a sentence saying why the policy was not applied.
+    """
+    if not hasattr(os, "sched_setscheduler"):
+        return "SCHED_FIFO not applied: os.sched_setscheduler is not available on this system"
+    try:
+        os.sched_setscheduler(native_id, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, ValueError) as err:
+        return f"SCHED_FIFO priority {priority} not applied: {err}"
+    return None
+
+
+def _set_timer_slack_ns(slack_ns: int) -> None:
+    libc = _libc()
+    if libc is not None and hasattr(libc, "prctl"):
+        libc.prctl(_PR_SET_TIMERSLACK, ctypes.c_ulong(slack_ns), 0, 0, 0)
+
+
+class _GcGuard:
+    """Process-wide collector state shared by every running loop (reference counted)."""
+
+    _lock = threading.Lock()
+    _users = 0
+    _was_enabled = True
+
+    @classmethod
+    def acquire(cls) -> None:
+        with cls._lock:
+            if cls._users == 0:
+                cls._was_enabled = gc.isenabled()
+                gc.collect()
+                gc.freeze()
+                gc.disable()
+            cls._users += 1
+
+    @classmethod
+    def release(cls) -> None:
+        with cls._lock:
+            cls._users -= 1
+            if cls._users == 0:
+                gc.unfreeze()
+                if cls._was_enabled:
+                    gc.enable()
+
+
+class RtLoop:
+    """A callback run every period on absolute deadlines in a dedicated thread.
+
+    Args:
+        callback: ``callback(cycle, deadline_ns)``, called once per cycle; must return quickly.
+        period: cycle period (s), e.g. 0.001 for 1 kHz.
+        name: thread name, also used in log lines.
+        logger: called with one line of text for set-up reports, overrun warnings (at most
+            once a second) and a callback exception; None = silent.
+        priority: SCHED_FIFO priority of the loop thread; 0 = keep the default policy.
+        lock_memory: lock the process's memory (mlockall) at start.
+        spin_window: time before each deadline spent busy-waiting instead of sleeping (s).
+        gc_mode: "slack" (freeze, disable, collect in the slack time) or "off".
+        gc_slack: minimum time left before the next deadline to run a collection (s).
+        switch_interval: GIL switch interval while running (s); None = leave it alone.
+        window: number of cycles kept in the lateness and compute-time ring buffers.
+
+    Raises:
+        ValueError: on a non-positive period or window, a negative spin window or priority,
+            or an unknown gc_mode.
+
+    >>> ticks = []
+    >>> loop = RtLoop(lambda k, d: ticks.append(k), period=0.002, gc_mode="off")
+    >>> loop.run_for(0.02)
+    >>> ticks[:3], loop.stats().cycles == len(ticks)
+    ([0, 1, 2], True)
+    """
+
+    def __init__(
+        self,
+        callback: Callback,
+        period: float,
+        *,
+        name: str = "rt_loop",
+        logger: Logger | None = None,
+        priority: int = 0,
+        lock_memory: bool = False,
+        spin_window: float = 100e-6,
+        gc_mode: str = "slack",
+        gc_slack: float = 200e-6,
+        switch_interval: float | None = None,
+        window: int = 1000,
+    ) -> None:
+        if not (period > 0.0 and np.isfinite(period)):
+            raise ValueError(f"period {period} s must be positive and finite")
+        if spin_window < 0.0 or not np.isfinite(spin_window):
+            raise ValueError(f"spin window {spin_window} s must be >= 0 and finite")
+        if priority < 0:
+            raise ValueError(f"priority {priority} must be >= 0 (0 = no SCHED_FIFO)")
+        if gc_mode not in ("slack", "off"):
+            raise ValueError(f"gc_mode {gc_mode!r} must be 'slack' or 'off'")
+        if window < 1:
+            raise ValueError(f"window {window} cycles must be >= 1")
+        if switch_interval is not None and not switch_interval > 0.0:
+            raise ValueError(f"switch interval {switch_interval} s must be positive")
+        self._callback = callback
+        self.period = float(period)
+        self.period_ns = round(period * _NS)
+        self.name = name
+        self._logger = logger
+        self.priority = int(priority)
+        self.lock_memory = bool(lock_memory)
+        self.spin_window_ns = round(spin_window * _NS)
+        self.gc_mode = gc_mode
+        self._gc_slack_ns = round(gc_slack * _NS)
+        self._switch_interval = switch_interval
+        self._window = int(window)
+        self._rt_lateness = np.zeros(self._window)
+        self._rt_compute = np.zeros(self._window)
+        self._rt_cycles = 0
+        self._rt_overruns = 0
+        self._rt_gc_collections = 0
+        self._stop_requested = False
+        self._started = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.start_ns = 0
+        self.native_id: int | None = None
+        self.setup_report: list[str] = []
+        self.exception: BaseException | None = None
+        self.last_lateness = 0.0
+        self.last_compute = 0.0
+
+    # ------------------------------------------------------------------ control
+    def start(self, start_ns: int | None = None) -> list[str]:
+        """Start the loop thread and wait until its real-time set-up is done.
+
+        Args:
+            start_ns: absolute time of the first deadline (ns, CLOCK_MONOTONIC);
+                None = one period from now.
+
+        Returns:
+            The set-up report: one line per step that could not be applied or was applied.
+
+        Raises:
+            RuntimeError: if the loop was already started.
+        """
+        if self._thread is not None:
+            raise RuntimeError(f"rt_loop '{self.name}' was already started")
+        self.start_ns = time.monotonic_ns() + self.period_ns if start_ns is None else start_ns
+        self._thread = threading.Thread(target=self._run, name=self.name, daemon=True)
+        self._thread.start()
+        self._started.wait()
+        return list(self.setup_report)
+
+    def stop(self, timeout: float | None = 1.0) -> bool:
+        """Ask the loop to stop after the current cycle and join its thread.
+
+        Args:
+            timeout: longest wait for the thread (s); None = wait for ever.
+
+        Returns:
+            True when the thread has ended (or never started).
+        """
+        self._stop_requested = True
+        return self.join(timeout)
+
+    def join(self, timeout: float | None = None) -> bool:
+        """Wait for the loop thread to end.
+
+        Args:
+            timeout: longest wait (s); None = wait for ever.
+
+        Returns:
+            True when the thread has ended (or never started).
+        """
+        if self._thread is None:
+            return True
+        self._thread.join(timeout)
+        return not self._thread.is_alive()
+
+    def run_for(self, seconds: float) -> LoopStats:
+        """Run the loop for ``seconds`` from the calling thread's point of view, then stop.
+
+        Args:
+            seconds: how long to run (s).
+
+        Returns:
+            The statistics at the end.
+        """
+        self.start()
+        deadline = time.monotonic() + seconds
+        while self.running and time.monotonic() < deadline:
+            time.sleep(min(0.01, max(0.0, deadline - time.monotonic())))
+        self.stop(timeout=None)
+        return self.stats()
+
+    @property
+    def running(self) -> bool:
+        """True while the loop thread is alive."""
+        return self._thread is not None and self._thread.is_alive()
+
+    @property
+    def cycles(self) -> int:
+        """Callbacks run since start."""
+        return self._rt_cycles
+
+    @property
+    def overruns(self) -> int:
+        """Deadlines skipped since start."""
+        return self._rt_overruns
+
+    @property
+    def gc_collections(self) -> int:
+        """Garbage collections the loop ran in its slack time."""
+        return self._rt_gc_collections
+
+    def stats(self) -> LoopStats:
+        """Summarise the last ``window`` cycles (callable from any thread).
+
+        Returns:
+            The :class:`LoopStats`; the window may straddle one cycle being written.
+        """
+        cycles = self._rt_cycles
+        n = min(cycles, self._window)
+        return summarize(
+            self._rt_lateness[:n].copy(),
+            self._rt_compute[:n].copy(),
+            cycles=cycles,
+            overruns=self._rt_overruns,
+            period=self.period,
+        )
+
+    def samples(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of the lateness and compute-time samples of the window, oldest first (s).
+
+        Returns:
+            (lateness, compute), each of shape (min(cycles, window),).
+        """
+        cycles = self._rt_cycles
+        n = min(cycles, self._window)
+        start = cycles % self._window if cycles > self._window else 0
+        order = (np.arange(n) + start) % self._window
+        return self._rt_lateness[order], self._rt_compute[order]
+
+    # ------------------------------------------------------------------ thread
+    def _log(self, text: str) -> None:
+        if self._logger is not None:
+            try:
+                self._logger(text)
+            except Exception:  # noqa: BLE001 - a broken logger must not stop the loop
+                pass
+
+    def _setup(self) -> None:
+        report = self.setup_report
+        self.native_id = threading.get_native_id()
+        _set_timer_slack_ns(1)
+        if self.priority > 0:
+            why = set_fifo_priority(self.priority, self.native_id)
+            report.append(why or f"SCHED_FIFO priority {self.priority} applied")
+        else:
+            report.append("SCHED_FIFO not requested (priority 0): default scheduling policy")
+        if self.lock_memory:
+            why = lock_process_memory()
+            report.append(why or "memory locked (mlockall MCL_CURRENT | MCL_FUTURE)")
+        if self.gc_mode == "slack":
+            _GcGuard.acquire()
+            report.append("garbage collector frozen and disabled; collections run in slack time")
+
+    def _teardown(self) -> None:
+        if self.gc_mode == "slack":
+            _GcGuard.release()
+
+    def _run(self) -> None:
+        old_interval = sys.getswitchinterval()
+        try:
+            self._setup()
+            if self._switch_interval is not None:
+                sys.setswitchinterval(self._switch_interval)
+        finally:
+            self._started.set()
+        for line in self.setup_report:
+            self._log(f"rt_loop '{self.name}': {line}")
+        try:
+            self._loop()
+        finally:
+            if self._switch_interval is not None:
+                sys.setswitchinterval(old_interval)
+            self._teardown()
+
+    def _loop(self) -> None:
+        # Locals for speed: this is the hot path.
+        clock = time.monotonic_ns
+        sleep = time.sleep
+        callback = self._callback
+        period_ns = self.period_ns
+        spin_ns = self.spin_window_ns
+        gc_slack_ns = self._gc_slack_ns
+        collect_in_slack = self.gc_mode == "slack"
+        thresholds = gc.get_threshold()
+        get_count = gc.get_count
+        lateness = self._rt_lateness
+        compute = self._rt_compute
+        window = self._window
+        deadline = self.start_ns
+        cycle = 0
+        last_warning_ns = -_NS
+        pending_overruns = 0
+        while not self._stop_requested:
+            # Sleep to just before the deadline, then spin.
+            now = clock()
+            while deadline - now > spin_ns:
+                sleep(min(deadline - now - spin_ns, _MAX_SLEEP_CHUNK_NS) / _NS)
+                if self._stop_requested:
+                    return
+                now = clock()
+            while now < deadline:
+                now = clock()
+            wake = now
+            try:
+                callback(cycle, deadline)
+            except Exception as err:  # noqa: BLE001 - reported, then the loop stops
+                self.exception = err
+                self._log(
+                    f"rt_loop '{self.name}': callback raised {type(err).__name__}: {err}; "
+                    "loop stopped"
+                )
+                return
+            end = clock()
+            i = cycle % window
+            self.last_lateness = lateness[i] = (wake - deadline) / _NS
+            self.last_compute = compute[i] = (end - wake) / _NS
+            cycle += 1
+            self._rt_cycles = cycle
+            # Next deadline; skip the ones already missed.
+            this_deadline = deadline
+            deadline += period_ns
+            if end >= deadline:
+                missed = (end - deadline) // period_ns + 1
+                deadline += missed * period_ns
+                self._rt_overruns += missed
+                pending_overruns += missed
+                if end - last_warning_ns >= _NS:
+                    self._log(
+                        f"rt_loop '{self.name}': overrun detected, missed {pending_overruns} "
+                        f"cycle(s) of {self.period * 1e3:g} ms since the last warning (last "
+                        f"cycle woke {(wake - this_deadline) / 1e6:.3f} ms late and took "
+                        f"{(end - wake) / 1e6:.3f} ms); {self._rt_overruns} overruns in total"
+                    )
+                    last_warning_ns = end
+                    pending_overruns = 0
+            elif collect_in_slack and deadline - end > gc_slack_ns:
+                counts = get_count()
+                if counts[0] > thresholds[0]:
+                    generation = 0
+                    if counts[1] > thresholds[1]:
+                        generation = 2 if counts[2] > thresholds[2] else 1
+                    gc.collect(generation)
+                    self._rt_gc_collections += 1
