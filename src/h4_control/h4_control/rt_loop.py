@@ -59,8 +59,9 @@ keeps it in :attr:`RtLoop.exception` and stops.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
-import ctypes.util
+import functools
 import gc
 import os
 import sys
@@ -156,9 +157,10 @@ def summarize(
     )
 
 
+@functools.cache
 def _libc() -> ctypes.CDLL | None:
     try:
-        return ctypes.CDLL(ctypes.util.find_library("c") or None, use_errno=True)
+        return ctypes.CDLL(None, use_errno=True)
     except OSError:
         return None
 
@@ -253,8 +255,8 @@ class RtLoop:
 
     >>> ticks = []
     >>> loop = RtLoop(lambda k, d: ticks.append(k), period=0.002, gc_mode="off")
-    >>> loop.run_for(0.02)
-    >>> ticks[:3], loop.stats().cycles == len(ticks)
+    >>> stats = loop.run_for(0.02)
+    >>> ticks[:3], stats.cycles == len(ticks)
     ([0, 1, 2], True)
     """
 
@@ -306,6 +308,7 @@ class RtLoop:
         self._started = threading.Event()
         self._thread: threading.Thread | None = None
         self.start_ns = 0
+        self._requested_start_ns: int | None = None
         self.native_id: int | None = None
         self.setup_report: list[str] = []
         self.exception: BaseException | None = None
@@ -318,7 +321,7 @@ class RtLoop:
 
         Args:
             start_ns: absolute time of the first deadline (ns, CLOCK_MONOTONIC);
-                None = one period from now.
+                None = one period after the thread's set-up.
 
         Returns:
             The set-up report: one line per step that could not be applied or was applied.
@@ -328,7 +331,7 @@ class RtLoop:
         """
         if self._thread is not None:
             raise RuntimeError(f"rt_loop '{self.name}' was already started")
-        self.start_ns = time.monotonic_ns() + self.period_ns if start_ns is None else start_ns
+        self._requested_start_ns = start_ns
         self._thread = threading.Thread(target=self._run, name=self.name, daemon=True)
         self._thread.start()
         self._started.wait()
@@ -427,10 +430,8 @@ class RtLoop:
     # ------------------------------------------------------------------ thread
     def _log(self, text: str) -> None:
         if self._logger is not None:
-            try:
+            with contextlib.suppress(Exception):  # a broken logger must not stop the loop
                 self._logger(text)
-            except Exception:  # noqa: BLE001 - a broken logger must not stop the loop
-                pass
 
     def _setup(self) -> None:
         report = self.setup_report
@@ -458,6 +459,8 @@ class RtLoop:
             self._setup()
             if self._switch_interval is not None:
                 sys.setswitchinterval(self._switch_interval)
+            start_ns = self._requested_start_ns
+            self.start_ns = time.monotonic_ns() + self.period_ns if start_ns is None else start_ns
         finally:
             self._started.set()
         for line in self.setup_report:
@@ -500,7 +503,7 @@ class RtLoop:
             wake = now
             try:
                 callback(cycle, deadline)
-            except Exception as err:  # noqa: BLE001 - reported, then the loop stops
+            except Exception as err:  # reported, then the loop stops
                 self.exception = err
                 self._log(
                     f"rt_loop '{self.name}': callback raised {type(err).__name__}: {err}; "

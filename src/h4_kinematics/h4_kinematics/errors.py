@@ -6,7 +6,13 @@ kinematic failure, or one of the three subclasses for a specific one.
 
 from __future__ import annotations
 
-__all__ = ["GeometryError", "H4KinematicsError", "SingularPose", "UnreachablePose"]
+__all__ = [
+    "ForwardConvergenceError",
+    "GeometryError",
+    "H4KinematicsError",
+    "SingularPose",
+    "UnreachablePose",
+]
 
 
 class H4KinematicsError(Exception):
@@ -44,3 +50,17 @@ class SingularPose(H4KinematicsError):
 
 class GeometryError(H4KinematicsError, ValueError):
     """An invalid robot design: a missing key, a wrong shape or an out-of-range value."""
+
+
+class ForwardConvergenceError(H4KinematicsError):
+    """The Newton forward model did not converge within its iteration budget.
+
+    Attributes:
+        iterations: number of Newton updates made.
+        step: size of the last update (max over x, y, z in m and theta in rad).
+    """
+
+    def __init__(self, message: str, iterations: int, step: float) -> None:
+        super().__init__(message)
+        self.iterations = iterations
+        self.step = step

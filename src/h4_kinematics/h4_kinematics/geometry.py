@@ -203,9 +203,9 @@ class H4Geometry:
         if not np.all(np.isin(chain_bar_f, (0.0, 1.0))):
             msg = f"'geometry.chain_bar' must hold 0 or 1, got {chain_bar_f.tolist()}"
             raise GeometryError(msg)
-        if not (np.any(chain_bar_f == 0.0) and np.any(chain_bar_f == 1.0)):
-            msg = (f"'geometry.chain_bar' = {chain_bar_f.tolist()} must use both bar joints "
-                   "(otherwise theta is not controlled)")
+        if int(np.count_nonzero(chain_bar_f == 0.0)) != 2:
+            msg = (f"'geometry.chain_bar' = {chain_bar_f.tolist()} must hang exactly two chains "
+                   "from each bar joint (the H4 architecture)")
             raise GeometryError(msg)
         if not np.all(np.isin(branches_f, (-1.0, 1.0))):
             msg = f"'geometry.branches' must hold -1 or +1, got {branches_f.tolist()}"

@@ -14,10 +14,15 @@ from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 
 if TYPE_CHECKING:
     from rclpy.node import Node
+
+# Errors of configuration: reported in one line, without a traceback. (The h4 core's own
+# errors derive from ValueError where they are about bad input.)
+STARTUP_ERRORS = (ParameterException, ValueError, FileNotFoundError)
 
 
 def run_node(
@@ -46,7 +51,10 @@ def run_node(
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except Exception as err:  # a node that cannot start says why, then shows where
+    except STARTUP_ERRORS as err:  # a bad parameter or file: one line that says why
+        print(f'[FATAL] {err}', file=sys.stderr)
+        status = 1
+    except Exception as err:  # anything else: say why, then show where
         print(f'[FATAL] {type(err).__name__}: {err}', file=sys.stderr)
         traceback.print_exc()
         status = 1

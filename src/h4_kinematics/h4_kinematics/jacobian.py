@@ -1,0 +1,234 @@
+"""Velocity model of the H4: the Jacobians Jx and Jq of paper equation (2).
+
+Applying ``V(A) . AB = V(B) . AB`` (paper equation 3) to the forearm of each chain gives
+``Jx xdot = Jq qdot`` (equation 2) with, exactly as in the paper,
+
+* ``Jx`` row i ``= [A_iB_i^T, (DC_j x A_iB_i) . z]``, DC_1 on rows 1 and 4, DC_2 on rows 2 and 3
+  (in general j = ``chain_bar[i]``), ``DC_j = Rz(theta) d_j`` the rotated bar joint offset;
+* ``Jq = diag((P_iB_i x A_iB_i) . u_i)``;
+
+and ``J = Jx^-1 Jq``, so that ``xdot = J qdot`` (m/s and rad/s per rad/s).
+
+The condition number is taken on ``S J`` with ``S = diag(1, 1, 1, lc)``, lc the workspace's
+characteristic length: theta rates are converted to the speed of a point at distance lc from
+the rotation axis, so that all four rows are in m/s. ``cond(S J) = cond(Jq^-1 Jx S^-1)``, which is
+what is evaluated (no inverse of Jx is needed, so singular poses give ``inf`` instead of an
+error).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .errors import SingularPose
+from .geometry import H4Geometry
+from .inverse import attachment_points_batch, elbows_batch
+from .types import FloatArray, JointsBatch, Mat4, Mat4Batch, PoseBatch
+
+__all__ = [
+    "JacobianSolver",
+    "condition_batch",
+    "jacobians_batch",
+    "scaled_condition",
+    "solve4",
+]
+
+
+def jacobians_batch(geometry: H4Geometry, X: PoseBatch,
+                    Q: JointsBatch) -> tuple[Mat4Batch, FloatArray]:
+    """Jx and the diagonal of Jq (paper equation 2) for N poses.
+
+    Args:
+        geometry: the robot design.
+        X: (N, 4) poses (m, rad).
+        Q: (N, 4) joint angles of those poses (rad), from the inverse model.
+
+    Returns:
+        Jx (N, 4, 4) (m; last column m^2) and diag(Jq) (N, 4) (m^2).
+    """
+    X = np.asarray(X, dtype=np.float64)
+    A = attachment_points_batch(geometry, X)
+    B = elbows_batch(geometry, Q)
+    AB = B - A
+    d = geometry.chain_bar_joints
+    ct = np.cos(X[:, 3])[:, None]
+    st = np.sin(X[:, 3])[:, None]
+    dcx = ct * d[:, 0] - st * d[:, 1]
+    dcy = st * d[:, 0] + ct * d[:, 1]
+    Jx = np.empty((X.shape[0], 4, 4))
+    Jx[:, :, :3] = AB
+    Jx[:, :, 3] = dcx * AB[:, :, 1] - dcy * AB[:, :, 0]
+    PB = B - geometry.motor_points
+    Jq = np.einsum("nij,ij->ni", np.cross(PB, AB), geometry.motor_axes)
+    return Jx, Jq
+
+
+def condition_batch(geometry: H4Geometry, Jx: Mat4Batch, Jq: FloatArray) -> FloatArray:
+    """Scaled condition numbers ``cond(S Jx^-1 Jq)`` for N poses.
+
+    Args:
+        geometry: the robot design (gives the characteristic length, m).
+        Jx: (N, 4, 4) Jx matrices.
+        Jq: (N, 4) diagonals of Jq (m^2).
+
+    Returns:
+        (N,) condition numbers (dimensionless, ``inf`` at a singularity, NaN where the inputs
+        are NaN).
+    """
+    scale = np.array([1.0, 1.0, 1.0, 1.0 / geometry.characteristic_length])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        K = Jx * scale / Jq[:, :, None]
+    out = np.full(Jx.shape[0], np.nan)
+    good = np.all(np.isfinite(K), axis=(1, 2))
+    if np.any(good):
+        s = np.linalg.svd(K[good], compute_uv=False)
+        with np.errstate(divide="ignore"):
+            out[good] = s[:, 0] / s[:, -1]
+    out[np.any(np.isinf(K), axis=(1, 2))] = np.inf
+    return out
+
+
+def scaled_condition(J: Mat4, characteristic_length: float) -> float:
+    """Condition number of ``S J``, ``S = diag(1, 1, 1, characteristic_length)``.
+
+    Args:
+        J: (4, 4) Jacobian ``xdot = J qdot``.
+        characteristic_length: length that scales theta (m).
+
+    Returns:
+        The 2-norm condition number (dimensionless, ``inf`` if singular).
+    """
+    Js = np.array(J, dtype=np.float64)
+    Js[3] *= characteristic_length
+    s = np.linalg.svd(Js, compute_uv=False)
+    return float(s[0] / s[-1]) if s[-1] > 0.0 else math.inf
+
+
+def solve4(A: list[list[float]], b: list[float]) -> list[float]:
+    """Solve the 4x4 system ``A x = b`` by Gaussian elimination with partial pivoting.
+
+    Pure Python on floats, for the single-pose paths (several times faster than
+    ``numpy.linalg.solve`` at this size). ``A`` and ``b`` are overwritten.
+
+    Args:
+        A: four rows of four coefficients.
+        b: four right-hand sides.
+
+    Returns:
+        The solution x.
+
+    Raises:
+        SingularPose: a pivot is exactly zero or not finite.
+    """
+    for k in range(4):
+        p = k
+        big = abs(A[k][k])
+        for r in range(k + 1, 4):
+            v = abs(A[r][k])
+            if v > big:
+                big = v
+                p = r
+        if not big > 0.0 or big == math.inf:
+            msg = f"Jx is singular (pivot {big} in column {k + 1})"
+            raise SingularPose(msg, math.inf, math.inf)
+        if p != k:
+            A[k], A[p] = A[p], A[k]
+            b[k], b[p] = b[p], b[k]
+        rk = A[k]
+        inv = 1.0 / rk[k]
+        bk = b[k]
+        for r in range(k + 1, 4):
+            row = A[r]
+            f = row[k] * inv
+            if f != 0.0:
+                for c in range(k + 1, 4):
+                    row[c] -= f * rk[c]
+                b[r] -= f * bk
+    x = [0.0, 0.0, 0.0, 0.0]
+    for k in (3, 2, 1, 0):
+        row = A[k]
+        acc = b[k]
+        for c in range(k + 1, 4):
+            acc -= row[c] * x[c]
+        x[k] = acc / row[k]
+    return x
+
+
+class JacobianSolver:
+    """Scalar Jx and Jq for one pose, with the design's constants pre-computed."""
+
+    def __init__(self, geometry: H4Geometry) -> None:
+        self.geometry = geometry
+        ell = geometry.arm_length
+        d = geometry.chain_bar_joints
+        self._chains = tuple(
+            (
+                float(d[i, 0]), float(d[i, 1]), float(d[i, 2]),
+                float(geometry.attachments[i, 0]), float(geometry.attachments[i, 1]),
+                float(geometry.attachments[i, 2]),
+                float(geometry.motor_points[i, 0]), float(geometry.motor_points[i, 1]),
+                float(geometry.motor_points[i, 2]),
+                ell * math.cos(float(geometry.azimuths[i])),
+                ell * math.sin(float(geometry.azimuths[i])),
+                float(geometry.motor_axes[i, 0]), float(geometry.motor_axes[i, 1]),
+                float(geometry.motor_axes[i, 2]),
+            )
+            for i in range(4)
+        )
+        self._ell = ell
+
+    def matrices(self, x: float, y: float, z: float, theta: float,
+                 q: list[float]) -> tuple[list[list[float]], list[float]]:
+        """Jx rows and the diagonal of Jq (paper equation 2) for one pose.
+
+        Args:
+            x: nacelle x (m).
+            y: nacelle y (m).
+            z: nacelle z (m).
+            theta: nacelle angle (rad).
+            q: the four joint angles of that pose (rad).
+
+        Returns:
+            Jx as four rows of four floats, and the four diagonal terms of Jq (m^2).
+        """
+        ct = math.cos(theta)
+        st = math.sin(theta)
+        ell = self._ell
+        rows = []
+        jq = []
+        for i, (dx, dy, dz, cx, cy, cz, px, py, pz, ex, ey, ux, uy, uz) in enumerate(
+                self._chains):
+            dcx = ct * dx - st * dy
+            dcy = st * dx + ct * dy
+            cq = math.cos(q[i])
+            sq = math.sin(q[i])
+            pbx = cq * ex
+            pby = cq * ey
+            pbz = -ell * sq
+            abx = px + pbx - (x + dcx + cx)
+            aby = py + pby - (y + dcy + cy)
+            abz = pz + pbz - (z + dz + cz)
+            rows.append([abx, aby, abz, dcx * aby - dcy * abx])
+            jq.append(ux * (pby * abz - pbz * aby) + uy * (pbz * abx - pbx * abz)
+                      + uz * (pbx * aby - pby * abx))
+        return rows, jq
+
+
+def check_condition(condition: float, limit: float, pose: tuple[float, ...]) -> None:
+    """Raise :class:`SingularPose` when a condition number is past its bound.
+
+    Args:
+        condition: scaled condition number (dimensionless).
+        limit: the bound (dimensionless).
+        pose: the pose ``[x, y, z, theta]`` (m, rad), for the message.
+
+    Raises:
+        SingularPose: ``condition > limit`` or not finite.
+    """
+    if not condition <= limit:
+        x, y, z, theta = pose
+        msg = (f"pose [{x:.6f} m, {y:.6f} m, {z:.6f} m, {theta:.6f} rad] is too close to a "
+               f"singularity: scaled condition number {condition:.4g} > limit {limit:.4g}")
+        raise SingularPose(msg, condition, limit)
