@@ -14,6 +14,11 @@ venv="$root/.venv"
 python="${PYTHON:-python3.11}"
 pip_version=25.3
 
+# One set-up at a time in this checkout (two colcon builds in one build/ would collide).
+mkdir -p "$root/build"
+exec 9>"$root/build/.h4-setup.lock"
+flock 9
+
 say() { printf 'h4 setup: %s\n' "$*"; }
 die() { printf 'h4 setup: %s\n' "$*" >&2; exit 1; }
 

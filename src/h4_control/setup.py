@@ -1,3 +1,5 @@
+from glob import glob
+
 from setuptools import find_packages, setup
 
 package_name = 'h4_control'
@@ -10,6 +12,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
+        # The workspace's config/ (robot design and node parameters), via the config link.
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
     ],
     install_requires=['setuptools', 'numpy', 'PyYAML'],
     zip_safe=True,
@@ -19,7 +23,12 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'drive = h4_control.nodes.drive:main',
+            'controller = h4_control.nodes.controller:main',
+            'operator = h4_control.nodes.operator:main',
+            'recorder = h4_control.nodes.recorder:main',
             'heartbeat = h4_control.nodes.heartbeat:main',
+            'h4 = h4_control.cli:main',
         ],
     },
 )

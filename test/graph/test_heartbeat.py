@@ -6,6 +6,7 @@ import signal
 import time
 
 import pytest
+
 from h4_interfaces.msg import EncoderCounts
 from h4_interfaces.srv import GetState
 

@@ -42,10 +42,18 @@ vectorised over any leading batch dimension (the tests check them against
 ``H4Kinematics.jacobians``). Every method takes ``q`` and ``x`` of shape (4,) or (N, 4):
 the batch form serves the planner, which checks torques sample by sample along a path.
 The pose ``x`` must be the forward kinematics of ``q`` (the caller has it; no FK here).
+For the controller's per-cycle feedforward, :class:`ScalarInverseDynamics` evaluates (D5)
+for one sample in plain floats (about 21 µs, against 77 µs for the numpy form; a batch of
+150 samples costs about 0.3 ms in numpy).
+
+Typical move of the paper (150 ms quintic line ``[0, 0, -0.3 m, 0] -> [0.025, 0.075,
+-0.5 m, 20 deg]``, ``config/h4.yaml``): peak torque 9.1 N·m nominal, 9.4 N·m with the
+true plant factors (limit 15 N·m); peak joint speed 9.3 rad/s = 1.48 rev/s (limit 2.4).
 """
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, NamedTuple, TypeAlias
 
 import numpy as np
@@ -54,11 +62,12 @@ from numpy.typing import NDArray
 from h4_control.errors import DynamicsError
 
 if TYPE_CHECKING:
-    from h4_kinematics import H4Kinematics
+    from collections.abc import Sequence
 
     from h4_control.robot_params import DynamicParams
+    from h4_kinematics import H4Kinematics
 
-__all__ = ["ChainTerms", "H4Dynamics", "chain_constants"]
+__all__ = ["ChainTerms", "H4Dynamics", "ScalarInverseDynamics", "chain_constants"]
 
 FloatArray: TypeAlias = NDArray[np.float64]
 
@@ -148,7 +157,7 @@ def chain_terms(cc: ChainConstants, q: FloatArray, x: FloatArray) -> ChainTerms:
     th = x[..., 3, None]
     ct, st = np.cos(th), np.sin(th)
     dx, dy, dz = cc.bar[:, 0], cc.bar[:, 1], cc.bar[:, 2]
-    r = np.stack([ct * dx - st * dy, st * dx + ct * dy, np.broadcast_to(dz, ct.shape[:-1] + (4,))],
+    r = np.stack([ct * dx - st * dy, st * dx + ct * dy, np.broadcast_to(dz, (*ct.shape[:-1], 4))],
                  axis=-1)
     b = cc.p + cc.arm * e
     a = x[..., None, :3] + r + cc.attach
@@ -230,7 +239,9 @@ class H4Dynamics:
         """Map joint rates to nacelle rates (equation (D2)).
 
         Args:
-            q: joints (rad). qd: joint rates (rad/s). qdd: joint accelerations (rad/s²).
+            q: joints (rad).
+            qd: joint rates (rad/s).
+            qdd: joint accelerations (rad/s²).
             x: the pose, FK of ``q`` (m, rad).
 
         Returns:
@@ -250,8 +261,10 @@ class H4Dynamics:
         ``qd = Jq^-1 Jx xd`` and ``qdd = Jq^-1 (Jx xdd - c)``.
 
         Args:
-            q: joints (rad), IK of ``x``. x: the pose (m, rad).
-            xd: nacelle rates (m/s, rad/s). xdd: nacelle accelerations (m/s², rad/s²).
+            q: joints (rad), IK of ``x``.
+            x: the pose (m, rad).
+            xd: nacelle rates (m/s, rad/s).
+            xdd: nacelle accelerations (m/s², rad/s²).
 
         Returns:
             ``(qd, qdd)`` in rad/s and rad/s².
@@ -275,7 +288,8 @@ class H4Dynamics:
         """Joint-space mass matrix ``M = Ia + J^T Mx J`` (equation (D1)).
 
         Args:
-            q: joints (rad). x: the pose, FK of ``q`` (m, rad).
+            q: joints (rad).
+            x: the pose, FK of ``q`` (m, rad).
 
         Returns:
             M, shape (..., 4, 4) (kg·m²), symmetric positive definite off singularities.
@@ -287,7 +301,8 @@ class H4Dynamics:
         """Gravity torques ``g(q) = dV/dq`` (equation (D4)): the torque that holds the robot.
 
         Args:
-            q: joints (rad). x: the pose, FK of ``q`` (m, rad).
+            q: joints (rad).
+            x: the pose, FK of ``q`` (m, rad).
 
         Returns:
             g, shape (..., 4) (N·m).
@@ -304,7 +319,9 @@ class H4Dynamics:
         """Coriolis/centripetal plus gravity torques, ``J^T Mx Jdot qd + g(q)`` ((D4), (D5)).
 
         Args:
-            q: joints (rad). qd: joint rates (rad/s). x: the pose, FK of ``q`` (m, rad).
+            q: joints (rad).
+            qd: joint rates (rad/s).
+            x: the pose, FK of ``q`` (m, rad).
 
         Returns:
             The bias torques, shape (..., 4) (N·m).
@@ -344,7 +361,9 @@ class H4Dynamics:
         Vectorised: for a trajectory pass arrays of shape (N, 4).
 
         Args:
-            q: joints (rad). qd: joint rates (rad/s). qdd: joint accelerations (rad/s²).
+            q: joints (rad).
+            qd: joint rates (rad/s).
+            qdd: joint accelerations (rad/s²).
             x: poses, FK of ``q`` (m, rad).
             with_friction: include the friction torques of :meth:`friction`.
 
@@ -369,7 +388,9 @@ class H4Dynamics:
         """Joint accelerations under motor torques, ``qdd = M^-1 (tau - bias - f(qd))``.
 
         Args:
-            q: joints (rad). qd: joint rates (rad/s). tau: motor torques (N·m).
+            q: joints (rad).
+            qd: joint rates (rad/s).
+            tau: motor torques (N·m).
             x: poses, FK of ``q`` (m, rad).
             with_friction: include the friction torques of :meth:`friction`.
 
@@ -389,7 +410,9 @@ class H4Dynamics:
         """Kinetic energy ``qd^T M qd / 2`` (J).
 
         Args:
-            q: joints (rad). qd: joint rates (rad/s). x: the pose (m, rad).
+            q: joints (rad).
+            qd: joint rates (rad/s).
+            x: the pose (m, rad).
 
         Returns:
             T, shape ``...`` (J).
@@ -402,7 +425,8 @@ class H4Dynamics:
         """Gravitational potential energy, zero at z = 0 for every body (J).
 
         Args:
-            q: joints (rad). x: the pose (m, rad).
+            q: joints (rad).
+            x: the pose (m, rad).
 
         Returns:
             V, shape ``...`` (J).
@@ -429,3 +453,146 @@ def _mass_from_jacobian(j: FloatArray, arm_inertia: FloatArray, mx: FloatArray) 
     """Return ``diag(arm_inertia) + J^T diag(mx) J`` (equation (D1))."""
     m = np.einsum("...ki,k,...kj->...ij", j, mx, j)
     return m + np.diag(arm_inertia)
+
+
+def _lu4(a: list[list[float]]) -> tuple[list[list[float]], list[int]]:
+    """LU factorisation with partial pivoting of a 4x4 matrix (rows as lists), in place."""
+    perm = [0, 1, 2, 3]
+    for k in range(3):
+        pivot = max(range(k, 4), key=lambda r: abs(a[r][k]))
+        if a[pivot][k] == 0.0:
+            msg = "singular Jx: the pose is at a parallel singularity"
+            raise DynamicsError(msg)
+        if pivot != k:
+            a[k], a[pivot] = a[pivot], a[k]
+            perm[k], perm[pivot] = perm[pivot], perm[k]
+        rk = a[k]
+        inv = 1.0 / rk[k]
+        for r in range(k + 1, 4):
+            row = a[r]
+            f = row[k] * inv
+            row[k] = f
+            for c in range(k + 1, 4):
+                row[c] -= f * rk[c]
+    if a[3][3] == 0.0:
+        msg = "singular Jx: the pose is at a parallel singularity"
+        raise DynamicsError(msg)
+    return a, perm
+
+
+def _lu4_solve(lu: list[list[float]], perm: list[int], b: list[float]) -> list[float]:
+    """Solve ``A y = b`` from the factors of :func:`_lu4`."""
+    y = [b[perm[0]], b[perm[1]], b[perm[2]], b[perm[3]]]
+    for r in range(1, 4):
+        row = lu[r]
+        y[r] -= sum(row[c] * y[c] for c in range(r))
+    for r in (3, 2, 1, 0):
+        row = lu[r]
+        y[r] = (y[r] - sum(row[c] * y[c] for c in range(r + 1, 4))) / row[r]
+    return y
+
+
+def _lu4_solve_transposed(lu: list[list[float]], perm: list[int], b: list[float]) -> list[float]:
+    """Solve ``A^T y = b`` from the factors of :func:`_lu4` (``P A = L U``)."""
+    z = list(b)
+    for r in range(4):  # U^T z = b
+        z[r] = (z[r] - sum(lu[c][r] * z[c] for c in range(r))) / lu[r][r]
+    for r in (2, 1, 0):  # L^T w = z
+        z[r] -= sum(lu[c][r] * z[c] for c in range(r + 1, 4))
+    y = [0.0, 0.0, 0.0, 0.0]
+    for k in range(4):
+        y[perm[k]] = z[k]
+    return y
+
+
+class ScalarInverseDynamics:
+    """Equation (D5) for one sample in plain Python floats: the controller's per-cycle path.
+
+    Same model and result as :meth:`H4Dynamics.inverse_dynamics` (with friction), about five
+    times cheaper for a single sample. In constraint form: ``Jx xd = Jq qd``, ``Jx xdd = Jq
+    qdd + c`` (D3), nacelle forces ``Jx^T lambda = Mx xdd + [0, 0, m_n g, 0]`` and ``tau =
+    Ia qdd + g_arm(q) + f(qd) + Jq lambda``, with one LU factorisation of Jx.
+
+    Args:
+        dyn: the model whose parameters are used.
+    """
+
+    def __init__(self, dyn: H4Dynamics) -> None:
+        cc = dyn.chains
+        self._l = cc.arm
+        self._chains = tuple(
+            (
+                float(cc.p[i, 0]), float(cc.p[i, 1]), float(cc.p[i, 2]),
+                float(cc.cos_a[i]), float(cc.sin_a[i]),
+                float(cc.bar[i, 0]), float(cc.bar[i, 1]),
+                float(cc.attach[i, 0]), float(cc.attach[i, 1]),
+                float(cc.attach[i, 2] + cc.bar[i, 2]),
+                float(dyn.arm_inertia[i]), dyn.g * float(dyn.arm_moment[i]),
+                float(dyn.viscous[i]), float(dyn.coulomb[i]),
+            )
+            for i in range(4)
+        )
+        self._m = dyn.nacelle_mass
+        self._i = float(dyn.mx[3])
+        self._mg = dyn.nacelle_mass * dyn.g
+        self._inv_vs = 1.0 / dyn.friction_velocity
+
+    def __call__(
+        self, q: Sequence[float], qd: Sequence[float], qdd: Sequence[float], x: Sequence[float],
+    ) -> list[float]:
+        """Motor torques for one sample (N·m).
+
+        Args:
+            q: joint angles (rad).
+            qd: joint rates (rad/s).
+            qdd: joint accelerations (rad/s²).
+            x: the pose ``[x, y, z, theta]``, FK of ``q`` (m, rad).
+
+        Returns:
+            The four torques (N·m), friction included.
+
+        Raises:
+            DynamicsError: Jx is singular.
+        """
+        px_, py_, pz_, th = (float(v) for v in x)
+        l = self._l  # noqa: E741
+        ct = math.cos(th)
+        st = math.sin(th)
+        rows = []
+        jq = []
+        rest = []
+        for i, (px, py, pz, ca, sa, dx, dy, ax, ay, azd, _, _, _, _) in enumerate(self._chains):
+            rx = ct * dx - st * dy
+            ry = st * dx + ct * dy
+            cq = math.cos(q[i])
+            sq = math.sin(q[i])
+            wx = px + l * cq * ca - (px_ + rx + ax)
+            wy = py + l * cq * sa - (py_ + ry + ay)
+            wz = pz - l * sq - (pz_ + azd)
+            dex = -sq * ca
+            dey = -sq * sa
+            rows.append([wx, wy, wz, rx * wy - ry * wx])
+            jq.append(l * (wx * dex + wy * dey - wz * cq))
+            rest.append((wx, wy, wz, dex, dey, -cq, rx, ry,
+                         wx * cq * ca + wy * cq * sa - wz * sq, wx * rx + wy * ry, cq))
+        lu, perm = _lu4(rows)
+        vx, vy, vz, thd = _lu4_solve(lu, perm, [jq[i] * qd[i] for i in range(4)])
+        rhs = []
+        for i in range(4):
+            wx, wy, wz, dex, dey, dez, rx, ry, we, wr, _ = rest[i]
+            lw = l * qd[i]
+            wdx = lw * dex - vx + thd * ry
+            wdy = lw * dey - vy - thd * rx
+            wdz = lw * dez - vz
+            c = wdx * wdx + wdy * wdy + wdz * wdz - lw * qd[i] * we + thd * thd * wr
+            rhs.append(jq[i] * qdd[i] + c)
+        ax_, ay_, az_, at_ = _lu4_solve(lu, perm, rhs)
+        lam = _lu4_solve_transposed(
+            lu, perm, [self._m * ax_, self._m * ay_, self._m * az_ + self._mg, self._i * at_])
+        tau = []
+        inv_vs = self._inv_vs
+        for i, ch in enumerate(self._chains):
+            w = qd[i]
+            tau.append(ch[10] * qdd[i] - ch[11] * rest[i][10] + ch[12] * w
+                       + ch[13] * math.tanh(w * inv_vs) + jq[i] * lam[i])
+        return tau

@@ -19,11 +19,11 @@ class H4KinematicsError(Exception):
     """Base class of every error raised by the kinematics package."""
 
 
-class UnreachablePose(H4KinematicsError):
+class UnreachablePose(H4KinematicsError):  # noqa: N818 - public API name
     """A nacelle pose that at least one chain cannot reach.
 
     Attributes:
-        chain: number of the first failing chain, 1..4.
+        chain: number of the first failing chain, 1..4 (0 when no single chain is at fault).
         pose: the requested pose ``[x, y, z, theta]`` (m, m, m, rad).
     """
 
@@ -33,7 +33,7 @@ class UnreachablePose(H4KinematicsError):
         self.pose = pose
 
 
-class SingularPose(H4KinematicsError):
+class SingularPose(H4KinematicsError):  # noqa: N818 - public API name
     """A pose at, or too close to, a singularity.
 
     Attributes:

@@ -44,7 +44,9 @@ _TWO_PI = 2.0 * math.pi
 
 
 def _wrap(q: FloatArray) -> FloatArray:
-    return np.mod(q + math.pi, _TWO_PI) - math.pi
+    out = np.mod(q + math.pi, _TWO_PI) - math.pi
+    out[out >= math.pi] -= _TWO_PI
+    return out
 
 
 def attachment_points_batch(geometry: H4Geometry, X: PoseBatch) -> FloatArray:

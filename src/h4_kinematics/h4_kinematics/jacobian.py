@@ -29,6 +29,7 @@ from .types import FloatArray, JointsBatch, Mat4, Mat4Batch, PoseBatch
 
 __all__ = [
     "JacobianSolver",
+    "check_condition",
     "condition_batch",
     "jacobians_batch",
     "scaled_condition",

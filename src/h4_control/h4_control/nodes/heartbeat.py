@@ -11,13 +11,13 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from h4_interfaces.msg import ControllerState, EncoderCounts
-from h4_interfaces.srv import GetState
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 
 from h4_control import names
 from h4_control.nodes.runner import run_node
+from h4_interfaces.msg import ControllerState, EncoderCounts
+from h4_interfaces.srv import GetState
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -49,7 +49,9 @@ class Heartbeat(Node):
         self._pub.publish(msg)
         self._seq += 1
 
-    def _get_state_cb(self, _request: GetState.Request, response: GetState.Response) -> GetState.Response:
+    def _get_state_cb(
+        self, _request: GetState.Request, response: GetState.Response
+    ) -> GetState.Response:
         response.state.stamp = self.get_clock().now().to_msg()
         response.state.cycle = self._seq
         response.state.mode = ControllerState.MODE_DISABLED

@@ -1,12 +1,15 @@
 """The ``main()`` shared by every h4 node: init, spin, and a clean exit on SIGINT/SIGTERM.
 
-Follows the Jazzy pattern of the ``demo_nodes_py`` talker. A node exits with status 0 on one
+Follows the Jazzy pattern of the ``demo_nodes_py`` talker. Discovery defaults to
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` when the variable is unset (set it to ``SUBNET`` to
+reach other machines on purpose). A node exits with status 0 on one
 SIGINT, and also on two in quick succession: once shutdown has begun, further SIGINTs are
 ignored so that destroying the node is never interrupted half way.
 """
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import traceback
@@ -19,10 +22,26 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 
 if TYPE_CHECKING:
     from rclpy.node import Node
+    from rclpy.publisher import Publisher
 
 # Errors of configuration: reported in one line, without a traceback. (The h4 core's own
 # errors derive from ValueError where they are about bad input.)
 STARTUP_ERRORS = (ParameterException, ValueError, FileNotFoundError)
+
+
+def rt_publish(node: Node, publisher: Publisher, msg: object) -> bool:
+    """Publish from a real-time thread; return False once the node's context has shut down.
+
+    On SIGINT rclpy shuts the context down before the node can stop its real-time thread, so
+    a cycle may still run in between: its publish fails, and is then dropped quietly.
+    """
+    try:
+        publisher.publish(msg)
+    except Exception:
+        if node.context.ok():
+            raise
+        return False
+    return True
 
 
 def run_node(
@@ -41,12 +60,22 @@ def run_node(
     Returns:
         The process exit status: 0 on a normal shutdown, 1 if the node failed to start.
     """
+    # DDS discovery stays on this machine unless the user asked for more.
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     rclpy.init(args=list(args) if args is not None else sys.argv)
     node: Node | None = None
     status = 0
     try:
         node = factory()
-        executor = MultiThreadedExecutor(num_threads=threads)
+        kind = os.environ.get('H4_EXECUTOR', 'multi')
+        if kind == 'events':
+            from rclpy.experimental.events_executor import EventsExecutor
+            executor = EventsExecutor()
+        elif kind == 'single':
+            from rclpy.executors import SingleThreadedExecutor
+            executor = SingleThreadedExecutor()
+        else:
+            executor = MultiThreadedExecutor(num_threads=threads)
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -1,0 +1,16 @@
+# Parameters of /h4/drive (ros2 run h4_control drive --ros-args --params-file config/drive.yaml).
+# SI units. Every parameter is described by `ros2 param describe /h4/drive <name>`.
+/h4/drive:
+  ros__parameters:
+    robot_file: ""                      # robot design; "" = the installed config/h4.yaml
+    rate: 1000.0                        # encoder sample and physics rate (Hz)
+    substep_rate: 10000.0               # internal integration rate (Hz)
+    watchdog_timeout: 0.020             # torque off after this long without a command (s)
+    initial_pose: [0.0, 0.0, -0.300, 0.0]   # start pose x, y, z (m), theta (rad), at rest
+    nacelle_mass_factor: 1.10           # true plant / nominal model (dimensionless)
+    arm_inertia_factor: 1.05            # true plant / nominal model (dimensionless)
+    extra_viscous_friction: 0.02        # friction the nominal model lacks (N m s/rad)
+    extra_coulomb_friction: 0.10        # friction the nominal model lacks (N m)
+    rt_priority: 0                      # SCHED_FIFO priority of the physics thread, 0 = none
+    spin_window: 0.00005                # busy-wait before each deadline (s)
+    lock_memory: false                  # mlockall at start

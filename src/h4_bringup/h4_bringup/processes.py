@@ -1,0 +1,199 @@
+"""Node processes: start h4 nodes as OS processes, on a ROS domain of their own, and stop them.
+
+Shared by the stand-alone launcher and the graph-test harness:
+
+- :func:`allocate_domain` reserves a ROS_DOMAIN_ID that no other h4 launcher or test on this
+  machine holds (an flock on ``/tmp/h4-ros-domain-<id>.lock``, held while the lease lives);
+- :func:`ros_environment` is the environment of a node process: LOCALHOST discovery on that
+  domain, so DDS traffic never leaves this machine;
+- :class:`NodeProcess` starts one installed entry point (what ``ros2 run`` starts), its output
+  in a log file, and stops it by PID: SIGINT, then SIGTERM, then SIGKILL.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import signal
+import subprocess
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, TYPE_CHECKING
+
+from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+DOMAIN_RANGE = range(20, 100)  # Fast DDS maps domains 0..232 to ports; keep well inside
+SIGINT_GRACE = 10.0  # s, time a node gets to exit after SIGINT
+SIGTERM_GRACE = 3.0  # s
+
+
+@dataclass
+class DomainLease:
+    """A ROS domain id reserved for one test; released by :meth:`release`."""
+
+    domain_id: int
+    _lock: IO[str]
+
+    def release(self) -> None:
+        """Give the domain id back."""
+        fcntl.flock(self._lock, fcntl.LOCK_UN)
+        self._lock.close()
+
+
+def allocate_domain() -> DomainLease:
+    """Reserve a ROS_DOMAIN_ID that no other h4 test process on this machine holds.
+
+    Returns:
+        The lease; the id stays reserved until ``release()``.
+
+    Raises:
+        RuntimeError: when every id of ``DOMAIN_RANGE`` is taken.
+    """
+    start = os.getpid() % len(DOMAIN_RANGE)
+    for k in range(len(DOMAIN_RANGE)):
+        domain_id = DOMAIN_RANGE[(start + k) % len(DOMAIN_RANGE)]
+        lock = open(f'/tmp/h4-ros-domain-{domain_id}.lock', 'w')  # noqa: SIM115 (held open)
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            lock.close()
+            continue
+        return DomainLease(domain_id, lock)
+    msg = f'every ROS domain id in {DOMAIN_RANGE} is in use by another test'
+    raise RuntimeError(msg)
+
+
+def ros_environment(domain_id: int) -> dict[str, str]:
+    """Return the environment for a node process: this one's, on ``domain_id``, LOCALHOST only."""
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.pop('ROS_STATIC_PEERS', None)
+    env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+    env['PYTHONUNBUFFERED'] = '1'
+    env['RCUTILS_COLORIZED_OUTPUT'] = '0'
+    return env
+
+
+def executable(package: str, name: str) -> Path:
+    """Return the installed entry point that ``ros2 run package name`` would start.
+
+    Raises:
+        FileNotFoundError: when the package or the executable is not installed.
+    """
+    try:
+        prefix = get_package_prefix(package)
+    except PackageNotFoundError:
+        msg = (
+            f'package {package} not found in the ament index:'
+            ' build the workspace and source install/setup.bash'
+        )
+        raise FileNotFoundError(msg) from None
+    path = Path(prefix) / 'lib' / package / name
+    if not path.is_file():
+        msg = f'{path} not found: build the workspace (make setup, or colcon build)'
+        raise FileNotFoundError(msg)
+    return path
+
+
+@dataclass
+class NodeProcess:
+    """One node process: started with :meth:`start`, stopped with :meth:`stop`."""
+
+    name: str
+    argv: list[str]
+    log_path: Path
+    env: dict[str, str]
+    expected_status: int = 0
+    popen: subprocess.Popen[bytes] | None = None
+    signals_needed: list[str] = field(default_factory=list)
+
+    def start(self) -> NodeProcess:
+        """Start the process, its stdout and stderr going to ``log_path``."""
+        with self.log_path.open('wb') as log:
+            self.popen = subprocess.Popen(
+                self.argv,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+                env=self.env,
+                start_new_session=True,  # a Ctrl-C at the terminal does not reach it twice
+            )
+        return self
+
+    @property
+    def pid(self) -> int:
+        """The process id (the ROS wheels re-exec in place, so it stays the same)."""
+        assert self.popen is not None
+        return self.popen.pid
+
+    def running(self) -> bool:
+        """Whether the process is still alive."""
+        return self.popen is not None and self.popen.poll() is None
+
+    def log(self) -> str:
+        """The process's output so far."""
+        return self.log_path.read_text(errors='replace') if self.log_path.exists() else ''
+
+    def signal(self, sig: signal.Signals) -> None:
+        """Send ``sig`` to this process only (by PID)."""
+        if self.running():
+            os.kill(self.pid, sig)
+
+    def wait(self, timeout: float) -> int | None:
+        """Wait up to ``timeout`` s for the exit; return the status, or None if still running."""
+        assert self.popen is not None
+        try:
+            return self.popen.wait(timeout)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def stop(self) -> int:
+        """Stop the process: SIGINT, then SIGTERM, then SIGKILL; return its exit status.
+
+        Every signal beyond the first SIGINT is recorded in ``signals_needed``.
+        """
+        assert self.popen is not None
+        if self.popen.poll() is not None:
+            return self.popen.returncode
+        self.signal(signal.SIGINT)
+        status = self.wait(SIGINT_GRACE)
+        if status is None:
+            self.signals_needed.append('SIGTERM')
+            self.signal(signal.SIGTERM)
+            status = self.wait(SIGTERM_GRACE)
+        if status is None:
+            self.signals_needed.append('SIGKILL')
+            self.signal(signal.SIGKILL)
+            status = self.popen.wait()
+        return status
+
+
+def param_text(value: object) -> str:
+    """Render a parameter value the way ``--ros-args -p name:=value`` parses it (YAML)."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, list | tuple):
+        return '[' + ', '.join(param_text(v) for v in value) + ']'
+    if isinstance(value, str):
+        return "'" + value.replace("'", "''") + "'"
+    return str(value)
+
+
+def node_argv(
+    package: str,
+    name: str,
+    parameters: dict[str, object] | None = None,
+    params_files: Sequence[Path] = (),
+    ros_args: Sequence[str] = (),
+) -> list[str]:
+    """Return the command line of ``ros2 run package name --ros-args ...``."""
+    argv = [str(executable(package, name)), '--ros-args']
+    for path in params_files:
+        argv += ['--params-file', str(path)]
+    for key, value in (parameters or {}).items():
+        argv += ['-p', f'{key}:={param_text(value)}']
+    return argv + list(ros_args)

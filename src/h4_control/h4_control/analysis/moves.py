@@ -1,0 +1,320 @@
+"""The moves of a recorded run and their figures of merit, beside the paper's (section 6).
+
+A move is a maximal run of ControllerState samples in ``MODE_MOVING``. For each one,
+:func:`analyze_moves` reports its duration, the largest tracking errors during it (nacelle
+position, nacelle angle theta, joints) and the peak nacelle speed and acceleration, computed
+both from the desired and from the measured pose.
+
+Differentiation (:func:`local_poly_derivatives`): each sample's velocity and acceleration
+are those of a cubic fitted by least squares to the samples within a window centred on it
+(a Savitzky-Golay filter that also accepts an uneven time grid). The desired pose is smooth
+and uses a short window (``DESIRED_WINDOW``, 5 ms: exact to rounding for a quintic); the
+measured pose (forward kinematics of encoder counts, quantised at 654,000 counts/rev) uses
+``MEASURED_WINDOW`` (21 ms), which removes the quantisation steps and attenuates content
+above about 30 Hz. Derivatives are taken against the controller's cycle clock (``cycle``
+times the median period, see :func:`cycle_time`), on which the loop samples the trajectory.
+
+Paper reference for its typical move (``PAPER_TYPICAL_MOVE``, 150 ms): tracking errors
+15 mm and 3 deg, peak speed about 3 m/s, peak acceleration 5 g (``PAPER_RESULTS``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+
+from h4_control.analysis.errors import AnalysisError
+
+if TYPE_CHECKING:
+    from h4_control.analysis.bag import StateSeries
+
+__all__ = [
+    "DESIRED_WINDOW",
+    "MEASURED_WINDOW",
+    "MODE_MOVING",
+    "PAPER_RESULTS",
+    "PAPER_TYPICAL_MOVE",
+    "G",
+    "Kinematics",
+    "MoveMetrics",
+    "PaperResults",
+    "TypicalMove",
+    "analyze_moves",
+    "cycle_time",
+    "local_poly_derivatives",
+    "moving_intervals",
+    "nacelle_kinematics",
+]
+
+G = 9.80665  # m/s^2, standard gravity
+MODE_MOVING = 2  # ControllerState.MODE_MOVING
+DESIRED_WINDOW = 0.005  # s, fit window for the desired pose
+MEASURED_WINDOW = 0.021  # s, fit window for the measured pose
+FIT_ORDER = 3  # degree of the local polynomial
+_CHUNK = 20_000  # windows fitted at once
+
+
+class TypicalMove(NamedTuple):
+    """The paper's typical displacement (section 6)."""
+
+    start: tuple[float, float, float, float]  # x, y, z (m), theta (rad)
+    end: tuple[float, float, float, float]
+    duration: float  # s
+
+
+class PaperResults(NamedTuple):
+    """The paper's measured figures for its typical move (Figures 15 and 16)."""
+
+    max_position_error: float  # m
+    max_theta_error: float  # rad
+    peak_speed: float  # m/s
+    peak_acceleration: float  # m/s^2
+
+
+PAPER_TYPICAL_MOVE = TypicalMove(
+    start=(0.0, 0.0, -0.300, 0.0),
+    end=(0.025, 0.075, -0.500, math.radians(20.0)),
+    duration=0.150,
+)
+PAPER_RESULTS = PaperResults(
+    max_position_error=0.015,
+    max_theta_error=math.radians(3.0),
+    peak_speed=3.0,
+    peak_acceleration=5.0 * G,
+)
+# How close a move must come to PAPER_TYPICAL_MOVE to be called "typical".
+TYPICAL_POSITION_TOL = 0.002  # m
+TYPICAL_ANGLE_TOL = math.radians(1.0)  # rad
+TYPICAL_DURATION_TOL = 0.010  # s
+
+
+class MoveMetrics(NamedTuple):
+    """Figures of merit of one move (SI units)."""
+
+    index: int  # 1-based, in time order
+    t_start: float  # s, first MOVING sample
+    t_end: float  # s, first sample after the move (or last sample + one period)
+    start: tuple[float, float, float, float]  # desired pose at the start (m, m, m, rad)
+    end: tuple[float, float, float, float]  # desired pose at the end
+    max_position_error: float  # m, max |x - x_desired| over x, y, z
+    max_theta_error: float  # rad, max |theta - theta_desired|
+    max_joint_error: float  # rad, max over joints of |q - q_desired|
+    peak_speed_desired: float  # m/s, nacelle point
+    peak_speed_measured: float  # m/s
+    peak_acceleration_desired: float  # m/s^2
+    peak_acceleration_measured: float  # m/s^2
+    typical: bool  # whether it is the paper's typical move
+
+    @property
+    def duration(self) -> float:
+        """Duration of the move (s)."""
+        return self.t_end - self.t_start
+
+    @property
+    def peak_acceleration_desired_g(self) -> float:
+        """Peak desired acceleration in units of g."""
+        return self.peak_acceleration_desired / G
+
+    @property
+    def peak_acceleration_measured_g(self) -> float:
+        """Peak measured acceleration in units of g."""
+        return self.peak_acceleration_measured / G
+
+
+class Kinematics(NamedTuple):
+    """Nacelle-point speed and acceleration magnitudes, sample by sample."""
+
+    speed_desired: np.ndarray  # (N,) m/s
+    speed_measured: np.ndarray  # (N,) m/s
+    acceleration_desired: np.ndarray  # (N,) m/s^2
+    acceleration_measured: np.ndarray  # (N,) m/s^2
+
+
+def moving_intervals(mode: np.ndarray) -> list[tuple[int, int]]:
+    """Return the index ranges ``[i0, i1)`` of the maximal runs of ``mode == MODE_MOVING``.
+
+    >>> moving_intervals(np.array([1, 2, 2, 3, 2, 2, 2]))
+    [(1, 3), (4, 7)]
+    """
+    moving = np.concatenate(([False], np.asarray(mode) == MODE_MOVING, [False]))
+    edges = np.flatnonzero(np.diff(moving.astype(np.int8)))
+    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2], strict=True)]
+
+
+def cycle_time(state: StateSeries) -> np.ndarray:
+    """Return the samples' times on the controller's cycle clock (s, same origin as ``t``).
+
+    ``t[0] + (cycle - cycle[0]) * period``, the period being the median stamp interval per
+    cycle. Falls back to the stamps ``t`` when the cycle counter does not increase strictly.
+    """
+    t = np.asarray(state.t, dtype=np.float64)
+    cycle = np.asarray(state.cycle, dtype=np.int64)
+    if t.size < 2:
+        return t
+    dc = np.diff(cycle)
+    if np.any(dc <= 0):
+        return t
+    period = float(np.median(np.diff(t) / dc))
+    if not period > 0.0:
+        return t
+    return t[0] + (cycle - cycle[0]) * period
+
+
+def _window_samples(t: np.ndarray, window: float) -> int:
+    """Odd number of samples spanning ``window`` s at the median sample interval."""
+    dt = float(np.median(np.diff(t)))
+    n = round(window / dt) if dt > 0 else FIT_ORDER + 2
+    n = max(n, FIT_ORDER + 2)
+    return n if n % 2 == 1 else n + 1
+
+
+def local_poly_derivatives(
+    t: np.ndarray, y: np.ndarray, window: float, order: int = FIT_ORDER
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Smooth ``y(t)`` and differentiate it twice with local least-squares polynomials.
+
+    Savitzky-Golay on an uneven grid: for each sample i the polynomial of degree ``order``
+    fitted to the ``n`` samples of a window centred on it (``n`` odd, about ``window`` s)
+    gives y, dy/dt and d2y/dt2 at t_i; the first and last ``n // 2`` samples use the first
+    and last full window. Series shorter than a window are fitted as one window.
+
+    Args:
+        t: (N,) sample times (s), increasing.
+        y: (N,) or (N, k) samples (any unit u).
+        window: fit window (s).
+        order: polynomial degree (>= 2).
+
+    Returns:
+        ``(y_fit, dy, ddy)``, each shaped like ``y`` (u, u/s, u/s^2).
+
+    Raises:
+        AnalysisError: fewer than ``order + 1`` samples, or times not increasing.
+
+    >>> t = np.linspace(0.0, 1.0, 101)
+    >>> _, dy, ddy = local_poly_derivatives(t, t**3, window=0.05)
+    >>> bool(np.allclose(dy, 3 * t**2) and np.allclose(ddy, 6 * t))
+    True
+    """
+    t = np.asarray(t, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    flat = y.ndim == 1
+    Y = y[:, None] if flat else y
+    N = t.size
+    if order < 2 or order + 1 > N:
+        msg = f'need at least {order + 1} samples to differentiate, got {N}'
+        raise AnalysisError(msg)
+    if np.any(np.diff(t) <= 0):
+        msg = 'sample times must increase strictly to differentiate'
+        raise AnalysisError(msg)
+    n = min(_window_samples(t, window), N if N % 2 == 1 else N - 1)
+    h = n // 2
+    if N - 2 * h <= 0 or n < order + 1:
+        n, h = N, N // 2
+    starts = np.arange(N - n + 1)  # window w covers samples starts[w] .. starts[w] + n - 1
+    centre = starts + h  # the sample each window is centred on
+    scale = np.maximum(t[starts + n - 1] - t[starts], 1e-12) / 2.0  # (W,) s
+    coeffs = np.empty((starts.size, order + 1, Y.shape[1]))  # polynomial in tau about t[centre]
+    for c0 in range(0, starts.size, _CHUNK):  # bounded memory for long recordings
+        w = slice(c0, c0 + _CHUNK)
+        idx = starts[w, None] + np.arange(n)[None, :]  # (W, n)
+        tau = (t[idx] - t[centre[w]][:, None]) / scale[w, None]  # (W, n), in [-1, 1]
+        V = tau[:, :, None] ** np.arange(order + 1)  # (W, n, p+1)
+        Vt = np.swapaxes(V, 1, 2)
+        coeffs[w] = np.linalg.solve(Vt @ V, Vt @ Y[idx])
+
+    # Which window each sample uses, and where it sits in it (tau).
+    w_of = np.clip(np.arange(N) - h, 0, starts[-1])
+    tau_i = (t - t[centre[w_of]]) / scale[w_of]
+    powers = np.arange(order + 1)
+    c = coeffs[w_of]  # (N, p+1, k)
+    basis0 = tau_i[:, None] ** powers
+    basis1 = np.where(powers >= 1, powers * tau_i[:, None] ** np.maximum(powers - 1, 0), 0.0)
+    basis2 = np.where(
+        powers >= 2, powers * (powers - 1) * tau_i[:, None] ** np.maximum(powers - 2, 0), 0.0
+    )
+    s = scale[w_of][:, None]
+    y_fit = np.einsum('np,npk->nk', basis0, c)
+    dy = np.einsum('np,npk->nk', basis1, c) / s
+    ddy = np.einsum('np,npk->nk', basis2, c) / s**2
+    if flat:
+        return y_fit[:, 0], dy[:, 0], ddy[:, 0]
+    return y_fit, dy, ddy
+
+
+def nacelle_kinematics(
+    state: StateSeries,
+    *,
+    desired_window: float = DESIRED_WINDOW,
+    measured_window: float = MEASURED_WINDOW,
+) -> Kinematics:
+    """Speed and acceleration magnitudes of the nacelle point D (x, y, z), every sample.
+
+    Args:
+        state: the ControllerState series.
+        desired_window: fit window for the desired pose (s).
+        measured_window: fit window for the measured pose (s).
+
+    Returns:
+        |v| (m/s) and |a| (m/s^2), desired and measured.
+    """
+    tc = cycle_time(state)
+    _, vd, ad = local_poly_derivatives(tc, state.x_desired[:, :3], desired_window)
+    _, vm, am = local_poly_derivatives(tc, state.x[:, :3], measured_window)
+    norm = np.linalg.norm
+    return Kinematics(norm(vd, axis=1), norm(vm, axis=1), norm(ad, axis=1), norm(am, axis=1))
+
+
+def _is_typical(start: np.ndarray, end: np.ndarray, duration: float) -> bool:
+    ref = PAPER_TYPICAL_MOVE
+    ok_pos = (np.abs(start[:3] - ref.start[:3]).max() <= TYPICAL_POSITION_TOL
+              and np.abs(end[:3] - ref.end[:3]).max() <= TYPICAL_POSITION_TOL)
+    ok_ang = (abs(start[3] - ref.start[3]) <= TYPICAL_ANGLE_TOL
+              and abs(end[3] - ref.end[3]) <= TYPICAL_ANGLE_TOL)
+    return bool(ok_pos and ok_ang and abs(duration - ref.duration) <= TYPICAL_DURATION_TOL)
+
+
+def analyze_moves(state: StateSeries, kinematics: Kinematics | None = None) -> list[MoveMetrics]:
+    """Segment the MOVING intervals of ``state`` and measure each move.
+
+    Args:
+        state: the ControllerState series (at least ``FIT_ORDER + 1`` samples if it moves).
+        kinematics: precomputed :func:`nacelle_kinematics` of ``state`` (computed if None).
+
+    Returns:
+        One :class:`MoveMetrics` per move, in time order (empty if the robot never moved).
+    """
+    intervals = moving_intervals(state.mode)
+    if not intervals:
+        return []
+    kin = kinematics if kinematics is not None else nacelle_kinematics(state)
+    t = state.t
+    tc = cycle_time(state)
+    period = float(np.median(np.diff(tc))) if t.size > 1 else 0.0
+    pos_err = np.linalg.norm(state.x[:, :3] - state.x_desired[:, :3], axis=1)
+    theta_err = np.abs(state.x[:, 3] - state.x_desired[:, 3])
+    joint_err = np.abs(state.q - state.q_desired).max(axis=1)
+    moves = []
+    for k, (i0, i1) in enumerate(intervals, start=1):
+        sl = slice(i0, i1)
+        t_end = float(t[i1]) if i1 < t.size else float(t[i1 - 1]) + period
+        start = state.x_desired[i0]
+        end = state.x_desired[i1] if i1 < t.size else state.x_desired[i1 - 1]
+        duration = t_end - float(t[i0])
+        moves.append(MoveMetrics(
+            index=k,
+            t_start=float(t[i0]),
+            t_end=t_end,
+            start=tuple(float(v) for v in start),
+            end=tuple(float(v) for v in end),
+            max_position_error=float(pos_err[sl].max()),
+            max_theta_error=float(theta_err[sl].max()),
+            max_joint_error=float(joint_err[sl].max()),
+            peak_speed_desired=float(kin.speed_desired[sl].max()),
+            peak_speed_measured=float(kin.speed_measured[sl].max()),
+            peak_acceleration_desired=float(kin.acceleration_desired[sl].max()),
+            peak_acceleration_measured=float(kin.acceleration_measured[sl].max()),
+            typical=_is_typical(start, end, duration),
+        ))
+    return moves

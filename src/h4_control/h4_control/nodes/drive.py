@@ -1,0 +1,247 @@
+"""The drive node: simulated DD motors, amplifiers and H4 dynamics behind an analog interface.
+
+``ros2 run h4_control drive`` starts ``/h4/drive``, the stand-in for the paper's lab-made I/O
+board, amplifiers, direct-drive motors and the robot itself:
+
+- subscribes to ``/h4/drive/command`` (``h4_interfaces/msg/DriveCommand``: voltages, enable),
+  applied as a zero-order hold until the next command arrives, like an analog input;
+- every period (1 kHz) advances :class:`~h4_control.drive_model.DriveModel` by the time since
+  the previous cycle and publishes ``/h4/drive/encoders`` (``EncoderCounts``: counts, the seq
+  of the last command applied, status bits);
+- publishes ``/diagnostics`` at 1 Hz and logs each fault once, when it appears and clears.
+
+The physics and the publishing run in a dedicated real-time thread on absolute deadlines
+(:class:`~h4_control.rt_loop.RtLoop`); the subscription only swaps the newest command into a
+latest-value slot that the loop reads without waiting.
+"""
+
+from __future__ import annotations
+
+import collections
+import os
+import time
+from typing import TYPE_CHECKING, NamedTuple
+
+from ament_index_python.packages import get_package_share_directory
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+from h4_control import names
+from h4_control.drive_model import DriveConfig, DriveModel, DriveStatus
+from h4_control.mailbox import LatestValue
+from h4_control.nodes.parameters import ParamSpec, declare
+from h4_control.nodes.runner import rt_publish, run_node
+from h4_control.robot_params import PlantFactors, load_robot
+from h4_control.rt_loop import RtLoop
+from h4_interfaces.msg import DriveCommand, EncoderCounts
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+
+def default_robot_file() -> str:
+    """The installed robot design, ``share/h4_control/config/h4.yaml``."""
+    return os.path.join(get_package_share_directory('h4_control'), 'config', 'h4.yaml')
+
+
+_DEFAULTS = DriveConfig()
+_FACTORS = PlantFactors()
+
+PARAMETERS = (
+    ParamSpec('robot_file', '', 'robot design YAML (empty = the installed config/h4.yaml)',
+              read_only=True),
+    ParamSpec('rate', 1000.0, 'encoder sample and physics rate (Hz)', 100.0, 5000.0,
+              read_only=True),
+    ParamSpec('substep_rate', _DEFAULTS.substep_rate, 'internal integration rate (Hz)',
+              10_000.0, 100_000.0, read_only=True),
+    ParamSpec('watchdog_timeout', _DEFAULTS.watchdog_timeout,
+              'longest silence between commands while enabled before torque off (s)',
+              0.002, 1.0, read_only=True),
+    ParamSpec('initial_pose', tuple(_DEFAULTS.initial_pose),
+              'pose x, y, z (m), theta (rad) the robot starts from, at rest', read_only=True),
+    ParamSpec('nacelle_mass_factor', _FACTORS.nacelle_mass,
+              'true / nominal nacelle mass (dimensionless)', 0.5, 2.0, read_only=True),
+    ParamSpec('arm_inertia_factor', _FACTORS.arm_inertia,
+              'true / nominal arm inertia (dimensionless)', 0.5, 2.0, read_only=True),
+    ParamSpec('extra_viscous_friction', _FACTORS.extra_viscous,
+              'viscous friction the nominal model lacks, per joint (N m s/rad)', 0.0, 1.0,
+              read_only=True),
+    ParamSpec('extra_coulomb_friction', _FACTORS.extra_coulomb,
+              'Coulomb friction the nominal model lacks, per joint (N m)', 0.0, 5.0,
+              read_only=True),
+    ParamSpec('rt_priority', 0, 'SCHED_FIFO priority of the physics thread (0 = none)', 0, 98,
+              read_only=True),
+    ParamSpec('spin_window', 50e-6, 'busy-wait before each deadline (s)', 0.0, 500e-6,
+              read_only=True),
+    ParamSpec('lock_memory', False, 'mlockall the process at start', read_only=True),
+    ParamSpec('switch_interval', 200e-6,
+              'Python GIL switch interval while the loop runs: bounds how long the physics'
+              ' thread waits for the executor thread to let go (s)', 50e-6, 5e-3,
+              read_only=True),
+)
+
+
+class _Command(NamedTuple):
+    voltage: tuple[float, ...]  # V
+    enable: bool
+    seq: int
+    arrival_ns: int  # CLOCK_MONOTONIC time the command arrived (ns)
+
+
+_FAULT_TEXT = {
+    DriveStatus.WATCHDOG: 'command watchdog: no command within the timeout, torque off',
+    DriveStatus.OVERTRAVEL: 'over-travel: a joint left its configured range, torque off',
+    DriveStatus.OVERSPEED: 'overspeed: a joint exceeds 2.4 rev/s, torque folded back',
+    DriveStatus.BAD_COMMAND: 'bad command: NaN, infinite or out-of-range voltage, applied as 0',
+}
+
+
+def fault_lines(status: int) -> list[str]:
+    """Human-readable lines for the fault bits set in ``status``."""
+    return [text for bit, text in _FAULT_TEXT.items() if status & bit]
+
+
+class Drive(Node):
+    """The simulated drive: command in, physics in a real-time thread, encoder counts out."""
+
+    def __init__(self) -> None:
+        super().__init__(names.DRIVE_NODE, namespace=names.NAMESPACE)
+        p = declare(self, PARAMETERS)
+        robot = load_robot(p['robot_file'] or default_robot_file())
+        factors = PlantFactors(
+            nacelle_mass=p['nacelle_mass_factor'],
+            arm_inertia=p['arm_inertia_factor'],
+            extra_viscous=p['extra_viscous_friction'],
+            extra_coulomb=p['extra_coulomb_friction'],
+        )
+        config = DriveConfig(
+            substep_rate=p['substep_rate'],
+            watchdog_timeout=p['watchdog_timeout'],
+            initial_pose=tuple(p['initial_pose']),
+        )
+        self._model = DriveModel(robot, factors, config)
+        self._commands: LatestValue[_Command] = LatestValue()
+        self._events: collections.deque[tuple[int, int]] = collections.deque(maxlen=64)
+        self._status_now = 0
+        self._rt_last_command = 0
+        self._rt_prev_deadline = 0
+        self._rt_t0_ns = 0
+        # ROS time (system clock) minus CLOCK_MONOTONIC, to stamp samples at their deadline.
+        self._rt_clock_offset_ns = self.get_clock().now().nanoseconds - time.monotonic_ns()
+        self._rt_status = 0
+
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self._pub = self.create_publisher(EncoderCounts, '~/encoders', qos)
+        self.create_subscription(DriveCommand, '~/command', self._command_cb, qos)
+        slow = MutuallyExclusiveCallbackGroup()
+        self._diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, 10)
+        self.create_timer(1.0, self._diagnostics_cb, callback_group=slow)
+        self.create_timer(0.05, self._events_cb, callback_group=slow)
+
+        self._msg = EncoderCounts()
+        self._loop = RtLoop(
+            self._cycle,
+            1.0 / p['rate'],
+            name='drive',
+            logger=self.get_logger().warning,
+            priority=p['rt_priority'],
+            lock_memory=p['lock_memory'],
+            spin_window=p['spin_window'],
+            switch_interval=p['switch_interval'],
+        )
+        self._loop.start()  # reports its real-time set-up through the logger
+        self.get_logger().info(
+            f'simulating the H4 at {p["rate"]:g} Hz ({config.substep_rate:g} Hz substeps),'
+            f' watchdog {config.watchdog_timeout * 1e3:g} ms, true plant {factors}'
+        )
+
+    # --- executor thread ---------------------------------------------------------------------
+    def _command_cb(self, msg: DriveCommand) -> None:
+        self._commands.write(
+            _Command(tuple(msg.voltage), bool(msg.enable), int(msg.seq), time.monotonic_ns())
+        )
+
+    def _events_cb(self) -> None:
+        while self._events:
+            old, new = self._events.popleft()
+            for line in fault_lines(new & ~old):
+                self.get_logger().error(line)
+            for line in fault_lines(old & ~new):
+                self.get_logger().info(f'cleared: {line}')
+            if (new ^ old) & DriveStatus.ENABLED:
+                on = bool(new & DriveStatus.ENABLED)
+                self.get_logger().info('torque on' if on else 'torque off')
+
+    def _diagnostics_cb(self) -> None:
+        status = self._status_now
+        stats = self._loop.stats()
+        faults = fault_lines(status)
+        level = DiagnosticStatus.ERROR if status & ~(DriveStatus.ENABLED | DriveStatus.OVERSPEED) \
+            else DiagnosticStatus.WARN if faults else DiagnosticStatus.OK
+        values = {
+            'status bits': str(status),
+            'torque on': str(bool(status & DriveStatus.ENABLED)),
+            'cycles': str(stats.cycles),
+            'overruns': str(stats.overruns),
+            'lateness p99 (s)': f'{stats.lateness_p99:.6f}',
+            'compute p99 (s)': f'{stats.compute_p99:.6f}',
+        }
+        diag = DiagnosticStatus(
+            level=level,
+            name=f'{self.get_namespace().rstrip("/")}/{self.get_name()}',
+            message='; '.join(faults) or ('torque on' if status & DriveStatus.ENABLED
+                                          else 'torque off'),
+            hardware_id='h4 simulated drive',
+            values=[KeyValue(key=k, value=v) for k, v in values.items()],
+        )
+        array = DiagnosticArray(status=[diag])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(array)
+
+    # --- real-time thread ----------------------------------------------------------------------
+    def _cycle(self, cycle: int, deadline_ns: int) -> None:
+        # Drive time is CLOCK_MONOTONIC since one period before the first deadline, so a
+        # command's arrival can be placed on it: the watchdog measures real silence, even
+        # across a stall of this thread.
+        prev = self._rt_prev_deadline or deadline_ns - self._loop.period_ns
+        if not self._rt_t0_ns:
+            self._rt_t0_ns = prev
+        self._rt_prev_deadline = deadline_ns
+        command = self._commands.read_rt()
+        if command.seq != self._rt_last_command and command.value is not None:
+            self._rt_last_command = command.seq
+            c = command.value
+            arrival = max(c.arrival_ns - self._rt_t0_ns, 0) * 1e-9
+            self._model.command(c.voltage, c.enable, c.seq, min(arrival, self._model.t))
+        sample = self._model.step((deadline_ns - prev) * 1e-9)
+
+        msg = self._msg
+        stamp_ns = deadline_ns + self._rt_clock_offset_ns  # the sample is taken at the deadline
+        msg.stamp.sec, msg.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        msg.seq = cycle
+        msg.counts = sample.counts
+        msg.command_seq = sample.command_seq
+        msg.status = int(sample.status)
+        if not rt_publish(self, self._pub, msg):
+            return
+
+        status = int(sample.status)
+        if status != self._rt_status:
+            self._events.append((self._rt_status, status))
+            self._rt_status = status
+        self._status_now = status
+
+    def close(self) -> None:
+        """Stop the real-time thread (called by the runner before the node is destroyed)."""
+        self._loop.stop()
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``ros2 run h4_control drive``."""
+    return run_node(Drive, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,256 @@
+"""The ``recorder`` node: records the h4 graph into a rosbag2 bag (MCAP storage).
+
+``ros2 run h4_control recorder`` starts ``/h4/recorder``. Every 0.5 s it looks at the graph
+and subscribes to each new topic that ``topics`` selects and that has a publisher, taking
+messages raw (CDR bytes, not deserialised) and handing them with their receive time to a
+:class:`~h4_control.analysis.recording.BagSink`, whose writer thread does the disk I/O.
+On SIGINT or SIGTERM, or after ``max_duration``, it writes every queued message, closes the
+bag and logs, per topic, how many messages it received and wrote.
+
+Parameters (read-only once started):
+    output (string): bag directory to create; '' = ``bags/<UTC start, YYYYmmddTHHMMSSZ>``
+        relative to the working directory. An existing directory is never overwritten.
+    topics (string[]): topic names or shell patterns; relative names are under ``/h4``;
+        default ``['/h4/*', '/joint_states', '/diagnostics']``.
+    max_duration (double, s): stop recording after this long; 0 = until stopped.
+
+QoS: reliable (best effort if a publisher offers only that), transient-local when every
+publisher is, keep-last ``QOS_DEPTH`` so that a burst of a 1 kHz topic is not dropped while
+the executor is busy. The bag's ``metadata.yaml`` records each topic's offered QoS.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
+
+from h4_control import names
+from h4_control.analysis.errors import RecordingError, UnknownTypeError
+from h4_control.analysis.recording import DEFAULT_TOPICS, BagSink, TopicSelection
+from h4_control.analysis.typestore import ensure_registered, h4_typestore, message_definition
+from h4_control.nodes.runner import run_node
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from rclpy.topic_endpoint_info import TopicEndpointInfo
+
+DISCOVERY_PERIOD = 0.5  # s, how often the graph is searched for new topics
+PROGRESS_PERIOD = 10.0  # s, how often a progress line is logged
+QOS_DEPTH = 2000  # messages kept per topic while the executor is busy (2 s at 1 kHz)
+
+
+def default_output(now: datetime | None = None) -> Path:
+    """Return ``bags/<UTC time, YYYYmmddTHHMMSSZ>`` (relative to the working directory)."""
+    now = now or datetime.now(UTC)
+    return Path('bags') / now.strftime('%Y%m%dT%H%M%SZ')
+
+
+def _qos_time(duration: Any) -> QosTime:
+    ns = int(duration.nanoseconds)
+    return QosTime(ns // 1_000_000_000, ns % 1_000_000_000)
+
+
+def offered_qos(info: TopicEndpointInfo) -> Qos:
+    """Convert a publisher's QoS profile (as the graph reports it) to rosbags' record."""
+    p = info.qos_profile
+    return Qos(
+        history=QosHistory(int(p.history)),
+        depth=int(p.depth),
+        reliability=QosReliability(int(p.reliability)),
+        durability=QosDurability(int(p.durability)),
+        deadline=_qos_time(p.deadline),
+        lifespan=_qos_time(p.lifespan),
+        liveliness=QosLiveliness(int(p.liveliness)),
+        liveliness_lease_duration=_qos_time(p.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(p.avoid_ros_namespace_conventions),
+    )
+
+
+def subscription_qos(publishers: Sequence[TopicEndpointInfo]) -> QoSProfile:
+    """The QoS that matches every publisher: reliable unless one is best effort."""
+    best_effort = any(
+        p.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for p in publishers
+    )
+    latched = bool(publishers) and all(
+        p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in publishers
+    )
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=QOS_DEPTH,
+        reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
+
+
+class Recorder(Node):
+    """Subscribes to the selected topics as they appear and writes them to a bag."""
+
+    def __init__(self) -> None:
+        super().__init__(names.RECORDER_NODE, namespace=names.NAMESPACE)
+        output = self.declare_parameter(
+            'output', '',
+            ParameterDescriptor(
+                type=ParameterType.PARAMETER_STRING, read_only=True,
+                description="bag directory to create; '' = bags/<UTC start time> "
+                            '(relative to the working directory); never overwritten'),
+        ).value
+        topics = self.declare_parameter(
+            'topics', list(DEFAULT_TOPICS),
+            ParameterDescriptor(
+                type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
+                description='topic names or shell patterns (/h4/* = all under /h4); '
+                            'relative names are under /h4'),
+        ).value
+        max_duration = self.declare_parameter(
+            'max_duration', 0.0,
+            ParameterDescriptor(
+                type=ParameterType.PARAMETER_DOUBLE, read_only=True,
+                description='stop recording after this long (s); 0 = until stopped'),
+        ).value
+        if not math.isfinite(max_duration) or max_duration < 0.0:
+            msg = f'max_duration {max_duration} s: must be >= 0 s (0 = until stopped)'
+            raise RecordingError(msg)
+        self._selection = TopicSelection(topics, namespace=f'/{names.NAMESPACE}')
+        path = Path(output) if output else default_output()
+
+        self._typestore = h4_typestore()
+        self._sink = BagSink(path, custom_data={
+            'recorded_by': self.get_fully_qualified_name(),
+            'topics': ' '.join(self._selection.entries),
+            'start_utc': datetime.now(UTC).isoformat(timespec='seconds'),
+        })
+        self._recorded: dict[str, Any] = {}
+        self._ignored: set[str] = set()
+        self._closed = False
+        self._sub_group = MutuallyExclusiveCallbackGroup()
+        self._graph_group = MutuallyExclusiveCallbackGroup()
+        self._last_progress = time.monotonic()
+
+        self.get_logger().info(
+            f'recording to {path}/ (MCAP): {", ".join(self._selection.entries)}'
+            + (f', for {max_duration:g} s' if max_duration > 0 else ', until stopped')
+        )
+        self._discover_timer = self.create_timer(
+            DISCOVERY_PERIOD, self._discover_cb, callback_group=self._graph_group
+        )
+        if max_duration > 0.0:
+            self._stop_timer = self.create_timer(
+                max_duration, self._max_duration_cb, callback_group=self._graph_group
+            )
+
+    # --- discovery -------------------------------------------------------------------
+    def _discover_cb(self) -> None:
+        if self._closed:
+            return
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self._recorded or topic in self._ignored:
+                continue
+            if not self._selection.matches(topic):
+                continue
+            publishers = self.get_publishers_info_by_topic(topic)
+            if not publishers:
+                continue  # known only through subscribers: wait for a publisher (its QoS)
+            self._subscribe(topic, types, publishers)
+        self._progress()
+
+    def _subscribe(
+        self, topic: str, types: Sequence[str], publishers: Sequence[TopicEndpointInfo]
+    ) -> None:
+        msgtype = types[0]
+        if len(types) > 1:
+            self.get_logger().warning(
+                f'{topic} has several types ({", ".join(types)}): recording {msgtype} only'
+            )
+        try:
+            ensure_registered(self._typestore, msgtype)
+            msgdef, type_hash = message_definition(self._typestore, msgtype)
+            msg_class = self._msg_class(msgtype)
+        except (UnknownTypeError, ImportError, AttributeError, ValueError) as err:
+            self._ignored.add(topic)
+            self.get_logger().error(f'not recording {topic}: {err}')
+            return
+        same_type = [p for p in publishers if p.topic_type == msgtype] or list(publishers)
+        self._sink.add_topic(topic, msgtype, msgdef, type_hash,
+                             [offered_qos(p) for p in same_type])
+        sink = self._sink
+
+        def callback(data: bytes, info: dict[str, int]) -> None:
+            sink.put(topic, info.get('received_timestamp') or time.time_ns(), data)
+
+        qos = subscription_qos(same_type)
+        self._recorded[topic] = self.create_subscription(
+            msg_class, topic, callback, qos,
+            raw=True, callback_group=self._sub_group,
+        )
+        self.get_logger().info(
+            f'recording {topic} ({msgtype}, {qos.reliability.name.lower()}, '
+            f'{qos.durability.name.lower()})'
+        )
+
+    @staticmethod
+    def _msg_class(msgtype: str) -> type:
+        """The Python class of ``pkg/msg/Name`` (its type support), imported on first use."""
+        package, kind, name = msgtype.split('/')
+        return getattr(importlib.import_module(f'{package}.{kind}'), name)
+
+    # --- progress and stopping -------------------------------------------------------
+    def _progress(self) -> None:
+        now = time.monotonic()
+        if now - self._last_progress < PROGRESS_PERIOD:
+            return
+        self._last_progress = now
+        received, written, queued = self._sink.counts()
+        self.get_logger().info(
+            f'{len(self._recorded)} topics: {received} messages received, '
+            f'{written} written, {queued} queued'
+        )
+
+    def _max_duration_cb(self) -> None:
+        self.get_logger().info('max_duration reached: stopping')
+        self._stop_timer.cancel()
+        self.context.try_shutdown()
+
+    def close(self) -> None:
+        """Stop recording: write every queued message, close the bag, log the counts."""
+        if self._closed:
+            return
+        self._closed = True
+        report = self._sink.close()
+        log = self.get_logger()
+        width = max((len(t.topic) for t in report.topics), default=0)
+        for t in report.topics:
+            log.info(f'{t.topic:<{width}}  {t.received:>8} received  {t.written:>8} written'
+                     f'  ({t.msgtype})')
+        summary = (f'bag {report.path}/ closed: {report.received} messages received, '
+                   f'{report.written} written, {len(report.topics)} topics')
+        if report.complete:
+            log.info(summary)
+        else:
+            log.error(summary + (f'; {report.error}' if report.error else '; messages lost'))
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``ros2 run h4_control recorder``."""
+    return run_node(Recorder, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,144 @@
+"""The operator's command language, shared by the ``h4`` command line and the operator shell.
+
+The paper's GUI "lets us set displacement parameters (desired position, maximal velocity ...)
+and control parameters; user can query data as well". Here those orders are words:
+
+    enable | disable | stop | state | wait [TIMEOUT]
+    move X Y Z THETA [--duration S] [--si]       Cartesian target, straight line
+    joints Q1 Q2 Q3 Q4 [--duration S] [--si]     joint target, quintic per joint
+    typical [--duration S]                       the paper's typical move (section 6)
+
+Units: like the paper, positions are in mm and angles in degrees unless ``--si`` is given (then
+m and rad). THETA is the nacelle angle before the 4:1 gear (the tool turns 4 x THETA). A
+duration of 0 (the default) asks the controller for the fastest move within the motor limits.
+Everything is converted to SI here, at the edge; the wire carries m, rad and s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+SPACE_CARTESIAN = 0  # h4_interfaces/srv/Move.SPACE_CARTESIAN
+SPACE_JOINT = 1  # h4_interfaces/srv/Move.SPACE_JOINT
+
+# The paper's typical displacement (section 6), SI: x, y, z in m, theta in rad.
+TYPICAL_START = (0.0, 0.0, -0.300, 0.0)
+TYPICAL_END = (0.025, 0.075, -0.500, math.radians(20.0))
+TYPICAL_DURATION = 0.150  # s
+
+
+class MoveOrder(NamedTuple):
+    """A Move request in SI units, ready for ``h4_interfaces/srv/Move``."""
+
+    target: tuple[float, float, float, float]  # m, m, m, rad (Cartesian) or rad (joint)
+    space: int  # SPACE_CARTESIAN or SPACE_JOINT
+    duration: float  # s, 0 = fastest within the motor limits
+
+
+class CommandError(ValueError):
+    """A command line that cannot be turned into an order; the message says why."""
+
+
+def cartesian_to_si(values: list[float], si: bool) -> tuple[float, float, float, float]:
+    """Convert a Cartesian target to m and rad.
+
+    Args:
+        values: x, y, z, theta; in mm and deg unless ``si`` (then m and rad).
+        si: whether ``values`` are already SI.
+
+    Returns:
+        x, y, z (m), theta (rad, nacelle, before the gear).
+
+    >>> cartesian_to_si([25, 75, -500, 20], si=False)
+    (0.025, 0.075, -0.5, 0.3490658503988659)
+    """
+    x, y, z, theta = (float(v) for v in values)
+    if si:
+        return (x, y, z, theta)
+    return (x / 1000.0, y / 1000.0, z / 1000.0, math.radians(theta))
+
+
+def joints_to_si(values: list[float], si: bool) -> tuple[float, float, float, float]:
+    """Convert a joint target to rad (from deg unless ``si``)."""
+    q = tuple(float(v) if si else math.radians(float(v)) for v in values)
+    return (q[0], q[1], q[2], q[3])
+
+
+def check_finite(values: list[float], what: str) -> None:
+    """Raise CommandError naming ``what`` when a value is NaN or infinite."""
+    if not np.all(np.isfinite(values)):
+        msg = f'{what} must be finite numbers, got {values}'
+        raise CommandError(msg)
+
+
+def check_duration(duration: float) -> float:
+    """Return ``duration`` (s) if finite and >= 0, else raise CommandError."""
+    if not math.isfinite(duration) or duration < 0.0:
+        msg = f'duration must be >= 0 s (0 = fastest), got {duration} s'
+        raise CommandError(msg)
+    return duration
+
+
+def move_orders(args: argparse.Namespace) -> list[MoveOrder]:
+    """Turn parsed ``move``/``joints``/``typical`` arguments into SI :class:`MoveOrder` s.
+
+    ``typical`` gives two orders: the fastest move to the paper's start point, then the
+    typical displacement itself (150 ms unless ``--duration`` says otherwise).
+    """
+    duration = check_duration(args.duration)
+    if args.command == 'typical':
+        return [
+            MoveOrder(TYPICAL_START, SPACE_CARTESIAN, 0.0),
+            MoveOrder(TYPICAL_END, SPACE_CARTESIAN, duration or TYPICAL_DURATION),
+        ]
+    check_finite(args.values, 'target values')
+    if args.command == 'move':
+        return [MoveOrder(cartesian_to_si(args.values, args.si), SPACE_CARTESIAN, duration)]
+    return [MoveOrder(joints_to_si(args.values, args.si), SPACE_JOINT, duration)]
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser that raises CommandError instead of exiting (for the shell)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise CommandError(message)
+
+
+def build_parser(prog: str = 'h4', *, exit_on_error: bool = True) -> argparse.ArgumentParser:
+    """Return the argument parser of the operator commands.
+
+    Args:
+        prog: program name shown in the help.
+        exit_on_error: False for the interactive shell (errors raise CommandError).
+    """
+    cls = argparse.ArgumentParser if exit_on_error else _Parser
+    parser = cls(
+        prog=prog,
+        description='Operate the H4 controller (positions in mm, angles in deg; --si for m, rad).',
+    )
+    sub = parser.add_subparsers(dest='command', required=True, parser_class=cls)
+    sub.add_parser('enable', help='switch the amplifiers on (clears a fault)')
+    sub.add_parser('disable', help='switch the amplifiers off')
+    sub.add_parser('stop', help='decelerate to rest within the limits and hold')
+    state = sub.add_parser('state', help='print the controller state, faults and loop stats')
+    state.add_argument('--si', action='store_true', help='print m and rad instead of mm and deg')
+    wait = sub.add_parser('wait', help='wait until the current move has ended')
+    wait.add_argument('timeout', nargs='?', type=float, default=10.0, help='s (default 10)')
+    for name, what, labels in (
+        ('move', 'Cartesian straight-line move to X Y Z THETA', ('X', 'Y', 'Z', 'THETA')),
+        ('joints', 'joint-space quintic move to Q1..Q4', ('Q1', 'Q2', 'Q3', 'Q4')),
+    ):
+        cmd = sub.add_parser(name, help=what)
+        cmd.add_argument('values', nargs=4, type=float, metavar=labels)
+        cmd.add_argument('--duration', type=float, default=0.0, help='s (0 = fastest)')
+        cmd.add_argument('--si', action='store_true', help='values in m and rad, not mm and deg')
+    typical = sub.add_parser(
+        'typical', help="the paper's typical move: to [0, 0, -300 mm, 0], then 150 ms to"
+        ' [25, 75, -500 mm, 20 deg]'
+    )
+    typical.add_argument('--duration', type=float, default=0.0, help='s (default 0.15)')
+    return parser

@@ -1,0 +1,424 @@
+"""Tests of h4_control.drive_model: amplifier, DAC, encoder, faults and the integrated plant."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from h4_control.drive_model import DriveConfig, DriveModel, DriveStatus
+from h4_control.dynamics import H4Dynamics
+from h4_control.errors import ParameterError
+from h4_control.robot_params import PlantFactors, RobotModel, load_robot
+
+CONFIG = Path(__file__).resolve().parents[2] / "config" / "h4.yaml"
+DT = 1e-3
+S = DriveStatus
+
+
+@pytest.fixture(scope="module")
+def robot() -> RobotModel:
+    return load_robot(CONFIG)
+
+
+@pytest.fixture
+def drive(robot: RobotModel) -> DriveModel:
+    return DriveModel(robot)
+
+
+def frictionless(robot: RobotModel) -> RobotModel:
+    dyn = replace(robot.dynamics, viscous_friction=(0.0,) * 4, coulomb_friction=(0.0,) * 4)
+    return robot._replace(dynamics=dyn)
+
+
+def hold_voltages(model: DriveModel) -> np.ndarray:
+    """Voltages whose torques balance gravity at the model's current pose (true model)."""
+    q, _, x, _ = model.state()
+    return model.dynamics.gravity_torque(q, x) / model.robot.motors.amplifier_gain
+
+
+def energy(model: DriveModel) -> float:
+    q, qd, x, _ = model.state()
+    return float(model.dynamics.kinetic_energy(q, qd, x) + model.dynamics.potential_energy(q, x))
+
+
+# --- the plant at rest -------------------------------------------------------------------
+
+
+def test_starts_at_rest_at_the_initial_pose(robot: RobotModel, drive: DriveModel) -> None:
+    q, qd, x, xd = drive.state()
+    np.testing.assert_allclose(x, DriveConfig().initial_pose, atol=1e-12)
+    np.testing.assert_allclose(q, robot.kin.inverse(x), atol=1e-12)
+    assert np.all(qd == 0.0)
+    assert np.all(xd == 0.0)
+    assert drive.status == S(0)
+    assert drive.t == 0.0
+
+
+def test_holds_under_gravity_torques_only_when_commanded(drive: DriveModel) -> None:
+    q0 = drive.state()[0]
+    volts = hold_voltages(drive)
+    for k in range(100):
+        drive.command(volts, enable=True, seq=k)
+        sample = drive.step(DT)
+        assert sample.status == S.ENABLED
+    assert np.abs(sample.q - q0).max() < 1e-4
+    # Torque off: it falls (the nacelle goes down, away from the start).
+    drive.command(volts, enable=False, seq=100)
+    for _ in range(50):
+        sample = drive.step(DT)
+    assert sample.status == S(0)
+    assert sample.x[2] < drive.config.initial_pose[2] - 0.005
+    np.testing.assert_array_equal(sample.torque, 0.0)
+
+
+def test_torque_off_fall_ends_on_the_stops(robot: RobotModel, drive: DriveModel) -> None:
+    for _ in range(1500):
+        sample = drive.step(DT)
+    assert np.all(np.isfinite(sample.q))
+    margin = drive.config.stop_margin + 0.1
+    for i, (lo, hi) in enumerate(robot.motors.joint_limits):
+        assert lo - margin <= sample.q[i] <= hi + margin
+    assert np.abs(sample.qd).max() < 1.0  # comes to rest
+
+
+def test_acceleration_matches_the_dynamics_model(drive: DriveModel) -> None:
+    """The constraint-form solve (S1)-(S2) equals the joint-space model (D1)-(D5)."""
+    q0 = drive.state()[0]
+    drive.reset(q0 + np.array([0.05, -0.03, 0.02, 0.04]), np.array([1.0, -2.0, 0.5, 3.0]))
+    q, qd, x, xd = drive.state()
+    drive.command([1.0, -2.0, 3.0, 0.5], enable=True, seq=1)
+    qdd, xdd, tau = drive.accelerations()
+    np.testing.assert_allclose(tau, 1.5 * np.array([1.0, -2.0, 3.0, 0.5]), atol=1e-3)
+    expected = drive.dynamics.forward_dynamics(q, qd, tau, x)
+    np.testing.assert_allclose(qdd, expected, rtol=1e-8, atol=1e-8)
+    np.testing.assert_allclose(xdd, drive.dynamics.cartesian_rates(q, qd, qdd, x)[1],
+                               rtol=1e-8, atol=1e-8)
+    np.testing.assert_allclose(xd, drive.dynamics.cartesian_rates(q, qd, qdd, x)[0], atol=1e-12)
+
+
+# --- energy and integrator accuracy ------------------------------------------------------
+
+
+def energy_drift(robot: RobotModel, rate: float) -> tuple[float, float]:
+    """Free motion (torque off, no friction, no stops) for 150 ms from a moving start.
+
+    Returns the largest energy error and the largest kinetic energy (J).
+    """
+    config = DriveConfig(stop_stiffness=0.0, substep_rate=rate)
+    model = DriveModel(frictionless(robot), PlantFactors.identity(), config)
+    model.reset(model.state()[0], np.array([2.0, -1.5, 1.0, 2.5]))
+    e0 = energy(model)
+    drift = kinetic = 0.0
+    for _ in range(150):
+        model.step(DT)
+        drift = max(drift, abs(energy(model) - e0))
+        q, qd, x, _ = model.state()
+        kinetic = max(kinetic, float(model.dynamics.kinetic_energy(q, qd, x)))
+    return drift, kinetic
+
+
+def test_energy_is_conserved_without_friction(robot: RobotModel) -> None:
+    drift, kinetic = energy_drift(robot, 10_000.0)
+    assert kinetic > 1.0  # it fell and picked up speed (J)
+    assert drift < 1e-3 * kinetic
+    # The velocity-Verlet scheme is second order: twice the rate, about a quarter the drift.
+    finer, _ = energy_drift(robot, 20_000.0)
+    assert finer < 0.35 * drift
+
+
+def run_open_loop(robot: RobotModel, config: DriveConfig, ticks: int = 150) -> np.ndarray:
+    """A smooth voltage pattern around the holding voltages; returns the joint history."""
+    model = DriveModel(robot, PlantFactors(), config)
+    hold = hold_voltages(model)
+    out = np.empty((ticks, 4))
+    for k in range(ticks):
+        t = k * DT
+        volts = hold + 2.0 * np.sin(2 * np.pi * 8.0 * t + np.arange(4))
+        model.command(volts, enable=True, seq=k)
+        out[k] = model.step(DT).q
+    return out
+
+
+def test_integrator_converges_to_a_fine_step_reference(robot: RobotModel) -> None:
+    reference = run_open_loop(robot, DriveConfig(substep_rate=200_000.0))
+    errors = {}
+    for rate in (10_000.0, 20_000.0, 40_000.0):
+        errors[rate] = np.abs(run_open_loop(robot, DriveConfig(substep_rate=rate))
+                              - reference).max()
+    assert np.abs(reference - reference[0]).max() > 0.05  # a real motion, not a hold
+    assert errors[10_000.0] < 5e-5  # rad, after 150 ms
+    # Second order: each doubling of the rate divides the error by about four.
+    assert errors[20_000.0] < 0.35 * errors[10_000.0]
+    assert errors[40_000.0] < 0.35 * errors[20_000.0]
+
+
+def test_geometry_refresh_costs_little_accuracy(robot: RobotModel) -> None:
+    exact = run_open_loop(robot, DriveConfig(geometry_refresh=1))
+    frozen = run_open_loop(robot, DriveConfig(geometry_refresh=5))
+    assert 0.0 < np.abs(frozen - exact).max() < 1e-3
+
+
+def typical_move(robot: RobotModel, dyn: H4Dynamics, n: int) -> dict[str, np.ndarray]:
+    """The paper's move (150 ms quintic Cartesian line) and its inverse-dynamics torques."""
+    start = np.array([0.0, 0.0, -0.300, 0.0])
+    delta = np.array([0.025, 0.075, -0.500, np.radians(20.0)]) - start
+    s = np.linspace(0.0, 1.0, n)
+    x = start + (10 * s**3 - 15 * s**4 + 6 * s**5)[:, None] * delta
+    xd = ((30 * s**2 - 60 * s**3 + 30 * s**4) / 0.150)[:, None] * delta
+    xdd = ((60 * s - 180 * s**2 + 120 * s**3) / 0.150**2)[:, None] * delta
+    q, ok = robot.kin.inverse_batch(x)
+    assert np.all(ok)
+    qd, qdd = dyn.joint_rates(q, x, xd, xdd)
+    return {"x": x, "tau": dyn.inverse_dynamics(q, qd, qdd, x)}
+
+
+def feedforward_run(robot: RobotModel, dyn: H4Dynamics) -> float:
+    """Open-loop torques of the typical move from ``dyn``, on the true plant.
+
+    Returns the largest nacelle position deviation from the planned path (m).
+    """
+    move = typical_move(robot, dyn, 301)  # torques at the middle of each 1 ms interval
+    model = DriveModel(robot)
+    gain = robot.motors.amplifier_gain
+    deviation = 0.0
+    for k in range(150):
+        model.command(move["tau"][2 * k + 1] / gain, enable=True, seq=k)
+        sample = model.step(DT)
+        deviation = max(deviation, float(np.abs(sample.x[:3] - move["x"][2 * k + 2, :3]).max()))
+    return deviation
+
+
+def test_true_model_feedforward_tracks_the_plan_open_loop(robot: RobotModel) -> None:
+    """The plant integrates the same model as the inverse dynamics (true parameters)."""
+    model = DriveModel(robot)
+    true_dev = feedforward_run(robot, model.dynamics)
+    nominal_dev = feedforward_run(robot, H4Dynamics(robot.kin, robot.dynamics))
+    assert true_dev < 1e-4  # m, over a 200 mm move, with DAC quantisation and ZOH
+    assert nominal_dev > 10 * true_dev  # the nominal model is not the plant
+
+
+# --- amplifier, DAC, encoder -------------------------------------------------------------
+
+
+def test_dac_quantisation_and_gain(drive: DriveModel, robot: RobotModel) -> None:
+    motors = robot.motors
+    lsb = 2 * motors.voltage_limit / 2**motors.dac_bits
+    for v in (1.234567891, -3.3333333, 0.0001, 7.77777):
+        drive.command([v, -v, v / 2, 0.0], enable=True, seq=1)
+        tau = drive.step(DT).torque
+        volts = tau / motors.amplifier_gain
+        codes = volts / lsb
+        np.testing.assert_allclose(codes, np.round(codes), atol=1e-6)
+        np.testing.assert_allclose(volts, [v, -v, v / 2, 0.0], atol=lsb / 2 + 1e-12)
+    drive.command([10.0, -10.0, 0.0, 0.0], enable=True, seq=2)
+    tau = drive.step(DT).torque
+    assert tau[0] == pytest.approx(motors.amplifier_gain * (2**15 - 1) * lsb)
+    assert tau[1] == pytest.approx(-motors.amplifier_gain * 10.0)
+    assert abs(tau[0]) <= motors.peak_torque
+
+
+def test_torque_saturates_at_the_peak(robot: RobotModel) -> None:
+    motors = replace(robot.motors, peak_torque=5.0)
+    model = DriveModel(robot._replace(motors=motors))
+    model.command([8.0, -8.0, 2.0, 0.0], enable=True, seq=1)
+    tau = model.step(DT).torque
+    np.testing.assert_allclose(tau[:2], [5.0, -5.0])
+    assert tau[2] == pytest.approx(2.0 * robot.motors.amplifier_gain, abs=1e-3)
+
+
+def test_overspeed_folds_back_the_motoring_torque(robot: RobotModel, drive: DriveModel) -> None:
+    peak = robot.motors.peak_speed
+    q0 = drive.state()[0]
+    band = drive.config.foldback_band
+    full = robot.motors.amplifier_gain * 4.0
+    drive.reset(q0, np.array([peak * (1 + band / 2), -peak * (1 + band / 2), 0.0, 0.0]))
+    drive.command([4.0, 4.0, 4.0, 0.0], enable=True, seq=1)  # joint 1 motoring, joint 2 braking
+    tau = drive.accelerations()[2]
+    assert tau[0] == pytest.approx(full * 0.5, rel=1e-3)
+    assert tau[1] == pytest.approx(full, rel=1e-3)
+    assert tau[2] == pytest.approx(full, rel=1e-3)
+    sample = drive.step(DT)
+    assert sample.status == S.ENABLED | S.OVERSPEED
+    # Beyond the band: no motoring torque at all.
+    drive.reset(q0, np.array([peak * (1 + 2 * band), 0.0, 0.0, 0.0]))
+    drive.command([4.0, 0.0, 0.0, 0.0], enable=True, seq=2)
+    assert drive.accelerations()[2][0] == 0.0
+    # Below the peak speed: full torque and no flag.
+    drive.reset(q0, np.array([0.9 * peak, 0.0, 0.0, 0.0]))
+    drive.command([4.0, 0.0, 0.0, 0.0], enable=True, seq=3)
+    assert drive.accelerations()[2][0] == pytest.approx(full, rel=1e-3)
+    assert drive.step(DT).status == S.ENABLED
+
+
+def test_encoder_counts_are_floored_integers(robot: RobotModel, drive: DriveModel) -> None:
+    cpr = robot.motors.encoder_counts_per_rev
+    q_ref = drive.state()[0]
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q0 = q_ref + rng.uniform(-1e-3, 1e-3, 4)
+        drive.reset(q0)
+        counts = drive.counts()
+        assert counts.dtype == np.int64
+        q = drive.state()[0]
+        expected = np.floor(q * cpr / (2 * math.pi)).astype(np.int64)
+        np.testing.assert_array_equal(counts, expected)
+        resolution = 2 * math.pi / cpr
+        assert np.all((q - counts * resolution >= 0.0) & (q - counts * resolution < resolution))
+    sample = drive.step(DT)
+    np.testing.assert_array_equal(sample.counts, np.floor(sample.q * cpr / (2 * math.pi)))
+
+
+# --- faults ------------------------------------------------------------------------------
+
+
+def test_status_bits_match_the_message_constants() -> None:
+    assert [int(b) for b in (S.ENABLED, S.WATCHDOG, S.OVERTRAVEL, S.OVERSPEED, S.BAD_COMMAND)] \
+        == [1, 2, 4, 8, 16]
+
+
+@pytest.mark.parametrize("timeout", [0.020, 0.005])
+def test_watchdog_latches_after_the_timeout(robot: RobotModel, timeout: float) -> None:
+    model = DriveModel(robot, config=DriveConfig(watchdog_timeout=timeout))
+    model.command(hold_voltages(model), enable=True, seq=7)
+    ticks = round(timeout / DT)
+    for _ in range(ticks):
+        sample = model.step(DT)
+        assert sample.status == S.ENABLED
+        assert sample.torque.any()
+    sample = model.step(DT)  # now more than `timeout` since the last command
+    assert sample.status == S.WATCHDOG
+    assert sample.command_seq == 7
+    sample = model.step(DT)
+    np.testing.assert_array_equal(sample.torque, 0.0)
+
+
+def test_watchdog_is_not_armed_while_disabled(drive: DriveModel) -> None:
+    drive.command([0.0] * 4, enable=False, seq=1)
+    for _ in range(40):
+        sample = drive.step(DT)
+    assert sample.status == S(0)
+
+
+def test_zero_order_hold_and_command_time(drive: DriveModel) -> None:
+    drive.command([1.0, 0.0, 0.0, 0.0], enable=True, seq=3)
+    first = drive.step(DT)
+    second = drive.step(DT)
+    assert first.command_seq == second.command_seq == 3
+    assert first.torque[0] == second.torque[0] == pytest.approx(1.5, abs=1e-3)
+    # A command time-stamped earlier counts from its stamp for the watchdog.
+    drive.command([0.0] * 4, enable=True, seq=4, t=drive.t - 0.0195)
+    assert drive.step(DT).status & S.WATCHDOG
+
+
+def test_disable_turns_the_torque_off_without_a_fault(drive: DriveModel) -> None:
+    drive.command([2.0] * 4, enable=True, seq=1)
+    assert drive.step(DT).torque.any()
+    drive.command([2.0] * 4, enable=False, seq=2)
+    sample = drive.step(DT)
+    assert sample.status == S(0)
+    np.testing.assert_array_equal(sample.torque, 0.0)
+
+
+@pytest.mark.parametrize(
+    "volts",
+    [[float("nan"), 0.0, 0.0, 0.0], [0.0, float("inf"), 0.0, 0.0], [0.0, 0.0, -math.inf, 0.0],
+     [0.0, 0.0, 0.0, 10.001], [-12.0, 0.0, 0.0, 0.0], [1.0, 2.0, 3.0], ["a", 0.0, 0.0, 0.0]],
+)
+def test_bad_command_is_applied_as_zero_and_latched(drive: DriveModel, volts: list) -> None:
+    drive.command([1.0] * 4, enable=True, seq=1)
+    assert drive.step(DT).status == S.ENABLED
+    drive.command(volts, enable=True, seq=2)
+    sample = drive.step(DT)
+    assert sample.status == S.BAD_COMMAND
+    assert sample.command_seq == 2
+    np.testing.assert_array_equal(sample.torque, 0.0)
+
+
+def test_over_travel_latches_when_a_joint_leaves_its_range(robot: RobotModel) -> None:
+    start = DriveModel(robot).state()[0]
+    limits = tuple((float(qi) - 0.02, float(qi) + 0.02) for qi in start)
+    model = DriveModel(robot._replace(motors=replace(robot.motors, joint_limits=limits)))
+    hold = hold_voltages(model)
+    push = hold + np.array([2.0, 0.0, 0.0, 0.0])
+    for k in range(200):
+        model.command(push, enable=True, seq=k)
+        sample = model.step(DT)
+        if sample.status & S.OVERTRAVEL:
+            break
+    assert sample.status == S.OVERTRAVEL
+    assert not limits[0][0] <= sample.q[0] <= limits[0][1]
+    model.command(push, enable=True, seq=1000)
+    np.testing.assert_array_equal(model.step(DT).torque, 0.0)
+
+
+def test_latched_fault_clears_only_after_disable_then_enable(drive: DriveModel) -> None:
+    drive.command([float("nan")] * 4, enable=True, seq=1)
+    assert drive.step(DT).status == S.BAD_COMMAND
+    drive.command([0.5] * 4, enable=True, seq=2)  # enable again without a disable: still latched
+    assert drive.step(DT).status == S.BAD_COMMAND
+    drive.command([0.5] * 4, enable=False, seq=3)
+    assert drive.step(DT).status == S.BAD_COMMAND
+    drive.command([0.5] * 4, enable=True, seq=4)
+    sample = drive.step(DT)
+    assert sample.status == S.ENABLED
+    assert sample.torque[0] == pytest.approx(0.75, abs=1e-3)
+
+
+def test_watchdog_clears_with_the_sequence(drive: DriveModel) -> None:
+    drive.command([0.0] * 4, enable=True, seq=1)
+    for _ in range(25):
+        sample = drive.step(DT)
+    assert sample.status == S.WATCHDOG
+    drive.command([0.0] * 4, enable=False, seq=2)
+    drive.command([0.0] * 4, enable=True, seq=3)
+    assert drive.step(DT).status == S.ENABLED
+
+
+def test_bad_step_and_config_are_refused(drive: DriveModel) -> None:
+    for dt in (0.0, -1e-3, float("nan")):
+        with pytest.raises(ParameterError, match="dt must be a finite positive time"):
+            drive.step(dt)
+    with pytest.raises(ParameterError, match=r"drive\.substep_rate"):
+        DriveConfig(substep_rate=1000.0)
+    with pytest.raises(ParameterError, match=r"drive\.geometry_refresh"):
+        DriveConfig(geometry_refresh=0)
+    with pytest.raises(ParameterError, match=r"drive\.initial_pose"):
+        DriveConfig(initial_pose=(0.0, 0.0, float("nan"), 0.0))
+
+
+# --- determinism -------------------------------------------------------------------------
+
+
+def scripted_run(robot: RobotModel, model: DriveModel | None = None) -> list:
+    model = DriveModel(robot) if model is None else model
+    rng = np.random.default_rng(42)
+    hold = hold_voltages(model)
+    out = []
+    for k in range(120):
+        if k % 3 != 2:  # some ticks without a command (zero-order hold)
+            model.command(hold + rng.normal(0.0, 1.0, 4), enable=k < 100, seq=k)
+        s = model.step(DT)
+        out.append((s.t, s.counts.tobytes(), s.command_seq, int(s.status), s.q.tobytes(),
+                    s.qd.tobytes(), s.x.tobytes()))
+    return out
+
+
+def test_bit_for_bit_reproducible(robot: RobotModel) -> None:
+    first = scripted_run(robot)
+    assert first == scripted_run(robot)
+    model = DriveModel(robot)
+    scripted_run(robot, model)
+    model.reset()
+    assert scripted_run(robot, model) == first
+
+
+def test_true_plant_differs_from_nominal(robot: RobotModel) -> None:
+    model = DriveModel(robot)
+    nominal = H4Dynamics(robot.kin, robot.dynamics)
+    q, _, x, _ = model.state()
+    assert model.dynamics.nacelle_mass > nominal.nacelle_mass
+    assert not np.allclose(model.dynamics.mass_matrix(q, x), nominal.mass_matrix(q, x))

@@ -1,0 +1,319 @@
+"""Tests of the quintic trajectories, the brake and the move planner."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from h4_control.dynamics import H4Dynamics
+from h4_control.planner import Limits, plan_move, plan_stop
+from h4_control.planning_errors import (
+    IllConditionedPathError,
+    InfeasibleMoveError,
+    InvalidMoveError,
+    OutOfWorkspaceError,
+)
+from h4_control.robot_params import load_robot
+from h4_control.trajectory import (
+    BrakeTrajectory,
+    CartesianTrajectory,
+    JointTrajectory,
+    Space,
+    jacobian_rates,
+    quintic,
+)
+from h4_kinematics.jacobian import jacobians_batch
+
+CONFIG = Path(__file__).resolve().parents[2] / "config" / "h4.yaml"
+X0 = np.array([0.0, 0.0, -0.300, 0.0])
+X1 = np.array([0.025, 0.075, -0.500, math.radians(20.0)])
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_robot(CONFIG)
+
+
+@pytest.fixture(scope="module")
+def kin(robot):
+    return robot.kin
+
+
+@pytest.fixture(scope="module")
+def inverse_dynamics(robot):
+    return H4Dynamics(robot.kin, robot.dynamics).inverse_dynamics
+
+
+@pytest.fixture(scope="module")
+def limits(robot):
+    return Limits.from_motors(robot.motors)
+
+
+def _plan(kin, dyn, limits, target=X1, space=Space.CARTESIAN, duration=0.15, **kw):
+    q0 = kin.inverse(X0)
+    return plan_move(kin, dyn, limits, q0, target, space, duration, start_x=X0, **kw)
+
+
+# ---------------------------------------------------------------- quintic
+
+
+def test_quintic_boundary_values_and_peaks():
+    s, s1, s2 = quintic(np.array([-1.0, 0.0, 0.5, 1.0, 3.0]))
+    assert s.tolist() == [0.0, 0.0, 0.5, 1.0, 1.0]
+    assert s1[[0, 1, 3, 4]].tolist() == [0.0] * 4
+    assert s2[[0, 1, 3, 4]].tolist() == [0.0] * 4
+    tau = np.linspace(0, 1, 100001)
+    s, s1, s2 = quintic(tau)
+    assert np.max(s1) == pytest.approx(15 / 8, rel=1e-9)
+    assert np.max(np.abs(s2)) == pytest.approx(10 / math.sqrt(3), rel=1e-6)
+    assert np.all(np.diff(s) >= 0.0)
+
+
+def test_quintic_derivatives_match_finite_differences():
+    tau = np.linspace(0.01, 0.99, 97)
+    h = 1e-6
+    _s, s1, s2 = quintic(tau)
+    sp, s1p, _ = quintic(tau + h)
+    sm, s1m, _ = quintic(tau - h)
+    np.testing.assert_allclose(s1, (sp - sm) / (2 * h), atol=1e-7)
+    np.testing.assert_allclose(s2, (s1p - s1m) / (2 * h), atol=1e-6)
+
+
+# ---------------------------------------------------------------- trajectories
+
+
+def test_cartesian_trajectory_ends_at_rest_on_the_targets(kin):
+    traj = CartesianTrajectory(kin, X0, X1, 0.15, start_time=1.0)
+    for t, x, q in ((0.0, X0, kin.inverse(X0)), (1.0, X0, kin.inverse(X0)),
+                    (1.15, X1, kin.inverse(X1)), (5.0, X1, kin.inverse(X1))):
+        sp = traj.sample(t)
+        np.testing.assert_allclose(sp.x, x, atol=1e-12)
+        np.testing.assert_allclose(sp.q, q, atol=1e-9)
+        for rate in (sp.qd, sp.qdd, sp.xd, sp.xdd):
+            np.testing.assert_allclose(rate, 0.0, atol=1e-12)
+
+
+def test_cartesian_path_is_a_straight_line(kin):
+    traj = CartesianTrajectory(kin, X0, X1, 0.2)
+    b = traj.sample_batch(np.linspace(0.0, 0.2, 41))
+    d = X1 - X0
+    lam = (b.x - X0) @ d / (d @ d)
+    np.testing.assert_allclose(b.x, X0 + lam[:, None] * d, atol=1e-12)
+    # ... and the joints really reach it: forward kinematics of q is on the line.
+    for k in range(0, 41, 8):
+        np.testing.assert_allclose(kin.forward(b.q[k], b.x[k]), b.x[k], atol=1e-9)
+
+
+@pytest.mark.parametrize("space", [*Space])
+def test_rates_match_finite_differences(kin, space):
+    q0, q1 = kin.inverse(X0), kin.inverse(X1)
+    if space == Space.CARTESIAN:
+        traj = CartesianTrajectory(kin, X0, X1, 0.15)
+    else:
+        traj = JointTrajectory(kin, q0, q1, 0.15, x_start=X0)
+    t = np.linspace(0.005, 0.145, 15)
+    h = 1e-6
+    b, bp, bm = (traj.sample_batch(t + dt) for dt in (0.0, h, -h))
+    np.testing.assert_allclose(b.qd, (bp.q - bm.q) / (2 * h), rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(b.qdd, (bp.qd - bm.qd) / (2 * h), rtol=1e-4, atol=1e-3)
+    np.testing.assert_allclose(b.xd, (bp.x - bm.x) / (2 * h), rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(b.xdd, (bp.xd - bm.xd) / (2 * h), rtol=1e-4, atol=1e-3)
+
+
+def test_jacobian_rates_match_finite_differences(kin):
+    traj = CartesianTrajectory(kin, X0, X1, 0.15)
+    t = np.array([0.03, 0.07, 0.11])
+    h = 1e-7
+    b, bp, bm = (traj.sample_batch(t + dt) for dt in (0.0, h, -h))
+    Jx_d, jq_d = jacobian_rates(kin.geometry, b.x, b.q, b.xd, b.qd)
+    Jxp, jqp = jacobians_batch(kin.geometry, bp.x, bp.q)
+    Jxm, jqm = jacobians_batch(kin.geometry, bm.x, bm.q)
+    np.testing.assert_allclose(Jx_d, (Jxp - Jxm) / (2 * h), atol=1e-5)
+    np.testing.assert_allclose(jq_d, (jqp - jqm) / (2 * h), atol=1e-5)
+
+
+def test_table_rows_equal_the_analytic_samples(kin, inverse_dynamics):
+    traj = CartesianTrajectory(kin, X0, X1, 0.1505, start_time=2.0)
+    table = traj.tabulate(1e-3, inverse_dynamics)
+    assert table.n == 152
+    for k in (0, 17, 150):
+        np.testing.assert_allclose(table.sample_index(k).q, traj.sample(2.0 + k * 1e-3).q)
+    np.testing.assert_allclose(table.sample_index(151).x, X1, atol=1e-12)
+    np.testing.assert_allclose(table.sample_index(10**6).x, X1, atol=1e-12)
+    np.testing.assert_allclose(table.sample(-1.0).x, X0, atol=1e-12)
+    mid = table.sample(2.0 + 0.0175)
+    lo, hi = table.sample_index(17).q, table.sample_index(18).q
+    np.testing.assert_allclose(mid.q, 0.5 * (lo + hi))
+    sp = table.sample_index(40)
+    np.testing.assert_allclose(
+        sp.tau_ff, inverse_dynamics(sp.q[None], sp.qd[None], sp.qdd[None], sp.x[None])[0])
+
+
+def test_brake_starts_at_the_state_and_ends_at_rest(kin):
+    q0 = kin.inverse(X0)
+    v0 = np.array([3.0, -2.0, 1.0, 0.5])
+    a0 = np.array([-50.0, 20.0, 0.0, 10.0])
+    brake = BrakeTrajectory(kin, q0, v0, a0, 0.08, start_time=1.0, x_start=X0)
+    sp = brake.sample(1.0)
+    np.testing.assert_allclose(sp.q, q0)
+    np.testing.assert_allclose(sp.qd, v0)
+    np.testing.assert_allclose(sp.qdd, a0)
+    end = brake.sample(1.08)
+    np.testing.assert_allclose(end.qd, 0.0, atol=1e-12)
+    np.testing.assert_allclose(end.qdd, 0.0, atol=1e-12)
+    np.testing.assert_allclose(end.q, brake.q_end)
+    np.testing.assert_allclose(brake.sample(9.0).q, brake.q_end)
+    t = np.linspace(1.001, 1.079, 40)
+    h = 1e-6
+    _q, qd, qdd = brake.joint_batch(t)
+    qp, qdp, _ = brake.joint_batch(t + h)
+    qm, qdm, _ = brake.joint_batch(t - h)
+    np.testing.assert_allclose(qd, (qp - qm) / (2 * h), atol=1e-6)
+    np.testing.assert_allclose(qdd, (qdp - qdm) / (2 * h), atol=1e-4)
+
+
+# ---------------------------------------------------------------- planner
+
+
+def test_typical_move_is_accepted(kin, inverse_dynamics, limits):
+    plan = _plan(kin, inverse_dynamics, limits)
+    assert plan.duration == pytest.approx(0.15)
+    assert 1.0 < plan.peak_speed < 6.0  # paper: close to 3 m/s
+    assert 10.0 < plan.peak_acceleration < 100.0  # paper: 5 g
+    assert plan.peak_joint_speed <= 0.8 * limits.peak_speed
+    assert plan.peak_torque <= 0.8 * limits.peak_torque
+    np.testing.assert_allclose(plan.table.sample_index(plan.table.n - 1).x, X1, atol=1e-12)
+
+
+@pytest.mark.parametrize("space", [*Space])
+def test_fastest_duration_is_feasible_and_one_period_less_is_refused(
+        kin, inverse_dynamics, limits, space):
+    target = X1 if space == Space.CARTESIAN else kin.inverse(X1)
+    plan = _plan(kin, inverse_dynamics, limits, target, space, 0.0)
+    assert plan.min_duration == plan.duration
+    assert plan.duration < 0.15
+    again = _plan(kin, inverse_dynamics, limits, target, space, plan.duration)
+    assert again.duration == plan.duration
+    assert (again.peak_joint_speed <= 0.8 * limits.peak_speed)
+    assert (again.peak_torque <= 0.8 * limits.peak_torque)
+    with pytest.raises(InfeasibleMoveError, match="minimum feasible duration") as err:
+        _plan(kin, inverse_dynamics, limits, target, space, plan.duration - 1e-3)
+    assert err.value.min_duration == pytest.approx(plan.duration)
+    assert f"{plan.duration:.3f} s" in str(err.value)
+
+
+def test_margin_changes_the_fastest_duration(kin, inverse_dynamics, limits):
+    slow = _plan(kin, inverse_dynamics, limits, duration=0.0, margin=0.5)
+    fast = _plan(kin, inverse_dynamics, limits, duration=0.0, margin=1.0)
+    assert slow.duration > fast.duration
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "match"),
+    [
+        ({"target": [np.nan, 0.0, -0.4, 0.0]}, InvalidMoveError, "not finite"),
+        ({"target": [np.inf, 0.0, -0.4, 0.0]}, InvalidMoveError, "not finite"),
+        ({"target": [0.0, 0.0, -0.4]}, InvalidMoveError, "4 values"),
+        ({"space": 7}, InvalidMoveError, "unknown space 7"),
+        ({"duration": -0.1}, InvalidMoveError, "negative"),
+        ({"duration": math.nan}, InvalidMoveError, "not finite"),
+        ({"margin": 1.5}, InvalidMoveError, "margin"),
+        ({"target": [0.2, 0.0, -0.4, 0.0]}, OutOfWorkspaceError, "x = 0.2000 m is outside"),
+        ({"target": [0.0, 0.0, -0.6, 0.0]}, OutOfWorkspaceError, "z = -0.6000 m is outside"),
+        ({"target": [0.0, 0.0, -0.4, 1.0]}, OutOfWorkspaceError, "theta = 57.30 deg"),
+        ({"duration": 0.05}, InfeasibleMoveError, "too fast.*minimum feasible duration"),
+    ],
+)
+def test_refusals(kin, inverse_dynamics, limits, kwargs, error, match):
+    with pytest.raises(error, match=match):
+        _plan(kin, inverse_dynamics, limits, **kwargs)
+
+
+def test_unreachable_target_inside_a_wide_cube_is_refused(kin, inverse_dynamics, limits):
+    wide = Limits(limits.peak_torque, limits.peak_speed, limits.joint_limits,
+                  cube_half_size=2.0)
+    with pytest.raises(OutOfWorkspaceError, match="unreachable"):
+        _plan(kin, inverse_dynamics, wide, target=[0.0, 0.0, -1.5, 0.0])
+
+
+def test_joint_target_outside_its_range_is_refused(kin, inverse_dynamics, limits):
+    q = kin.inverse(X1)
+    q[2] = limits.joint_limits[2][1] + 0.1
+    with pytest.raises(OutOfWorkspaceError, match=r"q3 = .* over-travel"):
+        _plan(kin, inverse_dynamics, limits, q, Space.JOINT)
+
+
+def test_badly_conditioned_path_is_refused(kin, inverse_dynamics, limits):
+    # Both ends are better conditioned than the middle; a limit between the two refuses it.
+    a = np.array([-0.14, -0.14, -0.26, 0.7])
+    b = np.array([0.14, -0.14, -0.26, -0.7])
+    cond = kin.condition_batch(a + np.linspace(0, 1, 101)[:, None] * (b - a))
+    ends = max(cond[0], cond[-1])
+    assert np.max(cond) > ends + 0.1  # premise: the middle is worse than the ends
+    tight = Limits(limits.peak_torque, limits.peak_speed, limits.joint_limits,
+                   condition_limit=0.5 * (ends + np.max(cond)))
+    with pytest.raises(IllConditionedPathError, match="badly conditioned region") as err:
+        plan_move(kin, inverse_dynamics, tight, kin.inverse(a), b, Space.CARTESIAN, 1.0,
+                  start_x=a)
+    assert 0.0 < err.value.s < 1.0
+    ok = plan_move(kin, inverse_dynamics, limits, kin.inverse(a), b, Space.CARTESIAN, 1.0,
+                   start_x=a)
+    assert ok.duration == 1.0
+
+
+def test_joint_path_leaving_the_cube_is_refused(kin, inverse_dynamics, limits):
+    a = np.array([0.09, 0.09, -0.31, 0.4])
+    b = np.array([-0.09, -0.09, -0.31, -0.4])
+    q0 = kin.inverse(a)
+    mid = JointTrajectory(kin, q0, kin.inverse(b), 1.0, x_start=a).sample(0.5).x
+    assert mid[2] < a[2] - 0.01  # premise: the joint-space path sags between its ends
+    # A cube whose bottom face lies between the ends and the sag.
+    center = (0.0, 0.0, a[2] + 0.1 - 0.005)
+    small = Limits(limits.peak_torque, limits.peak_speed, limits.joint_limits,
+                   center=center, cube_half_size=0.1, theta_limit=0.5)
+    with pytest.raises(IllConditionedPathError, match="leaves the workspace cube"):
+        plan_move(kin, inverse_dynamics, small, q0, kin.inverse(b), Space.JOINT, 1.0,
+                  start_x=a)
+    # The straight line between the same ends is accepted.
+    plan_move(kin, inverse_dynamics, small, q0, b, Space.CARTESIAN, 1.0, start_x=a)
+
+
+def test_gravity_alone_over_the_limit_is_refused(kin, inverse_dynamics, limits):
+    weak = Limits(0.1, limits.peak_speed, limits.joint_limits)
+    with pytest.raises(InfeasibleMoveError, match="against gravity") as err:
+        _plan(kin, inverse_dynamics, weak, duration=1.0)
+    assert err.value.min_duration == math.inf
+
+
+def test_stop_from_the_middle_of_a_move_is_within_limits(kin, inverse_dynamics, limits):
+    plan = _plan(kin, inverse_dynamics, limits)
+    sp = plan.table.sample_index(60)
+    stop = plan_stop(kin, inverse_dynamics, limits, sp.q, sp.qd, sp.qdd, x=sp.x)
+    assert stop.message == ""
+    first = stop.table.sample_index(0)
+    np.testing.assert_allclose(first.q, sp.q)
+    np.testing.assert_allclose(first.qd, sp.qd)
+    np.testing.assert_allclose(first.qdd, sp.qdd)
+    last = stop.table.sample_index(stop.table.n - 1)
+    np.testing.assert_allclose(last.qd, 0.0, atol=1e-12)
+    assert stop.peak_joint_speed <= max(0.8 * limits.peak_speed, np.max(np.abs(sp.qd))) + 1e-9
+    start_torque = np.abs(first.tau_ff)
+    assert np.all(np.max(np.abs(stop.table.table.tau_ff), axis=0)
+                  <= np.maximum(0.8 * limits.peak_torque, start_torque) * (1 + 1e-6))
+    # The shortest: one period less breaks a limit.
+    assert stop.duration > 1e-3
+
+
+def test_stop_at_rest_is_one_period_and_stays(kin, inverse_dynamics, limits):
+    q = kin.inverse(X0)
+    stop = plan_stop(kin, inverse_dynamics, limits, q, np.zeros(4))
+    assert stop.duration == pytest.approx(1e-3)
+    np.testing.assert_allclose(stop.table.sample_index(5).q, q)
+
+
+def test_stop_refuses_nan_state(kin, inverse_dynamics, limits):
+    with pytest.raises(InvalidMoveError, match="not finite"):
+        plan_stop(kin, inverse_dynamics, limits, np.zeros(4), [np.nan, 0, 0, 0])
