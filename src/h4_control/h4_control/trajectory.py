@@ -136,8 +136,8 @@ def quintic(tau: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         ``(s, ds/dtau, d2s/dtau2)`` (dimensionless), arrays of the shape of ``tau``.
 
     >>> s, s1, s2 = quintic([0.0, 0.5, 1.0, 2.0])
-    >>> s.tolist(), s1.tolist(), s2.tolist()
-    ([0.0, 0.5, 1.0, 1.0], [0.0, 1.875, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0])
+    >>> s.tolist(), s1.tolist(), (s2 == 0.0).tolist()
+    ([0.0, 0.5, 1.0, 1.0], [0.0, 1.875, 0.0, 0.0], [True, True, True, True])
     """
     t = np.clip(np.asarray(tau, dtype=np.float64), 0.0, 1.0)
     t2 = t * t

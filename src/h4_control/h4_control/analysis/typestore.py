@@ -166,7 +166,7 @@ def message_definition(typestore: Typestore, msgtype: str) -> tuple[str, str]:
     """Return the ``ros2msg`` definition text of ``msgtype`` and its RIHS01 type hash.
 
     The text is the type's own definition followed by each type it uses, separated by the
-    ``====...`` / ``MSG: pkg/msg/Name`` lines of rosbag2's MCAP schemas.
+    ``====...`` / ``MSG: pkg/Name`` lines of rosbag2's MCAP schemas.
 
     Raises:
         UnknownTypeError: when ``msgtype`` (or a type it uses) is not in the store.

@@ -11,8 +11,9 @@ board, amplifiers, direct-drive motors and the robot itself:
 - publishes ``/diagnostics`` at 1 Hz and logs each fault once, when it appears and clears.
 
 The physics and the publishing run in a dedicated real-time thread on absolute deadlines
-(:class:`~h4_control.rt_loop.RtLoop`); the subscription only swaps the newest command into a
-latest-value slot that the loop reads without waiting.
+(:class:`~h4_control.rt_loop.RtLoop`). That thread also reads the command topic itself, once
+per cycle and without waiting (:mod:`h4_control.nodes.polled`), like an I/O board's input
+register; the executor thread only serves parameters and the slow timers.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from __future__ import annotations
 import collections
 import os
 import time
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING
 
 from ament_index_python.packages import get_package_share_directory
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -30,8 +31,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from h4_control import names
 from h4_control.drive_model import DriveConfig, DriveModel, DriveStatus
-from h4_control.mailbox import LatestValue
 from h4_control.nodes.parameters import ParamSpec, declare
+from h4_control.nodes.polled import PolledGroup, take_latest
 from h4_control.nodes.runner import rt_publish, run_node
 from h4_control.robot_params import PlantFactors, load_robot
 from h4_control.rt_loop import RtLoop
@@ -83,19 +84,16 @@ PARAMETERS = (
 )
 
 
-class _Command(NamedTuple):
-    voltage: tuple[float, ...]  # V
-    enable: bool
-    seq: int
-    arrival_ns: int  # CLOCK_MONOTONIC time the command arrived (ns)
-
-
 _FAULT_TEXT = {
     DriveStatus.WATCHDOG: 'command watchdog: no command within the timeout, torque off',
     DriveStatus.OVERTRAVEL: 'over-travel: a joint left its configured range, torque off',
     DriveStatus.OVERSPEED: 'overspeed: a joint exceeds 2.4 rev/s, torque folded back',
     DriveStatus.BAD_COMMAND: 'bad command: NaN, infinite or out-of-range voltage, applied as 0',
 }
+
+
+def _never_called(_msg: object) -> None:
+    """Callback of the polled command subscription (the real-time thread takes instead)."""
 
 
 def fault_lines(status: int) -> list[str]:
@@ -122,10 +120,8 @@ class Drive(Node):
             initial_pose=tuple(p['initial_pose']),
         )
         self._model = DriveModel(robot, factors, config)
-        self._commands: LatestValue[_Command] = LatestValue()
         self._events: collections.deque[tuple[int, int]] = collections.deque(maxlen=64)
         self._status_now = 0
-        self._rt_last_command = 0
         self._rt_prev_deadline = 0
         self._rt_t0_ns = 0
         # ROS time (system clock) minus CLOCK_MONOTONIC, to stamp samples at their deadline.
@@ -134,7 +130,9 @@ class Drive(Node):
 
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self._pub = self.create_publisher(EncoderCounts, '~/encoders', qos)
-        self.create_subscription(DriveCommand, '~/command', self._command_cb, qos)
+        self._command_sub = self.create_subscription(
+            DriveCommand, '~/command', _never_called, qos, callback_group=PolledGroup()
+        )
         slow = MutuallyExclusiveCallbackGroup()
         self._diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, 10)
         self.create_timer(1.0, self._diagnostics_cb, callback_group=slow)
@@ -158,11 +156,6 @@ class Drive(Node):
         )
 
     # --- executor thread ---------------------------------------------------------------------
-    def _command_cb(self, msg: DriveCommand) -> None:
-        self._commands.write(
-            _Command(tuple(msg.voltage), bool(msg.enable), int(msg.seq), time.monotonic_ns())
-        )
-
     def _events_cb(self) -> None:
         while self._events:
             old, new = self._events.popleft()
@@ -209,11 +202,10 @@ class Drive(Node):
         if not self._rt_t0_ns:
             self._rt_t0_ns = prev
         self._rt_prev_deadline = deadline_ns
-        command = self._commands.read_rt()
-        if command.seq != self._rt_last_command and command.value is not None:
-            self._rt_last_command = command.seq
-            c = command.value
-            arrival = max(c.arrival_ns - self._rt_t0_ns, 0) * 1e-9
+        taken = take_latest(self._command_sub)  # the I/O board's input register
+        if taken is not None:
+            c, received_ns = taken
+            arrival = max(received_ns - self._rt_clock_offset_ns - self._rt_t0_ns, 0) * 1e-9
             self._model.command(c.voltage, c.enable, c.seq, min(arrival, self._model.t))
         sample = self._model.step((deadline_ns - prev) * 1e-9)
 

@@ -28,6 +28,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import rclpy.logging
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
@@ -234,7 +235,8 @@ class Recorder(Node):
             return
         self._closed = True
         report = self._sink.close()
-        log = self.get_logger()
+        # The context is shut down by now: log to the console only (rosout is gone).
+        log = rclpy.logging.get_logger(f'{self.get_logger().name}.bag')
         width = max((len(t.topic) for t in report.topics), default=0)
         for t in report.topics:
             log.info(f'{t.topic:<{width}}  {t.received:>8} received  {t.written:>8} written'

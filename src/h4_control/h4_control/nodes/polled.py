@@ -1,0 +1,56 @@
+"""Subscriptions that a real-time thread polls, the way it would read an I/O board's registers.
+
+A 1 kHz topic delivered through an rclpy executor costs a Python callback dispatch per
+message in the executor thread, which then competes with the real-time thread for the GIL.
+Instead, a subscription created in a :class:`PolledGroup` is never put in an executor's wait
+set: the real-time thread takes from its DDS reader queue itself, once per cycle, without
+waiting (``rcl_take`` returns at once when the queue is empty). The executor thread is left
+with services, parameters and the slow timers.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from rclpy.callback_groups import CallbackGroup
+
+if TYPE_CHECKING:
+    from rclpy.subscription import Subscription
+
+
+class PolledGroup(CallbackGroup):
+    """A callback group no executor runs: its subscriptions are read with :func:`take_latest`."""
+
+    def can_execute(self, entity: Any) -> bool:
+        """Never: the executor leaves these entities out of its wait set."""
+        return False
+
+    def beginning_execution(self, entity: Any) -> bool:
+        """Never begins an execution."""
+        return False
+
+    def ending_execution(self, entity: Any) -> None:
+        """Nothing to end."""
+
+
+def take_latest(sub: Subscription) -> tuple[Any, int] | None:
+    """Take every message waiting on ``sub``; return the newest with its receive time.
+
+    Never blocks. Older messages in the queue are dropped (the newest command or sample is
+    the one that counts, like a register that holds the last value written).
+
+    Args:
+        sub: a subscription created with ``callback_group=PolledGroup()``.
+
+    Returns:
+        ``(message, received_ns)`` with the middleware's receive time (ns, system clock), or
+        None when nothing arrived since the last call.
+    """
+    newest = None
+    with sub.handle:
+        while True:
+            taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            if taken is None:
+                return newest
+            msg, info = taken
+            newest = (msg, int(info['received_timestamp']))

@@ -1,0 +1,293 @@
+"""Bag analysis on a synthetic run: two quintic moves with a known tracking error injected."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip('rosbags')
+pytest.importorskip('matplotlib')
+
+from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
+
+from h4_control.analysis import BagError, MissingTopicError  # noqa: E402
+from h4_control.analysis.bag import read_bag  # noqa: E402
+from h4_control.analysis.cli import main as analyze_main  # noqa: E402
+from h4_control.analysis.moves import (  # noqa: E402
+    PAPER_TYPICAL_MOVE,
+    G,
+    analyze_moves,
+    local_poly_derivatives,
+    moving_intervals,
+)
+from h4_control.analysis.report import analyze, write_report  # noqa: E402
+from h4_control.analysis.typestore import h4_typestore  # noqa: E402
+
+PERIOD = 0.001  # s
+T0_NS = 1_700_000_000_000_000_000
+IDLE, MOVING, HOLDING = 1, 2, 3
+POS_ERR = 0.012  # m, injected peak position error (at mid-move)
+THETA_ERR = 0.04  # rad
+JOINT_ERR = 0.02  # rad
+ERR_DIR = np.array([2.0, -1.0, 2.0]) / 3.0  # unit vector
+START = np.array(PAPER_TYPICAL_MOVE.start)
+END = np.array(PAPER_TYPICAL_MOVE.end)
+MID = np.array([0.05, -0.05, -0.45, 0.1])
+# (start time s, duration s, from, to)
+MOVES = ((0.200, 0.150, START, END), (0.600, 0.300, END, MID))
+T_TOTAL = 1.1  # s
+
+
+def quintic(tau):
+    """s, ds/dtau, d2s/dtau2 of the 10-15-6 quintic, tau in [0, 1]."""
+    tau = np.clip(tau, 0.0, 1.0)
+    return (10 * tau**3 - 15 * tau**4 + 6 * tau**5,
+            30 * tau**2 - 60 * tau**3 + 30 * tau**4,
+            60 * tau - 180 * tau**2 + 120 * tau**3)
+
+
+def trajectory(t):
+    """Desired pose, injected error, mode and the exact measured-pose derivatives at t (s)."""
+    x_d = np.tile(START, (t.size, 1))
+    err = np.zeros((t.size, 4))
+    v_m = np.zeros((t.size, 3))
+    a_m = np.zeros((t.size, 3))
+    mode = np.full(t.size, IDLE, dtype=np.uint8)
+    for t_s, dur, a, b in MOVES:
+        tau = (t - t_s) / dur
+        inside = (tau >= 0) & (tau < 1 - 1e-9)
+        after = tau >= 1 - 1e-9
+        s, ds, dds = quintic(tau)
+        seg = np.where((tau >= 0)[:, None], a + s[:, None] * (b - a), x_d)
+        x_d = seg
+        mode[inside] = MOVING
+        mode[after] = HOLDING
+        bump = np.where(inside, np.sin(np.pi * tau) ** 2, 0.0)  # 0 at both ends, 1 mid-move
+        dbump = np.where(inside, np.pi * np.sin(2 * np.pi * tau) / dur, 0.0)
+        ddbump = np.where(inside, 2 * np.pi**2 * np.cos(2 * np.pi * tau) / dur**2, 0.0)
+        err[:, :3] += bump[:, None] * POS_ERR * ERR_DIR
+        err[:, 3] += bump * THETA_ERR
+        d = (b - a)[:3]
+        v_m += np.where(inside[:, None], ds[:, None] * d / dur, 0.0) + dbump[:, None] * POS_ERR * ERR_DIR
+        a_m += np.where(inside[:, None], dds[:, None] * d / dur**2, 0.0) + ddbump[:, None] * POS_ERR * ERR_DIR
+    return x_d, err, mode, v_m, a_m
+
+
+JOINT_MAP = np.array([[1.0, 0.2, -2.0, 0.1], [-1.0, 0.3, -2.0, 0.1],
+                      [0.2, 1.0, -2.0, -0.1], [0.2, -1.0, -2.0, 0.3]])
+
+
+def write_state_bag(path, *, state=True, encoders=True, loop_stats=True, quantum=2e-6, seed=1):
+    """A bag like the recorder writes, at 1 kHz: /h4/state (+ encoders, loop stats)."""
+    typestore = h4_typestore()
+    rng = np.random.default_rng(seed)
+    n = round(T_TOTAL / PERIOD)
+    cycle = np.arange(n)
+    t = cycle * PERIOD
+    x_d, err, mode, _, _ = trajectory(t)
+    x = x_d + err
+    x = np.round(x / quantum) * quantum  # encoder-like quantisation
+    q_d = x_d @ JOINT_MAP.T
+    bump = np.abs(err[:, 3]) / THETA_ERR
+    q = q_d + JOINT_ERR * bump[:, None] * np.array([1.0, -0.5, 0.25, 0.75])
+    lateness = rng.uniform(0.0, 60e-6, n)  # s; the stamps jitter, the cycles do not
+    stamps = T0_NS + (t * 1e9).astype(np.int64) + (lateness * 1e9).astype(np.int64)
+
+    types = typestore.types
+    Time = types['builtin_interfaces/msg/Time']
+    CS = types['h4_interfaces/msg/ControllerState']
+    EC = types['h4_interfaces/msg/EncoderCounts']
+    LS = types['h4_interfaces/msg/LoopStats']
+
+    def stamp(ns):
+        return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        c_state = writer.add_connection('/h4/state', CS.__msgtype__, typestore=typestore)
+        c_enc = writer.add_connection('/h4/drive/encoders', EC.__msgtype__, typestore=typestore)
+        c_ls = writer.add_connection('/h4/loop_stats', LS.__msgtype__, typestore=typestore)
+        for i in range(n):
+            ns = int(stamps[i])
+            if state:
+                msg = CS(stamp=stamp(ns), cycle=int(cycle[i]) + 1000, mode=int(mode[i]),
+                         q=q[i], q_desired=q_d[i], qd=np.zeros(4), qd_desired=np.zeros(4),
+                         x=x[i], x_desired=x_d[i], voltage=np.zeros(4),
+                         lateness=float(lateness[i]), compute_time=150e-6)
+                writer.write(c_state, ns + 200_000, typestore.serialize_cdr(msg, CS.__msgtype__))
+            if encoders and i != 500:  # one encoder sample lost
+                msg = EC(stamp=stamp(ns), seq=i, counts=np.zeros(4, dtype=np.int64),
+                         command_seq=max(i - 1, 0), status=1)
+                writer.write(c_enc, ns + 100_000, typestore.serialize_cdr(msg, EC.__msgtype__))
+            if loop_stats and i % 500 == 499:
+                msg = LS(stamp=stamp(ns), cycles=i + 1, overruns=0, period=PERIOD,
+                         lateness_p50=30e-6, lateness_p99=59e-6, lateness_max=60e-6,
+                         compute_p50=150e-6, compute_p99=150e-6, compute_max=150e-6)
+                writer.write(c_ls, ns, typestore.serialize_cdr(msg, LS.__msgtype__))
+    return path
+
+
+@pytest.fixture(scope='module')
+def bag(tmp_path_factory):
+    return write_state_bag(tmp_path_factory.mktemp('bags') / 'run')
+
+
+@pytest.fixture(scope='module')
+def moves(bag):
+    return analyze_moves(read_bag(bag).state)
+
+
+def truth_peaks(t_s, dur):
+    """Exact peak |v| and |a| of the desired and the measured pose during one move."""
+    t = np.linspace(t_s, t_s + dur, 20001)[:-1]
+    x_d, _, _, v_m, a_m = trajectory(t)
+    s_peak = 1.875 / dur  # max ds/dt
+    a_peak = 10 / math.sqrt(3) / dur**2  # max d2s/dt2
+    for a, b in ((m[2], m[3]) for m in MOVES if m[0] == t_s):
+        dist = np.linalg.norm((b - a)[:3])
+        return (dist * s_peak, np.linalg.norm(v_m, axis=1).max(),
+                dist * a_peak, np.linalg.norm(a_m, axis=1).max())
+    raise AssertionError
+
+
+def test_read_bag_gives_arrays_from_one_origin(bag):
+    data = read_bag(bag)
+    n = round(T_TOTAL / PERIOD)
+    assert data.state.q.shape == (n, 4)
+    assert data.state.x_desired.shape == (n, 4)
+    assert data.state.t[0] == 0.0
+    assert data.t0_ns >= T0_NS
+    assert np.all(np.diff(data.state.t) > 0)
+    assert data.encoders.seq.size == n - 1
+    assert data.loop_stats.t.size == n // 500
+    assert data.commands is None  # absent topic
+    assert data.topics['/h4/state'] == ('h4_interfaces/msg/ControllerState', n)
+
+
+def test_moves_are_the_moving_intervals(moves):
+    assert len(moves) == len(MOVES)
+    for m, (t_s, dur, a, b) in zip(moves, MOVES, strict=True):
+        assert m.t_start == pytest.approx(t_s, abs=PERIOD * 0.1)
+        assert m.duration == pytest.approx(dur, abs=PERIOD * 0.1)
+        np.testing.assert_allclose(m.start, a, atol=1e-9)
+        np.testing.assert_allclose(m.end, b, atol=1e-9)
+    assert [m.typical for m in moves] == [True, False]
+
+
+def test_max_errors_are_the_injected_ones(moves):
+    for m in moves:
+        assert m.max_position_error == pytest.approx(POS_ERR, abs=5e-6)
+        assert m.max_theta_error == pytest.approx(THETA_ERR, abs=5e-6)
+        assert m.max_joint_error == pytest.approx(JOINT_ERR, rel=1e-3)
+
+
+def test_peak_speed_and_acceleration_match_the_exact_ones(moves):
+    for m, (t_s, dur, _, _) in zip(moves, MOVES, strict=True):
+        v_d, v_m, a_d, a_m = truth_peaks(t_s, dur)
+        assert m.peak_speed_desired == pytest.approx(v_d, rel=2e-3)
+        assert m.peak_acceleration_desired == pytest.approx(a_d, rel=1e-2)
+        assert m.peak_speed_measured == pytest.approx(v_m, rel=1e-2)
+        assert m.peak_acceleration_measured == pytest.approx(a_m, rel=5e-2)
+        assert m.peak_acceleration_measured_g == pytest.approx(m.peak_acceleration_measured / G)
+    # The typical move lands where the paper's does: about 3 m/s and 5 g.
+    assert 2.0 < moves[0].peak_speed_desired < 3.5
+    assert 4.0 < moves[0].peak_acceleration_desired_g < 7.0
+
+
+def test_moving_intervals_at_the_ends():
+    assert moving_intervals(np.array([2, 2, 1, 2])) == [(0, 2), (3, 4)]
+    assert moving_intervals(np.array([1, 3, 0])) == []
+    assert moving_intervals(np.array([], dtype=np.uint8)) == []
+
+
+def test_local_fit_is_exact_for_a_cubic_on_an_uneven_grid():
+    rng = np.random.default_rng(3)
+    t = np.cumsum(rng.uniform(0.8e-3, 1.2e-3, 400))
+    y = np.stack([2 * t**3 - t, -t**2], axis=1)
+    y_fit, dy, ddy = local_poly_derivatives(t, y, window=0.02)
+    np.testing.assert_allclose(y_fit, y, atol=1e-9)
+    np.testing.assert_allclose(dy[:, 0], 6 * t**2 - 1, atol=1e-6)
+    np.testing.assert_allclose(ddy[:, 1], -2.0, atol=1e-4)
+
+
+def test_local_fit_refuses_too_few_or_unordered_samples():
+    with pytest.raises(Exception, match='at least 4 samples'):
+        local_poly_derivatives(np.arange(3.0), np.arange(3.0), window=0.01)
+    with pytest.raises(Exception, match='increase strictly'):
+        local_poly_derivatives(np.array([0.0, 1.0, 1.0, 2.0, 3.0]), np.zeros(5), window=3.0)
+
+
+def test_report_writes_figures_and_summaries(bag, tmp_path):
+    files = write_report(analyze(read_bag(bag)), tmp_path / 'out')
+    assert set(files.figures) == {'motion', 'errors', 'speed', 'timing'}
+    for png in files.figures.values():
+        assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+        assert png.stat().st_size > 10_000
+    info = json.loads(files.summary_json.read_text())
+    assert len(info['moves']) == 2
+    assert info['moves'][0]['max_position_error'] == pytest.approx(POS_ERR, abs=5e-6)
+    assert info['figures_move'] == 1  # the typical move
+    assert info['sequences']['encoders'] == {'received': 1099, 'missing': 1}
+    assert info['loop']['cycles_missing'] == 0
+    assert info['paper']['results']['max_position_error'] == 0.015
+    md = files.summary_md.read_text()
+    assert '| move |' in md
+    assert '| paper |' in md
+
+
+def test_cli_prints_the_moves_and_writes_into_the_bag(bag, capsys):
+    assert analyze_main([str(bag), '--move', '2']) == 0
+    out = capsys.readouterr().out
+    lines = [line.split() for line in out.splitlines()]
+    assert [row[0] for row in lines if row and row[0] in {'1', '2', 'paper'}] == ['1', '2', 'paper']
+    assert f'{POS_ERR * 1e3:.2f}' in out
+    assert (Path(bag) / 'analysis' / 'summary.json').is_file()
+    assert json.loads((Path(bag) / 'analysis' / 'summary.json').read_text())['figures_move'] == 2
+
+
+@pytest.mark.parametrize(('make', 'message'), [
+    (lambda p: p / 'nothing', 'not found'),
+    (lambda p: (p / 'empty').mkdir() or p / 'empty', 'not a rosbag2 bag'),
+    (lambda p: write_state_bag(p / 'no_state', state=False), 'no /h4/state'),
+])
+def test_cli_explains_a_bag_it_cannot_analyse(tmp_path, capsys, make, message):
+    assert analyze_main([str(make(tmp_path))]) == 1
+    err = capsys.readouterr().err
+    assert message in err
+    assert 'Traceback' not in err
+
+
+def test_cli_refuses_a_move_that_does_not_exist(bag, capsys):
+    assert analyze_main([str(bag), '--move', '7']) == 1
+    assert 'move 7 does not exist' in capsys.readouterr().err
+
+
+def test_cli_bad_usage_is_status_2(capsys):
+    assert analyze_main([]) == 2
+    assert 'usage' in capsys.readouterr().err
+
+
+def test_errors_are_typed(tmp_path):
+    with pytest.raises(BagError, match='not found'):
+        read_bag(tmp_path / 'missing')
+    data = read_bag(write_state_bag(tmp_path / 'enc_only', state=False, loop_stats=False))
+    assert data.state is not None and data.state.t.size == 0
+    assert data.encoders.seq.size > 0
+    with pytest.raises(MissingTopicError, match='/h4/state'):
+        analyze(data)
+
+
+def test_a_topic_of_the_wrong_type_is_refused(tmp_path):
+    typestore = h4_typestore()
+    EC = typestore.types['h4_interfaces/msg/EncoderCounts']
+    Time = typestore.types['builtin_interfaces/msg/Time']
+    with Writer(tmp_path / 'wrong', version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conn = writer.add_connection('/h4/state', EC.__msgtype__, typestore=typestore)
+        msg = EC(stamp=Time(sec=1, nanosec=0), seq=0, counts=np.zeros(4, dtype=np.int64),
+                 command_seq=0, status=0)
+        writer.write(conn, 1, typestore.serialize_cdr(msg, EC.__msgtype__))
+    with pytest.raises(BagError, match='expected h4_interfaces/msg/ControllerState'):
+        read_bag(tmp_path / 'wrong')

@@ -1,0 +1,147 @@
+"""The recorder's core without ROS: the queue-fed bag writer, topic selection, type lookup."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pytest
+
+pytest.importorskip('rosbags')
+
+from rosbags.highlevel import AnyReader  # noqa: E402
+
+from h4_control.analysis import BagExistsError, RecordingError, UnknownTypeError  # noqa: E402
+from h4_control.analysis.recording import DEFAULT_TOPICS, BagSink, TopicSelection  # noqa: E402
+from h4_control.analysis.typestore import (  # noqa: E402
+    ensure_registered,
+    h4_typestore,
+    message_definition,
+)
+
+ENC = 'h4_interfaces/msg/EncoderCounts'
+
+
+@pytest.fixture(scope='module')
+def typestore():
+    return h4_typestore()
+
+
+def encoder_bytes(typestore, seq):
+    types = typestore.types
+    msg = types[ENC](stamp=types['builtin_interfaces/msg/Time'](sec=seq, nanosec=0), seq=seq,
+                     counts=np.array([seq, -seq, 0, 1], dtype=np.int64), command_seq=seq,
+                     status=1)
+    return bytes(typestore.serialize_cdr(msg, ENC))
+
+
+def test_sink_writes_every_message_from_several_threads(tmp_path, typestore):
+    sink = BagSink(tmp_path / 'run', custom_data={'purpose': 'test'})
+    msgdef, digest = message_definition(typestore, ENC)
+    topics = ['/h4/a', '/h4/b', '/h4/c']
+    for topic in topics:
+        sink.add_topic(topic, ENC, msgdef, digest)
+    n = 3000
+
+    def produce(topic):
+        for seq in range(n):
+            sink.put(topic, 1_000_000_000 + seq * 1_000_000, encoder_bytes(typestore, seq))
+
+    threads = [threading.Thread(target=produce, args=(t,)) for t in topics]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    report = sink.close()
+    assert report.complete
+    assert [(t.topic, t.received, t.written) for t in report.topics] == [(t, n, n) for t in topics]
+    assert sink.put('/h4/a', 0, b'') is False  # closed: refused, not counted
+    assert sink.close() == report  # idempotent
+
+    assert sorted(p.name for p in (tmp_path / 'run').iterdir()) == ['metadata.yaml', 'run_0.mcap']
+    with AnyReader([tmp_path / 'run']) as reader:
+        assert reader.message_count == 3 * n
+        for topic in topics:
+            conns = [c for c in reader.connections if c.topic == topic]
+            seqs = [reader.deserialize(raw, ENC).seq for _, _, raw in reader.messages(conns)]
+            assert seqs == list(range(n))
+    assert 'purpose: test' in (tmp_path / 'run' / 'metadata.yaml').read_text()
+
+
+def test_an_empty_bag_is_still_a_bag(tmp_path):
+    report = BagSink(tmp_path / 'empty').close()
+    assert report.complete and report.received == 0
+    with AnyReader([tmp_path / 'empty']) as reader:
+        assert reader.message_count == 0
+        assert reader.start_time > 1_000_000_000_000_000_000  # when it was opened, not 2**63
+
+
+def test_sink_never_overwrites(tmp_path):
+    (tmp_path / 'run').mkdir()
+    with pytest.raises(BagExistsError, match='exists already'):
+        BagSink(tmp_path / 'run')
+
+
+def test_sink_refuses_a_topic_twice(tmp_path, typestore):
+    sink = BagSink(tmp_path / 'run')
+    msgdef, digest = message_definition(typestore, ENC)
+    sink.add_topic('/h4/a', ENC, msgdef, digest)
+    with pytest.raises(RecordingError, match='already recorded'):
+        sink.add_topic('/h4/a', ENC, msgdef, digest)
+    sink.close()
+    with pytest.raises(RecordingError, match='closed'):
+        sink.add_topic('/h4/b', ENC, msgdef, digest)
+
+
+def test_default_selection():
+    sel = TopicSelection(DEFAULT_TOPICS)
+    selected = ['/h4/state', '/h4/drive/command', '/joint_states', '/diagnostics']
+    assert all(sel.matches(t) for t in selected)
+    for t in ['/rosout', '/parameter_events', '/h4x/state', '/h4/_hidden/x', '/tf']:
+        assert not sel.matches(t), t
+    assert TopicSelection(['/h4/_hidden/x']).matches('/h4/_hidden/x')
+
+
+@pytest.mark.parametrize('entries', [[], [''], ['/h4/a b']])
+def test_bad_selection_is_refused(entries):
+    with pytest.raises(RecordingError, match='topic'):
+        TopicSelection(entries)
+
+
+def test_types_are_found_with_their_dependencies(tmp_path, typestore):
+    msg_dir = tmp_path / 'demo_msgs' / 'msg'
+    msg_dir.mkdir(parents=True)
+    (msg_dir / 'Outer.msg').write_text('demo_msgs/Inner[] items\nstd_msgs/Header header\n')
+    (msg_dir / 'Inner.msg').write_text('float64 value  # m\n')
+
+    def find(name):
+        path = msg_dir / f'{name.rsplit("/", 1)[-1]}.msg'
+        return path if name.startswith('demo_msgs/') and path.is_file() else None
+
+    ensure_registered(typestore, 'demo_msgs/msg/Outer', find)
+    text, digest = message_definition(typestore, 'demo_msgs/msg/Outer')
+    assert 'MSG: demo_msgs/Inner' in text
+    assert 'float64 value' in text
+    assert digest.startswith('RIHS01_')
+
+    (msg_dir / 'Broken.msg').write_text('demo_msgs/Missing m\n')
+    with pytest.raises(UnknownTypeError, match="'demo_msgs/msg/Missing'.*used by"):
+        ensure_registered(typestore, 'demo_msgs/msg/Broken', find)
+    with pytest.raises(UnknownTypeError, match='nope_msgs'):
+        message_definition(typestore, 'nope_msgs/msg/Nothing')
+
+
+def test_h4_type_hashes_match_rosidl(typestore):
+    """The hash in the bag is the one rosidl computed for the installed interfaces."""
+    import json
+    from pathlib import Path
+
+    share = Path(__file__).resolve().parents[2] / 'install' / 'h4_interfaces' / 'share'
+    found = sorted((share / 'h4_interfaces' / 'msg').glob('*.json'))
+    if not found:
+        pytest.skip('h4_interfaces is not built')
+    for path in found:
+        name = f'h4_interfaces/msg/{path.stem}'
+        hashes = {h['type_name']: h['hash_string']
+                  for h in json.loads(path.read_text())['type_hashes']}
+        assert message_definition(typestore, name)[1] == hashes[name]
