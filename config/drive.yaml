@@ -11,6 +11,7 @@
     arm_inertia_factor: 1.05            # true plant / nominal model (dimensionless)
     extra_viscous_friction: 0.02        # friction the nominal model lacks (N m s/rad)
     extra_coulomb_friction: 0.10        # friction the nominal model lacks (N m)
+    brake: true                         # holding brakes while the torque is off
     rt_priority: 0                      # SCHED_FIFO priority of the physics thread, 0 = none
     spin_window: 0.00005                # busy-wait before each deadline (s)
     lock_memory: false                  # mlockall at start

@@ -88,9 +88,10 @@ if [ "${#changed[@]}" -eq 0 ]; then
 fi
 mkdir -p log
 say "colcon build: ${changed[*]} (and what depends on them)"
-# The venv prefix is on CMAKE_PREFIX_PATH for the build; it is no colcon workspace, so it is
-# kept off AMENT_PREFIX_PATH here (colcon would warn that it has no local_setup files).
-if ! AMENT_PREFIX_PATH= colcon --log-base log build --event-handlers console_direct- console_cohesion- \
+# The venv prefix is on AMENT_PREFIX_PATH and CMAKE_PREFIX_PATH (env.sh): rosidl finds its
+# type supports through the ament index. (colcon notes in the log that the venv has no
+# local_setup files: it is an underlay made by pip, not by colcon.)
+if ! colcon --log-base log build --event-handlers console_direct- console_cohesion- \
         --packages-above "${changed[@]}" \
         --cmake-args -DPython3_EXECUTABLE="$venv/bin/python" -DBUILD_TESTING=OFF >log/h4-build.txt 2>&1; then
     tail -n 40 log/h4-build.txt >&2

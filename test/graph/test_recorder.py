@@ -20,12 +20,12 @@ ENC = 'h4_interfaces/msg/EncoderCounts'
 def wait_until_recording(graph, proc, topic=TOPIC, timeout=15.0):
     """Wait for the heartbeat's topic and for the recorder's subscription to it."""
     graph.wait_for_topics([topic])
-    graph.spin_until(
-        lambda: f'recording {topic}' in proc.log()
-        and any(s.node_name == 'recorder' for s in graph.node.get_subscriptions_info_by_topic(topic)),
-        timeout,
-        f'the recorder subscribing to {topic}',
-    )
+
+    def subscribed():
+        subs = graph.node.get_subscriptions_info_by_topic(topic)
+        return f'recording {topic}' in proc.log() and any(s.node_name == 'recorder' for s in subs)
+
+    graph.spin_until(subscribed, timeout, f'the recorder subscribing to {topic}')
 
 
 def record_seconds(graph, seconds):

@@ -12,21 +12,25 @@ import pytest
 pytest.importorskip('rosbags')
 pytest.importorskip('matplotlib')
 
-from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
+from rosbags.rosbag2 import StoragePlugin, Writer
 
-from h4_control.analysis import BagError, MissingTopicError  # noqa: E402
-from h4_control.analysis.bag import read_bag  # noqa: E402
-from h4_control.analysis.cli import main as analyze_main  # noqa: E402
-from h4_control.analysis.moves import (  # noqa: E402
+from h4_control.analysis import BagError, MissingTopicError
+from h4_control.analysis.bag import read_bag
+from h4_control.analysis.cli import main as analyze_main
+from h4_control.analysis.moves import (
     PAPER_TYPICAL_MOVE,
     G,
     analyze_moves,
     local_poly_derivatives,
     moving_intervals,
 )
-from h4_control.analysis.report import analyze, write_report  # noqa: E402
-from h4_control.analysis.typestore import h4_typestore  # noqa: E402
+from h4_control.analysis.report import analyze, write_report
+from h4_control.analysis.typestore import h4_typestore, new_message
 
+STATE = 'h4_interfaces/msg/ControllerState'
+ENC = 'h4_interfaces/msg/EncoderCounts'
+LOOP = 'h4_interfaces/msg/LoopStats'
+TIME = 'builtin_interfaces/msg/Time'
 PERIOD = 0.001  # s
 T0_NS = 1_700_000_000_000_000_000
 IDLE, MOVING, HOLDING = 1, 2, 3
@@ -72,8 +76,10 @@ def trajectory(t):
         err[:, :3] += bump[:, None] * POS_ERR * ERR_DIR
         err[:, 3] += bump * THETA_ERR
         d = (b - a)[:3]
-        v_m += np.where(inside[:, None], ds[:, None] * d / dur, 0.0) + dbump[:, None] * POS_ERR * ERR_DIR
-        a_m += np.where(inside[:, None], dds[:, None] * d / dur**2, 0.0) + ddbump[:, None] * POS_ERR * ERR_DIR
+        v_m += np.where(inside[:, None], ds[:, None] * d / dur, 0.0)
+        v_m += dbump[:, None] * POS_ERR * ERR_DIR
+        a_m += np.where(inside[:, None], dds[:, None] * d / dur**2, 0.0)
+        a_m += ddbump[:, None] * POS_ERR * ERR_DIR
     return x_d, err, mode, v_m, a_m
 
 
@@ -97,36 +103,32 @@ def write_state_bag(path, *, state=True, encoders=True, loop_stats=True, quantum
     lateness = rng.uniform(0.0, 60e-6, n)  # s; the stamps jitter, the cycles do not
     stamps = T0_NS + (t * 1e9).astype(np.int64) + (lateness * 1e9).astype(np.int64)
 
-    types = typestore.types
-    Time = types['builtin_interfaces/msg/Time']
-    CS = types['h4_interfaces/msg/ControllerState']
-    EC = types['h4_interfaces/msg/EncoderCounts']
-    LS = types['h4_interfaces/msg/LoopStats']
-
     def stamp(ns):
-        return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+        return new_message(typestore, TIME, sec=int(ns // 1_000_000_000),
+                           nanosec=int(ns % 1_000_000_000))
+
+    def cdr(msgtype, **fields):
+        return typestore.serialize_cdr(new_message(typestore, msgtype, **fields), msgtype)
 
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        c_state = writer.add_connection('/h4/state', CS.__msgtype__, typestore=typestore)
-        c_enc = writer.add_connection('/h4/drive/encoders', EC.__msgtype__, typestore=typestore)
-        c_ls = writer.add_connection('/h4/loop_stats', LS.__msgtype__, typestore=typestore)
+        c_state = writer.add_connection('/h4/state', STATE, typestore=typestore)
+        c_enc = writer.add_connection('/h4/drive/encoders', ENC, typestore=typestore)
+        c_ls = writer.add_connection('/h4/loop_stats', LOOP, typestore=typestore)
         for i in range(n):
             ns = int(stamps[i])
             if state:
-                msg = CS(stamp=stamp(ns), cycle=int(cycle[i]) + 1000, mode=int(mode[i]),
-                         q=q[i], q_desired=q_d[i], qd=np.zeros(4), qd_desired=np.zeros(4),
-                         x=x[i], x_desired=x_d[i], voltage=np.zeros(4),
-                         lateness=float(lateness[i]), compute_time=150e-6)
-                writer.write(c_state, ns + 200_000, typestore.serialize_cdr(msg, CS.__msgtype__))
+                data = cdr(STATE, stamp=stamp(ns), cycle=int(cycle[i]) + 1000,
+                           mode=int(mode[i]), q=q[i], q_desired=q_d[i], x=x[i],
+                           x_desired=x_d[i], lateness=float(lateness[i]), compute_time=150e-6)
+                writer.write(c_state, ns + 200_000, data)
             if encoders and i != 500:  # one encoder sample lost
-                msg = EC(stamp=stamp(ns), seq=i, counts=np.zeros(4, dtype=np.int64),
-                         command_seq=max(i - 1, 0), status=1)
-                writer.write(c_enc, ns + 100_000, typestore.serialize_cdr(msg, EC.__msgtype__))
+                data = cdr(ENC, stamp=stamp(ns), seq=i, command_seq=max(i - 1, 0), status=1)
+                writer.write(c_enc, ns + 100_000, data)
             if loop_stats and i % 500 == 499:
-                msg = LS(stamp=stamp(ns), cycles=i + 1, overruns=0, period=PERIOD,
-                         lateness_p50=30e-6, lateness_p99=59e-6, lateness_max=60e-6,
-                         compute_p50=150e-6, compute_p99=150e-6, compute_max=150e-6)
-                writer.write(c_ls, ns, typestore.serialize_cdr(msg, LS.__msgtype__))
+                data = cdr(LOOP, stamp=stamp(ns), cycles=i + 1, period=PERIOD,
+                           lateness_p50=30e-6, lateness_p99=59e-6, lateness_max=60e-6,
+                           compute_p50=150e-6, compute_p99=150e-6, compute_max=150e-6)
+                writer.write(c_ls, ns, data)
     return path
 
 
@@ -143,7 +145,7 @@ def moves(bag):
 def truth_peaks(t_s, dur):
     """Exact peak |v| and |a| of the desired and the measured pose during one move."""
     t = np.linspace(t_s, t_s + dur, 20001)[:-1]
-    x_d, _, _, v_m, a_m = trajectory(t)
+    _, _, _, v_m, a_m = trajectory(t)
     s_peak = 1.875 / dur  # max ds/dt
     a_peak = 10 / math.sqrt(3) / dur**2  # max d2s/dt2
     for a, b in ((m[2], m[3]) for m in MOVES if m[0] == t_s):
@@ -274,7 +276,8 @@ def test_errors_are_typed(tmp_path):
     with pytest.raises(BagError, match='not found'):
         read_bag(tmp_path / 'missing')
     data = read_bag(write_state_bag(tmp_path / 'enc_only', state=False, loop_stats=False))
-    assert data.state is not None and data.state.t.size == 0
+    assert data.state is not None
+    assert data.state.t.size == 0
     assert data.encoders.seq.size > 0
     with pytest.raises(MissingTopicError, match='/h4/state'):
         analyze(data)
@@ -282,12 +285,8 @@ def test_errors_are_typed(tmp_path):
 
 def test_a_topic_of_the_wrong_type_is_refused(tmp_path):
     typestore = h4_typestore()
-    EC = typestore.types['h4_interfaces/msg/EncoderCounts']
-    Time = typestore.types['builtin_interfaces/msg/Time']
     with Writer(tmp_path / 'wrong', version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        conn = writer.add_connection('/h4/state', EC.__msgtype__, typestore=typestore)
-        msg = EC(stamp=Time(sec=1, nanosec=0), seq=0, counts=np.zeros(4, dtype=np.int64),
-                 command_seq=0, status=0)
-        writer.write(conn, 1, typestore.serialize_cdr(msg, EC.__msgtype__))
+        conn = writer.add_connection('/h4/state', ENC, typestore=typestore)
+        writer.write(conn, 1, typestore.serialize_cdr(new_message(typestore, ENC, seq=1), ENC))
     with pytest.raises(BagError, match='expected h4_interfaces/msg/ControllerState'):
         read_bag(tmp_path / 'wrong')

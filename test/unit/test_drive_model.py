@@ -66,16 +66,34 @@ def test_holds_under_gravity_torques_only_when_commanded(drive: DriveModel) -> N
         sample = drive.step(DT)
         assert sample.status == S.ENABLED
     assert np.abs(sample.q - q0).max() < 1e-4
-    # Torque off: it falls (the nacelle goes down, away from the start).
-    drive.command(volts, enable=False, seq=100)
+    # Torque off without brakes: it falls (the nacelle goes down, away from the start).
+    unbraked = DriveModel(drive.robot, drive.factors, DriveConfig(brake=False))
+    unbraked.command(volts, enable=False, seq=100)
     for _ in range(50):
-        sample = drive.step(DT)
+        sample = unbraked.step(DT)
     assert sample.status == S(0)
     assert sample.x[2] < drive.config.initial_pose[2] - 0.005
     np.testing.assert_array_equal(sample.torque, 0.0)
 
 
-def test_torque_off_fall_ends_on_the_stops(robot: RobotModel, drive: DriveModel) -> None:
+def test_brakes_hold_the_joints_while_torque_is_off(drive: DriveModel) -> None:
+    volts = hold_voltages(drive)
+    for k in range(50):  # move a little, then switch the torque off while moving
+        drive.command([v * 1.3 for v in volts], enable=True, seq=k)
+        drive.step(DT)
+    assert np.abs(drive.state()[1]).max() > 0.01
+    drive.command(volts, enable=False, seq=50)
+    held = drive.step(DT)
+    for _ in range(100):
+        sample = drive.step(DT)
+    np.testing.assert_array_equal(sample.q, held.q)
+    np.testing.assert_array_equal(sample.qd, 0.0)
+    np.testing.assert_array_equal(sample.torque, 0.0)
+    assert sample.status == S(0)
+
+
+def test_torque_off_fall_ends_on_the_stops(robot: RobotModel) -> None:
+    drive = DriveModel(robot, config=DriveConfig(brake=False))
     for _ in range(1500):
         sample = drive.step(DT)
     assert np.all(np.isfinite(sample.q))
@@ -108,7 +126,7 @@ def energy_drift(robot: RobotModel, rate: float) -> tuple[float, float]:
 
     Returns the largest energy error and the largest kinetic energy (J).
     """
-    config = DriveConfig(stop_stiffness=0.0, substep_rate=rate)
+    config = DriveConfig(stop_stiffness=0.0, substep_rate=rate, brake=False)
     model = DriveModel(frictionless(robot), PlantFactors.identity(), config)
     model.reset(model.state()[0], np.array([2.0, -1.5, 1.0, 2.5]))
     e0 = energy(model)
@@ -422,3 +440,20 @@ def test_true_plant_differs_from_nominal(robot: RobotModel) -> None:
     q, _, x, _ = model.state()
     assert model.dynamics.nacelle_mass > nominal.nacelle_mass
     assert not np.allclose(model.dynamics.mass_matrix(q, x), nominal.mass_matrix(q, x))
+
+
+def test_a_long_step_turns_the_torque_off_when_the_watchdog_expires(drive: DriveModel) -> None:
+    volts = [3.0, 3.0, 3.0, 3.0]  # accelerating, so torque on versus off shows in the motion
+    drive.command(volts, enable=True, seq=1)
+    drive.step(DT)
+    drive.command(volts, enable=True, seq=2)  # last command at t = 1 ms
+    long_step = drive.step(0.030)  # a stalled caller: the watchdog expires 20 ms into it
+    assert long_step.status & S.WATCHDOG
+    other = DriveModel(drive.robot)
+    other.command(volts, enable=True, seq=1)
+    other.step(DT)
+    other.command(volts, enable=True, seq=2)
+    part = other.step(0.020)  # until the expiry, torque still on
+    assert not part.status & S.WATCHDOG
+    rest = other.step(0.010)
+    np.testing.assert_allclose(rest.q, long_step.q, atol=1e-9)

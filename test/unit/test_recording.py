@@ -9,14 +9,15 @@ import pytest
 
 pytest.importorskip('rosbags')
 
-from rosbags.highlevel import AnyReader  # noqa: E402
+from rosbags.highlevel import AnyReader
 
-from h4_control.analysis import BagExistsError, RecordingError, UnknownTypeError  # noqa: E402
-from h4_control.analysis.recording import DEFAULT_TOPICS, BagSink, TopicSelection  # noqa: E402
-from h4_control.analysis.typestore import (  # noqa: E402
+from h4_control.analysis import BagExistsError, RecordingError, UnknownTypeError
+from h4_control.analysis.recording import DEFAULT_TOPICS, BagSink, TopicSelection
+from h4_control.analysis.typestore import (
     ensure_registered,
     h4_typestore,
     message_definition,
+    new_message,
 )
 
 ENC = 'h4_interfaces/msg/EncoderCounts'
@@ -28,10 +29,8 @@ def typestore():
 
 
 def encoder_bytes(typestore, seq):
-    types = typestore.types
-    msg = types[ENC](stamp=types['builtin_interfaces/msg/Time'](sec=seq, nanosec=0), seq=seq,
-                     counts=np.array([seq, -seq, 0, 1], dtype=np.int64), command_seq=seq,
-                     status=1)
+    msg = new_message(typestore, ENC, seq=seq, command_seq=seq, status=1,
+                      counts=np.array([seq, -seq, 0, 1], dtype=np.int64))
     return bytes(typestore.serialize_cdr(msg, ENC))
 
 
@@ -70,7 +69,8 @@ def test_sink_writes_every_message_from_several_threads(tmp_path, typestore):
 
 def test_an_empty_bag_is_still_a_bag(tmp_path):
     report = BagSink(tmp_path / 'empty').close()
-    assert report.complete and report.received == 0
+    assert report.complete
+    assert report.received == 0
     with AnyReader([tmp_path / 'empty']) as reader:
         assert reader.message_count == 0
         assert reader.start_time > 1_000_000_000_000_000_000  # when it was opened, not 2**63
@@ -125,10 +125,21 @@ def test_types_are_found_with_their_dependencies(tmp_path, typestore):
     assert digest.startswith('RIHS01_')
 
     (msg_dir / 'Broken.msg').write_text('demo_msgs/Missing m\n')
-    with pytest.raises(UnknownTypeError, match="'demo_msgs/msg/Missing'.*used by"):
+    with pytest.raises(UnknownTypeError, match=r"'demo_msgs/msg/Missing'.*used by"):
         ensure_registered(typestore, 'demo_msgs/msg/Broken', find)
     with pytest.raises(UnknownTypeError, match='nope_msgs'):
         message_definition(typestore, 'nope_msgs/msg/Nothing')
+
+
+def test_new_message_fills_every_field(typestore):
+    msg = new_message(typestore, 'h4_interfaces/msg/ControllerState', cycle=7)
+    assert msg.cycle == 7
+    assert msg.q.shape == (4,)
+    assert msg.stamp.sec == 0
+    data = typestore.serialize_cdr(msg, 'h4_interfaces/msg/ControllerState')
+    assert typestore.deserialize_cdr(data, 'h4_interfaces/msg/ControllerState').cycle == 7
+    with pytest.raises(UnknownTypeError, match='no field'):
+        new_message(typestore, ENC, nonsense=1)
 
 
 def test_h4_type_hashes_match_rosidl(typestore):

@@ -28,7 +28,9 @@ joint *leaves* its ``motors.joint_limits`` range: edge-triggered, so the drive c
 re-enabled while a joint is still outside to bring it back) and BAD_COMMAND are latched and
 turn the torque off. A latched fault clears only when a command with ``enable = false`` is
 followed by one with ``enable = true``. ``enable = false`` turns the torque off without a
-fault. ENABLED is set while torque is applied. With the torque off the robot falls under
+fault. ENABLED is set while torque is applied. With the torque off, holding brakes keep the
+joints where they are (``DriveConfig.brake``, default on, as on most industrial arms);
+without them (``brake=False``) the robot falls under
 gravity onto its stops, as the real one would.
 
 Integration (per tick of ``dt``, ``n = ceil(dt * substep_rate)`` substeps of ``h = dt/n``):
@@ -122,6 +124,9 @@ class DriveConfig:
         stop_stiffness: stiffness of the stops (N·m/rad); 0 removes them.
         stop_damping: damping of the stops while in contact (N·m·s/rad).
         constraint_rate: Baumgarte rate omega that keeps the state on the constraints (1/s).
+        brake: holding brakes on the motor shafts, engaged whenever the torque is off (an
+            ideal brake: the joints stop and stay where they are); False lets the robot fall
+            onto its stops under gravity.
     """
 
     substep_rate: float = 10_000.0
@@ -133,6 +138,7 @@ class DriveConfig:
     stop_stiffness: float = 2000.0
     stop_damping: float = 10.0
     constraint_rate: float = 1000.0
+    brake: bool = True
 
     def __post_init__(self) -> None:
         """Validate every field (ParameterError naming the field, value and unit)."""
@@ -396,9 +402,17 @@ class DriveModel:
         if not (math.isfinite(dt) and dt > 0.0):
             msg = f"drive step dt must be a finite positive time, got {dt!r} s"
             raise ParameterError(msg)
-        n = max(1, math.ceil(dt / self._max_substep - 1e-9))
-        self._integrate(n, dt / n, self.torque_on)
-        self._t_ns += round(dt * 1e9)
+        dt_ns = round(dt * 1e9)
+        # A step longer than the watchdog's remaining time (a stalled caller) is split where
+        # the watchdog expires, so the torque goes off at that instant, not at the step's end.
+        expiry_ns = self._last_command_ns + self._watchdog_ns + 1
+        self._overspeed = False
+        if self.torque_on and self._t_ns < expiry_ns < self._t_ns + dt_ns:
+            first_ns = expiry_ns - self._t_ns
+            self._advance(first_ns)
+            self._check_faults()
+            dt_ns -= first_ns
+        self._advance(dt_ns)
         self._check_faults()
         return DriveSample(
             t=self._t_ns * 1e-9,
@@ -410,6 +424,20 @@ class DriveModel:
             x=np.array(self._x),
             torque=np.array(self._torque_out),
         )
+
+    def _advance(self, dt_ns: int) -> None:
+        """Integrate ``dt_ns`` (ns) under the held command (brakes hold while torque is off)."""
+        dt = dt_ns * 1e-9
+        n = max(1, math.ceil(dt / self._max_substep - 1e-9))
+        if self.torque_on or not self.config.brake:
+            overspeed = self._overspeed
+            self._integrate(n, dt / n, self.torque_on)
+            self._overspeed |= overspeed
+        else:  # holding brakes engaged: at rest where the torque went off
+            self._qd = [0.0, 0.0, 0.0, 0.0]
+            self._xd = [0.0, 0.0, 0.0, 0.0]
+            self._torque_out = [0.0, 0.0, 0.0, 0.0]
+        self._t_ns += dt_ns
 
     def _check_faults(self) -> None:
         """Latch the watchdog and over-travel faults at the end of a tick."""

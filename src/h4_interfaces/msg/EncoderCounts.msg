@@ -13,4 +13,6 @@ builtin_interfaces/Time stamp
 uint64 seq
 int64[4] counts           # 654000 per revolution, 0 at q = 0
 uint64 command_seq        # seq of the last DriveCommand applied
+# When the drive received that command (system clock): with stamp, the command's age.
+builtin_interfaces/Time command_received
 uint8 status              # bit set of STATUS_*

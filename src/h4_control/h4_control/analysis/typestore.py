@@ -13,6 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.base import Nodetype
 
@@ -29,6 +30,7 @@ __all__ = [
     "ensure_registered",
     "h4_typestore",
     "message_definition",
+    "new_message",
     "register_msg_dir",
 ]
 
@@ -177,3 +179,60 @@ def message_definition(typestore: Typestore, msgtype: str) -> tuple[str, str]:
     except Exception as err:  # rosbags raises TypesysError / KeyError for unknown types
         msg = f'cannot build the message definition of {msgtype!r}: {err}'
         raise UnknownTypeError(msg) from None
+
+
+_BASE_DEFAULTS: dict[str, Any] = {'bool': False, 'string': '', 'wstring': ''}
+_NUMPY_TYPES = {
+    'bool': np.bool_, 'byte': np.uint8, 'char': np.uint8, 'octet': np.uint8,
+    'int8': np.int8, 'uint8': np.uint8, 'int16': np.int16, 'uint16': np.uint16,
+    'int32': np.int32, 'uint32': np.uint32, 'int64': np.int64, 'uint64': np.uint64,
+    'float32': np.float32, 'float64': np.float64,
+}
+
+
+def _default(typestore: Typestore, desc: Any) -> Any:
+    kind, rest = desc
+    if kind == Nodetype.BASE:
+        name = rest[0]
+        return _BASE_DEFAULTS.get(name, 0.0 if name.startswith('float') else 0)
+    if kind == Nodetype.NAME:
+        return new_message(typestore, rest)
+    (sub_kind, sub_rest), length = rest
+    if kind == Nodetype.ARRAY and sub_kind == Nodetype.BASE and sub_rest[0] in _NUMPY_TYPES:
+        return np.zeros(length, dtype=_NUMPY_TYPES[sub_rest[0]])
+    if kind == Nodetype.ARRAY:
+        return [_default(typestore, rest[0]) for _ in range(length)]
+    if sub_kind == Nodetype.BASE and sub_rest[0] in _NUMPY_TYPES:
+        return np.zeros(0, dtype=_NUMPY_TYPES[sub_rest[0]])
+    return []
+
+
+def new_message(typestore: Typestore, msgtype: str, **fields: Any) -> Any:
+    """Build a rosbags message of ``msgtype``, every field not given at its zero value.
+
+    Args:
+        typestore: a store that knows ``msgtype`` and the types it uses.
+        msgtype: ``pkg/msg/Name``.
+        **fields: values of some fields (the others are 0, '', False, zero arrays, []).
+
+    Returns:
+        A message object that ``typestore.serialize_cdr(msg, msgtype)`` serializes.
+
+    Raises:
+        UnknownTypeError: ``msgtype`` is not in the store, or a field name is not one of it.
+
+    >>> ts = h4_typestore()
+    >>> new_message(ts, 'h4_interfaces/msg/DriveCommand', seq=3).seq
+    3
+    """
+    if msgtype not in typestore.fielddefs:
+        msg = f'{msgtype!r} is not in the typestore'
+        raise UnknownTypeError(msg)
+    _consts, field_defs = typestore.fielddefs[msgtype]
+    unknown = set(fields) - {name for name, _ in field_defs}
+    if unknown:
+        msg = f'{msgtype} has no field(s) {", ".join(sorted(unknown))}'
+        raise UnknownTypeError(msg)
+    values = {name: fields[name] if name in fields else _default(typestore, desc)
+              for name, desc in field_defs}
+    return typestore.types[msgtype](**values)

@@ -72,6 +72,8 @@ PARAMETERS = (
     ParamSpec('extra_coulomb_friction', _FACTORS.extra_coulomb,
               'Coulomb friction the nominal model lacks, per joint (N m)', 0.0, 5.0,
               read_only=True),
+    ParamSpec('brake', True, 'holding brakes engaged while the torque is off (false: it falls)',
+              read_only=True),
     ParamSpec('rt_priority', 0, 'SCHED_FIFO priority of the physics thread (0 = none)', 0, 98,
               read_only=True),
     ParamSpec('spin_window', 50e-6, 'busy-wait before each deadline (s)', 0.0, 500e-6,
@@ -118,6 +120,7 @@ class Drive(Node):
             substep_rate=p['substep_rate'],
             watchdog_timeout=p['watchdog_timeout'],
             initial_pose=tuple(p['initial_pose']),
+            brake=p['brake'],
         )
         self._model = DriveModel(robot, factors, config)
         self._events: collections.deque[tuple[int, int]] = collections.deque(maxlen=64)
@@ -205,8 +208,11 @@ class Drive(Node):
         taken = take_latest(self._command_sub)  # the I/O board's input register
         if taken is not None:
             c, received_ns = taken
-            arrival = max(received_ns - self._rt_clock_offset_ns - self._rt_t0_ns, 0) * 1e-9
-            self._model.command(c.voltage, c.enable, c.seq, min(arrival, self._model.t))
+            arrival_ns = received_ns - self._rt_clock_offset_ns - self._rt_t0_ns
+            t_ns = min(max(arrival_ns, 0), deadline_ns - self._rt_t0_ns)
+            self._model.command(c.voltage, c.enable, c.seq, t_ns * 1e-9)
+            received = self._msg.command_received
+            received.sec, received.nanosec = divmod(received_ns, 1_000_000_000)
         sample = self._model.step((deadline_ns - prev) * 1e-9)
 
         msg = self._msg

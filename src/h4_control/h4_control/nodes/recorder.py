@@ -1,11 +1,18 @@
 """The ``recorder`` node: records the h4 graph into a rosbag2 bag (MCAP storage).
 
 ``ros2 run h4_control recorder`` starts ``/h4/recorder``. Every 0.5 s it looks at the graph
-and subscribes to each new topic that ``topics`` selects and that has a publisher, taking
-messages raw (CDR bytes, not deserialised) and handing them with their receive time to a
-:class:`~h4_control.analysis.recording.BagSink`, whose writer thread does the disk I/O.
-On SIGINT or SIGTERM, or after ``max_duration``, it writes every queued message, closes the
-bag and logs, per topic, how many messages it received and wrote.
+and subscribes to each new topic that ``topics`` selects and that has a publisher. Messages
+are taken raw (CDR bytes, not deserialised) and handed with their receive time (the
+middleware's, ns) to a :class:`~h4_control.analysis.recording.BagSink`, whose writer thread
+does the disk I/O. On SIGINT or SIGTERM, or after ``max_duration``, it takes what is still
+waiting in the subscriptions, writes every queued message, closes the bag and logs, per
+topic, how many messages it received and wrote.
+
+Taking: an rclpy executor dispatches one message per wake-up, at a cost far above that of a
+take, and would fall behind a graph with several 1 kHz topics. The subscriptions are therefore
+in a :class:`~h4_control.nodes.polled.PolledGroup` (never in the executor's wait set) and a
+100 Hz timer takes everything waiting on each of them; the DDS reader queues (``QOS_DEPTH``)
+hold what arrives in between.
 
 Parameters (read-only once started):
     output (string): bag directory to create; '' = ``bags/<UTC start, YYYYmmddTHHMMSSZ>``
@@ -23,6 +30,7 @@ from __future__ import annotations
 
 import importlib
 import math
+import threading
 import time
 from datetime import UTC, datetime
 from pathlib import Path
@@ -46,6 +54,7 @@ from h4_control import names
 from h4_control.analysis.errors import RecordingError, UnknownTypeError
 from h4_control.analysis.recording import DEFAULT_TOPICS, BagSink, TopicSelection
 from h4_control.analysis.typestore import ensure_registered, h4_typestore, message_definition
+from h4_control.nodes.polled import PolledGroup
 from h4_control.nodes.runner import run_node
 
 if TYPE_CHECKING:
@@ -54,8 +63,9 @@ if TYPE_CHECKING:
     from rclpy.topic_endpoint_info import TopicEndpointInfo
 
 DISCOVERY_PERIOD = 0.5  # s, how often the graph is searched for new topics
+TAKE_PERIOD = 0.01  # s, how often the subscriptions are emptied
 PROGRESS_PERIOD = 10.0  # s, how often a progress line is logged
-QOS_DEPTH = 2000  # messages kept per topic while the executor is busy (2 s at 1 kHz)
+QOS_DEPTH = 2000  # messages a subscription holds between takes (2 s of a 1 kHz topic)
 
 
 def default_output(now: datetime | None = None) -> Path:
@@ -141,7 +151,9 @@ class Recorder(Node):
         self._recorded: dict[str, Any] = {}
         self._ignored: set[str] = set()
         self._closed = False
-        self._sub_group = MutuallyExclusiveCallbackGroup()
+        self._take_lock = threading.Lock()
+        self._polled = PolledGroup()
+        self._take_group = MutuallyExclusiveCallbackGroup()
         self._graph_group = MutuallyExclusiveCallbackGroup()
         self._last_progress = time.monotonic()
 
@@ -151,6 +163,9 @@ class Recorder(Node):
         )
         self._discover_timer = self.create_timer(
             DISCOVERY_PERIOD, self._discover_cb, callback_group=self._graph_group
+        )
+        self._take_timer = self.create_timer(
+            TAKE_PERIOD, self._take_cb, callback_group=self._take_group
         )
         if max_duration > 0.0:
             self._stop_timer = self.create_timer(
@@ -189,22 +204,35 @@ class Recorder(Node):
             self.get_logger().error(f'not recording {topic}: {err}')
             return
         same_type = [p for p in publishers if p.topic_type == msgtype] or list(publishers)
-        self._sink.add_topic(topic, msgtype, msgdef, type_hash,
-                             [offered_qos(p) for p in same_type])
-        sink = self._sink
-
-        def callback(data: bytes, info: dict[str, int]) -> None:
-            sink.put(topic, info.get('received_timestamp') or time.time_ns(), data)
-
+        try:
+            self._sink.add_topic(topic, msgtype, msgdef, type_hash,
+                                 [offered_qos(p) for p in same_type])
+        except RecordingError:  # closed meanwhile: shutting down
+            return
         qos = subscription_qos(same_type)
         self._recorded[topic] = self.create_subscription(
-            msg_class, topic, callback, qos,
-            raw=True, callback_group=self._sub_group,
+            msg_class, topic, _never_called, qos, raw=True, callback_group=self._polled
         )
         self.get_logger().info(
             f'recording {topic} ({msgtype}, {qos.reliability.name.lower()}, '
             f'{qos.durability.name.lower()})'
         )
+
+    # --- taking ----------------------------------------------------------------------
+    def _take_cb(self) -> None:
+        with self._take_lock:
+            if not self._closed:
+                self._take_all()
+
+    def _take_all(self) -> None:
+        """Queue every message waiting on every subscription (caller holds the lock)."""
+        sink = self._sink
+        now = time.time_ns
+        for topic, sub in list(self._recorded.items()):
+            with sub.handle:
+                while (taken := sub.handle.take_message(sub.msg_type, True)) is not None:
+                    data, info = taken
+                    sink.put(topic, info.get('received_timestamp') or now(), data)
 
     @staticmethod
     def _msg_class(msgtype: str) -> type:
@@ -231,9 +259,15 @@ class Recorder(Node):
 
     def close(self) -> None:
         """Stop recording: write every queued message, close the bag, log the counts."""
-        if self._closed:
-            return
-        self._closed = True
+        with self._take_lock:
+            if self._closed:
+                return
+            self._closed = True
+            try:
+                self._take_all()  # what arrived since the last take
+            except Exception as err:  # the middleware may be gone already
+                rclpy.logging.get_logger(f'{self.get_logger().name}.bag').warning(
+                    f'last take failed: {err}')
         report = self._sink.close()
         # The context is shut down by now: log to the console only (rosout is gone).
         log = rclpy.logging.get_logger(f'{self.get_logger().name}.bag')
@@ -247,6 +281,10 @@ class Recorder(Node):
             log.info(summary)
         else:
             log.error(summary + (f'; {report.error}' if report.error else '; messages lost'))
+
+
+def _never_called(_msg: object) -> None:
+    """Callback of the polled subscriptions (no executor runs it)."""
 
 
 def main(args: Sequence[str] | None = None) -> int:
