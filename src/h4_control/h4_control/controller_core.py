@@ -120,7 +120,9 @@ class Mode(IntEnum):
 
 _ENABLED = (Mode.IDLE, Mode.MOVING, Mode.HOLDING)
 
-_FAULT_BITS = (DriveStatus.WATCHDOG, DriveStatus.OVERTRAVEL, DriveStatus.BAD_COMMAND)
+_FAULT_BITS = (DriveStatus.WATCHDOG, DriveStatus.OVERTRAVEL, DriveStatus.BAD_COMMAND,
+               DriveStatus.OVERSPEED)
+_ENABLED_BIT = int(DriveStatus.ENABLED)
 
 
 @dataclass(frozen=True)
@@ -381,6 +383,7 @@ class ControllerCore:
         self._move_slot: LatestValue[_MoveOrder] = LatestValue()
         self._stop_slot: LatestValue[_StopOrder] = LatestValue()
         self._gains_slot: LatestValue[_GainsOrder] = LatestValue()
+        self._posted = 0  # sequence number of the newest order written to a slot
         nan4 = np.full(4, np.nan)
         self._snapshot_slot: LatestValue[CoreSnapshot] = LatestValue(CoreSnapshot(
             cycle=-1, mode=Mode.DISABLED, q=nan4, q_desired=nan4, qd=nan4, qd_desired=nan4,
@@ -404,6 +407,11 @@ class ControllerCore:
         self.rt_fk_error = ""
         self.rt_status = 0
         self.rt_seen = {"enable": 0, "move": 0, "stop": 0, "gains": 0}
+        self.rt_posted_seen = 0
+        mask = int(DriveStatus.WATCHDOG | DriveStatus.OVERTRAVEL | DriveStatus.BAD_COMMAND)
+        if cfg.overspeed_fault:
+            mask |= int(DriveStatus.OVERSPEED)
+        self._fault_mask = mask
         self.rt_ack = 0
         self.rt_hold_q = np.zeros(4)
         self.rt_hold_x = np.zeros(4)
@@ -522,6 +530,7 @@ class ControllerCore:
         track = self._prepare(plan.table, braking=False)
         self._last_move = (seq, track)
         self._move_slot.write(_MoveOrder(seq, snap.hold_id, track))
+        self._posted = seq
         space_name = Space(plan.space).name.lower()
         minimum = "" if math.isnan(plan.min_duration) else f" (fastest: {plan.min_duration:.3f} s)"
         msg = (f"accepted: {space_name} move of {plan.duration:.3f} s{minimum}, peak "
@@ -585,6 +594,7 @@ class ControllerCore:
                 seq = self._next_seq()
                 self._stop_slot.write(_StopOrder(seq, move_id, switch,
                                                  self._prepare(plan.table, braking=True)))
+                self._posted = seq
                 note = f"; {plan.message}" if plan.message else ""
                 msg = (f"stopping: brake of {plan.duration:.3f} s starting in "
                        f"{(switch - now) * cfg.period:.3f} s (cycle {switch}){note}")
@@ -621,6 +631,7 @@ class ControllerCore:
         if not on:
             seq = self._next_seq()
             self._enable_slot.write(_EnableOrder(seq, False))
+            self._posted = seq
             self._wait_taken(seq)
             return True, "disabled: zero voltage, drive enable false"
         busy = self._not_taken()
@@ -636,6 +647,7 @@ class ControllerCore:
                            f"{cfg.stale_limit} cycles)")
         seq = self._next_seq()
         self._enable_slot.write(_EnableOrder(seq, True))
+        self._posted = seq
         cleared = f"; cleared faults: {'; '.join(snap.faults)}" if snap.faults else ""
         if cfg.order_timeout <= 0.0:
             return True, f"enabling: holding the measured pose from the next cycle{cleared}"
@@ -661,7 +673,9 @@ class ControllerCore:
             raise ParameterError(msg)
         with self._exec_lock:
             self._gains = gains
-            self._gains_slot.write(_GainsOrder(self._next_seq(), gains))
+            seq = self._next_seq()
+            self._gains_slot.write(_GainsOrder(seq, gains))
+            self._posted = seq
 
     # ================================================================== real-time side
 
@@ -761,6 +775,9 @@ class ControllerCore:
         return order
 
     def _rt_orders(self, c: int) -> None:
+        posted = self._posted
+        if posted == self.rt_posted_seen:
+            return  # no new order: the slots are not even looked at
         enable = self._rt_take(self._enable_slot, "enable")
         if enable is not None:
             self._rt_enable_order(enable.on, c)  # type: ignore[attr-defined]
@@ -775,6 +792,9 @@ class ControllerCore:
         if stop is not None and self.rt_mode == Mode.MOVING:
             if stop.move_id == self.rt_track_id:  # type: ignore[attr-defined]
                 self.rt_stop = stop  # type: ignore[assignment]
+        # A slot read fails only while the executor writes it, and then ``_posted`` changes
+        # after the write, so the slots are polled again; a move waits while enable is low.
+        self.rt_posted_seen = posted if self.rt_low_left == 0 else -1
 
     def _rt_enable_order(self, on: bool, c: int) -> None:
         if not on:
@@ -844,13 +864,10 @@ class ControllerCore:
                 return
             else:
                 return
-        bad = [b.name for b in _FAULT_BITS if status & b]
-        if cfg.overspeed_fault and status & DriveStatus.OVERSPEED:
-            bad.append("OVERSPEED")
-        if bad:
-            self._rt_fault(f"drive fault: {', '.join(n or '?' for n in bad)} "
-                           f"(status 0x{status:02x})")
-        elif not status & DriveStatus.ENABLED:
+        if status & self._fault_mask:
+            bad = ", ".join(b.name or "?" for b in _FAULT_BITS if status & self._fault_mask & b)
+            self._rt_fault(f"drive fault: {bad} (status 0x{status:02x})")
+        elif not status & _ENABLED_BIT:
             self._rt_fault(f"drive reports the torque off (status 0x{status:02x}) while "
                            "enabled")
 
@@ -954,7 +971,7 @@ class ControllerCore:
         track = self.rt_track
         snap = CoreSnapshot(
             cycle=self.rt_cycle,
-            mode=Mode(self.rt_mode),
+            mode=self.rt_mode,
             q=self.rt_q.copy(),
             q_desired=np.array(self._sp_q, dtype=np.float64),
             qd=self.rt_ctl.qd.copy(),

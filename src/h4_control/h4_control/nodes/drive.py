@@ -208,9 +208,10 @@ class Drive(Node):
         taken = take_latest(self._command_sub)  # the I/O board's input register
         if taken is not None:
             c, received_ns = taken
-            arrival_ns = received_ns - self._rt_clock_offset_ns - self._rt_t0_ns
-            t_ns = min(max(arrival_ns, 0), deadline_ns - self._rt_t0_ns)
-            self._model.command(c.voltage, c.enable, c.seq, t_ns * 1e-9)
+            # The command acts from the start of this step (zero-order hold, sampled like an
+            # I/O board); the watchdog counts from its arrival.
+            arrival_ns = max(received_ns - self._rt_clock_offset_ns - self._rt_t0_ns, 0)
+            self._model.command(c.voltage, c.enable, c.seq, arrival_ns * 1e-9)
             received = self._msg.command_received
             received.sec, received.nanosec = divmod(received_ns, 1_000_000_000)
         sample = self._model.step((deadline_ns - prev) * 1e-9)

@@ -67,15 +67,7 @@ def run_node(
     status = 0
     try:
         node = factory()
-        kind = os.environ.get('H4_EXECUTOR', 'multi')
-        if kind == 'events':
-            from rclpy.experimental.events_executor import EventsExecutor
-            executor = EventsExecutor()
-        elif kind == 'single':
-            from rclpy.executors import SingleThreadedExecutor
-            executor = SingleThreadedExecutor()
-        else:
-            executor = MultiThreadedExecutor(num_threads=threads)
+        executor = MultiThreadedExecutor(num_threads=threads)
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
