@@ -20,6 +20,8 @@ setup(
     description='Launch file and stand-alone launcher of the H4 node graph.',
     license='Apache-2.0',
     entry_points={
-        'console_scripts': [],
+        'console_scripts': [
+            'launch = h4_bringup.launcher:main',
+        ],
     },
 )

@@ -17,7 +17,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from h4_bringup.processes import NodeProcess, node_argv, ros_environment
+from h4_bringup.processes import NodeProcess, node_argv, ros_environment, stop_all
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
@@ -139,22 +139,8 @@ class Graph:
 
     # --- teardown --------------------------------------------------------------------------
     def stop_all(self) -> list[str]:
-        """Stop every process (in reverse start order); return the problems seen.
-
-        A problem is a process that needed more than SIGINT or exited with a non-zero status.
-        """
-        problems = []
-        for proc in reversed(self.processes):
-            status = proc.stop()
-            if proc.signals_needed:
-                needed = ', '.join(proc.signals_needed)
-                problems.append(f'{proc.name} (pid {proc.pid}) needed {needed}')
-            elif status != proc.expected_status:
-                problems.append(
-                    f'{proc.name} (pid {proc.pid}) exited with status {status},'
-                    f' expected {proc.expected_status}'
-                )
-        return problems
+        """Stop every process (last started first); return the problems seen."""
+        return stop_all(self.processes)
 
     def close(self) -> None:
         """Destroy the test node and shut its context down."""

@@ -7,10 +7,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from h4_interfaces.msg import DriveCommand, EncoderCounts
 
 from h4_control.dynamics import H4Dynamics
 from h4_control.robot_params import load_robot
+from h4_interfaces.msg import DriveCommand, EncoderCounts
 
 pytestmark = pytest.mark.graph
 

@@ -16,6 +16,7 @@ import fcntl
 import os
 import signal
 import subprocess
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, TYPE_CHECKING
@@ -110,18 +111,33 @@ class NodeProcess:
     expected_status: int = 0
     popen: subprocess.Popen[bytes] | None = None
     signals_needed: list[str] = field(default_factory=list)
+    _echo: threading.Thread | None = None
 
-    def start(self) -> NodeProcess:
-        """Start the process, its stdout and stderr going to ``log_path``."""
-        with self.log_path.open('wb') as log:
-            self.popen = subprocess.Popen(
-                self.argv,
-                stdout=log,
-                stderr=subprocess.STDOUT,
-                stdin=subprocess.DEVNULL,
-                env=self.env,
-                start_new_session=True,  # a Ctrl-C at the terminal does not reach it twice
+    def start(self, echo: IO[str] | None = None) -> NodeProcess:
+        """Start the process, its stdout and stderr going to ``log_path``.
+
+        Args:
+            echo: also copy every output line to this stream, prefixed ``[name]`` (the way
+                ``ros2 launch`` shows its processes).
+        """
+        self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        log = self.log_path.open('wb')
+        self.popen = subprocess.Popen(
+            self.argv,
+            stdout=log if echo is None else subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            env=self.env,
+            start_new_session=True,  # a Ctrl-C at the terminal does not reach it twice
+        )
+        if echo is None:
+            log.close()
+        else:
+            self._echo = threading.Thread(
+                target=_copy_lines, args=(self.popen.stdout, log, echo, self.name),
+                name=f'echo-{self.name}', daemon=True,
             )
+            self._echo.start()
         return self
 
     @property
@@ -169,7 +185,38 @@ class NodeProcess:
             self.signals_needed.append('SIGKILL')
             self.signal(signal.SIGKILL)
             status = self.popen.wait()
+        if self._echo is not None:
+            self._echo.join(timeout=2.0)
         return status
+
+
+def stop_all(processes: Sequence[NodeProcess]) -> list[str]:
+    """Stop ``processes``, last started first; return the problems seen.
+
+    A problem is a process that needed more than SIGINT, or exited with a status other than
+    the one it was expected to have.
+    """
+    problems = []
+    for proc in reversed(processes):
+        status = proc.stop()
+        if proc.signals_needed:
+            problems.append(f'{proc.name} (pid {proc.pid}) needed {", ".join(proc.signals_needed)}')
+        elif status != proc.expected_status:
+            problems.append(
+                f'{proc.name} (pid {proc.pid}) exited with status {status},'
+                f' expected {proc.expected_status}'
+            )
+    return problems
+
+
+def _copy_lines(pipe: IO[bytes], log: IO[bytes], echo: IO[str], name: str) -> None:
+    """Copy a process's output to its log file and, prefixed with its name, to ``echo``."""
+    with log:
+        for raw in pipe:
+            log.write(raw)
+            log.flush()
+            echo.write(f'[{name}] {raw.decode(errors="replace")}')
+            echo.flush()
 
 
 def param_text(value: object) -> str:

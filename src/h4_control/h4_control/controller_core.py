@@ -36,10 +36,14 @@ is no preemption.
 Timing convention (the graph's one-sample delay): the command computed at cycle ``k`` from the
 sample read at ``k`` is applied by the drive during cycle ``k + 1`` and shows in the sample
 read at ``k + 2``. The command is a torque held over ``[t_(k+1), t_(k+2)]``, whose middle is
-``t_k + 1.5 dt``: the feedforward torque is therefore read from the trajectory 1.5 samples
-ahead (``ControllerConfig.feedforward_lookahead``, interpolated between rows when fractional),
-and the velocity feedforward ``velocity_lookahead`` samples ahead; the position reference is
-the row of the sample's own time. The shifted columns are prepared on the executor side when
+``t_k + 1.5 dt``: the feedforward torque is therefore read from the trajectory ahead of the
+sample's time, ``feedforward_lookahead`` samples (default 2; fractional values interpolate
+between rows). In the offline closed loop of the paper's typical move (feedforward mode) the
+maximum tracking error is 0.40 mm with no lookahead, 0.21 mm with 1, 0.15 mm with 1.5,
+0.135 mm with 2 and 0.136 mm with 2.5 (the velocity estimate's filter adds some lag to the
+1.5 samples). The velocity feedforward is best taken at the sample's own time
+(``velocity_lookahead`` 0: 0.135 mm; 1: 0.57 mm; 2: 1.05 mm), as is the position
+reference. The shifted columns are prepared on the executor side when
 the trajectory is handed over, so the step only indexes arrays.
 
 Faults (each listed in :attr:`CoreSnapshot.faults` as a sentence):
@@ -69,6 +73,7 @@ cycle number jumps), so that trajectories follow real time and staleness counts 
 
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 import time
@@ -134,7 +139,9 @@ class ControllerConfig:
         gains: the cascade's gains and control mode.
         margin: fraction of the motors' peak speed and torque a planned move or stop may use
             (dimensionless, in (0, 1]).
-        following_error_limit: largest ``|q_desired - q|`` on any joint before FAULT (rad).
+        following_error_limit: largest ``|q_desired - q|`` on any joint before FAULT (rad);
+            the default 0.15 rad is twice the 0.075 rad that mode ``paper`` needs on the
+            paper's typical move (mode ``feedforward``: 0.0006 rad).
         stale_limit: largest number of consecutive cycles without a new encoder sample
             (cycles); one more is a fault.
         feedforward_lookahead: how far ahead of the sample's time the feedforward torque is
@@ -158,9 +165,9 @@ class ControllerConfig:
     period: float = 1e-3
     gains: Gains = field(default_factory=Gains)
     margin: float = 0.8
-    following_error_limit: float = 0.05
+    following_error_limit: float = 0.15
     stale_limit: int = 5
-    feedforward_lookahead: float = 1.5
+    feedforward_lookahead: float = 2.0
     velocity_lookahead: float = 0.0
     limits: Limits | None = None
     stop_allowance: float = 0.1
@@ -385,10 +392,12 @@ class ControllerCore:
         self._gains_slot: LatestValue[_GainsOrder] = LatestValue()
         self._posted = 0  # sequence number of the newest order written to a slot
         nan4 = np.full(4, np.nan)
-        self._snapshot_slot: LatestValue[CoreSnapshot] = LatestValue(CoreSnapshot(
+        initial = CoreSnapshot(
             cycle=-1, mode=Mode.DISABLED, q=nan4, q_desired=nan4, qd=nan4, qd_desired=nan4,
             x=nan4, x_desired=nan4, voltage=np.zeros(4), lateness=0.0, compute_time=0.0,
-            faults=(), sample_age=-1))
+            faults=(), sample_age=-1)
+        self._snapshot_slot: LatestValue[CoreSnapshot] = LatestValue(initial)
+        self.rt_last_snapshot = initial
         # --- real-time side (pre-allocated) ------------------------------------------------
         self.rt_ctl = CascadeController(
             cfg.gains, amplifier_gain=robot.motors.amplifier_gain,
@@ -429,6 +438,7 @@ class ControllerCore:
         self.rt_enable = False
         self.rt_control_status = ControlStatus.OK
         self._zeros = np.zeros(4)
+        self._err = np.zeros(4)
         self._sp_q = self.rt_hold_q
         self._sp_qd = self._zeros
         self._sp_x = self.rt_hold_x
@@ -498,7 +508,7 @@ class ControllerCore:
         with self._exec_lock:
             try:
                 return self._handle_move(target, space, duration)
-            except Exception as err:  # noqa: BLE001 - a refusal, never a crash of the server
+            except Exception as err:
                 return MoveResult(False, f"move refused: internal error: "
                                          f"{type(err).__name__}: {err}")
 
@@ -559,7 +569,7 @@ class ControllerCore:
         with self._exec_lock:
             try:
                 return self._handle_stop()
-            except Exception as err:  # noqa: BLE001 - an answer, never a crash of the server
+            except Exception as err:
                 return False, f"stop failed: internal error: {type(err).__name__}: {err}"
 
     def _handle_stop(self) -> tuple[bool, str]:
@@ -623,7 +633,7 @@ class ControllerCore:
         with self._exec_lock:
             try:
                 return self._handle_enable(bool(on))
-            except Exception as err:  # noqa: BLE001 - an answer, never a crash of the server
+            except Exception as err:
                 return False, f"enable failed: internal error: {type(err).__name__}: {err}"
 
     def _handle_enable(self, on: bool) -> tuple[bool, str]:
@@ -679,6 +689,14 @@ class ControllerCore:
 
     # ================================================================== real-time side
 
+    def rt_snapshot(self) -> CoreSnapshot:
+        """The snapshot the last :meth:`step` wrote, for the real-time thread (no lock).
+
+        Call it from the thread that runs :meth:`step`, e.g. to publish ``ControllerState``
+        right after the step; other threads use :meth:`snapshot`.
+        """
+        return self.rt_last_snapshot
+
     def step(
         self, counts: NDArray[np.int64] | None, drive_status: int, command_seq_echo: int,
         cycle: int, lateness: float = 0.0,
@@ -699,18 +717,16 @@ class ControllerCore:
         t0 = time.perf_counter_ns()
         try:
             self._rt_step(counts, drive_status, command_seq_echo, cycle)
-        except Exception as err:  # noqa: BLE001 - the step never raises
+        except Exception as err:
             self._rt_internal_fault(err)
-        try:
+        with contextlib.suppress(Exception):  # a missed snapshot is written next cycle
             self._rt_publish(lateness, t0)
-        except Exception:  # noqa: BLE001, S110 - a missed snapshot is retried next cycle
-            pass
         return DriveOutput(self.rt_voltage.copy(), self.rt_enable, self.rt_cycle)
 
     def _rt_internal_fault(self, err: Exception) -> None:
         try:
             self._rt_fault(f"internal error in the control step: {type(err).__name__}: {err}")
-        except Exception:  # noqa: BLE001 - last resort: a safe command
+        except Exception:  # last resort: the safe command below, mode FAULT
             self.rt_mode = Mode.FAULT
         self.rt_voltage[:] = 0.0
         self.rt_enable = False
@@ -745,8 +761,8 @@ class ControllerCore:
         np.multiply(self.rt_counts, self._rad_per_count, out=self.rt_q)
         try:
             x = self.kin.forward(self.rt_q, self.rt_x_guess)
-            if not np.all(np.isfinite(x)):
-                raise FloatingPointError("non-finite pose")  # noqa: TRY301
+            if not math.isfinite(sum(x.tolist())):  # 4 floats: cheaper than np.isfinite
+                raise FloatingPointError("non-finite pose")
             self.rt_x[:] = x
             self.rt_x_guess[:] = x
             self.rt_fk_error = ""
@@ -789,9 +805,9 @@ class ControllerCore:
             if move is not None:
                 self._rt_move_order(move, c)  # type: ignore[arg-type]
         stop = self._rt_take(self._stop_slot, "stop")
-        if stop is not None and self.rt_mode == Mode.MOVING:
-            if stop.move_id == self.rt_track_id:  # type: ignore[attr-defined]
-                self.rt_stop = stop  # type: ignore[assignment]
+        if (stop is not None and self.rt_mode == Mode.MOVING
+                and stop.move_id == self.rt_track_id):  # type: ignore[attr-defined]
+            self.rt_stop = stop  # type: ignore[assignment]
         # A slot read fails only while the executor writes it, and then ``_posted`` changes
         # after the write, so the slots are polled again; a move waits while enable is low.
         self.rt_posted_seen = posted if self.rt_low_left == 0 else -1
@@ -817,7 +833,7 @@ class ControllerCore:
             self.rt_hold_tau[:] = tau
             if not np.all(np.isfinite(self.rt_hold_tau)):
                 self.rt_hold_tau[:] = 0.0
-        except Exception:  # noqa: BLE001 - no gravity feedforward at a singular pose
+        except Exception:  # a singular pose: hold without gravity feedforward
             self.rt_hold_tau[:] = 0.0
         self.rt_hold_id += 1
         self.rt_track = None
@@ -958,9 +974,11 @@ class ControllerCore:
             if status_law == ControlStatus.BAD_INPUT:
                 self._rt_fault("control law: non-finite measurement or setpoint")
                 return
-            err = np.abs(q_ref - self.rt_q)
-            worst = int(np.argmax(err))
-            if err[worst] > cfg.following_error_limit:
+            err = self._err
+            np.subtract(q_ref, self.rt_q, out=err)
+            np.abs(err, out=err)
+            if err.max() > cfg.following_error_limit:
+                worst = int(np.argmax(err))
                 self._rt_fault(f"following error on joint {worst + 1}: {err[worst]:.4f} rad "
                                f"> limit {cfg.following_error_limit:.4f} rad")
                 return
@@ -993,6 +1011,7 @@ class ControllerCore:
             control_status=int(self.rt_control_status),
             enable=self.rt_enable,
         )
+        self.rt_last_snapshot = snap
         self._snapshot_slot.try_write(snap)
 
 

@@ -12,7 +12,8 @@ so the command computed at cycle k is applied during cycle k + 1 and shows in th
 read at k + 2. Scripted orders (:func:`enable`, :func:`move`, :func:`stop`, :func:`gains`) are
 handed to the core's executor side at their time, before the step of that cycle; the core
 runs with ``order_timeout = 0`` (its handlers return at once, the step takes the order at
-the next cycle).
+the next cycle), so an order given at the same cycle as the previous one is refused as
+"busy": space scripted orders by at least one cycle.
 
 :func:`typical_move` runs the paper's typical move: enable at the workspace centre, move to
 ``[0, 0, -300 mm, 0]``, then ``[25, 75, -500 mm, 20 deg]`` in 150 ms (Cartesian quintic) and
@@ -350,7 +351,7 @@ def typical_move(
     """The paper's typical move, closed loop: the metrics cover that move and its settling.
 
     Script: the drive starts at rest at the workspace centre; enable at 2 ms; a 200 ms
-    Cartesian move to :data:`PARAMETERS_START`; at 260 ms the typical move to
+    Cartesian move to :data:`PAPER_START`; at 260 ms the typical move to
     :data:`PAPER_TARGET` in 150 ms; ``settle`` seconds more. 0.51 s of robot time by default.
 
     Args:

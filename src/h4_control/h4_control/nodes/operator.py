@@ -23,6 +23,7 @@ import time
 from typing import TYPE_CHECKING, Any
 
 import rclpy
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_srvs.srv import SetBool, Trigger
 
@@ -34,6 +35,8 @@ from h4_interfaces.srv import GetState, Move
 if TYPE_CHECKING:
     import argparse
     from collections.abc import Sequence
+
+    from rclpy.context import Context
 
 MODE_NAMES = {
     ControllerState.MODE_DISABLED: 'DISABLED',
@@ -51,9 +54,11 @@ class OperatorError(RuntimeError):
 class Operator(Node):
     """Client of the controller's services (the mailbox's "send an order, wait, reply")."""
 
-    def __init__(self, timeout: float = 5.0) -> None:
-        super().__init__(names.OPERATOR_NODE, namespace=names.NAMESPACE)
+    def __init__(self, timeout: float = 5.0, context: Context | None = None) -> None:
+        super().__init__(names.OPERATOR_NODE, namespace=names.NAMESPACE, context=context)
         self.timeout = timeout  # s, for discovery and for each response
+        self._executor = SingleThreadedExecutor(context=self.context)
+        self._executor.add_node(self)
         self._move = self.create_client(Move, names.MOVE)
         self._stop = self.create_client(Trigger, names.STOP)
         self._enable = self.create_client(SetBool, names.ENABLE)
@@ -67,7 +72,7 @@ class Operator(Node):
             )
             raise OperatorError(msg)
         future = client.call_async(request)
-        rclpy.spin_until_future_complete(self, future, timeout_sec=self.timeout)
+        self._executor.spin_until_future_complete(future, timeout_sec=self.timeout)
         if not future.done():
             msg = f'no response from {client.srv_name} within {self.timeout:g} s'
             raise OperatorError(msg)

@@ -1,0 +1,27 @@
+# Parameters of /h4/controller
+# (ros2 run h4_control controller --ros-args --params-file config/controller.yaml).
+# SI units. `ros2 param describe /h4/controller <name>` shows each one's meaning and range;
+# the gains (second block) may be changed while running and are validated together.
+/h4/controller:
+  ros__parameters:
+    robot_file: ""                  # robot design; "" = the installed config/h4.yaml
+    rate: 1000.0                    # control loop rate (Hz)
+    margin: 0.8                     # fraction of peak joint speed and torque the planner uses
+    following_error_limit: 0.15     # |q_desired - q| before FAULT (rad)
+    stale_limit: 5                  # cycles without an encoder sample before FAULT
+    feedforward_lookahead: 2.0      # samples ahead the torque feedforward is read
+    rt_priority: 50                 # SCHED_FIFO priority of the control thread, 0 = none
+    spin_window: 0.0001             # busy-wait before each deadline (s)
+    switch_interval: 0.0002         # GIL switch interval while the loop runs (s)
+    lock_memory: false              # mlockall at start
+    # control law (may change while running)
+    control_mode: "feedforward"     # "paper": the PID/PI cascade only; "feedforward": + model
+    kp_position: 120.0              # position loop P: velocity reference per error (1/s)
+    ki_position: 200.0              # position loop I (1/s^2)
+    kd_position: 0.0                # position loop D on (qd_ref - qd) (dimensionless)
+    kp_velocity: 6.0                # velocity loop P: torque per velocity error (N m s/rad)
+    ki_velocity: 150.0              # velocity loop I (N m/rad)
+    velocity_cutoff: 500.0          # low-pass of the encoder velocity estimate (Hz)
+    antiwindup_time: 0.01           # back-calculation time of the velocity integrator (s)
+    torque_feedforward_scale: 1.0   # factor on the inverse-dynamics torque (dimensionless)
+    voltage_limit: 10.0             # clip of the analog command (V)

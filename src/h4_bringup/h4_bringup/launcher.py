@@ -1,0 +1,175 @@
+"""The stand-alone launcher: start the H4 graph as processes, watch it, stop it cleanly.
+
+``ros2 run h4_bringup launch`` does what ``ros2 launch h4_bringup h4.launch.py`` does on a
+native install, for machines where the ``launch`` package is not available:
+
+    ros2 run h4_bringup launch                          # drive + controller
+    ros2 run h4_bringup launch --record bags/run1       # ... + recorder
+    ros2 run h4_bringup launch --mode paper             # the paper's cascade, no feedforward
+
+Each node runs as its own process (``install/h4_control/lib/h4_control/<node>``, as ``ros2 run``
+starts it) with the parameter files of ``share/h4_control/config``. Their output appears here,
+each line prefixed with the node's name, and in ``<log dir>/<node>.log``. The graph runs on
+the ROS_DOMAIN_ID of this shell, or on a free one of its own with ``--domain-id auto``;
+discovery stays on this machine (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST).
+
+Ctrl-C (SIGINT) or SIGTERM stops every node by PID: SIGINT, then SIGTERM, then SIGKILL. If a
+node exits on its own, the others are stopped too, and the exit status is 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from ament_index_python.packages import get_package_share_directory
+
+from h4_bringup.processes import (
+    DomainLease,
+    NodeProcess,
+    allocate_domain,
+    node_argv,
+    ros_environment,
+    stop_all,
+)
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+    from typing import IO
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node of the graph: its executable, parameter file and overrides."""
+
+    name: str  # executable of h4_control, also the log label
+    params_file: str | None = None  # file name in share/h4_control/config
+    parameters: tuple[tuple[str, object], ...] = ()
+
+
+def graph_specs(mode: str = 'feedforward', record: str | None = None) -> list[NodeSpec]:
+    """The nodes of the H4 graph, in start order.
+
+    Args:
+        mode: the controller's ``control_mode`` (``feedforward`` or ``paper``).
+        record: bag directory for a recorder, or None for no recorder.
+    """
+    specs = [
+        NodeSpec('drive', 'drive.yaml'),
+        NodeSpec('controller', 'controller.yaml', (('control_mode', mode),)),
+    ]
+    if record is not None:
+        specs.append(NodeSpec('recorder', None, (('output', record),)))
+    return specs
+
+
+class Launcher:
+    """Starts node processes on one domain and stops them all, by PID."""
+
+    def __init__(self, domain_id: int, log_dir: Path, echo: IO[str] | None = sys.stdout) -> None:
+        self.domain_id = domain_id
+        self.log_dir = log_dir
+        self.echo = echo
+        self.processes: list[NodeProcess] = []
+
+    def start(self, spec: NodeSpec) -> NodeProcess:
+        """Start one node of ``h4_control``."""
+        config = Path(get_package_share_directory('h4_control')) / 'config'
+        files = [config / spec.params_file] if spec.params_file else []
+        argv = node_argv('h4_control', spec.name, dict(spec.parameters), files)
+        proc = NodeProcess(
+            name=spec.name,
+            argv=argv,
+            log_path=self.log_dir / f'{spec.name}.log',
+            env=ros_environment(self.domain_id),
+        ).start(self.echo)
+        self.processes.append(proc)
+        return proc
+
+    def exited(self) -> list[NodeProcess]:
+        """The processes that have exited."""
+        return [p for p in self.processes if not p.running()]
+
+    def stop(self) -> list[str]:
+        """Stop every process, last started first; return the problems seen."""
+        return stop_all(self.processes)
+
+
+def domain_from(arg: str) -> tuple[int, DomainLease | None]:
+    """Resolve ``--domain-id``: a number, ``env`` (ROS_DOMAIN_ID or 0) or ``auto``."""
+    if arg == 'auto':
+        lease = allocate_domain()
+        return lease.domain_id, lease
+    if arg == 'env':
+        return int(os.environ.get('ROS_DOMAIN_ID', '0') or 0), None
+    value = int(arg)
+    if not 0 <= value <= 101:
+        msg = f'domain id {value} outside 0..101'
+        raise ValueError(msg)
+    return value, None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The launcher's command line."""
+    parser = argparse.ArgumentParser(
+        prog='ros2 run h4_bringup launch',
+        description='Start the H4 graph (drive, controller, optional recorder) until Ctrl-C.',
+    )
+    parser.add_argument('--mode', choices=('feedforward', 'paper'), default='feedforward',
+                        help="controller's control_mode (default feedforward)")
+    parser.add_argument('--record', metavar='BAG', help='also record to this new bag directory')
+    parser.add_argument('--domain-id', default='env',
+                        help="ROS domain: a number, 'env' (ROS_DOMAIN_ID, default) or 'auto'")
+    parser.add_argument('--log-dir', type=Path, default=None,
+                        help='where node logs go (default log/launch/<UTC time>)')
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``ros2 run h4_bringup launch``; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    try:
+        domain_id, lease = domain_from(args.domain_id)
+    except ValueError as err:
+        print(f'launch: {err}', file=sys.stderr)
+        return 2
+    stamp = time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())
+    log_dir = args.log_dir or Path('log') / 'launch' / stamp
+    launcher = Launcher(domain_id, log_dir)
+    stopping = {'signal': None}
+
+    def on_signal(signum: int, _frame: object) -> None:
+        stopping['signal'] = signum
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    print(f'launch: ROS_DOMAIN_ID={domain_id}, logs in {log_dir}', flush=True)
+    status = 0
+    try:
+        for spec in graph_specs(args.mode, args.record):
+            launcher.start(spec)
+        while stopping['signal'] is None:
+            dead = launcher.exited()
+            if dead:
+                names = ', '.join(f'{p.name} (status {p.popen.returncode})' for p in dead)
+                print(f'launch: {names} exited; stopping the graph', file=sys.stderr)
+                status = 1
+                break
+            time.sleep(0.1)
+    finally:
+        problems = launcher.stop()
+        for line in problems:
+            print(f'launch: {line}', file=sys.stderr)
+        if lease is not None:
+            lease.release()
+    return 1 if problems or status else 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

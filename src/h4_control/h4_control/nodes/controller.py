@@ -1,0 +1,327 @@
+"""The controller node: the paper's RTX process, a 1 kHz loop around :class:`ControllerCore`.
+
+``ros2 run h4_control controller`` starts ``/h4/controller``:
+
+- a real-time thread (:class:`~h4_control.rt_loop.RtLoop`, absolute deadlines) that every
+  period takes the newest ``/h4/drive/encoders`` sample (polled, never waiting), runs
+  :meth:`ControllerCore.step` (forward kinematics, trajectory setpoint, cascade control law)
+  and publishes ``/h4/drive/command`` and ``/h4/state``;
+- the mailbox services, served from the executor thread and handed to the loop through the
+  core's swapped single slots: ``/h4/move`` (``h4_interfaces/srv/Move``), ``/h4/stop``
+  (``std_srvs/srv/Trigger``), ``/h4/enable`` (``std_srvs/srv/SetBool``), ``/h4/get_state``
+  (``h4_interfaces/srv/GetState``);
+- ``/joint_states`` and ``/h4/nacelle_pose`` at 100 Hz, ``/h4/loop_stats`` and ``/diagnostics``
+  at 1 Hz.
+
+Gains are parameters that may change while running (validated together, refused with a
+reason, applied without a bump); the rest is read at start-up.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from ament_index_python.packages import get_package_share_directory
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped
+from h4_interfaces.msg import ControllerState, DriveCommand, EncoderCounts, LoopStats
+from h4_interfaces.srv import GetState, Move
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool, Trigger
+
+from h4_control import names
+from h4_control.control_law import PARAMETERS as GAIN_PARAMETERS
+from h4_control.control_law import Gains, validate_gains
+from h4_control.controller_core import ControllerConfig, ControllerCore, Mode
+from h4_control.nodes.parameters import ParamSpec, declare
+from h4_control.nodes.polled import PolledGroup, take_latest
+from h4_control.nodes.runner import rt_publish, run_node
+from h4_control.robot_params import load_robot
+from h4_control.rt_loop import RtLoop
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from h4_control.controller_core import CoreSnapshot
+
+_CONFIG = ControllerConfig()
+
+NODE_PARAMETERS = (
+    ParamSpec('robot_file', '', 'robot design YAML (empty = the installed config/h4.yaml)',
+              read_only=True),
+    ParamSpec('rate', 1000.0, 'control loop rate (Hz)', 100.0, 2000.0, read_only=True),
+    ParamSpec('margin', _CONFIG.margin,
+              'fraction of the peak joint speed and torque the planner may use', 0.1, 1.0,
+              read_only=True),
+    ParamSpec('following_error_limit', _CONFIG.following_error_limit,
+              'largest |q_desired - q| on any joint before FAULT (rad)', 1e-3, 1.0,
+              read_only=True),
+    ParamSpec('stale_limit', _CONFIG.stale_limit,
+              'cycles without a new encoder sample before FAULT', 1, 100, read_only=True),
+    ParamSpec('feedforward_lookahead', _CONFIG.feedforward_lookahead,
+              'samples ahead the torque feedforward is read, for the graph delay', 0.0, 5.0,
+              read_only=True),
+    ParamSpec('rt_priority', 50, 'SCHED_FIFO priority of the control thread (0 = none)', 0, 98,
+              read_only=True),
+    ParamSpec('spin_window', 100e-6, 'busy-wait before each deadline (s)', 0.0, 500e-6,
+              read_only=True),
+    ParamSpec('switch_interval', 200e-6,
+              'Python GIL switch interval while the loop runs: bounds how long the control'
+              ' thread waits for the executor thread (s)', 50e-6, 5e-3, read_only=True),
+    ParamSpec('lock_memory', False, 'mlockall the process at start', read_only=True),
+)
+
+
+def gain_specs() -> tuple[ParamSpec, ...]:
+    """The control-law parameters (:data:`h4_control.control_law.PARAMETERS`) as ParamSpecs."""
+    specs = []
+    for g in GAIN_PARAMETERS:
+        text = g.description
+        if g.choices:
+            text = f'{text} (one of: {", ".join(g.choices)})'
+        specs.append(ParamSpec(g.name, g.type(g.default), text, g.low, g.high))
+    return tuple(specs)
+
+
+GAIN_NAMES = tuple(g.name for g in GAIN_PARAMETERS)
+MODE_TEXT = {m: m.name for m in Mode}
+
+
+def default_robot_file() -> str:
+    """The installed robot design, ``share/h4_control/config/h4.yaml``."""
+    return os.path.join(get_package_share_directory('h4_control'), 'config', 'h4.yaml')
+
+
+def _fill4(target: Any, values: Any) -> None:
+    """Copy 4 floats into a message's float64[4] field (NaN where unknown)."""
+    for i in range(4):
+        target[i] = float(values[i])
+
+
+class Controller(Node):
+    """The 1 kHz controller: encoder samples in, drive commands out, mailbox services."""
+
+    def __init__(self) -> None:
+        super().__init__(names.CONTROLLER_NODE, namespace=names.NAMESPACE)
+        p = declare(self, NODE_PARAMETERS + gain_specs(), validate=self._validate_cb,
+                    apply=self._apply_cb)
+        robot = load_robot(p['robot_file'] or default_robot_file())
+        period = 1.0 / p['rate']
+        config = ControllerConfig(
+            period=period,
+            gains=Gains.from_dict({k: p[k] for k in GAIN_NAMES}),
+            margin=p['margin'],
+            following_error_limit=p['following_error_limit'],
+            stale_limit=p['stale_limit'],
+            feedforward_lookahead=p['feedforward_lookahead'],
+            order_timeout=0.5,
+        )
+        self._core = ControllerCore(robot, config)
+        self._joint_names = list(names.JOINT_NAMES)
+
+        # The 1 kHz topics: polled and published by the real-time thread.
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self._command_pub = self.create_publisher(DriveCommand, names.DRIVE_COMMAND, qos)
+        self._state_pub = self.create_publisher(ControllerState, names.STATE, qos)
+        self._encoder_sub = self.create_subscription(
+            EncoderCounts, names.DRIVE_ENCODERS, _never_called, qos,
+            callback_group=PolledGroup(),
+        )
+        # The mailbox and the slow topics: the executor threads.
+        services = MutuallyExclusiveCallbackGroup()
+        self.create_service(Move, names.MOVE, self._move_cb, callback_group=services)
+        self.create_service(Trigger, names.STOP, self._stop_cb, callback_group=services)
+        self.create_service(SetBool, names.ENABLE, self._enable_cb, callback_group=services)
+        self.create_service(GetState, names.GET_STATE, self._get_state_cb,
+                            callback_group=MutuallyExclusiveCallbackGroup())
+        slow = MutuallyExclusiveCallbackGroup()
+        self._joint_pub = self.create_publisher(JointState, names.JOINT_STATES, 10)
+        self._pose_pub = self.create_publisher(PoseStamped, names.NACELLE_POSE, 10)
+        self._stats_pub = self.create_publisher(LoopStats, names.LOOP_STATS, 10)
+        self._diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, 10)
+        self.create_timer(0.01, self._feedback_cb, callback_group=slow)
+        self.create_timer(1.0, self._stats_cb, callback_group=slow)
+
+        # Pre-allocated real-time state and messages.
+        self._rt_status = 0
+        self._rt_echo = 0
+        self._rt_clock_offset_ns = self.get_clock().now().nanoseconds - time.monotonic_ns()
+        self._command = DriveCommand()
+        self._state = ControllerState()
+        self._loop = RtLoop(
+            self._cycle,
+            period,
+            name='controller',
+            logger=self.get_logger().warning,
+            priority=p['rt_priority'],
+            lock_memory=p['lock_memory'],
+            spin_window=p['spin_window'],
+            switch_interval=p['switch_interval'],
+        )
+        self._loop.start()
+        self.get_logger().info(
+            f'controller at {p["rate"]:g} Hz, mode {p["control_mode"]}; DISABLED until'
+            f' {names.absolute(names.ENABLE)} true'
+        )
+
+    # --- parameters ------------------------------------------------------------------------
+    def _validate_cb(self, values: dict[str, Any]) -> str | None:
+        return validate_gains({k: values[k] for k in GAIN_NAMES})
+
+    def _apply_cb(self, values: dict[str, Any]) -> None:
+        if hasattr(self, '_core'):
+            self._core.set_gains(Gains.from_dict({k: values[k] for k in GAIN_NAMES}))
+
+    # --- services (the mailbox) ------------------------------------------------------------
+    def _move_cb(self, request: Move.Request, response: Move.Response) -> Move.Response:
+        result = self._core.handle_move(list(request.target), int(request.space),
+                                        float(request.duration))
+        response.accepted = result.accepted
+        response.message = result.message
+        response.duration = float(result.duration)
+        response.peak_speed = float(result.peak_speed)
+        response.peak_acceleration = float(result.peak_acceleration)
+        log = self.get_logger().info if result.accepted else self.get_logger().warning
+        log(f'move {"accepted" if result.accepted else "refused"}: {result.message}')
+        return response
+
+    def _stop_cb(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        response.success, response.message = self._core.handle_stop()
+        self.get_logger().info(f'stop: {response.message}')
+        return response
+
+    def _enable_cb(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        response.success, response.message = self._core.handle_enable(bool(request.data))
+        self.get_logger().info(f'{"enable" if request.data else "disable"}: {response.message}')
+        return response
+
+    def _get_state_cb(
+        self, _request: GetState.Request, response: GetState.Response
+    ) -> GetState.Response:
+        snap = self._core.snapshot()
+        self._fill_state(response.state, snap, self.get_clock().now().nanoseconds)
+        self._fill_stats(response.loop_stats)
+        response.faults = list(snap.faults)
+        return response
+
+    # --- slow topics -----------------------------------------------------------------------
+    def _feedback_cb(self) -> None:
+        snap = self._core.snapshot()
+        if snap.cycle < 0 or not np.all(np.isfinite(snap.q)):
+            return
+        now = self.get_clock().now().to_msg()
+        joints = JointState(name=self._joint_names, position=[float(v) for v in snap.q],
+                            velocity=[float(v) for v in snap.qd])
+        joints.header.stamp = now
+        self._joint_pub.publish(joints)
+        if np.all(np.isfinite(snap.x)):
+            pose = PoseStamped()
+            pose.header.stamp = now
+            pose.header.frame_id = 'h4_base'
+            pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = (
+                float(snap.x[0]), float(snap.x[1]), float(snap.x[2]))
+            pose.pose.orientation.z = math.sin(snap.x[3] / 2.0)
+            pose.pose.orientation.w = math.cos(snap.x[3] / 2.0)
+            self._pose_pub.publish(pose)
+
+    def _stats_cb(self) -> None:
+        stats = LoopStats()
+        self._fill_stats(stats)
+        self._stats_pub.publish(stats)
+        snap = self._core.snapshot()
+        level = (DiagnosticStatus.ERROR if snap.mode == Mode.FAULT
+                 else DiagnosticStatus.WARN if stats.overruns and snap.mode == Mode.MOVING
+                 else DiagnosticStatus.OK)
+        values = {
+            'mode': MODE_TEXT.get(snap.mode, str(snap.mode)),
+            'cycles': str(stats.cycles),
+            'overruns': str(stats.overruns),
+            'lateness p99 (s)': f'{stats.lateness_p99:.6f}',
+            'lateness max (s)': f'{stats.lateness_max:.6f}',
+            'compute p99 (s)': f'{stats.compute_p99:.6f}',
+            'drive status bits': str(snap.drive_status),
+        }
+        diag = DiagnosticStatus(
+            level=level,
+            name=names.absolute(names.CONTROLLER_NODE),
+            message='; '.join(snap.faults) or MODE_TEXT.get(snap.mode, ''),
+            hardware_id='h4 controller',
+            values=[KeyValue(key=k, value=v) for k, v in values.items()],
+        )
+        array = DiagnosticArray(status=[diag])
+        array.header.stamp = stats.stamp
+        self._diag_pub.publish(array)
+
+    def _fill_stats(self, msg: LoopStats) -> None:
+        s = self._loop.stats()
+        msg.stamp = self.get_clock().now().to_msg()
+        msg.cycles = s.cycles
+        msg.overruns = s.overruns
+        msg.period = s.period
+        msg.lateness_p50, msg.lateness_p99, msg.lateness_max = (
+            s.lateness_p50, s.lateness_p99, s.lateness_max)
+        msg.compute_p50, msg.compute_p99, msg.compute_max = (
+            s.compute_p50, s.compute_p99, s.compute_max)
+
+    @staticmethod
+    def _fill_state(msg: ControllerState, snap: CoreSnapshot, stamp_ns: int) -> None:
+        msg.stamp.sec, msg.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        msg.cycle = max(int(snap.cycle), 0)
+        msg.mode = int(snap.mode)
+        _fill4(msg.q, snap.q)
+        _fill4(msg.q_desired, snap.q_desired)
+        _fill4(msg.qd, snap.qd)
+        _fill4(msg.qd_desired, snap.qd_desired)
+        _fill4(msg.x, snap.x)
+        _fill4(msg.x_desired, snap.x_desired)
+        _fill4(msg.voltage, snap.voltage)
+        msg.lateness = float(snap.lateness)
+        msg.compute_time = float(snap.compute_time)
+
+    # --- real-time thread ------------------------------------------------------------------
+    def _cycle(self, _cycle: int, deadline_ns: int) -> None:
+        lateness = (time.monotonic_ns() - deadline_ns) * 1e-9
+        cycle = (deadline_ns - self._loop.start_ns) // self._loop.period_ns
+        taken = take_latest(self._encoder_sub)  # the I/O board's counter inputs
+        counts = None
+        if taken is not None:
+            sample = taken[0]
+            counts = np.asarray(sample.counts, dtype=np.int64)
+            self._rt_status = sample.status
+            self._rt_echo = sample.command_seq
+        out = self._core.step(counts, self._rt_status, self._rt_echo, cycle, lateness)
+
+        stamp_ns = deadline_ns + self._rt_clock_offset_ns
+        cmd = self._command
+        cmd.stamp.sec, cmd.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        cmd.seq = int(out.seq) if out.seq >= 0 else 0
+        _fill4(cmd.voltage, out.voltage)
+        cmd.enable = bool(out.enable)
+        if not rt_publish(self, self._command_pub, cmd):
+            return
+        self._fill_state(self._state, self._core.rt_snapshot(), stamp_ns)
+        rt_publish(self, self._state_pub, self._state)
+
+    def close(self) -> None:
+        """Stop the control thread (called by the runner before the node is destroyed)."""
+        self._loop.stop()
+
+
+def _never_called(_msg: object) -> None:
+    """Callback of the polled encoder subscription (the real-time thread takes instead)."""
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``ros2 run h4_control controller``."""
+    return run_node(Controller, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,163 @@
+"""The controller against the drive over real DDS: the mailbox services and the typical move."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from h4_interfaces.msg import ControllerState, DriveCommand, EncoderCounts, LoopStats
+from h4_interfaces.srv import GetState, Move
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from std_srvs.srv import SetBool, Trigger
+
+pytestmark = pytest.mark.graph
+
+SERVICES = [
+    ('/h4/move', Move),
+    ('/h4/stop', Trigger),
+    ('/h4/enable', SetBool),
+    ('/h4/get_state', GetState),
+]
+START = [0.0, 0.0, -0.300, 0.0]
+END = [0.025, 0.075, -0.500, math.radians(20.0)]
+
+
+@pytest.fixture
+def h4(graph):
+    """Drive and controller running, services discovered."""
+    graph.start('h4_control', 'drive')
+    graph.start('h4_control', 'controller')
+    graph.wait_for_services(SERVICES, timeout=30.0)
+    graph.wait_for_topics(['/h4/state', '/h4/drive/encoders'])
+    return graph
+
+
+def move(graph, target, duration=0.0, space=Move.Request.SPACE_CARTESIAN):
+    return graph.call(Move, '/h4/move', Move.Request(target=target, space=space,
+                                                       duration=duration))
+
+
+def state(graph):
+    return graph.call(GetState, '/h4/get_state', GetState.Request())
+
+
+def wait_mode(graph, modes, timeout=10.0):
+    box = {}
+
+    def done():
+        box['s'] = state(graph)
+        return box['s'].state.mode in modes
+
+    graph.spin_until(done, timeout, f'controller mode in {modes}')
+    return box['s']
+
+
+def test_typical_move_over_the_graph(h4):
+    states = h4.collect(ControllerState, '/h4/state', qos=5000)
+    stats = h4.collect(LoopStats, '/h4/loop_stats')
+    refused = move(h4, END, 0.15)
+    assert not refused.accepted
+    assert 'disabled' in refused.message.lower()
+
+    enabled = h4.call(SetBool, '/h4/enable', SetBool.Request(data=True))
+    assert enabled.success, enabled.message
+    wait_mode(h4, (ControllerState.MODE_IDLE,))
+
+    to_start = move(h4, START)
+    assert to_start.accepted, to_start.message
+    wait_mode(h4, (ControllerState.MODE_HOLDING,))
+
+    del states[:]
+    typical = move(h4, END, 0.15)
+    assert typical.accepted, typical.message
+    assert typical.duration == pytest.approx(0.15)
+    assert 2.0 < typical.peak_speed < 3.5  # m/s; the paper: close to 3 m/s
+    assert 4.0 * 9.81 < typical.peak_acceleration < 7.0 * 9.81  # the paper: 5 g
+    final = wait_mode(h4, (ControllerState.MODE_HOLDING,))
+    h4.spin_until(lambda: len(stats) >= 1, 5.0, 'a LoopStats message')
+
+    assert list(final.faults) == []
+    np.testing.assert_allclose(final.state.x[:3], END[:3], atol=0.5e-3)  # m
+    assert final.state.x[3] == pytest.approx(END[3], abs=math.radians(0.1))
+    moving = [s for s in states if s.mode == ControllerState.MODE_MOVING]
+    assert len(moving) > 100  # the 150 ms move, sampled at 1 kHz (minus losses on a busy VM)
+    x = np.array([s.x for s in moving])
+    xd = np.array([s.x_desired for s in moving])
+    position_error = np.linalg.norm(x[:, :3] - xd[:, :3], axis=1).max()
+    theta_error = np.abs(x[:, 3] - xd[:, 3]).max()
+    print(f'live typical move: max position error {position_error * 1e3:.2f} mm,'
+          f' theta error {math.degrees(theta_error):.3f} deg')
+    # The paper's prototype: 15 mm and 3 deg. The live graph must beat it comfortably (the
+    # benchmark reports the figures against the tighter goals).
+    assert position_error < 5e-3
+    assert theta_error < math.radians(1.0)
+
+
+def test_refusals_leave_the_robot_still(h4):
+    assert h4.call(SetBool, '/h4/enable', SetBool.Request(data=True)).success
+    before = wait_mode(h4, (ControllerState.MODE_IDLE,)).state
+    cases = {
+        'nan': (move(h4, [math.nan, 0.0, -0.3, 0.0]), 'finite'),
+        'space': (move(h4, START, space=7), 'space'),
+        'negative duration': (move(h4, START, duration=-1.0), 'negative'),
+        'outside cube': (move(h4, [0.2, 0.0, -0.4, 0.0]), 'outside'),
+        'theta': (move(h4, [0.0, 0.0, -0.4, 1.0]), 'theta'),
+        'too fast': (move(h4, END, 0.02), 'minimum feasible duration'),
+    }
+    for name, (response, words) in cases.items():
+        assert not response.accepted, name
+        assert words in response.message, (name, response.message)
+    after = state(h4).state
+    assert after.mode == ControllerState.MODE_IDLE
+    np.testing.assert_allclose(after.q, before.q, atol=2e-4)
+
+
+def test_stop_brakes_a_move_to_rest(h4):
+    commands = h4.collect(DriveCommand, '/h4/drive/command', qos=5000)
+    assert h4.call(SetBool, '/h4/enable', SetBool.Request(data=True)).success
+    wait_mode(h4, (ControllerState.MODE_IDLE,))
+    assert move(h4, [0.1, 0.1, -0.5, 0.5], 1.0).accepted
+    h4.spin_until(lambda: len(commands) > 300, 5.0, '0.3 s of commands')
+    stopped = h4.call(Trigger, '/h4/stop', Trigger.Request())
+    assert stopped.success, stopped.message
+    final = wait_mode(h4, (ControllerState.MODE_HOLDING,), timeout=5.0)
+    assert list(final.faults) == []
+    assert np.abs(final.state.qd).max() < 0.05
+    # It stopped short of the target: the stop was not the end of the move.
+    assert abs(final.state.x[0] - 0.1) > 0.005
+
+
+def test_gain_changes_are_validated(h4):
+    def set_param(name, value):
+        p = Parameter(name=name, value=ParameterValue(
+            type=ParameterType.PARAMETER_DOUBLE, double_value=value))
+        request = SetParameters.Request(parameters=[p])
+        return h4.call(SetParameters, '/h4/controller/set_parameters', request).results[0]
+
+    bad = set_param('kp_velocity', -1.0)
+    assert not bad.successful
+    assert 'kp_velocity' in bad.reason
+    good = set_param('kp_velocity', 5.0)
+    assert good.successful, good.reason
+    read_only = set_param('rate', 500.0)
+    assert not read_only.successful
+
+
+def test_drive_takes_the_torque_off_when_the_controller_dies(graph):
+    graph.start('h4_control', 'drive')
+    graph.start('h4_control', 'controller')
+    graph.wait_for_services(SERVICES, timeout=30.0)
+    assert graph.call(SetBool, '/h4/enable', SetBool.Request(data=True)).success
+    wait_mode(graph, (ControllerState.MODE_IDLE,))
+    encoders = graph.collect(EncoderCounts, '/h4/drive/encoders', qos=1000)
+    # The controller dies: the drive's watchdog must take the torque off on its own.
+    controller = graph.processes[-1]
+    controller.stop()
+    graph.spin_until(
+        lambda: any(m.status & EncoderCounts.STATUS_WATCHDOG for m in encoders), 5.0,
+        'the drive watchdog after the controller stopped',
+    )
+    last = encoders[-1]
+    assert not last.status & EncoderCounts.STATUS_ENABLED

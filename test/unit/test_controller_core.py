@@ -1,0 +1,530 @@
+"""Tests of the controller core: refusals, mode machine, stop, faults, enable, robustness."""
+
+from __future__ import annotations
+
+import math
+import re
+import threading
+import time
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from h4_control.control_law import Gains
+from h4_control.controller_core import (
+    ControllerConfig,
+    ControllerCore,
+    DriveOutput,
+    Mode,
+)
+from h4_control.drive_model import DriveConfig, DriveModel, DriveStatus
+from h4_control.errors import ParameterError
+from h4_control.planner import Limits, plan_move
+from h4_control.robot_params import load_robot
+from h4_control.simulation import CONFIG, PAPER_START, PAPER_TARGET, enable, move, simulate, stop
+from h4_control.trajectory import Space
+
+DT = 1e-3
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_robot(CONFIG)
+
+
+class Rig:
+    """The core and the drive model in lockstep, with the graph's one-sample delay."""
+
+    def __init__(self, robot, config: ControllerConfig | None = None, pose=PAPER_START):
+        self.robot = robot
+        self.core = ControllerCore(robot, config or ControllerConfig())
+        self.drive = DriveModel(robot, config=DriveConfig(initial_pose=tuple(pose)))
+        self.counts = self.drive.counts()
+        self.status = int(self.drive.status)
+        self.echo = 0
+        self.pending: DriveOutput | None = None
+        self.k = 0
+        self.outs: list[DriveOutput] = []
+        self.snaps = []
+
+    def run(self, n: int, *, counts=..., status_or: int = 0, echo=None,
+            send: bool = True) -> DriveOutput:
+        out = None
+        for _ in range(n):
+            c = self.counts if counts is ... else counts
+            e = self.echo if echo is None else echo
+            out = self.core.step(c, self.status | status_or, e, self.k)
+            self.outs.append(out)
+            self.snaps.append(self.core.snapshot())
+            if send and self.pending is not None:
+                self.drive.command(self.pending.voltage, self.pending.enable, self.pending.seq)
+            sample = self.drive.step(DT)
+            self.counts, self.status, self.echo = (sample.counts, int(sample.status),
+                                                   sample.command_seq)
+            self.pending = out
+            self.k += 1
+        assert out is not None
+        return out
+
+    @property
+    def snap(self):
+        return self.core.snapshot()
+
+    def enabled(self) -> Rig:
+        self.run(2)
+        ok, msg = self.core.handle_enable(True)
+        assert ok, msg
+        self.run(10)
+        assert self.snap.mode == Mode.IDLE, self.snap.faults
+        return self
+
+
+@pytest.fixture
+def rig(robot):
+    return Rig(robot).enabled()
+
+
+def _assert_nothing_moves(rig: Rig) -> None:
+    before = rig.snap
+    q_true = rig.drive.state()[0]
+    rig.run(40)
+    after = rig.snap
+    assert after.mode == before.mode
+    assert after.mode in (Mode.IDLE, Mode.HOLDING)
+    np.testing.assert_array_equal(after.q_desired, before.q_desired)
+    np.testing.assert_array_equal(after.qd_desired, np.zeros(4))
+    np.testing.assert_allclose(rig.drive.state()[0], q_true, atol=2e-4)  # a few counts
+
+
+# ------------------------------------------------------------------- configuration
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "match"),
+    [
+        ("period", -1e-3, r"controller\.period: must be a finite number > 0 \(s\)"),
+        ("margin", 1.5, r"controller\.margin: must be in \(0, 1\]"),
+        ("following_error_limit", math.nan, r"controller\.following_error_limit.*rad"),
+        ("stale_limit", 0, r"controller\.stale_limit: must be an integer >= 1 \(cycles\)"),
+        ("feedforward_lookahead", 20.0, r"controller\.feedforward_lookahead.*samples"),
+        ("gains", {"kp_position": 1.0}, r"controller\.gains"),
+        ("enable_low_cycles", 0, r"controller\.enable_low_cycles"),
+    ],
+)
+def test_config_is_validated(field, value, match):
+    with pytest.raises(ParameterError, match=match):
+        ControllerConfig(**{field: value})
+
+
+def test_snapshot_before_the_first_step(robot):
+    core = ControllerCore(robot)
+    snap = core.snapshot()
+    assert (snap.cycle, snap.mode, snap.faults, snap.sample_age) == (-1, Mode.DISABLED, (), -1)
+    assert core.rt_snapshot() is snap
+
+
+def test_rt_snapshot_is_the_step_s_latest(rig):
+    rig.run(3)
+    snap = rig.core.rt_snapshot()
+    assert snap.cycle == rig.k - 1
+    assert snap is rig.core.snapshot()  # the same record, written through the slot
+
+
+# ------------------------------------------------------------------- refusals
+
+
+@pytest.mark.parametrize(
+    ("target", "space", "duration", "match"),
+    [
+        ([math.nan, 0.0, -0.4, 0.0], 0, 0.2, r"target \[nan.*is not finite"),
+        ([0.0, math.inf, -0.4, 0.0], 0, 0.2, r"target .*inf.* is not finite"),
+        ([0.0, 0.0, -0.4, 0.0], 7, 0.2, r"unknown space 7: expected one of 0 \(CARTESIAN\)"),
+        ([0.0, 0.0, -0.4, 0.0], 0, -0.1, r"duration -0\.1 s is negative"),
+        ([0.0, 0.0, -0.4, 0.0], 0, math.nan, r"duration nan s is not finite"),
+        ([0.30, 0.0, -0.4, 0.0], 0, 0.0, r"target x = 0\.3000 m is outside the workspace cube"),
+        ([0.0, 0.0, -0.7, 0.0], 0, 0.0, r"target z = -0\.7000 m is outside the workspace cube"),
+        ([0.0, 0.0, -0.4, 1.0], 0, 0.0, r"target theta = 57\.30 deg .* outside the limit "
+                                        r"\+-45\.00 deg"),
+        ([2.5, 0.3, 0.3, 0.3], 1, 0.0, r"target needs q1 = 2\.5000 rad, outside its "
+                                       r"over-travel range"),
+        ([0.0, 0.0, 0.0], 0, 0.2, r"target must have 4 values"),
+    ],
+)
+def test_bad_requests_are_refused_and_nothing_moves(rig, target, space, duration, match):
+    result = rig.core.handle_move(target, space, duration)
+    assert not result.accepted
+    assert re.search(match, result.message), result.message
+    assert result.move_id == 0
+    _assert_nothing_moves(rig)
+
+
+def test_too_fast_is_refused_with_the_minimum_feasible_duration(rig, robot):
+    result = rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.05)
+    assert not result.accepted
+    found = re.search(r"too fast for the motors.*minimum feasible duration (\d+\.\d+) s",
+                      result.message)
+    assert found, result.message
+    # The minimum is the planner's own fastest duration for this path.
+    core = rig.core
+    fastest = plan_move(robot.kin, core.dynamics.inverse_dynamics, core.limits,
+                        rig.snap.q_desired, PAPER_TARGET, Space.CARTESIAN, 0.0,
+                        start_x=rig.snap.x_desired)
+    assert float(found.group(1)) == pytest.approx(fastest.duration, abs=1e-3)
+    assert fastest.duration > 0.05
+    _assert_nothing_moves(rig)
+
+
+def test_badly_conditioned_path_is_refused(robot):
+    # A condition limit between the start's (1.9) and the target's (5.1).
+    limits = Limits.from_motors(robot.motors, condition_limit=3.0)
+    rig = Rig(robot, ControllerConfig(limits=limits)).enabled()
+    result = rig.core.handle_move([0.15, -0.15, -0.25, 0.78], Space.CARTESIAN, 0.0)
+    assert not result.accepted
+    assert re.search(r"path crosses a badly conditioned region at s = \d\.\d+ .*scaled "
+                     r"condition number .* > limit 3", result.message), result.message
+    _assert_nothing_moves(rig)
+
+
+def test_move_refused_while_disabled(robot):
+    rig = Rig(robot)
+    rig.run(5)
+    result = rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.2)
+    assert not result.accepted
+    assert result.message.startswith("disabled")
+    out = rig.run(30)
+    assert rig.snap.mode == Mode.DISABLED
+    assert not out.enable
+    np.testing.assert_array_equal(out.voltage, np.zeros(4))
+
+
+def test_move_refused_while_faulted_names_the_fault(rig):
+    rig.run(1, status_or=int(DriveStatus.OVERTRAVEL))
+    assert rig.snap.mode == Mode.FAULT
+    result = rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.2)
+    assert not result.accepted
+    assert re.match(r"faulted: drive fault: OVERTRAVEL .*; clear with enable true",
+                    result.message), result.message
+    out = rig.run(20)
+    assert rig.snap.mode == Mode.FAULT
+    assert not out.enable
+
+
+def test_move_refused_while_moving_is_busy(rig):
+    first = rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.2)
+    assert first.accepted, first.message
+    # Before the loop has taken the first order ...
+    early = rig.core.handle_move(PAPER_START, Space.CARTESIAN, 0.2)
+    assert not early.accepted
+    assert early.message.startswith("busy: the previous order has not been taken")
+    # ... and while it runs.
+    rig.run(5)
+    assert rig.snap.mode == Mode.MOVING
+    busy = rig.core.handle_move(PAPER_START, Space.CARTESIAN, 0.2)
+    assert not busy.accepted
+    assert re.match(r"busy: a move is in progress \(ends in 0\.19\d s\)", busy.message)
+    assert rig.snap.trajectory_id == first.move_id
+
+
+# ------------------------------------------------------------------- mode machine
+
+
+def test_mode_machine_and_the_move_starts_at_the_hold_setpoint(robot):
+    rig = Rig(robot)
+    rig.run(3)
+    assert rig.snap.mode == Mode.DISABLED
+    ok, _ = rig.core.handle_enable(True)
+    assert ok
+    rig.run(5)
+    assert rig.snap.mode == Mode.IDLE
+    hold = rig.snap.q_desired.copy()
+    np.testing.assert_allclose(hold, rig.snap.q, atol=2e-5)  # the measured pose (2 counts)
+    result = rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.2)
+    assert result.accepted
+    assert result.duration == pytest.approx(0.2)
+    assert result.peak_speed > 1.0
+    assert result.peak_acceleration > 10.0
+    rig.run(1)
+    first = rig.snap
+    assert first.mode == Mode.MOVING
+    np.testing.assert_allclose(first.q_desired, hold, atol=1e-12)  # row 0: the hold setpoint
+    assert first.trajectory_start == first.cycle
+    assert first.trajectory_end == first.cycle + 200
+    rig.run(199)
+    assert rig.snap.mode == Mode.MOVING
+    rig.run(1)
+    assert rig.snap.mode == Mode.HOLDING
+    np.testing.assert_allclose(rig.snap.x_desired, PAPER_TARGET, atol=1e-9)
+    rig.run(60)
+    assert rig.snap.mode == Mode.HOLDING
+    np.testing.assert_allclose(rig.snap.x[:3], PAPER_TARGET[:3], atol=1e-4)
+    # Disable: zero voltage, enable false; enable again holds the measured pose.
+    ok, msg = rig.core.handle_enable(False)
+    assert ok
+    assert msg.startswith("disabled")
+    out = rig.run(3)
+    assert rig.snap.mode == Mode.DISABLED
+    assert not out.enable
+    np.testing.assert_array_equal(out.voltage, np.zeros(4))
+    assert rig.core.handle_enable(True)[0]
+    rig.run(3)
+    assert rig.snap.mode == Mode.IDLE
+
+
+def test_hold_uses_gravity_feedforward_in_feedforward_mode(rig):
+    rig.run(50)
+    v = rig.snap.voltage
+    tau = rig.core._gravity_fn(rig.snap.q_desired, np.zeros(4), np.zeros(4),
+                               rig.snap.x_desired)
+    # Holding at rest: the command is about the nominal gravity torque.
+    np.testing.assert_allclose(v * rig.robot.motors.amplifier_gain, tau, atol=0.5)
+    assert np.max(np.abs(tau)) > 0.5
+
+
+# ------------------------------------------------------------------- enable
+
+
+def test_enable_needs_a_fresh_encoder_sample(robot):
+    rig = Rig(robot)
+    ok, msg = rig.core.handle_enable(True)  # no step yet: no sample at all
+    assert not ok
+    assert msg == "cannot enable: no fresh encoder sample (none received; limit 5 cycles)"
+    rig.run(1)
+    rig.run(6, counts=None)
+    ok, msg = rig.core.handle_enable(True)
+    assert not ok
+    assert "the last one is 6 cycles old" in msg
+    rig.run(5, counts=None)
+    assert rig.snap.mode == Mode.DISABLED
+
+
+def test_enable_sends_false_then_true_and_clears_a_latched_drive_fault(rig):
+    # A real watchdog fault: the drive gets no command for 25 ms.
+    rig.run(25, send=False)
+    assert rig.status & DriveStatus.WATCHDOG
+    assert rig.snap.mode == Mode.FAULT
+    assert any("WATCHDOG" in f for f in rig.snap.faults)
+    ok, msg = rig.core.handle_enable(True)
+    assert ok
+    assert "cleared faults: drive fault: WATCHDOG" in msg
+    start = len(rig.outs)
+    rig.run(10)
+    flags = [o.enable for o in rig.outs[start:]]
+    assert flags[0] is False  # at least one cycle of enable = false ...
+    first_true = flags.index(True)
+    assert first_true >= 1
+    assert all(flags[first_true:])
+    assert rig.snap.mode == Mode.IDLE
+    assert rig.snap.faults == ()
+    assert not rig.status & DriveStatus.WATCHDOG
+    assert rig.status & DriveStatus.ENABLED
+
+
+# ------------------------------------------------------------------- faults
+
+
+def _assert_faulted(rig: Rig, out: DriveOutput, pattern: str) -> None:
+    assert rig.snap.mode == Mode.FAULT
+    assert not out.enable
+    np.testing.assert_array_equal(out.voltage, np.zeros(4))
+    assert any(re.search(pattern, f) for f in rig.snap.faults), rig.snap.faults
+
+
+def test_stale_encoder_sample_faults_after_more_than_five_cycles(rig):
+    rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.2)
+    rig.run(20)
+    out = rig.run(5, counts=None)
+    assert rig.snap.mode == Mode.MOVING
+    assert out.enable
+    out = rig.run(1, counts=None)
+    _assert_faulted(rig, out, r"encoder sample stale: no new sample for 6 cycles \(limit 5\)")
+    out = rig.run(10)
+    _assert_faulted(rig, out, "stale")  # still faulted once samples come back
+
+
+def test_following_error_faults(robot):
+    rig = Rig(robot, ControllerConfig(following_error_limit=0.05)).enabled()
+    offset = round(0.06 / (2 * math.pi / 654000))  # 0.06 rad on joint 2
+    counts = rig.counts + np.array([0, offset, 0, 0], dtype=np.int64)
+    out = rig.run(1, counts=counts)
+    _assert_faulted(rig, out, r"following error on joint 2: 0\.06\d+ rad > limit 0\.0500 rad")
+
+
+@pytest.mark.parametrize("bit", [DriveStatus.WATCHDOG, DriveStatus.OVERTRAVEL,
+                                 DriveStatus.BAD_COMMAND, DriveStatus.OVERSPEED])
+def test_drive_fault_bits_fault(rig, bit):
+    out = rig.run(1, status_or=int(bit))
+    _assert_faulted(rig, out, rf"drive fault: {bit.name} \(status 0x")
+
+
+def test_overspeed_can_be_ignored(robot):
+    rig = Rig(robot, ControllerConfig(overspeed_fault=False)).enabled()
+    out = rig.run(3, status_or=int(DriveStatus.OVERSPEED))
+    assert rig.snap.mode == Mode.IDLE
+    assert out.enable
+
+
+def test_drive_that_never_applies_the_enable_faults(robot):
+    rig = Rig(robot)
+    rig.run(2)
+    rig.core.handle_enable(True)
+    out = rig.run(60, echo=0)
+    _assert_faulted(rig, out, r"drive has not applied the enable command within 50 cycles")
+
+
+def test_drive_reporting_torque_off_faults(rig):
+    out = rig.run(1, status_or=0)
+    assert out.enable
+    rig.status = 0  # the drive silently dropped the enable
+    out = rig.run(1)
+    _assert_faulted(rig, out, r"drive reports the torque off")
+
+
+# ------------------------------------------------------------------- never raises
+
+
+@pytest.mark.parametrize(
+    ("counts", "status", "echo", "cycle"),
+    [
+        ("garbage", 1, 0, 100),
+        ([1, 2, 3], 1, 0, 100),
+        (np.full(4, np.nan), 1, 0, 100),
+        (np.full(4, 1e30), 1, 0, 100),
+        (object(), 1, 0, 100),
+        (np.zeros((2, 2), dtype=np.int64), 1, 0, 100),
+        ([0.5, 0, 0, 0], 1, 0, 100),
+        (None, "status", None, "cycle"),
+        (None, None, math.nan, math.nan),
+        (None, -3, 2**70, -10),
+    ],
+)
+def test_step_never_raises_on_garbage(rig, counts, status, echo, cycle):
+    out = rig.core.step(counts, status, echo, cycle)
+    assert isinstance(out, DriveOutput)
+    assert out.voltage.shape == (4,)
+    assert np.all(np.isfinite(out.voltage))
+    assert np.all(np.abs(out.voltage) <= 10.0)
+    _assert_faulted(rig, out, r"invalid")
+
+
+def test_internal_error_becomes_a_fault(rig, monkeypatch):
+    def boom(*args, **kwargs):
+        raise RuntimeError("law exploded")
+
+    monkeypatch.setattr(rig.core.rt_ctl, "step", boom)
+    out = rig.run(1)
+    _assert_faulted(rig, out, r"internal error in the control step: RuntimeError: law exploded")
+
+
+# ------------------------------------------------------------------- stop
+
+
+@pytest.fixture(scope="module")
+def stopped_run(robot):
+    """A 0.6 s joint move from the centre, stopped at 0.2 s, next to the same move unstopped."""
+    center = tuple(float(v) for v in robot.kin.geometry.center_pose)
+    q_target = robot.kin.inverse([0.1, -0.1, -0.45, 0.5])
+    script = [enable(0.002), move(0.010, q_target, Space.JOINT, 0.6)]
+    drive = DriveConfig(initial_pose=center)
+    free = simulate(script, 0.75, robot=robot, drive_config=drive)
+    stopped = simulate([*script, stop(0.2)], 0.75, robot=robot, drive_config=drive)
+    return free, stopped
+
+
+def test_stop_decelerates_smoothly_to_rest(stopped_run):
+    free, run = stopped_run
+    reply = run.replies[-1]
+    assert reply.kind == "stop"
+    assert reply.accepted
+    found = re.match(r"stopping: brake of (\d\.\d+) s starting in 0\.100 s \(cycle (\d+)\)",
+                     reply.message)
+    assert found, reply.message
+    switch = int(found.group(2))
+    brake_end = switch + round(float(found.group(1)) / DT)
+    # Identical to the unstopped move up to the switch cycle.
+    np.testing.assert_array_equal(run.q_desired[:switch + 1], free.q_desired[:switch + 1])
+    assert np.any(run.q_desired[switch + 5] != free.q_desired[switch + 5])
+    # No step: the position setpoint moves at most at the joint speed limit per cycle, the
+    # velocity setpoint changes by a fraction of the speed at the switch per cycle (a step
+    # to rest would change it by all of it), and the command stays inside the clip.
+    peak = run.qd_desired[switch]
+    assert np.max(np.abs(peak)) > 1.0  # the stop happens at speed
+    dq = np.abs(np.diff(run.q_desired[10:], axis=0))
+    assert np.max(dq) <= 0.8 * 2.4 * 2 * math.pi * DT
+    dqd = np.abs(np.diff(run.qd_desired[switch - 5:brake_end + 5], axis=0))
+    assert np.all(dqd <= 0.2 * np.abs(peak) + 1e-9)
+    assert np.max(np.abs(run.voltage[switch:brake_end + 20])) < 10.0
+    # At rest, holding, before the move would have ended, and no fault.
+    assert run.mode[brake_end + 1] == Mode.HOLDING
+    assert brake_end < 610
+    assert run.faults == ()
+    np.testing.assert_array_equal(run.qd_desired[brake_end + 1:], 0.0)
+    np.testing.assert_allclose(run.q_true[-1], run.q_desired[-1], atol=2e-4)
+    assert np.max(np.abs(np.diff(run.q_true[-20:], axis=0))) < 1e-5  # < 10 mrad/s
+
+
+def test_stop_when_not_moving_or_ending_first(rig):
+    assert rig.core.handle_stop() == (True, "not moving: already at rest")
+    result = rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.15)
+    assert result.accepted
+    rig.run(100)
+    ok, msg = rig.core.handle_stop()  # the move ends in 50 ms, before a brake could start
+    assert ok
+    assert msg.startswith("not moving for long: the move ends in 0.05")
+    rig.run(60)
+    assert rig.snap.mode == Mode.HOLDING
+    disabled = Rig(rig.robot)
+    disabled.run(2)
+    assert disabled.core.handle_stop() == (True, "not moving: disabled")
+
+
+# ------------------------------------------------------------------- gains
+
+
+def test_set_gains_at_run_time(rig):
+    rig.run(20)
+    before = rig.snap.voltage.copy()
+    new = Gains(kp_position=100.0, ki_velocity=200.0)
+    rig.core.set_gains(new)
+    rig.run(1)
+    assert rig.core.rt_ctl.gains == new
+    np.testing.assert_allclose(rig.snap.voltage, before, atol=0.05)  # bumpless
+    with pytest.raises(ParameterError, match=r"must be a control_law\.Gains"):
+        rig.core.set_gains({"kp_position": 1.0})  # type: ignore[arg-type]
+
+
+# ------------------------------------------------------------------- threads
+
+
+def test_executor_and_real_time_threads(robot):
+    """The handlers, waiting for the loop, against a step running in its own thread."""
+    rig = Rig(robot, replace(ControllerConfig(), order_timeout=2.0))
+    done = threading.Event()
+    errors: list[BaseException] = []
+
+    def loop() -> None:
+        try:
+            while not done.is_set():
+                rig.run(1)
+                time.sleep(2e-4)
+        except BaseException as err:
+            errors.append(err)
+
+    thread = threading.Thread(target=loop)
+    thread.start()
+    try:
+        while rig.core.snapshot().cycle < 3:
+            time.sleep(1e-3)
+        ok, msg = rig.core.handle_enable(True)
+        assert ok, msg
+        assert re.match(r"enabled: holding \[-?0\.0 mm, -?0\.0 mm, -300\.0 mm", msg), msg
+        result = rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.2)
+        assert result.accepted, result.message
+        deadline = time.monotonic() + 10.0
+        while rig.core.snapshot().mode != Mode.HOLDING and time.monotonic() < deadline:
+            time.sleep(1e-3)
+        assert rig.core.snapshot().mode == Mode.HOLDING
+    finally:
+        done.set()
+        thread.join()
+    assert not errors

@@ -1,0 +1,98 @@
+"""The demo (``make demo``): the paper's typical move, live, recorded to MCAP and analysed.
+
+For each control mode (``feedforward``, then ``paper``) it starts the graph as processes on a
+ROS domain of its own (drive, controller, recorder), enables the controller, moves to the
+paper's start point [0, 0, -300 mm, 0], runs the typical move to [25, 75, -500 mm, 20 deg] in
+150 ms, lets it settle, stops the graph and analyses the bag (Figures 14-16). It prints the
+moves table of each run beside the paper's numbers and says where the bags, figures and logs
+are. Usage: ``python tools/demo.py [--out DIR] [--modes feedforward,paper]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+import rclpy  # noqa: E402  (after the discovery range is set)
+
+from h4_bringup.launcher import Launcher, graph_specs  # noqa: E402
+from h4_bringup.processes import allocate_domain  # noqa: E402
+from h4_control.analysis.bag import read_bag  # noqa: E402
+from h4_control.analysis.report import analyze, moves_table, write_report  # noqa: E402
+from h4_control.nodes.operator import Operator, OperatorError, format_move  # noqa: E402
+from h4_control.operator_commands import (  # noqa: E402
+    SPACE_CARTESIAN,
+    TYPICAL_DURATION,
+    TYPICAL_END,
+    TYPICAL_START,
+    MoveOrder,
+)
+
+
+def run_mode(mode: str, domain_id: int, out: Path) -> Path:
+    """Run the typical move in one control mode; return the bag directory."""
+    bag = out / f'typical-{mode}'
+    launcher = Launcher(domain_id, out / 'logs' / mode, echo=None)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    operator = None
+    try:
+        for spec in graph_specs(mode, record=str(bag)):
+            launcher.start(spec)
+        operator = Operator(timeout=30.0, context=context)
+        print(f'[{mode}] {operator.enable(True)}')
+        operator.timeout = 5.0
+        for order in (
+            MoveOrder(TYPICAL_START, SPACE_CARTESIAN, 0.0),
+            MoveOrder(TYPICAL_END, SPACE_CARTESIAN, TYPICAL_DURATION),
+        ):
+            operator.wait_until_settled(10.0)
+            time.sleep(0.2)  # at rest before the next move
+            print(f'[{mode}] {format_move(operator.move(order))}')
+        operator.wait_until_settled(10.0)
+        time.sleep(0.3)
+        print(f'[{mode}] {operator.enable(False)}')
+    finally:
+        if operator is not None:
+            operator.destroy_node()
+        rclpy.try_shutdown(context=context)
+        problems = launcher.stop()
+        for line in problems:
+            print(f'[{mode}] {line}', file=sys.stderr)
+    return bag
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the demo; return the exit status."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    stamp = time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())
+    parser.add_argument('--out', type=Path, default=Path('bags') / f'demo-{stamp}')
+    parser.add_argument('--modes', default='feedforward,paper')
+    args = parser.parse_args(argv)
+    lease = allocate_domain()
+    print(f'demo: ROS_DOMAIN_ID={lease.domain_id}, output in {args.out}')
+    try:
+        for mode in args.modes.split(','):
+            try:
+                bag = run_mode(mode, lease.domain_id, args.out)
+            except OperatorError as err:
+                print(f'demo: {mode}: {err} (node logs: {args.out / "logs" / mode})',
+                      file=sys.stderr)
+                return 1
+            analysis = analyze(read_bag(bag))
+            files = write_report(analysis, bag / 'analysis')
+            print(f'\n== {mode} mode: {bag}')
+            print(moves_table(analysis.moves))
+            print(f'figures and summary: {files.directory}\n')
+    finally:
+        lease.release()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
