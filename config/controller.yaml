@@ -8,11 +8,17 @@
     rate: 1000.0                    # control loop rate (Hz)
     margin: 0.8                     # fraction of peak joint speed and torque the planner uses
     following_error_limit: 0.15     # |q_desired - q| before FAULT (rad)
-    stale_limit: 5                  # cycles without an encoder sample before FAULT
+    # Cycles without a new encoder sample before FAULT. 5 is the strict value (the node's
+    # default); a shared 2-core virtual machine stalls a CPU for 5 to 100 ms several times a
+    # minute, which would fault it: 100 cycles (100 ms) rides through those stalls.
+    stale_limit: 100
     feedforward_lookahead: 2.0      # samples ahead the torque feedforward is read
     rt_priority: 50                 # SCHED_FIFO priority of the control thread, 0 = none
+    rt_phase: 0.0005                # deadlines half a period after the drive's (s)
     spin_window: 0.0001             # busy-wait before each deadline (s)
     switch_interval: 0.0002         # GIL switch interval while the loop runs (s)
+    rt_cpu: -1                      # pin the control thread to the last CPU (-2 = none)
+    cpu_latency: 0                  # /dev/cpu_dma_latency request (us), -1 = none
     lock_memory: false              # mlockall at start
     # control law (may change while running)
     control_mode: "feedforward"     # "paper": the PID/PI cascade only; "feedforward": + model

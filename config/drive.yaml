@@ -5,13 +5,18 @@
     robot_file: ""                      # robot design; "" = the installed config/h4.yaml
     rate: 1000.0                        # encoder sample and physics rate (Hz)
     substep_rate: 10000.0               # internal integration rate (Hz)
-    watchdog_timeout: 0.020             # torque off after this long without a command (s)
+    # Torque off after this long without a command (s). 0.020 is the strict value (the node's
+    # default); 0.2 rides through the 20 to 100 ms stalls of a shared virtual machine.
+    watchdog_timeout: 0.2
     initial_pose: [0.0, 0.0, -0.300, 0.0]   # start pose x, y, z (m), theta (rad), at rest
     nacelle_mass_factor: 1.10           # true plant / nominal model (dimensionless)
     arm_inertia_factor: 1.05            # true plant / nominal model (dimensionless)
     extra_viscous_friction: 0.02        # friction the nominal model lacks (N m s/rad)
     extra_coulomb_friction: 0.10        # friction the nominal model lacks (N m)
     brake: true                         # holding brakes while the torque is off
-    rt_priority: 0                      # SCHED_FIFO priority of the physics thread, 0 = none
+    rt_priority: 60                     # SCHED_FIFO priority of the physics thread, 0 = none
+    rt_phase: 0.0                       # deadlines at this offset within each period (s)
     spin_window: 0.00005                # busy-wait before each deadline (s)
+    rt_cpu: 0                           # pin the physics thread to CPU 0 (-2 = no pinning)
+    cpu_latency: 0                      # /dev/cpu_dma_latency request (us), -1 = none
     lock_memory: false                  # mlockall at start

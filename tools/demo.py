@@ -18,14 +18,14 @@ from pathlib import Path
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
-import rclpy  # noqa: E402  (after the discovery range is set)
+import rclpy
 
-from h4_bringup.launcher import Launcher, graph_specs  # noqa: E402
-from h4_bringup.processes import allocate_domain  # noqa: E402
-from h4_control.analysis.bag import read_bag  # noqa: E402
-from h4_control.analysis.report import analyze, moves_table, write_report  # noqa: E402
-from h4_control.nodes.operator import Operator, OperatorError, format_move  # noqa: E402
-from h4_control.operator_commands import (  # noqa: E402
+from h4_bringup.launcher import Launcher, graph_specs
+from h4_bringup.processes import allocate_domain
+from h4_control.analysis.bag import read_bag
+from h4_control.analysis.report import analyze, moves_table, write_report
+from h4_control.nodes.operator import Operator, OperatorError, format_move
+from h4_control.operator_commands import (
     SPACE_CARTESIAN,
     TYPICAL_DURATION,
     TYPICAL_END,

@@ -10,6 +10,7 @@ and stops every process by PID at teardown: SIGINT, then SIGTERM, then SIGKILL.
 from __future__ import annotations
 
 import time
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import rclpy
@@ -21,7 +22,8 @@ from h4_bringup.processes import NodeProcess, node_argv, ros_environment, stop_a
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
-    from pathlib import Path
+
+CONFIG = Path(__file__).resolve().parents[2] / 'config'
 
 
 class GraphError(AssertionError):
@@ -51,12 +53,15 @@ class Graph:
         ros_args: Sequence[str] = (),
         label: str | None = None,
         expected_status: int = 0,
+        params_file: str | None = None,
     ) -> NodeProcess:
         """Start ``ros2 run package name`` with ``parameters`` as ``-p key:=value``.
 
-        ``expected_status`` is the exit status the test expects (teardown checks it).
+        ``params_file`` names a file of the workspace's ``config/`` (as the launcher passes
+        it); ``expected_status`` is the exit status the test expects (teardown checks it).
         """
-        argv = node_argv(package, name, parameters, ros_args=ros_args)
+        files = [CONFIG / params_file] if params_file else []
+        argv = node_argv(package, name, parameters, files, ros_args=ros_args)
         label = label or name
         proc = NodeProcess(
             name=label,
@@ -80,7 +85,7 @@ class Graph:
         deadline = time.monotonic() + timeout
         while not done():
             dead = [f'{p.name} exited with status {p.popen.returncode}' for p in self.processes
-                    if p.popen is not None and p.popen.poll() is not None]
+                    if p.popen is not None and p.popen.poll() is not None and not p.stopped]
             if dead:
                 msg = f'{what}: gave up waiting because {"; ".join(dead)}'
                 raise GraphError(msg)

@@ -9,9 +9,10 @@ import time
 from pathlib import Path
 
 import pytest
-from h4_interfaces.srv import GetState
+from test_controller import wait_for_samples
 
 from h4_bringup.processes import NodeProcess, executable, ros_environment
+from h4_interfaces.srv import GetState
 
 pytestmark = pytest.mark.graph
 
@@ -26,9 +27,10 @@ def h4(graph, *args: str, stdin: str | None = None) -> subprocess.CompletedProce
 
 @pytest.fixture
 def controller(graph):
-    graph.start('h4_control', 'drive')
-    graph.start('h4_control', 'controller')
+    graph.start('h4_control', 'drive', params_file='drive.yaml')
+    graph.start('h4_control', 'controller', params_file='controller.yaml')
     graph.wait_for_services([('/h4/get_state', GetState)], timeout=30.0)
+    wait_for_samples(graph)
     return graph
 
 
@@ -36,11 +38,13 @@ def test_cli_reports_state_and_refusals(controller):
     out = h4(controller, 'state')
     assert out.returncode == 0, out.stderr
     assert 'DISABLED' in out.stdout
-    assert 'mm' in out.stdout and 'deg' in out.stdout  # the units it prints in
+    assert 'mm' in out.stdout  # the units it prints in
+    assert 'deg' in out.stdout
 
     refused = h4(controller, 'move', '25', '75', '-500', '20')
     assert refused.returncode == 1
-    assert 'refused' in refused.stderr and 'disabled' in refused.stderr.lower()
+    assert 'refused' in refused.stderr
+    assert 'disabled' in refused.stderr.lower()
 
     bad = h4(controller, 'move', 'nan', '0', '-300', '0')
     assert bad.returncode == 1

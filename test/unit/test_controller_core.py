@@ -528,3 +528,26 @@ def test_executor_and_real_time_threads(robot):
         done.set()
         thread.join()
     assert not errors
+
+
+def test_one_step_forward_recurrence_is_exact_enough_along_the_typical_move():
+    """The loop's FK (one recurrence step from the extrapolated pose) against a tight solve."""
+    from h4_control.controller_core import FK_STEP_TOLERANCE
+    from h4_control.robot_params import load_robot
+    from h4_control.trajectory import CartesianTrajectory
+
+    robot = load_robot(CONFIG)
+    kin = robot.kin
+    start = np.array([0.0, 0.0, -0.3, 0.0])
+    end = np.array([0.025, 0.075, -0.5, np.radians(20.0)])
+    path = CartesianTrajectory(kin, start, end, 0.15)
+    prev = x = start.copy()
+    worst = 0.0
+    for t in np.arange(0.0, 0.15, 1e-3):
+        q = path.sample(t).q
+        guess = 2.0 * x - prev
+        prev = x
+        x = kin.forward(q, guess, tol=FK_STEP_TOLERANCE)
+        exact = kin.forward(q, x, tol=1e-14)
+        worst = max(worst, float(np.abs(x - exact).max()))
+    assert worst < 1e-7  # m or rad: far below the encoder's ~3e-6 m

@@ -111,6 +111,7 @@ class NodeProcess:
     expected_status: int = 0
     popen: subprocess.Popen[bytes] | None = None
     signals_needed: list[str] = field(default_factory=list)
+    stopped: bool = False  # stop() was called: an exit is expected
     _echo: threading.Thread | None = None
 
     def start(self, echo: IO[str] | None = None) -> NodeProcess:
@@ -173,6 +174,7 @@ class NodeProcess:
         Every signal beyond the first SIGINT is recorded in ``signals_needed``.
         """
         assert self.popen is not None
+        self.stopped = True
         if self.popen.poll() is not None:
             return self.popen.returncode
         self.signal(signal.SIGINT)

@@ -103,6 +103,9 @@ if TYPE_CHECKING:
 
     FloatArray = NDArray[np.float64]
 
+FK_STEP_TOLERANCE = 2e-4
+"""Update size (m, rad) below which one step of the forward recurrence is taken as converged."""
+
 __all__ = [
     "ControllerConfig",
     "ControllerCore",
@@ -413,6 +416,8 @@ class ControllerCore:
         self.rt_q = np.full(4, np.nan)
         self.rt_x = np.full(4, np.nan)
         self.rt_x_guess = np.asarray(robot.kin.geometry.center_pose, dtype=np.float64).copy()
+        self.rt_x_prev = self.rt_x_guess.copy()
+        self.rt_fk_warm = False  # rt_x_prev is the previous sample's pose
         self.rt_fk_error = ""
         self.rt_status = 0
         self.rt_seen = {"enable": 0, "move": 0, "stop": 0, "gains": 0}
@@ -760,14 +765,23 @@ class ControllerCore:
             self.rt_counts[:] = a.astype(np.int64)
         np.multiply(self.rt_counts, self._rad_per_count, out=self.rt_q)
         try:
-            x = self.kin.forward(self.rt_q, self.rt_x_guess)
+            # The paper's recurrence, one step per sample: from the pose extrapolated from the
+            # last two samples the update is at most ~1e-4 m (55 m/s^2 x 1 ms^2), and Newton's
+            # quadratic convergence leaves an error of ~1e-8 m after it, far below the encoder
+            # resolution (~3e-6 m at the nacelle). A larger update iterates on.
+            x = self.kin.forward(self.rt_q, self.rt_x_guess, tol=FK_STEP_TOLERANCE)
             if not math.isfinite(sum(x.tolist())):  # 4 floats: cheaper than np.isfinite
                 raise FloatingPointError("non-finite pose")
             self.rt_x[:] = x
-            self.rt_x_guess[:] = x
+            if not self.rt_fk_warm:
+                self.rt_x_prev[:] = x
+                self.rt_fk_warm = True
+            np.subtract(2.0 * x, self.rt_x_prev, out=self.rt_x_guess)
+            self.rt_x_prev[:] = x
             self.rt_fk_error = ""
         except (H4KinematicsError, FloatingPointError, ValueError, ArithmeticError) as err:
             self.rt_x[:] = np.nan
+            self.rt_fk_warm = False
             self.rt_fk_error = (f"forward model fails at the measured joints "
                                 f"{np.round(self.rt_q, 4).tolist()} rad: {err}")
         return True

@@ -95,10 +95,11 @@ def move_orders(args: argparse.Namespace) -> list[MoveOrder]:
             MoveOrder(TYPICAL_START, SPACE_CARTESIAN, 0.0),
             MoveOrder(TYPICAL_END, SPACE_CARTESIAN, duration or TYPICAL_DURATION),
         ]
-    check_finite(args.values, 'target values')
+    values = [getattr(args, label) for label in args.labels]
+    check_finite(values, 'target values')
     if args.command == 'move':
-        return [MoveOrder(cartesian_to_si(args.values, args.si), SPACE_CARTESIAN, duration)]
-    return [MoveOrder(joints_to_si(args.values, args.si), SPACE_JOINT, duration)]
+        return [MoveOrder(cartesian_to_si(values, args.si), SPACE_CARTESIAN, duration)]
+    return [MoveOrder(joints_to_si(values, args.si), SPACE_JOINT, duration)]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -128,12 +129,17 @@ def build_parser(prog: str = 'h4', *, exit_on_error: bool = True) -> argparse.Ar
     state.add_argument('--si', action='store_true', help='print m and rad instead of mm and deg')
     wait = sub.add_parser('wait', help='wait until the current move has ended')
     wait.add_argument('timeout', nargs='?', type=float, default=10.0, help='s (default 10)')
-    for name, what, labels in (
-        ('move', 'Cartesian straight-line move to X Y Z THETA', ('X', 'Y', 'Z', 'THETA')),
-        ('joints', 'joint-space quintic move to Q1..Q4', ('Q1', 'Q2', 'Q3', 'Q4')),
+    for name, what, labels, units in (
+        ('move', 'Cartesian straight-line move to X Y Z THETA', ('X', 'Y', 'Z', 'THETA'),
+         ('mm', 'mm', 'mm', 'deg, nacelle angle before the 4:1 gear')),
+        ('joints', 'joint-space quintic move to Q1..Q4', ('Q1', 'Q2', 'Q3', 'Q4'),
+         ('deg',) * 4),
     ):
         cmd = sub.add_parser(name, help=what)
-        cmd.add_argument('values', nargs=4, type=float, metavar=labels)
+        for label, unit in zip(labels, units, strict=True):
+            cmd.add_argument(label.lower(), type=float, metavar=label,
+                             help=f'{unit} ({"m" if unit == "mm" else "rad"} with --si)')
+        cmd.set_defaults(labels=tuple(label.lower() for label in labels))
         cmd.add_argument('--duration', type=float, default=0.0, help='s (0 = fastest)')
         cmd.add_argument('--si', action='store_true', help='values in m and rad, not mm and deg')
     typical = sub.add_parser(

@@ -24,6 +24,9 @@ Overruns:
 Real-time set-up (each step is optional and reports a line instead of failing):
     * ``priority > 0``: ``SCHED_FIFO`` at that priority for this thread only
       (``os.sched_setscheduler`` on the thread's native id); 0 leaves the policy alone.
+    * ``cpu``: pin the loop thread to one CPU (``os.sched_setaffinity``).
+    * ``cpu_latency``: a PM QoS request on ``/dev/cpu_dma_latency`` that keeps idle CPUs in
+      shallow states while the loop runs (:func:`request_cpu_latency`).
     * ``lock_memory``: ``mlockall(MCL_CURRENT | MCL_FUTURE)`` through libc, so page faults do
       not stall the loop. This is process-wide and is not undone at stop.
     * ``switch_interval``: :func:`sys.setswitchinterval` while the loop runs. A thread that
@@ -75,7 +78,10 @@ import numpy as np
 __all__ = [
     "LoopStats",
     "RtLoop",
+    "aligned_start_ns",
     "lock_process_memory",
+    "request_cpu_latency",
+    "set_cpu_affinity",
     "set_fifo_priority",
     "summarize",
 ]
@@ -199,6 +205,80 @@ def set_fifo_priority(priority: int, native_id: int = 0) -> str | None:
     return None
 
 
+def aligned_start_ns(period: float, phase: float, lead: float = 0.02) -> int:
+    """The first deadline of a loop whose deadlines fall at ``phase`` within each period.
+
+    Two loops of one machine with the same period and different phases keep a fixed order
+    within every period (CLOCK_MONOTONIC is common to all processes): the drive samples at
+    phase 0, the controller computes half a period later, and its command is there before the
+    drive's next cycle.
+
+    Args:
+        period: loop period (s).
+        phase: offset of the deadlines within the period (s), in [0, period).
+        lead: the first deadline is at least this far in the future (s).
+
+    Returns:
+        Absolute time of the first deadline (ns, CLOCK_MONOTONIC).
+
+    >>> start = aligned_start_ns(1e-3, 5e-4)
+    >>> start % 1_000_000, start > time.monotonic_ns()
+    (500000, True)
+    """
+    period_ns = round(period * _NS)
+    phase_ns = round(phase * _NS) % period_ns
+    earliest = time.monotonic_ns() + round(lead * _NS)
+    base = earliest - earliest % period_ns + phase_ns
+    return base if base >= earliest else base + period_ns
+
+
+def request_cpu_latency(latency_us: int) -> tuple[int | None, str | None]:
+    """Ask the kernel to keep every CPU's wake-up latency under ``latency_us`` (PM QoS).
+
+    Writes the value to ``/dev/cpu_dma_latency`` and keeps the file open, as cyclictest
+    does: while it is open, idle CPUs stay in shallow idle states, so a loop that sleeps
+    most of its period wakes on a CPU that is still warm (on virtual machines whose idle
+    CPUs halt, this divides the cost of a cycle after a sleep by about three). Closing the
+    file descriptor withdraws the request.
+
+    Args:
+        latency_us: the largest acceptable wake-up latency (µs); 0 = the shallowest state.
+
+    Returns:
+        The open file descriptor (close it to withdraw), or None and the reason.
+    """
+    try:
+        fd = os.open("/dev/cpu_dma_latency", os.O_WRONLY)
+    except OSError as err:
+        return None, f"CPU wake-up latency not requested: /dev/cpu_dma_latency: {err.strerror}"
+    try:
+        os.write(fd, int(latency_us).to_bytes(4, sys.byteorder, signed=True))
+    except OSError as err:
+        os.close(fd)
+        return None, f"CPU wake-up latency not requested: {err.strerror}"
+    return fd, None
+
+
+def set_cpu_affinity(cpu: int) -> str | None:
+    """Pin the calling thread to one CPU.
+
+    Args:
+        cpu: CPU index; negative counts from the last one (-1 = the last CPU).
+
+    Returns:
+        None on success, otherwise a sentence saying why the affinity was not applied.
+    """
+    count = os.cpu_count() or 1
+    index = cpu % count if cpu < 0 else cpu
+    if not hasattr(os, "sched_setaffinity"):
+        return "CPU affinity not applied: os.sched_setaffinity is not available on this system"
+    try:
+        os.sched_setaffinity(0, {index})
+    except (OSError, ValueError) as err:
+        return f"CPU affinity {cpu} not applied: {err}"
+    return None
+
+
 def _set_timer_slack_ns(slack_ns: int) -> None:
     libc = _libc()
     if libc is not None and hasattr(libc, "prctl"):
@@ -248,6 +328,10 @@ class RtLoop:
         gc_slack: minimum time left before the next deadline to run a collection (s).
         switch_interval: GIL switch interval while running (s); None = leave it alone.
         window: number of cycles kept in the lateness and compute-time ring buffers.
+        cpu: pin the loop thread to this CPU (negative: counted from the last one, -1 = the
+            last CPU); None = no affinity.
+        cpu_latency: hold the CPUs' wake-up latency under this (µs) while the loop runs
+            (:func:`request_cpu_latency`); None = leave the power management alone.
 
     Raises:
         ValueError: on a non-positive period or window, a negative spin window or priority,
@@ -274,6 +358,8 @@ class RtLoop:
         gc_slack: float = 200e-6,
         switch_interval: float | None = None,
         window: int = 1000,
+        cpu: int | None = None,
+        cpu_latency: int | None = None,
     ) -> None:
         if not (period > 0.0 and np.isfinite(period)):
             raise ValueError(f"period {period} s must be positive and finite")
@@ -288,6 +374,9 @@ class RtLoop:
         if switch_interval is not None and not switch_interval > 0.0:
             raise ValueError(f"switch interval {switch_interval} s must be positive")
         self._callback = callback
+        self.cpu = cpu
+        self.cpu_latency = cpu_latency
+        self._latency_fd: int | None = None
         self.period = float(period)
         self.period_ns = round(period * _NS)
         self.name = name
@@ -442,6 +531,13 @@ class RtLoop:
             report.append(why or f"SCHED_FIFO priority {self.priority} applied")
         else:
             report.append("SCHED_FIFO not requested (priority 0): default scheduling policy")
+        if self.cpu is not None:
+            why = set_cpu_affinity(self.cpu)
+            report.append(why or f"thread pinned to CPU {self.cpu}")
+        if self.cpu_latency is not None:
+            self._latency_fd, why = request_cpu_latency(self.cpu_latency)
+            report.append(why or f"CPU wake-up latency held at {self.cpu_latency} us"
+                          " (/dev/cpu_dma_latency)")
         if self.lock_memory:
             why = lock_process_memory()
             report.append(why or "memory locked (mlockall MCL_CURRENT | MCL_FUTURE)")
@@ -452,6 +548,9 @@ class RtLoop:
     def _teardown(self) -> None:
         if self.gc_mode == "slack":
             _GcGuard.release()
+        if self._latency_fd is not None:
+            os.close(self._latency_fd)
+            self._latency_fd = None
 
     def _run(self) -> None:
         old_interval = sys.getswitchinterval()

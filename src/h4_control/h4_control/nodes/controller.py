@@ -10,8 +10,9 @@
   core's swapped single slots: ``/h4/move`` (``h4_interfaces/srv/Move``), ``/h4/stop``
   (``std_srvs/srv/Trigger``), ``/h4/enable`` (``std_srvs/srv/SetBool``), ``/h4/get_state``
   (``h4_interfaces/srv/GetState``);
-- ``/joint_states`` and ``/h4/nacelle_pose`` at 100 Hz, ``/h4/loop_stats`` and ``/diagnostics``
-  at 1 Hz.
+- ``/joint_states`` and ``/h4/nacelle_pose`` at 100 Hz (every 10th cycle of the loop, so the
+  executor thread wakes only for the services and the 1 Hz ``/h4/loop_stats`` and
+  ``/diagnostics``: each wake-up of it costs the loop thread a GIL hand-over).
 
 Gains are parameters that may change while running (validated together, refused with a
 reason, applied without a bump); the rest is read at start-up.
@@ -28,8 +29,6 @@ import numpy as np
 from ament_index_python.packages import get_package_share_directory
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
-from h4_interfaces.msg import ControllerState, DriveCommand, EncoderCounts, LoopStats
-from h4_interfaces.srv import GetState, Move
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -44,7 +43,9 @@ from h4_control.nodes.parameters import ParamSpec, declare
 from h4_control.nodes.polled import PolledGroup, take_latest
 from h4_control.nodes.runner import rt_publish, run_node
 from h4_control.robot_params import load_robot
-from h4_control.rt_loop import RtLoop
+from h4_control.rt_loop import RtLoop, aligned_start_ns
+from h4_interfaces.msg import ControllerState, DriveCommand, EncoderCounts, LoopStats
+from h4_interfaces.srv import GetState, Move
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -75,6 +76,15 @@ NODE_PARAMETERS = (
     ParamSpec('switch_interval', 200e-6,
               'Python GIL switch interval while the loop runs: bounds how long the control'
               ' thread waits for the executor thread (s)', 50e-6, 5e-3, read_only=True),
+    ParamSpec('rt_phase', 5e-4,
+              'offset of the deadlines within each period (s): the drive samples at 0, the'
+              ' controller runs half a period later', 0.0, 0.01, read_only=True),
+    ParamSpec('rt_cpu', -1,
+              'CPU the control thread is pinned to (-1 = the last; the drive takes the first;'
+              ' -2 = no pinning)', -64, 63, read_only=True),
+    ParamSpec('cpu_latency', 0,
+              'CPU wake-up latency held through /dev/cpu_dma_latency while running (us);'
+              ' -1 = leave the power management alone', -1, 10_000, read_only=True),
     ParamSpec('lock_memory', False, 'mlockall the process at start', read_only=True),
 )
 
@@ -124,7 +134,6 @@ class Controller(Node):
             order_timeout=0.5,
         )
         self._core = ControllerCore(robot, config)
-        self._joint_names = list(names.JOINT_NAMES)
 
         # The 1 kHz topics: polled and published by the real-time thread.
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -146,7 +155,6 @@ class Controller(Node):
         self._pose_pub = self.create_publisher(PoseStamped, names.NACELLE_POSE, 10)
         self._stats_pub = self.create_publisher(LoopStats, names.LOOP_STATS, 10)
         self._diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, 10)
-        self.create_timer(0.01, self._feedback_cb, callback_group=slow)
         self.create_timer(1.0, self._stats_cb, callback_group=slow)
 
         # Pre-allocated real-time state and messages.
@@ -155,6 +163,10 @@ class Controller(Node):
         self._rt_clock_offset_ns = self.get_clock().now().nanoseconds - time.monotonic_ns()
         self._command = DriveCommand()
         self._state = ControllerState()
+        self._joints = JointState(name=list(names.JOINT_NAMES))
+        self._pose = PoseStamped()
+        self._pose.header.frame_id = 'h4_base'
+        self._feedback_every = max(1, round(p['rate'] / 100.0))  # 100 Hz
         self._loop = RtLoop(
             self._cycle,
             period,
@@ -164,8 +176,10 @@ class Controller(Node):
             lock_memory=p['lock_memory'],
             spin_window=p['spin_window'],
             switch_interval=p['switch_interval'],
+            cpu=None if p['rt_cpu'] == -2 else p['rt_cpu'],
+            cpu_latency=None if p['cpu_latency'] < 0 else p['cpu_latency'],
         )
-        self._loop.start()
+        self._loop.start(aligned_start_ns(period, p['rt_phase']))
         self.get_logger().info(
             f'controller at {p["rate"]:g} Hz, mode {p["control_mode"]}; DISABLED until'
             f' {names.absolute(names.ENABLE)} true'
@@ -188,8 +202,10 @@ class Controller(Node):
         response.duration = float(result.duration)
         response.peak_speed = float(result.peak_speed)
         response.peak_acceleration = float(result.peak_acceleration)
-        log = self.get_logger().info if result.accepted else self.get_logger().warning
-        log(f'move {"accepted" if result.accepted else "refused"}: {result.message}')
+        if result.accepted:
+            self.get_logger().info(f'move accepted: {result.message}')
+        else:
+            self.get_logger().warning(f'move refused: {result.message}')
         return response
 
     def _stop_cb(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
@@ -212,21 +228,22 @@ class Controller(Node):
         return response
 
     # --- slow topics -----------------------------------------------------------------------
-    def _feedback_cb(self) -> None:
-        snap = self._core.snapshot()
-        if snap.cycle < 0 or not np.all(np.isfinite(snap.q)):
+    def _publish_feedback(self, snap: CoreSnapshot, stamp_ns: int) -> None:
+        """Publish /joint_states and /h4/nacelle_pose (every 10th cycle, from the loop)."""
+        if not np.all(np.isfinite(snap.q)):
             return
-        now = self.get_clock().now().to_msg()
-        joints = JointState(name=self._joint_names, position=[float(v) for v in snap.q],
-                            velocity=[float(v) for v in snap.qd])
-        joints.header.stamp = now
+        joints = self._joints
+        joints.header.stamp.sec, joints.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        joints.position = [float(v) for v in snap.q]
+        joints.velocity = [float(v) for v in snap.qd]
         self._joint_pub.publish(joints)
         if np.all(np.isfinite(snap.x)):
-            pose = PoseStamped()
-            pose.header.stamp = now
-            pose.header.frame_id = 'h4_base'
-            pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = (
-                float(snap.x[0]), float(snap.x[1]), float(snap.x[2]))
+            pose = self._pose
+            pose.header.stamp = joints.header.stamp
+            position = pose.pose.position
+            position.x = float(snap.x[0])
+            position.y = float(snap.x[1])
+            position.z = float(snap.x[2])
             pose.pose.orientation.z = math.sin(snap.x[3] / 2.0)
             pose.pose.orientation.w = math.cos(snap.x[3] / 2.0)
             self._pose_pub.publish(pose)
@@ -287,6 +304,9 @@ class Controller(Node):
 
     # --- real-time thread ------------------------------------------------------------------
     def _cycle(self, _cycle: int, deadline_ns: int) -> None:
+        # Controller time counts deadlines, not cycles run: after an overrun the trajectory
+        # is where real time says (the drive follows the same clock), and staleness counts
+        # the deadlines that passed without a new sample.
         lateness = (time.monotonic_ns() - deadline_ns) * 1e-9
         cycle = (deadline_ns - self._loop.start_ns) // self._loop.period_ns
         taken = take_latest(self._encoder_sub)  # the I/O board's counter inputs
@@ -306,8 +326,11 @@ class Controller(Node):
         cmd.enable = bool(out.enable)
         if not rt_publish(self, self._command_pub, cmd):
             return
-        self._fill_state(self._state, self._core.rt_snapshot(), stamp_ns)
+        snap = self._core.rt_snapshot()
+        self._fill_state(self._state, snap, stamp_ns)
         rt_publish(self, self._state_pub, self._state)
+        if cycle % self._feedback_every == 0:
+            self._publish_feedback(snap, stamp_ns)
 
     def close(self) -> None:
         """Stop the control thread (called by the runner before the node is destroyed)."""

@@ -35,7 +35,7 @@ from h4_control.nodes.parameters import ParamSpec, declare
 from h4_control.nodes.polled import PolledGroup, take_latest
 from h4_control.nodes.runner import rt_publish, run_node
 from h4_control.robot_params import PlantFactors, load_robot
-from h4_control.rt_loop import RtLoop
+from h4_control.rt_loop import RtLoop, aligned_start_ns
 from h4_interfaces.msg import DriveCommand, EncoderCounts
 
 if TYPE_CHECKING:
@@ -74,10 +74,21 @@ PARAMETERS = (
               read_only=True),
     ParamSpec('brake', True, 'holding brakes engaged while the torque is off (false: it falls)',
               read_only=True),
-    ParamSpec('rt_priority', 0, 'SCHED_FIFO priority of the physics thread (0 = none)', 0, 98,
+    ParamSpec('rt_priority', 60, 'SCHED_FIFO priority of the physics thread (0 = none; above'
+              ' the controller, as hardware is never late)', 0, 98,
               read_only=True),
     ParamSpec('spin_window', 50e-6, 'busy-wait before each deadline (s)', 0.0, 500e-6,
               read_only=True),
+    ParamSpec('rt_phase', 0.0,
+              'offset of the deadlines within each period (s): the drive samples at 0, the'
+              ' controller runs half a period later', 0.0, 0.01, read_only=True),
+    ParamSpec('rt_cpu', 0,
+              'CPU the physics thread is pinned to (0 = the first; the controller takes the'
+              ' last; negative counts from the last, -2 = no pinning)', -64, 63,
+              read_only=True),
+    ParamSpec('cpu_latency', 0,
+              'CPU wake-up latency held through /dev/cpu_dma_latency while running (us);'
+              ' -1 = leave the power management alone', -1, 10_000, read_only=True),
     ParamSpec('lock_memory', False, 'mlockall the process at start', read_only=True),
     ParamSpec('switch_interval', 200e-6,
               'Python GIL switch interval while the loop runs: bounds how long the physics'
@@ -125,11 +136,11 @@ class Drive(Node):
         self._model = DriveModel(robot, factors, config)
         self._events: collections.deque[tuple[int, int]] = collections.deque(maxlen=64)
         self._status_now = 0
-        self._rt_prev_deadline = 0
-        self._rt_t0_ns = 0
         # ROS time (system clock) minus CLOCK_MONOTONIC, to stamp samples at their deadline.
         self._rt_clock_offset_ns = self.get_clock().now().nanoseconds - time.monotonic_ns()
         self._rt_status = 0
+        self._rt_prev_deadline = 0
+        self._rt_t0_ns = 0
 
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self._pub = self.create_publisher(EncoderCounts, '~/encoders', qos)
@@ -151,8 +162,11 @@ class Drive(Node):
             lock_memory=p['lock_memory'],
             spin_window=p['spin_window'],
             switch_interval=p['switch_interval'],
+            cpu=None if p['rt_cpu'] == -2 else p['rt_cpu'],
+            cpu_latency=None if p['cpu_latency'] < 0 else p['cpu_latency'],
         )
-        self._loop.start()  # reports its real-time set-up through the logger
+        # The loop reports its real-time set-up through the logger.
+        self._loop.start(aligned_start_ns(self._loop.period, p['rt_phase']))
         self.get_logger().info(
             f'simulating the H4 at {p["rate"]:g} Hz ({config.substep_rate:g} Hz substeps),'
             f' watchdog {config.watchdog_timeout * 1e3:g} ms, true plant {factors}'
@@ -198,9 +212,10 @@ class Drive(Node):
 
     # --- real-time thread ----------------------------------------------------------------------
     def _cycle(self, cycle: int, deadline_ns: int) -> None:
-        # Drive time is CLOCK_MONOTONIC since one period before the first deadline, so a
-        # command's arrival can be placed on it: the watchdog measures real silence, even
-        # across a stall of this thread.
+        # Drive time is CLOCK_MONOTONIC since one period before the first deadline: the
+        # model advances by the real time since the previous cycle (after a stall of this
+        # thread, by the whole gap under the held command, as a real plant would), and the
+        # watchdog counts from each command's arrival, so it measures real silence.
         prev = self._rt_prev_deadline or deadline_ns - self._loop.period_ns
         if not self._rt_t0_ns:
             self._rt_t0_ns = prev
@@ -208,8 +223,6 @@ class Drive(Node):
         taken = take_latest(self._command_sub)  # the I/O board's input register
         if taken is not None:
             c, received_ns = taken
-            # The command acts from the start of this step (zero-order hold, sampled like an
-            # I/O board); the watchdog counts from its arrival.
             arrival_ns = max(received_ns - self._rt_clock_offset_ns - self._rt_t0_ns, 0)
             self._model.command(c.voltage, c.enable, c.seq, arrival_ns * 1e-9)
             received = self._msg.command_received
