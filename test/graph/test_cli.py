@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 import pytest
-from test_controller import wait_for_samples
+from test_controller import start_graph, wait_for_samples
 
 from h4_bringup.processes import NodeProcess, executable, ros_environment
 from h4_interfaces.srv import GetState
@@ -27,8 +27,7 @@ def h4(graph, *args: str, stdin: str | None = None) -> subprocess.CompletedProce
 
 @pytest.fixture
 def controller(graph):
-    graph.start('h4_control', 'drive', params_file='drive.yaml')
-    graph.start('h4_control', 'controller', params_file='controller.yaml')
+    start_graph(graph)
     graph.wait_for_services([('/h4/get_state', GetState)], timeout=30.0)
     wait_for_samples(graph)
     return graph

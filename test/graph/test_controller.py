@@ -23,18 +23,28 @@ SERVICES = [
     ('/h4/get_state', GetState),
 ]
 START = [0.0, 0.0, -0.300, 0.0]
+# These tests check what the graph does, not how it rides through stalls of this shared VM
+# (up to ~100 ms, now and then): the fault thresholds are opened up here. The faults
+# themselves are tested in test_controller_core, test_drive_model and below.
+RIDE_THROUGH_DRIVE = {'watchdog_timeout': 1.0}
+RIDE_THROUGH_CONTROLLER = {'stale_limit': 1000}
 END = [0.025, 0.075, -0.500, math.radians(20.0)]
 
 
 @pytest.fixture
 def h4(graph):
     """Drive and controller running, services discovered."""
-    graph.start('h4_control', 'drive', params_file='drive.yaml')
-    graph.start('h4_control', 'controller', params_file='controller.yaml')
+    start_graph(graph)
     graph.wait_for_services(SERVICES, timeout=30.0)
     graph.wait_for_topics(['/h4/state', '/h4/drive/encoders'])
     wait_for_samples(graph)
     return graph
+
+
+def start_graph(graph):
+    graph.start('h4_control', 'drive', params_file='drive.yaml', parameters=RIDE_THROUGH_DRIVE)
+    graph.start('h4_control', 'controller', params_file='controller.yaml',
+                parameters=RIDE_THROUGH_CONTROLLER)
 
 
 def wait_for_samples(graph):
@@ -94,7 +104,7 @@ def test_typical_move_over_the_graph(h4):
     np.testing.assert_allclose(final.state.x[:3], END[:3], atol=0.5e-3)  # m
     assert final.state.x[3] == pytest.approx(END[3], abs=math.radians(0.1))
     moving = [s for s in states if s.mode == ControllerState.MODE_MOVING]
-    assert len(moving) > 100  # the 150 ms move, sampled at 1 kHz (minus losses on a busy VM)
+    assert len(moving) >= 50  # received here at 1 kHz, minus what this busy test process drops
     x = np.array([s.x for s in moving])
     xd = np.array([s.x_desired for s in moving])
     position_error = np.linalg.norm(x[:, :3] - xd[:, :3], axis=1).max()
@@ -105,7 +115,8 @@ def test_typical_move_over_the_graph(h4):
     # test/benchmarks/bench_graph.py, not asserted here; test_simulation asserts the offline
     # figures (1 mm / 0.2 deg). Here: the move happened, in the planned time.
     assert np.isfinite(position_error)
-    assert abs(len(moving) - 150) <= 50
+    cycles = [s.cycle for s in moving]  # deadlines since the loop started: 1 ms each
+    assert 140 <= max(cycles) - min(cycles) <= 151
 
 
 def test_refusals_leave_the_robot_still(h4):
@@ -128,18 +139,23 @@ def test_refusals_leave_the_robot_still(h4):
 
 
 def test_stop_brakes_a_move_to_rest(h4):
-    commands = h4.collect(DriveCommand, '/h4/drive/command', qos=5000)
     assert h4.call(SetBool, '/h4/enable', SetBool.Request(data=True)).success
     wait_mode(h4, (ControllerState.MODE_IDLE,))
-    assert move(h4, [0.1, 0.1, -0.5, 0.5], 1.0).accepted
-    h4.spin_until(lambda: len(commands) > 300, 5.0, '0.3 s of commands')
+    assert move(h4, [0.1, 0.1, -0.5, 0.5], 2.0).accepted
+    wait_mode(h4, (ControllerState.MODE_MOVING,))
+    later = time.monotonic() + 0.3
+    h4.spin_until(lambda: time.monotonic() > later, 2.0, '0.3 s of the move')
     stopped = h4.call(Trigger, '/h4/stop', Trigger.Request())
     assert stopped.success, stopped.message
-    final = wait_mode(h4, (ControllerState.MODE_HOLDING,), timeout=5.0)
+    assert 'stopping' in stopped.message
+    wait_mode(h4, (ControllerState.MODE_HOLDING,), timeout=5.0)
+    settle = time.monotonic() + 0.3
+    h4.spin_until(lambda: time.monotonic() > settle, 2.0, 'settling')
+    final = state(h4)
     assert list(final.faults) == []
     assert np.abs(final.state.qd).max() < 0.05
     # It stopped short of the target: the stop was not the end of the move.
-    assert abs(final.state.x[0] - 0.1) > 0.005
+    assert abs(final.state.x[0] - 0.1) > 0.01
 
 
 def test_gain_changes_are_validated(h4):
@@ -159,8 +175,7 @@ def test_gain_changes_are_validated(h4):
 
 
 def test_drive_takes_the_torque_off_when_the_controller_dies(graph):
-    graph.start('h4_control', 'drive', params_file='drive.yaml')
-    graph.start('h4_control', 'controller', params_file='controller.yaml')
+    start_graph(graph)
     graph.wait_for_services(SERVICES, timeout=30.0)
     wait_for_samples(graph)
     assert graph.call(SetBool, '/h4/enable', SetBool.Request(data=True)).success
@@ -175,3 +190,22 @@ def test_drive_takes_the_torque_off_when_the_controller_dies(graph):
     )
     last = encoders[-1]
     assert not last.status & EncoderCounts.STATUS_ENABLED
+
+
+def test_controller_faults_when_the_drive_dies(graph):
+    graph.start('h4_control', 'drive', params_file='drive.yaml', parameters=RIDE_THROUGH_DRIVE)
+    graph.start('h4_control', 'controller', params_file='controller.yaml',
+                parameters={'stale_limit': 200})
+    graph.wait_for_services(SERVICES, timeout=30.0)
+    wait_for_samples(graph)
+    assert graph.call(SetBool, '/h4/enable', SetBool.Request(data=True)).success
+    wait_mode(graph, (ControllerState.MODE_IDLE,))
+    graph.processes[0].stop()  # the drive: no more encoder samples
+    faulted = wait_mode(graph, (ControllerState.MODE_FAULT,), timeout=5.0)
+    assert any('stale' in f for f in faulted.faults), faulted.faults
+    commands = graph.collect(DriveCommand, '/h4/drive/command', qos=100)
+    graph.spin_until(lambda: len(commands) >= 10, 5.0, 'commands after the fault')
+    assert all(not c.enable and not any(c.voltage) for c in commands)
+    refused = move(graph, START)
+    assert not refused.accepted
+    assert 'faulted' in refused.message

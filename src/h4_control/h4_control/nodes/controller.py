@@ -65,7 +65,7 @@ NODE_PARAMETERS = (
               'largest |q_desired - q| on any joint before FAULT (rad)', 1e-3, 1.0,
               read_only=True),
     ParamSpec('stale_limit', _CONFIG.stale_limit,
-              'cycles without a new encoder sample before FAULT', 1, 100, read_only=True),
+              'cycles without a new encoder sample before FAULT', 1, 10_000, read_only=True),
     ParamSpec('feedforward_lookahead', _CONFIG.feedforward_lookahead,
               'samples ahead the torque feedforward is read, for the graph delay', 0.0, 5.0,
               read_only=True),

@@ -6,7 +6,8 @@ board, amplifiers, direct-drive motors and the robot itself:
 - subscribes to ``/h4/drive/command`` (``h4_interfaces/msg/DriveCommand``: voltages, enable),
   applied as a zero-order hold until the next command arrives, like an analog input;
 - every period (1 kHz) advances :class:`~h4_control.drive_model.DriveModel` by the time since
-  the previous cycle and publishes ``/h4/drive/encoders`` (``EncoderCounts``: counts, the seq
+  the previous cycle (at most two periods: a stall of the simulator pauses the simulated robot)
+  and publishes ``/h4/drive/encoders`` (``EncoderCounts``: counts, the seq
   of the last command applied, status bits);
 - publishes ``/diagnostics`` at 1 Hz and logs each fault once, when it appears and clears.
 
@@ -141,6 +142,7 @@ class Drive(Node):
         self._rt_status = 0
         self._rt_prev_deadline = 0
         self._rt_t0_ns = 0
+        self._rt_paused_ns = 0  # drive time lost to stalls of this thread
 
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self._pub = self.create_publisher(EncoderCounts, '~/encoders', qos)
@@ -165,6 +167,7 @@ class Drive(Node):
             cpu=None if p['rt_cpu'] == -2 else p['rt_cpu'],
             cpu_latency=None if p['cpu_latency'] < 0 else p['cpu_latency'],
         )
+        self._rt_max_step_ns = 2 * self._loop.period_ns
         # The loop reports its real-time set-up through the logger.
         self._loop.start(aligned_start_ns(self._loop.period, p['rt_phase']))
         self.get_logger().info(
@@ -212,22 +215,26 @@ class Drive(Node):
 
     # --- real-time thread ----------------------------------------------------------------------
     def _cycle(self, cycle: int, deadline_ns: int) -> None:
-        # Drive time is CLOCK_MONOTONIC since one period before the first deadline: the
-        # model advances by the real time since the previous cycle (after a stall of this
-        # thread, by the whole gap under the held command, as a real plant would), and the
-        # watchdog counts from each command's arrival, so it measures real silence.
-        prev = self._rt_prev_deadline or deadline_ns - self._loop.period_ns
+        # The model advances by the real time since the previous cycle, up to two periods:
+        # when this thread itself stalls (the simulator, not the robot, is late), the
+        # simulated robot pauses for the excess rather than integrate the whole gap under a
+        # command the controller may have replaced meanwhile. Drive time is CLOCK_MONOTONIC
+        # since one period before the first deadline, minus those pauses; the watchdog counts
+        # from each command's arrival on it, so it measures the controller's real silence.
+        gap_ns = deadline_ns - (self._rt_prev_deadline or deadline_ns - self._loop.period_ns)
         if not self._rt_t0_ns:
-            self._rt_t0_ns = prev
+            self._rt_t0_ns = deadline_ns - gap_ns
         self._rt_prev_deadline = deadline_ns
+        step_ns = min(gap_ns, self._rt_max_step_ns)
+        self._rt_paused_ns += gap_ns - step_ns
         taken = take_latest(self._command_sub)  # the I/O board's input register
         if taken is not None:
             c, received_ns = taken
-            arrival_ns = max(received_ns - self._rt_clock_offset_ns - self._rt_t0_ns, 0)
-            self._model.command(c.voltage, c.enable, c.seq, arrival_ns * 1e-9)
+            origin = self._rt_clock_offset_ns + self._rt_t0_ns + self._rt_paused_ns
+            self._model.command(c.voltage, c.enable, c.seq, max(received_ns - origin, 0) * 1e-9)
             received = self._msg.command_received
             received.sec, received.nanosec = divmod(received_ns, 1_000_000_000)
-        sample = self._model.step((deadline_ns - prev) * 1e-9)
+        sample = self._model.step(step_ns * 1e-9)
 
         msg = self._msg
         stamp_ns = deadline_ns + self._rt_clock_offset_ns  # the sample is taken at the deadline
