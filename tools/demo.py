@@ -34,6 +34,11 @@ from h4_control.operator_commands import (
 )
 
 
+# What the analysis reads, plus the slow topics; the two 1 kHz drive topics are left out to
+# spare the two CPUs (record them with `ros2 run h4_bringup launch --record DIR`).
+DEMO_TOPICS = ('/h4/state', '/h4/loop_stats', '/joint_states', '/h4/nacelle_pose', '/diagnostics')
+
+
 def run_mode(mode: str, domain_id: int, out: Path) -> Path:
     """Run the typical move in one control mode; return the bag directory."""
     bag = out / f'typical-{mode}'
@@ -42,9 +47,14 @@ def run_mode(mode: str, domain_id: int, out: Path) -> Path:
     rclpy.init(context=context, domain_id=domain_id)
     operator = None
     try:
-        for spec in graph_specs(mode, record=str(bag)):
+        for spec in graph_specs(mode, record=str(bag), topics=DEMO_TOPICS):
             launcher.start(spec)
         operator = Operator(timeout=30.0, context=context)
+        deadline = time.monotonic() + 30.0
+        while operator.count_subscribers('/h4/state') == 0:  # the recorder is listening
+            if time.monotonic() > deadline:
+                raise OperatorError('the recorder never subscribed to /h4/state')
+            time.sleep(0.05)
         print(f'[{mode}] {operator.enable(True)}')
         operator.timeout = 5.0
         for order in (

@@ -53,19 +53,23 @@ class NodeSpec:
     parameters: tuple[tuple[str, object], ...] = ()
 
 
-def graph_specs(mode: str = 'feedforward', record: str | None = None) -> list[NodeSpec]:
+def graph_specs(
+    mode: str = 'feedforward', record: str | None = None, topics: Sequence[str] = ()
+) -> list[NodeSpec]:
     """The nodes of the H4 graph, in start order.
 
     Args:
         mode: the controller's ``control_mode`` (``feedforward`` or ``paper``).
         record: bag directory for a recorder, or None for no recorder.
+        topics: what the recorder records (default: its own default, every /h4 topic).
     """
     specs = [
         NodeSpec('drive', 'drive.yaml'),
         NodeSpec('controller', 'controller.yaml', (('control_mode', mode),)),
     ]
     if record is not None:
-        specs.append(NodeSpec('recorder', None, (('output', record),)))
+        extra = (('topics', list(topics)),) if topics else ()
+        specs.append(NodeSpec('recorder', None, (('output', record), *extra)))
     return specs
 
 
