@@ -20,3 +20,4 @@
     rt_cpu: 0                           # pin the physics thread to CPU 0 (-2 = no pinning)
     cpu_latency: 0                      # /dev/cpu_dma_latency request (us), -1 = none
     lock_memory: false                  # mlockall at start
+    switch_interval: 0.0002             # GIL switch interval while the loop runs (s)

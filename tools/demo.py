@@ -33,7 +33,6 @@ from h4_control.operator_commands import (
     MoveOrder,
 )
 
-
 # What the analysis reads, plus the slow topics; the two 1 kHz drive topics are left out to
 # spare the two CPUs (record them with `ros2 run h4_bringup launch --record DIR`).
 DEMO_TOPICS = ('/h4/state', '/h4/loop_stats', '/joint_states', '/h4/nacelle_pose', '/diagnostics')
