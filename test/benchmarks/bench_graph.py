@@ -99,8 +99,14 @@ def run_script(code: str, seconds: float, env: dict[str, str]) -> list[float]:
     return [float(v) for v in out.stdout.split()]
 
 
-def live_moves(graph: Graph, mode: str, moves: int) -> list[tuple[float, float]]:
-    """Run the typical move ``moves`` times in ``mode``; return (position, theta) errors."""
+def live_moves(graph: Graph, mode: str, moves: int) -> tuple[list[tuple[float, float]], int]:
+    """Run the typical move ``moves`` times in ``mode``.
+
+    Returns:
+        The (position (m), theta (rad)) errors of the moves that completed, and the number
+        of attempts that ended in a fault (a stall of this machine, typically) or whose
+        states this process did not receive.
+    """
     graph.start('h4_control', 'drive', params_file='drive.yaml', label=f'drive-{mode}')
     graph.start('h4_control', 'controller', params_file='controller.yaml',
                 parameters={'control_mode': mode}, label=f'controller-{mode}')
@@ -112,7 +118,8 @@ def live_moves(graph: Graph, mode: str, moves: int) -> list[tuple[float, float]]
     graph.spin_until(lambda: bool(np.all(np.isfinite(state().state.q))), 20.0, 'samples')
     states = graph.collect(ControllerState, '/h4/state', qos=5000)
     errors = []
-    for _ in range(moves):
+    faults = 0
+    while len(errors) < moves and faults < 3 * moves:
         assert graph.call(SetBool, '/h4/enable', SetBool.Request(data=True)).success
         for target, duration in ((START, 0.0), (END, 0.15)):
             graph.spin_until(lambda: state().state.mode != ControllerState.MODE_MOVING, 10.0,
@@ -120,17 +127,24 @@ def live_moves(graph: Graph, mode: str, moves: int) -> list[tuple[float, float]]
             time.sleep(0.2)
             del states[:]
             reply = graph.call(Move, '/h4/move', Move.Request(target=target, duration=duration))
-            assert reply.accepted, reply.message
+            if not reply.accepted:
+                break
         graph.spin_until(lambda: state().state.mode != ControllerState.MODE_MOVING, 10.0,
                          'the end of the move')
+        if not reply.accepted or state().state.mode == ControllerState.MODE_FAULT:
+            faults += 1
+            continue
         moving = [s for s in states if s.mode == ControllerState.MODE_MOVING]
+        if len(moving) < 10:  # this process missed the move's states: not a measurement
+            faults += 1
+            continue
         x = np.array([s.x for s in moving])
         xd = np.array([s.x_desired for s in moving])
         errors.append((float(np.linalg.norm(x[:, :3] - xd[:, :3], axis=1).max()),
                        float(np.abs(x[:, 3] - xd[:, 3]).max())))
     for proc in graph.processes[-2:]:
         proc.stop()
-    return errors
+    return errors, faults
 
 
 def main() -> None:
@@ -145,17 +159,20 @@ def main() -> None:
     graph = Graph(lease.domain_id, Path(tempfile.mkdtemp(prefix='h4-bench-')))
     try:
         print("Paper's typical move, 150 ms; max tracking error (mm, deg)")
-        print(f"{'':14s}{'live median':>14s}{'live worst':>14s}{'offline':>14s}")
+        print(f"{'':14s}{'live median':>14s}{'live worst':>14s}{'offline':>14s}"
+              f"{'faulted runs':>14s}")
         print(f"{'paper (2001)':14s}{'15.0 / 3.00':>14s}")
         print(f"{'goal':14s}{'1.0 / 0.20':>14s}")
         for mode in ('feedforward', 'paper'):
-            live = np.array(live_moves(graph, mode, args.moves))
+            errors, faults = live_moves(graph, mode, args.moves)
+            live = np.array(errors or [(math.nan, math.nan)])
             sim = typical_move(mode).metrics
             med = np.median(live, axis=0)
             worst = live.max(axis=0)
             print(f'{mode:14s}{med[0] * 1e3:8.2f} / {math.degrees(med[1]):.2f}'
                   f'{worst[0] * 1e3:8.2f} / {math.degrees(worst[1]):.2f}'
-                  f'{sim.max_position_error * 1e3:8.3f} / {math.degrees(sim.max_theta_error):.3f}')
+                  f'{sim.max_position_error * 1e3:8.3f} / {math.degrees(sim.max_theta_error):.3f}'
+                  f'{faults:8d} of {faults + len(errors)}')
 
         graph.start('h4_control', 'drive', params_file='drive.yaml', label='drive-idle')
         graph.start('h4_control', 'controller', params_file='controller.yaml',

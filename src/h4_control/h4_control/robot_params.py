@@ -354,6 +354,36 @@ class RobotModel(NamedTuple):
     motors: MotorParams
 
 
+def default_robot_file() -> Path:
+    """The robot design to use when none is named: ``config/h4.yaml``.
+
+    The installed copy (``share/h4_control/config/h4.yaml``, found through the ament index)
+    when the package is installed, else the one of the source tree this module sits in.
+
+    Raises:
+        ParameterError: when neither exists.
+    """
+    candidates = [Path(__file__).resolve().parents[3] / "config" / "h4.yaml"]
+    try:
+        from ament_index_python.packages import (
+            PackageNotFoundError,
+            get_package_share_directory,
+        )
+    except ImportError:  # outside a ROS environment: the source tree only
+        pass
+    else:
+        try:
+            share = Path(get_package_share_directory("h4_control"))
+            candidates.insert(0, share / "config" / "h4.yaml")
+        except PackageNotFoundError:
+            pass
+    for path in candidates:
+        if path.is_file():
+            return path
+    msg = f"no robot design found (looked for {', '.join(map(str, candidates))})"
+    raise ParameterError(msg)
+
+
 def load_robot(path: str | Path) -> RobotModel:
     """Load and validate the robot design from a YAML file such as ``config/h4.yaml``.
 

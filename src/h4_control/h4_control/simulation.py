@@ -26,7 +26,6 @@ from __future__ import annotations
 import math
 import sys
 from dataclasses import replace
-from pathlib import Path
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -34,7 +33,7 @@ import numpy as np
 from h4_control.control_law import Gains
 from h4_control.controller_core import ControllerConfig, ControllerCore, Mode
 from h4_control.drive_model import DriveConfig, DriveModel
-from h4_control.robot_params import PlantFactors, load_robot
+from h4_control.robot_params import PlantFactors, default_robot_file, load_robot
 from h4_control.trajectory import Space
 
 if TYPE_CHECKING:
@@ -63,8 +62,8 @@ __all__ = [
     "typical_move",
 ]
 
-CONFIG = Path(__file__).resolve().parents[3] / "config" / "h4.yaml"
-"""The robot design of the workspace (``config/h4.yaml``)."""
+CONFIG = default_robot_file()
+"""The robot design of the workspace (``config/h4.yaml``, the installed copy if installed)."""
 PAPER_START = (0.0, 0.0, -0.300, 0.0)
 """Start of the paper's typical move (m, m, m, rad)."""
 PAPER_TARGET = (0.025, 0.075, -0.500, math.radians(20.0))

@@ -21,12 +21,10 @@ reason, applied without a bump); the rest is read at start-up.
 from __future__ import annotations
 
 import math
-import os
 import time
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from ament_index_python.packages import get_package_share_directory
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -35,14 +33,14 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
-from h4_control import names
+from h4_control import names, wire
 from h4_control.control_law import PARAMETERS as GAIN_PARAMETERS
 from h4_control.control_law import Gains, validate_gains
 from h4_control.controller_core import ControllerConfig, ControllerCore, Mode
 from h4_control.nodes.parameters import ParamSpec, declare
 from h4_control.nodes.polled import PolledGroup, take_latest
 from h4_control.nodes.runner import rt_publish, run_node
-from h4_control.robot_params import load_robot
+from h4_control.robot_params import default_robot_file, load_robot
 from h4_control.rt_loop import RtLoop, aligned_start_ns
 from h4_interfaces.msg import ControllerState, DriveCommand, EncoderCounts, LoopStats
 from h4_interfaces.srv import GetState, Move
@@ -104,11 +102,6 @@ GAIN_NAMES = tuple(g.name for g in GAIN_PARAMETERS)
 MODE_TEXT = {m: m.name for m in Mode}
 
 
-def default_robot_file() -> str:
-    """The installed robot design, ``share/h4_control/config/h4.yaml``."""
-    return os.path.join(get_package_share_directory('h4_control'), 'config', 'h4.yaml')
-
-
 def _fill4(target: Any, values: Any) -> None:
     """Copy 4 floats into a message's float64[4] field (NaN where unknown)."""
     for i in range(4):
@@ -141,7 +134,7 @@ class Controller(Node):
         self._state_pub = self.create_publisher(ControllerState, names.STATE, qos)
         self._encoder_sub = self.create_subscription(
             EncoderCounts, names.DRIVE_ENCODERS, _never_called, qos,
-            callback_group=PolledGroup(),
+            callback_group=PolledGroup(), raw=True,
         )
         # The mailbox and the slow topics: the executor threads.
         services = MutuallyExclusiveCallbackGroup()
@@ -161,8 +154,6 @@ class Controller(Node):
         self._rt_status = 0
         self._rt_echo = 0
         self._rt_clock_offset_ns = self.get_clock().now().nanoseconds - time.monotonic_ns()
-        self._command = DriveCommand()
-        self._state = ControllerState()
         self._joints = JointState(name=list(names.JOINT_NAMES))
         self._pose = PoseStamped()
         self._pose.header.frame_id = 'h4_base'
@@ -312,23 +303,25 @@ class Controller(Node):
         taken = take_latest(self._encoder_sub)  # the I/O board's counter inputs
         counts = None
         if taken is not None:
-            sample = taken[0]
-            counts = np.asarray(sample.counts, dtype=np.int64)
+            sample = wire.decode_encoder_counts(taken[0])
+            counts = np.array(sample.counts, dtype=np.int64)
             self._rt_status = sample.status
             self._rt_echo = sample.command_seq
         out = self._core.step(counts, self._rt_status, self._rt_echo, cycle, lateness)
 
         stamp_ns = deadline_ns + self._rt_clock_offset_ns
-        cmd = self._command
-        cmd.stamp.sec, cmd.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
-        cmd.seq = int(out.seq) if out.seq >= 0 else 0
-        _fill4(cmd.voltage, out.voltage)
-        cmd.enable = bool(out.enable)
-        if not rt_publish(self, self._command_pub, cmd):
+        command = wire.encode_drive_command(stamp_ns, max(int(out.seq), 0), out.voltage,
+                                            bool(out.enable))
+        if not rt_publish(self, self._command_pub, command):
             return
         snap = self._core.rt_snapshot()
-        self._fill_state(self._state, snap, stamp_ns)
-        rt_publish(self, self._state_pub, self._state)
+        state = wire.encode_controller_state(
+            stamp_ns, max(int(snap.cycle), 0), int(snap.mode),
+            (snap.q, snap.q_desired, snap.qd, snap.qd_desired, snap.x, snap.x_desired,
+             snap.voltage),
+            float(snap.lateness), float(snap.compute_time),
+        )
+        rt_publish(self, self._state_pub, state)
         if cycle % self._feedback_every == 0:
             self._publish_feedback(snap, stamp_ns)
 

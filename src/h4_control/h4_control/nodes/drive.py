@@ -20,32 +20,25 @@ register; the executor thread only serves parameters and the slow timers.
 from __future__ import annotations
 
 import collections
-import os
 import time
 from typing import TYPE_CHECKING
 
-from ament_index_python.packages import get_package_share_directory
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from h4_control import names
+from h4_control import names, wire
 from h4_control.drive_model import DriveConfig, DriveModel, DriveStatus
 from h4_control.nodes.parameters import ParamSpec, declare
 from h4_control.nodes.polled import PolledGroup, take_latest
 from h4_control.nodes.runner import rt_publish, run_node
-from h4_control.robot_params import PlantFactors, load_robot
+from h4_control.robot_params import PlantFactors, default_robot_file, load_robot
 from h4_control.rt_loop import RtLoop, aligned_start_ns
 from h4_interfaces.msg import DriveCommand, EncoderCounts
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
-
-
-def default_robot_file() -> str:
-    """The installed robot design, ``share/h4_control/config/h4.yaml``."""
-    return os.path.join(get_package_share_directory('h4_control'), 'config', 'h4.yaml')
 
 
 _DEFAULTS = DriveConfig()
@@ -147,14 +140,15 @@ class Drive(Node):
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self._pub = self.create_publisher(EncoderCounts, '~/encoders', qos)
         self._command_sub = self.create_subscription(
-            DriveCommand, '~/command', _never_called, qos, callback_group=PolledGroup()
+            DriveCommand, '~/command', _never_called, qos, callback_group=PolledGroup(),
+            raw=True,
         )
         slow = MutuallyExclusiveCallbackGroup()
         self._diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, 10)
         self.create_timer(1.0, self._diagnostics_cb, callback_group=slow)
         self.create_timer(0.05, self._events_cb, callback_group=slow)
 
-        self._msg = EncoderCounts()
+        self._rt_received_ns = 0
         self._loop = RtLoop(
             self._cycle,
             1.0 / p['rate'],
@@ -229,24 +223,20 @@ class Drive(Node):
         self._rt_paused_ns += gap_ns - step_ns
         taken = take_latest(self._command_sub)  # the I/O board's input register
         if taken is not None:
-            c, received_ns = taken
+            data, received_ns = taken
+            c = wire.decode_drive_command(data)
             origin = self._rt_clock_offset_ns + self._rt_t0_ns + self._rt_paused_ns
             self._model.command(c.voltage, c.enable, c.seq, max(received_ns - origin, 0) * 1e-9)
-            received = self._msg.command_received
-            received.sec, received.nanosec = divmod(received_ns, 1_000_000_000)
+            self._rt_received_ns = received_ns
         sample = self._model.step(step_ns * 1e-9)
 
-        msg = self._msg
         stamp_ns = deadline_ns + self._rt_clock_offset_ns  # the sample is taken at the deadline
-        msg.stamp.sec, msg.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
-        msg.seq = cycle
-        msg.counts = sample.counts
-        msg.command_seq = sample.command_seq
-        msg.status = int(sample.status)
-        if not rt_publish(self, self._pub, msg):
+        status = int(sample.status)
+        data = wire.encode_encoder_counts(stamp_ns, cycle, sample.counts, sample.command_seq,
+                                          self._rt_received_ns, status)
+        if not rt_publish(self, self._pub, data):
             return
 
-        status = int(sample.status)
         if status != self._rt_status:
             self._events.append((self._rt_status, status))
             self._rt_status = status

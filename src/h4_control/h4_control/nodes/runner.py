@@ -44,6 +44,20 @@ def rt_publish(node: Node, publisher: Publisher, msg: object) -> bool:
     return True
 
 
+def _ignore_signal(_signum: int, _frame: object) -> None:
+    """The Python-level SIGINT handler behind rclpy's: nothing left to do."""
+
+
+def _report(err: Exception) -> int:
+    """Say why the node stopped, in one line for a configuration error; return the status."""
+    if isinstance(err, STARTUP_ERRORS):  # a bad parameter or file: one line that says why
+        print(f'[FATAL] {err}', file=sys.stderr)
+    else:  # anything else: say why, then show where
+        print(f'[FATAL] {type(err).__name__}: {err}', file=sys.stderr)
+        traceback.print_exc()
+    return 1
+
+
 def run_node(
     factory: Callable[[], Node],
     args: Sequence[str] | None = None,
@@ -62,6 +76,10 @@ def run_node(
     """
     # DDS discovery stays on this machine unless the user asked for more.
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    # rclpy's own handler shuts the context down on SIGINT/SIGTERM and then calls the Python
+    # handler that was installed before it: make that one do nothing, so that a second SIGINT
+    # can never raise KeyboardInterrupt in the middle of the shutdown.
+    signal.signal(signal.SIGINT, _ignore_signal)
     rclpy.init(args=list(args) if args is not None else sys.argv)
     node: Node | None = None
     status = 0
@@ -72,13 +90,11 @@ def run_node(
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except STARTUP_ERRORS as err:  # a bad parameter or file: one line that says why
-        print(f'[FATAL] {err}', file=sys.stderr)
-        status = 1
-    except Exception as err:  # anything else: say why, then show where
-        print(f'[FATAL] {type(err).__name__}: {err}', file=sys.stderr)
-        traceback.print_exc()
-        status = 1
+    except Exception as err:
+        if node is not None and not node.context.ok():
+            pass  # the executor tripped over the shutdown rclpy's signal handler began
+        else:
+            status = _report(err)
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         if node is not None:

@@ -1,0 +1,68 @@
+"""The hand-written CDR codecs against rclpy's own serialization.
+
+Padding bytes are not compared (Fast CDR leaves whatever its buffer held there): the sizes
+are, and every field both ways.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from h4_interfaces.msg import ControllerState, DriveCommand, EncoderCounts
+from rclpy.serialization import deserialize_message, serialize_message
+
+from h4_control import wire
+
+STAMP = 1_797_000_123_456_789_012  # ns
+
+
+def test_drive_command_matches_rclpy():
+    data = wire.encode_drive_command(STAMP, 12345678901, [1.5, -9.99, 0.0, 10.0], True)
+    assert len(data) == wire.DRIVE_COMMAND_SIZE
+    msg = deserialize_message(data, DriveCommand)
+    assert (msg.stamp.sec, msg.stamp.nanosec) == divmod(STAMP, 10**9)
+    assert msg.seq == 12345678901
+    assert list(msg.voltage) == [1.5, -9.99, 0.0, 10.0]
+    assert msg.enable is True
+    assert len(serialize_message(msg)) == len(data)
+    back = wire.decode_drive_command(serialize_message(msg))
+    assert back == (STAMP, 12345678901, (1.5, -9.99, 0.0, 10.0), True)
+
+
+def test_encoder_counts_matches_rclpy():
+    counts = np.array([-34709, 2**40, 46924, -(2**50)], dtype=np.int64)
+    data = wire.encode_encoder_counts(STAMP, 77, counts, 76, STAMP - 5000, 1 | 8)
+    msg = deserialize_message(data, EncoderCounts)
+    assert list(msg.counts) == counts.tolist()
+    assert (msg.seq, msg.command_seq, msg.status) == (77, 76, 9)
+    assert msg.command_received.sec * 10**9 + msg.command_received.nanosec == STAMP - 5000
+    assert len(serialize_message(msg)) == len(data)
+    sample = wire.decode_encoder_counts(serialize_message(msg))
+    assert sample == (STAMP, 77, tuple(counts.tolist()), 76, 9)
+
+
+def test_controller_state_matches_rclpy():
+    rng = np.random.default_rng(1)
+    arrays = tuple(rng.normal(size=4) for _ in range(7))
+    data = wire.encode_controller_state(STAMP, 42, ControllerState.MODE_MOVING, arrays,
+                                        12e-6, 80e-6)
+    msg = deserialize_message(data, ControllerState)
+    assert (msg.cycle, msg.mode) == (42, ControllerState.MODE_MOVING)
+    fields = (msg.q, msg.q_desired, msg.qd, msg.qd_desired, msg.x, msg.x_desired, msg.voltage)
+    for got, want in zip(fields, arrays, strict=True):
+        np.testing.assert_array_equal(got, want)
+    assert (msg.lateness, msg.compute_time) == (12e-6, 80e-6)
+    assert len(serialize_message(msg)) == len(data)
+
+
+def test_nan_survives_the_state():
+    data = wire.encode_controller_state(0, 0, 0, (np.full(4, np.nan),) * 7, 0.0, 0.0)
+    assert all(math.isnan(v) for v in deserialize_message(data, ControllerState).q)
+
+
+@pytest.mark.parametrize('decode', [wire.decode_drive_command, wire.decode_encoder_counts])
+def test_wrong_size_is_refused(decode):
+    with pytest.raises(ValueError, match='bytes, got 3'):
+        decode(b'abc')
