@@ -84,15 +84,17 @@ def run_node(
     node: Node | None = None
     status = 0
     try:
-        node = factory()
+        # The executor first: once the node is visible, a SIGINT can no longer catch the
+        # executor half built.
         executor = MultiThreadedExecutor(num_threads=threads)
+        node = factory()
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as err:
-        if node is not None and not node.context.ok():
-            pass  # the executor tripped over the shutdown rclpy's signal handler began
+        if not rclpy.ok():
+            pass  # start-up or the executor tripped over the shutdown a signal began
         else:
             status = _report(err)
     finally:
