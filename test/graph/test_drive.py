@@ -96,5 +96,5 @@ def test_watchdog_turns_torque_off_within_25_ms(graph):
     print('watchdog reaction after receipt (ms):', np.round(own * 1e3, 2))
     print('watchdog reaction after sending (ms):', np.round(end_to_end * 1e3, 2))
     assert np.all(own >= 0.020), 'the watchdog tripped before 20 ms of silence'
-    assert np.median(own) <= 0.0215
+    assert np.median(own) <= 0.022  # one period, plus the wait for the next cycle to take it
     assert np.median(end_to_end) <= 0.025, 'the watchdog took longer than 25 ms'
