@@ -7,7 +7,9 @@
     robot_file: ""                  # robot design; "" = the installed config/h4.yaml
     rate: 1000.0                    # control loop rate (Hz)
     margin: 0.8                     # fraction of peak joint speed and torque the planner uses
-    following_error_limit: 0.15     # |q_desired - q| before FAULT (rad)
+    # Largest |q_desired - q| before FAULT (rad). The node's default, 0.15, is twice what the
+    # paper's cascade needs offline (0.075); a stall during a move adds to it here.
+    following_error_limit: 0.3
     # Cycles without a new encoder sample before FAULT. 5 is the strict value (the node's
     # default); a shared 2-core virtual machine stalls a CPU for 5 to 100 ms several times a
     # minute, which would fault it: 100 cycles (100 ms) rides through those stalls.

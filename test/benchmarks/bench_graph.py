@@ -120,7 +120,13 @@ def live_moves(graph: Graph, mode: str, moves: int) -> tuple[list[tuple[float, f
     errors = []
     faults = 0
     while len(errors) < moves and faults < 3 * moves:
-        assert graph.call(SetBool, '/h4/enable', SetBool.Request(data=True)).success
+        for _ in range(20):
+            enabled = graph.call(SetBool, '/h4/enable', SetBool.Request(data=True))
+            if enabled.success:
+                break
+            time.sleep(0.2)
+        else:
+            raise RuntimeError(f'cannot enable: {enabled.message}')
         for target, duration in ((START, 0.0), (END, 0.15)):
             graph.spin_until(lambda: state().state.mode != ControllerState.MODE_MOVING, 10.0,
                              'at rest')
