@@ -39,9 +39,9 @@ from h4_control.control_law import Gains, validate_gains
 from h4_control.controller_core import ControllerConfig, ControllerCore, Mode
 from h4_control.nodes.parameters import ParamSpec, declare
 from h4_control.nodes.polled import PolledGroup, take_latest
+from h4_control.nodes.realtime import rt_parameters, start_rt_loop
 from h4_control.nodes.runner import rt_publish, run_node
 from h4_control.robot_params import default_robot_file, load_robot
-from h4_control.rt_loop import RtLoop, aligned_start_ns
 from h4_interfaces.msg import ControllerState, DriveCommand, EncoderCounts, LoopStats
 from h4_interfaces.srv import GetState, Move
 
@@ -67,23 +67,7 @@ NODE_PARAMETERS = (
     ParamSpec('feedforward_lookahead', _CONFIG.feedforward_lookahead,
               'samples ahead the torque feedforward is read, for the graph delay', 0.0, 5.0,
               read_only=True),
-    ParamSpec('rt_priority', 50, 'SCHED_FIFO priority of the control thread (0 = none)', 0, 98,
-              read_only=True),
-    ParamSpec('spin_window', 100e-6, 'busy-wait before each deadline (s)', 0.0, 500e-6,
-              read_only=True),
-    ParamSpec('switch_interval', 200e-6,
-              'Python GIL switch interval while the loop runs: bounds how long the control'
-              ' thread waits for the executor thread (s)', 50e-6, 5e-3, read_only=True),
-    ParamSpec('rt_phase', 5e-4,
-              'offset of the deadlines within each period (s): the drive samples at 0, the'
-              ' controller runs half a period later', 0.0, 0.01, read_only=True),
-    ParamSpec('rt_cpu', -1,
-              'CPU the control thread is pinned to (-1 = the last; the drive takes the first;'
-              ' -2 = no pinning)', -64, 63, read_only=True),
-    ParamSpec('cpu_latency', 0,
-              'CPU wake-up latency held through /dev/cpu_dma_latency while running (us);'
-              ' -1 = leave the power management alone', -1, 10_000, read_only=True),
-    ParamSpec('lock_memory', False, 'mlockall the process at start', read_only=True),
+    *rt_parameters('control', priority=50, cpu=-1, phase=5e-4, spin=100e-6),
 )
 
 
@@ -153,24 +137,14 @@ class Controller(Node):
         # Pre-allocated real-time state and messages.
         self._rt_status = 0
         self._rt_echo = 0
+        self._rt_first_deadline = 0
+        self._rt_period_ns = round(period * 1e9)
         self._rt_clock_offset_ns = self.get_clock().now().nanoseconds - time.monotonic_ns()
         self._joints = JointState(name=list(names.JOINT_NAMES))
         self._pose = PoseStamped()
         self._pose.header.frame_id = 'h4_base'
         self._feedback_every = max(1, round(p['rate'] / 100.0))  # 100 Hz
-        self._loop = RtLoop(
-            self._cycle,
-            period,
-            name='controller',
-            logger=self.get_logger().warning,
-            priority=p['rt_priority'],
-            lock_memory=p['lock_memory'],
-            spin_window=p['spin_window'],
-            switch_interval=p['switch_interval'],
-            cpu=None if p['rt_cpu'] == -2 else p['rt_cpu'],
-            cpu_latency=None if p['cpu_latency'] < 0 else p['cpu_latency'],
-        )
-        self._loop.start(aligned_start_ns(period, p['rt_phase']))
+        self._loop = start_rt_loop(self, self._cycle, period, p)
         self.get_logger().info(
             f'controller at {p["rate"]:g} Hz, mode {p["control_mode"]}; DISABLED until'
             f' {names.absolute(names.ENABLE)} true'
@@ -299,7 +273,9 @@ class Controller(Node):
         # is where real time says (the drive follows the same clock), and staleness counts
         # the deadlines that passed without a new sample.
         lateness = (time.monotonic_ns() - deadline_ns) * 1e-9
-        cycle = (deadline_ns - self._loop.start_ns) // self._loop.period_ns
+        if not self._rt_first_deadline:
+            self._rt_first_deadline = deadline_ns
+        cycle = (deadline_ns - self._rt_first_deadline) // self._rt_period_ns
         taken = take_latest(self._encoder_sub)  # the I/O board's counter inputs
         counts = None
         if taken is not None:

@@ -32,9 +32,9 @@ from h4_control import names, wire
 from h4_control.drive_model import DriveConfig, DriveModel, DriveStatus
 from h4_control.nodes.parameters import ParamSpec, declare
 from h4_control.nodes.polled import PolledGroup, take_latest
+from h4_control.nodes.realtime import rt_parameters, start_rt_loop
 from h4_control.nodes.runner import rt_publish, run_node
 from h4_control.robot_params import PlantFactors, default_robot_file, load_robot
-from h4_control.rt_loop import RtLoop, aligned_start_ns
 from h4_interfaces.msg import DriveCommand, EncoderCounts
 
 if TYPE_CHECKING:
@@ -68,26 +68,7 @@ PARAMETERS = (
               read_only=True),
     ParamSpec('brake', True, 'holding brakes engaged while the torque is off (false: it falls)',
               read_only=True),
-    ParamSpec('rt_priority', 60, 'SCHED_FIFO priority of the physics thread (0 = none; above'
-              ' the controller, as hardware is never late)', 0, 98,
-              read_only=True),
-    ParamSpec('spin_window', 50e-6, 'busy-wait before each deadline (s)', 0.0, 500e-6,
-              read_only=True),
-    ParamSpec('rt_phase', 0.0,
-              'offset of the deadlines within each period (s): the drive samples at 0, the'
-              ' controller runs half a period later', 0.0, 0.01, read_only=True),
-    ParamSpec('rt_cpu', 0,
-              'CPU the physics thread is pinned to (0 = the first; the controller takes the'
-              ' last; negative counts from the last, -2 = no pinning)', -64, 63,
-              read_only=True),
-    ParamSpec('cpu_latency', 0,
-              'CPU wake-up latency held through /dev/cpu_dma_latency while running (us);'
-              ' -1 = leave the power management alone', -1, 10_000, read_only=True),
-    ParamSpec('lock_memory', False, 'mlockall the process at start', read_only=True),
-    ParamSpec('switch_interval', 200e-6,
-              'Python GIL switch interval while the loop runs: bounds how long the physics'
-              ' thread waits for the executor thread to let go (s)', 50e-6, 5e-3,
-              read_only=True),
+    *rt_parameters('physics', priority=60, cpu=0, phase=0.0, spin=50e-6),
 )
 
 
@@ -149,21 +130,9 @@ class Drive(Node):
         self.create_timer(0.05, self._events_cb, callback_group=slow)
 
         self._rt_received_ns = 0
-        self._loop = RtLoop(
-            self._cycle,
-            1.0 / p['rate'],
-            name='drive',
-            logger=self.get_logger().warning,
-            priority=p['rt_priority'],
-            lock_memory=p['lock_memory'],
-            spin_window=p['spin_window'],
-            switch_interval=p['switch_interval'],
-            cpu=None if p['rt_cpu'] == -2 else p['rt_cpu'],
-            cpu_latency=None if p['cpu_latency'] < 0 else p['cpu_latency'],
-        )
-        self._rt_max_step_ns = 2 * self._loop.period_ns
-        # The loop reports its real-time set-up through the logger.
-        self._loop.start(aligned_start_ns(self._loop.period, p['rt_phase']))
+        self._rt_period_ns = round(1e9 / p['rate'])
+        self._rt_max_step_ns = 2 * self._rt_period_ns
+        self._loop = start_rt_loop(self, self._cycle, 1.0 / p['rate'], p)
         self.get_logger().info(
             f'simulating the H4 at {p["rate"]:g} Hz ({config.substep_rate:g} Hz substeps),'
             f' watchdog {config.watchdog_timeout * 1e3:g} ms, true plant {factors}'
@@ -215,7 +184,7 @@ class Drive(Node):
         # command the controller may have replaced meanwhile. Drive time is CLOCK_MONOTONIC
         # since one period before the first deadline, minus those pauses; the watchdog counts
         # from each command's arrival on it, so it measures the controller's real silence.
-        gap_ns = deadline_ns - (self._rt_prev_deadline or deadline_ns - self._loop.period_ns)
+        gap_ns = deadline_ns - (self._rt_prev_deadline or deadline_ns - self._rt_period_ns)
         if not self._rt_t0_ns:
             self._rt_t0_ns = deadline_ns - gap_ns
         self._rt_prev_deadline = deadline_ns
