@@ -115,7 +115,7 @@ class Operator(Node):
             if time.monotonic() > deadline:
                 msg = f'still moving after {timeout:g} s'
                 raise OperatorError(msg)
-            time.sleep(0.02)
+            time.sleep(0.05)
 
 
 def format_state(response: GetState.Response, si: bool = False) -> str:

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import importlib
 import math
+import os
 import threading
 import time
 from datetime import UTC, datetime
@@ -136,9 +137,21 @@ class Recorder(Node):
                 type=ParameterType.PARAMETER_DOUBLE, read_only=True,
                 description='stop recording after this long (s); 0 = until stopped'),
         ).value
+        niceness = self.declare_parameter(
+            'niceness', 10,
+            ParameterDescriptor(
+                type=ParameterType.PARAMETER_INTEGER, read_only=True,
+                description='CPU priority of the recorder below the other nodes (0..19): on '
+                            'two CPUs it yields them to the drive and controller processes, '
+                            'whose DDS threads deliver the 1 kHz samples'),
+        ).value
         if not math.isfinite(max_duration) or max_duration < 0.0:
             msg = f'max_duration {max_duration} s: must be >= 0 s (0 = until stopped)'
             raise RecordingError(msg)
+        if not 0 <= niceness <= 19:
+            msg = f'niceness {niceness}: must be in 0..19'
+            raise RecordingError(msg)
+        os.nice(niceness)
         self._selection = TopicSelection(topics, namespace=f'/{names.NAMESPACE}')
         path = Path(output) if output else default_output()
 
