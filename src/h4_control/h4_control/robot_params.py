@@ -98,6 +98,15 @@ def _per_chain(
     return (items[0], items[1], items[2], items[3])
 
 
+def _reject_unknown_keys(cls: type, data: Mapping[str, object], section: str) -> None:
+    """Raise ParameterError naming the keys of ``data`` that are no field of ``cls``."""
+    known = {f.name for f in fields(cls)}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        msg = f"{section}: unknown key(s) {unknown}; expected some of {sorted(known)}"
+        raise ParameterError(msg)
+
+
 def _section(data: Mapping[str, object], section: str) -> Mapping[str, object]:
     """Return the mapping ``data[section]`` or raise a ParameterError."""
     value = data.get(section)
@@ -155,11 +164,7 @@ class DynamicParams:
         Raises:
             ParameterError: a missing key or a bad value (named with its unit).
         """
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            msg = f"{section}: unknown key(s) {unknown}; expected some of {sorted(known)}"
-            raise ParameterError(msg)
+        _reject_unknown_keys(cls, data, section)
         s = section
         return cls(
             arm_inertia=_per_chain(data, s, "arm_inertia", "kg m^2"),
@@ -211,11 +216,7 @@ class MotorParams:
         Raises:
             ParameterError: a missing key or a bad value (named with its unit).
         """
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            msg = f"{section}: unknown key(s) {unknown}; expected some of {sorted(known)}"
-            raise ParameterError(msg)
+        _reject_unknown_keys(cls, data, section)
         s = section
         cpr = _scalar(data, s, "encoder_counts_per_rev", "counts/rev")
         if cpr != int(cpr):
@@ -297,11 +298,7 @@ class PlantFactors:
         Raises:
             ParameterError: an unknown key or a bad value.
         """
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            msg = f"plant_factors: unknown key(s) {unknown}; expected some of {sorted(known)}"
-            raise ParameterError(msg)
+        _reject_unknown_keys(cls, data, "plant_factors")
         return cls(**{k: v for k, v in data.items()})  # type: ignore[arg-type]
 
 
