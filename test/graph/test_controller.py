@@ -170,17 +170,21 @@ def test_stop_brakes_a_move_to_rest(h4):
         enable(h4)
         assert move(h4, [0.1, 0.1, -0.5, 0.5], 2.0).accepted
         wait_mode(h4, (ControllerState.MODE_MOVING,))
+        started = time.monotonic()
         pause(h4, 0.3)
         stopped = h4.call(Trigger, '/h4/stop', Trigger.Request())
         assert stopped.success, stopped.message
-        final = settle_in(h4, (ControllerState.MODE_HOLDING,), timeout=5.0)
+        wait_mode(h4, (ControllerState.MODE_HOLDING, ControllerState.MODE_FAULT), 5.0)
+        at_rest = time.monotonic() - started
+        pause(h4, 0.3)
+        final = state(h4)
         if not faulted(final):
             break
     assert 'stopping' in stopped.message
     assert list(final.faults) == []
     assert np.abs(final.state.qd).max() < 0.05
-    # It stopped short of the target: the stop was not the end of the move.
-    assert abs(final.state.x[0] - 0.1) > 0.01
+    # At rest well before the 2 s move would have ended: the stop ended it, not the move.
+    assert at_rest < 1.5, f'at rest {at_rest:.2f} s after the move started'
 
 
 def test_gain_changes_are_validated(h4):
