@@ -25,9 +25,11 @@ if [ -f "$_h4_root/install/setup.bash" ]; then
     [ -n "$_h4_nounset" ] && set -u
     unset _h4_nounset
 fi
-# Without the ROS 2 command-line tools (a pip install), a minimal `ros2 run` stands in.
+# `h4`, the operator's command line; and without the ROS 2 command-line tools (a pip
+# install), a minimal `ros2 run` stands in.
+case ":$PATH:" in *":$_h4_root/tools/bin:"*) ;; *) export PATH="$_h4_root/tools/bin:$PATH" ;; esac
 if ! command -v ros2 >/dev/null 2>&1; then
-    export PATH="$_h4_root/tools/bin:$PATH"
+    export PATH="$_h4_root/tools/ros2-shim:$PATH"
 fi
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import time
@@ -31,6 +32,15 @@ def controller(graph):
     graph.wait_for_services([('/h4/get_state', GetState)], timeout=30.0)
     wait_for_samples(graph)
     return graph
+
+
+def test_h4_is_on_the_path_of_the_environment():
+    found = shutil.which('h4')
+    assert found is not None, 'source env.sh puts h4 on PATH'
+    out = subprocess.run([found, '--help'], capture_output=True, text=True, timeout=60,
+                         check=False)
+    assert out.returncode == 0, out.stderr
+    assert 'mm' in out.stdout
 
 
 def test_cli_reports_state_and_refusals(controller):
