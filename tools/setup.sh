@@ -52,7 +52,8 @@ lock_sum="$(sha256sum requirements.lock | cut -d' ' -f1)"
 stamp="$venv/.h4-requirements"
 if [ "$(cat "$stamp" 2>/dev/null)" != "$lock_sum" ]; then
     say "installing the pinned requirements (requirements.lock)"
-    "$venv/bin/python" -m pip install --quiet --disable-pip-version-check "pip==$pip_version"
+    "$venv/bin/python" -m pip install --quiet --disable-pip-version-check "pip==$pip_version" 2>&1 \
+        | { grep -v "^WARNING: Location 'file:" || true; }
     "$venv/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps -r requirements.lock 2>&1 \
         | { grep -v "^WARNING: Location 'file:" || true; }
     "$venv/bin/python" -m pip check >/dev/null || { "$venv/bin/python" -m pip check; die "pip check failed"; }
