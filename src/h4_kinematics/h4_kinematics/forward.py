@@ -72,8 +72,7 @@ class NewtonSolver:
         self.geometry = geometry
         ell = geometry.arm_length
         d = geometry.chain_bar_joints
-        h = geometry.attachments - geometry.motor_points
-        h[:, 2] += d[:, 2]
+        h = geometry.chain_offsets
         self._chains = tuple(
             (
                 float(d[i, 0]), float(d[i, 1]),

@@ -126,6 +126,18 @@ class H4Geometry:
         return self.bar_joints[self.chain_bar]
 
     @property
+    def chain_offsets(self) -> FloatArray:
+        """(4, 3) the part of ``P_i A_i`` that does not depend on the pose (m).
+
+        ``P_i A_i = D + Rz(theta) DC_j + C_jA_i - P_i``; the bar turns in the x-y plane, so
+        this is ``C_jA_i - P_i`` plus the height of ``DC_j``; the pose adds ``D`` and the
+        horizontal part of ``Rz(theta) DC_j``.
+        """
+        h = self.attachments - self.motor_points
+        h[:, 2] += self.chain_bar_joints[:, 2]
+        return h
+
+    @property
     def center_pose(self) -> FloatArray:
         """(4,) pose ``[x, y, z, theta]`` at the workspace centre with theta = 0 (m, rad)."""
         return np.array([*self.center, 0.0])

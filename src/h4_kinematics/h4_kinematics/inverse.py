@@ -102,8 +102,7 @@ def ik_coefficients(geometry: H4Geometry,
     X = np.asarray(X, dtype=np.float64)
     ell = geometry.arm_length
     d = geometry.chain_bar_joints
-    h = geometry.attachments - geometry.motor_points
-    h[:, 2] += d[:, 2]
+    h = geometry.chain_offsets
     ca = np.cos(geometry.azimuths)
     sa = np.sin(geometry.azimuths)
     ct = np.cos(X[:, 3])[:, None]
@@ -220,8 +219,7 @@ class InverseSolver:
         self.geometry = geometry
         ell = geometry.arm_length
         d = geometry.chain_bar_joints
-        h = geometry.attachments - geometry.motor_points
-        h[:, 2] += d[:, 2]
+        h = geometry.chain_offsets
         self._chains = tuple(
             (
                 float(d[i, 0]), float(d[i, 1]),

@@ -86,6 +86,14 @@ def _select(state: StateSeries, window: Window) -> tuple[np.ndarray, np.ndarray]
     return mask, (state.t[mask] - window.origin) * 1e3
 
 
+def _finish(window: Window, *axes: object) -> None:
+    """Shade the move, add the grid and put the legend right of each axis."""
+    for ax in axes:
+        _shade(ax, window)
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc='center left', bbox_to_anchor=(1.0, 0.5), fontsize='small')
+
+
 def _shade(ax: object, window: Window) -> None:
     if window.move is not None:
         ax.axvspan(0.0, window.move.duration * 1e3, color='0.92', zorder=0)  # type: ignore[attr-defined]
@@ -118,10 +126,7 @@ def motion_figure(state: StateSeries, window: Window) -> Figure:
     ax_x.set_ylabel('nacelle position (mm)')
     ax_th.set_ylabel('nacelle angle theta (deg)')
     ax_th.set_xlabel('time from move start (ms)')
-    for ax in (ax_q, ax_x, ax_th):
-        _shade(ax, window)
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc='center left', bbox_to_anchor=(1.0, 0.5), fontsize='small')
+    _finish(window, ax_q, ax_x, ax_th)
     _title(fig, 'Joint and Cartesian motion (solid measured, dashed desired)', window)
     return fig
 
@@ -143,10 +148,7 @@ def errors_figure(state: StateSeries, window: Window) -> Figure:
     ax_p.set_ylabel('position error (mm)')
     ax_th.set_ylabel('theta error (deg)')
     ax_th.set_xlabel('time from move start (ms)')
-    for ax in (ax_p, ax_th):
-        _shade(ax, window)
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc='center left', bbox_to_anchor=(1.0, 0.5), fontsize='small')
+    _finish(window, ax_p, ax_th)
     _title(fig, 'Tracking errors (measured - desired)', window)
     return fig
 
@@ -168,10 +170,7 @@ def speed_figure(state: StateSeries, kinematics: Kinematics, window: Window) -> 
     ax_v.set_ylabel('speed (m/s)')
     ax_a.set_ylabel('acceleration (g)')
     ax_a.set_xlabel('time from move start (ms)')
-    for ax in (ax_v, ax_a):
-        _shade(ax, window)
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc='center left', bbox_to_anchor=(1.0, 0.5), fontsize='small')
+    _finish(window, ax_v, ax_a)
     _title(fig, 'Nacelle speed and acceleration', window)
     return fig
 

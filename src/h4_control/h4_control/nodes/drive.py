@@ -110,7 +110,6 @@ class Drive(Node):
         )
         self._model = DriveModel(robot, factors, config)
         self._events: collections.deque[tuple[int, int]] = collections.deque(maxlen=64)
-        self._status_now = 0
         # ROS time (system clock) minus CLOCK_MONOTONIC, to stamp samples at their deadline.
         self._rt_clock_offset_ns = self.get_clock().now().nanoseconds - time.monotonic_ns()
         self._rt_status = 0
@@ -151,7 +150,7 @@ class Drive(Node):
                 self.get_logger().info('torque on' if on else 'torque off')
 
     def _diagnostics_cb(self) -> None:
-        status = self._status_now
+        status = self._rt_status  # written by the loop each cycle; an int read is atomic
         stats = self._loop.stats()
         faults = fault_lines(status)
         level = DiagnosticStatus.ERROR if status & ~(DriveStatus.ENABLED | DriveStatus.OVERSPEED) \
@@ -209,7 +208,6 @@ class Drive(Node):
         if status != self._rt_status:
             self._events.append((self._rt_status, status))
             self._rt_status = status
-        self._status_now = status
 
     def close(self) -> None:
         """Stop the real-time thread (called by the runner before the node is destroyed)."""
