@@ -125,14 +125,29 @@ class Graph:
             for client in clients.values():
                 self.node.destroy_client(client)
 
-    def call(self, srv_type: type, name: str, request: Any, timeout: float = 10.0) -> Any:
-        """Call service ``name`` and return its response (GraphError on timeout)."""
+    def call(
+        self, srv_type: type, name: str, request: Any, timeout: float = 10.0,
+        resend: float | None = None,
+    ) -> Any:
+        """Call service ``name`` and return its response (GraphError on timeout).
+
+        ``resend`` (s), for queries only: send the request again when no response came in
+        that long (a request sent just as the client matched the server can be lost).
+        """
         client = self.node.create_client(srv_type, name)
         try:
             self.spin_until(client.service_is_ready, timeout, f'service {name} ready')
-            future = client.call_async(request)
-            self.spin_until(future.done, timeout, f'response from {name}')
-            return future.result()
+            deadline = time.monotonic() + timeout
+            while True:
+                future = client.call_async(request)
+                wait = timeout if resend is None else min(resend, deadline - time.monotonic())
+                try:
+                    self.spin_until(future.done, max(wait, 0.0), f'response from {name}')
+                    return future.result()
+                except GraphError:
+                    if resend is None or time.monotonic() >= deadline:
+                        raise
+                    client.remove_pending_request(future)
         finally:
             self.node.destroy_client(client)
 

@@ -13,6 +13,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from h4_interfaces.msg import ControllerState, DriveCommand, EncoderCounts, LoopStats
 from h4_interfaces.srv import GetState, Move
+from harness import GraphError
 
 pytestmark = pytest.mark.graph
 
@@ -59,7 +60,7 @@ def move(graph, target, duration=0.0, space=Move.Request.SPACE_CARTESIAN):
 
 
 def state(graph):
-    return graph.call(GetState, '/h4/get_state', GetState.Request())
+    return graph.call(GetState, '/h4/get_state', GetState.Request(), resend=2.0)
 
 
 def wait_mode(graph, modes, timeout=10.0):
@@ -69,7 +70,12 @@ def wait_mode(graph, modes, timeout=10.0):
         box['s'] = state(graph)
         return box['s'].state.mode in modes
 
-    graph.spin_until(done, timeout, f'controller mode in {modes}')
+    try:
+        graph.spin_until(done, timeout, f'controller mode in {modes}')
+    except GraphError as err:
+        last = box.get('s')
+        seen = f'; last mode {last.state.mode}, faults {list(last.faults)}' if last else ''
+        raise GraphError(f'{err}{seen}') from None
     return box['s']
 
 
@@ -122,6 +128,10 @@ def test_typical_move_over_the_graph(h4):
         final = settle_in(h4, (ControllerState.MODE_HOLDING,))
         if not faulted(final):
             break
+    # Held at the target once settled (a stall near the end of the move may delay that).
+    h4.spin_until(lambda: np.abs(np.array(state(h4).state.x[:3]) - END[:3]).max() < 0.5e-3,
+                  3.0, 'holding within 0.5 mm of the target')
+    final = state(h4)
     assert list(final.faults) == []
     assert typical.duration == pytest.approx(0.15)
     assert 2.0 < typical.peak_speed < 3.5  # m/s; the paper: close to 3 m/s
@@ -224,7 +234,7 @@ def test_drive_takes_the_torque_off_when_the_controller_dies(graph):
 def test_controller_faults_when_the_drive_dies(graph):
     graph.start('h4_control', 'drive', params_file='drive.yaml', parameters=RIDE_THROUGH_DRIVE)
     graph.start('h4_control', 'controller', params_file='controller.yaml',
-                parameters={'stale_limit': 200})
+                parameters=RIDE_THROUGH_CONTROLLER)
     graph.wait_for_services(SERVICES, timeout=30.0)
     wait_for_samples(graph)
     assert graph.call(SetBool, '/h4/enable', SetBool.Request(data=True)).success

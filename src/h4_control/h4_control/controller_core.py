@@ -616,10 +616,28 @@ class ControllerCore:
                 if cfg.order_timeout > 0.0:
                     wait = (switch - now) * cfg.period + cfg.order_timeout
                     self._wait_taken(seq, wait)
+                    if not self._brake_started(seq, switch, wait):
+                        allowance *= 2.0  # the loop reached the switch too late: plan again
+                        continue
                 return True, msg
             allowance *= 2.0
         return False, (f"stop failed: planning the brake took longer than "
                        f"{allowance / 2.0:.3f} s four times")
+
+    def _brake_started(self, seq: int, switch: int, timeout: float) -> bool:
+        """Whether the step started brake ``seq`` (or the move ended) once past ``switch``.
+
+        A step that reaches the switch cycle more than ``late_stop_tolerance`` cycles late
+        (this thread stalled) drops the brake rather than jump the setpoint; the caller then
+        plans another one.
+        """
+        last = switch + self.config.late_stop_tolerance
+        deadline = time.monotonic() + timeout
+        snap = self.snapshot()
+        while snap.mode == Mode.MOVING and snap.cycle <= last and time.monotonic() < deadline:
+            time.sleep(self.config.period / 2.0)
+            snap = self.snapshot()
+        return snap.mode != Mode.MOVING or snap.trajectory_id == seq
 
     def handle_enable(self, on: bool) -> tuple[bool, str]:
         """Enable (hold the measured pose, clear faults) or disable (zero command).

@@ -372,7 +372,7 @@ def default_robot_file() -> Path:
         try:
             share = Path(get_package_share_directory("h4_control"))
             candidates.insert(0, share / "config" / "h4.yaml")
-        except PackageNotFoundError:
+        except (PackageNotFoundError, OSError):  # OSError: no AMENT_PREFIX_PATH at all
             pass
     for path in candidates:
         if path.is_file():
