@@ -8,6 +8,7 @@ WITH_ENV := tools/with_env
 
 help:
 	@echo "make demo   set up, then run the paper's typical move, record it and analyse the bag"
+	@echo "            (CLOCK=lockstep: the drive owns time and steps with the controller)"
 	@echo "make test   set up, then lint and run the whole test suite"
 	@echo "make setup  create .venv, install requirements.lock, colcon build (incremental)"
 	@echo "make bench  run the benchmark scripts (prints figures; not part of the tests)"
@@ -17,8 +18,10 @@ help:
 setup:
 	@tools/setup.sh
 
+CLOCK ?= realtime
+
 demo: setup
-	@$(WITH_ENV) python tools/demo.py
+	@$(WITH_ENV) python tools/demo.py --clock $(CLOCK)
 
 test: setup
 	@$(WITH_ENV) ruff check src test tools

@@ -7,13 +7,12 @@
     robot_file: ""                  # robot design; "" = the installed config/h4.yaml
     rate: 1000.0                    # control loop rate (Hz)
     margin: 0.8                     # fraction of peak joint speed and torque the planner uses
-    # Largest |q_desired - q| before FAULT (rad). The node's default, 0.15, is twice what the
-    # paper's cascade needs offline (0.075); a stall during a move adds to it here.
-    following_error_limit: 0.3
-    # Cycles without a new encoder sample before FAULT. 5 is the strict value (the node's
-    # default); a shared 2-core virtual machine stalls a CPU for 5 to 100 ms several times a
-    # minute, which would fault it: 100 cycles (100 ms) rides through those stalls.
-    stale_limit: 100
+    # Largest |q_desired - q| before FAULT (rad): twice what the paper's cascade needs (0.075).
+    following_error_limit: 0.15
+    # Cycles without a new encoder sample before FAULT. The node's default is 5; a shared
+    # 2-core virtual machine holds a CPU for up to 5-7 ms now and then (a bare loop sees it
+    # too), so the shipped graph allows 20 ms, as long as the drive's watchdog.
+    stale_limit: 20
     feedforward_lookahead: 2.0      # samples ahead the torque feedforward is read
     rt_priority: 50                 # SCHED_FIFO priority of the control thread, 0 = none
     rt_phase: 0.0005                # deadlines half a period after the drive's (s)
@@ -22,6 +21,9 @@
     rt_cpu: -1                      # pin the control thread to the last CPU (-2 = none)
     cpu_latency: 0                  # /dev/cpu_dma_latency request (us), -1 = none
     lock_memory: false              # mlockall at start
+    clock: "realtime"               # realtime: deadlines on the wall clock; lockstep: one step
+                                    # per encoder sample, on the drive's simulated time
+    lockstep_timeout: 1.0           # lockstep: (the drive's watchdog) wall-clock silence (s)
     # control law (may change while running)
     control_mode: "feedforward"     # "paper": the PID/PI cascade only; "feedforward": + model
     kp_position: 120.0              # position loop P: velocity reference per error (1/s)

@@ -5,9 +5,7 @@
     robot_file: ""                      # robot design; "" = the installed config/h4.yaml
     rate: 1000.0                        # encoder sample and physics rate (Hz)
     substep_rate: 10000.0               # internal integration rate (Hz)
-    # Torque off after this long without a command (s). 0.020 is the strict value (the node's
-    # default); 0.2 rides through the 20 to 100 ms stalls of a shared virtual machine.
-    watchdog_timeout: 0.2
+    watchdog_timeout: 0.020             # torque off after this long without a command (s)
     initial_pose: [0.0, 0.0, -0.300, 0.0]   # start pose x, y, z (m), theta (rad), at rest
     nacelle_mass_factor: 1.10           # true plant / nominal model (dimensionless)
     arm_inertia_factor: 1.05            # true plant / nominal model (dimensionless)
@@ -21,3 +19,7 @@
     cpu_latency: 0                      # /dev/cpu_dma_latency request (us), -1 = none
     lock_memory: false                  # mlockall at start
     switch_interval: 0.0002             # GIL switch interval while the loop runs (s)
+    # The graph's clock (set the controller's alike; the launcher's --clock does both).
+    clock: "realtime"                   # realtime: follow the wall clock; lockstep: own time
+    lockstep_timeout: 1.0               # lockstep: wall-clock silence before the watchdog (s)
+    real_time_factor: 1.0               # lockstep: simulated s per wall s (0 = as fast as can)

@@ -38,15 +38,15 @@ from h4_control.operator_commands import (
 DEMO_TOPICS = ('/h4/state', '/h4/loop_stats', '/joint_states', '/h4/nacelle_pose', '/diagnostics')
 
 
-def run_mode(mode: str, domain_id: int, out: Path) -> Path:
-    """Run the typical move in one control mode; return the bag directory."""
+def run_mode(mode: str, domain_id: int, out: Path, clock: str = 'realtime') -> Path:
+    """Run the typical move in one control mode on ``clock``; return the bag directory."""
     bag = out / f'typical-{mode}'
     launcher = Launcher(domain_id, out / 'logs' / mode, echo=None)
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain_id)
     operator = None
     try:
-        for spec in graph_specs(mode, record=str(bag), topics=DEMO_TOPICS):
+        for spec in graph_specs(mode, record=str(bag), topics=DEMO_TOPICS, clock=clock):
             launcher.start(spec)
         operator = Operator(timeout=30.0, context=context)
         deadline = time.monotonic() + 30.0
@@ -54,6 +54,7 @@ def run_mode(mode: str, domain_id: int, out: Path) -> Path:
             if time.monotonic() > deadline:
                 raise OperatorError('the recorder never subscribed to /h4/state')
             time.sleep(0.05)
+        operator.wait_for_samples(30.0)
         print(f'[{mode}] {operator.enable(True)}')
         operator.timeout = 5.0
         for order in (
@@ -82,20 +83,24 @@ def main(argv: list[str] | None = None) -> int:
     stamp = time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())
     parser.add_argument('--out', type=Path, default=Path('bags') / f'demo-{stamp}')
     parser.add_argument('--modes', default='feedforward,paper')
+    parser.add_argument('--clock', choices=('realtime', 'lockstep'), default='realtime',
+                        help='realtime: the drive follows the wall clock (shows whether the loop'
+                             ' keeps its deadlines); lockstep: the drive owns time and steps'
+                             ' with the controller (shows the control law alone, repeatably)')
     args = parser.parse_args(argv)
     lease = allocate_domain()
-    print(f'demo: ROS_DOMAIN_ID={lease.domain_id}, output in {args.out}')
+    print(f'demo: ROS_DOMAIN_ID={lease.domain_id}, clock {args.clock}, output in {args.out}')
     try:
         for mode in args.modes.split(','):
             try:
-                bag = run_mode(mode, lease.domain_id, args.out)
+                bag = run_mode(mode, lease.domain_id, args.out, args.clock)
             except OperatorError as err:
                 print(f'demo: {mode}: {err} (node logs: {args.out / "logs" / mode})',
                       file=sys.stderr)
                 return 1
             analysis = analyze(read_bag(bag))
             files = write_report(analysis, bag / 'analysis')
-            print(f'\n== {mode} mode: {bag}')
+            print(f'\n== {mode} mode, {args.clock} clock: {bag}')
             print(moves_table(analysis.moves))
             print(f'figures and summary: {files.directory}\n')
     finally:

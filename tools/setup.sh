@@ -34,6 +34,33 @@ command -v make >/dev/null 2>&1 || die "missing prerequisite: make"
 { command -v cc || command -v gcc || command -v clang; } >/dev/null 2>&1 || die "missing prerequisite: a C compiler (cc, gcc or clang)"
 { command -v c++ || command -v g++ || command -v clang++; } >/dev/null 2>&1 || die "missing prerequisite: a C++ compiler (c++, g++ or clang++), needed by rosidl"
 
+# --- the browser of the panel's tests: Debian's chromium and chromium-driver ------------
+# test/graph/test_panel.py drives the operator panel's page in headless Chromium through
+# /usr/bin/chromedriver. Both come from the system's packages (a browser that downloads
+# itself cannot work here): installed once, only when one of the two files is missing.
+if [ -x /usr/bin/chromium ] && [ -x /usr/bin/chromedriver ]; then
+    say "browser for the panel tests present (/usr/bin/chromium, /usr/bin/chromedriver)"
+else
+    command -v apt-get >/dev/null 2>&1 \
+        || die "missing prerequisite: /usr/bin/chromium and /usr/bin/chromedriver (the panel's browser tests) and no apt-get to install them: install Chromium and its WebDriver (Debian: chromium chromium-driver)"
+    as_root=()
+    if [ "$(id -u)" -ne 0 ]; then
+        command -v sudo >/dev/null 2>&1 \
+            || die "installing chromium and chromium-driver needs root: run 'apt-get install chromium chromium-driver' as root, then make setup again"
+        as_root=(sudo)
+    fi
+    say "installing Debian's chromium and chromium-driver for the panel tests (apt-get update, apt-get install; log in log/h4-apt.txt)"
+    mkdir -p log
+    if ! { "${as_root[@]}" apt-get update \
+            && DEBIAN_FRONTEND=noninteractive "${as_root[@]}" apt-get install -y chromium chromium-driver; } \
+            >log/h4-apt.txt 2>&1; then
+        tail -n 20 log/h4-apt.txt >&2
+        die "apt-get could not install chromium chromium-driver (full log: log/h4-apt.txt)"
+    fi
+    [ -x /usr/bin/chromium ] && [ -x /usr/bin/chromedriver ] \
+        || die "apt-get installed chromium chromium-driver, but /usr/bin/chromium or /usr/bin/chromedriver is still missing"
+fi
+
 # --- venv and pinned requirements -----------------------------------------------------
 want_version="$("$python" -c 'import sys; print("%d.%d" % sys.version_info[:2])')"
 if [ -x "$venv/bin/python" ]; then
@@ -100,3 +127,9 @@ if ! colcon --log-base log build --event-handlers console_direct- console_cohesi
 fi
 for new in build/.h4-stamps/*.new; do mv "$new" "${new%.new}"; done
 say "built: $(grep -c '^Finished' log/h4-build.txt || true) package(s)"
+
+# --- the real-time kernels: compiled now, not at a node's first start ---------------------
+# (numba caches them beside each copy of the package: the install and the source tree.)
+source "$root/env.sh"
+python tools/warm_kernels.py || die "compiling the real-time kernels failed"
+python tools/warm_kernels.py --source || die "compiling the real-time kernels (src/) failed"

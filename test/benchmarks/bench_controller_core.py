@@ -1,33 +1,107 @@
 """Benchmark of the controller core: cost of the real-time step and of the planning orders.
 
-Prints (µs for the step, ms for the orders):
+Prints (µs for the step, ms for the orders), the step's figures beside its goals (p50 <= 25 µs,
+p99 <= 50 µs):
 
-* the step's cost, p50/p99/max, measured in the offline closed loop of the paper's typical
-  move (:func:`h4_control.simulation.typical_move`, so the step runs on a cache shared with
-  the drive model as in the live process), per control mode and per phase (moving / holding);
-* the step alone, best-of-five mean, holding at rest (no drive model between steps);
+* the kernels' warm-up in this process (the cache load, or the compile on a first start) and,
+  with ``--cold``, the compile from an empty cache in a fresh process (a temporary
+  ``NUMBA_CACHE_DIR``: the real cache is not touched);
+* the step's cost, p50/p99, in the offline closed loop of the paper's typical move
+  (:func:`h4_control.simulation.typical_move`, so the step runs between the drive model's
+  ticks as in the live graph), per control mode and per phase (moving / holding), the median
+  over ``--runs`` runs, twice: every call (the snapshot's ``compute_time``, the time the
+  loop sees), and only the calls during which the thread was not preempted (no involuntary
+  context switch: on a shared machine the rest includes other processes' time), with the
+  share of preempted calls;
+* the step alone, holding at rest (no drive model between steps), per call, the same two;
+* the split of one holding cycle: the forward model (:func:`~h4_control.control_kernel.
+  sample_pose`), the law (``CascadeController.step``), the snapshot (the state block, its
+  copy and the :class:`~h4_control.controller_core.CoreSnapshot`), and the rest of the step
+  (sample checks, orders, faults, setpoint, command), so that the next bottleneck shows;
+* the loop's lateness with and without planning in another thread: an
+  :class:`~h4_control.rt_loop.RtLoop` runs the step at 1 kHz (switch interval 200 µs, spin
+  window 100 µs, as the controller node) while a second thread plans the typical move again
+  and again (the executor side of ``/h4/move``, numpy holding the GIL in slices);
 * ``handle_move`` for the typical move (explicit 150 ms, and duration 0 = the fastest), and
   ``handle_stop`` in the middle of a 0.6 s joint move (the brake planning).
 
 The offline tracking errors are checked first (the figures mean nothing if the loop does not
 track). Usage::
 
-    python test/benchmarks/bench_controller_core.py [--repeat 20]
+    python test/benchmarks/bench_controller_core.py [--runs 5] [--repeat 20] [--cold]
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import math
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import threading
 import time
+import timeit
+from pathlib import Path
 
 import numpy as np
 
-from h4_control.controller_core import ControllerConfig, ControllerCore, Mode
-from h4_control.drive_model import DriveConfig, DriveModel
-from h4_control.robot_params import load_robot
-from h4_control.simulation import CONFIG, PAPER_START, PAPER_TARGET, typical_move
-from h4_control.trajectory import Space
+ROOT = Path(__file__).resolve().parents[2]
+sys.path[:0] = [str(ROOT / "src" / "h4_kinematics"), str(ROOT / "src" / "h4_control")]
+
+from h4_control import control_kernel as ck  # noqa: E402
+from h4_control.control_law import CascadeController  # noqa: E402
+from h4_control.controller_core import ControllerConfig, ControllerCore, Mode  # noqa: E402
+from h4_control.drive_model import DriveConfig, DriveModel  # noqa: E402
+from h4_control.planner import plan_move  # noqa: E402
+from h4_control.robot_params import load_robot  # noqa: E402
+from h4_control.rt_loop import RtLoop  # noqa: E402
+from h4_control.simulation import CONFIG, PAPER_START, PAPER_TARGET, typical_move  # noqa: E402
+from h4_control.trajectory import Space  # noqa: E402
+
+GOAL_P50 = 25.0  # µs
+GOAL_P99 = 50.0  # µs
+
+
+class _Timed:
+    """Patches ``ControllerCore.step`` to time each call and note whether it was preempted.
+
+    ``times`` (µs, ``perf_counter``) and ``preempted`` (the thread had an involuntary context
+    switch during the call: another process or thread ran meanwhile, the time is not the
+    step's own) per call; the context-switch counter is read outside the timed interval.
+    """
+
+    def __init__(self) -> None:
+        self.times: list[float] = []
+        self.preempted: list[bool] = []
+        self._step = ControllerCore.step
+
+    def __enter__(self) -> _Timed:
+        step, times, preempted = self._step, self.times, self.preempted
+        clock = time.perf_counter_ns
+        usage = resource.getrusage
+        thread = resource.RUSAGE_THREAD
+
+        def timed(core: ControllerCore, *args: object) -> object:
+            n0 = usage(thread).ru_nivcsw
+            t0 = clock()
+            out = step(core, *args)  # type: ignore[arg-type]
+            t1 = clock()
+            preempted.append(usage(thread).ru_nivcsw != n0)
+            times.append((t1 - t0) * 1e-3)
+            return out
+
+        ControllerCore.step = timed  # type: ignore[assignment, method-assign]
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        ControllerCore.step = self._step  # type: ignore[method-assign]
+
+    def undisturbed(self, skip: int = 0) -> np.ndarray:
+        """The times of the calls that were not preempted (µs), after the first ``skip``."""
+        return np.array(self.times[skip:])[~np.array(self.preempted[skip:], dtype=bool)]
 
 
 def _percentiles(values: np.ndarray) -> str:
@@ -35,8 +109,15 @@ def _percentiles(values: np.ndarray) -> str:
     return f"p50 {p50:7.1f}  p99 {p99:7.1f}  max {np.max(values):7.1f}"
 
 
+def _against_goals(p50: float, p99: float) -> str:
+    ok = "ok" if p50 <= GOAL_P50 and p99 <= GOAL_P99 else "OVER"
+    return (f"p50 {p50:6.1f} (goal {GOAL_P50:.0f})  p99 {p99:6.1f} (goal {GOAL_P99:.0f})  "
+            f"{ok}")
+
+
 def _enabled_core(robot, pose) -> tuple[ControllerCore, DriveModel]:
     core = ControllerCore(robot, ControllerConfig())
+    core.warm_up()
     drive = DriveModel(robot, config=DriveConfig(initial_pose=tuple(pose)))
     counts = drive.counts()
     core.step(counts, int(drive.status), 0, 0)
@@ -47,42 +128,186 @@ def _enabled_core(robot, pose) -> tuple[ControllerCore, DriveModel]:
     return core, drive
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=20, help="planning calls per figure")
-    args = parser.parse_args()
-    robot = load_robot(CONFIG)
+def _cold_compile_seconds() -> float:
+    """Warm-up of a fresh process from an empty kernel cache (s), the real cache untouched."""
+    code = ("import sys; sys.path[:0] = sys.argv[1:3]\n"
+            "from h4_control.controller_core import ControllerCore\n"
+            "from h4_control.robot_params import load_robot\n"
+            "from h4_control.simulation import CONFIG\n"
+            "print(ControllerCore(load_robot(CONFIG)).warm_up())\n")
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        out = subprocess.run([sys.executable, "-c", code, str(ROOT / "src" / "h4_kinematics"),
+                              str(ROOT / "src" / "h4_control")], env=env, check=True,
+                             capture_output=True, text=True)
+    return float(out.stdout.strip().splitlines()[-1])
 
-    print("step() cost in the closed loop of the typical move (µs):")
+
+def _show(label: str, every: np.ndarray, quiet: np.ndarray) -> None:
+    """Print p50/p99 of every call and of the calls not preempted, beside the goals."""
+    for name, values in (("every call", every), ("not preempted", quiet)):
+        p50, p99 = np.percentile(values, [50, 99])
+        print(f"  {label} {name:14s} {_against_goals(p50, p99)}")
+
+
+def closed_loop(robot, runs: int) -> None:
+    print(f"step() in the closed loop of the typical move (µs), {runs} runs:")
+    skip = 20  # the enable and the first move's start
     for mode in ("feedforward", "paper"):
-        run = typical_move(mode, robot=robot)
-        m = run.metrics
-        assert not run.faults, run.faults
-        assert m.max_position_error < (1e-3 if mode == "feedforward" else 30e-3)
-        us = run.compute_time * 1e6
-        moving = run.mode == int(Mode.MOVING)
-        holding = run.mode == int(Mode.HOLDING)
-        print(f"  {mode:12s} all      {_percentiles(us)}")
-        print(f"  {mode:12s} moving   {_percentiles(us[moving])}")
-        print(f"  {mode:12s} holding  {_percentiles(us[holding])}")
+        every: dict[str, list[np.ndarray]] = {}
+        quiet: dict[str, list[np.ndarray]] = {}
+        share = []
+        for _ in range(runs):
+            with _Timed() as timed:
+                run = typical_move(mode, robot=robot)
+            m = run.metrics
+            assert not run.faults, run.faults
+            assert m.max_position_error < (1e-3 if mode == "feedforward" else 30e-3)
+            us = run.compute_time[skip:] * 1e6
+            phase = run.mode[skip:]
+            calm = ~np.array(timed.preempted[skip:], dtype=bool)
+            share.append(1.0 - calm.mean())
+            for name, sel in (("all", np.ones_like(calm)), ("moving", phase == int(Mode.MOVING)),
+                              ("holding", phase == int(Mode.HOLDING))):
+                every.setdefault(name, []).append(us[sel])
+                quiet.setdefault(name, []).append(us[sel & calm])
+        for name in every:
+            _show(f"{mode:12s} {name:8s}", np.concatenate(every[name]),
+                  np.concatenate(quiet[name]))
         print(f"  {mode:12s} tracking max {1e3 * m.max_position_error:.3f} mm, "
-              f"{math.degrees(m.max_theta_error):.3f} deg")
+              f"{math.degrees(m.max_theta_error):.3f} deg; preempted calls "
+              f"{100 * np.mean(share):.1f} %")
 
+
+def holding_alone(robot, runs: int) -> None:
     core, drive = _enabled_core(robot, PAPER_START)
     counts = drive.counts()
-    best = math.inf
     k = 10
-    for _ in range(5):
-        t0 = time.perf_counter()
-        for _ in range(2000):
+    with _Timed() as timed:
+        for _ in range(runs * 2000):
             core.step(counts, 1, k - 2, k)
             k += 1
-        best = min(best, (time.perf_counter() - t0) / 2000)
-    print(f"\nstep() alone, holding, best of 5 x 2000: {1e6 * best:.1f} µs (budget 200 µs)")
+    print(f"\nstep() alone, holding, {runs} x 2000 calls (µs), preempted calls "
+          f"{100 * np.mean(timed.preempted):.1f} %:")
+    _show("", np.array(timed.times), timed.undisturbed())
 
+
+def split(robot, number: int = 2000) -> None:
+    """The cost of each part of one holding cycle, best of 7 (µs)."""
+    core, drive = _enabled_core(robot, PAPER_START)
+    counts = drive.counts()
+    cycle = [10]
+
+    def step() -> None:
+        core.step(counts, 1, cycle[0] - 2, cycle[0])
+        cycle[0] += 1
+
+    for _ in range(200):
+        step()
+    # Scratch copies of the step's state with the same types: the core itself is untouched.
+    rc = core.rt_counts.copy()
+    block = core._rt_block.copy()
+    fk = core._fk.copy()
+    geometry = core._fk_geometry
+    hold = core.rt_hold.copy()
+    motors = robot.motors
+    law = CascadeController(core.config.gains, amplifier_gain=motors.amplifier_gain,
+                            counts_per_rev=motors.encoder_counts_per_rev)
+    law.reset(rc)
+
+    def snapshot() -> None:  # the step's own last part: the same rows again, harmless
+        core._rt_publish(0.0, time.perf_counter_ns())
+
+    def best(fn) -> float:
+        return min(timeit.repeat(fn, number=number, repeat=7)) / number * 1e6
+
+    total = best(step)
+    parts = {
+        "forward model": best(lambda: ck.sample_pose(counts, rc, block, fk, geometry)),
+        "law": best(lambda: law.step(rc, hold, 1e-3)),
+        "snapshot": best(snapshot),
+    }
+    rest = total - sum(parts.values())
+    print(f"\nsplit of one holding cycle (best of 7 x {number}, µs): step {total:.1f} = "
+          + ", ".join(f"{k} {v:.1f}" for k, v in parts.items()) + f", rest {rest:.1f}")
+
+
+def planning_vs_loop(robot, seconds: float, priority: int) -> None:
+    """Lateness of a 1 kHz loop running the step, with and without planning beside it.
+
+    Beside the loop thread: nothing; a thread planning the typical move again and again
+    (numpy, holding the GIL in slices); or a thread as busy but without the GIL (hashing
+    large buffers, which CPython does with the GIL released): the difference between the
+    last two is what the GIL costs the loop, the rest is CPU contention. Each with the GIL
+    switch interval of the controller node (200 µs) and a shorter one (50 µs). ``priority``
+    > 0 runs the loop thread SCHED_FIFO (as the node does), so that other processes of a
+    shared machine do not hide the effect.
+    """
+    core, drive = _enabled_core(robot, PAPER_START)
+    counts = drive.counts()
+    snap = core.snapshot()
+    late: list[int] = []
+    cost: list[int] = []
+
+    def callback(cycle: int, deadline_ns: int) -> None:
+        late.append(time.monotonic_ns() - deadline_ns)
+        t0 = time.perf_counter_ns()
+        core.step(counts, 1, cycle + 3, cycle + 5)
+        cost.append(time.perf_counter_ns() - t0)
+
+    stop = threading.Event()
+    done: list[float] = []
+
+    def planner() -> None:
+        while not stop.is_set():
+            t0 = time.perf_counter()
+            plan_move(core.kin, core._dynamics_fn, core.limits, snap.q_desired, PAPER_TARGET,
+                      Space.CARTESIAN, 0.0, start_x=snap.x_desired, margin=0.8, dt=1e-3)
+            done.append(time.perf_counter() - t0)
+
+    def burner() -> None:
+        data = bytes(1 << 20)
+        while not stop.is_set():
+            t0 = time.perf_counter()
+            hashlib.sha256(data).digest()  # about a millisecond without the GIL
+            done.append(time.perf_counter() - t0)
+
+    policy = f"SCHED_FIFO {priority}" if priority > 0 else "normal scheduling"
+    print(f"\nloop lateness (µs) over {seconds:g} s per line, an RtLoop at 1 kHz running step() "
+          f"(spin window 100 µs, {policy}):")
+    for interval in (200e-6, 50e-6):
+        for what, work in (("alone", None), ("planning (GIL)", planner),
+                           ("busy thread without GIL", burner)):
+            late.clear()
+            cost.clear()
+            done.clear()
+            stop.clear()
+            loop = RtLoop(callback, 1e-3, name="bench", switch_interval=interval,
+                          spin_window=100e-6, window=10_000, priority=priority)
+            thread = threading.Thread(target=work) if work is not None else None
+            loop.start()
+            if thread is not None:
+                thread.start()
+            time.sleep(seconds)
+            stop.set()
+            if thread is not None:
+                thread.join()
+            loop.stop()
+            lateness = np.array(late[50:]) / 1e3
+            step_us = np.array(cost[50:]) / 1e3
+            extra = (f" ({len(done)} x {1e3 * np.median(done):.1f} ms)"
+                     if work is planner else "")
+            p50, p90, p99 = np.percentile(lateness, [50, 90, 99])
+            print(f"  switch {interval * 1e6:3.0f} µs {what + extra:36s} lateness p50 {p50:6.1f} "
+                  f"p90 {p90:6.1f} p99 {p99:7.1f}, > 50 µs {100 * np.mean(lateness > 50):4.1f} % "
+                  f"| step p50 {np.percentile(step_us, 50):5.1f} p99 "
+                  f"{np.percentile(step_us, 99):6.1f} | overruns {loop.stats().overruns}")
+
+
+def orders(robot, repeat: int) -> None:
     print("\nexecutor-side orders (ms):")
     times = []
-    for _ in range(args.repeat):
+    for _ in range(repeat):
         core, _ = _enabled_core(robot, PAPER_START)
         t0 = time.perf_counter()
         result = core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.150)
@@ -90,7 +315,7 @@ def main() -> int:
         assert result.accepted, result.message
     print(f"  handle_move typical move, 150 ms      {_percentiles(np.array(times))}")
     times = []
-    for _ in range(args.repeat):
+    for _ in range(repeat):
         core, _ = _enabled_core(robot, PAPER_START)
         t0 = time.perf_counter()
         result = core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.0)
@@ -101,7 +326,7 @@ def main() -> int:
     center = robot.kin.geometry.center_pose
     q_target = robot.kin.inverse([0.1, -0.1, -0.45, 0.5])
     times = []
-    for _ in range(max(3, args.repeat // 4)):
+    for _ in range(max(3, repeat // 4)):
         core, drive = _enabled_core(robot, center)
         result = core.handle_move(q_target, Space.JOINT, 0.6)
         assert result.accepted, result.message
@@ -114,6 +339,31 @@ def main() -> int:
         assert ok, msg
     print(f"  handle_stop mid joint move            {_percentiles(np.array(times))}  "
           f"({msg})")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=5, help="closed-loop runs per mode")
+    parser.add_argument("--repeat", type=int, default=20, help="planning calls per figure")
+    parser.add_argument("--planning-seconds", type=float, default=3.0,
+                        help="duration of each phase of the lateness measurement (s)")
+    parser.add_argument("--priority", type=int, default=0,
+                        help="SCHED_FIFO priority of the loop in the lateness measurement")
+    parser.add_argument("--cold", action="store_true",
+                        help="also measure a compile from an empty cache (fresh process)")
+    args = parser.parse_args()
+    robot = load_robot(CONFIG)
+
+    seconds = ControllerCore(robot).warm_up()
+    print(f"kernels' warm-up in this process: {seconds:.3f} s (cache load, or the compile "
+          "on a first start)")
+    if args.cold:
+        print(f"compile from an empty cache, fresh process: {_cold_compile_seconds():.2f} s")
+    closed_loop(robot, args.runs)
+    holding_alone(robot, args.runs)
+    split(robot)
+    planning_vs_loop(robot, args.planning_seconds, args.priority)
+    orders(robot, args.repeat)
     return 0
 
 

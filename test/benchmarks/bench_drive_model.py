@@ -1,11 +1,15 @@
 """Benchmark of h4_control.drive_model: cost of one 1 ms tick, accuracy, typical-move peaks.
 
-Prints, for several substep rates and geometry refresh intervals: the joint error against a
-200 kHz reference along an open-loop run of the paper's typical move, and the cost of one
-1 ms tick (``command`` + ``step``), next to the goal (<= 200 µs per tick, i.e. <= 20 % of a
-core at 1 kHz, with >= 10 substeps). Then the torque and speed peaks of the typical move
-(150 ms quintic Cartesian line [0, 0, -0.3, 0] -> [0.025, 0.075, -0.5, 20 deg]) by inverse
-dynamics with the nominal and the true parameters, against 15 N·m and 2.4 rev/s.
+Prints: the time the plant's kernels took to get ready (compiled, or loaded from numba's
+cache); the torque and speed peaks of the typical move (150 ms quintic Cartesian line
+[0, 0, -0.3, 0] -> [0.025, 0.075, -0.5, 20 deg]) by inverse dynamics with the nominal and
+the true parameters, against 15 N·m and 2.4 rev/s; for several substep rates and geometry
+refresh intervals, the joint and pose errors against a 200 kHz reference along an open-loop
+run of that move (the accuracy table of the drive_model docstring) with the median cost of
+a tick; then the cost of one 1 ms tick at the default settings, p50 and p99 of
+``command()`` + ``step()`` (the API) and of ``command()`` + ``tick()`` (the drive node's
+path), next to the goal (p50 <= 30 µs, offline on an idle core). Each percentile is the best
+of several runs of the 170-tick open-loop move (on a shared machine, the least disturbed).
 
     python test/benchmarks/bench_drive_model.py [config/h4.yaml]
 """
@@ -56,27 +60,46 @@ def typical_move(robot: RobotModel, dyn: H4Dynamics, n: int) -> dict[str, np.nda
 
 
 def open_loop(robot: RobotModel, config: DriveConfig, volts: np.ndarray) -> tuple[
-        np.ndarray, np.ndarray, float]:
-    """Run the plant on a voltage sequence; return joints, poses and seconds per tick."""
+        np.ndarray, np.ndarray]:
+    """Run the plant on a voltage sequence; return joints and poses."""
     model = DriveModel(robot, PlantFactors(), config)
-    commands = [list(v) for v in volts]
     qs = np.empty((len(volts), 4))
     xs = np.empty((len(volts), 4))
-    gc.disable()
-    start = time.perf_counter()
-    for k, v in enumerate(commands):
+    for k, v in enumerate(volts):
         model.command(v, True, k)
         sample = model.step(DT)
         qs[k] = sample.q
         xs[k] = sample.x
-    elapsed = time.perf_counter() - start
-    gc.enable()
-    return qs, xs, elapsed / len(volts)
+    return qs, xs
 
 
-def best_tick(robot: RobotModel, config: DriveConfig, volts: np.ndarray, repeat: int) -> float:
-    """Best seconds per tick over `repeat` runs."""
-    return min(open_loop(robot, config, volts)[2] for _ in range(repeat))
+def tick_costs(model: DriveModel, volts: np.ndarray, node_path: bool, runs: int) -> tuple[
+        float, float]:
+    """Best-of-``runs`` p50 and p99 of one tick (s): command + step, or command + tick."""
+    commands = [[float(v) for v in row] for row in volts]
+    costs = np.empty(len(commands))
+    clock = time.perf_counter_ns
+    p50 = p99 = math.inf
+    for _ in range(runs):
+        model.reset()
+        gc.collect()
+        gc.disable()
+        for k, v in enumerate(commands):
+            t0 = clock()
+            model.command(v, True, k)
+            if node_path:
+                model.tick(DT)
+            else:
+                model.step(DT)
+            costs[k] = clock() - t0
+        gc.enable()
+        p50 = min(p50, float(np.percentile(costs, 50)) * 1e-9)
+        p99 = min(p99, float(np.percentile(costs, 99)) * 1e-9)
+    return p50, p99
+
+
+GOAL_P50 = 30e-6
+"""Goal for the median cost of a 1 ms tick, command included (s)."""
 
 
 def main() -> int:
@@ -85,6 +108,8 @@ def main() -> int:
     true = H4Dynamics(robot.kin, apply_plant_factors(robot.dynamics, PlantFactors()))
     nominal = H4Dynamics(robot.kin, robot.dynamics)
     gain = robot.motors.amplifier_gain
+    seconds, compiled = DriveModel(robot).warm_up()
+    print(f"plant kernels ready in {seconds:.3f} s ({'compiled' if compiled else 'cached'})\n")
 
     # --- the typical move ---------------------------------------------------------------
     print("typical move, 150 ms quintic Cartesian line (inverse dynamics, 1501 samples):")
@@ -105,20 +130,29 @@ def main() -> int:
     # Torques at the middle of each 1 ms interval (held for the interval), then the hold.
     move = typical_move(robot, true, 2 * round(DURATION / DT) + 1)
     volts = np.vstack([move["tau"][1::2] / gain, np.repeat(move["tau"][-1:] / gain, 20, axis=0)])
-    ref_q, ref_x, _ = open_loop(robot, DriveConfig(substep_rate=200_000.0), volts)
+    ref_q, ref_x = open_loop(robot, DriveConfig(substep_rate=200_000.0), volts)
     plan = move["x"][2::2, :3]
     plan_err = np.abs(ref_x[: len(plan), :3] - plan).max()
     print(f"\nopen-loop feedforward on the true plant (200 kHz reference): max nacelle "
           f"deviation from the plan {1e3 * plan_err:.3f} mm over the move")
-    print("\nsubsteps/ms  refresh  max |q - q_ref| (rad)  max |x - x_ref| (m)   µs/tick  "
-          "(goal <= 200 µs)")
+    print("\nsubsteps/ms  refresh  max |q - q_ref| (rad)  max |x - x_ref| (m)   tick p50 (µs)")
     for rate, refresh in ((10_000.0, 1), (10_000.0, 2), (10_000.0, 5), (20_000.0, 1),
                           (20_000.0, 4), (40_000.0, 1)):
         config = DriveConfig(substep_rate=rate, geometry_refresh=refresh)
-        q, x, _ = open_loop(robot, config, volts)
-        tick = best_tick(robot, config, volts, repeat=5)
+        q, x = open_loop(robot, config, volts)
+        p50, _ = tick_costs(DriveModel(robot, PlantFactors(), config), volts, False, runs=5)
         print(f"  {round(rate * DT):9d}  {refresh:7d}  {np.abs(q - ref_q).max():20.2e}  "
-              f"{np.abs(x[:, :3] - ref_x[:, :3]).max():19.2e}  {1e6 * tick:8.1f}")
+              f"{np.abs(x[:, :3] - ref_x[:, :3]).max():19.2e}  {1e6 * p50:13.1f}")
+
+    # --- the cost of a tick at the default settings ---------------------------------------
+    model = DriveModel(robot)
+    model.warm_up()
+    print(f"\ncost of a 1 ms tick, default settings (best of 20 runs of {len(volts)} ticks):")
+    for name, node_path in (("command() + step()", False), ("command() + tick(), the node", True)):
+        p50, p99 = tick_costs(model, volts, node_path, runs=20)
+        verdict = "ok" if p50 <= GOAL_P50 else "MISSED"
+        print(f"  {name:30s} p50 {1e6 * p50:6.1f} µs  p99 {1e6 * p99:6.1f} µs   "
+              f"(goal p50 <= {1e6 * GOAL_P50:.0f} µs: {verdict})")
 
     # --- the controller's and the planner's calls ----------------------------------------
     move = typical_move(robot, nominal, 151)

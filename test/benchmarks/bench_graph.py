@@ -1,208 +1,451 @@
-"""Benchmark of the live graph (issue 5, item 7): prints figures, asserts nothing about time.
+"""Benchmark of the live graph: where the 1 kHz budget goes. Prints figures, asserts nothing.
 
-In one run, one after the other on this machine:
+In one run, one after the other on this machine (drive and controller started as processes
+with the shipped ``config/*.yaml``, as a user starts them):
 
-1. the live typical move, ``--moves`` times in each control mode (drive + controller
-   processes, the params files of config/): max position and theta tracking error from the
-   controller's 1 kHz ``/h4/state``, next to the paper's 15 mm / 3 deg and the goals
-   1 mm / 0.2 deg, and the offline simulation's figures for the same move;
-2. the controller's loop statistics while the graph holds still for ``--seconds``;
-3. a bare Python loop on the same deadlines and policy (SCHED_FIFO 50, 100 µs spin, the
-   controller's CPU) for the same time;
-4. an rclpy 1 kHz timer (a node spun by a SingleThreadedExecutor) for the same time.
+1. **floor**: two bare loops (:class:`h4_control.rt_loop.RtLoop` with an empty callback, one
+   process each) on the drive's and the controller's deadlines, policy, CPU and spin window,
+   with the graph stopped: the overruns and lateness this machine gives any loop;
+2. **rest**: the graph enabled and holding still for ``--seconds``;
+3. **moves**: random feasible Cartesian moves (fastest within the limits) back to back for
+   ``--seconds``;
+4. **burst**: ``--burst`` Move requests, half valid and half refused, sent as fast as the
+   services answer while the robot holds;
+5. **typical**: the paper's typical move ``--moves`` times in each control mode: tracking
+   errors from ``/h4/state`` beside the paper's and the offline simulation's;
 
-Usage (inside the environment): ``python test/benchmarks/bench_graph.py [--seconds 60]``.
+At rest it also prints the cost of each part of one cycle of each node (take, decode, physics
+or control step, encode, publish), as the nodes report it in ``/diagnostics``
+(``cycle split (us)``).
+
+For phases 2-4: CPU share of each process and of each real-time thread (``rt-drive``,
+``rt-controller``: ``/proc/PID/task/TID/schedstat``), overruns and lateness of both loops
+(``/h4/loop_stats`` and the drive's ``/diagnostics``), and faults.
+
+Usage (inside the environment, e.g. ``tools/with_env``)::
+
+    python test/benchmarks/bench_graph.py [--seconds 60] [--moves 20] [--burst 100]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import json
 import math
 import os
+import platform
 import subprocess
 import sys
 import tempfile
 import textwrap
 import time
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'graph'))
 
+from diagnostic_msgs.msg import DiagnosticArray
 from std_srvs.srv import SetBool
 
 from h4_bringup.processes import allocate_domain, ros_environment
+from h4_control.rt_loop import thread_os_name
 from h4_control.simulation import typical_move
-from h4_interfaces.msg import ControllerState
+from h4_interfaces.msg import ControllerState, LoopStats
 from h4_interfaces.srv import GetState, Move
-from harness import Graph
+from harness import CONFIG, Graph
 
 START = [0.0, 0.0, -0.300, 0.0]
 END = [0.025, 0.075, -0.500, math.radians(20.0)]
+BUDGET_CPU = 0.15  # share of one CPU per real-time thread
+BUDGET_COMPUTE = 100e-6  # s, compute p99 live
+SPLIT_KEY = 'cycle split (us)'
 
 BARE_LOOP = textwrap.dedent('''
-    import os, sys, time
-    import numpy as np
-    seconds = float(sys.argv[1])
-    os.sched_setaffinity(0, {(os.cpu_count() or 1) - 1})
-    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
-    fd = os.open('/dev/cpu_dma_latency', os.O_WRONLY); os.write(fd, (0).to_bytes(4, 'little'))
-    period, spin = 1_000_000, 100_000
-    deadline = time.monotonic_ns() + period
-    end = deadline + int(seconds * 1e9)
-    late, overruns = [], 0
-    while deadline < end:
-        now = time.monotonic_ns()
-        if deadline - now > spin:
-            time.sleep((deadline - now - spin) / 1e9)
-        while time.monotonic_ns() < deadline:
-            pass
-        late.append(time.monotonic_ns() - deadline)
-        deadline += period
-        now = time.monotonic_ns()
-        if now >= deadline:
-            missed = (now - deadline) // period + 1
-            overruns += missed
-            deadline += missed * period
-    late = np.array(late) / 1e9
-    print(len(late), overruns, np.percentile(late, 99), late.max())
-''')
-
-RCLPY_TIMER = textwrap.dedent('''
-    import sys, time
-    import numpy as np, rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    seconds = float(sys.argv[1])
-    rclpy.init()
-    node = rclpy.create_node('bench_timer')
-    late = []
-    start = time.monotonic_ns()
-    def tick():
-        late.append(time.monotonic_ns())
-    node.create_timer(0.001, tick)
-    ex = SingleThreadedExecutor(); ex.add_node(node)
-    while time.monotonic_ns() - start < seconds * 1e9:
-        ex.spin_once(timeout_sec=0.01)
-    t = np.array(late)
-    k = np.round((t - t[0]) / 1e6)
-    lateness = (t - t[0] - k * 1e6) / 1e9
-    missed = int(k[-1] + 1 - len(t))
-    print(len(t), missed, np.percentile(lateness, 99), lateness.max())
+    import json, sys, time
+    from h4_control.rt_loop import RtLoop, aligned_start_ns
+    seconds, period, phase, priority, cpu, spin, name = sys.argv[1:8]
+    loop = RtLoop(lambda k, d: None, float(period), name=name, priority=int(priority),
+                  spin_window=float(spin), cpu=None if int(cpu) == -2 else int(cpu),
+                  cpu_latency=0)
+    loop.start(aligned_start_ns(float(period), float(phase)))
+    t0 = time.monotonic()
+    with open(f'/proc/self/task/{loop.native_id}/schedstat') as f:
+        run0 = int(f.read().split()[0])
+    time.sleep(float(seconds))
+    with open(f'/proc/self/task/{loop.native_id}/schedstat') as f:
+        run1 = int(f.read().split()[0])
+    wall = time.monotonic() - t0
+    cycles, overruns = loop.cycles, loop.overruns
+    loop.stop()
+    print(json.dumps({'cycles': cycles, 'overruns': overruns,
+                      'cpu': (run1 - run0) / 1e9 / wall}))
 ''')
 
 
-def run_script(code: str, seconds: float, env: dict[str, str]) -> list[float]:
-    """Run a measurement in its own process; return the numbers it prints."""
-    out = subprocess.run([sys.executable, '-c', code, str(seconds)], env=env, check=True,
-                         capture_output=True, text=True, timeout=seconds + 60)
-    return [float(v) for v in out.stdout.split()]
+# --- CPU accounting ------------------------------------------------------------------------
+def _schedstat_ns(path: str) -> int:
+    with open(path) as f:
+        return int(f.read().split()[0])
 
 
-def live_moves(graph: Graph, mode: str, moves: int) -> tuple[list[tuple[float, float]], int]:
-    """Run the typical move ``moves`` times in ``mode``.
+def cpu_times(pid: int) -> dict[str, int]:
+    """Run time so far (ns) of each thread of ``pid`` by kernel name, and ``process``: the sum."""
+    times: dict[str, int] = {}
+    total = 0
+    for tid in os.listdir(f'/proc/{pid}/task'):
+        try:
+            with open(f'/proc/{pid}/task/{tid}/comm') as f:
+                name = f.read().strip()
+            ns = _schedstat_ns(f'/proc/{pid}/task/{tid}/schedstat')
+        except OSError:  # the thread ended meanwhile
+            continue
+        total += ns
+        if name.startswith('rt-'):
+            times[name] = times.get(name, 0) + ns
+    times['process'] = total
+    return times
 
-    Returns:
-        The (position (m), theta (rad)) errors of the moves that completed, and the number
-        of attempts that ended in a fault (a stall of this machine, typically) or whose
-        states this process did not receive.
-    """
-    graph.start('h4_control', 'drive', params_file='drive.yaml', label=f'drive-{mode}')
-    graph.start('h4_control', 'controller', params_file='controller.yaml',
-                parameters={'control_mode': mode}, label=f'controller-{mode}')
-    graph.wait_for_services([('/h4/get_state', GetState), ('/h4/move', Move)], 30.0)
 
-    def state() -> GetState.Response:
-        return graph.call(GetState, '/h4/get_state', GetState.Request())
+class CpuMeter:
+    """CPU share (of one CPU) of named processes and their real-time threads over a window."""
 
-    graph.spin_until(lambda: bool(np.all(np.isfinite(state().state.q))), 20.0, 'samples')
-    states = graph.collect(ControllerState, '/h4/state', qos=5000)
-    errors = []
-    faults = 0
-    while len(errors) < moves and faults < 3 * moves:
-        for _ in range(20):
-            enabled = graph.call(SetBool, '/h4/enable', SetBool.Request(data=True))
-            if enabled.success:
-                break
-            time.sleep(0.2)
+    def __init__(self, pids: dict[str, int]) -> None:
+        self.pids = pids
+        self.t0 = time.monotonic()
+        self.start = {label: cpu_times(pid) for label, pid in pids.items()}
+
+    def shares(self) -> dict[str, float]:
+        """``{'drive': s, 'drive rt-drive': s, ...}`` since construction (fraction of a CPU)."""
+        wall = time.monotonic() - self.t0
+        out: dict[str, float] = {}
+        for label, pid in self.pids.items():
+            now = cpu_times(pid)
+            for key, ns in now.items():
+                name = label if key == 'process' else f'{label} {key}'
+                out[name] = (ns - self.start[label].get(key, 0)) / 1e9 / wall
+        return out
+
+
+# --- loop statistics from the graph --------------------------------------------------------
+@dataclass
+class LoopWatch:
+    """Collects the controller's LoopStats and the drive's diagnostics (1 Hz each)."""
+
+    stats: list[LoopStats] = field(default_factory=list)
+    drive: list[dict[str, float]] = field(default_factory=list)
+    split: dict[str, list[str]] = field(default_factory=dict)
+
+    def on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            values = {kv.key: kv.value for kv in status.values}
+            side = status.name.rsplit('/', 1)[-1]
+            if SPLIT_KEY in values:
+                self.split.setdefault(side, []).append(values[SPLIT_KEY])
+            if side == 'drive':
+                with contextlib.suppress(KeyError, ValueError):  # an incomplete status
+                    self.drive.append({
+                        'cycles': float(values['cycles']), 'overruns': float(values['overruns']),
+                        'lateness_p99': float(values['lateness p99 (s)']),
+                        'compute_p99': float(values['compute p99 (s)']),
+                    })
+
+    def split_summary(self, side: str, since: int) -> str:
+        """Median over the 1-s windows since ``since`` of each part's mean cost (µs)."""
+        rows = self.split.get(side, [])[since:]
+        parts: dict[str, list[float]] = {}
+        for row in rows:
+            for item in row.split(','):
+                name, _, value = item.strip().rpartition(' ')
+                if name:
+                    parts.setdefault(name, []).append(float(value))
+        return ', '.join(f'{k} {np.median(v):.1f}' for k, v in parts.items()) or 'not reported'
+
+    def mark(self) -> tuple[int, int]:
+        return len(self.stats), len(self.drive)
+
+    def summary(self, since: tuple[int, int]) -> dict[str, float]:
+        """Overruns, cycles, and the median / worst of the 1-s windows' p99, since ``since``."""
+        c = self.stats[since[0]:]
+        d = self.drive[since[1]:]
+        out = {k: math.nan for k in ('c_cycles', 'c_overruns', 'c_late', 'c_late_max',
+                                     'c_comp', 'c_comp_max', 'd_cycles', 'd_overruns',
+                                     'd_late', 'd_late_max', 'd_comp', 'd_comp_max')}
+        if len(c) >= 2:
+            out['c_cycles'] = c[-1].cycles - c[0].cycles
+            out['c_overruns'] = c[-1].overruns - c[0].overruns
+            late = np.array([s.lateness_p99 for s in c[1:]])
+            comp = np.array([s.compute_p99 for s in c[1:]])
+            out.update(c_late=np.median(late), c_late_max=late.max(),
+                       c_comp=np.median(comp), c_comp_max=comp.max())
+        if len(d) >= 2:
+            out['d_cycles'] = d[-1]['cycles'] - d[0]['cycles']
+            out['d_overruns'] = d[-1]['overruns'] - d[0]['overruns']
+            late = np.array([s['lateness_p99'] for s in d[1:]])
+            comp = np.array([s['compute_p99'] for s in d[1:]])
+            out.update(d_late=np.median(late), d_late_max=late.max(),
+                       d_comp=np.median(comp), d_comp_max=comp.max())
+        return out
+
+
+SIDES = ('drive', 'controller')
+
+
+# --- the graph -----------------------------------------------------------------------------
+class Bench:
+    """One drive + controller graph on a domain of its own, and the measurements on it."""
+
+    def __init__(self, graph: Graph) -> None:
+        self.graph = graph
+        self.watch = LoopWatch()
+        graph.node.create_subscription(LoopStats, '/h4/loop_stats', self.watch.stats.append, 50)
+        graph.node.create_subscription(DiagnosticArray, '/diagnostics',
+                                       self.watch.on_diagnostics, 50)
+        self.faults: list[str] = []
+
+    def start(self, mode: str = 'feedforward') -> dict[str, int]:
+        g = self.graph
+        drive = g.start('h4_control', 'drive', params_file='drive.yaml', label=f'drive-{mode}')
+        controller = g.start('h4_control', 'controller', params_file='controller.yaml',
+                             parameters={'control_mode': mode}, label=f'controller-{mode}')
+        g.wait_for_services([('/h4/get_state', GetState), ('/h4/move', Move),
+                             ('/h4/enable', SetBool)], 60.0)
+        g.spin_until(lambda: bool(np.all(np.isfinite(self.state().state.q))), 30.0, 'samples')
+        self.enable()
+        return {'drive': drive.pid, 'controller': controller.pid}
+
+    def stop(self) -> None:
+        for proc in self.graph.processes[-2:]:
+            proc.stop()
+
+    def state(self) -> GetState.Response:
+        return self.graph.call(GetState, '/h4/get_state', GetState.Request(), resend=2.0)
+
+    def enable(self) -> None:
+        reply = self.graph.call(SetBool, '/h4/enable', SetBool.Request(data=True))
+        if not reply.success:
+            raise RuntimeError(f'cannot enable: {reply.message}')
+        self.graph.spin_until(lambda: self.state().state.mode == ControllerState.MODE_IDLE,
+                              10.0, 'IDLE after enable')
+
+    def move(self, target: list[float], duration: float = 0.0,
+             space: int = Move.Request.SPACE_CARTESIAN) -> Move.Response:
+        return self.graph.call(Move, '/h4/move', Move.Request(target=target, duration=duration,
+                                                              space=space))
+
+    def settle(self, timeout: float = 10.0) -> GetState.Response:
+        """Wait until the robot is no longer MOVING; re-enable after a fault (counted)."""
+        box: dict[str, GetState.Response] = {}
+
+        def done() -> bool:
+            box['s'] = self.state()
+            return box['s'].state.mode != ControllerState.MODE_MOVING
+
+        self.graph.spin_until(done, timeout, 'the end of the move')
+        final = box['s']
+        if final.state.mode == ControllerState.MODE_FAULT:
+            self.faults.extend(final.faults)
+            self.enable()
+        return final
+
+    def pause(self, seconds: float) -> None:
+        until = time.monotonic() + seconds
+        self.graph.spin_until(lambda: time.monotonic() > until, seconds + 5.0, 'time passing')
+
+
+def random_moves(bench: Bench, seconds: float, rng: np.random.Generator) -> tuple[int, int]:
+    """Random feasible Cartesian moves for ``seconds``; return (accepted, refused)."""
+    center = np.array([0.0, 0.0, -0.4, 0.0])
+    span = np.array([0.1, 0.1, 0.1, math.radians(30.0)])
+    accepted = refused = 0
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        target = (center + rng.uniform(-1.0, 1.0, 4) * span).tolist()
+        if bench.move(target).accepted:
+            accepted += 1
+            bench.settle()
         else:
-            raise RuntimeError(f'cannot enable: {enabled.message}')
-        for target, duration in ((START, 0.0), (END, 0.15)):
-            graph.spin_until(lambda: state().state.mode != ControllerState.MODE_MOVING, 10.0,
-                             'at rest')
-            time.sleep(0.2)
-            del states[:]
-            reply = graph.call(Move, '/h4/move', Move.Request(target=target, duration=duration))
-            if not reply.accepted:
-                break
-        graph.spin_until(lambda: state().state.mode != ControllerState.MODE_MOVING, 10.0,
-                         'the end of the move')
-        if not reply.accepted or state().state.mode == ControllerState.MODE_FAULT:
+            refused += 1
+    return accepted, refused
+
+
+def burst(bench: Bench, count: int, rng: np.random.Generator) -> tuple[int, int]:
+    """``count`` Move requests while holding: even ones refused (too fast), odd ones valid."""
+    bench.move(START)
+    bench.settle()
+    answered = moved = 0
+    for k in range(count):
+        if k % 2 == 0:
+            reply = bench.move(END, 0.01)  # below the minimum feasible duration: refused
+        else:
+            target = [float(rng.uniform(-0.02, 0.02)), float(rng.uniform(-0.02, 0.02)),
+                      -0.3, 0.0]
+            reply = bench.move(target, 0.0)
+            if reply.accepted:
+                moved += 1
+                bench.settle()
+        answered += 1
+    return answered, moved
+
+
+def typical_errors(bench: Bench, moves: int) -> tuple[list[tuple[float, float]], int]:
+    """The typical move ``moves`` times; the (position m, theta rad) errors and faults."""
+    states = bench.graph.collect(ControllerState, '/h4/state', qos=5000)
+    errors: list[tuple[float, float]] = []
+    faults = 0
+    for _ in range(moves):
+        bench.move(START)
+        if bench.settle().state.mode == ControllerState.MODE_FAULT:
+            faults += 1
+            continue
+        bench.pause(0.2)
+        del states[:]
+        reply = bench.move(END, 0.15)
+        if not reply.accepted:
+            raise RuntimeError(f'typical move refused: {reply.message}')
+        if bench.settle().state.mode == ControllerState.MODE_FAULT:
             faults += 1
             continue
         moving = [s for s in states if s.mode == ControllerState.MODE_MOVING]
-        if len(moving) < 10:  # this process missed the move's states: not a measurement
-            faults += 1
+        if len(moving) < 100:
+            print(f'  (this process received {len(moving)} of the move\'s ~150 states)')
+        if not moving:
             continue
         x = np.array([s.x for s in moving])
         xd = np.array([s.x_desired for s in moving])
         errors.append((float(np.linalg.norm(x[:, :3] - xd[:, :3], axis=1).max()),
                        float(np.abs(x[:, 3] - xd[:, 3]).max())))
-    for proc in graph.processes[-2:]:
-        proc.stop()
     return errors, faults
+
+
+# --- the floor -----------------------------------------------------------------------------
+def rt_config(name: str) -> dict[str, Any]:
+    with open(CONFIG / f'{name}.yaml') as f:
+        return yaml.safe_load(f)[f'/h4/{name}']['ros__parameters']
+
+
+def bare_loops(seconds: float, env: dict[str, str]) -> dict[str, dict[str, float]]:
+    """Two bare loops alone, one per node's settings, at the same time; their figures."""
+    procs = {}
+    for name in ('drive', 'controller'):
+        p = rt_config(name)
+        argv = [sys.executable, '-c', BARE_LOOP, str(seconds), str(1.0 / p['rate']),
+                str(p['rt_phase']), str(p['rt_priority']), str(p['rt_cpu']),
+                str(p['spin_window']), f'bare-{name}']
+        procs[name] = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, text=True)
+    out = {}
+    for name, proc in procs.items():
+        stdout, _ = proc.communicate(timeout=seconds + 60)
+        out[name] = json.loads(stdout.strip().splitlines()[-1])
+    return out
+
+
+# --- report --------------------------------------------------------------------------------
+def _us(v: float) -> str:
+    return f'{v * 1e6:7.1f}' if math.isfinite(v) else '      -'
+
+
+def print_phase(name: str, cpu: dict[str, float], loops: dict[str, float],
+                extra: str = '') -> None:
+    print(f'\n[{name}] {extra}')
+    print('  CPU share (of one CPU):  ' + ', '.join(
+        f'{k} {v * 100:.1f} %' for k, v in sorted(cpu.items())))
+    for side, key in (('drive', 'd'), ('controller', 'c')):
+        rt = cpu.get(f'{side} {thread_os_name(side)}', math.nan)
+        print(f'  {side:10s} rt thread {rt * 100:5.1f} % (goal <= {BUDGET_CPU * 100:.0f} %)'
+              f'  cycles {loops[key + "_cycles"]:8.0f}  overruns {loops[key + "_overruns"]:5.0f}'
+              f'  lateness p99 {_us(loops[key + "_late"])} us (worst window'
+              f' {_us(loops[key + "_late_max"])})  compute p99 {_us(loops[key + "_comp"])} us'
+              f' (worst {_us(loops[key + "_comp_max"])}; goal <= {BUDGET_COMPUTE * 1e6:.0f})')
 
 
 def main() -> None:
     """Run the benchmark and print its tables."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--seconds', type=float, default=20.0, help='each timing run (s)')
-    parser.add_argument('--moves', type=int, default=3, help='typical moves per mode')
+    parser.add_argument('--seconds', type=float, default=60.0, help='each timed phase (s)')
+    parser.add_argument('--moves', type=int, default=20, help='typical moves per mode')
+    parser.add_argument('--burst', type=int, default=100, help='Move requests in the burst')
+    parser.add_argument('--seed', type=int, default=1)
     args = parser.parse_args()
+    rng = np.random.default_rng(args.seed)
     lease = allocate_domain()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ['ROS_DOMAIN_ID'] = str(lease.domain_id)
     env = ros_environment(lease.domain_id)
-    graph = Graph(lease.domain_id, Path(tempfile.mkdtemp(prefix='h4-bench-')))
+    print(f'h4 live graph benchmark, {datetime.now(UTC):%Y-%m-%d %H:%M} UTC, '
+          f'{platform.node()}: {os.cpu_count()} CPUs, {platform.processor() or platform.machine()}'
+          f', Python {platform.python_version()}')
     try:
-        print("Paper's typical move, 150 ms; max tracking error (mm, deg)")
-        print(f"{'':14s}{'live median':>14s}{'live worst':>14s}{'offline':>14s}"
-              f"{'faulted runs':>14s}")
-        print(f"{'paper (2001)':14s}{'15.0 / 3.00':>14s}")
-        print(f"{'goal':14s}{'1.0 / 0.20':>14s}")
-        for mode in ('feedforward', 'paper'):
-            errors, faults = live_moves(graph, mode, args.moves)
-            live = np.array(errors or [(math.nan, math.nan)])
-            sim = typical_move(mode).metrics
-            med = np.median(live, axis=0)
-            worst = live.max(axis=0)
-            print(f'{mode:14s}{med[0] * 1e3:8.2f} / {math.degrees(med[1]):.2f}'
-                  f'{worst[0] * 1e3:8.2f} / {math.degrees(worst[1]):.2f}'
-                  f'{sim.max_position_error * 1e3:8.3f} / {math.degrees(sim.max_theta_error):.3f}'
-                  f'{faults:8d} of {faults + len(errors)}')
+        floor = bare_loops(args.seconds, env)
+        print(f'\n[floor] bare loops alone, graph stopped, {args.seconds:g} s, same deadlines')
+        for name, f in floor.items():
+            print(f'  {name:10s} cycles {f["cycles"]:8d}  overruns {f["overruns"]:5d}'
+                  f'  CPU {f["cpu"] * 100:5.1f} %')
 
-        graph.start('h4_control', 'drive', params_file='drive.yaml', label='drive-idle')
-        graph.start('h4_control', 'controller', params_file='controller.yaml',
-                    label='controller-idle')
-        graph.wait_for_services([('/h4/get_state', GetState)], 30.0)
-        first = graph.call(GetState, '/h4/get_state', GetState.Request()).loop_stats
-        time.sleep(args.seconds)
-        last = graph.call(GetState, '/h4/get_state', GetState.Request()).loop_stats
-        for proc in graph.processes[-2:]:
-            proc.stop()
-        bare = run_script(BARE_LOOP, args.seconds, env)
-        timer = run_script(RCLPY_TIMER, args.seconds, env)
-        print(f'\nLoop timing over {args.seconds:g} s each, 1 kHz (lateness in us)')
-        print(f"{'':34s}{'cycles':>8s}{'overruns':>10s}{'p99':>9s}{'max':>9s}")
-        print(f"{'controller loop (last 1 s window)':34s}{last.cycles - first.cycles:8d}"
-              f'{last.overruns - first.overruns:10d}{last.lateness_p99 * 1e6:9.1f}'
-              f'{last.lateness_max * 1e6:9.1f}   compute p99 {last.compute_p99 * 1e6:.0f} us')
-        print(f"{'bare Python loop, same policy':34s}{int(bare[0]):8d}{int(bare[1]):10d}"
-              f'{bare[2] * 1e6:9.1f}{bare[3] * 1e6:9.1f}')
-        print(f"{'rclpy 1 kHz timer':34s}{int(timer[0]):8d}{int(timer[1]):10d}"
-              f'{timer[2] * 1e6:9.1f}{timer[3] * 1e6:9.1f}')
+        graph = Graph(lease.domain_id, Path(tempfile.mkdtemp(prefix='h4-bench-')))
+        bench = Bench(graph)
+        try:
+            pids = bench.start('feedforward')
+            bench.pause(3.0)
+            mark, meter = bench.watch.mark(), CpuMeter(pids)
+            split_mark = {side: len(bench.watch.split.get(side, [])) for side in SIDES}
+            bench.pause(args.seconds)
+            rest = bench.watch.summary(mark)
+            print_phase('rest', meter.shares(), rest, f'IDLE, holding, {args.seconds:g} s')
+            print('  mean cost of one cycle by part (us, median of the 1-s windows):')
+            for side in SIDES:
+                print(f'    {side:10s} {bench.watch.split_summary(side, split_mark[side])}')
+
+            mark, meter, faults0 = bench.watch.mark(), CpuMeter(pids), len(bench.faults)
+            accepted, refused = random_moves(bench, args.seconds, rng)
+            moving = bench.watch.summary(mark)
+            print_phase('moves', meter.shares(), moving,
+                        f'{accepted} random moves ({refused} refused), '
+                        f'{len(bench.faults) - faults0} faults {bench.faults[faults0:][:3]}')
+
+            mark, meter, faults0 = bench.watch.mark(), CpuMeter(pids), len(bench.faults)
+            t0 = time.monotonic()
+            answered, moved = burst(bench, args.burst, rng)
+            bench.pause(2.0)
+            burst_loops = bench.watch.summary(mark)
+            print_phase('burst', meter.shares(), burst_loops,
+                        f'{answered} Move requests answered in {time.monotonic() - t0:.1f} s '
+                        f'({moved} executed), {len(bench.faults) - faults0} faults')
+            print(f'  controller lateness p99 during the burst {_us(burst_loops["c_late"])} us'
+                  f' vs at rest {_us(rest["c_late"])} us')
+
+            print(f"\n[typical] the paper's move, {args.moves} runs per mode; max tracking "
+                  'error (mm / deg)')
+            print(f"  {'':12s}{'median':>16s}{'worst':>16s}{'offline':>16s}{'faults':>8s}")
+            print(f"  {'paper 2001':12s}{'15.0 / 3.00':>16s}")
+            print(f"  {'goal (ff)':12s}{'1.0 / 0.20':>16s}{'3.0':>16s}")
+            for mode in ('feedforward', 'paper'):
+                if mode != 'feedforward':
+                    bench.stop()
+                    bench.start(mode)
+                faults0 = len(bench.faults)
+                errors, faulted = typical_errors(bench, args.moves)
+                live = np.array(errors or [(math.nan, math.nan)])
+                sim = typical_move(mode).metrics
+                med, worst = np.median(live, axis=0), live.max(axis=0)
+                print(f'  {mode:12s}{med[0] * 1e3:9.2f} / {math.degrees(med[1]):.2f}'
+                      f'{worst[0] * 1e3:9.2f} / {math.degrees(worst[1]):.2f}'
+                      f'{sim.max_position_error * 1e3:9.3f} / '
+                      f'{math.degrees(sim.max_theta_error):.3f}{faulted:8d}'
+                      f'  {bench.faults[faults0:][:2]}')
+        finally:
+            graph.stop_all()
+            graph.close()
+        print(f'\nfloor check: controller overruns at rest {rest["c_overruns"]:.0f}, moving '
+              f'{moving["c_overruns"]:.0f}; bare loop {floor["controller"]["overruns"]} '
+              f'(goal: at most twice); drive {rest["d_overruns"]:.0f} / '
+              f'{moving["d_overruns"]:.0f} vs bare {floor["drive"]["overruns"]}')
     finally:
-        graph.stop_all()
-        graph.close()
         lease.release()
 
 

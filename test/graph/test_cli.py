@@ -2,14 +2,20 @@
 
 from __future__ import annotations
 
+import json
 import os
+import re
 import shutil
 import signal
 import subprocess
 import time
+import urllib.request
 from pathlib import Path
 
 import pytest
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from std_srvs.srv import Trigger
 from test_controller import start_graph, wait_for_samples
 
 from h4_bringup.processes import NodeProcess, executable, ros_environment
@@ -128,3 +134,178 @@ def test_launcher_starts_and_stops_the_graph(graph, tmp_path):
     assert _processes_on_domain(graph.domain_id) == [], 'the launcher left nodes running'
     assert (tmp_path / 'logs' / 'controller.log').exists()
     assert os.path.getsize(tmp_path / 'logs' / 'drive.log') > 0
+
+
+# --- the other verbs -------------------------------------------------------------------
+def test_state_json_is_one_object_in_si_units(controller):
+    out = h4(controller, 'state', '--json')
+    assert out.returncode == 0, out.stderr
+    record = json.loads(out.stdout)
+    assert record['mode'] == 'DISABLED'
+    assert record['x'][2] == pytest.approx(-0.3, abs=0.05)  # m
+    assert len(record['q']) == 4
+    assert record['faults'] == []
+    assert record['loop_stats']['cycles'] > 0
+
+
+def test_watch_refreshes_until_ctrl_c(controller):
+    proc = subprocess.Popen(
+        [str(executable('h4_control', 'h4')), 'watch', '--rate', '20'],
+        env=ros_environment(controller.domain_id), stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        lines = [proc.stdout.readline() for _ in range(5)]
+        assert all(line.startswith('DISABLED') for line in lines), lines
+        assert 'mm' in lines[0]
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(10.0) == 0, proc.stderr.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    counted = h4(controller, 'watch', '--count', '2', '--si')
+    assert counted.returncode == 0, counted.stderr
+    assert len(counted.stdout.splitlines()) == 2
+    assert ' m ' in counted.stdout
+
+
+def set_reason(graph, name, value):
+    p = Parameter(name=name, value=ParameterValue(
+        type=ParameterType.PARAMETER_DOUBLE, double_value=value))
+    request = SetParameters.Request(parameters=[p])
+    return graph.call(SetParameters, '/h4/controller/set_parameters', request).results[0]
+
+
+def test_gains_show_set_and_refuse_verbatim(controller):
+    shown = h4(controller, 'gains')
+    assert shown.returncode == 0, shown.stderr
+    assert re.search(r'^kp_position\s+120\s', shown.stdout, re.MULTILINE), shown.stdout
+    assert re.search(r"^control_mode\s+'feedforward'", shown.stdout, re.MULTILINE)
+    assert 'rate' not in shown.stdout.split()  # read-only parameters are not gains
+
+    done = h4(controller, 'gains', 'set', 'kp_velocity=5')
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == 'set kp_velocity = 5'
+    expected = set_reason(controller, 'kp_velocity', -1.0).reason
+    refused = h4(controller, 'gains', 'set', 'kp_velocity=-1')
+    assert refused.returncode == 1
+    assert refused.stderr.strip() == f'h4: refused kp_velocity = -1: {expected}'
+    # Several at once: all or none.
+    both = h4(controller, 'gains', 'set', 'kp_velocity=7', 'ki_velocity=-5')
+    assert both.returncode == 1
+    assert 'ki_velocity' in both.stderr
+    assert re.search(r'^kp_velocity\s+5\s', h4(controller, 'gains').stdout, re.MULTILINE)
+    unknown = h4(controller, 'gains', 'set', 'kp_bogus=1')
+    assert unknown.returncode == 1
+    assert 'kp_bogus' in unknown.stderr
+    assert h4(controller, 'gains', 'set', 'kp_velocity').returncode == 2
+
+
+def test_mode_switches_the_control_law(controller):
+    paper = h4(controller, 'mode', 'paper')
+    assert paper.returncode == 0, paper.stderr
+    assert paper.stdout.strip() == "set control_mode = 'paper'"
+    assert "'paper'" in h4(controller, 'gains').stdout
+    assert h4(controller, 'mode', 'feedforward').returncode == 0
+    assert h4(controller, 'mode', 'fast').returncode == 2
+
+
+def test_record_without_a_recorder_service_says_why(controller):
+    out = h4(controller, 'record', 'start')
+    assert out.returncode == 1
+    assert 'recording control is unavailable' in out.stderr
+    assert '/h4/recorder/start' in out.stderr
+
+
+def test_record_uses_the_recorders_services_where_they_exist(graph):
+    calls = []
+
+    def answer(action):
+        def cb(_request, response):
+            calls.append(action)
+            response.success = True
+            response.message = f'recording {action}ed: bags/test'
+            return response
+        return cb
+
+    for action in ('start', 'stop'):
+        graph.node.create_service(Trigger, f'/h4/recorder/{action}', answer(action))
+    proc = subprocess.Popen(
+        [str(executable('h4_control', 'h4')), 'record', 'start'],
+        env=ros_environment(graph.domain_id), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True,
+    )
+    graph.spin_until(lambda: proc.poll() is not None, 30.0, 'h4 record start')
+    assert proc.returncode == 0, proc.stderr.read()
+    assert proc.stdout.read().strip() == 'recording started: bags/test'
+    assert calls == ['start']
+
+
+@pytest.mark.parametrize(('words', 'service'), [
+    (('state',), '/h4/get_state'),
+    (('enable',), '/h4/enable'),
+    (('gains',), '/h4/controller/list_parameters'),
+    (('mode', 'paper'), '/h4/controller/get_parameters'),
+])
+def test_a_missing_controller_is_named_within_3_s(graph, words, service):
+    started = time.monotonic()
+    out = h4(graph, *words)
+    elapsed = time.monotonic() - started
+    assert out.returncode == 1
+    assert f'service {service} not available' in out.stderr
+    assert elapsed < 3.0, f'h4 {" ".join(words)} took {elapsed:.1f} s to say so'
+
+
+def test_every_verb_has_help():
+    for verb in ('enable', 'disable', 'stop', 'state', 'watch', 'wait', 'move', 'joints',
+                 'typical', 'gains', 'mode', 'record', 'panel'):
+        out = subprocess.run([str(executable('h4_control', 'h4')), verb, '--help'],
+                             capture_output=True, text=True, timeout=60, check=False)
+        assert out.returncode == 0, (verb, out.stderr)
+        assert f'usage: h4 {verb}' in out.stdout
+
+
+def _panel_url(proc, timeout=30.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        found = re.search(r'panel on (http://127\.0\.0\.1:\d+/)', proc.log())
+        if found:
+            return found.group(1)
+        assert proc.running(), proc.log()
+        time.sleep(0.2)
+    raise AssertionError(f'the panel never said where it serves:\n{proc.log()}')
+
+
+def test_h4_panel_serves_the_page_until_ctrl_c(graph, tmp_path):
+    panel = NodeProcess(
+        name='h4-panel', argv=[str(executable('h4_control', 'h4')), 'panel', '--port', '0'],
+        log_path=tmp_path / 'panel.log', env=ros_environment(graph.domain_id),
+    ).start()
+    try:
+        url = _panel_url(panel)
+        with urllib.request.urlopen(url, timeout=10) as page:
+            assert page.status == 200
+            assert b'<title>H4 panel</title>' in page.read()
+        panel.signal(signal.SIGINT)
+        assert panel.wait(20.0) == 0, panel.log()
+    finally:
+        panel.stop()
+
+
+def test_launcher_starts_the_panel(graph, tmp_path):
+    launcher = NodeProcess(
+        name='launch',
+        argv=[str(executable('h4_bringup', 'launch')), '--domain-id', str(graph.domain_id),
+              '--log-dir', str(tmp_path / 'logs'), '--panel', '--panel-port', '0'],
+        log_path=tmp_path / 'launch.log', env=ros_environment(graph.domain_id),
+    ).start()
+    try:
+        url = _panel_url(launcher, timeout=60.0)
+        with urllib.request.urlopen(url + 'api/state', timeout=10) as state:
+            assert json.loads(state.read())['source'] == 'polled'
+        launcher.signal(signal.SIGINT)
+        assert launcher.wait(30.0) == 0, launcher.log()
+    finally:
+        launcher.stop()
+    assert (tmp_path / 'logs' / 'panel.log').exists()

@@ -24,11 +24,6 @@ SERVICES = [
     ('/h4/get_state', GetState),
 ]
 START = [0.0, 0.0, -0.300, 0.0]
-# These tests check what the graph does, not how it rides through stalls of this shared VM
-# (up to ~100 ms, now and then): the fault thresholds are opened up here. The faults
-# themselves are tested in test_controller_core, test_drive_model and below.
-RIDE_THROUGH_DRIVE = {'watchdog_timeout': 1.0}
-RIDE_THROUGH_CONTROLLER = {'stale_limit': 1000}
 END = [0.025, 0.075, -0.500, math.radians(20.0)]
 
 
@@ -43,9 +38,8 @@ def h4(graph):
 
 
 def start_graph(graph):
-    graph.start('h4_control', 'drive', params_file='drive.yaml', parameters=RIDE_THROUGH_DRIVE)
-    graph.start('h4_control', 'controller', params_file='controller.yaml',
-                parameters=RIDE_THROUGH_CONTROLLER)
+    graph.start('h4_control', 'drive', params_file='drive.yaml')
+    graph.start('h4_control', 'controller', params_file='controller.yaml')
 
 
 def wait_for_samples(graph):
@@ -98,12 +92,10 @@ def pause(graph, seconds):
     graph.spin_until(lambda: time.monotonic() > until, seconds + 2.0, f'{seconds:g} s passing')
 
 
-def faulted(response):
-    """True when a stall of this VM faulted the run (the test then tries it again)."""
-    if response.state.mode != ControllerState.MODE_FAULT:
-        return False
-    print('faulted, trying again:', list(response.faults))
-    return True
+def assert_no_fault(response):
+    """The controller is not in FAULT (the shipped, strict thresholds: no retries)."""
+    assert response.state.mode != ControllerState.MODE_FAULT, list(response.faults)
+    assert list(response.faults) == []
 
 
 def test_typical_move_over_the_graph(h4):
@@ -113,26 +105,15 @@ def test_typical_move_over_the_graph(h4):
     assert not refused.accepted
     assert 'disabled' in refused.message.lower()
 
-    # A stall of this shared VM during the move can fault it (a stale sample, a following
-    # error, overspeed under a held command): that is the controller doing its job, so the
-    # scenario is tried up to three times, and one clean run is required.
-    for _attempt in range(3):
-        enable(h4)
-        to_start = move(h4, START)
-        assert to_start.accepted, to_start.message
-        if faulted(settle_in(h4, (ControllerState.MODE_HOLDING,))):
-            continue
-        del states[:]
-        typical = move(h4, END, 0.15)
-        assert typical.accepted, typical.message
-        final = settle_in(h4, (ControllerState.MODE_HOLDING,))
-        if not faulted(final):
-            break
-    # Held at the target once settled (a stall near the end of the move may delay that).
-    h4.spin_until(lambda: np.abs(np.array(state(h4).state.x[:3]) - END[:3]).max() < 0.5e-3,
-                  3.0, 'holding within 0.5 mm of the target')
-    final = state(h4)
-    assert list(final.faults) == []
+    enable(h4)
+    to_start = move(h4, START)
+    assert to_start.accepted, to_start.message
+    assert_no_fault(settle_in(h4, (ControllerState.MODE_HOLDING,)))
+    del states[:]
+    typical = move(h4, END, 0.15)
+    assert typical.accepted, typical.message
+    final = settle_in(h4, (ControllerState.MODE_HOLDING,))
+    assert_no_fault(final)
     assert typical.duration == pytest.approx(0.15)
     assert 2.0 < typical.peak_speed < 3.5  # m/s; the paper: close to 3 m/s
     assert 4.0 * 9.81 < typical.peak_acceleration < 7.0 * 9.81  # the paper: 5 g
@@ -176,22 +157,19 @@ def test_refusals_leave_the_robot_still(h4):
 
 
 def test_stop_brakes_a_move_to_rest(h4):
-    for _attempt in range(3):  # see test_typical_move_over_the_graph
-        enable(h4)
-        assert move(h4, [0.1, 0.1, -0.5, 0.5], 2.0).accepted
-        wait_mode(h4, (ControllerState.MODE_MOVING,))
-        started = time.monotonic()
-        pause(h4, 0.3)
-        stopped = h4.call(Trigger, '/h4/stop', Trigger.Request())
-        assert stopped.success, stopped.message
-        wait_mode(h4, (ControllerState.MODE_HOLDING, ControllerState.MODE_FAULT), 5.0)
-        at_rest = time.monotonic() - started
-        pause(h4, 0.3)
-        final = state(h4)
-        if not faulted(final):
-            break
+    enable(h4)
+    assert move(h4, [0.1, 0.1, -0.5, 0.5], 2.0).accepted
+    wait_mode(h4, (ControllerState.MODE_MOVING,))
+    started = time.monotonic()
+    pause(h4, 0.3)
+    stopped = h4.call(Trigger, '/h4/stop', Trigger.Request())
+    assert stopped.success, stopped.message
+    wait_mode(h4, (ControllerState.MODE_HOLDING, ControllerState.MODE_FAULT), 5.0)
+    at_rest = time.monotonic() - started
+    pause(h4, 0.3)
+    final = state(h4)
+    assert_no_fault(final)
     assert 'stopping' in stopped.message
-    assert list(final.faults) == []
     assert np.abs(final.state.qd).max() < 0.05
     # At rest well before the 2 s move would have ended: the stop ended it, not the move.
     assert at_rest < 1.5, f'at rest {at_rest:.2f} s after the move started'
@@ -232,9 +210,8 @@ def test_drive_takes_the_torque_off_when_the_controller_dies(graph):
 
 
 def test_controller_faults_when_the_drive_dies(graph):
-    graph.start('h4_control', 'drive', params_file='drive.yaml', parameters=RIDE_THROUGH_DRIVE)
-    graph.start('h4_control', 'controller', params_file='controller.yaml',
-                parameters=RIDE_THROUGH_CONTROLLER)
+    graph.start('h4_control', 'drive', params_file='drive.yaml')
+    graph.start('h4_control', 'controller', params_file='controller.yaml')
     graph.wait_for_services(SERVICES, timeout=30.0)
     wait_for_samples(graph)
     assert graph.call(SetBool, '/h4/enable', SetBool.Request(data=True)).success

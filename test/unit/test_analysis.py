@@ -232,7 +232,8 @@ def test_report_writes_figures_and_summaries(bag, tmp_path):
     assert len(info['moves']) == 2
     assert info['moves'][0]['max_position_error'] == pytest.approx(POS_ERR, abs=5e-6)
     assert info['figures_move'] == 1  # the typical move
-    assert info['sequences']['encoders'] == {'received': 1099, 'missing': 1}
+    enc = info['sequences']['encoders']
+    assert (enc['received'], enc['missing'], enc['published'], enc['lost']) == (1099, 1, 1100, 1)
     assert info['loop']['cycles_missing'] == 0
     assert info['paper']['results']['max_position_error'] == 0.015
     md = files.summary_md.read_text()
@@ -290,3 +291,46 @@ def test_a_topic_of_the_wrong_type_is_refused(tmp_path):
         writer.write(conn, 1, typestore.serialize_cdr(new_message(typestore, ENC, seq=1), ENC))
     with pytest.raises(BagError, match='expected h4_interfaces/msg/ControllerState'):
         read_bag(tmp_path / 'wrong')
+
+
+def test_mcap_and_rosbags_readers_give_the_same_arrays(bag):
+    """The bulk MCAP path against rosbags' AnyReader, message by message."""
+    from h4_control.analysis import bag as bag_module
+    from h4_control.analysis.bagdir import open_bag
+
+    fast = read_bag(bag)
+    parts, topics, _start, _end = bag_module._read_rosbags(open_bag(bag))
+    assert topics == dict(fast.topics)
+    for topic, series in (('/h4/state', fast.state), ('/h4/drive/encoders', fast.encoders),
+                          ('/h4/loop_stats', fast.loop_stats)):
+        (part,) = parts[topic]
+        order = np.argsort(part.stamp_ns, kind='stable')
+        for field, column in part.columns.items():
+            np.testing.assert_array_equal(getattr(series, field), column[order], err_msg=field)
+        np.testing.assert_array_equal(series.t, (part.stamp_ns[order] - fast.t0_ns) * 1e-9)
+
+
+def test_loss_tells_overruns_from_lost_messages(tmp_path):
+    """Skipped deadlines are not losses; dropped messages are, topic by topic."""
+    from h4_control.analysis.loss import message_loss
+    from h4_control.analysis.synthetic import write_synthetic_run
+
+    run = write_synthetic_run(
+        tmp_path / 'run', duration=4.0, overruns={1500: 3, 2200: 40, 2900: 1},
+        drop={'/h4/state': [1800, 1801, 2500], '/h4/drive/encoders': [10, 3000],
+              '/h4/drive/command': [2950]})
+    assert run.skipped == 44
+    losses = {loss.topic: loss for loss in message_loss(read_bag(run.path))}
+    enc = losses['/h4/drive/encoders']
+    assert (enc.published, enc.lost, enc.skipped, enc.gaps) == (4000, 2, 0, 2)
+    state = losses['/h4/state']
+    # LoopStats at 1, 2, 3 and 4 s: the window is deadlines [1000, 4000).
+    assert state.window == (1000, 4000)
+    assert state.skipped == 44
+    assert state.lost == 3
+    assert state.gaps == 44 + 3
+    assert state.published == 3000 - 44
+    command = losses['/h4/drive/command']
+    assert (command.lost, command.skipped) == (1, 44)
+    clean = write_synthetic_run(tmp_path / 'clean', duration=3.0, overruns={1200: 5})
+    assert all(loss.lost == 0 for loss in message_loss(read_bag(clean.path)))

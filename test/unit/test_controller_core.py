@@ -551,3 +551,112 @@ def test_one_step_forward_recurrence_is_exact_enough_along_the_typical_move():
         exact = kin.forward(q, x, tol=1e-14)
         worst = max(worst, float(np.abs(x - exact).max()))
     assert worst < 1e-7  # m or rad: far below the encoder's ~3e-6 m
+
+
+# ------------------------------------------------------------------- compiled fast path
+
+
+def test_forward_model_failure_faults_with_the_reference_message(rig):
+    """The kernel's status becomes the sentence h4_kinematics' own solver would raise."""
+    from h4_control.controller_core import FK_STEP_TOLERANCE
+    from h4_kinematics.errors import H4KinematicsError
+
+    rpc = 2 * math.pi / 654000
+    counts = np.round(np.array([2.0, 2.0, 2.0, 2.0]) / rpc).astype(np.int64)  # cannot close
+    q = counts * rpc
+    guess = rig.core.rt_x_guess.copy()
+    with pytest.raises(H4KinematicsError) as raised:
+        rig.robot.kin.forward(q, guess, tol=FK_STEP_TOLERANCE)
+    out = rig.run(1, counts=counts)
+    expected = (f"forward model fails at the measured joints {np.round(q, 4).tolist()} rad: "
+                f"{raised.value}")
+    _assert_faulted(rig, out, re.escape(expected))
+    assert expected in rig.snap.faults
+    assert np.all(np.isnan(rig.snap.x))
+
+
+def test_snapshots_never_change_once_written(rig):
+    result = rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.15)
+    assert result.accepted
+    rig.run(20)
+    held = [(s, s.block.copy()) for s in rig.snaps[-20:]]
+    rig.run(30)
+    for snap, block in held:
+        np.testing.assert_array_equal(snap.block, block)
+    # The command is the snapshot's voltage; the rows are the snapshot's vectors.
+    last = rig.snaps[-1]
+    np.testing.assert_array_equal(rig.outs[-1].voltage, last.voltage)
+    for i, name in enumerate(("q", "q_desired", "qd", "qd_desired", "x", "x_desired",
+                              "voltage")):
+        np.testing.assert_array_equal(getattr(last, name), last.block[i])
+    assert last.mode == Mode.MOVING
+    assert np.any(last.qd_desired != 0.0)
+    # Every field in its place (the step builds the tuple positionally).
+    assert len(last) == len(type(last)._fields)
+    assert (last.cycle, last.sample_age, last.trajectory_id, last.order_ack) == (
+        rig.k - 1, 0, result.move_id, result.move_id)
+    assert (last.braking, last.enable, last.control_status, last.faults) == (False, True, 0, ())
+    assert isinstance(last.lateness, float)
+    assert 0.0 < last.compute_time < 1.0
+    assert last.trajectory_end - last.trajectory_start == 150
+
+
+def test_warm_up_compiles_without_touching_the_state(rig):
+    before = rig.core.rt_snapshot()
+    state = (rig.core._rt_block.copy(), rig.core._fk.copy(), rig.core.rt_ctl.state.copy(),
+             rig.core.rt_counts.copy(), rig.core.rt_hold.copy())
+    seconds = rig.core.warm_up()
+    assert 0.0 < seconds < 120.0
+    assert rig.core.rt_snapshot() is before
+    after = (rig.core._rt_block, rig.core._fk, rig.core.rt_ctl.state, rig.core.rt_counts,
+             rig.core.rt_hold)
+    for a, b in zip(state, after, strict=True):
+        np.testing.assert_array_equal(a, b)
+    rig.run(5)
+    assert rig.snap.mode == Mode.IDLE
+
+
+def test_the_snapshot_block_encodes_as_controller_state(rig):
+    """The node sends the block's bytes as they are: the same message as field by field."""
+    from h4_control import wire
+
+    rig.run(3)
+    snap = rig.core.rt_snapshot()
+    stamp = 1_797_000_123_456_789_012
+    fields = (snap.q, snap.q_desired, snap.qd, snap.qd_desired, snap.x, snap.x_desired,
+              snap.voltage)
+    assert wire.encode_controller_state_block(
+        stamp, snap.cycle, snap.mode, snap.block, snap.lateness, snap.compute_time,
+    ) == wire.encode_controller_state(stamp, snap.cycle, int(snap.mode), fields, snap.lateness,
+                                      snap.compute_time)
+    with pytest.raises(ValueError, match="little-endian float64"):
+        wire.encode_controller_state_block(stamp, 0, 0, snap.block.astype(np.float32), 0.0, 0.0)
+
+
+def test_the_node_feedback_messages_are_patched_templates():
+    """/joint_states and /h4/nacelle_pose: rclpy reads back what the loop wrote."""
+    pytest.importorskip("rclpy")
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+
+    from h4_control.nodes.controller import _joint_state_message, _pose_message
+
+    stamp = 1_797_000_123_456_789_012
+    joints = _joint_state_message()
+    for q, qd in (([0.1, -0.2, 0.3, 1e-9], [1.0, 2.0, -3.0, math.nan]),
+                  ([0.0, 0.5, -0.5, 2.0], [0.0, 0.0, 0.25, -0.25])):
+        msg = deserialize_message(joints.encode(stamp, q, qd), JointState)
+        assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == divmod(stamp, 10**9)
+        assert list(msg.name) == ["q1", "q2", "q3", "q4"]
+        np.testing.assert_array_equal(msg.position, q)
+        np.testing.assert_array_equal(msg.velocity, qd)
+        assert len(msg.effort) == 0
+    pose = _pose_message()
+    msg = deserialize_message(pose.encode(stamp + 1, [0.01, 0.02, -0.5],
+                                          [math.sin(0.1), math.cos(0.1)]), PoseStamped)
+    assert msg.header.frame_id == "h4_base"
+    assert msg.header.stamp.nanosec == 456789013
+    p, o = msg.pose.position, msg.pose.orientation
+    assert (p.x, p.y, p.z) == (0.01, 0.02, -0.5)
+    assert (o.x, o.y, o.z, o.w) == (0.0, 0.0, math.sin(0.1), math.cos(0.1))

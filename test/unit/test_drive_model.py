@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from h4_control import plant_kernel
 from h4_control.drive_model import DriveConfig, DriveModel, DriveStatus
 from h4_control.dynamics import H4Dynamics
 from h4_control.errors import ParameterError
@@ -116,6 +117,28 @@ def test_acceleration_matches_the_dynamics_model(drive: DriveModel) -> None:
     np.testing.assert_allclose(xdd, drive.dynamics.cartesian_rates(q, qd, qdd, x)[1],
                                rtol=1e-8, atol=1e-8)
     np.testing.assert_allclose(xd, drive.dynamics.cartesian_rates(q, qd, qdd, x)[0], atol=1e-12)
+
+
+def test_accelerations_match_the_dynamics_model_over_random_states(drive: DriveModel) -> None:
+    """(S1)-(S2) against (D1)-(D5) over 50 states: moving, off-centre, any torque.
+
+    Tolerance 1e-9 of the largest component: both are the same model in float64, through
+    different 4x4 solves (S against M and Jx) whose condition numbers give about 1e-11 of
+    rounding, and the Baumgarte terms of (S1), which vanish on the constraints up to
+    rounding (|phi| ~ 1e-17 m² times omega²/2 = 5e5/s²).
+    """
+    rng = np.random.default_rng(7)
+    q_ref = drive.state()[0]
+    for k in range(50):
+        drive.reset(q_ref + rng.uniform(-0.15, 0.15, 4), rng.uniform(-6.0, 6.0, 4))
+        drive.command(rng.uniform(-5.0, 5.0, 4), enable=True, seq=k)
+        q, qd, x, _ = drive.state()
+        qdd, xdd, tau = drive.accelerations()
+        expected = drive.dynamics.forward_dynamics(q, qd, tau, x)
+        expected_x = drive.dynamics.cartesian_rates(q, qd, expected, x)[1]
+        np.testing.assert_allclose(qdd, expected, rtol=0.0, atol=1e-9 * np.abs(expected).max())
+        np.testing.assert_allclose(xdd, expected_x, rtol=0.0,
+                                   atol=1e-9 * np.abs(expected_x).max())
 
 
 # --- energy and integrator accuracy ------------------------------------------------------
@@ -457,3 +480,139 @@ def test_a_long_step_turns_the_torque_off_when_the_watchdog_expires(drive: Drive
     assert not part.status & S.WATCHDOG
     rest = other.step(0.010)
     np.testing.assert_allclose(rest.q, long_step.q, atol=1e-9)
+
+
+# --- the compiled kernels -------------------------------------------------------------------
+
+
+def as_python(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Make every kernel of plant_kernel call the others as plain Python (their py_func)."""
+    for name in dir(plant_kernel):
+        fn = getattr(plant_kernel, name)
+        if hasattr(fn, "py_func"):
+            monkeypatch.setattr(plant_kernel, name, fn.py_func)
+
+
+def assert_agree(compiled: np.ndarray, python: np.ndarray) -> None:
+    """Agreement to 1e-12 of the largest magnitude (relative)."""
+    compiled, python = np.asarray(compiled), np.asarray(python)
+    scale = max(float(np.abs(python).max()), 1e-300)
+    assert np.all(np.isfinite(compiled))
+    assert np.abs(compiled - python).max() <= 1e-12 * scale
+
+
+def kernel_case(model: DriveModel) -> tuple:
+    """The geometry refresh interval and copies of the model's arrays, in ``substeps`` order."""
+    return (model._refresh, model._state.copy(), model._torque_cmd.copy(), model._chains,
+            model._consts, model._geo.copy(), model._ldl.copy(), model._stale.copy(),
+            model._out.copy(), model._work.copy())
+
+
+def run_kernels(case: tuple, volts: np.ndarray) -> tuple:
+    """One 1 ms tick of substeps, the sensors and the DAC on copies of ``case``'s arrays."""
+    refresh, *arrays = case
+    arrays = [a.copy() for a in arrays]
+    flag = plant_kernel.substeps(10, 1e-4, refresh, *arrays)
+    state, _, chains, consts = arrays[:4]
+    counts = np.zeros(4, dtype=np.int64)
+    inside = plant_kernel.sensors(state[0], chains, consts, counts)
+    tau = np.full(4, np.nan)
+    valid = plant_kernel.dac(*map(float, volts), consts, tau)
+    return bool(flag), int(inside), counts, bool(valid), tau, arrays
+
+
+def test_kernels_agree_with_their_python_statement(
+    robot: RobotModel, monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The compiled kernels equal the same functions run as Python (numba's py_func).
+
+    Over states that exercise every branch: moving, above the peak speed (fold-back), on the
+    stops, mid-run with the geometry refreshed every substep or every 3 substeps; the DAC
+    over valid and out-of-range voltages. Agreement to 1e-12 (relative): no fastmath, so
+    the compiled arithmetic is the IEEE arithmetic in the order written (and the same libm).
+    """
+    if not hasattr(plant_kernel.substeps, "py_func"):
+        pytest.skip("NUMBA_DISABLE_JIT: the kernels are Python already")
+    rng = np.random.default_rng(11)
+    peak = robot.motors.peak_speed
+    stop = robot.motors.joint_limits[0][0] - DriveConfig().stop_margin
+    cases = []
+    for refresh in (1, 3):
+        model = DriveModel(robot, config=DriveConfig(geometry_refresh=refresh))
+        q_ref = model.state()[0]
+        for k in range(6):
+            q0 = q_ref + rng.uniform(-0.1, 0.1, 4)
+            qd0 = rng.uniform(-6.0, 6.0, 4)
+            if k == 1:
+                qd0[:2] = [1.05 * peak, -1.05 * peak]  # in the fold-back band
+            if k == 2:
+                q0[0], qd0[0] = stop - 0.01, -1.0  # on a stop
+            model.reset(q0, qd0)
+            model.command(rng.uniform(-6.0, 6.0, 4), enable=True, seq=k)
+            for _ in range(k - 2):  # mid-run: stale configuration terms when refresh > 1
+                model.step(DT)
+            cases.append((kernel_case(model), rng.uniform(-10.5, 10.5, 4)))
+    compiled = [run_kernels(case, volts) for case, volts in cases]
+    as_python(monkeypatch)
+    python = [run_kernels(case, volts) for case, volts in cases]
+    for c, p in zip(compiled, python, strict=True):
+        assert c[:2] == p[:2]  # overspeed flag, joints inside their range
+        np.testing.assert_array_equal(c[2], p[2])  # counts
+        assert c[3] == p[3]  # DAC input valid
+        np.testing.assert_array_equal(c[4], p[4])  # torque commanded
+        for compiled_array, python_array in zip(c[5], p[5], strict=True):
+            assert_agree(compiled_array, python_array)
+    assert any(c[0] for c in compiled)  # the fold-back branch ran
+    assert {c[3] for c in compiled} == {True, False}  # valid and invalid commands
+
+
+def test_tick_is_step_without_the_sample(robot: RobotModel) -> None:
+    """The node's tick() advances exactly as step(), leaving the counts in counts_out."""
+    stepped = DriveModel(robot)
+    ticked = DriveModel(robot)
+    counts_out = ticked.counts_out
+    np.testing.assert_array_equal(counts_out, ticked.counts())  # valid from the start
+    rng = np.random.default_rng(5)
+    hold = hold_voltages(stepped)
+    for k in range(60):
+        volts = hold + rng.normal(0.0, 1.0, 4)
+        if k % 4 != 3:
+            stepped.command(volts, enable=k < 50, seq=k)
+            ticked.command(volts, enable=k < 50, seq=k)
+        sample = stepped.step(DT)
+        status = ticked.tick(DT)
+        assert type(status) is int
+        assert status == int(sample.status)
+        assert ticked.command_seq == sample.command_seq
+        assert ticked.counts_out is counts_out
+        np.testing.assert_array_equal(counts_out, sample.counts)
+        for a, b in zip(ticked.state(), stepped.state(), strict=True):
+            np.testing.assert_array_equal(a, b)
+    with pytest.raises(ParameterError, match="dt must be a finite positive time"):
+        ticked.tick(0.0)
+
+
+def test_warm_up_compiles_everything_and_leaves_the_state(robot: RobotModel) -> None:
+    """After warm_up() no call of the hot path compiles, and the plant has not moved."""
+    model = DriveModel(robot, config=DriveConfig(brake=False))
+    before = model.state()
+    seconds, compiled = model.warm_up()
+    assert seconds >= 0.0
+    assert isinstance(compiled, bool)
+    for a, b in zip(model.state(), before, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert model.t == 0.0
+    signatures = [list(getattr(fn, "signatures", [])) for fn in plant_kernel.KERNELS]
+    model.command(np.array(hold_voltages(model)), True, 1)  # numpy floats
+    model.tick(DT)
+    model.command([0, 1, 0, 0], True, 2)  # ints
+    model.tick(0.0025)
+    model.accelerations()
+    model.counts()
+    model.command([0.0] * 4, False, 3)  # torque off: the falling robot, then the brakes
+    model.tick(DT)
+    braked = DriveModel(robot)
+    braked.tick(DT)
+    braked.command([1.0] * 4, True, 4, t=0.0)
+    braked.tick(0.030)  # split where the watchdog expires
+    assert [list(getattr(fn, "signatures", [])) for fn in plant_kernel.KERNELS] == signatures

@@ -156,3 +156,47 @@ def test_h4_type_hashes_match_rosidl(typestore):
         hashes = {h['type_name']: h['hash_string']
                   for h in json.loads(path.read_text())['type_hashes']}
         assert message_definition(typestore, name)[1] == hashes[name]
+
+
+def test_metadata_names_the_distribution_the_writer_and_the_topics(tmp_path, typestore):
+    import yaml
+    from rosbags.interfaces import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
+
+    never = QosTime(0x7FFFFFFF, 0xFFFFFFFF)
+    offered = Qos(QosHistory.KEEP_LAST, 10, QosReliability.RELIABLE, QosDurability.VOLATILE,
+                  never, never, QosLiveliness.AUTOMATIC, never, False)
+    sink = BagSink(tmp_path / 'run', custom_data={'recorded_by': '/h4/recorder'})
+    msgdef, digest = message_definition(typestore, ENC)
+    sink.add_topic('/h4/enc', ENC, msgdef, digest, [offered])
+    sink.put_many('/h4/enc', [encoder_bytes(typestore, k) for k in range(5)],
+                  [2_000_000_000 + k for k in range(5)])
+    assert sink.close().complete
+    meta = yaml.safe_load((tmp_path / 'run' / 'metadata.yaml').read_text())
+    info = meta['rosbag2_bagfile_information']
+    assert info['ros_distro'] == 'jazzy'
+    assert info['custom_data'] == {'recorded_by': '/h4/recorder',
+                                   'writer': info['custom_data']['writer']}
+    assert info['custom_data']['writer'].startswith('h4_control')
+    assert info['duration'] == {'nanoseconds': 4}
+    assert info['starting_time'] == {'nanoseconds_since_epoch': 2_000_000_000}
+    (topic,) = info['topics_with_message_count']
+    assert topic['message_count'] == 5
+    assert topic['topic_metadata']['type_description_hash'] == digest
+    assert topic['topic_metadata']['offered_qos_profiles'][0]['reliability'] == 'reliable'
+    assert topic['topic_metadata']['offered_qos_profiles'][0]['depth'] == 10
+    assert info['files'] == [{'path': 'run_0.mcap',
+                              'starting_time': {'nanoseconds_since_epoch': 2_000_000_000},
+                              'duration': {'nanoseconds': 4}, 'message_count': 5}]
+
+
+def test_a_negative_flush_period_is_refused(tmp_path):
+    with pytest.raises(RecordingError, match='flush_period -1 s'):
+        BagSink(tmp_path / 'run', flush_period=-1)
+    assert not (tmp_path / 'run').exists()

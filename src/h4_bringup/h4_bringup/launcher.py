@@ -6,6 +6,8 @@ native install, for machines where the ``launch`` package is not available:
     ros2 run h4_bringup launch                          # drive + controller
     ros2 run h4_bringup launch --record bags/run1       # ... + recorder
     ros2 run h4_bringup launch --mode paper             # the paper's cascade, no feedforward
+    ros2 run h4_bringup launch --panel                  # ... + the panel, http://127.0.0.1:8044
+    ros2 run h4_bringup launch --clock lockstep         # simulated time, stepped with the loop
 
 Each node runs as its own process (``install/h4_control/lib/h4_control/<node>``, as ``ros2 run``
 starts it) with the parameter files of ``share/h4_control/config``. Their output appears here,
@@ -53,8 +55,20 @@ class NodeSpec:
     parameters: tuple[tuple[str, object], ...] = ()
 
 
+def clock_parameters(clock: str) -> tuple[tuple[str, object], ...]:
+    """The parameters that put a node on the graph's clock (``realtime`` or ``lockstep``).
+
+    In lockstep the drive owns time and publishes ``/clock``: the drive and the controller
+    take ``clock``, and every node runs on simulated time (``use_sim_time``).
+    """
+    if clock == 'realtime':
+        return ()
+    return (('clock', clock), ('use_sim_time', True))
+
+
 def graph_specs(
-    mode: str = 'feedforward', record: str | None = None, topics: Sequence[str] = ()
+    mode: str = 'feedforward', record: str | None = None, topics: Sequence[str] = (),
+    clock: str = 'realtime', panel_port: int | None = None,
 ) -> list[NodeSpec]:
     """The nodes of the H4 graph, in start order.
 
@@ -62,14 +76,22 @@ def graph_specs(
         mode: the controller's ``control_mode`` (``feedforward`` or ``paper``).
         record: bag directory for a recorder, or None for no recorder.
         topics: what the recorder records (default: its own default, every /h4 topic).
+        clock: ``realtime`` (the drive follows the wall clock) or ``lockstep`` (the drive
+            owns time and steps with the controller).
+        panel_port: TCP port of the operator panel (on 127.0.0.1; 0 = any free port), or
+            None for no panel.
     """
+    on_clock = clock_parameters(clock)
     specs = [
-        NodeSpec('drive', 'drive.yaml'),
-        NodeSpec('controller', 'controller.yaml', (('control_mode', mode),)),
+        NodeSpec('drive', 'drive.yaml', on_clock),
+        NodeSpec('controller', 'controller.yaml', (('control_mode', mode), *on_clock)),
     ]
     if record is not None:
         extra = (('topics', list(topics)),) if topics else ()
-        specs.append(NodeSpec('recorder', None, (('output', record), *extra)))
+        sim_time = on_clock[1:]  # the recorder takes use_sim_time only
+        specs.append(NodeSpec('recorder', None, (('output', record), *extra, *sim_time)))
+    if panel_port is not None:
+        specs.append(NodeSpec('panel', None, (('port', panel_port),)))
     return specs
 
 
@@ -123,11 +145,20 @@ def build_parser() -> argparse.ArgumentParser:
     """The launcher's command line."""
     parser = argparse.ArgumentParser(
         prog='ros2 run h4_bringup launch',
-        description='Start the H4 graph (drive, controller, optional recorder) until Ctrl-C.',
+        description='Start the H4 graph (drive, controller, optional recorder and panel) until'
+        ' Ctrl-C.',
     )
     parser.add_argument('--mode', choices=('feedforward', 'paper'), default='feedforward',
                         help="controller's control_mode (default feedforward)")
+    parser.add_argument('--clock', choices=('realtime', 'lockstep'), default='realtime',
+                        help="realtime (default): the drive follows the wall clock, like "
+                             "hardware; lockstep: it owns time (/clock) and steps with the "
+                             "controller, repeatably")
     parser.add_argument('--record', metavar='BAG', help='also record to this new bag directory')
+    parser.add_argument('--panel', action='store_true',
+                        help='also start the operator panel (a web page on 127.0.0.1)')
+    parser.add_argument('--panel-port', type=int, default=8044, metavar='PORT',
+                        help='TCP port of the panel (default 8044; 0 = any free port)')
     parser.add_argument('--domain-id', default='env',
                         help="ROS domain: a number, 'env' (ROS_DOMAIN_ID, default) or 'auto'")
     parser.add_argument('--log-dir', type=Path, default=None,
@@ -156,7 +187,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f'launch: ROS_DOMAIN_ID={domain_id}, logs in {log_dir}', flush=True)
     status = 0
     try:
-        for spec in graph_specs(args.mode, args.record):
+        panel_port = args.panel_port if args.panel else None
+        for spec in graph_specs(args.mode, args.record, clock=args.clock,
+                                panel_port=panel_port):
             launcher.start(spec)
         while stopping['signal'] is None:
             dead = launcher.exited()

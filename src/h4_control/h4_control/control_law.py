@@ -36,6 +36,10 @@ Integrators hold gain-weighted values, so a change of gains is bumpless.
 The step never raises: a non-finite measurement or setpoint gives status
 :attr:`ControlStatus.BAD_INPUT`, a zero command, and leaves the state untouched.
 
+The arithmetic above is written once, in the compiled kernel
+:func:`h4_control.control_kernel.cascade_step`; :class:`CascadeController` keeps its
+parameters and state and calls it.
+
 Default gains (tuned in closed loop against :class:`h4_control.drive_model.DriveModel`, with
 the true plant 10 % heavier at the nacelle, 5 % at the arms and unmodelled friction, one
 sample of delay between measurement and command): ``kp_position = 120 1/s``,
@@ -60,6 +64,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from h4_control import control_kernel as ck
 from h4_control.errors import ParameterError
 
 if TYPE_CHECKING:
@@ -263,6 +268,9 @@ class Gains:
 class CascadeController:
     """The cascade for four joints, with pre-allocated state; :meth:`step` never raises.
 
+    The law's arithmetic is :func:`h4_control.control_kernel.cascade_step` (compiled); this
+    class holds its parameters and state and checks the inputs' types.
+
     Args:
         gains: the gains.
         amplifier_gain: amplifier torque per volt (N·m/V).
@@ -270,8 +278,12 @@ class CascadeController:
         dt: nominal control period (s).
 
     After :meth:`step`, the attributes ``voltage`` (V), ``torque`` (N·m, after the clip),
-    ``q`` (rad), ``qd`` (rad/s, filtered), ``velocity_reference`` (rad/s) and
-    ``saturated`` (bool per joint) hold this cycle's values (arrays reused every cycle).
+    ``q`` (rad), ``qd`` (rad/s, filtered), ``velocity_reference`` (rad/s),
+    ``position_error`` (``q_ref - q``, rad) and ``saturated`` (bool per joint) hold this
+    cycle's values (arrays reused every cycle, views of the kernel's state), and
+    ``peak_error`` holds the largest ``|q_ref - q|`` (rad) and its joint (0-3). ``state``
+    is the kernel's whole (12, 4) state, rows
+    :data:`~h4_control.control_kernel.LAW_STATE_ROWS`.
 
     >>> ctl = CascadeController(Gains(), amplifier_gain=1.5, counts_per_rev=654000)
     >>> from h4_control.trajectory import Setpoint
@@ -297,21 +309,23 @@ class CascadeController:
         self.amplifier_gain = float(amplifier_gain)
         self.rad_per_count = 2.0 * math.pi / int(counts_per_rev)
         self.dt = float(dt)
-        self.q = np.zeros(4)
-        self.qd = np.zeros(4)
-        self.voltage = np.zeros(4)
-        self.torque = np.zeros(4)
-        self.velocity_reference = np.zeros(4)
+        self.state = np.zeros((ck.LAW_STATE_ROWS, 4))
+        st = self.state
+        self.q = st[ck.LAW_Q]
+        self.qd = st[ck.LAW_QD]
+        self.voltage = st[ck.LAW_VOLTAGE]
+        self.torque = st[ck.LAW_TORQUE]
+        self.velocity_reference = st[ck.LAW_VREF]
+        self.rt_integral_position = st[ck.LAW_IP]
+        self.rt_integral_velocity = st[ck.LAW_IV]
+        self._q_prev = st[ck.LAW_QPREV]
+        self.position_error = st[ck.LAW_ERROR]
+        self.peak_error = st[ck.LAW_MISC, 0:2]
+        self._misc = st[ck.LAW_MISC]
+        self._command = st[ck.LAW_VOLTAGE:ck.LAW_TORQUE + 1]
         self.saturated = np.zeros(4, dtype=bool)
-        self.rt_integral_position = np.zeros(4)
-        self.rt_integral_velocity = np.zeros(4)
-        self._q_prev = np.zeros(4)
-        self._initialized = False
-        self._e = np.zeros(4)
-        self._w = np.zeros(4)
-        self._tau_u = np.zeros(4)
-        self._alpha_dt = -1.0
-        self._alpha = 1.0
+        self._params = np.zeros(ck.LAW_PARAM_SIZE)
+        self._ref = np.zeros((3, 4))
         self.set_gains(gains)
 
     def set_gains(self, gains: Gains) -> None:
@@ -323,7 +337,16 @@ class CascadeController:
         self.gains = gains
         self._feedforward = gains.mode == ControlMode.FEEDFORWARD
         self._tau_max = self.amplifier_gain * gains.voltage_limit
-        self._alpha_dt = -1.0  # recompute the filter coefficient
+        self._params[:] = (
+            self.rad_per_count, gains.kp_position, gains.ki_position, gains.kd_position,
+            gains.kp_velocity, gains.ki_velocity, gains.velocity_cutoff,
+            gains.antiwindup_time, gains.torque_feedforward_scale, self._tau_max,
+            self.amplifier_gain, 1.0 if self._feedforward else 0.0)
+
+    @property
+    def _initialized(self) -> bool:
+        """Whether the previous position is set (the next step differentiates from it)."""
+        return bool(self._misc[2] != 0.0)
 
     def reset(self, counts: ArrayLike | None = None) -> None:
         """Clear the integrators and the velocity estimate; take ``counts`` as the position.
@@ -337,112 +360,73 @@ class CascadeController:
         self.voltage[:] = 0.0
         self.torque[:] = 0.0
         self.saturated[:] = False
+        self._misc[2] = 0.0
         if counts is None:
-            self._initialized = False
             return
         c = np.asarray(counts, dtype=np.float64)
         if c.shape == (4,) and np.all(np.isfinite(c)):
             np.multiply(c, self.rad_per_count, out=self._q_prev)
             self.q[:] = self._q_prev
-            self._initialized = True
-        else:
-            self._initialized = False
+            self._misc[2] = 1.0
 
     def position(self, counts: ArrayLike) -> NDArray[np.float64]:
         """Joint angles of encoder counts (rad)."""
         return np.asarray(counts, dtype=np.float64) * self.rad_per_count
 
-    def _filter_alpha(self, dt: float) -> float:
-        if dt != self._alpha_dt:
-            self._alpha = 1.0 - math.exp(-2.0 * math.pi * self.gains.velocity_cutoff * dt)
-            self._alpha_dt = dt
-        return self._alpha
-
     def zero(self) -> None:
         """Set the command to zero (e.g. while disabled); the state is kept."""
-        self.voltage[:] = 0.0
-        self.torque[:] = 0.0
+        self._command.fill(0.0)
 
-    def step(self, counts: ArrayLike, setpoint: Setpoint, dt: float | None = None) -> ControlStatus:
+    def step(self, counts: ArrayLike, setpoint: Setpoint | NDArray[np.float64],
+             dt: float | None = None) -> ControlStatus:
         """One control period: encoder counts and setpoint in, voltages out.
 
         Args:
             counts: encoder counts (4,) (654000 per revolution).
             setpoint: the desired state; uses ``q`` (rad), ``qd`` (rad/s) and, in mode
-                ``feedforward``, ``tau_ff`` (N·m).
+                ``feedforward``, ``tau_ff`` (N·m). Or (the real-time path) a C-contiguous
+                float64 array of (at least) three rows of four: q, qd and tau_ff.
             dt: time since the previous measurement (s); None = the nominal period.
 
         Returns:
             The status; the command is in :attr:`voltage` (V).
         """
         try:
-            c = np.asarray(counts, dtype=np.float64)
-            q_ref = np.asarray(setpoint.q, dtype=np.float64)
-            qd_ref = np.asarray(setpoint.qd, dtype=np.float64)
-            tau_ff = np.asarray(setpoint.tau_ff, dtype=np.float64)
             h = self.dt if dt is None else float(dt)
-            ok = (c.shape == (4,) and q_ref.shape == (4,) and qd_ref.shape == (4,)
-                  and tau_ff.shape == (4,) and h > 0.0 and math.isfinite(h)
-                  and bool(np.isfinite(c).all()) and bool(np.isfinite(q_ref).all())
-                  and bool(np.isfinite(qd_ref).all()) and bool(np.isfinite(tau_ff).all()))
-        except (TypeError, ValueError, AttributeError):
-            ok = False
-        if not ok:
+            # Only the array types the kernel is compiled for (C-contiguous, writeable) go to
+            # it as they are (any other would compile a new specialization in the loop); the
+            # rest is converted.
+            if not (type(setpoint) is np.ndarray and setpoint.dtype is _F64
+                    and setpoint.ndim == 2 and (f := setpoint.flags).c_contiguous
+                    and f.writeable):
+                setpoint = self._reference(setpoint)
+            if not (type(counts) is np.ndarray and (counts.dtype is _I64 or counts.dtype is _F64)
+                    and counts.ndim == 1 and (f := counts.flags).c_contiguous and f.writeable):
+                counts = np.array(counts, dtype=np.float64, ndmin=1)
+                if counts.ndim != 1:
+                    msg = f"counts must be a vector, got shape {counts.shape}"
+                    raise ValueError(msg)
+        except (TypeError, ValueError, AttributeError, OverflowError):
             self.zero()
             self.saturated[:] = False
             return ControlStatus.BAD_INPUT
-        g = self.gains
-        q = self.q
-        qd = self.qd
-        e = self._e
-        w = self._w
-        np.multiply(c, self.rad_per_count, out=q)
-        if not self._initialized:
-            self._q_prev[:] = q
-            self._initialized = True
-        # Velocity estimate: finite difference, first-order low-pass.
-        np.subtract(q, self._q_prev, out=w)
-        w /= h
-        w -= qd
-        w *= self._filter_alpha(h)
-        qd += w
-        self._q_prev[:] = q
-        # Position loop (PID) -> velocity reference.
-        np.subtract(q_ref, q, out=e)
-        v_ref = self.velocity_reference
-        np.multiply(e, g.kp_position, out=v_ref)
-        v_ref += self.rt_integral_position
-        if g.kd_position != 0.0:
-            np.subtract(qd_ref, qd, out=w)
-            w *= g.kd_position
-            v_ref += w
-        if self._feedforward:
-            v_ref += qd_ref
-        # Velocity loop (PI) -> torque.
-        np.subtract(v_ref, qd, out=w)  # velocity error
-        tau_u = self._tau_u
-        np.multiply(w, g.kp_velocity, out=tau_u)
-        tau_u += self.rt_integral_velocity
-        if self._feedforward:
-            tau_u += g.torque_feedforward_scale * tau_ff
-        tau = self.torque
-        np.clip(tau_u, -self._tau_max, self._tau_max, out=tau)
-        np.not_equal(tau, tau_u, out=self.saturated)
-        # Integrators, with anti-windup.
-        sat = self.saturated
-        if sat.any():
-            push = sat & (e * tau_u > 0.0)
-            self.rt_integral_position += np.where(push, 0.0, g.ki_position * h * e)
-            self.rt_integral_velocity += h * (g.ki_velocity * w
-                                              + (tau - tau_u) / g.antiwindup_time)
-        else:
-            self.rt_integral_position += (g.ki_position * h) * e
-            w *= g.ki_velocity * h
-            self.rt_integral_velocity += w
-        np.clip(self.rt_integral_velocity, -self._tau_max, self._tau_max,
-                out=self.rt_integral_velocity)
-        np.divide(tau, self.amplifier_gain, out=self.voltage)
-        if not np.isfinite(self.voltage).all():
-            self.zero()
-            return ControlStatus.BAD_INPUT
-        return ControlStatus.SATURATED if sat.any() else ControlStatus.OK
+        return _STATUS[ck.cascade_step(counts, setpoint, h, self._params, self.state,
+                                       self.saturated)]
+
+    def _reference(self, setpoint: Setpoint) -> NDArray[np.float64]:
+        """The rows q, qd, tau_ff of a setpoint in the pre-allocated (3, 4) array."""
+        ref = self._ref
+        for row, values in enumerate((setpoint.q, setpoint.qd, setpoint.tau_ff)):
+            a = np.asarray(values, dtype=np.float64)
+            if a.shape != (4,):
+                msg = f"setpoint rows must have shape (4,), got {a.shape}"
+                raise ValueError(msg)
+            ref[row] = a
+        return ref
+
+
+_F64 = np.dtype(np.float64)
+_I64 = np.dtype(np.int64)
+_STATUS = (ControlStatus.OK, ControlStatus.SATURATED, ControlStatus.BAD_INPUT,
+           ControlStatus.BAD_INPUT)
+"""The kernel's status codes as :class:`ControlStatus` (2: state untouched, 3: after it)."""

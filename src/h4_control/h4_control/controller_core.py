@@ -5,20 +5,24 @@
 * the **executor side** — :meth:`ControllerCore.handle_move`, :meth:`~ControllerCore.handle_stop`,
   :meth:`~ControllerCore.handle_enable`, :meth:`~ControllerCore.set_gains` and
   :meth:`~ControllerCore.snapshot`, called from the service callbacks (the paper's mailbox
-  "orders"). They may take tens of milliseconds: planning a move (8-22 ms) or a stop
-  (~60 ms) happens here, never in the real-time step;
+  "orders"). They may take tens of milliseconds: planning a move or a stop happens here,
+  never in the real-time step (``test/benchmarks/bench_controller_core.py`` measures both);
 * the **real-time side** — :meth:`ControllerCore.step`, called once per control period by the
   loop thread (ros2_control's ``read() -> update() -> write()``). It never waits on a lock and
   never raises: every failure becomes mode FAULT with a zero command and ``enable = false``.
+  Its numerical work runs in compiled kernels (:mod:`h4_control.control_kernel`: the forward
+  recurrence, the cascade law, the state block); :meth:`ControllerCore.warm_up` compiles or
+  loads them before the loop starts. The benchmark above prints the step's cost and split.
 
 Hand-over: each kind of order (enable/disable, move, stop, gains) goes through its own
 :class:`~h4_control.mailbox.LatestValue` slot (the "swapped single slot" of ros2_control's
 ``RealtimeBuffer``); the step polls them with the non-blocking ``read_rt`` and sees an order
-as new by its sequence number. The step publishes a :class:`CoreSnapshot` every cycle
-through another slot with ``try_write``. Orders carry a global sequence number; the snapshot's
-``order_ack`` is the highest one the step has taken, so the executor knows when an order has
-reached the loop (``ControllerConfig.order_timeout`` > 0 makes the handlers wait for it; 0,
-for the offline simulation where the caller itself runs the steps, returns at once).
+as new by its sequence number. The step publishes a :class:`CoreSnapshot` every cycle by
+replacing one reference (atomic; a snapshot never changes once published). Orders carry a
+global sequence number; the snapshot's ``order_ack`` is the highest one the step has taken,
+so the executor knows when an order has reached the loop (``ControllerConfig.order_timeout``
+> 0 makes the handlers wait for it; 0, for the offline simulation where the caller itself
+runs the steps, returns at once).
 
 Modes (:class:`Mode`, the ``ControllerState.MODE_*`` values)::
 
@@ -73,7 +77,6 @@ cycle number jumps), so that trajectories follow real time and staleness counts 
 
 from __future__ import annotations
 
-import contextlib
 import math
 import threading
 import time
@@ -83,10 +86,12 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from h4_control import control_kernel as ck
 from h4_control.control_law import CascadeController, ControlStatus, Gains
 from h4_control.drive_model import DriveStatus
 from h4_control.dynamics import H4Dynamics, ScalarInverseDynamics
 from h4_control.errors import ParameterError
+from h4_control.jit import warm_up as run_warm_up
 from h4_control.mailbox import LatestValue
 from h4_control.planner import Limits, plan_move, plan_stop
 from h4_control.planning_errors import PlanningError
@@ -105,6 +110,8 @@ if TYPE_CHECKING:
 
 FK_STEP_TOLERANCE = 2e-4
 """Update size (m, rad) below which one step of the forward recurrence is taken as converged."""
+FK_MAX_ITER = 20
+"""Evaluation budget of the loop's forward recurrence (as ``H4Kinematics.forward``'s)."""
 
 __all__ = [
     "ControllerConfig",
@@ -131,6 +138,7 @@ _ENABLED = (Mode.IDLE, Mode.MOVING, Mode.HOLDING)
 _FAULT_BITS = (DriveStatus.WATCHDOG, DriveStatus.OVERTRAVEL, DriveStatus.BAD_COMMAND,
                DriveStatus.OVERSPEED)
 _ENABLED_BIT = int(DriveStatus.ENABLED)
+_I64 = np.dtype(np.int64)
 
 
 @dataclass(frozen=True)
@@ -263,17 +271,16 @@ class MoveResult(NamedTuple):
 class CoreSnapshot(NamedTuple):
     """The state written by the real-time step at the end of a cycle (``ControllerState``).
 
+    The seven 4-vectors of a cycle are the rows of one (7, 4) array, :attr:`block`, copied
+    once per cycle (the step's own block is reused); the properties :attr:`q`,
+    :attr:`q_desired`, :attr:`qd`, :attr:`qd_desired`, :attr:`x`, :attr:`x_desired` and
+    :attr:`voltage` are views of its rows. A snapshot never changes once written.
+
     Attributes:
         cycle: the cycle of this state (-1 before the first step).
         mode: the mode after this cycle.
-        q: measured joints (rad).
-        q_desired: joint setpoint of this cycle (rad); the hold setpoint in IDLE/HOLDING,
-            the measured joints in DISABLED/FAULT.
-        qd: estimated joint rates (rad/s).
-        qd_desired: joint rate setpoint (rad/s).
-        x: pose from the forward model of ``q``: x, y, z (m), theta (rad).
-        x_desired: pose setpoint (m, rad).
-        voltage: the command of this cycle (V).
+        block: (7, 4) rows q, q_desired, qd, qd_desired, x, x_desired, voltage (the
+            properties below), in the order and units of ``ControllerState``.
         lateness: wake-up time minus deadline of this cycle, as given to the step (s).
         compute_time: duration of the step (s).
         faults: active faults, human-readable (kept after a disable, cleared by an enable).
@@ -293,13 +300,7 @@ class CoreSnapshot(NamedTuple):
 
     cycle: int
     mode: Mode
-    q: FloatArray
-    q_desired: FloatArray
-    qd: FloatArray
-    qd_desired: FloatArray
-    x: FloatArray
-    x_desired: FloatArray
-    voltage: FloatArray
+    block: FloatArray
     lateness: float
     compute_time: float
     faults: tuple[str, ...]
@@ -314,13 +315,54 @@ class CoreSnapshot(NamedTuple):
     control_status: int = 0
     enable: bool = False
 
+    @property
+    def q(self) -> FloatArray:
+        """Measured joints (rad)."""
+        return self.block[ck.Q_ROW]
+
+    @property
+    def q_desired(self) -> FloatArray:
+        """Joint setpoint of this cycle (rad).
+
+        The hold setpoint in IDLE/HOLDING, the measured joints in DISABLED/FAULT.
+        """
+        return self.block[ck.Q_DESIRED_ROW]
+
+    @property
+    def qd(self) -> FloatArray:
+        """Estimated joint rates (rad/s)."""
+        return self.block[ck.QD_ROW]
+
+    @property
+    def qd_desired(self) -> FloatArray:
+        """Joint rate setpoint (rad/s)."""
+        return self.block[ck.QD_DESIRED_ROW]
+
+    @property
+    def x(self) -> FloatArray:
+        """Pose from the forward model of ``q``: x, y, z (m), theta (rad)."""
+        return self.block[ck.X_ROW]
+
+    @property
+    def x_desired(self) -> FloatArray:
+        """Pose setpoint (m, rad)."""
+        return self.block[ck.X_DESIRED_ROW]
+
+    @property
+    def voltage(self) -> FloatArray:
+        """The command of this cycle (V)."""
+        return self.block[ck.VOLTAGE_ROW]
+
 
 class _Track(NamedTuple):
-    """A trajectory prepared for the step: the table and its shifted reference columns."""
+    """A trajectory prepared for the step: the table and its rows as the step reads them.
+
+    ``rows[k]`` is the (5, 4) setpoint of row k: q, the shifted velocity and torque
+    feedforward, qd, x (:data:`h4_control.control_kernel.SETPOINT_ROWS`).
+    """
 
     table: SampledTrajectory
-    qd_ref: FloatArray
-    tau_ref: FloatArray
+    rows: FloatArray
     braking: bool
 
 
@@ -394,30 +436,44 @@ class ControllerCore:
         self._stop_slot: LatestValue[_StopOrder] = LatestValue()
         self._gains_slot: LatestValue[_GainsOrder] = LatestValue()
         self._posted = 0  # sequence number of the newest order written to a slot
-        nan4 = np.full(4, np.nan)
-        initial = CoreSnapshot(
-            cycle=-1, mode=Mode.DISABLED, q=nan4, q_desired=nan4, qd=nan4, qd_desired=nan4,
-            x=nan4, x_desired=nan4, voltage=np.zeros(4), lateness=0.0, compute_time=0.0,
-            faults=(), sample_age=-1)
-        self._snapshot_slot: LatestValue[CoreSnapshot] = LatestValue(initial)
+        block = np.full((ck.SNAPSHOT_ROWS, 4), np.nan)
+        block[ck.VOLTAGE_ROW] = 0.0
+        initial = CoreSnapshot(cycle=-1, mode=Mode.DISABLED, block=block, lateness=0.0,
+                               compute_time=0.0, faults=(), sample_age=-1)
+        # The step publishes each snapshot by replacing this one reference (atomic: a reader
+        # sees the previous snapshot or the new one, each complete and never changed).
         self.rt_last_snapshot = initial
         # --- real-time side (pre-allocated) ------------------------------------------------
         self.rt_ctl = CascadeController(
             cfg.gains, amplifier_gain=robot.motors.amplifier_gain,
             counts_per_rev=robot.motors.encoder_counts_per_rev, dt=cfg.period)
+        self._peak_error = self.rt_ctl.peak_error  # largest |q_ref - q| and its joint
         self.rt_mode = Mode.DISABLED
         self.rt_faults: list[str] = []
+        self._rt_faults_t: tuple[str, ...] = ()  # rt_faults as the snapshot shows them
         self.rt_cycle = -1
         self.rt_counts = np.zeros(4, dtype=np.int64)
         self.rt_have_sample = False
         self.rt_sample_cycle = -1
         self.rt_ctl_cycle = -1
         self.rt_bad_sample = ""
-        self.rt_q = np.full(4, np.nan)
-        self.rt_x = np.full(4, np.nan)
-        self.rt_x_guess = np.asarray(robot.kin.geometry.center_pose, dtype=np.float64).copy()
-        self.rt_x_prev = self.rt_x_guess.copy()
-        self.rt_fk_warm = False  # rt_x_prev is the previous sample's pose
+        # The cycle's state block (q, q_desired, qd, qd_desired, x, x_desired, voltage): the
+        # kernels write it in place; rt_q, rt_x and rt_voltage are views of its rows.
+        self._rt_block = initial.block.copy()
+        self.rt_q = self._rt_block[ck.Q_ROW]
+        self.rt_x = self._rt_block[ck.X_ROW]
+        self.rt_voltage = self._rt_block[ck.VOLTAGE_ROW]
+        # The forward model's state: next start, previous pose, last info, settings.
+        self._fk_geometry = ck.forward_geometry(robot.kin.geometry)
+        fk = self._fk = np.zeros(ck.FK_STATE_SIZE)
+        fk[0:4] = robot.kin.geometry.center_pose
+        fk[4:8] = fk[0:4]
+        fk[17] = self._rad_per_count
+        fk[18] = FK_STEP_TOLERANCE
+        fk[19] = FK_MAX_ITER
+        self.rt_x_guess = fk[0:4]
+        self.rt_x_prev = fk[4:8]
+        self._fk_info = fk[8:16]
         self.rt_fk_error = ""
         self.rt_status = 0
         self.rt_seen = {"enable": 0, "move": 0, "stop": 0, "gains": 0}
@@ -426,10 +482,16 @@ class ControllerCore:
         if cfg.overspeed_fault:
             mask |= int(DriveStatus.OVERSPEED)
         self._fault_mask = mask
+        self._status_mask = mask | _ENABLED_BIT  # fault bits and ENABLED: all fine = ENABLED
+        self._stale_limit = cfg.stale_limit
+        self._following_limit = cfg.following_error_limit
+        self._period = cfg.period
         self.rt_ack = 0
-        self.rt_hold_q = np.zeros(4)
-        self.rt_hold_x = np.zeros(4)
-        self.rt_hold_tau = np.zeros(4)
+        # The hold setpoint as setpoint rows (q, qd_ref = 0, tau_ff, qd = 0, x).
+        self.rt_hold = np.zeros((ck.SETPOINT_ROWS, 4))
+        self.rt_hold_q = self.rt_hold[0]
+        self.rt_hold_tau = self.rt_hold[2]
+        self.rt_hold_x = self.rt_hold[4]
         self.rt_hold_id = 0
         self.rt_track: _Track | None = None
         self.rt_track_id = 0
@@ -439,22 +501,49 @@ class ControllerCore:
         self.rt_low_left = 0
         self.rt_enable_seq = -1
         self.rt_drive_confirmed = False
-        self.rt_voltage = np.zeros(4)
         self.rt_enable = False
+        self._rt_command = ck.COMMAND_KEEP  # what _rt_publish does to the voltage row
         self.rt_control_status = ControlStatus.OK
         self._zeros = np.zeros(4)
-        self._err = np.zeros(4)
-        self._sp_q = self.rt_hold_q
-        self._sp_qd = self._zeros
-        self._sp_x = self.rt_hold_x
+        self._sp = self.rt_hold  # this cycle's setpoint rows, for the snapshot ...
+        self._sp_measured = True  # ... or the measurement (DISABLED, FAULT)
+
+    def warm_up(self) -> float:
+        """Compile the step's kernels, or load them from the cache, before the loop starts.
+
+        Runs each kernel once on scratch copies of the real-time state (nothing of this
+        core changes), with the argument types the step passes; without it the first
+        enabled cycles would compile (seconds on a fresh install).
+
+        Returns:
+            The seconds it took: the compile time on a first start, the cache load after.
+        """
+        gains = self.config.gains
+        motors = self.robot.motors
+        hold = self.rt_hold.copy()
+
+        def forward() -> None:
+            fk = self._fk.copy()
+            counts = self.rt_counts.copy()
+            ck.sample_pose(counts, counts, self._rt_block.copy(), fk, self._fk_geometry)
+
+        def law() -> None:
+            ctl = CascadeController(gains, amplifier_gain=motors.amplifier_gain,
+                                    counts_per_rev=motors.encoder_counts_per_rev,
+                                    dt=self.config.period)
+            ctl.step(np.zeros(4, dtype=np.int64), hold, self.config.period)
+
+        def publish() -> None:
+            law = np.zeros((ck.LAW_STATE_ROWS, 4))
+            ck.publish_rows(self._rt_block.copy(), hold, False, law, ck.COMMAND_LAW)
+
+        return run_warm_up(forward, law, publish)
 
     # ================================================================== executor side
 
     def snapshot(self) -> CoreSnapshot:
         """The latest state written by the real-time step (executor side)."""
-        value = self._snapshot_slot.read().value
-        assert value is not None
-        return value
+        return self.rt_last_snapshot
 
     @property
     def gains(self) -> Gains:
@@ -488,8 +577,9 @@ class ControllerCore:
     def _prepare(self, table: SampledTrajectory, braking: bool) -> _Track:
         cfg = self.config
         t = table.table
-        return _Track(table, _shifted(t.qd, cfg.velocity_lookahead),
-                      _shifted(t.tau_ff, cfg.feedforward_lookahead), braking)
+        rows = np.stack([t.q, _shifted(t.qd, cfg.velocity_lookahead),
+                         _shifted(t.tau_ff, cfg.feedforward_lookahead), t.qd, t.x], axis=1)
+        return _Track(table, np.ascontiguousarray(rows, dtype=np.float64), braking)
 
     def handle_move(self, target: Sequence[float], space: int, duration: float) -> MoveResult:
         """Plan a move from the hold setpoint and hand it to the loop, or refuse it.
@@ -742,9 +832,21 @@ class ControllerCore:
             self._rt_step(counts, drive_status, command_seq_echo, cycle)
         except Exception as err:
             self._rt_internal_fault(err)
-        with contextlib.suppress(Exception):  # a missed snapshot is written next cycle
-            self._rt_publish(lateness, t0)
-        return DriveOutput(self.rt_voltage.copy(), self.rt_enable, self.rt_cycle)
+        try:
+            voltage = self._rt_publish(lateness, t0)
+        except Exception:  # a missed snapshot is written next cycle; the command is not lost
+            voltage = self._rt_apply_command()
+        # tuple.__new__: the NamedTuple without its Python-level __new__ (every field given).
+        return _new_tuple(DriveOutput, (voltage, self.rt_enable, self.rt_cycle))
+
+    def _rt_apply_command(self) -> FloatArray:
+        """The voltage of this cycle's command, applied without the kernel (fallback)."""
+        if self._rt_command == ck.COMMAND_LAW:
+            self.rt_voltage[:] = self.rt_ctl.voltage
+        elif self._rt_command == ck.COMMAND_ZERO:
+            self.rt_voltage[:] = 0.0
+        self._rt_command = ck.COMMAND_KEEP
+        return self.rt_voltage.copy()
 
     def _rt_internal_fault(self, err: Exception) -> None:
         try:
@@ -752,11 +854,12 @@ class ControllerCore:
         except Exception:  # last resort: the safe command below, mode FAULT
             self.rt_mode = Mode.FAULT
         self.rt_voltage[:] = 0.0
+        self._rt_command = ck.COMMAND_ZERO
         self.rt_enable = False
 
-    def _rt_cycle_of(self, cycle: int) -> int:
+    def _rt_cycle_of(self, cycle: object) -> int:
         try:
-            c = int(cycle)
+            c = int(cycle)  # type: ignore[call-overload]
         except (TypeError, ValueError, OverflowError):
             c = self.rt_cycle + 1
         if c <= self.rt_cycle:
@@ -764,12 +867,22 @@ class ControllerCore:
         return c
 
     def _rt_read(self, counts: object) -> bool:
-        """Take a new encoder sample into ``rt_counts``/``rt_q``; False if none or invalid."""
+        """Take a new encoder sample into ``rt_counts``/``rt_q``/``rt_x``; False if none or invalid.
+
+        The forward model is one solve of the paper's recurrence per sample
+        (:func:`h4_control.control_kernel.sample_pose`): from the pose extrapolated from the
+        last two samples the update is at most ~1e-4 m (55 m/s^2 x 1 ms^2), and Newton's
+        quadratic convergence leaves an error of ~1e-8 m after it, far below the encoder
+        resolution (~3e-6 m at the nacelle). A larger update iterates on.
+        """
         if counts is None:
             return False
-        if (type(counts) is np.ndarray and counts.dtype == np.int64
-                and counts.shape == (4,)):
-            self.rt_counts[:] = counts
+        if type(counts) is np.ndarray and counts.dtype is _I64 and counts.shape == (4,):
+            if (flags := counts.flags).c_contiguous and flags.writeable:
+                sample = counts  # the kernel's own argument type: it copies it into rt_counts
+            else:  # another layout would compile another specialization of the kernel
+                self.rt_counts[:] = counts
+                sample = self.rt_counts
         else:
             try:
                 a = np.asarray(counts, dtype=np.float64)
@@ -781,37 +894,27 @@ class ControllerCore:
                 self.rt_bad_sample = f"invalid encoder sample {counts!r:.80}"
                 return False
             self.rt_counts[:] = a.astype(np.int64)
-        np.multiply(self.rt_counts, self._rad_per_count, out=self.rt_q)
-        try:
-            # The paper's recurrence, one step per sample: from the pose extrapolated from the
-            # last two samples the update is at most ~1e-4 m (55 m/s^2 x 1 ms^2), and Newton's
-            # quadratic convergence leaves an error of ~1e-8 m after it, far below the encoder
-            # resolution (~3e-6 m at the nacelle). A larger update iterates on.
-            x = self.kin.forward(self.rt_q, self.rt_x_guess, tol=FK_STEP_TOLERANCE)
-            if not math.isfinite(sum(x.tolist())):  # 4 floats: cheaper than np.isfinite
-                raise FloatingPointError("non-finite pose")
-            self.rt_x[:] = x
-            if not self.rt_fk_warm:
-                self.rt_x_prev[:] = x
-                self.rt_fk_warm = True
-            np.subtract(2.0 * x, self.rt_x_prev, out=self.rt_x_guess)
-            self.rt_x_prev[:] = x
-            self.rt_fk_error = ""
-        except (H4KinematicsError, FloatingPointError, ValueError, ArithmeticError) as err:
-            self.rt_x[:] = np.nan
-            self.rt_fk_warm = False
+            sample = self.rt_counts
+        status = ck.sample_pose(sample, self.rt_counts, self._rt_block, self._fk,
+                                self._fk_geometry)
+        if status:
+            why = ck.forward_message(status, self._fk_info, FK_STEP_TOLERANCE, FK_MAX_ITER)
             self.rt_fk_error = (f"forward model fails at the measured joints "
-                                f"{np.round(self.rt_q, 4).tolist()} rad: {err}")
+                                f"{np.round(self.rt_q, 4).tolist()} rad: {why}")
+        elif self.rt_fk_error:
+            self.rt_fk_error = ""
         return True
 
     def _rt_fault(self, reason: str) -> None:
         if reason not in self.rt_faults:
             self.rt_faults.append(reason)
+            self._rt_faults_t = tuple(self.rt_faults)
         self.rt_mode = Mode.FAULT
         self.rt_track = None
         self.rt_stop = None
         self.rt_ctl.zero()
         self.rt_voltage[:] = 0.0
+        self._rt_command = ck.COMMAND_ZERO
         self.rt_enable = False
 
     def _rt_take(self, slot: LatestValue, kind: str) -> object | None:  # type: ignore[type-arg]
@@ -858,6 +961,7 @@ class ControllerCore:
         if not self.rt_have_sample or age > self.config.stale_limit or self.rt_fk_error:
             return  # refused: the executor sees the mode unchanged
         self.rt_faults.clear()
+        self._rt_faults_t = ()
         self.rt_hold_q[:] = self.rt_q
         self.rt_hold_x[:] = self.rt_x
         try:
@@ -919,10 +1023,10 @@ class ControllerCore:
             self._rt_fault(f"drive reports the torque off (status 0x{status:02x}) while "
                            "enabled")
 
-    def _rt_setpoint(self, c: int) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        """This cycle's ``(q, qd_ref, tau_ff, x)`` and set ``_sp_qd`` for the snapshot."""
+    def _rt_setpoint(self, c: int) -> FloatArray:
+        """This cycle's setpoint rows (q, qd_ref, tau_ff, qd, x): a trajectory row or the hold."""
         track = self.rt_track
-        if self.rt_mode == Mode.MOVING and track is not None:
+        if self.rt_mode is Mode.MOVING and track is not None:
             stop = self.rt_stop
             if stop is not None and c >= stop.switch_cycle:
                 self.rt_stop = None
@@ -931,14 +1035,11 @@ class ControllerCore:
                     self.rt_track_id = stop.seq
                     self.rt_track_start = stop.switch_cycle
                     self.rt_track_end = stop.switch_cycle + stop.track.table.n - 1
-            table = track.table
             k = c - self.rt_track_start
-            last = table.n - 1
+            last = track.rows.shape[0] - 1
             if k < last:
-                t = table.table
-                self._sp_qd = t.qd[k]
-                return t.q[k], track.qd_ref[k], track.tau_ref[k], t.x[k]
-            t = table.table
+                return track.rows[k]  # type: ignore[no-any-return]
+            t = track.table.table
             self.rt_hold_q[:] = t.q[last]
             self.rt_hold_x[:] = t.x[last]
             self.rt_hold_tau[:] = t.tau_ff[last]
@@ -946,110 +1047,110 @@ class ControllerCore:
             self.rt_track = None
             self.rt_stop = None
             self.rt_mode = Mode.HOLDING
-        self._sp_qd = self._zeros
-        return self.rt_hold_q, self._zeros, self.rt_hold_tau, self.rt_hold_x
+        return self.rt_hold
 
     def _rt_step(self, counts: object, drive_status: object, echo_in: object,
-                 cycle: int) -> None:
-        cfg = self.config
-        c = self._rt_cycle_of(cycle)
+                 cycle: object) -> None:
+        c = cycle if type(cycle) is int and cycle > self.rt_cycle else self._rt_cycle_of(cycle)
         self.rt_cycle = c
         self.rt_bad_sample = ""
+        self._rt_command = ck.COMMAND_KEEP  # no new sample: the previous command is repeated
         new = self._rt_read(counts)
         if new:
             self.rt_have_sample = True
             self.rt_sample_cycle = c
-        try:
-            status = int(drive_status)  # type: ignore[call-overload]
-        except (TypeError, ValueError, OverflowError):
-            status = -1
-        try:
-            echo = int(echo_in)  # type: ignore[call-overload]
-        except (TypeError, ValueError, OverflowError):
-            echo = -1
+        if type(drive_status) is int:
+            status = drive_status
+        else:
+            try:
+                status = int(drive_status)  # type: ignore[call-overload]
+            except (TypeError, ValueError, OverflowError):
+                status = -1
+        if type(echo_in) is int:
+            echo = echo_in
+        else:
+            try:
+                echo = int(echo_in)  # type: ignore[call-overload]
+            except (TypeError, ValueError, OverflowError):
+                echo = -1
         if new:
             self.rt_status = status
-        self._rt_orders(c)
+        if self._posted != self.rt_posted_seen:
+            self._rt_orders(c)
         if self.rt_mode in _ENABLED:
             if status < 0 or status > 0xFF:
                 self._rt_fault(f"invalid drive status {drive_status!r:.40}")
+            elif (self.rt_drive_confirmed and not self.rt_bad_sample
+                  and c - self.rt_sample_cycle <= self._stale_limit
+                  and not (new and self.rt_fk_error)
+                  and status & self._status_mask == _ENABLED_BIT):
+                pass  # the usual cycle: none of the faults of _rt_check_faults
             else:
                 self._rt_check_faults(c, status, echo, new)
         if self.rt_mode not in _ENABLED:
             self.rt_ctl.zero()
-            self.rt_voltage[:] = 0.0
+            self._rt_command = ck.COMMAND_ZERO
             self.rt_enable = False
-            self._sp_q = self.rt_q
-            self._sp_qd = self._zeros
-            self._sp_x = self.rt_x
+            self._sp_measured = True
             return
+        self._sp_measured = False
         if self.rt_low_left > 0:
             self.rt_low_left -= 1
             if self.rt_low_left == 0:
                 self.rt_enable_seq = c + 1
-            self.rt_voltage[:] = 0.0
+            self._rt_command = ck.COMMAND_ZERO
             self.rt_enable = False
-            self._sp_q = self.rt_hold_q
-            self._sp_qd = self._zeros
-            self._sp_x = self.rt_hold_x
+            self._sp = self.rt_hold
             return
-        q_ref, qd_ref, tau_ff, x_ref = self._rt_setpoint(c)
-        self._sp_q = q_ref
-        self._sp_x = x_ref
+        self._sp = rows = self.rt_hold if self.rt_track is None else self._rt_setpoint(c)
         self.rt_enable = True
         if new:
-            dt = (c - self.rt_ctl_cycle) * cfg.period
+            dt = (c - self.rt_ctl_cycle) * self._period
             self.rt_ctl_cycle = c
-            status_law = self.rt_ctl.step(self.rt_counts, _LawSetpoint(q_ref, qd_ref, tau_ff),
-                                          dt)
+            status_law = self.rt_ctl.step(self.rt_counts, rows, dt)
             self.rt_control_status = status_law
             if status_law == ControlStatus.BAD_INPUT:
                 self._rt_fault("control law: non-finite measurement or setpoint")
                 return
-            err = self._err
-            np.subtract(q_ref, self.rt_q, out=err)
-            np.abs(err, out=err)
-            if err.max() > cfg.following_error_limit:
-                worst = int(np.argmax(err))
-                self._rt_fault(f"following error on joint {worst + 1}: {err[worst]:.4f} rad "
-                               f"> limit {cfg.following_error_limit:.4f} rad")
+            peak = self._peak_error  # [max |q_desired - q|, its joint], from the law
+            if peak[0] > self._following_limit:
+                limit = self._following_limit
+                self._rt_fault(f"following error on joint {int(peak[1]) + 1}: {peak[0]:.4f} "
+                               f"rad > limit {limit:.4f} rad")
                 return
-            self.rt_voltage[:] = self.rt_ctl.voltage
-        # else: no new sample, the previous command is repeated
+            self._rt_command = ck.COMMAND_LAW
 
-    def _rt_publish(self, lateness: float, t0: int) -> None:
+    def _rt_publish(self, lateness: object, t0: int) -> FloatArray:
+        """Write this cycle's snapshot; return the command's voltage (a row of its block)."""
         track = self.rt_track
-        snap = CoreSnapshot(
-            cycle=self.rt_cycle,
-            mode=self.rt_mode,
-            q=self.rt_q.copy(),
-            q_desired=np.array(self._sp_q, dtype=np.float64),
-            qd=self.rt_ctl.qd.copy(),
-            qd_desired=np.array(self._sp_qd, dtype=np.float64),
-            x=self.rt_x.copy(),
-            x_desired=np.array(self._sp_x, dtype=np.float64),
-            voltage=self.rt_voltage.copy(),
-            lateness=float(lateness) if isinstance(lateness, int | float) else math.nan,
-            compute_time=(time.perf_counter_ns() - t0) * 1e-9,
-            faults=tuple(self.rt_faults),
-            drive_status=self.rt_status,
-            sample_age=self.rt_cycle - self.rt_sample_cycle if self.rt_have_sample else -1,
-            order_ack=self.rt_ack,
-            trajectory_id=self.rt_track_id,
-            trajectory_start=self.rt_track_start,
-            trajectory_end=self.rt_track_end,
-            braking=track.braking if track is not None else False,
-            hold_id=self.rt_hold_id,
-            control_status=int(self.rt_control_status),
-            enable=self.rt_enable,
-        )
-        self.rt_last_snapshot = snap
-        self._snapshot_slot.try_write(snap)
+        ck.publish_rows(self._rt_block, self._sp, self._sp_measured, self.rt_ctl.state,
+                        self._rt_command)
+        self._rt_command = ck.COMMAND_KEEP
+        block = self._rt_block.copy()
+        self.rt_last_snapshot = _new_tuple(CoreSnapshot, (
+            self.rt_cycle,
+            self.rt_mode,
+            block,
+            lateness if type(lateness) is float else _seconds(lateness),
+            (time.perf_counter_ns() - t0) * 1e-9,
+            self._rt_faults_t,
+            self.rt_status,
+            self.rt_cycle - self.rt_sample_cycle if self.rt_have_sample else -1,
+            self.rt_ack,
+            self.rt_track_id,
+            self.rt_track_start,
+            self.rt_track_end,
+            track.braking if track is not None else False,
+            self.rt_hold_id,
+            int(self.rt_control_status),
+            self.rt_enable,
+        ))
+        return block[ck.VOLTAGE_ROW]  # type: ignore[no-any-return]
 
 
-class _LawSetpoint(NamedTuple):
-    """The part of a setpoint the control law reads (rad, rad/s, N·m)."""
+_new_tuple = tuple.__new__
 
-    q: FloatArray
-    qd: FloatArray
-    tau_ff: FloatArray
+
+def _seconds(value: object) -> float:
+    """A lateness given to the step as a float (s), NaN when it is not a number."""
+    return float(value) if isinstance(value, int | float) else math.nan

@@ -5,7 +5,9 @@ motors and the robot. It is pure (no ROS) and deterministic: the same calls give
 results bit for bit, so the same model drives the offline closed-loop simulation and the
 drive node. Usage: ``command(voltages, enable, seq, t)`` whenever a command arrives (it is
 held, like an analog input, until the next one), then ``step(dt)`` every cycle, which
-advances the plant by ``dt`` and returns the encoder sample.
+advances the plant by ``dt`` and returns the encoder sample. A real-time loop calls
+``warm_up()`` once before it starts, then ``tick(dt)`` instead of ``step``: the same advance,
+returning the status bits and leaving the counts in ``counts_out``, without allocating.
 
 Signal chain, per joint:
 
@@ -49,23 +51,26 @@ plus Baumgarte terms ``c' = c - 2 omega (Jx xd - Jq qd) + omega² phi / 2`` (``p
 also runs through parallel singularities. The step is velocity Verlet (kick-drift-kick,
 second order): ``v += h/2 a; p += h v; a = a(p, v + h/2 a); v += h/2 a``, the acceleration
 at the new position taken with the predicted velocity; one evaluation per substep plus one
-at the start of each tick, where the held command may change. Everything runs on plain
-Python floats with a hand-written 4x4 LDL^T solve: numpy costs about 1 µs per call on such
-small arrays, more than the arithmetic. The configuration terms (``w``, ``Jx``, ``Jq`` and
-the factors of ``S``) can be frozen for ``geometry_refresh`` substeps (default 1: never).
+at the start of each tick, where the held command may change. The arithmetic (the DAC, (S1),
+(S2), the integrator and the encoders) is stated once, in :mod:`h4_control.plant_kernel`,
+compiled with numba (:mod:`h4_control.jit`) over float64 arrays that hold the state and are
+updated in place; this class keeps the orchestration (watchdog, faults, brakes). The
+configuration terms (``w``, ``Jx``, ``Jq`` and the factors of ``S``) can be frozen for
+``geometry_refresh`` substeps (default 1: never).
 
-Accuracy and cost (``test/benchmarks/bench_drive_model.py``, the typical move driven open
-loop by its inverse-dynamics torques, 170 ms; one core of the 2-core development machine):
+Accuracy of the integrator (produced by ``test/benchmarks/bench_drive_model.py``: the typical
+move driven open loop by its inverse-dynamics torques, 170 ms, against a 200 kHz reference):
 
-    substeps/ms  refresh  max |q - q_ref|   max |x - x_ref|   cost per 1 ms tick
-        10          1        2.2e-07 rad       3.2e-08 m          124 µs  (default)
-        10          2        8.9e-05 rad       1.5e-05 m          101 µs
-        10          5        3.6e-04 rad       5.6e-05 m           83 µs
-        20          1        6.3e-08 rad       9.4e-09 m          229 µs
+    substeps/ms  refresh  max |q - q_ref|   max |x - x_ref|
+        10          1        2.2e-07 rad       3.2e-08 m     (default)
+        10          2        8.9e-05 rad       1.5e-05 m
+        10          5        3.6e-04 rad       5.6e-05 m
+        20          1        6.3e-08 rad       9.4e-09 m
 
-against a 200 kHz reference; freezing the geometry saves little time for a large loss of
-accuracy, hence the default. Energy drift in free fall (no friction, 150 ms, 1.8 J of kinetic
-energy gained): 1e-7 J at 10 kHz, a quarter of that at 20 kHz (``test_drive_model.py``).
+Freezing the geometry saves little time for a large loss of accuracy, hence the default; the
+same benchmark prints the cost of a tick. Energy drift in free fall (no friction, 150 ms,
+1.8 J of kinetic energy gained): 1e-7 J at 10 kHz, a quarter of that at 20 kHz
+(``test_drive_model.py``).
 """
 
 from __future__ import annotations
@@ -78,8 +83,10 @@ from typing import TYPE_CHECKING, NamedTuple, TypeAlias
 import numpy as np
 from numpy.typing import NDArray
 
+from h4_control import plant_kernel as pk
 from h4_control.dynamics import H4Dynamics, chain_constants
 from h4_control.errors import ParameterError
+from h4_control.jit import warm_up
 from h4_control.robot_params import PlantFactors, apply_plant_factors
 
 if TYPE_CHECKING:
@@ -192,6 +199,13 @@ class DriveSample(NamedTuple):
     torque: FloatArray
 
 
+_ENABLED = int(DriveStatus.ENABLED)
+_WATCHDOG = int(DriveStatus.WATCHDOG)
+_OVERTRAVEL = int(DriveStatus.OVERTRAVEL)
+_OVERSPEED = int(DriveStatus.OVERSPEED)
+_BAD_COMMAND = int(DriveStatus.BAD_COMMAND)
+
+
 class DriveModel:
     """The plant: DAC + amplifiers + DD motors + H4 dynamics with the true parameters + encoders.
 
@@ -199,6 +213,11 @@ class DriveModel:
         robot: the robot design (kinematics, nominal dynamics, motors).
         factors: true-versus-nominal factors (default :class:`PlantFactors`).
         config: drive settings (default :class:`DriveConfig`).
+
+    Attributes:
+        counts_out: encoder counts at the end of the last :meth:`tick` or :meth:`step` (or
+            at the :meth:`reset`), int64 (4,), written in place (one array for the model's
+            lifetime).
 
     Raises:
         ParameterError: a bad configuration.
@@ -216,6 +235,18 @@ class DriveModel:
         self.dynamics = H4Dynamics(robot.kin, self.true_params)
         """The true dynamics, for analysis and tests (energy, accelerations)."""
         self._setup_constants()
+        # The state and the kernels' buffers, used in place (rows are views of 2-D arrays).
+        self._state = np.zeros((4, 4))
+        self._q, self._qd, self._x, self._xd = self._state
+        self._out = np.zeros((3, 4))
+        self._qdd, self._xdd, self._torque_out = self._out
+        self._work = np.zeros((2, 4))
+        self._geo = np.zeros((4, pk.N_GEO))
+        self._ldl = np.zeros(pk.N_LDL)
+        self._stale = np.zeros(1, dtype=np.int64)
+        self._torque_cmd = np.zeros(4)
+        self._no_torque = np.zeros(4)
+        self.counts_out = np.zeros(4, dtype=np.int64)
         self.reset()
 
     # --- set-up --------------------------------------------------------------------------
@@ -225,48 +256,47 @@ class DriveModel:
         cfg = self.config
         dyn = self.dynamics
         cc = chain_constants(self.robot.kin)
-        self._l = cc.arm
-        self._l2 = cc.forearm * cc.forearm
-        self._g = dyn.g
-        self._inv_m = 1.0 / dyn.nacelle_mass
-        self._inv_i = 1.0 / float(dyn.mx[3])
-        bars = np.asarray(self.robot.kin.geometry.bar_joints, dtype=float).reshape(2, 3)
-        self._bars = tuple(tuple(float(v) for v in row) for row in bars)
-        chain_bar = [int(j) for j in np.asarray(self.robot.kin.geometry.chain_bar)]
         limits = motors.joint_limits
-        self._chains = tuple(
-            (
-                float(cc.p[i, 0]), float(cc.p[i, 1]), float(cc.p[i, 2]),
-                float(cc.cos_a[i]), float(cc.sin_a[i]),
-                float(cc.attach[i, 0]), float(cc.attach[i, 1]), float(cc.attach[i, 2]),
-                chain_bar[i],
-                1.0 / float(dyn.arm_inertia[i]),
-                self._g * float(dyn.arm_moment[i]),
-                float(dyn.viscous[i]), float(dyn.coulomb[i]),
-                limits[i][0] - cfg.stop_margin, limits[i][1] + cfg.stop_margin,
-            )
-            for i in range(4)
-        )
-        self._inv_vs = 1.0 / dyn.friction_velocity
-        self._peak_torque = motors.peak_torque
-        self._peak_speed = motors.peak_speed
-        self._fold_span = cfg.foldback_band * motors.peak_speed
-        self._gain = motors.amplifier_gain
-        self._v_limit = motors.voltage_limit
-        self._lsb = 2.0 * motors.voltage_limit / (1 << motors.dac_bits)
-        self._code_max = (1 << (motors.dac_bits - 1)) - 1
-        self._code_min = -(1 << (motors.dac_bits - 1))
-        self._counts_per_rad = motors.encoder_counts_per_rev / _TWO_PI
-        self._limits = tuple((float(lo), float(hi)) for lo, hi in limits)
+        chains = np.zeros((4, pk.N_CHAIN))
+        chains[:, pk.P_X:pk.P_Z + 1] = cc.p
+        chains[:, pk.COS_A] = cc.cos_a
+        chains[:, pk.SIN_A] = cc.sin_a
+        chains[:, pk.A_X:pk.A_Z + 1] = cc.attach
+        chains[:, pk.R_X:pk.R_Z + 1] = cc.bar
+        chains[:, pk.INV_IA] = 1.0 / np.asarray(dyn.arm_inertia, dtype=float)
+        chains[:, pk.G_MOMENT] = dyn.g * np.asarray(dyn.arm_moment, dtype=float)
+        chains[:, pk.VISCOUS] = dyn.viscous
+        chains[:, pk.COULOMB] = dyn.coulomb
+        chains[:, pk.STOP_LO] = [lo - cfg.stop_margin for lo, _ in limits]
+        chains[:, pk.STOP_HI] = [hi + cfg.stop_margin for _, hi in limits]
+        chains[:, pk.LIMIT_LO] = [lo for lo, _ in limits]
+        chains[:, pk.LIMIT_HI] = [hi for _, hi in limits]
+        self._chains = chains
+        consts = np.zeros(pk.N_CONST)
+        consts[pk.ARM] = cc.arm
+        consts[pk.FOREARM2] = cc.forearm * cc.forearm
+        consts[pk.GRAVITY] = dyn.g
+        consts[pk.INV_MASS] = 1.0 / dyn.nacelle_mass
+        consts[pk.INV_THETA] = 1.0 / float(dyn.mx[3])
+        consts[pk.INV_VS] = 1.0 / dyn.friction_velocity
+        consts[pk.PEAK_SPEED] = motors.peak_speed
+        consts[pk.FOLD_SPAN] = cfg.foldback_band * motors.peak_speed
+        consts[pk.K_STOP] = cfg.stop_stiffness
+        consts[pk.C_STOP] = cfg.stop_damping
+        consts[pk.TWO_OMEGA] = 2.0 * cfg.constraint_rate
+        consts[pk.HALF_OMEGA2] = 0.5 * cfg.constraint_rate**2
+        consts[pk.COUNTS_PER_RAD] = motors.encoder_counts_per_rev / _TWO_PI
+        consts[pk.V_LIMIT] = motors.voltage_limit
+        consts[pk.LSB] = 2.0 * motors.voltage_limit / (1 << motors.dac_bits)
+        consts[pk.CODE_MIN] = -(1 << (motors.dac_bits - 1))
+        consts[pk.CODE_MAX] = (1 << (motors.dac_bits - 1)) - 1
+        consts[pk.GAIN] = motors.amplifier_gain
+        consts[pk.PEAK_TORQUE] = motors.peak_torque
+        self._consts = consts
         self._watchdog_ns = round(cfg.watchdog_timeout * 1e9)
         self._max_substep = 1.0 / cfg.substep_rate
-        self._refresh = cfg.geometry_refresh
-        self._two_omega = 2.0 * cfg.constraint_rate
-        self._half_omega2 = 0.5 * cfg.constraint_rate**2
-        self._k_stop = cfg.stop_stiffness
-        self._c_stop = cfg.stop_damping
-        self._tp = [0.0, 0.0, 0.0, 0.0]
-        self._rhs = [0.0, 0.0, 0.0, 0.0]
+        self._refresh = int(cfg.geometry_refresh)
+        self._brake = bool(cfg.brake)
 
     def reset(
         self, q0: Sequence[float] | FloatArray | None = None,
@@ -291,22 +321,54 @@ class DriveModel:
             x = np.asarray(kin.forward(q, x_guess), dtype=float)
         qd = np.zeros(4) if qd0 is None else np.asarray(qd0, dtype=float).reshape(4)
         xd = self.dynamics.cartesian_rates(q, qd, np.zeros(4), x)[0]
-        self._q = [float(v) for v in q]
-        self._qd = [float(v) for v in qd]
-        self._x = [float(v) for v in x]
-        self._xd = [float(v) for v in xd]
+        self._q[:] = q
+        self._qd[:] = qd
+        self._x[:] = x
+        self._xd[:] = xd
         self._t_ns = 0
         self._last_command_ns = 0
         self._command_seq = 0
         self._enable = False
         self._prev_enable = False
-        self._latched = DriveStatus(0)
+        self._latched = 0
         self._overspeed = False
-        self._torque_cmd = [0.0, 0.0, 0.0, 0.0]
-        self._torque_out = [0.0, 0.0, 0.0, 0.0]
-        self._armed = [lo <= qi <= hi for qi, (lo, hi) in zip(self._q, self._limits, strict=True)]
-        self._stale = 0
-        self._geo: list[tuple[float, ...]] = []
+        self._torque_cmd.fill(0.0)
+        self._out.fill(0.0)
+        # The joints inside their range, which arms the over-travel check (the same kernel as
+        # every tick's, run as Python here so that making a model compiles nothing).
+        sensors = getattr(pk.sensors, "py_func", pk.sensors)
+        self._armed = sensors(self._q, self._chains, self._consts, self.counts_out)
+        self._stale[0] = self._refresh  # no configuration terms yet: refreshed when next used
+
+    def warm_up(self) -> tuple[float, bool]:
+        """Compile (first start) or load from the cache (later) the plant's kernels.
+
+        Runs each kernel once on a scratch copy of the state (the model is unchanged), with
+        the argument types of the hot path, so that no later call compiles.
+
+        Returns:
+            ``(seconds, compiled)``: the wall time taken, and whether a kernel was compiled
+            in this process rather than loaded from the cache.
+        """
+        before = pk.compiled_count()
+        seconds = warm_up(self._exercise_kernels)
+        return seconds, pk.compiled_count() > before
+
+    def _exercise_kernels(self) -> None:
+        """Call every kernel once on scratch arrays of the hot path's types."""
+        state = self._state.copy()
+        out = np.zeros_like(self._out)
+        tau = np.zeros(4)
+        geo = self._geo.copy()
+        ldl = self._ldl.copy()
+        stale = self._stale.copy()
+        counts = np.zeros_like(self.counts_out)
+        pk.dac(0.0, 0.0, 0.0, 0.0, self._consts, tau)
+        pk.substeps(1, self._max_substep, self._refresh, state, tau, self._chains, self._consts,
+                    geo, ldl, stale, out, np.zeros_like(self._work))
+        pk.evaluate(self._refresh, state[0], state[1], state[2], state[3], tau, self._chains,
+                    self._consts, geo, ldl, stale, out[0], out[1], out[2])
+        pk.sensors(state[0], self._chains, self._consts, counts)
 
     # --- inputs ----------------------------------------------------------------------------
 
@@ -324,35 +386,27 @@ class DriveModel:
         """
         self._last_command_ns = self._t_ns if t is None else round(t * 1e9)
         self._command_seq = int(seq)
+        enable = bool(enable)
         if enable and not self._prev_enable:
-            self._latched = DriveStatus(0)
-        self._prev_enable = bool(enable)
-        self._enable = bool(enable)
-        volts = self._valid_voltages(voltages)
-        if volts is None:
-            self._latched |= DriveStatus.BAD_COMMAND
-            self._torque_cmd = [0.0, 0.0, 0.0, 0.0]
-            return
-        torques = []
-        for v in volts:
-            code = min(max(round(v / self._lsb), self._code_min), self._code_max)
-            tau = self._gain * (code * self._lsb)
-            torques.append(min(max(tau, -self._peak_torque), self._peak_torque))
-        self._torque_cmd = torques
-
-    def _valid_voltages(self, voltages: Sequence[float] | FloatArray) -> list[float] | None:
-        """Return the voltages as 4 floats, or None when the command is malformed."""
+            self._latched = 0
+        self._prev_enable = enable
+        self._enable = enable
         try:
-            volts = [float(v) for v in voltages]
-        except (TypeError, ValueError):
-            return None
-        if len(volts) != 4:
-            return None
-        limit = self._v_limit
-        for v in volts:
-            if not (math.isfinite(v) and -limit <= v <= limit):
-                return None
-        return volts
+            v0, v1, v2, v3 = voltages
+            valid = pk.dac(float(v0), float(v1), float(v2), float(v3), self._consts,
+                           self._torque_cmd)
+        except (TypeError, ValueError, OverflowError):  # not four numbers
+            valid = False
+        if not valid:
+            self._latched |= _BAD_COMMAND
+            self._torque_cmd.fill(0.0)
+
+    def trip_watchdog(self) -> None:
+        """Latch WATCHDOG now: torque off until the enable false -> true sequence.
+
+        The lockstep drive calls it when no command answers its sample in wall-clock time.
+        """
+        self._latched |= _WATCHDOG
 
     # --- state -----------------------------------------------------------------------------
 
@@ -362,6 +416,11 @@ class DriveModel:
         return self._t_ns * 1e-9
 
     @property
+    def command_seq(self) -> int:
+        """Sequence number of the last command received."""
+        return self._command_seq
+
+    @property
     def torque_on(self) -> bool:
         """True while the amplifiers apply torque (enabled and no latched fault)."""
         return self._enable and not self._latched
@@ -369,21 +428,25 @@ class DriveModel:
     @property
     def status(self) -> DriveStatus:
         """Current status bits."""
+        return DriveStatus(self._status_bits())
+
+    def _status_bits(self) -> int:
         status = self._latched
-        if self.torque_on:
-            status |= DriveStatus.ENABLED
+        if self._enable and not status:
+            status |= _ENABLED
         if self._overspeed:
-            status |= DriveStatus.OVERSPEED
+            status |= _OVERSPEED
         return status
 
     def state(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """Return copies of the true ``(q, qd, x, xd)`` (rad, rad/s, m and rad, m/s and rad/s)."""
-        return (np.array(self._q), np.array(self._qd), np.array(self._x), np.array(self._xd))
+        return self._q.copy(), self._qd.copy(), self._x.copy(), self._xd.copy()
 
     def counts(self) -> NDArray[np.int64]:
         """Encoder counts of the current true angles, int64 (4,)."""
-        k = self._counts_per_rad
-        return np.array([math.floor(qi * k) for qi in self._q], dtype=np.int64)
+        counts = np.empty(4, dtype=np.int64)
+        pk.sensors(self._q, self._chains, self._consts, counts)
+        return counts
 
     # --- time ------------------------------------------------------------------------------
 
@@ -395,6 +458,33 @@ class DriveModel:
 
         Returns:
             The encoder sample at the end of the step (and the true state).
+
+        Raises:
+            ParameterError: ``dt`` is not a finite positive number.
+        """
+        status = self.tick(dt)
+        return DriveSample(
+            t=self._t_ns * 1e-9,
+            counts=self.counts_out.copy(),
+            command_seq=self._command_seq,
+            status=DriveStatus(status),
+            q=self._q.copy(),
+            qd=self._qd.copy(),
+            x=self._x.copy(),
+            torque=self._torque_out.copy(),
+        )
+
+    def tick(self, dt: float) -> int:
+        """Advance the plant by ``dt`` like :meth:`step`, for a real-time loop: no allocation.
+
+        The encoder counts are left in :attr:`counts_out`, the seq of the last command in
+        :attr:`command_seq`.
+
+        Args:
+            dt: time step (s), typically 1e-3.
+
+        Returns:
+            The status bits at the end of the step (an int of :class:`DriveStatus` bits).
 
         Raises:
             ParameterError: ``dt`` is not a finite positive number.
@@ -414,101 +504,33 @@ class DriveModel:
             dt_ns -= first_ns
         self._advance(dt_ns)
         self._check_faults()
-        return DriveSample(
-            t=self._t_ns * 1e-9,
-            counts=self.counts(),
-            command_seq=self._command_seq,
-            status=self.status,
-            q=np.array(self._q),
-            qd=np.array(self._qd),
-            x=np.array(self._x),
-            torque=np.array(self._torque_out),
-        )
+        return self._status_bits()
 
     def _advance(self, dt_ns: int) -> None:
         """Integrate ``dt_ns`` (ns) under the held command (brakes hold while torque is off)."""
         dt = dt_ns * 1e-9
         n = max(1, math.ceil(dt / self._max_substep - 1e-9))
-        if self.torque_on or not self.config.brake:
-            overspeed = self._overspeed
-            self._integrate(n, dt / n, self.torque_on)
-            self._overspeed |= overspeed
+        torque_on = self.torque_on
+        if torque_on or not self._brake:
+            if pk.substeps(n, dt / n, self._refresh, self._state,
+                           self._torque_cmd if torque_on else self._no_torque, self._chains,
+                           self._consts, self._geo, self._ldl, self._stale, self._out,
+                           self._work):
+                self._overspeed = True
         else:  # holding brakes engaged: at rest where the torque went off
-            self._qd = [0.0, 0.0, 0.0, 0.0]
-            self._xd = [0.0, 0.0, 0.0, 0.0]
-            self._torque_out = [0.0, 0.0, 0.0, 0.0]
+            self._qd.fill(0.0)
+            self._xd.fill(0.0)
+            self._torque_out.fill(0.0)
         self._t_ns += dt_ns
 
     def _check_faults(self) -> None:
-        """Latch the watchdog and over-travel faults at the end of a tick."""
+        """Sample the encoders; latch the watchdog and over-travel faults (end of a tick)."""
         if self._enable and self._t_ns - self._last_command_ns > self._watchdog_ns:
-            self._latched |= DriveStatus.WATCHDOG
-        for i, (lo, hi) in enumerate(self._limits):
-            inside = lo <= self._q[i] <= hi
-            if not inside and self._armed[i]:
-                self._latched |= DriveStatus.OVERTRAVEL
-            self._armed[i] = inside
-
-    def _refresh_geometry(self, q: list[float], pose: list[float]) -> None:
-        """Recompute the configuration terms and the LDL^T factors of S (equation (S1))."""
-        x, y, z, th = pose
-        l = self._l  # noqa: E741
-        ct = math.cos(th)
-        st = math.sin(th)
-        rot = [(ct * dx - st * dy, st * dx + ct * dy, dz) for dx, dy, dz in self._bars]
-        geo = []
-        for i in range(4):
-            px, py, pz, ca, sa, ax, ay, az, jb, _, gmom = self._chains[i][:11]
-            rx, ry, rz = rot[jb]
-            cq = math.cos(q[i])
-            sq = math.sin(q[i])
-            ex = cq * ca
-            ey = cq * sa
-            dex = -sq * ca
-            dey = -sq * sa
-            wx = px + l * ex - (x + rx + ax)
-            wy = py + l * ey - (y + ry + ay)
-            wz = pz - l * sq - (z + rz + az)
-            geo.append((
-                wx, wy, wz, rx * wy - ry * wx,                    # Jx row
-                l * (wx * dex + wy * dey - wz * cq),              # Jq_ii
-                dex, dey, -cq,                                    # de_i/dq_i
-                rx, ry,
-                wx * ex + wy * ey - wz * sq,                      # w.e
-                wx * rx + wy * ry,                                # w.r (xy)
-                wx * wx + wy * wy + wz * wz - self._l2,           # phi_i
-                gmom * cq,                                        # -gravity torque of arm
-            ))
-        self._geo = geo
-        im = self._inv_m
-        ii = self._inv_i
-        g0, g1, g2, g3 = geo
-
-        def s(a: tuple[float, ...], b: tuple[float, ...]) -> float:
-            return (a[0] * b[0] + a[1] * b[1] + a[2] * b[2]) * im + a[3] * b[3] * ii
-
-        ch = self._chains
-        s00 = s(g0, g0) + g0[4] * g0[4] * ch[0][9]
-        s11 = s(g1, g1) + g1[4] * g1[4] * ch[1][9]
-        s22 = s(g2, g2) + g2[4] * g2[4] * ch[2][9]
-        s33 = s(g3, g3) + g3[4] * g3[4] * ch[3][9]
-        s10 = s(g1, g0)
-        s20 = s(g2, g0)
-        s30 = s(g3, g0)
-        s21 = s(g2, g1)
-        s31 = s(g3, g1)
-        s32 = s(g3, g2)
-        d0 = s00
-        l10 = s10 / d0
-        l20 = s20 / d0
-        l30 = s30 / d0
-        d1 = s11 - l10 * l10 * d0
-        l21 = (s21 - l20 * l10 * d0) / d1
-        l31 = (s31 - l30 * l10 * d0) / d1
-        d2 = s22 - l20 * l20 * d0 - l21 * l21 * d1
-        l32 = (s32 - l30 * l20 * d0 - l31 * l21 * d1) / d2
-        d3 = s33 - l30 * l30 * d0 - l31 * l31 * d1 - l32 * l32 * d2
-        self._ldl = (l10, l20, l30, l21, l31, l32, 1.0 / d0, 1.0 / d1, 1.0 / d2, 1.0 / d3)
+            self._latched |= _WATCHDOG
+        inside = pk.sensors(self._q, self._chains, self._consts, self.counts_out)
+        if self._armed & ~inside:  # a joint left its range (bits: joints)
+            self._latched |= _OVERTRAVEL
+        self._armed = inside
 
     def accelerations(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Accelerations of the true plant at the current state under the held command.
@@ -517,128 +539,9 @@ class DriveModel:
             ``(qdd, xdd, torque)``: joint accelerations (rad/s²), nacelle accelerations
             (m/s², rad/s²) and the motor torques after fold-back (N·m).
         """
-        qdd = [0.0, 0.0, 0.0, 0.0]
-        tau_cmd = self._torque_cmd if self.torque_on else [0.0, 0.0, 0.0, 0.0]
-        xdd = self._accel(self._q, self._qd, self._x, self._xd, tau_cmd, qdd)
-        return np.array(qdd), np.array(xdd), np.array(self._torque_out)
-
-    def _integrate(self, n: int, h: float, torque_on: bool) -> None:
-        """Take ``n`` velocity-Verlet substeps of ``h`` seconds (equations (S1), (S2)).
-
-        Kick-drift-kick: ``v += h/2 a; p += h v; a = a(p, v + h/2 a); v += h/2 a``, the
-        acceleration at the new position taken with the predicted velocity, one evaluation
-        per substep (plus one at the start of the tick, where the command may change).
-        """
-        q = self._q
-        qd = self._qd
-        x = self._x
-        xd = self._xd
-        tau_cmd = self._torque_cmd if torque_on else [0.0, 0.0, 0.0, 0.0]
-        half = 0.5 * h
-        qdd = [0.0, 0.0, 0.0, 0.0]
-        vq = [0.0, 0.0, 0.0, 0.0]
-        pq = [0.0, 0.0, 0.0, 0.0]
-        px = [0.0, 0.0, 0.0, 0.0]
-        accel = self._accel
-        self._overspeed = False
-        a0, a1, a2, a3 = accel(q, qd, x, xd, tau_cmd, qdd)
-        for _ in range(n):
-            for i in range(4):
-                v = qd[i] + half * qdd[i]
-                vq[i] = v
-                q[i] += h * v
-                pq[i] = v + half * qdd[i]
-            v0 = xd[0] + half * a0
-            v1 = xd[1] + half * a1
-            v2 = xd[2] + half * a2
-            v3 = xd[3] + half * a3
-            x[0] += h * v0
-            x[1] += h * v1
-            x[2] += h * v2
-            x[3] += h * v3
-            px[0] = v0 + half * a0
-            px[1] = v1 + half * a1
-            px[2] = v2 + half * a2
-            px[3] = v3 + half * a3
-            self._stale += 1
-            a0, a1, a2, a3 = accel(q, pq, x, px, tau_cmd, qdd)
-            for i in range(4):
-                qd[i] = vq[i] + half * qdd[i]
-            xd[0] = v0 + half * a0
-            xd[1] = v1 + half * a1
-            xd[2] = v2 + half * a2
-            xd[3] = v3 + half * a3
-
-    def _accel(
-        self, q: list[float], qd: list[float], x: list[float], xd: list[float],
-        tau_cmd: list[float], qdd: list[float],
-    ) -> tuple[float, float, float, float]:
-        """Solve (S1), (S2) at ``(q, qd, x, xd)``: fill ``qdd`` and return ``xdd``.
-
-        Also records the motor torques after fold-back and the overspeed flag.
-        """
-        if self._stale >= self._refresh or not self._geo:
-            self._refresh_geometry(q, x)
-            self._stale = 0
-        geo = self._geo
-        chains = self._chains
-        l = self._l  # noqa: E741
-        peak = self._peak_speed
-        k_stop = self._k_stop
-        c_stop = self._c_stop
-        two_omega = self._two_omega
-        half_omega2 = self._half_omega2
-        inv_vs = self._inv_vs
-        g = self._g
-        tau_out = self._torque_out
-        tp = self._tp
-        rhs = self._rhs
-        vx, vy, vz, thd = xd
-        for i in range(4):
-            w = qd[i]
-            ch = chains[i]
-            gi = geo[i]
-            tau = tau_cmd[i]
-            speed = abs(w)
-            if speed > peak:
-                self._overspeed = True
-                if tau * w > 0.0:
-                    tau *= max(0.0, 1.0 - (speed - peak) / self._fold_span)
-            tau_out[i] = tau
-            total = tau + gi[13] - ch[11] * w - ch[12] * math.tanh(w * inv_vs)
-            qi = q[i]
-            if k_stop > 0.0:
-                if qi < ch[13]:
-                    total += max(0.0, k_stop * (ch[13] - qi) - c_stop * w)
-                elif qi > ch[14]:
-                    total -= max(0.0, k_stop * (qi - ch[14]) + c_stop * w)
-            tp[i] = total
-            wx, wy, wz, kk, jq, dex, dey, dez, rx, ry, we, wr, phi = gi[:13]
-            lw = l * w
-            wdx = lw * dex - vx + thd * ry
-            wdy = lw * dey - vy - thd * rx
-            wdz = lw * dez - vz
-            c = wdx * wdx + wdy * wdy + wdz * wdz - lw * w * we + thd * thd * wr
-            ev = wx * vx + wy * vy + wz * vz + kk * thd - jq * w
-            rhs[i] = jq * total * ch[9] + c - two_omega * ev + half_omega2 * phi + wz * g
-        l10, l20, l30, l21, l31, l32, i0, i1, i2, i3 = self._ldl
-        y0 = rhs[0]
-        y1 = rhs[1] - l10 * y0
-        y2 = rhs[2] - l20 * y0 - l21 * y1
-        y3 = rhs[3] - l30 * y0 - l31 * y1 - l32 * y2
-        m3 = y3 * i3
-        m2 = y2 * i2 - l32 * m3
-        m1 = y1 * i1 - l21 * m2 - l31 * m3
-        m0 = y0 * i0 - l10 * m1 - l20 * m2 - l30 * m3
-        g0, g1, g2, g3 = geo
-        qdd[0] = (tp[0] - m0 * g0[4]) * chains[0][9]
-        qdd[1] = (tp[1] - m1 * g1[4]) * chains[1][9]
-        qdd[2] = (tp[2] - m2 * g2[4]) * chains[2][9]
-        qdd[3] = (tp[3] - m3 * g3[4]) * chains[3][9]
-        im = self._inv_m
-        return (
-            (m0 * g0[0] + m1 * g1[0] + m2 * g2[0] + m3 * g3[0]) * im,
-            (m0 * g0[1] + m1 * g1[1] + m2 * g2[1] + m3 * g3[1]) * im,
-            (m0 * g0[2] + m1 * g1[2] + m2 * g2[2] + m3 * g3[2]) * im - g,
-            (m0 * g0[3] + m1 * g1[3] + m2 * g2[3] + m3 * g3[3]) * self._inv_i,
-        )
+        tau_cmd = self._torque_cmd if self.torque_on else self._no_torque
+        if pk.evaluate(self._refresh, self._q, self._qd, self._x, self._xd, tau_cmd,
+                       self._chains, self._consts, self._geo, self._ldl, self._stale,
+                       self._qdd, self._xdd, self._torque_out):
+            self._overspeed = True
+        return self._qdd.copy(), self._xdd.copy(), self._torque_out.copy()

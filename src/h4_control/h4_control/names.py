@@ -23,6 +23,7 @@ LOOP_STATS = 'loop_stats'  # h4_interfaces/msg/LoopStats, 1 Hz
 JOINT_STATES = '/joint_states'  # sensor_msgs/msg/JointState, 100 Hz
 NACELLE_POSE = 'nacelle_pose'  # geometry_msgs/msg/PoseStamped, 100 Hz
 DIAGNOSTICS = '/diagnostics'  # diagnostic_msgs/msg/DiagnosticArray, 1 Hz
+CLOCK = '/clock'  # rosgraph_msgs/msg/Clock, drive -> all, 1 kHz (lockstep clock only)
 
 # Services of the controller (the paper's mailbox).
 MOVE = 'move'  # h4_interfaces/srv/Move

@@ -76,6 +76,7 @@ from typing import NamedTuple
 import numpy as np
 
 __all__ = [
+    "CycleSplit",
     "LoopStats",
     "RtLoop",
     "aligned_start_ns",
@@ -84,6 +85,7 @@ __all__ = [
     "set_cpu_affinity",
     "set_fifo_priority",
     "summarize",
+    "thread_os_name",
 ]
 
 _NS = 1_000_000_000
@@ -91,6 +93,7 @@ _MAX_SLEEP_CHUNK_NS = 50_000_000
 _MCL_CURRENT = 1
 _MCL_FUTURE = 2
 _PR_SET_TIMERSLACK = 29
+_PR_SET_NAME = 15
 
 Logger = Callable[[str], object]
 Callback = Callable[[int, int], object]
@@ -285,6 +288,22 @@ def _set_timer_slack_ns(slack_ns: int) -> None:
         libc.prctl(_PR_SET_TIMERSLACK, ctypes.c_ulong(slack_ns), 0, 0, 0)
 
 
+def thread_os_name(name: str) -> str:
+    """The kernel name (``/proc/PID/task/TID/comm``, 15 bytes) of the loop thread ``name``.
+
+    >>> thread_os_name("controller")
+    'rt-controller'
+    """
+    return f"rt-{name}".encode()[:15].decode(errors="ignore")
+
+
+def _set_thread_os_name(name: str) -> None:
+    """Name the calling thread for ``top -H``, ``ps -L`` and ``/proc`` (PR_SET_NAME)."""
+    libc = _libc()
+    if libc is not None and hasattr(libc, "prctl"):
+        libc.prctl(_PR_SET_NAME, ctypes.c_char_p(thread_os_name(name).encode()), 0, 0, 0)
+
+
 class _GcGuard:
     """Process-wide collector state shared by every running loop (reference counted)."""
 
@@ -318,7 +337,8 @@ class RtLoop:
     Args:
         callback: ``callback(cycle, deadline_ns)``, called once per cycle; must return quickly.
         period: cycle period (s), e.g. 0.001 for 1 kHz.
-        name: thread name, also used in log lines.
+        name: thread name, also used in log lines; the kernel sees it as ``rt-<name>``
+            (:func:`thread_os_name`), so `top -H` and `/proc` show the loop thread.
         logger: called with one line of text for set-up reports, overrun warnings (at most
             once a second) and a callback exception; None = silent.
         priority: SCHED_FIFO priority of the loop thread; 0 = keep the default policy.
@@ -332,6 +352,11 @@ class RtLoop:
             last CPU); None = no affinity.
         cpu_latency: hold the CPUs' wake-up latency under this (µs) while the loop runs
             (:func:`request_cpu_latency`); None = leave the power management alone.
+        trigger: event mode (the lockstep clock): instead of waiting for deadlines, the loop
+            calls ``trigger(timeout)`` (s), which blocks until the cycle's input is there and
+            returns True, or returns False after ``timeout`` (``period`` is then the longest
+            wait, and the loop checks for a stop). The callback's ``deadline_ns`` is the
+            wake-up time; lateness is 0 and there are no overruns.
 
     Raises:
         ValueError: on a non-positive period or window, a negative spin window or priority,
@@ -360,6 +385,7 @@ class RtLoop:
         window: int = 1000,
         cpu: int | None = None,
         cpu_latency: int | None = None,
+        trigger: Callable[[float], bool] | None = None,
     ) -> None:
         if not (period > 0.0 and np.isfinite(period)):
             raise ValueError(f"period {period} s must be positive and finite")
@@ -374,6 +400,7 @@ class RtLoop:
         if switch_interval is not None and not switch_interval > 0.0:
             raise ValueError(f"switch interval {switch_interval} s must be positive")
         self._callback = callback
+        self._trigger = trigger
         self.cpu = cpu
         self.cpu_latency = cpu_latency
         self._latency_fd: int | None = None
@@ -525,6 +552,7 @@ class RtLoop:
     def _setup(self) -> None:
         report = self.setup_report
         self.native_id = threading.get_native_id()
+        _set_thread_os_name(self.name)
         _set_timer_slack_ns(1)
         if self.priority > 0:
             why = set_fifo_priority(self.priority, self.native_id)
@@ -565,11 +593,43 @@ class RtLoop:
         for line in self.setup_report:
             self._log(f"rt_loop '{self.name}': {line}")
         try:
-            self._loop()
+            if self._trigger is None:
+                self._loop()
+            else:
+                self._loop_triggered(self._trigger)
         finally:
             if self._switch_interval is not None:
                 sys.setswitchinterval(old_interval)
             self._teardown()
+
+    def _loop_triggered(self, trigger: Callable[[float], bool]) -> None:
+        clock = time.monotonic_ns
+        callback = self._callback
+        timeout = self.period
+        collect = self.gc_mode == "slack"
+        thresholds = gc.get_threshold()
+        compute = self._rt_compute
+        window = self._window
+        cycle = 0
+        while not self._stop_requested:
+            if not trigger(timeout):
+                continue
+            wake = clock()
+            try:
+                callback(cycle, wake)
+            except Exception as err:  # reported, then the loop stops
+                self.exception = err
+                self._log(f"rt_loop '{self.name}': callback raised {type(err).__name__}: "
+                          f"{err}; loop stopped")
+                return
+            i = cycle % window
+            self.last_compute = compute[i] = (clock() - wake) / _NS
+            self._rt_lateness[i] = 0.0
+            cycle += 1
+            self._rt_cycles = cycle
+            if collect and gc.get_count()[0] > thresholds[0]:
+                gc.collect(0)
+                self._rt_gc_collections += 1
 
     def _loop(self) -> None:
         # Locals for speed: this is the hot path.
@@ -640,3 +700,51 @@ class RtLoop:
                         generation = 2 if counts[2] > thresholds[2] else 1
                     gc.collect(generation)
                     self._rt_gc_collections += 1
+
+
+class CycleSplit:
+    """Where a cycle's time goes: the time of each named part, summed over a window.
+
+    The loop thread calls :meth:`begin` at the start of a cycle and :meth:`lap` at the end of
+    each part; another thread calls :meth:`take` (once a second, say) for the mean cost of
+    each part per cycle since the previous :meth:`take`. About 0.1 µs per lap.
+
+    >>> split = CycleSplit(("take", "step"))
+    >>> split.begin(); split.lap(0); split.lap(1); split.end_cycle()
+    >>> sorted(split.take()) == ["step", "take"]
+    True
+    """
+
+    def __init__(self, parts: tuple[str, ...]) -> None:
+        self.parts = parts
+        self._sums = [0] * len(parts)
+        self._cycles = 0
+        self._t = 0
+
+    def begin(self) -> None:
+        """Start timing a cycle (loop thread)."""
+        self._t = time.perf_counter_ns()
+
+    def lap(self, part: int) -> None:
+        """End part number ``part`` of this cycle (loop thread)."""
+        now = time.perf_counter_ns()
+        self._sums[part] += now - self._t
+        self._t = now
+
+    def end_cycle(self) -> None:
+        """Count the cycle (loop thread)."""
+        self._cycles += 1
+
+    def take(self) -> dict[str, float]:
+        """Mean time of each part per cycle since the last call (s); starts a new window.
+
+        A lap that races the swap lands in one window or the other; nothing blocks.
+        """
+        sums, self._sums = self._sums, [0] * len(self.parts)
+        cycles, self._cycles = self._cycles, 0
+        return {name: total / max(cycles, 1) * 1e-9 for name, total in zip(self.parts, sums,
+                                                                           strict=True)}
+
+    def text(self) -> str:
+        """:meth:`take` as ``"take 2.1, step 12.3"`` (µs), for a diagnostics value."""
+        return ", ".join(f"{name} {t * 1e6:.1f}" for name, t in self.take().items())

@@ -10,3 +10,5 @@ float64 lateness_max      # s, over the last window
 float64 compute_p50       # s, time spent in the cycle's work
 float64 compute_p99       # s
 float64 compute_max       # s
+string clock              # "realtime" (the drive follows the wall clock) or "lockstep" (it owns time)
+float64 real_time_factor  # simulated seconds per wall second over the last window (realtime: ~1)

@@ -1,9 +1,10 @@
 """Reading a recorded h4 run: the bag's topics as numpy arrays, one series per message type.
 
 :func:`read_bag` opens a rosbag2 bag (MCAP or SQLite, any directory ``ros2 bag`` or the
-``recorder`` node wrote) with rosbags' :class:`~rosbags.highlevel.AnyReader`, which registers
-the message definitions the bag embeds, and returns the ControllerState, EncoderCounts,
-DriveCommand and LoopStats series it finds; a topic the bag lacks gives ``None``.
+``recorder`` node wrote; :func:`~.bagdir.open_bag` says what is wrong with one that is not
+whole) and returns the ControllerState, EncoderCounts, DriveCommand and LoopStats series it
+finds; a topic the bag lacks gives ``None``. The message definitions are the ones the bag
+embeds. MCAP bags are decoded in bulk (:mod:`.cdr`): no Python call per message.
 
 Times: ``t`` (s) is each message's header stamp (the publisher's clock; the bag's log time
 where a stamp is zero), counted from a single origin ``t0_ns`` shared by every series: the
@@ -12,15 +13,23 @@ first ControllerState stamp when there is one, else the earliest stamp of the ba
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
-from h4_control.analysis.errors import BagError, MissingTopicError
+from h4_control.analysis.bagdir import BagDirectory, open_bag
+from h4_control.analysis.cdr import decode_fixed, fixed_layout
+from h4_control.analysis.errors import BagError, EmptyBagError, MissingTopicError
+from h4_control.analysis.mcapfile import McapFile
 
 if TYPE_CHECKING:
-    from collections.abc import Callable, Mapping
+    from collections.abc import Mapping
+
+    from rosbags.typesys.store import Typestore
+
+    from h4_control.analysis.mcapfile import ChannelRecords
 
 __all__ = [
     "BagData",
@@ -107,62 +116,29 @@ class BagData(NamedTuple):
     encoders: EncoderSeries | None
     commands: CommandSeries | None
     loop_stats: LoopStatsSeries | None
+    files: tuple[Path, ...] = ()  # the storage files read
 
 
-def _stamp_ns(msg: Any) -> int:
-    return int(msg.stamp.sec) * 1_000_000_000 + int(msg.stamp.nanosec)
-
-
-def _vec(msgs: list[Any], field: str, dtype: Any = np.float64) -> np.ndarray:
-    return np.array([getattr(m, field) for m in msgs], dtype=dtype)
-
-
-def _mat(msgs: list[Any], field: str, dtype: Any = np.float64) -> np.ndarray:
-    if not msgs:
-        return np.zeros((0, 4), dtype=dtype)
-    return np.stack([np.asarray(getattr(m, field), dtype=dtype) for m in msgs])
-
-
-_BUILDERS: dict[str, tuple[str, Callable[[list[Any]], dict[str, np.ndarray]]]] = {
-    STATE_TOPIC: (
-        STATE_TYPE,
-        lambda m: {
-            'cycle': _vec(m, 'cycle', np.uint64),
-            'mode': _vec(m, 'mode', np.uint8),
-            **{f: _mat(m, f) for f in ('q', 'q_desired', 'qd', 'qd_desired', 'x',
-                                       'x_desired', 'voltage')},
-            'lateness': _vec(m, 'lateness'),
-            'compute_time': _vec(m, 'compute_time'),
-        },
-    ),
-    ENCODERS_TOPIC: (
-        ENCODERS_TYPE,
-        lambda m: {
-            'seq': _vec(m, 'seq', np.uint64),
-            'counts': _mat(m, 'counts', np.int64),
-            'command_seq': _vec(m, 'command_seq', np.uint64),
-            'status': _vec(m, 'status', np.uint8),
-        },
-    ),
-    COMMAND_TOPIC: (
-        COMMAND_TYPE,
-        lambda m: {
-            'seq': _vec(m, 'seq', np.uint64),
-            'voltage': _mat(m, 'voltage'),
-            'enable': _vec(m, 'enable', bool),
-        },
-    ),
-    LOOP_STATS_TOPIC: (
-        LOOP_STATS_TYPE,
-        lambda m: {
-            'cycles': _vec(m, 'cycles', np.uint64),
-            'overruns': _vec(m, 'overruns', np.uint64),
-            **{f: _vec(m, f) for f in ('period', 'lateness_p50', 'lateness_p99',
-                                       'lateness_max', 'compute_p50', 'compute_p99',
-                                       'compute_max')},
-        },
-    ),
+# Per topic: the expected type and the fields of its series (name -> dtype), in order.
+_FIELDS: dict[str, tuple[str, dict[str, Any]]] = {
+    STATE_TOPIC: (STATE_TYPE, {
+        'cycle': np.uint64, 'mode': np.uint8,
+        **dict.fromkeys(('q', 'q_desired', 'qd', 'qd_desired', 'x', 'x_desired', 'voltage'),
+                        np.float64),
+        'lateness': np.float64, 'compute_time': np.float64,
+    }),
+    ENCODERS_TOPIC: (ENCODERS_TYPE, {
+        'seq': np.uint64, 'counts': np.int64, 'command_seq': np.uint64, 'status': np.uint8,
+    }),
+    COMMAND_TOPIC: (COMMAND_TYPE, {'seq': np.uint64, 'voltage': np.float64, 'enable': bool}),
+    LOOP_STATS_TOPIC: (LOOP_STATS_TYPE, {
+        'cycles': np.uint64, 'overruns': np.uint64,
+        **dict.fromkeys(('period', 'lateness_p50', 'lateness_p99', 'lateness_max',
+                         'compute_p50', 'compute_p99', 'compute_max'), np.float64),
+    }),
 }
+_MATRIX_FIELDS = frozenset({'q', 'q_desired', 'qd', 'qd_desired', 'x', 'x_desired', 'voltage',
+                            'counts'})
 _SERIES = {
     STATE_TOPIC: StateSeries,
     ENCODERS_TOPIC: EncoderSeries,
@@ -171,8 +147,145 @@ _SERIES = {
 }
 
 
+class _Part(NamedTuple):
+    """Messages of one topic from one file: stamps (or log times), log times, columns."""
+
+    stamp_ns: np.ndarray  # (N,) int64
+    columns: dict[str, np.ndarray]
+
+
+def _columns_from_records(records: np.ndarray, fields: Mapping[str, Any]) -> dict[str, np.ndarray]:
+    return {f: np.asarray(records[f], dtype=dt) for f, dt in fields.items()}
+
+
+def _columns_from_messages(msgs: list[Any], fields: Mapping[str, Any]) -> dict[str, np.ndarray]:
+    out = {}
+    for f, dt in fields.items():
+        if f in _MATRIX_FIELDS:
+            out[f] = (np.stack([np.asarray(getattr(m, f), dtype=dt) for m in msgs]) if msgs
+                      else np.zeros((0, 4), dtype=dt))
+        else:
+            out[f] = np.array([getattr(m, f) for m in msgs], dtype=dt)
+    return out
+
+
+def _stamps(sec: np.ndarray, nanosec: np.ndarray, log_ns: np.ndarray) -> np.ndarray:
+    """Header stamps (ns since the epoch), the log time where a stamp is zero."""
+    stamp = sec.astype(np.int64) * 1_000_000_000 + nanosec.astype(np.int64)
+    return np.where(stamp != 0, stamp, log_ns.astype(np.int64))
+
+
+def _check_type(path: Path, topic: str, msgtype: str) -> None:
+    expected = _FIELDS[topic][0]
+    if msgtype != expected:
+        msg = f'{topic} in {path} has type {msgtype}, expected {expected}'
+        raise BagError(msg)
+
+
+@functools.lru_cache(maxsize=64)
+def _parsed_definition(name: str, text: bytes) -> dict[str, Any]:
+    """The types of a ``ros2msg`` schema (parsed once per definition: parsing is slow)."""
+    from rosbags.typesys import get_types_from_msg
+
+    return dict(get_types_from_msg(text.decode(), name))
+
+
+def _read_mcap(
+    bag: BagDirectory,
+) -> tuple[dict[str, list[_Part]], dict[str, tuple[str, int]], int, int]:
+    """The h4 topics of an MCAP bag, decoded in bulk where the type has a fixed layout."""
+    from rosbags.typesys import Stores, get_typestore
+
+    parts: dict[str, list[_Part]] = {t: [] for t in _FIELDS}
+    topics: dict[str, tuple[str, int]] = {}
+    start, end = 2**63, 0
+    for file in bag.files:
+        with McapFile(file) as mcap:
+            counts = mcap.counts()
+            stats = mcap.statistics
+            if stats is not None and stats.message_count:
+                start = min(start, stats.message_start_time)
+                end = max(end, stats.message_end_time)
+            wanted: dict[int, str] = {}
+            for cid, channel in mcap.channels.items():
+                schema = mcap.schemas.get(channel.schema_id)
+                msgtype = schema.name if schema is not None else '?'
+                old = topics.get(channel.topic, (msgtype, 0))
+                topics[channel.topic] = (old[0], old[1] + counts.get(cid, 0))
+                if channel.topic in _FIELDS:
+                    _check_type(bag.path, channel.topic, msgtype)
+                    wanted[cid] = channel.topic
+            if not wanted:
+                continue
+            typestore = get_typestore(Stores.EMPTY)
+            for cid in wanted:
+                schema = mcap.schemas[mcap.channels[cid].schema_id]
+                typestore.register(_parsed_definition(schema.name, schema.data))
+            for cid, found in mcap.channel_records(wanted).items():
+                topic = wanted[cid]
+                msgtype, fields = _FIELDS[topic]
+                parts[topic].append(_decode(typestore, msgtype, fields, found))
+    return parts, topics, (start if end else 0), end
+
+
+def _decode(typestore: Typestore, msgtype: str, fields: Mapping[str, Any],
+            found: ChannelRecords) -> _Part:
+    """Decode one channel's messages: in bulk (fixed layout), else one by one (rosbags)."""
+    layout = fixed_layout(typestore, msgtype)
+    records = None
+    if layout is not None and isinstance(found.data, np.ndarray):
+        records = decode_fixed(found.data, layout)
+    if records is not None:
+        stamp = _stamps(records['stamp.sec'], records['stamp.nanosec'], found.log_time)
+        return _Part(stamp, _columns_from_records(records, fields))
+    rows = found.data if isinstance(found.data, list) else [bytes(r) for r in found.data]
+    msgs = [typestore.deserialize_cdr(raw, msgtype) for raw in rows]
+    sec = np.array([m.stamp.sec for m in msgs], dtype=np.int64)
+    nsec = np.array([m.stamp.nanosec for m in msgs], dtype=np.int64)
+    return _Part(_stamps(sec, nsec, found.log_time), _columns_from_messages(msgs, fields))
+
+
+def _read_rosbags(
+    bag: BagDirectory,
+) -> tuple[dict[str, list[_Part]], dict[str, tuple[str, int]], int, int]:
+    """The h4 topics of any bag rosbags reads (SQLite 3 storage), one message at a time."""
+    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.rosbag2 import ReaderError
+
+    collected: dict[str, list[tuple[int, Any]]] = {t: [] for t in _FIELDS}
+    try:
+        with AnyReader([bag.path]) as reader:
+            topics = {name: (info.msgtype or '?', info.msgcount)
+                      for name, info in reader.topics.items()}
+            for topic, (msgtype, _) in topics.items():
+                if topic in _FIELDS:
+                    _check_type(bag.path, topic, msgtype)
+            wanted = [c for c in reader.connections if c.topic in _FIELDS]
+            for connection, log_ns, raw in reader.messages(connections=wanted):
+                collected[connection.topic].append(
+                    (log_ns, reader.deserialize(raw, connection.msgtype)))
+            start = reader.start_time if reader.message_count else 0
+            end = reader.end_time - 1 if reader.message_count else 0
+    except (AnyReaderError, ReaderError) as err:
+        msg = f'cannot read the bag {str(bag.path)!r}: {err}'
+        raise BagError(msg) from None
+    parts: dict[str, list[_Part]] = {}
+    for topic, items in collected.items():
+        msgs = [m for _, m in items]
+        log = np.array([t for t, _ in items], dtype=np.int64)
+        sec = np.array([m.stamp.sec for m in msgs], dtype=np.int64)
+        nsec = np.array([m.stamp.nanosec for m in msgs], dtype=np.int64)
+        parts[topic] = [_Part(_stamps(sec, nsec, log),
+                              _columns_from_messages(msgs, _FIELDS[topic][1]))]
+    return parts, topics, start, end
+
+
 def read_bag(path: Path | str) -> BagData:
     """Read the h4 topics of a bag into numpy arrays.
+
+    MCAP bags are read with :class:`~.mcapfile.McapFile` and their fixed-size messages
+    decoded in bulk (:mod:`.cdr`, with the definitions the bag embeds); other storage
+    (SQLite 3) through rosbags' ``AnyReader``. Both give the same arrays.
 
     Args:
         path: the bag directory (``metadata.yaml`` and its storage files).
@@ -183,64 +296,49 @@ def read_bag(path: Path | str) -> BagData:
     Raises:
         BagError: ``path`` is not a directory, not a rosbag2 bag, or cannot be decoded; a
             known topic recorded with an unexpected message type.
+        IncompleteBagError: the recording did not finish (no metadata, a file cut short):
+            the message says to run ``h4 bag recover``.
     """
-    from rosbags.highlevel import AnyReader, AnyReaderError
-    from rosbags.rosbag2 import ReaderError
-
-    path = Path(path)
-    if not path.exists():
-        msg = f'bag {str(path)!r} not found'
-        raise BagError(msg)
-    if not path.is_dir() or not (path / 'metadata.yaml').is_file():
-        msg = f'{str(path)!r} is not a rosbag2 bag (a directory with metadata.yaml)'
-        raise BagError(msg)
-
-    collected: dict[str, list[tuple[int, Any]]] = {t: [] for t in _BUILDERS}
-    try:
-        with AnyReader([path]) as reader:
-            topics = {name: (info.msgtype or '?', info.msgcount)
-                      for name, info in reader.topics.items()}
-            for topic, (msgtype, _) in topics.items():
-                if topic in _BUILDERS and msgtype != _BUILDERS[topic][0]:
-                    msg = (f'{topic} in {path} has type {msgtype}, '
-                           f'expected {_BUILDERS[topic][0]}')
-                    raise BagError(msg)
-            wanted = [c for c in reader.connections if c.topic in _BUILDERS]
-            for connection, log_ns, raw in reader.messages(connections=wanted):
-                msg_obj = reader.deserialize(raw, connection.msgtype)
-                stamp = _stamp_ns(msg_obj)
-                collected[connection.topic].append((stamp or log_ns, msg_obj))
-            duration = reader.duration * 1e-9 if reader.message_count else 0.0
-            bag_start = reader.start_time if reader.message_count else 0
-    except (AnyReaderError, ReaderError) as err:
-        msg = f'cannot read the bag {str(path)!r}: {err}'
-        raise BagError(msg) from None
-
-    for items in collected.values():
-        items.sort(key=lambda item: item[0])
-    firsts = [items[0][0] for items in collected.values() if items]
-    if collected[STATE_TOPIC]:
-        t0_ns = collected[STATE_TOPIC][0][0]
+    bag = open_bag(path)
+    if bag.info.storage_identifier == 'mcap':
+        parts, topics, start, end = _read_mcap(bag)
     else:
-        t0_ns = min(firsts) if firsts else bag_start
+        parts, topics, start, end = _read_rosbags(bag)
+
+    joined: dict[str, _Part] = {}
+    for topic, found in parts.items():
+        if not found:
+            continue
+        stamp = np.concatenate([p.stamp_ns for p in found])
+        order = np.argsort(stamp, kind='stable')
+        columns = {f: np.concatenate([p.columns[f] for p in found])[order]
+                   for f in found[0].columns}
+        joined[topic] = _Part(stamp[order], columns)
+    if STATE_TOPIC in joined and joined[STATE_TOPIC].stamp_ns.size:
+        t0_ns = int(joined[STATE_TOPIC].stamp_ns[0])
+    else:
+        firsts = [int(p.stamp_ns[0]) for p in joined.values() if p.stamp_ns.size]
+        t0_ns = min(firsts) if firsts else start
 
     series: dict[str, Any] = {}
-    for topic, items in collected.items():
-        if not items and topic not in topics:
-            series[topic] = None
+    for topic in _FIELDS:
+        part = joined.get(topic)
+        if part is None:
+            series[topic] = None if topic not in topics else _SERIES[topic](
+                t=np.zeros(0), **_columns_from_messages([], _FIELDS[topic][1]))
             continue
-        msgs = [m for _, m in items]
-        t = (np.array([s for s, _ in items], dtype=np.int64) - t0_ns) * 1e-9
-        series[topic] = _SERIES[topic](t=t, **_BUILDERS[topic][1](msgs))
+        t = (part.stamp_ns - t0_ns) * 1e-9
+        series[topic] = _SERIES[topic](t=t, **part.columns)
     return BagData(
-        path=path,
+        path=bag.path,
         t0_ns=int(t0_ns),
-        duration=duration,
+        duration=(end - start) * 1e-9 if end else 0.0,
         topics=topics,
         state=series[STATE_TOPIC],
         encoders=series[ENCODERS_TOPIC],
         commands=series[COMMAND_TOPIC],
         loop_stats=series[LOOP_STATS_TOPIC],
+        files=bag.files,
     )
 
 
@@ -248,8 +346,15 @@ def require_state(data: BagData) -> StateSeries:
     """Return the ControllerState series of ``data``.
 
     Raises:
+        EmptyBagError: the bag holds no message at all.
         MissingTopicError: the bag has no ``/h4/state`` messages.
     """
+    if not any(n for _, n in data.topics.values()):
+        files = ', '.join(str(f) for f in data.files) or str(data.path)
+        msg = (f'bag {data.path} is empty: {files} holds no messages '
+               f'({len(data.topics)} topic(s) declared): the recording stopped before anything '
+               'was published; record again while the graph runs')
+        raise EmptyBagError(msg)
     if data.state is None or data.state.t.size == 0:
         present = ', '.join(sorted(data.topics)) or 'no topics'
         msg = (f'bag {data.path} has no {STATE_TOPIC} messages ({present}): record the '

@@ -47,7 +47,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(exc.code or 0)
 
     from h4_control.analysis.bag import read_bag
-    from h4_control.analysis.report import analyze, moves_table, write_report
+    from h4_control.analysis.report import (
+        analyze,
+        loss_text,
+        moves_table,
+        summary,
+        write_report,
+    )
 
     out = args.out if args.out is not None else args.bag / 'analysis'
     try:
@@ -67,6 +73,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(moves_table(analysis.moves))
     else:
         print('no move recorded (the controller never was in MODE_MOVING)')
+    for seq in summary(analysis)['sequences'].values():
+        print(f'{seq["topic"]}: {loss_text(seq)}')
     print(f'figures and summary written to {files.directory}')
     return 0
 

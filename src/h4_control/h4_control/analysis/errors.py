@@ -12,7 +12,12 @@ __all__ = [
     "AnalysisError",
     "BagError",
     "BagExistsError",
+    "EmptyBagError",
+    "IncompleteBagError",
+    "IncompleteMcapError",
+    "McapFormatError",
     "MissingTopicError",
+    "PlaybackError",
     "RecordingError",
     "UnknownTypeError",
 ]
@@ -40,3 +45,29 @@ class BagError(AnalysisError, ValueError):
 
 class MissingTopicError(BagError):
     """The bag lacks a topic the analysis needs (``/h4/state``)."""
+
+
+class EmptyBagError(BagError):
+    """A bag that holds no message at all."""
+
+
+class IncompleteBagError(BagError):
+    """A bag whose recording did not finish: no ``metadata.yaml``, or a file cut short.
+
+    The message names the file and says to run ``h4 bag recover DIR``.
+    """
+
+
+class McapFormatError(BagError):
+    """A file that is not a readable MCAP file; the message names the file and the offset."""
+
+
+class IncompleteMcapError(McapFormatError):
+    """An MCAP file that stops before its footer: its complete records can be recovered.
+
+    The writer was killed, the disk filled up or a copy was cut short (``h4 bag recover``).
+    """
+
+
+class PlaybackError(AnalysisError, ValueError):
+    """A bag that cannot be played as asked: bad rate, offset or topic selection."""

@@ -1,15 +1,22 @@
 """Writing a rosbag2 bag from a stream of serialized messages, off the caller's thread.
 
 :class:`BagSink` is the core of the ``recorder`` node, free of ROS: the node hands it each
-message as received (CDR bytes, untouched) with its receive time, and a writer thread feeds
-them to rosbags' rosbag2 writer with the MCAP storage plugin. The caller only appends to a
-queue, so a subscription callback never waits on the disk; :meth:`BagSink.close` drains the
-queue, writes the MCAP summary and ``metadata.yaml``, and reports, per topic, how many
-messages were received and how many were written.
+message as received (CDR bytes, untouched) with its receive and send times, and a writer
+thread writes them into an MCAP file (:class:`~h4_control.analysis.mcapfile.McapWriter`). The
+caller only appends to a queue, so taking messages never waits on the disk;
+:meth:`BagSink.close` drains the queue, writes the MCAP summary and ``metadata.yaml``, and
+reports, per topic, how many messages were received and how many were written.
 
-The bag is a rosbag2 directory: ``metadata.yaml`` (format version 9) and ``<name>_0.mcap``
-(the name ``ros2 bag record`` gives its first file), each topic's message definition embedded
-as a ``ros2msg`` schema. :class:`TopicSelection` decides which topics of the graph to record.
+Crash safety: the writer closes a chunk and hands it to the kernel ``flush_period`` (default
+50 ms) after its first message at the latest, so a recorder killed with SIGKILL leaves every
+message older than that on disk (``h4 bag recover`` rebuilds the index and the
+``metadata.yaml`` the killed process never wrote). The ``custom_data`` is written into the
+MCAP file when it is created, so a recovered bag keeps it too.
+
+The bag is a rosbag2 directory: ``metadata.yaml`` (format version 9, ``ros_distro: jazzy``)
+and ``<name>_0.mcap`` (the name ``ros2 bag record`` gives its first file), each topic's
+message definition embedded as a ``ros2msg`` schema. :class:`TopicSelection` decides which
+topics of the graph to record.
 """
 
 from __future__ import annotations
@@ -18,21 +25,30 @@ import fnmatch
 import queue
 import threading
 import time
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import TYPE_CHECKING, NamedTuple
 
-from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
-from rosbags.rosbag2.storage_mcap import McapWriter
-
 from h4_control.analysis.errors import BagExistsError, RecordingError
+from h4_control.analysis.mcapfile import McapWriter
+from h4_control.analysis.metadata import (
+    BagInfo,
+    FileInfo,
+    TopicInfo,
+    qos_yaml,
+    ros_distro,
+    serialized_metadata,
+    write_metadata,
+)
 
 if TYPE_CHECKING:
     from collections.abc import Iterable, Mapping, Sequence
 
-    from rosbags.interfaces import Connection, Qos
-    from rosbags.rosbag2.enums import CompressionMode
+    from rosbags.interfaces import Qos
 
 __all__ = [
+    "CUSTOM_DATA_RECORD",
+    "DEFAULT_FLUSH_PERIOD",
     "DEFAULT_TOPICS",
     "BagSink",
     "SinkReport",
@@ -43,6 +59,17 @@ __all__ = [
 # Every topic of the h4 namespace, plus the two ROS-wide ones the controller publishes.
 DEFAULT_TOPICS = ('/h4/*', '/joint_states', '/diagnostics')
 _GLOB_CHARS = frozenset('*?[')
+DEFAULT_FLUSH_PERIOD = 0.05  # s, longest time a received message waits before it is on disk
+CHUNK_SIZE = 1 << 20  # bytes of messages after which a chunk is written at once
+CUSTOM_DATA_RECORD = 'h4_custom_data'  # MCAP metadata record holding the bag's custom_data
+
+
+def writer_name() -> str:
+    """The writing library, as ``custom_data`` names it (``h4_control <version>``)."""
+    try:
+        return f'h4_control {version("h4_control")}'
+    except PackageNotFoundError:
+        return 'h4_control (source tree)'
 
 
 class TopicSelection:
@@ -102,6 +129,8 @@ class SinkReport(NamedTuple):
     path: Path  # the bag directory
     topics: tuple[TopicCount, ...]
     error: str | None  # the first write error, None when every message was written
+    bytes_written: int = 0  # size of the MCAP file
+    chunks: int = 0  # chunks written
 
     @property
     def received(self) -> int:
@@ -117,24 +146,6 @@ class SinkReport(NamedTuple):
     def complete(self) -> bool:
         """Whether every message received was written and the bag closed without error."""
         return self.error is None and all(t.received == t.written for t in self.topics)
-
-
-class _McapWriter0(McapWriter):
-    """rosbags' MCAP storage, with the file named ``<bag>_0.mcap`` as rosbag2 names it."""
-
-    def __init__(self, path: Path, compression: CompressionMode) -> None:
-        super().__init__(path, compression)
-        self.bio.close()  # the MCAP magic and header are written: move them to the new name
-        target = path / f'{path.name}_0.mcap'
-        self.path = self.path.rename(target)
-        self.bio = target.open('r+b')
-        self.bio.seek(0, 2)
-
-
-class _Rosbag2Writer(Writer):
-    """rosbags' rosbag2 writer using :class:`_McapWriter0` for MCAP."""
-
-    STORAGE_PLUGINS = {**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: _McapWriter0}  # noqa: RUF012
 
 
 class _NewTopic(NamedTuple):
@@ -155,42 +166,59 @@ class BagSink:
 
     Args:
         path: the bag directory to create (its parents are created too).
-        custom_data: key/value strings stored in ``metadata.yaml`` (``custom_data``).
+        custom_data: key/value strings stored in ``metadata.yaml`` (``custom_data``), with
+            ``writer`` (the library) added.
+        flush_period: longest time a message waits in memory before its chunk is written
+            (s); 0 = chunks are written when full (``CHUNK_SIZE``) and at the end only.
+        chunk_size: bytes of messages after which a chunk is written at once.
 
     Raises:
         BagExistsError: ``path`` exists already (a bag is never overwritten).
-        RecordingError: the directory or the MCAP file cannot be created.
+        RecordingError: the directory or the MCAP file cannot be created, or a bad argument.
     """
 
-    def __init__(self, path: Path | str, *, custom_data: Mapping[str, str] | None = None) -> None:
+    def __init__(
+        self,
+        path: Path | str,
+        *,
+        custom_data: Mapping[str, str] | None = None,
+        flush_period: float = DEFAULT_FLUSH_PERIOD,
+        chunk_size: int = CHUNK_SIZE,
+    ) -> None:
         self.path = Path(path)
+        if not flush_period >= 0.0:
+            msg = f'flush_period {flush_period} s: must be >= 0 s (0 = only when chunks fill)'
+            raise RecordingError(msg)
         if self.path.exists():
             msg = (
                 f'output {str(self.path)!r} exists already: a recording never overwrites a bag;'
                 ' choose another output or remove it'
             )
             raise BagExistsError(msg)
-        self._writer = _Rosbag2Writer(
-            self.path, version=Writer.VERSION_LATEST, storage_plugin=StoragePlugin.MCAP
-        )
-        for key, value in (custom_data or {}).items():
-            self._writer.set_custom_data(key, value)
+        self.custom_data = {**(custom_data or {}), 'writer': writer_name()}
+        self.file_name = f'{self.path.name}_0.mcap'
         try:
-            self._writer.open()
-        except WriterError as err:
-            raise BagExistsError(str(err)) from None
+            self.path.mkdir(parents=True)
+        except FileExistsError:
+            msg = f'output {str(self.path)!r} exists already: a recording never overwrites a bag'
+            raise BagExistsError(msg) from None
         except OSError as err:
             msg = f'cannot create the bag {str(self.path)!r}: {err.strerror or err}'
             raise RecordingError(msg) from None
+        self._writer = McapWriter(
+            self.path / self.file_name, library=writer_name(), chunk_size=chunk_size,
+            flush_period=flush_period, metadata={CUSTOM_DATA_RECORD: self.custom_data})
         self._opened_ns = time.time_ns()
         self._queue: queue.SimpleQueue[object] = queue.SimpleQueue()
         self._lock = threading.Lock()
         self._types: dict[str, str] = {}
         self._received: dict[str, int] = {}
-        self._written: dict[str, int] = {}
+        self._topics: dict[str, _NewTopic] = {}
+        self._channels: dict[str, int] = {}  # topic -> MCAP channel id (writer thread)
         self._closed = False
         self._error: str | None = None
         self._report: SinkReport | None = None
+        self._extra: dict[str, str] = {}
         self._thread = threading.Thread(target=self._run, name='h4-bag-writer', daemon=True)
         self._thread.start()
 
@@ -224,37 +252,60 @@ class BagSink:
                 raise RecordingError(msg)
             self._types[topic] = msgtype
             self._received[topic] = 0
-            self._written[topic] = 0
-            self._queue.put(_NewTopic(topic, msgtype, msgdef, type_hash, tuple(qos)))
+            item = _NewTopic(topic, msgtype, msgdef, type_hash, tuple(qos))
+            self._topics[topic] = item
+            self._queue.put(item)
 
-    def put(self, topic: str, timestamp: int, data: bytes | memoryview) -> bool:
+    def put(self, topic: str, timestamp: int, data: bytes,
+            publish_time: int | None = None) -> bool:
         """Queue one serialized message; never blocks on I/O.
 
         Args:
             topic: a topic declared with :meth:`add_topic`.
             timestamp: receive time (ns since the epoch), the bag's log time.
             data: the CDR-serialized message, as received.
+            publish_time: send time (ns since the epoch), the MCAP publish time; default
+                ``timestamp``.
 
         Returns:
             False when the sink is closed (the message is not counted), else True.
         """
+        return self.put_many(topic, [data], [timestamp],
+                             None if publish_time is None else [publish_time])
+
+    def put_many(self, topic: str, datas: list[bytes], timestamps: list[int],
+                 publish_times: list[int] | None = None) -> bool:
+        """Queue messages of one topic, in the order received; never blocks on I/O.
+
+        Args:
+            topic: a topic declared with :meth:`add_topic`.
+            datas: the CDR-serialized messages, as received.
+            timestamps: their receive times (ns since the epoch), the bag's log times.
+            publish_times: their send times (ns since the epoch); default ``timestamps``.
+
+        Returns:
+            False when the sink is closed (the messages are not counted), else True.
+        """
         with self._lock:
             if self._closed:
                 return False
-            self._received[topic] += 1
-            self._queue.put((topic, timestamp, data))
+            self._received[topic] += len(datas)
+            self._queue.put((topic, datas, timestamps, publish_times))
         return True
 
     def counts(self) -> tuple[int, int, int]:
         """Return ``(received, written, queued)`` message totals so far."""
         with self._lock:
             received = sum(self._received.values())
-        written = sum(self._written.values())
-        return received, written, self._queue.qsize()
+        return received, self._writer.stats().messages, self._queue.qsize()
 
     # --- closing -----------------------------------------------------------------------------
-    def close(self) -> SinkReport:
+    def close(self, custom_data: Mapping[str, str] | None = None) -> SinkReport:
         """Stop accepting messages, write every queued one, close the bag; idempotent.
+
+        Args:
+            custom_data: more ``custom_data`` entries for ``metadata.yaml`` (e.g. counts the
+                caller only knows at the end).
 
         Returns:
             The per-topic counts and the first error met, if any.
@@ -262,53 +313,100 @@ class BagSink:
         with self._lock:
             if not self._closed:
                 self._closed = True
+                self._extra = dict(custom_data or {})
                 self._queue.put(_STOP)
         self._thread.join()
         if self._report is None:
+            written = self._written_counts()
             topics = tuple(
-                TopicCount(t, self._types[t], self._received[t], self._written[t])
+                TopicCount(t, self._types[t], self._received[t], written.get(t, 0))
                 for t in self._types
             )
-            self._report = SinkReport(self.path, topics, self._error)
+            stats = self._writer.stats()
+            self._report = SinkReport(self.path, topics, self._error, stats.bytes_written,
+                                      stats.chunks)
         return self._report
 
     # --- writer thread -------------------------------------------------------------------
+    def _written_counts(self) -> dict[str, int]:
+        counts = self._writer.channel_counts()
+        return {t: counts.get(cid, 0) for t, cid in self._channels.items()}
+
     def _run(self) -> None:
-        connections: dict[str, Connection] = {}
         writer = self._writer
+        get = self._queue.get
+        channels = self._channels
+        schemas: dict[str, int] = {}
         while True:
-            item = self._queue.get()
+            wait = writer.time_to_flush()
+            try:
+                item = get() if wait is None else get(timeout=wait)
+            except queue.Empty:
+                self._flush_if_due()
+                continue
             if item is _STOP:
                 break
             if self._error is not None:
                 continue  # keep draining; the report says what was lost
             try:
-                if isinstance(item, _NewTopic):
-                    connections[item.topic] = writer.add_connection(
-                        item.topic,
-                        item.msgtype,
-                        msgdef=item.msgdef,
-                        rihs01=item.type_hash,
-                        offered_qos_profiles=list(item.qos),
-                    )
-                else:
-                    topic, timestamp, data = item  # type: ignore[misc]
-                    writer.write(connections[topic], timestamp, data)
-                    self._written[topic] += 1
+                if type(item) is tuple:
+                    topic, datas, timestamps, publish_times = item
+                    writer.write_many(channels[topic], datas, timestamps, publish_times)
+                elif isinstance(item, _NewTopic):
+                    sid = schemas.get(item.msgtype)
+                    if sid is None:
+                        sid = schemas[item.msgtype] = writer.add_schema(
+                            item.msgtype, 'ros2msg', item.msgdef.encode())
+                    channels[item.topic] = writer.add_channel(sid, item.topic, 'cdr', {
+                        'offered_qos_profiles': qos_yaml(item.qos),
+                        'topic_type_hash': item.type_hash,
+                    })
+                writer.flush_if_due()
             except Exception as err:  # a full disk, a bad definition: report, do not die
                 self._error = f'writing {self.path}: {type(err).__name__}: {err}'
         self._finish()
 
+    def _flush_if_due(self) -> None:
+        if self._error is not None:
+            return
+        try:
+            self._writer.flush_if_due()
+        except Exception as err:
+            self._error = f'writing {self.path}: {type(err).__name__}: {err}'
+
+    def bag_info(self) -> BagInfo:
+        """The ``metadata.yaml`` content of what is written so far."""
+        stats = self._writer.stats()
+        written = self._written_counts()
+        if stats.messages:
+            start, duration = stats.message_start_time, stats.message_end_time - \
+                stats.message_start_time
+        else:  # an empty bag starts and ends when it was opened (not at the epoch)
+            start, duration = self._opened_ns, 0
+        topics = tuple(
+            TopicInfo(t.topic, t.msgtype, 'cdr', t.qos, t.type_hash, written.get(t.topic, 0))
+            for t in self._topics.values() if t.topic in self._channels
+        )
+        return BagInfo(
+            storage_identifier='mcap',
+            relative_file_paths=(self.file_name,),
+            starting_time=start,
+            duration=duration,
+            message_count=stats.messages,
+            topics=topics,
+            files=(FileInfo(self.file_name, start, duration, stats.messages),),
+            custom_data={**self.custom_data, **self._extra},
+            ros_distro=ros_distro(),
+        )
+
     def _finish(self) -> None:
         writer = self._writer
-        if not any(self._written.values()):
-            # An empty bag starts and ends when it was opened (not at the epoch's far end).
-            writer.min_timestamp = writer.max_timestamp = self._opened_ns
-            if writer.storage is not None:
-                writer.storage.message_start_time = self._opened_ns  # type: ignore[attr-defined]
-                writer.storage.message_end_time = self._opened_ns  # type: ignore[attr-defined]
         try:
-            writer.close()
+            writer.flush()
+            info = self.bag_info()
+            writer.close(metadata={'rosbag2': serialized_metadata(info)})
+            write_metadata(self.path, self.bag_info())
         except Exception as err:
             if self._error is None:
                 self._error = f'closing {self.path}: {type(err).__name__}: {err}'
+            writer.abort()

@@ -16,7 +16,8 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from h4_control.analysis import figures
-from h4_control.analysis.bag import require_state
+from h4_control.analysis.bag import COMMAND_TOPIC, ENCODERS_TOPIC, STATE_TOPIC, require_state
+from h4_control.analysis.loss import message_loss
 from h4_control.analysis.moves import (
     DESIRED_WINDOW,
     MEASURED_WINDOW,
@@ -31,7 +32,15 @@ if TYPE_CHECKING:
     from h4_control.analysis.bag import BagData
     from h4_control.analysis.moves import Kinematics, MoveMetrics
 
-__all__ = ["Analysis", "ReportFiles", "analyze", "moves_table", "summary", "write_report"]
+__all__ = [
+    "Analysis",
+    "ReportFiles",
+    "analyze",
+    "loss_text",
+    "moves_table",
+    "summary",
+    "write_report",
+]
 
 FIGURE_FILES = {
     'motion': 'fig14_motion.png',
@@ -114,9 +123,19 @@ def summary(analysis: Analysis) -> dict[str, Any]:
         loop['overruns'] = int(ls.overruns[-1])
         loop['period'] = float(ls.period[-1])
     sequences = {}
-    for name, series in (('encoders', data.encoders), ('commands', data.commands)):
-        if series is not None:
-            sequences[name] = {'received': int(series.seq.size), 'missing': _seq_gaps(series.seq)}
+    names = {ENCODERS_TOPIC: 'encoders', COMMAND_TOPIC: 'commands', STATE_TOPIC: 'state'}
+    for loss in message_loss(data):
+        sequences[names[loss.topic]] = {
+            'topic': loss.topic,
+            'received': loss.received,
+            'missing': loss.gaps,  # numbers missing: lost, or never published (overruns)
+            'window': list(loss.window) if loss.window else None,
+            'published': loss.published,
+            'recorded': loss.recorded,
+            'skipped': loss.skipped,
+            'lost': loss.lost,
+            'duplicates': loss.duplicates,
+        }
     return {
         'bag': str(data.path),
         'duration': data.duration,
@@ -205,10 +224,22 @@ def _markdown(analysis: Analysis, info: dict[str, Any]) -> str:
     if 'overruns' in loop:
         lines.append(f'- overruns (LoopStats): {loop["overruns"]}')
     for name, s in info['sequences'].items():
-        lines.append(f'- {name}: {s["received"]} received, {s["missing"]} missing in seq')
+        lines.append(f'- {name}: {loss_text(s)}')
     lines += ['', '## Figures', '']
     lines += [f'![{key}]({name})' for key, name in FIGURE_FILES.items()]
     return '\n'.join(lines) + '\n'
+
+
+def loss_text(seq: dict[str, Any]) -> str:
+    """One line on a topic's recording loss, from a ``summary()['sequences']`` entry."""
+    text = f'{seq["received"]} recorded'
+    if seq['published'] is None:
+        return text + f', {seq["missing"]} missing in its numbers (lost or never published)'
+    text += (f'; of the {seq["published"]} published in the window checked, '
+             f'{seq["lost"]} lost')
+    if seq['skipped']:
+        text += f' ({seq["skipped"]} numbers skipped by loop overruns, never published)'
+    return text
 
 
 def write_report(analysis: Analysis, out_dir: Path | str) -> ReportFiles:

@@ -12,7 +12,14 @@
   (``h4_interfaces/srv/GetState``);
 - ``/joint_states`` and ``/h4/nacelle_pose`` at 100 Hz (every 10th cycle of the loop, so the
   executor thread wakes only for the services and the 1 Hz ``/h4/loop_stats`` and
-  ``/diagnostics``: each wake-up of it costs the loop thread a GIL hand-over).
+  ``/diagnostics``: each wake-up of it costs the loop thread a GIL hand-over). Both are
+  serialized once at start-up; a cycle only patches the stamp and the floats of those bytes
+  (:class:`_RawMessage`), as the 1 kHz messages are encoded by :mod:`h4_control.wire`.
+
+The step's kernels are compiled (first start of an install) or loaded from their cache
+before the loop starts (logged as ``control kernels ready in X s``), so that no cycle
+compiles. ``/diagnostics`` reports where a cycle's time goes (``cycle split (us)``: take,
+decode, step, encode, publish, feedback).
 
 Gains are parameters that may change while running (validated together, refused with a
 reason, applied without a bump); the rest is read at start-up.
@@ -21,6 +28,7 @@ reason, applied without a bump); the rest is read at start-up.
 from __future__ import annotations
 
 import math
+import struct
 import time
 from typing import TYPE_CHECKING, Any
 
@@ -30,6 +38,7 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
@@ -37,16 +46,18 @@ from h4_control import names, wire
 from h4_control.control_law import PARAMETERS as GAIN_PARAMETERS
 from h4_control.control_law import Gains, validate_gains
 from h4_control.controller_core import ControllerConfig, ControllerCore, Mode
+from h4_control.lockstep import RateMeter
 from h4_control.nodes.parameters import ParamSpec, declare
-from h4_control.nodes.polled import PolledGroup, take_latest
-from h4_control.nodes.realtime import rt_parameters, start_rt_loop
+from h4_control.nodes.polled import PolledGroup, SampleWaiter, take_latest
+from h4_control.nodes.realtime import clock_parameters, rt_parameters, start_rt_loop
 from h4_control.nodes.runner import rt_publish, run_node
 from h4_control.robot_params import default_robot_file, load_robot
+from h4_control.rt_loop import CycleSplit
 from h4_interfaces.msg import ControllerState, DriveCommand, EncoderCounts, LoopStats
 from h4_interfaces.srv import GetState, Move
 
 if TYPE_CHECKING:
-    from collections.abc import Sequence
+    from collections.abc import Callable, Sequence
 
     from h4_control.controller_core import CoreSnapshot
 
@@ -68,6 +79,7 @@ NODE_PARAMETERS = (
               'samples ahead the torque feedforward is read, for the graph delay', 0.0, 5.0,
               read_only=True),
     *rt_parameters('control', priority=50, cpu=-1, phase=5e-4, spin=100e-6),
+    *clock_parameters(),
 )
 
 
@@ -84,12 +96,69 @@ def gain_specs() -> tuple[ParamSpec, ...]:
 
 GAIN_NAMES = tuple(g.name for g in GAIN_PARAMETERS)
 MODE_TEXT = {m: m.name for m in Mode}
+SPLIT_PARTS = ('take', 'decode', 'step', 'encode', 'publish', 'feedback')
+_TAKE, _DECODE, _STEP, _ENCODE, _PUBLISH, _FEEDBACK = range(len(SPLIT_PARTS))
+_NS = 1_000_000_000
+_STAMP = struct.Struct('<iI')
+_SENTINEL_STAMP = (0x1A2B3C4D, 0x3E5F6172)
 
 
 def _fill4(target: Any, values: Any) -> None:
     """Copy 4 floats into a message's float64[4] field (NaN where unknown)."""
     for i in range(4):
         target[i] = float(values[i])
+
+
+class _RawMessage:
+    """A message serialized once, of which a cycle patches the stamp and some float64 fields.
+
+    The template is rclpy's own serialization of ``msg`` with sentinel values in the stamp
+    and in the float64 fields named by ``floats`` (each a run of consecutive doubles); their
+    byte offsets are found in it, so the layout is the middleware's, not re-derived here.
+    :meth:`encode` writes new values at those offsets and returns the bytes to publish
+    (``Publisher.publish`` takes serialized bytes as they are).
+
+    Args:
+        msg: the message, its constant fields set (names, frame id, sequence lengths).
+        stamp: the message's ``builtin_interfaces/Time`` field.
+        floats: ``(setter, count)`` per float64 run: ``setter(values)`` puts ``count``
+            floats into the message.
+
+    Raises:
+        RuntimeError: a sentinel is not found exactly once in the serialized bytes.
+    """
+
+    def __init__(self, msg: Any, stamp: Any,
+                 floats: Sequence[tuple[Callable[[list[float]], None], int]]) -> None:
+        stamp.sec, stamp.nanosec = _SENTINEL_STAMP
+        runs = []
+        base = 1.0e-300
+        for setter, count in floats:
+            values = [-base * (1.0 + 0.125 * i) for i in range(count)]
+            base *= 7.0
+            setter(values)
+            runs.append((values, count))
+        data = serialize_message(msg)
+        self._stamp_at = _find_once(data, _STAMP.pack(*_SENTINEL_STAMP))
+        self._runs = [(_find_once(data, struct.pack(f'<{n}d', *values)), struct.Struct(f'<{n}d'))
+                      for values, n in runs]
+        self._buffer = bytearray(data)
+
+    def encode(self, stamp_ns: int, *values: Sequence[float]) -> bytes:
+        """The message's bytes with this stamp (ns) and these float runs (in order)."""
+        buf = self._buffer
+        _STAMP.pack_into(buf, self._stamp_at, *divmod(stamp_ns, _NS))
+        for (offset, run), v in zip(self._runs, values, strict=True):
+            run.pack_into(buf, offset, *v)
+        return bytes(buf)
+
+
+def _find_once(data: bytes, pattern: bytes) -> int:
+    at = data.find(pattern)
+    if at < 0 or data.find(pattern, at + 1) >= 0:
+        msg = f'template field not found exactly once in the serialized message ({pattern!r})'
+        raise RuntimeError(msg)
+    return at
 
 
 class Controller(Node):
@@ -140,11 +209,27 @@ class Controller(Node):
         self._rt_first_deadline = 0
         self._rt_period_ns = round(period * 1e9)
         self._rt_clock_offset_ns = self.get_clock().now().nanoseconds - time.monotonic_ns()
-        self._joints = JointState(name=list(names.JOINT_NAMES))
-        self._pose = PoseStamped()
-        self._pose.header.frame_id = 'h4_base'
+        self._rt_counts = np.zeros(4, dtype=np.int64)  # each sample's counts, decoded in place
+        self._joints = _joint_state_message()
+        self._pose = _pose_message()
         self._feedback_every = max(1, round(p['rate'] / 100.0))  # 100 Hz
-        self._loop = start_rt_loop(self, self._cycle, period, p)
+        self._split = CycleSplit(SPLIT_PARTS)
+        # Compile (first start) or load the step's kernels now, never in a cycle.
+        seconds = self._core.warm_up()
+        self.get_logger().info(f'control kernels ready in {seconds:.3f} s')
+        self.clock = p['clock']
+        self._rate_meter = RateMeter()
+        self._rt_last_seq = -1
+        self._rt_last_command = b''
+        self._rt_sample_stamp_ns = 0
+        if self.clock == 'lockstep':
+            waiter = SampleWaiter(self._encoder_sub, self.context)
+            self._loop = start_rt_loop(self, self._lockstep_cycle, 0.05, p, trigger=waiter.wait)
+            self.get_logger().info(
+                'clock lockstep: one control step per encoder sample, on the drive\'s'
+                ' simulated time')
+        else:
+            self._loop = start_rt_loop(self, self._cycle, period, p)
         self.get_logger().info(
             f'controller at {p["rate"]:g} Hz, mode {p["control_mode"]}; DISABLED until'
             f' {names.absolute(names.ENABLE)} true'
@@ -195,23 +280,16 @@ class Controller(Node):
     # --- slow topics -----------------------------------------------------------------------
     def _publish_feedback(self, snap: CoreSnapshot, stamp_ns: int) -> None:
         """Publish /joint_states and /h4/nacelle_pose (every 10th cycle, from the loop)."""
-        if not np.all(np.isfinite(snap.q)):
+        rows = snap.block.tolist()  # Python floats: q, q_desired, qd, qd_desired, x, ...
+        q = rows[0]
+        if not math.isfinite(sum(q)):  # a NaN or an infinity in any joint
             return
-        joints = self._joints
-        joints.header.stamp.sec, joints.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
-        joints.position = [float(v) for v in snap.q]
-        joints.velocity = [float(v) for v in snap.qd]
-        self._joint_pub.publish(joints)
-        if np.all(np.isfinite(snap.x)):
-            pose = self._pose
-            pose.header.stamp = joints.header.stamp
-            position = pose.pose.position
-            position.x = float(snap.x[0])
-            position.y = float(snap.x[1])
-            position.z = float(snap.x[2])
-            pose.pose.orientation.z = math.sin(snap.x[3] / 2.0)
-            pose.pose.orientation.w = math.cos(snap.x[3] / 2.0)
-            self._pose_pub.publish(pose)
+        rt_publish(self, self._joint_pub, self._joints.encode(stamp_ns, q, rows[2]))
+        x = rows[4]
+        if math.isfinite(sum(x)):
+            half = x[3] / 2.0
+            rt_publish(self, self._pose_pub, self._pose.encode(
+                stamp_ns, x[:3], (math.sin(half), math.cos(half))))
 
     def _stats_cb(self) -> None:
         stats = LoopStats()
@@ -229,6 +307,7 @@ class Controller(Node):
             'lateness max (s)': f'{stats.lateness_max:.6f}',
             'compute p99 (s)': f'{stats.compute_p99:.6f}',
             'drive status bits': str(snap.drive_status),
+            'cycle split (us)': self._split.text(),
         }
         diag = DiagnosticStatus(
             level=level,
@@ -251,6 +330,9 @@ class Controller(Node):
             s.lateness_p50, s.lateness_p99, s.lateness_max)
         msg.compute_p50, msg.compute_p99, msg.compute_max = (
             s.compute_p50, s.compute_p99, s.compute_max)
+        msg.clock = self.clock
+        # Sample time (the drive's clock: simulated in lockstep) per wall second.
+        msg.real_time_factor = self._rate_meter.update(self._rt_sample_stamp_ns * 1e-9)
 
     @staticmethod
     def _fill_state(msg: ControllerState, snap: CoreSnapshot, stamp_ns: int) -> None:
@@ -273,37 +355,105 @@ class Controller(Node):
         # is where real time says (the drive follows the same clock), and staleness counts
         # the deadlines that passed without a new sample.
         lateness = (time.monotonic_ns() - deadline_ns) * 1e-9
+        split = self._split
+        split.begin()
         if not self._rt_first_deadline:
             self._rt_first_deadline = deadline_ns
         cycle = (deadline_ns - self._rt_first_deadline) // self._rt_period_ns
         taken = take_latest(self._encoder_sub)  # the I/O board's counter inputs
+        split.lap(_TAKE)
         counts = None
         if taken is not None:
             sample = wire.decode_encoder_counts(taken[0])
-            counts = np.array(sample.counts, dtype=np.int64)
+            counts = self._rt_counts  # the step copies it: the array is reused
+            counts[0], counts[1], counts[2], counts[3] = sample.counts
             self._rt_status = sample.status
             self._rt_echo = sample.command_seq
-        out = self._core.step(counts, self._rt_status, self._rt_echo, cycle, lateness)
+            self._rt_sample_stamp_ns = sample.stamp_ns
+        split.lap(_DECODE)
+        self._control(counts, cycle, deadline_ns + self._rt_clock_offset_ns, lateness)
 
-        stamp_ns = deadline_ns + self._rt_clock_offset_ns
-        command = wire.encode_drive_command(stamp_ns, max(int(out.seq), 0), out.voltage,
-                                            bool(out.enable))
+    def _lockstep_cycle(self, _cycle: int, _wake_ns: int) -> None:
+        # Lockstep: one step per new sample, the sample's seq as the cycle and its simulated
+        # time as the stamp; the command's seq answers it. A sample published again (the
+        # drive is still waiting: the answer was lost or came before it listened) is answered
+        # again with the same command, without a step.
+        split = self._split
+        split.begin()
+        taken = take_latest(self._encoder_sub)
+        split.lap(_TAKE)
+        if taken is None:
+            return
+        sample = wire.decode_encoder_counts(taken[0])
+        if sample.seq <= self._rt_last_seq:
+            if sample.seq == self._rt_last_seq and self._rt_last_command:
+                rt_publish(self, self._command_pub, self._rt_last_command)
+            return
+        self._rt_last_seq = sample.seq
+        counts = self._rt_counts
+        counts[0], counts[1], counts[2], counts[3] = sample.counts
+        self._rt_status = sample.status
+        self._rt_echo = sample.command_seq
+        self._rt_sample_stamp_ns = sample.stamp_ns
+        split.lap(_DECODE)
+        self._control(counts, sample.seq, sample.stamp_ns, 0.0)
+
+    def _control(self, counts: np.ndarray | None, cycle: int, stamp_ns: int,
+                 lateness: float) -> None:
+        """Step the core on ``counts`` (None: no new sample), publish command and state."""
+        split = self._split
+        out = self._core.step(counts, self._rt_status, self._rt_echo, cycle, lateness)
+        split.lap(_STEP)
+
+        # The core's cycle, seq and enable are a non-negative int and a bool.
+        command = wire.encode_drive_command(stamp_ns, out.seq, out.voltage, out.enable)
+        split.lap(_ENCODE)
+        self._rt_last_command = command
         if not rt_publish(self, self._command_pub, command):
             return
+        split.lap(_PUBLISH)
         snap = self._core.rt_snapshot()
-        state = wire.encode_controller_state(
-            stamp_ns, max(int(snap.cycle), 0), int(snap.mode),
-            (snap.q, snap.q_desired, snap.qd, snap.qd_desired, snap.x, snap.x_desired,
-             snap.voltage),
-            float(snap.lateness), float(snap.compute_time),
-        )
+        state = wire.encode_controller_state_block(stamp_ns, snap.cycle, snap.mode, snap.block,
+                                                   snap.lateness, snap.compute_time)
+        split.lap(_ENCODE)
         rt_publish(self, self._state_pub, state)
+        split.lap(_PUBLISH)
         if cycle % self._feedback_every == 0:
             self._publish_feedback(snap, stamp_ns)
+            split.lap(_FEEDBACK)
+        split.end_cycle()
 
     def close(self) -> None:
         """Stop the control thread (called by the runner before the node is destroyed)."""
         self._loop.stop()
+
+
+def _joint_state_message() -> _RawMessage:
+    """``/joint_states``: the four joints' names, position and velocity (rad, rad/s)."""
+    msg = JointState(name=list(names.JOINT_NAMES))
+
+    def position(v: list[float]) -> None:
+        msg.position = v
+
+    def velocity(v: list[float]) -> None:
+        msg.velocity = v
+
+    return _RawMessage(msg, msg.header.stamp, ((position, 4), (velocity, 4)))
+
+
+def _pose_message() -> _RawMessage:
+    """``/h4/nacelle_pose`` in ``h4_base``: position (m), orientation about z (quaternion)."""
+    msg = PoseStamped()
+    msg.header.frame_id = 'h4_base'
+    pose = msg.pose
+
+    def position(v: list[float]) -> None:
+        pose.position.x, pose.position.y, pose.position.z = v
+
+    def rotation(v: list[float]) -> None:
+        pose.orientation.z, pose.orientation.w = v
+
+    return _RawMessage(msg, msg.header.stamp, ((position, 3), (rotation, 2)))
 
 
 def _never_called(_msg: object) -> None:

@@ -14,32 +14,44 @@ board, amplifiers, direct-drive motors and the robot itself:
 The physics and the publishing run in a dedicated real-time thread on absolute deadlines
 (:class:`~h4_control.rt_loop.RtLoop`). That thread also reads the command topic itself, once
 per cycle and without waiting (:mod:`h4_control.nodes.polled`), like an I/O board's input
-register; the executor thread only serves parameters and the slow timers.
+register; the executor thread only serves parameters and the slow timers. The plant's numba
+kernels are compiled (first start of an install) or loaded from their cache before that
+thread starts (logged as ``kernels ready in X s``), so that no cycle compiles.
 """
 
 from __future__ import annotations
 
 import collections
 import time
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
 
 from h4_control import names, wire
 from h4_control.drive_model import DriveConfig, DriveModel, DriveStatus
+from h4_control.lockstep import Pacer, RateMeter
 from h4_control.nodes.parameters import ParamSpec, declare
-from h4_control.nodes.polled import PolledGroup, take_latest
-from h4_control.nodes.realtime import rt_parameters, start_rt_loop
+from h4_control.nodes.polled import PolledGroup, SampleWaiter, take_latest
+from h4_control.nodes.realtime import clock_parameters, rt_parameters, start_rt_loop
 from h4_control.nodes.runner import rt_publish, run_node
 from h4_control.robot_params import PlantFactors, default_robot_file, load_robot
+from h4_control.rt_loop import CycleSplit
+from h4_control.wire import Command
 from h4_interfaces.msg import DriveCommand, EncoderCounts
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
+
+SPLIT_PARTS = ('take', 'decode', 'physics', 'encode', 'publish')
+"""The parts of one cycle whose mean cost ``/diagnostics`` reports (``cycle split (us)``;
+physics includes applying the command)."""
+_TAKE, _DECODE, _PHYSICS, _ENCODE, _PUBLISH = range(len(SPLIT_PARTS))
 
 _DEFAULTS = DriveConfig()
 _FACTORS = PlantFactors()
@@ -69,7 +81,39 @@ PARAMETERS = (
     ParamSpec('brake', True, 'holding brakes engaged while the torque is off (false: it falls)',
               read_only=True),
     *rt_parameters('physics', priority=60, cpu=0, phase=0.0, spin=50e-6),
+    *clock_parameters(),
+    ParamSpec('real_time_factor', 1.0,
+              'lockstep: simulated seconds per wall second the drive paces itself to'
+              ' (0 = as fast as the controller answers)', 0.0, 1000.0, read_only=True),
 )
+REPUBLISH_PERIOD = 0.1
+"""Lockstep: while waiting for an answer, sample k is published again this often (s)."""
+
+
+@dataclass
+class _Lockstep:
+    """The lockstep clock's state (real-time thread only).
+
+    Attributes:
+        dt: simulated time per step (s); dt_ns the same in ns.
+        timeout: wall-clock silence before the watchdog trips while enabled (s).
+        pacer: holds the steps to the real-time factor; None = as fast as possible.
+        k: index of the sample last published (simulated time k * dt).
+        answer: the command answering sample k, once it arrived; held: the one that
+            answered sample k - 1 (applied during step k -> k + 1).
+    """
+
+    dt: float
+    dt_ns: int
+    timeout: float
+    pacer: Pacer | None
+    k: int = 0
+    answer: Command | None = None
+    answer_received_ns: int = 0
+    held: Command | None = None
+    held_received_ns: int = 0
+    published_at: float = 0.0
+    republished_at: float = 0.0
 
 
 _FAULT_TEXT = {
@@ -129,9 +173,34 @@ class Drive(Node):
         self.create_timer(0.05, self._events_cb, callback_group=slow)
 
         self._rt_received_ns = 0
+        self._split = CycleSplit(SPLIT_PARTS)
         self._rt_period_ns = round(1e9 / p['rate'])
         self._rt_max_step_ns = 2 * self._rt_period_ns
-        self._loop = start_rt_loop(self, self._cycle, 1.0 / p['rate'], p)
+        self._alerts: collections.deque[str] = collections.deque(maxlen=64)
+        self.clock = p['clock']
+        self._rate_meter = RateMeter()
+        # Compile (first start) or load the plant's kernels now, never in a cycle.
+        seconds, compiled = self._model.warm_up()
+        self.get_logger().info(
+            f'kernels ready in {seconds:.3f} s ({"compiled" if compiled else "cached"})')
+        if self.clock == 'lockstep':
+            factor = p['real_time_factor']
+            self._ls = _Lockstep(dt=self._rt_period_ns * 1e-9, dt_ns=self._rt_period_ns,
+                                 timeout=p['lockstep_timeout'],
+                                 pacer=Pacer(factor) if factor > 0.0 else None)
+            self._clock_pub = self.create_publisher(Clock, names.CLOCK, 10)
+            self._clock_msg = Clock()
+            self._command_waiter = SampleWaiter(self._command_sub, self.context)
+            self._lockstep_publish()  # sample 0, the initial state at simulated time 0
+            self._loop = start_rt_loop(self, self._lockstep_cycle, 0.05, p,
+                                       trigger=self._lockstep_ready)
+            pace = f'real-time factor {factor:g}' if factor > 0.0 else 'as fast as possible'
+            self.get_logger().info(
+                f'clock lockstep: this drive owns time ({names.CLOCK}); one step of'
+                f' {self._ls.dt * 1e3:g} ms per answered sample, {pace}; watchdog after'
+                f' {self._ls.timeout:g} s of wall-clock silence')
+        else:
+            self._loop = start_rt_loop(self, self._cycle, 1.0 / p['rate'], p)
         self.get_logger().info(
             f'simulating the H4 at {p["rate"]:g} Hz ({config.substep_rate:g} Hz substeps),'
             f' watchdog {config.watchdog_timeout * 1e3:g} ms, true plant {factors}'
@@ -139,6 +208,8 @@ class Drive(Node):
 
     # --- executor thread ---------------------------------------------------------------------
     def _events_cb(self) -> None:
+        while self._alerts:
+            self.get_logger().error(self._alerts.popleft())
         while self._events:
             old, new = self._events.popleft()
             for line in fault_lines(new & ~old):
@@ -162,6 +233,9 @@ class Drive(Node):
             'overruns': str(stats.overruns),
             'lateness p99 (s)': f'{stats.lateness_p99:.6f}',
             'compute p99 (s)': f'{stats.compute_p99:.6f}',
+            'cycle split (us)': self._split.text(),
+            'clock': self.clock,
+            'real-time factor': f'{self._rate_meter.update(self._model.t):.3f}',
         }
         diag = DiagnosticStatus(
             level=level,
@@ -175,7 +249,7 @@ class Drive(Node):
         array.header.stamp = self.get_clock().now().to_msg()
         self._diag_pub.publish(array)
 
-    # --- real-time thread ----------------------------------------------------------------------
+    # --- real-time thread: realtime clock ----------------------------------------------------
     def _cycle(self, cycle: int, deadline_ns: int) -> None:
         # The model advances by the real time since the previous cycle, up to two periods:
         # when this thread itself stalls (the simulator, not the robot, is late), the
@@ -183,31 +257,117 @@ class Drive(Node):
         # command the controller may have replaced meanwhile. Drive time is CLOCK_MONOTONIC
         # since one period before the first deadline, minus those pauses; the watchdog counts
         # from each command's arrival on it, so it measures the controller's real silence.
+        #
+        # Like a synchronous I/O board, the drive samples the encoders at the deadline and then
+        # latches the newest command for the next period: a command computed from sample k
+        # acts over [t_(k+1), t_(k+2)] and shows in sample k + 2, the graph's one-sample delay
+        # (h4_control.simulation does the same offline).
         gap_ns = deadline_ns - (self._rt_prev_deadline or deadline_ns - self._rt_period_ns)
         if not self._rt_t0_ns:
             self._rt_t0_ns = deadline_ns - gap_ns
         self._rt_prev_deadline = deadline_ns
         step_ns = min(gap_ns, self._rt_max_step_ns)
         self._rt_paused_ns += gap_ns - step_ns
+        split = self._split
+        split.begin()
+        status = self._model.tick(step_ns * 1e-9)  # under the held command; allocates nothing
+        split.lap(_PHYSICS)
+        published = self._publish_sample(deadline_ns + self._rt_clock_offset_ns, cycle, status)
+        split.lap(_PUBLISH)
         taken = take_latest(self._command_sub)  # the I/O board's input register
+        split.lap(_TAKE)
         if taken is not None:
             data, received_ns = taken
             c = wire.decode_drive_command(data)
+            split.lap(_DECODE)
             origin = self._rt_clock_offset_ns + self._rt_t0_ns + self._rt_paused_ns
-            self._model.command(c.voltage, c.enable, c.seq, max(received_ns - origin, 0) * 1e-9)
+            self._model.command(c.voltage, c.enable, c.seq,
+                                max(received_ns - origin, 0) * 1e-9)
             self._rt_received_ns = received_ns
-        sample = self._model.step(step_ns * 1e-9)
+        split.end_cycle()
+        if published:
+            self._note_status(status)
 
-        stamp_ns = deadline_ns + self._rt_clock_offset_ns  # the sample is taken at the deadline
-        status = int(sample.status)
-        data = wire.encode_encoder_counts(stamp_ns, cycle, sample.counts, sample.command_seq,
+    def _publish_sample(self, stamp_ns: int, seq: int, status: int) -> bool:
+        """Encode and publish the encoder sample of the model's current state."""
+        model = self._model
+        data = wire.encode_encoder_counts(stamp_ns, seq, model.counts_out, model.command_seq,
                                           self._rt_received_ns, status)
-        if not rt_publish(self, self._pub, data):
-            return
+        self._split.lap(_ENCODE)
+        return rt_publish(self, self._pub, data)
 
+    def _note_status(self, status: int) -> None:
         if status != self._rt_status:
             self._events.append((self._rt_status, status))
             self._rt_status = status
+
+    # --- real-time thread: lockstep clock -----------------------------------------------------
+    def _lockstep_ready(self, timeout: float) -> bool:
+        """Wait until the command answering sample k is here and its wall time has come.
+
+        Meanwhile sample k is published again every ``REPUBLISH_PERIOD`` (a controller that
+        joins late hears it), and, while the torque is on, the watchdog trips after
+        ``lockstep_timeout`` of wall-clock silence.
+        """
+        ls = self._ls
+        end = time.monotonic() + timeout
+        while ls.answer is None:
+            taken = take_latest(self._command_sub)
+            if taken is not None:
+                c = wire.decode_drive_command(taken[0])
+                if c.seq >= ls.k:  # the answer to sample k (an older command is stale)
+                    ls.answer = c
+                    ls.answer_received_ns = taken[1]
+                    break
+            now = time.monotonic()
+            silent = now - ls.published_at
+            if self._model.torque_on and silent > ls.timeout:
+                self._model.trip_watchdog()
+                self._alerts.append(
+                    f'watchdog: no command answered sample {ls.k} within {ls.timeout:g} s of'
+                    ' wall-clock time (lockstep): torque off')
+                self._lockstep_publish()
+                continue
+            if now - ls.republished_at > REPUBLISH_PERIOD:
+                self._lockstep_publish(again=True)
+            if now >= end:
+                return False
+            self._command_waiter.wait(min(end - now, REPUBLISH_PERIOD))
+        if ls.pacer is not None:
+            ls.pacer.wait((ls.k + 1) * ls.dt)
+        return True
+
+    def _lockstep_cycle(self, _cycle: int, _wake_ns: int) -> None:
+        """Integrate step k -> k + 1 under the answer to k - 1; publish sample k + 1."""
+        ls = self._ls
+        split = self._split
+        split.begin()
+        held = ls.held
+        if held is not None:
+            self._model.command(held.voltage, held.enable, held.seq)
+            self._rt_received_ns = ls.held_received_ns
+        split.lap(_DECODE)
+        status = self._model.tick(ls.dt)
+        split.lap(_PHYSICS)
+        ls.held, ls.held_received_ns = ls.answer, ls.answer_received_ns
+        ls.answer = None
+        ls.k += 1
+        self._lockstep_publish()
+        split.lap(_PUBLISH)
+        split.end_cycle()
+        self._note_status(status)
+
+    def _lockstep_publish(self, again: bool = False) -> None:
+        """Publish ``/clock`` and sample k (stamped with the simulated time k * dt)."""
+        ls = self._ls
+        stamp_ns = ls.k * ls.dt_ns
+        self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(stamp_ns, 1_000_000_000)
+        self._clock_pub.publish(self._clock_msg)
+        self._publish_sample(stamp_ns, ls.k, int(self._model.status))
+        now = time.monotonic()
+        ls.republished_at = now
+        if not again:
+            ls.published_at = now
 
     def close(self) -> None:
         """Stop the real-time thread (called by the runner before the node is destroyed)."""

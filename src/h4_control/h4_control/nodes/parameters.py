@@ -42,6 +42,7 @@ class ParamSpec:
         low: smallest allowed value (numbers), None = unbounded.
         high: largest allowed value (numbers), None = unbounded.
         read_only: True if it may only be set at start-up.
+        choices: the allowed values of a string parameter; empty = any string.
     """
 
     name: str
@@ -50,6 +51,7 @@ class ParamSpec:
     low: float | None = None
     high: float | None = None
     read_only: bool = False
+    choices: tuple[str, ...] = ()
 
     def descriptor(self) -> ParameterDescriptor:
         """The ROS descriptor: description, read-only flag and the range where it applies."""
@@ -80,6 +82,8 @@ class ParamSpec:
                     f' {type(value).__name__} ({value!r})'
                 )
             items = [value]
+        if self.choices and value not in self.choices:
+            return f'{self.name}: {value!r} is not one of {", ".join(self.choices)}'
         for v in items:
             if isinstance(v, bool) or not isinstance(v, int | float):
                 continue

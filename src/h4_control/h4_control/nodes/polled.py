@@ -13,8 +13,10 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from rclpy.callback_groups import CallbackGroup
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
 if TYPE_CHECKING:
+    from rclpy.context import Context
     from rclpy.subscription import Subscription
 
 
@@ -54,3 +56,29 @@ def take_latest(sub: Subscription) -> tuple[Any, int] | None:
                 return newest
             msg, info = taken
             newest = (msg, int(info['received_timestamp']))
+
+
+class SampleWaiter:
+    """Block until a polled subscription has a message (the lockstep clock's "next sample").
+
+    An rcl wait set holding only ``sub``: :meth:`wait` sleeps in the middleware (the GIL
+    released) until a message is there or ``timeout`` passes, without an executor and
+    without busy polling. Then :func:`take_latest` takes it.
+
+    Args:
+        sub: a subscription created with ``callback_group=PolledGroup()``.
+        context: the context of the subscription's node.
+    """
+
+    def __init__(self, sub: Subscription, context: Context) -> None:
+        self._sub = sub
+        self._wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, context.handle)
+
+    def wait(self, timeout: float) -> bool:
+        """Wait up to ``timeout`` (s) for a message; True when one is waiting."""
+        ws = self._wait_set
+        with self._sub.handle:
+            ws.clear_entities()
+            ws.add_subscription(self._sub.handle)
+            ws.wait(max(int(timeout * 1e9), 0))
+            return bool(ws.get_ready_entities('subscription'))

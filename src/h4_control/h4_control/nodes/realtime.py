@@ -54,13 +54,32 @@ def rt_parameters(
     )
 
 
+CLOCKS = ('realtime', 'lockstep')
+"""The graph's clocks: the drive follows the wall clock, or owns time and waits for answers."""
+
+
+def clock_parameters() -> tuple[ParamSpec, ...]:
+    """The clock settings that the drive and the controller share (set both alike)."""
+    return (
+        ParamSpec('clock', 'realtime',
+                  "'realtime': the drive follows the wall clock, like hardware; 'lockstep': the"
+                  ' drive owns time (/clock) and steps only once the controller has answered'
+                  ' each sample', read_only=True, choices=CLOCKS),
+        ParamSpec('lockstep_timeout', 1.0,
+                  'lockstep: wall-clock time without an answer to the current sample before'
+                  ' the drive trips its watchdog (s)', 0.01, 60.0, read_only=True),
+    )
+
+
 def start_rt_loop(
-    node: Node, callback: Callable[[int, int], object], period: float, p: dict[str, Any]
+    node: Node, callback: Callable[[int, int], object], period: float, p: dict[str, Any],
+    trigger: Callable[[float], bool] | None = None,
 ) -> RtLoop:
     """Create the node's loop from its parameter values ``p`` and start it on its phase.
 
     The loop reports its real-time set-up (what the OS granted, what it refused) through the
-    node's logger.
+    node's logger. With ``trigger`` it is event-driven (the lockstep clock, see
+    :class:`~h4_control.rt_loop.RtLoop`), with ``period`` as its longest wait.
     """
     loop = RtLoop(
         callback,
@@ -73,6 +92,7 @@ def start_rt_loop(
         switch_interval=p['switch_interval'],
         cpu=None if p['rt_cpu'] == -2 else p['rt_cpu'],
         cpu_latency=None if p['cpu_latency'] < 0 else p['cpu_latency'],
+        trigger=trigger,
     )
-    loop.start(aligned_start_ns(period, p['rt_phase']))
+    loop.start(None if trigger is not None else aligned_start_ns(period, p['rt_phase']))
     return loop

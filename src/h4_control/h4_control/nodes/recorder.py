@@ -11,8 +11,17 @@ topic, how many messages it received and wrote.
 Taking: an rclpy executor dispatches one message per wake-up, at a cost far above that of a
 take, and would fall behind a graph with several 1 kHz topics. The subscriptions are therefore
 in a :class:`~h4_control.nodes.polled.PolledGroup` (never in the executor's wait set) and a
-100 Hz timer takes everything waiting on each of them; the DDS reader queues (``QOS_DEPTH``)
-hold what arrives in between.
+100 Hz timer takes everything waiting on each of them and hands it to the sink as one batch
+per topic; the DDS reader queues (``QOS_DEPTH``) hold what arrives in between. Each message
+keeps its receive time (the bag's log time) and its send time (the MCAP publish time).
+
+Crash safety: the sink writes a chunk at the latest ``flush_period`` (50 ms) after its first
+message, so after a SIGKILL the bag lacks at most the messages of the last take period and
+flush period (``h4 bag recover DIR`` then rebuilds its index and ``metadata.yaml``).
+
+Transport check: for a topic with a single publisher the recorder follows the DDS publication
+sequence numbers and counts the messages that never reached it (``custom_data``
+``dds_sequence_gaps``, and the closing log lines).
 
 Parameters (read-only once started):
     output (string): bag directory to create; '' = ``bags/<UTC start, YYYYmmddTHHMMSSZ>``
@@ -20,6 +29,8 @@ Parameters (read-only once started):
     topics (string[]): topic names or shell patterns; relative names are under ``/h4``;
         default ``['/h4/*', '/joint_states', '/diagnostics']``.
     max_duration (double, s): stop recording after this long; 0 = until stopped.
+    flush_period (double, s): longest time a received message stays in memory before its
+        chunk is written to the file (default 0.05); 0 = write full chunks (1 MiB) only.
 
 QoS: reliable (best effort if a publisher offers only that), transient-local when every
 publisher is, keep-last ``QOS_DEPTH`` so that a burst of a 1 kHz topic is not dropped while
@@ -53,7 +64,12 @@ from rosbags.interfaces import (
 
 from h4_control import names
 from h4_control.analysis.errors import RecordingError, UnknownTypeError
-from h4_control.analysis.recording import DEFAULT_TOPICS, BagSink, TopicSelection
+from h4_control.analysis.recording import (
+    DEFAULT_FLUSH_PERIOD,
+    DEFAULT_TOPICS,
+    BagSink,
+    TopicSelection,
+)
 from h4_control.analysis.typestore import ensure_registered, h4_typestore, message_definition
 from h4_control.nodes.polled import PolledGroup
 from h4_control.nodes.runner import run_node
@@ -145,6 +161,16 @@ class Recorder(Node):
                             'two CPUs it yields them to the drive and controller processes, '
                             'whose DDS threads deliver the 1 kHz samples'),
         ).value
+        flush_period = self.declare_parameter(
+            'flush_period', DEFAULT_FLUSH_PERIOD,
+            ParameterDescriptor(
+                type=ParameterType.PARAMETER_DOUBLE, read_only=True,
+                description='longest time a received message waits in memory before it is '
+                            'written (s): what a SIGKILL can lose; 0 = full chunks only'),
+        ).value
+        if not math.isfinite(flush_period) or flush_period < 0.0:
+            msg = f'flush_period {flush_period} s: must be >= 0 s (0 = full chunks only)'
+            raise RecordingError(msg)
         if not math.isfinite(max_duration) or max_duration < 0.0:
             msg = f'max_duration {max_duration} s: must be >= 0 s (0 = until stopped)'
             raise RecordingError(msg)
@@ -156,12 +182,16 @@ class Recorder(Node):
         path = Path(output) if output else default_output()
 
         self._typestore = h4_typestore()
-        self._sink = BagSink(path, custom_data={
+        self._sink = BagSink(path, flush_period=flush_period, custom_data={
             'recorded_by': self.get_fully_qualified_name(),
             'topics': ' '.join(self._selection.entries),
             'start_utc': datetime.now(UTC).isoformat(timespec='seconds'),
+            'flush_period': f'{flush_period:g} s',
         })
         self._recorded: dict[str, Any] = {}
+        # DDS publication sequence numbers of single-publisher topics: last seen, gaps.
+        self._dds_last: dict[str, int] = {}
+        self._dds_gaps: dict[str, int] = {}
         self._ignored: set[str] = set()
         self._closed = False
         self._take_lock = threading.Lock()
@@ -223,6 +253,9 @@ class Recorder(Node):
         except RecordingError:  # closed meanwhile: shutting down
             return
         qos = subscription_qos(same_type)
+        if len(publishers) == 1:
+            self._dds_last[topic] = -1
+            self._dds_gaps[topic] = 0
         self._recorded[topic] = self.create_subscription(
             msg_class, topic, _never_called, qos, raw=True, callback_group=self._polled
         )
@@ -242,10 +275,37 @@ class Recorder(Node):
         sink = self._sink
         now = time.time_ns
         for topic, sub in list(self._recorded.items()):
+            datas: list[bytes] = []
+            received: list[int] = []
+            sent: list[int] = []
+            numbers: list[int] = []
             with sub.handle:
-                while (taken := sub.handle.take_message(sub.msg_type, True)) is not None:
+                take = sub.handle.take_message
+                msg_type = sub.msg_type
+                while (taken := take(msg_type, True)) is not None:
                     data, info = taken
-                    sink.put(topic, info.get('received_timestamp') or now(), data)
+                    datas.append(data)
+                    received.append(info['received_timestamp'] or now())
+                    sent.append(info['source_timestamp'] or received[-1])
+                    numbers.append(info['publication_sequence_number'] or 0)
+            if datas:
+                sink.put_many(topic, datas, received, sent)
+                if topic in self._dds_last:
+                    self._count_gaps(topic, numbers)
+
+    def _count_gaps(self, topic: str, numbers: list[int]) -> None:
+        """Follow a single publisher's DDS sequence numbers; count the ones never received."""
+        last = self._dds_last[topic]
+        gaps = 0
+        for n in numbers:
+            if last >= 0 and n > last + 1:
+                gaps += n - last - 1
+            elif last >= 0 and n <= last:  # a new publisher, or numbers not kept: stop
+                del self._dds_last[topic], self._dds_gaps[topic]
+                return
+            last = n
+        self._dds_last[topic] = last
+        self._dds_gaps[topic] += gaps
 
     @staticmethod
     def _msg_class(msgtype: str) -> type:
@@ -281,13 +341,16 @@ class Recorder(Node):
             except Exception as err:  # the middleware may be gone already
                 rclpy.logging.get_logger(f'{self.get_logger().name}.bag').warning(
                     f'last take failed: {err}')
-        report = self._sink.close()
+        gaps = ' '.join(f'{t}={n}' for t, n in sorted(self._dds_gaps.items()))
+        report = self._sink.close(custom_data={'dds_sequence_gaps': gaps} if gaps else None)
         # The context is shut down by now: log to the console only (rosout is gone).
         log = rclpy.logging.get_logger(f'{self.get_logger().name}.bag')
         width = max((len(t.topic) for t in report.topics), default=0)
         for t in report.topics:
+            gap = (f', {self._dds_gaps[t.topic]} never received (DDS sequence gaps)'
+                   if self._dds_gaps.get(t.topic) else '')
             log.info(f'{t.topic:<{width}}  {t.received:>8} received  {t.written:>8} written'
-                     f'  ({t.msgtype})')
+                     f'  ({t.msgtype}){gap}')
         summary = (f'bag {report.path}/ closed: {report.received} messages received, '
                    f'{report.written} written, {len(report.topics)} topics')
         if report.complete:

@@ -1,0 +1,107 @@
+"""The player's core without ROS: options, order, timeline, timing statistics, QoS."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
+
+from h4_control.analysis import errors
+from h4_control.analysis.bagdir import open_bag
+from h4_control.analysis.mcapfile import McapFile
+from h4_control.analysis.playback import (
+    MIN_DEPTH,
+    PlayOptions,
+    Timeline,
+    TimingStats,
+    bag_messages,
+    check_options,
+    playback_qos,
+)
+from h4_control.analysis.synthetic import T0_NS, TOPICS, write_synthetic_run
+
+
+@pytest.fixture(scope='module')
+def bag(tmp_path_factory):
+    path = tmp_path_factory.mktemp('bags') / 'run'
+    write_synthetic_run(path, duration=1.0, chunk_size=8 * 1024)
+    return open_bag(path)
+
+
+def qos(reliability, durability, depth=10):
+    never = QosTime(0x7FFFFFFF, 0xFFFFFFFF)
+    return Qos(QosHistory.KEEP_LAST, depth, reliability, durability, never, never,
+               QosLiveliness.AUTOMATIC, never, False)
+
+
+def test_messages_come_in_log_time_order_across_chunks(bag):
+    with McapFile(bag.files[0]) as f:
+        assert len(f.chunk_indexes) > 10
+    got = list(bag_messages(bag, list(TOPICS)))
+    times = [t for _, t, _ in got]
+    assert times == sorted(times)
+    assert len(got) == bag.info.message_count
+    assert {topic for topic, _, _ in got} == set(TOPICS)
+    late = list(bag_messages(bag, ['/h4/state'], start_ns=T0_NS + 500_000_000))
+    assert len(late) == 500
+    assert all(topic == '/h4/state' for topic, _, _ in late)
+
+
+def test_options_are_checked_against_the_bag(bag):
+    assert check_options(PlayOptions(), bag) == tuple(t.name for t in bag.info.topics)
+    assert check_options(PlayOptions(topics=('/diagnostics', '/h4/state')), bag) == (
+        '/h4/state', '/diagnostics')
+    bad = [
+        (PlayOptions(rate=0.0), 'rate 0.0: must be a positive factor'),
+        (PlayOptions(rate=float('nan')), 'rate nan'),
+        (PlayOptions(start_offset=-1.0), r'start offset -1.0 s: must be >= 0 s'),
+        (PlayOptions(start_offset=5.0), r'past the end of the bag \(1\.000 s long\)'),
+        (PlayOptions(delay=-0.1), 'delay'),
+        (PlayOptions(clock=-40.0), 'clock rate -40.0 Hz'),
+        (PlayOptions(topics=('/nope',)), r'topic\(s\) /nope not in'),
+    ]
+    for options, message in bad:
+        with pytest.raises(errors.PlaybackError, match=message):
+            check_options(options, bag)
+
+
+def test_the_timeline_scales_bag_time_by_the_rate():
+    tl = Timeline(wall_0=10_000, bag_0=T0_NS, rate=0.5)
+    assert tl.due(T0_NS) == 10_000
+    assert tl.due(T0_NS + 1_000) == 12_000  # half speed: twice as long
+    assert tl.bag_time(12_000) == T0_NS + 1_000
+    assert tl.bag_time(0) == T0_NS  # never before the start
+
+
+def test_timing_statistics_are_exact_then_sampled():
+    stats = TimingStats(capacity=1000)
+    assert stats.summary().count == 0
+    for k in range(100):
+        stats.add(k * 1000)
+    s = stats.summary()
+    assert s.count == 100
+    assert s.p50 == pytest.approx(49.5e-6)
+    assert s.p99 == pytest.approx(np.percentile(np.arange(100) * 1e-6, 99))
+    assert s.max == pytest.approx(99e-6)
+    for _ in range(5000):
+        stats.add(1000)
+    stats.add(10_000_000)
+    s = stats.summary()
+    assert s.count == 5101
+    assert s.max == pytest.approx(0.01)
+    assert s.p50 == pytest.approx(1e-6)
+
+
+def test_playback_keeps_reliability_and_durability_with_a_deep_history():
+    rel, be = QosReliability.RELIABLE, QosReliability.BEST_EFFORT
+    vol, tl = QosDurability.VOLATILE, QosDurability.TRANSIENT_LOCAL
+    assert playback_qos([qos(rel, vol)]) == (True, False, MIN_DEPTH)
+    assert playback_qos([qos(rel, tl, 5000)]) == (True, True, 5000)
+    assert playback_qos([qos(rel, tl), qos(be, vol)]) == (False, False, MIN_DEPTH)
