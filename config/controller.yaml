@@ -16,7 +16,7 @@
     feedforward_lookahead: 2.0      # samples ahead the torque feedforward is read
     rt_priority: 50                 # SCHED_FIFO priority of the control thread, 0 = none
     rt_phase: 0.0005                # deadlines half a period after the drive's (s)
-    spin_window: 0.0001             # busy-wait before each deadline (s)
+    spin_window: 0.0                # busy-wait before each deadline (s): none, see README
     switch_interval: 0.0002         # GIL switch interval while the loop runs (s)
     rt_cpu: -1                      # pin the control thread to the last CPU (-2 = none)
     cpu_latency: 0                  # /dev/cpu_dma_latency request (us), -1 = none

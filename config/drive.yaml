@@ -14,7 +14,7 @@
     brake: true                         # holding brakes while the torque is off
     rt_priority: 60                     # SCHED_FIFO priority of the physics thread, 0 = none
     rt_phase: 0.0                       # deadlines at this offset within each period (s)
-    spin_window: 0.00005                # busy-wait before each deadline (s)
+    spin_window: 0.0                    # busy-wait before each deadline (s): none, see README
     rt_cpu: 0                           # pin the physics thread to CPU 0 (-2 = no pinning)
     cpu_latency: 0                      # /dev/cpu_dma_latency request (us), -1 = none
     lock_memory: false                  # mlockall at start

@@ -33,9 +33,25 @@ from h4_control.operator_commands import (
     MoveOrder,
 )
 
-# What the analysis reads, plus the slow topics; the two 1 kHz drive topics are left out to
-# spare the two CPUs (record them with `ros2 run h4_bringup launch --record DIR`).
-DEMO_TOPICS = ('/h4/state', '/h4/loop_stats', '/joint_states', '/h4/nacelle_pose', '/diagnostics')
+# Every topic of the graph (the recorder's default selection: /h4/*, /joint_states and
+# /diagnostics), the two 1 kHz drive topics included; the demo waits until the recorder has
+# subscribed to each of these before it moves.
+DEMO_TOPICS: tuple[str, ...] = ()
+GRAPH_TOPICS = ('/h4/state', '/h4/drive/command', '/h4/drive/encoders', '/h4/loop_stats',
+                '/joint_states', '/h4/nacelle_pose', '/diagnostics')
+
+
+def wait_for_recorder(operator: Operator, timeout: float) -> None:
+    """Wait until the recorder subscribes to every topic of GRAPH_TOPICS."""
+    deadline = time.monotonic() + timeout
+    while True:
+        missing = [t for t in GRAPH_TOPICS if not any(
+            s.node_name == 'recorder' for s in operator.get_subscriptions_info_by_topic(t))]
+        if not missing:
+            return
+        if time.monotonic() > deadline:
+            raise OperatorError(f'the recorder never subscribed to {", ".join(missing)}')
+        time.sleep(0.05)
 
 
 def run_mode(mode: str, domain_id: int, out: Path, clock: str = 'realtime') -> Path:
@@ -49,11 +65,7 @@ def run_mode(mode: str, domain_id: int, out: Path, clock: str = 'realtime') -> P
         for spec in graph_specs(mode, record=str(bag), topics=DEMO_TOPICS, clock=clock):
             launcher.start(spec)
         operator = Operator(timeout=30.0, context=context)
-        deadline = time.monotonic() + 30.0
-        while operator.count_subscribers('/h4/state') == 0:  # the recorder is listening
-            if time.monotonic() > deadline:
-                raise OperatorError('the recorder never subscribed to /h4/state')
-            time.sleep(0.05)
+        wait_for_recorder(operator, 30.0)  # every topic recorded from the first move on
         operator.wait_for_samples(30.0)
         print(f'[{mode}] {operator.enable(True)}')
         operator.timeout = 5.0

@@ -9,19 +9,19 @@ p99 <= 50 µs):
 * the step's cost, p50/p99, in the offline closed loop of the paper's typical move
   (:func:`h4_control.simulation.typical_move`, so the step runs between the drive model's
   ticks as in the live graph), per control mode and per phase (moving / holding), the median
-  over ``--runs`` runs, twice: every call (the snapshot's ``compute_time``, the time the
-  loop sees), and only the calls during which the thread was not preempted (no involuntary
-  context switch: on a shared machine the rest includes other processes' time), with the
-  share of preempted calls;
-* the step alone, holding at rest (no drive model between steps), per call, the same two;
+  over ``--runs`` runs together (the snapshot's ``compute_time``: wall time, so on a shared
+  machine the p99 also holds the moments another process had the CPU);
+* the step alone, holding at rest (no drive model between steps), per call;
 * the split of one holding cycle: the forward model (:func:`~h4_control.control_kernel.
   sample_pose`), the law (``CascadeController.step``), the snapshot (the state block, its
   copy and the :class:`~h4_control.controller_core.CoreSnapshot`), and the rest of the step
   (sample checks, orders, faults, setpoint, command), so that the next bottleneck shows;
 * the loop's lateness with and without planning in another thread: an
   :class:`~h4_control.rt_loop.RtLoop` runs the step at 1 kHz (switch interval 200 µs, spin
-  window 100 µs, as the controller node) while a second thread plans the typical move again
-  and again (the executor side of ``/h4/move``, numpy holding the GIL in slices);
+  window 100 µs, as the controller node; ``--priority`` for SCHED_FIFO, as the node) while
+  a second thread plans the typical move again and again (the executor side of
+  ``/h4/move``, numpy holding the GIL in slices), at the ordinary priority and at
+  SCHED_FIFO 1 as the node plans;
 * ``handle_move`` for the typical move (explicit 150 ms, and duration 0 = the fastest), and
   ``handle_stop`` in the middle of a 0.6 s joint move (the brake planning).
 
@@ -37,7 +37,6 @@ import argparse
 import hashlib
 import math
 import os
-import resource
 import subprocess
 import sys
 import tempfile
@@ -63,45 +62,6 @@ from h4_control.trajectory import Space  # noqa: E402
 
 GOAL_P50 = 25.0  # µs
 GOAL_P99 = 50.0  # µs
-
-
-class _Timed:
-    """Patches ``ControllerCore.step`` to time each call and note whether it was preempted.
-
-    ``times`` (µs, ``perf_counter``) and ``preempted`` (the thread had an involuntary context
-    switch during the call: another process or thread ran meanwhile, the time is not the
-    step's own) per call; the context-switch counter is read outside the timed interval.
-    """
-
-    def __init__(self) -> None:
-        self.times: list[float] = []
-        self.preempted: list[bool] = []
-        self._step = ControllerCore.step
-
-    def __enter__(self) -> _Timed:
-        step, times, preempted = self._step, self.times, self.preempted
-        clock = time.perf_counter_ns
-        usage = resource.getrusage
-        thread = resource.RUSAGE_THREAD
-
-        def timed(core: ControllerCore, *args: object) -> object:
-            n0 = usage(thread).ru_nivcsw
-            t0 = clock()
-            out = step(core, *args)  # type: ignore[arg-type]
-            t1 = clock()
-            preempted.append(usage(thread).ru_nivcsw != n0)
-            times.append((t1 - t0) * 1e-3)
-            return out
-
-        ControllerCore.step = timed  # type: ignore[assignment, method-assign]
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        ControllerCore.step = self._step  # type: ignore[method-assign]
-
-    def undisturbed(self, skip: int = 0) -> np.ndarray:
-        """The times of the calls that were not preempted (µs), after the first ``skip``."""
-        return np.array(self.times[skip:])[~np.array(self.preempted[skip:], dtype=bool)]
 
 
 def _percentiles(values: np.ndarray) -> str:
@@ -143,53 +103,40 @@ def _cold_compile_seconds() -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
-def _show(label: str, every: np.ndarray, quiet: np.ndarray) -> None:
-    """Print p50/p99 of every call and of the calls not preempted, beside the goals."""
-    for name, values in (("every call", every), ("not preempted", quiet)):
-        p50, p99 = np.percentile(values, [50, 99])
-        print(f"  {label} {name:14s} {_against_goals(p50, p99)}")
-
-
 def closed_loop(robot, runs: int) -> None:
     print(f"step() in the closed loop of the typical move (µs), {runs} runs:")
     skip = 20  # the enable and the first move's start
     for mode in ("feedforward", "paper"):
         every: dict[str, list[np.ndarray]] = {}
-        quiet: dict[str, list[np.ndarray]] = {}
-        share = []
         for _ in range(runs):
-            with _Timed() as timed:
-                run = typical_move(mode, robot=robot)
+            run = typical_move(mode, robot=robot)
             m = run.metrics
             assert not run.faults, run.faults
             assert m.max_position_error < (1e-3 if mode == "feedforward" else 30e-3)
             us = run.compute_time[skip:] * 1e6
             phase = run.mode[skip:]
-            calm = ~np.array(timed.preempted[skip:], dtype=bool)
-            share.append(1.0 - calm.mean())
-            for name, sel in (("all", np.ones_like(calm)), ("moving", phase == int(Mode.MOVING)),
+            for name, sel in (("all", slice(None)), ("moving", phase == int(Mode.MOVING)),
                               ("holding", phase == int(Mode.HOLDING))):
                 every.setdefault(name, []).append(us[sel])
-                quiet.setdefault(name, []).append(us[sel & calm])
-        for name in every:
-            _show(f"{mode:12s} {name:8s}", np.concatenate(every[name]),
-                  np.concatenate(quiet[name]))
+        for name, values in every.items():
+            p50, p99 = np.percentile(np.concatenate(values), [50, 99])
+            print(f"  {mode:12s} {name:8s} {_against_goals(p50, p99)}")
         print(f"  {mode:12s} tracking max {1e3 * m.max_position_error:.3f} mm, "
-              f"{math.degrees(m.max_theta_error):.3f} deg; preempted calls "
-              f"{100 * np.mean(share):.1f} %")
+              f"{math.degrees(m.max_theta_error):.3f} deg")
 
 
 def holding_alone(robot, runs: int) -> None:
     core, drive = _enabled_core(robot, PAPER_START)
     counts = drive.counts()
     k = 10
-    with _Timed() as timed:
-        for _ in range(runs * 2000):
-            core.step(counts, 1, k - 2, k)
-            k += 1
-    print(f"\nstep() alone, holding, {runs} x 2000 calls (µs), preempted calls "
-          f"{100 * np.mean(timed.preempted):.1f} %:")
-    _show("", np.array(timed.times), timed.undisturbed())
+    wall = np.empty(runs * 2000)
+    for i in range(wall.size):
+        t0 = time.perf_counter_ns()
+        core.step(counts, 1, k - 2, k)
+        wall[i] = time.perf_counter_ns() - t0
+        k += 1
+    p50, p99 = np.percentile(wall / 1e3, [50, 99])
+    print(f"\nstep() alone, holding, {wall.size} calls (µs): {_against_goals(p50, p99)}")
 
 
 def split(robot, number: int = 2000) -> None:
@@ -236,13 +183,15 @@ def planning_vs_loop(robot, seconds: float, priority: int) -> None:
     """Lateness of a 1 kHz loop running the step, with and without planning beside it.
 
     Beside the loop thread: nothing; a thread planning the typical move again and again
-    (numpy, holding the GIL in slices); or a thread as busy but without the GIL (hashing
-    large buffers, which CPython does with the GIL released): the difference between the
-    last two is what the GIL costs the loop, the rest is CPU contention. Each with the GIL
-    switch interval of the controller node (200 µs) and a shorter one (50 µs). ``priority``
-    > 0 runs the loop thread SCHED_FIFO (as the node does), so that other processes of a
-    shared machine do not hide the effect.
+    (numpy, holding the GIL in slices) at the ordinary priority; the same at SCHED_FIFO 1 as
+    the controller node plans (:func:`h4_control.nodes.controller.planning_priority`); or a
+    thread as busy but without the GIL (hashing large buffers, which CPython does with the GIL
+    released), which shows what is CPU contention rather than the GIL. GIL switch interval
+    200 µs and spin window 100 µs, as the controller node. ``priority`` > 0 runs the loop
+    thread SCHED_FIFO (as the node does).
     """
+    from h4_control.nodes.controller import planning_priority
+
     core, drive = _enabled_core(robot, PAPER_START)
     counts = drive.counts()
     snap = core.snapshot()
@@ -258,12 +207,14 @@ def planning_vs_loop(robot, seconds: float, priority: int) -> None:
     stop = threading.Event()
     done: list[float] = []
 
-    def planner() -> None:
-        while not stop.is_set():
-            t0 = time.perf_counter()
-            plan_move(core.kin, core._dynamics_fn, core.limits, snap.q_desired, PAPER_TARGET,
-                      Space.CARTESIAN, 0.0, start_x=snap.x_desired, margin=0.8, dt=1e-3)
-            done.append(time.perf_counter() - t0)
+    def planner(fifo: bool) -> None:
+        with planning_priority(fifo):
+            while not stop.is_set():
+                t0 = time.perf_counter()
+                plan_move(core.kin, core._dynamics_fn, core.limits, snap.q_desired,
+                          PAPER_TARGET, Space.CARTESIAN, 0.0, start_x=snap.x_desired,
+                          margin=0.8, dt=1e-3)
+                done.append(time.perf_counter() - t0)
 
     def burner() -> None:
         data = bytes(1 << 20)
@@ -274,17 +225,19 @@ def planning_vs_loop(robot, seconds: float, priority: int) -> None:
 
     policy = f"SCHED_FIFO {priority}" if priority > 0 else "normal scheduling"
     print(f"\nloop lateness (µs) over {seconds:g} s per line, an RtLoop at 1 kHz running step() "
-          f"(spin window 100 µs, {policy}):")
-    for interval in (200e-6, 50e-6):
-        for what, work in (("alone", None), ("planning (GIL)", planner),
-                           ("busy thread without GIL", burner)):
+          f"({policy}; switch interval 200 µs, spin window 100 µs):")
+    cases = (("alone", None, ()), ("planning", planner, (False,)),
+             ("planning at SCHED_FIFO 1", planner, (True,)),
+             ("busy thread without GIL", burner, ()))
+    for _ in range(2):
+        for what, work, args in cases:
             late.clear()
             cost.clear()
             done.clear()
             stop.clear()
-            loop = RtLoop(callback, 1e-3, name="bench", switch_interval=interval,
+            loop = RtLoop(callback, 1e-3, name="bench", switch_interval=200e-6,
                           spin_window=100e-6, window=10_000, priority=priority)
-            thread = threading.Thread(target=work) if work is not None else None
+            thread = threading.Thread(target=work, args=args) if work is not None else None
             loop.start()
             if thread is not None:
                 thread.start()
@@ -295,13 +248,12 @@ def planning_vs_loop(robot, seconds: float, priority: int) -> None:
             loop.stop()
             lateness = np.array(late[50:]) / 1e3
             step_us = np.array(cost[50:]) / 1e3
-            extra = (f" ({len(done)} x {1e3 * np.median(done):.1f} ms)"
-                     if work is planner else "")
+            extra = f" ({len(done)} x {1e3 * np.median(done):.0f} ms)" if work is planner else ""
             p50, p90, p99 = np.percentile(lateness, [50, 90, 99])
-            print(f"  switch {interval * 1e6:3.0f} µs {what + extra:36s} lateness p50 {p50:6.1f} "
-                  f"p90 {p90:6.1f} p99 {p99:7.1f}, > 50 µs {100 * np.mean(lateness > 50):4.1f} % "
-                  f"| step p50 {np.percentile(step_us, 50):5.1f} p99 "
-                  f"{np.percentile(step_us, 99):6.1f} | overruns {loop.stats().overruns}")
+            print(f"  {what + extra:38s} lateness p50 {p50:6.1f} p90 {p90:6.1f} p99 {p99:7.1f}, "
+                  f"> 50 µs {100 * np.mean(lateness > 50):4.1f} % | step p50 "
+                  f"{np.percentile(step_us, 50):5.1f} p99 {np.percentile(step_us, 99):6.1f} | "
+                  f"overruns {loop.stats().overruns}")
 
 
 def orders(robot, repeat: int) -> None:

@@ -120,8 +120,14 @@ class UvicornServer:
             body = await request.json()
             return JSONResponse(await asyncio.to_thread(backend.act, action, body))
 
+        def static_route(body: bytes, kind: str) -> Any:
+            async def route() -> Response:
+                return Response(body, media_type=kind)
+
+            return route
+
         for path, (body, kind) in static.items():
-            app.add_api_route(path, lambda body=body, kind=kind: Response(body, media_type=kind))
+            app.add_api_route(path, static_route(body, kind))
 
         sock_config = uvicorn.Config(app, host=address, port=port or 8046, log_level='warning',
                                      lifespan='off')
@@ -194,8 +200,6 @@ def main() -> int:
     parser.add_argument('--variant', default='polled',
                         choices=('polled', 'service', 'callback', 'fastapi'))
     parser.add_argument('--rate', type=float, default=20.0, help='panel frames per s')
-    parser.add_argument('--query-rate', type=float, default=5.0,
-                        help='panel get_state queries per s (polled variants)')
     parser.add_argument('--no-browser', action='store_true',
                         help='the panel alone, no page open (what the browser costs)')
     parser.add_argument('--serve', help=argparse.SUPPRESS)
@@ -256,8 +260,7 @@ def main() -> int:
                 panel = driver = None
                 browser_pids: list[int] = []
                 if phase == 'with':
-                    params = ['-p', 'port:=0', '-p', f'rate:={args.rate}',
-                              '-p', f'query_rate:={args.query_rate}']
+                    params = ['-p', 'port:=0', '-p', f'rate:={args.rate}']
                     if args.variant == 'service':
                         params += ['-p', 'state_source:=service']
                     if args.variant == 'polled' or args.variant == 'service':

@@ -244,7 +244,7 @@ def test_record_uses_the_recorders_services_where_they_exist(graph):
 
 @pytest.mark.parametrize(('words', 'service'), [
     (('state',), '/h4/get_state'),
-    (('enable',), '/h4/enable'),
+    (('enable',), '/h4/enable'),  # the order's own service, named before the handshake
     (('gains',), '/h4/controller/list_parameters'),
     (('mode', 'paper'), '/h4/controller/get_parameters'),
 ])

@@ -1,4 +1,10 @@
-"""The controller against the drive over real DDS: the mailbox services and the typical move."""
+"""The controller against the drive over real DDS: the mailbox services and the typical move.
+
+What the graph does (moves, refusals, stops, gains) is tested on the lockstep clock, where the
+drive steps with the controller, so that the outcome is the control law's alone and repeats
+run after run (test_lockstep checks that it equals the offline simulation). What the graph
+does when a process dies is tested on the realtime clock, with the shipped thresholds.
+"""
 
 from __future__ import annotations
 
@@ -27,19 +33,24 @@ START = [0.0, 0.0, -0.300, 0.0]
 END = [0.025, 0.075, -0.500, math.radians(20.0)]
 
 
+LOCKSTEP = {'clock': 'lockstep'}
+
+
 @pytest.fixture
 def h4(graph):
-    """Drive and controller running, services discovered."""
-    start_graph(graph)
+    """Drive and controller on the lockstep clock, services discovered."""
+    start_graph(graph, LOCKSTEP)
     graph.wait_for_services(SERVICES, timeout=30.0)
     graph.wait_for_topics(['/h4/state', '/h4/drive/encoders'])
     wait_for_samples(graph)
     return graph
 
 
-def start_graph(graph):
-    graph.start('h4_control', 'drive', params_file='drive.yaml')
-    graph.start('h4_control', 'controller', params_file='controller.yaml')
+def start_graph(graph, parameters=None):
+    """Drive and controller with the shipped parameter files (and ``parameters`` for both)."""
+    graph.start('h4_control', 'drive', params_file='drive.yaml', parameters=parameters)
+    graph.start('h4_control', 'controller', params_file='controller.yaml',
+                parameters=parameters)
 
 
 def wait_for_samples(graph):
@@ -108,12 +119,16 @@ def test_typical_move_over_the_graph(h4):
     enable(h4)
     to_start = move(h4, START)
     assert to_start.accepted, to_start.message
-    assert_no_fault(settle_in(h4, (ControllerState.MODE_HOLDING,)))
-    del states[:]
+    before = settle_in(h4, (ControllerState.MODE_HOLDING,))
+    assert_no_fault(before)
     typical = move(h4, END, 0.15)
     assert typical.accepted, typical.message
     final = settle_in(h4, (ControllerState.MODE_HOLDING,))
     assert_no_fault(final)
+    # This process takes the 1 kHz states as it spins: wait until it has taken them all.
+    h4.spin_until(lambda: states and states[-1].cycle >= final.state.cycle, 20.0,
+                  'the states up to the end of the move')
+    states = [s for s in states if s.cycle > before.state.cycle]
     assert typical.duration == pytest.approx(0.15)
     assert 2.0 < typical.peak_speed < 3.5  # m/s; the paper: close to 3 m/s
     assert 4.0 * 9.81 < typical.peak_acceleration < 7.0 * 9.81  # the paper: 5 g
@@ -122,18 +137,17 @@ def test_typical_move_over_the_graph(h4):
     np.testing.assert_allclose(final.state.x[:3], END[:3], atol=0.5e-3)  # m
     assert final.state.x[3] == pytest.approx(END[3], abs=math.radians(0.1))
     moving = [s for s in states if s.mode == ControllerState.MODE_MOVING]
-    assert len(moving) >= 50  # received here at 1 kHz, minus what this busy test process drops
+    assert len(moving) >= 140  # lockstep: every state of the move reaches this process
     x = np.array([s.x for s in moving])
     xd = np.array([s.x_desired for s in moving])
     position_error = np.linalg.norm(x[:, :3] - xd[:, :3], axis=1).max()
     theta_error = np.abs(x[:, 3] - xd[:, 3]).max()
-    print(f'live typical move: max position error {position_error * 1e3:.2f} mm,'
+    print(f'live typical move (lockstep): max position error {position_error * 1e3:.3f} mm,'
           f' theta error {math.degrees(theta_error):.3f} deg')
-    # Live tracking depends on this machine's timing, so it is measured by
-    # test/benchmarks/bench_graph.py, not asserted here; test_simulation asserts the offline
-    # figures (1 mm / 0.2 deg). Here: the move happened, in the planned time.
-    assert np.isfinite(position_error)
-    cycles = [s.cycle for s in moving]  # deadlines since the loop started: 1 ms each
+    # The goal, every run (on the realtime clock it is measured by bench_graph.py).
+    assert position_error <= 1e-3
+    assert theta_error <= math.radians(0.2)
+    cycles = [s.cycle for s in moving]  # samples since the drive started: 1 ms each
     assert 140 <= max(cycles) - min(cycles) <= 151
 
 
@@ -159,20 +173,19 @@ def test_refusals_leave_the_robot_still(h4):
 def test_stop_brakes_a_move_to_rest(h4):
     enable(h4)
     assert move(h4, [0.1, 0.1, -0.5, 0.5], 2.0).accepted
-    wait_mode(h4, (ControllerState.MODE_MOVING,))
-    started = time.monotonic()
+    started = wait_mode(h4, (ControllerState.MODE_MOVING,)).state.cycle
     pause(h4, 0.3)
     stopped = h4.call(Trigger, '/h4/stop', Trigger.Request())
     assert stopped.success, stopped.message
-    wait_mode(h4, (ControllerState.MODE_HOLDING, ControllerState.MODE_FAULT), 5.0)
-    at_rest = time.monotonic() - started
+    at_rest = wait_mode(h4, (ControllerState.MODE_HOLDING, ControllerState.MODE_FAULT),
+                        10.0).state.cycle
     pause(h4, 0.3)
     final = state(h4)
     assert_no_fault(final)
     assert 'stopping' in stopped.message
     assert np.abs(final.state.qd).max() < 0.05
     # At rest well before the 2 s move would have ended: the stop ended it, not the move.
-    assert at_rest < 1.5, f'at rest {at_rest:.2f} s after the move started'
+    assert at_rest - started < 1500, f'at rest {at_rest - started} cycles after the start'
 
 
 def test_gain_changes_are_validated(h4):

@@ -105,3 +105,21 @@ def test_playback_keeps_reliability_and_durability_with_a_deep_history():
     assert playback_qos([qos(rel, vol)]) == (True, False, MIN_DEPTH)
     assert playback_qos([qos(rel, tl, 5000)]) == (True, True, 5000)
     assert playback_qos([qos(rel, tl), qos(be, vol)]) == (False, False, MIN_DEPTH)
+
+
+def test_the_play_command_refuses_bad_arguments_before_starting_ros(bag, tmp_path, capsys):
+    from h4_control.cli import main as h4_main
+
+    assert h4_main(['play', str(tmp_path / 'nope')]) == 1
+    assert 'not found' in capsys.readouterr().err
+    assert h4_main(['play', str(bag.path), '--rate', '0']) == 1
+    assert 'rate 0.0: must be a positive factor' in capsys.readouterr().err
+    assert h4_main(['play', str(bag.path), '--topics', '/nope']) == 1
+    assert '/nope not in' in capsys.readouterr().err
+    assert h4_main(['play']) == 2
+    assert h4_main(['play', '--help']) == 0
+    out = capsys.readouterr().out
+    for option in ('--rate', '--loop', '--topics', '--start-offset', '--clock', '--delay',
+                   '--wait-for-subscribers'):
+        assert option in out
+    assert '(s, default 0)' in out  # the command line says its units

@@ -5,7 +5,9 @@ storage plugin writes it: one ``Schema`` per message type (``ros2msg`` definitio
 ``Channel`` per topic (``cdr`` encoding, metadata ``offered_qos_profiles`` and
 ``topic_type_hash``), messages in uncompressed chunks, each chunk followed by its message
 indexes, and a summary section (schemas, channels, chunk indexes, metadata index,
-statistics, summary offsets) that readers use to seek. Every CRC the format has is filled in.
+statistics, summary offsets) that readers use to seek. Every chunk and the summary carry
+their CRC; the optional data-section CRC is left at 0 (not computed, as the mcap library's
+writer does by default: it would cost one more pass over every byte).
 
 :class:`McapWriter` keeps crash safety in mind: a chunk is closed and handed to the kernel
 (one ``write`` system call, no user-space buffer) at the latest ``flush_period`` after its
@@ -609,10 +611,21 @@ def _parse_channel(c: _Cursor) -> Channel:
     return Channel(c.u16(), c.u16(), c.string(), c.string(), c.string_map())
 
 
+_CHUNK_INDEX_HEAD = struct.Struct('<QQQQI')
+
+
 def _parse_chunk_index(c: _Cursor) -> ChunkIndex:
-    start, end, offset, length = c.u64(), c.u64(), c.u64(), c.u64()
-    raw = c.take(c.u32())
-    offsets = dict(_CHUNK_INDEX_ENTRY.iter_unpack(raw)) if raw else {}
+    buf, pos = c.buf, c.pos
+    if pos + _CHUNK_INDEX_HEAD.size > c.end:
+        msg = f'{c.where}: record truncated'
+        raise McapFormatError(msg)
+    start, end, offset, length, nbytes = _CHUNK_INDEX_HEAD.unpack_from(buf, pos)
+    c.pos = pos + _CHUNK_INDEX_HEAD.size + nbytes
+    if c.pos > c.end:
+        msg = f'{c.where}: record truncated'
+        raise McapFormatError(msg)
+    offsets = dict(_CHUNK_INDEX_ENTRY.iter_unpack(
+        buf[pos + _CHUNK_INDEX_HEAD.size:c.pos])) if nbytes else {}
     return ChunkIndex(start, end, offset, length, offsets, c.u64(), c.string(), c.u64(),
                       c.u64())
 

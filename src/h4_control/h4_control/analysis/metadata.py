@@ -41,6 +41,7 @@ __all__ = [
 
 METADATA_FILE = 'metadata.yaml'
 METADATA_VERSION = 9  # rosbag2 in Jazzy
+_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)  # libyaml when there, else Python
 
 
 def ros_distro() -> str:
@@ -176,7 +177,7 @@ def load_metadata(directory: Path | str) -> BagInfo:
     """
     path = Path(directory) / METADATA_FILE
     try:
-        doc = yaml.safe_load(path.read_text(encoding='utf-8'))
+        doc = yaml.load(path.read_text(encoding='utf-8'), Loader=_LOADER)
     except FileNotFoundError:
         msg = f'{path} not found'
         raise BagError(msg) from None

@@ -89,6 +89,7 @@ _KIND = {
 }
 
 
+RESEND_AFTER = 1.0  # s without a response before a query is sent again
 TOOL_GEAR = 4.0  # tool angle = 4 x theta (h4_kinematics.tool.GEAR_RATIO; not imported here,
 #                  the kinematics package would cost the command line half a second)
 
@@ -181,15 +182,17 @@ class Operator(Node):
         self._stop = self.create_client(Trigger, names.absolute(names.STOP))
         self._enable = self.create_client(SetBool, names.absolute(names.ENABLE))
         self._get_state = self.create_client(GetState, names.absolute(names.GET_STATE))
-        self._clients: dict[str, Any] = {}
+        self._more_clients: dict[str, Any] = {}  # (rclpy's Node has its own _clients)
+        self._matched = False  # a query has been answered: the controller's replies reach us
 
     def _client(self, srv_type: type, name: str) -> Any:
         """A client of ``name`` (absolute), created on first use."""
-        if name not in self._clients:
-            self._clients[name] = self.create_client(srv_type, name)
-        return self._clients[name]
+        if name not in self._more_clients:
+            self._more_clients[name] = self.create_client(srv_type, name)
+        return self._more_clients[name]
 
-    def _call(self, client: Any, request: Any) -> Any:
+    def _wait_for(self, client: Any) -> None:
+        """Wait until ``client``'s service is there (OperatorError naming it, if not)."""
         discovery = self.timeout if self.discovery_timeout is None else self.discovery_timeout
         if not client.wait_for_service(timeout_sec=discovery):
             domain = os.environ.get('ROS_DOMAIN_ID', '0') or '0'
@@ -199,16 +202,41 @@ class Operator(Node):
                 f' {owner} running on ROS_DOMAIN_ID={domain}?'
             )
             raise OperatorError(msg)
-        future = client.call_async(request)
-        self._executor.spin_until_future_complete(future, timeout_sec=self.timeout)
-        if not future.done():
+
+    def _call(self, client: Any, request: Any, resend: bool = False) -> Any:
+        """Send ``request`` and wait for the response (OperatorError naming what is missing).
+
+        ``resend``, for queries only: send the request again when no response came within
+        :data:`RESEND_AFTER` (a request sent just as the client matched the server can be
+        lost: the server is seen before its responses can reach this client).
+        """
+        self._wait_for(client)
+        deadline = time.monotonic() + self.timeout
+        while True:
+            future = client.call_async(request)
+            left = deadline - time.monotonic()
+            wait = min(RESEND_AFTER, left) if resend else left
+            self._executor.spin_until_future_complete(future, timeout_sec=max(wait, 0.0))
+            if future.done():
+                return future.result()
             client.remove_pending_request(future)
-            msg = f'no response from {client.srv_name} within {self.timeout:g} s'
-            raise OperatorError(msg)
-        return future.result()
+            if not resend or time.monotonic() >= deadline:
+                msg = f'no response from {client.srv_name} within {self.timeout:g} s'
+                raise OperatorError(msg)
+
+    def _handshake(self, client: Any) -> None:
+        """Before the first order, one query (sent again if lost) until the controller answers.
+
+        An order is not sent twice (a lost move must not become two); a query may be. Once
+        the controller has answered one, its replies to this node are known to arrive.
+        """
+        self._wait_for(client)
+        if not self._matched:
+            self.state()
 
     def enable(self, on: bool) -> str:
         """Enable (True) or disable the controller; return its message."""
+        self._handshake(self._enable)
         response = self._call(self._enable, SetBool.Request(data=on))
         if not response.success:
             raise OperatorError(response.message)
@@ -216,6 +244,7 @@ class Operator(Node):
 
     def stop(self) -> str:
         """Stop the current move (decelerate to rest); return the controller's message."""
+        self._handshake(self._stop)
         response = self._call(self._stop, Trigger.Request())
         if not response.success:
             raise OperatorError(response.message)
@@ -225,6 +254,7 @@ class Operator(Node):
         """Send a Move order; return the accepted response (OperatorError when refused)."""
         request = Move.Request(target=list(order.target), space=order.space,
                                duration=order.duration)
+        self._handshake(self._move)
         response = self._call(self._move, request)
         if not response.accepted:
             raise OperatorError(f'move refused: {response.message}')
@@ -232,7 +262,9 @@ class Operator(Node):
 
     def state(self) -> GetState.Response:
         """Query the controller's state, faults and loop statistics."""
-        return self._call(self._get_state, GetState.Request())
+        response = self._call(self._get_state, GetState.Request(), resend=True)
+        self._matched = True
+        return response
 
     def wait_for_samples(self, timeout: float) -> GetState.Response:
         """Poll the state until the controller reads encoder samples (a pose that is finite).
@@ -260,11 +292,11 @@ class Operator(Node):
         ``describe_parameters``): every parameter that may change while it runs.
         """
         listed = self._call(self._client(ListParameters, f'{CONTROLLER}/list_parameters'),
-                            ListParameters.Request())
+                            ListParameters.Request(), resend=True)
         candidates = [n for n in listed.result.names if n not in ROS_PARAMETERS]
         described = self._call(
             self._client(DescribeParameters, f'{CONTROLLER}/describe_parameters'),
-            DescribeParameters.Request(names=candidates),
+            DescribeParameters.Request(names=candidates), resend=True,
         )
         runtime = [d for d in described.descriptors if not d.read_only]
         values = self.get_parameters([d.name for d in runtime])
@@ -274,7 +306,7 @@ class Operator(Node):
     def get_parameters(self, names_: Sequence[str]) -> list[ParameterValue]:
         """The controller's values of ``names_`` (type NOT_SET where it has no such one)."""
         response = self._call(self._client(GetParameters, f'{CONTROLLER}/get_parameters'),
-                              GetParameters.Request(names=list(names_)))
+                              GetParameters.Request(names=list(names_)), resend=True)
         return list(response.values)
 
     def set_parameters(self, assignments: Sequence[Assignment]) -> str:

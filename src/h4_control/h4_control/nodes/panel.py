@@ -14,9 +14,10 @@ parameter services, and the topics. The 1 kHz ``/h4/state`` is never dispatched 
 executor callback: with ``state_source: polled`` (the default) the panel's 20 Hz timer takes
 every sample waiting in a best-effort subscription of its own at once (like the controller's
 loop takes its encoder samples, :mod:`h4_control.nodes.polled`); with ``state_source:
-service`` it only queries ``/h4/get_state`` at the frame rate. Faults come from
-``/h4/get_state`` (``query_rate``), loop statistics from ``/h4/loop_stats``. Every refusal is
-passed to the page as the controller worded it.
+service`` it only queries ``/h4/get_state`` at the frame rate (which costs the controller a
+service callback per frame). The fault texts come from ``/h4/get_state``, asked at each change
+of mode and every ``fault_query_period`` while a page is open; loop statistics from
+``/h4/loop_stats``. Every refusal is passed to the page as the controller worded it.
 """
 
 from __future__ import annotations
@@ -45,6 +46,7 @@ from h4_control.nodes.operator import (
     CONTROLLER,
     MODE_NAMES,
     RECORD_SERVICES,
+    RESEND_AFTER,
     ROS_PARAMETERS,
     OperatorError,
     controller_state_record,
@@ -134,9 +136,9 @@ PARAMETERS = (
               "'polled': take every /h4/state sample (1 kHz) at each frame, no executor"
               " callback; 'service': query /h4/get_state at the frame rate only",
               read_only=True),
-    ParamSpec('query_rate', 5.0,
-              '/h4/get_state queries per second for the faults, state_source polled (Hz)',
-              0.5, 60.0, read_only=True),
+    ParamSpec('fault_query_period', 2.0,
+              'with state_source polled: /h4/get_state is asked for the faults at each change'
+              ' of mode, and this often while a page is open (s)', 0.2, 60.0, read_only=True),
     ParamSpec('controller_timeout', 1.0,
               'time without news from the controller before the page says it is gone (s)',
               0.1, 10.0, read_only=True),
@@ -167,7 +169,7 @@ class Panel(Node):
         self.rate = float(p['rate'])
         self.source = str(p['state_source'])
         self._timeout = float(p['controller_timeout'])
-        self._query_every = 1.0 / float(p['query_rate'])
+        self._query_every = float(p['fault_query_period'])
         self._history = TrackingHistory(window=float(p['window']))
 
         self._clients_group = MutuallyExclusiveCallbackGroup()
@@ -204,6 +206,9 @@ class Panel(Node):
         self._loop_stats: dict[str, Any] | None = None
         self._query: Any = None  # the pending get_state future
         self._query_sent = -math.inf
+        self._mode: int | None = None  # of the newest sample
+        self._mode_changed = False
+        self._viewed_at = -math.inf  # monotonic s of the last frame a page took
         self._params: list[dict[str, Any]] = []
         self._params_version = 0
         self._params_at = -math.inf
@@ -271,10 +276,24 @@ class Panel(Node):
         if self._query is not None and now - self._query_sent > CALL_TIMEOUT:
             self._get_state.remove_pending_request(self._query)  # lost, or its server gone
             self._query = None
-        if self._query is None and now - self._query_sent >= (
-                1.0 / self.rate if self.source == 'service' else self._query_every):
+        if self._query is None and self._query_due(now):
             self._send_query(now)
         self._publish_frame(now)
+
+    def _query_due(self, now: float) -> bool:
+        """Whether to ask /h4/get_state now.
+
+        Each query costs the controller a callback in its executor thread, which competes
+        with its loop for the GIL: with the polled state the panel asks only when the mode
+        changed (a fault comes with a mode), and now and then while a page is open.
+        """
+        if self.source == 'service':
+            return now - self._query_sent >= 1.0 / self.rate
+        if self._mode_changed:
+            self._mode_changed = False
+            return True
+        viewed = now - self._viewed_at < 2.0
+        return viewed and now - self._query_sent >= self._query_every
 
     def _take_states(self, now: float) -> None:
         """Take every /h4/state sample that arrived since the last frame, without waiting.
@@ -297,6 +316,10 @@ class Panel(Node):
         v = np.frombuffer(b''.join(raws), dtype=STATE_VIEW)
         t = v['sec'] + v['nanosec'] * 1e-9
         self._history.add_many(t, v['arrays'][:, X], v['arrays'][:, X_DESIRED])
+        modes = v['mode']
+        if self._mode is None or (modes != self._mode).any():
+            self._mode_changed = True
+        self._mode = int(modes[-1])
         self._state = SampleView(v[-1])
         self._state_at = now
 
@@ -376,40 +399,50 @@ class Panel(Node):
         if not up:
             self._param_names = []  # a controller that comes back is asked afresh
             return
-        if time.monotonic() - self._params_at >= PARAMS_EVERY:
+        now = time.monotonic()
+        viewed = now - self._viewed_at < 2.0  # only a page that is open needs them
+        if (viewed or not self._params) and now - self._params_at >= PARAMS_EVERY:
             self._refresh_params()
 
-    def _call(self, client: Client, request: Any, timeout: float = CALL_TIMEOUT) -> Any:
+    def _call(self, client: Client, request: Any, resend: bool = False) -> Any:
         """Call a service from a thread that is not the executor's; wait for the response.
 
+        ``resend``, for queries only: send again after :data:`RESEND_AFTER` without a
+        response (a request sent just as a server reappears can be lost).
+
         Raises:
-            OperatorError: the service is not there, or did not answer within ``timeout``.
+            OperatorError: the service is not there, or did not answer within
+                :data:`CALL_TIMEOUT`.
         """
         if not client.service_is_ready():
             msg = (f'service {client.srv_name} not available: is {CONTROLLER} running on'
                    ' this ROS_DOMAIN_ID?')
             raise OperatorError(msg)
-        done = threading.Event()
-        future = client.call_async(request)
-        future.add_done_callback(lambda _f: done.set())
-        if not done.wait(timeout):
+        deadline = time.monotonic() + CALL_TIMEOUT
+        while True:
+            done = threading.Event()
+            future = client.call_async(request)
+            future.add_done_callback(lambda _f, done=done: done.set())
+            left = deadline - time.monotonic()
+            if done.wait(min(RESEND_AFTER, left) if resend else left):
+                return future.result()
             client.remove_pending_request(future)
-            msg = f'no response from {client.srv_name} within {timeout:g} s'
-            raise OperatorError(msg)
-        return future.result()
+            if not resend or time.monotonic() >= deadline:
+                msg = f'no response from {client.srv_name} within {CALL_TIMEOUT:g} s'
+                raise OperatorError(msg)
 
     def _refresh_params(self) -> None:
         """Read the controller's run-time parameters (names and descriptions once)."""
         if not self._param_names:
-            listed = self._call(self._list_params, ListParameters.Request())
+            listed = self._call(self._list_params, ListParameters.Request(), resend=True)
             candidates = [n for n in listed.result.names if n not in ROS_PARAMETERS]
             described = self._call(self._describe_params,
-                                   DescribeParameters.Request(names=candidates))
+                                   DescribeParameters.Request(names=candidates), resend=True)
             runtime = [d for d in described.descriptors if not d.read_only]
             self._param_descriptions = {d.name: d.description for d in runtime}
             self._param_names = [d.name for d in runtime]
-        values = self._call(self._get_params,
-                            GetParameters.Request(names=self._param_names)).values
+        values = self._call(self._get_params, GetParameters.Request(names=self._param_names),
+                            resend=True).values
         params = [
             {'name': n, 'value': _plain(python_value(v)), 'kind': parameter_kind(v),
              'description': self._param_descriptions.get(n, '')}
@@ -429,6 +462,7 @@ class Panel(Node):
 
     def frame(self, cursor: int, params_version: int) -> dict[str, Any]:
         """The newest frame, with the plot rows after ``cursor`` and changed parameters."""
+        self._viewed_at = time.monotonic()
         frame = dict(self._base)
         new_cursor, rows = self._history.since(cursor)
         frame['cursor'] = new_cursor
@@ -514,7 +548,7 @@ class Panel(Node):
         """Query the state until the controller is no longer MOVING (as ``h4 typical``)."""
         deadline = time.monotonic() + timeout
         while True:
-            response = self._call(self._get_state, GetState.Request())
+            response = self._call(self._get_state, GetState.Request(), resend=True)
             if response.state.mode != ControllerState.MODE_MOVING:
                 return
             if time.monotonic() > deadline:
@@ -528,7 +562,8 @@ class Panel(Node):
         if not name or not text:
             msg = f'a parameter change needs a name and a value, got {body!r}'
             raise CommandError(msg)
-        current = self._call(self._get_params, GetParameters.Request(names=[name])).values[0]
+        current = self._call(self._get_params, GetParameters.Request(names=[name]),
+                             resend=True).values[0]
         value = coerce_value(text, parameter_kind(current))
         request = SetParameters.Request(
             parameters=[Parameter(name=name, value=parameter_value(value))])
