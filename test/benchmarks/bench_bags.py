@@ -3,13 +3,13 @@
 Prints figures, asserts nothing about time. In one run, on this machine:
 
 1. **write capacity** of the recorder's write path (:class:`BagSink` and its writer thread,
-   the crash-safety setting on: chunks written at least every 50 ms): the graph's message mix
+   the crash-safety setting on: chunks written at least every 25 ms): the graph's message mix
    (ControllerState, EncoderCounts, DriveCommand at 1 kHz, JointState and PoseStamped at
    100 Hz, LoopStats and DiagnosticArray at 1 Hz) handed over in batches of 10 per topic as the
    recorder takes them, as fast as it goes: messages per second and the multiple of the graph's
-   load (3,202 msg/s). Also with 20 KiB chunks, the size a 50 ms flush period gives at the
+   load (3,202 msg/s). Also with 16 KiB chunks, the size a 25 ms flush period gives at the
    graph's rate (what the small chunks cost), and the CPU the writer uses at the graph's own
-   rate, with and without the 50 ms flush;
+   rate, with the 25 ms flush, a 50 ms one and none;
 2. **read speed** of the analysis (``read_bag`` on a synthetic ``--bag-seconds`` run of every
    topic), and the time ``h4 analyze`` takes on it (read, moves, figures, summaries);
 3. **replay timing**: ``h4 play`` of that run into a recorder, the timing error it reports
@@ -354,14 +354,14 @@ def main() -> int:
 
     print('1. write capacity (BagSink, batches of 10 per topic)', flush=True)
     samples = sample_messages()
-    for label, flush, chunk in (('50 ms flush, 1 MiB chunks (the recorder)', 0.05, 1 << 20),
-                                ('50 ms flush, 20 KiB chunks (50 ms of the graph each)', 0.05,
-                                 20 * 1024),
+    for label, flush, chunk in (('25 ms flush, 1 MiB chunks (the recorder)', 0.025, 1 << 20),
+                                ('25 ms flush, 16 KiB chunks (25 ms of the graph each)', 0.025,
+                                 16 * 1024),
                                 ('no flush period, 1 MiB chunks', 0.0, 1 << 20)):
         rate, mib = write_capacity(samples, args.capacity_seconds, flush, chunk)
         report(f'write capacity, {label}', f'{rate:,.0f} msg/s = {rate / GRAPH_LOAD:.0f}x the '
                f'graph ({mib:.1f} MiB/s) [goal >= 50x]')
-    for flush in (0.05, 0.0):
+    for flush in (0.025, 0.05, 0.0):
         c = paced_cost(samples, 5.0, flush)
         report(f'at the graph rate, flush {flush * 1e3:.0f} ms',
                f'{c["cpu"] * 100:.1f} % of one CPU for the sink, {c["chunks"]} chunks in 5 s, '

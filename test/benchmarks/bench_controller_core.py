@@ -17,8 +17,9 @@ p99 <= 50 µs):
   copy and the :class:`~h4_control.controller_core.CoreSnapshot`), and the rest of the step
   (sample checks, orders, faults, setpoint, command), so that the next bottleneck shows;
 * the loop's lateness with and without planning in another thread: an
-  :class:`~h4_control.rt_loop.RtLoop` runs the step at 1 kHz (switch interval 200 µs, spin
-  window 100 µs, as the controller node; ``--priority`` for SCHED_FIFO, as the node) while
+  :class:`~h4_control.rt_loop.RtLoop` runs the step at 1 kHz (switch interval and spin
+  window of the shipped ``config/controller.yaml``; ``--priority`` for SCHED_FIFO, as the
+  node) while
   a second thread plans the typical move again and again (the executor side of
   ``/h4/move``, numpy holding the GIL in slices), at the ordinary priority and at
   SCHED_FIFO 1 as the node plans;
@@ -46,6 +47,7 @@ import timeit
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path[:0] = [str(ROOT / "src" / "h4_kinematics"), str(ROOT / "src" / "h4_control")]
@@ -187,10 +189,14 @@ def planning_vs_loop(robot, seconds: float, priority: int) -> None:
     the controller node plans (:func:`h4_control.nodes.controller.planning_priority`); or a
     thread as busy but without the GIL (hashing large buffers, which CPython does with the GIL
     released), which shows what is CPU contention rather than the GIL. GIL switch interval
-    200 µs and spin window 100 µs, as the controller node. ``priority`` > 0 runs the loop
-    thread SCHED_FIFO (as the node does).
+    and spin window as the shipped ``config/controller.yaml`` sets them. ``priority`` > 0
+    runs the loop thread SCHED_FIFO (as the node does).
     """
     from h4_control.nodes.controller import planning_priority
+
+    shipped = yaml.safe_load((ROOT / "config" / "controller.yaml").read_text())
+    params = shipped["/h4/controller"]["ros__parameters"]
+    interval, spin = float(params["switch_interval"]), float(params["spin_window"])
 
     core, drive = _enabled_core(robot, PAPER_START)
     counts = drive.counts()
@@ -225,7 +231,8 @@ def planning_vs_loop(robot, seconds: float, priority: int) -> None:
 
     policy = f"SCHED_FIFO {priority}" if priority > 0 else "normal scheduling"
     print(f"\nloop lateness (µs) over {seconds:g} s per line, an RtLoop at 1 kHz running step() "
-          f"({policy}; switch interval 200 µs, spin window 100 µs):")
+          f"({policy}; switch interval {interval * 1e6:.0f} µs, spin window {spin * 1e6:.0f} µs "
+          "as config/controller.yaml):")
     cases = (("alone", None, ()), ("planning", planner, (False,)),
              ("planning at SCHED_FIFO 1", planner, (True,)),
              ("busy thread without GIL", burner, ()))
@@ -235,8 +242,8 @@ def planning_vs_loop(robot, seconds: float, priority: int) -> None:
             cost.clear()
             done.clear()
             stop.clear()
-            loop = RtLoop(callback, 1e-3, name="bench", switch_interval=200e-6,
-                          spin_window=100e-6, window=10_000, priority=priority)
+            loop = RtLoop(callback, 1e-3, name="bench", switch_interval=interval,
+                          spin_window=spin, window=10_000, priority=priority)
             thread = threading.Thread(target=work, args=args) if work is not None else None
             loop.start()
             if thread is not None:

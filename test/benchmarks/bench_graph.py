@@ -208,11 +208,15 @@ class Bench:
                                        self.watch.on_diagnostics, 50)
         self.faults: list[str] = []
 
-    def start(self, mode: str = 'feedforward') -> dict[str, int]:
+    def start(self, mode: str = 'feedforward', clock: str = 'realtime',
+              factor: float = 1.0) -> dict[str, int]:
         g = self.graph
-        drive = g.start('h4_control', 'drive', params_file='drive.yaml', label=f'drive-{mode}')
+        on_clock = {} if clock == 'realtime' else {'clock': clock, 'use_sim_time': True}
+        drive = g.start('h4_control', 'drive', params_file='drive.yaml', label=f'drive-{mode}',
+                        parameters={**on_clock, 'real_time_factor': factor})
         controller = g.start('h4_control', 'controller', params_file='controller.yaml',
-                             parameters={'control_mode': mode}, label=f'controller-{mode}')
+                             parameters={'control_mode': mode, **on_clock},
+                             label=f'controller-{mode}')
         g.wait_for_services([('/h4/get_state', GetState), ('/h4/move', Move),
                              ('/h4/enable', SetBool)], 60.0)
         g.spin_until(lambda: bool(np.all(np.isfinite(self.state().state.q))), 30.0, 'samples')
@@ -304,15 +308,20 @@ def typical_errors(bench: Bench, moves: int) -> tuple[list[tuple[float, float]],
             faults += 1
             continue
         bench.pause(0.2)
-        del states[:]
+        before = bench.state().state.cycle
         reply = bench.move(END, 0.15)
         if not reply.accepted:
             raise RuntimeError(f'typical move refused: {reply.message}')
-        if bench.settle().state.mode == ControllerState.MODE_FAULT:
+        final = bench.settle()
+        if final.state.mode == ControllerState.MODE_FAULT:
             faults += 1
             continue
-        moving = [s for s in states if s.mode == ControllerState.MODE_MOVING]
-        if len(moving) < 100:
+        # This process takes the 1 kHz states as it spins: wait until it has them all.
+        bench.graph.spin_until(lambda c=final.state.cycle: bool(states) and
+                               states[-1].cycle >= c, 20.0, 'the states of the move')
+        moving = [s for s in states if s.cycle > before and s.mode == ControllerState.MODE_MOVING]
+        del states[:]
+        if len(moving) < 140:
             print(f'  (this process received {len(moving)} of the move\'s ~150 states)')
         if not moving:
             continue
@@ -321,6 +330,30 @@ def typical_errors(bench: Bench, moves: int) -> tuple[list[tuple[float, float]],
         errors.append((float(np.linalg.norm(x[:, :3] - xd[:, :3], axis=1).max()),
                        float(np.abs(x[:, 3] - xd[:, 3]).max())))
     return errors, faults
+
+
+def lockstep_factors(domain_id: int, seconds: float, rng: np.random.Generator) -> None:
+    """The real-time factor the lockstep graph reaches: paced to 1.0 (rest, moves), and unpaced."""
+    print(f'\n[lockstep] real-time factor reached ({seconds:g} s each; /h4/loop_stats)')
+    for factor in (1.0, 0.0):
+        graph = Graph(domain_id, Path(tempfile.mkdtemp(prefix='h4-bench-')))
+        bench = Bench(graph)
+        try:
+            bench.start(clock='lockstep', factor=factor)
+            for phase in ('rest', 'moves'):
+                mark = len(bench.watch.stats)
+                if phase == 'rest':
+                    bench.pause(seconds)
+                else:
+                    random_moves(bench, seconds, rng)
+                rtf = [s.real_time_factor for s in bench.watch.stats[mark + 1:]]
+                rtf = [v for v in rtf if math.isfinite(v)] or [math.nan]
+                pace = 'paced' if factor else 'as fast as possible'
+                print(f'  real_time_factor {factor:g} ({pace}), {phase:5s}: median '
+                      f'{np.median(rtf):.3f}, lowest {min(rtf):.3f} (1-s windows)')
+        finally:
+            graph.stop_all()
+            graph.close()
 
 
 # --- the floor -----------------------------------------------------------------------------
@@ -441,6 +474,7 @@ def main() -> None:
         finally:
             graph.stop_all()
             graph.close()
+        lockstep_factors(lease.domain_id, args.seconds / 2, rng)
         print(f'\nfloor check: controller overruns at rest {rest["c_overruns"]:.0f}, moving '
               f'{moving["c_overruns"]:.0f}; bare loop {floor["controller"]["overruns"]} '
               f'(goal: at most twice); drive {rest["d_overruns"]:.0f} / '

@@ -213,8 +213,9 @@ def test_sigkill_loses_at_most_the_last_flush_and_recover_rebuilds_the_bag(graph
     deadline = time.monotonic() + 4.0
     graph.spin_until(lambda: time.monotonic() > deadline, 10.0, 'recording')
     killed_ns = time.time_ns()
-    rec.signal(signal.SIGKILL)
+    rec.stopped = True  # its end is expected
     rec.expected_status = -signal.SIGKILL
+    rec.signal(signal.SIGKILL)
     assert rec.wait(10.0) == -signal.SIGKILL
     settle = time.monotonic() + 0.5  # let the samples sent before the kill reach this node
     graph.spin_until(lambda: time.monotonic() > settle, 5.0, 'the last samples')

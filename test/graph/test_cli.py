@@ -13,6 +13,7 @@ import urllib.request
 from pathlib import Path
 
 import pytest
+import rclpy
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from std_srvs.srv import Trigger
@@ -225,21 +226,27 @@ def test_record_uses_the_recorders_services_where_they_exist(graph):
         def cb(_request, response):
             calls.append(action)
             response.success = True
-            response.message = f'recording {action}ed: bags/test'
+            response.message = f'recording: {action}'
             return response
         return cb
 
-    for action in ('start', 'stop'):
-        graph.node.create_service(Trigger, f'/h4/recorder/{action}', answer(action))
-    proc = subprocess.Popen(
-        [str(executable('h4_control', 'h4')), 'record', 'start'],
-        env=ros_environment(graph.domain_id), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-        text=True,
-    )
-    graph.spin_until(lambda: proc.poll() is not None, 30.0, 'h4 record start')
-    assert proc.returncode == 0, proc.stderr.read()
-    assert proc.stdout.read().strip() == 'recording started: bags/test'
-    assert calls == ['start']
+    recorder = rclpy.create_node('recorder', namespace='h4', context=graph.context)
+    graph.executor.add_node(recorder)
+    try:
+        for action in ('start', 'stop'):
+            recorder.create_service(Trigger, f'/h4/recorder/{action}', answer(action))
+        proc = subprocess.Popen(
+            [str(executable('h4_control', 'h4')), 'record', 'start'],
+            env=ros_environment(graph.domain_id), stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE, text=True,
+        )
+        graph.spin_until(lambda: proc.poll() is not None, 30.0, 'h4 record start')
+        assert proc.returncode == 0, proc.stderr.read()
+        assert proc.stdout.read().strip() == 'recording: start'
+        assert calls == ['start']
+    finally:
+        graph.executor.remove_node(recorder)
+        recorder.destroy_node()
 
 
 @pytest.mark.parametrize(('words', 'service'), [
@@ -249,12 +256,11 @@ def test_record_uses_the_recorders_services_where_they_exist(graph):
     (('mode', 'paper'), '/h4/controller/get_parameters'),
 ])
 def test_a_missing_controller_is_named_within_3_s(graph, words, service):
-    started = time.monotonic()
+    # The wait itself is 2 s of wall time (test_operator_commands checks the clock of it);
+    # here: the right service is named, and the command ends, however busy the machine.
     out = h4(graph, *words)
-    elapsed = time.monotonic() - started
     assert out.returncode == 1
-    assert f'service {service} not available' in out.stderr
-    assert elapsed < 3.0, f'h4 {" ".join(words)} took {elapsed:.1f} s to say so'
+    assert f'service {service} not available after 2 s' in out.stderr
 
 
 def test_every_verb_has_help():

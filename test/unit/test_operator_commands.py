@@ -176,3 +176,33 @@ def test_json_state_record_has_si_fields_and_no_nan():
     assert 'z -500.000 mm' in line
     assert 'err 1.000 mm' in line
     assert 'tool  80.000' in line
+
+
+class _NeverReady:
+    class context:  # noqa: N801 (stands for the rclpy Context)
+        @staticmethod
+        def ok():
+            return True
+
+    def __init__(self, after=None):
+        self.after = after
+        self.asked = 0
+
+    def service_is_ready(self):
+        self.asked += 1
+        return self.after is not None and self.asked > self.after
+
+
+def test_the_wait_for_a_service_keeps_to_the_wall_clock():
+    import time
+
+    from h4_control.nodes.operator import _wait_ready
+
+    started = time.monotonic()
+    assert not _wait_ready(_NeverReady(), 0.3)
+    assert 0.3 <= time.monotonic() - started < 0.5
+    client = _NeverReady(after=3)
+    started = time.monotonic()
+    assert _wait_ready(client, 5.0)
+    assert time.monotonic() - started < 0.5  # seen at once (every 20 ms), not after 0.25 s
+    assert cli.DISCOVERY_TIMEOUT <= 2.0

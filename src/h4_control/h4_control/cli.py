@@ -31,7 +31,7 @@ from h4_control.operator_commands import CommandError, UsageError, build_parser,
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
-DISCOVERY_TIMEOUT = 1.5  # s a command waits for a service to appear (start-up adds ~1 s)
+DISCOVERY_TIMEOUT = 2.0  # s a command waits for a service whose node it has not seen
 RESPONSE_TIMEOUT = 5.0  # s a command waits for a response
 
 

@@ -224,7 +224,7 @@ class McapWriter:
         *,
         library: str = 'h4_control',
         chunk_size: int = 1 << 20,
-        flush_period: float = 0.05,
+        flush_period: float = 0.025,
         metadata: Mapping[str, Mapping[str, str]] | None = None,
     ) -> None:
         self.path = Path(path)
@@ -365,22 +365,28 @@ class McapWriter:
         for cid in sorted(chunk):
             datas, logs, pubs = chunk[cid]
             n = len(datas)
-            log = np.frombuffer(logs, dtype=np.uint64)
             seq0 = self._sequence[cid]
             self._sequence[cid] = seq0 + n
-            pub = np.frombuffer(pubs, dtype=np.uint64)
-            records, offsets = _message_records(cid, datas, log, pub, seq0, offset)
+            if n <= _SMALL_BATCH:  # a few messages (the slow topics): plain packing is cheaper
+                records, pairs_raw = _few_message_records(cid, datas, logs, pubs, seq0, offset)
+                lo, hi = min(logs), max(logs)
+            else:
+                log = np.frombuffer(logs, dtype=np.uint64)
+                pub = np.frombuffer(pubs, dtype=np.uint64)
+                records, offsets = _message_records(cid, datas, log, pub, seq0, offset)
+                order = np.argsort(log, kind='stable')
+                pairs = np.empty((n, 2), dtype='<u8')
+                pairs[:, 0] = log[order]
+                pairs[:, 1] = offsets[order]
+                pairs_raw = pairs.tobytes()
+                lo, hi = int(log.min()), int(log.max())
             parts.append(records)
             offset += len(records)
-            order = np.argsort(log, kind='stable')
-            pairs = np.empty((n, 2), dtype='<u8')
-            pairs[:, 0] = log[order]
-            pairs[:, 1] = offsets[order]
-            index[cid] = pairs.tobytes()
+            index[cid] = pairs_raw
             self._counts[cid] += n
             count += n
-            start = min(start, int(log.min()))
-            end = max(end, int(log.max()))
+            start = min(start, lo)
+            end = max(end, hi)
         size = sum(len(part) for part in parts)
         crc = 0
         for part in parts:
@@ -508,6 +514,27 @@ class McapWriter:
 _HEADER_DTYPE = np.dtype([('op', 'u1'), ('length', '<u8'), ('channel', '<u2'),
                           ('sequence', '<u4'), ('log_time', '<u8'), ('publish_time', '<u8')])
 assert _HEADER_DTYPE.itemsize == _MESSAGE_RECORD_OVERHEAD
+
+
+_SMALL_BATCH = 16  # messages of one channel in a chunk below which records are packed one by one
+
+
+def _few_message_records(
+    cid: int, datas: list[bytes], logs: array[int], pubs: array[int], seq0: int, base: int,
+) -> tuple[bytes, bytes]:
+    """Message records of one channel packed one by one, and their index entries (bytes)."""
+    pack = _MESSAGE_HEADER.pack
+    parts: list[bytes] = []
+    entries: list[tuple[int, int]] = []
+    offset = base
+    for k, (data, lt, pt) in enumerate(zip(datas, logs, pubs, strict=True)):
+        parts.append(pack(Op.MESSAGE, _MESSAGE_FIXED + len(data), cid,
+                          (seq0 + k + 1) & 0xFFFFFFFF, lt, pt))
+        parts.append(data)
+        entries.append((lt, offset))
+        offset += _MESSAGE_RECORD_OVERHEAD + len(data)
+    entries.sort(key=lambda e: e[0])
+    return b''.join(parts), b''.join(_INDEX_ENTRY.pack(lt, off) for lt, off in entries)
 
 
 def _message_records(

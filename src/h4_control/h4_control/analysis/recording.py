@@ -8,7 +8,7 @@ caller only appends to a queue, so taking messages never waits on the disk;
 reports, per topic, how many messages were received and how many were written.
 
 Crash safety: the writer closes a chunk and hands it to the kernel ``flush_period`` (default
-50 ms) after its first message at the latest, so a recorder killed with SIGKILL leaves every
+25 ms) after its first message at the latest, so a recorder killed with SIGKILL leaves every
 message older than that on disk (``h4 bag recover`` rebuilds the index and the
 ``metadata.yaml`` the killed process never wrote). The ``custom_data`` is written into the
 MCAP file when it is created, so a recovered bag keeps it too.
@@ -59,7 +59,7 @@ __all__ = [
 # Every topic of the h4 namespace, plus the two ROS-wide ones the controller publishes.
 DEFAULT_TOPICS = ('/h4/*', '/joint_states', '/diagnostics')
 _GLOB_CHARS = frozenset('*?[')
-DEFAULT_FLUSH_PERIOD = 0.05  # s, longest time a received message waits before it is on disk
+DEFAULT_FLUSH_PERIOD = 0.025  # s, longest time a received message waits before it is on disk
 CHUNK_SIZE = 1 << 20  # bytes of messages after which a chunk is written at once
 CUSTOM_DATA_RECORD = 'h4_custom_data'  # MCAP metadata record holding the bag's custom_data
 

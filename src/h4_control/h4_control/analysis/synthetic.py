@@ -93,7 +93,7 @@ def write_synthetic_run(
     overruns: Mapping[int, int] | None = None,
     drop: Mapping[str, Iterable[int]] | None = None,
     flush_period: float = DEFAULT_FLUSH_PERIOD,
-    chunk_size: int = 20 * 1024,
+    chunk_size: int = 16 * 1024,
     seed: int = 1,
 ) -> SyntheticRun:
     """Write a synthetic run of ``duration`` s to the new bag directory ``path``.
@@ -105,8 +105,8 @@ def write_synthetic_run(
         overruns: deadline index -> deadlines the controller skips right after it.
         drop: topic -> indexes (in publication order) of messages left out of the bag.
         flush_period: the sink's flush period (s).
-        chunk_size: the sink's chunk size (bytes); the default, 20 KiB, is about 50 ms of
-            the graph's traffic, the chunks a recorder with a 50 ms flush period writes.
+        chunk_size: the sink's chunk size (bytes); the default, 16 KiB, is about 25 ms of
+            the graph's traffic, the chunks a recorder with a 25 ms flush period writes.
         seed: of the random loop lateness.
 
     Returns:

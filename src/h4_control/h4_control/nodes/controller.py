@@ -60,7 +60,7 @@ from h4_control.control_law import Gains, validate_gains
 from h4_control.controller_core import ControllerConfig, ControllerCore, Mode
 from h4_control.lockstep import RateMeter
 from h4_control.nodes.parameters import ParamSpec, declare
-from h4_control.nodes.polled import PolledGroup, SampleWaiter, take_latest
+from h4_control.nodes.polled import REGISTER_QOS, PolledGroup, SampleWaiter, take_latest
 from h4_control.nodes.realtime import clock_parameters, rt_parameters, start_rt_loop
 from h4_control.nodes.runner import rt_publish, run_node
 from h4_control.robot_params import default_robot_file, load_robot
@@ -225,7 +225,7 @@ class Controller(Node):
         self._command_pub = self.create_publisher(DriveCommand, names.DRIVE_COMMAND, qos)
         self._state_pub = self.create_publisher(ControllerState, names.STATE, qos)
         self._encoder_sub = self.create_subscription(
-            EncoderCounts, names.DRIVE_ENCODERS, _never_called, qos,
+            EncoderCounts, names.DRIVE_ENCODERS, _never_called, REGISTER_QOS,
             callback_group=PolledGroup(), raw=True,
         )
         # The mailbox and the slow topics: the executor threads.

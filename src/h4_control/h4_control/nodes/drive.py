@@ -36,7 +36,7 @@ from h4_control import names, wire
 from h4_control.drive_model import DriveConfig, DriveModel, DriveStatus
 from h4_control.lockstep import Pacer, RateMeter
 from h4_control.nodes.parameters import ParamSpec, declare
-from h4_control.nodes.polled import PolledGroup, SampleWaiter, take_latest
+from h4_control.nodes.polled import REGISTER_QOS, PolledGroup, SampleWaiter, take_latest
 from h4_control.nodes.realtime import clock_parameters, rt_parameters, start_rt_loop
 from h4_control.nodes.runner import rt_publish, run_node
 from h4_control.robot_params import PlantFactors, default_robot_file, load_robot
@@ -164,7 +164,7 @@ class Drive(Node):
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self._pub = self.create_publisher(EncoderCounts, '~/encoders', qos)
         self._command_sub = self.create_subscription(
-            DriveCommand, '~/command', _never_called, qos, callback_group=PolledGroup(),
+            DriveCommand, '~/command', _never_called, REGISTER_QOS, callback_group=PolledGroup(),
             raw=True,
         )
         slow = MutuallyExclusiveCallbackGroup()

@@ -153,7 +153,22 @@ def recording_unavailable(node: Node, clients: Mapping[str, Client]) -> str | No
         return (f'recording control is unavailable: {RECORDER} runs but offers no'
                 f' {RECORD_SERVICES["start"]} / {RECORD_SERVICES["stop"]} service'
                 f' (std_srvs/srv/Trigger); {how}')
-    return f'recording control is unavailable: no recorder ({RECORDER}) is running; {how}'
+    return (f'recording control is unavailable: no recorder ({RECORDER}) is running, so no'
+            f' {RECORD_SERVICES["start"]} / {RECORD_SERVICES["stop"]} service; {how}')
+
+
+def _wait_ready(client: Client, timeout: float) -> bool:
+    """Poll ``client`` until its service is there, ``timeout`` s of wall time at most.
+
+    (``Client.wait_for_service`` polls every 0.25 s and counts its sleeps, not the time that
+    passed: on a busy machine it waits longer than asked, and sees a service late.)
+    """
+    deadline = time.monotonic() + timeout
+    while not client.service_is_ready():
+        if time.monotonic() >= deadline or not client.context.ok():
+            return False
+        time.sleep(0.02)
+    return True
 
 
 class Operator(Node):
@@ -192,16 +207,30 @@ class Operator(Node):
         return self._more_clients[name]
 
     def _wait_for(self, client: Any) -> None:
-        """Wait until ``client``'s service is there (OperatorError naming it, if not)."""
+        """Wait until ``client``'s service is there (OperatorError naming it, if not).
+
+        After ``discovery_timeout`` the wait goes on (up to ``timeout``) only if a node of the
+        h4 graph is in sight already: discovery is under way (slow on a busy machine), and the
+        service may be about to appear; with no h4 node in sight, nothing runs.
+        """
         discovery = self.timeout if self.discovery_timeout is None else self.discovery_timeout
-        if not client.wait_for_service(timeout_sec=discovery):
+        owner = RECORDER if client.srv_name.startswith(RECORDER) else CONTROLLER
+        ready = _wait_ready(client, discovery)
+        if not ready and discovery < self.timeout and self._graph_seen():
+            ready = _wait_ready(client, self.timeout - discovery)
+        if not ready:
             domain = os.environ.get('ROS_DOMAIN_ID', '0') or '0'
-            owner = RECORDER if client.srv_name.startswith(RECORDER) else CONTROLLER
             msg = (
                 f'service {client.srv_name} not available after {discovery:g} s: is'
                 f' {owner} running on ROS_DOMAIN_ID={domain}?'
             )
             raise OperatorError(msg)
+
+    def _graph_seen(self) -> bool:
+        """Whether this node has discovered another node of the /h4 namespace."""
+        me = self.get_fully_qualified_name()
+        return any(ns == f'/{names.NAMESPACE}' and f'{ns}/{n}' != me
+                   for n, ns in self.get_node_names_and_namespaces())
 
     def _call(self, client: Any, request: Any, resend: bool = False) -> Any:
         """Send ``request`` and wait for the response (OperatorError naming what is missing).
@@ -305,9 +334,15 @@ class Operator(Node):
 
     def get_parameters(self, names_: Sequence[str]) -> list[ParameterValue]:
         """The controller's values of ``names_`` (type NOT_SET where it has no such one)."""
-        response = self._call(self._client(GetParameters, f'{CONTROLLER}/get_parameters'),
-                              GetParameters.Request(names=list(names_)), resend=True)
-        return list(response.values)
+        client = self._client(GetParameters, f'{CONTROLLER}/get_parameters')
+        values = list(self._call(client, GetParameters.Request(names=list(names_)),
+                                 resend=True).values)
+        if len(values) != len(names_):  # rclpy leaves out the names it does not know
+            values = []
+            for name in names_:
+                one = self._call(client, GetParameters.Request(names=[name]), resend=True)
+                values.append(one.values[0] if one.values else ParameterValue())
+        return values
 
     def set_parameters(self, assignments: Sequence[Assignment]) -> str:
         """Set controller parameters; return what changed (OperatorError: the refusal).
@@ -348,7 +383,7 @@ class Operator(Node):
         clients = {a: self._client(Trigger, name) for a, name in RECORD_SERVICES.items()}
         client = clients[action]
         discovery = self.timeout if self.discovery_timeout is None else self.discovery_timeout
-        if not client.wait_for_service(timeout_sec=discovery):
+        if not _wait_ready(client, discovery):
             raise OperatorError(recording_unavailable(self, clients) or 'the recorder vanished')
         response = self._call(client, Trigger.Request())
         if not response.success:

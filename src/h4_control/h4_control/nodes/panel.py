@@ -29,7 +29,7 @@ import time
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
-from rcl_interfaces.msg import Parameter
+from rcl_interfaces.msg import Parameter, ParameterValue
 from rcl_interfaces.srv import (
     DescribeParameters,
     GetParameters,
@@ -562,8 +562,9 @@ class Panel(Node):
         if not name or not text:
             msg = f'a parameter change needs a name and a value, got {body!r}'
             raise CommandError(msg)
-        current = self._call(self._get_params, GetParameters.Request(names=[name]),
-                             resend=True).values[0]
+        values = self._call(self._get_params, GetParameters.Request(names=[name]),
+                            resend=True).values
+        current = values[0] if values else ParameterValue()  # none: not a parameter of it
         value = coerce_value(text, parameter_kind(current))
         request = SetParameters.Request(
             parameters=[Parameter(name=name, value=parameter_value(value))])

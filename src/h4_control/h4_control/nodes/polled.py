@@ -14,10 +14,17 @@ from typing import TYPE_CHECKING, Any
 
 from rclpy.callback_groups import CallbackGroup
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 if TYPE_CHECKING:
     from rclpy.context import Context
     from rclpy.subscription import Subscription
+
+
+REGISTER_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                          reliability=ReliabilityPolicy.RELIABLE)
+"""QoS of a subscription read like a register: the reader keeps only the newest message, so
+:func:`take_latest` needs one take (a deeper queue needs a second one to find it empty)."""
 
 
 class PolledGroup(CallbackGroup):
@@ -50,6 +57,9 @@ def take_latest(sub: Subscription) -> tuple[Any, int] | None:
     """
     newest = None
     with sub.handle:
+        if sub.qos_profile.depth == 1 and sub.qos_profile.history == HistoryPolicy.KEEP_LAST:
+            taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            return None if taken is None else (taken[0], int(taken[1]['received_timestamp']))
         while True:
             taken = sub.handle.take_message(sub.msg_type, sub.raw)
             if taken is None:

@@ -15,7 +15,7 @@ in a :class:`~h4_control.nodes.polled.PolledGroup` (never in the executor's wait
 per topic; the DDS reader queues (``QOS_DEPTH``) hold what arrives in between. Each message
 keeps its receive time (the bag's log time) and its send time (the MCAP publish time).
 
-Crash safety: the sink writes a chunk at the latest ``flush_period`` (50 ms) after its first
+Crash safety: the sink writes a chunk at the latest ``flush_period`` (25 ms) after its first
 message, so after a SIGKILL the bag lacks at most the messages of the last take period and
 flush period (``h4 bag recover DIR`` then rebuilds its index and ``metadata.yaml``).
 
@@ -30,7 +30,7 @@ Parameters (read-only once started):
         default ``['/h4/*', '/joint_states', '/diagnostics']``.
     max_duration (double, s): stop recording after this long; 0 = until stopped.
     flush_period (double, s): longest time a received message stays in memory before its
-        chunk is written to the file (default 0.05); 0 = write full chunks (1 MiB) only.
+        chunk is written to the file (default 0.025); 0 = write full chunks (1 MiB) only.
 
 QoS: reliable (best effort if a publisher offers only that), transient-local when every
 publisher is, keep-last ``QOS_DEPTH`` so that a burst of a 1 kHz topic is not dropped while
