@@ -54,15 +54,13 @@ def get_state(graph):
 
 
 def start_recorder(graph, bag, topics=GRAPH_TOPICS, **parameters):
-    """A recorder on ``bag``, waited for until it has subscribed to every topic of ``topics``."""
+    """A recorder on ``bag``, waited for until it says it records every topic of ``topics``."""
     rec = graph.start('h4_control', 'recorder', parameters={'output': str(bag), **parameters})
-
     missing = list(topics)
 
     def subscribed():
         log = rec.log()
-        missing[:] = [t for t in topics if f'recording {t} ' not in log or not any(
-            s.node_name == 'recorder' for s in graph.node.get_subscriptions_info_by_topic(t))]
+        missing[:] = [t for t in topics if f'recording {t} ' not in log]
         return not missing
 
     try:
@@ -206,9 +204,10 @@ def test_sigkill_loses_at_most_the_last_flush_and_recover_rebuilds_the_bag(graph
                                                                           capsys):
     bag = tmp_path / 'bag'
     start_graph(graph)
-    seen: list[tuple[int, int]] = []  # (seq, receive time ns) of the drive's samples, here
-    graph.node.create_subscription(EncoderCounts, '/h4/drive/encoders',
-                                   lambda m: seen.append((m.seq, time.time_ns())), 1000)
+    seen: list[tuple[int, int]] = []  # (seq, stamp ns) of the drive's samples, seen here
+    graph.node.create_subscription(
+        EncoderCounts, '/h4/drive/encoders',
+        lambda m: seen.append((m.seq, m.stamp.sec * 10**9 + m.stamp.nanosec)), 5000)
     rec = start_recorder(graph, bag)
     deadline = time.monotonic() + 4.0
     graph.spin_until(lambda: time.monotonic() > deadline, 10.0, 'recording')
@@ -217,7 +216,7 @@ def test_sigkill_loses_at_most_the_last_flush_and_recover_rebuilds_the_bag(graph
     rec.expected_status = -signal.SIGKILL
     rec.signal(signal.SIGKILL)
     assert rec.wait(10.0) == -signal.SIGKILL
-    settle = time.monotonic() + 0.5  # let the samples sent before the kill reach this node
+    settle = time.monotonic() + 1.0  # let the samples sent before the kill reach this node
     graph.spin_until(lambda: time.monotonic() > settle, 5.0, 'the last samples')
 
     # The unfinished bag: every tool names the file and says what to do.
@@ -243,7 +242,7 @@ def test_sigkill_loses_at_most_the_last_flush_and_recover_rebuilds_the_bag(graph
         cid = next(c for c, ch in f.channels.items() if ch.topic == '/h4/drive/encoders')
         last_log = int(f.channel_records([cid])[cid].log_time.max())
     last_seq = int(data.encoders.seq.max())
-    sent_before_kill = max(s for s, t in seen if t <= killed_ns)
+    sent_before_kill = max(s for s, stamp in seen if stamp <= killed_ns)  # the drive's count
     lost_ms = (killed_ns - last_log) * 1e-6
     discarded = int(re.search(r'discarded (\d+) bytes', out)[1])
     print(f'SIGKILL: newest sample on disk {lost_ms:.1f} ms before the kill; '

@@ -256,11 +256,11 @@ def test_record_uses_the_recorders_services_where_they_exist(graph):
     (('mode', 'paper'), '/h4/controller/get_parameters'),
 ])
 def test_a_missing_controller_is_named_within_3_s(graph, words, service):
-    # The wait itself is 2 s of wall time (test_operator_commands checks the clock of it);
+    # The wait itself is 2.5 s of wall time (test_operator_commands checks the clock of it);
     # here: the right service is named, and the command ends, however busy the machine.
     out = h4(graph, *words)
     assert out.returncode == 1
-    assert f'service {service} not available after 2 s' in out.stderr
+    assert f'service {service} not available after 2.5 s' in out.stderr
 
 
 def test_every_verb_has_help():

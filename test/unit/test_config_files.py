@@ -30,3 +30,14 @@ def test_parameter_file_matches_the_node(file, node, specs):
         assert reason is None, f'{file}: {reason}'
     missing = sorted(set(by_name) - set(values))
     assert not missing, f'{file} leaves out {missing}'
+
+
+def test_parameter_reference_is_generated_from_the_tables():
+    """doc/parameters.md is what tools/parameters_doc.py makes of the nodes' tables."""
+    import importlib.util
+
+    path = CONFIG.parent / 'tools' / 'parameters_doc.py'
+    spec = importlib.util.spec_from_file_location('parameters_doc', path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert module.DOC.read_text() == module.render(), 'run python tools/parameters_doc.py'

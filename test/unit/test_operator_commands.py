@@ -205,4 +205,4 @@ def test_the_wait_for_a_service_keeps_to_the_wall_clock():
     started = time.monotonic()
     assert _wait_ready(client, 5.0)
     assert time.monotonic() - started < 0.5  # seen at once (every 20 ms), not after 0.25 s
-    assert cli.DISCOVERY_TIMEOUT <= 2.0
+    assert cli.DISCOVERY_TIMEOUT <= 2.5  # + about 0.5 s of start-up: within 3 s

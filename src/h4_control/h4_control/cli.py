@@ -31,7 +31,7 @@ from h4_control.operator_commands import CommandError, UsageError, build_parser,
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
-DISCOVERY_TIMEOUT = 2.0  # s a command waits for a service whose node it has not seen
+DISCOVERY_TIMEOUT = 2.5  # s a command waits for a service while no h4 node is in sight
 RESPONSE_TIMEOUT = 5.0  # s a command waits for a response
 
 

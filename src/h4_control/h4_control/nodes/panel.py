@@ -11,7 +11,7 @@ stops recording where the recorder can.
 It talks to the controller only through the ROS API the ``h4`` command line uses: the
 services ``/h4/move``, ``/h4/stop``, ``/h4/enable``, ``/h4/get_state``, the controller's
 parameter services, and the topics. The 1 kHz ``/h4/state`` is never dispatched through an
-executor callback: with ``state_source: polled`` (the default) the panel's 20 Hz timer takes
+executor callback: with ``state_source: polled`` (the default) the panel's frame thread takes
 every sample waiting in a best-effort subscription of its own at once (like the controller's
 loop takes its encoder samples, :mod:`h4_control.nodes.polled`); with ``state_source:
 service`` it only queries ``/h4/get_state`` at the frame rate (which costs the controller a
@@ -153,7 +153,7 @@ def _validate(values: dict[str, Any]) -> str | None:
 
 
 def _never_called(_msg: object) -> None:
-    """Callback of the polled state subscription (the frame timer takes instead)."""
+    """Callback of the polled state subscription (the frame thread takes instead)."""
 
 
 def _finite(value: float) -> float | None:

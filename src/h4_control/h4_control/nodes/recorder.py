@@ -157,9 +157,10 @@ class Recorder(Node):
             'niceness', 10,
             ParameterDescriptor(
                 type=ParameterType.PARAMETER_INTEGER, read_only=True,
-                description='CPU priority of the recorder below the other nodes (0..19): on '
-                            'two CPUs it yields them to the drive and controller processes, '
-                            'whose DDS threads deliver the 1 kHz samples'),
+                description='CPU priority (nice, 0..19) of the recorder\'s own threads, '
+                            'which take and write: on two CPUs they yield to the drive and '
+                            'controller processes. The middleware\'s receive threads, started '
+                            'before, keep the default (a starved reader loses samples)'),
         ).value
         flush_period = self.declare_parameter(
             'flush_period', DEFAULT_FLUSH_PERIOD,
@@ -177,7 +178,7 @@ class Recorder(Node):
         if not 0 <= niceness <= 19:
             msg = f'niceness {niceness}: must be in 0..19'
             raise RecordingError(msg)
-        os.nice(niceness)
+        os.nice(niceness)  # Linux: this thread and those it starts later, not the DDS ones
         self._selection = TopicSelection(topics, namespace=f'/{names.NAMESPACE}')
         path = Path(output) if output else default_output()
 
