@@ -318,8 +318,9 @@ def graph_benchmark(seconds: float, kills: int) -> None:
             rec = start_recorder(g, bag, f'recorder-kill{k}')
             bench.moves(3.0, rng)
             killed = time.time_ns()
-            rec.signal(signal.SIGKILL)
+            rec.stopped = True
             rec.expected_status = -signal.SIGKILL
+            rec.signal(signal.SIGKILL)
             rec.wait(10.0)
             (f,) = recover_bag(bag).files
             lost_ms.append((killed - f.end_ns) * 1e-6)  # newest receive time on disk

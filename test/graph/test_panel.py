@@ -440,15 +440,21 @@ def test_panel_enables_runs_the_typical_move_and_plots_it(panel, browser):
         driver.find_element('id', 'btn-move').click()
         moved = last_message(panel, driver, sent + 1)
         if moved['ok']:
-            break
-        assert 'faulted' in moved['text'], moved  # a stall of this machine: enable again
+            wait_page(panel, driver, "['MOVING', 'FAULT'].includes("
+                      "document.getElementById('mode').textContent)", 5.0,
+                      'the page showing the move')
+            if text(driver, 'mode') == 'MOVING':
+                break
+        else:
+            assert 'faulted' in moved['text'], moved
+        # A stall of this machine faulted the controller: enable again, as an operator would.
+        sent = page(driver, 'h4panel.messages.length')
         driver.find_element('id', 'btn-enable').click()
-        assert last_message(panel, driver, sent + 2)['ok']
-        wait_page(panel, driver, "h4panel.state && ['IDLE', 'HOLDING', 'FAULT']"
+        assert last_message(panel, driver, sent + 1)['ok']
+        wait_page(panel, driver, "h4panel.state && ['IDLE', 'HOLDING']"
                   '.includes(h4panel.state.mode)', 10.0, 'the robot enabled again')
-    assert moved['ok'], moved
-    wait_page(panel, driver, "document.getElementById('mode').textContent === 'MOVING'", 5.0,
-              'the page showing the move')
+    else:
+        pytest.fail('the controller faulted in each of 3 slow moves')
     time.sleep(0.6)
     driver.save_screenshot(str(ROOT / 'doc' / 'panel.png'))
 

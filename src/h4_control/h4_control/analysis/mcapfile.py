@@ -870,20 +870,29 @@ class McapFile:
     ) -> Iterator[tuple[int, int, int, bytes]]:
         """Yield ``(channel id, log time, publish time, data)`` in log-time order.
 
-        Chunks are read one at a time, in the order of their first log time: the messages
-        read so far that are older than the next chunk's first one are sorted and yielded,
-        so chunks that overlap in time are merged correctly and memory holds about one chunk.
-
         Args:
             channel_ids: only these channels (default all).
             start: only messages logged at or after this time (ns since the epoch).
+        """
+        for batch in self.message_batches(channel_ids, start):
+            yield from batch
+
+    def message_batches(
+        self, channel_ids: Iterable[int] | None = None, start: int | None = None,
+    ) -> Iterator[list[tuple[int, int, int, bytes]]]:
+        """Yield the messages of :meth:`messages` in lists, about a chunk at a time.
+
+        Chunks are read one at a time, in the order of their first log time: the messages
+        read so far that are older than the next chunk's first one are sorted and yielded,
+        so chunks that overlap in time are merged correctly and memory holds about one chunk.
         """
         wanted = set(self.channels) if channel_ids is None else set(channel_ids)
         low = 0 if start is None else start
         if not self.chunk_indexes:
             items = [m for m in self._unindexed if m[0] in wanted and m[1] >= low]
             items.sort(key=_message_time)
-            yield from items
+            if items:
+                yield items
             return
         chunks = [ci for ci in self.chunk_indexes if ci.message_end_time >= low
                   and (not ci.message_index_offsets
@@ -896,8 +905,9 @@ class McapFile:
             cut = len(pending)
             while cut and pending[cut - 1][1] >= horizon:
                 cut -= 1
-            yield from pending[:cut]
-            del pending[:cut]
+            if cut:
+                yield pending[:cut]
+                del pending[:cut]
 
     def _chunk_messages(
         self, ci: ChunkIndex, wanted: set[int], low: int,

@@ -3,7 +3,8 @@
 The ``player`` node (``h4 play``) publishes; this module decides. :class:`PlayOptions` holds
 what ``ros2 bag play`` offers (rate, loop, topics, start offset, delay, ``/clock``) and
 :func:`check_options` refuses what makes no sense for a given bag. :func:`bag_messages`
-yields a bag's messages in log-time order (every storage file, chunks read as needed).
+(:func:`bag_batches`, in lists) yields a bag's messages in log-time order (every storage file,
+chunks read as needed).
 :class:`Timeline` maps bag time to the wall clock: a message logged at ``t`` is due at
 ``wall_0 + (t - bag_0) / rate``, ``bag_0`` being the bag's start plus the start offset.
 :class:`TimingStats` keeps the publishing error (publish time minus due time), whose p99 the
@@ -38,6 +39,7 @@ __all__ = [
     "Timeline",
     "TimingStats",
     "TimingSummary",
+    "bag_batches",
     "bag_messages",
     "check_options",
     "playback_qos",
@@ -120,6 +122,42 @@ def playback_qos(offered: Sequence[Qos]) -> PublisherQos:
     return PublisherQos(reliable, latched, depth)
 
 
+def bag_batches(
+    bag: BagDirectory, topics: Sequence[str], start_ns: int = 0, size: int = 1000,
+) -> Iterator[list[tuple[str, int, bytes]]]:
+    """Yield lists of ``(topic, log time (ns), CDR bytes)`` of ``topics``, in log-time order.
+
+    Args:
+        bag: an opened MCAP bag.
+        topics: the topics to read.
+        start_ns: only messages logged at or after this time (ns since the epoch).
+        size: messages per list when several files are merged (one file: a chunk's worth).
+    """
+    wanted = set(topics)
+    files = [McapFile(f) for f in bag.files]
+    try:
+        ids = [{cid: ch.topic for cid, ch in m.channels.items() if ch.topic in wanted}
+               for m in files]
+        if len(files) == 1:
+            names = ids[0]
+            for batch in files[0].message_batches(names, start_ns):
+                yield [(names[cid], log, data) for cid, log, _pub, data in batch]
+            return
+        streams = [((log, names[cid], data) for cid, log, _pub, data in m.messages(names, start_ns))
+                   for m, names in zip(files, ids, strict=True)]
+        out: list[tuple[str, int, bytes]] = []
+        for log, topic, data in heapq.merge(*streams, key=lambda m: m[0]):
+            out.append((topic, log, data))
+            if len(out) >= size:
+                yield out
+                out = []
+        if out:
+            yield out
+    finally:
+        for mcap in files:
+            mcap.close()
+
+
 def bag_messages(
     bag: BagDirectory, topics: Sequence[str], start_ns: int = 0,
 ) -> Iterator[tuple[str, int, bytes]]:
@@ -130,19 +168,8 @@ def bag_messages(
         topics: the topics to read.
         start_ns: only messages logged at or after this time (ns since the epoch).
     """
-    wanted = set(topics)
-    files = [McapFile(f) for f in bag.files]
-    try:
-        streams = []
-        for mcap in files:
-            ids = {cid: ch.topic for cid, ch in mcap.channels.items() if ch.topic in wanted}
-            streams.append(((log, ids[cid], data)
-                            for cid, log, _pub, data in mcap.messages(ids, start_ns)))
-        for log, topic, data in heapq.merge(*streams, key=lambda m: m[0]):
-            yield topic, log, data
-    finally:
-        for mcap in files:
-            mcap.close()
+    for batch in bag_batches(bag, topics, start_ns):
+        yield from batch
 
 
 class Timeline:

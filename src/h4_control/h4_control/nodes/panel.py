@@ -371,7 +371,8 @@ class Panel(Node):
             'rate': self.rate,
             'source': self.source,
             'controller': status,
-            'state': controller_state_record(state) if state is not None and up else None,
+            'state': (_page_fields(controller_state_record(state))
+                      if state is not None and up else None),
             'faults': self._faults if up else None,
             'loop_stats': self._loop_stats if up else None,
             'recording': self._recording,
@@ -594,6 +595,14 @@ class Panel(Node):
             self._tick_changed.notify_all()
         self._worker.join(timeout=2.0)
         self._framer.join(timeout=2.0)
+
+
+PAGE_FIELDS = ('stamp', 'cycle', 'mode', 'mode_code', 'q', 'x', 'x_desired', 'voltage',
+               'tool_angle')  # what the page shows of a state record: the rest is not sent
+
+
+def _page_fields(record: dict[str, Any]) -> dict[str, Any]:
+    return {k: record[k] for k in PAGE_FIELDS}
 
 
 def _plain(value: Any) -> Any:

@@ -42,7 +42,7 @@ from h4_control.analysis.playback import (
     PlayOptions,
     Timeline,
     TimingStats,
-    bag_messages,
+    bag_batches,
     check_options,
     playback_qos,
 )
@@ -55,13 +55,14 @@ if TYPE_CHECKING:
 
     from h4_control.analysis.bagdir import BagDirectory
 
+_Batch = list[tuple[str, int, bytes]]  # (topic, log time ns, CDR bytes), in log-time order
 PLAYER_NODE = 'player'
 PROG = 'h4 play'
 DEFAULT_CLOCK_RATE = 40.0  # Hz, as ros2 bag play --clock
 _SLEEP_SLICE = 0.05  # s, longest sleep between two checks of the stop flag
 _ACK_TIMEOUT = 5.0  # s, wait for reliable subscribers at the end
-_READ_AHEAD = 20_000  # messages read ahead of the publishing thread (about 6 s of the graph)
-_PREFILL = 2_000  # messages read before the clock starts (or the whole bag, if fewer)
+_READ_AHEAD_BATCHES = 200  # lists (about a chunk each) read ahead of the publishing thread
+_PREFILL_BATCHES = 20  # lists read before the clock starts (or the whole bag, if fewer)
 _PREFILL_TIMEOUT = 2.0  # s
 _SWITCH_INTERVAL = 0.0005  # s, GIL switch interval: the publisher waits at most this long
 
@@ -208,13 +209,13 @@ class Player(Node):
         finally:
             self.context.try_shutdown()  # ends the executor: the process exits
 
-    def _read_ahead(self, bag_0: int, out: queue.Queue[tuple[str, int, bytes] | None]) -> None:
-        """Read the bag into ``out`` ahead of the publishing thread (ends with None)."""
+    def _read_ahead(self, bag_0: int, out: queue.Queue[_Batch | None]) -> None:
+        """Read the bag into ``out``, in lists, ahead of the publishing thread (then None)."""
         try:
-            for item in bag_messages(self._bag, list(self._topic_pubs), bag_0):
+            for batch in bag_batches(self._bag, list(self._topic_pubs), bag_0):
                 while not self._stop.is_set():
                     try:
-                        out.put(item, timeout=_SLEEP_SLICE)
+                        out.put(batch, timeout=_SLEEP_SLICE)
                         break
                     except queue.Full:
                         continue
@@ -230,10 +231,8 @@ class Player(Node):
                 except queue.Full:
                     continue
 
-    def _next(
-        self, ahead: queue.Queue[tuple[str, int, bytes] | None],
-    ) -> tuple[str, int, bytes] | None:
-        """The next message read ahead; None at the end of the bag or when stopping."""
+    def _next(self, ahead: queue.Queue[_Batch | None]) -> _Batch | None:
+        """The next list of messages read ahead; None at the end of the bag or when stopping."""
         while not self._stop.is_set():
             try:
                 return ahead.get(timeout=_SLEEP_SLICE)
@@ -246,32 +245,33 @@ class Player(Node):
         publishers = self._topic_pubs
         stats = self._stats
         clock = time.monotonic_ns
-        ahead: queue.Queue[tuple[str, int, bytes] | None] = queue.Queue(_READ_AHEAD)
+        ahead: queue.Queue[_Batch | None] = queue.Queue(_READ_AHEAD_BATCHES)
         reader = threading.Thread(target=self._read_ahead, args=(bag_0, ahead),
                                   name='h4-player-read', daemon=True)
         reader.start()
         try:
-            item = self._next(ahead)  # the clock starts once something is ready
+            batch = self._next(ahead)  # the clock starts once something is ready
             filled = time.monotonic() + _PREFILL_TIMEOUT
-            while (ahead.qsize() < _PREFILL and reader.is_alive()
+            while (ahead.qsize() < _PREFILL_BATCHES and reader.is_alive()
                    and time.monotonic() < filled and not self._stop.is_set()):
                 time.sleep(0.005)
             start = clock() + round(self._options.delay * 1e9)
             timeline = self._timeline = Timeline(start, bag_0, self._options.rate)
-            if item is None or not self._sleep_until(start):
+            if batch is None or not self._sleep_until(start):
                 return self._error is None and not self._stop.is_set()
             if not self._started:
                 self._started = time.monotonic()
-            while item is not None:
-                topic, log_ns, data = item
-                due = timeline.due(log_ns)
-                if due > clock() and not self._sleep_until(due):
-                    return False
-                now = clock()
-                publishers[topic].publish(data)
-                stats.add(now - due)
-                self._played += 1
-                item = self._next(ahead)
+            wall_0, rate = timeline.wall_0, timeline.rate
+            while batch is not None:
+                for topic, log_ns, data in batch:
+                    due = wall_0 + round((log_ns - bag_0) / rate)  # Timeline.due, inlined
+                    if due > clock() and not self._sleep_until(due):
+                        return False
+                    now = clock()
+                    publishers[topic].publish(data)
+                    stats.add(now - due)
+                    self._played += 1
+                batch = self._next(ahead)
             return self._error is None and not self._stop.is_set()
         finally:
             if reader.is_alive() and not self._stop.is_set():

@@ -200,6 +200,9 @@ class Recorder(Node):
         self._take_group = MutuallyExclusiveCallbackGroup()
         self._graph_group = MutuallyExclusiveCallbackGroup()
         self._last_progress = time.monotonic()
+        self._last_take = 0.0
+        self._longest_take_gap = 0.0  # s, the longest time between two takes (starvation)
+        self._queue_full: dict[str, int] = {}  # takes that found a topic's queue full
 
         self.get_logger().info(
             f'recording to {path}/ (MCAP): {", ".join(self._selection.entries)}'
@@ -269,6 +272,10 @@ class Recorder(Node):
     def _take_cb(self) -> None:
         with self._take_lock:
             if not self._closed:
+                now = time.monotonic()
+                if self._last_take:
+                    self._longest_take_gap = max(self._longest_take_gap, now - self._last_take)
+                self._last_take = now
                 self._take_all()
 
     def _take_all(self) -> None:
@@ -293,6 +300,8 @@ class Recorder(Node):
                 sink.put_many(topic, datas, received, sent)
                 if topic in self._dds_last:
                     self._count_gaps(topic, numbers)
+                if len(datas) >= QOS_DEPTH:  # the reader queue was full: older samples dropped
+                    self._queue_full[topic] = self._queue_full.get(topic, 0) + 1
 
     def _count_gaps(self, topic: str, numbers: list[int]) -> None:
         """Follow a single publisher's DDS sequence numbers; count the ones never received."""
@@ -343,7 +352,13 @@ class Recorder(Node):
                 rclpy.logging.get_logger(f'{self.get_logger().name}.bag').warning(
                     f'last take failed: {err}')
         gaps = ' '.join(f'{t}={n}' for t, n in sorted(self._dds_gaps.items()))
-        report = self._sink.close(custom_data={'dds_sequence_gaps': gaps} if gaps else None)
+        extra = {'longest_take_gap': f'{self._longest_take_gap * 1e3:.1f} ms'}
+        if gaps:
+            extra['dds_sequence_gaps'] = gaps
+        if self._queue_full:
+            extra['reader_queue_full'] = ' '.join(
+                f'{t}={n}' for t, n in sorted(self._queue_full.items()))
+        report = self._sink.close(custom_data=extra)
         # The context is shut down by now: log to the console only (rosout is gone).
         log = rclpy.logging.get_logger(f'{self.get_logger().name}.bag')
         width = max((len(t.topic) for t in report.topics), default=0)
@@ -353,7 +368,12 @@ class Recorder(Node):
             log.info(f'{t.topic:<{width}}  {t.received:>8} received  {t.written:>8} written'
                      f'  ({t.msgtype}){gap}')
         summary = (f'bag {report.path}/ closed: {report.received} messages received, '
-                   f'{report.written} written, {len(report.topics)} topics')
+                   f'{report.written} written, {len(report.topics)} topics; longest time '
+                   f'between two takes {self._longest_take_gap * 1e3:.0f} ms')
+        if self._queue_full:
+            log.warning(f'a reader queue ({QOS_DEPTH} messages) was full at '
+                        f'{sum(self._queue_full.values())} take(s): the recorder was starved '
+                        'of CPU and older messages were dropped')
         if report.complete:
             log.info(summary)
         else:

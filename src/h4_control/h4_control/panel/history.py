@@ -101,25 +101,38 @@ class TrackingHistory:
         e_theta = np.abs(x[:, 3] - x_desired[:, 3])
         with self._lock:
             start = 0
-            n = len(t)
-            while start < n:
-                if self._open is None:  # the first sample opens a bin, as add() does
-                    self._bin_end = (math.floor(t[start] / self.bin_width) + 1) * self.bin_width
-                    self._open = [float(t[start]), float(e_x[start]), float(e_theta[start]),
-                                  *(float(v) for v in x[start, :3])]
-                    start += 1
-                    continue
+            if self._open is not None:  # the first samples may still belong to the open bin
                 assert self._bin_end is not None
-                stop = start + int(np.searchsorted(t[start:], self._bin_end, side='left'))
-                if stop > start:  # samples inside the open bin
-                    o = self._open
-                    o[0] = max(o[0], float(t[stop - 1]))
-                    o[1] = max(o[1], float(e_x[start:stop].max()))
-                    o[2] = max(o[2], float(e_theta[start:stop].max()))
-                    o[3], o[4], o[5] = (float(v) for v in x[stop - 1, :3])
-                if stop < n:  # the next sample is past the bin's end
+                start = int(np.searchsorted(t, self._bin_end, side='left'))
+                if start:
+                    self._merge(t[start - 1], e_x[:start].max(), e_theta[:start].max(),
+                                x[start - 1])
+                if start == len(t):
+                    return
+                self._close()
+            # The rest, grouped by bin (add() opens a bin at floor(t / width) + 1 widths):
+            # one reduction per array, then one step per bin.
+            rest = t[start:]
+            index = np.floor(rest / self.bin_width)
+            firsts = np.flatnonzero(np.r_[True, index[1:] != index[:-1]])
+            lasts = np.r_[firsts[1:], len(rest)] - 1
+            peak_x = np.maximum.reduceat(e_x[start:], firsts)
+            peak_theta = np.maximum.reduceat(e_theta[start:], firsts)
+            for k, (first, last) in enumerate(zip(firsts.tolist(), lasts.tolist(), strict=True)):
+                if k:
                     self._close()
-                start = stop
+                self._bin_end = (float(index[first]) + 1.0) * self.bin_width
+                self._open = [float(rest[last]), float(peak_x[k]), float(peak_theta[k]),
+                              *x[start + last, :3].tolist()]
+
+    def _merge(self, t: float, e_x: float, e_theta: float, x: np.ndarray) -> None:
+        """Fold samples into the open bin: its last time and pose, its largest errors."""
+        o = self._open
+        assert o is not None
+        o[0] = max(o[0], float(t))
+        o[1] = max(o[1], float(e_x))
+        o[2] = max(o[2], float(e_theta))
+        o[3], o[4], o[5] = x[:3].tolist()
 
     def flush(self, now: float) -> None:
         """Close the open bin if ``now`` (s, the samples' clock) is past its end."""
