@@ -17,7 +17,7 @@ import rclpy
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from std_srvs.srv import Trigger
-from test_controller import start_graph, wait_for_samples
+from test_controller import LOCKSTEP, start_graph, wait_for_samples
 
 from h4_bringup.processes import NodeProcess, executable, ros_environment
 from h4_interfaces.srv import GetState
@@ -35,7 +35,8 @@ def h4(graph, *args: str, stdin: str | None = None) -> subprocess.CompletedProce
 
 @pytest.fixture
 def controller(graph):
-    start_graph(graph)
+    """Drive and controller on the lockstep clock (the CLI is under test, not the VM)."""
+    start_graph(graph, LOCKSTEP)
     graph.wait_for_services([('/h4/get_state', GetState)], timeout=30.0)
     wait_for_samples(graph)
     return graph

@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
-from test_controller import SERVICES, start_graph, wait_for_samples
+from test_controller import LOCKSTEP, SERVICES, start_graph, wait_for_samples
 
 from h4_control import wire
 from h4_control.panel.history import TrackingHistory
@@ -246,8 +246,9 @@ browser_test = pytest.mark.skipif(_browser_missing() is not None,
 
 @pytest.fixture
 def panel(graph):
-    """Drive, controller and panel (on a free port); returns the page's URL."""
-    start_graph(graph)
+    """Drive, controller (lockstep clock: what the page shows, not the VM's stalls, is under
+    test) and panel (on a free port); returns the page's URL."""
+    start_graph(graph, LOCKSTEP)
     graph.start('h4_control', 'panel', parameters={'port': 0})
     graph.wait_for_services(SERVICES, timeout=30.0)
     wait_for_samples(graph)
@@ -478,7 +479,7 @@ def test_panel_says_when_the_controller_is_gone_and_recovers(panel, browser):
     assert 'get_state' in text(driver, 'controller-status')
 
     panel.start('h4_control', 'controller', params_file='controller.yaml',
-                label='controller-again')
+                parameters=LOCKSTEP, label='controller-again')
     wait_page(panel, driver, "document.getElementById('controller-status').textContent"
               " === 'controller answers'", 30.0, 'the page seeing the controller again')
     wait_page(panel, driver, "document.getElementById('mode').textContent === 'DISABLED'",

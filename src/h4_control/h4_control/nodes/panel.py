@@ -389,6 +389,8 @@ class Panel(Node):
             try:
                 self._slow_work()
             except Exception as err:  # never let the page lose its updates over one failure
+                if not self.context.ok():
+                    return  # shutting down
                 self.get_logger().warning(f'panel refresh: {type(err).__name__}: {err}',
                                           throttle_duration_sec=5.0)
 
