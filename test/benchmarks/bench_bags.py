@@ -40,6 +40,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -49,6 +50,7 @@ from std_srvs.srv import SetBool
 
 from h4_bringup.processes import NodeProcess, allocate_domain, executable, ros_environment
 from h4_control.analysis.bag import read_bag
+from h4_control.analysis.bagdir import open_bag
 from h4_control.analysis.loss import message_loss
 from h4_control.analysis.mcapfile import McapFile
 from h4_control.analysis.recording import BagSink
@@ -65,6 +67,7 @@ GRAPH_RATES = {'/h4/state': 1000, '/h4/drive/command': 1000, '/h4/drive/encoders
                '/diagnostics': 1}
 GRAPH_LOAD = sum(GRAPH_RATES.values())  # msg/s the recorder records from the graph
 rows: list[tuple[str, str]] = []
+RECORDER: dict[str, Any] = {}  # recorder parameters of the graph phases (--niceness)
 
 
 def report(name: str, value: str) -> None:
@@ -257,7 +260,8 @@ class GraphBench:
 
 
 def start_recorder(g: Graph, bag: Path, label: str) -> NodeProcess:
-    rec = g.start('h4_control', 'recorder', parameters={'output': str(bag)}, label=label)
+    rec = g.start('h4_control', 'recorder', parameters={'output': str(bag), **RECORDER},
+                  label=label)
     topics = list(GRAPH_RATES)
     g.spin_until(lambda: all(f'recording {t} ' in rec.log() for t in topics), 60.0,
                  'the recorder subscribing to every topic')
@@ -299,6 +303,11 @@ def graph_benchmark(seconds: float, kills: int) -> None:
         phase_line(f'controller, recorder on ({seconds:.0f} s, {n} moves)', w,
                    f'; recorder CPU {share * 100:.1f} % of one CPU')
         data = read_bag(bag)
+        custom = open_bag(bag).info.custom_data
+        report('loss run, the recorder\'s own view',
+               f'longest time between two takes {custom.get("longest_take_gap", "?")}; reader '
+               f'queue full: {custom.get("reader_queue_full", "never")}; DDS sequence gaps: '
+               f'{custom.get("dds_sequence_gaps", "none")}')
         for loss in message_loss(data):
             report(f'loss run, {loss.topic}',
                    f'{loss.lost} lost of {loss.published:,} published in the window checked '
@@ -348,15 +357,36 @@ def main() -> int:
                         help='s of each write-capacity measurement')
     parser.add_argument('--kills', type=int, default=5, help='SIGKILL trials')
     parser.add_argument('--skip-graph', action='store_true', help='no live graph phases')
+    parser.add_argument('--niceness', type=int, default=None,
+                        help="the recorder's niceness in the graph phases (default: its own)")
+    parser.add_argument('--skip-offline', action='store_true',
+                        help='only the live graph phases')
     args = parser.parse_args()
+    if args.niceness is not None:
+        RECORDER['niceness'] = args.niceness
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     print(f'bench_bags on {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}; the graph '
           f'records {GRAPH_LOAD:,} msg/s', flush=True)
 
+    if not args.skip_offline:
+        offline(args)
+    if not args.skip_graph:
+        print('4./5. the live graph' + (f' (recorder niceness {args.niceness})'
+                                        if args.niceness is not None else ''), flush=True)
+        graph_benchmark(args.seconds, args.kills)
+
+    print('\n| figure | value |\n|---|---|')
+    for name, value in rows:
+        print(f'| {name} | {value} |')
+    return 0
+
+
+def offline(args: argparse.Namespace) -> None:
+    """Sections 1 to 3: no live graph."""
     print('1. write capacity (BagSink, batches of 10 per topic)', flush=True)
     samples = sample_messages()
     for label, flush, chunk in (('25 ms flush, 1 MiB chunks (the recorder)', 0.025, 1 << 20),
-                                ('25 ms flush, 16 KiB chunks (25 ms of the graph each)', 0.025,
+                                ('25 ms flush, chunks forced to 16 KiB (the cost per chunk)', 0.025,
                                  16 * 1024),
                                 ('no flush period, 1 MiB chunks', 0.0, 1 << 20)):
         rate, mib = write_capacity(samples, args.capacity_seconds, flush, chunk)
@@ -374,14 +404,6 @@ def main() -> int:
         read_speed(bag)
         print('3. replay timing', flush=True)
         replay_timing(bag)
-    if not args.skip_graph:
-        print('4./5. the live graph', flush=True)
-        graph_benchmark(args.seconds, args.kills)
-
-    print('\n| figure | value |\n|---|---|')
-    for name, value in rows:
-        print(f'| {name} | {value} |')
-    return 0
 
 
 if __name__ == '__main__':

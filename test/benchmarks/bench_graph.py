@@ -462,7 +462,11 @@ def main() -> None:
                     bench.stop()
                     bench.start(mode)
                 faults0 = len(bench.faults)
-                errors, faulted = typical_errors(bench, args.moves)
+                try:
+                    errors, faulted = typical_errors(bench, args.moves)
+                except (RuntimeError, AssertionError) as err:  # the graph gave up
+                    print(f'  {mode:12s} stopped: {err}')
+                    continue
                 live = np.array(errors or [(math.nan, math.nan)])
                 sim = typical_move(mode).metrics
                 med, worst = np.median(live, axis=0), live.max(axis=0)
@@ -474,7 +478,10 @@ def main() -> None:
         finally:
             graph.stop_all()
             graph.close()
-        lockstep_factors(lease.domain_id, args.seconds / 2, rng)
+        try:
+            lockstep_factors(lease.domain_id, args.seconds / 2, rng)
+        except (RuntimeError, AssertionError) as err:
+            print(f'  lockstep stopped: {err}')
         print(f'\nfloor check: controller overruns at rest {rest["c_overruns"]:.0f}, moving '
               f'{moving["c_overruns"]:.0f}; bare loop {floor["controller"]["overruns"]} '
               f'(goal: at most twice); drive {rest["d_overruns"]:.0f} / '

@@ -191,7 +191,7 @@ def test_the_graph_is_recorded_at_full_rate_with_nothing_lost(graph, tmp_path):
         loss = losses[topic]
         print(f'{topic}: {loss.received} recorded, window {loss.window}, {loss.published} '
               f'published there, {loss.skipped} numbers skipped by overruns, {loss.lost} lost')
-        assert loss.published is not None, topic
+        assert loss.method == ('seq' if topic == '/h4/drive/encoders' else 'publisher'), loss
         assert loss.published > 5000, loss
         assert loss.lost == 0, loss
         assert loss.duplicates == 0, loss

@@ -25,10 +25,23 @@ from h4_interfaces.srv import GetState
 pytestmark = pytest.mark.graph
 
 
-def h4(graph, *args: str, stdin: str | None = None) -> subprocess.CompletedProcess[str]:
+def cli_environment(graph, discovery: float | None = 20.0) -> dict[str, str]:
+    """The environment of an ``h4`` command on the graph's domain.
+
+    Where a controller runs, its services are waited for up to ``discovery`` s (DDS discovery
+    of a new process takes seconds on a loaded machine); None = the command's own 2.5 s.
+    """
+    env = ros_environment(graph.domain_id)
+    if discovery is not None:
+        env['H4_DISCOVERY_TIMEOUT'] = str(discovery)
+    return env
+
+
+def h4(graph, *args: str, stdin: str | None = None,
+       discovery: float | None = 20.0) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [str(executable('h4_control', 'h4')), *args],
-        env=ros_environment(graph.domain_id), capture_output=True, text=True, timeout=60,
+        env=cli_environment(graph, discovery), capture_output=True, text=True, timeout=60,
         input=stdin, check=False,
     )
 
@@ -83,7 +96,7 @@ def test_cli_reports_state_and_refusals(controller):
 def test_cli_without_a_controller_says_so(graph):
     out = subprocess.run(
         [str(executable('h4_control', 'h4')), 'state'],
-        env={**ros_environment(graph.domain_id), 'PYTHONUNBUFFERED': '1'},
+        env={**cli_environment(graph), 'PYTHONUNBUFFERED': '1'},
         capture_output=True, text=True, timeout=60, check=False,
     )
     assert out.returncode == 1
@@ -93,7 +106,7 @@ def test_cli_without_a_controller_says_so(graph):
 def test_operator_shell_reads_commands(controller):
     proc = subprocess.run(
         [str(executable('h4_control', 'operator'))],
-        env=ros_environment(controller.domain_id), capture_output=True, text=True,
+        env=cli_environment(controller), capture_output=True, text=True,
         timeout=60, input='state\nmove 0 0 9999 0\nbogus\nquit\n', check=False,
     )
     assert proc.returncode == 0, proc.stderr
@@ -153,7 +166,7 @@ def test_state_json_is_one_object_in_si_units(controller):
 def test_watch_refreshes_until_ctrl_c(controller):
     proc = subprocess.Popen(
         [str(executable('h4_control', 'h4')), 'watch', '--rate', '20'],
-        env=ros_environment(controller.domain_id), stdout=subprocess.PIPE,
+        env=cli_environment(controller), stdout=subprocess.PIPE,
         stderr=subprocess.PIPE, text=True,
     )
     try:
@@ -238,7 +251,7 @@ def test_record_uses_the_recorders_services_where_they_exist(graph):
             recorder.create_service(Trigger, f'/h4/recorder/{action}', answer(action))
         proc = subprocess.Popen(
             [str(executable('h4_control', 'h4')), 'record', 'start'],
-            env=ros_environment(graph.domain_id), stdout=subprocess.PIPE,
+            env=cli_environment(graph), stdout=subprocess.PIPE,
             stderr=subprocess.PIPE, text=True,
         )
         graph.spin_until(lambda: proc.poll() is not None, 30.0, 'h4 record start')
@@ -259,7 +272,7 @@ def test_record_uses_the_recorders_services_where_they_exist(graph):
 def test_a_missing_controller_is_named_within_3_s(graph, words, service):
     # The wait itself is 2.5 s of wall time (test_operator_commands checks the clock of it);
     # here: the right service is named, and the command ends, however busy the machine.
-    out = h4(graph, *words)
+    out = h4(graph, *words, discovery=None)
     assert out.returncode == 1
     assert f'service {service} not available after 2.5 s' in out.stderr
 

@@ -310,27 +310,45 @@ def test_mcap_and_rosbags_readers_give_the_same_arrays(bag):
         np.testing.assert_array_equal(series.t, (part.stamp_ns[order] - fast.t0_ns) * 1e-9)
 
 
+OVERRUNS = {1500: 3, 2200: 40, 2900: 1}
+DROPS = {'/h4/state': [1800, 1801, 2500], '/h4/drive/encoders': [10, 3000],
+         '/h4/drive/command': [2950]}
+
+
 def test_loss_tells_overruns_from_lost_messages(tmp_path):
-    """Skipped deadlines are not losses; dropped messages are, topic by topic."""
+    """Skipped deadlines are not losses; dropped messages are, topic by topic (exact)."""
     from h4_control.analysis.loss import message_loss
     from h4_control.analysis.synthetic import write_synthetic_run
 
-    run = write_synthetic_run(
-        tmp_path / 'run', duration=4.0, overruns={1500: 3, 2200: 40, 2900: 1},
-        drop={'/h4/state': [1800, 1801, 2500], '/h4/drive/encoders': [10, 3000],
-              '/h4/drive/command': [2950]})
+    run = write_synthetic_run(tmp_path / 'run', duration=4.0, overruns=OVERRUNS, drop=DROPS)
     assert run.skipped == 44
     losses = {loss.topic: loss for loss in message_loss(read_bag(run.path))}
     enc = losses['/h4/drive/encoders']
-    assert (enc.published, enc.lost, enc.skipped, enc.gaps) == (4000, 2, 0, 2)
+    assert (enc.published, enc.lost, enc.skipped, enc.gaps, enc.method) == (
+        4000, 2, 0, 2, 'seq')
+    for topic in ('/h4/state', '/h4/drive/command'):
+        loss = losses[topic]
+        assert loss.method == 'publisher'
+        assert loss.published == 4000 - 44  # every message between the first and the last
+        assert loss.lost == len(DROPS[topic])
+        assert loss.skipped == 44
+        assert loss.gaps == 44 + len(DROPS[topic])
+    clean = write_synthetic_run(tmp_path / 'clean', duration=3.0, overruns={1200: 5})
+    assert all(loss.lost == 0 for loss in message_loss(read_bag(clean.path)))
+
+
+def test_without_publisher_numbers_loop_stats_count_what_was_published(tmp_path):
+    from h4_control.analysis.loss import message_loss
+    from h4_control.analysis.synthetic import write_synthetic_run
+
+    run = write_synthetic_run(tmp_path / 'run', duration=4.0, overruns=OVERRUNS, drop=DROPS,
+                              publisher_sequence=False)
+    losses = {loss.topic: loss for loss in message_loss(read_bag(run.path))}
     state = losses['/h4/state']
     # LoopStats at 1, 2, 3 and 4 s: the window is deadlines [1000, 4000).
+    assert state.method == 'loop_stats'
     assert state.window == (1000, 4000)
-    assert state.skipped == 44
-    assert state.lost == 3
-    assert state.gaps == 44 + 3
+    assert (state.skipped, state.lost, state.gaps) == (44, 3, 47)
     assert state.published == 3000 - 44
     command = losses['/h4/drive/command']
     assert (command.lost, command.skipped) == (1, 44)
-    clean = write_synthetic_run(tmp_path / 'clean', duration=3.0, overruns={1200: 5})
-    assert all(loss.lost == 0 for loss in message_loss(read_bag(clean.path)))

@@ -35,7 +35,7 @@ def test_info_prints_what_ros2_bag_info_prints(run, capsys):
         assert f'Topic: {topic} | Type: {msgtype} | Count: {run.counts[topic]} | Rate: ' in out
     assert re.search(r'Topic: /h4/state \| Type: h4_interfaces/msg/ControllerState \| '
                      r'Count: 2000 \| Rate: 100\d\.\d Hz \| Serialization Format: cdr', out)
-    assert re.search(r'Custom data:\s+synthetic: h4 run', out)
+    assert re.search(r'^(Custom data:)?\s+synthetic: h4 run$', out, flags=re.MULTILINE)
     assert re.search(r'^\s+writer: h4_control', out, flags=re.MULTILINE)
 
 

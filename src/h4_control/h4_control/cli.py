@@ -32,6 +32,7 @@ if TYPE_CHECKING:
     from collections.abc import Sequence
 
 DISCOVERY_TIMEOUT = 2.5  # s a command waits for a service while no h4 node is in sight
+DISCOVERY_TIMEOUT_VARIABLE = 'H4_DISCOVERY_TIMEOUT'  # overrides it (s), for a busy machine
 RESPONSE_TIMEOUT = 5.0  # s a command waits for a response
 
 
@@ -72,7 +73,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     from h4_control.nodes.operator import Operator, OperatorError, execute
 
     rclpy.init(args=['h4'])
-    operator = Operator(timeout=RESPONSE_TIMEOUT, discovery_timeout=DISCOVERY_TIMEOUT)
+    try:
+        discovery = float(os.environ.get(DISCOVERY_TIMEOUT_VARIABLE, DISCOVERY_TIMEOUT))
+    except ValueError:
+        print(f'h4: error: {DISCOVERY_TIMEOUT_VARIABLE} must be a number of seconds',
+              file=sys.stderr)
+        return 2
+    operator = Operator(timeout=RESPONSE_TIMEOUT, discovery_timeout=discovery)
     try:
         text = execute(operator, args)
         if text:

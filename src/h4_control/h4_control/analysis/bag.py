@@ -23,6 +23,7 @@ from h4_control.analysis.bagdir import BagDirectory, open_bag
 from h4_control.analysis.cdr import decode_fixed, fixed_layout
 from h4_control.analysis.errors import BagError, EmptyBagError, MissingTopicError
 from h4_control.analysis.mcapfile import McapFile
+from h4_control.analysis.recording import PUBLISHER_SEQUENCE_KEY
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
@@ -117,6 +118,9 @@ class BagData(NamedTuple):
     commands: CommandSeries | None
     loop_stats: LoopStatsSeries | None
     files: tuple[Path, ...] = ()  # the storage files read
+    # Topic -> the publisher's sequence number of each message of its series (same order),
+    # for the topics whose single publisher numbered them (see .loss); empty otherwise.
+    publisher_sequence: Mapping[str, np.ndarray] | None = None
 
 
 # Per topic: the expected type and the fields of its series (name -> dtype), in order.
@@ -152,6 +156,7 @@ class _Part(NamedTuple):
 
     stamp_ns: np.ndarray  # (N,) int64
     columns: dict[str, np.ndarray]
+    sequence: np.ndarray | None = None  # (N,) uint32, the MCAP sequence numbers
 
 
 def _columns_from_records(records: np.ndarray, fields: Mapping[str, Any]) -> dict[str, np.ndarray]:
@@ -237,12 +242,13 @@ def _decode(typestore: Typestore, msgtype: str, fields: Mapping[str, Any],
         records = decode_fixed(found.data, layout)
     if records is not None:
         stamp = _stamps(records['stamp.sec'], records['stamp.nanosec'], found.log_time)
-        return _Part(stamp, _columns_from_records(records, fields))
+        return _Part(stamp, _columns_from_records(records, fields), found.sequence)
     rows = found.data if isinstance(found.data, list) else [bytes(r) for r in found.data]
     msgs = [typestore.deserialize_cdr(raw, msgtype) for raw in rows]
     sec = np.array([m.stamp.sec for m in msgs], dtype=np.int64)
     nsec = np.array([m.stamp.nanosec for m in msgs], dtype=np.int64)
-    return _Part(_stamps(sec, nsec, found.log_time), _columns_from_messages(msgs, fields))
+    return _Part(_stamps(sec, nsec, found.log_time), _columns_from_messages(msgs, fields),
+                 found.sequence)
 
 
 def _read_rosbags(
@@ -300,6 +306,7 @@ def read_bag(path: Path | str) -> BagData:
             the message says to run ``h4 bag recover``.
     """
     bag = open_bag(path)
+    numbered = set(bag.info.custom_data.get(PUBLISHER_SEQUENCE_KEY, '').split())
     if bag.info.storage_identifier == 'mcap':
         parts, topics, start, end = _read_mcap(bag)
     else:
@@ -313,7 +320,10 @@ def read_bag(path: Path | str) -> BagData:
         order = np.argsort(stamp, kind='stable')
         columns = {f: np.concatenate([p.columns[f] for p in found])[order]
                    for f in found[0].columns}
-        joined[topic] = _Part(stamp[order], columns)
+        sequence = None
+        if len(found) == 1 and found[0].sequence is not None:  # one file: one publisher run
+            sequence = found[0].sequence[order]
+        joined[topic] = _Part(stamp[order], columns, sequence)
     if STATE_TOPIC in joined and joined[STATE_TOPIC].stamp_ns.size:
         t0_ns = int(joined[STATE_TOPIC].stamp_ns[0])
     else:
@@ -339,6 +349,9 @@ def read_bag(path: Path | str) -> BagData:
         commands=series[COMMAND_TOPIC],
         loop_stats=series[LOOP_STATS_TOPIC],
         files=bag.files,
+        publisher_sequence={
+            topic: part.sequence for topic, part in joined.items()
+            if part.sequence is not None and topic in numbered},
     )
 
 

@@ -1,6 +1,6 @@
-"""Messages lost between the publishers and the bag, counted from the messages' own numbers.
+"""Messages lost between the publishers and the bag, told apart from numbers never published.
 
-A gap in a sequence number is not always a loss: the controller numbers its messages by
+A gap in a message's own number is not always a loss: the controller numbers its messages by
 deadline (``ControllerState.cycle`` and ``DriveCommand.seq`` are the index of the cycle's
 deadline), and a loop that overruns skips deadlines, so those numbers jump where nothing was
 ever published. What each publisher sent is therefore counted its own way:
@@ -9,18 +9,20 @@ ever published. What each publisher sent is therefore counted its own way:
   callback counter; skipped deadlines do not advance it), one sample per cycle. Between the
   first and the last sample recorded the drive published ``last - first + 1`` samples; every
   number missing is a message lost.
-- ``/h4/state`` and ``/h4/drive/command``: one of each per cycle run. ``LoopStats`` (1 Hz)
-  gives, at its stamp, ``cycles`` (callbacks run) and ``overruns`` (deadlines skipped); the
-  next cycle to run then has deadline index ``D = cycles + overruns``. Between two LoopStats
-  samples a and b the controller published exactly ``cycles_b - cycles_a`` messages, with
-  numbers in ``[D_a, D_b)``, and skipped ``overruns_b - overruns_a`` numbers. The messages
-  recorded with numbers in that range, against that count, give the loss; the window is from
-  the first to the last LoopStats sample inside the span recorded (``window``). Without two
-  LoopStats samples in the span only the gaps can be given (``published`` is None).
-
-``LoopStats`` reads ``cycles`` and ``overruns`` one after the other, not atomically: if an
-overrun is counted exactly between the two reads, ``D`` is off by the deadlines it skipped
-and the window's count with it; a negative loss (``lost < 0``) says so.
+- ``/h4/state`` and ``/h4/drive/command``, in a bag of the ``recorder``: each message carries,
+  as its MCAP sequence number, the DDS publication sequence number its publisher gave it, one
+  per message it published (the bag's ``custom_data`` ``single_publisher_topics`` names the
+  topics with one publisher, whose numbers run without a gap). Between the first and the last
+  message recorded the controller published ``last - first + 1``; the messages missing from
+  that count are lost, and the cycles missing beyond them were skipped by overruns (exact).
+- the same topics in another bag (no publisher numbers): ``LoopStats`` (1 Hz) gives, at its
+  stamp, ``cycles`` (callbacks run) and ``overruns`` (deadlines skipped); the next cycle to run
+  then has deadline index ``D = cycles + overruns``. Between two samples a and b the controller
+  published ``cycles_b - cycles_a`` messages, with numbers in ``[D_a, D_b)``. The window is from
+  the first to the last LoopStats sample inside the span recorded (``window``). The loop
+  updates ``cycles`` and ``overruns`` one after the other, so a sample taken between the two
+  updates is off by the deadlines just skipped: with many overruns this count can be off by a
+  few (even negative), and only the gaps are sure.
 """
 
 from __future__ import annotations
@@ -34,20 +36,28 @@ from h4_control.analysis.bag import COMMAND_TOPIC, ENCODERS_TOPIC, STATE_TOPIC
 if TYPE_CHECKING:
     from h4_control.analysis.bag import BagData, LoopStatsSeries
 
-__all__ = ["TopicLoss", "message_loss"]
+__all__ = ["METHODS", "TopicLoss", "message_loss"]
+
+METHODS = {
+    'seq': 'EncoderCounts.seq, one per drive cycle',
+    'publisher': "the publisher's DDS sequence numbers",
+    'loop_stats': 'LoopStats cycles and overruns (approximate)',
+    'gaps': 'gaps only: the publisher\'s count is unknown',
+}
 
 
 class TopicLoss(NamedTuple):
-    """What one publisher sent and what the bag holds, over a window of its numbers."""
+    """What one publisher sent and what the bag holds, over a window of its messages."""
 
     topic: str
     received: int  # messages of the topic in the bag (whole bag)
-    gaps: int  # numbers missing between the first and last recorded (loss + skipped)
-    window: tuple[int, int] | None  # [first, last) numbers checked against the publisher
+    gaps: int  # numbers missing between the first and last recorded (lost + skipped)
+    window: tuple[int, int] | None  # [first, last) message numbers checked
     published: int | None  # messages the publisher sent in the window (None: unknown)
-    recorded: int | None  # distinct numbers recorded in the window
+    recorded: int | None  # distinct messages of the window in the bag
     skipped: int | None  # numbers the publisher never used in the window (overruns)
-    duplicates: int  # messages recorded twice (same number)
+    duplicates: int  # messages recorded twice
+    method: str = 'gaps'  # key of METHODS: how ``published`` was counted
 
     @property
     def lost(self) -> int | None:
@@ -69,14 +79,28 @@ def _drive_loss(numbers: np.ndarray) -> TopicLoss:
         return TopicLoss(ENCODERS_TOPIC, 0, 0, None, None, None, None, 0)
     first, last = int(u[0]), int(u[-1]) + 1
     return TopicLoss(ENCODERS_TOPIC, int(numbers.size), gaps, (first, last), last - first,
-                     int(u.size), 0, dup)
+                     int(u.size), 0, dup, 'seq')
 
 
-def _controller_loss(topic: str, numbers: np.ndarray,
+def _publisher_loss(topic: str, numbers: np.ndarray, sequence: np.ndarray) -> TopicLoss | None:
+    """Count with the publisher's own sequence numbers; None when they are not usable."""
+    seq = sequence.astype(np.int64)
+    order = np.argsort(seq, kind='stable')
+    # One publisher numbers its messages in the order of their own numbers: anything else
+    # (a restarted publisher, two publishers) makes the count meaningless.
+    if np.any(np.diff(numbers.astype(np.int64)[order]) < 0):
+        return None
+    u_seq = np.unique(seq)
+    u, gaps, _ = _gaps(numbers)
+    published = int(u_seq[-1] - u_seq[0] + 1)
+    return TopicLoss(topic, int(numbers.size), gaps, (int(u[0]), int(u[-1]) + 1), published,
+                     int(u_seq.size), int(u[-1] - u[0] + 1) - published,
+                     int(seq.size - u_seq.size), 'publisher')
+
+
+def _loop_stats_loss(topic: str, numbers: np.ndarray,
                      stats: LoopStatsSeries | None) -> TopicLoss:
     u, gaps, dup = _gaps(numbers)
-    if not u.size:
-        return TopicLoss(topic, 0, 0, None, None, None, None, 0)
     unknown = TopicLoss(topic, int(numbers.size), gaps, None, None, None, None, dup)
     if stats is None or stats.t.size < 2:
         return unknown
@@ -91,7 +115,18 @@ def _controller_loss(topic: str, numbers: np.ndarray,
     lo, hi = int(deadline[a]), int(deadline[b])
     recorded = int(np.count_nonzero((u >= lo) & (u < hi)))
     return TopicLoss(topic, int(numbers.size), gaps, (lo, hi), int(cycles[b] - cycles[a]),
-                     recorded, int(overruns[b] - overruns[a]), dup)
+                     recorded, int(overruns[b] - overruns[a]), dup, 'loop_stats')
+
+
+def _controller_loss(topic: str, numbers: np.ndarray, data: BagData) -> TopicLoss:
+    if not numbers.size:
+        return TopicLoss(topic, 0, 0, None, None, None, None, 0)
+    sequence = (data.publisher_sequence or {}).get(topic)
+    if sequence is not None and sequence.size == numbers.size:
+        found = _publisher_loss(topic, numbers, sequence)
+        if found is not None:
+            return found
+    return _loop_stats_loss(topic, numbers, data.loop_stats)
 
 
 def message_loss(data: BagData) -> tuple[TopicLoss, ...]:
@@ -105,7 +140,7 @@ def message_loss(data: BagData) -> tuple[TopicLoss, ...]:
     if data.encoders is not None and data.encoders.seq.size:
         out.append(_drive_loss(data.encoders.seq))
     if data.commands is not None and data.commands.seq.size:
-        out.append(_controller_loss(COMMAND_TOPIC, data.commands.seq, data.loop_stats))
+        out.append(_controller_loss(COMMAND_TOPIC, data.commands.seq, data))
     if data.state is not None and data.state.cycle.size:
-        out.append(_controller_loss(STATE_TOPIC, data.state.cycle, data.loop_stats))
+        out.append(_controller_loss(STATE_TOPIC, data.state.cycle, data))
     return tuple(out)

@@ -146,6 +146,7 @@ class ChannelRecords(NamedTuple):
 
     log_time: np.ndarray  # (N,) uint64, ns since the epoch
     data: np.ndarray | list[bytes]  # (N, L) uint8 when every message has L bytes, else bytes
+    sequence: np.ndarray | None = None  # (N,) uint32, the records' MCAP sequence numbers
 
 
 # --- encoding ------------------------------------------------------------------------------
@@ -247,7 +248,7 @@ class McapWriter:
         self._messages = 0
         self._pending_records: list[bytes] = []  # top-level records before the next chunk
         # The open chunk: channel id -> (data, log times, publish times), in arrival order.
-        self._chunk: dict[int, tuple[list[bytes], array[int], array[int]]] = {}
+        self._chunk: dict[int, tuple[list[bytes], array[int], array[int], array[int]]] = {}
         self._chunk_bytes = 0
         self._chunk_opened = 0.0  # time.monotonic() of the open chunk's first message
         self._closed = False
@@ -303,9 +304,12 @@ class McapWriter:
         self.write_many(channel_id, [data], [log_time],
                         None if publish_time is None else [publish_time])
 
+    # The MCAP ``sequence`` of a message is the writer's count for its channel (1, 2, ...)
+    # unless given: the recorder gives the publisher's own (DDS publication sequence number).
+
     def write_many(
         self, channel_id: int, datas: list[bytes], log_times: list[int],
-        publish_times: list[int] | None = None,
+        publish_times: list[int] | None = None, sequences: list[int] | None = None,
     ) -> None:
         """Add messages of one channel, in the order received, to the open chunk.
 
@@ -314,6 +318,8 @@ class McapWriter:
             datas: the serialized messages.
             log_times: their receive times (ns since the epoch).
             publish_times: their send times (ns since the epoch); default ``log_times``.
+            sequences: their MCAP sequence numbers (stored modulo 2**32); default the
+                channel's running count (1, 2, ...).
         """
         if not datas:
             return
@@ -324,10 +330,16 @@ class McapWriter:
             if channel_id not in self._channels:
                 msg = f'unknown channel id {channel_id}'
                 raise RecordingError(msg)
-            pending = self._chunk[channel_id] = ([], array('Q'), array('Q'))
+            pending = self._chunk[channel_id] = ([], array('Q'), array('Q'), array('I'))
         pending[0].extend(datas)
         pending[1].extend(log_times)
         pending[2].extend(log_times if publish_times is None else publish_times)
+        if sequences is None:
+            seq0 = self._sequence[channel_id]
+            self._sequence[channel_id] = seq0 + len(datas)
+            pending[3].extend((seq0 + k + 1) & 0xFFFFFFFF for k in range(len(datas)))
+        else:
+            pending[3].extend(n & 0xFFFFFFFF for n in sequences)
         self._chunk_bytes += _MESSAGE_RECORD_OVERHEAD * len(datas) + sum(map(len, datas))
         if self._chunk_bytes >= self.chunk_size:
             self.flush()
@@ -363,17 +375,16 @@ class McapWriter:
         offset = 0
         start, end, count = MAX_TIME, 0, 0
         for cid in sorted(chunk):
-            datas, logs, pubs = chunk[cid]
+            datas, logs, pubs, seqs = chunk[cid]
             n = len(datas)
-            seq0 = self._sequence[cid]
-            self._sequence[cid] = seq0 + n
             if n <= _SMALL_BATCH:  # a few messages (the slow topics): plain packing is cheaper
-                records, pairs_raw = _few_message_records(cid, datas, logs, pubs, seq0, offset)
+                records, pairs_raw = _few_message_records(cid, datas, logs, pubs, seqs, offset)
                 lo, hi = min(logs), max(logs)
             else:
                 log = np.frombuffer(logs, dtype=np.uint64)
                 pub = np.frombuffer(pubs, dtype=np.uint64)
-                records, offsets = _message_records(cid, datas, log, pub, seq0, offset)
+                seq = np.frombuffer(seqs, dtype=np.uint32)
+                records, offsets = _message_records(cid, datas, log, pub, seq, offset)
                 order = np.argsort(log, kind='stable')
                 pairs = np.empty((n, 2), dtype='<u8')
                 pairs[:, 0] = log[order]
@@ -520,16 +531,16 @@ _SMALL_BATCH = 16  # messages of one channel in a chunk below which records are 
 
 
 def _few_message_records(
-    cid: int, datas: list[bytes], logs: array[int], pubs: array[int], seq0: int, base: int,
+    cid: int, datas: list[bytes], logs: array[int], pubs: array[int], seqs: array[int],
+    base: int,
 ) -> tuple[bytes, bytes]:
     """Message records of one channel packed one by one, and their index entries (bytes)."""
     pack = _MESSAGE_HEADER.pack
     parts: list[bytes] = []
     entries: list[tuple[int, int]] = []
     offset = base
-    for k, (data, lt, pt) in enumerate(zip(datas, logs, pubs, strict=True)):
-        parts.append(pack(Op.MESSAGE, _MESSAGE_FIXED + len(data), cid,
-                          (seq0 + k + 1) & 0xFFFFFFFF, lt, pt))
+    for data, lt, pt, sq in zip(datas, logs, pubs, seqs, strict=True):
+        parts.append(pack(Op.MESSAGE, _MESSAGE_FIXED + len(data), cid, sq, lt, pt))
         parts.append(data)
         entries.append((lt, offset))
         offset += _MESSAGE_RECORD_OVERHEAD + len(data)
@@ -538,7 +549,7 @@ def _few_message_records(
 
 
 def _message_records(
-    cid: int, datas: list[bytes], log: np.ndarray, pub: np.ndarray, seq0: int, base: int,
+    cid: int, datas: list[bytes], log: np.ndarray, pub: np.ndarray, seq: np.ndarray, base: int,
 ) -> tuple[bytes | memoryview, np.ndarray]:
     """Message records of one channel, in the order given, and their offsets (from ``base``).
 
@@ -547,7 +558,6 @@ def _message_records(
     """
     n = len(datas)
     sizes = np.fromiter(map(len, datas), dtype=np.int64, count=n)
-    seq = (np.arange(seq0 + 1, seq0 + n + 1, dtype=np.uint64) & 0xFFFFFFFF).astype(np.uint32)
     if bool(np.all(sizes == sizes[0])):
         size = int(sizes[0])
         header = np.empty(n, dtype=_HEADER_DTYPE)
@@ -1049,9 +1059,14 @@ def _records_from_offsets(
 ) -> ChannelRecords:
     """The messages whose records start at ``offsets`` of ``buffer``, gathered at once."""
     if not times:
-        return ChannelRecords(np.zeros(0, dtype=np.uint64), np.zeros((0, 0), dtype=np.uint8))
+        return ChannelRecords(np.zeros(0, dtype=np.uint64), np.zeros((0, 0), dtype=np.uint8),
+                              np.zeros(0, dtype=np.uint32))
     log = np.concatenate(times)
-    return ChannelRecords(log, _cut(buffer, np.concatenate(offsets).astype(np.int64), buffer))
+    at = np.concatenate(offsets).astype(np.int64)
+    data = _cut(buffer, at, buffer)  # checks the offsets
+    windows = np.lib.stride_tricks.sliding_window_view(buffer, 4)
+    sequence = windows[at + 11].copy().view('<u4').ravel()  # after opcode, length, channel
+    return ChannelRecords(log, data, sequence)
 
 
 def _message_time(message: tuple[int, int, int, bytes]) -> int:
@@ -1136,6 +1151,7 @@ class Salvage(NamedTuple):
     channels: list[Channel]
     metadata: list[tuple[str, dict[str, str]]]
     messages: list[tuple[int, int, int, bytes]]  # channel, log time, publish time, data
+    sequences: list[int]  # the MCAP sequence of each message, in the order of ``messages``
     chunks: int  # complete chunks read
     partial_messages: int  # messages kept from a chunk cut short
     valid_end: int  # bytes up to the end of the last complete record kept
@@ -1180,6 +1196,7 @@ def salvage(path: Path | str, end: int | None = None) -> Salvage:
     channels: dict[int, Channel] = {}
     metadata: list[tuple[str, dict[str, str]]] = []
     messages: list[tuple[int, int, int, bytes]] = []
+    sequences: list[int] = []
     library = ''
     chunks = 0
     partial = 0
@@ -1202,8 +1219,9 @@ def salvage(path: Path | str, end: int | None = None) -> Salvage:
                 break
             c = _Cursor(body, p + 9, p + 9 + length, f'{path} byte {base + p}')
             if op == Op.MESSAGE:
-                cid, _seq, log_time, publish_time = struct.unpack_from('<HIQQ', body, p + 9)
+                cid, seq, log_time, publish_time = struct.unpack_from('<HIQQ', body, p + 9)
                 messages.append((cid, log_time, publish_time, bytes(body[p + 31:p + 9 + length])))
+                sequences.append(seq)
                 kept += 1
             elif op == Op.SCHEMA:
                 s = _parse_schema(c)
@@ -1256,8 +1274,9 @@ def salvage(path: Path | str, end: int | None = None) -> Salvage:
                 name = c.string()
                 metadata.append((name, c.string_map()))
             elif op == Op.MESSAGE:
-                cid, _seq, log_time, publish_time = struct.unpack_from('<HIQQ', view, pos + 9)
+                cid, seq, log_time, publish_time = struct.unpack_from('<HIQQ', view, pos + 9)
                 messages.append((cid, log_time, publish_time, bytes(view[pos + 31:body_end])))
+                sequences.append(seq)
             elif op == Op.CHUNK:
                 body = _chunk_body(view, pos + 9, body_end, where)
                 inner(body, pos, cut=False)
@@ -1269,8 +1288,8 @@ def salvage(path: Path | str, end: int | None = None) -> Salvage:
         pos = body_end
         valid_end = pos
     return Salvage(library, sorted(schemas.values()), sorted(channels.values()), metadata,
-                   messages, chunks, partial, valid_end, size, complete and error is None,
-                   error)
+                   messages, sequences, chunks, partial, valid_end, size,
+                   complete and error is None, error)
 
 
 def _salvage_cut_chunk(

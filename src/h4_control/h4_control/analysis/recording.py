@@ -50,6 +50,7 @@ __all__ = [
     "CUSTOM_DATA_RECORD",
     "DEFAULT_FLUSH_PERIOD",
     "DEFAULT_TOPICS",
+    "PUBLISHER_SEQUENCE_KEY",
     "BagSink",
     "SinkReport",
     "TopicCount",
@@ -62,6 +63,9 @@ _GLOB_CHARS = frozenset('*?[')
 DEFAULT_FLUSH_PERIOD = 0.025  # s, longest time a received message waits before it is on disk
 CHUNK_SIZE = 1 << 20  # bytes of messages after which a chunk is written at once
 CUSTOM_DATA_RECORD = 'h4_custom_data'  # MCAP metadata record holding the bag's custom_data
+# custom_data key: the topics (space-separated) whose MCAP message sequence numbers are their
+# single publisher's own count (DDS publication sequence numbers), as the recorder stores them.
+PUBLISHER_SEQUENCE_KEY = 'single_publisher_topics'
 
 
 def writer_name() -> str:
@@ -274,7 +278,8 @@ class BagSink:
                              None if publish_time is None else [publish_time])
 
     def put_many(self, topic: str, datas: list[bytes], timestamps: list[int],
-                 publish_times: list[int] | None = None) -> bool:
+                 publish_times: list[int] | None = None,
+                 sequences: list[int] | None = None) -> bool:
         """Queue messages of one topic, in the order received; never blocks on I/O.
 
         Args:
@@ -282,6 +287,8 @@ class BagSink:
             datas: the CDR-serialized messages, as received.
             timestamps: their receive times (ns since the epoch), the bag's log times.
             publish_times: their send times (ns since the epoch); default ``timestamps``.
+            sequences: the publisher's sequence numbers (DDS publication sequence numbers),
+                stored as the MCAP message sequence; default the bag's own count.
 
         Returns:
             False when the sink is closed (the messages are not counted), else True.
@@ -290,7 +297,7 @@ class BagSink:
             if self._closed:
                 return False
             self._received[topic] += len(datas)
-            self._queue.put((topic, datas, timestamps, publish_times))
+            self._queue.put((topic, datas, timestamps, publish_times, sequences))
         return True
 
     def counts(self) -> tuple[int, int, int]:
@@ -350,8 +357,9 @@ class BagSink:
                 continue  # keep draining; the report says what was lost
             try:
                 if type(item) is tuple:
-                    topic, datas, timestamps, publish_times = item
-                    writer.write_many(channels[topic], datas, timestamps, publish_times)
+                    topic, datas, timestamps, publish_times, sequences = item
+                    writer.write_many(channels[topic], datas, timestamps, publish_times,
+                                      sequences)
                 elif isinstance(item, _NewTopic):
                     sid = schemas.get(item.msgtype)
                     if sid is None:

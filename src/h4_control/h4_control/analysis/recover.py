@@ -128,11 +128,12 @@ def _rewrite(file: Path, backup: bool) -> tuple[FileRecovery, dict[str, str], li
         types[ch.id] = schema.name
     kept = 0
     start, end = 2**64, 0
-    for cid, log_time, publish_time, data in found.messages:
+    for (cid, log_time, publish_time, data), seq in zip(found.messages, found.sequences,
+                                                         strict=True):
         new = channel_ids.get(cid)
         if new is None:
             continue
-        writer.write(new, log_time, data, publish_time)
+        writer.write_many(new, [data], [log_time], [publish_time], [seq])  # sequence kept
         kept += 1
         start, end = min(start, log_time), max(end, log_time)
     custom: dict[str, str] = {}

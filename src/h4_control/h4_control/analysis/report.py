@@ -17,7 +17,7 @@ import numpy as np
 
 from h4_control.analysis import figures
 from h4_control.analysis.bag import COMMAND_TOPIC, ENCODERS_TOPIC, STATE_TOPIC, require_state
-from h4_control.analysis.loss import message_loss
+from h4_control.analysis.loss import METHODS, message_loss
 from h4_control.analysis.moves import (
     DESIRED_WINDOW,
     MEASURED_WINDOW,
@@ -135,6 +135,7 @@ def summary(analysis: Analysis) -> dict[str, Any]:
             'skipped': loss.skipped,
             'lost': loss.lost,
             'duplicates': loss.duplicates,
+            'counted_by': METHODS[loss.method],
         }
     return {
         'bag': str(data.path),
@@ -239,7 +240,8 @@ def loss_text(seq: dict[str, Any]) -> str:
              f'{seq["lost"]} lost')
     if seq['skipped']:
         text += f' ({seq["skipped"]} numbers skipped by loop overruns, never published)'
-    return text
+    return text + f' [{seq["counted_by"]}]'
+
 
 
 def write_report(analysis: Analysis, out_dir: Path | str) -> ReportFiles:

@@ -23,7 +23,7 @@ import numpy as np
 
 from h4_control.analysis.cdr import encode_fixed, fixed_layout
 from h4_control.analysis.moves import PAPER_TYPICAL_MOVE
-from h4_control.analysis.recording import DEFAULT_FLUSH_PERIOD, BagSink
+from h4_control.analysis.recording import DEFAULT_FLUSH_PERIOD, PUBLISHER_SEQUENCE_KEY, BagSink
 from h4_control.analysis.typestore import h4_typestore, message_definition, new_message
 
 if TYPE_CHECKING:
@@ -94,6 +94,7 @@ def write_synthetic_run(
     drop: Mapping[str, Iterable[int]] | None = None,
     flush_period: float = DEFAULT_FLUSH_PERIOD,
     chunk_size: int = 16 * 1024,
+    publisher_sequence: bool = True,
     seed: int = 1,
 ) -> SyntheticRun:
     """Write a synthetic run of ``duration`` s to the new bag directory ``path``.
@@ -107,6 +108,9 @@ def write_synthetic_run(
         flush_period: the sink's flush period (s).
         chunk_size: the sink's chunk size (bytes); the default, 16 KiB, is about 25 ms of
             the graph's traffic, the chunks a recorder with a 25 ms flush period writes.
+        publisher_sequence: give each message its publisher's sequence number (1, 2, ... in
+            publication order, dropped ones included) as the recorder does, and name the
+            topics in ``custom_data``; False: the bag's own count, as other writers do.
         seed: of the random loop lateness.
 
     Returns:
@@ -215,14 +219,18 @@ def write_synthetic_run(
     logs['/diagnostics'] = stats_ns + 250_000
 
     published = {topic: len(items) for topic, items in msgs.items()}
+    seqs = {topic: np.arange(1, len(items) + 1) for topic, items in msgs.items()}
     for topic, indexes in (drop or {}).items():
         keep = np.ones(len(msgs[topic]), dtype=bool)
         keep[np.asarray(list(indexes), dtype=np.int64)] = False
         msgs[topic] = [d for d, k in zip(msgs[topic], keep, strict=True) if k]
         logs[topic] = logs[topic][keep]
+        seqs[topic] = seqs[topic][keep]
 
-    sink = BagSink(path, flush_period=flush_period, chunk_size=chunk_size,
-                   custom_data={'synthetic': 'h4 run'})
+    custom = {'synthetic': 'h4 run'}
+    if publisher_sequence:
+        custom[PUBLISHER_SEQUENCE_KEY] = ' '.join(sorted(TOPICS))
+    sink = BagSink(path, flush_period=flush_period, chunk_size=chunk_size, custom_data=custom)
     for topic, msgtype in TOPICS.items():
         sink.add_topic(topic, msgtype, *message_definition(ts, msgtype))
     # Hand the messages over in 10 ms batches per topic, as the recorder takes them.
@@ -232,7 +240,9 @@ def write_synthetic_run(
         for topic in msgs:
             lo, hi = int(cuts[topic][w]), int(cuts[topic][w + 1])
             if hi > lo:
-                sink.put_many(topic, msgs[topic][lo:hi], logs[topic][lo:hi].tolist())
+                sink.put_many(topic, msgs[topic][lo:hi], logs[topic][lo:hi].tolist(),
+                              sequences=seqs[topic][lo:hi].tolist() if publisher_sequence
+                              else None)
     report = sink.close()
     if not report.complete:
         msg = f'synthetic run {path}: {report.error}'

@@ -418,6 +418,9 @@ def format_state(response: GetState.Response, si: bool = False) -> str:
         'voltage   ' + '  '.join(f'{v:+.3f}' for v in s.voltage) + ' V',
         f'loop      {stats.cycles} cycles, {stats.overruns} overruns, lateness p99'
         f' {stats.lateness_p99 * 1e6:.1f} us, compute p99 {stats.compute_p99 * 1e6:.1f} us',
+        f'clock     {stats.clock or "realtime"}, real-time factor'
+        f' {stats.real_time_factor:.3f}' if math.isfinite(stats.real_time_factor)
+        else f'clock     {stats.clock or "realtime"}, real-time factor not measured yet',
         'faults    ' + ('; '.join(response.faults) if response.faults else 'none'),
     ]
     return '\n'.join(lines)

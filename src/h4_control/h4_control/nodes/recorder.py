@@ -19,9 +19,12 @@ Crash safety: the sink writes a chunk at the latest ``flush_period`` (25 ms) aft
 message, so after a SIGKILL the bag lacks at most the messages of the last take period and
 flush period (``h4 bag recover DIR`` then rebuilds its index and ``metadata.yaml``).
 
-Transport check: for a topic with a single publisher the recorder follows the DDS publication
-sequence numbers and counts the messages that never reached it (``custom_data``
-``dds_sequence_gaps``, and the closing log lines).
+Transport check: each message's DDS publication sequence number (the publisher's count of
+what it sent) is stored as its MCAP ``sequence``. For a topic with a single publisher the
+recorder follows them and counts the messages that never reached it (``custom_data``
+``dds_sequence_gaps``, and the closing log lines); ``custom_data``
+``single_publisher_topics`` lists those topics, whose sequence numbers
+:mod:`h4_control.analysis.loss` uses to tell lost messages from skipped cycles.
 
 Parameters (read-only once started):
     output (string): bag directory to create; '' = ``bags/<UTC start, YYYYmmddTHHMMSSZ>``
@@ -67,6 +70,7 @@ from h4_control.analysis.errors import RecordingError, UnknownTypeError
 from h4_control.analysis.recording import (
     DEFAULT_FLUSH_PERIOD,
     DEFAULT_TOPICS,
+    PUBLISHER_SEQUENCE_KEY,
     BagSink,
     TopicSelection,
 )
@@ -297,7 +301,7 @@ class Recorder(Node):
                     sent.append(info['source_timestamp'] or received[-1])
                     numbers.append(info['publication_sequence_number'] or 0)
             if datas:
-                sink.put_many(topic, datas, received, sent)
+                sink.put_many(topic, datas, received, sent, numbers)
                 if topic in self._dds_last:
                     self._count_gaps(topic, numbers)
                 if len(datas) >= QOS_DEPTH:  # the reader queue was full: older samples dropped
@@ -352,7 +356,9 @@ class Recorder(Node):
                 rclpy.logging.get_logger(f'{self.get_logger().name}.bag').warning(
                     f'last take failed: {err}')
         gaps = ' '.join(f'{t}={n}' for t, n in sorted(self._dds_gaps.items()))
-        extra = {'longest_take_gap': f'{self._longest_take_gap * 1e3:.1f} ms'}
+        extra = {'longest_take_gap': f'{self._longest_take_gap * 1e3:.1f} ms',
+                 'message_sequence': 'DDS publication sequence number (mod 2**32)',
+                 PUBLISHER_SEQUENCE_KEY: ' '.join(sorted(self._dds_gaps))}
         if gaps:
             extra['dds_sequence_gaps'] = gaps
         if self._queue_full:
