@@ -324,6 +324,8 @@ def test_launcher_starts_the_panel(graph, tmp_path):
         url = _panel_url(launcher, timeout=60.0)
         with urllib.request.urlopen(url + 'api/state', timeout=10) as state:
             assert json.loads(state.read())['source'] == 'polled'
+        # Every node up before Ctrl-C (one interrupted while importing exits with a traceback).
+        graph.wait_for_topics(['/h4/state', '/h4/drive/encoders'], timeout=60.0)
         launcher.signal(signal.SIGINT)
         assert launcher.wait(30.0) == 0, launcher.log()
     finally:
