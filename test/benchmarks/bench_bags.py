@@ -58,7 +58,7 @@ from h4_control.analysis.recover import recover_bag
 from h4_control.analysis.report import analyze, write_report
 from h4_control.analysis.synthetic import TOPICS, write_synthetic_run
 from h4_control.analysis.typestore import h4_typestore, message_definition
-from h4_interfaces.msg import ControllerState, LoopStats
+from h4_interfaces.msg import ControllerState, EncoderCounts, LoopStats
 from h4_interfaces.srv import GetState, Move
 from harness import Graph
 
@@ -321,7 +321,11 @@ def graph_benchmark(seconds: float, kills: int) -> None:
                    bench.window(mark))
         report('faults during the moves (re-enabled)', str(bench.faults))
 
-        lost_ms, discarded = [], []
+        stamps: list[tuple[int, int]] = []  # (seq, stamp ns) of the drive's samples, seen here
+        g.node.create_subscription(
+            EncoderCounts, '/h4/drive/encoders',
+            lambda m: stamps.append((m.seq, m.stamp.sec * 10**9 + m.stamp.nanosec)), 5000)
+        lost_ms, missing, discarded = [], [], []
         for k in range(kills):
             bag = tmp / f'kill{k}'
             rec = start_recorder(g, bag, f'recorder-kill{k}')
@@ -331,15 +335,24 @@ def graph_benchmark(seconds: float, kills: int) -> None:
             rec.expected_status = -signal.SIGKILL
             rec.signal(signal.SIGKILL)
             rec.wait(10.0)
+            settle = time.monotonic() + 1.0
+            g.spin_until(lambda until=settle: time.monotonic() > until, 5.0, 'the last samples')
             (f,) = recover_bag(bag).files
+            if not f.messages:
+                report(f'SIGKILL trial {k}', f'nothing on disk: {rec.log()[-800:]}')
+                continue
             lost_ms.append((killed - f.end_ns) * 1e-6)  # newest receive time on disk
+            sent = max(seq for seq, stamp in stamps if stamp <= killed)
+            enc = read_bag(bag).encoders
+            missing.append(max(sent - int(enc.seq.max()), 0) if enc is not None else sent)
             discarded.append(f.discarded_bytes)
-        if kills:
-            report(f'SIGKILL, {kills} times after 3 s of moves',
+        if lost_ms:
+            report(f'SIGKILL, {len(lost_ms)} times after 3 s of moves',
+                   f'encoder samples published before the kill and not on disk: '
+                   f'{np.median(missing):.0f} (median), {max(missing)} (worst), i.e. ms at 1 kHz; '
                    f'newest message on disk {np.median(lost_ms):.0f} ms (median), '
-                   f'{max(lost_ms):.0f} ms (worst) before the kill (at 1 kHz, as many messages '
-                   f'of each fast topic); recover discarded at most {max(discarded)} bytes '
-                   '[goal <= 100 ms]')
+                   f'{max(lost_ms):.0f} ms (worst) before the kill; recover discarded at most '
+                   f'{max(discarded)} bytes [goal <= 100 ms]')
     finally:
         g.stop_all()
         g.close()

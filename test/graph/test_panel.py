@@ -4,7 +4,7 @@ The browser tests start drive, controller and panel as processes (shipped parame
 the panel on a free port), open the page in headless Chromium through selenium
 (``/usr/bin/chromium``, ``/usr/bin/chromedriver``: ``tools/setup.sh`` installs them), click
 what an operator clicks and read what the page shows. ``doc/panel.png`` is the screenshot
-taken during a move.
+taken during a move (refreshed with ``H4_UPDATE_SCREENSHOT=1``).
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ import math
 import os
 import re
 import signal
+import tempfile
 import threading
 import time
 import urllib.error
@@ -457,7 +458,11 @@ def test_panel_enables_runs_the_typical_move_and_plots_it(panel, browser):
     else:
         pytest.fail('the controller faulted in each of 3 slow moves')
     time.sleep(0.6)
-    driver.save_screenshot(str(ROOT / 'doc' / 'panel.png'))
+    # doc/panel.png is refreshed on request only, so that a test run leaves the tree as it was.
+    shot = (ROOT / 'doc' if os.environ.get('H4_UPDATE_SCREENSHOT') == '1'
+            else Path(tempfile.gettempdir())) / 'panel.png'
+    driver.save_screenshot(str(shot))
+    assert shot.stat().st_size > 10_000
 
 
 @browser_test
