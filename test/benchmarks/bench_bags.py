@@ -46,6 +46,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'graph'))
 
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool
 
 from h4_bringup.processes import NodeProcess, allocate_domain, executable, ros_environment
@@ -58,6 +59,7 @@ from h4_control.analysis.recover import recover_bag
 from h4_control.analysis.report import analyze, write_report
 from h4_control.analysis.synthetic import TOPICS, write_synthetic_run
 from h4_control.analysis.typestore import h4_typestore, message_definition
+from h4_control.nodes.polled import PolledGroup
 from h4_interfaces.msg import ControllerState, EncoderCounts, LoopStats
 from h4_interfaces.srv import GetState, Move
 from harness import Graph
@@ -187,7 +189,7 @@ def replay_timing(bag: Path, rate: float = 1.0) -> None:
         graph.processes.append(player)
         player.wait(600.0)
         m = re.search(r'played (\d+) messages .*p50 ([\d.]+ \S+), p99 ([\d.]+ \S+), '
-                      r'max ([\d.]+ \S+)', player.log())
+                      r'max ([\d.]+ [µm]?s); ([\d.]+ %) more than 1 ms late', player.log())
         graph.stop_all()
         graph.close()
         if m is None:
@@ -195,8 +197,8 @@ def replay_timing(bag: Path, rate: float = 1.0) -> None:
             return
         again = sum(1 for _ in McapFile(next((tmp / 'again').glob('*.mcap'))).messages())
         report(f'replay timing error (publish - due), rate {rate:g}',
-               f'p50 {m[2]}, p99 {m[3]}, max {m[4]} over {int(m[1]):,} messages '
-               f'({again:,} recorded again)')
+               f'p50 {m[2]}, p99 {m[3]}, max {m[4]}, {m[5]} more than 1 ms late, over '
+               f'{int(m[1]):,} messages ({again:,} recorded again)')
     finally:
         lease.release()
         shutil.rmtree(tmp, ignore_errors=True)
@@ -257,6 +259,16 @@ class GraphBench:
                 'max': float(max(m.lateness_max for m in s)),
                 'overruns': int(s[-1].overruns - s[0].overruns),
                 'cycles': int(s[-1].cycles - s[0].cycles)}
+
+
+def drain(sub: Any) -> list[tuple[int, int]]:
+    """(seq, stamp ns) of every EncoderCounts waiting on a polled subscription."""
+    out = []
+    with sub.handle:
+        while (taken := sub.handle.take_message(sub.msg_type, False)) is not None:
+            m = taken[0]
+            out.append((m.seq, m.stamp.sec * 10**9 + m.stamp.nanosec))
+    return out
 
 
 def start_recorder(g: Graph, bag: Path, label: str) -> NodeProcess:
@@ -321,10 +333,12 @@ def graph_benchmark(seconds: float, kills: int) -> None:
                    bench.window(mark))
         report('faults during the moves (re-enabled)', str(bench.faults))
 
-        stamps: list[tuple[int, int]] = []  # (seq, stamp ns) of the drive's samples, seen here
-        g.node.create_subscription(
-            EncoderCounts, '/h4/drive/encoders',
-            lambda m: stamps.append((m.seq, m.stamp.sec * 10**9 + m.stamp.nanosec)), 5000)
+        # The drive's samples as this process receives them: polled after each kill (never
+        # dispatched by the executor, which serves the service calls).
+        samples = g.node.create_subscription(
+            EncoderCounts, '/h4/drive/encoders', lambda _m: None,
+            QoSProfile(depth=10_000, reliability=ReliabilityPolicy.RELIABLE),
+            callback_group=PolledGroup())
         lost_ms, missing, discarded = [], [], []
         for k in range(kills):
             bag = tmp / f'kill{k}'
@@ -342,7 +356,7 @@ def graph_benchmark(seconds: float, kills: int) -> None:
                 report(f'SIGKILL trial {k}', f'nothing on disk: {rec.log()[-800:]}')
                 continue
             lost_ms.append((killed - f.end_ns) * 1e-6)  # newest receive time on disk
-            sent = max(seq for seq, stamp in stamps if stamp <= killed)
+            sent = max(seq for seq, stamp in drain(samples) if stamp <= killed)
             enc = read_bag(bag).encoders
             missing.append(max(sent - int(enc.seq.max()), 0) if enc is not None else sent)
             discarded.append(f.discarded_bytes)

@@ -33,6 +33,7 @@ if TYPE_CHECKING:
     from h4_control.analysis.bagdir import BagDirectory
 
 __all__ = [
+    "LATE_NS",
     "MIN_DEPTH",
     "PlayOptions",
     "PublisherQos",
@@ -46,6 +47,7 @@ __all__ = [
 ]
 
 MIN_DEPTH = 1000  # keep-last depth of every player publisher at least (messages)
+LATE_NS = 1_000_000  # ns: a message published more than this after its time is counted late
 
 
 class PlayOptions(NamedTuple):
@@ -199,6 +201,7 @@ class TimingSummary(NamedTuple):
     p50: float
     p99: float
     max: float
+    late: int = 0  # messages published more than LATE (1 ms) after they were due
 
 
 class TimingStats:
@@ -214,11 +217,14 @@ class TimingStats:
         self._rng = random.Random(seed)
         self.count = 0
         self.max_ns = 0
+        self.late = 0
 
     def add(self, error_ns: int) -> None:
         """Record one message published ``error_ns`` after it was due."""
         self.count += 1
         self.max_ns = max(self.max_ns, error_ns)
+        if error_ns > LATE_NS:
+            self.late += 1
         if len(self._errors) < self._capacity:
             self._errors.append(error_ns)
         else:
@@ -231,4 +237,4 @@ class TimingStats:
         if not self._errors:
             return TimingSummary(0, 0.0, 0.0, 0.0)
         p50, p99 = np.percentile(np.frombuffer(self._errors, dtype=np.int64), [50, 99]) * 1e-9
-        return TimingSummary(self.count, float(p50), float(p99), self.max_ns * 1e-9)
+        return TimingSummary(self.count, float(p50), float(p99), self.max_ns * 1e-9, self.late)

@@ -221,7 +221,9 @@ class Controller(Node):
         self._plan_fifo = p['rt_priority'] > PLANNING_PRIORITY  # see the module docstring
 
         # The 1 kHz topics: polled and published by the real-time thread.
-        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        # Writer history of 1 s: a reader that falls behind (a recorder, a test, a panel) loses
+        # nothing until it is a second late; the loop never waits on it (keep-last).
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self._command_pub = self.create_publisher(DriveCommand, names.DRIVE_COMMAND, qos)
         self._state_pub = self.create_publisher(ControllerState, names.STATE, qos)
         self._encoder_sub = self.create_subscription(

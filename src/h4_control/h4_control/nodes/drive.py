@@ -161,7 +161,9 @@ class Drive(Node):
         self._rt_t0_ns = 0
         self._rt_paused_ns = 0  # drive time lost to stalls of this thread
 
-        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        # Writer history of 1 s: a reader that falls behind (a recorder, a test, a panel) loses
+        # nothing until it is a second late; the loop never waits on it (keep-last).
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self._pub = self.create_publisher(EncoderCounts, '~/encoders', qos)
         self._command_sub = self.create_subscription(
             DriveCommand, '~/command', _never_called, REGISTER_QOS, callback_group=PolledGroup(),

@@ -306,7 +306,8 @@ class Player(Node):
         how = 'played' if self._finished else 'stopped after'
         print(f'{PROG}: {how} {self._played} messages of {len(self._topic_pubs)} topics '
               f'in {elapsed:.2f} s (rate {self._options.rate:g}); timing error (publish minus '
-              f'due): p50 {_ns_text(t.p50)}, p99 {_ns_text(t.p99)}, max {_ns_text(t.max)}',
+              f'due): p50 {_ns_text(t.p50)}, p99 {_ns_text(t.p99)}, max {_ns_text(t.max)}; '
+              f'{100.0 * t.late / max(t.count, 1):.2f} % more than 1 ms late',
               flush=True)
         if self._error:
             print(f'{PROG}: error: {self._error}', file=sys.stderr, flush=True)
