@@ -602,6 +602,11 @@ class RtLoop:
                 sys.setswitchinterval(old_interval)
             self._teardown()
 
+    def _callback_failed(self, err: Exception) -> None:
+        self.exception = err
+        self._log(f"rt_loop '{self.name}': callback raised {type(err).__name__}: {err}; "
+                  "loop stopped")
+
     def _loop_triggered(self, trigger: Callable[[float], bool]) -> None:
         clock = time.monotonic_ns
         callback = self._callback
@@ -618,9 +623,7 @@ class RtLoop:
             try:
                 callback(cycle, wake)
             except Exception as err:  # reported, then the loop stops
-                self.exception = err
-                self._log(f"rt_loop '{self.name}': callback raised {type(err).__name__}: "
-                          f"{err}; loop stopped")
+                self._callback_failed(err)
                 return
             i = cycle % window
             self.last_compute = compute[i] = (clock() - wake) / _NS
@@ -663,11 +666,7 @@ class RtLoop:
             try:
                 callback(cycle, deadline)
             except Exception as err:  # reported, then the loop stops
-                self.exception = err
-                self._log(
-                    f"rt_loop '{self.name}': callback raised {type(err).__name__}: {err}; "
-                    "loop stopped"
-                )
+                self._callback_failed(err)
                 return
             end = clock()
             i = cycle % window
