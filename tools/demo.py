@@ -24,14 +24,15 @@ from h4_bringup.launcher import Launcher, graph_specs
 from h4_bringup.processes import allocate_domain
 from h4_control.analysis.bag import read_bag
 from h4_control.analysis.report import analyze, moves_table, write_report
-from h4_control.nodes.operator import Operator, OperatorError, format_move
-from h4_control.operator_commands import (
+from h4_control.errors import OperatorError
+from h4_control.operator.commands import (
     SPACE_CARTESIAN,
     TYPICAL_DURATION,
     TYPICAL_END,
     TYPICAL_START,
     MoveOrder,
 )
+from h4_control.ros.nodes.operator import Operator, format_move
 
 # Every topic of the graph (the recorder's default selection: /h4/*, /joint_states and
 # /diagnostics), the two 1 kHz drive topics included; the demo waits until the recorder has

@@ -8,7 +8,7 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test']),
-    package_data={package_name: ['py.typed', 'panel/static/*']},
+    package_data={package_name: ['py.typed', 'operator/panel/static/*']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
@@ -23,14 +23,14 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'drive = h4_control.nodes.drive:main',
-            'controller = h4_control.nodes.controller:main',
-            'operator = h4_control.nodes.operator:main',
-            'recorder = h4_control.nodes.recorder:main',
-            'player = h4_control.nodes.player:main',
-            'heartbeat = h4_control.nodes.heartbeat:main',
-            'panel = h4_control.nodes.panel:main',
-            'h4 = h4_control.cli:main',
+            'drive = h4_control.ros.nodes.drive:main',
+            'controller = h4_control.ros.nodes.controller:main',
+            'operator = h4_control.ros.nodes.operator:main',
+            'recorder = h4_control.ros.nodes.recorder:main',
+            'player = h4_control.ros.nodes.player:main',
+            'heartbeat = h4_control.ros.nodes.heartbeat:main',
+            'panel = h4_control.ros.nodes.panel:main',
+            'h4 = h4_control.operator.cli:main',
         ],
     },
 )

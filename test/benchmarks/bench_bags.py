@@ -51,15 +51,15 @@ from std_srvs.srv import SetBool
 
 from h4_bringup.processes import NodeProcess, allocate_domain, executable, ros_environment
 from h4_control.analysis.bag import read_bag
-from h4_control.analysis.bagdir import open_bag
 from h4_control.analysis.loss import message_loss
-from h4_control.analysis.mcapfile import McapFile
-from h4_control.analysis.recording import BagSink
-from h4_control.analysis.recover import recover_bag
 from h4_control.analysis.report import analyze, write_report
 from h4_control.analysis.synthetic import TOPICS, write_synthetic_run
-from h4_control.analysis.typestore import h4_typestore, message_definition
-from h4_control.nodes.polled import PolledGroup
+from h4_control.recording.bagdir import open_bag
+from h4_control.recording.mcapfile import McapFile
+from h4_control.recording.recover import recover_bag
+from h4_control.recording.typestore import h4_typestore, message_definition
+from h4_control.recording.writer import BagSink
+from h4_control.ros.nodes.polled import PolledGroup
 from h4_interfaces.msg import ControllerState, EncoderCounts, LoopStats
 from h4_interfaces.srv import GetState, Move
 from harness import Graph

@@ -12,12 +12,12 @@ p99 <= 50 µs):
   over ``--runs`` runs together (the snapshot's ``compute_time``: wall time, so on a shared
   machine the p99 also holds the moments another process had the CPU);
 * the step alone, holding at rest (no drive model between steps), per call;
-* the split of one holding cycle: the forward model (:func:`~h4_control.control_kernel.
+* the split of one holding cycle: the forward model (:func:`~h4_control.control.control_kernel.
   sample_pose`), the law (``CascadeController.step``), the snapshot (the state block, its
-  copy and the :class:`~h4_control.controller_core.CoreSnapshot`), and the rest of the step
+  copy and the :class:`~h4_control.control.controller_core.CoreSnapshot`), and the rest of the step
   (sample checks, orders, faults, setpoint, command), so that the next bottleneck shows;
 * the loop's lateness with and without planning in another thread: an
-  :class:`~h4_control.rt_loop.RtLoop` runs the step at 1 kHz (switch interval and spin
+  :class:`~h4_control.realtime.rt_loop.RtLoop` runs the step at 1 kHz (switch interval and spin
   window of the shipped ``config/controller.yaml``; ``--priority`` for SCHED_FIFO, as the
   node) while
   a second thread plans the typical move again and again (the executor side of
@@ -52,15 +52,15 @@ import yaml
 ROOT = Path(__file__).resolve().parents[2]
 sys.path[:0] = [str(ROOT / "src" / "h4_kinematics"), str(ROOT / "src" / "h4_control")]
 
-from h4_control import control_kernel as ck  # noqa: E402
-from h4_control.control_law import CascadeController  # noqa: E402
-from h4_control.controller_core import ControllerConfig, ControllerCore, Mode  # noqa: E402
-from h4_control.drive_model import DriveConfig, DriveModel  # noqa: E402
-from h4_control.planner import plan_move  # noqa: E402
-from h4_control.robot_params import load_robot  # noqa: E402
-from h4_control.rt_loop import RtLoop  # noqa: E402
+from h4_control.control import control_kernel as ck  # noqa: E402
+from h4_control.control.control_law import CascadeController  # noqa: E402
+from h4_control.control.controller_core import ControllerConfig, ControllerCore, Mode  # noqa: E402
+from h4_control.control.planner import plan_move  # noqa: E402
+from h4_control.control.trajectory import Space  # noqa: E402
+from h4_control.model.robot_params import load_robot  # noqa: E402
+from h4_control.plant.drive_model import DriveConfig, DriveModel  # noqa: E402
+from h4_control.realtime.rt_loop import RtLoop  # noqa: E402
 from h4_control.simulation import CONFIG, PAPER_START, PAPER_TARGET, typical_move  # noqa: E402
-from h4_control.trajectory import Space  # noqa: E402
 
 GOAL_P50 = 25.0  # µs
 GOAL_P99 = 50.0  # µs
@@ -93,8 +93,8 @@ def _enabled_core(robot, pose) -> tuple[ControllerCore, DriveModel]:
 def _cold_compile_seconds() -> float:
     """Warm-up of a fresh process from an empty kernel cache (s), the real cache untouched."""
     code = ("import sys; sys.path[:0] = sys.argv[1:3]\n"
-            "from h4_control.controller_core import ControllerCore\n"
-            "from h4_control.robot_params import load_robot\n"
+            "from h4_control.control.controller_core import ControllerCore\n"
+            "from h4_control.model.robot_params import load_robot\n"
             "from h4_control.simulation import CONFIG\n"
             "print(ControllerCore(load_robot(CONFIG)).warm_up())\n")
     with tempfile.TemporaryDirectory() as cache:
@@ -186,13 +186,13 @@ def planning_vs_loop(robot, seconds: float, priority: int) -> None:
 
     Beside the loop thread: nothing; a thread planning the typical move again and again
     (numpy, holding the GIL in slices) at the ordinary priority; the same at SCHED_FIFO 1 as
-    the controller node plans (:func:`h4_control.nodes.controller.planning_priority`); or a
+    the controller node plans (:func:`h4_control.ros.nodes.controller.planning_priority`); or a
     thread as busy but without the GIL (hashing large buffers, which CPython does with the GIL
     released), which shows what is CPU contention rather than the GIL. GIL switch interval
     and spin window as the shipped ``config/controller.yaml`` sets them. ``priority`` > 0
     runs the loop thread SCHED_FIFO (as the node does).
     """
-    from h4_control.nodes.controller import planning_priority
+    from h4_control.ros.nodes.controller import planning_priority
 
     shipped = yaml.safe_load((ROOT / "config" / "controller.yaml").read_text())
     params = shipped["/h4/controller"]["ros__parameters"]

@@ -1,4 +1,4 @@
-"""Benchmark of h4_control.drive_model: cost of one 1 ms tick, accuracy, typical-move peaks.
+"""Benchmark of h4_control.plant.drive_model: cost of one 1 ms tick, accuracy, typical-move peaks.
 
 Prints: the time the plant's kernels took to get ready (compiled, or loaded from numba's
 cache); the torque and speed peaks of the typical move (150 ms quintic Cartesian line
@@ -28,14 +28,14 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[2]
 sys.path[:0] = [str(ROOT / "src" / "h4_kinematics"), str(ROOT / "src" / "h4_control")]
 
-from h4_control.drive_model import DriveConfig, DriveModel  # noqa: E402
-from h4_control.dynamics import H4Dynamics, ScalarInverseDynamics  # noqa: E402
-from h4_control.robot_params import (  # noqa: E402
+from h4_control.model.dynamics import H4Dynamics, ScalarInverseDynamics  # noqa: E402
+from h4_control.model.robot_params import (  # noqa: E402
     PlantFactors,
     RobotModel,
     apply_plant_factors,
     load_robot,
 )
+from h4_control.plant.drive_model import DriveConfig, DriveModel  # noqa: E402
 
 START = np.array([0.0, 0.0, -0.300, 0.0])
 END = np.array([0.025, 0.075, -0.500, math.radians(20.0)])

@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'graph'))
 from diagnostic_msgs.msg import DiagnosticArray
 
 from h4_bringup.processes import allocate_domain
-from h4_control.nodes.polled import PolledGroup
+from h4_control.ros.nodes.polled import PolledGroup
 from h4_interfaces.msg import EncoderCounts
 from harness import Graph
 

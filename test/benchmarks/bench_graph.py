@@ -3,9 +3,9 @@
 In one run, one after the other on this machine (drive and controller started as processes
 with the shipped ``config/*.yaml``, as a user starts them):
 
-1. **floor**: two bare loops (:class:`h4_control.rt_loop.RtLoop` with an empty callback, one
-   process each) on the drive's and the controller's deadlines, policy, CPU and spin window,
-   with the graph stopped: the overruns and lateness this machine gives any loop;
+1. **floor**: two bare loops (:class:`h4_control.realtime.rt_loop.RtLoop` with an empty
+   callback, one process each) on the drive's and the controller's deadlines, policy, CPU and
+   spin window, with the graph stopped: the overruns and lateness this machine gives any loop;
 2. **rest**: the graph enabled and holding still for ``--seconds``;
 3. **moves**: random feasible Cartesian moves (fastest within the limits) back to back for
    ``--seconds``;
@@ -54,7 +54,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from std_srvs.srv import SetBool
 
 from h4_bringup.processes import allocate_domain, ros_environment
-from h4_control.rt_loop import thread_os_name
+from h4_control.realtime.rt_loop import thread_os_name
 from h4_control.simulation import typical_move
 from h4_interfaces.msg import ControllerState, LoopStats
 from h4_interfaces.srv import GetState, Move
@@ -68,7 +68,7 @@ SPLIT_KEY = 'cycle split (us)'
 
 BARE_LOOP = textwrap.dedent('''
     import json, sys, time
-    from h4_control.rt_loop import RtLoop, aligned_start_ns
+    from h4_control.realtime.rt_loop import RtLoop, aligned_start_ns
     seconds, period, phase, priority, cpu, spin, name = sys.argv[1:8]
     loop = RtLoop(lambda k, d: None, float(period), name=name, priority=int(priority),
                   spin_window=float(spin), cpu=None if int(cpu) == -2 else int(cpu),

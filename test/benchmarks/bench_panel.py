@@ -55,9 +55,9 @@ def serve(variant: str, ros_args: list[str]) -> int:
     """Run a panel of ``variant`` (this script started as the panel process)."""
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    from h4_control import names
-    from h4_control.nodes.panel import Panel
-    from h4_control.nodes.runner import run_node
+    from h4_control.ros import names
+    from h4_control.ros.nodes.panel import Panel
+    from h4_control.ros.nodes.runner import run_node
     from h4_interfaces.msg import ControllerState
 
     class CallbackPanel(Panel):
@@ -95,7 +95,7 @@ class UvicornServer:
         from fastapi import FastAPI, Request
         from fastapi.responses import JSONResponse, Response, StreamingResponse
 
-        from h4_control.panel.server import load_static
+        from h4_control.operator.panel.server import load_static
 
         static = load_static()
         app = FastAPI()

@@ -3,7 +3,7 @@
 For each scheduling policy (SCHED_FIFO when the OS allows it, then the default policy) it
 runs, one after the other and for the same duration:
 
-* ``rt_loop``: :class:`h4_control.rt_loop.RtLoop` with an empty callback (sleep to
+* ``rt_loop``: :class:`h4_control.realtime.rt_loop.RtLoop` with an empty callback (sleep to
   ``spin`` before the deadline, then spin; GC in slack time);
 * ``bare``: a bare Python loop in a thread on the same absolute deadlines and policy, with
   ``time.sleep(deadline - now)`` and no spin, skipping missed deadlines the same way.
@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from h4_control.rt_loop import LoopStats, RtLoop, set_fifo_priority, summarize
+from h4_control.realtime.rt_loop import LoopStats, RtLoop, set_fifo_priority, summarize
 
 
 def run_rt_loop(seconds: float, period: float, priority: int, spin: float) -> LoopStats:

@@ -23,14 +23,14 @@ from std_srvs.srv import SetBool
 from h4_bringup.processes import NodeProcess, executable, ros_environment
 from h4_control.analysis.bag import read_bag
 from h4_control.analysis.bag_cli import main as bag_main
-from h4_control.analysis.bagdir import open_bag
 from h4_control.analysis.cli import main as analyze_main
-from h4_control.analysis.errors import IncompleteBagError
 from h4_control.analysis.loss import message_loss
-from h4_control.analysis.mcapfile import McapFile
 from h4_control.analysis.report import analyze, moves_table, summary
 from h4_control.analysis.synthetic import TOPICS, write_synthetic_run
-from h4_control.nodes.polled import PolledGroup
+from h4_control.errors import IncompleteBagError
+from h4_control.recording.bagdir import open_bag
+from h4_control.recording.mcapfile import McapFile
+from h4_control.ros.nodes.polled import PolledGroup
 from h4_interfaces.msg import ControllerState, EncoderCounts
 from h4_interfaces.srv import GetState, Move
 from harness import GraphError

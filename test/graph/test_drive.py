@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from h4_control.dynamics import H4Dynamics
-from h4_control.robot_params import load_robot
+from h4_control.model.dynamics import H4Dynamics
+from h4_control.model.robot_params import load_robot
 from h4_interfaces.msg import DriveCommand, EncoderCounts
 
 pytestmark = pytest.mark.graph

@@ -27,9 +27,9 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from test_controller import LOCKSTEP, SERVICES, start_graph, wait_for_samples
 
-from h4_control import wire
-from h4_control.panel.history import TrackingHistory
-from h4_control.panel.server import PanelServer, load_static
+from h4_control.operator.panel.history import TrackingHistory
+from h4_control.operator.panel.server import PanelServer, load_static
+from h4_control.ros import wire
 from h4_interfaces.srv import Move
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -86,7 +86,7 @@ def test_history_cursor_window_gaps_and_bad_samples():
 
 
 def test_the_panel_reads_the_state_where_wire_writes_it():
-    from h4_control.nodes.panel import STATE_VIEW, X_DESIRED, X
+    from h4_control.ros.nodes.panel import STATE_VIEW, X_DESIRED, X
 
     arrays = tuple(tuple(float(10 * k + i) for i in range(4)) for k in range(7))
     raws = [wire.encode_controller_state(1_500_000_000_250_000_000 + n, 7, 2, arrays, 1e-5,
@@ -104,8 +104,8 @@ def test_the_panel_reads_the_state_where_wire_writes_it():
 def test_a_sample_read_from_its_bytes_is_the_message():
     from rclpy.serialization import deserialize_message
 
-    from h4_control.nodes.operator import controller_state_record
-    from h4_control.nodes.panel import STATE_VIEW, SampleView
+    from h4_control.ros.nodes.operator import controller_state_record
+    from h4_control.ros.nodes.panel import STATE_VIEW, SampleView
     from h4_interfaces.msg import ControllerState
 
     arrays = tuple(tuple(0.1 * k + 0.01 * i for i in range(4)) for k in range(7))

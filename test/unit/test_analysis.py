@@ -14,7 +14,6 @@ pytest.importorskip('matplotlib')
 
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from h4_control.analysis import BagError, MissingTopicError
 from h4_control.analysis.bag import read_bag
 from h4_control.analysis.cli import main as analyze_main
 from h4_control.analysis.moves import (
@@ -25,7 +24,8 @@ from h4_control.analysis.moves import (
     moving_intervals,
 )
 from h4_control.analysis.report import analyze, write_report
-from h4_control.analysis.typestore import h4_typestore, new_message
+from h4_control.errors import BagError, MissingTopicError
+from h4_control.recording.typestore import h4_typestore, new_message
 
 STATE = 'h4_interfaces/msg/ControllerState'
 ENC = 'h4_interfaces/msg/EncoderCounts'
@@ -296,7 +296,7 @@ def test_a_topic_of_the_wrong_type_is_refused(tmp_path):
 def test_mcap_and_rosbags_readers_give_the_same_arrays(bag):
     """The bulk MCAP path against rosbags' AnyReader, message by message."""
     from h4_control.analysis import bag as bag_module
-    from h4_control.analysis.bagdir import open_bag
+    from h4_control.recording.bagdir import open_bag
 
     fast = read_bag(bag)
     parts, topics, _start, _end = bag_module._read_rosbags(open_bag(bag))

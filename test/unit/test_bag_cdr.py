@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from h4_control.analysis.cdr import decode_fixed, encode_fixed, fixed_layout
-from h4_control.analysis.typestore import h4_typestore, new_message
+from h4_control.recording.cdr import decode_fixed, encode_fixed, fixed_layout
+from h4_control.recording.typestore import h4_typestore, new_message
 
 # The 1 kHz types: fixed-size, so that a bag's bulk of messages is decoded in bulk.
 TYPES = ['h4_interfaces/msg/ControllerState', 'h4_interfaces/msg/EncoderCounts',

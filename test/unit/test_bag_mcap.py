@@ -19,11 +19,11 @@ from mcap.writer import Writer as McapLibWriter
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
-from h4_control.analysis import errors
-from h4_control.analysis.mcapfile import McapFile, McapWriter, salvage
-from h4_control.analysis.recording import BagSink
+from h4_control import errors
 from h4_control.analysis.synthetic import TOPICS, write_synthetic_run
-from h4_control.analysis.typestore import h4_typestore, message_definition, new_message
+from h4_control.recording.mcapfile import McapFile, McapWriter, salvage
+from h4_control.recording.typestore import h4_typestore, message_definition, new_message
+from h4_control.recording.writer import BagSink
 
 ENC = 'h4_interfaces/msg/EncoderCounts'
 T0 = 1_700_000_000_000_000_000

@@ -13,9 +13,7 @@ from rosbags.interfaces import (
     QosTime,
 )
 
-from h4_control.analysis import errors
-from h4_control.analysis.bagdir import open_bag
-from h4_control.analysis.mcapfile import McapFile
+from h4_control import errors
 from h4_control.analysis.playback import (
     MIN_DEPTH,
     PlayOptions,
@@ -26,6 +24,8 @@ from h4_control.analysis.playback import (
     playback_qos,
 )
 from h4_control.analysis.synthetic import T0_NS, TOPICS, write_synthetic_run
+from h4_control.recording.bagdir import open_bag
+from h4_control.recording.mcapfile import McapFile
 
 
 @pytest.fixture(scope='module')
@@ -108,7 +108,7 @@ def test_playback_keeps_reliability_and_durability_with_a_deep_history():
 
 
 def test_the_play_command_refuses_bad_arguments_before_starting_ros(bag, tmp_path, capsys):
-    from h4_control.cli import main as h4_main
+    from h4_control.operator.cli import main as h4_main
 
     assert h4_main(['play', str(tmp_path / 'nope')]) == 1
     assert 'not found' in capsys.readouterr().err

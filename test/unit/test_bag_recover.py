@@ -18,15 +18,15 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
-from h4_control.analysis import errors
+from h4_control import errors
 from h4_control.analysis.bag import read_bag
 from h4_control.analysis.bag_cli import main as bag_main
-from h4_control.analysis.bagdir import open_bag
 from h4_control.analysis.cli import main as analyze_main
-from h4_control.analysis.mcapfile import McapFile
-from h4_control.analysis.recording import BagSink
-from h4_control.analysis.recover import recover_bag
 from h4_control.analysis.synthetic import write_synthetic_run
+from h4_control.recording.bagdir import open_bag
+from h4_control.recording.mcapfile import McapFile
+from h4_control.recording.recover import recover_bag
+from h4_control.recording.writer import BagSink
 
 SRC = Path(__file__).resolve().parents[2] / 'src'
 
@@ -242,7 +242,7 @@ def test_a_writer_killed_with_sigkill_loses_at_most_its_flush_period(tmp_path):
     child = textwrap.dedent(f'''
         import sys, time
         sys.path.insert(0, {str(SRC / 'h4_control')!r})
-        from h4_control.analysis.recording import BagSink
+        from h4_control.recording.writer import BagSink
         sink = BagSink({str(bag)!r}, flush_period=0.05)
         sink.add_topic('/a', 'std_msgs/msg/UInt64', 'uint64 data', 'RIHS01_' + '0' * 64)
         print('ready', flush=True)

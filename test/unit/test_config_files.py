@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from h4_control.nodes.controller import NODE_PARAMETERS, gain_specs
-from h4_control.nodes.drive import PARAMETERS as DRIVE_PARAMETERS
+from h4_control.ros.nodes.controller import NODE_PARAMETERS, gain_specs
+from h4_control.ros.nodes.drive import PARAMETERS as DRIVE_PARAMETERS
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config'
 

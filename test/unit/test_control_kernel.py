@@ -1,7 +1,7 @@
 """Tests of the controller's compiled kernels against their references.
 
-* the forward recurrence (:func:`~h4_control.control_kernel.forward_recurrence`,
-  :func:`~h4_control.control_kernel.sample_pose`) against ``H4Kinematics.forward``, the
+* the forward recurrence (:func:`~h4_control.control.control_kernel.forward_recurrence`,
+  :func:`~h4_control.control.control_kernel.sample_pose`) against ``H4Kinematics.forward``, the
   readable reference of h4_kinematics, over the workspace and in every failure it reports;
 * every kernel compiled against its own Python function (``kernel.py_func``).
 
@@ -21,12 +21,12 @@ import math
 import numpy as np
 import pytest
 
-from h4_control import control_kernel as ck
-from h4_control.control_law import CascadeController, Gains
-from h4_control.controller_core import FK_MAX_ITER, FK_STEP_TOLERANCE
-from h4_control.robot_params import load_robot
+from h4_control.control import control_kernel as ck
+from h4_control.control.control_law import CascadeController, Gains
+from h4_control.control.controller_core import FK_MAX_ITER, FK_STEP_TOLERANCE
+from h4_control.control.trajectory import CartesianTrajectory
+from h4_control.model.robot_params import load_robot
 from h4_control.simulation import CONFIG, PAPER_START, PAPER_TARGET
-from h4_control.trajectory import CartesianTrajectory
 from h4_kinematics.errors import H4KinematicsError, SingularPose
 from h4_kinematics.forward import NewtonSolver
 from h4_kinematics.inverse import InverseSolver

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from h4_control.control_law import (
+from h4_control.control.control_law import (
     PARAMETERS,
     CascadeController,
     ControlMode,
@@ -16,8 +16,8 @@ from h4_control.control_law import (
     Gains,
     validate_gains,
 )
+from h4_control.control.trajectory import Setpoint
 from h4_control.errors import ParameterError
-from h4_control.trajectory import Setpoint
 
 CPR = 654000
 GAIN = 1.5
@@ -194,11 +194,11 @@ def test_set_gains_is_bumpless():
 
 @pytest.fixture(scope="module")
 def typical_move():
-    from h4_control.drive_model import DriveModel
-    from h4_control.dynamics import H4Dynamics
-    from h4_control.planner import Limits, plan_move
-    from h4_control.robot_params import load_robot
-    from h4_control.trajectory import Space
+    from h4_control.control.planner import Limits, plan_move
+    from h4_control.control.trajectory import Space
+    from h4_control.model.dynamics import H4Dynamics
+    from h4_control.model.robot_params import load_robot
+    from h4_control.plant.drive_model import DriveModel
 
     robot = load_robot(CONFIG)
     kin = robot.kin

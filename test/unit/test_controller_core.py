@@ -11,19 +11,19 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from h4_control.control_law import Gains
-from h4_control.controller_core import (
+from h4_control.control.control_law import Gains
+from h4_control.control.controller_core import (
     ControllerConfig,
     ControllerCore,
     DriveOutput,
     Mode,
 )
-from h4_control.drive_model import DriveConfig, DriveModel, DriveStatus
+from h4_control.control.planner import Limits, plan_move
+from h4_control.control.trajectory import Space
 from h4_control.errors import ParameterError
-from h4_control.planner import Limits, plan_move
-from h4_control.robot_params import load_robot
+from h4_control.model.robot_params import load_robot
+from h4_control.plant.drive_model import DriveConfig, DriveModel, DriveStatus
 from h4_control.simulation import CONFIG, PAPER_START, PAPER_TARGET, enable, move, simulate, stop
-from h4_control.trajectory import Space
 
 DT = 1e-3
 
@@ -532,9 +532,9 @@ def test_executor_and_real_time_threads(robot):
 
 def test_one_step_forward_recurrence_is_exact_enough_along_the_typical_move():
     """The loop's FK (one recurrence step from the extrapolated pose) against a tight solve."""
-    from h4_control.controller_core import FK_STEP_TOLERANCE
-    from h4_control.robot_params import load_robot
-    from h4_control.trajectory import CartesianTrajectory
+    from h4_control.control.controller_core import FK_STEP_TOLERANCE
+    from h4_control.control.trajectory import CartesianTrajectory
+    from h4_control.model.robot_params import load_robot
 
     robot = load_robot(CONFIG)
     kin = robot.kin
@@ -558,7 +558,7 @@ def test_one_step_forward_recurrence_is_exact_enough_along_the_typical_move():
 
 def test_forward_model_failure_faults_with_the_reference_message(rig):
     """The kernel's status becomes the sentence h4_kinematics' own solver would raise."""
-    from h4_control.controller_core import FK_STEP_TOLERANCE
+    from h4_control.control.controller_core import FK_STEP_TOLERANCE
     from h4_kinematics.errors import H4KinematicsError
 
     rpc = 2 * math.pi / 654000
@@ -618,7 +618,7 @@ def test_warm_up_compiles_without_touching_the_state(rig):
 
 def test_the_snapshot_block_encodes_as_controller_state(rig):
     """The node sends the block's bytes as they are: the same message as field by field."""
-    from h4_control import wire
+    from h4_control.ros import wire
 
     rig.run(3)
     snap = rig.core.rt_snapshot()
@@ -640,7 +640,7 @@ def test_the_node_feedback_messages_are_patched_templates():
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
 
-    from h4_control.nodes.controller import _joint_state_message, _pose_message
+    from h4_control.ros.nodes.controller import _joint_state_message, _pose_message
 
     stamp = 1_797_000_123_456_789_012
     joints = _joint_state_message()

@@ -1,4 +1,4 @@
-"""Tests of h4_control.drive_model: amplifier, DAC, encoder, faults and the integrated plant."""
+"""Tests of h4_control.plant.drive_model: amplifier, DAC, encoder, faults and the plant."""
 
 from __future__ import annotations
 
@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from h4_control import plant_kernel
-from h4_control.drive_model import DriveConfig, DriveModel, DriveStatus
-from h4_control.dynamics import H4Dynamics
 from h4_control.errors import ParameterError
-from h4_control.robot_params import PlantFactors, RobotModel, load_robot
+from h4_control.model.dynamics import H4Dynamics
+from h4_control.model.robot_params import PlantFactors, RobotModel, load_robot
+from h4_control.plant import plant_kernel
+from h4_control.plant.drive_model import DriveConfig, DriveModel, DriveStatus
 
 CONFIG = Path(__file__).resolve().parents[2] / "config" / "h4.yaml"
 DT = 1e-3

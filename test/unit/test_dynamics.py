@@ -1,4 +1,4 @@
-"""Tests of h4_control.dynamics: the lumped rigid-body model of the H4 in joint space."""
+"""Tests of h4_control.model.dynamics: the lumped rigid-body model of the H4 in joint space."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from h4_control.dynamics import H4Dynamics, ScalarInverseDynamics
-from h4_control.robot_params import PlantFactors, RobotModel, apply_plant_factors, load_robot
+from h4_control.model.dynamics import H4Dynamics, ScalarInverseDynamics
+from h4_control.model.robot_params import PlantFactors, RobotModel, apply_plant_factors, load_robot
 
 CONFIG = Path(__file__).resolve().parents[2] / "config" / "h4.yaml"
 START = np.array([0.0, 0.0, -0.300, 0.0])

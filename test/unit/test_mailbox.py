@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from h4_control.mailbox import LatestValue, Mailbox, MailboxBusyError, MailboxTimeoutError
+from h4_control.control.mailbox import LatestValue, Mailbox, MailboxBusyError, MailboxTimeoutError
 
 
 def _rt_server(box: Mailbox, stop: threading.Event, handled: list[int]) -> None:

@@ -7,14 +7,13 @@ import math
 
 import pytest
 
-from h4_control import cli
-from h4_control.operator_commands import (
+from h4_control.errors import CommandError, UsageError
+from h4_control.operator import cli
+from h4_control.operator.commands import (
     CONTROL_MODES,
     PANEL_ADDRESS,
     PANEL_PORT,
     Assignment,
-    CommandError,
-    UsageError,
     build_parser,
     check_usage,
     coerce_value,
@@ -152,7 +151,7 @@ def test_cli_help_lists_the_verbs(capsys):
 
 
 def test_json_state_record_has_si_fields_and_no_nan():
-    from h4_control.nodes.operator import TOOL_GEAR, format_watch_line, state_record
+    from h4_control.ros.nodes.operator import TOOL_GEAR, format_watch_line, state_record
     from h4_interfaces.msg import ControllerState
     from h4_interfaces.srv import GetState
     from h4_kinematics.tool import GEAR_RATIO
@@ -196,7 +195,7 @@ class _NeverReady:
 def test_the_wait_for_a_service_keeps_to_the_wall_clock():
     import time
 
-    from h4_control.nodes.operator import _wait_ready
+    from h4_control.ros.nodes.operator import _wait_ready
 
     started = time.monotonic()
     assert not _wait_ready(_NeverReady(), 0.3)

@@ -11,14 +11,14 @@ pytest.importorskip('rosbags')
 
 from rosbags.highlevel import AnyReader
 
-from h4_control.analysis import BagExistsError, RecordingError, UnknownTypeError
-from h4_control.analysis.recording import DEFAULT_TOPICS, BagSink, TopicSelection
-from h4_control.analysis.typestore import (
+from h4_control.errors import BagExistsError, RecordingError, UnknownTypeError
+from h4_control.recording.typestore import (
     ensure_registered,
     h4_typestore,
     message_definition,
     new_message,
 )
+from h4_control.recording.writer import DEFAULT_TOPICS, BagSink, TopicSelection
 
 ENC = 'h4_interfaces/msg/EncoderCounts'
 

@@ -1,4 +1,4 @@
-"""Tests of h4_control.robot_params: loading, validation and plant factors."""
+"""Tests of h4_control.model.robot_params: loading, validation and plant factors."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from h4_control.errors import H4ControlError, ParameterError
-from h4_control.robot_params import (
+from h4_control.model.robot_params import (
     DynamicParams,
     MotorParams,
     PlantFactors,

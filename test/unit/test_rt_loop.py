@@ -12,7 +12,7 @@ import time
 import numpy as np
 import pytest
 
-from h4_control.rt_loop import LoopStats, RtLoop, summarize
+from h4_control.realtime.rt_loop import LoopStats, RtLoop, summarize
 
 
 def test_runs_cycles_in_order_on_absolute_deadlines():
@@ -123,7 +123,7 @@ def test_setup_report_says_what_was_applied():
 def test_fifo_and_mlockall_report_a_line_either_way():
     # In a subprocess: mlockall is process-wide and permanent.
     code = (
-        "from h4_control.rt_loop import RtLoop\n"
+        "from h4_control.realtime.rt_loop import RtLoop\n"
         "loop = RtLoop(lambda k, d: None, period=0.001, priority=10, lock_memory=True,"
         " gc_mode='off')\n"
         "print('\\n'.join(loop.start())); loop.stop()\n"

@@ -8,16 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from h4_control.dynamics import H4Dynamics
-from h4_control.planner import Limits, plan_move, plan_stop
-from h4_control.planning_errors import (
-    IllConditionedPathError,
-    InfeasibleMoveError,
-    InvalidMoveError,
-    OutOfWorkspaceError,
-)
-from h4_control.robot_params import load_robot
-from h4_control.trajectory import (
+from h4_control.control.planner import Limits, plan_move, plan_stop
+from h4_control.control.trajectory import (
     BrakeTrajectory,
     CartesianTrajectory,
     JointTrajectory,
@@ -25,6 +17,14 @@ from h4_control.trajectory import (
     jacobian_rates,
     quintic,
 )
+from h4_control.errors import (
+    IllConditionedPathError,
+    InfeasibleMoveError,
+    InvalidMoveError,
+    OutOfWorkspaceError,
+)
+from h4_control.model.dynamics import H4Dynamics
+from h4_control.model.robot_params import load_robot
 from h4_kinematics.jacobian import jacobians_batch
 
 CONFIG = Path(__file__).resolve().parents[2] / "config" / "h4.yaml"

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
-from h4_control import wire
+from h4_control.ros import wire
 from h4_interfaces.msg import ControllerState, DriveCommand, EncoderCounts
 
 STAMP = 1_797_000_123_456_789_012  # ns

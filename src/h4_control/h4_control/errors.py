@@ -1,12 +1,54 @@
-"""Exceptions raised by :mod:`h4_control`.
+"""The one error tree of :mod:`h4_control`.
 
 Callers catch :class:`H4ControlError` for any failure of the package, or a subclass for a
-specific one. Messages name the offending key or quantity and its value with its unit.
+specific one. Messages name the offending key or quantity and its value with its unit. Errors
+about bad input also derive from :class:`ValueError`, so a node reports them in one line.
+
+* configuration: :class:`ParameterError`; the models: :class:`DynamicsError`;
+* the planner's refusals: :class:`PlanningError` and its subclasses. Each message is the
+  reason returned to the operator (``Move`` response ``message``); nothing moves when one is
+  raised:
+
+  - :class:`InvalidMoveError` — the request itself is malformed: NaN or infinite values, a
+    wrong number of values, an unknown space, a negative duration, a bad margin;
+  - :class:`OutOfWorkspaceError` — the target is outside the configured cube or theta
+    range, unreachable, or beyond a joint's over-travel range;
+  - :class:`IllConditionedPathError` — the path leaves the reachable set, the cube or a
+    joint range, or crosses a badly conditioned region, between start and target;
+  - :class:`InfeasibleMoveError` — the move is too fast for the motors (joint speed or
+    torque over the margin), or the path cannot be held against gravity at all;
+
+* the operator side: :class:`CommandError` (bad command line), :class:`OperatorError`
+  (a service that is missing, silent or refusing);
+* recording and analysis: :class:`AnalysisError` and its subclasses.
 """
 
 from __future__ import annotations
 
-__all__ = ["DynamicsError", "H4ControlError", "ParameterError"]
+__all__ = [
+    "AnalysisError",
+    "BagError",
+    "BagExistsError",
+    "CommandError",
+    "DynamicsError",
+    "EmptyBagError",
+    "H4ControlError",
+    "IllConditionedPathError",
+    "IncompleteBagError",
+    "IncompleteMcapError",
+    "InfeasibleMoveError",
+    "InvalidMoveError",
+    "McapFormatError",
+    "MissingTopicError",
+    "OperatorError",
+    "OutOfWorkspaceError",
+    "ParameterError",
+    "PlanningError",
+    "PlaybackError",
+    "RecordingError",
+    "UnknownTypeError",
+    "UsageError",
+]
 
 
 class H4ControlError(Exception):
@@ -19,3 +61,114 @@ class ParameterError(H4ControlError, ValueError):
 
 class DynamicsError(H4ControlError):
     """A dynamic model that cannot be evaluated (singular mass matrix, non-finite state)."""
+
+
+# --- the planner's refusals ---
+
+
+class PlanningError(H4ControlError):
+    """Base class of every refusal of the planner."""
+
+
+class InvalidMoveError(PlanningError, ValueError):
+    """A malformed request (non-finite values, unknown space, negative duration, ...)."""
+
+
+class OutOfWorkspaceError(PlanningError):
+    """A target outside the cube, the theta range, the reachable set or a joint range."""
+
+
+class IllConditionedPathError(PlanningError):
+    """A path that is unreachable, leaves the limits, or is badly conditioned on the way.
+
+    Attributes:
+        s: path parameter of the first bad sample, 0 at the start and 1 at the target
+            (dimensionless).
+    """
+
+    def __init__(self, message: str, s: float) -> None:
+        super().__init__(message)
+        self.s = s
+
+
+class InfeasibleMoveError(PlanningError):
+    """A move that the motors cannot perform within the margin.
+
+    Attributes:
+        duration: the requested duration (s); 0 for "as fast as possible".
+        min_duration: the shortest feasible duration (s); ``inf`` when no duration is
+            feasible (the torque needed to hold the path against gravity is over the limit).
+    """
+
+    def __init__(self, message: str, duration: float, min_duration: float) -> None:
+        super().__init__(message)
+        self.duration = duration
+        self.min_duration = min_duration
+
+
+# --- the operator side ---
+
+
+class CommandError(H4ControlError, ValueError):
+    """A command line that cannot be turned into an order; the message says why."""
+
+
+class UsageError(CommandError):
+    """A command line that is malformed (exit status 2, like argparse's own usage errors)."""
+
+
+class OperatorError(H4ControlError, RuntimeError):
+    """The controller could not be reached, or refused an order; the message says which."""
+
+
+# --- recording and analysis ---
+
+
+class AnalysisError(H4ControlError):
+    """Base class of the errors of recording and analysing bags."""
+
+
+class RecordingError(AnalysisError, ValueError):
+    """A bag that cannot be written: bad output path, bad topic selection, a write failure."""
+
+
+class BagExistsError(RecordingError):
+    """The output bag directory exists already; a recording never overwrites one."""
+
+
+class UnknownTypeError(AnalysisError, LookupError):
+    """A message type whose definition cannot be found (no ``.msg`` in the ament index)."""
+
+
+class BagError(AnalysisError, ValueError):
+    """A bag that cannot be read: missing directory, not a rosbag2 bag, corrupt file."""
+
+
+class MissingTopicError(BagError):
+    """The bag lacks a topic the analysis needs (``/h4/state``)."""
+
+
+class EmptyBagError(BagError):
+    """A bag that holds no message at all."""
+
+
+class IncompleteBagError(BagError):
+    """A bag whose recording did not finish: no ``metadata.yaml``, or a file cut short.
+
+    The message names the file and says to run ``h4 bag recover DIR``.
+    """
+
+
+class McapFormatError(BagError):
+    """A file that is not a readable MCAP file; the message names the file and the offset."""
+
+
+class IncompleteMcapError(McapFormatError):
+    """An MCAP file that stops before its footer: its complete records can be recovered.
+
+    The writer was killed, the disk filled up or a copy was cut short (``h4 bag recover``).
+    """
+
+
+class PlaybackError(AnalysisError, ValueError):
+    """A bag that cannot be played as asked: bad rate, offset or topic selection."""

@@ -30,18 +30,18 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from h4_control.control_law import Gains
-from h4_control.controller_core import ControllerConfig, ControllerCore, Mode
-from h4_control.drive_model import DriveConfig, DriveModel
-from h4_control.robot_params import PlantFactors, default_robot_file, load_robot
-from h4_control.trajectory import Space
+from h4_control.control.control_law import Gains
+from h4_control.control.controller_core import ControllerConfig, ControllerCore, Mode
+from h4_control.control.trajectory import Space
+from h4_control.model.robot_params import PlantFactors, default_robot_file, load_robot
+from h4_control.plant.drive_model import DriveConfig, DriveModel
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
     from numpy.typing import NDArray
 
-    from h4_control.robot_params import RobotModel
+    from h4_control.model.robot_params import RobotModel
 
     FloatArray = NDArray[np.float64]
 

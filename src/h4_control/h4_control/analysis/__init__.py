@@ -9,7 +9,7 @@ The modules load rosbags and matplotlib, so import them individually where speed
 
 from __future__ import annotations
 
-from h4_control.analysis.errors import (
+from h4_control.errors import (
     AnalysisError,
     BagError,
     BagExistsError,

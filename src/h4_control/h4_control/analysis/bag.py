@@ -19,18 +19,18 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
-from h4_control.analysis.bagdir import BagDirectory, open_bag
-from h4_control.analysis.cdr import decode_fixed, fixed_layout
-from h4_control.analysis.errors import BagError, EmptyBagError, MissingTopicError
-from h4_control.analysis.mcapfile import McapFile
-from h4_control.analysis.recording import PUBLISHER_SEQUENCE_KEY
+from h4_control.errors import BagError, EmptyBagError, MissingTopicError
+from h4_control.recording.bagdir import BagDirectory, open_bag
+from h4_control.recording.cdr import decode_fixed, fixed_layout
+from h4_control.recording.mcapfile import McapFile
+from h4_control.recording.writer import PUBLISHER_SEQUENCE_KEY
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
 
     from rosbags.typesys.store import Typestore
 
-    from h4_control.analysis.mcapfile import ChannelRecords
+    from h4_control.recording.mcapfile import ChannelRecords
 
 __all__ = [
     "BagData",

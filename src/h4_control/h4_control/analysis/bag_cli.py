@@ -14,12 +14,12 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from h4_control.analysis.errors import AnalysisError
+from h4_control.errors import AnalysisError
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
-    from h4_control.analysis.recover import RecoverReport
+    from h4_control.recording.recover import RecoverReport
 
 __all__ = ["build_parser", "main", "recover_text"]
 
@@ -84,11 +84,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.verb == 'info':
             from h4_control.analysis.bag_info import format_info
-            from h4_control.analysis.bagdir import open_bag
+            from h4_control.recording.bagdir import open_bag
 
             print(format_info(open_bag(args.bag)))
         else:
-            from h4_control.analysis.recover import recover_bag
+            from h4_control.recording.recover import recover_bag
 
             print(recover_text(recover_bag(args.bag, backup=not args.no_backup,
                                            force=args.force)))

@@ -12,7 +12,7 @@ import time
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from h4_control.analysis.bagdir import BagDirectory
+    from h4_control.recording.bagdir import BagDirectory
 
 __all__ = ["format_info", "format_size", "format_time"]
 

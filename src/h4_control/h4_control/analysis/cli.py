@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from h4_control.analysis.errors import AnalysisError
+from h4_control.errors import AnalysisError
 
 if TYPE_CHECKING:
     from collections.abc import Sequence

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from h4_control.analysis.errors import AnalysisError
+from h4_control.errors import AnalysisError
 
 if TYPE_CHECKING:
     from h4_control.analysis.bag import StateSeries

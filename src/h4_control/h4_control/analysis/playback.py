@@ -22,15 +22,15 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from h4_control.analysis.errors import PlaybackError
-from h4_control.analysis.mcapfile import McapFile
+from h4_control.errors import PlaybackError
+from h4_control.recording.mcapfile import McapFile
 
 if TYPE_CHECKING:
     from collections.abc import Iterator, Sequence
 
     from rosbags.interfaces import Qos
 
-    from h4_control.analysis.bagdir import BagDirectory
+    from h4_control.recording.bagdir import BagDirectory
 
 __all__ = [
     "LATE_NS",

@@ -21,10 +21,10 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from h4_control.analysis.cdr import encode_fixed, fixed_layout
 from h4_control.analysis.moves import PAPER_TYPICAL_MOVE
-from h4_control.analysis.recording import DEFAULT_FLUSH_PERIOD, PUBLISHER_SEQUENCE_KEY, BagSink
-from h4_control.analysis.typestore import h4_typestore, message_definition, new_message
+from h4_control.recording.cdr import encode_fixed, fixed_layout
+from h4_control.recording.typestore import h4_typestore, message_definition, new_message
+from h4_control.recording.writer import DEFAULT_FLUSH_PERIOD, PUBLISHER_SEQUENCE_KEY, BagSink
 
 if TYPE_CHECKING:
     from collections.abc import Iterable, Mapping

@@ -1,0 +1,1 @@
+"""The controller: trajectories, planning, the control law and the real-time core."""

@@ -1,0 +1,596 @@
+"""The controller's compiled kernels: the forward recurrence and the cascade law (1 kHz).
+
+Both are plain-float loops over small float64 arrays, compiled by :func:`h4_control.jit.kernel`
+(nopython, cached, GIL released, IEEE arithmetic in the order written). They never raise:
+an outcome is a status code, and the Python side turns it into the fault sentence.
+
+* :func:`forward_recurrence` -- the controller's fast path of the paper's forward recurrence
+  ``x(n+1) = x(n) + J(x(n)) (q_d - q(n))``, with ``q(n)`` the inverse model of ``x(n)`` and
+  ``J = Jx^-1 Jq``. It follows :meth:`h4_kinematics.forward.NewtonSolver.solve` statement by
+  statement (same update, same stop test ``max |dx| < tol``, the same halving of an update
+  that leaves the workspace, the same 4x4 elimination with partial pivoting), which stays
+  the readable reference; ``test_control_kernel.py`` holds the two together.
+  :func:`sample_pose` is the loop's use of it: encoder counts in, joints and pose out, the
+  next start extrapolated from the last two poses.
+* :func:`cascade_step` -- the cascade law of :mod:`h4_control.control.control_law` (velocity
+  estimate, PID position loop, PI velocity loop with anti-windup, torque clip, voltage). Its
+  arithmetic exists only here:
+  :meth:`h4_control.control.control_law.CascadeController.step` calls it.
+* :func:`publish_rows` -- the controller's per-cycle state block (the seven 4-vectors of
+  ``ControllerState``), completed with this cycle's setpoint rows and command; the core
+  copies it once per cycle for its snapshot.
+
+Array layouts (rows of 4 floats unless said otherwise) are given by the constants below
+(``*_ROW``, ``LAW_*``, ``*_SIZE``); the Python owners keep views of the rows as their
+attributes.
+"""
+
+from __future__ import annotations
+
+import math
+from enum import IntEnum
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from h4_control.jit import kernel
+
+if TYPE_CHECKING:
+    from numpy.typing import NDArray
+
+    from h4_kinematics.geometry import H4Geometry
+
+    FloatArray = NDArray[np.float64]
+    IntArray = NDArray[np.int64]
+    BoolArray = NDArray[np.bool_]
+
+__all__ = [
+    "COMMAND_KEEP",
+    "COMMAND_LAW",
+    "COMMAND_ZERO",
+    "FK_STATE_SIZE",
+    "INFO_SIZE",
+    "LAW_PARAM_SIZE",
+    "LAW_STATE_ROWS",
+    "SETPOINT_ROWS",
+    "SNAPSHOT_ROWS",
+    "ForwardStatus",
+    "cascade_step",
+    "forward_geometry",
+    "forward_message",
+    "forward_recurrence",
+    "forward_update",
+    "publish_rows",
+    "sample_pose",
+]
+
+_TWO_PI = 2.0 * math.pi
+
+
+class ForwardStatus(IntEnum):
+    """Outcome of :func:`forward_recurrence` (the exception the reference would raise)."""
+
+    CONVERGED = 0
+    NOT_CONVERGED = 1
+    """``ForwardConvergenceError``: no update below tol within ``max_iter`` evaluations."""
+    UNREACHABLE = 2
+    """``UnreachablePose``: the start, or every damped update, is outside the workspace."""
+    SINGULAR = 3
+    """``SingularPose``: Jx has a zero or non-finite pivot."""
+    NON_FINITE = 4
+    """The pose converged to a non-finite value (:func:`sample_pose` only)."""
+
+
+# --- forward recurrence ----------------------------------------------------------------------
+
+INFO_SIZE = 8
+"""Length of the ``info`` array of :func:`forward_recurrence`.
+
+0: evaluations made; 1: size of the last update (m or rad); 2: failing chain (UNREACHABLE)
+or pivot column (SINGULAR), 1-based; 3: ``|G| / sqrt(M^2 + N^2)`` of that chain, or the
+pivot; 4-7: the estimate ``[x, y, z, theta]`` at which the failing update was evaluated.
+"""
+
+
+def forward_geometry(geometry: H4Geometry) -> FloatArray:
+    """The constants of the recurrence as one (5, 10) float64 array, built once.
+
+    Rows 0-3, per chain: bar joint offset ``d_x, d_y``; pose-independent offset
+    ``h_x, h_y, h_z`` (:attr:`~h4_kinematics.geometry.H4Geometry.chain_offsets`); ``cos`` and
+    ``sin`` of the arm azimuth; branch sign; motor axis ``u_x, u_y`` (m, dimensionless).
+    Row 4: arm length ``l`` (m), ``L^2 - l^2`` (m^2), then zeros. The same numbers, computed
+    the same way, as :class:`h4_kinematics.forward.NewtonSolver` keeps.
+
+    Args:
+        geometry: the robot design.
+
+    Returns:
+        The (5, 10) array.
+    """
+    ell = geometry.arm_length
+    d = geometry.chain_bar_joints
+    h = geometry.chain_offsets
+    g = np.zeros((5, 10))
+    for i in range(4):
+        a = float(geometry.azimuths[i])
+        g[i] = (float(d[i, 0]), float(d[i, 1]), float(h[i, 0]), float(h[i, 1]),
+                float(h[i, 2]), math.cos(a), math.sin(a), float(geometry.branches[i]),
+                float(geometry.motor_axes[i, 0]), float(geometry.motor_axes[i, 1]))
+    g[4, 0] = ell
+    g[4, 1] = geometry.forearm_length**2 - ell**2
+    return g
+
+
+@kernel
+def forward_update(g: FloatArray, x: float, y: float, z: float, theta: float,
+                   q_d: FloatArray, d: FloatArray, info: FloatArray, work: FloatArray) -> int:
+    """One update ``J(x, q) (q_d - q)`` of the recurrence into ``d`` (NewtonSolver.step).
+
+    Args:
+        g: the constants of :func:`forward_geometry`.
+        x: nacelle x (m).
+        y: nacelle y (m).
+        z: nacelle z (m).
+        theta: nacelle angle (rad).
+        q_d: the four measured joint angles (rad).
+        d: (4,) output, the update ``[dx, dy, dz, dtheta]`` (m, rad).
+        info: (8,) output on failure (see :data:`INFO_SIZE`).
+        work: (>= 5, 4) scratch: the rows of Jx, then the right-hand side.
+
+    Returns:
+        CONVERGED (0) when the update was computed, UNREACHABLE or SINGULAR.
+    """
+    ct = math.cos(theta)
+    st = math.sin(theta)
+    ell = g[4, 0]
+    two_l = 2.0 * ell
+    k = g[4, 1]
+    a = work[0:4]
+    b = work[4]
+    for i in range(4):
+        dx = g[i, 0]
+        dy = g[i, 1]
+        ca = g[i, 5]
+        sa = g[i, 6]
+        dcx = ct * dx - st * dy
+        dcy = st * dx + ct * dy
+        px = x + dcx + g[i, 2]
+        py = y + dcy + g[i, 3]
+        pz = z + g[i, 4]
+        mm = -two_l * (px * ca + py * sa)
+        nn = two_l * pz
+        gg = k - px * px - py * py - pz * pz
+        r2 = mm * mm + nn * nn
+        s2 = r2 - gg * gg
+        if not s2 >= 0.0:
+            r = math.sqrt(r2)
+            info[2] = i + 1
+            info[3] = abs(gg) / r if r > 0 else math.inf
+            info[4] = x
+            info[5] = y
+            info[6] = z
+            info[7] = theta
+            return 2
+        s = g[i, 7] * math.sqrt(s2)
+        q = math.atan2(nn, mm) + math.atan2(s, gg)
+        cq = (mm * gg - nn * s) / r2
+        sq = (nn * gg + mm * s) / r2
+        res = q_d[i] - q
+        res = (res + math.pi) % _TWO_PI - math.pi
+        pbh = ell * cq
+        pbx = pbh * ca
+        pby = pbh * sa
+        pbz = -ell * sq
+        abx = pbx - px
+        aby = pby - py
+        abz = pbz - pz
+        a[i, 0] = abx
+        a[i, 1] = aby
+        a[i, 2] = abz
+        a[i, 3] = dcx * aby - dcy * abx
+        jq = g[i, 8] * (pby * abz - pbz * aby) + g[i, 9] * (pbz * abx - pbx * abz)
+        b[i] = jq * res
+    # solve4: Gaussian elimination with partial pivoting, as h4_kinematics.jacobian.solve4.
+    for kk in range(4):
+        p = kk
+        big = abs(a[kk, kk])
+        for r in range(kk + 1, 4):
+            v = abs(a[r, kk])
+            if v > big:
+                big = v
+                p = r
+        if not big > 0.0 or big == math.inf:
+            info[2] = kk + 1
+            info[3] = big
+            info[4] = x
+            info[5] = y
+            info[6] = z
+            info[7] = theta
+            return 3
+        if p != kk:
+            for c in range(4):
+                tmp = a[kk, c]
+                a[kk, c] = a[p, c]
+                a[p, c] = tmp
+            tmp = b[kk]
+            b[kk] = b[p]
+            b[p] = tmp
+        inv = 1.0 / a[kk, kk]
+        bk = b[kk]
+        for r in range(kk + 1, 4):
+            f = a[r, kk] * inv
+            if f != 0.0:
+                for c in range(kk + 1, 4):
+                    a[r, c] -= f * a[kk, c]
+                b[r] -= f * bk
+    for kk in range(3, -1, -1):
+        acc = b[kk]
+        for c in range(kk + 1, 4):
+            acc -= a[kk, c] * d[c]
+        d[kk] = acc / a[kk, kk]
+    return 0
+
+
+@kernel
+def forward_recurrence(g: FloatArray, q_d: FloatArray, x0: FloatArray, tol: float,
+                       max_iter: int, x_out: FloatArray, info: FloatArray) -> int:
+    """The recurrence from ``x0`` until an update is below ``tol`` (NewtonSolver.solve).
+
+    An update that would leave the workspace is halved (down to 1/1024); the last update
+    (below tol) is applied without a further evaluation.
+
+    Args:
+        g: the constants of :func:`forward_geometry`.
+        q_d: (4,) joint angles (rad).
+        x0: (4,) starting pose (m, rad); may be the same array as ``x_out``.
+        tol: stop when ``max(|dx|, |dy|, |dz|, |dtheta|) < tol`` (m, rad).
+        max_iter: evaluation budget.
+        x_out: (4,) output, the pose (m, rad), written only when converged.
+        info: (8,) output: evaluations and last update size always, the failure otherwise
+            (see :data:`INFO_SIZE`).
+
+    Returns:
+        A :class:`ForwardStatus` value: CONVERGED, NOT_CONVERGED, UNREACHABLE or SINGULAR.
+    """
+    x = x0[0]
+    y = x0[1]
+    z = x0[2]
+    th = x0[3]
+    work = np.empty((7, 4))  # Jx and the right-hand side, this update, the next one
+    d = work[5]
+    dn = work[6]
+    info[0] = 0.0
+    info[1] = math.nan
+    status = forward_update(g, x, y, z, th, q_d, d, info, work)
+    if status != 0:
+        return status
+    n = 1
+    while True:
+        # max() of four floats, in Python's order (a NaN first stays, a NaN later is skipped).
+        size = abs(d[0])
+        for j in range(1, 4):
+            if abs(d[j]) > size:
+                size = abs(d[j])
+        info[0] = n
+        info[1] = size
+        if size < tol:
+            x_out[0] = x + d[0]
+            x_out[1] = y + d[1]
+            x_out[2] = z + d[2]
+            x_out[3] = th + d[3]
+            return 0
+        if n >= max_iter:
+            return 1
+        frac = 1.0
+        while True:
+            xn = x + frac * d[0]
+            yn = y + frac * d[1]
+            zn = z + frac * d[2]
+            tn = th + frac * d[3]
+            status = forward_update(g, xn, yn, zn, tn, q_d, dn, info, work)
+            if status == 0:
+                break
+            if status != 2:
+                return status
+            frac *= 0.5
+            if frac < 1e-3:
+                return status
+        x = xn
+        y = yn
+        z = zn
+        th = tn
+        for j in range(4):
+            d[j] = dn[j]
+        n += 1
+
+
+FK_STATE_SIZE = 20
+"""Length of the loop's forward-model state, :func:`sample_pose`'s ``fk`` array.
+
+0-3: the next start (the pose extrapolated from the last two); 4-7: the previous pose;
+8-15: the ``info`` of the last solve; 16: 1.0 when 4-7 hold the previous sample's pose;
+17: radians per encoder count; 18: tol (m, rad); 19: the evaluation budget.
+"""
+
+SNAPSHOT_ROWS = 7
+"""Rows of the controller's state block: q, q_desired, qd, qd_desired, x, x_desired, voltage."""
+Q_ROW, Q_DESIRED_ROW, QD_ROW, QD_DESIRED_ROW, X_ROW, X_DESIRED_ROW, VOLTAGE_ROW = range(7)
+
+SETPOINT_ROWS = 5
+"""Rows of one setpoint: q (rad), qd_ref (rad/s), tau_ff (N·m), qd (rad/s), x (m, rad).
+
+Rows 0-2 are what the law reads (its ``ref``); rows 0, 3 and 4 are the snapshot's
+``q_desired``, ``qd_desired`` and ``x_desired``.
+"""
+
+
+@kernel
+def sample_pose(sample: IntArray, counts: IntArray, rt: FloatArray, fk: FloatArray,
+                g: FloatArray) -> int:
+    """The loop's forward model of one encoder sample: joints, pose, next start.
+
+    ``counts = sample``; ``rt[Q_ROW] = counts * rad_per_count``; one solve of
+    :func:`forward_recurrence` from the extrapolated start ``fk[0:4]``; on success
+    ``rt[X_ROW]`` is the pose and the next start is ``2 x - x_prev``; on failure
+    ``rt[X_ROW]`` is NaN and the extrapolation restarts.
+
+    Args:
+        sample: (4,) encoder counts of the sample (may be ``counts`` itself).
+        counts: (4,) the loop's copy of the counts (output).
+        rt: the (7, 4) state block (rows of :data:`SNAPSHOT_ROWS`).
+        fk: the forward-model state (:data:`FK_STATE_SIZE`).
+        g: the constants of :func:`forward_geometry`.
+
+    Returns:
+        A :class:`ForwardStatus` value (NON_FINITE for a non-finite converged pose).
+    """
+    rpc = fk[17]
+    q = rt[0]
+    for i in range(4):
+        counts[i] = sample[i]
+        q[i] = counts[i] * rpc
+    x = rt[4]
+    info = fk[8:16]
+    status = forward_recurrence(g, q, fk[0:4], fk[18], int(fk[19]), x, info)
+    if status == 0 and not math.isfinite(x[0] + x[1] + x[2] + x[3]):
+        status = 4
+    if status != 0:
+        for i in range(4):
+            x[i] = math.nan
+        fk[16] = 0.0
+        return status
+    if fk[16] == 0.0:
+        for i in range(4):
+            fk[4 + i] = x[i]
+        fk[16] = 1.0
+    for i in range(4):
+        fk[i] = 2.0 * x[i] - fk[4 + i]
+        fk[4 + i] = x[i]
+    return 0
+
+
+def forward_message(status: int, info: FloatArray, tol: float, max_iter: int) -> str:
+    """The sentence of the exception the reference solver raises for this outcome.
+
+    Args:
+        status: a :class:`ForwardStatus` value other than CONVERGED.
+        info: the ``info`` array of the solve (see :data:`INFO_SIZE`).
+        tol: the tolerance of the solve (m, rad).
+        max_iter: its evaluation budget.
+
+    Returns:
+        The message of ``ForwardConvergenceError``, ``UnreachablePose`` or ``SingularPose``
+        as :mod:`h4_kinematics.forward` words it, or "non-finite pose".
+    """
+    if status == ForwardStatus.NOT_CONVERGED:
+        return (f"forward model did not converge in {max_iter} iterations "
+                f"(last update {float(info[1]):.3g} m or rad, tolerance {tol:.3g})")
+    x, y, z, theta = (float(v) for v in info[4:8])
+    if status == ForwardStatus.UNREACHABLE:
+        return (f"Newton estimate [{x:.6f} m, {y:.6f} m, {z:.6f} m, {theta:.6f} rad] "
+                f"is unreachable by chain {int(info[2])} (|G|/sqrt(M^2+N^2) = "
+                f"{float(info[3]):.6f} > 1)")
+    if status == ForwardStatus.SINGULAR:
+        return f"Jx is singular (pivot {float(info[3])} in column {int(info[2])})"
+    return "non-finite pose"
+
+
+# --- cascade law -----------------------------------------------------------------------------
+
+LAW_PARAM_SIZE = 12
+"""Length of the law's parameter array (:func:`cascade_step`'s ``params``).
+
+0 rad per count; 1 kp_position (1/s); 2 ki_position (1/s²); 3 kd_position; 4 kp_velocity
+(N·m·s/rad); 5 ki_velocity (N·m/rad); 6 velocity_cutoff (Hz); 7 antiwindup_time (s);
+8 torque_feedforward_scale; 9 torque limit (N·m); 10 amplifier gain (N·m/V); 11 1.0 in mode
+``feedforward``, else 0.0.
+"""
+
+LAW_STATE_ROWS = 12
+"""Rows of the law's state (:func:`cascade_step`'s ``state``, (12, 4)).
+
+0 q (rad); 1 qd, the filtered velocity (rad/s); 2 voltage (V); 3 torque after the clip
+(N·m); 4 velocity reference (rad/s); 5 position integrator (rad/s); 6 velocity integrator
+(N·m); 7 previous q (rad); 8 position error ``q_ref - q`` (rad); 9: largest ``|q_ref - q|``
+(rad), its joint (0-3), 1.0 once the previous q is set, unused; 10 velocity error
+``v_ref - qd`` (rad/s); 11 torque before the clip (N·m).
+"""
+(LAW_Q, LAW_QD, LAW_VOLTAGE, LAW_TORQUE, LAW_VREF, LAW_IP, LAW_IV, LAW_QPREV, LAW_ERROR,
+ LAW_MISC, LAW_VERROR, LAW_TORQUE_UNCLIPPED) = range(LAW_STATE_ROWS)
+
+
+@kernel
+def cascade_step(counts: FloatArray, ref: FloatArray, h: float, params: FloatArray,
+                 state: FloatArray, saturated: BoolArray) -> int:
+    """One period of the cascade for four joints (the law of :mod:`h4_control.control.control_law`).
+
+    Per joint: ``q = counts * rad_per_count``; ``qd += a ((q - q_prev) / h - qd)`` with
+    ``a = 1 - exp(-2 pi f_c h)``; ``e = q_ref - q``; ``v_ref = kp_p e + I_p [+ kd_p (qd_ref
+    - qd)] [+ qd_ref]``; ``tau_u = kp_v (v_ref - qd) + I_v [+ k_ff tau_ff]``; ``tau`` the clip
+    of ``tau_u`` to the torque limit; integrators with conditional integration (``I_p``) and
+    back-calculation (``I_v``, then clipped) while any joint saturates; ``voltage = tau /
+    gain``.
+
+    Args:
+        counts: (4,) encoder counts (int64 or float64).
+        ref: (>= 3, 4) setpoint rows: q (rad), qd (rad/s), tau_ff (N·m).
+        h: time since the previous measurement (s).
+        params: the parameters (:data:`LAW_PARAM_SIZE`).
+        state: the (12, 4) state (:data:`LAW_STATE_ROWS`), updated in place.
+        saturated: (4,) output, joints whose torque was clipped.
+
+    Returns:
+        0 OK, 1 SATURATED, 2 BAD_INPUT with the state untouched (a non-finite or misshaped
+        input), 3 BAD_INPUT after the update (a non-finite command); the command is then
+        zero.
+    """
+    ok = (counts.shape[0] == 4 and ref.shape[0] >= 3 and ref.shape[1] == 4 and h > 0.0
+          and math.isfinite(h))
+    if ok:
+        for i in range(4):
+            if not (math.isfinite(float(counts[i])) and math.isfinite(ref[0, i])
+                    and math.isfinite(ref[1, i]) and math.isfinite(ref[2, i])):
+                ok = False
+    voltage = state[2]
+    torque = state[3]
+    if not ok:
+        for i in range(4):
+            voltage[i] = 0.0
+            torque[i] = 0.0
+            saturated[i] = False
+        return 2
+    rpc = params[0]
+    kp_p = params[1]
+    ki_p = params[2]
+    kd_p = params[3]
+    kp_v = params[4]
+    ki_v = params[5]
+    tau_max = params[9]
+    feedforward = params[11] != 0.0
+    q = state[0]
+    qd = state[1]
+    v_ref = state[4]
+    i_p = state[5]
+    i_v = state[6]
+    q_prev = state[7]
+    e = state[8]
+    misc = state[9]
+    for i in range(4):
+        q[i] = float(counts[i]) * rpc
+    if misc[2] == 0.0:
+        for i in range(4):
+            q_prev[i] = q[i]
+        misc[2] = 1.0
+    alpha = 1.0 - math.exp(-2.0 * math.pi * params[6] * h)
+    w = state[10]
+    tau_u = state[11]
+    any_sat = False
+    for i in range(4):
+        # Velocity estimate: finite difference, first-order low-pass.
+        wi = q[i] - q_prev[i]
+        wi = wi / h
+        wi = wi - qd[i]
+        wi = wi * alpha
+        qd[i] = qd[i] + wi
+        q_prev[i] = q[i]
+        # Position loop (PID) -> velocity reference.
+        ei = ref[0, i] - q[i]
+        e[i] = ei
+        v = ei * kp_p
+        v = v + i_p[i]
+        if kd_p != 0.0:
+            v = v + (ref[1, i] - qd[i]) * kd_p
+        if feedforward:
+            v = v + ref[1, i]
+        v_ref[i] = v
+        # Velocity loop (PI) -> torque.
+        wi = v - qd[i]
+        w[i] = wi
+        tu = wi * kp_v
+        tu = tu + i_v[i]
+        if feedforward:
+            tu = tu + params[8] * ref[2, i]
+        tau_u[i] = tu
+        t = tu
+        if t < -tau_max:
+            t = -tau_max
+        elif t > tau_max:
+            t = tau_max
+        torque[i] = t
+        sat = t != tu
+        saturated[i] = sat
+        any_sat = any_sat or sat
+    # Integrators, with anti-windup (conditional integration, back-calculation).
+    peak = -1.0
+    joint = 0
+    for i in range(4):
+        ei = e[i]
+        if any_sat:
+            push = saturated[i] and ei * tau_u[i] > 0.0
+            i_p[i] = i_p[i] + (0.0 if push else ki_p * h * ei)
+            i_v[i] = i_v[i] + h * (ki_v * w[i] + (torque[i] - tau_u[i]) / params[7])
+        else:
+            i_p[i] = i_p[i] + (ki_p * h) * ei
+            i_v[i] = i_v[i] + w[i] * (ki_v * h)
+        iv = i_v[i]
+        if iv < -tau_max:
+            iv = -tau_max
+        elif iv > tau_max:
+            iv = tau_max
+        i_v[i] = iv
+        voltage[i] = torque[i] / params[10]
+        if abs(ei) > peak:
+            peak = abs(ei)
+            joint = i
+    misc[0] = peak
+    misc[1] = joint
+    for i in range(4):
+        if not math.isfinite(voltage[i]):
+            for j in range(4):
+                voltage[j] = 0.0
+                torque[j] = 0.0
+            return 3
+    return 1 if any_sat else 0
+
+
+# --- the controller's state block ------------------------------------------------------------
+
+COMMAND_KEEP, COMMAND_LAW, COMMAND_ZERO = 0, 1, 2
+"""The ``command`` of :func:`publish_rows`: repeat the voltage, take the law's, or zero."""
+
+
+@kernel
+def publish_rows(rt: FloatArray, sp: FloatArray, measured: bool, law: FloatArray,
+                 command: int) -> int:
+    """Complete the (7, 4) state block with this cycle's rows, in place.
+
+    The caller copies the block for the snapshot (a copy made here and returned would cost
+    more: numba boxes a returned array through a Python call).
+
+    Args:
+        rt: the state block (rows of :data:`SNAPSHOT_ROWS`); q and x are current.
+        sp: the setpoint rows (:data:`SETPOINT_ROWS`).
+        measured: the setpoint is the measurement (DISABLED, FAULT): ``q_desired = q``,
+            ``qd_desired = 0``, ``x_desired = x``; ``sp`` is then not read.
+        law: the law's state (:data:`LAW_STATE_ROWS`): its velocity estimate and voltage.
+        command: COMMAND_KEEP (the voltage row stays), COMMAND_LAW (the law's voltage) or
+            COMMAND_ZERO.
+
+    Returns:
+        0.
+    """
+    for i in range(4):
+        rt[2, i] = law[1, i]
+        if command == 1:
+            rt[6, i] = law[2, i]
+        elif command == 2:
+            rt[6, i] = 0.0
+        if measured:
+            rt[1, i] = rt[0, i]
+            rt[3, i] = 0.0
+            rt[5, i] = rt[4, i]
+        else:
+            rt[1, i] = sp[0, i]
+            rt[3, i] = sp[3, i]
+            rt[5, i] = sp[4, i]
+    return 0

@@ -1,0 +1,432 @@
+"""The joint control law: the paper's PID position loop cascaded with a PI velocity loop.
+
+Per joint i, every control period ``dt`` (paper section 5 and conclusion: "a simple PID
+controller in the joint position loop together with a PI controller in the velocity loop"):
+
+    q        = counts * 2 pi / counts_per_rev                         (rad)
+    qd_raw   = (q - q_prev) / dt                                      (rad/s)
+    qd_hat  += a (qd_raw - qd_hat),   a = 1 - exp(-2 pi f_c dt)       (rad/s, first order)
+    e        = q_ref - q
+    v_ref    = kp_p e + I_p + kd_p (qd_ref - qd_hat) [+ qd_ref]        (rad/s)
+    tau_u    = kp_v (v_ref - qd_hat) + I_v [+ k_ff tau_ff]            (N·m)
+    tau      = clip(tau_u, -gain * V_max, gain * V_max)
+    voltage  = tau / gain                                             (V, |voltage| <= V_max)
+
+with the bracketed feedforward terms in mode ``feedforward`` only (mode ``paper`` is the
+cascade alone). ``tau_ff`` is the torque of the inverse dynamics with the nominal
+parameters along the trajectory (the planner tabulates it), ``qd_ref`` the trajectory's
+joint velocity.
+
+Velocity estimate: the encoder quantum is 2 pi / 654000 = 9.6 µrad, i.e. 9.6 mrad/s per
+count at 1 kHz. The finite difference is smoothed by a first-order low-pass at
+``velocity_cutoff`` (default 500 Hz, a = 0.96 at 1 kHz, i.e. a light smoothing: every 0.1 ms
+of filter lag costs phase margin of the velocity loop, which already has 1.5 ms of sample
+delay and zero-order hold, while the count noise is small — one count is 9.6 mrad/s at
+1 kHz, 0.06 N·m through the default ``kp_velocity``). The filter runs with the actual time
+between samples when a ``dt`` is passed to :meth:`CascadeController.step`.
+
+Anti-windup, when the torque saturates:
+    * position integrator ``I_p`` (rad/s): conditional integration — it is frozen on a joint
+      whose torque is saturated in the direction the position error pushes it;
+    * velocity integrator ``I_v`` (N·m): back-calculation,
+      ``I_v += dt (ki_v (v_ref - qd_hat) + (tau - tau_u) / antiwindup_time)``, and clamped
+      to the torque range.
+Integrators hold gain-weighted values, so a change of gains is bumpless.
+
+The step never raises: a non-finite measurement or setpoint gives status
+:attr:`ControlStatus.BAD_INPUT`, a zero command, and leaves the state untouched.
+
+The arithmetic above is written once, in the compiled kernel
+:func:`h4_control.control.control_kernel.cascade_step`; :class:`CascadeController` keeps its
+parameters and state and calls it.
+
+Default gains (tuned in closed loop against :class:`h4_control.plant.drive_model.DriveModel`, with
+the true plant 10 % heavier at the nacelle, 5 % at the arms and unmodelled friction, one
+sample of delay between measurement and command): ``kp_position = 120 1/s``,
+``ki_position = 200 1/s²``, ``kd_position = 0``, ``kp_velocity = 6 N·m·s/rad``,
+``ki_velocity = 150 N·m/rad``. The velocity loop's crossover is then about 150 rad/s with
+its PI zero at 25 rad/s; the loop stays stable with up to three samples of delay, in both
+modes. A larger ``ki_velocity`` (600) or a faster position loop (kp 140) tracks slightly
+better with one sample of delay but oscillates with three.
+
+Parameters (gains, cut-off, limits) are described once, in :data:`PARAMETERS`, which the
+controller node declares as ROS parameters; :func:`validate_gains` checks a set of values
+and returns the error as a sentence (None when valid), like ros2_controllers'
+``validate_jtc_parameters``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, replace
+from enum import IntEnum, StrEnum
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+
+from h4_control.control import control_kernel as ck
+from h4_control.errors import ParameterError
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping
+
+    from numpy.typing import ArrayLike, NDArray
+
+    from h4_control.control.trajectory import Setpoint
+
+__all__ = [
+    "PARAMETERS",
+    "CascadeController",
+    "ControlMode",
+    "ControlStatus",
+    "Gains",
+    "ParameterSpec",
+    "validate_gains",
+]
+
+
+class ControlMode(StrEnum):
+    """What the control law adds to the paper's cascade."""
+
+    PAPER = "paper"
+    """PID position loop + PI velocity loop only, as in the paper."""
+    FEEDFORWARD = "feedforward"
+    """The cascade plus velocity feedforward and inverse-dynamics torque feedforward."""
+
+
+class ControlStatus(IntEnum):
+    """Outcome of one control step."""
+
+    OK = 0
+    SATURATED = 1
+    """At least one joint's command was clipped to the voltage limit."""
+    BAD_INPUT = 2
+    """A non-finite measurement or setpoint: the command is zero, the state unchanged."""
+
+
+class ParameterSpec(NamedTuple):
+    """Description of one control parameter, for ROS parameter declaration.
+
+    Attributes:
+        name: parameter name.
+        type: ``float`` or ``str``.
+        default: default value.
+        description: meaning and unit.
+        low: smallest valid value (floats), None for strings.
+        high: largest valid value (floats), None for strings.
+        unit: unit of the value ("" for dimensionless or strings).
+        choices: valid values of a string parameter.
+    """
+
+    name: str
+    type: type
+    default: float | str
+    description: str
+    low: float | None = None
+    high: float | None = None
+    unit: str = ""
+    choices: tuple[str, ...] = ()
+
+
+PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("control_mode", str, ControlMode.FEEDFORWARD.value,
+                  "'paper': PID position + PI velocity cascade only; 'feedforward': the "
+                  "cascade plus velocity and inverse-dynamics torque feedforward",
+                  choices=tuple(m.value for m in ControlMode)),
+    ParameterSpec("kp_position", float, 120.0,
+                  "position loop proportional gain: velocity reference per position error "
+                  "(1/s)", 0.0, 1000.0, "1/s"),
+    ParameterSpec("ki_position", float, 200.0,
+                  "position loop integral gain (1/s^2)", 0.0, 1.0e5, "1/s^2"),
+    ParameterSpec("kd_position", float, 0.0,
+                  "position loop derivative gain on (qd_ref - qd_hat) (dimensionless)",
+                  0.0, 10.0),
+    ParameterSpec("kp_velocity", float, 6.0,
+                  "velocity loop proportional gain: torque per velocity error (N m s/rad)",
+                  0.0, 100.0, "N m s/rad"),
+    ParameterSpec("ki_velocity", float, 150.0,
+                  "velocity loop integral gain: torque per integrated velocity error "
+                  "(N m/rad)", 0.0, 1.0e5, "N m/rad"),
+    ParameterSpec("velocity_cutoff", float, 500.0,
+                  "cut-off frequency of the first-order low-pass on the encoder velocity "
+                  "(Hz); below the Nyquist frequency of the loop", 1.0, 2000.0, "Hz"),
+    ParameterSpec("antiwindup_time", float, 0.01,
+                  "back-calculation time constant of the velocity integrator while the "
+                  "torque saturates (s)", 1.0e-4, 10.0, "s"),
+    ParameterSpec("torque_feedforward_scale", float, 1.0,
+                  "factor on the inverse-dynamics feedforward torque in mode 'feedforward' "
+                  "(dimensionless)", 0.0, 2.0),
+    ParameterSpec("voltage_limit", float, 10.0,
+                  "clip of the analog command (V), at most the amplifiers' 10 V", 0.0, 10.0,
+                  "V"),
+)
+"""Every control parameter with its type, default, description, range and unit."""
+
+_SPECS = {p.name: p for p in PARAMETERS}
+
+
+def validate_gains(values: Mapping[str, object]) -> str | None:
+    """Check control parameters; return what is wrong as a sentence, or None.
+
+    Only the names present are checked; unknown names are an error.
+
+    Args:
+        values: parameter name -> value (units as in :data:`PARAMETERS`).
+
+    Returns:
+        None when every value is valid, else one sentence naming the first bad parameter,
+        its value and the valid range with the unit.
+
+    >>> validate_gains({"kp_position": 50.0}) is None
+    True
+    >>> validate_gains({"kp_velocity": -1.0})
+    'kp_velocity = -1 N m s/rad is outside the range [0, 100] N m s/rad.'
+    """
+    for name, value in values.items():
+        spec = _SPECS.get(name)
+        if spec is None:
+            known = ", ".join(sorted(_SPECS))
+            return f"Unknown control parameter '{name}'; known parameters: {known}."
+        if spec.type is str:
+            if not isinstance(value, str) or value not in spec.choices:
+                choices = ", ".join(f"'{c}'" for c in spec.choices)
+                return f"{name} = {value!r} is not one of {choices}."
+            continue
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            return f"{name} must be a number ({spec.unit or 'dimensionless'}), got {value!r}."
+        v = float(value)
+        unit = f" {spec.unit}" if spec.unit else ""
+        if not math.isfinite(v):
+            return f"{name} = {v} is not a finite number{unit}."
+        assert spec.low is not None
+        assert spec.high is not None
+        if not spec.low <= v <= spec.high:
+            return (f"{name} = {v:g}{unit} is outside the range "
+                    f"[{spec.low:g}, {spec.high:g}]{unit}.")
+    return None
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Gains and settings of the cascade (see the module docstring for the law).
+
+    Attributes:
+        control_mode: ``"paper"`` or ``"feedforward"``.
+        kp_position: position proportional gain (1/s).
+        ki_position: position integral gain (1/s²).
+        kd_position: position derivative gain (dimensionless).
+        kp_velocity: velocity proportional gain (N·m·s/rad).
+        ki_velocity: velocity integral gain (N·m/rad).
+        velocity_cutoff: velocity low-pass cut-off (Hz).
+        antiwindup_time: back-calculation time constant (s).
+        torque_feedforward_scale: factor on ``tau_ff`` (dimensionless).
+        voltage_limit: command clip (V).
+
+    Raises:
+        ParameterError: a value outside its range (the sentence of :func:`validate_gains`).
+    """
+
+    control_mode: str = str(_SPECS["control_mode"].default)
+    kp_position: float = float(_SPECS["kp_position"].default)
+    ki_position: float = float(_SPECS["ki_position"].default)
+    kd_position: float = float(_SPECS["kd_position"].default)
+    kp_velocity: float = float(_SPECS["kp_velocity"].default)
+    ki_velocity: float = float(_SPECS["ki_velocity"].default)
+    velocity_cutoff: float = float(_SPECS["velocity_cutoff"].default)
+    antiwindup_time: float = float(_SPECS["antiwindup_time"].default)
+    torque_feedforward_scale: float = float(_SPECS["torque_feedforward_scale"].default)
+    voltage_limit: float = float(_SPECS["voltage_limit"].default)
+
+    def __post_init__(self) -> None:
+        """Validate every field."""
+        error = validate_gains(asdict(self))
+        if error is not None:
+            raise ParameterError(error)
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, object], base: Gains | None = None) -> Gains:
+        """Gains from ``base`` (default: the defaults) with ``values`` applied.
+
+        Raises:
+            ParameterError: an unknown name or a bad value.
+        """
+        error = validate_gains(values)
+        if error is not None:
+            raise ParameterError(error)
+        return replace(base if base is not None else cls(), **values)  # type: ignore[arg-type]
+
+    def as_dict(self) -> dict[str, float | str]:
+        """The gains as a name -> value mapping (as declared in :data:`PARAMETERS`)."""
+        return asdict(self)
+
+    @property
+    def mode(self) -> ControlMode:
+        """The control mode as an enum."""
+        return ControlMode(self.control_mode)
+
+
+class CascadeController:
+    """The cascade for four joints, with pre-allocated state; :meth:`step` never raises.
+
+    The law's arithmetic is :func:`h4_control.control.control_kernel.cascade_step` (compiled); this
+    class holds its parameters and state and checks the inputs' types.
+
+    Args:
+        gains: the gains.
+        amplifier_gain: amplifier torque per volt (N·m/V).
+        counts_per_rev: encoder counts per revolution.
+        dt: nominal control period (s).
+
+    After :meth:`step`, the attributes ``voltage`` (V), ``torque`` (N·m, after the clip),
+    ``q`` (rad), ``qd`` (rad/s, filtered), ``velocity_reference`` (rad/s),
+    ``position_error`` (``q_ref - q``, rad) and ``saturated`` (bool per joint) hold this
+    cycle's values (arrays reused every cycle, views of the kernel's state), and
+    ``peak_error`` holds the largest ``|q_ref - q|`` (rad) and its joint (0-3). ``state``
+    is the kernel's whole (12, 4) state, rows
+    :data:`~h4_control.control.control_kernel.LAW_STATE_ROWS`.
+
+    >>> ctl = CascadeController(Gains(), amplifier_gain=1.5, counts_per_rev=654000)
+    >>> from h4_control.control.trajectory import Setpoint
+    >>> z = np.zeros(4)
+    >>> ctl.reset(np.zeros(4, dtype=np.int64))
+    >>> sp = Setpoint(np.full(4, 1e-3), z, z, z, z, z, z)
+    >>> ctl.step(np.zeros(4, dtype=np.int64), sp).name, bool(np.all(ctl.voltage > 0))
+    ('OK', True)
+    """
+
+    def __init__(
+        self, gains: Gains, *, amplifier_gain: float, counts_per_rev: int, dt: float = 1e-3
+    ) -> None:
+        if not (amplifier_gain > 0.0 and math.isfinite(amplifier_gain)):
+            msg = f"amplifier gain {amplifier_gain!r} N m/V must be positive and finite"
+            raise ParameterError(msg)
+        if not counts_per_rev > 0:
+            msg = f"encoder resolution {counts_per_rev!r} counts/rev must be positive"
+            raise ParameterError(msg)
+        if not (dt > 0.0 and math.isfinite(dt)):
+            msg = f"control period {dt!r} s must be positive and finite"
+            raise ParameterError(msg)
+        self.amplifier_gain = float(amplifier_gain)
+        self.rad_per_count = 2.0 * math.pi / int(counts_per_rev)
+        self.dt = float(dt)
+        self.state = np.zeros((ck.LAW_STATE_ROWS, 4))
+        st = self.state
+        self.q = st[ck.LAW_Q]
+        self.qd = st[ck.LAW_QD]
+        self.voltage = st[ck.LAW_VOLTAGE]
+        self.torque = st[ck.LAW_TORQUE]
+        self.velocity_reference = st[ck.LAW_VREF]
+        self.rt_integral_position = st[ck.LAW_IP]
+        self.rt_integral_velocity = st[ck.LAW_IV]
+        self._q_prev = st[ck.LAW_QPREV]
+        self.position_error = st[ck.LAW_ERROR]
+        self.peak_error = st[ck.LAW_MISC, 0:2]
+        self._misc = st[ck.LAW_MISC]
+        self._command = st[ck.LAW_VOLTAGE:ck.LAW_TORQUE + 1]
+        self.saturated = np.zeros(4, dtype=bool)
+        self._params = np.zeros(ck.LAW_PARAM_SIZE)
+        self._ref = np.zeros((3, 4))
+        self.set_gains(gains)
+
+    def set_gains(self, gains: Gains) -> None:
+        """Use new gains from the next step on (bumpless: integrators are kept).
+
+        Args:
+            gains: the new gains (already validated by construction).
+        """
+        self.gains = gains
+        self._feedforward = gains.mode == ControlMode.FEEDFORWARD
+        self._tau_max = self.amplifier_gain * gains.voltage_limit
+        self._params[:] = (
+            self.rad_per_count, gains.kp_position, gains.ki_position, gains.kd_position,
+            gains.kp_velocity, gains.ki_velocity, gains.velocity_cutoff,
+            gains.antiwindup_time, gains.torque_feedforward_scale, self._tau_max,
+            self.amplifier_gain, 1.0 if self._feedforward else 0.0)
+
+    @property
+    def _initialized(self) -> bool:
+        """Whether the previous position is set (the next step differentiates from it)."""
+        return bool(self._misc[2] != 0.0)
+
+    def reset(self, counts: ArrayLike | None = None) -> None:
+        """Clear the integrators and the velocity estimate; take ``counts`` as the position.
+
+        Args:
+            counts: current encoder counts (4,); None = the next step initialises.
+        """
+        self.rt_integral_position[:] = 0.0
+        self.rt_integral_velocity[:] = 0.0
+        self.qd[:] = 0.0
+        self.voltage[:] = 0.0
+        self.torque[:] = 0.0
+        self.saturated[:] = False
+        self._misc[2] = 0.0
+        if counts is None:
+            return
+        c = np.asarray(counts, dtype=np.float64)
+        if c.shape == (4,) and np.all(np.isfinite(c)):
+            np.multiply(c, self.rad_per_count, out=self._q_prev)
+            self.q[:] = self._q_prev
+            self._misc[2] = 1.0
+
+    def position(self, counts: ArrayLike) -> NDArray[np.float64]:
+        """Joint angles of encoder counts (rad)."""
+        return np.asarray(counts, dtype=np.float64) * self.rad_per_count
+
+    def zero(self) -> None:
+        """Set the command to zero (e.g. while disabled); the state is kept."""
+        self._command.fill(0.0)
+
+    def step(self, counts: ArrayLike, setpoint: Setpoint | NDArray[np.float64],
+             dt: float | None = None) -> ControlStatus:
+        """One control period: encoder counts and setpoint in, voltages out.
+
+        Args:
+            counts: encoder counts (4,) (654000 per revolution).
+            setpoint: the desired state; uses ``q`` (rad), ``qd`` (rad/s) and, in mode
+                ``feedforward``, ``tau_ff`` (N·m). Or (the real-time path) a C-contiguous
+                float64 array of (at least) three rows of four: q, qd and tau_ff.
+            dt: time since the previous measurement (s); None = the nominal period.
+
+        Returns:
+            The status; the command is in :attr:`voltage` (V).
+        """
+        try:
+            h = self.dt if dt is None else float(dt)
+            # Only the array types the kernel is compiled for (C-contiguous, writeable) go to
+            # it as they are (any other would compile a new specialization in the loop); the
+            # rest is converted.
+            if not (type(setpoint) is np.ndarray and setpoint.dtype is _F64
+                    and setpoint.ndim == 2 and (f := setpoint.flags).c_contiguous
+                    and f.writeable):
+                setpoint = self._reference(setpoint)
+            if not (type(counts) is np.ndarray and (counts.dtype is _I64 or counts.dtype is _F64)
+                    and counts.ndim == 1 and (f := counts.flags).c_contiguous and f.writeable):
+                counts = np.array(counts, dtype=np.float64, ndmin=1)
+                if counts.ndim != 1:
+                    msg = f"counts must be a vector, got shape {counts.shape}"
+                    raise ValueError(msg)
+        except (TypeError, ValueError, AttributeError, OverflowError):
+            self.zero()
+            self.saturated[:] = False
+            return ControlStatus.BAD_INPUT
+        return _STATUS[ck.cascade_step(counts, setpoint, h, self._params, self.state,
+                                       self.saturated)]
+
+    def _reference(self, setpoint: Setpoint) -> NDArray[np.float64]:
+        """The rows q, qd, tau_ff of a setpoint in the pre-allocated (3, 4) array."""
+        ref = self._ref
+        for row, values in enumerate((setpoint.q, setpoint.qd, setpoint.tau_ff)):
+            a = np.asarray(values, dtype=np.float64)
+            if a.shape != (4,):
+                msg = f"setpoint rows must have shape (4,), got {a.shape}"
+                raise ValueError(msg)
+            ref[row] = a
+        return ref
+
+
+_F64 = np.dtype(np.float64)
+_I64 = np.dtype(np.int64)
+_STATUS = (ControlStatus.OK, ControlStatus.SATURATED, ControlStatus.BAD_INPUT,
+           ControlStatus.BAD_INPUT)
+"""The kernel's status codes as :class:`ControlStatus` (2: state untouched, 3: after it)."""

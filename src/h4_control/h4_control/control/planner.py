@@ -1,0 +1,650 @@
+"""Move planning: validate a request, choose the duration, check the path sample by sample.
+
+:func:`plan_move` turns a ``Move`` request (target, space, duration) into a :class:`Plan`
+or refuses it with a :class:`~h4_control.errors.PlanningError` whose message is
+the reason. In order, it refuses:
+
+1. a malformed request — NaN or infinite values, not 4 values, an unknown space, a negative
+   duration, a margin outside (0, 1] (:class:`InvalidMoveError`);
+2. a target outside the configured cube or theta range, unreachable by the inverse model,
+   or beyond a joint's over-travel range (:class:`OutOfWorkspaceError`);
+3. a path that, somewhere between start and target, leaves the reachable set, a joint
+   range or (joint-space moves) the cube, or whose scaled condition number exceeds the
+   limit (:class:`IllConditionedPathError`). Path limits that the *start* already violates
+   are relaxed to the start's value, so that a move out of a bad region is possible;
+4. a move too fast for the motors (:class:`InfeasibleMoveError`): a joint speed over
+   ``margin * peak_speed`` or an estimated torque ``|inverse_dynamics(q, qd, qdd)|``
+   (gravity included) over ``margin * peak_torque``. For ``duration == 0`` the planner
+   instead picks the shortest feasible duration, a whole number of control periods; for an
+   explicit duration the message gives that minimum.
+
+Durations are searched on a fixed normalised-time grid of :data:`CHECK_SAMPLES` points
+(joint speed scales exactly as 1/T, the torque is re-evaluated for each candidate T), and
+the chosen trajectory is then checked again on every control-period sample, which are the
+samples the controller will follow. Feasibility is assumed monotonic in T: longer is never
+harder (true for the rigid-body torques, which are gravity plus terms in 1/T and 1/T²).
+
+:func:`plan_stop` brakes from the current joint state to rest (a
+:class:`~h4_control.control.trajectory.BrakeTrajectory`, matching velocity and acceleration, never a
+step), in the shortest whole number of control periods within the same limits.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+
+from h4_control.control.trajectory import (
+    BrakeTrajectory,
+    CartesianTrajectory,
+    JointTrajectory,
+    SampledTrajectory,
+    Setpoint,
+    Space,
+)
+from h4_control.errors import (
+    IllConditionedPathError,
+    InfeasibleMoveError,
+    InvalidMoveError,
+    OutOfWorkspaceError,
+)
+from h4_kinematics.errors import H4KinematicsError
+from h4_kinematics.jacobian import condition_batch, jacobians_batch
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
+    from numpy.typing import ArrayLike
+
+    from h4_control.control.trajectory import FloatArray, InverseDynamics, Kinematics
+    from h4_control.model.robot_params import MotorParams
+    from h4_kinematics import H4Geometry
+
+__all__ = [
+    "CHECK_SAMPLES",
+    "DEFAULT_DT",
+    "DEFAULT_MARGIN",
+    "Limits",
+    "Plan",
+    "plan_move",
+    "plan_stop",
+]
+
+DEFAULT_MARGIN = 0.8
+"""Fraction of the motors' peak speed and peak torque a planned move may use."""
+DEFAULT_DT = 1e-3
+"""Control period, the step of planned durations and of the trajectory table (s)."""
+CHECK_SAMPLES = 201
+"""Points of the normalised-time grid used to search the duration."""
+MAX_DURATION = 60.0
+"""Longest duration the planner considers (s)."""
+_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Limits a planned motion must respect.
+
+    Workspace fields left at None are taken from the kinematics' geometry
+    (``kin.geometry.center``, ``cube_half_size``, ``theta_limit``, ``condition_limit``).
+
+    Attributes:
+        peak_torque: peak motor torque (N·m).
+        peak_speed: peak motor speed (rad/s).
+        joint_limits: over-travel range per joint, 4 pairs (low, high) (rad); None = none.
+        center: workspace cube centre (m).
+        cube_half_size: half edge of the workspace cube (m).
+        theta_limit: largest |theta| (rad).
+        condition_limit: largest scaled condition number along a path (dimensionless).
+        max_joint_acceleration: optional bound on |qdd| (rad/s²); None = none.
+    """
+
+    peak_torque: float
+    peak_speed: float
+    joint_limits: tuple[tuple[float, float], ...] | None = None
+    center: tuple[float, float, float] | None = None
+    cube_half_size: float | None = None
+    theta_limit: float | None = None
+    condition_limit: float | None = None
+    max_joint_acceleration: float | None = None
+
+    @classmethod
+    def from_motors(cls, motors: MotorParams, **overrides: object) -> Limits:
+        """Limits from the motor parameters (peak torque, peak speed, joint ranges).
+
+        Args:
+            motors: the ``motors:`` section of the robot design.
+            **overrides: any other field of :class:`Limits`.
+
+        Returns:
+            The limits; workspace fields not overridden come from the geometry later.
+        """
+        base = cls(
+            peak_torque=float(motors.peak_torque),
+            peak_speed=float(motors.peak_speed),
+            joint_limits=tuple((float(a), float(b)) for a, b in motors.joint_limits),
+        )
+        return replace(base, **overrides)  # type: ignore[arg-type]
+
+    def resolved(self, geometry: H4Geometry) -> Limits:
+        """These limits with every workspace field filled in from ``geometry``."""
+        return replace(
+            self,
+            center=self.center if self.center is not None else tuple(
+                float(v) for v in geometry.center),  # type: ignore[arg-type]
+            cube_half_size=(self.cube_half_size if self.cube_half_size is not None
+                            else float(geometry.cube_half_size)),
+            theta_limit=(self.theta_limit if self.theta_limit is not None
+                         else float(geometry.theta_limit)),
+            condition_limit=(self.condition_limit if self.condition_limit is not None
+                             else float(geometry.condition_limit)),
+        )
+
+
+class Plan(NamedTuple):
+    """An accepted motion.
+
+    Attributes:
+        trajectory: the analytic trajectory (any time, see :mod:`h4_control.control.trajectory`).
+        table: the trajectory tabulated every control period with its feedforward torque;
+            the controller follows this one.
+        space: the space of the move.
+        duration: planned duration (s).
+        min_duration: shortest feasible duration for this path (s).
+        peak_speed: peak nacelle speed |(xd, yd, zd)| (m/s).
+        peak_acceleration: peak nacelle acceleration |(xdd, ydd, zdd)| (m/s²).
+        peak_joint_speed: peak |qd| over the joints (rad/s).
+        peak_torque: peak |tau_ff| over the joints (N·m), NaN without a dynamic model.
+        message: a remark on the plan, empty when there is none.
+    """
+
+    trajectory: JointTrajectory | CartesianTrajectory | BrakeTrajectory
+    table: SampledTrajectory
+    space: Space
+    duration: float
+    min_duration: float
+    peak_speed: float
+    peak_acceleration: float
+    peak_joint_speed: float
+    peak_torque: float
+    message: str = ""
+
+
+# --------------------------------------------------------------------------- validation
+
+def _vector4(value: ArrayLike, what: str, unit: str) -> FloatArray:
+    try:
+        a = np.asarray(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        msg = f"{what} must be 4 numbers ({unit}), got {value!r}"
+        raise InvalidMoveError(msg) from None
+    if a.shape != (4,):
+        msg = f"{what} must have 4 values ({unit}), got {a.size}: {a.tolist()}"
+        raise InvalidMoveError(msg)
+    if not np.all(np.isfinite(a)):
+        msg = f"{what} {_fmt(a)} is not finite: every value must be a finite number ({unit})"
+        raise InvalidMoveError(msg)
+    return a
+
+
+def _fmt(a: FloatArray) -> str:
+    return "[" + ", ".join(f"{v:.6g}" for v in a) + "]"
+
+
+def _fmt_pose(x: FloatArray) -> str:
+    return (f"[{x[0] * 1e3:.1f} mm, {x[1] * 1e3:.1f} mm, {x[2] * 1e3:.1f} mm, "
+            f"{math.degrees(x[3]):.2f} deg]")
+
+
+def _space(space: object) -> Space:
+    try:
+        return Space(int(space))  # type: ignore[call-overload]
+    except (TypeError, ValueError):
+        choices = ", ".join(f"{s.value} ({s.name})" for s in Space)
+        msg = f"unknown space {space!r}: expected one of {choices}"
+        raise InvalidMoveError(msg) from None
+
+
+def _duration(duration: float) -> float:
+    d = float(duration)
+    if not math.isfinite(d):
+        msg = f"duration {d} s is not finite"
+        raise InvalidMoveError(msg)
+    if d < 0.0:
+        msg = f"duration {d:g} s is negative: give a positive duration, or 0 for the fastest move"
+        raise InvalidMoveError(msg)
+    return d
+
+
+def _margin(margin: float, dt: float) -> None:
+    if not (0.0 < margin <= 1.0):
+        msg = f"margin {margin!r} must be in (0, 1]"
+        raise InvalidMoveError(msg)
+    if not (dt > 0.0 and math.isfinite(dt)):
+        msg = f"control period {dt!r} s must be positive and finite"
+        raise InvalidMoveError(msg)
+
+
+def _check_in_cube(x: FloatArray, lim: Limits, what: str) -> None:
+    assert lim.center is not None
+    assert lim.cube_half_size is not None
+    assert lim.theta_limit is not None
+    h = lim.cube_half_size
+    for i, axis in enumerate("xyz"):
+        c = lim.center[i]
+        if abs(x[i] - c) > h + _TOL:
+            msg = (f"{what} {axis} = {x[i]:.4f} m is outside the workspace cube "
+                   f"[{c - h:.4f}, {c + h:.4f}] m")
+            raise OutOfWorkspaceError(msg)
+    if abs(x[3]) > lim.theta_limit + _TOL:
+        msg = (f"{what} theta = {math.degrees(x[3]):.2f} deg ({x[3]:.4f} rad) is outside the "
+               f"limit +-{math.degrees(lim.theta_limit):.2f} deg")
+        raise OutOfWorkspaceError(msg)
+
+
+def _check_joint_range(q: FloatArray, lim: Limits, what: str) -> None:
+    if lim.joint_limits is None:
+        return
+    for i, (lo, hi) in enumerate(lim.joint_limits):
+        if not lo - _TOL <= q[i] <= hi + _TOL:
+            msg = (f"{what} needs q{i + 1} = {q[i]:.4f} rad, outside its over-travel range "
+                   f"[{lo:.4f}, {hi:.4f}] rad")
+            raise OutOfWorkspaceError(msg)
+
+
+def _in_cube(X: FloatArray, lim: Limits) -> FloatArray:
+    assert lim.center is not None
+    assert lim.cube_half_size is not None
+    assert lim.theta_limit is not None
+    c = np.asarray(lim.center)
+    inside = np.all(np.abs(X[:, :3] - c) <= lim.cube_half_size + _TOL, axis=1)
+    return inside & (np.abs(X[:, 3]) <= lim.theta_limit + _TOL)
+
+
+def _check_path(kin: Kinematics, sp: Setpoint, s: FloatArray, lim: Limits, space: Space) -> None:
+    """Reachability, joint ranges, cube (joint moves) and conditioning, sample by sample."""
+    finite = np.all(np.isfinite(sp.q), axis=1) & np.all(np.isfinite(sp.x), axis=1)
+    if not np.all(finite):
+        k = int(np.argmin(finite))
+        where = _fmt_pose(sp.x[k]) if np.all(np.isfinite(sp.x[k])) else f"joints {_fmt(sp.q[k])}"
+        model = "inverse" if space == Space.CARTESIAN else "forward"
+        msg = (f"path leaves the reachable workspace at s = {s[k]:.3f} ({where}): the {model} "
+               "model has no solution there")
+        raise IllConditionedPathError(msg, float(s[k]))
+    if lim.joint_limits is not None:
+        lo = np.array([a for a, _ in lim.joint_limits])
+        hi = np.array([b for _, b in lim.joint_limits])
+        inside = (sp.q >= lo - _TOL) & (sp.q <= hi + _TOL)
+        enforced = inside[0]
+        bad = ~inside & enforced
+        if np.any(bad):
+            k, i = (int(v) for v in np.argwhere(bad)[0])
+            msg = (f"path takes q{i + 1} to {sp.q[k, i]:.4f} rad at s = {s[k]:.3f}, outside its "
+                   f"over-travel range [{lo[i]:.4f}, {hi[i]:.4f}] rad")
+            raise IllConditionedPathError(msg, float(s[k]))
+    if space == Space.JOINT:
+        inside = _in_cube(sp.x, lim)
+        if inside[0] and not np.all(inside):
+            k = int(np.argmin(inside))
+            msg = (f"joint-space path leaves the workspace cube at s = {s[k]:.3f} "
+                   f"({_fmt_pose(sp.x[k])}); a Cartesian move stays on the straight line")
+            raise IllConditionedPathError(msg, float(s[k]))
+    Jx, jq = jacobians_batch(kin.geometry, sp.x, sp.q)
+    cond = condition_batch(kin.geometry, Jx, jq)
+    assert lim.condition_limit is not None
+    limit = max(lim.condition_limit, float(cond[0]) if np.isfinite(cond[0]) else 0.0)
+    bad = ~(cond <= limit)
+    if np.any(bad):
+        k = int(np.argmax(bad))
+        msg = (f"path crosses a badly conditioned region at s = {s[k]:.3f} "
+               f"({_fmt_pose(sp.x[k])}): scaled condition number {cond[k]:.4g} > limit "
+               f"{limit:.4g}")
+        raise IllConditionedPathError(msg, float(s[k]))
+
+
+# ------------------------------------------------------------------------- motor limits
+
+class _Check(NamedTuple):
+    """Result of a limit check: a reason when infeasible, and the peaks found."""
+
+    reason: str | None
+    peak_joint_speed: float
+    peak_torque: float
+
+
+def _limit_check(
+    q: FloatArray, qd: FloatArray, qdd: FloatArray, x: FloatArray,
+    dynamics_fn: InverseDynamics | None, lim: Limits, margin: float,
+    speed_floor: FloatArray | None = None, torque_floor: FloatArray | None = None,
+    tau: FloatArray | None = None,
+) -> _Check:
+    """Check joint speeds, accelerations and torques of samples against the margin.
+
+    ``tau`` (N·m), when given, is used instead of evaluating ``dynamics_fn``.
+    """
+    speed = np.max(np.abs(qd), axis=0)
+    speed_limit = np.full(4, margin * lim.peak_speed)
+    if speed_floor is not None:
+        speed_limit = np.maximum(speed_limit, speed_floor * (1.0 + 1e-9))
+    peak_speed = float(np.max(speed))
+    over = speed > speed_limit
+    if np.any(over):
+        i = int(np.argmax(speed / speed_limit))
+        return _Check(
+            f"joint {i + 1} needs {speed[i]:.3f} rad/s, above {margin:g} x "
+            f"{lim.peak_speed:.3f} rad/s = {speed_limit[i]:.3f} rad/s",
+            peak_speed, math.nan)
+    if lim.max_joint_acceleration is not None:
+        acc = np.max(np.abs(qdd), axis=0)
+        if np.any(acc > lim.max_joint_acceleration):
+            i = int(np.argmax(acc))
+            return _Check(
+                f"joint {i + 1} needs {acc[i]:.1f} rad/s^2, above the limit "
+                f"{lim.max_joint_acceleration:.1f} rad/s^2", peak_speed, math.nan)
+    if dynamics_fn is None:
+        return _Check(None, peak_speed, math.nan)
+    if tau is None:
+        tau = np.asarray(dynamics_fn(q, qd, qdd, x), dtype=np.float64)
+    peak = np.max(np.abs(tau), axis=0)
+    torque_limit = np.full(4, margin * lim.peak_torque)
+    if torque_floor is not None:
+        torque_limit = np.maximum(torque_limit, torque_floor * (1.0 + 1e-9))
+    if not np.all(np.isfinite(peak)):
+        return _Check("the dynamic model gives a non-finite torque", peak_speed, math.inf)
+    if np.any(peak > torque_limit):
+        i = int(np.argmax(peak / torque_limit))
+        return _Check(
+            f"joint {i + 1} needs {peak[i]:.2f} N m, above {margin:g} x "
+            f"{lim.peak_torque:.2f} N m = {torque_limit[i]:.2f} N m", peak_speed,
+            float(np.max(peak)))
+    return _Check(None, peak_speed, float(np.max(peak)))
+
+
+def _search(feasible: Callable[[int], bool], n_lo: int, n_max: int) -> int | None:
+    """Smallest n in [n_lo, n_max] with feasible(n), assuming monotonic feasibility."""
+    if feasible(n_lo):
+        return n_lo
+    bad, n = n_lo, max(n_lo * 2, n_lo + 1)
+    while not feasible(n):
+        bad = n
+        if n >= n_max:
+            return None
+        n = min(n * 2, n_max)
+    good = n
+    while good - bad > 1:
+        mid = (good + bad) // 2
+        if feasible(mid):
+            good = mid
+        else:
+            bad = mid
+    return good
+
+
+def _plan_from(trajectory: JointTrajectory | CartesianTrajectory | BrakeTrajectory,
+               space: Space, dt: float, dynamics_fn: InverseDynamics | None,
+               min_duration: float, message: str = "") -> Plan:
+    table = trajectory.tabulate(dt, dynamics_fn)
+    t = table.table
+    peak_torque = float(np.max(np.abs(t.tau_ff))) if dynamics_fn is not None else math.nan
+    return Plan(
+        trajectory=trajectory,
+        table=table,
+        space=space,
+        duration=trajectory.duration,
+        min_duration=min_duration,
+        peak_speed=float(np.max(np.linalg.norm(t.xd[:, :3], axis=1))),
+        peak_acceleration=float(np.max(np.linalg.norm(t.xdd[:, :3], axis=1))),
+        peak_joint_speed=float(np.max(np.abs(t.qd))),
+        peak_torque=peak_torque,
+        message=message,
+    )
+
+
+# ------------------------------------------------------------------------------ planner
+
+def plan_move(
+    kin: Kinematics,
+    dynamics_fn: InverseDynamics | None,
+    limits: Limits,
+    start_q: ArrayLike,
+    target: ArrayLike,
+    space: int | Space,
+    duration: float = 0.0,
+    *,
+    start_x: ArrayLike | None = None,
+    margin: float = DEFAULT_MARGIN,
+    dt: float = DEFAULT_DT,
+    start_time: float = 0.0,
+) -> Plan:
+    """Plan a quintic move from rest at ``start_q`` to ``target``, or refuse it.
+
+    Args:
+        kin: the kinematics.
+        dynamics_fn: ``tau = f(q, qd, qdd, x)`` on (N, 4) arrays (N·m), the nominal inverse
+            dynamics (:meth:`h4_control.model.dynamics.H4Dynamics.inverse_dynamics`); None skips
+            the torque check and gives a zero feedforward.
+        limits: motor and workspace limits.
+        start_q: current joints, at rest (rad).
+        target: x, y, z (m), theta (rad) for ``Space.CARTESIAN``; q1..q4 (rad) for
+            ``Space.JOINT``.
+        space: ``Space.CARTESIAN`` (0, straight line) or ``Space.JOINT`` (1, quintic per
+            joint).
+        duration: duration (s); 0 = the shortest within the limits.
+        start_x: pose of ``start_q`` (m, rad); None = forward model from the workspace centre.
+        margin: fraction of peak speed and peak torque the move may use (default 0.8).
+        dt: control period (s): the table step and the step of chosen durations.
+        start_time: start time of the trajectory (s), on the controller's clock.
+
+    Returns:
+        The :class:`Plan`.
+
+    Raises:
+        InvalidMoveError: a malformed request.
+        OutOfWorkspaceError: a target outside the cube, theta range, reachable set or a
+            joint range.
+        IllConditionedPathError: a path leaving those limits or badly conditioned.
+        InfeasibleMoveError: too fast for the motors (``min_duration`` in the message).
+    """
+    target_v = _vector4(target, "target", "m, m, m, rad or rad")
+    space_v = _space(space)
+    duration_v = _duration(duration)
+    _margin(margin, dt)
+    q0 = _vector4(start_q, "current joint position", "rad")
+    lim = limits.resolved(kin.geometry)
+    try:
+        if start_x is None:
+            x0 = kin.forward(q0, kin.geometry.center_pose)
+        else:
+            x0 = _vector4(start_x, "current pose", "m, m, m, rad")
+    except H4KinematicsError as err:
+        msg = f"current pose unknown: the forward model fails at joints {_fmt(q0)}: {err}"
+        raise InvalidMoveError(msg) from None
+
+    if space_v == Space.CARTESIAN:
+        _check_in_cube(target_v, lim, "target")
+        try:
+            q_target = kin.inverse(target_v)  # type: ignore[attr-defined]
+        except H4KinematicsError as err:
+            msg = f"target {_fmt_pose(target_v)} is unreachable: {err}"
+            raise OutOfWorkspaceError(msg) from None
+        _check_joint_range(np.asarray(q_target), lim, "target")
+
+        def make(T: float) -> JointTrajectory | CartesianTrajectory:
+            return CartesianTrajectory(kin, x0, target_v, T, start_time)
+    else:
+        _check_joint_range(target_v, lim, "target")
+
+        def make(T: float) -> JointTrajectory | CartesianTrajectory:
+            return JointTrajectory(kin, q0, target_v, T, start_time, x_start=x0)
+
+    # Geometry of the path on the search grid (unit duration).
+    unit_traj = make(1.0)
+    tau = np.linspace(0.0, 1.0, CHECK_SAMPLES)
+    unit = unit_traj.unit_batch(tau)
+    s_grid = _s_of(tau)
+    if space_v == Space.JOINT and np.all(np.isfinite(unit.x[-1])):
+        _check_in_cube(unit.x[-1], lim, "target pose")
+    _check_path(kin, unit, s_grid, lim, space_v)
+
+    # Holding the path against gravity must be possible at all.
+    zeros = np.zeros_like(unit.q)
+    static = _limit_check(unit.q, zeros, zeros, unit.x, dynamics_fn, lim, margin)
+    if static.reason is not None:
+        msg = (f"move infeasible at any duration: holding the path against gravity, "
+               f"{static.reason}")
+        raise InfeasibleMoveError(msg, duration_v, math.inf)
+
+    def grid_check(T: float) -> _Check:
+        return _limit_check(unit.q, unit.qd / T, unit.qdd / (T * T), unit.x, dynamics_fn,
+                            lim, margin)
+
+    def table_check(trajectory: JointTrajectory | CartesianTrajectory) -> tuple[_Check, Plan]:
+        plan = _plan_from(trajectory, space_v, dt, dynamics_fn, math.nan)
+        t = plan.table.table
+        times = np.minimum(np.arange(plan.table.n) * dt, trajectory.duration)
+        _check_path(kin, t, _s_of(times / trajectory.duration), lim, space_v)
+        tau_ff = t.tau_ff if dynamics_fn is not None else None
+        check = _limit_check(t.q, t.qd, t.qdd, t.x, dynamics_fn, lim, margin, tau=tau_ff)
+        return check, plan
+
+    # Speed bound: exact on the grid, a lower bound on the duration.
+    speed_unit = float(np.max(np.abs(unit.qd)))
+    n_lo = max(1, math.ceil(speed_unit / (margin * lim.peak_speed) / dt - 1e-9))
+    n_max = math.ceil(MAX_DURATION / dt)
+
+    def feasible_n(n: int) -> bool:
+        return grid_check(_ticks(n, dt)).reason is None
+
+    def min_duration() -> tuple[float, Plan | None]:
+        n = _search(feasible_n, n_lo, n_max)
+        while n is not None and n <= n_max:
+            check, plan = table_check(make(_ticks(n, dt)))
+            if check.reason is None:
+                return _ticks(n, dt), plan._replace(min_duration=_ticks(n, dt))
+            n += 1
+        return math.inf, None
+
+    if duration_v == 0.0:
+        t_min, plan = min_duration()
+        if plan is None:
+            msg = f"move infeasible: no duration up to {MAX_DURATION:g} s is within the limits"
+            raise InfeasibleMoveError(msg, duration_v, math.inf)
+        return plan
+
+    reason = grid_check(duration_v).reason
+    plan = None
+    if reason is None:
+        check, plan = table_check(make(duration_v))
+        reason = check.reason
+    if reason is not None:
+        t_min, _ = min_duration()
+        msg = (f"move too fast for the motors: in {duration_v:.4g} s {reason}; minimum "
+               f"feasible duration {t_min:.3f} s (margin {margin:g})")
+        raise InfeasibleMoveError(msg, duration_v, t_min)
+    assert plan is not None
+    return plan._replace(min_duration=math.nan)
+
+
+def _ticks(n: int, dt: float) -> float:
+    """Duration of n control periods (s), rounded to 1 ns."""
+    return round(n * dt, 9)
+
+
+def _s_of(tau: FloatArray) -> FloatArray:
+    """Path parameter s (0 at the start, 1 at the target) at normalised times tau."""
+    t = np.clip(tau, 0.0, 1.0)
+    return t * t * t * (10.0 - 15.0 * t + 6.0 * t * t)
+
+
+def plan_stop(
+    kin: Kinematics | None,
+    dynamics_fn: InverseDynamics | None,
+    limits: Limits,
+    q: ArrayLike,
+    qd: ArrayLike,
+    qdd: ArrayLike | None = None,
+    *,
+    x: ArrayLike | None = None,
+    margin: float = DEFAULT_MARGIN,
+    dt: float = DEFAULT_DT,
+    start_time: float = 0.0,
+    max_duration: float = 5.0,
+) -> Plan:
+    """Plan a brake from the joint state ``(q, qd, qdd)`` to rest, within the limits.
+
+    The brake (:class:`~h4_control.control.trajectory.BrakeTrajectory`) matches the initial velocity
+    and acceleration, so neither the position, the velocity nor the acceleration setpoint
+    steps. Its duration is the shortest whole number of control periods that keeps joint
+    speeds within ``max(margin * peak_speed, |qd|)`` and torques within
+    ``max(margin * peak_torque, |tau(start)|)`` per joint (the current state is accepted as
+    it is). If no duration up to ``max_duration`` satisfies them with the initial
+    acceleration matched, the acceleration is not matched (the feedforward torque then
+    steps once; positions and velocities still do not); if that fails too, the brake with
+    the smallest excess is returned and :attr:`Plan.message` says so. A stop never raises
+    for a finite state.
+
+    Args:
+        kin: the kinematics, for the nacelle poses; None = poses NaN, no torque check.
+        dynamics_fn: ``tau = f(q, qd, qdd, x)`` on (N, 4) arrays (N·m); None = no torque
+            check.
+        limits: motor limits.
+        q: current (or desired) joints (rad).
+        qd: joint velocities (rad/s).
+        qdd: joint accelerations (rad/s²); None = zero.
+        x: pose of ``q`` (m, rad), the forward model's guess; None = the workspace centre.
+        margin: fraction of peak speed and torque the brake may use (default 0.8).
+        dt: control period (s).
+        start_time: start of the brake (s).
+        max_duration: longest brake considered (s).
+
+    Returns:
+        The :class:`Plan` (space JOINT).
+
+    Raises:
+        InvalidMoveError: a non-finite state or a bad margin or period.
+    """
+    q0 = _vector4(q, "joint position", "rad")
+    v0 = _vector4(qd, "joint velocity", "rad/s")
+    a0 = np.zeros(4) if qdd is None else _vector4(qdd, "joint acceleration", "rad/s^2")
+    _margin(margin, dt)
+    lim = limits.resolved(kin.geometry) if kin is not None else limits
+    x0 = None if x is None else _vector4(x, "pose", "m, m, m, rad")
+    check_dyn = dynamics_fn if kin is not None else None
+    grid = np.linspace(0.0, 1.0, 101)
+    torque_floor = None
+    if check_dyn is not None:
+        first = BrakeTrajectory(kin, q0, v0, a0, dt, start_time, x_start=x0).sample_batch(
+            np.array([start_time]))
+        torque_floor = np.abs(np.asarray(check_dyn(first.q, first.qd, first.qdd, first.x)))[0]
+
+    def brake(n: int, accel: FloatArray) -> BrakeTrajectory:
+        return BrakeTrajectory(kin, q0, v0, accel, _ticks(n, dt), start_time, x_start=x0)
+
+    def violation(n: int, accel: FloatArray) -> str | None:
+        b = brake(n, accel)
+        if check_dyn is None:
+            Q, Qd, Qdd = b.joint_batch(start_time + grid * b.duration)
+            X = np.zeros_like(Q)
+        else:
+            sp = b.sample_batch(start_time + grid * b.duration)
+            Q, Qd, Qdd, X = sp.q, sp.qd, sp.qdd, sp.x
+            if not np.all(np.isfinite(X)):
+                return "the forward model fails along the brake"
+        return _limit_check(Q, Qd, Qdd, X, check_dyn, lim, margin, speed_floor=np.abs(v0),
+                            torque_floor=torque_floor).reason
+
+    n_max = max(1, math.ceil(max_duration / dt))
+    for accel in (a0, np.zeros(4)):
+        n = _search(lambda n, a=accel: violation(n, a) is None, 1, n_max)
+        if n is not None:
+            note = "" if accel is a0 else "initial acceleration not matched"
+            return _plan_from(brake(n, accel), Space.JOINT, dt, check_dyn, _ticks(n, dt),
+                              note)
+        if not np.any(a0):
+            break
+    reason = violation(n_max, np.zeros(4))
+    note = f"no brake up to {max_duration:g} s within the limits ({reason})"
+    return _plan_from(brake(n_max, np.zeros(4)), Space.JOINT, dt, check_dyn, math.nan, note)

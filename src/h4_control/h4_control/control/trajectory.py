@@ -1,0 +1,647 @@
+"""Trajectories of the H4: the paper's 5th-order polynomial, in joint or Cartesian space.
+
+The paper's real-time process generates its trajectories "both in Joint Space and in
+Cartesian Space, according a 5th order polynomial in position, which insures acceleration
+continuity". Here:
+
+* :func:`quintic` — the time law ``s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5``, ``tau = t / T``,
+  with zero velocity and acceleration at both ends (peak ``ds/dtau = 15/8`` at tau = 1/2,
+  peak ``|d2s/dtau2| = 10 / sqrt(3)`` at tau = 1/2 -+ sqrt(3)/6).
+* :class:`JointTrajectory` — ``q(t) = q0 + s(t) (q1 - q0)``: one quintic per joint, all with
+  the same duration; the nacelle pose comes from the forward kinematics.
+* :class:`CartesianTrajectory` — ``x(t) = x0 + s(t) (x1 - x0)``: a straight line in x, y, z
+  with theta interpolated, through the inverse kinematics at every sample.
+* :class:`BrakeTrajectory` — from a moving state ``(q, qd, qdd)`` to rest in joint space,
+  with the velocity a cubic Hermite polynomial (the position a quartic, a quintic with a
+  zero leading coefficient) matching the initial velocity and acceleration: never a step.
+* :class:`SampledTrajectory` — any of them tabulated at the control period, with the
+  feedforward torque, for O(1) look-ups in the real-time loop.
+
+Rates (velocity model, paper eq. (2), ``Jx xd = Jq qd``) and their derivative
+``Jx' xd + Jx xdd = Jq' qd + Jq qdd`` give, exactly and without inverting Jx,
+
+    Cartesian path:  qd = Jq^-1 Jx xd,           qdd = Jq^-1 (Jx xdd + Jx' xd - Jq' qd)
+    joint path:      xd = Jx^-1 Jq qd,           xdd = Jx^-1 (Jq qdd + Jq' qd - Jx' xd)
+
+(``J^-1 xd`` and ``J^-1 (xdd - J' qd)`` written with ``J = Jx^-1 Jq``), where ``Jx'`` and
+``Jq'`` are the analytic time derivatives of :func:`jacobian_rates`.
+
+Every trajectory's ``sample(t)`` is valid at any time: before the start it holds the start
+point, after the end the end point, with zero velocity and acceleration (a brake holds its
+rest point). Samples of an unreachable Cartesian pose are NaN; :mod:`h4_control.control.planner`
+refuses such paths before a trajectory is ever sampled by the controller.
+
+Time-scaled paths (joint and Cartesian) are evaluated at unit duration and scaled: with
+``tau = t / T``, velocities scale as ``1/T`` and accelerations as ``1/T^2``.
+"""
+
+from __future__ import annotations
+
+import math
+from enum import IntEnum
+from typing import TYPE_CHECKING, NamedTuple, Protocol
+
+import numpy as np
+
+from h4_kinematics.errors import H4KinematicsError
+from h4_kinematics.inverse import elbows_batch
+from h4_kinematics.jacobian import jacobians_batch
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
+    from numpy.typing import ArrayLike, NDArray
+
+    from h4_kinematics import H4Geometry
+
+    FloatArray = NDArray[np.float64]
+    InverseDynamics = Callable[[FloatArray, FloatArray, FloatArray, FloatArray], FloatArray]
+
+__all__ = [
+    "QUINTIC_PEAK_ACCELERATION",
+    "QUINTIC_PEAK_VELOCITY",
+    "BrakeTrajectory",
+    "CartesianTrajectory",
+    "JointTrajectory",
+    "Kinematics",
+    "SampledTrajectory",
+    "Setpoint",
+    "Space",
+    "jacobian_rates",
+    "quintic",
+]
+
+QUINTIC_PEAK_VELOCITY = 15.0 / 8.0
+"""Peak of ``ds/dtau`` of :func:`quintic` (at tau = 1/2)."""
+QUINTIC_PEAK_ACCELERATION = 10.0 / math.sqrt(3.0)
+"""Peak of ``|d2s/dtau2|`` of :func:`quintic` (at tau = 1/2 -+ sqrt(3)/6)."""
+
+
+class Space(IntEnum):
+    """Space of a move, with the values of ``h4_interfaces/srv/Move``."""
+
+    CARTESIAN = 0
+    JOINT = 1
+
+
+class Kinematics(Protocol):
+    """What the trajectories need from :class:`h4_kinematics.H4Kinematics`."""
+
+    @property
+    def geometry(self) -> H4Geometry:
+        """The robot design."""
+        ...
+
+    def inverse_batch(self, X: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """IK of (N, 4) poses: (N, 4) joints (NaN rows where unreachable) and the mask."""
+        ...
+
+    def forward(self, q: FloatArray, x0: FloatArray) -> FloatArray:
+        """FK of joints ``q`` (rad) by Newton from the guess ``x0`` (m, rad)."""
+        ...
+
+
+class Setpoint(NamedTuple):
+    """A desired state, for one time (arrays of shape (4,)) or N times (shape (N, 4)).
+
+    Attributes:
+        q: joint positions (rad).
+        qd: joint velocities (rad/s).
+        qdd: joint accelerations (rad/s²).
+        x: nacelle pose x, y, z (m), theta (rad).
+        xd: nacelle velocity (m/s, rad/s).
+        xdd: nacelle acceleration (m/s², rad/s²).
+        tau_ff: feedforward torque (N·m), zero when no dynamic model was given.
+    """
+
+    q: FloatArray
+    qd: FloatArray
+    qdd: FloatArray
+    x: FloatArray
+    xd: FloatArray
+    xdd: FloatArray
+    tau_ff: FloatArray
+
+
+def quintic(tau: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The 5th-order time law and its derivatives, clipped to ``[0, 1]``.
+
+    ``s = 10 tau^3 - 15 tau^4 + 6 tau^5``, ``s(0) = 0``, ``s(1) = 1``, with zero first and
+    second derivatives at both ends.
+
+    Args:
+        tau: normalised time ``t / T`` (dimensionless); values outside [0, 1] hold the ends.
+
+    Returns:
+        ``(s, ds/dtau, d2s/dtau2)`` (dimensionless), arrays of the shape of ``tau``.
+
+    >>> s, s1, s2 = quintic([0.0, 0.5, 1.0, 2.0])
+    >>> s.tolist(), s1.tolist(), (s2 == 0.0).tolist()
+    ([0.0, 0.5, 1.0, 1.0], [0.0, 1.875, 0.0, 0.0], [True, True, True, True])
+    """
+    t = np.clip(np.asarray(tau, dtype=np.float64), 0.0, 1.0)
+    t2 = t * t
+    u = 1.0 - t
+    s = t2 * t * (10.0 - 15.0 * t + 6.0 * t2)
+    s1 = 30.0 * t2 * u * u
+    s2 = 60.0 * t * u * (1.0 - 2.0 * t)
+    return s, s1, s2
+
+
+def jacobian_rates(
+    geometry: H4Geometry, X: FloatArray, Q: FloatArray, Xd: FloatArray, Qd: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Time derivatives of Jx and of the diagonal of Jq (paper eq. (2)) along a motion.
+
+    With ``AB = B - A``, ``B = P + l (cos q e - sin q z)`` (so ``B' = -l qd (sin q e +
+    cos q z)``), ``A = D + Rz(theta) d + c`` (so ``A' = D' + theta' z x Rz(theta) d``):
+    row i of ``Jx'`` is ``[AB', (DC' x AB + DC x AB') . z]`` and
+    ``Jq_i' = (PB' x AB + PB x AB') . u_i``.
+
+    Args:
+        geometry: the robot design.
+        X: (N, 4) poses (m, rad).
+        Q: (N, 4) joints of those poses (rad).
+        Xd: (N, 4) nacelle velocities (m/s, rad/s).
+        Qd: (N, 4) joint velocities (rad/s), ``Jx Xd = Jq Qd``.
+
+    Returns:
+        ``Jx'`` (N, 4, 4) (m/s; last column m²/s) and ``diag(Jq)'`` (N, 4) (m²/s).
+    """
+    X = np.asarray(X, dtype=np.float64)
+    Q = np.asarray(Q, dtype=np.float64)
+    Xd = np.asarray(Xd, dtype=np.float64)
+    Qd = np.asarray(Qd, dtype=np.float64)
+    d = geometry.chain_bar_joints
+    ct = np.cos(X[:, 3])[:, None]
+    st = np.sin(X[:, 3])[:, None]
+    dcx = ct * d[:, 0] - st * d[:, 1]
+    dcy = st * d[:, 0] + ct * d[:, 1]
+    thd = Xd[:, 3:4]
+    dcx_d = -thd * dcy
+    dcy_d = thd * dcx
+    A = np.empty((X.shape[0], 4, 3))
+    A[:, :, 0] = X[:, 0:1] + dcx + geometry.attachments[:, 0]
+    A[:, :, 1] = X[:, 1:2] + dcy + geometry.attachments[:, 1]
+    A[:, :, 2] = X[:, 2:3] + d[:, 2] + geometry.attachments[:, 2]
+    A_d = np.empty_like(A)
+    A_d[:, :, 0] = Xd[:, 0:1] + dcx_d
+    A_d[:, :, 1] = Xd[:, 1:2] + dcy_d
+    A_d[:, :, 2] = Xd[:, 2:3]
+    B = elbows_batch(geometry, Q)
+    e = geometry.arm_directions
+    sq = np.sin(Q)
+    cq = np.cos(Q)
+    ell = geometry.arm_length
+    B_d = np.empty_like(B)
+    B_d[:, :, 0] = -ell * Qd * sq * e[:, 0]
+    B_d[:, :, 1] = -ell * Qd * sq * e[:, 1]
+    B_d[:, :, 2] = -ell * Qd * cq
+    AB = B - A
+    AB_d = B_d - A_d
+    Jx_d = np.empty((X.shape[0], 4, 4))
+    Jx_d[:, :, :3] = AB_d
+    Jx_d[:, :, 3] = (dcx_d * AB[:, :, 1] + dcx * AB_d[:, :, 1]
+                     - dcy_d * AB[:, :, 0] - dcy * AB_d[:, :, 0])
+    PB = B - geometry.motor_points
+    cross_d = np.cross(B_d, AB) + np.cross(PB, AB_d)
+    jq_d = np.einsum("nij,ij->ni", cross_d, geometry.motor_axes)
+    return Jx_d, jq_d
+
+
+def _matvec(M: FloatArray, v: FloatArray) -> FloatArray:
+    return np.einsum("nij,nj->ni", M, v)
+
+
+def _solve(M: FloatArray, b: FloatArray) -> FloatArray:
+    """Solve ``M y = b`` for stacks; rows with a singular M give NaN."""
+    out = np.full(b.shape, np.nan)
+    good = np.all(np.isfinite(M), axis=(1, 2)) & np.all(np.isfinite(b), axis=1)
+    if np.any(good):
+        try:
+            out[good] = np.linalg.solve(M[good], b[good][..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            for k in np.flatnonzero(good):
+                try:
+                    out[k] = np.linalg.solve(M[k], b[k])
+                except np.linalg.LinAlgError:
+                    out[k] = np.nan
+    return out
+
+
+def cartesian_to_joint(
+    kin: Kinematics, X: FloatArray, Xd: FloatArray, Xdd: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Joint positions, velocities and accelerations of a nacelle motion, sample by sample.
+
+    ``q = IK(x)``, ``qd = Jq^-1 Jx xd``, ``qdd = Jq^-1 (Jx xdd + Jx' xd - Jq' qd)``.
+
+    Args:
+        kin: the kinematics.
+        X: (N, 4) poses (m, rad).
+        Xd: (N, 4) nacelle velocities (m/s, rad/s).
+        Xdd: (N, 4) nacelle accelerations (m/s², rad/s²).
+
+    Returns:
+        ``(Q, Qd, Qdd)``, (N, 4) each (rad, rad/s, rad/s²); NaN rows where unreachable.
+    """
+    Q, _ = kin.inverse_batch(X)
+    Jx, jq = jacobians_batch(kin.geometry, X, Q)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        Qd = _matvec(Jx, Xd) / jq
+        Jx_d, jq_d = jacobian_rates(kin.geometry, X, Q, Xd, Qd)
+        Qdd = (_matvec(Jx, Xdd) + _matvec(Jx_d, Xd) - jq_d * Qd) / jq
+    return Q, Qd, Qdd
+
+
+def forward_path(kin: Kinematics, Q: FloatArray, x0: FloatArray) -> FloatArray:
+    """Forward kinematics along a sequence of joint vectors, each warm-started on the last.
+
+    Args:
+        kin: the kinematics.
+        Q: (N, 4) joints (rad), in path order.
+        x0: a pose near the first sample (m, rad).
+
+    Returns:
+        (N, 4) poses (m, rad); NaN rows where the forward model fails.
+    """
+    X = np.full(Q.shape, np.nan)
+    guess = np.asarray(x0, dtype=np.float64)
+    for k in range(Q.shape[0]):
+        if not np.all(np.isfinite(Q[k])):
+            continue
+        try:
+            X[k] = kin.forward(Q[k], guess)
+        except H4KinematicsError:
+            continue
+        guess = X[k]
+    return X
+
+
+def joint_to_cartesian(
+    kin: Kinematics, Q: FloatArray, Qd: FloatArray, Qdd: FloatArray, x0: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Nacelle poses, velocities and accelerations of a joint motion, sample by sample.
+
+    ``x = FK(q)``, ``xd = Jx^-1 Jq qd``, ``xdd = Jx^-1 (Jq qdd + Jq' qd - Jx' xd)``.
+
+    Args:
+        kin: the kinematics.
+        Q: (N, 4) joints (rad), in path order (the forward model is warm-started).
+        Qd: (N, 4) joint velocities (rad/s).
+        Qdd: (N, 4) joint accelerations (rad/s²).
+        x0: a pose near the first sample (m, rad).
+
+    Returns:
+        ``(X, Xd, Xdd)``, (N, 4) each (m, m/s, m/s² and rad, rad/s, rad/s²); NaN rows
+        where the forward model fails.
+    """
+    X = forward_path(kin, Q, x0)
+    Jx, jq = jacobians_batch(kin.geometry, X, Q)
+    Xd = _solve(Jx, jq * Qd)
+    Jx_d, jq_d = jacobian_rates(kin.geometry, X, Q, Xd, Qd)
+    Xdd = _solve(Jx, jq * Qdd + jq_d * Qd - _matvec(Jx_d, Xd))
+    return X, Xd, Xdd
+
+
+def _as4(value: ArrayLike, name: str) -> FloatArray:
+    a = np.asarray(value, dtype=np.float64).reshape(-1)
+    if a.shape != (4,):
+        msg = f"{name} must have 4 values, got {a.size}"
+        raise ValueError(msg)
+    return a
+
+
+class _TimeScaledPath:
+    """Base of the quintic trajectories: a path evaluated at unit duration, then scaled."""
+
+    def __init__(self, duration: float, start_time: float) -> None:
+        if not (duration > 0.0 and math.isfinite(duration)):
+            msg = f"duration {duration} s must be positive and finite"
+            raise ValueError(msg)
+        self.duration = float(duration)
+        self.start_time = float(start_time)
+
+    @property
+    def end_time(self) -> float:
+        """Time at which the target is reached (s)."""
+        return self.start_time + self.duration
+
+    def unit_batch(self, tau: FloatArray) -> Setpoint:
+        """The trajectory stretched to a duration of 1 s, at normalised times ``tau``.
+
+        Args:
+            tau: (N,) normalised times (dimensionless), clipped to [0, 1].
+
+        Returns:
+            A :class:`Setpoint` of (N, 4) arrays for ``T = 1 s``; for duration T divide the
+            velocities by T and the accelerations by T² (``tau_ff`` is zero).
+        """
+        raise NotImplementedError
+
+    def sample_batch(self, t: ArrayLike) -> Setpoint:
+        """Setpoints at times ``t`` (s), vectorised.
+
+        Args:
+            t: (N,) times (s), on the same clock as ``start_time``.
+
+        Returns:
+            A :class:`Setpoint` of (N, 4) arrays; ``tau_ff`` is zero.
+        """
+        T = self.duration
+        tau = (np.atleast_1d(np.asarray(t, dtype=np.float64)) - self.start_time) / T
+        u = self.unit_batch(tau)
+        return Setpoint(u.q, u.qd / T, u.qdd / (T * T), u.x, u.xd / T, u.xdd / (T * T),
+                        u.tau_ff)
+
+    def sample(self, t: float) -> Setpoint:
+        """The setpoint at time ``t`` (s); holds the start before it and the target after.
+
+        Args:
+            t: time (s), on the same clock as ``start_time``.
+
+        Returns:
+            A :class:`Setpoint` of (4,) arrays.
+        """
+        b = self.sample_batch(np.array([t]))
+        return Setpoint(*(a[0] for a in b))
+
+    def tabulate(self, dt: float, dynamics_fn: InverseDynamics | None = None) -> SampledTrajectory:
+        """Tabulate at the control period (see :meth:`SampledTrajectory.from_trajectory`)."""
+        return SampledTrajectory.from_trajectory(self, dt, dynamics_fn)
+
+
+class JointTrajectory(_TimeScaledPath):
+    """A quintic per joint, ``q(t) = q0 + s((t - t0) / T) (q1 - q0)``, all of duration T.
+
+    Args:
+        kin: the kinematics, for the nacelle pose (forward model) of each sample.
+        q_start: start joints (rad).
+        q_end: target joints (rad).
+        duration: T (s), > 0.
+        start_time: t0 (s).
+        x_start: pose of ``q_start`` (m, rad), the forward model's first guess; None = the
+            workspace centre.
+    """
+
+    def __init__(
+        self,
+        kin: Kinematics,
+        q_start: ArrayLike,
+        q_end: ArrayLike,
+        duration: float,
+        start_time: float = 0.0,
+        x_start: ArrayLike | None = None,
+    ) -> None:
+        super().__init__(duration, start_time)
+        self.kin = kin
+        self.q_start = _as4(q_start, "q_start")
+        self.q_end = _as4(q_end, "q_end")
+        self.delta = self.q_end - self.q_start
+        guess = kin.geometry.center_pose if x_start is None else _as4(x_start, "x_start")
+        self.x_start = kin.forward(self.q_start, guess)
+
+    def unit_batch(self, tau: FloatArray) -> Setpoint:
+        """See :meth:`_TimeScaledPath.unit_batch`."""
+        s, s1, s2 = quintic(tau)
+        Q = self.q_start + s[:, None] * self.delta
+        Qd = s1[:, None] * self.delta
+        Qdd = s2[:, None] * self.delta
+        X, Xd, Xdd = joint_to_cartesian(self.kin, Q, Qd, Qdd, self.x_start)
+        return Setpoint(Q, Qd, Qdd, X, Xd, Xdd, np.zeros_like(Q))
+
+
+class CartesianTrajectory(_TimeScaledPath):
+    """A straight line in x, y, z with theta interpolated, ``x(t) = x0 + s (x1 - x0)``.
+
+    Joint positions come from the inverse model at every sample, joint rates from the
+    velocity model (see the module docstring).
+
+    Args:
+        kin: the kinematics.
+        x_start: start pose (m, rad).
+        x_end: target pose (m, rad).
+        duration: T (s), > 0.
+        start_time: t0 (s).
+    """
+
+    def __init__(
+        self,
+        kin: Kinematics,
+        x_start: ArrayLike,
+        x_end: ArrayLike,
+        duration: float,
+        start_time: float = 0.0,
+    ) -> None:
+        super().__init__(duration, start_time)
+        self.kin = kin
+        self.x_start = _as4(x_start, "x_start")
+        self.x_end = _as4(x_end, "x_end")
+        self.delta = self.x_end - self.x_start
+
+    def unit_batch(self, tau: FloatArray) -> Setpoint:
+        """See :meth:`_TimeScaledPath.unit_batch`."""
+        s, s1, s2 = quintic(tau)
+        X = self.x_start + s[:, None] * self.delta
+        Xd = s1[:, None] * self.delta
+        Xdd = s2[:, None] * self.delta
+        Q, Qd, Qdd = cartesian_to_joint(self.kin, X, Xd, Xdd)
+        return Setpoint(Q, Qd, Qdd, X, Xd, Xdd, np.zeros_like(Q))
+
+
+class BrakeTrajectory:
+    """From ``(q0, v0, a0)`` to rest in time T, in joint space, without a step.
+
+    Per joint, with ``tau = (t - t0) / T`` and the cubic Hermite basis
+    ``h00 = 2 tau^3 - 3 tau^2 + 1``, ``h10 = tau^3 - 2 tau^2 + tau``:
+
+        qd(t)  = v0 h00 + a0 T h10                        (rad/s)
+        q(t)   = q0 + T (v0 (tau^4/2 - tau^3 + tau) + a0 T (tau^4/4 - 2 tau^3/3 + tau^2/2))
+        qdd(t) = (v0 (6 tau^2 - 6 tau) + a0 T (3 tau^2 - 4 tau + 1)) / T
+
+    so that ``qd(t0) = v0``, ``qdd(t0) = a0``, ``qd = qdd = 0`` at ``t0 + T``; the stopping
+    distance is ``T (v0 / 2 + a0 T / 12)`` (rad). Before t0 it holds the initial state's
+    position with the initial rates; after ``t0 + T`` it holds the rest point.
+
+    Args:
+        kin: the kinematics, for the nacelle pose of each sample; None = poses are NaN.
+        q0: joints at the start of the brake (rad).
+        qd0: joint velocities (rad/s).
+        qdd0: joint accelerations (rad/s²).
+        duration: T (s), > 0.
+        start_time: t0 (s).
+        x_start: pose of ``q0`` (m, rad), the forward model's first guess.
+    """
+
+    def __init__(
+        self,
+        kin: Kinematics | None,
+        q0: ArrayLike,
+        qd0: ArrayLike,
+        qdd0: ArrayLike,
+        duration: float,
+        start_time: float = 0.0,
+        x_start: ArrayLike | None = None,
+    ) -> None:
+        if not (duration > 0.0 and math.isfinite(duration)):
+            msg = f"duration {duration} s must be positive and finite"
+            raise ValueError(msg)
+        self.kin = kin
+        self.q0 = _as4(q0, "q0")
+        self.qd0 = _as4(qd0, "qd0")
+        self.qdd0 = _as4(qdd0, "qdd0")
+        self.duration = float(duration)
+        self.start_time = float(start_time)
+        if kin is not None:
+            guess = kin.geometry.center_pose if x_start is None else _as4(x_start, "x_start")
+            self.x_start: FloatArray | None = kin.forward(self.q0, guess)
+        else:
+            self.x_start = None
+        T = self.duration
+        self.q_end = self.q0 + T * (self.qd0 / 2.0 + self.qdd0 * T / 12.0)
+
+    @property
+    def end_time(self) -> float:
+        """Time at which the robot is at rest (s)."""
+        return self.start_time + self.duration
+
+    def joint_batch(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Joint positions, velocities and accelerations at times ``t`` (s).
+
+        Args:
+            t: (N,) times (s).
+
+        Returns:
+            ``(Q, Qd, Qdd)``, (N, 4) each (rad, rad/s, rad/s²).
+        """
+        T = self.duration
+        tau = (np.atleast_1d(np.asarray(t, dtype=np.float64)) - self.start_time) / T
+        tau = np.clip(tau, 0.0, 1.0)[:, None]
+        t2 = tau * tau
+        t3 = t2 * tau
+        t4 = t3 * tau
+        v0 = self.qd0
+        a0T = self.qdd0 * T
+        Q = self.q0 + T * (v0 * (t4 / 2.0 - t3 + tau)
+                           + a0T * (t4 / 4.0 - 2.0 * t3 / 3.0 + t2 / 2.0))
+        Qd = v0 * (2.0 * t3 - 3.0 * t2 + 1.0) + a0T * (t3 - 2.0 * t2 + tau)
+        Qdd = (v0 * (6.0 * t2 - 6.0 * tau) + a0T * (3.0 * t2 - 4.0 * tau + 1.0)) / T
+        return Q, Qd, Qdd
+
+    def sample_batch(self, t: ArrayLike) -> Setpoint:
+        """Setpoints at times ``t`` (s), vectorised; see :class:`Setpoint`."""
+        Q, Qd, Qdd = self.joint_batch(t)
+        if self.kin is None or self.x_start is None:
+            nan = np.full(Q.shape, np.nan)
+            return Setpoint(Q, Qd, Qdd, nan, nan.copy(), nan.copy(), np.zeros_like(Q))
+        X, Xd, Xdd = joint_to_cartesian(self.kin, Q, Qd, Qdd, self.x_start)
+        return Setpoint(Q, Qd, Qdd, X, Xd, Xdd, np.zeros_like(Q))
+
+    def sample(self, t: float) -> Setpoint:
+        """The setpoint at time ``t`` (s); see :class:`Setpoint`."""
+        b = self.sample_batch(np.array([t]))
+        return Setpoint(*(a[0] for a in b))
+
+    def tabulate(self, dt: float, dynamics_fn: InverseDynamics | None = None) -> SampledTrajectory:
+        """Tabulate at the control period (see :meth:`SampledTrajectory.from_trajectory`)."""
+        return SampledTrajectory.from_trajectory(self, dt, dynamics_fn)
+
+
+class _Sampleable(Protocol):
+    start_time: float
+    duration: float
+
+    def sample_batch(self, t: ArrayLike) -> Setpoint: ...
+
+
+class SampledTrajectory:
+    """A trajectory tabulated every ``dt`` from its start, with its feedforward torque.
+
+    Row k holds the setpoint at ``start_time + min(k dt, duration)``, for k = 0 ..
+    ``ceil(duration / dt)``; the last row is the end point. :meth:`sample_index` returns row
+    views without computing anything (the real-time path); :meth:`sample` interpolates
+    linearly between rows and holds the ends.
+
+    Args:
+        start_time: time of row 0 (s).
+        dt: table period (s).
+        duration: duration of the trajectory (s).
+        table: the rows, a :class:`Setpoint` of (N, 4) arrays.
+    """
+
+    def __init__(self, start_time: float, dt: float, duration: float, table: Setpoint) -> None:
+        self.start_time = float(start_time)
+        self.dt = float(dt)
+        self.duration = float(duration)
+        self.table = Setpoint(*(np.ascontiguousarray(a, dtype=np.float64) for a in table))
+        self.n = int(self.table.q.shape[0])
+
+    @classmethod
+    def from_trajectory(
+        cls, trajectory: _Sampleable, dt: float, dynamics_fn: InverseDynamics | None = None
+    ) -> SampledTrajectory:
+        """Tabulate ``trajectory`` every ``dt``; add ``tau_ff`` from the inverse dynamics.
+
+        Args:
+            trajectory: any trajectory of this module.
+            dt: table period (s), the control period.
+            dynamics_fn: ``tau = f(q, qd, qdd, x)`` on (N, 4) arrays (N·m), e.g.
+                :meth:`h4_control.model.dynamics.H4Dynamics.inverse_dynamics` with the nominal
+                parameters; None = zero feedforward.
+
+        Returns:
+            The table.
+        """
+        if not (dt > 0.0 and math.isfinite(dt)):
+            msg = f"table period {dt} s must be positive and finite"
+            raise ValueError(msg)
+        T = trajectory.duration
+        n = math.ceil(T / dt - 1e-9) + 1
+        times = trajectory.start_time + np.minimum(np.arange(n) * dt, T)
+        b = trajectory.sample_batch(times)
+        tau = b.tau_ff
+        if dynamics_fn is not None:
+            tau = np.asarray(dynamics_fn(b.q, b.qd, b.qdd, b.x), dtype=np.float64)
+        return cls(trajectory.start_time, dt, T, b._replace(tau_ff=tau))
+
+    @property
+    def end_time(self) -> float:
+        """Time of the last row (s)."""
+        return self.start_time + self.duration
+
+    def with_start_time(self, start_time: float) -> SampledTrajectory:
+        """The same table, shifted to start at ``start_time`` (s)."""
+        return SampledTrajectory(start_time, self.dt, self.duration, self.table)
+
+    def sample_index(self, k: int) -> Setpoint:
+        """Row ``k`` (clipped to the table), as read-only views of (4,) arrays.
+
+        Args:
+            k: cycles since the start (row 0 = the start).
+
+        Returns:
+            The setpoint at ``start_time + min(k dt, duration)``.
+        """
+        k = 0 if k < 0 else (self.n - 1 if k >= self.n else k)
+        t = self.table
+        return Setpoint(t.q[k], t.qd[k], t.qdd[k], t.x[k], t.xd[k], t.xdd[k], t.tau_ff[k])
+
+    def sample(self, t: float) -> Setpoint:
+        """The setpoint at time ``t`` (s), linearly interpolated between rows.
+
+        Args:
+            t: time (s); before the start the first row, after the end the last row.
+
+        Returns:
+            A :class:`Setpoint` of new (4,) arrays.
+        """
+        u = t - self.start_time
+        if not u > 0.0:
+            return Setpoint(*(a[0].copy() for a in self.table))
+        if u >= self.duration:
+            return Setpoint(*(a[-1].copy() for a in self.table))
+        k = min(int(u / self.dt), self.n - 2)
+        t_k = k * self.dt
+        span = min((k + 1) * self.dt, self.duration) - t_k
+        w = min(max((u - t_k) / span, 0.0), 1.0)
+        return Setpoint(*(a[k] + w * (a[k + 1] - a[k]) for a in self.table))

@@ -1,0 +1,1 @@
+"""The robot model: its parameters and its rigid-body dynamics."""

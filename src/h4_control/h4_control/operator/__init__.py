@@ -1,0 +1,1 @@
+"""The operator side: the ``h4`` command line and the web panel."""

@@ -1,0 +1,103 @@
+"""The ``h4`` command line: one operator command per call, and bag analysis.
+
+    h4 enable                       switch on (clears a fault)
+    h4 typical                      the paper's typical move (start point, then 150 ms move)
+    h4 move 25 75 -500 20           Cartesian move (mm, deg) in the fastest feasible time
+    h4 joints 10 10 0 0 --duration 0.5
+    h4 stop | h4 disable | h4 wait | h4 state [--si] [--json]
+    h4 watch [--rate HZ]            a refreshed state line until Ctrl-C
+    h4 gains | h4 gains set kp_position=100 ki_position=150
+    h4 mode paper|feedforward       the control law
+    h4 record start|stop            the recorder, where it offers start/stop services
+    h4 panel [--port 8044]          the operator panel, a web page on http://127.0.0.1:8044
+    h4 analyze bags/<run> [--out DIR]   Figures 14-16 and a summary of a recorded run
+
+Positions are in mm and angles in degrees unless ``--si`` (m and rad). Each command starts a
+short-lived ``/h4/operator`` node on the current ROS_DOMAIN_ID (LOCALHOST discovery unless
+ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise), sends its order through the controller's
+services and prints the response; when no controller answers, it names the missing service
+within :data:`DISCOVERY_TIMEOUT`. Exit status: 0 done (also ``watch`` and ``panel`` ended by
+Ctrl-C), 1 refused or unreachable, 2 bad usage.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from typing import TYPE_CHECKING
+
+from h4_control.errors import CommandError, OperatorError, UsageError
+from h4_control.operator.commands import build_parser, check_usage
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+DISCOVERY_TIMEOUT = 2.5  # s a command waits for a service while no h4 node is in sight
+DISCOVERY_TIMEOUT_VARIABLE = 'H4_DISCOVERY_TIMEOUT'  # overrides it (s), for a busy machine
+RESPONSE_TIMEOUT = 5.0  # s a command waits for a response
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``h4`` console script; returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == 'analyze':
+        from h4_control.analysis.cli import main as analyze  # no ROS needed
+
+        return analyze(argv[1:])
+    if argv and argv[0] == 'bag':
+        from h4_control.analysis.bag_cli import main as bag  # info, recover: no ROS needed
+
+        return bag(argv[1:])
+    if argv and argv[0] == 'play':
+        from h4_control.ros.nodes.player import main as play
+
+        return play(argv[1:])
+    parser = build_parser()
+    parser.epilog = 'h4 analyze BAG [--out DIR]: analyse a recorded run (see h4 analyze -h)'
+    args = parser.parse_args(argv)
+    try:
+        check_usage(args)
+    except UsageError as err:
+        parser.print_usage(sys.stderr)
+        print(f'h4: error: {err}', file=sys.stderr)
+        return 2
+
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    if args.command == 'panel':
+        from h4_control.ros.nodes.panel import main as panel
+
+        return panel(['h4-panel', '--ros-args', '-p', f'port:={args.port}',
+                      '-p', f"address:='{args.address}'"])
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    from h4_control.ros.nodes.operator import Operator, execute
+
+    rclpy.init(args=['h4'])
+    try:
+        discovery = float(os.environ.get(DISCOVERY_TIMEOUT_VARIABLE, DISCOVERY_TIMEOUT))
+    except ValueError:
+        print(f'h4: error: {DISCOVERY_TIMEOUT_VARIABLE} must be a number of seconds',
+              file=sys.stderr)
+        return 2
+    operator = Operator(timeout=RESPONSE_TIMEOUT, discovery_timeout=discovery)
+    try:
+        text = execute(operator, args)
+        if text:
+            print(text)
+        return 0
+    except UsageError as err:
+        parser.print_usage(sys.stderr)
+        print(f'h4: error: {err}', file=sys.stderr)
+        return 2
+    except (CommandError, OperatorError) as err:
+        print(f'h4: {err}', file=sys.stderr)
+        return 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0 if args.command == 'watch' else 130
+    finally:
+        operator.destroy_node()
+        rclpy.try_shutdown()
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,1 @@
+"""The simulated plant: direct-drive motors, amplifiers, encoders and H4 dynamics."""

@@ -1,0 +1,547 @@
+"""The simulated plant: amplifiers, DAC, encoders, faults and the H4 dynamics, integrated.
+
+:class:`DriveModel` stands in for the paper's lab-made I/O board, the amplifiers, the DD
+motors and the robot. It is pure (no ROS) and deterministic: the same calls give the same
+results bit for bit, so the same model drives the offline closed-loop simulation and the
+drive node. Usage: ``command(voltages, enable, seq, t)`` whenever a command arrives (it is
+held, like an analog input, until the next one), then ``step(dt)`` every cycle, which
+advances the plant by ``dt`` and returns the encoder sample. A real-time loop calls
+``warm_up()`` once before it starts, then ``tick(dt)`` instead of ``step``: the same advance,
+returning the status bits and leaving the counts in ``counts_out``, without allocating.
+
+Signal chain, per joint:
+
+* **DAC**: the command must be finite and within ``[-10, 10]`` V; otherwise the whole
+  command is applied as 0 V and BAD_COMMAND is latched (a partial command would apply three
+  torques out of four to a parallel robot). A valid voltage is quantised to the 16-bit DAC,
+  ``code = clip(round(v / lsb), -2**15, 2**15 - 1)`` with ``lsb = 20 V / 2**16``.
+* **Amplifier** (torque mode): ``tau = gain * v``, clipped to the peak torque (15 N·m).
+  Above the peak speed (2.4 rev/s) the *motoring* torque (same sign as the speed) folds back
+  linearly to zero over ``foldback_band`` (10 %) of the peak speed; braking torque is
+  never reduced. OVERSPEED is set for any tick in which a joint exceeded the peak speed.
+* **Encoder**: ``counts = floor(q * 654000 / (2 pi))``, an integer count from an index at
+  ``q = 0`` (int64).
+* **Mechanical stops** (not in the paper, for a torque-off fall): a stiff one-sided
+  spring-damper ``stop_margin`` beyond each joint limit.
+
+Faults are status bits matching ``h4_interfaces/msg/EncoderCounts`` (:class:`DriveStatus`).
+WATCHDOG (enabled and no command for more than ``watchdog_timeout``, 20 ms), OVERTRAVEL (a
+joint *leaves* its ``motors.joint_limits`` range: edge-triggered, so the drive can be
+re-enabled while a joint is still outside to bring it back) and BAD_COMMAND are latched and
+turn the torque off. A latched fault clears only when a command with ``enable = false`` is
+followed by one with ``enable = true``. ``enable = false`` turns the torque off without a
+fault. ENABLED is set while torque is applied. With the torque off, holding brakes keep the
+joints where they are (``DriveConfig.brake``, default on, as on most industrial arms);
+without them (``brake=False``) the robot falls under
+gravity onto its stops, as the real one would.
+
+Integration (per tick of ``dt``, ``n = ceil(dt * substep_rate)`` substeps of ``h = dt/n``):
+the state is ``(q, qd)`` and the nacelle's ``(x, xd)``, coupled by the four constraints
+``|B_i(q_i) - A_i(x)|² = L²`` with multipliers ``lambda`` (the forearm tensions). The
+accelerations solve the equations (D1)-(D5) of :mod:`h4_control.model.dynamics` written in
+constraint form (same model, no inverse of Jx):
+
+    (S1)  S lambda = Jq Ia^-1 tau' + c' + Jx Mx^-1 Gx,   S = Jx Mx^-1 Jx^T + Jq Ia^-1 Jq
+    (S2)  qdd = Ia^-1 (tau' - Jq lambda),   xdd = Mx^-1 (Jx^T lambda - Gx)
+
+with ``tau' = tau_motor + g (m_a r_a + m_f l/2) cos q - f(qd) + tau_stop``, ``c`` of (D3)
+plus Baumgarte terms ``c' = c - 2 omega (Jx xd - Jq qd) + omega² phi / 2`` (``phi_i =
+|w_i|² - L²``, omega = ``constraint_rate``, 1000/s) that hold the pose on the constraints.
+``S`` is symmetric positive definite whenever Jq has no zero or Jx is regular, so the model
+also runs through parallel singularities. The step is velocity Verlet (kick-drift-kick,
+second order): ``v += h/2 a; p += h v; a = a(p, v + h/2 a); v += h/2 a``, the acceleration
+at the new position taken with the predicted velocity; one evaluation per substep plus one
+at the start of each tick, where the held command may change. The arithmetic (the DAC, (S1),
+(S2), the integrator and the encoders) is stated once, in :mod:`h4_control.plant.plant_kernel`,
+compiled with numba (:mod:`h4_control.jit`) over float64 arrays that hold the state and are
+updated in place; this class keeps the orchestration (watchdog, faults, brakes). The
+configuration terms (``w``, ``Jx``, ``Jq`` and the factors of ``S``) can be frozen for
+``geometry_refresh`` substeps (default 1: never).
+
+Accuracy of the integrator (produced by ``test/benchmarks/bench_drive_model.py``: the typical
+move driven open loop by its inverse-dynamics torques, 170 ms, against a 200 kHz reference):
+
+    substeps/ms  refresh  max |q - q_ref|   max |x - x_ref|
+        10          1        2.2e-07 rad       3.2e-08 m     (default)
+        10          2        8.9e-05 rad       1.5e-05 m
+        10          5        3.6e-04 rad       5.6e-05 m
+        20          1        6.3e-08 rad       9.4e-09 m
+
+Freezing the geometry saves little time for a large loss of accuracy, hence the default; the
+same benchmark prints the cost of a tick. Energy drift in free fall (no friction, 150 ms,
+1.8 J of kinetic energy gained): 1e-7 J at 10 kHz, a quarter of that at 20 kHz
+(``test_drive_model.py``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntFlag
+from typing import TYPE_CHECKING, NamedTuple, TypeAlias
+
+import numpy as np
+from numpy.typing import NDArray
+
+from h4_control.errors import ParameterError
+from h4_control.jit import warm_up
+from h4_control.model.dynamics import H4Dynamics, chain_constants
+from h4_control.model.robot_params import PlantFactors, apply_plant_factors
+from h4_control.plant import plant_kernel as pk
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from h4_control.model.robot_params import DynamicParams, RobotModel
+
+__all__ = ["DriveConfig", "DriveModel", "DriveSample", "DriveStatus"]
+
+FloatArray: TypeAlias = NDArray[np.float64]
+
+_TWO_PI = 2.0 * math.pi
+
+
+class DriveStatus(IntFlag):
+    """Status bits of the drive, equal to the ``STATUS_*`` constants of EncoderCounts."""
+
+    ENABLED = 1
+    WATCHDOG = 2
+    OVERTRAVEL = 4
+    OVERSPEED = 8
+    BAD_COMMAND = 16
+
+
+LATCHED_FAULTS = DriveStatus.WATCHDOG | DriveStatus.OVERTRAVEL | DriveStatus.BAD_COMMAND
+"""The faults that latch and turn the torque off until the enable false -> true sequence."""
+
+
+@dataclass(frozen=True)
+class DriveConfig:
+    """Settings of the simulated drive that are not robot design.
+
+    Attributes:
+        substep_rate: internal integration rate, at least 10 kHz (Hz).
+        geometry_refresh: substeps between recomputations of the configuration terms
+            (1 = every substep).
+        watchdog_timeout: longest silence between commands while enabled (s).
+        initial_pose: pose ``[x, y, z, theta]`` the model starts from, at rest (m, rad).
+        foldback_band: speed band above the peak speed over which the motoring torque folds
+            back to zero, as a fraction of the peak speed (dimensionless).
+        stop_margin: distance of the mechanical stops beyond the joint limits (rad).
+        stop_stiffness: stiffness of the stops (N·m/rad); 0 removes them.
+        stop_damping: damping of the stops while in contact (N·m·s/rad).
+        constraint_rate: Baumgarte rate omega that keeps the state on the constraints (1/s).
+        brake: holding brakes on the motor shafts, engaged whenever the torque is off (an
+            ideal brake: the joints stop and stay where they are); False lets the robot fall
+            onto its stops under gravity.
+    """
+
+    substep_rate: float = 10_000.0
+    geometry_refresh: int = 1
+    watchdog_timeout: float = 0.020
+    initial_pose: tuple[float, float, float, float] = (0.0, 0.0, -0.3, 0.0)
+    foldback_band: float = 0.1
+    stop_margin: float = 0.1
+    stop_stiffness: float = 2000.0
+    stop_damping: float = 10.0
+    constraint_rate: float = 1000.0
+    brake: bool = True
+
+    def __post_init__(self) -> None:
+        """Validate every field (ParameterError naming the field, value and unit)."""
+        checks: tuple[tuple[str, float, float, str], ...] = (
+            ("substep_rate", self.substep_rate, 10_000.0, "Hz"),
+            ("watchdog_timeout", self.watchdog_timeout, 0.0, "s"),
+            ("foldback_band", self.foldback_band, 0.0, "-"),
+            ("stop_margin", self.stop_margin, 0.0, "rad"),
+            ("stop_stiffness", self.stop_stiffness, 0.0, "N m/rad"),
+            ("stop_damping", self.stop_damping, 0.0, "N m s/rad"),
+            ("constraint_rate", self.constraint_rate, 0.0, "1/s"),
+        )
+        for name, value, low, unit in checks:
+            if not (isinstance(value, int | float) and math.isfinite(value) and value >= low):
+                msg = f"drive.{name}: must be a finite number >= {low:g} {unit}, got {value!r}"
+                raise ParameterError(msg)
+        if self.foldback_band <= 0.0 or self.watchdog_timeout <= 0.0:
+            msg = (f"drive.foldback_band and drive.watchdog_timeout must be > 0, got "
+                   f"{self.foldback_band!r} and {self.watchdog_timeout!r} s")
+            raise ParameterError(msg)
+        if not isinstance(self.geometry_refresh, int) or self.geometry_refresh < 1:
+            msg = f"drive.geometry_refresh: must be an integer >= 1, got {self.geometry_refresh!r}"
+            raise ParameterError(msg)
+        pose = self.initial_pose
+        if len(pose) != 4 or not all(math.isfinite(float(v)) for v in pose):
+            msg = f"drive.initial_pose: must be 4 finite numbers (m, m, m, rad), got {pose!r}"
+            raise ParameterError(msg)
+
+
+class DriveSample(NamedTuple):
+    """One encoder sample, plus the true state for tests and analysis.
+
+    Attributes:
+        t: time of the sample, drive clock (s).
+        counts: encoder counts, int64 (4,) (654000 per revolution, 0 at q = 0).
+        command_seq: seq of the last command applied.
+        status: status bits.
+        q: true joint angles (4,) (rad).
+        qd: true joint rates (4,) (rad/s).
+        x: true pose ``[x, y, z, theta]`` (4,) (m, rad).
+        torque: motor torque applied at the end of the tick, after fold-back (4,) (N·m).
+    """
+
+    t: float
+    counts: NDArray[np.int64]
+    command_seq: int
+    status: DriveStatus
+    q: FloatArray
+    qd: FloatArray
+    x: FloatArray
+    torque: FloatArray
+
+
+_ENABLED = int(DriveStatus.ENABLED)
+_WATCHDOG = int(DriveStatus.WATCHDOG)
+_OVERTRAVEL = int(DriveStatus.OVERTRAVEL)
+_OVERSPEED = int(DriveStatus.OVERSPEED)
+_BAD_COMMAND = int(DriveStatus.BAD_COMMAND)
+
+
+class DriveModel:
+    """The plant: DAC + amplifiers + DD motors + H4 dynamics with the true parameters + encoders.
+
+    Args:
+        robot: the robot design (kinematics, nominal dynamics, motors).
+        factors: true-versus-nominal factors (default :class:`PlantFactors`).
+        config: drive settings (default :class:`DriveConfig`).
+
+    Attributes:
+        counts_out: encoder counts at the end of the last :meth:`tick` or :meth:`step` (or
+            at the :meth:`reset`), int64 (4,), written in place (one array for the model's
+            lifetime).
+
+    Raises:
+        ParameterError: a bad configuration.
+        h4_kinematics.UnreachablePose: the initial pose is unreachable.
+    """
+
+    def __init__(
+        self, robot: RobotModel, factors: PlantFactors | None = None,
+        config: DriveConfig | None = None,
+    ) -> None:
+        self.robot = robot
+        self.factors = PlantFactors() if factors is None else factors
+        self.config = DriveConfig() if config is None else config
+        self.true_params: DynamicParams = apply_plant_factors(robot.dynamics, self.factors)
+        self.dynamics = H4Dynamics(robot.kin, self.true_params)
+        """The true dynamics, for analysis and tests (energy, accelerations)."""
+        self._setup_constants()
+        # The state and the kernels' buffers, used in place (rows are views of 2-D arrays).
+        self._state = np.zeros((4, 4))
+        self._q, self._qd, self._x, self._xd = self._state
+        self._out = np.zeros((3, 4))
+        self._qdd, self._xdd, self._torque_out = self._out
+        self._work = np.zeros((2, 4))
+        self._geo = np.zeros((4, pk.N_GEO))
+        self._ldl = np.zeros(pk.N_LDL)
+        self._stale = np.zeros(1, dtype=np.int64)
+        self._torque_cmd = np.zeros(4)
+        self._no_torque = np.zeros(4)
+        self.counts_out = np.zeros(4, dtype=np.int64)
+        self.reset()
+
+    # --- set-up --------------------------------------------------------------------------
+
+    def _setup_constants(self) -> None:
+        motors = self.robot.motors
+        cfg = self.config
+        dyn = self.dynamics
+        cc = chain_constants(self.robot.kin)
+        limits = motors.joint_limits
+        chains = np.zeros((4, pk.N_CHAIN))
+        chains[:, pk.P_X:pk.P_Z + 1] = cc.p
+        chains[:, pk.COS_A] = cc.cos_a
+        chains[:, pk.SIN_A] = cc.sin_a
+        chains[:, pk.A_X:pk.A_Z + 1] = cc.attach
+        chains[:, pk.R_X:pk.R_Z + 1] = cc.bar
+        chains[:, pk.INV_IA] = 1.0 / np.asarray(dyn.arm_inertia, dtype=float)
+        chains[:, pk.G_MOMENT] = dyn.g * np.asarray(dyn.arm_moment, dtype=float)
+        chains[:, pk.VISCOUS] = dyn.viscous
+        chains[:, pk.COULOMB] = dyn.coulomb
+        chains[:, pk.STOP_LO] = [lo - cfg.stop_margin for lo, _ in limits]
+        chains[:, pk.STOP_HI] = [hi + cfg.stop_margin for _, hi in limits]
+        chains[:, pk.LIMIT_LO] = [lo for lo, _ in limits]
+        chains[:, pk.LIMIT_HI] = [hi for _, hi in limits]
+        self._chains = chains
+        consts = np.zeros(pk.N_CONST)
+        consts[pk.ARM] = cc.arm
+        consts[pk.FOREARM2] = cc.forearm * cc.forearm
+        consts[pk.GRAVITY] = dyn.g
+        consts[pk.INV_MASS] = 1.0 / dyn.nacelle_mass
+        consts[pk.INV_THETA] = 1.0 / float(dyn.mx[3])
+        consts[pk.INV_VS] = 1.0 / dyn.friction_velocity
+        consts[pk.PEAK_SPEED] = motors.peak_speed
+        consts[pk.FOLD_SPAN] = cfg.foldback_band * motors.peak_speed
+        consts[pk.K_STOP] = cfg.stop_stiffness
+        consts[pk.C_STOP] = cfg.stop_damping
+        consts[pk.TWO_OMEGA] = 2.0 * cfg.constraint_rate
+        consts[pk.HALF_OMEGA2] = 0.5 * cfg.constraint_rate**2
+        consts[pk.COUNTS_PER_RAD] = motors.encoder_counts_per_rev / _TWO_PI
+        consts[pk.V_LIMIT] = motors.voltage_limit
+        consts[pk.LSB] = 2.0 * motors.voltage_limit / (1 << motors.dac_bits)
+        consts[pk.CODE_MIN] = -(1 << (motors.dac_bits - 1))
+        consts[pk.CODE_MAX] = (1 << (motors.dac_bits - 1)) - 1
+        consts[pk.GAIN] = motors.amplifier_gain
+        consts[pk.PEAK_TORQUE] = motors.peak_torque
+        self._consts = consts
+        self._watchdog_ns = round(cfg.watchdog_timeout * 1e9)
+        self._max_substep = 1.0 / cfg.substep_rate
+        self._refresh = int(cfg.geometry_refresh)
+        self._brake = bool(cfg.brake)
+
+    def reset(
+        self, q0: Sequence[float] | FloatArray | None = None,
+        qd0: Sequence[float] | FloatArray | None = None,
+    ) -> None:
+        """Put the plant at rest (or at ``qd0``) at ``q0`` and clear every fault and command.
+
+        Args:
+            q0: joint angles (rad); default: the IK of ``config.initial_pose``.
+            qd0: joint rates (rad/s); default zero.
+
+        Raises:
+            h4_kinematics.UnreachablePose: the initial pose is unreachable.
+        """
+        kin = self.robot.kin
+        x_guess = np.asarray(self.config.initial_pose, dtype=float)
+        if q0 is None:
+            q = np.asarray(kin.inverse(x_guess), dtype=float)
+            x = x_guess.copy()
+        else:
+            q = np.asarray(q0, dtype=float).reshape(4)
+            x = np.asarray(kin.forward(q, x_guess), dtype=float)
+        qd = np.zeros(4) if qd0 is None else np.asarray(qd0, dtype=float).reshape(4)
+        xd = self.dynamics.cartesian_rates(q, qd, np.zeros(4), x)[0]
+        self._q[:] = q
+        self._qd[:] = qd
+        self._x[:] = x
+        self._xd[:] = xd
+        self._t_ns = 0
+        self._last_command_ns = 0
+        self._command_seq = 0
+        self._enable = False
+        self._prev_enable = False
+        self._latched = 0
+        self._overspeed = False
+        self._torque_cmd.fill(0.0)
+        self._out.fill(0.0)
+        # The joints inside their range, which arms the over-travel check (the same kernel as
+        # every tick's, run as Python here so that making a model compiles nothing).
+        sensors = getattr(pk.sensors, "py_func", pk.sensors)
+        self._armed = sensors(self._q, self._chains, self._consts, self.counts_out)
+        self._stale[0] = self._refresh  # no configuration terms yet: refreshed when next used
+
+    def warm_up(self) -> tuple[float, bool]:
+        """Compile (first start) or load from the cache (later) the plant's kernels.
+
+        Runs each kernel once on a scratch copy of the state (the model is unchanged), with
+        the argument types of the hot path, so that no later call compiles.
+
+        Returns:
+            ``(seconds, compiled)``: the wall time taken, and whether a kernel was compiled
+            in this process rather than loaded from the cache.
+        """
+        before = pk.compiled_count()
+        seconds = warm_up(self._exercise_kernels)
+        return seconds, pk.compiled_count() > before
+
+    def _exercise_kernels(self) -> None:
+        """Call every kernel once on scratch arrays of the hot path's types."""
+        state = self._state.copy()
+        out = np.zeros_like(self._out)
+        tau = np.zeros(4)
+        geo = self._geo.copy()
+        ldl = self._ldl.copy()
+        stale = self._stale.copy()
+        counts = np.zeros_like(self.counts_out)
+        pk.dac(0.0, 0.0, 0.0, 0.0, self._consts, tau)
+        pk.substeps(1, self._max_substep, self._refresh, state, tau, self._chains, self._consts,
+                    geo, ldl, stale, out, np.zeros_like(self._work))
+        pk.evaluate(self._refresh, state[0], state[1], state[2], state[3], tau, self._chains,
+                    self._consts, geo, ldl, stale, out[0], out[1], out[2])
+        pk.sensors(state[0], self._chains, self._consts, counts)
+
+    # --- inputs ----------------------------------------------------------------------------
+
+    def command(
+        self, voltages: Sequence[float] | FloatArray, enable: bool, seq: int,
+        t: float | None = None,
+    ) -> None:
+        """Receive an analog command; it is held until the next one (zero-order hold).
+
+        Args:
+            voltages: amplifier input per motor (V), valid range [-10, 10].
+            enable: amplifiers on. A false -> true sequence clears the latched faults.
+            seq: the command's sequence number (reported as ``command_seq``).
+            t: arrival time on the drive clock (s); default: now.
+        """
+        self._last_command_ns = self._t_ns if t is None else round(t * 1e9)
+        self._command_seq = int(seq)
+        enable = bool(enable)
+        if enable and not self._prev_enable:
+            self._latched = 0
+        self._prev_enable = enable
+        self._enable = enable
+        try:
+            v0, v1, v2, v3 = voltages
+            valid = pk.dac(float(v0), float(v1), float(v2), float(v3), self._consts,
+                           self._torque_cmd)
+        except (TypeError, ValueError, OverflowError):  # not four numbers
+            valid = False
+        if not valid:
+            self._latched |= _BAD_COMMAND
+            self._torque_cmd.fill(0.0)
+
+    def trip_watchdog(self) -> None:
+        """Latch WATCHDOG now: torque off until the enable false -> true sequence.
+
+        The lockstep drive calls it when no command answers its sample in wall-clock time.
+        """
+        self._latched |= _WATCHDOG
+
+    # --- state -----------------------------------------------------------------------------
+
+    @property
+    def t(self) -> float:
+        """Drive clock (s)."""
+        return self._t_ns * 1e-9
+
+    @property
+    def command_seq(self) -> int:
+        """Sequence number of the last command received."""
+        return self._command_seq
+
+    @property
+    def torque_on(self) -> bool:
+        """True while the amplifiers apply torque (enabled and no latched fault)."""
+        return self._enable and not self._latched
+
+    @property
+    def status(self) -> DriveStatus:
+        """Current status bits."""
+        return DriveStatus(self._status_bits())
+
+    def _status_bits(self) -> int:
+        status = self._latched
+        if self._enable and not status:
+            status |= _ENABLED
+        if self._overspeed:
+            status |= _OVERSPEED
+        return status
+
+    def state(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Return copies of the true ``(q, qd, x, xd)`` (rad, rad/s, m and rad, m/s and rad/s)."""
+        return self._q.copy(), self._qd.copy(), self._x.copy(), self._xd.copy()
+
+    def counts(self) -> NDArray[np.int64]:
+        """Encoder counts of the current true angles, int64 (4,)."""
+        counts = np.empty(4, dtype=np.int64)
+        pk.sensors(self._q, self._chains, self._consts, counts)
+        return counts
+
+    # --- time ------------------------------------------------------------------------------
+
+    def step(self, dt: float) -> DriveSample:
+        """Advance the plant by ``dt`` under the held command and return the sample.
+
+        Args:
+            dt: time step (s), typically 1e-3.
+
+        Returns:
+            The encoder sample at the end of the step (and the true state).
+
+        Raises:
+            ParameterError: ``dt`` is not a finite positive number.
+        """
+        status = self.tick(dt)
+        return DriveSample(
+            t=self._t_ns * 1e-9,
+            counts=self.counts_out.copy(),
+            command_seq=self._command_seq,
+            status=DriveStatus(status),
+            q=self._q.copy(),
+            qd=self._qd.copy(),
+            x=self._x.copy(),
+            torque=self._torque_out.copy(),
+        )
+
+    def tick(self, dt: float) -> int:
+        """Advance the plant by ``dt`` like :meth:`step`, for a real-time loop: no allocation.
+
+        The encoder counts are left in :attr:`counts_out`, the seq of the last command in
+        :attr:`command_seq`.
+
+        Args:
+            dt: time step (s), typically 1e-3.
+
+        Returns:
+            The status bits at the end of the step (an int of :class:`DriveStatus` bits).
+
+        Raises:
+            ParameterError: ``dt`` is not a finite positive number.
+        """
+        if not (math.isfinite(dt) and dt > 0.0):
+            msg = f"drive step dt must be a finite positive time, got {dt!r} s"
+            raise ParameterError(msg)
+        dt_ns = round(dt * 1e9)
+        # A step longer than the watchdog's remaining time (a stalled caller) is split where
+        # the watchdog expires, so the torque goes off at that instant, not at the step's end.
+        expiry_ns = self._last_command_ns + self._watchdog_ns + 1
+        self._overspeed = False
+        if self.torque_on and self._t_ns < expiry_ns < self._t_ns + dt_ns:
+            first_ns = expiry_ns - self._t_ns
+            self._advance(first_ns)
+            self._check_faults()
+            dt_ns -= first_ns
+        self._advance(dt_ns)
+        self._check_faults()
+        return self._status_bits()
+
+    def _advance(self, dt_ns: int) -> None:
+        """Integrate ``dt_ns`` (ns) under the held command (brakes hold while torque is off)."""
+        dt = dt_ns * 1e-9
+        n = max(1, math.ceil(dt / self._max_substep - 1e-9))
+        torque_on = self.torque_on
+        if torque_on or not self._brake:
+            if pk.substeps(n, dt / n, self._refresh, self._state,
+                           self._torque_cmd if torque_on else self._no_torque, self._chains,
+                           self._consts, self._geo, self._ldl, self._stale, self._out,
+                           self._work):
+                self._overspeed = True
+        else:  # holding brakes engaged: at rest where the torque went off
+            self._qd.fill(0.0)
+            self._xd.fill(0.0)
+            self._torque_out.fill(0.0)
+        self._t_ns += dt_ns
+
+    def _check_faults(self) -> None:
+        """Sample the encoders; latch the watchdog and over-travel faults (end of a tick)."""
+        if self._enable and self._t_ns - self._last_command_ns > self._watchdog_ns:
+            self._latched |= _WATCHDOG
+        inside = pk.sensors(self._q, self._chains, self._consts, self.counts_out)
+        if self._armed & ~inside:  # a joint left its range (bits: joints)
+            self._latched |= _OVERTRAVEL
+        self._armed = inside
+
+    def accelerations(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Accelerations of the true plant at the current state under the held command.
+
+        Returns:
+            ``(qdd, xdd, torque)``: joint accelerations (rad/s²), nacelle accelerations
+            (m/s², rad/s²) and the motor torques after fold-back (N·m).
+        """
+        tau_cmd = self._torque_cmd if self.torque_on else self._no_torque
+        if pk.evaluate(self._refresh, self._q, self._qd, self._x, self._xd, tau_cmd,
+                       self._chains, self._consts, self._geo, self._ldl, self._stale,
+                       self._qdd, self._xdd, self._torque_out):
+            self._overspeed = True
+        return self._qdd.copy(), self._xdd.copy(), self._torque_out.copy()

@@ -1,0 +1,1 @@
+"""Recording runs to MCAP bags: the writer, the file format, metadata and recovery."""

@@ -1,0 +1,386 @@
+"""The drive node: simulated DD motors, amplifiers and H4 dynamics behind an analog interface.
+
+``ros2 run h4_control drive`` starts ``/h4/drive``, the stand-in for the paper's lab-made I/O
+board, amplifiers, direct-drive motors and the robot itself:
+
+- subscribes to ``/h4/drive/command`` (``h4_interfaces/msg/DriveCommand``: voltages, enable),
+  applied as a zero-order hold until the next command arrives, like an analog input;
+- every period (1 kHz) advances :class:`~h4_control.plant.drive_model.DriveModel` by the time since
+  the previous cycle (at most two periods: a stall of the simulator pauses the simulated robot)
+  and publishes ``/h4/drive/encoders`` (``EncoderCounts``: counts, the seq
+  of the last command applied, status bits);
+- publishes ``/diagnostics`` at 1 Hz and logs each fault once, when it appears and clears.
+
+The physics and the publishing run in a dedicated real-time thread on absolute deadlines
+(:class:`~h4_control.realtime.rt_loop.RtLoop`). That thread also reads the command topic
+itself, once per cycle and without waiting (:mod:`h4_control.ros.nodes.polled`), like an I/O
+board's input register; the executor thread only serves parameters and the slow timers. The
+plant's numba
+kernels are compiled (first start of an install) or loaded from their cache before that
+thread starts (logged as ``kernels ready in X s``), so that no cycle compiles.
+"""
+
+from __future__ import annotations
+
+import collections
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+
+from h4_control.model.robot_params import PlantFactors, default_robot_file, load_robot
+from h4_control.plant.drive_model import DriveConfig, DriveModel, DriveStatus
+from h4_control.realtime.lockstep import Pacer, RateMeter
+from h4_control.realtime.rt_loop import CycleSplit
+from h4_control.ros import names, wire
+from h4_control.ros.nodes.parameters import ParamSpec, declare
+from h4_control.ros.nodes.polled import REGISTER_QOS, PolledGroup, SampleWaiter, take_latest
+from h4_control.ros.nodes.realtime import clock_parameters, rt_parameters, start_rt_loop
+from h4_control.ros.nodes.runner import rt_publish, run_node
+from h4_control.ros.wire import Command
+from h4_interfaces.msg import DriveCommand, EncoderCounts
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+
+SPLIT_PARTS = ('take', 'decode', 'physics', 'encode', 'publish')
+"""The parts of one cycle whose mean cost ``/diagnostics`` reports (``cycle split (us)``;
+physics includes applying the command)."""
+_TAKE, _DECODE, _PHYSICS, _ENCODE, _PUBLISH = range(len(SPLIT_PARTS))
+
+_DEFAULTS = DriveConfig()
+_FACTORS = PlantFactors()
+
+PARAMETERS = (
+    ParamSpec('robot_file', '', 'robot design YAML (empty = the installed config/h4.yaml)',
+              read_only=True),
+    ParamSpec('rate', 1000.0, 'encoder sample and physics rate (Hz)', 100.0, 5000.0,
+              read_only=True),
+    ParamSpec('substep_rate', _DEFAULTS.substep_rate, 'internal integration rate (Hz)',
+              10_000.0, 100_000.0, read_only=True),
+    ParamSpec('watchdog_timeout', _DEFAULTS.watchdog_timeout,
+              'longest silence between commands while enabled before torque off (s)',
+              0.002, 1.0, read_only=True),
+    ParamSpec('initial_pose', tuple(_DEFAULTS.initial_pose),
+              'pose x, y, z (m), theta (rad) the robot starts from, at rest', read_only=True),
+    ParamSpec('nacelle_mass_factor', _FACTORS.nacelle_mass,
+              'true / nominal nacelle mass (dimensionless)', 0.5, 2.0, read_only=True),
+    ParamSpec('arm_inertia_factor', _FACTORS.arm_inertia,
+              'true / nominal arm inertia (dimensionless)', 0.5, 2.0, read_only=True),
+    ParamSpec('extra_viscous_friction', _FACTORS.extra_viscous,
+              'viscous friction the nominal model lacks, per joint (N m s/rad)', 0.0, 1.0,
+              read_only=True),
+    ParamSpec('extra_coulomb_friction', _FACTORS.extra_coulomb,
+              'Coulomb friction the nominal model lacks, per joint (N m)', 0.0, 5.0,
+              read_only=True),
+    ParamSpec('brake', True, 'holding brakes engaged while the torque is off (false: it falls)',
+              read_only=True),
+    *rt_parameters('physics', priority=60, cpu=0, phase=0.0, spin=50e-6),
+    *clock_parameters(),
+    ParamSpec('real_time_factor', 1.0,
+              'lockstep: simulated seconds per wall second the drive paces itself to'
+              ' (0 = as fast as the controller answers)', 0.0, 1000.0, read_only=True),
+)
+REPUBLISH_PERIOD = 0.1
+"""Lockstep: while waiting for an answer, sample k is published again this often (s)."""
+
+
+@dataclass
+class _Lockstep:
+    """The lockstep clock's state (real-time thread only).
+
+    Attributes:
+        dt: simulated time per step (s); dt_ns the same in ns.
+        timeout: wall-clock silence before the watchdog trips while enabled (s).
+        pacer: holds the steps to the real-time factor; None = as fast as possible.
+        k: index of the sample last published (simulated time k * dt).
+        answer: the command answering sample k, once it arrived; held: the one that
+            answered sample k - 1 (applied during step k -> k + 1).
+    """
+
+    dt: float
+    dt_ns: int
+    timeout: float
+    pacer: Pacer | None
+    k: int = 0
+    answer: Command | None = None
+    answer_received_ns: int = 0
+    held: Command | None = None
+    held_received_ns: int = 0
+    published_at: float = 0.0
+    republished_at: float = 0.0
+
+
+_FAULT_TEXT = {
+    DriveStatus.WATCHDOG: 'command watchdog: no command within the timeout, torque off',
+    DriveStatus.OVERTRAVEL: 'over-travel: a joint left its configured range, torque off',
+    DriveStatus.OVERSPEED: 'overspeed: a joint exceeds 2.4 rev/s, torque folded back',
+    DriveStatus.BAD_COMMAND: 'bad command: NaN, infinite or out-of-range voltage, applied as 0',
+}
+
+
+def _never_called(_msg: object) -> None:
+    """Callback of the polled command subscription (the real-time thread takes instead)."""
+
+
+def fault_lines(status: int) -> list[str]:
+    """Human-readable lines for the fault bits set in ``status``."""
+    return [text for bit, text in _FAULT_TEXT.items() if status & bit]
+
+
+class Drive(Node):
+    """The simulated drive: command in, physics in a real-time thread, encoder counts out."""
+
+    def __init__(self) -> None:
+        super().__init__(names.DRIVE_NODE, namespace=names.NAMESPACE)
+        p = declare(self, PARAMETERS)
+        robot = load_robot(p['robot_file'] or default_robot_file())
+        factors = PlantFactors(
+            nacelle_mass=p['nacelle_mass_factor'],
+            arm_inertia=p['arm_inertia_factor'],
+            extra_viscous=p['extra_viscous_friction'],
+            extra_coulomb=p['extra_coulomb_friction'],
+        )
+        config = DriveConfig(
+            substep_rate=p['substep_rate'],
+            watchdog_timeout=p['watchdog_timeout'],
+            initial_pose=tuple(p['initial_pose']),
+            brake=p['brake'],
+        )
+        self._model = DriveModel(robot, factors, config)
+        self._events: collections.deque[tuple[int, int]] = collections.deque(maxlen=64)
+        # ROS time (system clock) minus CLOCK_MONOTONIC, to stamp samples at their deadline.
+        self._rt_clock_offset_ns = self.get_clock().now().nanoseconds - time.monotonic_ns()
+        self._rt_status = 0
+        self._rt_prev_deadline = 0
+        self._rt_t0_ns = 0
+        self._rt_paused_ns = 0  # drive time lost to stalls of this thread
+
+        # Writer history of 1 s: a reader that falls behind (a recorder, a test, a panel) loses
+        # nothing until it is a second late; the loop never waits on it (keep-last).
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        self._pub = self.create_publisher(EncoderCounts, '~/encoders', qos)
+        self._command_sub = self.create_subscription(
+            DriveCommand, '~/command', _never_called, REGISTER_QOS, callback_group=PolledGroup(),
+            raw=True,
+        )
+        slow = MutuallyExclusiveCallbackGroup()
+        self._diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, 10)
+        self.create_timer(1.0, self._diagnostics_cb, callback_group=slow)
+        self.create_timer(0.05, self._events_cb, callback_group=slow)
+
+        self._rt_received_ns = 0
+        self._split = CycleSplit(SPLIT_PARTS)
+        self._rt_period_ns = round(1e9 / p['rate'])
+        self._rt_max_step_ns = 2 * self._rt_period_ns
+        self._alerts: collections.deque[str] = collections.deque(maxlen=64)
+        self.clock = p['clock']
+        self._rate_meter = RateMeter()
+        # Compile (first start) or load the plant's kernels now, never in a cycle.
+        seconds, compiled = self._model.warm_up()
+        self.get_logger().info(
+            f'kernels ready in {seconds:.3f} s ({"compiled" if compiled else "cached"})')
+        if self.clock == 'lockstep':
+            factor = p['real_time_factor']
+            self._ls = _Lockstep(dt=self._rt_period_ns * 1e-9, dt_ns=self._rt_period_ns,
+                                 timeout=p['lockstep_timeout'],
+                                 pacer=Pacer(factor) if factor > 0.0 else None)
+            self._clock_pub = self.create_publisher(Clock, names.CLOCK, 10)
+            self._clock_msg = Clock()
+            self._command_waiter = SampleWaiter(self._command_sub, self.context)
+            self._lockstep_publish()  # sample 0, the initial state at simulated time 0
+            self._loop = start_rt_loop(self, self._lockstep_cycle, 0.05, p,
+                                       trigger=self._lockstep_ready)
+            pace = f'real-time factor {factor:g}' if factor > 0.0 else 'as fast as possible'
+            self.get_logger().info(
+                f'clock lockstep: this drive owns time ({names.CLOCK}); one step of'
+                f' {self._ls.dt * 1e3:g} ms per answered sample, {pace}; watchdog after'
+                f' {self._ls.timeout:g} s of wall-clock silence')
+        else:
+            self._loop = start_rt_loop(self, self._cycle, 1.0 / p['rate'], p)
+        self.get_logger().info(
+            f'simulating the H4 at {p["rate"]:g} Hz ({config.substep_rate:g} Hz substeps),'
+            f' watchdog {config.watchdog_timeout * 1e3:g} ms, true plant {factors}'
+        )
+
+    # --- executor thread ---------------------------------------------------------------------
+    def _events_cb(self) -> None:
+        while self._alerts:
+            self.get_logger().error(self._alerts.popleft())
+        while self._events:
+            old, new = self._events.popleft()
+            for line in fault_lines(new & ~old):
+                self.get_logger().error(line)
+            for line in fault_lines(old & ~new):
+                self.get_logger().info(f'cleared: {line}')
+            if (new ^ old) & DriveStatus.ENABLED:
+                on = bool(new & DriveStatus.ENABLED)
+                self.get_logger().info('torque on' if on else 'torque off')
+
+    def _diagnostics_cb(self) -> None:
+        status = self._rt_status  # written by the loop each cycle; an int read is atomic
+        stats = self._loop.stats()
+        faults = fault_lines(status)
+        level = DiagnosticStatus.ERROR if status & ~(DriveStatus.ENABLED | DriveStatus.OVERSPEED) \
+            else DiagnosticStatus.WARN if faults else DiagnosticStatus.OK
+        values = {
+            'status bits': str(status),
+            'torque on': str(bool(status & DriveStatus.ENABLED)),
+            'cycles': str(stats.cycles),
+            'overruns': str(stats.overruns),
+            'lateness p99 (s)': f'{stats.lateness_p99:.6f}',
+            'compute p99 (s)': f'{stats.compute_p99:.6f}',
+            'cycle split (us)': self._split.text(),
+            'clock': self.clock,
+            'real-time factor': f'{self._rate_meter.update(self._model.t):.3f}',
+        }
+        diag = DiagnosticStatus(
+            level=level,
+            name=f'{self.get_namespace().rstrip("/")}/{self.get_name()}',
+            message='; '.join(faults) or ('torque on' if status & DriveStatus.ENABLED
+                                          else 'torque off'),
+            hardware_id='h4 simulated drive',
+            values=[KeyValue(key=k, value=v) for k, v in values.items()],
+        )
+        array = DiagnosticArray(status=[diag])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(array)
+
+    # --- real-time thread: realtime clock ----------------------------------------------------
+    def _cycle(self, cycle: int, deadline_ns: int) -> None:
+        # The model advances by the real time since the previous cycle, up to two periods:
+        # when this thread itself stalls (the simulator, not the robot, is late), the
+        # simulated robot pauses for the excess rather than integrate the whole gap under a
+        # command the controller may have replaced meanwhile. Drive time is CLOCK_MONOTONIC
+        # since one period before the first deadline, minus those pauses; the watchdog counts
+        # from each command's arrival on it, so it measures the controller's real silence.
+        #
+        # Like a synchronous I/O board, the drive samples the encoders at the deadline and then
+        # latches the newest command for the next period: a command computed from sample k
+        # acts over [t_(k+1), t_(k+2)] and shows in sample k + 2, the graph's one-sample delay
+        # (h4_control.simulation does the same offline).
+        gap_ns = deadline_ns - (self._rt_prev_deadline or deadline_ns - self._rt_period_ns)
+        if not self._rt_t0_ns:
+            self._rt_t0_ns = deadline_ns - gap_ns
+        self._rt_prev_deadline = deadline_ns
+        step_ns = min(gap_ns, self._rt_max_step_ns)
+        self._rt_paused_ns += gap_ns - step_ns
+        split = self._split
+        split.begin()
+        status = self._model.tick(step_ns * 1e-9)  # under the held command; allocates nothing
+        split.lap(_PHYSICS)
+        published = self._publish_sample(deadline_ns + self._rt_clock_offset_ns, cycle, status)
+        split.lap(_PUBLISH)
+        taken = take_latest(self._command_sub)  # the I/O board's input register
+        split.lap(_TAKE)
+        if taken is not None:
+            data, received_ns = taken
+            c = wire.decode_drive_command(data)
+            split.lap(_DECODE)
+            origin = self._rt_clock_offset_ns + self._rt_t0_ns + self._rt_paused_ns
+            self._model.command(c.voltage, c.enable, c.seq,
+                                max(received_ns - origin, 0) * 1e-9)
+            self._rt_received_ns = received_ns
+        split.end_cycle()
+        if published:
+            self._note_status(status)
+
+    def _publish_sample(self, stamp_ns: int, seq: int, status: int) -> bool:
+        """Encode and publish the encoder sample of the model's current state."""
+        model = self._model
+        data = wire.encode_encoder_counts(stamp_ns, seq, model.counts_out, model.command_seq,
+                                          self._rt_received_ns, status)
+        self._split.lap(_ENCODE)
+        return rt_publish(self, self._pub, data)
+
+    def _note_status(self, status: int) -> None:
+        if status != self._rt_status:
+            self._events.append((self._rt_status, status))
+            self._rt_status = status
+
+    # --- real-time thread: lockstep clock -----------------------------------------------------
+    def _lockstep_ready(self, timeout: float) -> bool:
+        """Wait until the command answering sample k is here and its wall time has come.
+
+        Meanwhile sample k is published again every ``REPUBLISH_PERIOD`` (a controller that
+        joins late hears it), and, while the torque is on, the watchdog trips after
+        ``lockstep_timeout`` of wall-clock silence.
+        """
+        ls = self._ls
+        end = time.monotonic() + timeout
+        while ls.answer is None:
+            taken = take_latest(self._command_sub)
+            if taken is not None:
+                c = wire.decode_drive_command(taken[0])
+                if c.seq >= ls.k:  # the answer to sample k (an older command is stale)
+                    ls.answer = c
+                    ls.answer_received_ns = taken[1]
+                    break
+            now = time.monotonic()
+            silent = now - ls.published_at
+            if self._model.torque_on and silent > ls.timeout:
+                self._model.trip_watchdog()
+                self._alerts.append(
+                    f'watchdog: no command answered sample {ls.k} within {ls.timeout:g} s of'
+                    ' wall-clock time (lockstep): torque off')
+                self._lockstep_publish()
+                continue
+            if now - ls.republished_at > REPUBLISH_PERIOD:
+                self._lockstep_publish(again=True)
+            if now >= end:
+                return False
+            self._command_waiter.wait(min(end - now, REPUBLISH_PERIOD))
+        if ls.pacer is not None:
+            ls.pacer.wait((ls.k + 1) * ls.dt)
+        return True
+
+    def _lockstep_cycle(self, _cycle: int, _wake_ns: int) -> None:
+        """Integrate step k -> k + 1 under the answer to k - 1; publish sample k + 1."""
+        ls = self._ls
+        split = self._split
+        split.begin()
+        held = ls.held
+        if held is not None:
+            self._model.command(held.voltage, held.enable, held.seq)
+            self._rt_received_ns = ls.held_received_ns
+        split.lap(_DECODE)
+        status = self._model.tick(ls.dt)
+        split.lap(_PHYSICS)
+        ls.held, ls.held_received_ns = ls.answer, ls.answer_received_ns
+        ls.answer = None
+        ls.k += 1
+        self._lockstep_publish()
+        split.lap(_PUBLISH)
+        split.end_cycle()
+        self._note_status(status)
+
+    def _lockstep_publish(self, again: bool = False) -> None:
+        """Publish ``/clock`` and sample k (stamped with the simulated time k * dt)."""
+        ls = self._ls
+        stamp_ns = ls.k * ls.dt_ns
+        self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(stamp_ns, 1_000_000_000)
+        self._clock_pub.publish(self._clock_msg)
+        self._publish_sample(stamp_ns, ls.k, int(self._model.status))
+        now = time.monotonic()
+        ls.republished_at = now
+        if not again:
+            ls.published_at = now
+
+    def close(self) -> None:
+        """Stop the real-time thread (called by the runner before the node is destroyed)."""
+        self._loop.stop()
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``ros2 run h4_control drive``."""
+    return run_node(Drive, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

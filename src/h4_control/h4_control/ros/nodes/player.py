@@ -1,0 +1,356 @@
+"""The ``player`` node (``h4 play``): publishes a bag's messages again, on the bag's timing.
+
+``ros2 run h4_control player BAG [options]`` and ``h4 play BAG [options]`` start
+``/h4/player``, in the manner of ``ros2 bag play``: every topic of the bag (or ``--topics``)
+gets a publisher of the recorded type, with the recorded reliability and durability
+(:func:`~h4_control.analysis.playback.playback_qos`), and each message is published as it was
+recorded (the CDR bytes, untouched, stamps included) when its time comes: a message logged
+``t`` after the start is published ``t / rate`` after playback began.
+
+Options: ``--rate R`` (speed factor), ``--loop``, ``--topics T ...``, ``--start-offset S`` (s),
+``--delay S`` (s before playing, each loop), ``--clock [HZ]`` (publish ``/clock``,
+rosgraph_msgs/Clock, from the bag time at HZ, default 40 Hz, so that nodes with
+``use_sim_time`` follow the bag), ``--wait-for-subscribers`` (start once every topic has a
+subscriber). ROS arguments go after ``--ros-args``.
+
+A dedicated thread publishes (the executor only serves parameters): it sleeps until each
+message is due, publishes, and records how late it was. At the end (or on Ctrl-C, which stops
+it cleanly with status 0) it waits for reliable subscribers to acknowledge, and prints what it
+played and the timing error: p50, p99 and max of publish time minus due time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import queue
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+
+from h4_control.analysis.playback import (
+    PlayOptions,
+    Timeline,
+    TimingStats,
+    bag_batches,
+    check_options,
+    playback_qos,
+)
+from h4_control.errors import AnalysisError
+from h4_control.ros import names
+from h4_control.ros.nodes.runner import run_node
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from rclpy.publisher import Publisher
+
+    from h4_control.recording.bagdir import BagDirectory
+
+_Batch = list[tuple[str, int, bytes]]  # (topic, log time ns, CDR bytes), in log-time order
+PLAYER_NODE = 'player'
+PROG = 'h4 play'
+DEFAULT_CLOCK_RATE = 40.0  # Hz, as ros2 bag play --clock
+_SLEEP_SLICE = 0.05  # s, longest sleep between two checks of the stop flag
+_ACK_TIMEOUT = 5.0  # s, wait for reliable subscribers at the end
+_READ_AHEAD_BATCHES = 200  # lists (about a chunk each) read ahead of the publishing thread
+_PREFILL_BATCHES = 20  # lists read before the clock starts (or the whole bag, if fewer)
+_PREFILL_TIMEOUT = 2.0  # s
+_SWITCH_INTERVAL = 0.0005  # s, GIL switch interval: the publisher waits at most this long
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser of ``h4 play`` (and ``ros2 run h4_control player``)."""
+    parser = argparse.ArgumentParser(
+        prog=PROG,
+        description='Publish the messages of a bag again with their recorded timing, like '
+                    '`ros2 bag play`. Ctrl-C stops.')
+    parser.add_argument('bag', type=Path, help='bag directory (with metadata.yaml)')
+    parser.add_argument('-r', '--rate', type=float, default=1.0, metavar='R',
+                        help='speed factor (default 1.0: as recorded; 2.0: twice as fast)')
+    parser.add_argument('-l', '--loop', action='store_true',
+                        help='play again from the start at the end, until stopped')
+    parser.add_argument('--topics', nargs='+', default=[], metavar='TOPIC',
+                        help='play only these topics (default: every topic of the bag)')
+    parser.add_argument('--start-offset', type=float, default=0.0, metavar='S',
+                        help='start this many seconds into the bag (s, default 0)')
+    parser.add_argument('-d', '--delay', type=float, default=0.0, metavar='S',
+                        help='wait this long before playing, each loop (s, default 0)')
+    parser.add_argument('--clock', type=float, nargs='?', const=DEFAULT_CLOCK_RATE,
+                        default=0.0, metavar='HZ',
+                        help='publish /clock from the bag time at HZ (Hz, default '
+                             f'{DEFAULT_CLOCK_RATE:g} when given without a value)')
+    parser.add_argument('--wait-for-subscribers', action='store_true',
+                        help='start once every topic played has at least one subscriber')
+    return parser
+
+
+def _msg_class(msgtype: str) -> type:
+    package, kind, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{package}.{kind}'), name)
+
+
+def _fine_timer_slack() -> None:
+    """Let this thread's sleeps end within 1 µs of their time (Linux default: 50 µs)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).prctl(29, 1000, 0, 0, 0)  # PR_SET_TIMERSLACK, ns
+    except (OSError, AttributeError):
+        pass
+
+
+def _ns_text(seconds: float) -> str:
+    if seconds >= 1e-3:
+        return f'{seconds * 1e3:.2f} ms'
+    return f'{seconds * 1e6:.0f} µs'
+
+
+class Player(Node):
+    """Publishes the bag's messages from a thread of its own.
+
+    Args:
+        bag: the opened bag.
+        options: how to play it (checked with :func:`~.playback.check_options`).
+        topics: the topics to play.
+    """
+
+    def __init__(self, bag: BagDirectory, options: PlayOptions, topics: Sequence[str]) -> None:
+        super().__init__(PLAYER_NODE, namespace=names.NAMESPACE)
+        self._bag = bag
+        self._options = options
+        self._topic_pubs: dict[str, Publisher] = {}
+        offered = {t.name: t for t in bag.info.topics}
+        for topic in topics:
+            info = offered[topic]
+            try:
+                msg_class = _msg_class(info.type)
+            except (ImportError, AttributeError, ValueError) as err:
+                self.get_logger().warning(f'not playing {topic}: no Python type support '
+                                          f'for {info.type} ({err})')
+                continue
+            q = playback_qos(info.offered_qos_profiles)
+            qos = QoSProfile(
+                history=HistoryPolicy.KEEP_LAST, depth=q.depth,
+                reliability=(ReliabilityPolicy.RELIABLE if q.reliable
+                             else ReliabilityPolicy.BEST_EFFORT),
+                durability=(DurabilityPolicy.TRANSIENT_LOCAL if q.transient_local
+                            else DurabilityPolicy.VOLATILE))
+            self._topic_pubs[topic] = self.create_publisher(msg_class, topic, qos)
+        self._clock_pub = None
+        if options.clock > 0.0:
+            self._clock_pub = self.create_publisher(
+                Clock, '/clock', QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+        self._stats = TimingStats()
+        self._stop = threading.Event()
+        self._played = 0
+        self._started = 0.0
+        self._ended = 0.0
+        self._finished = False
+        self._error: str | None = None
+        self._timeline: Timeline | None = None
+        self.get_logger().info(
+            f'playing {bag.path} ({len(self._topic_pubs)} topics, rate {options.rate:g}'
+            + (f', from {options.start_offset:g} s' if options.start_offset else '')
+            + (', looping' if options.loop else '')
+            + (f', /clock at {options.clock:g} Hz' if self._clock_pub else '') + ')')
+        self._thread = threading.Thread(target=self._run, name='h4-player', daemon=True)
+        self._clock_thread = None
+        if self._clock_pub is not None:
+            self._clock_thread = threading.Thread(target=self._clock_run,
+                                                  name='h4-player-clock', daemon=True)
+        self._thread.start()
+        if self._clock_thread is not None:
+            self._clock_thread.start()
+
+    # --- playback thread -------------------------------------------------------------
+    def _sleep_until(self, wall_ns: int) -> bool:
+        """Sleep until ``wall_ns`` (monotonic); False if asked to stop meanwhile."""
+        while True:
+            wait = wall_ns - time.monotonic_ns()
+            if wait <= 0:
+                return not self._stop.is_set()
+            if self._stop.wait(min(wait * 1e-9, _SLEEP_SLICE)):
+                return False
+
+    def _wait_for_subscribers(self) -> bool:
+        while not self._stop.is_set():
+            if all(p.get_subscription_count() > 0 for p in self._topic_pubs.values()):
+                return True
+            self._stop.wait(0.05)
+        return False
+
+    def _run(self) -> None:
+        _fine_timer_slack()
+        try:
+            if self._options.wait_for_subscribers and not self._wait_for_subscribers():
+                return
+            bag_0 = self._bag.info.starting_time + round(self._options.start_offset * 1e9)
+            while not self._stop.is_set():
+                if not self._play_once(bag_0):
+                    return
+                if not self._options.loop:
+                    break
+            self._finished = True
+            self._ended = time.monotonic()
+            for pub in self._topic_pubs.values():
+                pub.wait_for_all_acked(Duration(seconds=_ACK_TIMEOUT))
+        except Exception as err:  # the context went down under us, a bad file: say so
+            if self.context.ok():
+                self._error = f'{type(err).__name__}: {err}'
+        finally:
+            self.context.try_shutdown()  # ends the executor: the process exits
+
+    def _read_ahead(self, bag_0: int, out: queue.Queue[_Batch | None]) -> None:
+        """Read the bag into ``out``, in lists, ahead of the publishing thread (then None)."""
+        try:
+            for batch in bag_batches(self._bag, list(self._topic_pubs), bag_0):
+                while not self._stop.is_set():
+                    try:
+                        out.put(batch, timeout=_SLEEP_SLICE)
+                        break
+                    except queue.Full:
+                        continue
+                if self._stop.is_set():
+                    return
+        except Exception as err:
+            self._error = f'reading {self._bag.path}: {type(err).__name__}: {err}'
+        finally:
+            while not self._stop.is_set():
+                try:
+                    out.put(None, timeout=_SLEEP_SLICE)
+                    break
+                except queue.Full:
+                    continue
+
+    def _next(self, ahead: queue.Queue[_Batch | None]) -> _Batch | None:
+        """The next list of messages read ahead; None at the end of the bag or when stopping."""
+        while not self._stop.is_set():
+            try:
+                return ahead.get(timeout=_SLEEP_SLICE)
+            except queue.Empty:
+                continue
+        return None
+
+    def _play_once(self, bag_0: int) -> bool:
+        """Play the bag once: read ahead, wait for the first messages, then publish on time."""
+        publishers = self._topic_pubs
+        stats = self._stats
+        clock = time.monotonic_ns
+        ahead: queue.Queue[_Batch | None] = queue.Queue(_READ_AHEAD_BATCHES)
+        reader = threading.Thread(target=self._read_ahead, args=(bag_0, ahead),
+                                  name='h4-player-read', daemon=True)
+        reader.start()
+        try:
+            batch = self._next(ahead)  # the clock starts once something is ready
+            filled = time.monotonic() + _PREFILL_TIMEOUT
+            while (ahead.qsize() < _PREFILL_BATCHES and reader.is_alive()
+                   and time.monotonic() < filled and not self._stop.is_set()):
+                time.sleep(0.005)
+            start = clock() + round(self._options.delay * 1e9)
+            timeline = self._timeline = Timeline(start, bag_0, self._options.rate)
+            if batch is None or not self._sleep_until(start):
+                return self._error is None and not self._stop.is_set()
+            if not self._started:
+                self._started = time.monotonic()
+            wall_0, rate = timeline.wall_0, timeline.rate
+            while batch is not None:
+                for topic, log_ns, data in batch:
+                    due = wall_0 + round((log_ns - bag_0) / rate)  # Timeline.due, inlined
+                    if due > clock() and not self._sleep_until(due):
+                        return False
+                    now = clock()
+                    publishers[topic].publish(data)
+                    stats.add(now - due)
+                    self._played += 1
+                batch = self._next(ahead)
+            return self._error is None and not self._stop.is_set()
+        finally:
+            if reader.is_alive() and not self._stop.is_set():
+                reader.join()
+
+    def _clock_run(self) -> None:
+        period = 1.0 / self._options.clock
+        msg = Clock()
+        bag_0 = self._bag.info.starting_time + round(self._options.start_offset * 1e9)
+        end = self._bag.info.end_time  # the clock stops at the last message
+        try:
+            while not self._stop.is_set():
+                timeline = self._timeline
+                ns = min(timeline.bag_time(time.monotonic_ns()), end) if timeline else bag_0
+                msg.clock.sec, msg.clock.nanosec = divmod(ns, 1_000_000_000)
+                assert self._clock_pub is not None
+                self._clock_pub.publish(msg)
+                self._stop.wait(period)
+        except Exception:  # the context went down: stop quietly
+            return
+
+    # --- stopping --------------------------------------------------------------------
+    def close(self) -> None:
+        """Stop playing (called by the runner), then print what was played."""
+        self._stop.set()
+        self._thread.join(timeout=_ACK_TIMEOUT + 2.0)
+        if self._clock_thread is not None:
+            self._clock_thread.join(timeout=2.0)
+        t = self._stats.summary()
+        ended = self._ended or time.monotonic()
+        elapsed = ended - self._started if self._started else 0.0
+        how = 'played' if self._finished else 'stopped after'
+        print(f'{PROG}: {how} {self._played} messages of {len(self._topic_pubs)} topics '
+              f'in {elapsed:.2f} s (rate {self._options.rate:g}); timing error (publish minus '
+              f'due): p50 {_ns_text(t.p50)}, p99 {_ns_text(t.p99)}, max {_ns_text(t.max)}; '
+              f'{100.0 * t.late / max(t.count, 1):.2f} % more than 1 ms late',
+              flush=True)
+        if self._error:
+            print(f'{PROG}: error: {self._error}', file=sys.stderr, flush=True)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``ros2 run h4_control player`` and ``h4 play``; returns the exit status.
+
+    Args:
+        args: the arguments after the program name (default ``sys.argv[1:]``), ROS
+            arguments (``--ros-args ...``) included.
+    """
+    from rclpy.utilities import remove_ros_args
+
+    argv = list(sys.argv[1:] if args is None else args)
+    mine = remove_ros_args(['player', *argv])[1:]
+    try:
+        parsed = build_parser().parse_args(mine)
+    except SystemExit as exc:  # -h (0) or bad usage (2)
+        return int(exc.code or 0)
+
+    from h4_control.recording.bagdir import open_bag, require_messages
+
+    options = PlayOptions(rate=parsed.rate, loop=parsed.loop, topics=tuple(parsed.topics),
+                          start_offset=parsed.start_offset, delay=parsed.delay,
+                          clock=parsed.clock, wait_for_subscribers=parsed.wait_for_subscribers)
+    try:
+        bag = open_bag(parsed.bag)
+        require_messages(bag)
+        if bag.info.storage_identifier != 'mcap':
+            msg = f'{bag.path} uses {bag.info.storage_identifier} storage: h4 play plays MCAP'
+            raise AnalysisError(msg)
+        topics = check_options(options, bag)
+    except AnalysisError as err:
+        print(f'{PROG}: error: {err}', file=sys.stderr)
+        return 1
+
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    sys.setswitchinterval(_SWITCH_INTERVAL)  # the reader thread yields the GIL promptly
+    ros_argv = ['player', *argv[argv.index('--ros-args'):]] if '--ros-args' in argv \
+        else ['player']
+    return run_node(lambda: Player(bag, options, topics), ros_argv)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,169 @@
+"""CDR codecs of the three 1 kHz messages, for the real-time threads.
+
+The loops of the drive and the controller trade ``DriveCommand``, ``EncoderCounts`` and
+``ControllerState`` every millisecond. Converting them between rclpy message objects and the
+wire format costs an order of magnitude more in Python than packing and unpacking the few
+fixed-size fields with :mod:`struct` (``test/benchmarks/bench_graph.py`` prints each node's
+split of a cycle, encoding included). These codecs write and read exactly what rclpy's
+serializer does (XCDR1, little endian: a 4-byte encapsulation header, then each field aligned
+to its size relative to the end of the header, the whole padded to a multiple of 4);
+``test_wire.py`` checks them against ``rclpy.serialization`` field by field. Publishers take
+the bytes as they are (``Publisher.publish(bytes)``), subscriptions give them with
+``raw=True``.
+
+Layouts (offsets after the header; Time = int32 sec, uint32 nanosec):
+
+- ``DriveCommand``: stamp 0, seq u64 8, voltage 4 x f64 16, enable bool 48; 56 bytes.
+- ``EncoderCounts``: stamp 0, seq u64 8, counts 4 x i64 16, command_seq u64 48,
+  command_received 56, status u8 64; 72 bytes.
+- ``ControllerState``: stamp 0, cycle u64 8, mode u8 16, then from 24 the seven f64[4]
+  arrays q, q_desired, qd, qd_desired, x, x_desired, voltage, then lateness and compute_time
+  (f64); 268 bytes. The 28 doubles are contiguous, so :func:`encode_controller_state_block`
+  copies them from a (7, 4) float64 array's memory in one piece.
+"""
+
+from __future__ import annotations
+
+import struct
+from typing import NamedTuple
+
+import numpy as np
+
+HEADER = b'\x00\x01\x00\x00'  # CDR, little endian
+_NS = 1_000_000_000
+
+_DRIVE_COMMAND = struct.Struct('<4siIQ4d?3x')
+_ENCODER_COUNTS = struct.Struct('<4siIQ4qQiIB3x')
+_CONTROLLER_STATE = struct.Struct('<4siIQB7x28d2d')
+_STATE_HEAD = struct.Struct('<4siIQB7x')  # up to the seven arrays
+_STATE_TAIL = struct.Struct('<2d')  # lateness, compute_time
+_F8 = np.dtype('<f8')
+DRIVE_COMMAND_SIZE = _DRIVE_COMMAND.size
+ENCODER_COUNTS_SIZE = _ENCODER_COUNTS.size
+CONTROLLER_STATE_SIZE = _CONTROLLER_STATE.size
+
+
+class EncoderSample(NamedTuple):
+    """The fields of an ``EncoderCounts`` message the controller uses."""
+
+    stamp_ns: int  # the drive's sample time (ns, system clock)
+    seq: int
+    counts: tuple[int, int, int, int]  # 654000 per revolution
+    command_seq: int  # seq of the last DriveCommand applied
+    status: int  # STATUS_* bits
+
+
+class Command(NamedTuple):
+    """The fields of a ``DriveCommand`` message."""
+
+    stamp_ns: int  # ns, system clock
+    seq: int
+    voltage: tuple[float, float, float, float]  # V
+    enable: bool
+
+
+def _time(stamp_ns: int) -> tuple[int, int]:
+    sec, nanosec = divmod(stamp_ns, _NS)
+    return sec, nanosec
+
+
+def encode_drive_command(stamp_ns: int, seq: int, voltage: object, enable: bool) -> bytes:
+    """Serialize a ``DriveCommand``.
+
+    Args:
+        stamp_ns: stamp (ns, system clock).
+        seq: command counter.
+        voltage: 4 amplifier inputs (V).
+        enable: amplifiers on.
+    """
+    v0, v1, v2, v3 = voltage  # type: ignore[misc]
+    return _DRIVE_COMMAND.pack(HEADER, *_time(stamp_ns), seq, v0, v1, v2, v3, enable)
+
+
+def decode_drive_command(data: bytes) -> Command:
+    """Deserialize a ``DriveCommand`` (ValueError for a buffer of another size)."""
+    if len(data) != DRIVE_COMMAND_SIZE:
+        msg = f'DriveCommand is {DRIVE_COMMAND_SIZE} bytes, got {len(data)}'
+        raise ValueError(msg)
+    _, sec, nanosec, seq, v0, v1, v2, v3, enable = _DRIVE_COMMAND.unpack(data)
+    return Command(sec * _NS + nanosec, seq, (v0, v1, v2, v3), enable)
+
+
+def encode_encoder_counts(
+    stamp_ns: int, seq: int, counts: object, command_seq: int, received_ns: int, status: int
+) -> bytes:
+    """Serialize an ``EncoderCounts``.
+
+    Args:
+        stamp_ns: sample time (ns, system clock).
+        seq: sample counter.
+        counts: 4 encoder counts (654000 per revolution).
+        command_seq: seq of the last command applied.
+        received_ns: when that command was received (ns, system clock).
+        status: STATUS_* bits.
+    """
+    c0, c1, c2, c3 = counts  # type: ignore[misc]
+    return _ENCODER_COUNTS.pack(HEADER, *_time(stamp_ns), seq, int(c0), int(c1), int(c2),
+                                int(c3), command_seq, *_time(received_ns), status)
+
+
+def decode_encoder_counts(data: bytes) -> EncoderSample:
+    """Deserialize an ``EncoderCounts`` (ValueError for a buffer of another size)."""
+    if len(data) != ENCODER_COUNTS_SIZE:
+        msg = f'EncoderCounts is {ENCODER_COUNTS_SIZE} bytes, got {len(data)}'
+        raise ValueError(msg)
+    (_, sec, nanosec, seq, c0, c1, c2, c3, command_seq, _rs, _rn,
+     status) = _ENCODER_COUNTS.unpack(data)
+    return EncoderSample(sec * _NS + nanosec, seq, (c0, c1, c2, c3), command_seq, status)
+
+
+def encode_controller_state(
+    stamp_ns: int, cycle: int, mode: int, arrays: tuple[object, ...], lateness: float,
+    compute_time: float,
+) -> bytes:
+    """Serialize a ``ControllerState``.
+
+    Args:
+        stamp_ns: stamp (ns, system clock).
+        cycle: control cycle counter.
+        mode: MODE_* value.
+        arrays: the seven 4-vectors q, q_desired, qd, qd_desired, x, x_desired, voltage
+            (rad, rad/s, m and rad, V).
+        lateness: this cycle's lateness (s).
+        compute_time: this cycle's compute time (s).
+    """
+    values: list[float] = []
+    for a in arrays:
+        values.extend(a)  # type: ignore[call-overload]
+    return _CONTROLLER_STATE.pack(HEADER, *_time(stamp_ns), cycle, mode, *values, lateness,
+                                  compute_time)
+
+
+def encode_controller_state_block(
+    stamp_ns: int, cycle: int, mode: int, block: object, lateness: float, compute_time: float,
+) -> bytes:
+    """Serialize a ``ControllerState`` whose seven arrays are the rows of one (7, 4) array.
+
+    The same bytes as :func:`encode_controller_state` with ``arrays`` the rows of ``block``;
+    the 28 doubles are copied from the array's memory at once (no Python float per value).
+
+    Args:
+        stamp_ns: stamp (ns, system clock).
+        cycle: control cycle counter.
+        mode: MODE_* value.
+        block: (7, 4) little-endian float64 numpy array, rows q, q_desired, qd, qd_desired,
+            x, x_desired, voltage (e.g.
+            :attr:`h4_control.control.controller_core.CoreSnapshot.block`).
+        lateness: this cycle's lateness (s).
+        compute_time: this cycle's compute time (s).
+
+    Raises:
+        ValueError: ``block`` is not 28 little-endian float64 values.
+    """
+    dtype = block.dtype  # type: ignore[attr-defined]
+    if not ((dtype is _F8 or dtype == _F8) and block.size == 28):  # type: ignore[attr-defined]
+        msg = f'the state block must be (7, 4) little-endian float64, got {block!r:.80}'
+        raise ValueError(msg)
+    return b''.join((_STATE_HEAD.pack(HEADER, *_time(stamp_ns), cycle, mode),
+                     block.tobytes(),  # type: ignore[attr-defined]
+                     _STATE_TAIL.pack(lateness, compute_time)))
