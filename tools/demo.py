@@ -38,16 +38,28 @@ from h4_control.ros.nodes.operator import Operator, format_move
 # /diagnostics), the two 1 kHz drive topics included; the demo waits until the recorder has
 # subscribed to each of these before it moves.
 DEMO_TOPICS: tuple[str, ...] = ()
-GRAPH_TOPICS = ('/h4/state', '/h4/drive/command', '/h4/drive/encoders', '/h4/loop_stats',
-                '/joint_states', '/h4/nacelle_pose', '/diagnostics')
+GRAPH_TOPICS = (
+    '/h4/state',
+    '/h4/drive/command',
+    '/h4/drive/encoders',
+    '/h4/loop_stats',
+    '/joint_states',
+    '/h4/nacelle_pose',
+    '/diagnostics',
+)
 
 
 def wait_for_recorder(operator: Operator, timeout: float) -> None:
     """Wait until the recorder subscribes to every topic of GRAPH_TOPICS."""
     deadline = time.monotonic() + timeout
     while True:
-        missing = [t for t in GRAPH_TOPICS if not any(
-            s.node_name == 'recorder' for s in operator.get_subscriptions_info_by_topic(t))]
+        missing = [
+            t
+            for t in GRAPH_TOPICS
+            if not any(
+                s.node_name == 'recorder' for s in operator.get_subscriptions_info_by_topic(t)
+            )
+        ]
         if not missing:
             return
         if time.monotonic() > deadline:
@@ -96,10 +108,14 @@ def main(argv: list[str] | None = None) -> int:
     stamp = time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())
     parser.add_argument('--out', type=Path, default=Path('bags') / f'demo-{stamp}')
     parser.add_argument('--modes', default='feedforward,paper')
-    parser.add_argument('--clock', choices=('realtime', 'lockstep'), default='realtime',
-                        help='realtime: the drive follows the wall clock (shows whether the loop'
-                             ' keeps its deadlines); lockstep: the drive owns time and steps'
-                             ' with the controller (shows the control law alone, repeatably)')
+    parser.add_argument(
+        '--clock',
+        choices=('realtime', 'lockstep'),
+        default='realtime',
+        help='realtime: the drive follows the wall clock (shows whether the loop'
+        ' keeps its deadlines); lockstep: the drive owns time and steps'
+        ' with the controller (shows the control law alone, repeatably)',
+    )
     args = parser.parse_args(argv)
     lease = allocate_domain()
     print(f'demo: ROS_DOMAIN_ID={lease.domain_id}, clock {args.clock}, output in {args.out}')
@@ -108,8 +124,9 @@ def main(argv: list[str] | None = None) -> int:
             try:
                 bag = run_mode(mode, lease.domain_id, args.out, args.clock)
             except OperatorError as err:
-                print(f'demo: {mode}: {err} (node logs: {args.out / "logs" / mode})',
-                      file=sys.stderr)
+                print(
+                    f'demo: {mode}: {err} (node logs: {args.out / "logs" / mode})', file=sys.stderr
+                )
                 return 1
             analysis = analyze(read_bag(bag))
             files = write_report(analysis, bag / 'analysis')

@@ -46,8 +46,10 @@ def table(specs: object) -> str:
         else:
             span = ''
         meaning = s.description.replace('|', '\\|')
-        rows.append(f'| `{s.name}` | `{default!r}` | {span} | {"no" if s.read_only else "yes"} '
-                    f'| {meaning} |')
+        rows.append(
+            f'| `{s.name}` | `{default!r}` | {span} | {"no" if s.read_only else "yes"} '
+            f'| {meaning} |'
+        )
     return '\n'.join(rows) + '\n'
 
 
@@ -57,9 +59,11 @@ def render() -> str:
     from h4_control.ros.nodes.controller import NODE_PARAMETERS, gain_specs
     from h4_control.ros.nodes.drive import PARAMETERS
 
-    return (f'{HEAD}\n## /h4/drive\n\n{table(PARAMETERS)}\n## /h4/controller\n\n'
-            f'{table(NODE_PARAMETERS)}\n### Control law (may change while running)\n\n'
-            f'{table(gain_specs())}{TAIL}')
+    return (
+        f'{HEAD}\n## /h4/drive\n\n{table(PARAMETERS)}\n## /h4/controller\n\n'
+        f'{table(NODE_PARAMETERS)}\n### Control law (may change while running)\n\n'
+        f'{table(gain_specs())}{TAIL}'
+    )
 
 
 def main() -> int:

@@ -21,8 +21,11 @@ ROOT = Path(__file__).resolve().parents[1]
 def main() -> int:
     """Warm the kernels; print where and how long it took."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--source', action='store_true',
-                        help='the source tree (src/) instead of the installed package')
+    parser.add_argument(
+        '--source',
+        action='store_true',
+        help='the source tree (src/) instead of the installed package',
+    )
     args = parser.parse_args()
     if args.source:
         sys.path[:0] = [str(ROOT / 'src' / 'h4_kinematics'), str(ROOT / 'src' / 'h4_control')]
@@ -36,8 +39,10 @@ def main() -> int:
     drive_s, _ = DriveModel(robot).warm_up()
     core_s = ControllerCore(robot).warm_up()
     where = Path(h4_control.__file__).parent
-    print(f'h4 setup: kernels ready in {where} ({time.perf_counter() - t0:.1f} s: plant '
-          f'{drive_s:.1f} s, controller {core_s:.1f} s)')
+    print(
+        f'h4 setup: kernels ready in {where} ({time.perf_counter() - t0:.1f} s: plant '
+        f'{drive_s:.1f} s, controller {core_s:.1f} s)'
+    )
     return 0
 
 

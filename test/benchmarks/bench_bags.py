@@ -64,9 +64,15 @@ from h4_interfaces.msg import ControllerState, EncoderCounts, LoopStats
 from h4_interfaces.srv import GetState, Move
 from harness import Graph
 
-GRAPH_RATES = {'/h4/state': 1000, '/h4/drive/command': 1000, '/h4/drive/encoders': 1000,
-               '/joint_states': 100, '/h4/nacelle_pose': 100, '/h4/loop_stats': 1,
-               '/diagnostics': 1}
+GRAPH_RATES = {
+    '/h4/state': 1000,
+    '/h4/drive/command': 1000,
+    '/h4/drive/encoders': 1000,
+    '/joint_states': 100,
+    '/h4/nacelle_pose': 100,
+    '/h4/loop_stats': 1,
+    '/diagnostics': 1,
+}
 GRAPH_LOAD = sum(GRAPH_RATES.values())  # msg/s the recorder records from the graph
 rows: list[tuple[str, str]] = []
 RECORDER: dict[str, Any] = {}  # recorder parameters of the graph phases (--niceness)
@@ -89,8 +95,13 @@ def sample_messages(seconds: float = 1.0) -> dict[str, list[bytes]]:
     return out
 
 
-def write_capacity(samples: dict[str, list[bytes]], seconds: float, flush_period: float,
-                   chunk_size: int, batch: int = 10) -> tuple[float, float]:
+def write_capacity(
+    samples: dict[str, list[bytes]],
+    seconds: float,
+    flush_period: float,
+    chunk_size: int,
+    batch: int = 10,
+) -> tuple[float, float]:
     """Messages per second through BagSink, and MiB per second, as fast as it goes."""
     ts = h4_typestore()
     with tempfile.TemporaryDirectory() as tmp:
@@ -152,18 +163,24 @@ def paced_cost(samples: dict[str, list[bytes]], seconds: float, flush_period: fl
 def read_speed(bag: Path) -> None:
     info = McapFile(next(bag.glob('*.mcap')))
     total = info.message_count
-    fast = sum(n for cid, n in info.counts().items()
-               if info.channels[cid].topic in ('/h4/state', '/h4/drive/command',
-                                               '/h4/drive/encoders', '/h4/loop_stats'))
+    fast = sum(
+        n
+        for cid, n in info.counts().items()
+        if info.channels[cid].topic
+        in ('/h4/state', '/h4/drive/command', '/h4/drive/encoders', '/h4/loop_stats')
+    )
     info.close()
     best = math.inf
     for _ in range(3):
         t0 = time.perf_counter()
         data = read_bag(bag)
         best = min(best, time.perf_counter() - t0)
-    report('read_bag, whole bag', f'{total / best:,.0f} msg/s ({total:,} messages in '
-           f'{best:.3f} s; {fast / best:,.0f} msg/s of the 4 topics it decodes) [goal >= '
-           f'200,000 msg/s]')
+    report(
+        'read_bag, whole bag',
+        f'{total / best:,.0f} msg/s ({total:,} messages in '
+        f'{best:.3f} s; {fast / best:,.0f} msg/s of the 4 topics it decodes) [goal >= '
+        f'200,000 msg/s]',
+    )
     t0 = time.perf_counter()
     data = read_bag(bag)
     analysis = analyze(data)
@@ -171,8 +188,11 @@ def read_speed(bag: Path) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         write_report(analysis, tmp)
     t2 = time.perf_counter()
-    report(f'h4 analyze of a {data.duration:.0f} s bag', f'{t2 - t0:.2f} s (read and moves '
-           f'{t1 - t0:.2f} s, figures and summaries {t2 - t1:.2f} s; {len(analysis.moves)} moves)')
+    report(
+        f'h4 analyze of a {data.duration:.0f} s bag',
+        f'{t2 - t0:.2f} s (read and moves '
+        f'{t1 - t0:.2f} s, figures and summaries {t2 - t1:.2f} s; {len(analysis.moves)} moves)',
+    )
 
 
 # --- 3. replay timing ----------------------------------------------------------------------
@@ -183,22 +203,37 @@ def replay_timing(bag: Path, rate: float = 1.0) -> None:
         graph = Graph(lease.domain_id, tmp)
         graph.start('h4_control', 'recorder', parameters={'output': str(tmp / 'again')})
         player = NodeProcess(
-            name='player', argv=[str(executable('h4_control', 'player')), str(bag),
-                                 '--wait-for-subscribers', '--delay', '1', '--rate', str(rate)],
-            log_path=tmp / 'player.log', env=ros_environment(lease.domain_id)).start()
+            name='player',
+            argv=[
+                str(executable('h4_control', 'player')),
+                str(bag),
+                '--wait-for-subscribers',
+                '--delay',
+                '1',
+                '--rate',
+                str(rate),
+            ],
+            log_path=tmp / 'player.log',
+            env=ros_environment(lease.domain_id),
+        ).start()
         graph.processes.append(player)
         player.wait(600.0)
-        m = re.search(r'played (\d+) messages .*p50 ([\d.]+ \S+), p99 ([\d.]+ \S+), '
-                      r'max ([\d.]+ [µm]?s); ([\d.]+ %) more than 1 ms late', player.log())
+        m = re.search(
+            r'played (\d+) messages .*p50 ([\d.]+ \S+), p99 ([\d.]+ \S+), '
+            r'max ([\d.]+ [µm]?s); ([\d.]+ %) more than 1 ms late',
+            player.log(),
+        )
         graph.stop_all()
         graph.close()
         if m is None:
             report('replay timing', f'player failed: {player.log()[-500:]}')
             return
         again = sum(1 for _ in McapFile(next((tmp / 'again').glob('*.mcap'))).messages())
-        report(f'replay timing error (publish - due), rate {rate:g}',
-               f'p50 {m[2]}, p99 {m[3]}, max {m[4]}, {m[5]} more than 1 ms late, over '
-               f'{int(m[1]):,} messages ({again:,} recorded again)')
+        report(
+            f'replay timing error (publish - due), rate {rate:g}',
+            f'p50 {m[2]}, p99 {m[3]}, max {m[4]}, {m[5]} more than 1 ms late, over '
+            f'{int(m[1]):,} messages ({again:,} recorded again)',
+        )
     finally:
         lease.release()
         shutil.rmtree(tmp, ignore_errors=True)
@@ -227,8 +262,7 @@ class GraphBench:
         self.g.start('h4_control', 'drive', params_file='drive.yaml')
         self.g.start('h4_control', 'controller', params_file='controller.yaml')
         self.g.wait_for_services([('/h4/get_state', GetState), ('/h4/move', Move)], 60.0)
-        self.g.spin_until(lambda: bool(np.all(np.isfinite(self.state().state.q))), 60.0,
-                          'samples')
+        self.g.spin_until(lambda: bool(np.all(np.isfinite(self.state().state.q))), 60.0, 'samples')
         self.enable()
 
     def enable(self) -> None:
@@ -242,8 +276,11 @@ class GraphBench:
         while time.monotonic() < end:
             target = (centre + rng.uniform(-1.0, 1.0, 4) * span).tolist()
             self.g.call(Move, '/h4/move', Move.Request(target=target, space=0, duration=0.0))
-            self.g.spin_until(lambda: self.state().state.mode != ControllerState.MODE_MOVING,
-                              15.0, 'the move to end')
+            self.g.spin_until(
+                lambda: self.state().state.mode != ControllerState.MODE_MOVING,
+                15.0,
+                'the move to end',
+            )
             if self.state().state.mode == ControllerState.MODE_FAULT:
                 self.faults += 1
                 self.enable()
@@ -254,11 +291,13 @@ class GraphBench:
         s = self.stats[since:]
         if len(s) < 2:
             return {}
-        return {'p99_median': float(np.median([m.lateness_p99 for m in s])),
-                'p99_max': float(max(m.lateness_p99 for m in s)),
-                'max': float(max(m.lateness_max for m in s)),
-                'overruns': int(s[-1].overruns - s[0].overruns),
-                'cycles': int(s[-1].cycles - s[0].cycles)}
+        return {
+            'p99_median': float(np.median([m.lateness_p99 for m in s])),
+            'p99_max': float(max(m.lateness_p99 for m in s)),
+            'max': float(max(m.lateness_max for m in s)),
+            'overruns': int(s[-1].overruns - s[0].overruns),
+            'cycles': int(s[-1].cycles - s[0].cycles),
+        }
 
 
 def drain(sub: Any) -> list[tuple[int, int]]:
@@ -272,11 +311,15 @@ def drain(sub: Any) -> list[tuple[int, int]]:
 
 
 def start_recorder(g: Graph, bag: Path, label: str) -> NodeProcess:
-    rec = g.start('h4_control', 'recorder', parameters={'output': str(bag), **RECORDER},
-                  label=label)
+    rec = g.start(
+        'h4_control', 'recorder', parameters={'output': str(bag), **RECORDER}, label=label
+    )
     topics = list(GRAPH_RATES)
-    g.spin_until(lambda: all(f'recording {t} ' in rec.log() for t in topics), 60.0,
-                 'the recorder subscribing to every topic')
+    g.spin_until(
+        lambda: all(f'recording {t} ' in rec.log() for t in topics),
+        60.0,
+        'the recorder subscribing to every topic',
+    )
     return rec
 
 
@@ -284,9 +327,12 @@ def phase_line(name: str, w: dict[str, float], extra: str = '') -> None:
     if not w:
         report(name, 'no LoopStats')
         return
-    report(name, f'lateness p99 {w["p99_median"] * 1e6:.0f} µs (median of 1 s windows; worst '
-           f'window {w["p99_max"] * 1e6:.0f} µs, max {w["max"] * 1e3:.1f} ms), overruns '
-           f'{w["overruns"]} of {w["cycles"] + w["overruns"]} deadlines{extra}')
+    report(
+        name,
+        f'lateness p99 {w["p99_median"] * 1e6:.0f} µs (median of 1 s windows; worst '
+        f'window {w["p99_max"] * 1e6:.0f} µs, max {w["max"] * 1e3:.1f} ms), overruns '
+        f'{w["overruns"]} of {w["cycles"] + w["overruns"]} deadlines{extra}',
+    )
 
 
 def graph_benchmark(seconds: float, kills: int) -> None:
@@ -312,33 +358,45 @@ def graph_benchmark(seconds: float, kills: int) -> None:
         rec.stopped = True
         rec.signal(signal.SIGINT)
         rec.wait(60.0)
-        phase_line(f'controller, recorder on ({seconds:.0f} s, {n} moves)', w,
-                   f'; recorder CPU {share * 100:.1f} % of one CPU')
+        phase_line(
+            f'controller, recorder on ({seconds:.0f} s, {n} moves)',
+            w,
+            f'; recorder CPU {share * 100:.1f} % of one CPU',
+        )
         data = read_bag(bag)
         custom = open_bag(bag).info.custom_data
-        report('loss run, the recorder\'s own view',
-               f'longest time between two takes {custom.get("longest_take_gap", "?")}; reader '
-               f'queue full: {custom.get("reader_queue_full", "never")}; DDS sequence gaps: '
-               f'{custom.get("dds_sequence_gaps", "none")}')
+        report(
+            'loss run, the recorder\'s own view',
+            f'longest time between two takes {custom.get("longest_take_gap", "?")}; reader '
+            f'queue full: {custom.get("reader_queue_full", "never")}; DDS sequence gaps: '
+            f'{custom.get("dds_sequence_gaps", "none")}',
+        )
         for loss in message_loss(data):
-            report(f'loss run, {loss.topic}',
-                   f'{loss.lost} lost of {loss.published:,} published in the window checked '
-                   f'({loss.received:,} recorded, {loss.skipped} numbers skipped by overruns, '
-                   f'{loss.duplicates} duplicates)' if loss.published is not None
-                   else f'{loss.received} recorded, {loss.gaps} gaps (no LoopStats window)')
+            report(
+                f'loss run, {loss.topic}',
+                f'{loss.lost} lost of {loss.published:,} published in the window checked '
+                f'({loss.received:,} recorded, {loss.skipped} numbers skipped by overruns, '
+                f'{loss.duplicates} duplicates)'
+                if loss.published is not None
+                else f'{loss.received} recorded, {loss.gaps} gaps (no LoopStats window)',
+            )
 
         mark = len(bench.stats)
         n = bench.moves(seconds / 2, rng)
-        phase_line(f'controller, no recorder again ({seconds / 2:.0f} s, {n} moves)',
-                   bench.window(mark))
+        phase_line(
+            f'controller, no recorder again ({seconds / 2:.0f} s, {n} moves)', bench.window(mark)
+        )
         report('faults during the moves (re-enabled)', str(bench.faults))
 
         # The drive's samples as this process receives them: polled after each kill (never
         # dispatched by the executor, which serves the service calls).
         samples = g.node.create_subscription(
-            EncoderCounts, '/h4/drive/encoders', lambda _m: None,
+            EncoderCounts,
+            '/h4/drive/encoders',
+            lambda _m: None,
             QoSProfile(depth=10_000, reliability=ReliabilityPolicy.RELIABLE),
-            callback_group=PolledGroup())
+            callback_group=PolledGroup(),
+        )
         lost_ms, missing, discarded = [], [], []
         for k in range(kills):
             bag = tmp / f'kill{k}'
@@ -361,12 +419,14 @@ def graph_benchmark(seconds: float, kills: int) -> None:
             missing.append(max(sent - int(enc.seq.max()), 0) if enc is not None else sent)
             discarded.append(f.discarded_bytes)
         if lost_ms:
-            report(f'SIGKILL, {len(lost_ms)} times after 3 s of moves',
-                   f'encoder samples published before the kill and not on disk: '
-                   f'{np.median(missing):.0f} (median), {max(missing)} (worst), i.e. ms at 1 kHz; '
-                   f'newest message on disk {np.median(lost_ms):.0f} ms (median), '
-                   f'{max(lost_ms):.0f} ms (worst) before the kill; recover discarded at most '
-                   f'{max(discarded)} bytes [goal <= 100 ms]')
+            report(
+                f'SIGKILL, {len(lost_ms)} times after 3 s of moves',
+                f'encoder samples published before the kill and not on disk: '
+                f'{np.median(missing):.0f} (median), {max(missing)} (worst), i.e. ms at 1 kHz; '
+                f'newest message on disk {np.median(lost_ms):.0f} ms (median), '
+                f'{max(lost_ms):.0f} ms (worst) before the kill; recover discarded at most '
+                f'{max(discarded)} bytes [goal <= 100 ms]',
+            )
     finally:
         g.stop_all()
         g.close()
@@ -376,30 +436,48 @@ def graph_benchmark(seconds: float, kills: int) -> None:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--seconds', type=float, default=60.0,
-                        help='s of the loss run with the recorder (the other phases: half)')
-    parser.add_argument('--bag-seconds', type=float, default=60.0,
-                        help='s of the synthetic bag for the read and replay figures')
-    parser.add_argument('--capacity-seconds', type=float, default=5.0,
-                        help='s of each write-capacity measurement')
+    parser.add_argument(
+        '--seconds',
+        type=float,
+        default=60.0,
+        help='s of the loss run with the recorder (the other phases: half)',
+    )
+    parser.add_argument(
+        '--bag-seconds',
+        type=float,
+        default=60.0,
+        help='s of the synthetic bag for the read and replay figures',
+    )
+    parser.add_argument(
+        '--capacity-seconds', type=float, default=5.0, help='s of each write-capacity measurement'
+    )
     parser.add_argument('--kills', type=int, default=5, help='SIGKILL trials')
     parser.add_argument('--skip-graph', action='store_true', help='no live graph phases')
-    parser.add_argument('--niceness', type=int, default=None,
-                        help="the recorder's niceness in the graph phases (default: its own)")
-    parser.add_argument('--skip-offline', action='store_true',
-                        help='only the live graph phases')
+    parser.add_argument(
+        '--niceness',
+        type=int,
+        default=None,
+        help="the recorder's niceness in the graph phases (default: its own)",
+    )
+    parser.add_argument('--skip-offline', action='store_true', help='only the live graph phases')
     args = parser.parse_args()
     if args.niceness is not None:
         RECORDER['niceness'] = args.niceness
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    print(f'bench_bags on {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}; the graph '
-          f'records {GRAPH_LOAD:,} msg/s', flush=True)
+    print(
+        f'bench_bags on {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}; the graph '
+        f'records {GRAPH_LOAD:,} msg/s',
+        flush=True,
+    )
 
     if not args.skip_offline:
         offline(args)
     if not args.skip_graph:
-        print('4./5. the live graph' + (f' (recorder niceness {args.niceness})'
-                                        if args.niceness is not None else ''), flush=True)
+        print(
+            '4./5. the live graph'
+            + (f' (recorder niceness {args.niceness})' if args.niceness is not None else ''),
+            flush=True,
+        )
         graph_benchmark(args.seconds, args.kills)
 
     print('\n| figure | value |\n|---|---|')
@@ -412,18 +490,24 @@ def offline(args: argparse.Namespace) -> None:
     """Sections 1 to 3: no live graph."""
     print('1. write capacity (BagSink, batches of 10 per topic)', flush=True)
     samples = sample_messages()
-    for label, flush, chunk in (('25 ms flush, 1 MiB chunks (the recorder)', 0.025, 1 << 20),
-                                ('25 ms flush, chunks forced to 16 KiB (the cost per chunk)', 0.025,
-                                 16 * 1024),
-                                ('no flush period, 1 MiB chunks', 0.0, 1 << 20)):
+    for label, flush, chunk in (
+        ('25 ms flush, 1 MiB chunks (the recorder)', 0.025, 1 << 20),
+        ('25 ms flush, chunks forced to 16 KiB (the cost per chunk)', 0.025, 16 * 1024),
+        ('no flush period, 1 MiB chunks', 0.0, 1 << 20),
+    ):
         rate, mib = write_capacity(samples, args.capacity_seconds, flush, chunk)
-        report(f'write capacity, {label}', f'{rate:,.0f} msg/s = {rate / GRAPH_LOAD:.0f}x the '
-               f'graph ({mib:.1f} MiB/s) [goal >= 50x]')
+        report(
+            f'write capacity, {label}',
+            f'{rate:,.0f} msg/s = {rate / GRAPH_LOAD:.0f}x the '
+            f'graph ({mib:.1f} MiB/s) [goal >= 50x]',
+        )
     for flush in (0.025, 0.05, 0.0):
         c = paced_cost(samples, 5.0, flush)
-        report(f'at the graph rate, flush {flush * 1e3:.0f} ms',
-               f'{c["cpu"] * 100:.1f} % of one CPU for the sink, {c["chunks"]} chunks in 5 s, '
-               f'{c["bytes_per_msg"]:.0f} bytes per message on disk')
+        report(
+            f'at the graph rate, flush {flush * 1e3:.0f} ms',
+            f'{c["cpu"] * 100:.1f} % of one CPU for the sink, {c["chunks"]} chunks in 5 s, '
+            f'{c["bytes_per_msg"]:.0f} bytes per message on disk',
+        )
 
     with tempfile.TemporaryDirectory() as tmp:
         print(f'2. read speed ({args.bag_seconds:.0f} s synthetic run)', flush=True)

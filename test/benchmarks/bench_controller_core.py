@@ -73,8 +73,7 @@ def _percentiles(values: np.ndarray) -> str:
 
 def _against_goals(p50: float, p99: float) -> str:
     ok = "ok" if p50 <= GOAL_P50 and p99 <= GOAL_P99 else "OVER"
-    return (f"p50 {p50:6.1f} (goal {GOAL_P50:.0f})  p99 {p99:6.1f} (goal {GOAL_P99:.0f})  "
-            f"{ok}")
+    return f"p50 {p50:6.1f} (goal {GOAL_P50:.0f})  p99 {p99:6.1f} (goal {GOAL_P99:.0f})  {ok}"
 
 
 def _enabled_core(robot, pose) -> tuple[ControllerCore, DriveModel]:
@@ -92,16 +91,28 @@ def _enabled_core(robot, pose) -> tuple[ControllerCore, DriveModel]:
 
 def _cold_compile_seconds() -> float:
     """Warm-up of a fresh process from an empty kernel cache (s), the real cache untouched."""
-    code = ("import sys; sys.path[:0] = sys.argv[1:3]\n"
-            "from h4_control.control.controller_core import ControllerCore\n"
-            "from h4_control.model.robot_params import load_robot\n"
-            "from h4_control.simulation import CONFIG\n"
-            "print(ControllerCore(load_robot(CONFIG)).warm_up())\n")
+    code = (
+        "import sys; sys.path[:0] = sys.argv[1:3]\n"
+        "from h4_control.control.controller_core import ControllerCore\n"
+        "from h4_control.model.robot_params import load_robot\n"
+        "from h4_control.simulation import CONFIG\n"
+        "print(ControllerCore(load_robot(CONFIG)).warm_up())\n"
+    )
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-        out = subprocess.run([sys.executable, "-c", code, str(ROOT / "src" / "h4_kinematics"),
-                              str(ROOT / "src" / "h4_control")], env=env, check=True,
-                             capture_output=True, text=True)
+        out = subprocess.run(
+            [
+                sys.executable,
+                "-c",
+                code,
+                str(ROOT / "src" / "h4_kinematics"),
+                str(ROOT / "src" / "h4_control"),
+            ],
+            env=env,
+            check=True,
+            capture_output=True,
+            text=True,
+        )
     return float(out.stdout.strip().splitlines()[-1])
 
 
@@ -117,14 +128,19 @@ def closed_loop(robot, runs: int) -> None:
             assert m.max_position_error < (1e-3 if mode == "feedforward" else 30e-3)
             us = run.compute_time[skip:] * 1e6
             phase = run.mode[skip:]
-            for name, sel in (("all", slice(None)), ("moving", phase == int(Mode.MOVING)),
-                              ("holding", phase == int(Mode.HOLDING))):
+            for name, sel in (
+                ("all", slice(None)),
+                ("moving", phase == int(Mode.MOVING)),
+                ("holding", phase == int(Mode.HOLDING)),
+            ):
                 every.setdefault(name, []).append(us[sel])
         for name, values in every.items():
             p50, p99 = np.percentile(np.concatenate(values), [50, 99])
             print(f"  {mode:12s} {name:8s} {_against_goals(p50, p99)}")
-        print(f"  {mode:12s} tracking max {1e3 * m.max_position_error:.3f} mm, "
-              f"{math.degrees(m.max_theta_error):.3f} deg")
+        print(
+            f"  {mode:12s} tracking max {1e3 * m.max_position_error:.3f} mm, "
+            f"{math.degrees(m.max_theta_error):.3f} deg"
+        )
 
 
 def holding_alone(robot, runs: int) -> None:
@@ -160,8 +176,11 @@ def split(robot, number: int = 2000) -> None:
     geometry = core._fk_geometry
     hold = core.rt_hold.copy()
     motors = robot.motors
-    law = CascadeController(core.config.gains, amplifier_gain=motors.amplifier_gain,
-                            counts_per_rev=motors.encoder_counts_per_rev)
+    law = CascadeController(
+        core.config.gains,
+        amplifier_gain=motors.amplifier_gain,
+        counts_per_rev=motors.encoder_counts_per_rev,
+    )
     law.reset(rc)
 
     def snapshot() -> None:  # the step's own last part: the same rows again, harmless
@@ -177,8 +196,11 @@ def split(robot, number: int = 2000) -> None:
         "snapshot": best(snapshot),
     }
     rest = total - sum(parts.values())
-    print(f"\nsplit of one holding cycle (best of 7 x {number}, µs): step {total:.1f} = "
-          + ", ".join(f"{k} {v:.1f}" for k, v in parts.items()) + f", rest {rest:.1f}")
+    print(
+        f"\nsplit of one holding cycle (best of 7 x {number}, µs): step {total:.1f} = "
+        + ", ".join(f"{k} {v:.1f}" for k, v in parts.items())
+        + f", rest {rest:.1f}"
+    )
 
 
 def planning_vs_loop(robot, seconds: float, priority: int) -> None:
@@ -217,9 +239,18 @@ def planning_vs_loop(robot, seconds: float, priority: int) -> None:
         with planning_priority(fifo):
             while not stop.is_set():
                 t0 = time.perf_counter()
-                plan_move(core.kin, core._dynamics_fn, core.limits, snap.q_desired,
-                          PAPER_TARGET, Space.CARTESIAN, 0.0, start_x=snap.x_desired,
-                          margin=0.8, dt=1e-3)
+                plan_move(
+                    core.kin,
+                    core._dynamics_fn,
+                    core.limits,
+                    snap.q_desired,
+                    PAPER_TARGET,
+                    Space.CARTESIAN,
+                    0.0,
+                    start_x=snap.x_desired,
+                    margin=0.8,
+                    dt=1e-3,
+                )
                 done.append(time.perf_counter() - t0)
 
     def burner() -> None:
@@ -230,20 +261,32 @@ def planning_vs_loop(robot, seconds: float, priority: int) -> None:
             done.append(time.perf_counter() - t0)
 
     policy = f"SCHED_FIFO {priority}" if priority > 0 else "normal scheduling"
-    print(f"\nloop lateness (µs) over {seconds:g} s per line, an RtLoop at 1 kHz running step() "
-          f"({policy}; switch interval {interval * 1e6:.0f} µs, spin window {spin * 1e6:.0f} µs "
-          "as config/controller.yaml):")
-    cases = (("alone", None, ()), ("planning", planner, (False,)),
-             ("planning at SCHED_FIFO 1", planner, (True,)),
-             ("busy thread without GIL", burner, ()))
+    print(
+        f"\nloop lateness (µs) over {seconds:g} s per line, an RtLoop at 1 kHz running step() "
+        f"({policy}; switch interval {interval * 1e6:.0f} µs, spin window {spin * 1e6:.0f} µs "
+        "as config/controller.yaml):"
+    )
+    cases = (
+        ("alone", None, ()),
+        ("planning", planner, (False,)),
+        ("planning at SCHED_FIFO 1", planner, (True,)),
+        ("busy thread without GIL", burner, ()),
+    )
     for _ in range(2):
         for what, work, args in cases:
             late.clear()
             cost.clear()
             done.clear()
             stop.clear()
-            loop = RtLoop(callback, 1e-3, name="bench", switch_interval=interval,
-                          spin_window=spin, window=10_000, priority=priority)
+            loop = RtLoop(
+                callback,
+                1e-3,
+                name="bench",
+                switch_interval=interval,
+                spin_window=spin,
+                window=10_000,
+                priority=priority,
+            )
             thread = threading.Thread(target=work, args=args) if work is not None else None
             loop.start()
             if thread is not None:
@@ -257,10 +300,12 @@ def planning_vs_loop(robot, seconds: float, priority: int) -> None:
             step_us = np.array(cost[50:]) / 1e3
             extra = f" ({len(done)} x {1e3 * np.median(done):.0f} ms)" if work is planner else ""
             p50, p90, p99 = np.percentile(lateness, [50, 90, 99])
-            print(f"  {what + extra:38s} lateness p50 {p50:6.1f} p90 {p90:6.1f} p99 {p99:7.1f}, "
-                  f"> 50 µs {100 * np.mean(lateness > 50):4.1f} % | step p50 "
-                  f"{np.percentile(step_us, 50):5.1f} p99 {np.percentile(step_us, 99):6.1f} | "
-                  f"overruns {loop.stats().overruns}")
+            print(
+                f"  {what + extra:38s} lateness p50 {p50:6.1f} p90 {p90:6.1f} p99 {p99:7.1f}, "
+                f"> 50 µs {100 * np.mean(lateness > 50):4.1f} % | step p50 "
+                f"{np.percentile(step_us, 50):5.1f} p99 {np.percentile(step_us, 99):6.1f} | "
+                f"overruns {loop.stats().overruns}"
+            )
 
 
 def orders(robot, repeat: int) -> None:
@@ -280,8 +325,10 @@ def orders(robot, repeat: int) -> None:
         result = core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.0)
         times.append(1e3 * (time.perf_counter() - t0))
         assert result.accepted, result.message
-    print(f"  handle_move typical move, fastest     {_percentiles(np.array(times))}  "
-          f"({result.duration:.3f} s)")
+    print(
+        f"  handle_move typical move, fastest     {_percentiles(np.array(times))}  "
+        f"({result.duration:.3f} s)"
+    )
     center = robot.kin.geometry.center_pose
     q_target = robot.kin.inverse([0.1, -0.1, -0.45, 0.5])
     times = []
@@ -296,26 +343,38 @@ def orders(robot, repeat: int) -> None:
         ok, msg = core.handle_stop()
         times.append(1e3 * (time.perf_counter() - t0))
         assert ok, msg
-    print(f"  handle_stop mid joint move            {_percentiles(np.array(times))}  "
-          f"({msg})")
+    print(f"  handle_stop mid joint move            {_percentiles(np.array(times))}  ({msg})")
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=5, help="closed-loop runs per mode")
     parser.add_argument("--repeat", type=int, default=20, help="planning calls per figure")
-    parser.add_argument("--planning-seconds", type=float, default=3.0,
-                        help="duration of each phase of the lateness measurement (s)")
-    parser.add_argument("--priority", type=int, default=0,
-                        help="SCHED_FIFO priority of the loop in the lateness measurement")
-    parser.add_argument("--cold", action="store_true",
-                        help="also measure a compile from an empty cache (fresh process)")
+    parser.add_argument(
+        "--planning-seconds",
+        type=float,
+        default=3.0,
+        help="duration of each phase of the lateness measurement (s)",
+    )
+    parser.add_argument(
+        "--priority",
+        type=int,
+        default=0,
+        help="SCHED_FIFO priority of the loop in the lateness measurement",
+    )
+    parser.add_argument(
+        "--cold",
+        action="store_true",
+        help="also measure a compile from an empty cache (fresh process)",
+    )
     args = parser.parse_args()
     robot = load_robot(CONFIG)
 
     seconds = ControllerCore(robot).warm_up()
-    print(f"kernels' warm-up in this process: {seconds:.3f} s (cache load, or the compile "
-          "on a first start)")
+    print(
+        f"kernels' warm-up in this process: {seconds:.3f} s (cache load, or the compile "
+        "on a first start)"
+    )
     if args.cold:
         print(f"compile from an empty cache, fresh process: {_cold_compile_seconds():.2f} s")
     closed_loop(robot, args.runs)

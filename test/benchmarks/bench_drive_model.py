@@ -59,8 +59,9 @@ def typical_move(robot: RobotModel, dyn: H4Dynamics, n: int) -> dict[str, np.nda
     return {"x": x, "xd": xd, "xdd": ddp[:, None] * delta, "q": q, "qd": qd, "tau": tau}
 
 
-def open_loop(robot: RobotModel, config: DriveConfig, volts: np.ndarray) -> tuple[
-        np.ndarray, np.ndarray]:
+def open_loop(
+    robot: RobotModel, config: DriveConfig, volts: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Run the plant on a voltage sequence; return joints and poses."""
     model = DriveModel(robot, PlantFactors(), config)
     qs = np.empty((len(volts), 4))
@@ -73,8 +74,9 @@ def open_loop(robot: RobotModel, config: DriveConfig, volts: np.ndarray) -> tupl
     return qs, xs
 
 
-def tick_costs(model: DriveModel, volts: np.ndarray, node_path: bool, runs: int) -> tuple[
-        float, float]:
+def tick_costs(
+    model: DriveModel, volts: np.ndarray, node_path: bool, runs: int
+) -> tuple[float, float]:
     """Best-of-``runs`` p50 and p99 of one tick (s): command + step, or command + tick."""
     commands = [[float(v) for v in row] for row in volts]
     costs = np.empty(len(commands))
@@ -117,14 +119,19 @@ def main() -> int:
         move = typical_move(robot, dyn, 1501)
         tau = np.abs(move["tau"]).max(axis=0)
         qd = np.abs(move["qd"]).max(axis=0)
-        print(f"  {name:8s} peak |tau| per joint {np.round(tau, 2)} N m, max {tau.max():.2f} "
-              f"(limit {robot.motors.peak_torque:.1f}, {100 * tau.max() / 15.0:.0f} %)")
-        print(f"  {name:8s} peak |qd|  per joint {np.round(qd, 2)} rad/s, max {qd.max():.2f} "
-              f"= {qd.max() / (2 * math.pi):.2f} rev/s (limit 2.40 rev/s)")
+        print(
+            f"  {name:8s} peak |tau| per joint {np.round(tau, 2)} N m, max {tau.max():.2f} "
+            f"(limit {robot.motors.peak_torque:.1f}, {100 * tau.max() / 15.0:.0f} %)"
+        )
+        print(
+            f"  {name:8s} peak |qd|  per joint {np.round(qd, 2)} rad/s, max {qd.max():.2f} "
+            f"= {qd.max() / (2 * math.pi):.2f} rev/s (limit 2.40 rev/s)"
+        )
         speed = np.linalg.norm(move["xd"][:, :3], axis=1).max()
         acc = np.linalg.norm(move["xdd"][:, :3], axis=1).max()
-        print(f"  {name:8s} nacelle peak speed {speed:.2f} m/s, peak acceleration "
-              f"{acc / 9.81:.1f} g")
+        print(
+            f"  {name:8s} nacelle peak speed {speed:.2f} m/s, peak acceleration {acc / 9.81:.1f} g"
+        )
 
     # --- accuracy, with the true-model feedforward of the move (open loop) -------------
     # Torques at the middle of each 1 ms interval (held for the interval), then the hold.
@@ -133,16 +140,26 @@ def main() -> int:
     ref_q, ref_x = open_loop(robot, DriveConfig(substep_rate=200_000.0), volts)
     plan = move["x"][2::2, :3]
     plan_err = np.abs(ref_x[: len(plan), :3] - plan).max()
-    print(f"\nopen-loop feedforward on the true plant (200 kHz reference): max nacelle "
-          f"deviation from the plan {1e3 * plan_err:.3f} mm over the move")
+    print(
+        f"\nopen-loop feedforward on the true plant (200 kHz reference): max nacelle "
+        f"deviation from the plan {1e3 * plan_err:.3f} mm over the move"
+    )
     print("\nsubsteps/ms  refresh  max |q - q_ref| (rad)  max |x - x_ref| (m)   tick p50 (µs)")
-    for rate, refresh in ((10_000.0, 1), (10_000.0, 2), (10_000.0, 5), (20_000.0, 1),
-                          (20_000.0, 4), (40_000.0, 1)):
+    for rate, refresh in (
+        (10_000.0, 1),
+        (10_000.0, 2),
+        (10_000.0, 5),
+        (20_000.0, 1),
+        (20_000.0, 4),
+        (40_000.0, 1),
+    ):
         config = DriveConfig(substep_rate=rate, geometry_refresh=refresh)
         q, x = open_loop(robot, config, volts)
         p50, _ = tick_costs(DriveModel(robot, PlantFactors(), config), volts, False, runs=5)
-        print(f"  {round(rate * DT):9d}  {refresh:7d}  {np.abs(q - ref_q).max():20.2e}  "
-              f"{np.abs(x[:, :3] - ref_x[:, :3]).max():19.2e}  {1e6 * p50:13.1f}")
+        print(
+            f"  {round(rate * DT):9d}  {refresh:7d}  {np.abs(q - ref_q).max():20.2e}  "
+            f"{np.abs(x[:, :3] - ref_x[:, :3]).max():19.2e}  {1e6 * p50:13.1f}"
+        )
 
     # --- the cost of a tick at the default settings ---------------------------------------
     model = DriveModel(robot)
@@ -151,8 +168,10 @@ def main() -> int:
     for name, node_path in (("command() + step()", False), ("command() + tick(), the node", True)):
         p50, p99 = tick_costs(model, volts, node_path, runs=20)
         verdict = "ok" if p50 <= GOAL_P50 else "MISSED"
-        print(f"  {name:30s} p50 {1e6 * p50:6.1f} µs  p99 {1e6 * p99:6.1f} µs   "
-              f"(goal p50 <= {1e6 * GOAL_P50:.0f} µs: {verdict})")
+        print(
+            f"  {name:30s} p50 {1e6 * p50:6.1f} µs  p99 {1e6 * p99:6.1f} µs   "
+            f"(goal p50 <= {1e6 * GOAL_P50:.0f} µs: {verdict})"
+        )
 
     # --- the controller's and the planner's calls ----------------------------------------
     move = typical_move(robot, nominal, 151)
@@ -165,11 +184,17 @@ def main() -> int:
     per_call = {
         "ScalarInverseDynamics, one sample": (lambda: fast(*args), 2000),
         "H4Dynamics.inverse_dynamics, one sample": (
-            lambda: nominal.inverse_dynamics(q, qd, qdd, x), 500),
+            lambda: nominal.inverse_dynamics(q, qd, qdd, x),
+            500,
+        ),
         "H4Dynamics.inverse_dynamics, batch of 150": (
-            lambda: nominal.inverse_dynamics(move["q"], move["qd"], move["qd"], move["x"]), 50),
+            lambda: nominal.inverse_dynamics(move["q"], move["qd"], move["qd"], move["x"]),
+            50,
+        ),
         "H4Dynamics.joint_rates, batch of 150": (
-            lambda: nominal.joint_rates(move["q"], move["x"], move["xd"], move["xdd"]), 50),
+            lambda: nominal.joint_rates(move["q"], move["x"], move["xd"], move["xdd"]),
+            50,
+        ),
     }
     print()
     for name, (stmt, number) in per_call.items():

@@ -46,9 +46,9 @@ def main() -> None:
         graph.start('h4_control', 'drive', params_file='drive.yaml')
         graph.wait_for_topics(['/h4/drive/encoders'])
         diagnostics = graph.collect(DiagnosticArray, '/diagnostics')
-        sub = graph.node.create_subscription(EncoderCounts, '/h4/drive/encoders',
-                                             lambda _m: None, 5000,
-                                             callback_group=PolledGroup())
+        sub = graph.node.create_subscription(
+            EncoderCounts, '/h4/drive/encoders', lambda _m: None, 5000, callback_group=PolledGroup()
+        )
         seq, stamp, received = [], [], []
         end = time.monotonic() + args.seconds
         while time.monotonic() < end:
@@ -60,17 +60,23 @@ def main() -> None:
                     received.append(info['received_timestamp'] * 1e-9)
             graph.executor.spin_once(timeout_sec=0.002)
         seq_a = np.array(seq)
-        print(f'drive node, {args.seconds:g} s, {len(seq)} samples received'
-              f' (nominal {args.seconds * 1000:.0f})')
+        print(
+            f'drive node, {args.seconds:g} s, {len(seq)} samples received'
+            f' (nominal {args.seconds * 1000:.0f})'
+        )
         print(f'  period by the drive stamps:  {percentiles(np.diff(stamp))}')
         print(f'  period as received here:     {percentiles(np.diff(received))}')
-        print(f'  samples missing by seq: {int(seq_a[-1] - seq_a[0] + 1 - len(seq_a))}'
-              ' (cycles the drive skipped, or lost on the way)')
+        print(
+            f'  samples missing by seq: {int(seq_a[-1] - seq_a[0] + 1 - len(seq_a))}'
+            ' (cycles the drive skipped, or lost on the way)'
+        )
         if diagnostics:
             values = {kv.key: kv.value for kv in diagnostics[-1].status[0].values}
-            print(f"  drive loop: {values.get('cycles')} cycles, {values.get('overruns')}"
-                  f" overruns, lateness p99 {float(values['lateness p99 (s)']) * 1e6:.1f} us,"
-                  f" compute p99 {float(values['compute p99 (s)']) * 1e6:.1f} us")
+            print(
+                f"  drive loop: {values.get('cycles')} cycles, {values.get('overruns')}"
+                f" overruns, lateness p99 {float(values['lateness p99 (s)']) * 1e6:.1f} us,"
+                f" compute p99 {float(values['compute p99 (s)']) * 1e6:.1f} us"
+            )
     finally:
         graph.stop_all()
         graph.close()

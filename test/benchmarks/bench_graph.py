@@ -149,11 +149,14 @@ class LoopWatch:
                 self.split.setdefault(side, []).append(values[SPLIT_KEY])
             if side == 'drive':
                 with contextlib.suppress(KeyError, ValueError):  # an incomplete status
-                    self.drive.append({
-                        'cycles': float(values['cycles']), 'overruns': float(values['overruns']),
-                        'lateness_p99': float(values['lateness p99 (s)']),
-                        'compute_p99': float(values['compute p99 (s)']),
-                    })
+                    self.drive.append(
+                        {
+                            'cycles': float(values['cycles']),
+                            'overruns': float(values['overruns']),
+                            'lateness_p99': float(values['lateness p99 (s)']),
+                            'compute_p99': float(values['compute p99 (s)']),
+                        }
+                    )
 
     def split_summary(self, side: str, since: int) -> str:
         """Median over the 1-s windows since ``since`` of each part's mean cost (µs)."""
@@ -171,25 +174,47 @@ class LoopWatch:
 
     def summary(self, since: tuple[int, int]) -> dict[str, float]:
         """Overruns, cycles, and the median / worst of the 1-s windows' p99, since ``since``."""
-        c = self.stats[since[0]:]
-        d = self.drive[since[1]:]
-        out = {k: math.nan for k in ('c_cycles', 'c_overruns', 'c_late', 'c_late_max',
-                                     'c_comp', 'c_comp_max', 'd_cycles', 'd_overruns',
-                                     'd_late', 'd_late_max', 'd_comp', 'd_comp_max')}
+        c = self.stats[since[0] :]
+        d = self.drive[since[1] :]
+        out = {
+            k: math.nan
+            for k in (
+                'c_cycles',
+                'c_overruns',
+                'c_late',
+                'c_late_max',
+                'c_comp',
+                'c_comp_max',
+                'd_cycles',
+                'd_overruns',
+                'd_late',
+                'd_late_max',
+                'd_comp',
+                'd_comp_max',
+            )
+        }
         if len(c) >= 2:
             out['c_cycles'] = c[-1].cycles - c[0].cycles
             out['c_overruns'] = c[-1].overruns - c[0].overruns
             late = np.array([s.lateness_p99 for s in c[1:]])
             comp = np.array([s.compute_p99 for s in c[1:]])
-            out.update(c_late=np.median(late), c_late_max=late.max(),
-                       c_comp=np.median(comp), c_comp_max=comp.max())
+            out.update(
+                c_late=np.median(late),
+                c_late_max=late.max(),
+                c_comp=np.median(comp),
+                c_comp_max=comp.max(),
+            )
         if len(d) >= 2:
             out['d_cycles'] = d[-1]['cycles'] - d[0]['cycles']
             out['d_overruns'] = d[-1]['overruns'] - d[0]['overruns']
             late = np.array([s['lateness_p99'] for s in d[1:]])
             comp = np.array([s['compute_p99'] for s in d[1:]])
-            out.update(d_late=np.median(late), d_late_max=late.max(),
-                       d_comp=np.median(comp), d_comp_max=comp.max())
+            out.update(
+                d_late=np.median(late),
+                d_late_max=late.max(),
+                d_comp=np.median(comp),
+                d_comp_max=comp.max(),
+            )
         return out
 
 
@@ -204,21 +229,33 @@ class Bench:
         self.graph = graph
         self.watch = LoopWatch()
         graph.node.create_subscription(LoopStats, '/h4/loop_stats', self.watch.stats.append, 50)
-        graph.node.create_subscription(DiagnosticArray, '/diagnostics',
-                                       self.watch.on_diagnostics, 50)
+        graph.node.create_subscription(
+            DiagnosticArray, '/diagnostics', self.watch.on_diagnostics, 50
+        )
         self.faults: list[str] = []
 
-    def start(self, mode: str = 'feedforward', clock: str = 'realtime',
-              factor: float = 1.0) -> dict[str, int]:
+    def start(
+        self, mode: str = 'feedforward', clock: str = 'realtime', factor: float = 1.0
+    ) -> dict[str, int]:
         g = self.graph
         on_clock = {} if clock == 'realtime' else {'clock': clock, 'use_sim_time': True}
-        drive = g.start('h4_control', 'drive', params_file='drive.yaml', label=f'drive-{mode}',
-                        parameters={**on_clock, 'real_time_factor': factor})
-        controller = g.start('h4_control', 'controller', params_file='controller.yaml',
-                             parameters={'control_mode': mode, **on_clock},
-                             label=f'controller-{mode}')
-        g.wait_for_services([('/h4/get_state', GetState), ('/h4/move', Move),
-                             ('/h4/enable', SetBool)], 60.0)
+        drive = g.start(
+            'h4_control',
+            'drive',
+            params_file='drive.yaml',
+            label=f'drive-{mode}',
+            parameters={**on_clock, 'real_time_factor': factor},
+        )
+        controller = g.start(
+            'h4_control',
+            'controller',
+            params_file='controller.yaml',
+            parameters={'control_mode': mode, **on_clock},
+            label=f'controller-{mode}',
+        )
+        g.wait_for_services(
+            [('/h4/get_state', GetState), ('/h4/move', Move), ('/h4/enable', SetBool)], 60.0
+        )
         g.spin_until(lambda: bool(np.all(np.isfinite(self.state().state.q))), 30.0, 'samples')
         self.enable()
         return {'drive': drive.pid, 'controller': controller.pid}
@@ -234,13 +271,16 @@ class Bench:
         reply = self.graph.call(SetBool, '/h4/enable', SetBool.Request(data=True))
         if not reply.success:
             raise RuntimeError(f'cannot enable: {reply.message}')
-        self.graph.spin_until(lambda: self.state().state.mode == ControllerState.MODE_IDLE,
-                              10.0, 'IDLE after enable')
+        self.graph.spin_until(
+            lambda: self.state().state.mode == ControllerState.MODE_IDLE, 10.0, 'IDLE after enable'
+        )
 
-    def move(self, target: list[float], duration: float = 0.0,
-             space: int = Move.Request.SPACE_CARTESIAN) -> Move.Response:
-        return self.graph.call(Move, '/h4/move', Move.Request(target=target, duration=duration,
-                                                              space=space))
+    def move(
+        self, target: list[float], duration: float = 0.0, space: int = Move.Request.SPACE_CARTESIAN
+    ) -> Move.Response:
+        return self.graph.call(
+            Move, '/h4/move', Move.Request(target=target, duration=duration, space=space)
+        )
 
     def settle(self, timeout: float = 10.0) -> GetState.Response:
         """Wait until the robot is no longer MOVING; re-enable after a fault (counted)."""
@@ -287,8 +327,7 @@ def burst(bench: Bench, count: int, rng: np.random.Generator) -> tuple[int, int]
         if k % 2 == 0:
             reply = bench.move(END, 0.01)  # below the minimum feasible duration: refused
         else:
-            target = [float(rng.uniform(-0.02, 0.02)), float(rng.uniform(-0.02, 0.02)),
-                      -0.3, 0.0]
+            target = [float(rng.uniform(-0.02, 0.02)), float(rng.uniform(-0.02, 0.02)), -0.3, 0.0]
             reply = bench.move(target, 0.0)
             if reply.accepted:
                 moved += 1
@@ -317,8 +356,11 @@ def typical_errors(bench: Bench, moves: int) -> tuple[list[tuple[float, float]],
             faults += 1
             continue
         # This process takes the 1 kHz states as it spins: wait until it has them all.
-        bench.graph.spin_until(lambda c=final.state.cycle: bool(states) and
-                               states[-1].cycle >= c, 20.0, 'the states of the move')
+        bench.graph.spin_until(
+            lambda c=final.state.cycle: bool(states) and states[-1].cycle >= c,
+            20.0,
+            'the states of the move',
+        )
         moving = [s for s in states if s.cycle > before and s.mode == ControllerState.MODE_MOVING]
         del states[:]
         if len(moving) < 140:
@@ -327,8 +369,12 @@ def typical_errors(bench: Bench, moves: int) -> tuple[list[tuple[float, float]],
             continue
         x = np.array([s.x for s in moving])
         xd = np.array([s.x_desired for s in moving])
-        errors.append((float(np.linalg.norm(x[:, :3] - xd[:, :3], axis=1).max()),
-                       float(np.abs(x[:, 3] - xd[:, 3]).max())))
+        errors.append(
+            (
+                float(np.linalg.norm(x[:, :3] - xd[:, :3], axis=1).max()),
+                float(np.abs(x[:, 3] - xd[:, 3]).max()),
+            )
+        )
     return errors, faults
 
 
@@ -346,11 +392,13 @@ def lockstep_factors(domain_id: int, seconds: float, rng: np.random.Generator) -
                     bench.pause(seconds)
                 else:
                     random_moves(bench, seconds, rng)
-                rtf = [s.real_time_factor for s in bench.watch.stats[mark + 1:]]
+                rtf = [s.real_time_factor for s in bench.watch.stats[mark + 1 :]]
                 rtf = [v for v in rtf if math.isfinite(v)] or [math.nan]
                 pace = 'paced' if factor else 'as fast as possible'
-                print(f'  real_time_factor {factor:g} ({pace}), {phase:5s}: median '
-                      f'{np.median(rtf):.3f}, lowest {min(rtf):.3f} (1-s windows)')
+                print(
+                    f'  real_time_factor {factor:g} ({pace}), {phase:5s}: median '
+                    f'{np.median(rtf):.3f}, lowest {min(rtf):.3f} (1-s windows)'
+                )
         finally:
             graph.stop_all()
             graph.close()
@@ -367,9 +415,18 @@ def bare_loops(seconds: float, env: dict[str, str]) -> dict[str, dict[str, float
     procs = {}
     for name in ('drive', 'controller'):
         p = rt_config(name)
-        argv = [sys.executable, '-c', BARE_LOOP, str(seconds), str(1.0 / p['rate']),
-                str(p['rt_phase']), str(p['rt_priority']), str(p['rt_cpu']),
-                str(p['spin_window']), f'bare-{name}']
+        argv = [
+            sys.executable,
+            '-c',
+            BARE_LOOP,
+            str(seconds),
+            str(1.0 / p['rate']),
+            str(p['rt_phase']),
+            str(p['rt_priority']),
+            str(p['rt_cpu']),
+            str(p['spin_window']),
+            f'bare-{name}',
+        ]
         procs[name] = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, text=True)
     out = {}
     for name, proc in procs.items():
@@ -383,18 +440,21 @@ def _us(v: float) -> str:
     return f'{v * 1e6:7.1f}' if math.isfinite(v) else '      -'
 
 
-def print_phase(name: str, cpu: dict[str, float], loops: dict[str, float],
-                extra: str = '') -> None:
+def print_phase(name: str, cpu: dict[str, float], loops: dict[str, float], extra: str = '') -> None:
     print(f'\n[{name}] {extra}')
-    print('  CPU share (of one CPU):  ' + ', '.join(
-        f'{k} {v * 100:.1f} %' for k, v in sorted(cpu.items())))
+    print(
+        '  CPU share (of one CPU):  '
+        + ', '.join(f'{k} {v * 100:.1f} %' for k, v in sorted(cpu.items()))
+    )
     for side, key in (('drive', 'd'), ('controller', 'c')):
         rt = cpu.get(f'{side} {thread_os_name(side)}', math.nan)
-        print(f'  {side:10s} rt thread {rt * 100:5.1f} % (goal <= {BUDGET_CPU * 100:.0f} %)'
-              f'  cycles {loops[key + "_cycles"]:8.0f}  overruns {loops[key + "_overruns"]:5.0f}'
-              f'  lateness p99 {_us(loops[key + "_late"])} us (worst window'
-              f' {_us(loops[key + "_late_max"])})  compute p99 {_us(loops[key + "_comp"])} us'
-              f' (worst {_us(loops[key + "_comp_max"])}; goal <= {BUDGET_COMPUTE * 1e6:.0f})')
+        print(
+            f'  {side:10s} rt thread {rt * 100:5.1f} % (goal <= {BUDGET_CPU * 100:.0f} %)'
+            f'  cycles {loops[key + "_cycles"]:8.0f}  overruns {loops[key + "_overruns"]:5.0f}'
+            f'  lateness p99 {_us(loops[key + "_late"])} us (worst window'
+            f' {_us(loops[key + "_late_max"])})  compute p99 {_us(loops[key + "_comp"])} us'
+            f' (worst {_us(loops[key + "_comp_max"])}; goal <= {BUDGET_COMPUTE * 1e6:.0f})'
+        )
 
 
 def main() -> None:
@@ -410,15 +470,19 @@ def main() -> None:
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ['ROS_DOMAIN_ID'] = str(lease.domain_id)
     env = ros_environment(lease.domain_id)
-    print(f'h4 live graph benchmark, {datetime.now(UTC):%Y-%m-%d %H:%M} UTC, '
-          f'{platform.node()}: {os.cpu_count()} CPUs, {platform.processor() or platform.machine()}'
-          f', Python {platform.python_version()}')
+    print(
+        f'h4 live graph benchmark, {datetime.now(UTC):%Y-%m-%d %H:%M} UTC, '
+        f'{platform.node()}: {os.cpu_count()} CPUs, {platform.processor() or platform.machine()}'
+        f', Python {platform.python_version()}'
+    )
     try:
         floor = bare_loops(args.seconds, env)
         print(f'\n[floor] bare loops alone, graph stopped, {args.seconds:g} s, same deadlines')
         for name, f in floor.items():
-            print(f'  {name:10s} cycles {f["cycles"]:8d}  overruns {f["overruns"]:5d}'
-                  f'  CPU {f["cpu"] * 100:5.1f} %')
+            print(
+                f'  {name:10s} cycles {f["cycles"]:8d}  overruns {f["overruns"]:5d}'
+                f'  CPU {f["cpu"] * 100:5.1f} %'
+            )
 
         graph = Graph(lease.domain_id, Path(tempfile.mkdtemp(prefix='h4-bench-')))
         bench = Bench(graph)
@@ -437,23 +501,35 @@ def main() -> None:
             mark, meter, faults0 = bench.watch.mark(), CpuMeter(pids), len(bench.faults)
             accepted, refused = random_moves(bench, args.seconds, rng)
             moving = bench.watch.summary(mark)
-            print_phase('moves', meter.shares(), moving,
-                        f'{accepted} random moves ({refused} refused), '
-                        f'{len(bench.faults) - faults0} faults {bench.faults[faults0:][:3]}')
+            print_phase(
+                'moves',
+                meter.shares(),
+                moving,
+                f'{accepted} random moves ({refused} refused), '
+                f'{len(bench.faults) - faults0} faults {bench.faults[faults0:][:3]}',
+            )
 
             mark, meter, faults0 = bench.watch.mark(), CpuMeter(pids), len(bench.faults)
             t0 = time.monotonic()
             answered, moved = burst(bench, args.burst, rng)
             bench.pause(2.0)
             burst_loops = bench.watch.summary(mark)
-            print_phase('burst', meter.shares(), burst_loops,
-                        f'{answered} Move requests answered in {time.monotonic() - t0:.1f} s '
-                        f'({moved} executed), {len(bench.faults) - faults0} faults')
-            print(f'  controller lateness p99 during the burst {_us(burst_loops["c_late"])} us'
-                  f' vs at rest {_us(rest["c_late"])} us')
+            print_phase(
+                'burst',
+                meter.shares(),
+                burst_loops,
+                f'{answered} Move requests answered in {time.monotonic() - t0:.1f} s '
+                f'({moved} executed), {len(bench.faults) - faults0} faults',
+            )
+            print(
+                f'  controller lateness p99 during the burst {_us(burst_loops["c_late"])} us'
+                f' vs at rest {_us(rest["c_late"])} us'
+            )
 
-            print(f"\n[typical] the paper's move, {args.moves} runs per mode; max tracking "
-                  'error (mm / deg)')
+            print(
+                f"\n[typical] the paper's move, {args.moves} runs per mode; max tracking "
+                'error (mm / deg)'
+            )
             print(f"  {'':12s}{'median':>16s}{'worst':>16s}{'offline':>16s}{'faults':>8s}")
             print(f"  {'paper 2001':12s}{'15.0 / 3.00':>16s}")
             print(f"  {'goal (ff)':12s}{'1.0 / 0.20':>16s}{'3.0':>16s}")
@@ -470,11 +546,13 @@ def main() -> None:
                 live = np.array(errors or [(math.nan, math.nan)])
                 sim = typical_move(mode).metrics
                 med, worst = np.median(live, axis=0), live.max(axis=0)
-                print(f'  {mode:12s}{med[0] * 1e3:9.2f} / {math.degrees(med[1]):.2f}'
-                      f'{worst[0] * 1e3:9.2f} / {math.degrees(worst[1]):.2f}'
-                      f'{sim.max_position_error * 1e3:9.3f} / '
-                      f'{math.degrees(sim.max_theta_error):.3f}{faulted:8d}'
-                      f'  {bench.faults[faults0:][:2]}')
+                print(
+                    f'  {mode:12s}{med[0] * 1e3:9.2f} / {math.degrees(med[1]):.2f}'
+                    f'{worst[0] * 1e3:9.2f} / {math.degrees(worst[1]):.2f}'
+                    f'{sim.max_position_error * 1e3:9.3f} / '
+                    f'{math.degrees(sim.max_theta_error):.3f}{faulted:8d}'
+                    f'  {bench.faults[faults0:][:2]}'
+                )
         finally:
             graph.stop_all()
             graph.close()
@@ -482,10 +560,12 @@ def main() -> None:
             lockstep_factors(lease.domain_id, args.seconds / 2, rng)
         except (RuntimeError, AssertionError) as err:
             print(f'  lockstep stopped: {err}')
-        print(f'\nfloor check: controller overruns at rest {rest["c_overruns"]:.0f}, moving '
-              f'{moving["c_overruns"]:.0f}; bare loop {floor["controller"]["overruns"]} '
-              f'(goal: at most twice); drive {rest["d_overruns"]:.0f} / '
-              f'{moving["d_overruns"]:.0f} vs bare {floor["drive"]["overruns"]}')
+        print(
+            f'\nfloor check: controller overruns at rest {rest["c_overruns"]:.0f}, moving '
+            f'{moving["c_overruns"]:.0f}; bare loop {floor["controller"]["overruns"]} '
+            f'(goal: at most twice); drive {rest["d_overruns"]:.0f} / '
+            f'{moving["d_overruns"]:.0f} vs bare {floor["drive"]["overruns"]}'
+        )
     finally:
         lease.release()
 

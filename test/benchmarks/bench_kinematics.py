@@ -67,10 +67,12 @@ def main() -> int:
     # --- batch IK ------------------------------------------------------------------------
     n = 200_000
     h = g.cube_half_size
-    Xb = np.column_stack([
-        rng.uniform(-h, h, (n, 3)) + g.center,
-        rng.uniform(-g.theta_limit, g.theta_limit, n),
-    ])
+    Xb = np.column_stack(
+        [
+            rng.uniform(-h, h, (n, 3)) + g.center,
+            rng.uniform(-g.theta_limit, g.theta_limit, n),
+        ]
+    )
     t_batch = best_time(lambda: kin.inverse_batch(Xb), number=3, repeat=5)
     print(f"batch IK ({n} poses): {n / t_batch:,.0f} poses/s   (goal >= 1,000,000)")
 
@@ -90,15 +92,18 @@ def main() -> int:
     it = np.array(iterations)
     hist = {int(k): int(v) for k, v in zip(*np.unique(it, return_counts=True), strict=True)}
     print(f"forward from previous 1 kHz sample: {t_fwd * 1e6:.2f} us/call   (goal <= 60 us)")
-    print(f"Newton iterations per 1 kHz sample to 1e-9 m: max {it.max()}, mean {it.mean():.2f}"
-          f", histogram {hist}"
-          f"   (goal <= 3); max error {max(errors):.2e} m/rad")
+    print(
+        f"Newton iterations per 1 kHz sample to 1e-9 m: max {it.max()}, mean {it.mean():.2f}"
+        f", histogram {hist}"
+        f"   (goal <= 3); max error {max(errors):.2e} m/rad"
+    )
 
     # --- extras: 10 kHz plant rate and jacobian ------------------------------------------
     path10 = typical_move(10_000.0)
     Q10, _ = kin.inverse_batch(path10)
-    it10 = [kin.forward_newton(q, x0).iterations
-            for q, x0 in zip(Q10[1:], path10[:-1], strict=True)]
+    it10 = [
+        kin.forward_newton(q, x0).iterations for q, x0 in zip(Q10[1:], path10[:-1], strict=True)
+    ]
     pairs10 = list(zip(Q10[1:], path10[:-1], strict=True))[::10]
 
     def run_forward10() -> None:
@@ -106,13 +111,17 @@ def main() -> int:
             kin.forward(q, x0)
 
     t_fwd10 = best_time(run_forward10, number=20) / len(pairs10)
-    print(f"forward from previous 10 kHz sample (tol 1e-12): {t_fwd10 * 1e6:.2f} us/call, "
-          f"iterations max {max(it10)}")
+    print(
+        f"forward from previous 10 kHz sample (tol 1e-12): {t_fwd10 * 1e6:.2f} us/call, "
+        f"iterations max {max(it10)}"
+    )
     q1 = kin.inverse(x1)
     t_jac = best_time(lambda: kin.jacobian(x1, q1, check=False), number=20_000)
     t_jac_c = best_time(lambda: kin.jacobian(x1), number=5_000)
-    print(f"jacobian(x, q, check=False): {t_jac * 1e6:.2f} us/call; "
-          f"jacobian(x) with IK and condition check: {t_jac_c * 1e6:.2f} us/call")
+    print(
+        f"jacobian(x, q, check=False): {t_jac * 1e6:.2f} us/call; "
+        f"jacobian(x) with IK and condition check: {t_jac_c * 1e6:.2f} us/call"
+    )
     t_all = best_time(lambda: kin.forward_all(q1), number=200, repeat=3)
     print(f"forward_all: {t_all * 1e3:.2f} ms/call ({len(kin.forward_all(q1))} modes)")
     return 0

@@ -44,9 +44,17 @@ ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / 'config'
 CHROMIUM = '/usr/bin/chromium'
 CHROMEDRIVER = '/usr/bin/chromedriver'
-BROWSER_FLAGS = ('--headless', '--no-sandbox', '--disable-gpu', '--disable-quic',
-                 '--no-first-run', '--disable-background-networking',
-                 '--disable-component-update', '--disable-sync', '--window-size=1400,1000')
+BROWSER_FLAGS = (
+    '--headless',
+    '--no-sandbox',
+    '--disable-gpu',
+    '--disable-quic',
+    '--no-first-run',
+    '--disable-background-networking',
+    '--disable-component-update',
+    '--disable-sync',
+    '--window-size=1400,1000',
+)
 CLK_TCK = os.sysconf('SC_CLK_TCK')
 
 
@@ -69,8 +77,9 @@ def serve(variant: str, ros_args: list[str]) -> int:
                 self.destroy_subscription(self._state_sub)
                 self._state_sub = None
             qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
-            self.create_subscription(ControllerState, names.absolute(names.STATE),
-                                     self._state_cb, qos)
+            self.create_subscription(
+                ControllerState, names.absolute(names.STATE), self._state_cb, qos
+            )
 
         def _state_cb(self, msg: ControllerState) -> None:
             self._history.add(msg.stamp.sec + msg.stamp.nanosec * 1e-9, msg.x, msg.x_desired)
@@ -129,8 +138,9 @@ class UvicornServer:
         for path, (body, kind) in static.items():
             app.add_api_route(path, static_route(body, kind))
 
-        sock_config = uvicorn.Config(app, host=address, port=port or 8046, log_level='warning',
-                                     lifespan='off')
+        sock_config = uvicorn.Config(
+            app, host=address, port=port or 8046, log_level='warning', lifespan='off'
+        )
         self._server = uvicorn.Server(sock_config)
         self.port = sock_config.port
         self.url = f'http://{address}:{self.port}/'
@@ -197,11 +207,15 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--seconds', type=float, default=20.0, help='s per phase (default 20)')
     parser.add_argument('--rounds', type=int, default=2, help='without/with pairs (default 2)')
-    parser.add_argument('--variant', default='polled',
-                        choices=('polled', 'service', 'callback', 'fastapi'))
+    parser.add_argument(
+        '--variant', default='polled', choices=('polled', 'service', 'callback', 'fastapi')
+    )
     parser.add_argument('--rate', type=float, default=20.0, help='panel frames per s')
-    parser.add_argument('--no-browser', action='store_true',
-                        help='the panel alone, no page open (what the browser costs)')
+    parser.add_argument(
+        '--no-browser',
+        action='store_true',
+        help='the panel alone, no page open (what the browser costs)',
+    )
     parser.add_argument('--serve', help=argparse.SUPPRESS)
     args, ros_args = parser.parse_known_args()
     if args.serve:
@@ -218,11 +232,18 @@ def main() -> int:
     env = ros_environment(lease.domain_id)
     logs = Path(tempfile.mkdtemp(prefix='h4-bench-panel-'))
     graph = [
-        NodeProcess('drive', node_argv('h4_control', 'drive', None, [CONFIG / 'drive.yaml']),
-                    logs / 'drive.log', env).start(),
-        NodeProcess('controller', node_argv('h4_control', 'controller', None,
-                                            [CONFIG / 'controller.yaml']),
-                    logs / 'controller.log', env).start(),
+        NodeProcess(
+            'drive',
+            node_argv('h4_control', 'drive', None, [CONFIG / 'drive.yaml']),
+            logs / 'drive.log',
+            env,
+        ).start(),
+        NodeProcess(
+            'controller',
+            node_argv('h4_control', 'controller', None, [CONFIG / 'controller.yaml']),
+            logs / 'controller.log',
+            env,
+        ).start(),
     ]
     context = Context()
     rclpy.init(context=context, domain_id=lease.domain_id)
@@ -230,8 +251,9 @@ def main() -> int:
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     stats: list[tuple[float, LoopStats]] = []
-    node.create_subscription(LoopStats, '/h4/loop_stats',
-                             lambda m: stats.append((time.monotonic(), m)), 10)
+    node.create_subscription(
+        LoopStats, '/h4/loop_stats', lambda m: stats.append((time.monotonic(), m)), 10
+    )
     spinning = threading.Event()
 
     def spin() -> None:
@@ -249,8 +271,10 @@ def main() -> int:
                 raise SystemExit(msg)
             time.sleep(0.1)
 
-    print(f'bench_panel: variant {args.variant}, {args.rate:g} frames/s, {args.rounds} rounds'
-          f' of {args.seconds:g} s per phase, ROS_DOMAIN_ID={lease.domain_id}, logs {logs}')
+    print(
+        f'bench_panel: variant {args.variant}, {args.rate:g} frames/s, {args.rounds} rounds'
+        f' of {args.seconds:g} s per phase, ROS_DOMAIN_ID={lease.domain_id}, logs {logs}'
+    )
     results: dict[str, list[dict[str, float]]] = {'without': [], 'with': []}
     try:
         wait_stats(3, 60.0)
@@ -266,8 +290,14 @@ def main() -> int:
                     if args.variant == 'polled' or args.variant == 'service':
                         argv = node_argv('h4_control', 'panel', None, []) + params
                     else:
-                        argv = [sys.executable, __file__, '--serve', args.variant,
-                                '--ros-args', *params]
+                        argv = [
+                            sys.executable,
+                            __file__,
+                            '--serve',
+                            args.variant,
+                            '--ros-args',
+                            *params,
+                        ]
                     panel = NodeProcess('panel', argv, logs / 'panel.log', env).start()
                     url = None
                     deadline = time.monotonic() + 30.0
@@ -308,16 +338,24 @@ def main() -> int:
                     row['p99_median'] = statistics.median(p99)
                     row['p99_worst'] = max(p99)
                     row['overruns'] = (window[-1].overruns - window[0].overruns) / max(
-                        1, len(window) - 1)
+                        1, len(window) - 1
+                    )
                     row['compute_p99'] = statistics.median(m.compute_p99 for m in window)
                 results[phase].append(row)
-                extra = (f'  panel CPU {row["panel_cpu"] * 100:5.1f} %  browser CPU'
-                         f' {row["browser_cpu"] * 100:5.1f} %  page {row["frames"]:.1f}'
-                         ' frames/s' if 'panel_cpu' in row else '')
-                print(f'{phase:>8}: lateness p99 median {row.get("p99_median", 0) * 1e6:6.0f} us'
-                      f' worst {row.get("p99_worst", 0) * 1e6:6.0f} us, overruns'
-                      f' {row.get("overruns", 0):5.1f}/s, compute p99'
-                      f' {row.get("compute_p99", 0) * 1e6:4.0f} us{extra}', flush=True)
+                extra = (
+                    f'  panel CPU {row["panel_cpu"] * 100:5.1f} %  browser CPU'
+                    f' {row["browser_cpu"] * 100:5.1f} %  page {row["frames"]:.1f}'
+                    ' frames/s'
+                    if 'panel_cpu' in row
+                    else ''
+                )
+                print(
+                    f'{phase:>8}: lateness p99 median {row.get("p99_median", 0) * 1e6:6.0f} us'
+                    f' worst {row.get("p99_worst", 0) * 1e6:6.0f} us, overruns'
+                    f' {row.get("overruns", 0):5.1f}/s, compute p99'
+                    f' {row.get("compute_p99", 0) * 1e6:4.0f} us{extra}',
+                    flush=True,
+                )
         print('summary (medians over the rounds):')
         for phase in ('without', 'with'):
             rows = results[phase]
@@ -326,12 +364,16 @@ def main() -> int:
                 values = [r[key] for r in rows if key in r]
                 return statistics.median(values) if values else float('nan')
 
-            text = (f'  {phase:>8}: controller lateness p99 {med("p99_median") * 1e6:6.0f} us,'
-                    f' overruns {med("overruns"):5.1f}/s')
+            text = (
+                f'  {phase:>8}: controller lateness p99 {med("p99_median") * 1e6:6.0f} us,'
+                f' overruns {med("overruns"):5.1f}/s'
+            )
             if phase == 'with':
-                text += (f'; panel CPU {med("panel_cpu") * 100:.1f} % of a CPU, browser'
-                         f' {med("browser_cpu") * 100:.1f} %, page {med("frames"):.1f}'
-                         ' frames/s')
+                text += (
+                    f'; panel CPU {med("panel_cpu") * 100:.1f} % of a CPU, browser'
+                    f' {med("browser_cpu") * 100:.1f} %, page {med("frames"):.1f}'
+                    ' frames/s'
+                )
             print(text)
     finally:
         spinning.set()

@@ -67,8 +67,9 @@ def run_bare(seconds: float, period: float, priority: int) -> LoopStats:
     t.start()
     t.join()
     c = result["cycles"]
-    return summarize(lateness[:c], compute[:c], cycles=c, overruns=result["overruns"],
-                     period=period)
+    return summarize(
+        lateness[:c], compute[:c], cycles=c, overruns=result["overruns"], period=period
+    )
 
 
 def fifo_allowed(priority: int) -> bool:
@@ -92,19 +93,27 @@ def main() -> None:
     if not policies:
         print(f"SCHED_FIFO priority {a.priority} not allowed here: default policy only")
     policies.append(0)
-    print(f"{a.seconds:g} s per run, period {a.period * 1e3:g} ms, spin {a.spin * 1e6:g} us, "
-          f"{os.cpu_count()} CPUs")
-    print(f"{'variant':<10} {'policy':<9} {'cycles':>7} {'overruns':>8} {'lat p50':>9} "
-          f"{'lat p99':>9} {'lat max':>10} {'cpu p99':>8}  (us)")
+    print(
+        f"{a.seconds:g} s per run, period {a.period * 1e3:g} ms, spin {a.spin * 1e6:g} us, "
+        f"{os.cpu_count()} CPUs"
+    )
+    print(
+        f"{'variant':<10} {'policy':<9} {'cycles':>7} {'overruns':>8} {'lat p50':>9} "
+        f"{'lat p99':>9} {'lat max':>10} {'cpu p99':>8}  (us)"
+    )
     for prio in policies:
         policy = f"FIFO {prio}" if prio else "default"
-        for name, run in (("rt_loop", lambda pr=prio: run_rt_loop(a.seconds, a.period, pr,
-                                                                     a.spin)),
-                          ("bare", lambda pr=prio: run_bare(a.seconds, a.period, pr))):
+        for name, run in (
+            ("rt_loop", lambda pr=prio: run_rt_loop(a.seconds, a.period, pr, a.spin)),
+            ("bare", lambda pr=prio: run_bare(a.seconds, a.period, pr)),
+        ):
             s = run()
-            print(f"{name:<10} {policy:<9} {s.cycles:>7} {s.overruns:>8} "
-                  f"{s.lateness_p50 * 1e6:>9.1f} {s.lateness_p99 * 1e6:>9.1f} "
-                  f"{s.lateness_max * 1e6:>10.1f} {s.compute_p99 * 1e6:>8.1f}", flush=True)
+            print(
+                f"{name:<10} {policy:<9} {s.cycles:>7} {s.overruns:>8} "
+                f"{s.lateness_p50 * 1e6:>9.1f} {s.lateness_p99 * 1e6:>9.1f} "
+                f"{s.lateness_max * 1e6:>10.1f} {s.compute_p99 * 1e6:>8.1f}",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

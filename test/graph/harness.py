@@ -75,17 +75,18 @@ class Graph:
 
     def logs(self) -> str:
         """Every process's output, each under a header naming it."""
-        return '\n'.join(
-            f'----- {p.name} (pid {p.pid}) -----\n{p.log()}' for p in self.processes
-        )
+        return '\n'.join(f'----- {p.name} (pid {p.pid}) -----\n{p.log()}' for p in self.processes)
 
     # --- waiting ---------------------------------------------------------------------------
     def spin_until(self, done: Callable[[], bool], timeout: float, what: str) -> None:
         """Spin the test node until ``done()`` is true; raise GraphError naming ``what``."""
         deadline = time.monotonic() + timeout
         while not done():
-            dead = [f'{p.name} exited with status {p.popen.returncode}' for p in self.processes
-                    if p.popen is not None and p.popen.poll() is not None and not p.stopped]
+            dead = [
+                f'{p.name} exited with status {p.popen.returncode}'
+                for p in self.processes
+                if p.popen is not None and p.popen.poll() is not None and not p.stopped
+            ]
             if dead:
                 msg = f'{what}: gave up waiting because {"; ".join(dead)}'
                 raise GraphError(msg)
@@ -126,7 +127,11 @@ class Graph:
                 self.node.destroy_client(client)
 
     def call(
-        self, srv_type: type, name: str, request: Any, timeout: float = 10.0,
+        self,
+        srv_type: type,
+        name: str,
+        request: Any,
+        timeout: float = 10.0,
         resend: float | None = None,
     ) -> Any:
         """Call service ``name`` and return its response (GraphError on timeout).
@@ -167,4 +172,3 @@ class Graph:
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
-

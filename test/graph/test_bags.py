@@ -37,8 +37,15 @@ from harness import GraphError
 
 pytestmark = pytest.mark.graph
 
-GRAPH_TOPICS = ['/h4/state', '/h4/drive/command', '/h4/drive/encoders', '/h4/loop_stats',
-                '/joint_states', '/h4/nacelle_pose', '/diagnostics']
+GRAPH_TOPICS = [
+    '/h4/state',
+    '/h4/drive/command',
+    '/h4/drive/encoders',
+    '/h4/loop_stats',
+    '/joint_states',
+    '/h4/nacelle_pose',
+    '/diagnostics',
+]
 FAST = ('/h4/drive/encoders', '/h4/drive/command', '/h4/state')
 
 
@@ -49,8 +56,11 @@ def start_graph(graph):
     graph.start('h4_control', 'controller', params_file='controller.yaml')
     graph.wait_for_services([('/h4/move', Move), ('/h4/get_state', GetState)], timeout=30.0)
     graph.wait_for_topics(['/h4/state', '/h4/drive/encoders'], timeout=30.0)
-    graph.spin_until(lambda: bool(np.all(np.isfinite(get_state(graph).state.q))), 30.0,
-                     'encoder samples at the controller')
+    graph.spin_until(
+        lambda: bool(np.all(np.isfinite(get_state(graph).state.q))),
+        30.0,
+        'encoder samples at the controller',
+    )
 
 
 def get_state(graph):
@@ -80,8 +90,10 @@ def stop_recorder(rec):
     assert rec.wait(30.0) == 0, rec.log()
     log = rec.log()
     assert 'Traceback' not in log
-    counts = {m[1]: (int(m[2]), int(m[3])) for m in
-              re.finditer(r'(/\S+)\s+(\d+) received\s+(\d+) written', log)}
+    counts = {
+        m[1]: (int(m[2]), int(m[3]))
+        for m in re.finditer(r'(/\S+)\s+(\d+) received\s+(\d+) written', log)
+    }
     assert counts, log
     assert all(received == written for received, written in counts.values()), counts
     return counts
@@ -98,19 +110,23 @@ def random_moves(graph, seconds, seed=0):
     end = time.monotonic() + seconds
     while time.monotonic() < end:
         target = (centre + rng.uniform(-1.0, 1.0, 4) * span).tolist()
-        response = graph.call(Move, '/h4/move', Move.Request(target=target, space=0,
-                                                              duration=0.0))
+        response = graph.call(Move, '/h4/move', Move.Request(target=target, space=0, duration=0.0))
         accepted += bool(response.accepted)
-        graph.spin_until(lambda: get_state(graph).state.mode != ControllerState.MODE_MOVING,
-                         10.0, 'the move to end')
+        graph.spin_until(
+            lambda: get_state(graph).state.mode != ControllerState.MODE_MOVING,
+            10.0,
+            'the move to end',
+        )
     return accepted
 
 
 def start_player(graph, *args, label='player'):
     """``ros2 run h4_control player ARGS`` on the graph's domain (stopped at teardown)."""
     proc = NodeProcess(
-        name=label, argv=[str(executable('h4_control', 'player')), *map(str, args)],
-        log_path=graph.log_dir / f'{label}.log', env=ros_environment(graph.domain_id),
+        name=label,
+        argv=[str(executable('h4_control', 'player')), *map(str, args)],
+        log_path=graph.log_dir / f'{label}.log',
+        env=ros_environment(graph.domain_id),
     ).start()
     graph.processes.append(proc)
     return proc
@@ -124,7 +140,7 @@ def fastcdr_padding(reader, connection, raw):
     """
     msgdef = reader.typestore.get_msgdef(connection.msgtype)
     _msg, pos = msgdef.deserialize_cdr_le(raw[4:], 0, msgdef.cls, reader.typestore)
-    tail = raw[4 + pos:]
+    tail = raw[4 + pos :]
     return 3 < len(tail) <= 7 and not any(tail)
 
 
@@ -133,8 +149,9 @@ def assert_interoperable(bag, *, strict=False):
     of both equal metadata.yaml's. Return the counts and the messages rosbags refused only
     for Fast-CDR's padding (an error when ``strict``)."""
     meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
-    counts = {t['topic_metadata']['name']: t['message_count']
-              for t in meta['topics_with_message_count']}
+    counts = {
+        t['topic_metadata']['name']: t['message_count'] for t in meta['topics_with_message_count']
+    }
     assert meta['message_count'] == sum(counts.values())
     assert meta['ros_distro'] == 'jazzy'
     by_rosbags: Counter[str] = Counter()
@@ -160,8 +177,10 @@ def assert_interoperable(bag, *, strict=False):
     if padded:
         text = ', '.join(f'{n} of {counts[t]} on {t}' for t, n in padded.items())
         if strict:
-            pytest.xfail(f'rosbags 0.11.9 refuses {text}: Fast-CDR pads the empty effort '
-                         'sequence of JointState by 4 bytes (publish efforts to avoid it)')
+            pytest.xfail(
+                f'rosbags 0.11.9 refuses {text}: Fast-CDR pads the empty effort '
+                'sequence of JointState by 4 bytes (publish efforts to avoid it)'
+            )
         print(f'rosbags refuses {text} (Fast-CDR padding after an empty sequence)')
     return counts
 
@@ -193,8 +212,10 @@ def test_the_graph_is_recorded_at_full_rate_with_nothing_lost(graph, tmp_path):
     losses = {loss.topic: loss for loss in message_loss(data)}
     for topic in FAST:
         loss = losses[topic]
-        print(f'{topic}: {loss.received} recorded, window {loss.window}, {loss.published} '
-              f'published there, {loss.skipped} numbers skipped by overruns, {loss.lost} lost')
+        print(
+            f'{topic}: {loss.received} recorded, window {loss.window}, {loss.published} '
+            f'published there, {loss.skipped} numbers skipped by overruns, {loss.lost} lost'
+        )
         assert loss.method == ('seq' if topic == '/h4/drive/encoders' else 'publisher'), loss
         assert loss.published > 5000, loss
         assert loss.lost == 0, loss
@@ -204,16 +225,18 @@ def test_the_graph_is_recorded_at_full_rate_with_nothing_lost(graph, tmp_path):
     assert_interoperable(bag)
 
 
-def test_sigkill_loses_at_most_the_last_flush_and_recover_rebuilds_the_bag(graph, tmp_path,
-                                                                          capsys):
+def test_sigkill_loses_at_most_the_last_flush_and_recover_rebuilds_the_bag(graph, tmp_path, capsys):
     bag = tmp_path / 'bag'
     start_graph(graph)
     # The drive's samples as this process receives them, polled after the kill (never
     # dispatched: at 1 kHz they would crowd the test node's executor).
     samples = graph.node.create_subscription(
-        EncoderCounts, '/h4/drive/encoders', lambda _m: None,
+        EncoderCounts,
+        '/h4/drive/encoders',
+        lambda _m: None,
         QoSProfile(depth=20_000, reliability=ReliabilityPolicy.RELIABLE),
-        callback_group=PolledGroup())
+        callback_group=PolledGroup(),
+    )
     rec = start_recorder(graph, bag)
     deadline = time.monotonic() + 4.0
     graph.spin_until(lambda: time.monotonic() > deadline, 10.0, 'recording')
@@ -255,9 +278,11 @@ def test_sigkill_loses_at_most_the_last_flush_and_recover_rebuilds_the_bag(graph
     sent_before_kill = max(s for s, stamp in seen if stamp <= killed_ns)  # the drive's count
     lost_ms = (killed_ns - last_log) * 1e-6
     discarded = int(re.search(r'discarded (\d+) bytes', out)[1])
-    print(f'SIGKILL: newest sample on disk {lost_ms:.1f} ms before the kill; '
-          f'{max(sent_before_kill - last_seq, 0)} encoder samples sent before the kill are '
-          f'missing; {discarded} of {size} bytes discarded by recover')
+    print(
+        f'SIGKILL: newest sample on disk {lost_ms:.1f} ms before the kill; '
+        f'{max(sent_before_kill - last_seq, 0)} encoder samples sent before the kill are '
+        f'missing; {discarded} of {size} bytes discarded by recover'
+    )
     assert 0.0 <= lost_ms < 1000.0  # sanity only: bench_bags.py measures the distribution
 
 
@@ -296,10 +321,15 @@ def test_play_options_topics_offset_rate_clock_and_ctrl_c(graph, tmp_path):
     end_ns = open_bag(src).info.end_time
     clock: list[int] = []
     graph.node.create_subscription(
-        Clock, '/clock', lambda m: clock.append(m.clock.sec * 10**9 + m.clock.nanosec), 10)
+        Clock, '/clock', lambda m: clock.append(m.clock.sec * 10**9 + m.clock.nanosec), 10
+    )
     # A node on use_sim_time follows the player's /clock.
-    sim = Node('sim_time_user', namespace='test', context=graph.context,
-               parameter_overrides=[Parameter('use_sim_time', Parameter.Type.BOOL, True)])
+    sim = Node(
+        'sim_time_user',
+        namespace='test',
+        context=graph.context,
+        parameter_overrides=[Parameter('use_sim_time', Parameter.Type.BOOL, True)],
+    )
     graph.executor.add_node(sim)
     sim_times: list[int] = []
     sim.create_timer(0.1, lambda: sim_times.append(sim.get_clock().now().nanoseconds))
@@ -307,9 +337,23 @@ def test_play_options_topics_offset_rate_clock_and_ctrl_c(graph, tmp_path):
     # --topics, --start-offset and --rate, recorded again.
     again = tmp_path / 'again'
     rec = graph.start('h4_control', 'recorder', parameters={'output': str(again)})
-    player = start_player(graph, src, '--topics', '/h4/state', '/h4/loop_stats',
-                          '--start-offset', 1.0, '--rate', 2.0, '--wait-for-subscribers',
-                          '--delay', 1.0, '--clock', 100.0, label='player-options')
+    player = start_player(
+        graph,
+        src,
+        '--topics',
+        '/h4/state',
+        '/h4/loop_stats',
+        '--start-offset',
+        1.0,
+        '--rate',
+        2.0,
+        '--wait-for-subscribers',
+        '--delay',
+        1.0,
+        '--clock',
+        100.0,
+        label='player-options',
+    )
     player.stopped = True  # it ends by itself
     graph.spin_until(lambda: player.popen.poll() is not None, 60.0, 'the player to finish')
     assert player.wait(1.0) == 0, player.log()

@@ -37,12 +37,17 @@ def cli_environment(graph, discovery: float | None = 20.0) -> dict[str, str]:
     return env
 
 
-def h4(graph, *args: str, stdin: str | None = None,
-       discovery: float | None = 20.0) -> subprocess.CompletedProcess[str]:
+def h4(
+    graph, *args: str, stdin: str | None = None, discovery: float | None = 20.0
+) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [str(executable('h4_control', 'h4')), *args],
-        env=cli_environment(graph, discovery), capture_output=True, text=True, timeout=60,
-        input=stdin, check=False,
+        env=cli_environment(graph, discovery),
+        capture_output=True,
+        text=True,
+        timeout=60,
+        input=stdin,
+        check=False,
     )
 
 
@@ -58,8 +63,7 @@ def controller(graph):
 def test_h4_is_on_the_path_of_the_environment():
     found = shutil.which('h4')
     assert found is not None, 'source env.sh puts h4 on PATH'
-    out = subprocess.run([found, '--help'], capture_output=True, text=True, timeout=60,
-                         check=False)
+    out = subprocess.run([found, '--help'], capture_output=True, text=True, timeout=60, check=False)
     assert out.returncode == 0, out.stderr
     assert 'mm' in out.stdout
 
@@ -97,7 +101,10 @@ def test_cli_without_a_controller_says_so(graph):
     out = subprocess.run(
         [str(executable('h4_control', 'h4')), 'state'],
         env={**cli_environment(graph), 'PYTHONUNBUFFERED': '1'},
-        capture_output=True, text=True, timeout=60, check=False,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
     )
     assert out.returncode == 1
     assert 'not available' in out.stderr
@@ -106,8 +113,12 @@ def test_cli_without_a_controller_says_so(graph):
 def test_operator_shell_reads_commands(controller):
     proc = subprocess.run(
         [str(executable('h4_control', 'operator'))],
-        env=cli_environment(controller), capture_output=True, text=True,
-        timeout=60, input='state\nmove 0 0 9999 0\nbogus\nquit\n', check=False,
+        env=cli_environment(controller),
+        capture_output=True,
+        text=True,
+        timeout=60,
+        input='state\nmove 0 0 9999 0\nbogus\nquit\n',
+        check=False,
     )
     assert proc.returncode == 0, proc.stderr
     assert 'DISABLED' in proc.stdout
@@ -133,8 +144,13 @@ def _processes_on_domain(domain_id: int) -> list[int]:
 def test_launcher_starts_and_stops_the_graph(graph, tmp_path):
     launcher = NodeProcess(
         name='launch',
-        argv=[str(executable('h4_bringup', 'launch')), '--domain-id', str(graph.domain_id),
-              '--log-dir', str(tmp_path / 'logs')],
+        argv=[
+            str(executable('h4_bringup', 'launch')),
+            '--domain-id',
+            str(graph.domain_id),
+            '--log-dir',
+            str(tmp_path / 'logs'),
+        ],
         log_path=tmp_path / 'launch.log',
         env=ros_environment(graph.domain_id),
     ).start()
@@ -166,8 +182,10 @@ def test_state_json_is_one_object_in_si_units(controller):
 def test_watch_refreshes_until_ctrl_c(controller):
     proc = subprocess.Popen(
         [str(executable('h4_control', 'h4')), 'watch', '--rate', '20'],
-        env=cli_environment(controller), stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, text=True,
+        env=cli_environment(controller),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     try:
         lines = [proc.stdout.readline() for _ in range(5)]
@@ -186,8 +204,9 @@ def test_watch_refreshes_until_ctrl_c(controller):
 
 
 def set_reason(graph, name, value):
-    p = Parameter(name=name, value=ParameterValue(
-        type=ParameterType.PARAMETER_DOUBLE, double_value=value))
+    p = Parameter(
+        name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+    )
     request = SetParameters.Request(parameters=[p])
     return graph.call(SetParameters, '/h4/controller/set_parameters', request).results[0]
 
@@ -242,6 +261,7 @@ def test_record_uses_the_recorders_services_where_they_exist(graph):
             response.success = True
             response.message = f'recording: {action}'
             return response
+
         return cb
 
     recorder = rclpy.create_node('recorder', namespace='h4', context=graph.context)
@@ -251,8 +271,10 @@ def test_record_uses_the_recorders_services_where_they_exist(graph):
             recorder.create_service(Trigger, f'/h4/recorder/{action}', answer(action))
         proc = subprocess.Popen(
             [str(executable('h4_control', 'h4')), 'record', 'start'],
-            env=cli_environment(graph), stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE, text=True,
+            env=cli_environment(graph),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
         )
         graph.spin_until(lambda: proc.poll() is not None, 30.0, 'h4 record start')
         assert proc.returncode == 0, proc.stderr.read()
@@ -263,12 +285,15 @@ def test_record_uses_the_recorders_services_where_they_exist(graph):
         recorder.destroy_node()
 
 
-@pytest.mark.parametrize(('words', 'service'), [
-    (('state',), '/h4/get_state'),
-    (('enable',), '/h4/enable'),  # the order's own service, named before the handshake
-    (('gains',), '/h4/controller/list_parameters'),
-    (('mode', 'paper'), '/h4/controller/get_parameters'),
-])
+@pytest.mark.parametrize(
+    ('words', 'service'),
+    [
+        (('state',), '/h4/get_state'),
+        (('enable',), '/h4/enable'),  # the order's own service, named before the handshake
+        (('gains',), '/h4/controller/list_parameters'),
+        (('mode', 'paper'), '/h4/controller/get_parameters'),
+    ],
+)
 def test_a_missing_controller_is_named_within_3_s(graph, words, service):
     # The wait itself is 2.5 s of wall time (test_operator_commands checks the clock of it);
     # here: the right service is named, and the command ends, however busy the machine.
@@ -278,10 +303,28 @@ def test_a_missing_controller_is_named_within_3_s(graph, words, service):
 
 
 def test_every_verb_has_help():
-    for verb in ('enable', 'disable', 'stop', 'state', 'watch', 'wait', 'move', 'joints',
-                 'typical', 'gains', 'mode', 'record', 'panel'):
-        out = subprocess.run([str(executable('h4_control', 'h4')), verb, '--help'],
-                             capture_output=True, text=True, timeout=60, check=False)
+    for verb in (
+        'enable',
+        'disable',
+        'stop',
+        'state',
+        'watch',
+        'wait',
+        'move',
+        'joints',
+        'typical',
+        'gains',
+        'mode',
+        'record',
+        'panel',
+    ):
+        out = subprocess.run(
+            [str(executable('h4_control', 'h4')), verb, '--help'],
+            capture_output=True,
+            text=True,
+            timeout=60,
+            check=False,
+        )
         assert out.returncode == 0, (verb, out.stderr)
         assert f'usage: h4 {verb}' in out.stdout
 
@@ -299,8 +342,10 @@ def _panel_url(proc, timeout=30.0):
 
 def test_h4_panel_serves_the_page_until_ctrl_c(graph, tmp_path):
     panel = NodeProcess(
-        name='h4-panel', argv=[str(executable('h4_control', 'h4')), 'panel', '--port', '0'],
-        log_path=tmp_path / 'panel.log', env=ros_environment(graph.domain_id),
+        name='h4-panel',
+        argv=[str(executable('h4_control', 'h4')), 'panel', '--port', '0'],
+        log_path=tmp_path / 'panel.log',
+        env=ros_environment(graph.domain_id),
     ).start()
     try:
         url = _panel_url(panel)
@@ -316,9 +361,18 @@ def test_h4_panel_serves_the_page_until_ctrl_c(graph, tmp_path):
 def test_launcher_starts_the_panel(graph, tmp_path):
     launcher = NodeProcess(
         name='launch',
-        argv=[str(executable('h4_bringup', 'launch')), '--domain-id', str(graph.domain_id),
-              '--log-dir', str(tmp_path / 'logs'), '--panel', '--panel-port', '0'],
-        log_path=tmp_path / 'launch.log', env=ros_environment(graph.domain_id),
+        argv=[
+            str(executable('h4_bringup', 'launch')),
+            '--domain-id',
+            str(graph.domain_id),
+            '--log-dir',
+            str(tmp_path / 'logs'),
+            '--panel',
+            '--panel-port',
+            '0',
+        ],
+        log_path=tmp_path / 'launch.log',
+        env=ros_environment(graph.domain_id),
     ).start()
     try:
         url = _panel_url(launcher, timeout=60.0)

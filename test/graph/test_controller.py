@@ -49,19 +49,20 @@ def h4(graph):
 def start_graph(graph, parameters=None):
     """Drive and controller with the shipped parameter files (and ``parameters`` for both)."""
     graph.start('h4_control', 'drive', params_file='drive.yaml', parameters=parameters)
-    graph.start('h4_control', 'controller', params_file='controller.yaml',
-                parameters=parameters)
+    graph.start('h4_control', 'controller', params_file='controller.yaml', parameters=parameters)
 
 
 def wait_for_samples(graph):
     """Wait until the controller has encoder samples (it has matched the drive)."""
-    graph.spin_until(lambda: bool(np.all(np.isfinite(state(graph).state.q))), 20.0,
-                     'encoder samples at the controller')
+    graph.spin_until(
+        lambda: bool(np.all(np.isfinite(state(graph).state.q))),
+        20.0,
+        'encoder samples at the controller',
+    )
 
 
 def move(graph, target, duration=0.0, space=Move.Request.SPACE_CARTESIAN):
-    return graph.call(Move, '/h4/move', Move.Request(target=target, space=space,
-                                                       duration=duration))
+    return graph.call(Move, '/h4/move', Move.Request(target=target, space=space, duration=duration))
 
 
 def state(graph):
@@ -126,8 +127,11 @@ def test_typical_move_over_the_graph(h4):
     final = settle_in(h4, (ControllerState.MODE_HOLDING,))
     assert_no_fault(final)
     # This process takes the 1 kHz states as it spins: wait until it has taken them all.
-    h4.spin_until(lambda: states and states[-1].cycle >= final.state.cycle, 20.0,
-                  'the states up to the end of the move')
+    h4.spin_until(
+        lambda: states and states[-1].cycle >= final.state.cycle,
+        20.0,
+        'the states up to the end of the move',
+    )
     states = [s for s in states if s.cycle > before.state.cycle]
     assert typical.duration == pytest.approx(0.15)
     assert 2.0 < typical.peak_speed < 3.5  # m/s; the paper: close to 3 m/s
@@ -142,8 +146,10 @@ def test_typical_move_over_the_graph(h4):
     xd = np.array([s.x_desired for s in moving])
     position_error = np.linalg.norm(x[:, :3] - xd[:, :3], axis=1).max()
     theta_error = np.abs(x[:, 3] - xd[:, 3]).max()
-    print(f'live typical move (lockstep): max position error {position_error * 1e3:.3f} mm,'
-          f' theta error {math.degrees(theta_error):.3f} deg')
+    print(
+        f'live typical move (lockstep): max position error {position_error * 1e3:.3f} mm,'
+        f' theta error {math.degrees(theta_error):.3f} deg'
+    )
     # The goal, every run (on the realtime clock it is measured by bench_graph.py).
     assert position_error <= 1e-3
     assert theta_error <= math.radians(0.2)
@@ -177,8 +183,9 @@ def test_stop_brakes_a_move_to_rest(h4):
     pause(h4, 0.3)
     stopped = h4.call(Trigger, '/h4/stop', Trigger.Request())
     assert stopped.success, stopped.message
-    at_rest = wait_mode(h4, (ControllerState.MODE_HOLDING, ControllerState.MODE_FAULT),
-                        10.0).state.cycle
+    at_rest = wait_mode(
+        h4, (ControllerState.MODE_HOLDING, ControllerState.MODE_FAULT), 10.0
+    ).state.cycle
     pause(h4, 0.3)
     final = state(h4)
     assert_no_fault(final)
@@ -190,8 +197,9 @@ def test_stop_brakes_a_move_to_rest(h4):
 
 def test_gain_changes_are_validated(h4):
     def set_param(name, value):
-        p = Parameter(name=name, value=ParameterValue(
-            type=ParameterType.PARAMETER_DOUBLE, double_value=value))
+        p = Parameter(
+            name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+        )
         request = SetParameters.Request(parameters=[p])
         return h4.call(SetParameters, '/h4/controller/set_parameters', request).results[0]
 
@@ -215,7 +223,8 @@ def test_drive_takes_the_torque_off_when_the_controller_dies(graph):
     controller = graph.processes[-1]
     controller.stop()
     graph.spin_until(
-        lambda: any(m.status & EncoderCounts.STATUS_WATCHDOG for m in encoders), 5.0,
+        lambda: any(m.status & EncoderCounts.STATUS_WATCHDOG for m in encoders),
+        5.0,
         'the drive watchdog after the controller stopped',
     )
     last = encoders[-1]

@@ -68,12 +68,14 @@ def test_watchdog_turns_torque_off_within_25_ms(graph):
         del received[:]
         sent['burst'] = 50
         graph.spin_until(  # the previous trip stays latched until enable false -> true
-            lambda: any(m.status & EncoderCounts.STATUS_ENABLED for m in received), 5.0,
+            lambda: any(m.status & EncoderCounts.STATUS_ENABLED for m in received),
+            5.0,
             'torque on',
         )
         del received[: next(i for i, m in enumerate(received) if m.status & 1)]
         graph.spin_until(
-            lambda: any(m.status & EncoderCounts.STATUS_WATCHDOG for m in received), 5.0,
+            lambda: any(m.status & EncoderCounts.STATUS_WATCHDOG for m in received),
+            5.0,
             'the watchdog bit',
         )
         enabled = [m for m in received if m.status & EncoderCounts.STATUS_ENABLED]

@@ -33,9 +33,7 @@ def test_encoder_counts_and_get_state_cross_processes(graph):
 
 
 def test_bad_parameter_is_refused_at_start(graph):
-    proc = graph.start(
-        'h4_control', 'heartbeat', parameters={'rate': -1.0}, expected_status=1
-    )
+    proc = graph.start('h4_control', 'heartbeat', parameters={'rate': -1.0}, expected_status=1)
     assert proc.wait(20.0) == 1
     assert 'rate' in proc.log()
 

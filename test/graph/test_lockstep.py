@@ -41,12 +41,21 @@ def params(name: str) -> dict:
 
 
 def start(graph, mode: str, factor: float = 1.0) -> None:
-    graph.start('h4_control', 'drive', params_file='drive.yaml',
-                parameters={**LOCKSTEP, 'real_time_factor': factor})
-    graph.start('h4_control', 'controller', params_file='controller.yaml',
-                parameters={**LOCKSTEP, 'control_mode': mode, 'use_sim_time': True})
-    graph.wait_for_services([('/h4/get_state', GetState), ('/h4/move', Move),
-                             ('/h4/enable', SetBool)], 60.0)
+    graph.start(
+        'h4_control',
+        'drive',
+        params_file='drive.yaml',
+        parameters={**LOCKSTEP, 'real_time_factor': factor},
+    )
+    graph.start(
+        'h4_control',
+        'controller',
+        params_file='controller.yaml',
+        parameters={**LOCKSTEP, 'control_mode': mode, 'use_sim_time': True},
+    )
+    graph.wait_for_services(
+        [('/h4/get_state', GetState), ('/h4/move', Move), ('/h4/enable', SetBool)], 60.0
+    )
 
 
 def state(graph) -> GetState.Response:
@@ -68,8 +77,11 @@ def settle(graph, timeout: float = 20.0) -> GetState.Response:
 def run_typical_move(graph) -> list[ControllerState]:
     """Enable, move to the start point, the typical move, settle; return every state."""
     states = graph.collect(ControllerState, '/h4/state', qos=20000)
-    graph.spin_until(lambda: all(math.isfinite(v) for v in state(graph).state.q), 30.0,
-                     'encoder samples at the controller')
+    graph.spin_until(
+        lambda: all(math.isfinite(v) for v in state(graph).state.q),
+        30.0,
+        'encoder samples at the controller',
+    )
     assert graph.call(SetBool, '/h4/enable', SetBool.Request(data=True)).success
     graph.spin_until(lambda: state(graph).state.mode == ControllerState.MODE_IDLE, 10.0, 'IDLE')
     for target, duration in ((PAPER_START, 0.0), (PAPER_TARGET, PAPER_DURATION)):
@@ -92,24 +104,43 @@ def simulate_like(states: list[ControllerState], mode: str):
     starts = cycle[1:][moving[1:] & ~moving[:-1]]
     assert len(starts) == 2, starts
     dt = 1e-3
-    orders = [enable(enabled * dt), move(starts[0] * dt, PAPER_START),
-              move(starts[1] * dt, PAPER_TARGET, duration=PAPER_DURATION)]
+    orders = [
+        enable(enabled * dt),
+        move(starts[0] * dt, PAPER_START),
+        move(starts[1] * dt, PAPER_TARGET, duration=PAPER_DURATION),
+    ]
     c, d = params('controller'), params('drive')
-    gains = Gains.from_dict({k: v for k, v in c.items() if k in GAIN_NAMES}
-                            | {'control_mode': mode})
-    config = ControllerConfig(gains=gains, margin=c['margin'],
-                              following_error_limit=c['following_error_limit'],
-                              stale_limit=c['stale_limit'],
-                              feedforward_lookahead=c['feedforward_lookahead'])
-    drive = DriveConfig(initial_pose=tuple(d['initial_pose']), brake=d['brake'],
-                        watchdog_timeout=d['watchdog_timeout'], substep_rate=d['substep_rate'])
-    factors = PlantFactors(nacelle_mass=d['nacelle_mass_factor'],
-                           arm_inertia=d['arm_inertia_factor'],
-                           extra_viscous=d['extra_viscous_friction'],
-                           extra_coulomb=d['extra_coulomb_friction'])
+    gains = Gains.from_dict(
+        {k: v for k, v in c.items() if k in GAIN_NAMES} | {'control_mode': mode}
+    )
+    config = ControllerConfig(
+        gains=gains,
+        margin=c['margin'],
+        following_error_limit=c['following_error_limit'],
+        stale_limit=c['stale_limit'],
+        feedforward_lookahead=c['feedforward_lookahead'],
+    )
+    drive = DriveConfig(
+        initial_pose=tuple(d['initial_pose']),
+        brake=d['brake'],
+        watchdog_timeout=d['watchdog_timeout'],
+        substep_rate=d['substep_rate'],
+    )
+    factors = PlantFactors(
+        nacelle_mass=d['nacelle_mass_factor'],
+        arm_inertia=d['arm_inertia_factor'],
+        extra_viscous=d['extra_viscous_friction'],
+        extra_coulomb=d['extra_coulomb_friction'],
+    )
     robot = load_robot(CONFIG / 'h4.yaml')
-    sim = run_simulation(orders, (cycle[-1] + 1) * dt, robot=robot, config=config,
-                         drive_config=drive, factors=factors)
+    sim = run_simulation(
+        orders,
+        (cycle[-1] + 1) * dt,
+        robot=robot,
+        config=config,
+        drive_config=drive,
+        factors=factors,
+    )
     return sim, cycle
 
 
@@ -127,8 +158,7 @@ def test_lockstep_graph_equals_the_offline_simulation(graph, mode):
         both = np.isfinite(live) & np.isfinite(offline)
         assert np.array_equal(both, np.isfinite(live)), f'{name}: NaN in one run only'
         worst[name] = float(np.max(np.abs(live[both] - offline[both]), initial=0.0))
-    print(f'{mode}: largest |live - offline| per field:',
-          {k: f'{v:.1e}' for k, v in worst.items()})
+    print(f'{mode}: largest |live - offline| per field:', {k: f'{v:.1e}' for k, v in worst.items()})
     assert max(worst.values()) <= EQUAL, worst
     np.testing.assert_array_equal([s.mode for s in states], sim.mode[cycle])
     # Every node on simulated time: the states and /clock carry k * 1 ms.

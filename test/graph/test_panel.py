@@ -35,9 +35,17 @@ from h4_interfaces.srv import Move
 ROOT = Path(__file__).resolve().parents[2]
 CHROMIUM = Path('/usr/bin/chromium')
 CHROMEDRIVER = Path('/usr/bin/chromedriver')
-BROWSER_FLAGS = ('--headless', '--no-sandbox', '--disable-gpu', '--disable-quic',
-                 '--no-first-run', '--disable-background-networking',
-                 '--disable-component-update', '--disable-sync', '--window-size=1400,900')
+BROWSER_FLAGS = (
+    '--headless',
+    '--no-sandbox',
+    '--disable-gpu',
+    '--disable-quic',
+    '--no-first-run',
+    '--disable-background-networking',
+    '--disable-component-update',
+    '--disable-sync',
+    '--window-size=1400,900',
+)
 
 
 # --- the plot history (pure) ---------------------------------------------------------------
@@ -58,8 +66,9 @@ def test_history_bins_keep_the_peak_error_and_the_speed():
     cursor, rows = h.since(0)
     assert cursor == rows[-1].seq == len(rows)
     assert 15 <= len(rows) <= 20
-    assert all(r.position_error == pytest.approx(0.002, abs=1e-9) for r in rows if
-               not 0.040 <= r.t < 0.045)
+    assert all(
+        r.position_error == pytest.approx(0.002, abs=1e-9) for r in rows if not 0.040 <= r.t < 0.045
+    )
     peak = max(rows, key=lambda r: r.position_error)
     assert peak.position_error == pytest.approx(0.010, abs=1e-9)
     assert peak.theta_error == pytest.approx(0.01)
@@ -89,8 +98,10 @@ def test_the_panel_reads_the_state_where_wire_writes_it():
     from h4_control.ros.nodes.panel import STATE_VIEW, X_DESIRED, X
 
     arrays = tuple(tuple(float(10 * k + i) for i in range(4)) for k in range(7))
-    raws = [wire.encode_controller_state(1_500_000_000_250_000_000 + n, 7, 2, arrays, 1e-5,
-                                         2e-5) for n in range(3)]
+    raws = [
+        wire.encode_controller_state(1_500_000_000_250_000_000 + n, 7, 2, arrays, 1e-5, 2e-5)
+        for n in range(3)
+    ]
     v = np.frombuffer(b''.join(raws), dtype=STATE_VIEW)
     assert len(v) == 3
     assert v['sec'][0] + v['nanosec'][0] * 1e-9 == pytest.approx(1_500_000_000.25)
@@ -109,11 +120,11 @@ def test_a_sample_read_from_its_bytes_is_the_message():
     from h4_interfaces.msg import ControllerState
 
     arrays = tuple(tuple(0.1 * k + 0.01 * i for i in range(4)) for k in range(7))
-    raw = wire.encode_controller_state(1_700_000_000_123_456_789, 4242, 3, arrays, 1.5e-5,
-                                       3.25e-5)
+    raw = wire.encode_controller_state(1_700_000_000_123_456_789, 4242, 3, arrays, 1.5e-5, 3.25e-5)
     view = SampleView(np.frombuffer(raw, dtype=STATE_VIEW)[0])
     assert controller_state_record(view) == controller_state_record(
-        deserialize_message(raw, ControllerState))
+        deserialize_message(raw, ControllerState)
+    )
 
 
 def test_bulk_rows_equal_one_by_one_rows():
@@ -130,8 +141,9 @@ def test_bulk_rows_equal_one_by_one_rows():
         bulk.add_many(t[chunk], x[chunk], xd[chunk])
     a, b = one.since(0)[1], bulk.since(0)[1]
     assert len(a) == len(b) > 100
-    np.testing.assert_allclose(np.array(a, dtype=float), np.array(b, dtype=float), rtol=1e-12,
-                               equal_nan=True)
+    np.testing.assert_allclose(
+        np.array(a, dtype=float), np.array(b, dtype=float), rtol=1e-12, equal_nan=True
+    )
 
 
 # --- the web server, with a stand-in backend ----------------------------------------------
@@ -149,8 +161,13 @@ class FakeBackend:
         return self.tick
 
     def frame(self, cursor, params_version):
-        return {'tick': self.tick, 'cursor': cursor + 1, 'params_version': 3,
-                'rows': [[1.0, 0.001, None, 2.5]], 'state': None}
+        return {
+            'tick': self.tick,
+            'cursor': cursor + 1,
+            'params_version': 3,
+            'rows': [[1.0, 0.001, None, 2.5]],
+            'state': None,
+        }
 
     def act(self, action, body):
         if action not in ('enable', 'move'):
@@ -170,10 +187,12 @@ def server():
 
 
 def request(srv, path, body=None, headers=None):
-    data = None if body is None else (body if isinstance(body, bytes) else json.dumps(body)
-                                      .encode())
-    req = urllib.request.Request(f'http://127.0.0.1:{srv.port}{path}', data=data,
-                                 headers=headers or {})
+    data = (
+        None if body is None else (body if isinstance(body, bytes) else json.dumps(body).encode())
+    )
+    req = urllib.request.Request(
+        f'http://127.0.0.1:{srv.port}{path}', data=data, headers=headers or {}
+    )
     try:
         with urllib.request.urlopen(req, timeout=5) as response:
             return response.status, response.headers, response.read()
@@ -241,8 +260,7 @@ def _browser_missing() -> str | None:
     return None
 
 
-browser_test = pytest.mark.skipif(_browser_missing() is not None,
-                                  reason=_browser_missing() or '')
+browser_test = pytest.mark.skipif(_browser_missing() is not None, reason=_browser_missing() or '')
 
 
 @pytest.fixture
@@ -331,15 +349,21 @@ def wait_page(graph, driver, condition: str, timeout: float, what: str):
 
 
 def set_parameter(graph, name: str, value: float):
-    p = Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
-                                                  double_value=value))
+    p = Parameter(
+        name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+    )
     request = SetParameters.Request(parameters=[p])
     return graph.call(SetParameters, '/h4/controller/set_parameters', request).results[0]
 
 
 def last_message(graph, driver, count: int, timeout: float = 15.0) -> dict:
-    wait_page(graph, driver, f'h4panel.messages.length >= {count}', timeout,
-              f'response {count} on the page')
+    wait_page(
+        graph,
+        driver,
+        f'h4panel.messages.length >= {count}',
+        timeout,
+        f'response {count} on the page',
+    )
     return page(driver, f'h4panel.messages[{count - 1}]')
 
 
@@ -353,19 +377,35 @@ def enable_and_run_typical(graph, driver, attempts: int = 3) -> dict:
         sent = page(driver, 'h4panel.messages.length')
         driver.find_element('id', 'btn-enable').click()
         assert last_message(graph, driver, sent + 1)['ok']
-        wait_page(graph, driver, "['IDLE', 'HOLDING', 'FAULT'].includes(h4panel.state &&"
-                  ' h4panel.state.mode)', 10.0, 'the page showing the robot enabled')
+        wait_page(
+            graph,
+            driver,
+            "['IDLE', 'HOLDING', 'FAULT'].includes(h4panel.state && h4panel.state.mode)",
+            10.0,
+            'the page showing the robot enabled',
+        )
         driver.find_element('id', 'btn-typical').click()
         typical = last_message(graph, driver, sent + 2, timeout=30.0)
         if typical['ok']:
-            wait_page(graph, driver, "h4panel.state && (h4panel.state.mode === 'FAULT' ||"
-                      " h4panel.state.mode === 'HOLDING' && Math.abs(h4panel.state.x[2] + 0.5)"
-                      ' < 1e-3)', 10.0, 'the robot at the end point')
+            wait_page(
+                graph,
+                driver,
+                "h4panel.state && (h4panel.state.mode === 'FAULT' ||"
+                " h4panel.state.mode === 'HOLDING' && Math.abs(h4panel.state.x[2] + 0.5)"
+                ' < 1e-3)',
+                10.0,
+                'the robot at the end point',
+            )
             if page(driver, 'h4panel.state.mode') == 'HOLDING':
                 return typical
         assert 'fault' in typical['text'] or page(driver, 'h4panel.state.mode') == 'FAULT', typical
-        wait_page(graph, driver, "document.getElementById('faults').textContent !== 'none'", 5.0,
-                  'the fault on the page')
+        wait_page(
+            graph,
+            driver,
+            "document.getElementById('faults').textContent !== 'none'",
+            5.0,
+            'the fault on the page',
+        )
     pytest.fail(f'the controller faulted in each of {attempts} typical moves')
 
 
@@ -375,23 +415,41 @@ def test_panel_enables_runs_the_typical_move_and_plots_it(panel, browser):
     driver = browser
     driver.get(panel.url)
     wait_page(panel, driver, 'window.h4panel && h4panel.frames > 5', 20.0, 'frames on the page')
-    wait_page(panel, driver, "document.getElementById('mode').textContent === 'DISABLED'", 10.0,
-              'mode DISABLED on the page')
+    wait_page(
+        panel,
+        driver,
+        "document.getElementById('mode').textContent === 'DISABLED'",
+        10.0,
+        'mode DISABLED on the page',
+    )
     assert text(driver, 'controller-status') == 'controller answers'
-    wait_page(panel, driver, "document.getElementById('recording-status').textContent"
-              ".includes('no recorder')", 5.0, 'recording shown unavailable (no recorder)')
+    wait_page(
+        panel,
+        driver,
+        "document.getElementById('recording-status').textContent.includes('no recorder')",
+        5.0,
+        'recording shown unavailable (no recorder)',
+    )
     assert page(driver, "document.getElementById('btn-record-start').disabled")
     f0, t0 = page(driver, 'h4panel.frames'), time.monotonic()
     time.sleep(2.0)
     rate = (page(driver, 'h4panel.frames') - f0) / (time.monotonic() - t0)
     assert rate >= 18.0, f'the page updates {rate:.1f} times a second'
-    wait_page(panel, driver, "document.getElementById('gain-kp_position') !== null", 10.0,
-              'the gains on the page')
+    wait_page(
+        panel,
+        driver,
+        "document.getElementById('gain-kp_position') !== null",
+        10.0,
+        'the gains on the page',
+    )
     assert text(driver, 'gain-kp_position') == '120'
 
     # A refusal, shown as the controller gave it: theta 60 deg is outside +-45 deg.
-    expected = panel.call(Move, '/h4/move', Move.Request(
-        target=[0.0, 0.0, -0.4, math.radians(60.0)], space=0, duration=0.0)).message
+    expected = panel.call(
+        Move,
+        '/h4/move',
+        Move.Request(target=[0.0, 0.0, -0.4, math.radians(60.0)], space=0, duration=0.0),
+    ).message
     for field, value in zip('abcd', ('0', '0', '-400', '60'), strict=True):
         box = driver.find_element('id', f'move-{field}')
         box.clear()
@@ -442,9 +500,13 @@ def test_panel_enables_runs_the_typical_move_and_plots_it(panel, browser):
         driver.find_element('id', 'btn-move').click()
         moved = last_message(panel, driver, sent + 1)
         if moved['ok']:
-            wait_page(panel, driver, "['MOVING', 'FAULT'].includes("
-                      "document.getElementById('mode').textContent)", 5.0,
-                      'the page showing the move')
+            wait_page(
+                panel,
+                driver,
+                "['MOVING', 'FAULT'].includes(document.getElementById('mode').textContent)",
+                5.0,
+                'the page showing the move',
+            )
             if text(driver, 'mode') == 'MOVING':
                 break
         else:
@@ -453,45 +515,80 @@ def test_panel_enables_runs_the_typical_move_and_plots_it(panel, browser):
         sent = page(driver, 'h4panel.messages.length')
         driver.find_element('id', 'btn-enable').click()
         assert last_message(panel, driver, sent + 1)['ok']
-        wait_page(panel, driver, "h4panel.state && ['IDLE', 'HOLDING']"
-                  '.includes(h4panel.state.mode)', 10.0, 'the robot enabled again')
+        wait_page(
+            panel,
+            driver,
+            "h4panel.state && ['IDLE', 'HOLDING'].includes(h4panel.state.mode)",
+            10.0,
+            'the robot enabled again',
+        )
     else:
         pytest.fail('the controller faulted in each of 3 slow moves')
     time.sleep(0.6)
     # doc/panel.png is refreshed on request only, so that a test run leaves the tree as it was.
-    shot = (ROOT / 'doc' if os.environ.get('H4_UPDATE_SCREENSHOT') == '1'
-            else Path(tempfile.gettempdir())) / 'panel.png'
+    shot = (
+        ROOT / 'doc'
+        if os.environ.get('H4_UPDATE_SCREENSHOT') == '1'
+        else Path(tempfile.gettempdir())
+    ) / 'panel.png'
     driver.save_screenshot(str(shot))
     assert shot.stat().st_size > 10_000
 
 
 @browser_test
 @pytest.mark.graph
-@pytest.mark.skip(reason='known open fault: after the controller is restarted under a lockstep '
-                  'drive, the first enable from the page is refused now and then (seen 2 of 4 '
-                  'runs); to be found, not retried')
+@pytest.mark.skip(
+    reason='known open fault: after the controller is restarted under a lockstep '
+    'drive, the first enable from the page is refused now and then (seen 2 of 4 '
+    'runs); to be found, not retried'
+)
 def test_panel_says_when_the_controller_is_gone_and_recovers(panel, browser):
     driver = browser
     driver.get(panel.url)
-    wait_page(panel, driver, "document.getElementById('controller-status').textContent"
-              " === 'controller answers'", 20.0, 'the page seeing the controller')
+    wait_page(
+        panel,
+        driver,
+        "document.getElementById('controller-status').textContent === 'controller answers'",
+        20.0,
+        'the page seeing the controller',
+    )
     controller = panel.processes[1]
     assert controller.name == 'controller'
     controller.stop()
     gone_at = time.monotonic()
-    wait_page(panel, driver, "document.getElementById('controller-status').textContent"
-              ".includes('does not answer')", 5.0, 'the page saying the controller is gone')
+    wait_page(
+        panel,
+        driver,
+        "document.getElementById('controller-status').textContent.includes('does not answer')",
+        5.0,
+        'the page saying the controller is gone',
+    )
     noticed = time.monotonic() - gone_at
     assert noticed < 2.0, f'the page said so after {noticed:.1f} s'
     assert text(driver, 'mode') == '—'
     assert 'get_state' in text(driver, 'controller-status')
 
-    panel.start('h4_control', 'controller', params_file='controller.yaml',
-                parameters=LOCKSTEP, label='controller-again')
-    wait_page(panel, driver, "document.getElementById('controller-status').textContent"
-              " === 'controller answers'", 30.0, 'the page seeing the controller again')
-    wait_page(panel, driver, "document.getElementById('mode').textContent === 'DISABLED'",
-              10.0, 'the mode of the new controller')
+    panel.start(
+        'h4_control',
+        'controller',
+        params_file='controller.yaml',
+        parameters=LOCKSTEP,
+        label='controller-again',
+    )
+    wait_page(
+        panel,
+        driver,
+        "document.getElementById('controller-status').textContent === 'controller answers'",
+        30.0,
+        'the page seeing the controller again',
+    )
+    wait_page(
+        panel,
+        driver,
+        "document.getElementById('mode').textContent === 'DISABLED'",
+        10.0,
+        'the mode of the new controller',
+    )
     sent = page(driver, 'h4panel.messages.length')
     driver.find_element('id', 'btn-enable').click()
     assert last_message(panel, driver, sent + 1)['ok']

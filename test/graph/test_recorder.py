@@ -35,8 +35,10 @@ def record_seconds(graph, seconds):
 
 def counts_in_log(log):
     """{topic: (received, written)} from the recorder's closing lines."""
-    return {m[1]: (int(m[2]), int(m[3]))
-            for m in re.finditer(r'(/\S+)\s+(\d+) received\s+(\d+) written', log)}
+    return {
+        m[1]: (int(m[2]), int(m[3]))
+        for m in re.finditer(r'(/\S+)\s+(\d+) received\s+(\d+) written', log)
+    }
 
 
 def test_records_a_1khz_topic_completely(graph, tmp_path):
@@ -73,8 +75,14 @@ def test_records_a_1khz_topic_completely(graph, tmp_path):
     schemas = {s.name: s for s in summary.schemas.values()}
     assert schemas[ENC].encoding == 'ros2msg'
     text = schemas[ENC].data.decode()
-    for field in ('builtin_interfaces/Time stamp', 'uint64 seq', 'int64[4] counts',
-                  'uint64 command_seq', 'uint8 status', 'STATUS_WATCHDOG=2'):
+    for field in (
+        'builtin_interfaces/Time stamp',
+        'uint64 seq',
+        'int64[4] counts',
+        'uint64 command_seq',
+        'uint8 status',
+        'STATUS_WATCHDOG=2',
+    ):
         assert field in text
     channel = next(c for c in summary.channels.values() if c.topic == TOPIC)
     assert channel.message_encoding == 'cdr'
@@ -100,9 +108,11 @@ def test_two_quick_sigints_still_close_the_bag(graph, tmp_path):
 def test_max_duration_stops_by_itself(graph, tmp_path):
     bag = tmp_path / 'bag'
     graph.start('h4_control', 'heartbeat', parameters={'rate': 100.0})
-    rec = graph.start('h4_control', 'recorder',
-                      parameters={'output': str(bag), 'max_duration': 3.0,
-                                  'topics': ['heartbeat/encoders']})
+    rec = graph.start(
+        'h4_control',
+        'recorder',
+        parameters={'output': str(bag), 'max_duration': 3.0, 'topics': ['heartbeat/encoders']},
+    )
     assert rec.wait(20.0) == 0, rec.log()
     assert 'max_duration reached' in rec.log()
     with AnyReader([bag]) as reader:
@@ -112,8 +122,7 @@ def test_max_duration_stops_by_itself(graph, tmp_path):
 def test_refuses_to_overwrite_a_bag(graph, tmp_path):
     bag = tmp_path / 'bag'
     bag.mkdir()
-    rec = graph.start('h4_control', 'recorder', parameters={'output': str(bag)},
-                      expected_status=1)
+    rec = graph.start('h4_control', 'recorder', parameters={'output': str(bag)}, expected_status=1)
     assert rec.wait(20.0) == 1
     assert 'exists already' in rec.log()
     assert list(bag.iterdir()) == []

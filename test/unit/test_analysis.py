@@ -49,9 +49,11 @@ T_TOTAL = 1.1  # s
 def quintic(tau):
     """s, ds/dtau, d2s/dtau2 of the 10-15-6 quintic, tau in [0, 1]."""
     tau = np.clip(tau, 0.0, 1.0)
-    return (10 * tau**3 - 15 * tau**4 + 6 * tau**5,
-            30 * tau**2 - 60 * tau**3 + 30 * tau**4,
-            60 * tau - 180 * tau**2 + 120 * tau**3)
+    return (
+        10 * tau**3 - 15 * tau**4 + 6 * tau**5,
+        30 * tau**2 - 60 * tau**3 + 30 * tau**4,
+        60 * tau - 180 * tau**2 + 120 * tau**3,
+    )
 
 
 def trajectory(t):
@@ -83,8 +85,9 @@ def trajectory(t):
     return x_d, err, mode, v_m, a_m
 
 
-JOINT_MAP = np.array([[1.0, 0.2, -2.0, 0.1], [-1.0, 0.3, -2.0, 0.1],
-                      [0.2, 1.0, -2.0, -0.1], [0.2, -1.0, -2.0, 0.3]])
+JOINT_MAP = np.array(
+    [[1.0, 0.2, -2.0, 0.1], [-1.0, 0.3, -2.0, 0.1], [0.2, 1.0, -2.0, -0.1], [0.2, -1.0, -2.0, 0.3]]
+)
 
 
 def write_state_bag(path, *, state=True, encoders=True, loop_stats=True, quantum=2e-6, seed=1):
@@ -104,8 +107,9 @@ def write_state_bag(path, *, state=True, encoders=True, loop_stats=True, quantum
     stamps = T0_NS + (t * 1e9).astype(np.int64) + (lateness * 1e9).astype(np.int64)
 
     def stamp(ns):
-        return new_message(typestore, TIME, sec=int(ns // 1_000_000_000),
-                           nanosec=int(ns % 1_000_000_000))
+        return new_message(
+            typestore, TIME, sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000)
+        )
 
     def cdr(msgtype, **fields):
         return typestore.serialize_cdr(new_message(typestore, msgtype, **fields), msgtype)
@@ -117,17 +121,35 @@ def write_state_bag(path, *, state=True, encoders=True, loop_stats=True, quantum
         for i in range(n):
             ns = int(stamps[i])
             if state:
-                data = cdr(STATE, stamp=stamp(ns), cycle=int(cycle[i]) + 1000,
-                           mode=int(mode[i]), q=q[i], q_desired=q_d[i], x=x[i],
-                           x_desired=x_d[i], lateness=float(lateness[i]), compute_time=150e-6)
+                data = cdr(
+                    STATE,
+                    stamp=stamp(ns),
+                    cycle=int(cycle[i]) + 1000,
+                    mode=int(mode[i]),
+                    q=q[i],
+                    q_desired=q_d[i],
+                    x=x[i],
+                    x_desired=x_d[i],
+                    lateness=float(lateness[i]),
+                    compute_time=150e-6,
+                )
                 writer.write(c_state, ns + 200_000, data)
             if encoders and i != 500:  # one encoder sample lost
                 data = cdr(ENC, stamp=stamp(ns), seq=i, command_seq=max(i - 1, 0), status=1)
                 writer.write(c_enc, ns + 100_000, data)
             if loop_stats and i % 500 == 499:
-                data = cdr(LOOP, stamp=stamp(ns), cycles=i + 1, period=PERIOD,
-                           lateness_p50=30e-6, lateness_p99=59e-6, lateness_max=60e-6,
-                           compute_p50=150e-6, compute_p99=150e-6, compute_max=150e-6)
+                data = cdr(
+                    LOOP,
+                    stamp=stamp(ns),
+                    cycles=i + 1,
+                    period=PERIOD,
+                    lateness_p50=30e-6,
+                    lateness_p99=59e-6,
+                    lateness_max=60e-6,
+                    compute_p50=150e-6,
+                    compute_p99=150e-6,
+                    compute_max=150e-6,
+                )
                 writer.write(c_ls, ns, data)
     return path
 
@@ -150,8 +172,12 @@ def truth_peaks(t_s, dur):
     a_peak = 10 / math.sqrt(3) / dur**2  # max d2s/dt2
     for a, b in ((m[2], m[3]) for m in MOVES if m[0] == t_s):
         dist = np.linalg.norm((b - a)[:3])
-        return (dist * s_peak, np.linalg.norm(v_m, axis=1).max(),
-                dist * a_peak, np.linalg.norm(a_m, axis=1).max())
+        return (
+            dist * s_peak,
+            np.linalg.norm(v_m, axis=1).max(),
+            dist * a_peak,
+            np.linalg.norm(a_m, axis=1).max(),
+        )
     raise AssertionError
 
 
@@ -208,7 +234,7 @@ def test_moving_intervals_at_the_ends():
 def test_local_fit_is_exact_for_a_cubic_on_an_uneven_grid():
     rng = np.random.default_rng(3)
     t = np.cumsum(rng.uniform(0.8e-3, 1.2e-3, 400))
-    y = np.stack([2 * t**3 - t, -t**2], axis=1)
+    y = np.stack([2 * t**3 - t, -(t**2)], axis=1)
     y_fit, dy, ddy = local_poly_derivatives(t, y, window=0.02)
     np.testing.assert_allclose(y_fit, y, atol=1e-9)
     np.testing.assert_allclose(dy[:, 0], 6 * t**2 - 1, atol=1e-6)
@@ -251,11 +277,14 @@ def test_cli_prints_the_moves_and_writes_into_the_bag(bag, capsys):
     assert json.loads((Path(bag) / 'analysis' / 'summary.json').read_text())['figures_move'] == 2
 
 
-@pytest.mark.parametrize(('make', 'message'), [
-    (lambda p: p / 'nothing', 'not found'),
-    (lambda p: (p / 'empty').mkdir() or p / 'empty', 'not a rosbag2 bag'),
-    (lambda p: write_state_bag(p / 'no_state', state=False), 'no /h4/state'),
-])
+@pytest.mark.parametrize(
+    ('make', 'message'),
+    [
+        (lambda p: p / 'nothing', 'not found'),
+        (lambda p: (p / 'empty').mkdir() or p / 'empty', 'not a rosbag2 bag'),
+        (lambda p: write_state_bag(p / 'no_state', state=False), 'no /h4/state'),
+    ],
+)
 def test_cli_explains_a_bag_it_cannot_analyse(tmp_path, capsys, make, message):
     assert analyze_main([str(make(tmp_path))]) == 1
     err = capsys.readouterr().err
@@ -301,8 +330,11 @@ def test_mcap_and_rosbags_readers_give_the_same_arrays(bag):
     fast = read_bag(bag)
     parts, topics, _start, _end = bag_module._read_rosbags(open_bag(bag))
     assert topics == dict(fast.topics)
-    for topic, series in (('/h4/state', fast.state), ('/h4/drive/encoders', fast.encoders),
-                          ('/h4/loop_stats', fast.loop_stats)):
+    for topic, series in (
+        ('/h4/state', fast.state),
+        ('/h4/drive/encoders', fast.encoders),
+        ('/h4/loop_stats', fast.loop_stats),
+    ):
         (part,) = parts[topic]
         order = np.argsort(part.stamp_ns, kind='stable')
         for field, column in part.columns.items():
@@ -311,8 +343,11 @@ def test_mcap_and_rosbags_readers_give_the_same_arrays(bag):
 
 
 OVERRUNS = {1500: 3, 2200: 40, 2900: 1}
-DROPS = {'/h4/state': [1800, 1801, 2500], '/h4/drive/encoders': [10, 3000],
-         '/h4/drive/command': [2950]}
+DROPS = {
+    '/h4/state': [1800, 1801, 2500],
+    '/h4/drive/encoders': [10, 3000],
+    '/h4/drive/command': [2950],
+}
 
 
 def test_loss_tells_overruns_from_lost_messages(tmp_path):
@@ -324,8 +359,7 @@ def test_loss_tells_overruns_from_lost_messages(tmp_path):
     assert run.skipped == 44
     losses = {loss.topic: loss for loss in message_loss(read_bag(run.path))}
     enc = losses['/h4/drive/encoders']
-    assert (enc.published, enc.lost, enc.skipped, enc.gaps, enc.method) == (
-        4000, 2, 0, 2, 'seq')
+    assert (enc.published, enc.lost, enc.skipped, enc.gaps, enc.method) == (4000, 2, 0, 2, 'seq')
     for topic in ('/h4/state', '/h4/drive/command'):
         loss = losses[topic]
         assert loss.method == 'publisher'
@@ -341,8 +375,9 @@ def test_without_publisher_numbers_loop_stats_count_what_was_published(tmp_path)
     from h4_control.analysis.loss import message_loss
     from h4_control.analysis.synthetic import write_synthetic_run
 
-    run = write_synthetic_run(tmp_path / 'run', duration=4.0, overruns=OVERRUNS, drop=DROPS,
-                              publisher_sequence=False)
+    run = write_synthetic_run(
+        tmp_path / 'run', duration=4.0, overruns=OVERRUNS, drop=DROPS, publisher_sequence=False
+    )
     losses = {loss.topic: loss for loss in message_loss(read_bag(run.path))}
     state = losses['/h4/state']
     # LoopStats at 1, 2, 3 and 4 s: the window is deadlines [1000, 4000).

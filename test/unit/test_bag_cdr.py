@@ -11,8 +11,11 @@ from h4_control.recording.cdr import decode_fixed, encode_fixed, fixed_layout
 from h4_control.recording.typestore import h4_typestore, new_message
 
 # The 1 kHz types: fixed-size, so that a bag's bulk of messages is decoded in bulk.
-TYPES = ['h4_interfaces/msg/ControllerState', 'h4_interfaces/msg/EncoderCounts',
-         'h4_interfaces/msg/DriveCommand']
+TYPES = [
+    'h4_interfaces/msg/ControllerState',
+    'h4_interfaces/msg/EncoderCounts',
+    'h4_interfaces/msg/DriveCommand',
+]
 TS = h4_typestore()
 
 
@@ -22,17 +25,28 @@ def random_message(msgtype, rng):
     _consts, defs = TS.fielddefs[msgtype]
     for name, (kind, rest) in defs:
         if kind == 2:  # a nested builtin_interfaces/Time
-            fields[name] = new_message(TS, rest, sec=int(rng.integers(-2**31, 2**31)),
-                                       nanosec=int(rng.integers(0, 10**9)))
+            fields[name] = new_message(
+                TS,
+                rest,
+                sec=int(rng.integers(-(2**31), 2**31)),
+                nanosec=int(rng.integers(0, 10**9)),
+            )
         elif kind == 1:
             t = rest[0]
-            fields[name] = (bool(rng.integers(0, 2)) if t == 'bool'
-                            else float(rng.normal()) if t.startswith('float')
-                            else int(rng.integers(0, 2**8 if t.endswith('8') else 2**31)))
+            fields[name] = (
+                bool(rng.integers(0, 2))
+                if t == 'bool'
+                else float(rng.normal())
+                if t.startswith('float')
+                else int(rng.integers(0, 2**8 if t.endswith('8') else 2**31))
+            )
         else:
             (_k, (t, _)), n = rest
-            fields[name] = (rng.normal(size=n) if t.startswith('float')
-                            else rng.integers(-2**40, 2**40, size=n).astype(np.int64))
+            fields[name] = (
+                rng.normal(size=n)
+                if t.startswith('float')
+                else rng.integers(-(2**40), 2**40, size=n).astype(np.int64)
+            )
     return new_message(TS, msgtype, **fields)
 
 
@@ -73,13 +87,16 @@ def test_bulk_encoding_is_read_back_by_rosbags(msgtype):
     rows = encode_fixed(rec, layout)
     assert rows.shape[1] % 4 == 0
     for k, row in enumerate(rows):
-        msg = TS.deserialize_cdr(row.tobytes()[:layout.itemsize], msgtype)
+        msg = TS.deserialize_cdr(row.tobytes()[: layout.itemsize], msgtype)
         assert (msg.stamp.sec, msg.stamp.nanosec) == (k + 1, k + 7)
 
 
 def test_types_of_varying_size_have_no_layout():
-    for msgtype in ('sensor_msgs/msg/JointState', 'diagnostic_msgs/msg/DiagnosticArray',
-                    'std_msgs/msg/String'):
+    for msgtype in (
+        'sensor_msgs/msg/JointState',
+        'diagnostic_msgs/msg/DiagnosticArray',
+        'std_msgs/msg/String',
+    ):
         assert fixed_layout(TS, msgtype) is None
     assert fixed_layout(TS, 'geometry_msgs/msg/Twist').itemsize == 4 + 48
 

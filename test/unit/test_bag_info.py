@@ -22,9 +22,19 @@ def test_info_prints_what_ros2_bag_info_prints(run, capsys):
     assert bag_main(['info', str(run.path)]) == 0
     out = capsys.readouterr().out
     labels = re.findall(r'^(\w[\w ]*):', out, flags=re.MULTILINE)
-    assert labels[:11] == ['Files', 'Bag size', 'Storage id', 'ROS Distro', 'Duration', 'Start',
-                           'End', 'Messages', 'Topic information', 'Service',
-                           'Service information']
+    assert labels[:11] == [
+        'Files',
+        'Bag size',
+        'Storage id',
+        'ROS Distro',
+        'Duration',
+        'Start',
+        'End',
+        'Messages',
+        'Topic information',
+        'Service',
+        'Service information',
+    ]
     assert 'Files:             run_0.mcap' in out
     assert 'Storage id:        mcap' in out
     assert 'ROS Distro:        jazzy' in out
@@ -33,8 +43,11 @@ def test_info_prints_what_ros2_bag_info_prints(run, capsys):
     assert f'Messages:          {sum(run.counts.values())}' in out
     for topic, msgtype in TOPICS.items():
         assert f'Topic: {topic} | Type: {msgtype} | Count: {run.counts[topic]} | Rate: ' in out
-    assert re.search(r'Topic: /h4/state \| Type: h4_interfaces/msg/ControllerState \| '
-                     r'Count: 2000 \| Rate: 100\d\.\d Hz \| Serialization Format: cdr', out)
+    assert re.search(
+        r'Topic: /h4/state \| Type: h4_interfaces/msg/ControllerState \| '
+        r'Count: 2000 \| Rate: 100\d\.\d Hz \| Serialization Format: cdr',
+        out,
+    )
     assert re.search(r'^(Custom data:)?\s+synthetic: h4 run$', out, flags=re.MULTILINE)
     assert re.search(r'^\s+writer: h4_control', out, flags=re.MULTILINE)
 
@@ -68,8 +81,13 @@ def test_metadata_states_the_distribution_and_the_writer(run):
     assert meta['ros_distro'] == 'jazzy'
     assert meta['custom_data']['writer'].startswith('h4_control ')
     topic = meta['topics_with_message_count'][0]['topic_metadata']
-    assert set(topic) == {'name', 'type', 'serialization_format', 'offered_qos_profiles',
-                          'type_description_hash'}
+    assert set(topic) == {
+        'name',
+        'type',
+        'serialization_format',
+        'offered_qos_profiles',
+        'type_description_hash',
+    }
 
 
 def test_sizes_and_times():

@@ -37,8 +37,9 @@ def typestore():
 @pytest.fixture(scope='module')
 def run(tmp_path_factory):
     """A synthetic 2 s run of every topic of the graph, as the recorder writes it."""
-    return write_synthetic_run(tmp_path_factory.mktemp('bags') / 'run', duration=2.0,
-                               flush_period=0.0)
+    return write_synthetic_run(
+        tmp_path_factory.mktemp('bags') / 'run', duration=2.0, flush_period=0.0
+    )
 
 
 def read_both(bag):
@@ -56,8 +57,9 @@ def read_both(bag):
             for _schema, channel, _message, decoded in reader.iter_decoded_messages():
                 assert decoded is not None
                 by_mcap[channel.topic] += 1
-    counts = {t['topic_metadata']['name']: t['message_count']
-              for t in meta['topics_with_message_count']}
+    counts = {
+        t['topic_metadata']['name']: t['message_count'] for t in meta['topics_with_message_count']
+    }
     return by_rosbags, by_mcap, counts, meta
 
 
@@ -115,11 +117,14 @@ def test_messages_come_in_log_time_order_with_their_publish_time(tmp_path):
         assert len(f.chunk_indexes) > 10
         late = list(f.messages([b], start=T0 + 150_000))
     assert got == sorted(expected, key=lambda m: m[1])
-    assert late == [m for m in sorted(expected, key=lambda m: m[1])
-                    if m[0] == b and m[1] >= T0 + 150_000]
+    assert late == [
+        m for m in sorted(expected, key=lambda m: m[1]) if m[0] == b and m[1] >= T0 + 150_000
+    ]
     with (tmp_path / 'x.mcap').open('rb') as fh:
-        lib = [(m.channel_id, m.log_time, m.publish_time, m.data)
-               for _s, _c, m in make_reader(fh, validate_crcs=True).iter_messages()]
+        lib = [
+            (m.channel_id, m.log_time, m.publish_time, m.data)
+            for _s, _c, m in make_reader(fh, validate_crcs=True).iter_messages()
+        ]
     assert lib == got
 
 
@@ -172,9 +177,11 @@ def test_the_reader_takes_files_of_other_writers(tmp_path, typestore):
     """Unchunked, zstd and lz4 files written by the mcap library (rosbag2's options)."""
     msgdef, _ = message_definition(typestore, ENC)
     data = bytes(typestore.serialize_cdr(new_message(typestore, ENC, seq=5), ENC))
-    for name, options in (('plain', {'use_chunking': False}),
-                          ('zstd', {'compression': CompressionType.ZSTD}),
-                          ('lz4', {'compression': CompressionType.LZ4})):
+    for name, options in (
+        ('plain', {'use_chunking': False}),
+        ('zstd', {'compression': CompressionType.ZSTD}),
+        ('lz4', {'compression': CompressionType.LZ4}),
+    ):
         path = tmp_path / f'{name}.mcap'
         with path.open('wb') as fh:
             w = McapLibWriter(fh, **options)
@@ -194,10 +201,12 @@ def test_the_reader_takes_files_of_other_writers(tmp_path, typestore):
 def test_sink_batches_and_publish_times_are_kept(tmp_path, typestore):
     sink = BagSink(tmp_path / 'run')
     sink.add_topic('/h4/enc', ENC, *message_definition(typestore, ENC))
-    data = [bytes(typestore.serialize_cdr(new_message(typestore, ENC, seq=k), ENC))
-            for k in range(20)]
-    assert sink.put_many('/h4/enc', data[:10], [T0 + k for k in range(10)],
-                         [T0 + k - 3 for k in range(10)])
+    data = [
+        bytes(typestore.serialize_cdr(new_message(typestore, ENC, seq=k), ENC)) for k in range(20)
+    ]
+    assert sink.put_many(
+        '/h4/enc', data[:10], [T0 + k for k in range(10)], [T0 + k - 3 for k in range(10)]
+    )
     assert sink.put('/h4/enc', T0 + 10, data[10])
     report = sink.close()
     assert report.complete

@@ -37,8 +37,17 @@ def bag(tmp_path_factory):
 
 def qos(reliability, durability, depth=10):
     never = QosTime(0x7FFFFFFF, 0xFFFFFFFF)
-    return Qos(QosHistory.KEEP_LAST, depth, reliability, durability, never, never,
-               QosLiveliness.AUTOMATIC, never, False)
+    return Qos(
+        QosHistory.KEEP_LAST,
+        depth,
+        reliability,
+        durability,
+        never,
+        never,
+        QosLiveliness.AUTOMATIC,
+        never,
+        False,
+    )
 
 
 def test_messages_come_in_log_time_order_across_chunks(bag):
@@ -57,7 +66,9 @@ def test_messages_come_in_log_time_order_across_chunks(bag):
 def test_options_are_checked_against_the_bag(bag):
     assert check_options(PlayOptions(), bag) == tuple(t.name for t in bag.info.topics)
     assert check_options(PlayOptions(topics=('/diagnostics', '/h4/state')), bag) == (
-        '/h4/state', '/diagnostics')
+        '/h4/state',
+        '/diagnostics',
+    )
     bad = [
         (PlayOptions(rate=0.0), 'rate 0.0: must be a positive factor'),
         (PlayOptions(rate=float('nan')), 'rate nan'),
@@ -119,7 +130,14 @@ def test_the_play_command_refuses_bad_arguments_before_starting_ros(bag, tmp_pat
     assert h4_main(['play']) == 2
     assert h4_main(['play', '--help']) == 0
     out = capsys.readouterr().out
-    for option in ('--rate', '--loop', '--topics', '--start-offset', '--clock', '--delay',
-                   '--wait-for-subscribers'):
+    for option in (
+        '--rate',
+        '--loop',
+        '--topics',
+        '--start-offset',
+        '--clock',
+        '--delay',
+        '--wait-for-subscribers',
+    ):
         assert option in out
     assert '(s, default 0)' in out  # the command line says its units

@@ -64,8 +64,9 @@ def layout(bag):
 def messages_before(bag, cut):
     """Messages of the chunks that lie whole before byte ``cut``."""
     chunks, _end, _n = layout(bag)
-    return sum(count_in_chunk(bag, ci) for ci in chunks
-               if ci.chunk_start_offset + ci.chunk_length <= cut)
+    return sum(
+        count_in_chunk(bag, ci) for ci in chunks if ci.chunk_start_offset + ci.chunk_length <= cut
+    )
 
 
 def count_in_chunk(bag, ci):
@@ -76,16 +77,24 @@ def count_in_chunk(bag, ci):
 def assert_readable(bag, expected_messages):
     """rosbags, mcap + mcap_ros2 and read_bag agree with metadata.yaml."""
     meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
-    counts = {t['topic_metadata']['name']: t['message_count']
-              for t in meta['topics_with_message_count']}
+    counts = {
+        t['topic_metadata']['name']: t['message_count'] for t in meta['topics_with_message_count']
+    }
     assert meta['message_count'] == sum(counts.values()) == expected_messages
     with AnyReader([bag]) as reader:
-        seen = Counter(c.topic for c, _t, raw in reader.messages()
-                       if reader.deserialize(raw, c.msgtype) is not None)
+        seen = Counter(
+            c.topic
+            for c, _t, raw in reader.messages()
+            if reader.deserialize(raw, c.msgtype) is not None
+        )
     assert dict(seen) == {t: n for t, n in counts.items() if n}
     with (bag / meta['relative_file_paths'][0]).open('rb') as fh:
-        lib = Counter(ch.topic for _s, ch, _m, _d in make_reader(
-            fh, validate_crcs=True, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
+        lib = Counter(
+            ch.topic
+            for _s, ch, _m, _d in make_reader(
+                fh, validate_crcs=True, decoder_factories=[DecoderFactory()]
+            ).iter_decoded_messages()
+        )
     assert lib == seen
     data = read_bag(bag)
     assert sum(n for _, n in data.topics.values()) == expected_messages
@@ -194,16 +203,20 @@ def test_a_missing_metadata_is_rebuilt_from_the_summary(whole, tmp_path):
     new = assert_readable(bag, old['message_count'])
     assert new['duration'] == old['duration']
     assert new['starting_time'] == old['starting_time']
-    assert ([t['message_count'] for t in new['topics_with_message_count']]
-            == [t['message_count'] for t in old['topics_with_message_count']])
+    assert [t['message_count'] for t in new['topics_with_message_count']] == [
+        t['message_count'] for t in old['topics_with_message_count']
+    ]
 
 
 @pytest.mark.parametrize('tool', ['info', 'analyze'])
 def test_the_tools_name_the_file_and_say_what_to_do(chunky, tmp_path, capsys, tool):
     chunks, _end, _total = layout(chunky)
     mid = chunks[2]
-    run = (lambda p: bag_main(['info', str(p)])) if tool == 'info' else (
-        lambda p: analyze_main([str(p)]))
+    run = (
+        (lambda p: bag_main(['info', str(p)]))
+        if tool == 'info'
+        else (lambda p: analyze_main([str(p)]))
+    )
     # 1. killed: no metadata.yaml
     killed_copy(chunky, tmp_path / 'k', mid.chunk_start_offset + 100)
     assert run(tmp_path / 'k') == 1
@@ -214,7 +227,7 @@ def test_the_tools_name_the_file_and_say_what_to_do(chunky, tmp_path, capsys, to
     bag = tmp_path / 'cut'
     shutil.copytree(chunky, bag)
     data = (bag / 'chunky_0.mcap').read_bytes()
-    (bag / 'chunky_0.mcap').write_bytes(data[:mid.chunk_start_offset + 100])
+    (bag / 'chunky_0.mcap').write_bytes(data[: mid.chunk_start_offset + 100])
     assert run(bag) == 1
     err = capsys.readouterr().err
     assert f'{bag / "chunky_0.mcap"} is incomplete' in err
@@ -264,7 +277,9 @@ def test_a_writer_killed_with_sigkill_loses_at_most_its_flush_period(tmp_path):
     report = recover_bag(bag)
     (f,) = report.files
     lost_ms = (killed_ns - f.end_ns) * 1e-6
-    print(f'SIGKILL of a BagSink writer: {f.messages} messages kept, newest {lost_ms:.1f} ms '
-          f'before the kill, {f.discarded_bytes} bytes discarded')
+    print(
+        f'SIGKILL of a BagSink writer: {f.messages} messages kept, newest {lost_ms:.1f} ms '
+        f'before the kill, {f.discarded_bytes} bytes discarded'
+    )
     assert f.messages > 1000
     assert 0 <= lost_ms < 1000  # sanity only; bench_bags.py measures it

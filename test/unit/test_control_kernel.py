@@ -48,8 +48,15 @@ def geometry(robot):
 def _kernel_solve(g, q, x0, tol, max_iter=FK_MAX_ITER):
     out = np.full(4, np.nan)
     info = np.zeros(ck.INFO_SIZE)
-    status = ck.forward_recurrence(g, np.asarray(q, dtype=np.float64),
-                                   np.asarray(x0, dtype=np.float64), tol, max_iter, out, info)
+    status = ck.forward_recurrence(
+        g,
+        np.asarray(q, dtype=np.float64),
+        np.asarray(x0, dtype=np.float64),
+        tol,
+        max_iter,
+        out,
+        info,
+    )
     return status, out, info
 
 
@@ -65,8 +72,11 @@ def test_forward_recurrence_matches_the_reference_over_the_workspace(robot, geom
     count = 0
     for x in poses:
         q = kin.inverse(x)
-        starts = (x + rng.normal(0.0, 1e-4, 4), x + rng.normal(0.0, 3e-2, 4),
-                  kin.geometry.center_pose)
+        starts = (
+            x + rng.normal(0.0, 1e-4, 4),
+            x + rng.normal(0.0, 3e-2, 4),
+            kin.geometry.center_pose,
+        )
         for x0 in starts:
             for tol in (FK_STEP_TOLERANCE, 1e-12):
                 try:
@@ -115,11 +125,14 @@ def test_singular_jx_gives_the_reference_status_and_message(robot):
     """Four identical chains: the rows of Jx are equal, the second pivot is exactly zero."""
     geo = robot.kin.geometry
     same = dataclasses.replace(
-        geo, motor_points=np.tile(geo.motor_points[0], (4, 1)),
-        motor_axes=np.tile(geo.motor_axes[0], (4, 1)), azimuths=np.full(4, geo.azimuths[0]),
+        geo,
+        motor_points=np.tile(geo.motor_points[0], (4, 1)),
+        motor_axes=np.tile(geo.motor_axes[0], (4, 1)),
+        azimuths=np.full(4, geo.azimuths[0]),
         bar_joints=np.tile(geo.bar_joints[0], (2, 1)),
         attachments=np.tile(geo.attachments[0], (4, 1)),
-        branches=np.full(4, geo.branches[0]))
+        branches=np.full(4, geo.branches[0]),
+    )
     x = [float(v) for v in geo.center_pose]
     q = InverseSolver(same).solve(*x)
     x0 = [x[0] + 1e-3, x[1], x[2], x[3]]
@@ -127,8 +140,7 @@ def test_singular_jx_gives_the_reference_status_and_message(robot):
         NewtonSolver(same).solve(q, x0, FK_STEP_TOLERANCE)
     status, _, info = _kernel_solve(ck.forward_geometry(same), q, x0, FK_STEP_TOLERANCE)
     assert status == ck.ForwardStatus.SINGULAR
-    assert ck.forward_message(status, info, FK_STEP_TOLERANCE, FK_MAX_ITER) == str(
-        raised.value)
+    assert ck.forward_message(status, info, FK_STEP_TOLERANCE, FK_MAX_ITER) == str(raised.value)
 
 
 def _loop_state(robot, x0):
@@ -162,8 +174,9 @@ def test_sample_pose_follows_the_reference_along_the_typical_move(robot, geometr
         prev = x if prev is None else prev
         guess = 2.0 * x - prev
         prev = x
-        worst = max(worst, float(np.max(np.abs(rt[ck.X_ROW] - x))),
-                    float(np.max(np.abs(fk[0:4] - guess))))
+        worst = max(
+            worst, float(np.max(np.abs(rt[ck.X_ROW] - x))), float(np.max(np.abs(fk[0:4] - guess)))
+        )
     assert worst <= BOUND
 
 
@@ -206,23 +219,35 @@ def test_forward_kernels_match_their_python_functions(robot, geometry):
         info = np.zeros(ck.INFO_SIZE)
         for x0 in (x + rng.normal(0.0, 1e-3, 4), np.array([0.0, 0.0, -3.0, 0.0])):
             d = np.zeros(4)
-            statuses.add(_compare(ck.forward_update, geometry, *x0, q, d, info,
-                                  np.zeros((5, 4))))
-            statuses.add(_compare(ck.forward_recurrence, geometry, q, x0, FK_STEP_TOLERANCE,
-                                  FK_MAX_ITER, np.zeros(4), info))
-            statuses.add(_compare(ck.forward_recurrence, geometry, q, x0, 1e-14, 2,
-                                  np.zeros(4), info))
+            statuses.add(_compare(ck.forward_update, geometry, *x0, q, d, info, np.zeros((5, 4))))
+            statuses.add(
+                _compare(
+                    ck.forward_recurrence,
+                    geometry,
+                    q,
+                    x0,
+                    FK_STEP_TOLERANCE,
+                    FK_MAX_ITER,
+                    np.zeros(4),
+                    info,
+                )
+            )
+            statuses.add(
+                _compare(ck.forward_recurrence, geometry, q, x0, 1e-14, 2, np.zeros(4), info)
+            )
         rt, fk = _loop_state(robot, x + rng.normal(0.0, 1e-4, 4))
         counts = np.round(q / fk[17]).astype(np.int64)
-        statuses.add(_compare(ck.sample_pose, counts, np.zeros(4, dtype=np.int64), rt, fk,
-                              geometry))
+        statuses.add(
+            _compare(ck.sample_pose, counts, np.zeros(4, dtype=np.int64), rt, fk, geometry)
+        )
     assert statuses == {0, 1, 2}
 
 
 @pytest.mark.parametrize("mode", ["feedforward", "paper"])
 def test_cascade_step_matches_its_python_function(mode):
-    ctl = CascadeController(Gains(control_mode=mode, kd_position=0.2), amplifier_gain=1.5,
-                            counts_per_rev=654000)
+    ctl = CascadeController(
+        Gains(control_mode=mode, kd_position=0.2), amplifier_gain=1.5, counts_per_rev=654000
+    )
     rng = np.random.default_rng(3)
     statuses = set()
     for k in range(300):
@@ -235,8 +260,9 @@ def test_cascade_step_matches_its_python_function(mode):
         state = rng.normal(0.0, 1.0, (ck.LAW_STATE_ROWS, 4))
         state[ck.LAW_MISC, 2] = float(k % 2)
         for c in (counts, counts.astype(np.float64)):
-            statuses.add(_compare(ck.cascade_step, c, ref, h, ctl._params, state,
-                                  np.zeros(4, dtype=bool)))
+            statuses.add(
+                _compare(ck.cascade_step, c, ref, h, ctl._params, state, np.zeros(4, dtype=bool))
+            )
     assert statuses == {0, 1, 2}
 
 
@@ -251,11 +277,14 @@ def test_publish_rows_matches_its_python_function():
             before = rt.copy()
             ck.publish_rows(rt, sp, measured, law, command)
             np.testing.assert_array_equal(rt[ck.QD_ROW], law[ck.LAW_QD])
-            expected = {ck.COMMAND_KEEP: before[ck.VOLTAGE_ROW], ck.COMMAND_ZERO: 0.0,
-                        ck.COMMAND_LAW: law[ck.LAW_VOLTAGE]}[command]
+            expected = {
+                ck.COMMAND_KEEP: before[ck.VOLTAGE_ROW],
+                ck.COMMAND_ZERO: 0.0,
+                ck.COMMAND_LAW: law[ck.LAW_VOLTAGE],
+            }[command]
             np.testing.assert_array_equal(rt[ck.VOLTAGE_ROW], expected)
-            rows = ((rt[ck.Q_ROW], np.zeros(4), rt[ck.X_ROW]) if measured
-                    else (sp[0], sp[3], sp[4]))
-            for row, want in zip((ck.Q_DESIRED_ROW, ck.QD_DESIRED_ROW, ck.X_DESIRED_ROW),
-                                 rows, strict=True):
+            rows = (rt[ck.Q_ROW], np.zeros(4), rt[ck.X_ROW]) if measured else (sp[0], sp[3], sp[4])
+            for row, want in zip(
+                (ck.Q_DESIRED_ROW, ck.QD_DESIRED_ROW, ck.X_DESIRED_ROW), rows, strict=True
+            ):
                 np.testing.assert_array_equal(rt[row], want)

@@ -26,8 +26,9 @@ CONFIG = Path(__file__).resolve().parents[2] / "config" / "h4.yaml"
 
 
 def _sp(q=Z, qd=Z, tau_ff=Z) -> Setpoint:
-    return Setpoint(np.asarray(q, float), np.asarray(qd, float), Z, Z, Z, Z,
-                    np.asarray(tau_ff, float))
+    return Setpoint(
+        np.asarray(q, float), np.asarray(qd, float), Z, Z, Z, Z, np.asarray(tau_ff, float)
+    )
 
 
 def _ctl(**gains) -> CascadeController:
@@ -83,8 +84,7 @@ def test_nan_input_gives_zero_command_and_status_and_keeps_state():
     ctl.step(np.array([10, 0, 0, 0]), _sp())
     integral = ctl.rt_integral_velocity.copy()
     assert np.any(ctl.voltage != 0.0)
-    for bad in (_sp(q=[np.nan, 0, 0, 0]), _sp(qd=[0, np.inf, 0, 0]),
-                _sp(tau_ff=[0, 0, np.nan, 0])):
+    for bad in (_sp(q=[np.nan, 0, 0, 0]), _sp(qd=[0, np.inf, 0, 0]), _sp(tau_ff=[0, 0, np.nan, 0])):
         assert ctl.step(np.zeros(4, dtype=np.int64), bad) is ControlStatus.BAD_INPUT
         assert np.all(ctl.voltage == 0.0)
         np.testing.assert_array_equal(ctl.rt_integral_velocity, integral)
@@ -206,15 +206,25 @@ def typical_move():
     x1 = np.array([0.025, 0.075, -0.5, math.radians(20.0)])
     q0 = kin.inverse(x0)
     dyn = H4Dynamics(kin, robot.dynamics)
-    plan = plan_move(kin, dyn.inverse_dynamics, Limits.from_motors(robot.motors), q0, x1,
-                     Space.CARTESIAN, 0.15, start_x=x0)
+    plan = plan_move(
+        kin,
+        dyn.inverse_dynamics,
+        Limits.from_motors(robot.motors),
+        q0,
+        x1,
+        Space.CARTESIAN,
+        0.15,
+        start_x=x0,
+    )
 
     def run(mode: str) -> tuple[float, float]:
         drive = DriveModel(robot)
         drive.reset(q0)
-        ctl = CascadeController(Gains(control_mode=mode),
-                                amplifier_gain=robot.motors.amplifier_gain,
-                                counts_per_rev=robot.motors.encoder_counts_per_rev)
+        ctl = CascadeController(
+            Gains(control_mode=mode),
+            amplifier_gain=robot.motors.amplifier_gain,
+            counts_per_rev=robot.motors.encoder_counts_per_rev,
+        )
         counts = drive.counts()
         ctl.reset(counts)
         pending = np.zeros(4)

@@ -48,8 +48,9 @@ class Rig:
         self.outs: list[DriveOutput] = []
         self.snaps = []
 
-    def run(self, n: int, *, counts=..., status_or: int = 0, echo=None,
-            send: bool = True) -> DriveOutput:
+    def run(
+        self, n: int, *, counts=..., status_or: int = 0, echo=None, send: bool = True
+    ) -> DriveOutput:
         out = None
         for _ in range(n):
             c = self.counts if counts is ... else counts
@@ -60,8 +61,11 @@ class Rig:
             if send and self.pending is not None:
                 self.drive.command(self.pending.voltage, self.pending.enable, self.pending.seq)
             sample = self.drive.step(DT)
-            self.counts, self.status, self.echo = (sample.counts, int(sample.status),
-                                                   sample.command_seq)
+            self.counts, self.status, self.echo = (
+                sample.counts,
+                int(sample.status),
+                sample.command_seq,
+            )
             self.pending = out
             self.k += 1
         assert out is not None
@@ -144,10 +148,20 @@ def test_rt_snapshot_is_the_step_s_latest(rig):
         ([0.0, 0.0, -0.4, 0.0], 0, math.nan, r"duration nan s is not finite"),
         ([0.30, 0.0, -0.4, 0.0], 0, 0.0, r"target x = 0\.3000 m is outside the workspace cube"),
         ([0.0, 0.0, -0.7, 0.0], 0, 0.0, r"target z = -0\.7000 m is outside the workspace cube"),
-        ([0.0, 0.0, -0.4, 1.0], 0, 0.0, r"target theta = 57\.30 deg .* outside the limit "
-                                        r"\+-45\.00 deg"),
-        ([2.5, 0.3, 0.3, 0.3], 1, 0.0, r"target needs q1 = 2\.5000 rad, outside its "
-                                       r"over-travel range"),
+        (
+            [0.0, 0.0, -0.4, 1.0],
+            0,
+            0.0,
+            r"target theta = 57\.30 deg .* outside the limit "
+            r"\+-45\.00 deg",
+        ),
+        (
+            [2.5, 0.3, 0.3, 0.3],
+            1,
+            0.0,
+            r"target needs q1 = 2\.5000 rad, outside its "
+            r"over-travel range",
+        ),
         ([0.0, 0.0, 0.0], 0, 0.2, r"target must have 4 values"),
     ],
 )
@@ -162,14 +176,22 @@ def test_bad_requests_are_refused_and_nothing_moves(rig, target, space, duration
 def test_too_fast_is_refused_with_the_minimum_feasible_duration(rig, robot):
     result = rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.05)
     assert not result.accepted
-    found = re.search(r"too fast for the motors.*minimum feasible duration (\d+\.\d+) s",
-                      result.message)
+    found = re.search(
+        r"too fast for the motors.*minimum feasible duration (\d+\.\d+) s", result.message
+    )
     assert found, result.message
     # The minimum is the planner's own fastest duration for this path.
     core = rig.core
-    fastest = plan_move(robot.kin, core.dynamics.inverse_dynamics, core.limits,
-                        rig.snap.q_desired, PAPER_TARGET, Space.CARTESIAN, 0.0,
-                        start_x=rig.snap.x_desired)
+    fastest = plan_move(
+        robot.kin,
+        core.dynamics.inverse_dynamics,
+        core.limits,
+        rig.snap.q_desired,
+        PAPER_TARGET,
+        Space.CARTESIAN,
+        0.0,
+        start_x=rig.snap.x_desired,
+    )
     assert float(found.group(1)) == pytest.approx(fastest.duration, abs=1e-3)
     assert fastest.duration > 0.05
     _assert_nothing_moves(rig)
@@ -181,8 +203,11 @@ def test_badly_conditioned_path_is_refused(robot):
     rig = Rig(robot, ControllerConfig(limits=limits)).enabled()
     result = rig.core.handle_move([0.15, -0.15, -0.25, 0.78], Space.CARTESIAN, 0.0)
     assert not result.accepted
-    assert re.search(r"path crosses a badly conditioned region at s = \d\.\d+ .*scaled "
-                     r"condition number .* > limit 3", result.message), result.message
+    assert re.search(
+        r"path crosses a badly conditioned region at s = \d\.\d+ .*scaled "
+        r"condition number .* > limit 3",
+        result.message,
+    ), result.message
     _assert_nothing_moves(rig)
 
 
@@ -203,8 +228,9 @@ def test_move_refused_while_faulted_names_the_fault(rig):
     assert rig.snap.mode == Mode.FAULT
     result = rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.2)
     assert not result.accepted
-    assert re.match(r"faulted: drive fault: OVERTRAVEL .*; clear with enable true",
-                    result.message), result.message
+    assert re.match(
+        r"faulted: drive fault: OVERTRAVEL .*; clear with enable true", result.message
+    ), result.message
     out = rig.run(20)
     assert rig.snap.mode == Mode.FAULT
     assert not out.enable
@@ -274,8 +300,7 @@ def test_mode_machine_and_the_move_starts_at_the_hold_setpoint(robot):
 def test_hold_uses_gravity_feedforward_in_feedforward_mode(rig):
     rig.run(50)
     v = rig.snap.voltage
-    tau = rig.core._gravity_fn(rig.snap.q_desired, np.zeros(4), np.zeros(4),
-                               rig.snap.x_desired)
+    tau = rig.core._gravity_fn(rig.snap.q_desired, np.zeros(4), np.zeros(4), rig.snap.x_desired)
     # Holding at rest: the command is about the nominal gravity torque.
     np.testing.assert_allclose(v * rig.robot.motors.amplifier_gain, tau, atol=0.5)
     assert np.max(np.abs(tau)) > 0.5
@@ -350,8 +375,10 @@ def test_following_error_faults(robot):
     _assert_faulted(rig, out, r"following error on joint 2: 0\.06\d+ rad > limit 0\.0500 rad")
 
 
-@pytest.mark.parametrize("bit", [DriveStatus.WATCHDOG, DriveStatus.OVERTRAVEL,
-                                 DriveStatus.BAD_COMMAND, DriveStatus.OVERSPEED])
+@pytest.mark.parametrize(
+    "bit",
+    [DriveStatus.WATCHDOG, DriveStatus.OVERTRAVEL, DriveStatus.BAD_COMMAND, DriveStatus.OVERSPEED],
+)
 def test_drive_fault_bits_fault(rig, bit):
     out = rig.run(1, status_or=int(bit))
     _assert_faulted(rig, out, rf"drive fault: {bit.name} \(status 0x")
@@ -436,13 +463,14 @@ def test_stop_decelerates_smoothly_to_rest(stopped_run):
     reply = run.replies[-1]
     assert reply.kind == "stop"
     assert reply.accepted
-    found = re.match(r"stopping: brake of (\d\.\d+) s starting in 0\.100 s \(cycle (\d+)\)",
-                     reply.message)
+    found = re.match(
+        r"stopping: brake of (\d\.\d+) s starting in 0\.100 s \(cycle (\d+)\)", reply.message
+    )
     assert found, reply.message
     switch = int(found.group(2))
     brake_end = switch + round(float(found.group(1)) / DT)
     # Identical to the unstopped move up to the switch cycle.
-    np.testing.assert_array_equal(run.q_desired[:switch + 1], free.q_desired[:switch + 1])
+    np.testing.assert_array_equal(run.q_desired[: switch + 1], free.q_desired[: switch + 1])
     assert np.any(run.q_desired[switch + 5] != free.q_desired[switch + 5])
     # No step: the position setpoint moves at most at the joint speed limit per cycle, the
     # velocity setpoint changes by a fraction of the speed at the switch per cycle (a step
@@ -451,14 +479,14 @@ def test_stop_decelerates_smoothly_to_rest(stopped_run):
     assert np.max(np.abs(peak)) > 1.0  # the stop happens at speed
     dq = np.abs(np.diff(run.q_desired[10:], axis=0))
     assert np.max(dq) <= 0.8 * 2.4 * 2 * math.pi * DT
-    dqd = np.abs(np.diff(run.qd_desired[switch - 5:brake_end + 5], axis=0))
+    dqd = np.abs(np.diff(run.qd_desired[switch - 5 : brake_end + 5], axis=0))
     assert np.all(dqd <= 0.2 * np.abs(peak) + 1e-9)
-    assert np.max(np.abs(run.voltage[switch:brake_end + 20])) < 10.0
+    assert np.max(np.abs(run.voltage[switch : brake_end + 20])) < 10.0
     # At rest, holding, before the move would have ended, and no fault.
     assert run.mode[brake_end + 1] == Mode.HOLDING
     assert brake_end < 610
     assert run.faults == ()
-    np.testing.assert_array_equal(run.qd_desired[brake_end + 1:], 0.0)
+    np.testing.assert_array_equal(run.qd_desired[brake_end + 1 :], 0.0)
     np.testing.assert_allclose(run.q_true[-1], run.q_desired[-1], atol=2e-4)
     assert np.max(np.abs(np.diff(run.q_true[-20:], axis=0))) < 1e-5  # < 10 mrad/s
 
@@ -568,8 +596,9 @@ def test_forward_model_failure_faults_with_the_reference_message(rig):
     with pytest.raises(H4KinematicsError) as raised:
         rig.robot.kin.forward(q, guess, tol=FK_STEP_TOLERANCE)
     out = rig.run(1, counts=counts)
-    expected = (f"forward model fails at the measured joints {np.round(q, 4).tolist()} rad: "
-                f"{raised.value}")
+    expected = (
+        f"forward model fails at the measured joints {np.round(q, 4).tolist()} rad: {raised.value}"
+    )
     _assert_faulted(rig, out, re.escape(expected))
     assert expected in rig.snap.faults
     assert np.all(np.isnan(rig.snap.x))
@@ -586,15 +615,18 @@ def test_snapshots_never_change_once_written(rig):
     # The command is the snapshot's voltage; the rows are the snapshot's vectors.
     last = rig.snaps[-1]
     np.testing.assert_array_equal(rig.outs[-1].voltage, last.voltage)
-    for i, name in enumerate(("q", "q_desired", "qd", "qd_desired", "x", "x_desired",
-                              "voltage")):
+    for i, name in enumerate(("q", "q_desired", "qd", "qd_desired", "x", "x_desired", "voltage")):
         np.testing.assert_array_equal(getattr(last, name), last.block[i])
     assert last.mode == Mode.MOVING
     assert np.any(last.qd_desired != 0.0)
     # Every field in its place (the step builds the tuple positionally).
     assert len(last) == len(type(last)._fields)
     assert (last.cycle, last.sample_age, last.trajectory_id, last.order_ack) == (
-        rig.k - 1, 0, result.move_id, result.move_id)
+        rig.k - 1,
+        0,
+        result.move_id,
+        result.move_id,
+    )
     assert (last.braking, last.enable, last.control_status, last.faults) == (False, True, 0, ())
     assert isinstance(last.lateness, float)
     assert 0.0 < last.compute_time < 1.0
@@ -603,13 +635,23 @@ def test_snapshots_never_change_once_written(rig):
 
 def test_warm_up_compiles_without_touching_the_state(rig):
     before = rig.core.rt_snapshot()
-    state = (rig.core._rt_block.copy(), rig.core._fk.copy(), rig.core.rt_ctl.state.copy(),
-             rig.core.rt_counts.copy(), rig.core.rt_hold.copy())
+    state = (
+        rig.core._rt_block.copy(),
+        rig.core._fk.copy(),
+        rig.core.rt_ctl.state.copy(),
+        rig.core.rt_counts.copy(),
+        rig.core.rt_hold.copy(),
+    )
     seconds = rig.core.warm_up()
     assert 0.0 < seconds < 120.0
     assert rig.core.rt_snapshot() is before
-    after = (rig.core._rt_block, rig.core._fk, rig.core.rt_ctl.state, rig.core.rt_counts,
-             rig.core.rt_hold)
+    after = (
+        rig.core._rt_block,
+        rig.core._fk,
+        rig.core.rt_ctl.state,
+        rig.core.rt_counts,
+        rig.core.rt_hold,
+    )
     for a, b in zip(state, after, strict=True):
         np.testing.assert_array_equal(a, b)
     rig.run(5)
@@ -623,12 +665,25 @@ def test_the_snapshot_block_encodes_as_controller_state(rig):
     rig.run(3)
     snap = rig.core.rt_snapshot()
     stamp = 1_797_000_123_456_789_012
-    fields = (snap.q, snap.q_desired, snap.qd, snap.qd_desired, snap.x, snap.x_desired,
-              snap.voltage)
+    fields = (
+        snap.q,
+        snap.q_desired,
+        snap.qd,
+        snap.qd_desired,
+        snap.x,
+        snap.x_desired,
+        snap.voltage,
+    )
     assert wire.encode_controller_state_block(
-        stamp, snap.cycle, snap.mode, snap.block, snap.lateness, snap.compute_time,
-    ) == wire.encode_controller_state(stamp, snap.cycle, int(snap.mode), fields, snap.lateness,
-                                      snap.compute_time)
+        stamp,
+        snap.cycle,
+        snap.mode,
+        snap.block,
+        snap.lateness,
+        snap.compute_time,
+    ) == wire.encode_controller_state(
+        stamp, snap.cycle, int(snap.mode), fields, snap.lateness, snap.compute_time
+    )
     with pytest.raises(ValueError, match="little-endian float64"):
         wire.encode_controller_state_block(stamp, 0, 0, snap.block.astype(np.float32), 0.0, 0.0)
 
@@ -644,8 +699,10 @@ def test_the_node_feedback_messages_are_patched_templates():
 
     stamp = 1_797_000_123_456_789_012
     joints = _joint_state_message()
-    for q, qd in (([0.1, -0.2, 0.3, 1e-9], [1.0, 2.0, -3.0, math.nan]),
-                  ([0.0, 0.5, -0.5, 2.0], [0.0, 0.0, 0.25, -0.25])):
+    for q, qd in (
+        ([0.1, -0.2, 0.3, 1e-9], [1.0, 2.0, -3.0, math.nan]),
+        ([0.0, 0.5, -0.5, 2.0], [0.0, 0.0, 0.25, -0.25]),
+    ):
         msg = deserialize_message(joints.encode(stamp, q, qd), JointState)
         assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == divmod(stamp, 10**9)
         assert list(msg.name) == ["q1", "q2", "q3", "q4"]
@@ -653,8 +710,9 @@ def test_the_node_feedback_messages_are_patched_templates():
         np.testing.assert_array_equal(msg.velocity, qd)
         assert len(msg.effort) == 0
     pose = _pose_message()
-    msg = deserialize_message(pose.encode(stamp + 1, [0.01, 0.02, -0.5],
-                                          [math.sin(0.1), math.cos(0.1)]), PoseStamped)
+    msg = deserialize_message(
+        pose.encode(stamp + 1, [0.01, 0.02, -0.5], [math.sin(0.1), math.cos(0.1)]), PoseStamped
+    )
     assert msg.header.frame_id == "h4_base"
     assert msg.header.stamp.nanosec == 456789013
     p, o = msg.pose.position, msg.pose.orientation

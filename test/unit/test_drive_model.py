@@ -114,8 +114,9 @@ def test_acceleration_matches_the_dynamics_model(drive: DriveModel) -> None:
     np.testing.assert_allclose(tau, 1.5 * np.array([1.0, -2.0, 3.0, 0.5]), atol=1e-3)
     expected = drive.dynamics.forward_dynamics(q, qd, tau, x)
     np.testing.assert_allclose(qdd, expected, rtol=1e-8, atol=1e-8)
-    np.testing.assert_allclose(xdd, drive.dynamics.cartesian_rates(q, qd, qdd, x)[1],
-                               rtol=1e-8, atol=1e-8)
+    np.testing.assert_allclose(
+        xdd, drive.dynamics.cartesian_rates(q, qd, qdd, x)[1], rtol=1e-8, atol=1e-8
+    )
     np.testing.assert_allclose(xd, drive.dynamics.cartesian_rates(q, qd, qdd, x)[0], atol=1e-12)
 
 
@@ -137,8 +138,7 @@ def test_accelerations_match_the_dynamics_model_over_random_states(drive: DriveM
         expected = drive.dynamics.forward_dynamics(q, qd, tau, x)
         expected_x = drive.dynamics.cartesian_rates(q, qd, expected, x)[1]
         np.testing.assert_allclose(qdd, expected, rtol=0.0, atol=1e-9 * np.abs(expected).max())
-        np.testing.assert_allclose(xdd, expected_x, rtol=0.0,
-                                   atol=1e-9 * np.abs(expected_x).max())
+        np.testing.assert_allclose(xdd, expected_x, rtol=0.0, atol=1e-9 * np.abs(expected_x).max())
 
 
 # --- energy and integrator accuracy ------------------------------------------------------
@@ -188,8 +188,9 @@ def test_integrator_converges_to_a_fine_step_reference(robot: RobotModel) -> Non
     reference = run_open_loop(robot, DriveConfig(substep_rate=200_000.0))
     errors = {}
     for rate in (10_000.0, 20_000.0, 40_000.0):
-        errors[rate] = np.abs(run_open_loop(robot, DriveConfig(substep_rate=rate))
-                              - reference).max()
+        errors[rate] = np.abs(
+            run_open_loop(robot, DriveConfig(substep_rate=rate)) - reference
+        ).max()
     assert np.abs(reference - reference[0]).max() > 0.05  # a real motion, not a hold
     assert errors[10_000.0] < 5e-5  # rad, after 150 ms
     # Second order: each doubling of the rate divides the error by about four.
@@ -317,8 +318,13 @@ def test_encoder_counts_are_floored_integers(robot: RobotModel, drive: DriveMode
 
 
 def test_status_bits_match_the_message_constants() -> None:
-    assert [int(b) for b in (S.ENABLED, S.WATCHDOG, S.OVERTRAVEL, S.OVERSPEED, S.BAD_COMMAND)] \
-        == [1, 2, 4, 8, 16]
+    assert [int(b) for b in (S.ENABLED, S.WATCHDOG, S.OVERTRAVEL, S.OVERSPEED, S.BAD_COMMAND)] == [
+        1,
+        2,
+        4,
+        8,
+        16,
+    ]
 
 
 @pytest.mark.parametrize("timeout", [0.020, 0.005])
@@ -366,8 +372,15 @@ def test_disable_turns_the_torque_off_without_a_fault(drive: DriveModel) -> None
 
 @pytest.mark.parametrize(
     "volts",
-    [[float("nan"), 0.0, 0.0, 0.0], [0.0, float("inf"), 0.0, 0.0], [0.0, 0.0, -math.inf, 0.0],
-     [0.0, 0.0, 0.0, 10.001], [-12.0, 0.0, 0.0, 0.0], [1.0, 2.0, 3.0], ["a", 0.0, 0.0, 0.0]],
+    [
+        [float("nan"), 0.0, 0.0, 0.0],
+        [0.0, float("inf"), 0.0, 0.0],
+        [0.0, 0.0, -math.inf, 0.0],
+        [0.0, 0.0, 0.0, 10.001],
+        [-12.0, 0.0, 0.0, 0.0],
+        [1.0, 2.0, 3.0],
+        ["a", 0.0, 0.0, 0.0],
+    ],
 )
 def test_bad_command_is_applied_as_zero_and_latched(drive: DriveModel, volts: list) -> None:
     drive.command([1.0] * 4, enable=True, seq=1)
@@ -443,8 +456,17 @@ def scripted_run(robot: RobotModel, model: DriveModel | None = None) -> list:
         if k % 3 != 2:  # some ticks without a command (zero-order hold)
             model.command(hold + rng.normal(0.0, 1.0, 4), enable=k < 100, seq=k)
         s = model.step(DT)
-        out.append((s.t, s.counts.tobytes(), s.command_seq, int(s.status), s.q.tobytes(),
-                    s.qd.tobytes(), s.x.tobytes()))
+        out.append(
+            (
+                s.t,
+                s.counts.tobytes(),
+                s.command_seq,
+                int(s.status),
+                s.q.tobytes(),
+                s.qd.tobytes(),
+                s.x.tobytes(),
+            )
+        )
     return out
 
 
@@ -503,9 +525,18 @@ def assert_agree(compiled: np.ndarray, python: np.ndarray) -> None:
 
 def kernel_case(model: DriveModel) -> tuple:
     """The geometry refresh interval and copies of the model's arrays, in ``substeps`` order."""
-    return (model._refresh, model._state.copy(), model._torque_cmd.copy(), model._chains,
-            model._consts, model._geo.copy(), model._ldl.copy(), model._stale.copy(),
-            model._out.copy(), model._work.copy())
+    return (
+        model._refresh,
+        model._state.copy(),
+        model._torque_cmd.copy(),
+        model._chains,
+        model._consts,
+        model._geo.copy(),
+        model._ldl.copy(),
+        model._stale.copy(),
+        model._out.copy(),
+        model._work.copy(),
+    )
 
 
 def run_kernels(case: tuple, volts: np.ndarray) -> tuple:
@@ -522,7 +553,8 @@ def run_kernels(case: tuple, volts: np.ndarray) -> tuple:
 
 
 def test_kernels_agree_with_their_python_statement(
-    robot: RobotModel, monkeypatch: pytest.MonkeyPatch,
+    robot: RobotModel,
+    monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     """The compiled kernels equal the same functions run as Python (numba's py_func).
 

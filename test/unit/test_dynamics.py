@@ -49,8 +49,7 @@ def test_jacobians_match_the_kinematics(robot: RobotModel, dyn: H4Dynamics) -> N
     for k in range(len(q)):
         jx, jq = robot.kin.jacobians(x[k], q[k])
         np.testing.assert_allclose(terms.jx[k], jx, atol=1e-12)
-        np.testing.assert_allclose(terms.jq[k], np.diag(jq) if np.ndim(jq) == 2 else jq,
-                                   atol=1e-12)
+        np.testing.assert_allclose(terms.jq[k], np.diag(jq) if np.ndim(jq) == 2 else jq, atol=1e-12)
 
 
 def test_jacobian_matches_finite_differences_of_fk(robot: RobotModel, dyn: H4Dynamics) -> None:
@@ -85,8 +84,9 @@ def test_kinetic_energy_of_the_bodies(robot: RobotModel, dyn: H4Dynamics) -> Non
         eps = 1e-6
         xd = (fk(robot, q[k] + eps * qd, x[k]) - fk(robot, q[k] - eps * qd, x[k])) / (2 * eps)
         m_n = p.nacelle_mass + 0.5 * sum(p.forearm_mass)
-        arms = sum((p.arm_inertia[i] + 0.5 * p.forearm_mass[i] * l * l) * qd[i] ** 2
-                   for i in range(4))
+        arms = sum(
+            (p.arm_inertia[i] + 0.5 * p.forearm_mass[i] * l * l) * qd[i] ** 2 for i in range(4)
+        )
         expected = 0.5 * (arms + m_n * xd[:3] @ xd[:3] + p.theta_inertia * xd[3] ** 2)
         assert dyn.kinetic_energy(q[k], qd, x[k]) == pytest.approx(expected, rel=1e-7)
 
@@ -110,7 +110,8 @@ def hand_gravity_torque(robot: RobotModel, q: np.ndarray, x: np.ndarray) -> np.n
     for i in range(4):
         a = geo.azimuths[i]
         e = np.cos(q[i]) * np.array([np.cos(a), np.sin(a), 0.0]) + np.sin(q[i]) * np.array(
-            [0.0, 0.0, -1.0])
+            [0.0, 0.0, -1.0]
+        )
         b = geo.motor_points[i] + l * e
         dc = rot @ geo.bar_joints[geo.chain_bar[i]]
         a_pt = x[:3] + dc + geo.attachments[i]
@@ -138,8 +139,9 @@ def test_gravity_torque_matches_newton_euler_statics(robot: RobotModel, dyn: H4D
     poses = [START, END, np.array([*robot.kin.geometry.center, 0.0])]
     for x in poses:
         q = robot.kin.inverse(x)
-        np.testing.assert_allclose(dyn.gravity_torque(q, x), hand_gravity_torque(robot, q, x),
-                                   rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(
+            dyn.gravity_torque(q, x), hand_gravity_torque(robot, q, x), rtol=1e-9, atol=1e-12
+        )
 
 
 def test_gravity_torque_of_the_arms_alone(robot: RobotModel) -> None:
@@ -175,7 +177,8 @@ def test_coriolis_satisfies_lagrange_equations(robot: RobotModel, dyn: H4Dynamic
         xp = fk(robot, q[k] + eps * qd, x[k])
         xm = fk(robot, q[k] - eps * qd, x[k])
         mdot = (dyn.mass_matrix(q[k] + eps * qd, xp) - dyn.mass_matrix(q[k] - eps * qd, xm)) / (
-            2 * eps)
+            2 * eps
+        )
         dtdq = np.empty(4)
         for i in range(4):
             dq = np.zeros(4)
@@ -199,7 +202,8 @@ def test_inverse_and_forward_dynamics_agree(robot: RobotModel, dyn: H4Dynamics) 
     tau0 = dyn.inverse_dynamics(q, qd, qdd, x, with_friction=False)
     np.testing.assert_allclose(tau - tau0, dyn.friction(qd), atol=1e-12)
     np.testing.assert_allclose(
-        tau0, np.einsum("nij,nj->ni", dyn.mass_matrix(q, x), qdd) + dyn.bias(q, qd, x), atol=1e-9)
+        tau0, np.einsum("nij,nj->ni", dyn.mass_matrix(q, x), qdd) + dyn.bias(q, qd, x), atol=1e-9
+    )
 
 
 def test_batch_equals_sample_by_sample(robot: RobotModel, dyn: H4Dynamics) -> None:
@@ -209,8 +213,9 @@ def test_batch_equals_sample_by_sample(robot: RobotModel, dyn: H4Dynamics) -> No
     qdd = rng.uniform(-100.0, 100.0, q.shape)
     batch = dyn.inverse_dynamics(q, qd, qdd, x)
     for k in range(len(q)):
-        np.testing.assert_allclose(batch[k], dyn.inverse_dynamics(q[k], qd[k], qdd[k], x[k]),
-                                   rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(
+            batch[k], dyn.inverse_dynamics(q[k], qd[k], qdd[k], x[k]), rtol=1e-12, atol=1e-12
+        )
     assert batch.shape == (6, 4)
 
 
@@ -234,8 +239,9 @@ def test_cartesian_and_joint_rates_round_trip(robot: RobotModel, dyn: H4Dynamics
     np.testing.assert_allclose(qdd2, qdd, atol=1e-7)
 
 
-def test_cartesian_acceleration_matches_fk_second_difference(robot: RobotModel,
-                                                              dyn: H4Dynamics) -> None:
+def test_cartesian_acceleration_matches_fk_second_difference(
+    robot: RobotModel, dyn: H4Dynamics
+) -> None:
     q, x = sample_states(robot, 3, seed=15)
     rng = np.random.default_rng(16)
     h = 1e-4
@@ -272,8 +278,11 @@ def test_typical_move_is_within_the_motor_limits(robot: RobotModel, plant: str) 
     move = typical_move(robot, dyn)
     # Joint speeds from the Jacobian agree with finite differences of the IK.
     dt = 0.150 / (len(move["q"]) - 1)
-    np.testing.assert_allclose(np.gradient(move["q"], dt, axis=0)[1:-1], move["qd"][1:-1],
-                               atol=0.02 * np.abs(move["qd"]).max())
+    np.testing.assert_allclose(
+        np.gradient(move["q"], dt, axis=0)[1:-1],
+        move["qd"][1:-1],
+        atol=0.02 * np.abs(move["qd"]).max(),
+    )
     # Margin for the feedback: 80 % of the peak torque, 80 % of the peak speed.
     assert np.abs(move["tau"]).max() <= 0.8 * robot.motors.peak_torque
     assert np.abs(move["qd"]).max() <= 0.8 * robot.motors.peak_speed
@@ -281,8 +290,9 @@ def test_typical_move_is_within_the_motor_limits(robot: RobotModel, plant: str) 
     assert np.abs(move["tau"]).max() >= 0.05 * robot.motors.peak_torque
 
 
-def test_scalar_inverse_dynamics_equals_the_vectorised_one(robot: RobotModel,
-                                                           dyn: H4Dynamics) -> None:
+def test_scalar_inverse_dynamics_equals_the_vectorised_one(
+    robot: RobotModel, dyn: H4Dynamics
+) -> None:
     fast = ScalarInverseDynamics(dyn)
     q, x = sample_states(robot, 20, seed=17)
     rng = np.random.default_rng(18)

@@ -30,8 +30,11 @@ def kin() -> H4Kinematics:
 
 def typical_path(rate):
     t = np.arange(0.0, TYPICAL_DURATION + 0.5 / rate, 1.0 / rate)
-    s = 10 * (t / TYPICAL_DURATION) ** 3 - 15 * (t / TYPICAL_DURATION) ** 4 + 6 * (
-        t / TYPICAL_DURATION) ** 5
+    s = (
+        10 * (t / TYPICAL_DURATION) ** 3
+        - 15 * (t / TYPICAL_DURATION) ** 4
+        + 6 * (t / TYPICAL_DURATION) ** 5
+    )
     return TYPICAL_START + s[:, None] * (TYPICAL_END - TYPICAL_START)
 
 
@@ -108,7 +111,8 @@ def test_forward_without_start_uses_the_working_mode(kin):
 
 
 @pytest.mark.parametrize(
-    "x", [[0.0, 0.0, -0.4, 0.0], [0.025, 0.075, -0.5, 0.349], [-0.15, 0.15, -0.25, -0.785]])
+    "x", [[0.0, 0.0, -0.4, 0.0], [0.025, 0.075, -0.5, 0.349], [-0.15, 0.15, -0.25, -0.785]]
+)
 def test_forward_all_contains_the_newton_solution(kin, x):
     q = kin.inverse(x)
     modes = kin.forward_all(q)

@@ -67,8 +67,12 @@ def test_from_yaml_round_trip_through_mapping(data):
     [
         ("geometry", "arm_length", None, r"missing key 'geometry.arm_length'"),
         ("workspace", "center", None, r"missing key 'workspace.center'"),
-        ("geometry", "motor_points", [[0, 0, 0]] * 3,
-         r"'geometry.motor_points' has shape \(3, 3\)"),
+        (
+            "geometry",
+            "motor_points",
+            [[0, 0, 0]] * 3,
+            r"'geometry.motor_points' has shape \(3, 3\)",
+        ),
         ("geometry", "azimuths", [0, 1, 2], r"'geometry.azimuths' has shape \(3,\)"),
         ("geometry", "arm_length", [0.3], r"'geometry.arm_length' has shape \(1,\)"),
         ("geometry", "arm_length", -0.3, r"'geometry.arm_length' must be positive, got -0.3 m"),

@@ -134,8 +134,7 @@ def test_just_past_the_condition_limit_raises(kin):
     lo, hi = 0.0, float(boundary_pose(kin, direction)[2] - c[2]) * -1
     for _ in range(50):
         mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if kin.condition(c + mid * direction) <= g.condition_limit else (lo,
-                                                                                        mid)
+        lo, hi = (mid, hi) if kin.condition(c + mid * direction) <= g.condition_limit else (lo, mid)
     kin.jacobian(c + lo * direction)
     with pytest.raises(SingularPose, match=r"> limit 7.5"):
         kin.jacobian(c + hi * direction)
@@ -168,7 +167,6 @@ def test_solve4_matches_numpy_and_detects_singular():
         b = rng.normal(size=4)
         x = solve4(A.tolist(), b.tolist())
         assert np.allclose(x, np.linalg.solve(A, b))
-    rank2 = [[1.0, 2.0, 0.0, 0.0], [2.0, 4.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0],
-             [0.0, 0.0, 1.0, 0.0]]
+    rank2 = [[1.0, 2.0, 0.0, 0.0], [2.0, 4.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 1.0, 0.0]]
     with pytest.raises(SingularPose, match=r"Jx is singular \(pivot 0.0 in column 2\)"):
         solve4(rank2, [1.0] * 4)

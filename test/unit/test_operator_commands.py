@@ -21,8 +21,21 @@ from h4_control.operator.commands import (
     parse_assignments,
 )
 
-VERBS = ('enable', 'disable', 'stop', 'state', 'watch', 'wait', 'move', 'joints', 'typical',
-         'gains', 'mode', 'record', 'panel')
+VERBS = (
+    'enable',
+    'disable',
+    'stop',
+    'state',
+    'watch',
+    'wait',
+    'move',
+    'joints',
+    'typical',
+    'gains',
+    'mode',
+    'record',
+    'panel',
+)
 
 
 def parse(*words):
@@ -60,11 +73,20 @@ def test_watch_options():
     assert (args.rate, args.si, args.count) == (25.0, True, 3)
 
 
-@pytest.mark.parametrize('words', [('watch', '--rate', '0'), ('watch', '--rate', 'nan'),
-                                   ('watch', '--rate', '1000'), ('watch', '--count', '-1'),
-                                   ('panel', '--port', '70000'), ('gains', 'set', 'kp'),
-                                   ('gains', 'set', '=3'), ('gains', 'set', 'kp='),
-                                   ('gains', 'set', 'kp=1', 'kp=2')])
+@pytest.mark.parametrize(
+    'words',
+    [
+        ('watch', '--rate', '0'),
+        ('watch', '--rate', 'nan'),
+        ('watch', '--rate', '1000'),
+        ('watch', '--count', '-1'),
+        ('panel', '--port', '70000'),
+        ('gains', 'set', 'kp'),
+        ('gains', 'set', '=3'),
+        ('gains', 'set', 'kp='),
+        ('gains', 'set', 'kp=1', 'kp=2'),
+    ],
+)
 def test_usage_errors_name_the_problem(words):
     args = build_parser().parse_args(list(words))
     with pytest.raises(UsageError):
@@ -76,7 +98,9 @@ def test_gains_show_and_set():
     args = parse('gains', 'set', 'kp_position=100', 'control_mode=paper')
     assert args.gains_command == 'set'
     assert parse_assignments(args.assignments) == [
-        Assignment('kp_position', '100'), Assignment('control_mode', 'paper')]
+        Assignment('kp_position', '100'),
+        Assignment('control_mode', 'paper'),
+    ]
 
 
 @pytest.mark.parametrize('mode', CONTROL_MODES)
@@ -84,9 +108,18 @@ def test_mode_takes_the_two_laws(mode):
     assert parse('mode', mode).mode == mode
 
 
-@pytest.mark.parametrize('words', [('mode', 'fast'), ('mode',), ('record', 'pause'),
-                                   ('record',), ('gains', 'set'), ('move', '1', '2'),
-                                   ('bogus',)])
+@pytest.mark.parametrize(
+    'words',
+    [
+        ('mode', 'fast'),
+        ('mode',),
+        ('record', 'pause'),
+        ('record',),
+        ('gains', 'set'),
+        ('move', '1', '2'),
+        ('bogus',),
+    ],
+)
 def test_argparse_usage_errors_exit_2(words, capsys):
     with pytest.raises(SystemExit) as done:
         build_parser().parse_args(list(words))
@@ -108,13 +141,25 @@ def test_shell_parser_raises_instead_of_exiting():
         parser.parse_args(['mode', 'fast'])
 
 
-@pytest.mark.parametrize(('text', 'kind', 'value'), [
-    ('50', 'double', 50.0), ('5e-3', 'double', 0.005), ('50', 'int', 50), ('50', None, 50),
-    ('0.5', None, 0.5), ('true', 'bool', True), ('False', None, False),
-    ('paper', 'string', 'paper'), ('12', 'string', '12'), ('paper', None, 'paper'),
-    ('[1, 2.5]', 'double_array', [1.0, 2.5]),
-    ('fast', 'double', 'fast'), ('1.5', 'int', '1.5'), ('maybe', 'bool', 'maybe'),
-])
+@pytest.mark.parametrize(
+    ('text', 'kind', 'value'),
+    [
+        ('50', 'double', 50.0),
+        ('5e-3', 'double', 0.005),
+        ('50', 'int', 50),
+        ('50', None, 50),
+        ('0.5', None, 0.5),
+        ('true', 'bool', True),
+        ('False', None, False),
+        ('paper', 'string', 'paper'),
+        ('12', 'string', '12'),
+        ('paper', None, 'paper'),
+        ('[1, 2.5]', 'double_array', [1.0, 2.5]),
+        ('fast', 'double', 'fast'),
+        ('1.5', 'int', '1.5'),
+        ('maybe', 'bool', 'maybe'),
+    ],
+)
 def test_values_take_the_parameters_type(text, kind, value):
     got = coerce_value(text, kind)
     assert got == value

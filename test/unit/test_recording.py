@@ -29,8 +29,14 @@ def typestore():
 
 
 def encoder_bytes(typestore, seq):
-    msg = new_message(typestore, ENC, seq=seq, command_seq=seq, status=1,
-                      counts=np.array([seq, -seq, 0, 1], dtype=np.int64))
+    msg = new_message(
+        typestore,
+        ENC,
+        seq=seq,
+        command_seq=seq,
+        status=1,
+        counts=np.array([seq, -seq, 0, 1], dtype=np.int64),
+    )
     return bytes(typestore.serialize_cdr(msg, ENC))
 
 
@@ -153,8 +159,9 @@ def test_h4_type_hashes_match_rosidl(typestore):
         pytest.skip('h4_interfaces is not built')
     for path in found:
         name = f'h4_interfaces/msg/{path.stem}'
-        hashes = {h['type_name']: h['hash_string']
-                  for h in json.loads(path.read_text())['type_hashes']}
+        hashes = {
+            h['type_name']: h['hash_string'] for h in json.loads(path.read_text())['type_hashes']
+        }
         assert message_definition(typestore, name)[1] == hashes[name]
 
 
@@ -170,19 +177,33 @@ def test_metadata_names_the_distribution_the_writer_and_the_topics(tmp_path, typ
     )
 
     never = QosTime(0x7FFFFFFF, 0xFFFFFFFF)
-    offered = Qos(QosHistory.KEEP_LAST, 10, QosReliability.RELIABLE, QosDurability.VOLATILE,
-                  never, never, QosLiveliness.AUTOMATIC, never, False)
+    offered = Qos(
+        QosHistory.KEEP_LAST,
+        10,
+        QosReliability.RELIABLE,
+        QosDurability.VOLATILE,
+        never,
+        never,
+        QosLiveliness.AUTOMATIC,
+        never,
+        False,
+    )
     sink = BagSink(tmp_path / 'run', custom_data={'recorded_by': '/h4/recorder'})
     msgdef, digest = message_definition(typestore, ENC)
     sink.add_topic('/h4/enc', ENC, msgdef, digest, [offered])
-    sink.put_many('/h4/enc', [encoder_bytes(typestore, k) for k in range(5)],
-                  [2_000_000_000 + k for k in range(5)])
+    sink.put_many(
+        '/h4/enc',
+        [encoder_bytes(typestore, k) for k in range(5)],
+        [2_000_000_000 + k for k in range(5)],
+    )
     assert sink.close().complete
     meta = yaml.safe_load((tmp_path / 'run' / 'metadata.yaml').read_text())
     info = meta['rosbag2_bagfile_information']
     assert info['ros_distro'] == 'jazzy'
-    assert info['custom_data'] == {'recorded_by': '/h4/recorder',
-                                   'writer': info['custom_data']['writer']}
+    assert info['custom_data'] == {
+        'recorded_by': '/h4/recorder',
+        'writer': info['custom_data']['writer'],
+    }
     assert info['custom_data']['writer'].startswith('h4_control')
     assert info['duration'] == {'nanoseconds': 4}
     assert info['starting_time'] == {'nanoseconds_since_epoch': 2_000_000_000}
@@ -191,9 +212,14 @@ def test_metadata_names_the_distribution_the_writer_and_the_topics(tmp_path, typ
     assert topic['topic_metadata']['type_description_hash'] == digest
     assert topic['topic_metadata']['offered_qos_profiles'][0]['reliability'] == 'reliable'
     assert topic['topic_metadata']['offered_qos_profiles'][0]['depth'] == 10
-    assert info['files'] == [{'path': 'run_0.mcap',
-                              'starting_time': {'nanoseconds_since_epoch': 2_000_000_000},
-                              'duration': {'nanoseconds': 4}, 'message_count': 5}]
+    assert info['files'] == [
+        {
+            'path': 'run_0.mcap',
+            'starting_time': {'nanoseconds_since_epoch': 2_000_000_000},
+            'duration': {'nanoseconds': 4},
+            'message_count': 5,
+        }
+    ]
 
 
 def test_a_negative_flush_period_is_refused(tmp_path):

@@ -28,9 +28,15 @@ def design() -> dict:
 
 def _dynamics(**changes: object) -> dict:
     base = {
-        "arm_inertia": 0.02, "arm_mass": 0.5, "arm_com": 0.1, "forearm_mass": 0.1,
-        "nacelle_mass": 0.6, "theta_inertia": 0.002, "gravity": 9.81,
-        "viscous_friction": [0.0, 0.0, 0.0, 0.0], "coulomb_friction": 0.0,
+        "arm_inertia": 0.02,
+        "arm_mass": 0.5,
+        "arm_com": 0.1,
+        "forearm_mass": 0.1,
+        "nacelle_mass": 0.6,
+        "theta_inertia": 0.002,
+        "gravity": 9.81,
+        "viscous_friction": [0.0, 0.0, 0.0, 0.0],
+        "coulomb_friction": 0.0,
     }
     base.update(changes)
     return {k: v for k, v in base.items() if v is not None}
@@ -38,8 +44,11 @@ def _dynamics(**changes: object) -> dict:
 
 def _motors(**changes: object) -> dict:
     base = {
-        "peak_torque": 15.0, "peak_speed": 4.8 * math.pi, "amplifier_gain": 1.5,
-        "encoder_counts_per_rev": 654000, "joint_limits": [[-1.0, 1.5]] * 4,
+        "peak_torque": 15.0,
+        "peak_speed": 4.8 * math.pi,
+        "amplifier_gain": 1.5,
+        "encoder_counts_per_rev": 654000,
+        "joint_limits": [[-1.0, 1.5]] * 4,
     }
     base.update(changes)
     return {k: v for k, v in base.items() if v is not None}
@@ -73,8 +82,10 @@ def test_per_chain_scalar_is_broadcast() -> None:
         ({"arm_mass": "heavy"}, r"dynamics\.arm_mass: must be a number \(kg\), got 'heavy'"),
         ({"arm_inertia": True}, r"dynamics\.arm_inertia: must be a number"),
         ({"viscous_friction": [0.0, 0.1]}, r"dynamics\.viscous_friction: must have 4 values"),
-        ({"coulomb_friction": [0.0, 0.0, -0.1, 0.0]},
-         r"dynamics\.coulomb_friction\[2\]: must be >= 0 N m, got -0\.1"),
+        (
+            {"coulomb_friction": [0.0, 0.0, -0.1, 0.0]},
+            r"dynamics\.coulomb_friction\[2\]: must be >= 0 N m, got -0\.1",
+        ),
         ({"mystery": 1.0}, r"dynamics: unknown key\(s\) \['mystery'\]"),
         ({"friction_velocity": 0.0}, r"dynamics\.friction_velocity: must be > 0 rad/s"),
     ],
@@ -91,10 +102,14 @@ def test_bad_dynamics_are_named(changes: dict, match: str) -> None:
         ({"amplifier_gain": None}, r"motors\.amplifier_gain: missing"),
         ({"encoder_counts_per_rev": 1000.5}, r"motors\.encoder_counts_per_rev: must be an integer"),
         ({"joint_limits": [[0.0, 1.0]] * 3}, r"motors\.joint_limits: must be 4 pairs"),
-        ({"joint_limits": [[0.0, 1.0]] * 3 + [[1.0, 0.5]]},
-         r"motors\.joint_limits\[3\]: low must be < high \(rad\), got \[1\.0, 0\.5\]"),
-        ({"joint_limits": [[0.0, 1.0]] * 3 + [[0.0]]},
-         r"motors\.joint_limits\[3\]: must be a pair"),
+        (
+            {"joint_limits": [[0.0, 1.0]] * 3 + [[1.0, 0.5]]},
+            r"motors\.joint_limits\[3\]: low must be < high \(rad\), got \[1\.0, 0\.5\]",
+        ),
+        (
+            {"joint_limits": [[0.0, 1.0]] * 3 + [[0.0]]},
+            r"motors\.joint_limits\[3\]: must be a pair",
+        ),
         ({"dac_bits": 12.5}, r"motors\.dac_bits: must be an integer"),
         ({"voltage_limit": -10.0}, r"motors\.voltage_limit: must be > 0 V"),
     ],

@@ -129,8 +129,14 @@ def test_fifo_and_mlockall_report_a_line_either_way():
         "print('\\n'.join(loop.start())); loop.stop()\n"
     )
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=30, check=True, env=env)
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=30,
+        check=True,
+        env=env,
+    )
     assert "SCHED_FIFO" in out.stdout
     assert "memory" in out.stdout
 

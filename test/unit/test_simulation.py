@@ -49,10 +49,17 @@ def test_script_runs_through_the_modes_without_faults(runs, mode):
     assert run.faults == ()
     assert all(r.accepted for r in run.replies), run.replies
     # Mode sequence: DISABLED, IDLE, MOVING (to the start), HOLDING, MOVING, HOLDING.
-    changes = [int(run.mode[0])] + [int(m) for k, m in enumerate(run.mode[1:], 1)
-                                    if m != run.mode[k - 1]]
-    assert changes == [Mode.DISABLED, Mode.IDLE, Mode.MOVING, Mode.HOLDING, Mode.MOVING,
-                       Mode.HOLDING]
+    changes = [int(run.mode[0])] + [
+        int(m) for k, m in enumerate(run.mode[1:], 1) if m != run.mode[k - 1]
+    ]
+    assert changes == [
+        Mode.DISABLED,
+        Mode.IDLE,
+        Mode.MOVING,
+        Mode.HOLDING,
+        Mode.MOVING,
+        Mode.HOLDING,
+    ]
     assert [r.duration for r in run.replies if r.kind == "move"] == [0.2, 0.15]
 
 
@@ -75,9 +82,10 @@ def test_paper_mode_is_near_the_paper(runs):
     assert m.max_position_error > 5.0 * runs["feedforward"].metrics.max_position_error
 
 
-@pytest.mark.parametrize(("mode", "tolerance", "theta_tolerance"),
-                         [("feedforward", 1e-4, math.radians(0.02)),
-                          ("paper", 5e-3, math.radians(0.5))])
+@pytest.mark.parametrize(
+    ("mode", "tolerance", "theta_tolerance"),
+    [("feedforward", 1e-4, math.radians(0.02)), ("paper", 5e-3, math.radians(0.5))],
+)
 def test_the_move_ends_at_rest_at_the_target(runs, mode, tolerance, theta_tolerance):
     run = runs[mode]
     np.testing.assert_allclose(run.x_desired[-1], PAPER_TARGET, atol=1e-9)
@@ -99,8 +107,15 @@ def test_metrics_window(runs):
 
 
 def test_orders_at_their_cycle_and_refusals_are_recorded(robot):
-    run = simulate([enable(0.003), move(0.001, PAPER_TARGET, duration=0.2),
-                    move(0.005, PAPER_TARGET, duration=0.01)], 0.02, robot=robot)
+    run = simulate(
+        [
+            enable(0.003),
+            move(0.001, PAPER_TARGET, duration=0.2),
+            move(0.005, PAPER_TARGET, duration=0.01),
+        ],
+        0.02,
+        robot=robot,
+    )
     first, second, third = run.replies
     assert (first.kind, first.cycle, first.accepted) == ("move", 1, False)
     assert first.message.startswith("disabled")

@@ -87,8 +87,12 @@ def test_quintic_derivatives_match_finite_differences():
 
 def test_cartesian_trajectory_ends_at_rest_on_the_targets(kin):
     traj = CartesianTrajectory(kin, X0, X1, 0.15, start_time=1.0)
-    for t, x, q in ((0.0, X0, kin.inverse(X0)), (1.0, X0, kin.inverse(X0)),
-                    (1.15, X1, kin.inverse(X1)), (5.0, X1, kin.inverse(X1))):
+    for t, x, q in (
+        (0.0, X0, kin.inverse(X0)),
+        (1.0, X0, kin.inverse(X0)),
+        (1.15, X1, kin.inverse(X1)),
+        (5.0, X1, kin.inverse(X1)),
+    ):
         sp = traj.sample(t)
         np.testing.assert_allclose(sp.x, x, atol=1e-12)
         np.testing.assert_allclose(sp.q, q, atol=1e-9)
@@ -149,7 +153,8 @@ def test_table_rows_equal_the_analytic_samples(kin, inverse_dynamics):
     np.testing.assert_allclose(mid.q, 0.5 * (lo + hi))
     sp = table.sample_index(40)
     np.testing.assert_allclose(
-        sp.tau_ff, inverse_dynamics(sp.q[None], sp.qd[None], sp.qdd[None], sp.x[None])[0])
+        sp.tau_ff, inverse_dynamics(sp.q[None], sp.qd[None], sp.qdd[None], sp.x[None])[0]
+    )
 
 
 def test_brake_starts_at_the_state_and_ends_at_rest(kin):
@@ -190,15 +195,16 @@ def test_typical_move_is_accepted(kin, inverse_dynamics, limits):
 
 @pytest.mark.parametrize("space", [*Space])
 def test_fastest_duration_is_feasible_and_one_period_less_is_refused(
-        kin, inverse_dynamics, limits, space):
+    kin, inverse_dynamics, limits, space
+):
     target = X1 if space == Space.CARTESIAN else kin.inverse(X1)
     plan = _plan(kin, inverse_dynamics, limits, target, space, 0.0)
     assert plan.min_duration == plan.duration
     assert plan.duration < 0.15
     again = _plan(kin, inverse_dynamics, limits, target, space, plan.duration)
     assert again.duration == plan.duration
-    assert (again.peak_joint_speed <= 0.8 * limits.peak_speed)
-    assert (again.peak_torque <= 0.8 * limits.peak_torque)
+    assert again.peak_joint_speed <= 0.8 * limits.peak_speed
+    assert again.peak_torque <= 0.8 * limits.peak_torque
     with pytest.raises(InfeasibleMoveError, match="minimum feasible duration") as err:
         _plan(kin, inverse_dynamics, limits, target, space, plan.duration - 1e-3)
     assert err.value.min_duration == pytest.approx(plan.duration)
@@ -233,8 +239,7 @@ def test_refusals(kin, inverse_dynamics, limits, kwargs, error, match):
 
 
 def test_unreachable_target_inside_a_wide_cube_is_refused(kin, inverse_dynamics, limits):
-    wide = Limits(limits.peak_torque, limits.peak_speed, limits.joint_limits,
-                  cube_half_size=2.0)
+    wide = Limits(limits.peak_torque, limits.peak_speed, limits.joint_limits, cube_half_size=2.0)
     with pytest.raises(OutOfWorkspaceError, match="unreachable"):
         _plan(kin, inverse_dynamics, wide, target=[0.0, 0.0, -1.5, 0.0])
 
@@ -253,14 +258,18 @@ def test_badly_conditioned_path_is_refused(kin, inverse_dynamics, limits):
     cond = kin.condition_batch(a + np.linspace(0, 1, 101)[:, None] * (b - a))
     ends = max(cond[0], cond[-1])
     assert np.max(cond) > ends + 0.1  # premise: the middle is worse than the ends
-    tight = Limits(limits.peak_torque, limits.peak_speed, limits.joint_limits,
-                   condition_limit=0.5 * (ends + np.max(cond)))
+    tight = Limits(
+        limits.peak_torque,
+        limits.peak_speed,
+        limits.joint_limits,
+        condition_limit=0.5 * (ends + np.max(cond)),
+    )
     with pytest.raises(IllConditionedPathError, match="badly conditioned region") as err:
-        plan_move(kin, inverse_dynamics, tight, kin.inverse(a), b, Space.CARTESIAN, 1.0,
-                  start_x=a)
+        plan_move(kin, inverse_dynamics, tight, kin.inverse(a), b, Space.CARTESIAN, 1.0, start_x=a)
     assert 0.0 < err.value.s < 1.0
-    ok = plan_move(kin, inverse_dynamics, limits, kin.inverse(a), b, Space.CARTESIAN, 1.0,
-                   start_x=a)
+    ok = plan_move(
+        kin, inverse_dynamics, limits, kin.inverse(a), b, Space.CARTESIAN, 1.0, start_x=a
+    )
     assert ok.duration == 1.0
 
 
@@ -272,11 +281,16 @@ def test_joint_path_leaving_the_cube_is_refused(kin, inverse_dynamics, limits):
     assert mid[2] < a[2] - 0.01  # premise: the joint-space path sags between its ends
     # A cube whose bottom face lies between the ends and the sag.
     center = (0.0, 0.0, a[2] + 0.1 - 0.005)
-    small = Limits(limits.peak_torque, limits.peak_speed, limits.joint_limits,
-                   center=center, cube_half_size=0.1, theta_limit=0.5)
+    small = Limits(
+        limits.peak_torque,
+        limits.peak_speed,
+        limits.joint_limits,
+        center=center,
+        cube_half_size=0.1,
+        theta_limit=0.5,
+    )
     with pytest.raises(IllConditionedPathError, match="leaves the workspace cube"):
-        plan_move(kin, inverse_dynamics, small, q0, kin.inverse(b), Space.JOINT, 1.0,
-                  start_x=a)
+        plan_move(kin, inverse_dynamics, small, q0, kin.inverse(b), Space.JOINT, 1.0, start_x=a)
     # The straight line between the same ends is accepted.
     plan_move(kin, inverse_dynamics, small, q0, b, Space.CARTESIAN, 1.0, start_x=a)
 
@@ -301,8 +315,10 @@ def test_stop_from_the_middle_of_a_move_is_within_limits(kin, inverse_dynamics, 
     np.testing.assert_allclose(last.qd, 0.0, atol=1e-12)
     assert stop.peak_joint_speed <= max(0.8 * limits.peak_speed, np.max(np.abs(sp.qd))) + 1e-9
     start_torque = np.abs(first.tau_ff)
-    assert np.all(np.max(np.abs(stop.table.table.tau_ff), axis=0)
-                  <= np.maximum(0.8 * limits.peak_torque, start_torque) * (1 + 1e-6))
+    assert np.all(
+        np.max(np.abs(stop.table.table.tau_ff), axis=0)
+        <= np.maximum(0.8 * limits.peak_torque, start_torque) * (1 + 1e-6)
+    )
     # The shortest: one period less breaks a limit.
     assert stop.duration > 1e-3
 

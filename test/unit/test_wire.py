@@ -46,8 +46,9 @@ def test_encoder_counts_matches_rclpy():
 def test_controller_state_matches_rclpy():
     rng = np.random.default_rng(1)
     arrays = tuple(rng.normal(size=4) for _ in range(7))
-    data = wire.encode_controller_state(STAMP, 42, ControllerState.MODE_MOVING, arrays,
-                                        12e-6, 80e-6)
+    data = wire.encode_controller_state(
+        STAMP, 42, ControllerState.MODE_MOVING, arrays, 12e-6, 80e-6
+    )
     msg = deserialize_message(data, ControllerState)
     assert (msg.cycle, msg.mode) == (42, ControllerState.MODE_MOVING)
     fields = (msg.q, msg.q_desired, msg.qd, msg.qd_desired, msg.x, msg.x_desired, msg.voltage)

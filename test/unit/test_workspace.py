@@ -103,7 +103,6 @@ def test_main_writes_figures(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(ws, "slice_map", lambda g, p, t: original(g, p, t, n=31))
     assert main([str(CONFIG), str(tmp_path)]) == 0
     names = sorted(p.name for p in tmp_path.glob("*.png"))
-    assert names == ["workspace_theta_0.png", "workspace_theta_m45.png",
-                     "workspace_theta_p45.png"]
+    assert names == ["workspace_theta_0.png", "workspace_theta_m45.png", "workspace_theta_p45.png"]
     assert (tmp_path / "workspace_theta_0.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "cube reachable: True" in capsys.readouterr().out

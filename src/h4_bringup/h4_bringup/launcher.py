@@ -67,8 +67,11 @@ def clock_parameters(clock: str) -> tuple[tuple[str, object], ...]:
 
 
 def graph_specs(
-    mode: str = 'feedforward', record: str | None = None, topics: Sequence[str] = (),
-    clock: str = 'realtime', panel_port: int | None = None,
+    mode: str = 'feedforward',
+    record: str | None = None,
+    topics: Sequence[str] = (),
+    clock: str = 'realtime',
+    panel_port: int | None = None,
 ) -> list[NodeSpec]:
     """The nodes of the H4 graph, in start order.
 
@@ -148,21 +151,44 @@ def build_parser() -> argparse.ArgumentParser:
         description='Start the H4 graph (drive, controller, optional recorder and panel) until'
         ' Ctrl-C.',
     )
-    parser.add_argument('--mode', choices=('feedforward', 'paper'), default='feedforward',
-                        help="controller's control_mode (default feedforward)")
-    parser.add_argument('--clock', choices=('realtime', 'lockstep'), default='realtime',
-                        help="realtime (default): the drive follows the wall clock, like "
-                             "hardware; lockstep: it owns time (/clock) and steps with the "
-                             "controller, repeatably")
+    parser.add_argument(
+        '--mode',
+        choices=('feedforward', 'paper'),
+        default='feedforward',
+        help="controller's control_mode (default feedforward)",
+    )
+    parser.add_argument(
+        '--clock',
+        choices=('realtime', 'lockstep'),
+        default='realtime',
+        help="realtime (default): the drive follows the wall clock, like "
+        "hardware; lockstep: it owns time (/clock) and steps with the "
+        "controller, repeatably",
+    )
     parser.add_argument('--record', metavar='BAG', help='also record to this new bag directory')
-    parser.add_argument('--panel', action='store_true',
-                        help='also start the operator panel (a web page on 127.0.0.1)')
-    parser.add_argument('--panel-port', type=int, default=8044, metavar='PORT',
-                        help='TCP port of the panel (default 8044; 0 = any free port)')
-    parser.add_argument('--domain-id', default='env',
-                        help="ROS domain: a number, 'env' (ROS_DOMAIN_ID, default) or 'auto'")
-    parser.add_argument('--log-dir', type=Path, default=None,
-                        help='where node logs go (default log/launch/<UTC time>)')
+    parser.add_argument(
+        '--panel',
+        action='store_true',
+        help='also start the operator panel (a web page on 127.0.0.1)',
+    )
+    parser.add_argument(
+        '--panel-port',
+        type=int,
+        default=8044,
+        metavar='PORT',
+        help='TCP port of the panel (default 8044; 0 = any free port)',
+    )
+    parser.add_argument(
+        '--domain-id',
+        default='env',
+        help="ROS domain: a number, 'env' (ROS_DOMAIN_ID, default) or 'auto'",
+    )
+    parser.add_argument(
+        '--log-dir',
+        type=Path,
+        default=None,
+        help='where node logs go (default log/launch/<UTC time>)',
+    )
     return parser
 
 
@@ -188,8 +214,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     status = 0
     try:
         panel_port = args.panel_port if args.panel else None
-        for spec in graph_specs(args.mode, args.record, clock=args.clock,
-                                panel_port=panel_port):
+        for spec in graph_specs(args.mode, args.record, clock=args.clock, panel_port=panel_port):
             launcher.start(spec)
         while stopping['signal'] is None:
             dead = launcher.exited()

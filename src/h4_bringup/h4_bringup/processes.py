@@ -135,8 +135,10 @@ class NodeProcess:
             log.close()
         else:
             self._echo = threading.Thread(
-                target=_copy_lines, args=(self.popen.stdout, log, echo, self.name),
-                name=f'echo-{self.name}', daemon=True,
+                target=_copy_lines,
+                args=(self.popen.stdout, log, echo, self.name),
+                name=f'echo-{self.name}',
+                daemon=True,
             )
             self._echo.start()
         return self

@@ -97,8 +97,9 @@ def enable(t: float, on: bool = True) -> Order:
     return Order(t, "enable" if on else "disable")
 
 
-def move(t: float, target: Sequence[float], space: int = int(Space.CARTESIAN),
-         duration: float = 0.0) -> Order:
+def move(
+    t: float, target: Sequence[float], space: int = int(Space.CARTESIAN), duration: float = 0.0
+) -> Order:
     """A move order at time ``t`` (s) to ``target`` (m, rad) in ``duration`` (s)."""
     return Order(t, "move", tuple(float(v) for v in target), int(space), float(duration))
 
@@ -204,8 +205,7 @@ class SimulationResult(NamedTuple):
     metrics: Metrics
 
 
-def metrics(result: SimulationResult, t_start: float = 0.0,
-            t_end: float = math.inf) -> Metrics:
+def metrics(result: SimulationResult, t_start: float = 0.0, t_end: float = math.inf) -> Metrics:
     """Tracking errors and peaks over the cycles with ``t_start <= t <= t_end`` (s).
 
     Args:
@@ -327,15 +327,32 @@ def simulate(
         if pending is not None:
             drive.command(pending.voltage, pending.enable, pending.seq)
         sample = drive.step(dt)
-        sample_counts, sample_status, sample_echo = (sample.counts, int(sample.status),
-                                                     sample.command_seq)
+        sample_counts, sample_status, sample_echo = (
+            sample.counts,
+            int(sample.status),
+            sample.command_seq,
+        )
         sample_q, sample_x = sample.q, sample.x
         pending = out
     result = SimulationResult(
-        t=t, mode=mode, q=q, q_desired=q_des, qd=qd, qd_desired=qd_des, x=x,
-        x_desired=x_des, voltage=volt, enable=en, status=status, q_true=q_true,
-        x_true=x_true, compute_time=compute, replies=tuple(replies),
-        faults=core.snapshot().faults, metrics=Metrics(*([math.nan] * len(Metrics._fields))))
+        t=t,
+        mode=mode,
+        q=q,
+        q_desired=q_des,
+        qd=qd,
+        qd_desired=qd_des,
+        x=x,
+        x_desired=x_des,
+        voltage=volt,
+        enable=en,
+        status=status,
+        q_true=q_true,
+        x_true=x_true,
+        compute_time=compute,
+        replies=tuple(replies),
+        faults=core.snapshot().faults,
+        metrics=Metrics(*([math.nan] * len(Metrics._fields))),
+    )
     return result._replace(metrics=metrics(result, *window))
 
 
@@ -368,25 +385,40 @@ def typical_move(
     cfg = replace(base, gains=replace(base.gains, control_mode=mode))
     center = tuple(float(v) for v in robot.kin.geometry.center_pose)
     t_move = 0.260
-    orders = (enable(0.002), move(0.010, PAPER_START, duration=0.200),
-              move(t_move, PAPER_TARGET, duration=PAPER_DURATION))
+    orders = (
+        enable(0.002),
+        move(0.010, PAPER_START, duration=0.200),
+        move(t_move, PAPER_TARGET, duration=PAPER_DURATION),
+    )
     end = t_move + PAPER_DURATION + settle
-    return simulate(orders, end + 2e-3, robot=robot, config=cfg,
-                    drive_config=DriveConfig(initial_pose=center),  # type: ignore[arg-type]
-                    factors=factors, window=(t_move, end))
+    return simulate(
+        orders,
+        end + 2e-3,
+        robot=robot,
+        config=cfg,
+        drive_config=DriveConfig(initial_pose=center),  # type: ignore[arg-type]
+        factors=factors,
+        window=(t_move, end),
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Print the typical move's offline tracking errors in both modes (``-m`` entry point)."""
     del argv
     robot = load_robot(CONFIG)
-    print("Paper's typical move [0, 0, -300 mm, 0] -> [25, 75, -500 mm, 20 deg], 150 ms, "
-          "offline closed loop (controller core + drive model, 1 kHz, one-sample delay)")
-    header = (f"{'':14s}{'max |xyz err|':>15s}{'max |theta err|':>17s}{'true xyz':>10s}"
-              f"{'true theta':>12s}{'peak speed':>12s}{'peak accel':>12s}{'final err':>11s}")
+    print(
+        "Paper's typical move [0, 0, -300 mm, 0] -> [25, 75, -500 mm, 20 deg], 150 ms, "
+        "offline closed loop (controller core + drive model, 1 kHz, one-sample delay)"
+    )
+    header = (
+        f"{'':14s}{'max |xyz err|':>15s}{'max |theta err|':>17s}{'true xyz':>10s}"
+        f"{'true theta':>12s}{'peak speed':>12s}{'peak accel':>12s}{'final err':>11s}"
+    )
     print(header)
-    print(f"{'':14s}{'(mm)':>15s}{'(deg)':>17s}{'(mm)':>10s}{'(deg)':>12s}{'(m/s)':>12s}"
-          f"{'(m/s^2)':>12s}{'(mm)':>11s}")
+    print(
+        f"{'':14s}{'(mm)':>15s}{'(deg)':>17s}{'(mm)':>10s}{'(deg)':>12s}{'(m/s)':>12s}"
+        f"{'(m/s^2)':>12s}{'(mm)':>11s}"
+    )
     print(f"{'paper (2001)':14s}{15.0:15.1f}{3.0:17.1f}")
     print(f"{'goal':14s}{1.0:15.1f}{0.2:17.1f}")
     status = 0
@@ -395,11 +427,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         m = run.metrics
         if run.faults or np.any(run.mode == int(Mode.FAULT)):
             status = 1
-        print(f"{mode:14s}{1e3 * m.max_position_error:15.3f}"
-              f"{math.degrees(m.max_theta_error):17.3f}{1e3 * m.max_true_position_error:10.3f}"
-              f"{math.degrees(m.max_true_theta_error):12.3f}{m.peak_speed:12.2f}"
-              f"{m.peak_acceleration:12.1f}{1e3 * m.final_position_error:11.4f}"
-              + (f"   faults: {'; '.join(run.faults)}" if run.faults else ""))
+        print(
+            f"{mode:14s}{1e3 * m.max_position_error:15.3f}"
+            f"{math.degrees(m.max_theta_error):17.3f}{1e3 * m.max_true_position_error:10.3f}"
+            f"{math.degrees(m.max_true_theta_error):12.3f}{m.peak_speed:12.2f}"
+            f"{m.peak_acceleration:12.1f}{1e3 * m.final_position_error:11.4f}"
+            + (f"   faults: {'; '.join(run.faults)}" if run.faults else "")
+        )
     return status
 
 

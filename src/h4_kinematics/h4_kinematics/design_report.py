@@ -118,9 +118,14 @@ class MoveReport(NamedTuple):
     worst_condition_is_finite: bool
 
 
-def typical_move(geometry: H4Geometry, dynamics: LumpedDynamics,
-                 start: Pose = TYPICAL_START, end: Pose = TYPICAL_END,
-                 duration: float = TYPICAL_DURATION, dt: float = 1e-4) -> MoveReport:
+def typical_move(
+    geometry: H4Geometry,
+    dynamics: LumpedDynamics,
+    start: Pose = TYPICAL_START,
+    end: Pose = TYPICAL_END,
+    duration: float = TYPICAL_DURATION,
+    dt: float = 1e-4,
+) -> MoveReport:
     """Joint speeds and lumped torques along a Cartesian quintic move.
 
     Args:
@@ -169,8 +174,11 @@ def typical_move(geometry: H4Geometry, dynamics: LumpedDynamics,
     return MoveReport(
         float(np.max(np.abs(qd))),
         float(np.max(np.abs(total))),
-        (float(np.max(np.abs(tau_inertia))), float(np.max(np.abs(tau_gravity))),
-         float(np.max(np.abs(tau_nacelle)))),
+        (
+            float(np.max(np.abs(tau_inertia))),
+            float(np.max(np.abs(tau_gravity))),
+            float(np.max(np.abs(tau_nacelle))),
+        ),
         float(np.max(np.linalg.norm(Xd[:, :3], axis=1))),
         float(np.max(np.linalg.norm(Xdd[:, :3], axis=1))),
         bool(np.all(np.isfinite(total))),
@@ -200,15 +208,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     r = typical_move(geometry, dynamics)
     speed_limit = float(motors.get("peak_speed", 4.8 * math.pi))
     torque_limit = float(motors.get("peak_torque", 15.0))
-    print(f"nacelle peak speed {r.peak_cartesian_speed:.3f} m/s, "
-          f"peak acceleration {r.peak_cartesian_acceleration:.2f} m/s^2 "
-          f"({r.peak_cartesian_acceleration / 9.81:.2f} g)")
-    print(f"peak joint speed {r.peak_speed:.3f} rad/s = {r.peak_speed / (2 * math.pi):.3f} rev/s"
-          f" ({100 * r.peak_speed / speed_limit:.0f} % of {speed_limit:.3f} rad/s)")
-    print(f"peak torque (lumped) {r.peak_torque:.2f} N m "
-          f"({100 * r.peak_torque / torque_limit:.0f} % of {torque_limit:.1f} N m); "
-          f"parts: arm inertia {r.torque_parts[0]:.2f}, arm gravity {r.torque_parts[1]:.2f}, "
-          f"nacelle {r.torque_parts[2]:.2f} N m")
+    print(
+        f"nacelle peak speed {r.peak_cartesian_speed:.3f} m/s, "
+        f"peak acceleration {r.peak_cartesian_acceleration:.2f} m/s^2 "
+        f"({r.peak_cartesian_acceleration / 9.81:.2f} g)"
+    )
+    print(
+        f"peak joint speed {r.peak_speed:.3f} rad/s = {r.peak_speed / (2 * math.pi):.3f} rev/s"
+        f" ({100 * r.peak_speed / speed_limit:.0f} % of {speed_limit:.3f} rad/s)"
+    )
+    print(
+        f"peak torque (lumped) {r.peak_torque:.2f} N m "
+        f"({100 * r.peak_torque / torque_limit:.0f} % of {torque_limit:.1f} N m); "
+        f"parts: arm inertia {r.torque_parts[0]:.2f}, arm gravity {r.torque_parts[1]:.2f}, "
+        f"nacelle {r.torque_parts[2]:.2f} N m"
+    )
     return 0
 
 

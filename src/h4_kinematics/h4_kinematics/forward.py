@@ -75,19 +75,23 @@ class NewtonSolver:
         h = geometry.chain_offsets
         self._chains = tuple(
             (
-                float(d[i, 0]), float(d[i, 1]),
-                float(h[i, 0]), float(h[i, 1]), float(h[i, 2]),
-                math.cos(float(geometry.azimuths[i])), math.sin(float(geometry.azimuths[i])),
+                float(d[i, 0]),
+                float(d[i, 1]),
+                float(h[i, 0]),
+                float(h[i, 1]),
+                float(h[i, 2]),
+                math.cos(float(geometry.azimuths[i])),
+                math.sin(float(geometry.azimuths[i])),
                 float(geometry.branches[i]),
-                float(geometry.motor_axes[i, 0]), float(geometry.motor_axes[i, 1]),
+                float(geometry.motor_axes[i, 0]),
+                float(geometry.motor_axes[i, 1]),
             )
             for i in range(4)
         )
         self._ell = ell
         self._k = geometry.forearm_length**2 - ell**2
 
-    def step(self, x: float, y: float, z: float, theta: float,
-             q_d: list[float]) -> list[float]:
+    def step(self, x: float, y: float, z: float, theta: float, q_d: list[float]) -> list[float]:
         """One update ``J(x, q) (q_d - q)`` of the recurrence, q the inverse model of x.
 
         Args:
@@ -124,9 +128,11 @@ class NewtonSolver:
             S2 = R2 - G * G
             if not S2 >= 0.0:
                 R = math.sqrt(R2)
-                msg = (f"Newton estimate [{x:.6f} m, {y:.6f} m, {z:.6f} m, {theta:.6f} rad] "
-                       f"is unreachable by chain {i + 1} (|G|/sqrt(M^2+N^2) = "
-                       f"{abs(G) / R if R > 0 else math.inf:.6f} > 1)")
+                msg = (
+                    f"Newton estimate [{x:.6f} m, {y:.6f} m, {z:.6f} m, {theta:.6f} rad] "
+                    f"is unreachable by chain {i + 1} (|G|/sqrt(M^2+N^2) = "
+                    f"{abs(G) / R if R > 0 else math.inf:.6f} > 1)"
+                )
                 raise UnreachablePose(msg, i + 1, (x, y, z, theta))
             R = math.sqrt(R2)
             S = s * math.sqrt(S2)
@@ -147,8 +153,9 @@ class NewtonSolver:
             rhs.append(jq * r)
         return solve4(rows, rhs)
 
-    def solve(self, q_d: list[float], x0: list[float], tol: float = 1e-12,
-              max_iter: int = 20) -> tuple[list[float], int, float]:
+    def solve(
+        self, q_d: list[float], x0: list[float], tol: float = 1e-12, max_iter: int = 20
+    ) -> tuple[list[float], int, float]:
         """Iterate the recurrence from x0 until the update is below tol.
 
         An update that would leave the workspace is halved (down to 1/1024), which keeps a
@@ -178,8 +185,10 @@ class NewtonSolver:
             if size < tol:
                 return [x + d[0], y + d[1], z + d[2], th + d[3]], n, size
             if n >= max_iter:
-                msg = (f"forward model did not converge in {max_iter} iterations "
-                       f"(last update {size:.3g} m or rad, tolerance {tol:.3g})")
+                msg = (
+                    f"forward model did not converge in {max_iter} iterations "
+                    f"(last update {size:.3g} m or rad, tolerance {tol:.3g})"
+                )
                 raise ForwardConvergenceError(msg, n, size)
             frac = 1.0
             while True:
@@ -198,8 +207,9 @@ class NewtonSolver:
             n += 1
 
 
-def _circle(wa: FloatArray, wb: FloatArray,
-            L: float) -> tuple[FloatArray, float, FloatArray, FloatArray] | None:
+def _circle(
+    wa: FloatArray, wb: FloatArray, L: float
+) -> tuple[FloatArray, float, FloatArray, FloatArray] | None:
     """Circle where the spheres of radius L about wa and wb meet, or None if they do not."""
     n = wb - wa
     dist = float(np.linalg.norm(n))
@@ -216,9 +226,12 @@ def _circle(wa: FloatArray, wb: FloatArray,
     return 0.5 * (wa + wb), math.sqrt(L * L - 0.25 * dist * dist), e, f
 
 
-def _closure(phi1: FloatArray, c1: tuple[FloatArray, float, FloatArray, FloatArray],
-             c2: tuple[FloatArray, float, FloatArray, FloatArray],
-             delta: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+def _closure(
+    phi1: FloatArray,
+    c1: tuple[FloatArray, float, FloatArray, FloatArray],
+    c2: tuple[FloatArray, float, FloatArray, FloatArray],
+    delta: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
     """K (n, 2, 2), u (n, 2) of ``K [cos phi_2, sin phi_2]^T = u`` and C_1 (n, 3)."""
     o1, r1, e1, f1 = c1
     o2, r2, e2, f2 = c2
@@ -297,8 +310,10 @@ def forward_all(geometry: H4Geometry, q: Joints) -> PoseBatch:
     phi = _TWO_PI * np.arange(samples) / samples
     K, u, _ = _closure(phi, circ1, circ2, delta)
     det = K[:, 0, 0] * K[:, 1, 1] - K[:, 0, 1] * K[:, 1, 0]
-    adj_u = np.stack([K[:, 1, 1] * u[:, 0] - K[:, 0, 1] * u[:, 1],
-                      -K[:, 1, 0] * u[:, 0] + K[:, 0, 0] * u[:, 1]], 1)
+    adj_u = np.stack(
+        [K[:, 1, 1] * u[:, 0] - K[:, 0, 1] * u[:, 1], -K[:, 1, 0] * u[:, 0] + K[:, 0, 0] * u[:, 1]],
+        1,
+    )
     F = np.einsum("ij,ij->i", adj_u, adj_u) - det * det
     coeff = np.fft.fft(F) / samples
     scale = float(np.max(np.abs(coeff)))
@@ -329,8 +344,10 @@ def forward_all(geometry: H4Geometry, q: Joints) -> PoseBatch:
                 if rr > 0.0 and abs(cc) <= rr * (1.0 + 1e-9):
                     base = math.atan2(b, a)
                     off = math.acos(max(-1.0, min(1.0, cc / rr)))
-                    pairs += [(math.cos(base + off), math.sin(base + off)),
-                              (math.cos(base - off), math.sin(base - off))]
+                    pairs += [
+                        (math.cos(base + off), math.sin(base + off)),
+                        (math.cos(base - off), math.sin(base - off)),
+                    ]
             for c2, s2 in pairs:
                 phi2 = math.atan2(s2, c2)
                 C2 = o2 + r2 * (math.cos(phi2) * e2 + math.sin(phi2) * f2)

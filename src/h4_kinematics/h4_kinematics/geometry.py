@@ -47,8 +47,9 @@ def _section(data: Mapping[str, Any], name: str) -> Mapping[str, Any]:
     return section
 
 
-def _array(section: Mapping[str, Any], prefix: str, key: str, shape: tuple[int, ...],
-           unit: str) -> FloatArray:
+def _array(
+    section: Mapping[str, Any], prefix: str, key: str, shape: tuple[int, ...], unit: str
+) -> FloatArray:
     name = f"{prefix}.{key}"
     if key not in section:
         msg = f"missing key '{name}' (shape {shape}, {unit})"
@@ -67,8 +68,9 @@ def _array(section: Mapping[str, Any], prefix: str, key: str, shape: tuple[int, 
     return value
 
 
-def _scalar(section: Mapping[str, Any], prefix: str, key: str, unit: str,
-            positive: bool = True) -> float:
+def _scalar(
+    section: Mapping[str, Any], prefix: str, key: str, unit: str, positive: bool = True
+) -> float:
     value = float(_array(section, prefix, key, (), unit))
     if positive and value <= 0.0:
         msg = f"'{prefix}.{key}' must be positive, got {value} {unit}"
@@ -117,8 +119,7 @@ class H4Geometry:
     @property
     def arm_directions(self) -> FloatArray:
         """(4, 3) unit arm directions at q = 0, ``(cos alpha_i, sin alpha_i, 0)``."""
-        return np.stack(
-            [np.cos(self.azimuths), np.sin(self.azimuths), np.zeros(4)], axis=1)
+        return np.stack([np.cos(self.azimuths), np.sin(self.azimuths), np.zeros(4)], axis=1)
 
     @property
     def chain_bar_joints(self) -> FloatArray:
@@ -202,30 +203,38 @@ class H4Geometry:
             axis = motor_axes[i]
             norm = float(np.linalg.norm(axis))
             if abs(norm - 1.0) > _AXIS_TOLERANCE:
-                msg = (f"'geometry.motor_axes[{i}]' = {axis.tolist()} is not a unit vector "
-                       f"(norm {norm:.9f})")
+                msg = (
+                    f"'geometry.motor_axes[{i}]' = {axis.tolist()} is not a unit vector "
+                    f"(norm {norm:.9f})"
+                )
                 raise GeometryError(msg)
             a = azimuths[i]
             expected = np.array([-math.sin(a), math.cos(a), 0.0])
             if np.max(np.abs(axis - expected)) > 1e-6:
-                msg = (f"'geometry.motor_axes[{i}]' = {axis.tolist()} is not consistent with "
-                       f"'geometry.azimuths[{i}]' = {a} rad: expected "
-                       f"{np.round(expected, 9).tolist()} (q positive = arm down)")
+                msg = (
+                    f"'geometry.motor_axes[{i}]' = {axis.tolist()} is not consistent with "
+                    f"'geometry.azimuths[{i}]' = {a} rad: expected "
+                    f"{np.round(expected, 9).tolist()} (q positive = arm down)"
+                )
                 raise GeometryError(msg)
         if not np.all(np.isin(chain_bar_f, (0.0, 1.0))):
             msg = f"'geometry.chain_bar' must hold 0 or 1, got {chain_bar_f.tolist()}"
             raise GeometryError(msg)
         if int(np.count_nonzero(chain_bar_f == 0.0)) != 2:
-            msg = (f"'geometry.chain_bar' = {chain_bar_f.tolist()} must hang exactly two chains "
-                   "from each bar joint (the H4 architecture)")
+            msg = (
+                f"'geometry.chain_bar' = {chain_bar_f.tolist()} must hang exactly two chains "
+                "from each bar joint (the H4 architecture)"
+            )
             raise GeometryError(msg)
         if not np.all(np.isin(branches_f, (-1.0, 1.0))):
             msg = f"'geometry.branches' must hold -1 or +1, got {branches_f.tolist()}"
             raise GeometryError(msg)
         span = float(np.hypot(*(bar_joints[0, :2] - bar_joints[1, :2])))
         if span <= 1e-6:
-            msg = (f"'geometry.bar_joints' DC_1 and DC_2 must differ horizontally, "
-                   f"horizontal distance {span} m")
+            msg = (
+                f"'geometry.bar_joints' DC_1 and DC_2 must differ horizontally, "
+                f"horizontal distance {span} m"
+            )
             raise GeometryError(msg)
 
         w = "workspace"

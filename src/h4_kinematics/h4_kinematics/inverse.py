@@ -88,8 +88,9 @@ def elbows_batch(geometry: H4Geometry, Q: JointsBatch) -> FloatArray:
     return geometry.motor_points + geometry.arm_length * (c * e + s * down)
 
 
-def ik_coefficients(geometry: H4Geometry,
-                    X: PoseBatch) -> tuple[FloatArray, FloatArray, FloatArray]:
+def ik_coefficients(
+    geometry: H4Geometry, X: PoseBatch
+) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Coefficients of equation (1), ``M cos q + N sin q = G``, for N poses and 4 chains.
 
     Args:
@@ -126,8 +127,9 @@ def ik_coefficients(geometry: H4Geometry,
     return M, N, G
 
 
-def solve_atan2_acos(M: FloatArray, N: FloatArray, G: FloatArray,
-                     branches: np.ndarray) -> tuple[FloatArray, BoolArray]:
+def solve_atan2_acos(
+    M: FloatArray, N: FloatArray, G: FloatArray, branches: np.ndarray
+) -> tuple[FloatArray, BoolArray]:
     """Singularity-free form ``q = atan2(N, M) + s acos(G / sqrt(M^2 + N^2))``.
 
     Args:
@@ -150,8 +152,9 @@ def solve_atan2_acos(M: FloatArray, N: FloatArray, G: FloatArray,
     return q, ok
 
 
-def solve_tan_half(M: FloatArray, N: FloatArray, G: FloatArray,
-                   branches: np.ndarray) -> tuple[FloatArray, BoolArray]:
+def solve_tan_half(
+    M: FloatArray, N: FloatArray, G: FloatArray, branches: np.ndarray
+) -> tuple[FloatArray, BoolArray]:
     """Tan-half-angle form ``q = 2 atan((-b + s sqrt(b^2 - 4 a c)) / (2 a))``.
 
     With ``t = tan(q / 2)`` equation (1) becomes ``a t^2 + b t + c = 0``, ``a = G + M``,
@@ -184,8 +187,9 @@ def solve_tan_half(M: FloatArray, N: FloatArray, G: FloatArray,
     return q, ok
 
 
-def inverse_batch(geometry: H4Geometry, X: PoseBatch,
-                  form: IKForm = "atan2") -> tuple[JointsBatch, BoolArray]:
+def inverse_batch(
+    geometry: H4Geometry, X: PoseBatch, form: IKForm = "atan2"
+) -> tuple[JointsBatch, BoolArray]:
     """Inverse model for N poses, vectorised over poses and chains.
 
     Args:
@@ -222,8 +226,11 @@ class InverseSolver:
         h = geometry.chain_offsets
         self._chains = tuple(
             (
-                float(d[i, 0]), float(d[i, 1]),
-                float(h[i, 0]), float(h[i, 1]), float(h[i, 2]),
+                float(d[i, 0]),
+                float(d[i, 1]),
+                float(h[i, 0]),
+                float(h[i, 1]),
+                float(h[i, 2]),
                 -2.0 * ell * math.cos(float(geometry.azimuths[i])),
                 -2.0 * ell * math.sin(float(geometry.azimuths[i])),
                 float(geometry.branches[i]),
@@ -233,8 +240,9 @@ class InverseSolver:
         self._two_l = 2.0 * ell
         self._k = geometry.forearm_length**2 - ell**2
 
-    def coefficients(self, x: float, y: float, z: float,
-                     theta: float) -> list[tuple[float, float, float]]:
+    def coefficients(
+        self, x: float, y: float, z: float, theta: float
+    ) -> list[tuple[float, float, float]]:
         """Coefficients (M_i, N_i, G_i) of equation (1) for one pose.
 
         Args:
@@ -297,11 +305,14 @@ class InverseSolver:
         return q
 
 
-def _unreachable(i: int, pose: tuple[float, float, float, float], G: float,
-                 R: float) -> UnreachablePose:
+def _unreachable(
+    i: int, pose: tuple[float, float, float, float], G: float, R: float
+) -> UnreachablePose:
     x, y, z, theta = pose
     where = "too far from" if G < 0.0 else "too close to"
-    msg = (f"pose [{x:.6f} m, {y:.6f} m, {z:.6f} m, {theta:.6f} rad] is unreachable: "
-           f"chain {i + 1} nacelle joint is {where} its motor (|G/sqrt(M^2+N^2)| = "
-           f"{abs(G) / R if R > 0 else math.inf:.6f} > 1)")
+    msg = (
+        f"pose [{x:.6f} m, {y:.6f} m, {z:.6f} m, {theta:.6f} rad] is unreachable: "
+        f"chain {i + 1} nacelle joint is {where} its motor (|G/sqrt(M^2+N^2)| = "
+        f"{abs(G) / R if R > 0 else math.inf:.6f} > 1)"
+    )
     return UnreachablePose(msg, i + 1, pose)

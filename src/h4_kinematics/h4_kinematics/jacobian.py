@@ -37,8 +37,9 @@ __all__ = [
 ]
 
 
-def jacobians_batch(geometry: H4Geometry, X: PoseBatch,
-                    Q: JointsBatch) -> tuple[Mat4Batch, FloatArray]:
+def jacobians_batch(
+    geometry: H4Geometry, X: PoseBatch, Q: JointsBatch
+) -> tuple[Mat4Batch, FloatArray]:
     """Jx and the diagonal of Jq (paper equation 2) for N poses.
 
     Args:
@@ -166,22 +167,28 @@ class JacobianSolver:
         d = geometry.chain_bar_joints
         self._chains = tuple(
             (
-                float(d[i, 0]), float(d[i, 1]), float(d[i, 2]),
-                float(geometry.attachments[i, 0]), float(geometry.attachments[i, 1]),
+                float(d[i, 0]),
+                float(d[i, 1]),
+                float(d[i, 2]),
+                float(geometry.attachments[i, 0]),
+                float(geometry.attachments[i, 1]),
                 float(geometry.attachments[i, 2]),
-                float(geometry.motor_points[i, 0]), float(geometry.motor_points[i, 1]),
+                float(geometry.motor_points[i, 0]),
+                float(geometry.motor_points[i, 1]),
                 float(geometry.motor_points[i, 2]),
                 ell * math.cos(float(geometry.azimuths[i])),
                 ell * math.sin(float(geometry.azimuths[i])),
-                float(geometry.motor_axes[i, 0]), float(geometry.motor_axes[i, 1]),
+                float(geometry.motor_axes[i, 0]),
+                float(geometry.motor_axes[i, 1]),
                 float(geometry.motor_axes[i, 2]),
             )
             for i in range(4)
         )
         self._ell = ell
 
-    def matrices(self, x: float, y: float, z: float, theta: float,
-                 q: list[float]) -> tuple[list[list[float]], list[float]]:
+    def matrices(
+        self, x: float, y: float, z: float, theta: float, q: list[float]
+    ) -> tuple[list[list[float]], list[float]]:
         """Jx rows and the diagonal of Jq (paper equation 2) for one pose.
 
         Args:
@@ -199,8 +206,7 @@ class JacobianSolver:
         ell = self._ell
         rows = []
         jq = []
-        for i, (dx, dy, dz, cx, cy, cz, px, py, pz, ex, ey, ux, uy, uz) in enumerate(
-                self._chains):
+        for i, (dx, dy, dz, cx, cy, cz, px, py, pz, ex, ey, ux, uy, uz) in enumerate(self._chains):
             dcx = ct * dx - st * dy
             dcy = st * dx + ct * dy
             cq = math.cos(q[i])
@@ -212,8 +218,11 @@ class JacobianSolver:
             aby = py + pby - (y + dcy + cy)
             abz = pz + pbz - (z + dz + cz)
             rows.append([abx, aby, abz, dcx * aby - dcy * abx])
-            jq.append(ux * (pby * abz - pbz * aby) + uy * (pbz * abx - pbx * abz)
-                      + uz * (pbx * aby - pby * abx))
+            jq.append(
+                ux * (pby * abz - pbz * aby)
+                + uy * (pbz * abx - pbx * abz)
+                + uz * (pbx * aby - pby * abx)
+            )
         return rows, jq
 
 
@@ -230,6 +239,8 @@ def check_condition(condition: float, limit: float, pose: tuple[float, ...]) -> 
     """
     if not condition <= limit:
         x, y, z, theta = pose
-        msg = (f"pose [{x:.6f} m, {y:.6f} m, {z:.6f} m, {theta:.6f} rad] is too close to a "
-               f"singularity: scaled condition number {condition:.4g} > limit {limit:.4g}")
+        msg = (
+            f"pose [{x:.6f} m, {y:.6f} m, {z:.6f} m, {theta:.6f} rad] is too close to a "
+            f"singularity: scaled condition number {condition:.4g} > limit {limit:.4g}"
+        )
         raise SingularPose(msg, condition, limit)

@@ -72,8 +72,7 @@ class H4Kinematics:
         a, b, c, t = (float(v) for v in x)
         return np.array(self._ik.solve(a, b, c, t))
 
-    def inverse_batch(self, X: PoseBatch, form: IKForm = "atan2") -> tuple[JointsBatch,
-                                                                             BoolArray]:
+    def inverse_batch(self, X: PoseBatch, form: IKForm = "atan2") -> tuple[JointsBatch, BoolArray]:
         """Joint angles of N poses, vectorised.
 
         Args:
@@ -131,8 +130,7 @@ class H4Kinematics:
         rows, jq = self._jac.matrices(a, b, c, t, qq)
         return np.array(rows), np.diag(jq)
 
-    def jacobian(self, x: ArrayLike4, q: ArrayLike4 | None = None, *,
-                 check: bool = True) -> Mat4:
+    def jacobian(self, x: ArrayLike4, q: ArrayLike4 | None = None, *, check: bool = True) -> Mat4:
         """Robot Jacobian ``J = Jx^-1 Jq``, so that ``xdot = J qdot``.
 
         Cheap path for high-rate callers (e.g. a plant model at 10 kHz): pass the known joint
@@ -199,8 +197,9 @@ class H4Kinematics:
         Jx, Jq = jacobians_batch(self.geometry, X, Q)
         return condition_batch(self.geometry, Jx, Jq)
 
-    def joint_to_cartesian_velocity(self, x: ArrayLike4, qd: ArrayLike4,
-                                    q: ArrayLike4 | None = None) -> FloatArray:
+    def joint_to_cartesian_velocity(
+        self, x: ArrayLike4, qd: ArrayLike4, q: ArrayLike4 | None = None
+    ) -> FloatArray:
         """Nacelle velocity ``xdot = J qdot``.
 
         Args:
@@ -220,8 +219,9 @@ class H4Kinematics:
         rows, jq = self._jac.matrices(a, b, c, t, qq)
         return np.array(solve4(rows, [jq[i] * float(qd[i]) for i in range(4)]))
 
-    def cartesian_to_joint_velocity(self, x: ArrayLike4, xd: ArrayLike4,
-                                    q: ArrayLike4 | None = None) -> FloatArray:
+    def cartesian_to_joint_velocity(
+        self, x: ArrayLike4, xd: ArrayLike4, q: ArrayLike4 | None = None
+    ) -> FloatArray:
         """Joint rates ``qdot = Jq^-1 Jx xdot`` (no inversion of Jx needed).
 
         Args:
@@ -243,8 +243,10 @@ class H4Kinematics:
         out = []
         for i in range(4):
             if jq[i] == 0.0:
-                msg = (f"chain {i + 1} is at a serial singularity (arm and forearm aligned) at "
-                       f"pose [{a:.6f} m, {b:.6f} m, {c:.6f} m, {t:.6f} rad]")
+                msg = (
+                    f"chain {i + 1} is at a serial singularity (arm and forearm aligned) at "
+                    f"pose [{a:.6f} m, {b:.6f} m, {c:.6f} m, {t:.6f} rad]"
+                )
                 raise SingularPose(msg, math.inf, self.geometry.condition_limit)
             r = rows[i]
             out.append((r[0] * v[0] + r[1] * v[1] + r[2] * v[2] + r[3] * v[3]) / jq[i])
@@ -252,8 +254,9 @@ class H4Kinematics:
 
     # Forward model ---------------------------------------------------------------------
 
-    def forward(self, q: ArrayLike4, x0: ArrayLike4 | None = None, tol: float = 1e-12,
-                max_iter: int = 20) -> Pose:
+    def forward(
+        self, q: ArrayLike4, x0: ArrayLike4 | None = None, tol: float = 1e-12, max_iter: int = 20
+    ) -> Pose:
         """Pose for joint angles q, the paper's Newton recurrence started at x0.
 
         ``x(n+1) = x(n) + J(x(n), q(n)) (q - q(n))`` with ``q(n)`` the inverse model of x(n).
@@ -278,8 +281,9 @@ class H4Kinematics:
         """
         return self.forward_newton(q, x0, tol, max_iter).x
 
-    def forward_newton(self, q: ArrayLike4, x0: ArrayLike4 | None = None, tol: float = 1e-12,
-                       max_iter: int = 20) -> ForwardResult:
+    def forward_newton(
+        self, q: ArrayLike4, x0: ArrayLike4 | None = None, tol: float = 1e-12, max_iter: int = 20
+    ) -> ForwardResult:
         """Like :meth:`forward`, also returning the iteration count and last update size.
 
         Args:
@@ -334,8 +338,10 @@ class H4Kinematics:
             Q, ok = inverse_batch(self.geometry, x[None])
             if ok[0] and np.max(np.abs(np.angle(np.exp(1j * (Q[0] - qq))))) < 1e-7:
                 return x
-        msg = (f"joint angles {np.round(qq, 6).tolist()} rad have no assembly mode with the "
-               "design's branches")
+        msg = (
+            f"joint angles {np.round(qq, 6).tolist()} rad have no assembly mode with the "
+            "design's branches"
+        )
         raise UnreachablePose(msg, 0, tuple(float(v) for v in qq))
 
     # Tool ------------------------------------------------------------------------------

@@ -99,8 +99,13 @@ def pose_map(geometry: H4Geometry, X: PoseBatch) -> tuple[BoolArray, FloatArray]
     return ok, cond
 
 
-def slice_map(geometry: H4Geometry, plane: Plane = "xz", theta: float = 0.0,
-              half_extent: float = 0.5, n: int = 201) -> WorkspaceSlice:
+def slice_map(
+    geometry: H4Geometry,
+    plane: Plane = "xz",
+    theta: float = 0.0,
+    half_extent: float = 0.5,
+    n: int = 201,
+) -> WorkspaceSlice:
     """Reachable set and conditioning on a planar grid through the workspace centre.
 
     Args:
@@ -124,12 +129,12 @@ def slice_map(geometry: H4Geometry, plane: Plane = "xz", theta: float = 0.0,
     X[:, iw] = c[iw]
     X[:, 3] = theta
     ok, cond = pose_map(geometry, X)
-    return WorkspaceSlice(plane, u, v, float(c[iw]), theta, ok.reshape(U.shape),
-                          cond.reshape(U.shape))
+    return WorkspaceSlice(
+        plane, u, v, float(c[iw]), theta, ok.reshape(U.shape), cond.reshape(U.shape)
+    )
 
 
-def cube_grid(geometry: H4Geometry, n: int = 13, n_theta: int = 7,
-              grow: float = 0.0) -> PoseBatch:
+def cube_grid(geometry: H4Geometry, n: int = 13, n_theta: int = 7, grow: float = 0.0) -> PoseBatch:
     """Grid of poses filling the workspace cube (faces included) times the theta range.
 
     Args:
@@ -176,8 +181,15 @@ def cube_report(geometry: H4Geometry, n: int = 21, n_theta: int = 13) -> CubeRep
             mid = 0.5 * (lo + hi)
             _, ok_grown = inverse_batch(geometry, cube_grid(geometry, n, n_theta, mid))
             lo, hi = (mid, hi) if ok_grown.all() else (lo, mid)
-    return CubeReport(bool(ok.all()), float(cond[worst]), X[worst], lo,
-                      np.nanmin(Q, axis=0), np.nanmax(Q, axis=0), X.shape[0])
+    return CubeReport(
+        bool(ok.all()),
+        float(cond[worst]),
+        X[worst],
+        lo,
+        np.nanmin(Q, axis=0),
+        np.nanmax(Q, axis=0),
+        X.shape[0],
+    )
 
 
 def _plot_theta(geometry: H4Geometry, theta: float, path: Path) -> None:
@@ -194,15 +206,38 @@ def _plot_theta(geometry: H4Geometry, theta: float, path: Path) -> None:
         s = slice_map(geometry, plane, theta)
         iu, iv, _ = _AXES[plane]
         cond = np.where(s.reachable, s.condition, np.nan)
-        image = ax.pcolormesh(s.u * 1e3, s.v * 1e3, np.minimum(cond, 3 * limit),
-                              shading="auto", cmap="viridis_r", vmin=1.0, vmax=3 * limit)
-        ax.contour(s.u * 1e3, s.v * 1e3, s.reachable.astype(float), levels=[0.5],
-                   colors="k", linewidths=1.0)
-        ax.contour(s.u * 1e3, s.v * 1e3, np.nan_to_num(cond, nan=1e9), levels=[limit],
-                   colors="w", linewidths=1.0, linestyles="--")
+        image = ax.pcolormesh(
+            s.u * 1e3,
+            s.v * 1e3,
+            np.minimum(cond, 3 * limit),
+            shading="auto",
+            cmap="viridis_r",
+            vmin=1.0,
+            vmax=3 * limit,
+        )
+        ax.contour(
+            s.u * 1e3,
+            s.v * 1e3,
+            s.reachable.astype(float),
+            levels=[0.5],
+            colors="k",
+            linewidths=1.0,
+        )
+        ax.contour(
+            s.u * 1e3,
+            s.v * 1e3,
+            np.nan_to_num(cond, nan=1e9),
+            levels=[limit],
+            colors="w",
+            linewidths=1.0,
+            linestyles="--",
+        )
         cu, cv = geometry.center[iu] * 1e3, geometry.center[iv] * 1e3
-        ax.add_patch(plt.Rectangle((cu - h * 1e3, cv - h * 1e3), 2 * h * 1e3, 2 * h * 1e3,
-                                   fill=False, ec="r", lw=1.5))
+        ax.add_patch(
+            plt.Rectangle(
+                (cu - h * 1e3, cv - h * 1e3), 2 * h * 1e3, 2 * h * 1e3, fill=False, ec="r", lw=1.5
+            )
+        )
         names = "xyz"
         third = names[3 - iu - iv]
         ax.set_title(f"{plane} plane at {third} = {s.offset * 1e3:.0f} mm")
@@ -211,14 +246,17 @@ def _plot_theta(geometry: H4Geometry, theta: float, path: Path) -> None:
         ax.set_aspect("equal")
     assert image is not None
     fig.colorbar(image, ax=axes, label="cond(diag(1, 1, 1, lc) J)")
-    fig.suptitle(f"H4 workspace, theta = {math.degrees(theta):+.0f} deg: reachable set (black), "
-                 f"cond = {limit:g} (white dashed), 300 mm cube (red)")
+    fig.suptitle(
+        f"H4 workspace, theta = {math.degrees(theta):+.0f} deg: reachable set (black), "
+        f"cond = {limit:g} (white dashed), 300 mm cube (red)"
+    )
     fig.savefig(path, dpi=90)
     plt.close(fig)
 
 
-def write_figures(geometry: H4Geometry, out_dir: Path,
-                  thetas_deg: Sequence[float] = (-45.0, 0.0, 45.0)) -> list[Path]:
+def write_figures(
+    geometry: H4Geometry, out_dir: Path, thetas_deg: Sequence[float] = (-45.0, 0.0, 45.0)
+) -> list[Path]:
     """Write one PNG per theta with the xy, xz and yz slices through the centre.
 
     Args:
@@ -256,10 +294,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     report = cube_report(geometry)
     print(f"cube reachable: {report.reachable} ({report.samples} poses)")
     print(f"margin: {report.margin * 1e3:.1f} mm on every side")
-    print(f"worst condition: {report.worst_condition:.3f} at {np.round(report.worst_pose, 4)}"
-          f" (lc = {geometry.characteristic_length} m, limit {geometry.condition_limit})")
-    print(f"joint range (deg): min {np.round(np.degrees(report.joint_min), 1)}, "
-          f"max {np.round(np.degrees(report.joint_max), 1)}")
+    print(
+        f"worst condition: {report.worst_condition:.3f} at {np.round(report.worst_pose, 4)}"
+        f" (lc = {geometry.characteristic_length} m, limit {geometry.condition_limit})"
+    )
+    print(
+        f"joint range (deg): min {np.round(np.degrees(report.joint_min), 1)}, "
+        f"max {np.round(np.degrees(report.joint_max), 1)}"
+    )
     for path in write_figures(geometry, args.out_dir):
         print(f"wrote {path}")
     return 0

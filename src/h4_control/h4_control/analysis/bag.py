@@ -125,24 +125,51 @@ class BagData(NamedTuple):
 
 # Per topic: the expected type and the fields of its series (name -> dtype), in order.
 _FIELDS: dict[str, tuple[str, dict[str, Any]]] = {
-    STATE_TOPIC: (STATE_TYPE, {
-        'cycle': np.uint64, 'mode': np.uint8,
-        **dict.fromkeys(('q', 'q_desired', 'qd', 'qd_desired', 'x', 'x_desired', 'voltage'),
-                        np.float64),
-        'lateness': np.float64, 'compute_time': np.float64,
-    }),
-    ENCODERS_TOPIC: (ENCODERS_TYPE, {
-        'seq': np.uint64, 'counts': np.int64, 'command_seq': np.uint64, 'status': np.uint8,
-    }),
+    STATE_TOPIC: (
+        STATE_TYPE,
+        {
+            'cycle': np.uint64,
+            'mode': np.uint8,
+            **dict.fromkeys(
+                ('q', 'q_desired', 'qd', 'qd_desired', 'x', 'x_desired', 'voltage'), np.float64
+            ),
+            'lateness': np.float64,
+            'compute_time': np.float64,
+        },
+    ),
+    ENCODERS_TOPIC: (
+        ENCODERS_TYPE,
+        {
+            'seq': np.uint64,
+            'counts': np.int64,
+            'command_seq': np.uint64,
+            'status': np.uint8,
+        },
+    ),
     COMMAND_TOPIC: (COMMAND_TYPE, {'seq': np.uint64, 'voltage': np.float64, 'enable': bool}),
-    LOOP_STATS_TOPIC: (LOOP_STATS_TYPE, {
-        'cycles': np.uint64, 'overruns': np.uint64,
-        **dict.fromkeys(('period', 'lateness_p50', 'lateness_p99', 'lateness_max',
-                         'compute_p50', 'compute_p99', 'compute_max'), np.float64),
-    }),
+    LOOP_STATS_TOPIC: (
+        LOOP_STATS_TYPE,
+        {
+            'cycles': np.uint64,
+            'overruns': np.uint64,
+            **dict.fromkeys(
+                (
+                    'period',
+                    'lateness_p50',
+                    'lateness_p99',
+                    'lateness_max',
+                    'compute_p50',
+                    'compute_p99',
+                    'compute_max',
+                ),
+                np.float64,
+            ),
+        },
+    ),
 }
-_MATRIX_FIELDS = frozenset({'q', 'q_desired', 'qd', 'qd_desired', 'x', 'x_desired', 'voltage',
-                            'counts'})
+_MATRIX_FIELDS = frozenset(
+    {'q', 'q_desired', 'qd', 'qd_desired', 'x', 'x_desired', 'voltage', 'counts'}
+)
 _SERIES = {
     STATE_TOPIC: StateSeries,
     ENCODERS_TOPIC: EncoderSeries,
@@ -167,8 +194,11 @@ def _columns_from_messages(msgs: list[Any], fields: Mapping[str, Any]) -> dict[s
     out = {}
     for f, dt in fields.items():
         if f in _MATRIX_FIELDS:
-            out[f] = (np.stack([np.asarray(getattr(m, f), dtype=dt) for m in msgs]) if msgs
-                      else np.zeros((0, 4), dtype=dt))
+            out[f] = (
+                np.stack([np.asarray(getattr(m, f), dtype=dt) for m in msgs])
+                if msgs
+                else np.zeros((0, 4), dtype=dt)
+            )
         else:
             out[f] = np.array([getattr(m, f) for m in msgs], dtype=dt)
     return out
@@ -233,8 +263,9 @@ def _read_mcap(
     return parts, topics, (start if end else 0), end
 
 
-def _decode(typestore: Typestore, msgtype: str, fields: Mapping[str, Any],
-            found: ChannelRecords) -> _Part:
+def _decode(
+    typestore: Typestore, msgtype: str, fields: Mapping[str, Any], found: ChannelRecords
+) -> _Part:
     """Decode one channel's messages: in bulk (fixed layout), else one by one (rosbags)."""
     layout = fixed_layout(typestore, msgtype)
     records = None
@@ -247,8 +278,9 @@ def _decode(typestore: Typestore, msgtype: str, fields: Mapping[str, Any],
     msgs = [typestore.deserialize_cdr(raw, msgtype) for raw in rows]
     sec = np.array([m.stamp.sec for m in msgs], dtype=np.int64)
     nsec = np.array([m.stamp.nanosec for m in msgs], dtype=np.int64)
-    return _Part(_stamps(sec, nsec, found.log_time), _columns_from_messages(msgs, fields),
-                 found.sequence)
+    return _Part(
+        _stamps(sec, nsec, found.log_time), _columns_from_messages(msgs, fields), found.sequence
+    )
 
 
 def _read_rosbags(
@@ -261,15 +293,17 @@ def _read_rosbags(
     collected: dict[str, list[tuple[int, Any]]] = {t: [] for t in _FIELDS}
     try:
         with AnyReader([bag.path]) as reader:
-            topics = {name: (info.msgtype or '?', info.msgcount)
-                      for name, info in reader.topics.items()}
+            topics = {
+                name: (info.msgtype or '?', info.msgcount) for name, info in reader.topics.items()
+            }
             for topic, (msgtype, _) in topics.items():
                 if topic in _FIELDS:
                     _check_type(bag.path, topic, msgtype)
             wanted = [c for c in reader.connections if c.topic in _FIELDS]
             for connection, log_ns, raw in reader.messages(connections=wanted):
                 collected[connection.topic].append(
-                    (log_ns, reader.deserialize(raw, connection.msgtype)))
+                    (log_ns, reader.deserialize(raw, connection.msgtype))
+                )
             start = reader.start_time if reader.message_count else 0
             end = reader.end_time - 1 if reader.message_count else 0
     except (AnyReaderError, ReaderError) as err:
@@ -281,8 +315,9 @@ def _read_rosbags(
         log = np.array([t for t, _ in items], dtype=np.int64)
         sec = np.array([m.stamp.sec for m in msgs], dtype=np.int64)
         nsec = np.array([m.stamp.nanosec for m in msgs], dtype=np.int64)
-        parts[topic] = [_Part(_stamps(sec, nsec, log),
-                              _columns_from_messages(msgs, _FIELDS[topic][1]))]
+        parts[topic] = [
+            _Part(_stamps(sec, nsec, log), _columns_from_messages(msgs, _FIELDS[topic][1]))
+        ]
     return parts, topics, start, end
 
 
@@ -318,8 +353,9 @@ def read_bag(path: Path | str) -> BagData:
             continue
         stamp = np.concatenate([p.stamp_ns for p in found])
         order = np.argsort(stamp, kind='stable')
-        columns = {f: np.concatenate([p.columns[f] for p in found])[order]
-                   for f in found[0].columns}
+        columns = {
+            f: np.concatenate([p.columns[f] for p in found])[order] for f in found[0].columns
+        }
         sequence = None
         if len(found) == 1 and found[0].sequence is not None:  # one file: one publisher run
             sequence = found[0].sequence[order]
@@ -334,8 +370,11 @@ def read_bag(path: Path | str) -> BagData:
     for topic in _FIELDS:
         part = joined.get(topic)
         if part is None:
-            series[topic] = None if topic not in topics else _SERIES[topic](
-                t=np.zeros(0), **_columns_from_messages([], _FIELDS[topic][1]))
+            series[topic] = (
+                None
+                if topic not in topics
+                else _SERIES[topic](t=np.zeros(0), **_columns_from_messages([], _FIELDS[topic][1]))
+            )
             continue
         t = (part.stamp_ns - t0_ns) * 1e-9
         series[topic] = _SERIES[topic](t=t, **part.columns)
@@ -350,8 +389,10 @@ def read_bag(path: Path | str) -> BagData:
         loop_stats=series[LOOP_STATS_TOPIC],
         files=bag.files,
         publisher_sequence={
-            topic: part.sequence for topic, part in joined.items()
-            if part.sequence is not None and topic in numbered},
+            topic: part.sequence
+            for topic, part in joined.items()
+            if part.sequence is not None and topic in numbered
+        },
     )
 
 
@@ -364,13 +405,17 @@ def require_state(data: BagData) -> StateSeries:
     """
     if not any(n for _, n in data.topics.values()):
         files = ', '.join(str(f) for f in data.files) or str(data.path)
-        msg = (f'bag {data.path} is empty: {files} holds no messages '
-               f'({len(data.topics)} topic(s) declared): the recording stopped before anything '
-               'was published; record again while the graph runs')
+        msg = (
+            f'bag {data.path} is empty: {files} holds no messages '
+            f'({len(data.topics)} topic(s) declared): the recording stopped before anything '
+            'was published; record again while the graph runs'
+        )
         raise EmptyBagError(msg)
     if data.state is None or data.state.t.size == 0:
         present = ', '.join(sorted(data.topics)) or 'no topics'
-        msg = (f'bag {data.path} has no {STATE_TOPIC} messages ({present}): record the '
-               f'controller with `ros2 run h4_control recorder` while it runs')
+        msg = (
+            f'bag {data.path} has no {STATE_TOPIC} messages ({present}): record the '
+            f'controller with `ros2 run h4_control recorder` while it runs'
+        )
         raise MissingTopicError(msg)
     return data.state

@@ -29,24 +29,32 @@ PROG = 'h4 bag'
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of ``h4 bag``."""
     parser = argparse.ArgumentParser(
-        prog=PROG, description='Inspect and repair rosbag2 (MCAP) bags.')
+        prog=PROG, description='Inspect and repair rosbag2 (MCAP) bags.'
+    )
     verbs = parser.add_subparsers(dest='verb', required=True, metavar='{info,recover}')
-    info = verbs.add_parser('info', help='print a bag\'s metadata, like `ros2 bag info`',
-                            description='Print the files, size, storage, distribution, '
-                                        'duration (s), start and end times, message count and '
-                                        'topics (type, count, mean rate in Hz, serialization '
-                                        'format) of a bag.')
+    info = verbs.add_parser(
+        'info',
+        help='print a bag\'s metadata, like `ros2 bag info`',
+        description='Print the files, size, storage, distribution, '
+        'duration (s), start and end times, message count and '
+        'topics (type, count, mean rate in Hz, serialization '
+        'format) of a bag.',
+    )
     info.add_argument('bag', type=Path, help='bag directory (with metadata.yaml)')
     recover = verbs.add_parser(
-        'recover', help='rebuild an unfinished bag (no metadata.yaml, file cut short)',
+        'recover',
+        help='rebuild an unfinished bag (no metadata.yaml, file cut short)',
         description='Keep every complete record of each MCAP file of the bag, write it again '
-                    'with its index and summary, and write metadata.yaml. The original of a '
-                    'rewritten file is kept as <name>.mcap.orig. A whole bag is left alone.')
+        'with its index and summary, and write metadata.yaml. The original of a '
+        'rewritten file is kept as <name>.mcap.orig. A whole bag is left alone.',
+    )
     recover.add_argument('bag', type=Path, help='bag directory')
-    recover.add_argument('--no-backup', action='store_true',
-                         help='do not keep the originals of rewritten files')
-    recover.add_argument('--force', action='store_true',
-                         help='rewrite every file and metadata.yaml, even if whole')
+    recover.add_argument(
+        '--no-backup', action='store_true', help='do not keep the originals of rewritten files'
+    )
+    recover.add_argument(
+        '--force', action='store_true', help='rewrite every file and metadata.yaml, even if whole'
+    )
     return parser
 
 
@@ -57,20 +65,29 @@ def recover_text(report: RecoverReport) -> str:
         if not f.rewritten:
             lines.append(f'{f.name}: whole ({f.messages} messages), left as it is')
             continue
-        text = (f'{f.name}: {f.problem}; kept {f.messages} messages'
-                + (f' ({f.partial_messages} of them from a chunk cut short)'
-                   if f.partial_messages else '')
-                + f' ({f.kept_bytes} bytes), discarded {f.discarded_bytes} bytes at its end')
+        text = (
+            f'{f.name}: {f.problem}; kept {f.messages} messages'
+            + (
+                f' ({f.partial_messages} of them from a chunk cut short)'
+                if f.partial_messages
+                else ''
+            )
+            + f' ({f.kept_bytes} bytes), discarded {f.discarded_bytes} bytes at its end'
+        )
         if f.backup:
             text += f'; the original is now {f.backup}'
         lines.append(text)
     info = report.info
     if report.metadata_written:
-        lines.append(f'{report.path / "metadata.yaml"} written: {info.message_count} messages, '
-                     f'{len(info.topics)} topics, {info.duration * 1e-9:.3f} s')
+        lines.append(
+            f'{report.path / "metadata.yaml"} written: {info.message_count} messages, '
+            f'{len(info.topics)} topics, {info.duration * 1e-9:.3f} s'
+        )
     else:
-        lines.append(f'{report.path}: nothing to recover (every file is whole and metadata.yaml '
-                     'is readable; --force rewrites them anyway)')
+        lines.append(
+            f'{report.path}: nothing to recover (every file is whole and metadata.yaml '
+            'is readable; --force rewrites them anyway)'
+        )
     return '\n'.join(lines)
 
 
@@ -90,8 +107,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:
             from h4_control.recording.recover import recover_bag
 
-            print(recover_text(recover_bag(args.bag, backup=not args.no_backup,
-                                           force=args.force)))
+            print(recover_text(recover_bag(args.bag, backup=not args.no_backup, force=args.force)))
     except (AnalysisError, OSError) as err:
         print(f'{PROG} {args.verb}: error: {err}', file=sys.stderr)
         return 1

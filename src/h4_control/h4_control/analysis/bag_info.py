@@ -62,8 +62,10 @@ def format_info(bag: BagDirectory) -> str:
     topics = []
     for t in info.topics:
         rate = f'{t.message_count / duration:.1f} Hz' if duration > 0 else '-'
-        topics.append(f'Topic: {t.name} | Type: {t.type} | Count: {t.message_count} | '
-                      f'Rate: {rate} | Serialization Format: {t.serialization_format}')
+        topics.append(
+            f'Topic: {t.name} | Type: {t.type} | Count: {t.message_count} | '
+            f'Rate: {rate} | Serialization Format: {t.serialization_format}'
+        )
     lines.append(_line('Topic information', topics[0] if topics else ''))
     lines += [' ' * _LABEL + text for text in topics[1:]]
     lines += [_line('Service', '0'), _line('Service information', '')]
@@ -74,6 +76,9 @@ def format_info(bag: BagDirectory) -> str:
         lines += [' ' * _LABEL + f'{k}: {custom[k]}' for k in keys[1:]]
     if info.message_count == 0:
         files = ', '.join(str(f) for f in bag.files)
-        lines += ['', f'note: {files} holds no messages: the recording stopped before anything '
-                  'was published (record again while the graph runs)']
+        lines += [
+            '',
+            f'note: {files} holds no messages: the recording stopped before anything '
+            'was published (record again while the graph runs)',
+        ]
     return '\n'.join(lines)

@@ -27,14 +27,20 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog=PROG,
         description='Reproduce the paper\'s Figures 14-16 from a bag recorded by '
-                    '`ros2 run h4_control recorder`, and summarise its moves.',
+        '`ros2 run h4_control recorder`, and summarise its moves.',
     )
     parser.add_argument('bag', type=Path, help='bag directory (with metadata.yaml)')
-    parser.add_argument('--out', type=Path, default=None,
-                        help='output directory (default: BAG/analysis)')
-    parser.add_argument('--move', type=int, default=None, metavar='N',
-                        help='1-based move shown in the figures (default: the paper\'s '
-                             'typical move if recorded, else the fastest)')
+    parser.add_argument(
+        '--out', type=Path, default=None, help='output directory (default: BAG/analysis)'
+    )
+    parser.add_argument(
+        '--move',
+        type=int,
+        default=None,
+        metavar='N',
+        help='1-based move shown in the figures (default: the paper\'s '
+        'typical move if recorded, else the fastest)',
+    )
     return parser
 
 

@@ -49,9 +49,7 @@ class Window(NamedTuple):
     move: MoveMetrics | None  # the move in focus
 
 
-def focus_window(
-    state: StateSeries, moves: list[MoveMetrics], move: int | None = None
-) -> Window:
+def focus_window(state: StateSeries, moves: list[MoveMetrics], move: int | None = None) -> Window:
     """Choose the window of the motion figures.
 
     Args:
@@ -102,8 +100,9 @@ def _shade(ax: object, window: Window) -> None:
 def _title(fig: Figure, text: str, window: Window) -> None:
     if window.move is not None:
         m = window.move
-        text += (f' - move {m.index}, {m.duration * 1e3:.0f} ms'
-                 + (' (the paper\'s typical move)' if m.typical else ''))
+        text += f' - move {m.index}, {m.duration * 1e3:.0f} ms' + (
+            ' (the paper\'s typical move)' if m.typical else ''
+        )
     fig.suptitle(text)
 
 
@@ -159,13 +158,17 @@ def speed_figure(state: StateSeries, kinematics: Kinematics, window: Window) -> 
     fig = Figure(figsize=(11, 6), dpi=_DPI, layout='constrained')
     ax_v, ax_a = fig.subplots(2, 1, sharex=True)
     ax_v.plot(t, kinematics.speed_measured[mask], color=_COLOURS[0], label='measured')
-    ax_v.plot(t, kinematics.speed_desired[mask], color=_COLOURS[0], ls='--', lw=1,
-              label='desired')
+    ax_v.plot(t, kinematics.speed_desired[mask], color=_COLOURS[0], ls='--', lw=1, label='desired')
     ax_v.axhline(PAPER_RESULTS.peak_speed, color='0.4', ls=':', label='paper peak')
-    ax_a.plot(t, kinematics.acceleration_measured[mask] / G, color=_COLOURS[1],
-              label='measured')
-    ax_a.plot(t, kinematics.acceleration_desired[mask] / G, color=_COLOURS[1], ls='--', lw=1,
-              label='desired')
+    ax_a.plot(t, kinematics.acceleration_measured[mask] / G, color=_COLOURS[1], label='measured')
+    ax_a.plot(
+        t,
+        kinematics.acceleration_desired[mask] / G,
+        color=_COLOURS[1],
+        ls='--',
+        lw=1,
+        label='desired',
+    )
     ax_a.axhline(PAPER_RESULTS.peak_acceleration / G, color='0.4', ls=':', label='paper peak')
     ax_v.set_ylabel('speed (m/s)')
     ax_a.set_ylabel('acceleration (g)')
@@ -183,25 +186,36 @@ def timing_figure(state: StateSeries, loop_stats: LoopStatsSeries | None = None)
     """
     fig = Figure(figsize=(11, 6), dpi=_DPI, layout='constrained')
     axes = fig.subplots(2, 2, width_ratios=(3, 1))
-    series = (('lateness', state.lateness, 'lateness'), ('compute time', state.compute_time,
-                                                         'compute'))
+    series = (
+        ('lateness', state.lateness, 'lateness'),
+        ('compute time', state.compute_time, 'compute'),
+    )
     for row, (label, values, key) in enumerate(series):
         ax_t, ax_h = axes[row]
         us = values * 1e6
         ax_t.plot(state.t, us, color=_COLOURS[row], lw=0.5, label='per cycle')
         if loop_stats is not None and loop_stats.t.size:
-            ax_t.plot(loop_stats.t, getattr(loop_stats, f'{key}_p99') * 1e6, 'k.', ms=4,
-                      label='p99 (LoopStats)')
-            ax_t.plot(loop_stats.t, getattr(loop_stats, f'{key}_max') * 1e6, 'kx', ms=4,
-                      label='max (LoopStats)')
+            ax_t.plot(
+                loop_stats.t,
+                getattr(loop_stats, f'{key}_p99') * 1e6,
+                'k.',
+                ms=4,
+                label='p99 (LoopStats)',
+            )
+            ax_t.plot(
+                loop_stats.t,
+                getattr(loop_stats, f'{key}_max') * 1e6,
+                'kx',
+                ms=4,
+                label='max (LoopStats)',
+            )
         ax_t.set_ylabel(f'{label} (µs)')
         ax_t.grid(True, alpha=0.3)
         ax_t.legend(loc='upper right', fontsize='small')
         if us.size:
             ax_h.hist(us, bins=60, color=_COLOURS[row], orientation='horizontal', log=True)
             p50, p99 = np.percentile(us, [50, 99])
-            ax_h.set_title(f'p50 {p50:.0f}, p99 {p99:.0f}, max {us.max():.0f} µs',
-                           fontsize='small')
+            ax_h.set_title(f'p50 {p50:.0f}, p99 {p99:.0f}, max {us.max():.0f} µs', fontsize='small')
         ax_h.set_xlabel('cycles')
         ax_h.sharey(ax_t)
     axes[1][0].set_xlabel('time (s)')

@@ -78,8 +78,17 @@ def _drive_loss(numbers: np.ndarray) -> TopicLoss:
     if not u.size:
         return TopicLoss(ENCODERS_TOPIC, 0, 0, None, None, None, None, 0)
     first, last = int(u[0]), int(u[-1]) + 1
-    return TopicLoss(ENCODERS_TOPIC, int(numbers.size), gaps, (first, last), last - first,
-                     int(u.size), 0, dup, 'seq')
+    return TopicLoss(
+        ENCODERS_TOPIC,
+        int(numbers.size),
+        gaps,
+        (first, last),
+        last - first,
+        int(u.size),
+        0,
+        dup,
+        'seq',
+    )
 
 
 def _publisher_loss(topic: str, numbers: np.ndarray, sequence: np.ndarray) -> TopicLoss | None:
@@ -93,13 +102,20 @@ def _publisher_loss(topic: str, numbers: np.ndarray, sequence: np.ndarray) -> To
     u_seq = np.unique(seq)
     u, gaps, _ = _gaps(numbers)
     published = int(u_seq[-1] - u_seq[0] + 1)
-    return TopicLoss(topic, int(numbers.size), gaps, (int(u[0]), int(u[-1]) + 1), published,
-                     int(u_seq.size), int(u[-1] - u[0] + 1) - published,
-                     int(seq.size - u_seq.size), 'publisher')
+    return TopicLoss(
+        topic,
+        int(numbers.size),
+        gaps,
+        (int(u[0]), int(u[-1]) + 1),
+        published,
+        int(u_seq.size),
+        int(u[-1] - u[0] + 1) - published,
+        int(seq.size - u_seq.size),
+        'publisher',
+    )
 
 
-def _loop_stats_loss(topic: str, numbers: np.ndarray,
-                     stats: LoopStatsSeries | None) -> TopicLoss:
+def _loop_stats_loss(topic: str, numbers: np.ndarray, stats: LoopStatsSeries | None) -> TopicLoss:
     u, gaps, dup = _gaps(numbers)
     unknown = TopicLoss(topic, int(numbers.size), gaps, None, None, None, None, dup)
     if stats is None or stats.t.size < 2:
@@ -114,8 +130,17 @@ def _loop_stats_loss(topic: str, numbers: np.ndarray,
     a, b = int(inside[0]), int(inside[-1])
     lo, hi = int(deadline[a]), int(deadline[b])
     recorded = int(np.count_nonzero((u >= lo) & (u < hi)))
-    return TopicLoss(topic, int(numbers.size), gaps, (lo, hi), int(cycles[b] - cycles[a]),
-                     recorded, int(overruns[b] - overruns[a]), dup, 'loop_stats')
+    return TopicLoss(
+        topic,
+        int(numbers.size),
+        gaps,
+        (lo, hi),
+        int(cycles[b] - cycles[a]),
+        recorded,
+        int(overruns[b] - overruns[a]),
+        dup,
+        'loop_stats',
+    )
 
 
 def _controller_loss(topic: str, numbers: np.ndarray, data: BagData) -> TopicLoss:

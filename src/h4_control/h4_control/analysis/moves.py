@@ -268,10 +268,14 @@ def nacelle_kinematics(
 
 def _is_typical(start: np.ndarray, end: np.ndarray, duration: float) -> bool:
     ref = PAPER_TYPICAL_MOVE
-    ok_pos = (np.abs(start[:3] - ref.start[:3]).max() <= TYPICAL_POSITION_TOL
-              and np.abs(end[:3] - ref.end[:3]).max() <= TYPICAL_POSITION_TOL)
-    ok_ang = (abs(start[3] - ref.start[3]) <= TYPICAL_ANGLE_TOL
-              and abs(end[3] - ref.end[3]) <= TYPICAL_ANGLE_TOL)
+    ok_pos = (
+        np.abs(start[:3] - ref.start[:3]).max() <= TYPICAL_POSITION_TOL
+        and np.abs(end[:3] - ref.end[:3]).max() <= TYPICAL_POSITION_TOL
+    )
+    ok_ang = (
+        abs(start[3] - ref.start[3]) <= TYPICAL_ANGLE_TOL
+        and abs(end[3] - ref.end[3]) <= TYPICAL_ANGLE_TOL
+    )
     return bool(ok_pos and ok_ang and abs(duration - ref.duration) <= TYPICAL_DURATION_TOL)
 
 
@@ -302,19 +306,21 @@ def analyze_moves(state: StateSeries, kinematics: Kinematics | None = None) -> l
         start = state.x_desired[i0]
         end = state.x_desired[i1] if i1 < t.size else state.x_desired[i1 - 1]
         duration = t_end - float(t[i0])
-        moves.append(MoveMetrics(
-            index=k,
-            t_start=float(t[i0]),
-            t_end=t_end,
-            start=tuple(float(v) for v in start),
-            end=tuple(float(v) for v in end),
-            max_position_error=float(pos_err[sl].max()),
-            max_theta_error=float(theta_err[sl].max()),
-            max_joint_error=float(joint_err[sl].max()),
-            peak_speed_desired=float(kin.speed_desired[sl].max()),
-            peak_speed_measured=float(kin.speed_measured[sl].max()),
-            peak_acceleration_desired=float(kin.acceleration_desired[sl].max()),
-            peak_acceleration_measured=float(kin.acceleration_measured[sl].max()),
-            typical=_is_typical(start, end, duration),
-        ))
+        moves.append(
+            MoveMetrics(
+                index=k,
+                t_start=float(t[i0]),
+                t_end=t_end,
+                start=tuple(float(v) for v in start),
+                end=tuple(float(v) for v in end),
+                max_position_error=float(pos_err[sl].max()),
+                max_theta_error=float(theta_err[sl].max()),
+                max_joint_error=float(joint_err[sl].max()),
+                peak_speed_desired=float(kin.speed_desired[sl].max()),
+                peak_speed_measured=float(kin.speed_measured[sl].max()),
+                peak_acceleration_desired=float(kin.acceleration_desired[sl].max()),
+                peak_acceleration_measured=float(kin.acceleration_measured[sl].max()),
+                typical=_is_typical(start, end, duration),
+            )
+        )
     return moves

@@ -77,8 +77,10 @@ def check_options(options: PlayOptions, bag: BagDirectory) -> tuple[str, ...]:
         msg = f'start offset {options.start_offset} s: must be >= 0 s'
         raise PlaybackError(msg)
     if bag.info.message_count and options.start_offset > duration:
-        msg = (f'start offset {options.start_offset:g} s is past the end of the bag '
-               f'({duration:.3f} s long)')
+        msg = (
+            f'start offset {options.start_offset:g} s is past the end of the bag '
+            f'({duration:.3f} s long)'
+        )
         raise PlaybackError(msg)
     if not (math.isfinite(options.delay) and options.delay >= 0.0):
         msg = f'delay {options.delay} s: must be >= 0 s'
@@ -90,8 +92,10 @@ def check_options(options: PlayOptions, bag: BagDirectory) -> tuple[str, ...]:
     if options.topics:
         unknown = [t for t in options.topics if t not in names]
         if unknown:
-            msg = (f'topic(s) {", ".join(unknown)} not in {bag.path} (it has: '
-                   f'{", ".join(names) or "no topics"})')
+            msg = (
+                f'topic(s) {", ".join(unknown)} not in {bag.path} (it has: '
+                f'{", ".join(names) or "no topics"})'
+            )
             raise PlaybackError(msg)
         return tuple(t for t in names if t in options.topics)
     return tuple(names)
@@ -118,14 +122,16 @@ def playback_qos(offered: Sequence[Qos]) -> PublisherQos:
     from rosbags.interfaces import QosDurability, QosReliability
 
     reliable = all(q.reliability != QosReliability.BEST_EFFORT for q in offered)
-    latched = bool(offered) and all(q.durability == QosDurability.TRANSIENT_LOCAL
-                                    for q in offered)
+    latched = bool(offered) and all(q.durability == QosDurability.TRANSIENT_LOCAL for q in offered)
     depth = max([MIN_DEPTH, *(int(q.depth) for q in offered)])
     return PublisherQos(reliable, latched, depth)
 
 
 def bag_batches(
-    bag: BagDirectory, topics: Sequence[str], start_ns: int = 0, size: int = 1000,
+    bag: BagDirectory,
+    topics: Sequence[str],
+    start_ns: int = 0,
+    size: int = 1000,
 ) -> Iterator[list[tuple[str, int, bytes]]]:
     """Yield lists of ``(topic, log time (ns), CDR bytes)`` of ``topics``, in log-time order.
 
@@ -138,15 +144,18 @@ def bag_batches(
     wanted = set(topics)
     files = [McapFile(f) for f in bag.files]
     try:
-        ids = [{cid: ch.topic for cid, ch in m.channels.items() if ch.topic in wanted}
-               for m in files]
+        ids = [
+            {cid: ch.topic for cid, ch in m.channels.items() if ch.topic in wanted} for m in files
+        ]
         if len(files) == 1:
             names = ids[0]
             for batch in files[0].message_batches(names, start_ns):
                 yield [(names[cid], log, data) for cid, log, _pub, data in batch]
             return
-        streams = [((log, names[cid], data) for cid, log, _pub, data in m.messages(names, start_ns))
-                   for m, names in zip(files, ids, strict=True)]
+        streams = [
+            ((log, names[cid], data) for cid, log, _pub, data in m.messages(names, start_ns))
+            for m, names in zip(files, ids, strict=True)
+        ]
         out: list[tuple[str, int, bytes]] = []
         for log, topic, data in heapq.merge(*streams, key=lambda m: m[0]):
             out.append((topic, log, data))
@@ -161,7 +170,9 @@ def bag_batches(
 
 
 def bag_messages(
-    bag: BagDirectory, topics: Sequence[str], start_ns: int = 0,
+    bag: BagDirectory,
+    topics: Sequence[str],
+    start_ns: int = 0,
 ) -> Iterator[tuple[str, int, bytes]]:
     """Yield ``(topic, log time (ns), CDR bytes)`` of ``topics`` in log-time order.
 

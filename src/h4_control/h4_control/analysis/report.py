@@ -158,9 +158,15 @@ def summary(analysis: Analysis) -> dict[str, Any]:
 
 
 _COLUMNS = (
-    ('move', '{:>4}'), ('start (ms)', '{:>10}'), ('dur (ms)', '{:>8}'),
-    ('pos err (mm)', '{:>12}'), ('theta err (deg)', '{:>15}'), ('joint err (deg)', '{:>15}'),
-    ('speed d/m (m/s)', '{:>15}'), ('accel d/m (g)', '{:>13}'), ('typical', '{:>7}'),
+    ('move', '{:>4}'),
+    ('start (ms)', '{:>10}'),
+    ('dur (ms)', '{:>8}'),
+    ('pos err (mm)', '{:>12}'),
+    ('theta err (deg)', '{:>15}'),
+    ('joint err (deg)', '{:>15}'),
+    ('speed d/m (m/s)', '{:>15}'),
+    ('accel d/m (g)', '{:>13}'),
+    ('typical', '{:>7}'),
 )
 
 
@@ -173,20 +179,34 @@ def moves_table(moves: list[MoveMetrics], *, markdown: bool = False) -> str:
 
     Speeds and accelerations are given as desired/measured.
     """
-    rows = [[
-        str(m.index), f'{m.t_start * 1e3:.0f}', f'{m.duration * 1e3:.0f}',
-        f'{m.max_position_error * 1e3:.2f}', f'{math.degrees(m.max_theta_error):.2f}',
-        f'{math.degrees(m.max_joint_error):.2f}',
-        f'{m.peak_speed_desired:.2f}/{m.peak_speed_measured:.2f}',
-        f'{m.peak_acceleration_desired / G:.2f}/{m.peak_acceleration_measured / G:.2f}',
-        'yes' if m.typical else '',
-    ] for m in moves]
+    rows = [
+        [
+            str(m.index),
+            f'{m.t_start * 1e3:.0f}',
+            f'{m.duration * 1e3:.0f}',
+            f'{m.max_position_error * 1e3:.2f}',
+            f'{math.degrees(m.max_theta_error):.2f}',
+            f'{math.degrees(m.max_joint_error):.2f}',
+            f'{m.peak_speed_desired:.2f}/{m.peak_speed_measured:.2f}',
+            f'{m.peak_acceleration_desired / G:.2f}/{m.peak_acceleration_measured / G:.2f}',
+            'yes' if m.typical else '',
+        ]
+        for m in moves
+    ]
     ref = PAPER_RESULTS
-    rows.append([
-        'paper', '', f'{PAPER_TYPICAL_MOVE.duration * 1e3:.0f}',
-        f'{ref.max_position_error * 1e3:.0f}', f'{math.degrees(ref.max_theta_error):.0f}', '',
-        f'~{ref.peak_speed:.0f}', f'{ref.peak_acceleration / G:.0f}', 'yes',
-    ])
+    rows.append(
+        [
+            'paper',
+            '',
+            f'{PAPER_TYPICAL_MOVE.duration * 1e3:.0f}',
+            f'{ref.max_position_error * 1e3:.0f}',
+            f'{math.degrees(ref.max_theta_error):.0f}',
+            '',
+            f'~{ref.peak_speed:.0f}',
+            f'{ref.peak_acceleration / G:.0f}',
+            'yes',
+        ]
+    )
     header = [name for name, _ in _COLUMNS]
     if markdown:
         lines = ['| ' + ' | '.join(header) + ' |', '|' + '---|' * len(header)]
@@ -201,8 +221,7 @@ def _markdown(analysis: Analysis, info: dict[str, Any]) -> str:
     lines = [
         f'# Analysis of {analysis.data.path.name}',
         '',
-        f'Bag: `{analysis.data.path}`, {info["duration"]:.2f} s, '
-        f'{len(analysis.moves)} move(s).',
+        f'Bag: `{analysis.data.path}`, {info["duration"]:.2f} s, {len(analysis.moves)} move(s).',
         '',
         '## Moves',
         '',
@@ -220,8 +239,10 @@ def _markdown(analysis: Analysis, info: dict[str, Any]) -> str:
     for key in ('lateness', 'compute_time'):
         p = loop[key]
         if p:
-            lines.append(f'- {key.replace("_", " ")}: p50 {p["p50"] * 1e6:.0f} µs, '
-                         f'p99 {p["p99"] * 1e6:.0f} µs, max {p["max"] * 1e6:.0f} µs')
+            lines.append(
+                f'- {key.replace("_", " ")}: p50 {p["p50"] * 1e6:.0f} µs, '
+                f'p99 {p["p99"] * 1e6:.0f} µs, max {p["max"] * 1e6:.0f} µs'
+            )
     if 'overruns' in loop:
         lines.append(f'- overruns (LoopStats): {loop["overruns"]}')
     for name, s in info['sequences'].items():
@@ -236,12 +257,10 @@ def loss_text(seq: dict[str, Any]) -> str:
     text = f'{seq["received"]} recorded'
     if seq['published'] is None:
         return text + f', {seq["missing"]} missing in its numbers (lost or never published)'
-    text += (f'; of the {seq["published"]} published in the window checked, '
-             f'{seq["lost"]} lost')
+    text += f'; of the {seq["published"]} published in the window checked, {seq["lost"]} lost'
     if seq['skipped']:
         text += f' ({seq["skipped"]} numbers skipped by loop overruns, never published)'
     return text + f' [{seq["counted_by"]}]'
-
 
 
 def write_report(analysis: Analysis, out_dir: Path | str) -> ReportFiles:

@@ -50,8 +50,9 @@ TOPICS: dict[str, str] = {
     '/h4/loop_stats': 'h4_interfaces/msg/LoopStats',
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
 }
-_JOINTS = np.array([[1.0, 0.2, -2.0, 0.1], [-1.0, 0.3, -2.0, 0.1],
-                    [0.2, 1.0, -2.0, -0.1], [0.2, -1.0, -2.0, 0.3]])
+_JOINTS = np.array(
+    [[1.0, 0.2, -2.0, 0.1], [-1.0, 0.3, -2.0, 0.1], [0.2, 1.0, -2.0, -0.1], [0.2, -1.0, -2.0, 0.3]]
+)
 _ERROR_DIRECTION = np.array([2.0, -1.0, 2.0]) / 3.0
 
 
@@ -140,8 +141,9 @@ def write_synthetic_run(
         layout = fixed_layout(ts, msgtype)
         assert layout is not None
         names = [k for k in layout.names if k != '_cdr_header']
-        rec = np.zeros(len(next(iter(fields.values()))),
-                       dtype=[(k, layout.fields[k][0]) for k in names])
+        rec = np.zeros(
+            len(next(iter(fields.values()))), dtype=[(k, layout.fields[k][0]) for k in names]
+        )
         for key, value in fields.items():
             rec[key] = value
         rows = encode_fixed(rec, layout)
@@ -149,14 +151,33 @@ def write_synthetic_run(
 
     msgs: dict[str, list[bytes]] = {}
     logs: dict[str, np.ndarray] = {}
-    msgs[STATE] = fixed(TOPICS[STATE], **{
-        'stamp.sec': sec, 'stamp.nanosec': nsec, 'cycle': deadlines, 'mode': mode, 'q': q,
-        'q_desired': q_d, 'x': x, 'x_desired': x_d, 'voltage': (x - x_d) @ _JOINTS.T * 50,
-        'lateness': lateness, 'compute_time': np.full(m, 60e-6)})
+    msgs[STATE] = fixed(
+        TOPICS[STATE],
+        **{
+            'stamp.sec': sec,
+            'stamp.nanosec': nsec,
+            'cycle': deadlines,
+            'mode': mode,
+            'q': q,
+            'q_desired': q_d,
+            'x': x,
+            'x_desired': x_d,
+            'voltage': (x - x_d) @ _JOINTS.T * 50,
+            'lateness': lateness,
+            'compute_time': np.full(m, 60e-6),
+        },
+    )
     logs[STATE] = stamp_ns + 150_000
-    msgs[COMMAND] = fixed(TOPICS[COMMAND], **{
-        'stamp.sec': sec, 'stamp.nanosec': nsec, 'seq': deadlines,
-        'voltage': (x - x_d) @ _JOINTS.T * 50, 'enable': np.ones(m, dtype=bool)})
+    msgs[COMMAND] = fixed(
+        TOPICS[COMMAND],
+        **{
+            'stamp.sec': sec,
+            'stamp.nanosec': nsec,
+            'seq': deadlines,
+            'voltage': (x - x_d) @ _JOINTS.T * 50,
+            'enable': np.ones(m, dtype=bool),
+        },
+    )
     logs[COMMAND] = stamp_ns + 140_000
     drive = np.arange(n)
     d_ns = T0_NS + drive * 1_000_000
@@ -164,35 +185,65 @@ def write_synthetic_run(
     t_all = drive * 1e-3
     xa_d, erra, _ = _poses(t_all, move_every)
     counts = np.round((xa_d + erra) @ _JOINTS.T * 654_000 / (2 * math.pi)).astype(np.int64)
-    msgs[ENCODERS] = fixed(TOPICS[ENCODERS], **{
-        'stamp.sec': d_sec, 'stamp.nanosec': d_nsec, 'seq': drive, 'counts': counts,
-        'command_seq': np.maximum(drive - 1, 0), 'command_received.sec': d_sec,
-        'command_received.nanosec': d_nsec, 'status': np.ones(n, dtype=np.uint8)})
+    msgs[ENCODERS] = fixed(
+        TOPICS[ENCODERS],
+        **{
+            'stamp.sec': d_sec,
+            'stamp.nanosec': d_nsec,
+            'seq': drive,
+            'counts': counts,
+            'command_seq': np.maximum(drive - 1, 0),
+            'command_received.sec': d_sec,
+            'command_received.nanosec': d_nsec,
+            'status': np.ones(n, dtype=np.uint8),
+        },
+    )
     logs[ENCODERS] = d_ns + 100_000
 
     def serialize(msgtype: str, msg: object) -> bytes:
         return bytes(ts.serialize_cdr(msg, msgtype))
 
     def time_msg(ns: int) -> object:
-        return new_message(ts, 'builtin_interfaces/msg/Time', sec=int(ns // 1_000_000_000),
-                           nanosec=int(ns % 1_000_000_000))
+        return new_message(
+            ts,
+            'builtin_interfaces/msg/Time',
+            sec=int(ns // 1_000_000_000),
+            nanosec=int(ns % 1_000_000_000),
+        )
 
     fb = np.flatnonzero(deadlines % 10 == 0)
     msgs['/joint_states'], msgs['/h4/nacelle_pose'] = [], []
     for i in fb.tolist():
-        header = new_message(ts, 'std_msgs/msg/Header', stamp=time_msg(int(stamp_ns[i])),
-                             frame_id='')
-        msgs['/joint_states'].append(serialize(TOPICS['/joint_states'], new_message(
-            ts, TOPICS['/joint_states'], header=header, name=['q1', 'q2', 'q3', 'q4'],
-            position=q[i].astype(np.float64), velocity=np.zeros(4), effort=np.zeros(0))))
-        pose_header = new_message(ts, 'std_msgs/msg/Header',
-                                  stamp=time_msg(int(stamp_ns[i])), frame_id='h4_base')
+        header = new_message(
+            ts, 'std_msgs/msg/Header', stamp=time_msg(int(stamp_ns[i])), frame_id=''
+        )
+        msgs['/joint_states'].append(
+            serialize(
+                TOPICS['/joint_states'],
+                new_message(
+                    ts,
+                    TOPICS['/joint_states'],
+                    header=header,
+                    name=['q1', 'q2', 'q3', 'q4'],
+                    position=q[i].astype(np.float64),
+                    velocity=np.zeros(4),
+                    effort=np.zeros(0),
+                ),
+            )
+        )
+        pose_header = new_message(
+            ts, 'std_msgs/msg/Header', stamp=time_msg(int(stamp_ns[i])), frame_id='h4_base'
+        )
         pose = new_message(ts, 'geometry_msgs/msg/Pose')
         pose.position.x, pose.position.y, pose.position.z = (float(v) for v in x[i, :3])
         pose.orientation.z = math.sin(x[i, 3] / 2)
         pose.orientation.w = math.cos(x[i, 3] / 2)
-        msgs['/h4/nacelle_pose'].append(serialize(TOPICS['/h4/nacelle_pose'], new_message(
-            ts, TOPICS['/h4/nacelle_pose'], header=pose_header, pose=pose)))
+        msgs['/h4/nacelle_pose'].append(
+            serialize(
+                TOPICS['/h4/nacelle_pose'],
+                new_message(ts, TOPICS['/h4/nacelle_pose'], header=pose_header, pose=pose),
+            )
+        )
     logs['/joint_states'] = stamp_ns[fb] + 300_000
     logs['/h4/nacelle_pose'] = stamp_ns[fb] + 320_000
 
@@ -201,21 +252,39 @@ def write_synthetic_run(
     stats_ns = T0_NS + seconds * 1_000_000 - 500_000
     msgs['/h4/loop_stats'] = []
     for k, ns in enumerate(stats_ns.tolist()):
-        stats = new_message(ts, TOPICS['/h4/loop_stats'], stamp=time_msg(int(ns)),
-                            cycles=int(ran[k]), overruns=int(seconds[k] - ran[k]), period=1e-3,
-                            lateness_p50=3e-5, lateness_p99=7e-5, lateness_max=8e-5,
-                            compute_p50=6e-5, compute_p99=6e-5, compute_max=6e-5)
+        stats = new_message(
+            ts,
+            TOPICS['/h4/loop_stats'],
+            stamp=time_msg(int(ns)),
+            cycles=int(ran[k]),
+            overruns=int(seconds[k] - ran[k]),
+            period=1e-3,
+            lateness_p50=3e-5,
+            lateness_p99=7e-5,
+            lateness_max=8e-5,
+            compute_p50=6e-5,
+            compute_p99=6e-5,
+            compute_max=6e-5,
+        )
         msgs['/h4/loop_stats'].append(serialize(TOPICS['/h4/loop_stats'], stats))
     logs['/h4/loop_stats'] = stats_ns + 200_000
     msgs['/diagnostics'] = []
     for ns in stats_ns.tolist():
-        status = new_message(ts, 'diagnostic_msgs/msg/DiagnosticStatus', name='/h4/controller',
-                             message='synthetic', hardware_id='h4 controller', values=[
-                                 new_message(ts, 'diagnostic_msgs/msg/KeyValue', key='mode',
-                                             value='HOLDING')])
+        status = new_message(
+            ts,
+            'diagnostic_msgs/msg/DiagnosticStatus',
+            name='/h4/controller',
+            message='synthetic',
+            hardware_id='h4 controller',
+            values=[new_message(ts, 'diagnostic_msgs/msg/KeyValue', key='mode', value='HOLDING')],
+        )
         header = new_message(ts, 'std_msgs/msg/Header', stamp=time_msg(int(ns)), frame_id='')
-        msgs['/diagnostics'].append(serialize(TOPICS['/diagnostics'], new_message(
-            ts, TOPICS['/diagnostics'], header=header, status=[status])))
+        msgs['/diagnostics'].append(
+            serialize(
+                TOPICS['/diagnostics'],
+                new_message(ts, TOPICS['/diagnostics'], header=header, status=[status]),
+            )
+        )
     logs['/diagnostics'] = stats_ns + 250_000
 
     published = {topic: len(items) for topic, items in msgs.items()}
@@ -240,16 +309,20 @@ def write_synthetic_run(
         for topic in msgs:
             lo, hi = int(cuts[topic][w]), int(cuts[topic][w + 1])
             if hi > lo:
-                sink.put_many(topic, msgs[topic][lo:hi], logs[topic][lo:hi].tolist(),
-                              sequences=seqs[topic][lo:hi].tolist() if publisher_sequence
-                              else None)
+                sink.put_many(
+                    topic,
+                    msgs[topic][lo:hi],
+                    logs[topic][lo:hi].tolist(),
+                    sequences=seqs[topic][lo:hi].tolist() if publisher_sequence else None,
+                )
     report = sink.close()
     if not report.complete:
         msg = f'synthetic run {path}: {report.error}'
         raise RuntimeError(msg)
     moves = int(np.count_nonzero(np.diff(np.concatenate(([0], (mode == 2).astype(int)))) == 1))
-    return SyntheticRun(Path(path), {t.topic: t.written for t in report.topics}, published,
-                        int(n - m), moves)
+    return SyntheticRun(
+        Path(path), {t.topic: t.written for t in report.topics}, published, int(n - m), moves
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

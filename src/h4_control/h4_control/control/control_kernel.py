@@ -113,17 +113,35 @@ def forward_geometry(geometry: H4Geometry) -> FloatArray:
     g = np.zeros((5, 10))
     for i in range(4):
         a = float(geometry.azimuths[i])
-        g[i] = (float(d[i, 0]), float(d[i, 1]), float(h[i, 0]), float(h[i, 1]),
-                float(h[i, 2]), math.cos(a), math.sin(a), float(geometry.branches[i]),
-                float(geometry.motor_axes[i, 0]), float(geometry.motor_axes[i, 1]))
+        g[i] = (
+            float(d[i, 0]),
+            float(d[i, 1]),
+            float(h[i, 0]),
+            float(h[i, 1]),
+            float(h[i, 2]),
+            math.cos(a),
+            math.sin(a),
+            float(geometry.branches[i]),
+            float(geometry.motor_axes[i, 0]),
+            float(geometry.motor_axes[i, 1]),
+        )
     g[4, 0] = ell
     g[4, 1] = geometry.forearm_length**2 - ell**2
     return g
 
 
 @kernel
-def forward_update(g: FloatArray, x: float, y: float, z: float, theta: float,
-                   q_d: FloatArray, d: FloatArray, info: FloatArray, work: FloatArray) -> int:
+def forward_update(
+    g: FloatArray,
+    x: float,
+    y: float,
+    z: float,
+    theta: float,
+    q_d: FloatArray,
+    d: FloatArray,
+    info: FloatArray,
+    work: FloatArray,
+) -> int:
     """One update ``J(x, q) (q_d - q)`` of the recurrence into ``d`` (NewtonSolver.step).
 
     Args:
@@ -232,8 +250,15 @@ def forward_update(g: FloatArray, x: float, y: float, z: float, theta: float,
 
 
 @kernel
-def forward_recurrence(g: FloatArray, q_d: FloatArray, x0: FloatArray, tol: float,
-                       max_iter: int, x_out: FloatArray, info: FloatArray) -> int:
+def forward_recurrence(
+    g: FloatArray,
+    q_d: FloatArray,
+    x0: FloatArray,
+    tol: float,
+    max_iter: int,
+    x_out: FloatArray,
+    info: FloatArray,
+) -> int:
     """The recurrence from ``x0`` until an update is below ``tol`` (NewtonSolver.solve).
 
     An update that would leave the workspace is halved (down to 1/1024); the last update
@@ -325,8 +350,9 @@ Rows 0-2 are what the law reads (its ``ref``); rows 0, 3 and 4 are the snapshot'
 
 
 @kernel
-def sample_pose(sample: IntArray, counts: IntArray, rt: FloatArray, fk: FloatArray,
-                g: FloatArray) -> int:
+def sample_pose(
+    sample: IntArray, counts: IntArray, rt: FloatArray, fk: FloatArray, g: FloatArray
+) -> int:
     """The loop's forward model of one encoder sample: joints, pose, next start.
 
     ``counts = sample``; ``rt[Q_ROW] = counts * rad_per_count``; one solve of
@@ -383,13 +409,17 @@ def forward_message(status: int, info: FloatArray, tol: float, max_iter: int) ->
         as :mod:`h4_kinematics.forward` words it, or "non-finite pose".
     """
     if status == ForwardStatus.NOT_CONVERGED:
-        return (f"forward model did not converge in {max_iter} iterations "
-                f"(last update {float(info[1]):.3g} m or rad, tolerance {tol:.3g})")
+        return (
+            f"forward model did not converge in {max_iter} iterations "
+            f"(last update {float(info[1]):.3g} m or rad, tolerance {tol:.3g})"
+        )
     x, y, z, theta = (float(v) for v in info[4:8])
     if status == ForwardStatus.UNREACHABLE:
-        return (f"Newton estimate [{x:.6f} m, {y:.6f} m, {z:.6f} m, {theta:.6f} rad] "
-                f"is unreachable by chain {int(info[2])} (|G|/sqrt(M^2+N^2) = "
-                f"{float(info[3]):.6f} > 1)")
+        return (
+            f"Newton estimate [{x:.6f} m, {y:.6f} m, {z:.6f} m, {theta:.6f} rad] "
+            f"is unreachable by chain {int(info[2])} (|G|/sqrt(M^2+N^2) = "
+            f"{float(info[3]):.6f} > 1)"
+        )
     if status == ForwardStatus.SINGULAR:
         return f"Jx is singular (pivot {float(info[3])} in column {int(info[2])})"
     return "non-finite pose"
@@ -415,13 +445,31 @@ LAW_STATE_ROWS = 12
 (rad), its joint (0-3), 1.0 once the previous q is set, unused; 10 velocity error
 ``v_ref - qd`` (rad/s); 11 torque before the clip (N·m).
 """
-(LAW_Q, LAW_QD, LAW_VOLTAGE, LAW_TORQUE, LAW_VREF, LAW_IP, LAW_IV, LAW_QPREV, LAW_ERROR,
- LAW_MISC, LAW_VERROR, LAW_TORQUE_UNCLIPPED) = range(LAW_STATE_ROWS)
+(
+    LAW_Q,
+    LAW_QD,
+    LAW_VOLTAGE,
+    LAW_TORQUE,
+    LAW_VREF,
+    LAW_IP,
+    LAW_IV,
+    LAW_QPREV,
+    LAW_ERROR,
+    LAW_MISC,
+    LAW_VERROR,
+    LAW_TORQUE_UNCLIPPED,
+) = range(LAW_STATE_ROWS)
 
 
 @kernel
-def cascade_step(counts: FloatArray, ref: FloatArray, h: float, params: FloatArray,
-                 state: FloatArray, saturated: BoolArray) -> int:
+def cascade_step(
+    counts: FloatArray,
+    ref: FloatArray,
+    h: float,
+    params: FloatArray,
+    state: FloatArray,
+    saturated: BoolArray,
+) -> int:
     """One period of the cascade for four joints (the law of :mod:`h4_control.control.control_law`).
 
     Per joint: ``q = counts * rad_per_count``; ``qd += a ((q - q_prev) / h - qd)`` with
@@ -444,12 +492,21 @@ def cascade_step(counts: FloatArray, ref: FloatArray, h: float, params: FloatArr
         input), 3 BAD_INPUT after the update (a non-finite command); the command is then
         zero.
     """
-    ok = (counts.shape[0] == 4 and ref.shape[0] >= 3 and ref.shape[1] == 4 and h > 0.0
-          and math.isfinite(h))
+    ok = (
+        counts.shape[0] == 4
+        and ref.shape[0] >= 3
+        and ref.shape[1] == 4
+        and h > 0.0
+        and math.isfinite(h)
+    )
     if ok:
         for i in range(4):
-            if not (math.isfinite(float(counts[i])) and math.isfinite(ref[0, i])
-                    and math.isfinite(ref[1, i]) and math.isfinite(ref[2, i])):
+            if not (
+                math.isfinite(float(counts[i]))
+                and math.isfinite(ref[0, i])
+                and math.isfinite(ref[1, i])
+                and math.isfinite(ref[2, i])
+            ):
                 ok = False
     voltage = state[2]
     torque = state[3]
@@ -560,8 +617,9 @@ COMMAND_KEEP, COMMAND_LAW, COMMAND_ZERO = 0, 1, 2
 
 
 @kernel
-def publish_rows(rt: FloatArray, sp: FloatArray, measured: bool, law: FloatArray,
-                 command: int) -> int:
+def publish_rows(
+    rt: FloatArray, sp: FloatArray, measured: bool, law: FloatArray, command: int
+) -> int:
     """Complete the (7, 4) state block with this cycle's rows, in place.
 
     The caller copies the block for the snapshot (a copy made here and returned would cost

@@ -129,36 +129,88 @@ class ParameterSpec(NamedTuple):
 
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
-    ParameterSpec("control_mode", str, ControlMode.FEEDFORWARD.value,
-                  "'paper': PID position + PI velocity cascade only; 'feedforward': the "
-                  "cascade plus velocity and inverse-dynamics torque feedforward",
-                  choices=tuple(m.value for m in ControlMode)),
-    ParameterSpec("kp_position", float, 120.0,
-                  "position loop proportional gain: velocity reference per position error "
-                  "(1/s)", 0.0, 1000.0, "1/s"),
-    ParameterSpec("ki_position", float, 200.0,
-                  "position loop integral gain (1/s^2)", 0.0, 1.0e5, "1/s^2"),
-    ParameterSpec("kd_position", float, 0.0,
-                  "position loop derivative gain on (qd_ref - qd_hat) (dimensionless)",
-                  0.0, 10.0),
-    ParameterSpec("kp_velocity", float, 6.0,
-                  "velocity loop proportional gain: torque per velocity error (N m s/rad)",
-                  0.0, 100.0, "N m s/rad"),
-    ParameterSpec("ki_velocity", float, 150.0,
-                  "velocity loop integral gain: torque per integrated velocity error "
-                  "(N m/rad)", 0.0, 1.0e5, "N m/rad"),
-    ParameterSpec("velocity_cutoff", float, 500.0,
-                  "cut-off frequency of the first-order low-pass on the encoder velocity "
-                  "(Hz); below the Nyquist frequency of the loop", 1.0, 2000.0, "Hz"),
-    ParameterSpec("antiwindup_time", float, 0.01,
-                  "back-calculation time constant of the velocity integrator while the "
-                  "torque saturates (s)", 1.0e-4, 10.0, "s"),
-    ParameterSpec("torque_feedforward_scale", float, 1.0,
-                  "factor on the inverse-dynamics feedforward torque in mode 'feedforward' "
-                  "(dimensionless)", 0.0, 2.0),
-    ParameterSpec("voltage_limit", float, 10.0,
-                  "clip of the analog command (V), at most the amplifiers' 10 V", 0.0, 10.0,
-                  "V"),
+    ParameterSpec(
+        "control_mode",
+        str,
+        ControlMode.FEEDFORWARD.value,
+        "'paper': PID position + PI velocity cascade only; 'feedforward': the "
+        "cascade plus velocity and inverse-dynamics torque feedforward",
+        choices=tuple(m.value for m in ControlMode),
+    ),
+    ParameterSpec(
+        "kp_position",
+        float,
+        120.0,
+        "position loop proportional gain: velocity reference per position error (1/s)",
+        0.0,
+        1000.0,
+        "1/s",
+    ),
+    ParameterSpec(
+        "ki_position", float, 200.0, "position loop integral gain (1/s^2)", 0.0, 1.0e5, "1/s^2"
+    ),
+    ParameterSpec(
+        "kd_position",
+        float,
+        0.0,
+        "position loop derivative gain on (qd_ref - qd_hat) (dimensionless)",
+        0.0,
+        10.0,
+    ),
+    ParameterSpec(
+        "kp_velocity",
+        float,
+        6.0,
+        "velocity loop proportional gain: torque per velocity error (N m s/rad)",
+        0.0,
+        100.0,
+        "N m s/rad",
+    ),
+    ParameterSpec(
+        "ki_velocity",
+        float,
+        150.0,
+        "velocity loop integral gain: torque per integrated velocity error (N m/rad)",
+        0.0,
+        1.0e5,
+        "N m/rad",
+    ),
+    ParameterSpec(
+        "velocity_cutoff",
+        float,
+        500.0,
+        "cut-off frequency of the first-order low-pass on the encoder velocity "
+        "(Hz); below the Nyquist frequency of the loop",
+        1.0,
+        2000.0,
+        "Hz",
+    ),
+    ParameterSpec(
+        "antiwindup_time",
+        float,
+        0.01,
+        "back-calculation time constant of the velocity integrator while the torque saturates (s)",
+        1.0e-4,
+        10.0,
+        "s",
+    ),
+    ParameterSpec(
+        "torque_feedforward_scale",
+        float,
+        1.0,
+        "factor on the inverse-dynamics feedforward torque in mode 'feedforward' (dimensionless)",
+        0.0,
+        2.0,
+    ),
+    ParameterSpec(
+        "voltage_limit",
+        float,
+        10.0,
+        "clip of the analog command (V), at most the amplifiers' 10 V",
+        0.0,
+        10.0,
+        "V",
+    ),
 )
 """Every control parameter with its type, default, description, range and unit."""
 
@@ -201,8 +253,7 @@ def validate_gains(values: Mapping[str, object]) -> str | None:
         assert spec.low is not None
         assert spec.high is not None
         if not spec.low <= v <= spec.high:
-            return (f"{name} = {v:g}{unit} is outside the range "
-                    f"[{spec.low:g}, {spec.high:g}]{unit}.")
+            return f"{name} = {v:g}{unit} is outside the range [{spec.low:g}, {spec.high:g}]{unit}."
     return None
 
 
@@ -322,7 +373,7 @@ class CascadeController:
         self.position_error = st[ck.LAW_ERROR]
         self.peak_error = st[ck.LAW_MISC, 0:2]
         self._misc = st[ck.LAW_MISC]
-        self._command = st[ck.LAW_VOLTAGE:ck.LAW_TORQUE + 1]
+        self._command = st[ck.LAW_VOLTAGE : ck.LAW_TORQUE + 1]
         self.saturated = np.zeros(4, dtype=bool)
         self._params = np.zeros(ck.LAW_PARAM_SIZE)
         self._ref = np.zeros((3, 4))
@@ -338,10 +389,19 @@ class CascadeController:
         self._feedforward = gains.mode == ControlMode.FEEDFORWARD
         self._tau_max = self.amplifier_gain * gains.voltage_limit
         self._params[:] = (
-            self.rad_per_count, gains.kp_position, gains.ki_position, gains.kd_position,
-            gains.kp_velocity, gains.ki_velocity, gains.velocity_cutoff,
-            gains.antiwindup_time, gains.torque_feedforward_scale, self._tau_max,
-            self.amplifier_gain, 1.0 if self._feedforward else 0.0)
+            self.rad_per_count,
+            gains.kp_position,
+            gains.ki_position,
+            gains.kd_position,
+            gains.kp_velocity,
+            gains.ki_velocity,
+            gains.velocity_cutoff,
+            gains.antiwindup_time,
+            gains.torque_feedforward_scale,
+            self._tau_max,
+            self.amplifier_gain,
+            1.0 if self._feedforward else 0.0,
+        )
 
     @property
     def _initialized(self) -> bool:
@@ -377,8 +437,9 @@ class CascadeController:
         """Set the command to zero (e.g. while disabled); the state is kept."""
         self._command.fill(0.0)
 
-    def step(self, counts: ArrayLike, setpoint: Setpoint | NDArray[np.float64],
-             dt: float | None = None) -> ControlStatus:
+    def step(
+        self, counts: ArrayLike, setpoint: Setpoint | NDArray[np.float64], dt: float | None = None
+    ) -> ControlStatus:
         """One control period: encoder counts and setpoint in, voltages out.
 
         Args:
@@ -396,12 +457,21 @@ class CascadeController:
             # Only the array types the kernel is compiled for (C-contiguous, writeable) go to
             # it as they are (any other would compile a new specialization in the loop); the
             # rest is converted.
-            if not (type(setpoint) is np.ndarray and setpoint.dtype is _F64
-                    and setpoint.ndim == 2 and (f := setpoint.flags).c_contiguous
-                    and f.writeable):
+            if not (
+                type(setpoint) is np.ndarray
+                and setpoint.dtype is _F64
+                and setpoint.ndim == 2
+                and (f := setpoint.flags).c_contiguous
+                and f.writeable
+            ):
                 setpoint = self._reference(setpoint)
-            if not (type(counts) is np.ndarray and (counts.dtype is _I64 or counts.dtype is _F64)
-                    and counts.ndim == 1 and (f := counts.flags).c_contiguous and f.writeable):
+            if not (
+                type(counts) is np.ndarray
+                and (counts.dtype is _I64 or counts.dtype is _F64)
+                and counts.ndim == 1
+                and (f := counts.flags).c_contiguous
+                and f.writeable
+            ):
                 counts = np.array(counts, dtype=np.float64, ndmin=1)
                 if counts.ndim != 1:
                     msg = f"counts must be a vector, got shape {counts.shape}"
@@ -410,8 +480,9 @@ class CascadeController:
             self.zero()
             self.saturated[:] = False
             return ControlStatus.BAD_INPUT
-        return _STATUS[ck.cascade_step(counts, setpoint, h, self._params, self.state,
-                                       self.saturated)]
+        return _STATUS[
+            ck.cascade_step(counts, setpoint, h, self._params, self.state, self.saturated)
+        ]
 
     def _reference(self, setpoint: Setpoint) -> NDArray[np.float64]:
         """The rows q, qd, tau_ff of a setpoint in the pre-allocated (3, 4) array."""
@@ -427,6 +498,10 @@ class CascadeController:
 
 _F64 = np.dtype(np.float64)
 _I64 = np.dtype(np.int64)
-_STATUS = (ControlStatus.OK, ControlStatus.SATURATED, ControlStatus.BAD_INPUT,
-           ControlStatus.BAD_INPUT)
+_STATUS = (
+    ControlStatus.OK,
+    ControlStatus.SATURATED,
+    ControlStatus.BAD_INPUT,
+    ControlStatus.BAD_INPUT,
+)
 """The kernel's status codes as :class:`ControlStatus` (2: state untouched, 3: after it)."""

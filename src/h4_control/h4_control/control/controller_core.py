@@ -134,8 +134,12 @@ class Mode(IntEnum):
 
 _ENABLED = (Mode.IDLE, Mode.MOVING, Mode.HOLDING)
 
-_FAULT_BITS = (DriveStatus.WATCHDOG, DriveStatus.OVERTRAVEL, DriveStatus.BAD_COMMAND,
-               DriveStatus.OVERSPEED)
+_FAULT_BITS = (
+    DriveStatus.WATCHDOG,
+    DriveStatus.OVERTRAVEL,
+    DriveStatus.BAD_COMMAND,
+    DriveStatus.OVERSPEED,
+)
 _ENABLED_BIT = int(DriveStatus.ENABLED)
 _I64 = np.dtype(np.int64)
 
@@ -189,9 +193,12 @@ class ControllerConfig:
 
     def __post_init__(self) -> None:
         """Validate every field (ParameterError naming the field, the value and the unit)."""
-        positive = (("period", self.period, "s"), ("margin", self.margin, "-"),
-                    ("following_error_limit", self.following_error_limit, "rad"),
-                    ("stop_allowance", self.stop_allowance, "s"))
+        positive = (
+            ("period", self.period, "s"),
+            ("margin", self.margin, "-"),
+            ("following_error_limit", self.following_error_limit, "rad"),
+            ("stop_allowance", self.stop_allowance, "s"),
+        )
         for name, value, unit in positive:
             if not _is_number(value) or not (math.isfinite(value) and value > 0.0):
                 msg = f"controller.{name}: must be a finite number > 0 ({unit}), got {value!r}"
@@ -199,17 +206,24 @@ class ControllerConfig:
         if self.margin > 1.0:
             msg = f"controller.margin: must be in (0, 1] (dimensionless), got {self.margin!r}"
             raise ParameterError(msg)
-        ranges = (("feedforward_lookahead", self.feedforward_lookahead, 0.0, 10.0, "samples"),
-                  ("velocity_lookahead", self.velocity_lookahead, 0.0, 10.0, "samples"),
-                  ("order_timeout", self.order_timeout, 0.0, 10.0, "s"))
+        ranges = (
+            ("feedforward_lookahead", self.feedforward_lookahead, 0.0, 10.0, "samples"),
+            ("velocity_lookahead", self.velocity_lookahead, 0.0, 10.0, "samples"),
+            ("order_timeout", self.order_timeout, 0.0, 10.0, "s"),
+        )
         for name, value, low, high, unit in ranges:
             if not _is_number(value) or not low <= value <= high:
-                msg = (f"controller.{name}: must be a number in [{low:g}, {high:g}] {unit}, "
-                       f"got {value!r}")
+                msg = (
+                    f"controller.{name}: must be a number in [{low:g}, {high:g}] {unit}, "
+                    f"got {value!r}"
+                )
                 raise ParameterError(msg)
-        counts = (("stale_limit", self.stale_limit, 1), ("enable_low_cycles",
-                  self.enable_low_cycles, 1), ("late_stop_tolerance", self.late_stop_tolerance,
-                  0), ("drive_ack_limit", self.drive_ack_limit, 1))
+        counts = (
+            ("stale_limit", self.stale_limit, 1),
+            ("enable_low_cycles", self.enable_low_cycles, 1),
+            ("late_stop_tolerance", self.late_stop_tolerance, 0),
+            ("drive_ack_limit", self.drive_ack_limit, 1),
+        )
         for name, value, low in counts:
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 msg = f"controller.{name}: must be an integer >= {low} (cycles), got {value!r}"
@@ -399,8 +413,10 @@ def _shifted(column: FloatArray, lookahead: float) -> FloatArray:
 
 
 def _fmt_pose(x: Sequence[float] | FloatArray) -> str:
-    return (f"[{x[0] * 1e3:.1f} mm, {x[1] * 1e3:.1f} mm, {x[2] * 1e3:.1f} mm, "
-            f"{math.degrees(x[3]):.2f} deg]")
+    return (
+        f"[{x[0] * 1e3:.1f} mm, {x[1] * 1e3:.1f} mm, {x[2] * 1e3:.1f} mm, "
+        f"{math.degrees(x[3]):.2f} deg]"
+    )
 
 
 class ControllerCore:
@@ -437,15 +453,25 @@ class ControllerCore:
         self._posted = 0  # sequence number of the newest order written to a slot
         block = np.full((ck.SNAPSHOT_ROWS, 4), np.nan)
         block[ck.VOLTAGE_ROW] = 0.0
-        initial = CoreSnapshot(cycle=-1, mode=Mode.DISABLED, block=block, lateness=0.0,
-                               compute_time=0.0, faults=(), sample_age=-1)
+        initial = CoreSnapshot(
+            cycle=-1,
+            mode=Mode.DISABLED,
+            block=block,
+            lateness=0.0,
+            compute_time=0.0,
+            faults=(),
+            sample_age=-1,
+        )
         # The step publishes each snapshot by replacing this one reference (atomic: a reader
         # sees the previous snapshot or the new one, each complete and never changed).
         self.rt_last_snapshot = initial
         # --- real-time side (pre-allocated) ------------------------------------------------
         self.rt_ctl = CascadeController(
-            cfg.gains, amplifier_gain=robot.motors.amplifier_gain,
-            counts_per_rev=robot.motors.encoder_counts_per_rev, dt=cfg.period)
+            cfg.gains,
+            amplifier_gain=robot.motors.amplifier_gain,
+            counts_per_rev=robot.motors.encoder_counts_per_rev,
+            dt=cfg.period,
+        )
         self._peak_error = self.rt_ctl.peak_error  # largest |q_ref - q| and its joint
         self.rt_mode = Mode.DISABLED
         self.rt_faults: list[str] = []
@@ -527,9 +553,12 @@ class ControllerCore:
             ck.sample_pose(counts, counts, self._rt_block.copy(), fk, self._fk_geometry)
 
         def law() -> None:
-            ctl = CascadeController(gains, amplifier_gain=motors.amplifier_gain,
-                                    counts_per_rev=motors.encoder_counts_per_rev,
-                                    dt=self.config.period)
+            ctl = CascadeController(
+                gains,
+                amplifier_gain=motors.amplifier_gain,
+                counts_per_rev=motors.encoder_counts_per_rev,
+                dt=self.config.period,
+            )
             ctl.step(np.zeros(4, dtype=np.int64), hold, self.config.period)
 
         def publish() -> None:
@@ -569,15 +598,22 @@ class ControllerCore:
         """Why a new order must wait: the previous one has not reached the loop yet."""
         snap = self._wait_taken(self._seq)
         if snap.order_ack < self._seq:
-            return ("busy: the previous order has not been taken by the control loop yet; "
-                    "retry")
+            return "busy: the previous order has not been taken by the control loop yet; retry"
         return None
 
     def _prepare(self, table: SampledTrajectory, braking: bool) -> _Track:
         cfg = self.config
         t = table.table
-        rows = np.stack([t.q, _shifted(t.qd, cfg.velocity_lookahead),
-                         _shifted(t.tau_ff, cfg.feedforward_lookahead), t.qd, t.x], axis=1)
+        rows = np.stack(
+            [
+                t.q,
+                _shifted(t.qd, cfg.velocity_lookahead),
+                _shifted(t.tau_ff, cfg.feedforward_lookahead),
+                t.qd,
+                t.x,
+            ],
+            axis=1,
+        )
         return _Track(table, np.ascontiguousarray(rows, dtype=np.float64), braking)
 
     def handle_move(self, target: Sequence[float], space: int, duration: float) -> MoveResult:
@@ -603,8 +639,9 @@ class ControllerCore:
             try:
                 return self._handle_move(target, space, duration)
             except Exception as err:
-                return MoveResult(False, f"move refused: internal error: "
-                                         f"{type(err).__name__}: {err}")
+                return MoveResult(
+                    False, f"move refused: internal error: {type(err).__name__}: {err}"
+                )
 
     def _handle_move(self, target: Sequence[float], space: int, duration: float) -> MoveResult:
         busy = self._not_taken()
@@ -619,13 +656,25 @@ class ControllerCore:
         if snap.mode == Mode.MOVING:
             what = "a stop is in progress" if snap.braking else "a move is in progress"
             remaining = max(0, snap.trajectory_end - snap.cycle) * self.config.period
-            return MoveResult(False, f"busy: {what} (ends in {remaining:.3f} s); moves are "
-                                     "not preempted, retry when it has ended")
+            return MoveResult(
+                False,
+                f"busy: {what} (ends in {remaining:.3f} s); moves are "
+                "not preempted, retry when it has ended",
+            )
         cfg = self.config
         try:
-            plan = plan_move(self.kin, self._dynamics_fn, self.limits, snap.q_desired,
-                             target, space, duration, start_x=snap.x_desired,
-                             margin=cfg.margin, dt=cfg.period)
+            plan = plan_move(
+                self.kin,
+                self._dynamics_fn,
+                self.limits,
+                snap.q_desired,
+                target,
+                space,
+                duration,
+                start_x=snap.x_desired,
+                margin=cfg.margin,
+                dt=cfg.period,
+            )
         except PlanningError as err:
             return MoveResult(False, str(err))
         except (H4KinematicsError, ValueError, TypeError) as err:
@@ -637,16 +686,28 @@ class ControllerCore:
         self._posted = seq
         space_name = Space(plan.space).name.lower()
         minimum = "" if math.isnan(plan.min_duration) else f" (fastest: {plan.min_duration:.3f} s)"
-        msg = (f"accepted: {space_name} move of {plan.duration:.3f} s{minimum}, peak "
-               f"{plan.peak_speed:.2f} m/s, {plan.peak_acceleration:.1f} m/s^2, peak joint "
-               f"{plan.peak_joint_speed:.2f} rad/s, {plan.peak_torque:.2f} N m")
-        result = MoveResult(True, msg, plan.duration, plan.peak_speed, plan.peak_acceleration,
-                            plan.min_duration, seq)
+        msg = (
+            f"accepted: {space_name} move of {plan.duration:.3f} s{minimum}, peak "
+            f"{plan.peak_speed:.2f} m/s, {plan.peak_acceleration:.1f} m/s^2, peak joint "
+            f"{plan.peak_joint_speed:.2f} rad/s, {plan.peak_torque:.2f} N m"
+        )
+        result = MoveResult(
+            True,
+            msg,
+            plan.duration,
+            plan.peak_speed,
+            plan.peak_acceleration,
+            plan.min_duration,
+            seq,
+        )
         if cfg.order_timeout > 0.0:
             after = self._wait_taken(seq)
             if after.order_ack >= seq and after.trajectory_id != seq:
-                return MoveResult(False, f"refused: the controller changed state (mode "
-                                         f"{after.mode.name}) before the move could start")
+                return MoveResult(
+                    False,
+                    f"refused: the controller changed state (mode "
+                    f"{after.mode.name}) before the move could start",
+                )
         return result
 
     def handle_stop(self) -> tuple[bool, str]:
@@ -676,32 +737,49 @@ class ControllerCore:
             snap = self.snapshot()
             if snap.mode != Mode.MOVING:
                 state = {Mode.DISABLED: "disabled", Mode.FAULT: "faulted"}.get(
-                    snap.mode, "already at rest")
+                    snap.mode, "already at rest"
+                )
                 return True, f"not moving: {state}"
             if snap.braking:
-                return True, (f"already stopping: at rest in "
-                              f"{max(0, snap.trajectory_end - snap.cycle) * cfg.period:.3f} s")
+                return True, (
+                    f"already stopping: at rest in "
+                    f"{max(0, snap.trajectory_end - snap.cycle) * cfg.period:.3f} s"
+                )
             if self._last_move is None or self._last_move[0] != snap.trajectory_id:
                 return False, "stop failed: the active trajectory is unknown to the executor"
             move_id, track = self._last_move
             switch = snap.cycle + math.ceil(allowance / cfg.period - 1e-9)
             if switch >= snap.trajectory_end:
                 left = (snap.trajectory_end - snap.cycle) * cfg.period
-                return True, (f"not moving for long: the move ends in {left:.3f} s, before "
-                              "a brake could start; it ends at rest")
+                return True, (
+                    f"not moving for long: the move ends in {left:.3f} s, before "
+                    "a brake could start; it ends at rest"
+                )
             t = track.table.table
             k = switch - snap.trajectory_start
-            plan = plan_stop(self.kin, self._dynamics_fn, self.limits, t.q[k], t.qd[k],
-                             t.qdd[k], x=t.x[k], margin=cfg.margin, dt=cfg.period)
+            plan = plan_stop(
+                self.kin,
+                self._dynamics_fn,
+                self.limits,
+                t.q[k],
+                t.qd[k],
+                t.qdd[k],
+                x=t.x[k],
+                margin=cfg.margin,
+                dt=cfg.period,
+            )
             now = self.snapshot().cycle
             if now + 1 < switch:
                 seq = self._next_seq()
-                self._stop_slot.write(_StopOrder(seq, move_id, switch,
-                                                 self._prepare(plan.table, braking=True)))
+                self._stop_slot.write(
+                    _StopOrder(seq, move_id, switch, self._prepare(plan.table, braking=True))
+                )
                 self._posted = seq
                 note = f"; {plan.message}" if plan.message else ""
-                msg = (f"stopping: brake of {plan.duration:.3f} s starting in "
-                       f"{(switch - now) * cfg.period:.3f} s (cycle {switch}){note}")
+                msg = (
+                    f"stopping: brake of {plan.duration:.3f} s starting in "
+                    f"{(switch - now) * cfg.period:.3f} s (cycle {switch}){note}"
+                )
                 if cfg.order_timeout > 0.0:
                     wait = (switch - now) * cfg.period + cfg.order_timeout
                     self._wait_taken(seq, wait)
@@ -710,8 +788,9 @@ class ControllerCore:
                         continue
                 return True, msg
             allowance *= 2.0
-        return False, (f"stop failed: planning the brake took longer than "
-                       f"{allowance / 2.0:.3f} s four times")
+        return False, (
+            f"stop failed: planning the brake took longer than {allowance / 2.0:.3f} s four times"
+        )
 
     def _brake_started(self, seq: int, switch: int, timeout: float) -> bool:
         """Whether the step started brake ``seq`` (or the move ended) once past ``switch``.
@@ -763,10 +842,14 @@ class ControllerCore:
         if snap.mode in _ENABLED:
             return True, f"already enabled (mode {snap.mode.name})"
         if snap.sample_age < 0 or snap.sample_age > cfg.stale_limit:
-            last = "none received" if snap.sample_age < 0 else (
-                f"the last one is {snap.sample_age} cycles old")
-            return False, (f"cannot enable: no fresh encoder sample ({last}; limit "
-                           f"{cfg.stale_limit} cycles)")
+            last = (
+                "none received"
+                if snap.sample_age < 0
+                else (f"the last one is {snap.sample_age} cycles old")
+            )
+            return False, (
+                f"cannot enable: no fresh encoder sample ({last}; limit {cfg.stale_limit} cycles)"
+            )
         seq = self._next_seq()
         self._enable_slot.write(_EnableOrder(seq, True))
         self._posted = seq
@@ -810,8 +893,12 @@ class ControllerCore:
         return self.rt_last_snapshot
 
     def step(
-        self, counts: NDArray[np.int64] | None, drive_status: int, command_seq_echo: int,
-        cycle: int, lateness: float = 0.0,
+        self,
+        counts: NDArray[np.int64] | None,
+        drive_status: int,
+        command_seq_echo: int,
+        cycle: int,
+        lateness: float = 0.0,
     ) -> DriveOutput:
         """One control period: encoder sample in, drive command out. Never raises.
 
@@ -885,8 +972,12 @@ class ControllerCore:
         else:
             try:
                 a = np.asarray(counts, dtype=np.float64)
-                ok = (a.shape == (4,) and bool(np.all(np.isfinite(a)))
-                      and bool(np.all(np.abs(a) < 2.0**62)) and bool(np.all(a == np.floor(a))))
+                ok = (
+                    a.shape == (4,)
+                    and bool(np.all(np.isfinite(a)))
+                    and bool(np.all(np.abs(a) < 2.0**62))
+                    and bool(np.all(a == np.floor(a)))
+                )
             except (TypeError, ValueError, OverflowError):
                 ok = False
             if not ok:
@@ -894,12 +985,13 @@ class ControllerCore:
                 return False
             self.rt_counts[:] = a.astype(np.int64)
             sample = self.rt_counts
-        status = ck.sample_pose(sample, self.rt_counts, self._rt_block, self._fk,
-                                self._fk_geometry)
+        status = ck.sample_pose(sample, self.rt_counts, self._rt_block, self._fk, self._fk_geometry)
         if status:
             why = ck.forward_message(status, self._fk_info, FK_STEP_TOLERANCE, FK_MAX_ITER)
-            self.rt_fk_error = (f"forward model fails at the measured joints "
-                                f"{np.round(self.rt_q, 4).tolist()} rad: {why}")
+            self.rt_fk_error = (
+                f"forward model fails at the measured joints "
+                f"{np.round(self.rt_q, 4).tolist()} rad: {why}"
+            )
         elif self.rt_fk_error:
             self.rt_fk_error = ""
         return True
@@ -939,8 +1031,7 @@ class ControllerCore:
             if move is not None:
                 self._rt_move_order(move, c)  # type: ignore[arg-type]
         stop = self._rt_take(self._stop_slot, "stop")
-        if (stop is not None and self.rt_mode == Mode.MOVING
-                and stop.move_id == self.rt_track_id):  # type: ignore[attr-defined]
+        if stop is not None and self.rt_mode == Mode.MOVING and stop.move_id == self.rt_track_id:  # type: ignore[attr-defined]
             self.rt_stop = stop  # type: ignore[assignment]
         # A slot read fails only while the executor writes it, and then ``_posted`` changes
         # after the write, so the slots are polled again; a move waits while enable is low.
@@ -997,8 +1088,9 @@ class ControllerCore:
             self._rt_fault(self.rt_bad_sample)
             return
         if age > cfg.stale_limit:
-            self._rt_fault(f"encoder sample stale: no new sample for {age} cycles (limit "
-                           f"{cfg.stale_limit})")
+            self._rt_fault(
+                f"encoder sample stale: no new sample for {age} cycles (limit {cfg.stale_limit})"
+            )
             return
         if new and self.rt_fk_error:
             self._rt_fault(self.rt_fk_error)
@@ -1009,9 +1101,11 @@ class ControllerCore:
             if echo >= self.rt_enable_seq:
                 self.rt_drive_confirmed = True
             elif c - self.rt_enable_seq > cfg.drive_ack_limit:
-                self._rt_fault(f"drive has not applied the enable command within "
-                               f"{cfg.drive_ack_limit} cycles (command_seq echo {echo}, "
-                               f"expected >= {self.rt_enable_seq})")
+                self._rt_fault(
+                    f"drive has not applied the enable command within "
+                    f"{cfg.drive_ack_limit} cycles (command_seq echo {echo}, "
+                    f"expected >= {self.rt_enable_seq})"
+                )
                 return
             else:
                 return
@@ -1019,8 +1113,7 @@ class ControllerCore:
             bad = ", ".join(b.name or "?" for b in _FAULT_BITS if status & self._fault_mask & b)
             self._rt_fault(f"drive fault: {bad} (status 0x{status:02x})")
         elif not status & _ENABLED_BIT:
-            self._rt_fault(f"drive reports the torque off (status 0x{status:02x}) while "
-                           "enabled")
+            self._rt_fault(f"drive reports the torque off (status 0x{status:02x}) while enabled")
 
     def _rt_setpoint(self, c: int) -> FloatArray:
         """This cycle's setpoint rows (q, qd_ref, tau_ff, qd, x): a trajectory row or the hold."""
@@ -1048,8 +1141,9 @@ class ControllerCore:
             self.rt_mode = Mode.HOLDING
         return self.rt_hold
 
-    def _rt_step(self, counts: object, drive_status: object, echo_in: object,
-                 cycle: object) -> None:
+    def _rt_step(
+        self, counts: object, drive_status: object, echo_in: object, cycle: object
+    ) -> None:
         c = cycle if type(cycle) is int and cycle > self.rt_cycle else self._rt_cycle_of(cycle)
         self.rt_cycle = c
         self.rt_bad_sample = ""
@@ -1079,10 +1173,13 @@ class ControllerCore:
         if self.rt_mode in _ENABLED:
             if status < 0 or status > 0xFF:
                 self._rt_fault(f"invalid drive status {drive_status!r:.40}")
-            elif (self.rt_drive_confirmed and not self.rt_bad_sample
-                  and c - self.rt_sample_cycle <= self._stale_limit
-                  and not (new and self.rt_fk_error)
-                  and status & self._status_mask == _ENABLED_BIT):
+            elif (
+                self.rt_drive_confirmed
+                and not self.rt_bad_sample
+                and c - self.rt_sample_cycle <= self._stale_limit
+                and not (new and self.rt_fk_error)
+                and status & self._status_mask == _ENABLED_BIT
+            ):
                 pass  # the usual cycle: none of the faults of _rt_check_faults
             else:
                 self._rt_check_faults(c, status, echo, new)
@@ -1114,36 +1211,42 @@ class ControllerCore:
             peak = self._peak_error  # [max |q_desired - q|, its joint], from the law
             if peak[0] > self._following_limit:
                 limit = self._following_limit
-                self._rt_fault(f"following error on joint {int(peak[1]) + 1}: {peak[0]:.4f} "
-                               f"rad > limit {limit:.4f} rad")
+                self._rt_fault(
+                    f"following error on joint {int(peak[1]) + 1}: {peak[0]:.4f} "
+                    f"rad > limit {limit:.4f} rad"
+                )
                 return
             self._rt_command = ck.COMMAND_LAW
 
     def _rt_publish(self, lateness: object, t0: int) -> FloatArray:
         """Write this cycle's snapshot; return the command's voltage (a row of its block)."""
         track = self.rt_track
-        ck.publish_rows(self._rt_block, self._sp, self._sp_measured, self.rt_ctl.state,
-                        self._rt_command)
+        ck.publish_rows(
+            self._rt_block, self._sp, self._sp_measured, self.rt_ctl.state, self._rt_command
+        )
         self._rt_command = ck.COMMAND_KEEP
         block = self._rt_block.copy()
-        self.rt_last_snapshot = _new_tuple(CoreSnapshot, (
-            self.rt_cycle,
-            self.rt_mode,
-            block,
-            lateness if type(lateness) is float else _seconds(lateness),
-            (time.perf_counter_ns() - t0) * 1e-9,
-            self._rt_faults_t,
-            self.rt_status,
-            self.rt_cycle - self.rt_sample_cycle if self.rt_have_sample else -1,
-            self.rt_ack,
-            self.rt_track_id,
-            self.rt_track_start,
-            self.rt_track_end,
-            track.braking if track is not None else False,
-            self.rt_hold_id,
-            int(self.rt_control_status),
-            self.rt_enable,
-        ))
+        self.rt_last_snapshot = _new_tuple(
+            CoreSnapshot,
+            (
+                self.rt_cycle,
+                self.rt_mode,
+                block,
+                lateness if type(lateness) is float else _seconds(lateness),
+                (time.perf_counter_ns() - t0) * 1e-9,
+                self._rt_faults_t,
+                self.rt_status,
+                self.rt_cycle - self.rt_sample_cycle if self.rt_have_sample else -1,
+                self.rt_ack,
+                self.rt_track_id,
+                self.rt_track_start,
+                self.rt_track_end,
+                track.braking if track is not None else False,
+                self.rt_hold_id,
+                int(self.rt_control_status),
+                self.rt_enable,
+            ),
+        )
         return block[ck.VOLTAGE_ROW]  # type: ignore[no-any-return]
 
 

@@ -133,14 +133,22 @@ class Limits:
         """These limits with every workspace field filled in from ``geometry``."""
         return replace(
             self,
-            center=self.center if self.center is not None else tuple(
-                float(v) for v in geometry.center),  # type: ignore[arg-type]
-            cube_half_size=(self.cube_half_size if self.cube_half_size is not None
-                            else float(geometry.cube_half_size)),
-            theta_limit=(self.theta_limit if self.theta_limit is not None
-                         else float(geometry.theta_limit)),
-            condition_limit=(self.condition_limit if self.condition_limit is not None
-                             else float(geometry.condition_limit)),
+            center=self.center
+            if self.center is not None
+            else tuple(float(v) for v in geometry.center),  # type: ignore[arg-type]
+            cube_half_size=(
+                self.cube_half_size
+                if self.cube_half_size is not None
+                else float(geometry.cube_half_size)
+            ),
+            theta_limit=(
+                self.theta_limit if self.theta_limit is not None else float(geometry.theta_limit)
+            ),
+            condition_limit=(
+                self.condition_limit
+                if self.condition_limit is not None
+                else float(geometry.condition_limit)
+            ),
         )
 
 
@@ -175,6 +183,7 @@ class Plan(NamedTuple):
 
 # --------------------------------------------------------------------------- validation
 
+
 def _vector4(value: ArrayLike, what: str, unit: str) -> FloatArray:
     try:
         a = np.asarray(value, dtype=np.float64).reshape(-1)
@@ -195,8 +204,10 @@ def _fmt(a: FloatArray) -> str:
 
 
 def _fmt_pose(x: FloatArray) -> str:
-    return (f"[{x[0] * 1e3:.1f} mm, {x[1] * 1e3:.1f} mm, {x[2] * 1e3:.1f} mm, "
-            f"{math.degrees(x[3]):.2f} deg]")
+    return (
+        f"[{x[0] * 1e3:.1f} mm, {x[1] * 1e3:.1f} mm, {x[2] * 1e3:.1f} mm, "
+        f"{math.degrees(x[3]):.2f} deg]"
+    )
 
 
 def _space(space: object) -> Space:
@@ -236,12 +247,16 @@ def _check_in_cube(x: FloatArray, lim: Limits, what: str) -> None:
     for i, axis in enumerate("xyz"):
         c = lim.center[i]
         if abs(x[i] - c) > h + _TOL:
-            msg = (f"{what} {axis} = {x[i]:.4f} m is outside the workspace cube "
-                   f"[{c - h:.4f}, {c + h:.4f}] m")
+            msg = (
+                f"{what} {axis} = {x[i]:.4f} m is outside the workspace cube "
+                f"[{c - h:.4f}, {c + h:.4f}] m"
+            )
             raise OutOfWorkspaceError(msg)
     if abs(x[3]) > lim.theta_limit + _TOL:
-        msg = (f"{what} theta = {math.degrees(x[3]):.2f} deg ({x[3]:.4f} rad) is outside the "
-               f"limit +-{math.degrees(lim.theta_limit):.2f} deg")
+        msg = (
+            f"{what} theta = {math.degrees(x[3]):.2f} deg ({x[3]:.4f} rad) is outside the "
+            f"limit +-{math.degrees(lim.theta_limit):.2f} deg"
+        )
         raise OutOfWorkspaceError(msg)
 
 
@@ -250,8 +265,10 @@ def _check_joint_range(q: FloatArray, lim: Limits, what: str) -> None:
         return
     for i, (lo, hi) in enumerate(lim.joint_limits):
         if not lo - _TOL <= q[i] <= hi + _TOL:
-            msg = (f"{what} needs q{i + 1} = {q[i]:.4f} rad, outside its over-travel range "
-                   f"[{lo:.4f}, {hi:.4f}] rad")
+            msg = (
+                f"{what} needs q{i + 1} = {q[i]:.4f} rad, outside its over-travel range "
+                f"[{lo:.4f}, {hi:.4f}] rad"
+            )
             raise OutOfWorkspaceError(msg)
 
 
@@ -271,8 +288,10 @@ def _check_path(kin: Kinematics, sp: Setpoint, s: FloatArray, lim: Limits, space
         k = int(np.argmin(finite))
         where = _fmt_pose(sp.x[k]) if np.all(np.isfinite(sp.x[k])) else f"joints {_fmt(sp.q[k])}"
         model = "inverse" if space == Space.CARTESIAN else "forward"
-        msg = (f"path leaves the reachable workspace at s = {s[k]:.3f} ({where}): the {model} "
-               "model has no solution there")
+        msg = (
+            f"path leaves the reachable workspace at s = {s[k]:.3f} ({where}): the {model} "
+            "model has no solution there"
+        )
         raise IllConditionedPathError(msg, float(s[k]))
     if lim.joint_limits is not None:
         lo = np.array([a for a, _ in lim.joint_limits])
@@ -282,15 +301,19 @@ def _check_path(kin: Kinematics, sp: Setpoint, s: FloatArray, lim: Limits, space
         bad = ~inside & enforced
         if np.any(bad):
             k, i = (int(v) for v in np.argwhere(bad)[0])
-            msg = (f"path takes q{i + 1} to {sp.q[k, i]:.4f} rad at s = {s[k]:.3f}, outside its "
-                   f"over-travel range [{lo[i]:.4f}, {hi[i]:.4f}] rad")
+            msg = (
+                f"path takes q{i + 1} to {sp.q[k, i]:.4f} rad at s = {s[k]:.3f}, outside its "
+                f"over-travel range [{lo[i]:.4f}, {hi[i]:.4f}] rad"
+            )
             raise IllConditionedPathError(msg, float(s[k]))
     if space == Space.JOINT:
         inside = _in_cube(sp.x, lim)
         if inside[0] and not np.all(inside):
             k = int(np.argmin(inside))
-            msg = (f"joint-space path leaves the workspace cube at s = {s[k]:.3f} "
-                   f"({_fmt_pose(sp.x[k])}); a Cartesian move stays on the straight line")
+            msg = (
+                f"joint-space path leaves the workspace cube at s = {s[k]:.3f} "
+                f"({_fmt_pose(sp.x[k])}); a Cartesian move stays on the straight line"
+            )
             raise IllConditionedPathError(msg, float(s[k]))
     Jx, jq = jacobians_batch(kin.geometry, sp.x, sp.q)
     cond = condition_batch(kin.geometry, Jx, jq)
@@ -299,13 +322,16 @@ def _check_path(kin: Kinematics, sp: Setpoint, s: FloatArray, lim: Limits, space
     bad = ~(cond <= limit)
     if np.any(bad):
         k = int(np.argmax(bad))
-        msg = (f"path crosses a badly conditioned region at s = {s[k]:.3f} "
-               f"({_fmt_pose(sp.x[k])}): scaled condition number {cond[k]:.4g} > limit "
-               f"{limit:.4g}")
+        msg = (
+            f"path crosses a badly conditioned region at s = {s[k]:.3f} "
+            f"({_fmt_pose(sp.x[k])}): scaled condition number {cond[k]:.4g} > limit "
+            f"{limit:.4g}"
+        )
         raise IllConditionedPathError(msg, float(s[k]))
 
 
 # ------------------------------------------------------------------------- motor limits
+
 
 class _Check(NamedTuple):
     """Result of a limit check: a reason when infeasible, and the peaks found."""
@@ -316,9 +342,15 @@ class _Check(NamedTuple):
 
 
 def _limit_check(
-    q: FloatArray, qd: FloatArray, qdd: FloatArray, x: FloatArray,
-    dynamics_fn: InverseDynamics | None, lim: Limits, margin: float,
-    speed_floor: FloatArray | None = None, torque_floor: FloatArray | None = None,
+    q: FloatArray,
+    qd: FloatArray,
+    qdd: FloatArray,
+    x: FloatArray,
+    dynamics_fn: InverseDynamics | None,
+    lim: Limits,
+    margin: float,
+    speed_floor: FloatArray | None = None,
+    torque_floor: FloatArray | None = None,
     tau: FloatArray | None = None,
 ) -> _Check:
     """Check joint speeds, accelerations and torques of samples against the margin.
@@ -336,14 +368,19 @@ def _limit_check(
         return _Check(
             f"joint {i + 1} needs {speed[i]:.3f} rad/s, above {margin:g} x "
             f"{lim.peak_speed:.3f} rad/s = {speed_limit[i]:.3f} rad/s",
-            peak_speed, math.nan)
+            peak_speed,
+            math.nan,
+        )
     if lim.max_joint_acceleration is not None:
         acc = np.max(np.abs(qdd), axis=0)
         if np.any(acc > lim.max_joint_acceleration):
             i = int(np.argmax(acc))
             return _Check(
                 f"joint {i + 1} needs {acc[i]:.1f} rad/s^2, above the limit "
-                f"{lim.max_joint_acceleration:.1f} rad/s^2", peak_speed, math.nan)
+                f"{lim.max_joint_acceleration:.1f} rad/s^2",
+                peak_speed,
+                math.nan,
+            )
     if dynamics_fn is None:
         return _Check(None, peak_speed, math.nan)
     if tau is None:
@@ -358,8 +395,10 @@ def _limit_check(
         i = int(np.argmax(peak / torque_limit))
         return _Check(
             f"joint {i + 1} needs {peak[i]:.2f} N m, above {margin:g} x "
-            f"{lim.peak_torque:.2f} N m = {torque_limit[i]:.2f} N m", peak_speed,
-            float(np.max(peak)))
+            f"{lim.peak_torque:.2f} N m = {torque_limit[i]:.2f} N m",
+            peak_speed,
+            float(np.max(peak)),
+        )
     return _Check(None, peak_speed, float(np.max(peak)))
 
 
@@ -383,9 +422,14 @@ def _search(feasible: Callable[[int], bool], n_lo: int, n_max: int) -> int | Non
     return good
 
 
-def _plan_from(trajectory: JointTrajectory | CartesianTrajectory | BrakeTrajectory,
-               space: Space, dt: float, dynamics_fn: InverseDynamics | None,
-               min_duration: float, message: str = "") -> Plan:
+def _plan_from(
+    trajectory: JointTrajectory | CartesianTrajectory | BrakeTrajectory,
+    space: Space,
+    dt: float,
+    dynamics_fn: InverseDynamics | None,
+    min_duration: float,
+    message: str = "",
+) -> Plan:
     table = trajectory.tabulate(dt, dynamics_fn)
     t = table.table
     peak_torque = float(np.max(np.abs(t.tau_ff))) if dynamics_fn is not None else math.nan
@@ -404,6 +448,7 @@ def _plan_from(trajectory: JointTrajectory | CartesianTrajectory | BrakeTrajecto
 
 
 # ------------------------------------------------------------------------------ planner
+
 
 def plan_move(
     kin: Kinematics,
@@ -493,13 +538,13 @@ def plan_move(
     zeros = np.zeros_like(unit.q)
     static = _limit_check(unit.q, zeros, zeros, unit.x, dynamics_fn, lim, margin)
     if static.reason is not None:
-        msg = (f"move infeasible at any duration: holding the path against gravity, "
-               f"{static.reason}")
+        msg = f"move infeasible at any duration: holding the path against gravity, {static.reason}"
         raise InfeasibleMoveError(msg, duration_v, math.inf)
 
     def grid_check(T: float) -> _Check:
-        return _limit_check(unit.q, unit.qd / T, unit.qdd / (T * T), unit.x, dynamics_fn,
-                            lim, margin)
+        return _limit_check(
+            unit.q, unit.qd / T, unit.qdd / (T * T), unit.x, dynamics_fn, lim, margin
+        )
 
     def table_check(trajectory: JointTrajectory | CartesianTrajectory) -> tuple[_Check, Plan]:
         plan = _plan_from(trajectory, space_v, dt, dynamics_fn, math.nan)
@@ -541,8 +586,10 @@ def plan_move(
         reason = check.reason
     if reason is not None:
         t_min, _ = min_duration()
-        msg = (f"move too fast for the motors: in {duration_v:.4g} s {reason}; minimum "
-               f"feasible duration {t_min:.3f} s (margin {margin:g})")
+        msg = (
+            f"move too fast for the motors: in {duration_v:.4g} s {reason}; minimum "
+            f"feasible duration {t_min:.3f} s (margin {margin:g})"
+        )
         raise InfeasibleMoveError(msg, duration_v, t_min)
     assert plan is not None
     return plan._replace(min_duration=math.nan)
@@ -617,7 +664,8 @@ def plan_stop(
     torque_floor = None
     if check_dyn is not None:
         first = BrakeTrajectory(kin, q0, v0, a0, dt, start_time, x_start=x0).sample_batch(
-            np.array([start_time]))
+            np.array([start_time])
+        )
         torque_floor = np.abs(np.asarray(check_dyn(first.q, first.qd, first.qdd, first.x)))[0]
 
     def brake(n: int, accel: FloatArray) -> BrakeTrajectory:
@@ -633,16 +681,16 @@ def plan_stop(
             Q, Qd, Qdd, X = sp.q, sp.qd, sp.qdd, sp.x
             if not np.all(np.isfinite(X)):
                 return "the forward model fails along the brake"
-        return _limit_check(Q, Qd, Qdd, X, check_dyn, lim, margin, speed_floor=np.abs(v0),
-                            torque_floor=torque_floor).reason
+        return _limit_check(
+            Q, Qd, Qdd, X, check_dyn, lim, margin, speed_floor=np.abs(v0), torque_floor=torque_floor
+        ).reason
 
     n_max = max(1, math.ceil(max_duration / dt))
     for accel in (a0, np.zeros(4)):
         n = _search(lambda n, a=accel: violation(n, a) is None, 1, n_max)
         if n is not None:
             note = "" if accel is a0 else "initial acceleration not matched"
-            return _plan_from(brake(n, accel), Space.JOINT, dt, check_dyn, _ticks(n, dt),
-                              note)
+            return _plan_from(brake(n, accel), Space.JOINT, dt, check_dyn, _ticks(n, dt), note)
         if not np.any(a0):
             break
     reason = violation(n_max, np.zeros(4))

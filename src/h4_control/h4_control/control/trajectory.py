@@ -201,8 +201,9 @@ def jacobian_rates(
     AB_d = B_d - A_d
     Jx_d = np.empty((X.shape[0], 4, 4))
     Jx_d[:, :, :3] = AB_d
-    Jx_d[:, :, 3] = (dcx_d * AB[:, :, 1] + dcx * AB_d[:, :, 1]
-                     - dcy_d * AB[:, :, 0] - dcy * AB_d[:, :, 0])
+    Jx_d[:, :, 3] = (
+        dcx_d * AB[:, :, 1] + dcx * AB_d[:, :, 1] - dcy_d * AB[:, :, 0] - dcy * AB_d[:, :, 0]
+    )
     PB = B - geometry.motor_points
     cross_d = np.cross(B_d, AB) + np.cross(PB, AB_d)
     jq_d = np.einsum("nij,ij->ni", cross_d, geometry.motor_axes)
@@ -351,8 +352,7 @@ class _TimeScaledPath:
         T = self.duration
         tau = (np.atleast_1d(np.asarray(t, dtype=np.float64)) - self.start_time) / T
         u = self.unit_batch(tau)
-        return Setpoint(u.q, u.qd / T, u.qdd / (T * T), u.x, u.xd / T, u.xdd / (T * T),
-                        u.tau_ff)
+        return Setpoint(u.q, u.qd / T, u.qdd / (T * T), u.x, u.xd / T, u.xdd / (T * T), u.tau_ff)
 
     def sample(self, t: float) -> Setpoint:
         """The setpoint at time ``t`` (s); holds the start before it and the target after.
@@ -522,8 +522,9 @@ class BrakeTrajectory:
         t4 = t3 * tau
         v0 = self.qd0
         a0T = self.qdd0 * T
-        Q = self.q0 + T * (v0 * (t4 / 2.0 - t3 + tau)
-                           + a0T * (t4 / 4.0 - 2.0 * t3 / 3.0 + t2 / 2.0))
+        Q = self.q0 + T * (
+            v0 * (t4 / 2.0 - t3 + tau) + a0T * (t4 / 4.0 - 2.0 * t3 / 3.0 + t2 / 2.0)
+        )
         Qd = v0 * (2.0 * t3 - 3.0 * t2 + 1.0) + a0T * (t3 - 2.0 * t2 + tau)
         Qdd = (v0 * (6.0 * t2 - 6.0 * tau) + a0T * (3.0 * t2 - 4.0 * tau + 1.0)) / T
         return Q, Qd, Qdd

@@ -157,8 +157,9 @@ def chain_terms(cc: ChainConstants, q: FloatArray, x: FloatArray) -> ChainTerms:
     th = x[..., 3, None]
     ct, st = np.cos(th), np.sin(th)
     dx, dy, dz = cc.bar[:, 0], cc.bar[:, 1], cc.bar[:, 2]
-    r = np.stack([ct * dx - st * dy, st * dx + ct * dy, np.broadcast_to(dz, (*ct.shape[:-1], 4))],
-                 axis=-1)
+    r = np.stack(
+        [ct * dx - st * dy, st * dx + ct * dy, np.broadcast_to(dz, (*ct.shape[:-1], 4))], axis=-1
+    )
     b = cc.p + cc.arm * e
     a = x[..., None, :3] + r + cc.attach
     w = b - a
@@ -226,15 +227,22 @@ class H4Dynamics:
         z_cross_r = np.stack([-t.r[..., 1], t.r[..., 0], np.zeros_like(t.r[..., 0])], axis=-1)
         wd = l * qd[..., None] * t.de - (xd[..., None, :3] + xd[..., 3, None, None] * z_cross_r)
         thd = xd[..., 3, None]
-        return (np.sum(wd * wd, axis=-1) - l * qd * qd * np.sum(t.w * t.e, axis=-1)
-                + thd * thd * (t.w[..., 0] * t.r[..., 0] + t.w[..., 1] * t.r[..., 1]))
+        return (
+            np.sum(wd * wd, axis=-1)
+            - l * qd * qd * np.sum(t.w * t.e, axis=-1)
+            + thd * thd * (t.w[..., 0] * t.r[..., 0] + t.w[..., 1] * t.r[..., 1])
+        )
 
     def _jdot_qd(self, t: ChainTerms, qd: FloatArray, xd: FloatArray) -> FloatArray:
         """Return ``Jdot qd = Jx^-1 c`` (equations (D2), (D3)), in (m/s², rad/s²)."""
         return _solve(t.jx, self._constraint_c(t, qd, xd))
 
     def cartesian_rates(
-        self, q: FloatArray, qd: FloatArray, qdd: FloatArray, x: FloatArray,
+        self,
+        q: FloatArray,
+        qd: FloatArray,
+        qdd: FloatArray,
+        x: FloatArray,
     ) -> tuple[FloatArray, FloatArray]:
         """Map joint rates to nacelle rates (equation (D2)).
 
@@ -254,7 +262,11 @@ class H4Dynamics:
         return xd, np.einsum("...ij,...j->...i", j, qdd) + self._jdot_qd(t, qd, xd)
 
     def joint_rates(
-        self, q: FloatArray, x: FloatArray, xd: FloatArray, xdd: FloatArray,
+        self,
+        q: FloatArray,
+        x: FloatArray,
+        xd: FloatArray,
+        xdd: FloatArray,
     ) -> tuple[FloatArray, FloatArray]:
         """Map nacelle rates to joint rates (inverse of equation (D2)), e.g. for a Cartesian path.
 
@@ -353,7 +365,12 @@ class H4Dynamics:
         return self.viscous * qd + self.coulomb * np.tanh(qd / self.friction_velocity)
 
     def inverse_dynamics(
-        self, q: FloatArray, qd: FloatArray, qdd: FloatArray, x: FloatArray, *,
+        self,
+        q: FloatArray,
+        qd: FloatArray,
+        qdd: FloatArray,
+        x: FloatArray,
+        *,
         with_friction: bool = True,
     ) -> FloatArray:
         """Motor torques for a motion, ``tau = M qdd + bias + f(qd)`` (equation (D5)).
@@ -382,7 +399,12 @@ class H4Dynamics:
         return tau
 
     def forward_dynamics(
-        self, q: FloatArray, qd: FloatArray, tau: FloatArray, x: FloatArray, *,
+        self,
+        q: FloatArray,
+        qd: FloatArray,
+        tau: FloatArray,
+        x: FloatArray,
+        *,
         with_friction: bool = True,
     ) -> FloatArray:
         """Joint accelerations under motor torques, ``qdd = M^-1 (tau - bias - f(qd))``.
@@ -522,13 +544,20 @@ class ScalarInverseDynamics:
         self._l = cc.arm
         self._chains = tuple(
             (
-                float(cc.p[i, 0]), float(cc.p[i, 1]), float(cc.p[i, 2]),
-                float(cc.cos_a[i]), float(cc.sin_a[i]),
-                float(cc.bar[i, 0]), float(cc.bar[i, 1]),
-                float(cc.attach[i, 0]), float(cc.attach[i, 1]),
+                float(cc.p[i, 0]),
+                float(cc.p[i, 1]),
+                float(cc.p[i, 2]),
+                float(cc.cos_a[i]),
+                float(cc.sin_a[i]),
+                float(cc.bar[i, 0]),
+                float(cc.bar[i, 1]),
+                float(cc.attach[i, 0]),
+                float(cc.attach[i, 1]),
                 float(cc.attach[i, 2] + cc.bar[i, 2]),
-                float(dyn.arm_inertia[i]), dyn.g * float(dyn.arm_moment[i]),
-                float(dyn.viscous[i]), float(dyn.coulomb[i]),
+                float(dyn.arm_inertia[i]),
+                dyn.g * float(dyn.arm_moment[i]),
+                float(dyn.viscous[i]),
+                float(dyn.coulomb[i]),
             )
             for i in range(4)
         )
@@ -538,7 +567,11 @@ class ScalarInverseDynamics:
         self._inv_vs = 1.0 / dyn.friction_velocity
 
     def __call__(
-        self, q: Sequence[float], qd: Sequence[float], qdd: Sequence[float], x: Sequence[float],
+        self,
+        q: Sequence[float],
+        qd: Sequence[float],
+        qdd: Sequence[float],
+        x: Sequence[float],
     ) -> list[float]:
         """Motor torques for one sample (N·m).
 
@@ -573,8 +606,21 @@ class ScalarInverseDynamics:
             dey = -sq * sa
             rows.append([wx, wy, wz, rx * wy - ry * wx])
             jq.append(l * (wx * dex + wy * dey - wz * cq))
-            rest.append((wx, wy, wz, dex, dey, -cq, rx, ry,
-                         wx * cq * ca + wy * cq * sa - wz * sq, wx * rx + wy * ry, cq))
+            rest.append(
+                (
+                    wx,
+                    wy,
+                    wz,
+                    dex,
+                    dey,
+                    -cq,
+                    rx,
+                    ry,
+                    wx * cq * ca + wy * cq * sa - wz * sq,
+                    wx * rx + wy * ry,
+                    cq,
+                )
+            )
         lu, perm = _lu4(rows)
         vx, vy, vz, thd = _lu4_solve(lu, perm, [jq[i] * qd[i] for i in range(4)])
         rhs = []
@@ -588,11 +634,17 @@ class ScalarInverseDynamics:
             rhs.append(jq[i] * qdd[i] + c)
         ax_, ay_, az_, at_ = _lu4_solve(lu, perm, rhs)
         lam = _lu4_solve_transposed(
-            lu, perm, [self._m * ax_, self._m * ay_, self._m * az_ + self._mg, self._i * at_])
+            lu, perm, [self._m * ax_, self._m * ay_, self._m * az_ + self._mg, self._i * at_]
+        )
         tau = []
         inv_vs = self._inv_vs
         for i, ch in enumerate(self._chains):
             w = qd[i]
-            tau.append(ch[10] * qdd[i] - ch[11] * rest[i][10] + ch[12] * w
-                       + ch[13] * math.tanh(w * inv_vs) + jq[i] * lam[i])
+            tau.append(
+                ch[10] * qdd[i]
+                - ch[11] * rest[i][10]
+                + ch[12] * w
+                + ch[13] * math.tanh(w * inv_vs)
+                + jq[i] * lam[i]
+            )
         return tau

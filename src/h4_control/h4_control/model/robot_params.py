@@ -63,8 +63,14 @@ def _checked(section: str, key: str, value: float, unit: str, low: float, strict
 
 
 def _scalar(
-    data: Mapping[str, object], section: str, key: str, unit: str, *, low: float = 0.0,
-    strict: bool = True, default: float | None = None,
+    data: Mapping[str, object],
+    section: str,
+    key: str,
+    unit: str,
+    *,
+    low: float = 0.0,
+    strict: bool = True,
+    default: float | None = None,
 ) -> float:
     """Read a bounded scalar ``section.key`` (unit ``unit``) from ``data``."""
     if key not in data:
@@ -76,8 +82,14 @@ def _scalar(
 
 
 def _per_chain(
-    data: Mapping[str, object], section: str, key: str, unit: str, *, low: float = 0.0,
-    strict: bool = True, default: float | None = None,
+    data: Mapping[str, object],
+    section: str,
+    key: str,
+    unit: str,
+    *,
+    low: float = 0.0,
+    strict: bool = True,
+    default: float | None = None,
 ) -> Vec4:
     """Read ``section.key`` as 4 values (a scalar is used for all four chains)."""
     if key not in data:

@@ -66,8 +66,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == 'panel':
         from h4_control.ros.nodes.panel import main as panel
 
-        return panel(['h4-panel', '--ros-args', '-p', f'port:={args.port}',
-                      '-p', f"address:='{args.address}'"])
+        return panel(
+            [
+                'h4-panel',
+                '--ros-args',
+                '-p',
+                f'port:={args.port}',
+                '-p',
+                f"address:='{args.address}'",
+            ]
+        )
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
@@ -77,8 +85,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         discovery = float(os.environ.get(DISCOVERY_TIMEOUT_VARIABLE, DISCOVERY_TIMEOUT))
     except ValueError:
-        print(f'h4: error: {DISCOVERY_TIMEOUT_VARIABLE} must be a number of seconds',
-              file=sys.stderr)
+        print(
+            f'h4: error: {DISCOVERY_TIMEOUT_VARIABLE} must be a number of seconds', file=sys.stderr
+        )
         return 2
     operator = Operator(timeout=RESPONSE_TIMEOUT, discovery_timeout=discovery)
     try:
@@ -98,6 +107,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         operator.destroy_node()
         rclpy.try_shutdown()
+
 
 if __name__ == '__main__':
     raise SystemExit(main())

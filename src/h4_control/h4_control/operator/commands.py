@@ -205,53 +205,77 @@ def build_parser(prog: str = 'h4', *, exit_on_error: bool = True) -> argparse.Ar
     sub.add_parser('stop', help='decelerate to rest within the limits and hold')
     state = sub.add_parser('state', help='print the controller state, faults and loop stats')
     state.add_argument('--si', action='store_true', help='print m and rad instead of mm and deg')
-    state.add_argument('--json', action='store_true',
-                       help='print one JSON object (SI units: m, rad, s, V; null = unknown)')
+    state.add_argument(
+        '--json',
+        action='store_true',
+        help='print one JSON object (SI units: m, rad, s, V; null = unknown)',
+    )
     watch = sub.add_parser('watch', help='a state line refreshed until Ctrl-C')
     watch.add_argument('--rate', type=float, default=10.0, help='refreshes per s (default 10)')
     watch.add_argument('--si', action='store_true', help='m and rad instead of mm and deg')
-    watch.add_argument('--count', type=int, default=0,
-                       help='stop after this many lines (default 0: until Ctrl-C)')
+    watch.add_argument(
+        '--count', type=int, default=0, help='stop after this many lines (default 0: until Ctrl-C)'
+    )
     wait = sub.add_parser('wait', help='wait until the current move has ended')
     wait.add_argument('timeout', nargs='?', type=float, default=10.0, help='s (default 10)')
     for name, what, labels, units in (
-        ('move', 'Cartesian straight-line move to X Y Z THETA', ('X', 'Y', 'Z', 'THETA'),
-         ('mm', 'mm', 'mm', 'deg, nacelle angle before the 4:1 gear')),
-        ('joints', 'joint-space quintic move to Q1..Q4', ('Q1', 'Q2', 'Q3', 'Q4'),
-         ('deg',) * 4),
+        (
+            'move',
+            'Cartesian straight-line move to X Y Z THETA',
+            ('X', 'Y', 'Z', 'THETA'),
+            ('mm', 'mm', 'mm', 'deg, nacelle angle before the 4:1 gear'),
+        ),
+        ('joints', 'joint-space quintic move to Q1..Q4', ('Q1', 'Q2', 'Q3', 'Q4'), ('deg',) * 4),
     ):
         cmd = sub.add_parser(name, help=what)
         for label, unit in zip(labels, units, strict=True):
-            cmd.add_argument(label.lower(), type=float, metavar=label,
-                             help=f'{unit} ({"m" if unit == "mm" else "rad"} with --si)')
+            cmd.add_argument(
+                label.lower(),
+                type=float,
+                metavar=label,
+                help=f'{unit} ({"m" if unit == "mm" else "rad"} with --si)',
+            )
         cmd.set_defaults(labels=tuple(label.lower() for label in labels))
         cmd.add_argument('--duration', type=float, default=0.0, help='s (0 = fastest)')
         cmd.add_argument('--si', action='store_true', help='values in m and rad, not mm and deg')
     typical = sub.add_parser(
-        'typical', help="the paper's typical move: to [0, 0, -300 mm, 0], then 150 ms to"
-        ' [25, 75, -500 mm, 20 deg]'
+        'typical',
+        help="the paper's typical move: to [0, 0, -300 mm, 0], then 150 ms to"
+        ' [25, 75, -500 mm, 20 deg]',
     )
     typical.add_argument('--duration', type=float, default=0.0, help='s (default 0.15)')
     gains = sub.add_parser(
-        'gains', help="show the control parameters, or change them ('gains set NAME=VALUE')",
+        'gains',
+        help="show the control parameters, or change them ('gains set NAME=VALUE')",
         description="Show the controller's run-time parameters (gains and control_mode), or"
         ' change them: h4 gains set kp_position=100 ki_position=150 (several at once are'
         ' set together: all or none).',
     )
     gains_sub = gains.add_subparsers(dest='gains_command', parser_class=cls)
     gains_set = gains_sub.add_parser('set', help='set NAME=VALUE ... (all or none)')
-    gains_set.add_argument('assignments', nargs='+', metavar='NAME=VALUE',
-                           help='parameter and value, e.g. kp_position=100')
+    gains_set.add_argument(
+        'assignments',
+        nargs='+',
+        metavar='NAME=VALUE',
+        help='parameter and value, e.g. kp_position=100',
+    )
     mode = sub.add_parser('mode', help="the control law: 'paper' (cascade) or 'feedforward'")
-    mode.add_argument('mode', choices=CONTROL_MODES,
-                      help="'paper': PID/PI cascade only; 'feedforward': plus the model")
+    mode.add_argument(
+        'mode',
+        choices=CONTROL_MODES,
+        help="'paper': PID/PI cascade only; 'feedforward': plus the model",
+    )
     record = sub.add_parser('record', help='start or stop recording, where the recorder can')
     record.add_argument('action', choices=('start', 'stop'))
     panel = sub.add_parser('panel', help='serve the operator panel (a web page) until Ctrl-C')
-    panel.add_argument('--port', type=int, default=PANEL_PORT,
-                       help=f'TCP port (default {PANEL_PORT})')
-    panel.add_argument('--address', default=PANEL_ADDRESS,
-                       help=f'address to listen on (default {PANEL_ADDRESS}: this machine only)')
+    panel.add_argument(
+        '--port', type=int, default=PANEL_PORT, help=f'TCP port (default {PANEL_PORT})'
+    )
+    panel.add_argument(
+        '--address',
+        default=PANEL_ADDRESS,
+        help=f'address to listen on (default {PANEL_ADDRESS}: this machine only)',
+    )
     return parser
 
 

@@ -163,8 +163,10 @@ class DriveConfig:
                 msg = f"drive.{name}: must be a finite number >= {low:g} {unit}, got {value!r}"
                 raise ParameterError(msg)
         if self.foldback_band <= 0.0 or self.watchdog_timeout <= 0.0:
-            msg = (f"drive.foldback_band and drive.watchdog_timeout must be > 0, got "
-                   f"{self.foldback_band!r} and {self.watchdog_timeout!r} s")
+            msg = (
+                f"drive.foldback_band and drive.watchdog_timeout must be > 0, got "
+                f"{self.foldback_band!r} and {self.watchdog_timeout!r} s"
+            )
             raise ParameterError(msg)
         if not isinstance(self.geometry_refresh, int) or self.geometry_refresh < 1:
             msg = f"drive.geometry_refresh: must be an integer >= 1, got {self.geometry_refresh!r}"
@@ -225,7 +227,9 @@ class DriveModel:
     """
 
     def __init__(
-        self, robot: RobotModel, factors: PlantFactors | None = None,
+        self,
+        robot: RobotModel,
+        factors: PlantFactors | None = None,
         config: DriveConfig | None = None,
     ) -> None:
         self.robot = robot
@@ -258,11 +262,11 @@ class DriveModel:
         cc = chain_constants(self.robot.kin)
         limits = motors.joint_limits
         chains = np.zeros((4, pk.N_CHAIN))
-        chains[:, pk.P_X:pk.P_Z + 1] = cc.p
+        chains[:, pk.P_X : pk.P_Z + 1] = cc.p
         chains[:, pk.COS_A] = cc.cos_a
         chains[:, pk.SIN_A] = cc.sin_a
-        chains[:, pk.A_X:pk.A_Z + 1] = cc.attach
-        chains[:, pk.R_X:pk.R_Z + 1] = cc.bar
+        chains[:, pk.A_X : pk.A_Z + 1] = cc.attach
+        chains[:, pk.R_X : pk.R_Z + 1] = cc.bar
         chains[:, pk.INV_IA] = 1.0 / np.asarray(dyn.arm_inertia, dtype=float)
         chains[:, pk.G_MOMENT] = dyn.g * np.asarray(dyn.arm_moment, dtype=float)
         chains[:, pk.VISCOUS] = dyn.viscous
@@ -299,7 +303,8 @@ class DriveModel:
         self._brake = bool(cfg.brake)
 
     def reset(
-        self, q0: Sequence[float] | FloatArray | None = None,
+        self,
+        q0: Sequence[float] | FloatArray | None = None,
         qd0: Sequence[float] | FloatArray | None = None,
     ) -> None:
         """Put the plant at rest (or at ``qd0``) at ``q0`` and clear every fault and command.
@@ -364,16 +369,45 @@ class DriveModel:
         stale = self._stale.copy()
         counts = np.zeros_like(self.counts_out)
         pk.dac(0.0, 0.0, 0.0, 0.0, self._consts, tau)
-        pk.substeps(1, self._max_substep, self._refresh, state, tau, self._chains, self._consts,
-                    geo, ldl, stale, out, np.zeros_like(self._work))
-        pk.evaluate(self._refresh, state[0], state[1], state[2], state[3], tau, self._chains,
-                    self._consts, geo, ldl, stale, out[0], out[1], out[2])
+        pk.substeps(
+            1,
+            self._max_substep,
+            self._refresh,
+            state,
+            tau,
+            self._chains,
+            self._consts,
+            geo,
+            ldl,
+            stale,
+            out,
+            np.zeros_like(self._work),
+        )
+        pk.evaluate(
+            self._refresh,
+            state[0],
+            state[1],
+            state[2],
+            state[3],
+            tau,
+            self._chains,
+            self._consts,
+            geo,
+            ldl,
+            stale,
+            out[0],
+            out[1],
+            out[2],
+        )
         pk.sensors(state[0], self._chains, self._consts, counts)
 
     # --- inputs ----------------------------------------------------------------------------
 
     def command(
-        self, voltages: Sequence[float] | FloatArray, enable: bool, seq: int,
+        self,
+        voltages: Sequence[float] | FloatArray,
+        enable: bool,
+        seq: int,
         t: float | None = None,
     ) -> None:
         """Receive an analog command; it is held until the next one (zero-order hold).
@@ -393,8 +427,9 @@ class DriveModel:
         self._enable = enable
         try:
             v0, v1, v2, v3 = voltages
-            valid = pk.dac(float(v0), float(v1), float(v2), float(v3), self._consts,
-                           self._torque_cmd)
+            valid = pk.dac(
+                float(v0), float(v1), float(v2), float(v3), self._consts, self._torque_cmd
+            )
         except (TypeError, ValueError, OverflowError):  # not four numbers
             valid = False
         if not valid:
@@ -512,10 +547,20 @@ class DriveModel:
         n = max(1, math.ceil(dt / self._max_substep - 1e-9))
         torque_on = self.torque_on
         if torque_on or not self._brake:
-            if pk.substeps(n, dt / n, self._refresh, self._state,
-                           self._torque_cmd if torque_on else self._no_torque, self._chains,
-                           self._consts, self._geo, self._ldl, self._stale, self._out,
-                           self._work):
+            if pk.substeps(
+                n,
+                dt / n,
+                self._refresh,
+                self._state,
+                self._torque_cmd if torque_on else self._no_torque,
+                self._chains,
+                self._consts,
+                self._geo,
+                self._ldl,
+                self._stale,
+                self._out,
+                self._work,
+            ):
                 self._overspeed = True
         else:  # holding brakes engaged: at rest where the torque went off
             self._qd.fill(0.0)
@@ -540,8 +585,21 @@ class DriveModel:
             (m/s², rad/s²) and the motor torques after fold-back (N·m).
         """
         tau_cmd = self._torque_cmd if self.torque_on else self._no_torque
-        if pk.evaluate(self._refresh, self._q, self._qd, self._x, self._xd, tau_cmd,
-                       self._chains, self._consts, self._geo, self._ldl, self._stale,
-                       self._qdd, self._xdd, self._torque_out):
+        if pk.evaluate(
+            self._refresh,
+            self._q,
+            self._qd,
+            self._x,
+            self._xd,
+            tau_cmd,
+            self._chains,
+            self._consts,
+            self._geo,
+            self._ldl,
+            self._stale,
+            self._qdd,
+            self._xdd,
+            self._torque_out,
+        ):
             self._overspeed = True
         return self._qdd.copy(), self._xdd.copy(), self._torque_out.copy()

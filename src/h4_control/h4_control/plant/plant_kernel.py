@@ -126,13 +126,18 @@ N_LDL = 10
 @kernel
 def _coupling(a: FloatArray, b: FloatArray, inv_mass: float, inv_theta: float) -> float:
     """Entry ``(Jx Mx^-1 Jx^T)_ab`` of (S1) from the ``geo`` rows of chains a and b (m²/kg)."""
-    return ((a[W_X] * b[W_X] + a[W_Y] * b[W_Y] + a[W_Z] * b[W_Z]) * inv_mass
-            + a[JX_TH] * b[JX_TH] * inv_theta)
+    return (a[W_X] * b[W_X] + a[W_Y] * b[W_Y] + a[W_Z] * b[W_Z]) * inv_mass + a[JX_TH] * b[
+        JX_TH
+    ] * inv_theta
 
 
 @kernel
 def refresh_geometry(
-    q: FloatArray, x: FloatArray, chains: FloatArray, consts: FloatArray, geo: FloatArray,
+    q: FloatArray,
+    x: FloatArray,
+    chains: FloatArray,
+    consts: FloatArray,
+    geo: FloatArray,
     ldl: FloatArray,
 ) -> None:
     """Recompute the configuration terms ``geo`` at ``(q, x)`` and the LDL^T factors of S (S1).
@@ -213,9 +218,18 @@ def refresh_geometry(
 
 @kernel
 def accel(
-    q: FloatArray, qd: FloatArray, x: FloatArray, xd: FloatArray, tau_cmd: FloatArray,
-    chains: FloatArray, consts: FloatArray, geo: FloatArray, ldl: FloatArray, qdd: FloatArray,
-    xdd: FloatArray, tau_out: FloatArray,
+    q: FloatArray,
+    qd: FloatArray,
+    x: FloatArray,
+    xd: FloatArray,
+    tau_cmd: FloatArray,
+    chains: FloatArray,
+    consts: FloatArray,
+    geo: FloatArray,
+    ldl: FloatArray,
+    qdd: FloatArray,
+    xdd: FloatArray,
+    tau_out: FloatArray,
 ) -> bool:
     """Solve (S1), (S2) at ``(q, qd, x, xd)`` with the configuration terms ``geo``, ``ldl``.
 
@@ -259,8 +273,7 @@ def accel(
                 tau *= max(0.0, 1.0 - (speed - peak) / consts[FOLD_SPAN])
         tau_out[i] = tau
         # tau' = motor + arm gravity - friction (F1) + stops.
-        total = (tau + gi[GRAV_TORQUE] - c[VISCOUS] * w
-                 - c[COULOMB] * math.tanh(w * consts[INV_VS]))
+        total = tau + gi[GRAV_TORQUE] - c[VISCOUS] * w - c[COULOMB] * math.tanh(w * consts[INV_VS])
         qi = q[i]
         if k_stop > 0.0:
             if qi < c[STOP_LO]:
@@ -275,8 +288,13 @@ def accel(
         wdz = lw * gi[DE_Z] - vz
         ci = wdx * wdx + wdy * wdy + wdz * wdz - lw * w * gi[W_E] + thd * thd * gi[W_R]
         ev = gi[W_X] * vx + gi[W_Y] * vy + gi[W_Z] * vz + gi[JX_TH] * thd - gi[JQ] * w
-        xdd[i] = (gi[JQ] * total * c[INV_IA] + ci - consts[TWO_OMEGA] * ev
-                  + consts[HALF_OMEGA2] * gi[PHI] + gi[W_Z] * g)  # right side of (S1) for now
+        xdd[i] = (
+            gi[JQ] * total * c[INV_IA]
+            + ci
+            - consts[TWO_OMEGA] * ev
+            + consts[HALF_OMEGA2] * gi[PHI]
+            + gi[W_Z] * g
+        )  # right side of (S1) for now
     # (S1): lambda by forward and back substitution with S = L D L^T.
     y0 = xdd[0]
     y1 = xdd[1] - ldl[L10] * y0
@@ -302,9 +320,20 @@ def accel(
 
 @kernel
 def evaluate(
-    refresh: int, q: FloatArray, qd: FloatArray, x: FloatArray, xd: FloatArray,
-    tau_cmd: FloatArray, chains: FloatArray, consts: FloatArray, geo: FloatArray,
-    ldl: FloatArray, stale: IntArray, qdd: FloatArray, xdd: FloatArray, tau_out: FloatArray,
+    refresh: int,
+    q: FloatArray,
+    qd: FloatArray,
+    x: FloatArray,
+    xd: FloatArray,
+    tau_cmd: FloatArray,
+    chains: FloatArray,
+    consts: FloatArray,
+    geo: FloatArray,
+    ldl: FloatArray,
+    stale: IntArray,
+    qdd: FloatArray,
+    xdd: FloatArray,
+    tau_out: FloatArray,
 ) -> bool:
     """The accelerations of :func:`accel`, refreshing the configuration terms when due.
 
@@ -360,8 +389,17 @@ def sensors(q: FloatArray, chains: FloatArray, consts: FloatArray, counts: IntAr
 
 @kernel
 def substeps(
-    n: int, h: float, refresh: int, state: FloatArray, tau_cmd: FloatArray, chains: FloatArray,
-    consts: FloatArray, geo: FloatArray, ldl: FloatArray, stale: IntArray, out: FloatArray,
+    n: int,
+    h: float,
+    refresh: int,
+    state: FloatArray,
+    tau_cmd: FloatArray,
+    chains: FloatArray,
+    consts: FloatArray,
+    geo: FloatArray,
+    ldl: FloatArray,
+    stale: IntArray,
+    out: FloatArray,
     work: FloatArray,
 ) -> bool:
     """Take ``n`` velocity-Verlet substeps of ``h`` seconds (equations (S1), (S2)), in place.
@@ -399,8 +437,9 @@ def substeps(
     pq = work[0]
     px = work[1]
     half = 0.5 * h
-    overspeed = evaluate(refresh, q, qd, x, xd, tau_cmd, chains, consts, geo, ldl, stale,
-                         qdd, xdd, tau_out)
+    overspeed = evaluate(
+        refresh, q, qd, x, xd, tau_cmd, chains, consts, geo, ldl, stale, qdd, xdd, tau_out
+    )
     for _ in range(n):
         for i in range(4):
             qd[i] += half * qdd[i]  # kick: v = qd + h/2 a
@@ -410,8 +449,9 @@ def substeps(
             x[i] += h * xd[i]
             px[i] = xd[i] + half * xdd[i]
         stale[0] += 1
-        if evaluate(refresh, q, pq, x, px, tau_cmd, chains, consts, geo, ldl, stale,
-                    qdd, xdd, tau_out):
+        if evaluate(
+            refresh, q, pq, x, px, tau_cmd, chains, consts, geo, ldl, stale, qdd, xdd, tau_out
+        ):
             overspeed = True
         for i in range(4):
             qd[i] += half * qdd[i]  # kick with the new acceleration
@@ -435,7 +475,12 @@ def _valid(v: float, limit: float) -> bool:
 
 @kernel
 def dac(
-    v0: float, v1: float, v2: float, v3: float, consts: FloatArray, tau_cmd: FloatArray,
+    v0: float,
+    v1: float,
+    v2: float,
+    v3: float,
+    consts: FloatArray,
+    tau_cmd: FloatArray,
 ) -> bool:
     """Quantise a command on the 16-bit DAC and apply the amplifier gain and peak clip.
 
@@ -454,8 +499,7 @@ def dac(
         False (and nothing written) when a voltage is not finite or out of range.
     """
     limit = consts[V_LIMIT]
-    if not (_valid(v0, limit) and _valid(v1, limit) and _valid(v2, limit)
-            and _valid(v3, limit)):
+    if not (_valid(v0, limit) and _valid(v1, limit) and _valid(v2, limit) and _valid(v3, limit)):
         return False
     tau_cmd[0] = _quantise(v0, consts)
     tau_cmd[1] = _quantise(v1, consts)

@@ -564,8 +564,9 @@ class RtLoop:
             report.append(why or f"thread pinned to CPU {self.cpu}")
         if self.cpu_latency is not None:
             self._latency_fd, why = request_cpu_latency(self.cpu_latency)
-            report.append(why or f"CPU wake-up latency held at {self.cpu_latency} us"
-                          " (/dev/cpu_dma_latency)")
+            report.append(
+                why or f"CPU wake-up latency held at {self.cpu_latency} us (/dev/cpu_dma_latency)"
+            )
         if self.lock_memory:
             why = lock_process_memory()
             report.append(why or "memory locked (mlockall MCL_CURRENT | MCL_FUTURE)")
@@ -604,8 +605,9 @@ class RtLoop:
 
     def _callback_failed(self, err: Exception) -> None:
         self.exception = err
-        self._log(f"rt_loop '{self.name}': callback raised {type(err).__name__}: {err}; "
-                  "loop stopped")
+        self._log(
+            f"rt_loop '{self.name}': callback raised {type(err).__name__}: {err}; loop stopped"
+        )
 
     def _loop_triggered(self, trigger: Callable[[float], bool]) -> None:
         clock = time.monotonic_ns
@@ -741,8 +743,10 @@ class CycleSplit:
         """
         sums, self._sums = self._sums, [0] * len(self.parts)
         cycles, self._cycles = self._cycles, 0
-        return {name: total / max(cycles, 1) * 1e-9 for name, total in zip(self.parts, sums,
-                                                                           strict=True)}
+        return {
+            name: total / max(cycles, 1) * 1e-9
+            for name, total in zip(self.parts, sums, strict=True)
+        }
 
     def text(self) -> str:
         """:meth:`take` as ``"take 2.1, step 12.3"`` (µs), for a diagnostics value."""

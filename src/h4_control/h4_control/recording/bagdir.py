@@ -39,8 +39,9 @@ class BagDirectory(NamedTuple):
     @property
     def size(self) -> int:
         """Bytes of the storage files and the metadata (as ``ros2 bag info`` counts)."""
-        return sum(f.stat().st_size for f in self.files) + (self.path / METADATA_FILE).stat(
-        ).st_size
+        return (
+            sum(f.stat().st_size for f in self.files) + (self.path / METADATA_FILE).stat().st_size
+        )
 
 
 def _recover_hint(path: Path) -> str:
@@ -58,12 +59,14 @@ def check_mcap_file(path: Path, bag: Path | None = None) -> None:
     bag = bag or path.parent
     size = path.stat().st_size
     if size == 0:
-        msg = (f'{path} is empty (0 bytes): the recorder stopped before it wrote anything; '
-               f'there is nothing to recover: remove {bag}')
+        msg = (
+            f'{path} is empty (0 bytes): the recorder stopped before it wrote anything; '
+            f'there is nothing to recover: remove {bag}'
+        )
         raise IncompleteBagError(msg)
     with path.open('rb') as f:
         head = f.read(8)
-        if head != MAGIC[:len(head)]:
+        if head != MAGIC[: len(head)]:
             msg = f'{path} is not an MCAP file (it starts with {head!r})'
             raise BagError(msg)
         tail_size = FOOTER_SIZE + len(MAGIC)
@@ -73,9 +76,11 @@ def check_mcap_file(path: Path, bag: Path | None = None) -> None:
             if tail[-8:] == MAGIC and tail[0] == Op.FOOTER:
                 return
         where = _where_it_stops(f, size)
-    msg = (f'{path} is incomplete: it ends at byte {size} {where}, without the MCAP summary '
-           f'and footer (the recording did not finish: recorder killed, disk full, or the file '
-           f'was cut short); {_recover_hint(bag)}')
+    msg = (
+        f'{path} is incomplete: it ends at byte {size} {where}, without the MCAP summary '
+        f'and footer (the recording did not finish: recorder killed, disk full, or the file '
+        f'was cut short); {_recover_hint(bag)}'
+    )
     raise IncompleteBagError(msg)
 
 
@@ -83,9 +88,15 @@ def _where_it_stops(f: object, size: int) -> str:
     """Describe where a file without a footer ends, by walking its top-level records."""
     read, seek = f.read, f.seek  # type: ignore[attr-defined]
     pos = 8
-    names = {Op.CHUNK: 'chunk', Op.MESSAGE: 'message', Op.SCHEMA: 'schema',
-             Op.CHANNEL: 'channel', Op.HEADER: 'header', Op.METADATA: 'metadata record',
-             Op.MESSAGE_INDEX: 'message index'}
+    names = {
+        Op.CHUNK: 'chunk',
+        Op.MESSAGE: 'message',
+        Op.SCHEMA: 'schema',
+        Op.CHANNEL: 'channel',
+        Op.HEADER: 'header',
+        Op.METADATA: 'metadata record',
+        Op.MESSAGE_INDEX: 'message index',
+    }
     records = 0
     while pos + 9 <= size:
         seek(pos)
@@ -93,8 +104,10 @@ def _where_it_stops(f: object, size: int) -> str:
         end = pos + 9 + length
         if end > size:
             name = names.get(op, f'record (opcode {op:#04x})')
-            return (f'in the middle of a {name} that starts at byte {pos} and needs '
-                    f'{end - pos} bytes ({size - pos} are there)')
+            return (
+                f'in the middle of a {name} that starts at byte {pos} and needs '
+                f'{end - pos} bytes ({size - pos} are there)'
+            )
         pos = end
         records += 1
     if pos < size:
@@ -122,8 +135,10 @@ def open_bag(path: Path | str) -> BagDirectory:
     if not meta.is_file():
         mcaps = sorted(p.name for p in path.glob('*.mcap'))
         if mcaps:
-            msg = (f'{meta} is missing, beside {", ".join(mcaps)}: the recording did not '
-                   f'finish (the recorder was killed or crashed); {_recover_hint(path)}')
+            msg = (
+                f'{meta} is missing, beside {", ".join(mcaps)}: the recording did not '
+                f'finish (the recorder was killed or crashed); {_recover_hint(path)}'
+            )
             raise IncompleteBagError(msg)
         msg = f'{str(path)!r} is not a rosbag2 bag (a directory with metadata.yaml)'
         raise BagError(msg)
@@ -154,7 +169,9 @@ def require_messages(bag: BagDirectory) -> None:
     if bag.info.message_count == 0:
         files = ', '.join(f.name for f in bag.files)
         topics = len(bag.info.topics)
-        msg = (f'bag {bag.path} is empty: {files} holds no messages ({topics} topic(s) '
-               'declared): the recording stopped before anything was published; record '
-               'again while the graph runs')
+        msg = (
+            f'bag {bag.path} is empty: {files} holds no messages ({topics} topic(s) '
+            'declared): the recording stopped before anything was published; record '
+            'again while the graph runs'
+        )
         raise EmptyBagError(msg)

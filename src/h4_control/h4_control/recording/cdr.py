@@ -28,9 +28,20 @@ __all__ = ["CDR_HEADER", "decode_fixed", "encode_fixed", "fixed_layout"]
 
 CDR_HEADER = 4  # bytes of the encapsulation header
 _BASE: dict[str, str] = {
-    'bool': '?', 'byte': 'u1', 'char': 'u1', 'octet': 'u1', 'uint8': 'u1', 'int8': 'i1',
-    'int16': '<i2', 'uint16': '<u2', 'int32': '<i4', 'uint32': '<u4', 'int64': '<i8',
-    'uint64': '<u8', 'float32': '<f4', 'float64': '<f8',
+    'bool': '?',
+    'byte': 'u1',
+    'char': 'u1',
+    'octet': 'u1',
+    'uint8': 'u1',
+    'int8': 'i1',
+    'int16': '<i2',
+    'uint16': '<u2',
+    'int32': '<i4',
+    'uint32': '<u4',
+    'int64': '<i8',
+    'uint64': '<u8',
+    'float32': '<f4',
+    'float64': '<f8',
 }
 
 
@@ -95,8 +106,9 @@ def fixed_layout(typestore: Typestore, msgtype: str) -> np.dtype[Any] | None:
         walk(msgtype, '')
     except _NotFixedError:
         return None
-    return np.dtype({'names': names, 'formats': formats, 'offsets': offsets,
-                     'itemsize': CDR_HEADER + pos})
+    return np.dtype(
+        {'names': names, 'formats': formats, 'offsets': offsets, 'itemsize': CDR_HEADER + pos}
+    )
 
 
 def decode_fixed(data: np.ndarray, layout: np.dtype[Any]) -> np.ndarray | None:
@@ -118,10 +130,14 @@ def decode_fixed(data: np.ndarray, layout: np.dtype[Any]) -> np.ndarray | None:
         return None
     if n and not (np.all(data[:, 0] == 0) and np.all(data[:, 1] == 1)):
         return None  # big endian, XCDR2 or parameter lists: not this layout
-    padded = np.dtype({'names': list(layout.names),
-                       'formats': [layout.fields[k][0] for k in layout.names],
-                       'offsets': [layout.fields[k][1] for k in layout.names],
-                       'itemsize': width})
+    padded = np.dtype(
+        {
+            'names': list(layout.names),
+            'formats': [layout.fields[k][0] for k in layout.names],
+            'offsets': [layout.fields[k][1] for k in layout.names],
+            'itemsize': width,
+        }
+    )
     return np.ascontiguousarray(data).view(padded).reshape(n).copy()
 
 
@@ -141,10 +157,14 @@ def encode_fixed(records: np.ndarray, layout: np.dtype[Any], pad_to: int = 4) ->
     n = records.shape[0]
     width = -(-layout.itemsize // pad_to) * pad_to
     out = np.zeros((n, width), dtype=np.uint8)
-    padded = np.dtype({'names': list(layout.names),
-                       'formats': [layout.fields[k][0] for k in layout.names],
-                       'offsets': [layout.fields[k][1] for k in layout.names],
-                       'itemsize': width})
+    padded = np.dtype(
+        {
+            'names': list(layout.names),
+            'formats': [layout.fields[k][0] for k in layout.names],
+            'offsets': [layout.fields[k][1] for k in layout.names],
+            'itemsize': width,
+        }
+    )
     view = out.view(padded).reshape(n)
     for name in layout.names:
         if name == '_cdr_header':

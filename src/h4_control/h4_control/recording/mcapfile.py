@@ -182,14 +182,23 @@ def _record(op: int, body: bytes) -> bytes:
 
 
 def _schema_record(schema: Schema) -> bytes:
-    body = (_U16.pack(schema.id) + _string(schema.name) + _string(schema.encoding)
-            + _blob32(schema.data))
+    body = (
+        _U16.pack(schema.id)
+        + _string(schema.name)
+        + _string(schema.encoding)
+        + _blob32(schema.data)
+    )
     return _record(Op.SCHEMA, body)
 
 
 def _channel_record(channel: Channel) -> bytes:
-    body = (_U16.pack(channel.id) + _U16.pack(channel.schema_id) + _string(channel.topic)
-            + _string(channel.message_encoding) + _string_map(channel.metadata))
+    body = (
+        _U16.pack(channel.id)
+        + _U16.pack(channel.schema_id)
+        + _string(channel.topic)
+        + _string(channel.message_encoding)
+        + _string_map(channel.metadata)
+    )
     return _record(Op.CHANNEL, body)
 
 
@@ -266,7 +275,10 @@ class McapWriter:
         return schema.id
 
     def add_channel(
-        self, schema_id: int, topic: str, message_encoding: str = 'cdr',
+        self,
+        schema_id: int,
+        topic: str,
+        message_encoding: str = 'cdr',
         metadata: Mapping[str, str] | None = None,
     ) -> int:
         """Declare a topic; return its channel id (1, 2, ...).
@@ -277,8 +289,9 @@ class McapWriter:
         if schema_id not in self._schemas:
             msg = f'channel {topic}: unknown schema id {schema_id}'
             raise RecordingError(msg)
-        channel = Channel(len(self._channels) + 1, schema_id, topic, message_encoding,
-                          dict(metadata or {}))
+        channel = Channel(
+            len(self._channels) + 1, schema_id, topic, message_encoding, dict(metadata or {})
+        )
         self._channels[channel.id] = channel
         self._counts[channel.id] = 0
         self._sequence[channel.id] = 0
@@ -291,8 +304,9 @@ class McapWriter:
         self._metadata_indexes.append((-1, len(self._pending_records) - 1, name))
 
     # --- messages ------------------------------------------------------------------------------
-    def write(self, channel_id: int, log_time: int, data: bytes,
-              publish_time: int | None = None) -> None:
+    def write(
+        self, channel_id: int, log_time: int, data: bytes, publish_time: int | None = None
+    ) -> None:
         """Add one message (CDR bytes) to the open chunk.
 
         Args:
@@ -301,15 +315,20 @@ class McapWriter:
             data: the serialized message.
             publish_time: send time (ns since the epoch); default ``log_time``.
         """
-        self.write_many(channel_id, [data], [log_time],
-                        None if publish_time is None else [publish_time])
+        self.write_many(
+            channel_id, [data], [log_time], None if publish_time is None else [publish_time]
+        )
 
     # The MCAP ``sequence`` of a message is the writer's count for its channel (1, 2, ...)
     # unless given: the recorder gives the publisher's own (DDS publication sequence number).
 
     def write_many(
-        self, channel_id: int, datas: list[bytes], log_times: list[int],
-        publish_times: list[int] | None = None, sequences: list[int] | None = None,
+        self,
+        channel_id: int,
+        datas: list[bytes],
+        log_times: list[int],
+        publish_times: list[int] | None = None,
+        sequences: list[int] | None = None,
     ) -> None:
         """Add messages of one channel, in the order received, to the open chunk.
 
@@ -402,8 +421,12 @@ class McapWriter:
         crc = 0
         for part in parts:
             crc = zlib.crc32(part, crc)
-        chunk_head = (_OP_LEN.pack(Op.CHUNK, _CHUNK_HEADER.size + 4 + 8 + size)
-                      + _CHUNK_HEADER.pack(start, end, size, crc) + _string('') + _U64.pack(size))
+        chunk_head = (
+            _OP_LEN.pack(Op.CHUNK, _CHUNK_HEADER.size + 4 + 8 + size)
+            + _CHUNK_HEADER.pack(start, end, size, crc)
+            + _string('')
+            + _U64.pack(size)
+        )
         chunk_length = len(chunk_head) + size
         pending = self._take_pending()
         chunk_start = self._pos + sum(len(r) for r in pending)
@@ -411,14 +434,25 @@ class McapWriter:
         index_offsets: dict[int, int] = {}
         position = chunk_start + chunk_length
         for cid, pairs_raw in index.items():
-            record = _record(Op.MESSAGE_INDEX,
-                             _U16.pack(cid) + _U32.pack(len(pairs_raw)) + pairs_raw)
+            record = _record(
+                Op.MESSAGE_INDEX, _U16.pack(cid) + _U32.pack(len(pairs_raw)) + pairs_raw
+            )
             index_offsets[cid] = position
             position += len(record)
             index_records.append(record)
-        self._chunk_indexes.append(ChunkIndex(
-            start, end, chunk_start, chunk_length, index_offsets,
-            position - chunk_start - chunk_length, '', size, size))
+        self._chunk_indexes.append(
+            ChunkIndex(
+                start,
+                end,
+                chunk_start,
+                chunk_length,
+                index_offsets,
+                position - chunk_start - chunk_length,
+                '',
+                size,
+                size,
+            )
+        )
         self._messages += count
         self._start = min(self._start, start)
         self._end = max(self._end, end)
@@ -426,8 +460,13 @@ class McapWriter:
 
     def stats(self) -> WriterStats:
         """Messages, chunks and bytes written so far (the open chunk not included)."""
-        return WriterStats(self._messages, len(self._chunk_indexes), self._pos,
-                           self._start if self._messages else 0, self._end)
+        return WriterStats(
+            self._messages,
+            len(self._chunk_indexes),
+            self._pos,
+            self._start if self._messages else 0,
+            self._end,
+        )
 
     def channel_counts(self) -> dict[int, int]:
         """Messages written so far per channel id (the open chunk not included)."""
@@ -454,9 +493,13 @@ class McapWriter:
             (Op.SCHEMA, [_schema_record(s) for s in self._schemas.values()]),
             (Op.CHANNEL, [_channel_record(c) for c in self._channels.values()]),
             (Op.CHUNK_INDEX, [_chunk_index_record(c) for c in self._chunk_indexes]),
-            (Op.METADATA_INDEX, [
-                _record(Op.METADATA_INDEX, _U64.pack(off) + _U64.pack(length) + _string(name))
-                for off, length, name in self._metadata_indexes]),
+            (
+                Op.METADATA_INDEX,
+                [
+                    _record(Op.METADATA_INDEX, _U64.pack(off) + _U64.pack(length) + _string(name))
+                    for off, length, name in self._metadata_indexes
+                ],
+            ),
             (Op.STATISTICS, [self._statistics_record()]),
         ]
         summary: list[bytes] = []
@@ -466,15 +509,17 @@ class McapWriter:
             if not records:
                 continue
             length = sum(len(r) for r in records)
-            offsets.append(_record(Op.SUMMARY_OFFSET, bytes([op]) + _U64.pack(position)
-                                   + _U64.pack(length)))
+            offsets.append(
+                _record(Op.SUMMARY_OFFSET, bytes([op]) + _U64.pack(position) + _U64.pack(length))
+            )
             summary.extend(records)
             position += length
         summary_offset_start = position
         summary.extend(offsets)
         head = b''.join(summary)
-        footer_head = _OP_LEN.pack(Op.FOOTER, 20) + _U64.pack(summary_start) + _U64.pack(
-            summary_offset_start)
+        footer_head = (
+            _OP_LEN.pack(Op.FOOTER, 20) + _U64.pack(summary_start) + _U64.pack(summary_offset_start)
+        )
         crc = zlib.crc32(footer_head, zlib.crc32(head))
         self._emit([head, footer_head, _U32.pack(crc), MAGIC])
         os.fsync(self._fd)
@@ -492,9 +537,15 @@ class McapWriter:
     def _statistics_record(self) -> bytes:
         counts = b''.join(_CHUNK_INDEX_ENTRY.pack(cid, n) for cid, n in self._counts.items())
         head = _STATISTICS_HEAD.pack(
-            self._messages, len(self._schemas), len(self._channels), 0,
-            len(self._metadata_indexes), len(self._chunk_indexes),
-            self._start if self._messages else 0, self._end)
+            self._messages,
+            len(self._schemas),
+            len(self._channels),
+            0,
+            len(self._metadata_indexes),
+            len(self._chunk_indexes),
+            self._start if self._messages else 0,
+            self._end,
+        )
         return _record(Op.STATISTICS, head + _U32.pack(len(counts)) + counts)
 
     def _take_pending(self) -> list[bytes]:
@@ -518,12 +569,20 @@ class McapWriter:
         if written < total:  # a short write (or too many parts): write the rest in one piece
             rest = memoryview(b''.join(parts))[written:]
             while rest:
-                rest = rest[os.write(self._fd, rest):]
+                rest = rest[os.write(self._fd, rest) :]
         self._pos += total
 
 
-_HEADER_DTYPE = np.dtype([('op', 'u1'), ('length', '<u8'), ('channel', '<u2'),
-                          ('sequence', '<u4'), ('log_time', '<u8'), ('publish_time', '<u8')])
+_HEADER_DTYPE = np.dtype(
+    [
+        ('op', 'u1'),
+        ('length', '<u8'),
+        ('channel', '<u2'),
+        ('sequence', '<u4'),
+        ('log_time', '<u8'),
+        ('publish_time', '<u8'),
+    ]
+)
 assert _HEADER_DTYPE.itemsize == _MESSAGE_RECORD_OVERHEAD
 
 
@@ -531,7 +590,11 @@ _SMALL_BATCH = 16  # messages of one channel in a chunk below which records are 
 
 
 def _few_message_records(
-    cid: int, datas: list[bytes], logs: array[int], pubs: array[int], seqs: array[int],
+    cid: int,
+    datas: list[bytes],
+    logs: array[int],
+    pubs: array[int],
+    seqs: array[int],
     base: int,
 ) -> tuple[bytes, bytes]:
     """Message records of one channel packed one by one, and their index entries (bytes)."""
@@ -549,7 +612,12 @@ def _few_message_records(
 
 
 def _message_records(
-    cid: int, datas: list[bytes], log: np.ndarray, pub: np.ndarray, seq: np.ndarray, base: int,
+    cid: int,
+    datas: list[bytes],
+    log: np.ndarray,
+    pub: np.ndarray,
+    seq: np.ndarray,
+    base: int,
 ) -> tuple[bytes | memoryview, np.ndarray]:
     """Message records of one channel, in the order given, and their offsets (from ``base``).
 
@@ -572,7 +640,8 @@ def _message_records(
         out[:, :_MESSAGE_RECORD_OVERHEAD] = header.view(np.uint8).reshape(n, -1)
         if size:
             out[:, _MESSAGE_RECORD_OVERHEAD:] = np.frombuffer(
-                b''.join(datas), dtype=np.uint8).reshape(n, size)
+                b''.join(datas), dtype=np.uint8
+            ).reshape(n, size)
         offsets = base + np.arange(n, dtype=np.int64) * width
         return memoryview(out).cast('B'), offsets
     pack = _MESSAGE_HEADER.pack
@@ -585,13 +654,20 @@ def _message_records(
 
 
 def _chunk_index_record(c: ChunkIndex) -> bytes:
-    offsets = b''.join(_CHUNK_INDEX_ENTRY.pack(cid, off)
-                       for cid, off in sorted(c.message_index_offsets.items()))
-    body = (struct.pack('<QQQQ', c.message_start_time, c.message_end_time,
-                        c.chunk_start_offset, c.chunk_length)
-            + _U32.pack(len(offsets)) + offsets + _U64.pack(c.message_index_length)
-            + _string(c.compression) + _U64.pack(c.compressed_size)
-            + _U64.pack(c.uncompressed_size))
+    offsets = b''.join(
+        _CHUNK_INDEX_ENTRY.pack(cid, off) for cid, off in sorted(c.message_index_offsets.items())
+    )
+    body = (
+        struct.pack(
+            '<QQQQ', c.message_start_time, c.message_end_time, c.chunk_start_offset, c.chunk_length
+        )
+        + _U32.pack(len(offsets))
+        + offsets
+        + _U64.pack(c.message_index_length)
+        + _string(c.compression)
+        + _U64.pack(c.compressed_size)
+        + _U64.pack(c.uncompressed_size)
+    )
     return _record(Op.CHUNK_INDEX, body)
 
 
@@ -608,7 +684,7 @@ class _Cursor:
         if self.pos + n > self.end:
             msg = f'{self.where}: record truncated'
             raise McapFormatError(msg)
-        raw = bytes(self.buf[self.pos:self.pos + n])
+        raw = bytes(self.buf[self.pos : self.pos + n])
         self.pos += n
         return raw
 
@@ -661,10 +737,12 @@ def _parse_chunk_index(c: _Cursor) -> ChunkIndex:
     if c.pos > c.end:
         msg = f'{c.where}: record truncated'
         raise McapFormatError(msg)
-    offsets = dict(_CHUNK_INDEX_ENTRY.iter_unpack(
-        buf[pos + _CHUNK_INDEX_HEAD.size:c.pos])) if nbytes else {}
-    return ChunkIndex(start, end, offset, length, offsets, c.u64(), c.string(), c.u64(),
-                      c.u64())
+    offsets = (
+        dict(_CHUNK_INDEX_ENTRY.iter_unpack(buf[pos + _CHUNK_INDEX_HEAD.size : c.pos]))
+        if nbytes
+        else {}
+    )
+    return ChunkIndex(start, end, offset, length, offsets, c.u64(), c.string(), c.u64(), c.u64())
 
 
 def _parse_statistics(c: _Cursor) -> Statistics:
@@ -691,8 +769,9 @@ def _decompressor(compression: str, where: str) -> Callable[[bytes, int], bytes]
     raise McapFormatError(msg)
 
 
-def _chunk_body(record: bytes | memoryview, start: int, end: int, where: str,
-                check_crc: bool = True) -> bytes:
+def _chunk_body(
+    record: bytes | memoryview, start: int, end: int, where: str, check_crc: bool = True
+) -> bytes:
     """Decompress and check the records of a chunk record body ``record[start:end]``."""
     c = _Cursor(record, start, end, where)
     _msg_start, _msg_end, size, crc = _CHUNK_HEADER.unpack(c.take(_CHUNK_HEADER.size))
@@ -751,8 +830,8 @@ class McapFile:
         if size == 0:
             msg = f'{self.path} is empty (0 bytes)'
             raise IncompleteMcapError(msg)
-        if head != MAGIC[:len(head)] or len(head) < 8:
-            if head == MAGIC[:len(head)]:
+        if head != MAGIC[: len(head)] or len(head) < 8:
+            if head == MAGIC[: len(head)]:
                 msg = f'{self.path} ends after {size} bytes, inside the MCAP magic'
                 raise IncompleteMcapError(msg)
             msg = f'{self.path} is not an MCAP file (its first bytes are {head[:8]!r})'
@@ -802,8 +881,9 @@ class McapFile:
                 msg = f'{self.path}: summary record truncated at byte {summary_start + pos}'
                 raise McapFormatError(msg)
             op, length = _OP_LEN.unpack_from(summary, pos)
-            c = _Cursor(summary, pos + 9, pos + 9 + length,
-                        f'{self.path} byte {summary_start + pos}')
+            c = _Cursor(
+                summary, pos + 9, pos + 9 + length, f'{self.path} byte {summary_start + pos}'
+            )
             if op == Op.SCHEMA:
                 s = _parse_schema(c)
                 self.schemas[s.id] = s
@@ -838,9 +918,17 @@ class McapFile:
             start, end = min(start, log_time), max(end, log_time)
         total = sum(counts.values())
         if self.statistics is None or not self.chunk_indexes:
-            self.statistics = Statistics(total, len(self.schemas), len(self.channels), 0,
-                                         len(found.metadata), found.chunks,
-                                         start if total else 0, end, counts)
+            self.statistics = Statistics(
+                total,
+                len(self.schemas),
+                len(self.channels),
+                0,
+                len(found.metadata),
+                found.chunks,
+                start if total else 0,
+                end,
+                counts,
+            )
         self._unindexed = [] if self.chunk_indexes else found.messages
 
     # --- content -------------------------------------------------------------------------------
@@ -876,7 +964,9 @@ class McapFile:
         return _chunk_body(raw, 9, len(raw), where)
 
     def messages(
-        self, channel_ids: Iterable[int] | None = None, start: int | None = None,
+        self,
+        channel_ids: Iterable[int] | None = None,
+        start: int | None = None,
     ) -> Iterator[tuple[int, int, int, bytes]]:
         """Yield ``(channel id, log time, publish time, data)`` in log-time order.
 
@@ -888,7 +978,9 @@ class McapFile:
             yield from batch
 
     def message_batches(
-        self, channel_ids: Iterable[int] | None = None, start: int | None = None,
+        self,
+        channel_ids: Iterable[int] | None = None,
+        start: int | None = None,
     ) -> Iterator[list[tuple[int, int, int, bytes]]]:
         """Yield the messages of :meth:`messages` in lists, about a chunk at a time.
 
@@ -904,9 +996,12 @@ class McapFile:
             if items:
                 yield items
             return
-        chunks = [ci for ci in self.chunk_indexes if ci.message_end_time >= low
-                  and (not ci.message_index_offsets
-                       or any(c in ci.message_index_offsets for c in wanted))]
+        chunks = [
+            ci
+            for ci in self.chunk_indexes
+            if ci.message_end_time >= low
+            and (not ci.message_index_offsets or any(c in ci.message_index_offsets for c in wanted))
+        ]
         pending: list[tuple[int, int, int, bytes]] = []
         for k, ci in enumerate(chunks):
             pending.extend(self._chunk_messages(ci, wanted, low))
@@ -920,7 +1015,10 @@ class McapFile:
                 del pending[:cut]
 
     def _chunk_messages(
-        self, ci: ChunkIndex, wanted: set[int], low: int,
+        self,
+        ci: ChunkIndex,
+        wanted: set[int],
+        low: int,
     ) -> list[tuple[int, int, int, bytes]]:
         """The wanted messages of one chunk, sorted by log time."""
         body = self._chunk(ci)
@@ -954,9 +1052,17 @@ class McapFile:
         if stop.size and int(stop.max()) > u8.size:
             msg = f'{self.path}: a message runs past the end of its chunk'
             raise McapFormatError(msg)
-        return [(c, lt, pt, body[a:b]) for c, lt, pt, a, b in zip(
-            cid_a.tolist(), log_a.tolist(), publish.tolist(), start.tolist(), stop.tolist(),
-            strict=True)]
+        return [
+            (c, lt, pt, body[a:b])
+            for c, lt, pt, a, b in zip(
+                cid_a.tolist(),
+                log_a.tolist(),
+                publish.tolist(),
+                start.tolist(),
+                stop.tolist(),
+                strict=True,
+            )
+        ]
 
     def channel_records(self, channel_ids: Iterable[int]) -> dict[int, ChannelRecords]:
         """Every message of the given channels, cut out of the chunks in bulk.
@@ -981,8 +1087,7 @@ class McapFile:
         extra: list[bytes] = []  # decompressed chunks, addressed after the file's bytes
         extra_base = len(data)
         for ci in self.chunk_indexes:
-            if ci.message_index_offsets and not any(c in ci.message_index_offsets
-                                                    for c in wanted):
+            if ci.message_index_offsets and not any(c in ci.message_index_offsets for c in wanted):
                 continue
             where = f'{self.path} chunk at byte {ci.chunk_start_offset}'
             end = ci.chunk_start_offset + ci.chunk_length
@@ -992,7 +1097,7 @@ class McapFile:
             if ci.compression == '':
                 base = ci.chunk_start_offset + 9 + _CHUNK_HEADER.size + 4 + 8
                 (crc,) = _U32.unpack_from(data, ci.chunk_start_offset + 9 + 24)
-                body: bytes | memoryview = memoryview(data)[base:base + ci.uncompressed_size]
+                body: bytes | memoryview = memoryview(data)[base : base + ci.uncompressed_size]
                 if crc and zlib.crc32(body) != crc:
                     msg = f'{where}: chunk CRC mismatch (the chunk is corrupt)'
                     raise McapFormatError(msg)
@@ -1022,10 +1127,12 @@ class McapFile:
         for cid in wanted:
             if scanned[cid]:
                 found = _records_from_offsets(buffer, times[cid], offsets[cid])
-                rows = found.data if isinstance(found.data, list) else [
-                    bytes(r) for r in found.data]
-                log = np.concatenate([found.log_time, np.array(
-                    [t for t, _ in scanned[cid]], dtype=np.uint64)])
+                rows = (
+                    found.data if isinstance(found.data, list) else [bytes(r) for r in found.data]
+                )
+                log = np.concatenate(
+                    [found.log_time, np.array([t for t, _ in scanned[cid]], dtype=np.uint64)]
+                )
                 out[cid] = ChannelRecords(log, rows + [d for _, d in scanned[cid]])
             else:
                 out[cid] = _records_from_offsets(buffer, times[cid], offsets[cid])
@@ -1047,20 +1154,26 @@ def _parse_message_indexes(
         if op == Op.MESSAGE_INDEX:
             (cid,) = _U16.unpack_from(raw, pos + 9)
             (nbytes,) = _U32.unpack_from(raw, pos + 11)
-            pairs = np.frombuffer(raw, dtype='<u8', count=nbytes // 8,
-                                  offset=pos + 15).reshape(-1, 2)
+            pairs = np.frombuffer(raw, dtype='<u8', count=nbytes // 8, offset=pos + 15).reshape(
+                -1, 2
+            )
             out[cid] = (pairs[:, 0].astype(np.uint64), pairs[:, 1].astype(np.int64))
         pos += 9 + length
     return out
 
 
 def _records_from_offsets(
-    buffer: np.ndarray, times: list[np.ndarray], offsets: list[np.ndarray],
+    buffer: np.ndarray,
+    times: list[np.ndarray],
+    offsets: list[np.ndarray],
 ) -> ChannelRecords:
     """The messages whose records start at ``offsets`` of ``buffer``, gathered at once."""
     if not times:
-        return ChannelRecords(np.zeros(0, dtype=np.uint64), np.zeros((0, 0), dtype=np.uint8),
-                              np.zeros(0, dtype=np.uint32))
+        return ChannelRecords(
+            np.zeros(0, dtype=np.uint64),
+            np.zeros((0, 0), dtype=np.uint8),
+            np.zeros(0, dtype=np.uint32),
+        )
     log = np.concatenate(times)
     at = np.concatenate(offsets).astype(np.int64)
     data = _cut(buffer, at, buffer)  # checks the offsets
@@ -1074,12 +1187,15 @@ def _message_time(message: tuple[int, int, int, bytes]) -> int:
 
 
 def _incomplete_text(path: Path, size: int) -> str:
-    return (f'{path} ends at byte {size} without the MCAP footer: the recording did not '
-            'finish (recorder killed, disk full) or the file was cut short')
+    return (
+        f'{path} ends at byte {size} without the MCAP footer: the recording did not '
+        'finish (recorder killed, disk full) or the file was cut short'
+    )
 
 
-def _cut(u8: np.ndarray, offsets: np.ndarray,
-         body: bytes | memoryview | np.ndarray) -> np.ndarray | list[bytes]:
+def _cut(
+    u8: np.ndarray, offsets: np.ndarray, body: bytes | memoryview | np.ndarray
+) -> np.ndarray | list[bytes]:
     """The data of the message records at ``offsets`` of a chunk body: (N, L) or a list."""
     if offsets.size == 0:
         return np.zeros((0, 0), dtype=np.uint8)
@@ -1103,12 +1219,14 @@ def _cut(u8: np.ndarray, offsets: np.ndarray,
         first = int(offsets[0])
         if np.array_equal(offsets, first + width * np.arange(offsets.size)):
             # Back to back (as McapWriter writes them): one block, no gather.
-            block = u8[first:first + width * offsets.size].reshape(offsets.size, width)
+            block = u8[first : first + width * offsets.size].reshape(offsets.size, width)
             return block[:, _MESSAGE_RECORD_OVERHEAD:]
         return windows(u8, size)[offsets + _MESSAGE_RECORD_OVERHEAD]
     raw = body if isinstance(body, bytes | memoryview) else memoryview(body)
-    return [bytes(raw[o + _MESSAGE_RECORD_OVERHEAD:o + _MESSAGE_RECORD_OVERHEAD + s])
-            for o, s in zip(offsets.tolist(), sizes.tolist(), strict=True)]
+    return [
+        bytes(raw[o + _MESSAGE_RECORD_OVERHEAD : o + _MESSAGE_RECORD_OVERHEAD + s])
+        for o, s in zip(offsets.tolist(), sizes.tolist(), strict=True)
+    ]
 
 
 def _iter_messages(body: bytes) -> Iterator[tuple[int, int, int, bytes]]:
@@ -1123,7 +1241,7 @@ def _iter_messages(body: bytes) -> Iterator[tuple[int, int, int, bytes]]:
             raise McapFormatError(msg)
         if op == Op.MESSAGE:
             cid, _seq, log_time, publish_time = header(body, pos + 9)
-            yield cid, log_time, publish_time, body[pos + 31:pos + 9 + length]
+            yield cid, log_time, publish_time, body[pos + 31 : pos + 9 + length]
         pos += 9 + length
 
 
@@ -1140,8 +1258,18 @@ def _read_record(f: BinaryIO, pos: int, size: int, path: Path) -> tuple[int, byt
 
 # --- salvage -------------------------------------------------------------------------------
 # Records that end the data section or belong to the summary: the scan stops at them.
-_SUMMARY_OPS = frozenset({Op.DATA_END, Op.FOOTER, Op.CHUNK_INDEX, Op.ATTACHMENT_INDEX,
-                          Op.STATISTICS, Op.METADATA_INDEX, Op.SUMMARY_OFFSET})
+_SUMMARY_OPS = frozenset(
+    {
+        Op.DATA_END,
+        Op.FOOTER,
+        Op.CHUNK_INDEX,
+        Op.ATTACHMENT_INDEX,
+        Op.STATISTICS,
+        Op.METADATA_INDEX,
+        Op.SUMMARY_OFFSET,
+    }
+)
+
 
 class Salvage(NamedTuple):
     """What :func:`salvage` found in a file, complete or not."""
@@ -1187,9 +1315,15 @@ def salvage(path: Path | str, end: int | None = None) -> Salvage:
         data = f.read() if end is None else f.read(end)
     size = path.stat().st_size
     if len(data) < 8 or data[:8] != MAGIC:
-        what = 'is empty (0 bytes)' if size == 0 else (
-            f'is not an MCAP file (first bytes {data[:8]!r})' if data[:len(MAGIC)]
-            != MAGIC[:len(data[:8])] else f'ends after {size} bytes, inside the MCAP magic')
+        what = (
+            'is empty (0 bytes)'
+            if size == 0
+            else (
+                f'is not an MCAP file (first bytes {data[:8]!r})'
+                if data[: len(MAGIC)] != MAGIC[: len(data[:8])]
+                else f'ends after {size} bytes, inside the MCAP magic'
+            )
+        )
         msg = f'{path} {what}: there is nothing to recover'
         raise McapFormatError(msg)
     schemas: dict[int, Schema] = {}
@@ -1203,8 +1337,12 @@ def salvage(path: Path | str, end: int | None = None) -> Salvage:
     pos = 8
     valid_end = 8
     error: str | None = None
-    complete = (size >= 8 + FOOTER_SIZE + len(MAGIC) and end is None
-                and data[-8:] == MAGIC and data[-8 - FOOTER_SIZE] == Op.FOOTER)
+    complete = (
+        size >= 8 + FOOTER_SIZE + len(MAGIC)
+        and end is None
+        and data[-8:] == MAGIC
+        and data[-8 - FOOTER_SIZE] == Op.FOOTER
+    )
     limit = len(data)
 
     def inner(body: bytes | memoryview, base: int, cut: bool) -> tuple[int, int]:
@@ -1220,7 +1358,7 @@ def salvage(path: Path | str, end: int | None = None) -> Salvage:
             c = _Cursor(body, p + 9, p + 9 + length, f'{path} byte {base + p}')
             if op == Op.MESSAGE:
                 cid, seq, log_time, publish_time = struct.unpack_from('<HIQQ', body, p + 9)
-                messages.append((cid, log_time, publish_time, bytes(body[p + 31:p + 9 + length])))
+                messages.append((cid, log_time, publish_time, bytes(body[p + 31 : p + 9 + length])))
                 sequences.append(seq)
                 kept += 1
             elif op == Op.SCHEMA:
@@ -1252,12 +1390,16 @@ def salvage(path: Path | str, end: int | None = None) -> Salvage:
                 kept, used_end = _salvage_cut_chunk(view, pos, limit, inner)
                 partial += kept
                 valid_end = max(valid_end, used_end)
-                error = (f'the file ends at byte {size} inside the chunk at byte {pos} '
-                         f'({length + 9} bytes, {limit - pos} there); {kept} complete '
-                         'message(s) kept from it')
+                error = (
+                    f'the file ends at byte {size} inside the chunk at byte {pos} '
+                    f'({length + 9} bytes, {limit - pos} there); {kept} complete '
+                    'message(s) kept from it'
+                )
             else:
-                error = (f'the file ends at byte {size} inside a record at byte {pos} '
-                         f'(opcode {op:#04x}, {length + 9} bytes, {limit - pos} there)')
+                error = (
+                    f'the file ends at byte {size} inside a record at byte {pos} '
+                    f'(opcode {op:#04x}, {length + 9} bytes, {limit - pos} there)'
+                )
             break
         try:
             c = _Cursor(view, pos + 9, body_end, where)
@@ -1275,7 +1417,7 @@ def salvage(path: Path | str, end: int | None = None) -> Salvage:
                 metadata.append((name, c.string_map()))
             elif op == Op.MESSAGE:
                 cid, seq, log_time, publish_time = struct.unpack_from('<HIQQ', view, pos + 9)
-                messages.append((cid, log_time, publish_time, bytes(view[pos + 31:body_end])))
+                messages.append((cid, log_time, publish_time, bytes(view[pos + 31 : body_end])))
                 sequences.append(seq)
             elif op == Op.CHUNK:
                 body = _chunk_body(view, pos + 9, body_end, where)
@@ -1287,13 +1429,26 @@ def salvage(path: Path | str, end: int | None = None) -> Salvage:
             break
         pos = body_end
         valid_end = pos
-    return Salvage(library, sorted(schemas.values()), sorted(channels.values()), metadata,
-                   messages, sequences, chunks, partial, valid_end, size,
-                   complete and error is None, error)
+    return Salvage(
+        library,
+        sorted(schemas.values()),
+        sorted(channels.values()),
+        metadata,
+        messages,
+        sequences,
+        chunks,
+        partial,
+        valid_end,
+        size,
+        complete and error is None,
+        error,
+    )
 
 
 def _salvage_cut_chunk(
-    view: memoryview, pos: int, limit: int,
+    view: memoryview,
+    pos: int,
+    limit: int,
     inner: Callable[[memoryview, int, bool], tuple[int, int]],
 ) -> tuple[int, int]:
     """Keep the complete records of an uncompressed chunk that the end of the file cuts.
@@ -1305,7 +1460,7 @@ def _salvage_cut_chunk(
     if head + 4 > limit:
         return 0, pos
     (clen,) = _U32.unpack_from(view, head)
-    compression = bytes(view[head + 4:head + 4 + clen])
+    compression = bytes(view[head + 4 : head + 4 + clen])
     records = head + 4 + clen + 8
     if compression != b'' or records > limit:
         return 0, pos

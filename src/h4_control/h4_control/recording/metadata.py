@@ -95,8 +95,9 @@ def qos_yaml(profiles: Sequence[Qos]) -> str:
     """The ``offered_qos_profiles`` text of an MCAP channel (rosbag2's YAML list)."""
     if not profiles:
         return ''
-    return yaml.safe_dump(dump_qos_v9(list(profiles)), sort_keys=False,
-                          default_flow_style=False).strip()
+    return yaml.safe_dump(
+        dump_qos_v9(list(profiles)), sort_keys=False, default_flow_style=False
+    ).strip()
 
 
 def _as_dict(info: BagInfo) -> dict[str, Any]:
@@ -138,14 +139,21 @@ def _as_dict(info: BagInfo) -> dict[str, Any]:
 
 def dump_metadata(info: BagInfo) -> str:
     """Render ``metadata.yaml`` (the ``rosbag2_bagfile_information`` document)."""
-    return yaml.safe_dump({'rosbag2_bagfile_information': _as_dict(info)}, sort_keys=False,
-                          default_flow_style=False, allow_unicode=True)
+    return yaml.safe_dump(
+        {'rosbag2_bagfile_information': _as_dict(info)},
+        sort_keys=False,
+        default_flow_style=False,
+        allow_unicode=True,
+    )
 
 
 def serialized_metadata(info: BagInfo) -> Mapping[str, str]:
     """The ``rosbag2`` metadata record of an MCAP file (``serialized_metadata``)."""
-    return {'serialized_metadata': yaml.safe_dump(_as_dict(info), sort_keys=False,
-                                                  default_flow_style=False).strip()}
+    return {
+        'serialized_metadata': yaml.safe_dump(
+            _as_dict(info), sort_keys=False, default_flow_style=False
+        ).strip()
+    }
 
 
 def write_metadata(directory: Path | str, info: BagInfo) -> Path:
@@ -186,7 +194,8 @@ def load_metadata(directory: Path | str) -> BagInfo:
         raise BagError(msg) from None
     where = str(path)
     if not isinstance(doc, dict) or not isinstance(
-            info := doc.get('rosbag2_bagfile_information'), dict):
+        info := doc.get('rosbag2_bagfile_information'), dict
+    ):
         msg = f'{where} has no rosbag2_bagfile_information: not a rosbag2 metadata file'
         raise BagError(msg)
     try:
@@ -195,16 +204,21 @@ def load_metadata(directory: Path | str) -> BagInfo:
                 name=str(t['topic_metadata']['name']),
                 type=str(t['topic_metadata']['type']),
                 serialization_format=str(t['topic_metadata'].get('serialization_format', 'cdr')),
-                offered_qos_profiles=tuple(parse_qos(
-                    t['topic_metadata'].get('offered_qos_profiles') or [])),
+                offered_qos_profiles=tuple(
+                    parse_qos(t['topic_metadata'].get('offered_qos_profiles') or [])
+                ),
                 type_description_hash=str(t['topic_metadata'].get('type_description_hash', '')),
                 message_count=int(t.get('message_count', 0)),
             )
             for t in info.get('topics_with_message_count') or []
         )
         files = tuple(
-            FileInfo(str(f['path']), _ns(f['starting_time'], 'nanoseconds_since_epoch', where),
-                     _ns(f['duration'], 'nanoseconds', where), int(f.get('message_count', 0)))
+            FileInfo(
+                str(f['path']),
+                _ns(f['starting_time'], 'nanoseconds_since_epoch', where),
+                _ns(f['duration'], 'nanoseconds', where),
+                int(f.get('message_count', 0)),
+            )
             for f in info.get('files') or []
         )
         custom = info.get('custom_data') or {}

@@ -78,8 +78,9 @@ def _storage_files(path: Path) -> tuple[list[Path], BagInfo | None, str | None]:
     except BagError as err:
         info, problem = None, str(err)
     if info is not None and info.storage_identifier != 'mcap':
-        msg = (f'{path} uses {info.storage_identifier} storage: h4 bag recover rebuilds MCAP '
-               'bags only')
+        msg = (
+            f'{path} uses {info.storage_identifier} storage: h4 bag recover rebuilds MCAP bags only'
+        )
         raise BagError(msg)
     if info is not None and info.relative_file_paths:
         files = [path / name for name in info.relative_file_paths]
@@ -111,8 +112,9 @@ def _rewrite(file: Path, backup: bool) -> tuple[FileRecovery, dict[str, str], li
         BagError: nothing in the file can be read (not MCAP, empty).
     """
     found = salvage(file)
-    problem = found.error or ('rewritten on request' if found.complete else
-                              'it has no summary and footer')
+    problem = found.error or (
+        'rewritten on request' if found.complete else 'it has no summary and footer'
+    )
     tmp = file.with_name(file.name + '.recovering')
     tmp.unlink(missing_ok=True)
     writer = McapWriter(tmp, library=f'{writer_name()} (h4 bag recover)', flush_period=0.0)
@@ -123,13 +125,15 @@ def _rewrite(file: Path, backup: bool) -> tuple[FileRecovery, dict[str, str], li
         schema = next((s for s in found.schemas if s.id == ch.schema_id), None)
         if schema is None:
             continue  # a channel without its schema: its messages cannot be typed
-        channel_ids[ch.id] = writer.add_channel(schema_ids[schema.id], ch.topic,
-                                                ch.message_encoding, ch.metadata)
+        channel_ids[ch.id] = writer.add_channel(
+            schema_ids[schema.id], ch.topic, ch.message_encoding, ch.metadata
+        )
         types[ch.id] = schema.name
     kept = 0
     start, end = 2**64, 0
-    for (cid, log_time, publish_time, data), seq in zip(found.messages, found.sequences,
-                                                         strict=True):
+    for (cid, log_time, publish_time, data), seq in zip(
+        found.messages, found.sequences, strict=True
+    ):
         new = channel_ids.get(cid)
         if new is None:
             continue
@@ -152,10 +156,20 @@ def _rewrite(file: Path, backup: bool) -> tuple[FileRecovery, dict[str, str], li
             qos = tuple(parse_qos(ch.metadata.get('offered_qos_profiles', '')))
         except ReaderError:
             qos = ()
-        topics.append(TopicInfo(ch.topic, types[ch.id], ch.message_encoding, qos,
-                                ch.metadata.get('topic_type_hash', ''), counts_by_old[ch.id]))
-    recovered = (f'{datetime.now(UTC).isoformat(timespec="seconds")} by h4 bag recover: '
-                 f'{problem}; kept {kept} messages, discarded {found.discarded} bytes')
+        topics.append(
+            TopicInfo(
+                ch.topic,
+                types[ch.id],
+                ch.message_encoding,
+                qos,
+                ch.metadata.get('topic_type_hash', ''),
+                counts_by_old[ch.id],
+            )
+        )
+    recovered = (
+        f'{datetime.now(UTC).isoformat(timespec="seconds")} by h4 bag recover: '
+        f'{problem}; kept {kept} messages, discarded {found.discarded} bytes'
+    )
     custom['recovered'] = recovered
     info = _bag_info([(file.name, kept, start if kept else 0, end)], topics, custom, None)
     writer.close(metadata={'rosbag2': serialized_metadata(info)})
@@ -164,10 +178,18 @@ def _rewrite(file: Path, backup: bool) -> tuple[FileRecovery, dict[str, str], li
         backup_path = _backup_name(file)
         file.rename(backup_path)
     tmp.replace(file)
-    outcome = FileRecovery(file.name, True, problem, kept, found.partial_messages,
-                           found.valid_end, found.size - found.valid_end,
-                           backup_path.name if backup_path else None,
-                           start if kept else 0, end)
+    outcome = FileRecovery(
+        file.name,
+        True,
+        problem,
+        kept,
+        found.partial_messages,
+        found.valid_end,
+        found.size - found.valid_end,
+        backup_path.name if backup_path else None,
+        start if kept else 0,
+        end,
+    )
     return outcome, custom, topics
 
 
@@ -183,20 +205,28 @@ def _summary_of(file: Path) -> tuple[FileRecovery, dict[str, str], list[TopicInf
                 qos = tuple(parse_qos(ch.metadata.get('offered_qos_profiles', '')))
             except ReaderError:
                 qos = ()
-            topics.append(TopicInfo(ch.topic, schema.name if schema else '', ch.message_encoding,
-                                    qos, ch.metadata.get('topic_type_hash', ''),
-                                    counts.get(cid, 0)))
+            topics.append(
+                TopicInfo(
+                    ch.topic,
+                    schema.name if schema else '',
+                    ch.message_encoding,
+                    qos,
+                    ch.metadata.get('topic_type_hash', ''),
+                    counts.get(cid, 0),
+                )
+            )
         custom = mcap.metadata(CUSTOM_DATA_RECORD) or {}
         n = mcap.message_count
         start = stats.message_start_time if stats and n else 0
         end = stats.message_end_time if stats and n else 0
         size = mcap.size
-    return (FileRecovery(file.name, False, None, n, 0, size, 0, None, start, end), custom,
-            topics)
+    return (FileRecovery(file.name, False, None, n, 0, size, 0, None, start, end), custom, topics)
 
 
 def _bag_info(
-    files: list[tuple[str, int, int, int]], topics: list[TopicInfo], custom: dict[str, str],
+    files: list[tuple[str, int, int, int]],
+    topics: list[TopicInfo],
+    custom: dict[str, str],
     old: BagInfo | None,
 ) -> BagInfo:
     merged: dict[str, TopicInfo] = {}
@@ -212,7 +242,8 @@ def _bag_info(
                 m = merged[t.name]
                 merged[t.name] = m._replace(
                     type_description_hash=m.type_description_hash or t.type_description_hash,
-                    offered_qos_profiles=m.offered_qos_profiles or t.offered_qos_profiles)
+                    offered_qos_profiles=m.offered_qos_profiles or t.offered_qos_profiles,
+                )
     with_messages = [f for f in files if f[1]]
     start = min((f[2] for f in with_messages), default=0)
     end = max((f[3] for f in with_messages), default=0)
@@ -224,8 +255,9 @@ def _bag_info(
         duration=end - start if with_messages else 0,
         message_count=total,
         topics=tuple(merged.values()),
-        files=tuple(FileInfo(name, s if n else start, (e - s) if n else 0, n)
-                    for name, n, s, e in files),
+        files=tuple(
+            FileInfo(name, s if n else start, (e - s) if n else 0, n) for name, n, s, e in files
+        ),
         custom_data=custom,
         ros_distro=old.ros_distro if old is not None and old.ros_distro else ros_distro(),
     )
@@ -247,8 +279,11 @@ def recover_bag(path: Path | str, *, backup: bool = True, force: bool = False) -
     """
     path = Path(path)
     if not path.is_dir():
-        msg = f'bag {str(path)!r} not found' if not path.exists() else (
-            f'{str(path)!r} is not a bag directory')
+        msg = (
+            f'bag {str(path)!r} not found'
+            if not path.exists()
+            else (f'{str(path)!r} is not a bag directory')
+        )
         raise BagError(msg)
     files, old, metadata_problem = _storage_files(path)
     outcomes: list[FileRecovery] = []
@@ -273,13 +308,20 @@ def recover_bag(path: Path | str, *, backup: bool = True, force: bool = False) -
             custom['recovered'] = file_custom['recovered']
         topics.extend(file_topics)
     rewritten = any(o.rewritten for o in outcomes)
-    info = _bag_info([(o.name, o.messages, o.start_ns, o.end_ns) for o in outcomes], topics,
-                     custom, old)
+    info = _bag_info(
+        [(o.name, o.messages, o.start_ns, o.end_ns) for o in outcomes], topics, custom, old
+    )
     write = rewritten or old is None or force
     if write:
         if metadata_problem and not rewritten:
-            info = info._replace(custom_data={**info.custom_data, 'recovered': (
-                f'{datetime.now(UTC).isoformat(timespec="seconds")} by h4 bag recover: '
-                f'metadata rebuilt ({metadata_problem})')})
+            info = info._replace(
+                custom_data={
+                    **info.custom_data,
+                    'recovered': (
+                        f'{datetime.now(UTC).isoformat(timespec="seconds")} by h4 bag recover: '
+                        f'metadata rebuilt ({metadata_problem})'
+                    ),
+                }
+            )
         write_metadata(path, info)
     return RecoverReport(path, tuple(outcomes), write, info)

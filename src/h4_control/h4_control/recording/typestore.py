@@ -183,10 +183,20 @@ def message_definition(typestore: Typestore, msgtype: str) -> tuple[str, str]:
 
 _BASE_DEFAULTS: dict[str, Any] = {'bool': False, 'string': '', 'wstring': ''}
 _NUMPY_TYPES = {
-    'bool': np.bool_, 'byte': np.uint8, 'char': np.uint8, 'octet': np.uint8,
-    'int8': np.int8, 'uint8': np.uint8, 'int16': np.int16, 'uint16': np.uint16,
-    'int32': np.int32, 'uint32': np.uint32, 'int64': np.int64, 'uint64': np.uint64,
-    'float32': np.float32, 'float64': np.float64,
+    'bool': np.bool_,
+    'byte': np.uint8,
+    'char': np.uint8,
+    'octet': np.uint8,
+    'int8': np.int8,
+    'uint8': np.uint8,
+    'int16': np.int16,
+    'uint16': np.uint16,
+    'int32': np.int32,
+    'uint32': np.uint32,
+    'int64': np.int64,
+    'uint64': np.uint64,
+    'float32': np.float32,
+    'float64': np.float64,
 }
 
 
@@ -233,6 +243,8 @@ def new_message(typestore: Typestore, msgtype: str, **fields: Any) -> Any:
     if unknown:
         msg = f'{msgtype} has no field(s) {", ".join(sorted(unknown))}'
         raise UnknownTypeError(msg)
-    values = {name: fields[name] if name in fields else _default(typestore, desc)
-              for name, desc in field_defs}
+    values = {
+        name: fields[name] if name in fields else _default(typestore, desc)
+        for name, desc in field_defs
+    }
     return typestore.types[msgtype](**values)

@@ -210,8 +210,12 @@ class BagSink:
             msg = f'cannot create the bag {str(self.path)!r}: {err.strerror or err}'
             raise RecordingError(msg) from None
         self._writer = McapWriter(
-            self.path / self.file_name, library=writer_name(), chunk_size=chunk_size,
-            flush_period=flush_period, metadata={CUSTOM_DATA_RECORD: self.custom_data})
+            self.path / self.file_name,
+            library=writer_name(),
+            chunk_size=chunk_size,
+            flush_period=flush_period,
+            metadata={CUSTOM_DATA_RECORD: self.custom_data},
+        )
         self._opened_ns = time.time_ns()
         self._queue: queue.SimpleQueue[object] = queue.SimpleQueue()
         self._lock = threading.Lock()
@@ -260,8 +264,7 @@ class BagSink:
             self._topics[topic] = item
             self._queue.put(item)
 
-    def put(self, topic: str, timestamp: int, data: bytes,
-            publish_time: int | None = None) -> bool:
+    def put(self, topic: str, timestamp: int, data: bytes, publish_time: int | None = None) -> bool:
         """Queue one serialized message; never blocks on I/O.
 
         Args:
@@ -274,12 +277,18 @@ class BagSink:
         Returns:
             False when the sink is closed (the message is not counted), else True.
         """
-        return self.put_many(topic, [data], [timestamp],
-                             None if publish_time is None else [publish_time])
+        return self.put_many(
+            topic, [data], [timestamp], None if publish_time is None else [publish_time]
+        )
 
-    def put_many(self, topic: str, datas: list[bytes], timestamps: list[int],
-                 publish_times: list[int] | None = None,
-                 sequences: list[int] | None = None) -> bool:
+    def put_many(
+        self,
+        topic: str,
+        datas: list[bytes],
+        timestamps: list[int],
+        publish_times: list[int] | None = None,
+        sequences: list[int] | None = None,
+    ) -> bool:
         """Queue messages of one topic, in the order received; never blocks on I/O.
 
         Args:
@@ -330,8 +339,9 @@ class BagSink:
                 for t in self._types
             )
             stats = self._writer.stats()
-            self._report = SinkReport(self.path, topics, self._error, stats.bytes_written,
-                                      stats.chunks)
+            self._report = SinkReport(
+                self.path, topics, self._error, stats.bytes_written, stats.chunks
+            )
         return self._report
 
     # --- writer thread -------------------------------------------------------------------
@@ -358,17 +368,22 @@ class BagSink:
             try:
                 if type(item) is tuple:
                     topic, datas, timestamps, publish_times, sequences = item
-                    writer.write_many(channels[topic], datas, timestamps, publish_times,
-                                      sequences)
+                    writer.write_many(channels[topic], datas, timestamps, publish_times, sequences)
                 elif isinstance(item, _NewTopic):
                     sid = schemas.get(item.msgtype)
                     if sid is None:
                         sid = schemas[item.msgtype] = writer.add_schema(
-                            item.msgtype, 'ros2msg', item.msgdef.encode())
-                    channels[item.topic] = writer.add_channel(sid, item.topic, 'cdr', {
-                        'offered_qos_profiles': qos_yaml(item.qos),
-                        'topic_type_hash': item.type_hash,
-                    })
+                            item.msgtype, 'ros2msg', item.msgdef.encode()
+                        )
+                    channels[item.topic] = writer.add_channel(
+                        sid,
+                        item.topic,
+                        'cdr',
+                        {
+                            'offered_qos_profiles': qos_yaml(item.qos),
+                            'topic_type_hash': item.type_hash,
+                        },
+                    )
                 writer.flush_if_due()
             except Exception as err:  # a full disk, a bad definition: report, do not die
                 self._error = f'writing {self.path}: {type(err).__name__}: {err}'
@@ -387,13 +402,16 @@ class BagSink:
         stats = self._writer.stats()
         written = self._written_counts()
         if stats.messages:
-            start, duration = stats.message_start_time, stats.message_end_time - \
-                stats.message_start_time
+            start, duration = (
+                stats.message_start_time,
+                stats.message_end_time - stats.message_start_time,
+            )
         else:  # an empty bag starts and ends when it was opened (not at the epoch)
             start, duration = self._opened_ns, 0
         topics = tuple(
             TopicInfo(t.topic, t.msgtype, 'cdr', t.qos, t.type_hash, written.get(t.topic, 0))
-            for t in self._topics.values() if t.topic in self._channels
+            for t in self._topics.values()
+            if t.topic in self._channels
         )
         return BagInfo(
             storage_identifier='mcap',

@@ -103,8 +103,18 @@ def encode_encoder_counts(
         status: STATUS_* bits.
     """
     c0, c1, c2, c3 = counts  # type: ignore[misc]
-    return _ENCODER_COUNTS.pack(HEADER, *_time(stamp_ns), seq, int(c0), int(c1), int(c2),
-                                int(c3), command_seq, *_time(received_ns), status)
+    return _ENCODER_COUNTS.pack(
+        HEADER,
+        *_time(stamp_ns),
+        seq,
+        int(c0),
+        int(c1),
+        int(c2),
+        int(c3),
+        command_seq,
+        *_time(received_ns),
+        status,
+    )
 
 
 def decode_encoder_counts(data: bytes) -> EncoderSample:
@@ -112,13 +122,18 @@ def decode_encoder_counts(data: bytes) -> EncoderSample:
     if len(data) != ENCODER_COUNTS_SIZE:
         msg = f'EncoderCounts is {ENCODER_COUNTS_SIZE} bytes, got {len(data)}'
         raise ValueError(msg)
-    (_, sec, nanosec, seq, c0, c1, c2, c3, command_seq, _rs, _rn,
-     status) = _ENCODER_COUNTS.unpack(data)
+    (_, sec, nanosec, seq, c0, c1, c2, c3, command_seq, _rs, _rn, status) = _ENCODER_COUNTS.unpack(
+        data
+    )
     return EncoderSample(sec * _NS + nanosec, seq, (c0, c1, c2, c3), command_seq, status)
 
 
 def encode_controller_state(
-    stamp_ns: int, cycle: int, mode: int, arrays: tuple[object, ...], lateness: float,
+    stamp_ns: int,
+    cycle: int,
+    mode: int,
+    arrays: tuple[object, ...],
+    lateness: float,
     compute_time: float,
 ) -> bytes:
     """Serialize a ``ControllerState``.
@@ -135,12 +150,18 @@ def encode_controller_state(
     values: list[float] = []
     for a in arrays:
         values.extend(a)  # type: ignore[call-overload]
-    return _CONTROLLER_STATE.pack(HEADER, *_time(stamp_ns), cycle, mode, *values, lateness,
-                                  compute_time)
+    return _CONTROLLER_STATE.pack(
+        HEADER, *_time(stamp_ns), cycle, mode, *values, lateness, compute_time
+    )
 
 
 def encode_controller_state_block(
-    stamp_ns: int, cycle: int, mode: int, block: object, lateness: float, compute_time: float,
+    stamp_ns: int,
+    cycle: int,
+    mode: int,
+    block: object,
+    lateness: float,
+    compute_time: float,
 ) -> bytes:
     """Serialize a ``ControllerState`` whose seven arrays are the rows of one (7, 4) array.
 
@@ -164,6 +185,10 @@ def encode_controller_state_block(
     if not ((dtype is _F8 or dtype == _F8) and block.size == 28):  # type: ignore[attr-defined]
         msg = f'the state block must be (7, 4) little-endian float64, got {block!r:.80}'
         raise ValueError(msg)
-    return b''.join((_STATE_HEAD.pack(HEADER, *_time(stamp_ns), cycle, mode),
-                     block.tobytes(),  # type: ignore[attr-defined]
-                     _STATE_TAIL.pack(lateness, compute_time)))
+    return b''.join(
+        (
+            _STATE_HEAD.pack(HEADER, *_time(stamp_ns), cycle, mode),
+            block.tobytes(),  # type: ignore[attr-defined]
+            _STATE_TAIL.pack(lateness, compute_time),
+        )
+    )

@@ -105,8 +105,9 @@ class TrackingHistory:
                 assert self._bin_end is not None
                 start = int(np.searchsorted(t, self._bin_end, side='left'))
                 if start:
-                    self._merge(t[start - 1], e_x[:start].max(), e_theta[:start].max(),
-                                x[start - 1])
+                    self._merge(
+                        t[start - 1], e_x[:start].max(), e_theta[:start].max(), x[start - 1]
+                    )
                 if start == len(t):
                     return
                 self._close()
@@ -122,8 +123,12 @@ class TrackingHistory:
                 if k:
                     self._close()
                 self._bin_end = (float(index[first]) + 1.0) * self.bin_width
-                self._open = [float(rest[last]), float(peak_x[k]), float(peak_theta[k]),
-                              *x[start + last, :3].tolist()]
+                self._open = [
+                    float(rest[last]),
+                    float(peak_x[k]),
+                    float(peak_theta[k]),
+                    *x[start + last, :3].tolist(),
+                ]
 
     def _merge(self, t: float, e_x: float, e_theta: float, x: np.ndarray) -> None:
         """Fold samples into the open bin: its last time and pose, its largest errors."""

@@ -36,8 +36,10 @@ STATIC = {  # path -> (file in static/, content type)
     '/panel.js': ('panel.js', 'text/javascript; charset=utf-8'),
     '/panel.css': ('panel.css', 'text/css; charset=utf-8'),
 }
-CSP = ("default-src 'none'; script-src 'self'; style-src 'self'; connect-src 'self';"
-       " img-src 'self' data:; base-uri 'none'; form-action 'none'; frame-ancestors 'none'")
+CSP = (
+    "default-src 'none'; script-src 'self'; style-src 'self'; connect-src 'self';"
+    " img-src 'self' data:; base-uri 'none'; form-action 'none'; frame-ancestors 'none'"
+)
 MAX_BODY = 64 * 1024  # bytes of an order
 LOOPBACK = ('127.0.0.1', 'localhost', '::1', '[::1]')
 
@@ -111,8 +113,9 @@ class PanelServer(ThreadingHTTPServer):
 
     def start(self) -> PanelServer:
         """Serve in a thread of its own."""
-        self._thread = threading.Thread(target=self.serve_forever, kwargs={'poll_interval': 0.2},
-                                        name='panel-http', daemon=True)
+        self._thread = threading.Thread(
+            target=self.serve_forever, kwargs={'poll_interval': 0.2}, name='panel-http', daemon=True
+        )
         self._thread.start()
         return self
 
@@ -144,8 +147,13 @@ class _Handler(BaseHTTPRequestHandler):
         """Quiet: a panel polled 20 times a second would flood the log."""
 
     # --- helpers ---------------------------------------------------------------------------
-    def _send(self, status: int, body: bytes, kind: str, extra: dict[str, str] | None = None,
-              ) -> None:
+    def _send(
+        self,
+        status: int,
+        body: bytes,
+        kind: str,
+        extra: dict[str, str] | None = None,
+    ) -> None:
         self.send_response(status)
         self.send_header('Content-Type', kind)
         self.send_header('Content-Length', str(len(body)))
@@ -189,7 +197,6 @@ class _Handler(BaseHTTPRequestHandler):
         else:
             self._refuse(HTTPStatus.NOT_FOUND, f'no such page: {url.path}')
 
-
     def _stream(self) -> None:
         """Server-Sent Events: a frame each tick until the page goes away or the panel stops."""
         self.send_response(HTTPStatus.OK)
@@ -211,8 +218,7 @@ class _Handler(BaseHTTPRequestHandler):
                 tick = new_tick
                 frame = backend.frame(cursor, version)
                 cursor, version = frame['cursor'], frame['params_version']
-                self.wfile.write(b'data: ' + json.dumps(frame, allow_nan=False).encode()
-                                 + b'\n\n')
+                self.wfile.write(b'data: ' + json.dumps(frame, allow_nan=False).encode() + b'\n\n')
                 self.wfile.flush()
         except (BrokenPipeError, ConnectionResetError, TimeoutError):
             pass  # the page was closed

@@ -76,20 +76,42 @@ if TYPE_CHECKING:
 _CONFIG = ControllerConfig()
 
 NODE_PARAMETERS = (
-    ParamSpec('robot_file', '', 'robot design YAML (empty = the installed config/h4.yaml)',
-              read_only=True),
+    ParamSpec(
+        'robot_file', '', 'robot design YAML (empty = the installed config/h4.yaml)', read_only=True
+    ),
     ParamSpec('rate', 1000.0, 'control loop rate (Hz)', 100.0, 2000.0, read_only=True),
-    ParamSpec('margin', _CONFIG.margin,
-              'fraction of the peak joint speed and torque the planner may use', 0.1, 1.0,
-              read_only=True),
-    ParamSpec('following_error_limit', _CONFIG.following_error_limit,
-              'largest |q_desired - q| on any joint before FAULT (rad)', 1e-3, 1.0,
-              read_only=True),
-    ParamSpec('stale_limit', _CONFIG.stale_limit,
-              'cycles without a new encoder sample before FAULT', 1, 10_000, read_only=True),
-    ParamSpec('feedforward_lookahead', _CONFIG.feedforward_lookahead,
-              'samples ahead the torque feedforward is read, for the graph delay', 0.0, 5.0,
-              read_only=True),
+    ParamSpec(
+        'margin',
+        _CONFIG.margin,
+        'fraction of the peak joint speed and torque the planner may use',
+        0.1,
+        1.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        'following_error_limit',
+        _CONFIG.following_error_limit,
+        'largest |q_desired - q| on any joint before FAULT (rad)',
+        1e-3,
+        1.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        'stale_limit',
+        _CONFIG.stale_limit,
+        'cycles without a new encoder sample before FAULT',
+        1,
+        10_000,
+        read_only=True,
+    ),
+    ParamSpec(
+        'feedforward_lookahead',
+        _CONFIG.feedforward_lookahead,
+        'samples ahead the torque feedforward is read, for the graph delay',
+        0.0,
+        5.0,
+        read_only=True,
+    ),
     *rt_parameters('control', priority=50, cpu=-1, phase=5e-4, spin=100e-6),
     *clock_parameters(),
 )
@@ -166,8 +188,9 @@ class _RawMessage:
         RuntimeError: a sentinel is not found exactly once in the serialized bytes.
     """
 
-    def __init__(self, msg: Any, stamp: Any,
-                 floats: Sequence[tuple[Callable[[list[float]], None], int]]) -> None:
+    def __init__(
+        self, msg: Any, stamp: Any, floats: Sequence[tuple[Callable[[list[float]], None], int]]
+    ) -> None:
         stamp.sec, stamp.nanosec = _SENTINEL_STAMP
         runs = []
         base = 1.0e-300
@@ -178,8 +201,10 @@ class _RawMessage:
             runs.append((values, count))
         data = serialize_message(msg)
         self._stamp_at = _find_once(data, _STAMP.pack(*_SENTINEL_STAMP))
-        self._runs = [(_find_once(data, struct.pack(f'<{n}d', *values)), struct.Struct(f'<{n}d'))
-                      for values, n in runs]
+        self._runs = [
+            (_find_once(data, struct.pack(f'<{n}d', *values)), struct.Struct(f'<{n}d'))
+            for values, n in runs
+        ]
         self._buffer = bytearray(data)
 
     def encode(self, stamp_ns: int, *values: Sequence[float]) -> bytes:
@@ -204,8 +229,9 @@ class Controller(Node):
 
     def __init__(self) -> None:
         super().__init__(names.CONTROLLER_NODE, namespace=names.NAMESPACE)
-        p = declare(self, NODE_PARAMETERS + gain_specs(), validate=self._validate_cb,
-                    apply=self._apply_cb)
+        p = declare(
+            self, NODE_PARAMETERS + gain_specs(), validate=self._validate_cb, apply=self._apply_cb
+        )
         robot = load_robot(p['robot_file'] or default_robot_file())
         period = 1.0 / p['rate']
         config = ControllerConfig(
@@ -227,16 +253,24 @@ class Controller(Node):
         self._command_pub = self.create_publisher(DriveCommand, names.DRIVE_COMMAND, qos)
         self._state_pub = self.create_publisher(ControllerState, names.STATE, qos)
         self._encoder_sub = self.create_subscription(
-            EncoderCounts, names.DRIVE_ENCODERS, _never_called, REGISTER_QOS,
-            callback_group=PolledGroup(), raw=True,
+            EncoderCounts,
+            names.DRIVE_ENCODERS,
+            _never_called,
+            REGISTER_QOS,
+            callback_group=PolledGroup(),
+            raw=True,
         )
         # The mailbox and the slow topics: the executor threads.
         services = MutuallyExclusiveCallbackGroup()
         self.create_service(Move, names.MOVE, self._move_cb, callback_group=services)
         self.create_service(Trigger, names.STOP, self._stop_cb, callback_group=services)
         self.create_service(SetBool, names.ENABLE, self._enable_cb, callback_group=services)
-        self.create_service(GetState, names.GET_STATE, self._get_state_cb,
-                            callback_group=MutuallyExclusiveCallbackGroup())
+        self.create_service(
+            GetState,
+            names.GET_STATE,
+            self._get_state_cb,
+            callback_group=MutuallyExclusiveCallbackGroup(),
+        )
         slow = MutuallyExclusiveCallbackGroup()
         self._joint_pub = self.create_publisher(JointState, names.JOINT_STATES, 10)
         self._pose_pub = self.create_publisher(PoseStamped, names.NACELLE_POSE, 10)
@@ -268,7 +302,8 @@ class Controller(Node):
             self._loop = start_rt_loop(self, self._lockstep_cycle, 0.05, p, trigger=waiter.wait)
             self.get_logger().info(
                 'clock lockstep: one control step per encoder sample, on the drive\'s'
-                ' simulated time')
+                ' simulated time'
+            )
         else:
             self._loop = start_rt_loop(self, self._cycle, period, p)
         self.get_logger().info(
@@ -287,8 +322,9 @@ class Controller(Node):
     # --- services (the mailbox) ------------------------------------------------------------
     def _move_cb(self, request: Move.Request, response: Move.Response) -> Move.Response:
         with planning_priority(self._plan_fifo):
-            result = self._core.handle_move(list(request.target), int(request.space),
-                                            float(request.duration))
+            result = self._core.handle_move(
+                list(request.target), int(request.space), float(request.duration)
+            )
         response.accepted = result.accepted
         response.message = result.message
         response.duration = float(result.duration)
@@ -331,17 +367,24 @@ class Controller(Node):
         x = rows[4]
         if math.isfinite(sum(x)):
             half = x[3] / 2.0
-            rt_publish(self, self._pose_pub, self._pose.encode(
-                stamp_ns, x[:3], (math.sin(half), math.cos(half))))
+            rt_publish(
+                self,
+                self._pose_pub,
+                self._pose.encode(stamp_ns, x[:3], (math.sin(half), math.cos(half))),
+            )
 
     def _stats_cb(self) -> None:
         stats = LoopStats()
         self._fill_stats(stats)
         self._stats_pub.publish(stats)
         snap = self._core.snapshot()
-        level = (DiagnosticStatus.ERROR if snap.mode == Mode.FAULT
-                 else DiagnosticStatus.WARN if stats.overruns and snap.mode == Mode.MOVING
-                 else DiagnosticStatus.OK)
+        level = (
+            DiagnosticStatus.ERROR
+            if snap.mode == Mode.FAULT
+            else DiagnosticStatus.WARN
+            if stats.overruns and snap.mode == Mode.MOVING
+            else DiagnosticStatus.OK
+        )
         values = {
             'mode': MODE_TEXT.get(snap.mode, str(snap.mode)),
             'cycles': str(stats.cycles),
@@ -370,9 +413,15 @@ class Controller(Node):
         msg.overruns = s.overruns
         msg.period = s.period
         msg.lateness_p50, msg.lateness_p99, msg.lateness_max = (
-            s.lateness_p50, s.lateness_p99, s.lateness_max)
+            s.lateness_p50,
+            s.lateness_p99,
+            s.lateness_max,
+        )
         msg.compute_p50, msg.compute_p99, msg.compute_max = (
-            s.compute_p50, s.compute_p99, s.compute_max)
+            s.compute_p50,
+            s.compute_p99,
+            s.compute_max,
+        )
         msg.clock = self.clock
         # Sample time (the drive's clock: simulated in lockstep) per wall second.
         msg.real_time_factor = self._rate_meter.update(self._rt_sample_stamp_ns * 1e-9)
@@ -441,8 +490,9 @@ class Controller(Node):
         split.lap(_DECODE)
         self._control(counts, sample.seq, sample.stamp_ns, 0.0)
 
-    def _control(self, counts: np.ndarray | None, cycle: int, stamp_ns: int,
-                 lateness: float) -> None:
+    def _control(
+        self, counts: np.ndarray | None, cycle: int, stamp_ns: int, lateness: float
+    ) -> None:
         """Step the core on ``counts`` (None: no new sample), publish command and state."""
         split = self._split
         out = self._core.step(counts, self._rt_status, self._rt_echo, cycle, lateness)
@@ -456,8 +506,9 @@ class Controller(Node):
             return
         split.lap(_PUBLISH)
         snap = self._core.rt_snapshot()
-        state = wire.encode_controller_state_block(stamp_ns, snap.cycle, snap.mode, snap.block,
-                                                   snap.lateness, snap.compute_time)
+        state = wire.encode_controller_state_block(
+            stamp_ns, snap.cycle, snap.mode, snap.block, snap.lateness, snap.compute_time
+        )
         split.lap(_ENCODE)
         rt_publish(self, self._state_pub, state)
         split.lap(_PUBLISH)

@@ -58,34 +58,83 @@ _DEFAULTS = DriveConfig()
 _FACTORS = PlantFactors()
 
 PARAMETERS = (
-    ParamSpec('robot_file', '', 'robot design YAML (empty = the installed config/h4.yaml)',
-              read_only=True),
-    ParamSpec('rate', 1000.0, 'encoder sample and physics rate (Hz)', 100.0, 5000.0,
-              read_only=True),
-    ParamSpec('substep_rate', _DEFAULTS.substep_rate, 'internal integration rate (Hz)',
-              10_000.0, 100_000.0, read_only=True),
-    ParamSpec('watchdog_timeout', _DEFAULTS.watchdog_timeout,
-              'longest silence between commands while enabled before torque off (s)',
-              0.002, 1.0, read_only=True),
-    ParamSpec('initial_pose', tuple(_DEFAULTS.initial_pose),
-              'pose x, y, z (m), theta (rad) the robot starts from, at rest', read_only=True),
-    ParamSpec('nacelle_mass_factor', _FACTORS.nacelle_mass,
-              'true / nominal nacelle mass (dimensionless)', 0.5, 2.0, read_only=True),
-    ParamSpec('arm_inertia_factor', _FACTORS.arm_inertia,
-              'true / nominal arm inertia (dimensionless)', 0.5, 2.0, read_only=True),
-    ParamSpec('extra_viscous_friction', _FACTORS.extra_viscous,
-              'viscous friction the nominal model lacks, per joint (N m s/rad)', 0.0, 1.0,
-              read_only=True),
-    ParamSpec('extra_coulomb_friction', _FACTORS.extra_coulomb,
-              'Coulomb friction the nominal model lacks, per joint (N m)', 0.0, 5.0,
-              read_only=True),
-    ParamSpec('brake', True, 'holding brakes engaged while the torque is off (false: it falls)',
-              read_only=True),
+    ParamSpec(
+        'robot_file', '', 'robot design YAML (empty = the installed config/h4.yaml)', read_only=True
+    ),
+    ParamSpec(
+        'rate', 1000.0, 'encoder sample and physics rate (Hz)', 100.0, 5000.0, read_only=True
+    ),
+    ParamSpec(
+        'substep_rate',
+        _DEFAULTS.substep_rate,
+        'internal integration rate (Hz)',
+        10_000.0,
+        100_000.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        'watchdog_timeout',
+        _DEFAULTS.watchdog_timeout,
+        'longest silence between commands while enabled before torque off (s)',
+        0.002,
+        1.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        'initial_pose',
+        tuple(_DEFAULTS.initial_pose),
+        'pose x, y, z (m), theta (rad) the robot starts from, at rest',
+        read_only=True,
+    ),
+    ParamSpec(
+        'nacelle_mass_factor',
+        _FACTORS.nacelle_mass,
+        'true / nominal nacelle mass (dimensionless)',
+        0.5,
+        2.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        'arm_inertia_factor',
+        _FACTORS.arm_inertia,
+        'true / nominal arm inertia (dimensionless)',
+        0.5,
+        2.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        'extra_viscous_friction',
+        _FACTORS.extra_viscous,
+        'viscous friction the nominal model lacks, per joint (N m s/rad)',
+        0.0,
+        1.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        'extra_coulomb_friction',
+        _FACTORS.extra_coulomb,
+        'Coulomb friction the nominal model lacks, per joint (N m)',
+        0.0,
+        5.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        'brake',
+        True,
+        'holding brakes engaged while the torque is off (false: it falls)',
+        read_only=True,
+    ),
     *rt_parameters('physics', priority=60, cpu=0, phase=0.0, spin=50e-6),
     *clock_parameters(),
-    ParamSpec('real_time_factor', 1.0,
-              'lockstep: simulated seconds per wall second the drive paces itself to'
-              ' (0 = as fast as the controller answers)', 0.0, 1000.0, read_only=True),
+    ParamSpec(
+        'real_time_factor',
+        1.0,
+        'lockstep: simulated seconds per wall second the drive paces itself to'
+        ' (0 = as fast as the controller answers)',
+        0.0,
+        1000.0,
+        read_only=True,
+    ),
 )
 REPUBLISH_PERIOD = 0.1
 """Lockstep: while waiting for an answer, sample k is published again this often (s)."""
@@ -167,7 +216,11 @@ class Drive(Node):
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self._pub = self.create_publisher(EncoderCounts, '~/encoders', qos)
         self._command_sub = self.create_subscription(
-            DriveCommand, '~/command', _never_called, REGISTER_QOS, callback_group=PolledGroup(),
+            DriveCommand,
+            '~/command',
+            _never_called,
+            REGISTER_QOS,
+            callback_group=PolledGroup(),
             raw=True,
         )
         slow = MutuallyExclusiveCallbackGroup()
@@ -185,23 +238,29 @@ class Drive(Node):
         # Compile (first start) or load the plant's kernels now, never in a cycle.
         seconds, compiled = self._model.warm_up()
         self.get_logger().info(
-            f'kernels ready in {seconds:.3f} s ({"compiled" if compiled else "cached"})')
+            f'kernels ready in {seconds:.3f} s ({"compiled" if compiled else "cached"})'
+        )
         if self.clock == 'lockstep':
             factor = p['real_time_factor']
-            self._ls = _Lockstep(dt=self._rt_period_ns * 1e-9, dt_ns=self._rt_period_ns,
-                                 timeout=p['lockstep_timeout'],
-                                 pacer=Pacer(factor) if factor > 0.0 else None)
+            self._ls = _Lockstep(
+                dt=self._rt_period_ns * 1e-9,
+                dt_ns=self._rt_period_ns,
+                timeout=p['lockstep_timeout'],
+                pacer=Pacer(factor) if factor > 0.0 else None,
+            )
             self._clock_pub = self.create_publisher(Clock, names.CLOCK, 10)
             self._clock_msg = Clock()
             self._command_waiter = SampleWaiter(self._command_sub, self.context)
             self._lockstep_publish()  # sample 0, the initial state at simulated time 0
-            self._loop = start_rt_loop(self, self._lockstep_cycle, 0.05, p,
-                                       trigger=self._lockstep_ready)
+            self._loop = start_rt_loop(
+                self, self._lockstep_cycle, 0.05, p, trigger=self._lockstep_ready
+            )
             pace = f'real-time factor {factor:g}' if factor > 0.0 else 'as fast as possible'
             self.get_logger().info(
                 f'clock lockstep: this drive owns time ({names.CLOCK}); one step of'
                 f' {self._ls.dt * 1e3:g} ms per answered sample, {pace}; watchdog after'
-                f' {self._ls.timeout:g} s of wall-clock silence')
+                f' {self._ls.timeout:g} s of wall-clock silence'
+            )
         else:
             self._loop = start_rt_loop(self, self._cycle, 1.0 / p['rate'], p)
         self.get_logger().info(
@@ -227,8 +286,13 @@ class Drive(Node):
         status = self._rt_status  # written by the loop each cycle; an int read is atomic
         stats = self._loop.stats()
         faults = fault_lines(status)
-        level = DiagnosticStatus.ERROR if status & ~(DriveStatus.ENABLED | DriveStatus.OVERSPEED) \
-            else DiagnosticStatus.WARN if faults else DiagnosticStatus.OK
+        level = (
+            DiagnosticStatus.ERROR
+            if status & ~(DriveStatus.ENABLED | DriveStatus.OVERSPEED)
+            else DiagnosticStatus.WARN
+            if faults
+            else DiagnosticStatus.OK
+        )
         values = {
             'status bits': str(status),
             'torque on': str(bool(status & DriveStatus.ENABLED)),
@@ -243,8 +307,8 @@ class Drive(Node):
         diag = DiagnosticStatus(
             level=level,
             name=f'{self.get_namespace().rstrip("/")}/{self.get_name()}',
-            message='; '.join(faults) or ('torque on' if status & DriveStatus.ENABLED
-                                          else 'torque off'),
+            message='; '.join(faults)
+            or ('torque on' if status & DriveStatus.ENABLED else 'torque off'),
             hardware_id='h4 simulated drive',
             values=[KeyValue(key=k, value=v) for k, v in values.items()],
         )
@@ -284,8 +348,7 @@ class Drive(Node):
             c = wire.decode_drive_command(data)
             split.lap(_DECODE)
             origin = self._rt_clock_offset_ns + self._rt_t0_ns + self._rt_paused_ns
-            self._model.command(c.voltage, c.enable, c.seq,
-                                max(received_ns - origin, 0) * 1e-9)
+            self._model.command(c.voltage, c.enable, c.seq, max(received_ns - origin, 0) * 1e-9)
             self._rt_received_ns = received_ns
         split.end_cycle()
         if published:
@@ -294,8 +357,9 @@ class Drive(Node):
     def _publish_sample(self, stamp_ns: int, seq: int, status: int) -> bool:
         """Encode and publish the encoder sample of the model's current state."""
         model = self._model
-        data = wire.encode_encoder_counts(stamp_ns, seq, model.counts_out, model.command_seq,
-                                          self._rt_received_ns, status)
+        data = wire.encode_encoder_counts(
+            stamp_ns, seq, model.counts_out, model.command_seq, self._rt_received_ns, status
+        )
         self._split.lap(_ENCODE)
         return rt_publish(self, self._pub, data)
 
@@ -328,7 +392,8 @@ class Drive(Node):
                 self._model.trip_watchdog()
                 self._alerts.append(
                     f'watchdog: no command answered sample {ls.k} within {ls.timeout:g} s of'
-                    ' wall-clock time (lockstep): torque off')
+                    ' wall-clock time (lockstep): torque off'
+                )
                 self._lockstep_publish()
                 continue
             if now - ls.republished_at > REPUBLISH_PERIOD:

@@ -111,8 +111,9 @@ def parameter_value(value: ParamValue) -> ParameterValue:
     if isinstance(value, float):
         return ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
     if isinstance(value, list):
-        return ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
-                              double_array_value=[float(v) for v in value])
+        return ParameterValue(
+            type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[float(v) for v in value]
+        )
     return ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=str(value))
 
 
@@ -140,16 +141,23 @@ def recording_unavailable(node: Node, clients: Mapping[str, Client]) -> str | No
     """
     if all(client.service_is_ready() for client in clients.values()):
         return None
-    running = any(f'{ns.rstrip("/")}/{n}' == RECORDER
-                  for n, ns in node.get_node_names_and_namespaces())
-    how = ('it records from its start until it is stopped: start it with'
-           ' `ros2 run h4_control recorder` or `ros2 run h4_bringup launch --record BAG`')
+    running = any(
+        f'{ns.rstrip("/")}/{n}' == RECORDER for n, ns in node.get_node_names_and_namespaces()
+    )
+    how = (
+        'it records from its start until it is stopped: start it with'
+        ' `ros2 run h4_control recorder` or `ros2 run h4_bringup launch --record BAG`'
+    )
     if running:
-        return (f'recording control is unavailable: {RECORDER} runs but offers no'
-                f' {RECORD_SERVICES["start"]} / {RECORD_SERVICES["stop"]} service'
-                f' (std_srvs/srv/Trigger); {how}')
-    return (f'recording control is unavailable: no recorder ({RECORDER}) is running, so no'
-            f' {RECORD_SERVICES["start"]} / {RECORD_SERVICES["stop"]} service; {how}')
+        return (
+            f'recording control is unavailable: {RECORDER} runs but offers no'
+            f' {RECORD_SERVICES["start"]} / {RECORD_SERVICES["stop"]} service'
+            f' (std_srvs/srv/Trigger); {how}'
+        )
+    return (
+        f'recording control is unavailable: no recorder ({RECORDER}) is running, so no'
+        f' {RECORD_SERVICES["start"]} / {RECORD_SERVICES["stop"]} service; {how}'
+    )
 
 
 def _wait_ready(client: Client, timeout: float) -> bool:
@@ -224,8 +232,10 @@ class Operator(Node):
     def _graph_seen(self) -> bool:
         """Whether this node has discovered another node of the /h4 namespace."""
         me = self.get_fully_qualified_name()
-        return any(ns == f'/{names.NAMESPACE}' and f'{ns}/{n}' != me
-                   for n, ns in self.get_node_names_and_namespaces())
+        return any(
+            ns == f'/{names.NAMESPACE}' and f'{ns}/{n}' != me
+            for n, ns in self.get_node_names_and_namespaces()
+        )
 
     def _call(self, client: Any, request: Any, resend: bool = False) -> Any:
         """Send ``request`` and wait for the response (OperatorError naming what is missing).
@@ -276,8 +286,9 @@ class Operator(Node):
 
     def move(self, order: MoveOrder) -> Move.Response:
         """Send a Move order; return the accepted response (OperatorError when refused)."""
-        request = Move.Request(target=list(order.target), space=order.space,
-                               duration=order.duration)
+        request = Move.Request(
+            target=list(order.target), space=order.space, duration=order.duration
+        )
         self._handshake(self._move)
         response = self._call(self._move, request)
         if not response.accepted:
@@ -315,23 +326,30 @@ class Operator(Node):
         The list comes from the controller itself (``list_parameters``, then
         ``describe_parameters``): every parameter that may change while it runs.
         """
-        listed = self._call(self._client(ListParameters, f'{CONTROLLER}/list_parameters'),
-                            ListParameters.Request(), resend=True)
+        listed = self._call(
+            self._client(ListParameters, f'{CONTROLLER}/list_parameters'),
+            ListParameters.Request(),
+            resend=True,
+        )
         candidates = [n for n in listed.result.names if n not in ROS_PARAMETERS]
         described = self._call(
             self._client(DescribeParameters, f'{CONTROLLER}/describe_parameters'),
-            DescribeParameters.Request(names=candidates), resend=True,
+            DescribeParameters.Request(names=candidates),
+            resend=True,
         )
         runtime = [d for d in described.descriptors if not d.read_only]
         values = self.get_parameters([d.name for d in runtime])
-        return [ParamInfo(d.name, python_value(v), parameter_kind(v), d.description)
-                for d, v in zip(runtime, values, strict=True)]
+        return [
+            ParamInfo(d.name, python_value(v), parameter_kind(v), d.description)
+            for d, v in zip(runtime, values, strict=True)
+        ]
 
     def get_parameters(self, names_: Sequence[str]) -> list[ParameterValue]:
         """The controller's values of ``names_`` (type NOT_SET where it has no such one)."""
         client = self._client(GetParameters, f'{CONTROLLER}/get_parameters')
-        values = list(self._call(client, GetParameters.Request(names=list(names_)),
-                                 resend=True).values)
+        values = list(
+            self._call(client, GetParameters.Request(names=list(names_)), resend=True).values
+        )
         if len(values) != len(names_):  # rclpy leaves out the names it does not know
             values = []
             for name in names_:
@@ -353,13 +371,14 @@ class Operator(Node):
             for a, v in zip(assignments, current, strict=True)
         ]
         if len(params) == 1:
-            response = self._call(self._client(SetParameters, f'{CONTROLLER}/set_parameters'),
-                                  SetParameters.Request(parameters=params))
+            response = self._call(
+                self._client(SetParameters, f'{CONTROLLER}/set_parameters'),
+                SetParameters.Request(parameters=params),
+            )
             result = response.results[0]
         else:
             response = self._call(
-                self._client(SetParametersAtomically,
-                             f'{CONTROLLER}/set_parameters_atomically'),
+                self._client(SetParametersAtomically, f'{CONTROLLER}/set_parameters_atomically'),
                 SetParametersAtomically.Request(parameters=params),
             )
             result = response.result
@@ -413,8 +432,8 @@ def format_state(response: GetState.Response, si: bool = False) -> str:
         'voltage   ' + '  '.join(f'{v:+.3f}' for v in s.voltage) + ' V',
         f'loop      {stats.cycles} cycles, {stats.overruns} overruns, lateness p99'
         f' {stats.lateness_p99 * 1e6:.1f} us, compute p99 {stats.compute_p99 * 1e6:.1f} us',
-        f'clock     {stats.clock or "realtime"}, real-time factor'
-        f' {stats.real_time_factor:.3f}' if math.isfinite(stats.real_time_factor)
+        f'clock     {stats.clock or "realtime"}, real-time factor {stats.real_time_factor:.3f}'
+        if math.isfinite(stats.real_time_factor)
         else f'clock     {stats.clock or "realtime"}, real-time factor not measured yet',
         'faults    ' + ('; '.join(response.faults) if response.faults else 'none'),
     ]
@@ -442,8 +461,7 @@ def _show(value: ParamValue | None) -> str:
 def format_parameters(params: Sequence[ParamInfo]) -> str:
     """Render the controller's run-time parameters, one per line: name, value, description."""
     width = max((len(p.name) for p in params), default=0)
-    return '\n'.join(f'{p.name:<{width}}  {_show(p.value):<12}  {p.description}'
-                     for p in params)
+    return '\n'.join(f'{p.name:<{width}}  {_show(p.value):<12}  {p.description}' for p in params)
 
 
 def _number(value: float) -> float | None:
@@ -478,9 +496,18 @@ def loop_stats_record(stats: LoopStats) -> dict[str, Any]:
     return {
         'cycles': int(stats.cycles),
         'overruns': int(stats.overruns),
-        **{k: _number(getattr(stats, k)) for k in (
-            'period', 'lateness_p50', 'lateness_p99', 'lateness_max', 'compute_p50',
-            'compute_p99', 'compute_max')},
+        **{
+            k: _number(getattr(stats, k))
+            for k in (
+                'period',
+                'lateness_p50',
+                'lateness_p99',
+                'lateness_max',
+                'compute_p50',
+                'compute_p99',
+                'compute_max',
+            )
+        },
     }
 
 
@@ -508,7 +535,8 @@ def format_watch_line(response: GetState.Response, si: bool = False) -> str:
         f'{MODE_NAMES.get(s.mode, str(s.mode)):<8} x {x[0]:8.3f} y {x[1]:8.3f} z {x[2]:8.3f}'
         f' {lu}  theta {x[3]:7.3f} {au} (tool {TOOL_GEAR * x[3]:7.3f})'
         f'  err {error:.3f} {lu} {theta_error:.3f} {au}'
-        f'  V ' + ' '.join(f'{v:+.2f}' for v in s.voltage)
+        f'  V '
+        + ' '.join(f'{v:+.2f}' for v in s.voltage)
         + f'  p99 {stats.lateness_p99 * 1e6:.0f} us  faults: {faults}'
     )
 

@@ -90,12 +90,14 @@ PARAMS_EVERY = 2.0  # s between parameter refreshes while the controller answers
 # The wire layout of ControllerState (h4_control.ros.wire, which has an encoder only; the test
 # of the panel checks this view against it): stamp at byte 4, then from byte 28 the seven
 # float64[4] arrays q, q_desired, qd, qd_desired, x, x_desired, voltage.
-STATE_VIEW = np.dtype({
-    'names': ['sec', 'nanosec', 'cycle', 'mode', 'arrays', 'timing'],
-    'formats': ['<i4', '<u4', '<u8', 'u1', ('<f8', (7, 4)), ('<f8', 2)],
-    'offsets': [4, 8, 12, 20, 28, 252],
-    'itemsize': wire.CONTROLLER_STATE_SIZE,
-})
+STATE_VIEW = np.dtype(
+    {
+        'names': ['sec', 'nanosec', 'cycle', 'mode', 'arrays', 'timing'],
+        'formats': ['<i4', '<u4', '<u8', 'u1', ('<f8', (7, 4)), ('<f8', 2)],
+        'offsets': [4, 8, 12, 20, 28, 252],
+        'itemsize': wire.CONTROLLER_STATE_SIZE,
+    }
+)
 X, X_DESIRED = 4, 5  # rows of 'arrays'
 _ARRAYS = ('q', 'q_desired', 'qd', 'qd_desired', 'x', 'x_desired', 'voltage')
 
@@ -121,33 +123,55 @@ class SampleView:
             setattr(self, name, arrays[k].tolist())
         self.lateness, self.compute_time = (float(v) for v in row['timing'])
 
+
 PARAMETERS = (
-    ParamSpec('port', PANEL_PORT, 'TCP port of the page (0 = any free port)', 0, 65535,
-              read_only=True),
-    ParamSpec('address', PANEL_ADDRESS,
-              'address the page listens on: 127.0.0.1 = this machine only; another address'
-              ' (0.0.0.0: every interface) opens the robot to that network, on purpose only',
-              read_only=True),
-    ParamSpec('rate', 20.0, 'frames per second sent to each open page (Hz)', 1.0, 60.0,
-              read_only=True),
+    ParamSpec(
+        'port', PANEL_PORT, 'TCP port of the page (0 = any free port)', 0, 65535, read_only=True
+    ),
+    ParamSpec(
+        'address',
+        PANEL_ADDRESS,
+        'address the page listens on: 127.0.0.1 = this machine only; another address'
+        ' (0.0.0.0: every interface) opens the robot to that network, on purpose only',
+        read_only=True,
+    ),
+    ParamSpec(
+        'rate', 20.0, 'frames per second sent to each open page (Hz)', 1.0, 60.0, read_only=True
+    ),
     ParamSpec('window', 10.0, 'length of the plotted history (s)', 1.0, 60.0, read_only=True),
-    ParamSpec('state_source', 'polled',
-              "'polled': take every /h4/state sample (1 kHz) at each frame, no executor"
-              " callback; 'service': query /h4/get_state at the frame rate only",
-              read_only=True),
-    ParamSpec('fault_query_period', 2.0,
-              'with state_source polled: /h4/get_state is asked for the faults at each change'
-              ' of mode, and this often while a page is open (s)', 0.2, 60.0, read_only=True),
-    ParamSpec('controller_timeout', 1.0,
-              'time without news from the controller before the page says it is gone (s)',
-              0.1, 10.0, read_only=True),
+    ParamSpec(
+        'state_source',
+        'polled',
+        "'polled': take every /h4/state sample (1 kHz) at each frame, no executor"
+        " callback; 'service': query /h4/get_state at the frame rate only",
+        read_only=True,
+    ),
+    ParamSpec(
+        'fault_query_period',
+        2.0,
+        'with state_source polled: /h4/get_state is asked for the faults at each change'
+        ' of mode, and this often while a page is open (s)',
+        0.2,
+        60.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        'controller_timeout',
+        1.0,
+        'time without news from the controller before the page says it is gone (s)',
+        0.1,
+        10.0,
+        read_only=True,
+    ),
 )
 
 
 def _validate(values: dict[str, Any]) -> str | None:
     if values['state_source'] not in STATE_SOURCES:
-        return (f"state_source = {values['state_source']!r} is not one of"
-                f" {', '.join(repr(s) for s in STATE_SOURCES)}")
+        return (
+            f"state_source = {values['state_source']!r} is not one of"
+            f" {', '.join(repr(s) for s in STATE_SOURCES)}"
+        )
     return None
 
 
@@ -177,20 +201,27 @@ class Panel(Node):
         self._enable = self._client(SetBool, names.absolute(names.ENABLE))
         self._get_state = self._client(GetState, names.absolute(names.GET_STATE))
         self._list_params = self._client(ListParameters, f'{CONTROLLER}/list_parameters')
-        self._describe_params = self._client(DescribeParameters,
-                                             f'{CONTROLLER}/describe_parameters')
+        self._describe_params = self._client(
+            DescribeParameters, f'{CONTROLLER}/describe_parameters'
+        )
         self._get_params = self._client(GetParameters, f'{CONTROLLER}/get_parameters')
         self._set_params = self._client(SetParameters, f'{CONTROLLER}/set_parameters')
         self._record = {a: self._client(Trigger, s) for a, s in RECORD_SERVICES.items()}
 
         self._state_sub = None
         if self.source == 'polled':
-            qos = QoSProfile(depth=max(100, round(2000 / self.rate)),
-                             history=HistoryPolicy.KEEP_LAST,
-                             reliability=ReliabilityPolicy.BEST_EFFORT)
+            qos = QoSProfile(
+                depth=max(100, round(2000 / self.rate)),
+                history=HistoryPolicy.KEEP_LAST,
+                reliability=ReliabilityPolicy.BEST_EFFORT,
+            )
             self._state_sub = self.create_subscription(
-                ControllerState, names.absolute(names.STATE), _never_called, qos,
-                callback_group=PolledGroup())
+                ControllerState,
+                names.absolute(names.STATE),
+                _never_called,
+                qos,
+                callback_group=PolledGroup(),
+            )
         self.create_subscription(LoopStats, names.absolute(names.LOOP_STATS), self._stats_cb, 10)
 
         # Shared with the HTTP threads (each value replaced whole, read without a lock).
@@ -217,13 +248,11 @@ class Panel(Node):
         self._busy = threading.Lock()  # one typical move at a time
 
         self._closing = threading.Event()
-        self._worker = threading.Thread(target=self._worker_loop, name='panel-worker',
-                                        daemon=True)
+        self._worker = threading.Thread(target=self._worker_loop, name='panel-worker', daemon=True)
         # The frames are made by a thread of their own, not an rclpy timer: the executor
         # then wakes only for the responses and the 1 Hz topic (a timer callback in the
         # multi-threaded executor keeps its spinning thread busy while the callback runs).
-        self._framer = threading.Thread(target=self._frame_loop, name='panel-frames',
-                                        daemon=True)
+        self._framer = threading.Thread(target=self._frame_loop, name='panel-frames', daemon=True)
         try:
             self._server = self.make_server(str(p['address']), int(p['port']))
         except OSError as err:
@@ -235,7 +264,8 @@ class Panel(Node):
         where = '' if self._server.loopback_only else ' (open to the network: on purpose?)'
         self.get_logger().info(
             f'panel on {self._server.url}{where}; state from /h4/state ({self.source}),'
-            f' {self.rate:g} frames/s')
+            f' {self.rate:g} frames/s'
+        )
 
     def make_server(self, address: str, port: int) -> PanelServer:
         """The web server of the page (a benchmark may put another one in its place)."""
@@ -259,8 +289,9 @@ class Panel(Node):
             except Exception as err:  # keep the page alive; say what went wrong
                 if not self.context.ok():
                     return
-                self.get_logger().error(f'panel frame: {type(err).__name__}: {err}',
-                                        throttle_duration_sec=5.0)
+                self.get_logger().error(
+                    f'panel frame: {type(err).__name__}: {err}', throttle_duration_sec=5.0
+                )
             next_at += period
             delay = next_at - time.monotonic()
             if delay < -period:  # fell behind (a stall): do not catch up in a burst
@@ -355,10 +386,12 @@ class Panel(Node):
         ready = self._get_state.service_is_ready()
         return {
             'up': False,
-            'message': (f'the controller does not answer: /h4/state {seen};'
-                        f' {names.absolute(names.GET_STATE)}'
-                        f' {"does not respond" if ready else "is not available"}'
-                        f' (is {CONTROLLER} running on this ROS_DOMAIN_ID?)'),
+            'message': (
+                f'the controller does not answer: /h4/state {seen};'
+                f' {names.absolute(names.GET_STATE)}'
+                f' {"does not respond" if ready else "is not available"}'
+                f' (is {CONTROLLER} running on this ROS_DOMAIN_ID?)'
+            ),
         }
 
     def _publish_frame(self, now: float) -> None:
@@ -370,8 +403,9 @@ class Panel(Node):
             'rate': self.rate,
             'source': self.source,
             'controller': status,
-            'state': (_page_fields(controller_state_record(state))
-                      if state is not None and up else None),
+            'state': (
+                _page_fields(controller_state_record(state)) if state is not None and up else None
+            ),
             'faults': self._faults if up else None,
             'loop_stats': self._loop_stats if up else None,
             'recording': self._recording,
@@ -390,13 +424,17 @@ class Panel(Node):
             except Exception as err:  # never let the page lose its updates over one failure
                 if not self.context.ok():
                     return  # shutting down
-                self.get_logger().warning(f'panel refresh: {type(err).__name__}: {err}',
-                                          throttle_duration_sec=5.0)
+                self.get_logger().warning(
+                    f'panel refresh: {type(err).__name__}: {err}', throttle_duration_sec=5.0
+                )
 
     def _slow_work(self) -> None:
         reason = recording_unavailable(self, self._record)
-        self._recording = ({'available': True, 'message': 'the recorder takes start/stop'}
-                           if reason is None else {'available': False, 'message': reason})
+        self._recording = (
+            {'available': True, 'message': 'the recorder takes start/stop'}
+            if reason is None
+            else {'available': False, 'message': reason}
+        )
         up = self._base.get('controller', {}).get('up', False)
         if not up:
             self._param_names = []  # a controller that comes back is asked afresh
@@ -417,8 +455,10 @@ class Panel(Node):
                 :data:`CALL_TIMEOUT`.
         """
         if not client.service_is_ready():
-            msg = (f'service {client.srv_name} not available: is {CONTROLLER} running on'
-                   ' this ROS_DOMAIN_ID?')
+            msg = (
+                f'service {client.srv_name} not available: is {CONTROLLER} running on'
+                ' this ROS_DOMAIN_ID?'
+            )
             raise OperatorError(msg)
         deadline = time.monotonic() + CALL_TIMEOUT
         while True:
@@ -438,16 +478,22 @@ class Panel(Node):
         if not self._param_names:
             listed = self._call(self._list_params, ListParameters.Request(), resend=True)
             candidates = [n for n in listed.result.names if n not in ROS_PARAMETERS]
-            described = self._call(self._describe_params,
-                                   DescribeParameters.Request(names=candidates), resend=True)
+            described = self._call(
+                self._describe_params, DescribeParameters.Request(names=candidates), resend=True
+            )
             runtime = [d for d in described.descriptors if not d.read_only]
             self._param_descriptions = {d.name: d.description for d in runtime}
             self._param_names = [d.name for d in runtime]
-        values = self._call(self._get_params, GetParameters.Request(names=self._param_names),
-                            resend=True).values
+        values = self._call(
+            self._get_params, GetParameters.Request(names=self._param_names), resend=True
+        ).values
         params = [
-            {'name': n, 'value': _plain(python_value(v)), 'kind': parameter_kind(v),
-             'description': self._param_descriptions.get(n, '')}
+            {
+                'name': n,
+                'value': _plain(python_value(v)),
+                'kind': parameter_kind(v),
+                'description': self._param_descriptions.get(n, ''),
+            }
             for n, v in zip(self._param_names, values, strict=True)
         ]
         self._params_at = time.monotonic()
@@ -468,8 +514,7 @@ class Panel(Node):
         frame = dict(self._base)
         new_cursor, rows = self._history.since(cursor)
         frame['cursor'] = new_cursor
-        frame['rows'] = [[r.t, r.position_error, r.theta_error, _finite(r.speed)]
-                         for r in rows]
+        frame['rows'] = [[r.t, r.position_error, r.theta_error, _finite(r.speed)] for r in rows]
         frame['window'] = self._history.window
         version = self._params_version
         frame['params_version'] = version
@@ -502,15 +547,23 @@ class Panel(Node):
         return {'ok': bool(response.success), 'message': response.message}
 
     def _send_move(self, order: MoveOrder) -> dict[str, Any]:
-        request = Move.Request(target=list(order.target), space=order.space,
-                               duration=order.duration)
+        request = Move.Request(
+            target=list(order.target), space=order.space, duration=order.duration
+        )
         response = self._call(self._move, request)
         if not response.accepted:
-            return {'ok': False, 'message': f'move refused: {response.message}',
-                    'refusal': response.message}
-        return {'ok': True, 'message': format_move(response), 'duration': response.duration,
-                'peak_speed': response.peak_speed,
-                'peak_acceleration': response.peak_acceleration}
+            return {
+                'ok': False,
+                'message': f'move refused: {response.message}',
+                'refusal': response.message,
+            }
+        return {
+            'ok': True,
+            'message': format_move(response),
+            'duration': response.duration,
+            'peak_speed': response.peak_speed,
+            'peak_acceleration': response.peak_acceleration,
+        }
 
     def _act_move(self, body: dict[str, Any]) -> dict[str, Any]:
         space = body.get('space', 'cartesian')
@@ -564,12 +617,14 @@ class Panel(Node):
         if not name or not text:
             msg = f'a parameter change needs a name and a value, got {body!r}'
             raise CommandError(msg)
-        values = self._call(self._get_params, GetParameters.Request(names=[name]),
-                            resend=True).values
+        values = self._call(
+            self._get_params, GetParameters.Request(names=[name]), resend=True
+        ).values
         current = values[0] if values else ParameterValue()  # none: not a parameter of it
         value = coerce_value(text, parameter_kind(current))
         request = SetParameters.Request(
-            parameters=[Parameter(name=name, value=parameter_value(value))])
+            parameters=[Parameter(name=name, value=parameter_value(value))]
+        )
         result = self._call(self._set_params, request).results[0]
         self._params_at = -math.inf  # read them again at the next refresh
         if not result.successful:
@@ -598,8 +653,17 @@ class Panel(Node):
         self._framer.join(timeout=2.0)
 
 
-PAGE_FIELDS = ('stamp', 'cycle', 'mode', 'mode_code', 'q', 'x', 'x_desired', 'voltage',
-               'tool_angle')  # what the page shows of a state record: the rest is not sent
+PAGE_FIELDS = (
+    'stamp',
+    'cycle',
+    'mode',
+    'mode_code',
+    'q',
+    'x',
+    'x_desired',
+    'voltage',
+    'tool_angle',
+)  # what the page shows of a state record: the rest is not sent
 
 
 def _page_fields(record: dict[str, Any]) -> dict[str, Any]:

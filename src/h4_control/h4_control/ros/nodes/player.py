@@ -72,24 +72,60 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog=PROG,
         description='Publish the messages of a bag again with their recorded timing, like '
-                    '`ros2 bag play`. Ctrl-C stops.')
+        '`ros2 bag play`. Ctrl-C stops.',
+    )
     parser.add_argument('bag', type=Path, help='bag directory (with metadata.yaml)')
-    parser.add_argument('-r', '--rate', type=float, default=1.0, metavar='R',
-                        help='speed factor (default 1.0: as recorded; 2.0: twice as fast)')
-    parser.add_argument('-l', '--loop', action='store_true',
-                        help='play again from the start at the end, until stopped')
-    parser.add_argument('--topics', nargs='+', default=[], metavar='TOPIC',
-                        help='play only these topics (default: every topic of the bag)')
-    parser.add_argument('--start-offset', type=float, default=0.0, metavar='S',
-                        help='start this many seconds into the bag (s, default 0)')
-    parser.add_argument('-d', '--delay', type=float, default=0.0, metavar='S',
-                        help='wait this long before playing, each loop (s, default 0)')
-    parser.add_argument('--clock', type=float, nargs='?', const=DEFAULT_CLOCK_RATE,
-                        default=0.0, metavar='HZ',
-                        help='publish /clock from the bag time at HZ (Hz, default '
-                             f'{DEFAULT_CLOCK_RATE:g} when given without a value)')
-    parser.add_argument('--wait-for-subscribers', action='store_true',
-                        help='start once every topic played has at least one subscriber')
+    parser.add_argument(
+        '-r',
+        '--rate',
+        type=float,
+        default=1.0,
+        metavar='R',
+        help='speed factor (default 1.0: as recorded; 2.0: twice as fast)',
+    )
+    parser.add_argument(
+        '-l',
+        '--loop',
+        action='store_true',
+        help='play again from the start at the end, until stopped',
+    )
+    parser.add_argument(
+        '--topics',
+        nargs='+',
+        default=[],
+        metavar='TOPIC',
+        help='play only these topics (default: every topic of the bag)',
+    )
+    parser.add_argument(
+        '--start-offset',
+        type=float,
+        default=0.0,
+        metavar='S',
+        help='start this many seconds into the bag (s, default 0)',
+    )
+    parser.add_argument(
+        '-d',
+        '--delay',
+        type=float,
+        default=0.0,
+        metavar='S',
+        help='wait this long before playing, each loop (s, default 0)',
+    )
+    parser.add_argument(
+        '--clock',
+        type=float,
+        nargs='?',
+        const=DEFAULT_CLOCK_RATE,
+        default=0.0,
+        metavar='HZ',
+        help='publish /clock from the bag time at HZ (Hz, default '
+        f'{DEFAULT_CLOCK_RATE:g} when given without a value)',
+    )
+    parser.add_argument(
+        '--wait-for-subscribers',
+        action='store_true',
+        help='start once every topic played has at least one subscriber',
+    )
     return parser
 
 
@@ -134,21 +170,29 @@ class Player(Node):
             try:
                 msg_class = _msg_class(info.type)
             except (ImportError, AttributeError, ValueError) as err:
-                self.get_logger().warning(f'not playing {topic}: no Python type support '
-                                          f'for {info.type} ({err})')
+                self.get_logger().warning(
+                    f'not playing {topic}: no Python type support for {info.type} ({err})'
+                )
                 continue
             q = playback_qos(info.offered_qos_profiles)
             qos = QoSProfile(
-                history=HistoryPolicy.KEEP_LAST, depth=q.depth,
-                reliability=(ReliabilityPolicy.RELIABLE if q.reliable
-                             else ReliabilityPolicy.BEST_EFFORT),
-                durability=(DurabilityPolicy.TRANSIENT_LOCAL if q.transient_local
-                            else DurabilityPolicy.VOLATILE))
+                history=HistoryPolicy.KEEP_LAST,
+                depth=q.depth,
+                reliability=(
+                    ReliabilityPolicy.RELIABLE if q.reliable else ReliabilityPolicy.BEST_EFFORT
+                ),
+                durability=(
+                    DurabilityPolicy.TRANSIENT_LOCAL
+                    if q.transient_local
+                    else DurabilityPolicy.VOLATILE
+                ),
+            )
             self._topic_pubs[topic] = self.create_publisher(msg_class, topic, qos)
         self._clock_pub = None
         if options.clock > 0.0:
             self._clock_pub = self.create_publisher(
-                Clock, '/clock', QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+                Clock, '/clock', QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+            )
         self._stats = TimingStats()
         self._stop = threading.Event()
         self._played = 0
@@ -161,12 +205,15 @@ class Player(Node):
             f'playing {bag.path} ({len(self._topic_pubs)} topics, rate {options.rate:g}'
             + (f', from {options.start_offset:g} s' if options.start_offset else '')
             + (', looping' if options.loop else '')
-            + (f', /clock at {options.clock:g} Hz' if self._clock_pub else '') + ')')
+            + (f', /clock at {options.clock:g} Hz' if self._clock_pub else '')
+            + ')'
+        )
         self._thread = threading.Thread(target=self._run, name='h4-player', daemon=True)
         self._clock_thread = None
         if self._clock_pub is not None:
-            self._clock_thread = threading.Thread(target=self._clock_run,
-                                                  name='h4-player-clock', daemon=True)
+            self._clock_thread = threading.Thread(
+                target=self._clock_run, name='h4-player-clock', daemon=True
+            )
         self._thread.start()
         if self._clock_thread is not None:
             self._clock_thread.start()
@@ -246,14 +293,19 @@ class Player(Node):
         stats = self._stats
         clock = time.monotonic_ns
         ahead: queue.Queue[_Batch | None] = queue.Queue(_READ_AHEAD_BATCHES)
-        reader = threading.Thread(target=self._read_ahead, args=(bag_0, ahead),
-                                  name='h4-player-read', daemon=True)
+        reader = threading.Thread(
+            target=self._read_ahead, args=(bag_0, ahead), name='h4-player-read', daemon=True
+        )
         reader.start()
         try:
             batch = self._next(ahead)  # the clock starts once something is ready
             filled = time.monotonic() + _PREFILL_TIMEOUT
-            while (ahead.qsize() < _PREFILL_BATCHES and reader.is_alive()
-                   and time.monotonic() < filled and not self._stop.is_set()):
+            while (
+                ahead.qsize() < _PREFILL_BATCHES
+                and reader.is_alive()
+                and time.monotonic() < filled
+                and not self._stop.is_set()
+            ):
                 time.sleep(0.005)
             start = clock() + round(self._options.delay * 1e9)
             timeline = self._timeline = Timeline(start, bag_0, self._options.rate)
@@ -304,11 +356,13 @@ class Player(Node):
         ended = self._ended or time.monotonic()
         elapsed = ended - self._started if self._started else 0.0
         how = 'played' if self._finished else 'stopped after'
-        print(f'{PROG}: {how} {self._played} messages of {len(self._topic_pubs)} topics '
-              f'in {elapsed:.2f} s (rate {self._options.rate:g}); timing error (publish minus '
-              f'due): p50 {_ns_text(t.p50)}, p99 {_ns_text(t.p99)}, max {_ns_text(t.max)}; '
-              f'{100.0 * t.late / max(t.count, 1):.2f} % more than 1 ms late',
-              flush=True)
+        print(
+            f'{PROG}: {how} {self._played} messages of {len(self._topic_pubs)} topics '
+            f'in {elapsed:.2f} s (rate {self._options.rate:g}); timing error (publish minus '
+            f'due): p50 {_ns_text(t.p50)}, p99 {_ns_text(t.p99)}, max {_ns_text(t.max)}; '
+            f'{100.0 * t.late / max(t.count, 1):.2f} % more than 1 ms late',
+            flush=True,
+        )
         if self._error:
             print(f'{PROG}: error: {self._error}', file=sys.stderr, flush=True)
 
@@ -331,9 +385,15 @@ def main(args: Sequence[str] | None = None) -> int:
 
     from h4_control.recording.bagdir import open_bag, require_messages
 
-    options = PlayOptions(rate=parsed.rate, loop=parsed.loop, topics=tuple(parsed.topics),
-                          start_offset=parsed.start_offset, delay=parsed.delay,
-                          clock=parsed.clock, wait_for_subscribers=parsed.wait_for_subscribers)
+    options = PlayOptions(
+        rate=parsed.rate,
+        loop=parsed.loop,
+        topics=tuple(parsed.topics),
+        start_offset=parsed.start_offset,
+        delay=parsed.delay,
+        clock=parsed.clock,
+        wait_for_subscribers=parsed.wait_for_subscribers,
+    )
     try:
         bag = open_bag(parsed.bag)
         require_messages(bag)
@@ -347,8 +407,7 @@ def main(args: Sequence[str] | None = None) -> int:
 
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     sys.setswitchinterval(_SWITCH_INTERVAL)  # the reader thread yields the GIL promptly
-    ros_argv = ['player', *argv[argv.index('--ros-args'):]] if '--ros-args' in argv \
-        else ['player']
+    ros_argv = ['player', *argv[argv.index('--ros-args') :]] if '--ros-args' in argv else ['player']
     return run_node(lambda: Player(bag, options, topics), ros_argv)
 
 

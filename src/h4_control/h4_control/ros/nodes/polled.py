@@ -21,8 +21,9 @@ if TYPE_CHECKING:
     from rclpy.subscription import Subscription
 
 
-REGISTER_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                          reliability=ReliabilityPolicy.RELIABLE)
+REGISTER_QOS = QoSProfile(
+    depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE
+)
 """QoS of a subscription read like a register: the reader keeps only the newest message, so
 :func:`take_latest` needs one take (a deeper queue needs a second one to find it empty)."""
 

@@ -31,26 +31,55 @@ def rt_parameters(
         spin: default busy-wait before each deadline (s).
     """
     return (
-        ParamSpec('rt_priority', priority,
-                  f'SCHED_FIFO priority of the {thread} thread (0 = none; the drive runs above'
-                  ' the controller, as hardware is never late)', 0, 98, read_only=True),
-        ParamSpec('spin_window', spin, 'busy-wait before each deadline (s)', 0.0, 500e-6,
-                  read_only=True),
-        ParamSpec('rt_phase', phase,
-                  'offset of the deadlines within each period (s): the drive samples at 0,'
-                  ' the controller runs half a period later', 0.0, 0.01, read_only=True),
-        ParamSpec('rt_cpu', cpu,
-                  f'CPU the {thread} thread is pinned to (the drive takes the first, the'
-                  ' controller the last; negative counts from the last, -2 = no pinning)',
-                  -64, 63, read_only=True),
-        ParamSpec('cpu_latency', 0,
-                  'CPU wake-up latency held through /dev/cpu_dma_latency while running (us);'
-                  ' -1 = leave the power management alone', -1, 10_000, read_only=True),
+        ParamSpec(
+            'rt_priority',
+            priority,
+            f'SCHED_FIFO priority of the {thread} thread (0 = none; the drive runs above'
+            ' the controller, as hardware is never late)',
+            0,
+            98,
+            read_only=True,
+        ),
+        ParamSpec(
+            'spin_window', spin, 'busy-wait before each deadline (s)', 0.0, 500e-6, read_only=True
+        ),
+        ParamSpec(
+            'rt_phase',
+            phase,
+            'offset of the deadlines within each period (s): the drive samples at 0,'
+            ' the controller runs half a period later',
+            0.0,
+            0.01,
+            read_only=True,
+        ),
+        ParamSpec(
+            'rt_cpu',
+            cpu,
+            f'CPU the {thread} thread is pinned to (the drive takes the first, the'
+            ' controller the last; negative counts from the last, -2 = no pinning)',
+            -64,
+            63,
+            read_only=True,
+        ),
+        ParamSpec(
+            'cpu_latency',
+            0,
+            'CPU wake-up latency held through /dev/cpu_dma_latency while running (us);'
+            ' -1 = leave the power management alone',
+            -1,
+            10_000,
+            read_only=True,
+        ),
         ParamSpec('lock_memory', False, 'mlockall the process at start', read_only=True),
-        ParamSpec('switch_interval', 200e-6,
-                  f'Python GIL switch interval while the loop runs: bounds how long the'
-                  f' {thread} thread waits for the executor thread to let go (s)',
-                  50e-6, 5e-3, read_only=True),
+        ParamSpec(
+            'switch_interval',
+            200e-6,
+            f'Python GIL switch interval while the loop runs: bounds how long the'
+            f' {thread} thread waits for the executor thread to let go (s)',
+            50e-6,
+            5e-3,
+            read_only=True,
+        ),
     )
 
 
@@ -61,18 +90,32 @@ CLOCKS = ('realtime', 'lockstep')
 def clock_parameters() -> tuple[ParamSpec, ...]:
     """The clock settings that the drive and the controller share (set both alike)."""
     return (
-        ParamSpec('clock', 'realtime',
-                  "'realtime': the drive follows the wall clock, like hardware; 'lockstep': the"
-                  ' drive owns time (/clock) and steps only once the controller has answered'
-                  ' each sample', read_only=True, choices=CLOCKS),
-        ParamSpec('lockstep_timeout', 1.0,
-                  'lockstep: wall-clock time without an answer to the current sample before'
-                  ' the drive trips its watchdog (s)', 0.01, 60.0, read_only=True),
+        ParamSpec(
+            'clock',
+            'realtime',
+            "'realtime': the drive follows the wall clock, like hardware; 'lockstep': the"
+            ' drive owns time (/clock) and steps only once the controller has answered'
+            ' each sample',
+            read_only=True,
+            choices=CLOCKS,
+        ),
+        ParamSpec(
+            'lockstep_timeout',
+            1.0,
+            'lockstep: wall-clock time without an answer to the current sample before'
+            ' the drive trips its watchdog (s)',
+            0.01,
+            60.0,
+            read_only=True,
+        ),
     )
 
 
 def start_rt_loop(
-    node: Node, callback: Callable[[int, int], object], period: float, p: dict[str, Any],
+    node: Node,
+    callback: Callable[[int, int], object],
+    period: float,
+    p: dict[str, Any],
     trigger: Callable[[float], bool] | None = None,
 ) -> RtLoop:
     """Create the node's loop from its parameter values ``p`` and start it on its phase.

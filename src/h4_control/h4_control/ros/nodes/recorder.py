@@ -138,40 +138,55 @@ class Recorder(Node):
     def __init__(self) -> None:
         super().__init__(names.RECORDER_NODE, namespace=names.NAMESPACE)
         output = self.declare_parameter(
-            'output', '',
+            'output',
+            '',
             ParameterDescriptor(
-                type=ParameterType.PARAMETER_STRING, read_only=True,
+                type=ParameterType.PARAMETER_STRING,
+                read_only=True,
                 description="bag directory to create; '' = bags/<UTC start time> "
-                            '(relative to the working directory); never overwritten'),
+                '(relative to the working directory); never overwritten',
+            ),
         ).value
         topics = self.declare_parameter(
-            'topics', list(DEFAULT_TOPICS),
+            'topics',
+            list(DEFAULT_TOPICS),
             ParameterDescriptor(
-                type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
+                type=ParameterType.PARAMETER_STRING_ARRAY,
+                read_only=True,
                 description='topic names or shell patterns (/h4/* = all under /h4); '
-                            'relative names are under /h4'),
+                'relative names are under /h4',
+            ),
         ).value
         max_duration = self.declare_parameter(
-            'max_duration', 0.0,
+            'max_duration',
+            0.0,
             ParameterDescriptor(
-                type=ParameterType.PARAMETER_DOUBLE, read_only=True,
-                description='stop recording after this long (s); 0 = until stopped'),
+                type=ParameterType.PARAMETER_DOUBLE,
+                read_only=True,
+                description='stop recording after this long (s); 0 = until stopped',
+            ),
         ).value
         niceness = self.declare_parameter(
-            'niceness', 10,
+            'niceness',
+            10,
             ParameterDescriptor(
-                type=ParameterType.PARAMETER_INTEGER, read_only=True,
+                type=ParameterType.PARAMETER_INTEGER,
+                read_only=True,
                 description='CPU priority (nice, 0..19) of the recorder\'s own threads, '
-                            'which take and write: on two CPUs they yield to the drive and '
-                            'controller processes. The middleware\'s receive threads, started '
-                            'before, keep the default (a starved reader loses samples)'),
+                'which take and write: on two CPUs they yield to the drive and '
+                'controller processes. The middleware\'s receive threads, started '
+                'before, keep the default (a starved reader loses samples)',
+            ),
         ).value
         flush_period = self.declare_parameter(
-            'flush_period', DEFAULT_FLUSH_PERIOD,
+            'flush_period',
+            DEFAULT_FLUSH_PERIOD,
             ParameterDescriptor(
-                type=ParameterType.PARAMETER_DOUBLE, read_only=True,
+                type=ParameterType.PARAMETER_DOUBLE,
+                read_only=True,
                 description='longest time a received message waits in memory before it is '
-                            'written (s): what a SIGKILL can lose; 0 = full chunks only'),
+                'written (s): what a SIGKILL can lose; 0 = full chunks only',
+            ),
         ).value
         if not math.isfinite(flush_period) or flush_period < 0.0:
             msg = f'flush_period {flush_period} s: must be >= 0 s (0 = full chunks only)'
@@ -187,12 +202,16 @@ class Recorder(Node):
         path = Path(output) if output else default_output()
 
         self._typestore = h4_typestore()
-        self._sink = BagSink(path, flush_period=flush_period, custom_data={
-            'recorded_by': self.get_fully_qualified_name(),
-            'topics': ' '.join(self._selection.entries),
-            'start_utc': datetime.now(UTC).isoformat(timespec='seconds'),
-            'flush_period': f'{flush_period:g} s',
-        })
+        self._sink = BagSink(
+            path,
+            flush_period=flush_period,
+            custom_data={
+                'recorded_by': self.get_fully_qualified_name(),
+                'topics': ' '.join(self._selection.entries),
+                'start_utc': datetime.now(UTC).isoformat(timespec='seconds'),
+                'flush_period': f'{flush_period:g} s',
+            },
+        )
         self._recorded: dict[str, Any] = {}
         # DDS publication sequence numbers of single-publisher topics: last seen, gaps.
         self._dds_last: dict[str, int] = {}
@@ -256,8 +275,9 @@ class Recorder(Node):
             return
         same_type = [p for p in publishers if p.topic_type == msgtype] or list(publishers)
         try:
-            self._sink.add_topic(topic, msgtype, msgdef, type_hash,
-                                 [offered_qos(p) for p in same_type])
+            self._sink.add_topic(
+                topic, msgtype, msgdef, type_hash, [offered_qos(p) for p in same_type]
+            )
         except RecordingError:  # closed meanwhile: shutting down
             return
         qos = subscription_qos(same_type)
@@ -354,32 +374,45 @@ class Recorder(Node):
                 self._take_all()  # what arrived since the last take
             except Exception as err:  # the middleware may be gone already
                 rclpy.logging.get_logger(f'{self.get_logger().name}.bag').warning(
-                    f'last take failed: {err}')
+                    f'last take failed: {err}'
+                )
         gaps = ' '.join(f'{t}={n}' for t, n in sorted(self._dds_gaps.items()))
-        extra = {'longest_take_gap': f'{self._longest_take_gap * 1e3:.1f} ms',
-                 'message_sequence': 'DDS publication sequence number (mod 2**32)',
-                 PUBLISHER_SEQUENCE_KEY: ' '.join(sorted(self._dds_gaps))}
+        extra = {
+            'longest_take_gap': f'{self._longest_take_gap * 1e3:.1f} ms',
+            'message_sequence': 'DDS publication sequence number (mod 2**32)',
+            PUBLISHER_SEQUENCE_KEY: ' '.join(sorted(self._dds_gaps)),
+        }
         if gaps:
             extra['dds_sequence_gaps'] = gaps
         if self._queue_full:
             extra['reader_queue_full'] = ' '.join(
-                f'{t}={n}' for t, n in sorted(self._queue_full.items()))
+                f'{t}={n}' for t, n in sorted(self._queue_full.items())
+            )
         report = self._sink.close(custom_data=extra)
         # The context is shut down by now: log to the console only (rosout is gone).
         log = rclpy.logging.get_logger(f'{self.get_logger().name}.bag')
         width = max((len(t.topic) for t in report.topics), default=0)
         for t in report.topics:
-            gap = (f', {self._dds_gaps[t.topic]} never received (DDS sequence gaps)'
-                   if self._dds_gaps.get(t.topic) else '')
-            log.info(f'{t.topic:<{width}}  {t.received:>8} received  {t.written:>8} written'
-                     f'  ({t.msgtype}){gap}')
-        summary = (f'bag {report.path}/ closed: {report.received} messages received, '
-                   f'{report.written} written, {len(report.topics)} topics; longest time '
-                   f'between two takes {self._longest_take_gap * 1e3:.0f} ms')
+            gap = (
+                f', {self._dds_gaps[t.topic]} never received (DDS sequence gaps)'
+                if self._dds_gaps.get(t.topic)
+                else ''
+            )
+            log.info(
+                f'{t.topic:<{width}}  {t.received:>8} received  {t.written:>8} written'
+                f'  ({t.msgtype}){gap}'
+            )
+        summary = (
+            f'bag {report.path}/ closed: {report.received} messages received, '
+            f'{report.written} written, {len(report.topics)} topics; longest time '
+            f'between two takes {self._longest_take_gap * 1e3:.0f} ms'
+        )
         if self._queue_full:
-            log.warning(f'a reader queue ({QOS_DEPTH} messages) was full at '
-                        f'{sum(self._queue_full.values())} take(s): the recorder was starved '
-                        'of CPU and older messages were dropped')
+            log.warning(
+                f'a reader queue ({QOS_DEPTH} messages) was full at '
+                f'{sum(self._queue_full.values())} take(s): the recorder was starved '
+                'of CPU and older messages were dropped'
+            )
         if report.complete:
             log.info(summary)
         else:
