@@ -5,7 +5,8 @@ or refuses it with a :class:`~h4_control.errors.PlanningError` whose message is
 the reason. In order, it refuses:
 
 1. a malformed request — NaN or infinite values, not 4 values, an unknown space, a negative
-   duration, a margin outside (0, 1] (:class:`InvalidMoveError`);
+   duration or one over :data:`MAX_DURATION`, a margin outside (0, 1]
+   (:class:`InvalidMoveError`);
 2. a target outside the configured cube or theta range, unreachable by the inverse model,
    or beyond a joint's over-travel range (:class:`OutOfWorkspaceError`);
 3. a path that, somewhere between start and target, leaves the reachable set, a joint
@@ -226,6 +227,9 @@ def _duration(duration: float) -> float:
         raise InvalidMoveError(msg)
     if d < 0.0:
         msg = f"duration {d:g} s is negative: give a positive duration, or 0 for the fastest move"
+        raise InvalidMoveError(msg)
+    if d > MAX_DURATION:
+        msg = f"duration {d:g} s is longer than the longest move, {MAX_DURATION:g} s"
         raise InvalidMoveError(msg)
     return d
 
