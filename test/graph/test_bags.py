@@ -176,11 +176,7 @@ def assert_interoperable(bag, *, strict=False):
     assert dict(by_mcap) == expected
     if padded:
         text = ', '.join(f'{n} of {counts[t]} on {t}' for t, n in padded.items())
-        if strict:
-            pytest.xfail(
-                f'rosbags 0.11.9 refuses {text}: Fast-CDR pads the empty effort '
-                'sequence of JointState by 4 bytes (publish efforts to avoid it)'
-            )
+        assert not strict, f'rosbags refuses {text} (Fast-CDR padding after an empty sequence)'
         print(f'rosbags refuses {text} (Fast-CDR padding after an empty sequence)')
     return counts
 

@@ -56,7 +56,8 @@ from std_srvs.srv import SetBool, Trigger
 
 from h4_control.control.control_law import PARAMETERS as GAIN_PARAMETERS
 from h4_control.control.control_law import Gains, validate_gains
-from h4_control.control.controller_core import ControllerConfig, ControllerCore, Mode
+from h4_control.control.controller_core import ControllerConfig, ControllerCore
+from h4_control.interfaces import Mode
 from h4_control.model.robot_params import default_robot_file, load_robot
 from h4_control.realtime.lockstep import RateMeter
 from h4_control.realtime.rt_loop import CycleSplit
@@ -286,6 +287,7 @@ class Controller(Node):
         self._rt_clock_offset_ns = self.get_clock().now().nanoseconds - time.monotonic_ns()
         self._rt_counts = np.zeros(4, dtype=np.int64)  # each sample's counts, decoded in place
         self._joints = _joint_state_message()
+        self._amplifier_gain = robot.motors.amplifier_gain  # N m per command volt
         self._pose = _pose_message()
         self._feedback_every = max(1, round(p['rate'] / 100.0))  # 100 Hz
         self._split = CycleSplit(SPLIT_PARTS)
@@ -363,7 +365,8 @@ class Controller(Node):
         q = rows[0]
         if not math.isfinite(sum(q)):  # a NaN or an infinity in any joint
             return
-        rt_publish(self, self._joint_pub, self._joints.encode(stamp_ns, q, rows[2]))
+        effort = [v * self._amplifier_gain for v in rows[6]]  # commanded torque (N m)
+        rt_publish(self, self._joint_pub, self._joints.encode(stamp_ns, q, rows[2], effort))
         x = rows[4]
         if math.isfinite(sum(x)):
             half = x[3] / 2.0
@@ -523,7 +526,7 @@ class Controller(Node):
 
 
 def _joint_state_message() -> _RawMessage:
-    """``/joint_states``: the four joints' names, position and velocity (rad, rad/s)."""
+    """``/joint_states``: names, position (rad), velocity (rad/s), effort (commanded N m)."""
     msg = JointState(name=list(names.JOINT_NAMES))
 
     def position(v: list[float]) -> None:
@@ -532,7 +535,10 @@ def _joint_state_message() -> _RawMessage:
     def velocity(v: list[float]) -> None:
         msg.velocity = v
 
-    return _RawMessage(msg, msg.header.stamp, ((position, 4), (velocity, 4)))
+    def effort(v: list[float]) -> None:
+        msg.effort = v
+
+    return _RawMessage(msg, msg.header.stamp, ((position, 4), (velocity, 4), (effort, 4)))
 
 
 def _pose_message() -> _RawMessage:
