@@ -14,8 +14,6 @@ from h4_control.control.trajectory import (
     CartesianTrajectory,
     JointTrajectory,
     Space,
-    jacobian_rates,
-    quintic,
 )
 from h4_control.errors import (
     IllConditionedPathError,
@@ -25,7 +23,6 @@ from h4_control.errors import (
 )
 from h4_control.model.dynamics import H4Dynamics
 from h4_control.model.robot_params import load_robot
-from h4_kinematics.jacobian import jacobians_batch
 
 CONFIG = Path(__file__).resolve().parents[2] / "config" / "h4.yaml"
 X0 = np.array([0.0, 0.0, -0.300, 0.0])
@@ -55,31 +52,6 @@ def limits(robot):
 def _plan(kin, dyn, limits, target=X1, space=Space.CARTESIAN, duration=0.15, **kw):
     q0 = kin.inverse(X0)
     return plan_move(kin, dyn, limits, q0, target, space, duration, start_x=X0, **kw)
-
-
-# ---------------------------------------------------------------- quintic
-
-
-def test_quintic_boundary_values_and_peaks():
-    s, s1, s2 = quintic(np.array([-1.0, 0.0, 0.5, 1.0, 3.0]))
-    assert s.tolist() == [0.0, 0.0, 0.5, 1.0, 1.0]
-    assert s1[[0, 1, 3, 4]].tolist() == [0.0] * 4
-    assert s2[[0, 1, 3, 4]].tolist() == [0.0] * 4
-    tau = np.linspace(0, 1, 100001)
-    s, s1, s2 = quintic(tau)
-    assert np.max(s1) == pytest.approx(15 / 8, rel=1e-9)
-    assert np.max(np.abs(s2)) == pytest.approx(10 / math.sqrt(3), rel=1e-6)
-    assert np.all(np.diff(s) >= 0.0)
-
-
-def test_quintic_derivatives_match_finite_differences():
-    tau = np.linspace(0.01, 0.99, 97)
-    h = 1e-6
-    _s, s1, s2 = quintic(tau)
-    sp, s1p, _ = quintic(tau + h)
-    sm, s1m, _ = quintic(tau - h)
-    np.testing.assert_allclose(s1, (sp - sm) / (2 * h), atol=1e-7)
-    np.testing.assert_allclose(s2, (s1p - s1m) / (2 * h), atol=1e-6)
 
 
 # ---------------------------------------------------------------- trajectories
@@ -125,18 +97,6 @@ def test_rates_match_finite_differences(kin, space):
     np.testing.assert_allclose(b.qdd, (bp.qd - bm.qd) / (2 * h), rtol=1e-4, atol=1e-3)
     np.testing.assert_allclose(b.xd, (bp.x - bm.x) / (2 * h), rtol=1e-5, atol=1e-5)
     np.testing.assert_allclose(b.xdd, (bp.xd - bm.xd) / (2 * h), rtol=1e-4, atol=1e-3)
-
-
-def test_jacobian_rates_match_finite_differences(kin):
-    traj = CartesianTrajectory(kin, X0, X1, 0.15)
-    t = np.array([0.03, 0.07, 0.11])
-    h = 1e-7
-    b, bp, bm = (traj.sample_batch(t + dt) for dt in (0.0, h, -h))
-    Jx_d, jq_d = jacobian_rates(kin.geometry, b.x, b.q, b.xd, b.qd)
-    Jxp, jqp = jacobians_batch(kin.geometry, bp.x, bp.q)
-    Jxm, jqm = jacobians_batch(kin.geometry, bm.x, bm.q)
-    np.testing.assert_allclose(Jx_d, (Jxp - Jxm) / (2 * h), atol=1e-5)
-    np.testing.assert_allclose(jq_d, (jqp - jqm) / (2 * h), atol=1e-5)
 
 
 def test_table_rows_equal_the_analytic_samples(kin, inverse_dynamics):

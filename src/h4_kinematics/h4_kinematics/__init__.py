@@ -17,10 +17,22 @@ from .errors import (
 )
 from .forward import ForwardResult
 from .geometry import H4Geometry
+from .jacobian import condition_batch, jacobians_batch
 from .kinematics import H4Kinematics
+from .rates import (
+    acceleration_bias,
+    cartesian_accelerations,
+    cartesian_rates,
+    jacobian_rates,
+    joint_accelerations,
+    joint_rates,
+)
+from .time_law import QUINTIC_PEAK_ACCELERATION, QUINTIC_PEAK_VELOCITY, quintic
 from .tool import nacelle_to_tool, tool_to_nacelle
 
 __all__ = [
+    "QUINTIC_PEAK_ACCELERATION",
+    "QUINTIC_PEAK_VELOCITY",
     "ForwardConvergenceError",
     "ForwardResult",
     "GeometryError",
@@ -29,6 +41,15 @@ __all__ = [
     "H4KinematicsError",
     "SingularPose",
     "UnreachablePose",
+    "acceleration_bias",
+    "cartesian_accelerations",
+    "cartesian_rates",
+    "condition_batch",
+    "jacobian_rates",
+    "jacobians_batch",
+    "joint_accelerations",
+    "joint_rates",
     "nacelle_to_tool",
+    "quintic",
     "tool_to_nacelle",
 ]

@@ -2,8 +2,9 @@
 
 The typical move (paper section 6) goes from ``[0, 0, -0.300 m, 0]`` to
 ``[0.025, 0.075, -0.500 m, 20 deg]`` in 150 ms: a straight Cartesian line with theta
-interpolated, timed by the quintic ``s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5``. Joint rates are
-``qdot = Jq^-1 Jx xdot`` exactly; joint accelerations are central differences of qdot.
+interpolated, timed by the quintic ``s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5``
+(:func:`~h4_kinematics.quintic`). Joint rates ``qdot = Jq^-1 Jx xdot`` and accelerations
+``qddot = Jq^-1 (Jx xddot - c)`` are exact (:mod:`h4_kinematics.rates`).
 
 Torques use a lumped rigid-body model (an estimate for sizing, not the dynamic model):
 
@@ -31,6 +32,8 @@ from .errors import GeometryError
 from .geometry import H4Geometry
 from .inverse import inverse_batch
 from .jacobian import jacobians_batch
+from .rates import acceleration_bias, joint_accelerations, joint_rates
+from .time_law import quintic
 from .types import Pose
 
 __all__ = [
@@ -144,9 +147,9 @@ def typical_move(
     """
     t = np.arange(0.0, duration + 0.5 * dt, dt)
     tau = t / duration
-    s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
-    sd = (30 * tau**2 - 60 * tau**3 + 30 * tau**4) / duration
-    sdd = (60 * tau - 180 * tau**2 + 120 * tau**3) / duration**2
+    s, s1, s2 = quintic(tau)
+    sd = s1 / duration
+    sdd = s2 / duration**2
     delta = np.asarray(end) - np.asarray(start)
     X = start + s[:, None] * delta
     Xd = sd[:, None] * delta
@@ -156,8 +159,8 @@ def typical_move(
         msg = f"typical move leaves the workspace at t = {t[~ok][0]:.4f} s"
         raise ValueError(msg)
     Jx, Jq = jacobians_batch(geometry, X, Q)
-    qd = np.einsum("nij,nj->ni", Jx, Xd) / Jq
-    qdd = np.gradient(qd, dt, axis=0)
+    qd = joint_rates(Jx, Jq, Xd)
+    qdd = joint_accelerations(Jx, Jq, Xdd, acceleration_bias(geometry, X, Q, Xd, qd))
     d = dynamics
     ell = geometry.arm_length
     inertia = d.arm_inertia + 0.5 * d.forearm_mass * ell**2

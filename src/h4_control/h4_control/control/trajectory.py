@@ -4,9 +4,8 @@ The paper's real-time process generates its trajectories "both in Joint Space an
 Cartesian Space, according a 5th order polynomial in position, which insures acceleration
 continuity". Here:
 
-* :func:`quintic` — the time law ``s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5``, ``tau = t / T``,
-  with zero velocity and acceleration at both ends (peak ``ds/dtau = 15/8`` at tau = 1/2,
-  peak ``|d2s/dtau2| = 10 / sqrt(3)`` at tau = 1/2 -+ sqrt(3)/6).
+* :func:`h4_kinematics.quintic` — the time law ``s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5``,
+  ``tau = t / T``, with zero velocity and acceleration at both ends.
 * :class:`JointTrajectory` — ``q(t) = q0 + s(t) (q1 - q0)``: one quintic per joint, all with
   the same duration; the nacelle pose comes from the forward kinematics.
 * :class:`CartesianTrajectory` — ``x(t) = x0 + s(t) (x1 - x0)``: a straight line in x, y, z
@@ -17,14 +16,10 @@ continuity". Here:
 * :class:`SampledTrajectory` — any of them tabulated at the control period, with the
   feedforward torque, for O(1) look-ups in the real-time loop.
 
-Rates (velocity model, paper eq. (2), ``Jx xd = Jq qd``) and their derivative
-``Jx' xd + Jx xdd = Jq' qd + Jq qdd`` give, exactly and without inverting Jx,
-
-    Cartesian path:  qd = Jq^-1 Jx xd,           qdd = Jq^-1 (Jx xdd + Jx' xd - Jq' qd)
-    joint path:      xd = Jx^-1 Jq qd,           xdd = Jx^-1 (Jq qdd + Jq' qd - Jx' xd)
-
-(``J^-1 xd`` and ``J^-1 (xdd - J' qd)`` written with ``J = Jx^-1 Jq``), where ``Jx'`` and
-``Jq'`` are the analytic time derivatives of :func:`jacobian_rates`.
+Rates come from the velocity model (paper eq. (2), ``Jx xd = Jq qd``) and its derivative,
+exactly, through :mod:`h4_kinematics.rates`: a Cartesian path maps its nacelle rates to the
+joints (:func:`cartesian_to_joint`, no inversion of Jx), a joint path its joint rates to the
+nacelle (:func:`joint_to_cartesian`).
 
 Every trajectory's ``sample(t)`` is valid at any time: before the start it holds the start
 point, after the end the end point, with zero velocity and acceleration (a brake holds its
@@ -38,14 +33,22 @@ Time-scaled paths (joint and Cartesian) are evaluated at unit duration and scale
 from __future__ import annotations
 
 import math
-from enum import IntEnum
 from typing import TYPE_CHECKING, NamedTuple, Protocol
 
 import numpy as np
 
-from h4_kinematics.errors import H4KinematicsError
-from h4_kinematics.inverse import elbows_batch
-from h4_kinematics.jacobian import jacobians_batch
+from h4_kinematics import (
+    H4KinematicsError,
+    acceleration_bias,
+    cartesian_accelerations,
+    cartesian_rates,
+    jacobians_batch,
+    joint_accelerations,
+    joint_rates,
+    quintic,
+)
+
+from h4_control.interfaces import Space
 
 if TYPE_CHECKING:
     from collections.abc import Callable
@@ -58,8 +61,6 @@ if TYPE_CHECKING:
     InverseDynamics = Callable[[FloatArray, FloatArray, FloatArray, FloatArray], FloatArray]
 
 __all__ = [
-    "QUINTIC_PEAK_ACCELERATION",
-    "QUINTIC_PEAK_VELOCITY",
     "BrakeTrajectory",
     "CartesianTrajectory",
     "JointTrajectory",
@@ -67,21 +68,9 @@ __all__ = [
     "SampledTrajectory",
     "Setpoint",
     "Space",
-    "jacobian_rates",
-    "quintic",
+    "cartesian_to_joint",
+    "joint_to_cartesian",
 ]
-
-QUINTIC_PEAK_VELOCITY = 15.0 / 8.0
-"""Peak of ``ds/dtau`` of :func:`quintic` (at tau = 1/2)."""
-QUINTIC_PEAK_ACCELERATION = 10.0 / math.sqrt(3.0)
-"""Peak of ``|d2s/dtau2|`` of :func:`quintic` (at tau = 1/2 -+ sqrt(3)/6)."""
-
-
-class Space(IntEnum):
-    """Space of a move, with the values of ``h4_interfaces/srv/Move``."""
-
-    CARTESIAN = 0
-    JOINT = 1
 
 
 class Kinematics(Protocol):
@@ -123,119 +112,13 @@ class Setpoint(NamedTuple):
     tau_ff: FloatArray
 
 
-def quintic(tau: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """The 5th-order time law and its derivatives, clipped to ``[0, 1]``.
-
-    ``s = 10 tau^3 - 15 tau^4 + 6 tau^5``, ``s(0) = 0``, ``s(1) = 1``, with zero first and
-    second derivatives at both ends.
-
-    Args:
-        tau: normalised time ``t / T`` (dimensionless); values outside [0, 1] hold the ends.
-
-    Returns:
-        ``(s, ds/dtau, d2s/dtau2)`` (dimensionless), arrays of the shape of ``tau``.
-
-    >>> s, s1, s2 = quintic([0.0, 0.5, 1.0, 2.0])
-    >>> s.tolist(), s1.tolist(), (s2 == 0.0).tolist()
-    ([0.0, 0.5, 1.0, 1.0], [0.0, 1.875, 0.0, 0.0], [True, True, True, True])
-    """
-    t = np.clip(np.asarray(tau, dtype=np.float64), 0.0, 1.0)
-    t2 = t * t
-    u = 1.0 - t
-    s = t2 * t * (10.0 - 15.0 * t + 6.0 * t2)
-    s1 = 30.0 * t2 * u * u
-    s2 = 60.0 * t * u * (1.0 - 2.0 * t)
-    return s, s1, s2
-
-
-def jacobian_rates(
-    geometry: H4Geometry, X: FloatArray, Q: FloatArray, Xd: FloatArray, Qd: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    """Time derivatives of Jx and of the diagonal of Jq (paper eq. (2)) along a motion.
-
-    With ``AB = B - A``, ``B = P + l (cos q e - sin q z)`` (so ``B' = -l qd (sin q e +
-    cos q z)``), ``A = D + Rz(theta) d + c`` (so ``A' = D' + theta' z x Rz(theta) d``):
-    row i of ``Jx'`` is ``[AB', (DC' x AB + DC x AB') . z]`` and
-    ``Jq_i' = (PB' x AB + PB x AB') . u_i``.
-
-    Args:
-        geometry: the robot design.
-        X: (N, 4) poses (m, rad).
-        Q: (N, 4) joints of those poses (rad).
-        Xd: (N, 4) nacelle velocities (m/s, rad/s).
-        Qd: (N, 4) joint velocities (rad/s), ``Jx Xd = Jq Qd``.
-
-    Returns:
-        ``Jx'`` (N, 4, 4) (m/s; last column m²/s) and ``diag(Jq)'`` (N, 4) (m²/s).
-    """
-    X = np.asarray(X, dtype=np.float64)
-    Q = np.asarray(Q, dtype=np.float64)
-    Xd = np.asarray(Xd, dtype=np.float64)
-    Qd = np.asarray(Qd, dtype=np.float64)
-    d = geometry.chain_bar_joints
-    ct = np.cos(X[:, 3])[:, None]
-    st = np.sin(X[:, 3])[:, None]
-    dcx = ct * d[:, 0] - st * d[:, 1]
-    dcy = st * d[:, 0] + ct * d[:, 1]
-    thd = Xd[:, 3:4]
-    dcx_d = -thd * dcy
-    dcy_d = thd * dcx
-    A = np.empty((X.shape[0], 4, 3))
-    A[:, :, 0] = X[:, 0:1] + dcx + geometry.attachments[:, 0]
-    A[:, :, 1] = X[:, 1:2] + dcy + geometry.attachments[:, 1]
-    A[:, :, 2] = X[:, 2:3] + d[:, 2] + geometry.attachments[:, 2]
-    A_d = np.empty_like(A)
-    A_d[:, :, 0] = Xd[:, 0:1] + dcx_d
-    A_d[:, :, 1] = Xd[:, 1:2] + dcy_d
-    A_d[:, :, 2] = Xd[:, 2:3]
-    B = elbows_batch(geometry, Q)
-    e = geometry.arm_directions
-    sq = np.sin(Q)
-    cq = np.cos(Q)
-    ell = geometry.arm_length
-    B_d = np.empty_like(B)
-    B_d[:, :, 0] = -ell * Qd * sq * e[:, 0]
-    B_d[:, :, 1] = -ell * Qd * sq * e[:, 1]
-    B_d[:, :, 2] = -ell * Qd * cq
-    AB = B - A
-    AB_d = B_d - A_d
-    Jx_d = np.empty((X.shape[0], 4, 4))
-    Jx_d[:, :, :3] = AB_d
-    Jx_d[:, :, 3] = (
-        dcx_d * AB[:, :, 1] + dcx * AB_d[:, :, 1] - dcy_d * AB[:, :, 0] - dcy * AB_d[:, :, 0]
-    )
-    PB = B - geometry.motor_points
-    cross_d = np.cross(B_d, AB) + np.cross(PB, AB_d)
-    jq_d = np.einsum("nij,ij->ni", cross_d, geometry.motor_axes)
-    return Jx_d, jq_d
-
-
-def _matvec(M: FloatArray, v: FloatArray) -> FloatArray:
-    return np.einsum("nij,nj->ni", M, v)
-
-
-def _solve(M: FloatArray, b: FloatArray) -> FloatArray:
-    """Solve ``M y = b`` for stacks; rows with a singular M give NaN."""
-    out = np.full(b.shape, np.nan)
-    good = np.all(np.isfinite(M), axis=(1, 2)) & np.all(np.isfinite(b), axis=1)
-    if np.any(good):
-        try:
-            out[good] = np.linalg.solve(M[good], b[good][..., None])[..., 0]
-        except np.linalg.LinAlgError:
-            for k in np.flatnonzero(good):
-                try:
-                    out[k] = np.linalg.solve(M[k], b[k])
-                except np.linalg.LinAlgError:
-                    out[k] = np.nan
-    return out
-
-
 def cartesian_to_joint(
     kin: Kinematics, X: FloatArray, Xd: FloatArray, Xdd: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Joint positions, velocities and accelerations of a nacelle motion, sample by sample.
 
-    ``q = IK(x)``, ``qd = Jq^-1 Jx xd``, ``qdd = Jq^-1 (Jx xdd + Jx' xd - Jq' qd)``.
+    ``q = IK(x)``, ``qd = Jq^-1 Jx xd``, ``qdd = Jq^-1 (Jx xdd - c)`` with
+    ``c = Jq' qd - Jx' xd`` (:mod:`h4_kinematics.rates`).
 
     Args:
         kin: the kinematics.
@@ -248,10 +131,10 @@ def cartesian_to_joint(
     """
     Q, _ = kin.inverse_batch(X)
     Jx, jq = jacobians_batch(kin.geometry, X, Q)
+    Qd = joint_rates(Jx, jq, Xd)
     with np.errstate(divide="ignore", invalid="ignore"):
-        Qd = _matvec(Jx, Xd) / jq
-        Jx_d, jq_d = jacobian_rates(kin.geometry, X, Q, Xd, Qd)
-        Qdd = (_matvec(Jx, Xdd) + _matvec(Jx_d, Xd) - jq_d * Qd) / jq
+        c = acceleration_bias(kin.geometry, X, Q, Xd, Qd)
+    Qdd = joint_accelerations(Jx, jq, Xdd, c)
     return Q, Qd, Qdd
 
 
@@ -284,7 +167,8 @@ def joint_to_cartesian(
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Nacelle poses, velocities and accelerations of a joint motion, sample by sample.
 
-    ``x = FK(q)``, ``xd = Jx^-1 Jq qd``, ``xdd = Jx^-1 (Jq qdd + Jq' qd - Jx' xd)``.
+    ``x = FK(q)``, ``xd = Jx^-1 Jq qd``, ``xdd = Jx^-1 (Jq qdd + c)`` with
+    ``c = Jq' qd - Jx' xd`` (:mod:`h4_kinematics.rates`).
 
     Args:
         kin: the kinematics.
@@ -299,9 +183,9 @@ def joint_to_cartesian(
     """
     X = forward_path(kin, Q, x0)
     Jx, jq = jacobians_batch(kin.geometry, X, Q)
-    Xd = _solve(Jx, jq * Qd)
-    Jx_d, jq_d = jacobian_rates(kin.geometry, X, Q, Xd, Qd)
-    Xdd = _solve(Jx, jq * Qdd + jq_d * Qd - _matvec(Jx_d, Xd))
+    Xd = cartesian_rates(Jx, jq, Qd)
+    c = acceleration_bias(kin.geometry, X, Q, Xd, Qd)
+    Xdd = cartesian_accelerations(Jx, jq, Qdd, c)
     return X, Xd, Xdd
 
 
@@ -609,10 +493,6 @@ class SampledTrajectory:
     def end_time(self) -> float:
         """Time of the last row (s)."""
         return self.start_time + self.duration
-
-    def with_start_time(self, start_time: float) -> SampledTrajectory:
-        """The same table, shifted to start at ``start_time`` (s)."""
-        return SampledTrajectory(start_time, self.dt, self.duration, self.table)
 
     def sample_index(self, k: int) -> Setpoint:
         """Row ``k`` (clipped to the table), as read-only views of (4,) arrays.
