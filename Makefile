@@ -9,7 +9,8 @@ WITH_ENV := tools/with_env
 help:
 	@echo "make demo   set up, then run the paper's typical move, record it and analyse the bag"
 	@echo "            (CLOCK=lockstep: the drive owns time and steps with the controller)"
-	@echo "make test   set up, then lint and run the whole test suite"
+	@echo "make test   set up, then lint, check the format and the types (mypy strict), and run"
+	@echo "            the whole test suite with the docstrings' examples"
 	@echo "make setup  create .venv, install requirements.lock, colcon build (incremental)"
 	@echo "make bench  run the benchmark scripts (prints figures; not part of the tests)"
 	@echo "make lock   regenerate requirements.lock from the current .venv"
@@ -25,6 +26,8 @@ demo: setup
 
 test: setup
 	@$(WITH_ENV) ruff check src test tools
+	@$(WITH_ENV) ruff format --check src test tools
+	@$(WITH_ENV) mypy
 	@$(WITH_ENV) python -m pytest
 
 bench: setup
