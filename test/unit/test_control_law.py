@@ -195,7 +195,7 @@ def test_set_gains_is_bumpless():
 @pytest.fixture(scope="module")
 def typical_move():
     from h4_control.control.planner import Limits, plan_move
-    from h4_control.control.trajectory import Space
+    from h4_control.interfaces import Space
     from h4_control.model.dynamics import H4Dynamics
     from h4_control.model.robot_params import load_robot
     from h4_control.plant.drive_model import DriveModel

@@ -16,13 +16,12 @@ from h4_control.control.controller_core import (
     ControllerConfig,
     ControllerCore,
     DriveOutput,
-    Mode,
 )
 from h4_control.control.planner import Limits, plan_move
-from h4_control.control.trajectory import Space
 from h4_control.errors import ParameterError
+from h4_control.interfaces import DriveStatus, Mode, Space
 from h4_control.model.robot_params import load_robot
-from h4_control.plant.drive_model import DriveConfig, DriveModel, DriveStatus
+from h4_control.plant.drive_model import DriveConfig, DriveModel
 from h4_control.simulation import CONFIG, PAPER_START, PAPER_TARGET, enable, move, simulate, stop
 
 DT = 1e-3

@@ -10,10 +10,11 @@ import numpy as np
 import pytest
 
 from h4_control.errors import ParameterError
+from h4_control.interfaces import DriveStatus
 from h4_control.model.dynamics import H4Dynamics
 from h4_control.model.robot_params import PlantFactors, RobotModel, load_robot
 from h4_control.plant import plant_kernel
-from h4_control.plant.drive_model import DriveConfig, DriveModel, DriveStatus
+from h4_control.plant.drive_model import DriveConfig, DriveModel
 
 CONFIG = Path(__file__).resolve().parents[2] / "config" / "h4.yaml"
 DT = 1e-3

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from h4_control.control.controller_core import Mode
+from h4_control.interfaces import Mode
 from h4_control.model.robot_params import load_robot
 from h4_control.simulation import (
     CONFIG,

@@ -31,8 +31,8 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 from h4_control.control.control_law import Gains
-from h4_control.control.controller_core import ControllerConfig, ControllerCore, Mode
-from h4_control.control.trajectory import Space
+from h4_control.control.controller_core import ControllerConfig, ControllerCore
+from h4_control.interfaces import Mode, Space
 from h4_control.model.robot_params import PlantFactors, default_robot_file, load_robot
 from h4_control.plant.drive_model import DriveConfig, DriveModel
 

@@ -81,7 +81,6 @@ import math
 import threading
 import time
 from dataclasses import dataclass, field
-from enum import IntEnum
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -90,11 +89,10 @@ from h4_control.control import control_kernel as ck
 from h4_control.control.control_law import CascadeController, ControlStatus, Gains
 from h4_control.control.mailbox import LatestValue
 from h4_control.control.planner import Limits, plan_move, plan_stop
-from h4_control.control.trajectory import Space
 from h4_control.errors import ParameterError, PlanningError
+from h4_control.interfaces import DriveStatus, Mode, Space
 from h4_control.jit import warm_up as run_warm_up
 from h4_control.model.dynamics import H4Dynamics, ScalarInverseDynamics
-from h4_control.plant.drive_model import DriveStatus
 from h4_kinematics.errors import H4KinematicsError
 
 if TYPE_CHECKING:
@@ -117,19 +115,8 @@ __all__ = [
     "ControllerCore",
     "CoreSnapshot",
     "DriveOutput",
-    "Mode",
     "MoveResult",
 ]
-
-
-class Mode(IntEnum):
-    """Controller modes, equal to ``h4_interfaces/msg/ControllerState.MODE_*``."""
-
-    DISABLED = 0
-    IDLE = 1
-    MOVING = 2
-    HOLDING = 3
-    FAULT = 4
 
 
 _ENABLED = (Mode.IDLE, Mode.MOVING, Mode.HOLDING)

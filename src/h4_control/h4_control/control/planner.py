@@ -44,7 +44,6 @@ from h4_control.control.trajectory import (
     JointTrajectory,
     SampledTrajectory,
     Setpoint,
-    Space,
 )
 from h4_control.errors import (
     IllConditionedPathError,
@@ -52,6 +51,7 @@ from h4_control.errors import (
     InvalidMoveError,
     OutOfWorkspaceError,
 )
+from h4_control.interfaces import Space
 from h4_kinematics.errors import H4KinematicsError
 from h4_kinematics.jacobian import condition_batch, jacobians_batch
 

@@ -24,7 +24,8 @@ Signal chain, per joint:
 * **Mechanical stops** (not in the paper, for a torque-off fall): a stiff one-sided
   spring-damper ``stop_margin`` beyond each joint limit.
 
-Faults are status bits matching ``h4_interfaces/msg/EncoderCounts`` (:class:`DriveStatus`).
+Faults are status bits matching ``h4_interfaces/msg/EncoderCounts``
+(:class:`~h4_control.interfaces.DriveStatus`).
 WATCHDOG (enabled and no command for more than ``watchdog_timeout``, 20 ms), OVERTRAVEL (a
 joint *leaves* its ``motors.joint_limits`` range: edge-triggered, so the drive can be
 re-enabled while a joint is still outside to bring it back) and BAD_COMMAND are latched and
@@ -77,13 +78,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import IntFlag
 from typing import TYPE_CHECKING, NamedTuple, TypeAlias
 
 import numpy as np
 from numpy.typing import NDArray
 
 from h4_control.errors import ParameterError
+from h4_control.interfaces import DriveStatus
 from h4_control.jit import warm_up
 from h4_control.model.dynamics import H4Dynamics, chain_constants
 from h4_control.model.robot_params import PlantFactors, apply_plant_factors
@@ -94,21 +95,11 @@ if TYPE_CHECKING:
 
     from h4_control.model.robot_params import DynamicParams, RobotModel
 
-__all__ = ["DriveConfig", "DriveModel", "DriveSample", "DriveStatus"]
+__all__ = ["DriveConfig", "DriveModel", "DriveSample"]
 
 FloatArray: TypeAlias = NDArray[np.float64]
 
 _TWO_PI = 2.0 * math.pi
-
-
-class DriveStatus(IntFlag):
-    """Status bits of the drive, equal to the ``STATUS_*`` constants of EncoderCounts."""
-
-    ENABLED = 1
-    WATCHDOG = 2
-    OVERTRAVEL = 4
-    OVERSPEED = 8
-    BAD_COMMAND = 16
 
 
 LATCHED_FAULTS = DriveStatus.WATCHDOG | DriveStatus.OVERTRAVEL | DriveStatus.BAD_COMMAND

@@ -33,8 +33,9 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
+from h4_control.interfaces import DriveStatus
 from h4_control.model.robot_params import PlantFactors, default_robot_file, load_robot
-from h4_control.plant.drive_model import DriveConfig, DriveModel, DriveStatus
+from h4_control.plant.drive_model import DriveConfig, DriveModel
 from h4_control.realtime.lockstep import Pacer, RateMeter
 from h4_control.realtime.rt_loop import CycleSplit
 from h4_control.ros import names, wire
