@@ -19,9 +19,11 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from rosbags.typesys.base import Nodetype
+from rosbags.interfaces import Nodetype
 
 if TYPE_CHECKING:
+    from types import MappingProxyType
+
     from rosbags.typesys.store import Typestore
 
 __all__ = ["CDR_HEADER", "decode_fixed", "encode_fixed", "fixed_layout"]
@@ -82,21 +84,22 @@ def fixed_layout(typestore: Typestore, msgtype: str) -> np.dtype[Any] | None:
 
     def walk(typename: str, prefix: str) -> None:
         _consts, fields = typestore.fielddefs[typename]
-        for fname, (kind, rest) in fields:
+        for fname, desc in fields:
             name = f'{prefix}{fname}'
-            if kind == Nodetype.BASE:
-                if rest[0] not in _BASE:
+            if desc[0] == Nodetype.BASE:
+                basename = desc[1][0]
+                if basename not in _BASE:
                     raise _NotFixedError
-                place(name, _BASE[rest[0]], None)
-            elif kind == Nodetype.NAME:
-                walk(rest, f'{name}.')
-            elif kind == Nodetype.ARRAY:
-                (sub_kind, sub_rest), length = rest
-                if sub_kind == Nodetype.BASE and sub_rest[0] in _BASE:
-                    place(name, _BASE[sub_rest[0]], int(length))
-                elif sub_kind == Nodetype.NAME:
+                place(name, _BASE[basename], None)
+            elif desc[0] == Nodetype.NAME:
+                walk(desc[1], f'{name}.')
+            elif desc[0] == Nodetype.ARRAY:
+                sub, length = desc[1]
+                if sub[0] == Nodetype.BASE and sub[1][0] in _BASE:
+                    place(name, _BASE[sub[1][0]], int(length))
+                elif sub[0] == Nodetype.NAME:
                     for k in range(int(length)):
-                        walk(sub_rest, f'{name}.{k}.')
+                        walk(sub[1], f'{name}.{k}.')
                 else:
                     raise _NotFixedError
             else:  # sequences: the size varies
@@ -106,9 +109,33 @@ def fixed_layout(typestore: Typestore, msgtype: str) -> np.dtype[Any] | None:
         walk(msgtype, '')
     except _NotFixedError:
         return None
-    return np.dtype(
+    layout: np.dtype[np.void] = np.dtype(
         {'names': names, 'formats': formats, 'offsets': offsets, 'itemsize': CDR_HEADER + pos}
     )
+    return layout
+
+
+def _structure(layout: np.dtype[Any]) -> tuple[tuple[str, ...], MappingProxyType[str, Any]]:
+    """The field names and fields of a structured dtype (ValueError if it has none)."""
+    names, fields = layout.names, layout.fields
+    if names is None or fields is None:
+        msg = f'{layout} is not a record layout'
+        raise ValueError(msg)
+    return names, fields
+
+
+def _padded(layout: np.dtype[Any], width: int) -> np.dtype[np.void]:
+    """``layout`` with its item size widened to ``width`` bytes (the writer's padding)."""
+    names, fields = _structure(layout)
+    padded: np.dtype[np.void] = np.dtype(
+        {
+            'names': list(names),
+            'formats': [fields[k][0] for k in names],
+            'offsets': [fields[k][1] for k in names],
+            'itemsize': width,
+        }
+    )
+    return padded
 
 
 def decode_fixed(data: np.ndarray, layout: np.dtype[Any]) -> np.ndarray | None:
@@ -130,15 +157,8 @@ def decode_fixed(data: np.ndarray, layout: np.dtype[Any]) -> np.ndarray | None:
         return None
     if n and not (np.all(data[:, 0] == 0) and np.all(data[:, 1] == 1)):
         return None  # big endian, XCDR2 or parameter lists: not this layout
-    padded = np.dtype(
-        {
-            'names': list(layout.names),
-            'formats': [layout.fields[k][0] for k in layout.names],
-            'offsets': [layout.fields[k][1] for k in layout.names],
-            'itemsize': width,
-        }
-    )
-    return np.ascontiguousarray(data).view(padded).reshape(n).copy()
+    records: np.ndarray = np.ascontiguousarray(data).view(_padded(layout, width)).reshape(n)
+    return records.copy()
 
 
 def encode_fixed(records: np.ndarray, layout: np.dtype[Any], pad_to: int = 4) -> np.ndarray:
@@ -157,16 +177,8 @@ def encode_fixed(records: np.ndarray, layout: np.dtype[Any], pad_to: int = 4) ->
     n = records.shape[0]
     width = -(-layout.itemsize // pad_to) * pad_to
     out = np.zeros((n, width), dtype=np.uint8)
-    padded = np.dtype(
-        {
-            'names': list(layout.names),
-            'formats': [layout.fields[k][0] for k in layout.names],
-            'offsets': [layout.fields[k][1] for k in layout.names],
-            'itemsize': width,
-        }
-    )
-    view = out.view(padded).reshape(n)
-    for name in layout.names:
+    view = out.view(_padded(layout, width)).reshape(n)
+    for name in _structure(layout)[0]:
         if name == '_cdr_header':
             view[name] = (0, 1, 0, 0)
         elif records.dtype.names and name in records.dtype.names:

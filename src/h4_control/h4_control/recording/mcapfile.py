@@ -39,7 +39,7 @@ import numpy as np
 from h4_control.errors import IncompleteMcapError, McapFormatError, RecordingError
 
 if TYPE_CHECKING:
-    from collections.abc import Callable, Iterable, Iterator, Mapping
+    from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 
 __all__ = [
     "MAGIC",
@@ -393,6 +393,7 @@ class McapWriter:
         index: dict[int, bytes] = {}
         offset = 0
         start, end, count = MAX_TIME, 0, 0
+        records: bytes | memoryview
         for cid in sorted(chunk):
             datas, logs, pubs, seqs = chunk[cid]
             n = len(datas)
@@ -562,7 +563,7 @@ class McapWriter:
         if self._pending_records:
             self._emit(self._take_pending())
 
-    def _emit(self, parts: list[bytes | memoryview]) -> None:
+    def _emit(self, parts: Sequence[bytes | memoryview]) -> None:
         """Hand ``parts`` to the kernel in one system call (``writev``), no copy in between."""
         total = sum(len(p) for p in parts)
         written = os.writev(self._fd, parts) if len(parts) <= _IOV_MAX else 0
@@ -643,7 +644,7 @@ def _message_records(
                 b''.join(datas), dtype=np.uint8
             ).reshape(n, size)
         offsets = base + np.arange(n, dtype=np.int64) * width
-        return memoryview(out).cast('B'), offsets
+        return out.data.cast('B'), offsets
     pack = _MESSAGE_HEADER.pack
     parts: list[bytes] = []
     for data, lt, pt, sq in zip(datas, log.tolist(), pub.tolist(), seq.tolist(), strict=True):
@@ -689,13 +690,16 @@ class _Cursor:
         return raw
 
     def u16(self) -> int:
-        return _U16.unpack(self.take(2))[0]
+        value: int = _U16.unpack(self.take(2))[0]
+        return value
 
     def u32(self) -> int:
-        return _U32.unpack(self.take(4))[0]
+        value: int = _U32.unpack(self.take(4))[0]
+        return value
 
     def u64(self) -> int:
-        return _U64.unpack(self.take(8))[0]
+        value: int = _U64.unpack(self.take(8))[0]
+        return value
 
     def string(self) -> str:
         try:
@@ -749,7 +753,7 @@ def _parse_statistics(c: _Cursor) -> Statistics:
     head = _STATISTICS_HEAD.unpack(c.take(_STATISTICS_HEAD.size))
     raw = c.take(c.u32())
     counts = dict(_CHUNK_INDEX_ENTRY.iter_unpack(raw)) if raw else {}
-    return Statistics(*head, counts)
+    return Statistics._make((*head, counts))
 
 
 def _decompressor(compression: str, where: str) -> Callable[[bytes, int], bytes]:
@@ -759,7 +763,7 @@ def _decompressor(compression: str, where: str) -> Callable[[bytes, int], bytes]
         try:
             from compression import zstd  # type: ignore[import-not-found]  # Python >= 3.14
         except ImportError:
-            from backports import zstd  # type: ignore[no-redef]
+            from backports import zstd
         return lambda data, _size: zstd.decompress(data)
     if compression == 'lz4':
         from lz4.frame import decompress  # type: ignore[import-untyped]
@@ -1220,9 +1224,11 @@ def _cut(
         if np.array_equal(offsets, first + width * np.arange(offsets.size)):
             # Back to back (as McapWriter writes them): one block, no gather.
             block = u8[first : first + width * offsets.size].reshape(offsets.size, width)
-            return block[:, _MESSAGE_RECORD_OVERHEAD:]
-        return windows(u8, size)[offsets + _MESSAGE_RECORD_OVERHEAD]
-    raw = body if isinstance(body, bytes | memoryview) else memoryview(body)
+            data: np.ndarray = block[:, _MESSAGE_RECORD_OVERHEAD:]
+            return data
+        gathered: np.ndarray = windows(u8, size)[offsets + _MESSAGE_RECORD_OVERHEAD]
+        return gathered
+    raw = body if isinstance(body, bytes | memoryview) else body.data
     return [
         bytes(raw[o + _MESSAGE_RECORD_OVERHEAD : o + _MESSAGE_RECORD_OVERHEAD + s])
         for o, s in zip(offsets.tolist(), sizes.tolist(), strict=True)
