@@ -62,6 +62,7 @@ __all__ = [
     "forward_update",
     "publish_rows",
     "sample_pose",
+    "velocity_estimate",
 ]
 
 _TWO_PI = 2.0 * math.pi
@@ -462,6 +463,50 @@ LAW_STATE_ROWS = 12
 
 
 @kernel
+def velocity_estimate(
+    counts: FloatArray, h: float, rad_per_count: float, cutoff: float, state: FloatArray
+) -> int:
+    """The law's velocity estimate from one encoder sample, in place in its ``state``.
+
+    Per joint: ``q = counts * rad_per_count``; ``qd += a ((q - q_prev) / h - qd)`` with
+    ``a = 1 - exp(-2 pi f_c h)`` (a finite difference through a first-order low-pass);
+    ``q_prev = q``. The first sample after a reset only sets ``q_prev``. :func:`cascade_step`
+    starts with it; the controller also runs it alone while disabled or faulted, so that the
+    estimate follows the encoders in every mode.
+
+    Args:
+        counts: (4,) encoder counts (int64 or float64), finite.
+        h: time since the previous sample (s), > 0.
+        rad_per_count: radians per encoder count.
+        cutoff: the low-pass cut-off ``f_c`` (Hz).
+        state: the law's (12, 4) state (:data:`LAW_STATE_ROWS`): rows q, qd, previous q
+            and the flag of ``LAW_MISC`` are updated.
+
+    Returns:
+        0.
+    """
+    q = state[0]
+    qd = state[1]
+    q_prev = state[7]
+    misc = state[9]
+    for i in range(4):
+        q[i] = float(counts[i]) * rad_per_count
+    if misc[2] == 0.0:
+        for i in range(4):
+            q_prev[i] = q[i]
+        misc[2] = 1.0
+    alpha = 1.0 - math.exp(-2.0 * math.pi * cutoff * h)
+    for i in range(4):
+        wi = q[i] - q_prev[i]
+        wi = wi / h
+        wi = wi - qd[i]
+        wi = wi * alpha
+        qd[i] = qd[i] + wi
+        q_prev[i] = q[i]
+    return 0
+
+
+@kernel
 def cascade_step(
     counts: FloatArray,
     ref: FloatArray,
@@ -472,12 +517,11 @@ def cascade_step(
 ) -> int:
     """One period of the cascade for four joints (the law of :mod:`h4_control.control.control_law`).
 
-    Per joint: ``q = counts * rad_per_count``; ``qd += a ((q - q_prev) / h - qd)`` with
-    ``a = 1 - exp(-2 pi f_c h)``; ``e = q_ref - q``; ``v_ref = kp_p e + I_p [+ kd_p (qd_ref
-    - qd)] [+ qd_ref]``; ``tau_u = kp_v (v_ref - qd) + I_v [+ k_ff tau_ff]``; ``tau`` the clip
-    of ``tau_u`` to the torque limit; integrators with conditional integration (``I_p``) and
-    back-calculation (``I_v``, then clipped) while any joint saturates; ``voltage = tau /
-    gain``.
+    Per joint: ``q`` and ``qd`` from :func:`velocity_estimate`; ``e = q_ref - q``;
+    ``v_ref = kp_p e + I_p [+ kd_p (qd_ref - qd)] [+ qd_ref]``;
+    ``tau_u = kp_v (v_ref - qd) + I_v [+ k_ff tau_ff]``; ``tau`` the clip of ``tau_u`` to the
+    torque limit; integrators with conditional integration (``I_p``) and back-calculation
+    (``I_v``, then clipped) while any joint saturates; ``voltage = tau / gain``.
 
     Args:
         counts: (4,) encoder counts (int64 or float64).
@@ -529,27 +573,12 @@ def cascade_step(
     v_ref = state[4]
     i_p = state[5]
     i_v = state[6]
-    q_prev = state[7]
     e = state[8]
-    misc = state[9]
-    for i in range(4):
-        q[i] = float(counts[i]) * rpc
-    if misc[2] == 0.0:
-        for i in range(4):
-            q_prev[i] = q[i]
-        misc[2] = 1.0
-    alpha = 1.0 - math.exp(-2.0 * math.pi * params[6] * h)
+    velocity_estimate(counts, h, rpc, params[6], state)
     w = state[10]
     tau_u = state[11]
     any_sat = False
     for i in range(4):
-        # Velocity estimate: finite difference, first-order low-pass.
-        wi = q[i] - q_prev[i]
-        wi = wi / h
-        wi = wi - qd[i]
-        wi = wi * alpha
-        qd[i] = qd[i] + wi
-        q_prev[i] = q[i]
         # Position loop (PID) -> velocity reference.
         ei = ref[0, i] - q[i]
         e[i] = ei
@@ -599,6 +628,7 @@ def cascade_step(
         if abs(ei) > peak:
             peak = abs(ei)
             joint = i
+    misc = state[9]
     misc[0] = peak
     misc[1] = joint
     for i in range(4):
