@@ -203,7 +203,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     stamp = time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())
     log_dir = args.log_dir or Path('log') / 'launch' / stamp
     launcher = Launcher(domain_id, log_dir)
-    stopping = {'signal': None}
+    stopping: dict[str, int | None] = {'signal': None}
 
     def on_signal(signum: int, _frame: object) -> None:
         stopping['signal'] = signum
@@ -219,7 +219,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         while stopping['signal'] is None:
             dead = launcher.exited()
             if dead:
-                names = ', '.join(f'{p.name} (status {p.popen.returncode})' for p in dead)
+                names = ', '.join(
+                    f'{p.name} (status {p.popen.returncode if p.popen else None})' for p in dead
+                )
                 print(f'launch: {names} exited; stopping the graph', file=sys.stderr)
                 status = 1
                 break

@@ -275,7 +275,7 @@ def _decode(
         stamp = _stamps(records['stamp.sec'], records['stamp.nanosec'], found.log_time)
         return _Part(stamp, _columns_from_records(records, fields), found.sequence)
     rows = found.data if isinstance(found.data, list) else [bytes(r) for r in found.data]
-    msgs = [typestore.deserialize_cdr(raw, msgtype) for raw in rows]
+    msgs: list[Any] = [typestore.deserialize_cdr(raw, msgtype) for raw in rows]
     sec = np.array([m.stamp.sec for m in msgs], dtype=np.int64)
     nsec = np.array([m.stamp.nanosec for m in msgs], dtype=np.int64)
     return _Part(

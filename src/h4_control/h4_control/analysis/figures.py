@@ -23,6 +23,8 @@ from h4_control.analysis.moves import PAPER_RESULTS, G
 if TYPE_CHECKING:
     from pathlib import Path
 
+    from matplotlib.axes import Axes
+
     from h4_control.analysis.bag import LoopStatsSeries, StateSeries
     from h4_control.analysis.moves import Kinematics, MoveMetrics
 
@@ -84,7 +86,7 @@ def _select(state: StateSeries, window: Window) -> tuple[np.ndarray, np.ndarray]
     return mask, (state.t[mask] - window.origin) * 1e3
 
 
-def _finish(window: Window, *axes: object) -> None:
+def _finish(window: Window, *axes: Axes) -> None:
     """Shade the move, add the grid and put the legend right of each axis."""
     for ax in axes:
         _shade(ax, window)
@@ -92,9 +94,9 @@ def _finish(window: Window, *axes: object) -> None:
         ax.legend(loc='center left', bbox_to_anchor=(1.0, 0.5), fontsize='small')
 
 
-def _shade(ax: object, window: Window) -> None:
+def _shade(ax: Axes, window: Window) -> None:
     if window.move is not None:
-        ax.axvspan(0.0, window.move.duration * 1e3, color='0.92', zorder=0)  # type: ignore[attr-defined]
+        ax.axvspan(0.0, window.move.duration * 1e3, color='0.92', zorder=0)
 
 
 def _title(fig: Figure, text: str, window: Window) -> None:

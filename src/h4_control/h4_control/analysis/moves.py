@@ -93,7 +93,7 @@ TYPICAL_DURATION_TOL = 0.010  # s
 class MoveMetrics(NamedTuple):
     """Figures of merit of one move (SI units)."""
 
-    index: int  # 1-based, in time order
+    index: int  # type: ignore[assignment]  # 1-based, in time order (shadows tuple.index)
     t_start: float  # s, first MOVING sample
     t_end: float  # s, first sample after the move (or last sample + one period)
     start: tuple[float, float, float, float]  # desired pose at the start (m, m, m, rad)
@@ -159,7 +159,13 @@ def cycle_time(state: StateSeries) -> np.ndarray:
     period = float(np.median(np.diff(t) / dc))
     if not period > 0.0:
         return t
-    return t[0] + (cycle - cycle[0]) * period
+    uniform: np.ndarray = t[0] + (cycle - cycle[0]) * period
+    return uniform
+
+
+def _pose(row: np.ndarray) -> tuple[float, float, float, float]:
+    """One (4,) pose row as a tuple of floats (m, m, m, rad)."""
+    return (float(row[0]), float(row[1]), float(row[2]), float(row[3]))
 
 
 def _window_samples(t: np.ndarray, window: float) -> int:
@@ -311,8 +317,8 @@ def analyze_moves(state: StateSeries, kinematics: Kinematics | None = None) -> l
                 index=k,
                 t_start=float(t[i0]),
                 t_end=t_end,
-                start=tuple(float(v) for v in start),
-                end=tuple(float(v) for v in end),
+                start=_pose(start),
+                end=_pose(end),
                 max_position_error=float(pos_err[sl].max()),
                 max_theta_error=float(theta_err[sl].max()),
                 max_joint_error=float(joint_err[sl].max()),

@@ -208,7 +208,7 @@ class Timeline:
 class TimingSummary(NamedTuple):
     """Publishing error over the messages played (s): publish time minus due time."""
 
-    count: int
+    count: int  # type: ignore[assignment]  # messages played (shadows tuple.count)
     p50: float
     p99: float
     max: float

@@ -140,6 +140,8 @@ def write_synthetic_run(
     def fixed(msgtype: str, **fields: np.ndarray) -> list[bytes]:
         layout = fixed_layout(ts, msgtype)
         assert layout is not None
+        assert layout.names is not None
+        assert layout.fields is not None
         names = [k for k in layout.names if k != '_cdr_header']
         rec = np.zeros(
             len(next(iter(fields.values()))), dtype=[(k, layout.fields[k][0]) for k in names]

@@ -25,9 +25,15 @@ Layouts (offsets after the header; Time = int32 sec, uint32 nanosec):
 from __future__ import annotations
 
 import struct
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple, TypeAlias
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+# Four numbers: a tuple, a list or a (4,) numpy array.
+Vector4: TypeAlias = 'Sequence[float] | np.ndarray'
 
 HEADER = b'\x00\x01\x00\x00'  # CDR, little endian
 _NS = 1_000_000_000
@@ -67,7 +73,7 @@ def _time(stamp_ns: int) -> tuple[int, int]:
     return sec, nanosec
 
 
-def encode_drive_command(stamp_ns: int, seq: int, voltage: object, enable: bool) -> bytes:
+def encode_drive_command(stamp_ns: int, seq: int, voltage: Vector4, enable: bool) -> bytes:
     """Serialize a ``DriveCommand``.
 
     Args:
@@ -76,7 +82,7 @@ def encode_drive_command(stamp_ns: int, seq: int, voltage: object, enable: bool)
         voltage: 4 amplifier inputs (V).
         enable: amplifiers on.
     """
-    v0, v1, v2, v3 = voltage  # type: ignore[misc]
+    v0, v1, v2, v3 = voltage
     return _DRIVE_COMMAND.pack(HEADER, *_time(stamp_ns), seq, v0, v1, v2, v3, enable)
 
 
@@ -90,7 +96,7 @@ def decode_drive_command(data: bytes) -> Command:
 
 
 def encode_encoder_counts(
-    stamp_ns: int, seq: int, counts: object, command_seq: int, received_ns: int, status: int
+    stamp_ns: int, seq: int, counts: Vector4, command_seq: int, received_ns: int, status: int
 ) -> bytes:
     """Serialize an ``EncoderCounts``.
 
@@ -102,7 +108,7 @@ def encode_encoder_counts(
         received_ns: when that command was received (ns, system clock).
         status: STATUS_* bits.
     """
-    c0, c1, c2, c3 = counts  # type: ignore[misc]
+    c0, c1, c2, c3 = counts
     return _ENCODER_COUNTS.pack(
         HEADER,
         *_time(stamp_ns),
@@ -132,7 +138,7 @@ def encode_controller_state(
     stamp_ns: int,
     cycle: int,
     mode: int,
-    arrays: tuple[object, ...],
+    arrays: tuple[Vector4, ...],
     lateness: float,
     compute_time: float,
 ) -> bytes:
@@ -149,7 +155,7 @@ def encode_controller_state(
     """
     values: list[float] = []
     for a in arrays:
-        values.extend(a)  # type: ignore[call-overload]
+        values.extend(a)
     return _CONTROLLER_STATE.pack(
         HEADER, *_time(stamp_ns), cycle, mode, *values, lateness, compute_time
     )
@@ -159,7 +165,7 @@ def encode_controller_state_block(
     stamp_ns: int,
     cycle: int,
     mode: int,
-    block: object,
+    block: np.ndarray,
     lateness: float,
     compute_time: float,
 ) -> bytes:
@@ -181,14 +187,14 @@ def encode_controller_state_block(
     Raises:
         ValueError: ``block`` is not 28 little-endian float64 values.
     """
-    dtype = block.dtype  # type: ignore[attr-defined]
-    if not ((dtype is _F8 or dtype == _F8) and block.size == 28):  # type: ignore[attr-defined]
+    dtype = block.dtype
+    if not ((dtype is _F8 or dtype == _F8) and block.size == 28):
         msg = f'the state block must be (7, 4) little-endian float64, got {block!r:.80}'
         raise ValueError(msg)
     return b''.join(
         (
             _STATE_HEAD.pack(HEADER, *_time(stamp_ns), cycle, mode),
-            block.tobytes(),  # type: ignore[attr-defined]
+            block.tobytes(),
             _STATE_TAIL.pack(lateness, compute_time),
         )
     )

@@ -107,7 +107,8 @@ class PanelServer(ThreadingHTTPServer):
     @property
     def url(self) -> str:
         """The address to open in a browser."""
-        host = self.server_address[0]
+        address = self.server_address[0]
+        host = address.decode() if isinstance(address, bytes) else address
         host = '127.0.0.1' if host in ('0.0.0.0', '') else host
         return f'http://{host}:{self.port}/'
 

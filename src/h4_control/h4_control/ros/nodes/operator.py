@@ -124,7 +124,8 @@ def python_value(value: ParameterValue) -> ParamValue | None:
         return None
     if kind == 'double_array':
         return [float(v) for v in value.double_array_value]
-    return getattr(value, f'{"integer" if kind == "int" else kind}_value')
+    result: ParamValue = getattr(value, f'{"integer" if kind == "int" else kind}_value')
+    return result
 
 
 def parameter_kind(value: ParameterValue) -> str | None:
@@ -274,7 +275,8 @@ class Operator(Node):
         response = self._call(self._enable, SetBool.Request(data=on))
         if not response.success:
             raise OperatorError(response.message)
-        return response.message
+        message: str = response.message
+        return message
 
     def stop(self) -> str:
         """Stop the current move (decelerate to rest); return the controller's message."""
@@ -282,7 +284,8 @@ class Operator(Node):
         response = self._call(self._stop, Trigger.Request())
         if not response.success:
             raise OperatorError(response.message)
-        return response.message
+        message: str = response.message
+        return message
 
     def move(self, order: MoveOrder) -> Move.Response:
         """Send a Move order; return the accepted response (OperatorError when refused)."""
@@ -357,7 +360,7 @@ class Operator(Node):
                 values.append(one.values[0] if one.values else ParameterValue())
         return values
 
-    def set_parameters(self, assignments: Sequence[Assignment]) -> str:
+    def set_controller_parameters(self, assignments: Sequence[Assignment]) -> str:
         """Set controller parameters; return what changed (OperatorError: the refusal).
 
         Each value is converted to the parameter's current type first (``50`` for a double
@@ -402,7 +405,8 @@ class Operator(Node):
         response = self._call(client, Trigger.Request())
         if not response.success:
             raise OperatorError(f'record {action} refused: {response.message}')
-        return response.message
+        message: str = response.message
+        return message
 
     def wait_until_settled(self, timeout: float) -> GetState.Response:
         """Poll the state until the controller is no longer MOVING (OperatorError on timeout)."""
@@ -609,10 +613,10 @@ def execute(
         return format_state(operator.wait_until_settled(args.timeout))
     if args.command == 'gains':
         if args.gains_command == 'set':
-            return operator.set_parameters(parse_assignments(args.assignments))
+            return operator.set_controller_parameters(parse_assignments(args.assignments))
         return format_parameters(operator.parameters())
     if args.command == 'mode':
-        return operator.set_parameters([Assignment('control_mode', args.mode)])
+        return operator.set_controller_parameters([Assignment('control_mode', args.mode)])
     if args.command == 'record':
         return operator.record(args.action)
     if args.command == 'panel':

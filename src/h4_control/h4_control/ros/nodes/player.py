@@ -131,7 +131,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _msg_class(msgtype: str) -> type:
     package, kind, name = msgtype.split('/')
-    return getattr(importlib.import_module(f'{package}.{kind}'), name)
+    cls: type = getattr(importlib.import_module(f'{package}.{kind}'), name)
+    return cls
 
 
 def _fine_timer_slack() -> None:

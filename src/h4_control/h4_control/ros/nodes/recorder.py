@@ -345,7 +345,8 @@ class Recorder(Node):
     def _msg_class(msgtype: str) -> type:
         """The Python class of ``pkg/msg/Name`` (its type support), imported on first use."""
         package, kind, name = msgtype.split('/')
-        return getattr(importlib.import_module(f'{package}.{kind}'), name)
+        cls: type = getattr(importlib.import_module(f'{package}.{kind}'), name)
+        return cls
 
     # --- progress and stopping -------------------------------------------------------
     def _progress(self) -> None:
