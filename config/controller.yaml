@@ -21,6 +21,7 @@
     rt_cpu: -1                      # pin the control thread to the last CPU (-2 = none)
     cpu_latency: 0                  # /dev/cpu_dma_latency request (us), -1 = none
     lock_memory: false              # mlockall at start
+    overrun_floor: 10.0             # missed deadlines/s a bare loop sees here: logged above it
     clock: "realtime"               # realtime: deadlines on the wall clock; lockstep: one step
                                     # per encoder sample, on the drive's simulated time
     lockstep_timeout: 1.0           # lockstep: (the drive's watchdog) wall-clock silence (s)

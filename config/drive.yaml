@@ -18,6 +18,7 @@
     rt_cpu: 0                           # pin the physics thread to CPU 0 (-2 = no pinning)
     cpu_latency: 0                      # /dev/cpu_dma_latency request (us), -1 = none
     lock_memory: false                  # mlockall at start
+    overrun_floor: 10.0                 # missed deadlines/s a bare loop sees here: logged above it
     switch_interval: 0.0002             # GIL switch interval while the loop runs (s)
     # The graph's clock (set the controller's alike; the launcher's --clock does both).
     clock: "realtime"                   # realtime: follow the wall clock; lockstep: own time

@@ -12,7 +12,7 @@ import time
 import numpy as np
 import pytest
 
-from h4_control.realtime.rt_loop import LoopStats, RtLoop, summarize
+from h4_control.realtime.rt_loop import LoopStats, RtLoop, cpu_text, summarize
 
 
 def test_runs_cycles_in_order_on_absolute_deadlines():
@@ -44,7 +44,7 @@ def test_stats_are_sane():
     assert lat.shape == com.shape == (stats.samples,)
 
 
-def test_slow_callback_counts_overruns_and_warns_at_most_once_a_second():
+def test_slow_callback_counts_overruns_and_the_loop_thread_never_logs_them():
     lines: list[str] = []
 
     def slow(k: int, d: int) -> None:
@@ -55,9 +55,22 @@ def test_slow_callback_counts_overruns_and_warns_at_most_once_a_second():
     stats = loop.run_for(0.3)
     slow_cycles = (stats.cycles + 1) // 2
     assert stats.overruns >= 3 * slow_cycles - 3
-    warnings = [line for line in lines if "overrun" in line]
-    assert 1 <= len(warnings) <= 2
-    assert "missed" in warnings[0]
+    assert lines == []  # overruns are for the owner to summarise (OverrunReport)
+    worst_lateness, worst_compute = loop.take_worst()
+    assert worst_compute >= 0.0035
+    assert worst_lateness >= 0.0
+    assert loop.take_worst() == (0.0, 0.0)  # a new window: nothing ran since
+
+
+def test_a_first_deadline_already_past_is_moved_on_by_whole_periods():
+    loop = RtLoop(lambda k, d: None, period=0.002, gc_mode="off")
+    requested = time.monotonic_ns() - 50_000_000  # 50 ms ago
+    loop.start(requested)
+    try:
+        assert loop.start_ns > requested
+        assert (loop.start_ns - requested) % loop.period_ns == 0
+    finally:
+        loop.stop()
 
 
 def test_stop_is_clean_and_prompt_with_a_long_period():
@@ -118,6 +131,40 @@ def test_setup_report_says_what_was_applied():
     report = loop.start()
     loop.stop()
     assert any("priority 0" in line for line in report)
+    assert all(step.granted for step in loop.setup_steps)
+
+
+def test_setup_says_the_cpu_actually_used():
+    last = (os.cpu_count() or 1) - 1
+    if last not in os.sched_getaffinity(0):
+        pytest.skip(f"this process may not run on CPU {last}")
+    loop = RtLoop(lambda k, d: None, period=0.001, cpu=-1, gc_mode="off")
+    loop.start()
+    loop.stop()
+    assert f"pinned to CPU {last}" in loop.setup_report
+    assert not any("CPU -1" in line for line in loop.setup_report)
+    free = RtLoop(lambda k, d: None, period=0.001, gc_mode="off")
+    free.start()
+    free.stop()
+    assert cpu_text(os.sched_getaffinity(0)) in free.setup_report
+
+
+def test_refusals_of_the_os_say_what_they_mean():
+    # CPU 4096 does not exist and priority 100 is beyond SCHED_FIFO's range: both refused.
+    loop = RtLoop(lambda k, d: None, period=0.001, cpu=4096, priority=100, gc_mode="off")
+    loop.start()
+    loop.stop()
+    refused = [step.text for step in loop.setup_steps if not step.granted]
+    assert len(refused) == 2
+    assert any("SCHED_FIFO priority 100 not applied" in t and "default policy" in t for t in refused)
+    assert any("CPU affinity 4096 not applied" in t and "any CPU" in t for t in refused)
+    assert cpu_text(os.sched_getaffinity(0)) in loop.setup_report  # where it runs instead
+
+
+def test_cpu_text_names_the_cpus():
+    assert cpu_text({0}) == "pinned to CPU 0"
+    assert cpu_text({0, 1}) == "not pinned: runs on any of CPUs 0-1"
+    assert cpu_text({0, 2, 3, 7}) == "not pinned: runs on any of CPUs 0, 2-3, 7"
 
 
 def test_fifo_and_mlockall_report_a_line_either_way():

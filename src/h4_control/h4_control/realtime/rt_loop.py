@@ -1,4 +1,4 @@
-"""Periodic real-time loop on absolute CLOCK_MONOTONIC deadlines (DESIGN §5).
+"""Periodic real-time loop on absolute CLOCK_MONOTONIC deadlines.
 
 The paper's RTX process runs its control task as a periodic 1 kHz task. Here that task is a
 dedicated :class:`threading.Thread` that calls a callback every ``period`` seconds on absolute
@@ -11,17 +11,21 @@ Timing:
     is honoured quickly) and then busy-spins on :func:`time.monotonic_ns` until the deadline.
     The thread's timer slack is set to 1 ns (``prctl(PR_SET_TIMERSLACK)``) so that the kernel
     does not add its default 50 µs to every sleep. A spin holds the GIL and a core, so keep
-    the window short (DESIGN §5: a real-time thread that spins for more than about 100 µs per
+    the window short (a real-time thread that spins for more than about 100 µs per
     cycle starves the other nodes and the DDS threads).
 
 Overruns:
     When a cycle ends after the next deadline (a slow callback, a late wake-up, a stalled
     virtual machine), the missed deadlines are skipped rather than run back to back: the next
     deadline is the first one still in the future and every skipped deadline counts as one
-    overrun. A warning goes through the ``logger`` callable at most once a second, in the
-    manner of ros2_control's controller manager ("Overrun detected!").
+    overrun. The loop thread never logs them: it counts them (:attr:`RtLoop.overruns`) and
+    keeps the worst lateness and compute time since the last :meth:`RtLoop.take_worst`, and
+    another thread summarises them (:class:`~h4_control.realtime.overruns.OverrunReport`).
+    A first deadline that has already passed when the thread is ready (a slow start) is moved
+    on by whole periods, so a start is never counted as an overrun.
 
-Real-time set-up (each step is optional and reports a line instead of failing):
+Real-time set-up (each step is optional and reports a :class:`SetupStep` instead of failing:
+what was granted, or what the OS refused and what that means for the loop):
     * ``priority > 0``: ``SCHED_FIFO`` at that priority for this thread only
       (``os.sched_setscheduler`` on the thread's native id); 0 leaves the policy alone.
     * ``cpu``: pin the loop thread to one CPU (``os.sched_setaffinity``).
@@ -56,8 +60,8 @@ Statistics:
 The callback is ``callback(cycle, deadline_ns)``: ``cycle`` counts the callbacks run (0, 1,
 2, ...), ``deadline_ns`` is the absolute deadline of this cycle (ns, ``CLOCK_MONOTONIC``);
 after overruns ``(deadline_ns - start_ns) // period_ns - cycle`` equals the overruns so far.
-It must return quickly and never block on ROS. If it raises, the loop logs the exception,
-keeps it in :attr:`RtLoop.exception` and stops.
+It must return quickly and never block on ROS. If it raises, the loop reports the exception
+through ``logger``, keeps it in :attr:`RtLoop.exception` and stops.
 """
 
 from __future__ import annotations
@@ -79,7 +83,9 @@ __all__ = [
     "CycleSplit",
     "LoopStats",
     "RtLoop",
+    "SetupStep",
     "aligned_start_ns",
+    "cpu_text",
     "lock_process_memory",
     "request_cpu_latency",
     "set_cpu_affinity",
@@ -97,6 +103,18 @@ _PR_SET_NAME = 15
 
 Logger = Callable[[str], object]
 Callback = Callable[[int, int], object]
+
+
+class SetupStep(NamedTuple):
+    """One step of a loop's real-time set-up, as the OS answered it.
+
+    Attributes:
+        granted: True when the step was applied (or deliberately left alone).
+        text: what holds now; for a refusal, the OS's reason and what it means for the loop.
+    """
+
+    granted: bool
+    text: str
 
 
 class LoopStats(NamedTuple):
@@ -282,6 +300,42 @@ def set_cpu_affinity(cpu: int) -> str | None:
     return None
 
 
+def cpu_text(cpus: set[int] | frozenset[int]) -> str:
+    """Say where a thread whose CPU affinity is ``cpus`` runs.
+
+    Args:
+        cpus: the thread's affinity (:func:`os.sched_getaffinity`), CPU indices.
+
+    Returns:
+        ``"pinned to CPU k"`` for one CPU, else the CPUs it may run on.
+
+    >>> cpu_text({1})
+    'pinned to CPU 1'
+    >>> cpu_text({0, 1, 2, 5})
+    'not pinned: runs on any of CPUs 0-2, 5'
+    """
+    if len(cpus) == 1:
+        return f"pinned to CPU {next(iter(cpus))}"
+    runs: list[list[int]] = []
+    for c in sorted(cpus):
+        if runs and c == runs[-1][-1] + 1:
+            runs[-1].append(c)
+        else:
+            runs.append([c])
+    text = ", ".join(f"{r[0]}-{r[-1]}" if len(r) > 1 else f"{r[0]}" for r in runs)
+    return f"not pinned: runs on any of CPUs {text}"
+
+
+def _thread_cpus() -> set[int] | None:
+    """The calling thread's CPU affinity, or None where the OS cannot say."""
+    if not hasattr(os, "sched_getaffinity"):
+        return None
+    try:
+        return set(os.sched_getaffinity(0))
+    except OSError:
+        return None
+
+
 def _set_timer_slack_ns(slack_ns: int) -> None:
     libc = _libc()
     if libc is not None and hasattr(libc, "prctl"):
@@ -339,8 +393,9 @@ class RtLoop:
         period: cycle period (s), e.g. 0.001 for 1 kHz.
         name: thread name, also used in log lines; the kernel sees it as ``rt-<name>``
             (:func:`thread_os_name`), so `top -H` and `/proc` show the loop thread.
-        logger: called with one line of text for set-up reports, overrun warnings (at most
-            once a second) and a callback exception; None = silent.
+        logger: called (from the loop thread) with one line of text when the callback raises;
+            None = silent. The set-up is reported by :attr:`setup_steps` and the overruns by
+            :attr:`overruns` and :meth:`take_worst`, for the owner to log.
         priority: SCHED_FIFO priority of the loop thread; 0 = keep the default policy.
         lock_memory: lock the process's memory (mlockall) at start.
         spin_window: time before each deadline spent busy-waiting instead of sleeping (s).
@@ -426,10 +481,12 @@ class RtLoop:
         self.start_ns = 0
         self._requested_start_ns: int | None = None
         self.native_id: int | None = None
-        self.setup_report: list[str] = []
+        self.setup_steps: list[SetupStep] = []
         self.exception: BaseException | None = None
         self.last_lateness = 0.0
         self.last_compute = 0.0
+        self._rt_worst_lateness = 0.0
+        self._rt_worst_compute = 0.0
 
     # ------------------------------------------------------------------ control
     def start(self, start_ns: int | None = None) -> list[str]:
@@ -440,7 +497,7 @@ class RtLoop:
                 None = one period after the thread's set-up.
 
         Returns:
-            The set-up report: one line per step that could not be applied or was applied.
+            The set-up report (:attr:`setup_report`): one line per step, granted or refused.
 
         Raises:
             RuntimeError: if the loop was already started.
@@ -451,7 +508,12 @@ class RtLoop:
         self._thread = threading.Thread(target=self._run, name=self.name, daemon=True)
         self._thread.start()
         self._started.wait()
-        return list(self.setup_report)
+        return self.setup_report
+
+    @property
+    def setup_report(self) -> list[str]:
+        """The text of each :class:`SetupStep`, in order."""
+        return [step.text for step in self.setup_steps]
 
     def stop(self, timeout: float | None = 1.0) -> bool:
         """Ask the loop to stop after the current cycle and join its thread.
@@ -531,6 +593,20 @@ class RtLoop:
             period=self.period,
         )
 
+    def take_worst(self) -> tuple[float, float]:
+        """The largest lateness and compute time since the last call, and start again (s).
+
+        Callable from any thread: a cycle that races the reset lands in one window or the
+        other.
+
+        Returns:
+            (lateness, compute): the worst wake-up lateness and the longest callback (s).
+        """
+        worst = (self._rt_worst_lateness, self._rt_worst_compute)
+        self._rt_worst_lateness = 0.0
+        self._rt_worst_compute = 0.0
+        return worst
+
     def samples(self) -> tuple[np.ndarray, np.ndarray]:
         """Copies of the lateness and compute-time samples of the window, oldest first (s).
 
@@ -550,29 +626,66 @@ class RtLoop:
                 self._logger(text)
 
     def _setup(self) -> None:
-        report = self.setup_report
+        """Apply the real-time set-up in the loop thread; one :class:`SetupStep` per step."""
+        steps = self.setup_steps
         self.native_id = threading.get_native_id()
         _set_thread_os_name(self.name)
         _set_timer_slack_ns(1)
         if self.priority > 0:
             why = set_fifo_priority(self.priority, self.native_id)
-            report.append(why or f"SCHED_FIFO priority {self.priority} applied")
+            steps.append(
+                SetupStep(True, f"SCHED_FIFO priority {self.priority}")
+                if why is None
+                else SetupStep(
+                    False,
+                    f"{why}: the thread runs under the default policy, where any busy process"
+                    " can delay its cycles (allow it with an rtprio limit or CAP_SYS_NICE)",
+                )
+            )
         else:
-            report.append("SCHED_FIFO not requested (priority 0): default scheduling policy")
-        if self.cpu is not None:
-            why = set_cpu_affinity(self.cpu)
-            report.append(why or f"thread pinned to CPU {self.cpu}")
+            steps.append(SetupStep(True, "default scheduling policy (priority 0)"))
+        why = None if self.cpu is None else set_cpu_affinity(self.cpu)
+        if why is not None:
+            steps.append(
+                SetupStep(False, f"{why}: the thread may run on any CPU, beside other work")
+            )
+        cpus = _thread_cpus()
+        if cpus is not None:
+            steps.append(SetupStep(True, cpu_text(cpus)))
         if self.cpu_latency is not None:
             self._latency_fd, why = request_cpu_latency(self.cpu_latency)
-            report.append(
-                why or f"CPU wake-up latency held at {self.cpu_latency} us (/dev/cpu_dma_latency)"
+            steps.append(
+                SetupStep(True, f"CPU wake-up latency held at {self.cpu_latency} us")
+                if why is None
+                else SetupStep(
+                    False,
+                    f"{why}: idle CPUs may sleep deeply and wake the loop later (it needs"
+                    " write access to /dev/cpu_dma_latency)",
+                )
             )
         if self.lock_memory:
             why = lock_process_memory()
-            report.append(why or "memory locked (mlockall MCL_CURRENT | MCL_FUTURE)")
+            steps.append(
+                SetupStep(True, "memory locked")
+                if why is None
+                else SetupStep(
+                    False,
+                    f"{why}: a page fault can stall a cycle (raise the locked-memory limit,"
+                    " ulimit -l)",
+                )
+            )
         if self.gc_mode == "slack":
             _GcGuard.acquire()
-            report.append("garbage collector frozen and disabled; collections run in slack time")
+            steps.append(SetupStep(True, "garbage collector frozen, collections in slack time"))
+
+    def _first_deadline(self, now_ns: int) -> int:
+        """The first deadline: the requested one, moved on by whole periods if it has passed."""
+        start_ns = self._requested_start_ns
+        if start_ns is None:
+            return now_ns + self.period_ns
+        if start_ns <= now_ns:
+            start_ns += ((now_ns - start_ns) // self.period_ns + 1) * self.period_ns
+        return start_ns
 
     def _teardown(self) -> None:
         if self.gc_mode == "slack":
@@ -587,12 +700,9 @@ class RtLoop:
             self._setup()
             if self._switch_interval is not None:
                 sys.setswitchinterval(self._switch_interval)
-            start_ns = self._requested_start_ns
-            self.start_ns = time.monotonic_ns() + self.period_ns if start_ns is None else start_ns
+            self.start_ns = self._first_deadline(time.monotonic_ns())
         finally:
             self._started.set()
-        for line in self.setup_report:
-            self._log(f"rt_loop '{self.name}': {line}")
         try:
             if self._trigger is None:
                 self._loop()
@@ -628,7 +738,10 @@ class RtLoop:
                 self._callback_failed(err)
                 return
             i = cycle % window
-            self.last_compute = compute[i] = (clock() - wake) / _NS
+            took = (clock() - wake) / _NS
+            self.last_compute = compute[i] = took
+            if took > self._rt_worst_compute:
+                self._rt_worst_compute = took
             self._rt_lateness[i] = 0.0
             cycle += 1
             self._rt_cycles = cycle
@@ -652,8 +765,6 @@ class RtLoop:
         window = self._window
         deadline = self.start_ns
         cycle = 0
-        last_warning_ns = -_NS
-        pending_overruns = 0
         while not self._stop_requested:
             # Sleep to just before the deadline, then spin.
             now = clock()
@@ -672,27 +783,22 @@ class RtLoop:
                 return
             end = clock()
             i = cycle % window
-            self.last_lateness = lateness[i] = (wake - deadline) / _NS
-            self.last_compute = compute[i] = (end - wake) / _NS
+            late = (wake - deadline) / _NS
+            took = (end - wake) / _NS
+            self.last_lateness = lateness[i] = late
+            self.last_compute = compute[i] = took
+            if late > self._rt_worst_lateness:
+                self._rt_worst_lateness = late
+            if took > self._rt_worst_compute:
+                self._rt_worst_compute = took
             cycle += 1
             self._rt_cycles = cycle
             # Next deadline; skip the ones already missed.
-            this_deadline = deadline
             deadline += period_ns
             if end >= deadline:
                 missed = (end - deadline) // period_ns + 1
                 deadline += missed * period_ns
                 self._rt_overruns += missed
-                pending_overruns += missed
-                if end - last_warning_ns >= _NS:
-                    self._log(
-                        f"rt_loop '{self.name}': overrun detected, missed {pending_overruns} "
-                        f"cycle(s) of {self.period * 1e3:g} ms since the last warning (last "
-                        f"cycle woke {(wake - this_deadline) / 1e6:.3f} ms late and took "
-                        f"{(end - wake) / 1e6:.3f} ms); {self._rt_overruns} overruns in total"
-                    )
-                    last_warning_ns = end
-                    pending_overruns = 0
             elif collect_in_slack and deadline - end > gc_slack_ns:
                 counts = get_count()
                 if counts[0] > thresholds[0]:

@@ -1,14 +1,24 @@
 """The real-time parameters shared by the drive and the controller, and their loop.
 
-Both nodes run their 1 kHz work in an :class:`~h4_control.realtime.rt_loop.RtLoop`; the same seven
+Both nodes run their 1 kHz work in an :class:`~h4_control.realtime.rt_loop.RtLoop`; the same eight
 parameters set it up (only their defaults differ: the drive runs above the controller, on
 the first CPU, at phase 0; the controller on the last CPU, half a period later).
+
+What the loop reports goes to the node's log from the node's threads, never from the loop's:
+its set-up once at start (what was granted in one INFO line, each refusal of the OS in a
+WARN line that says what it means), and its missed deadlines every
+:data:`OVERRUN_INTERVAL` seconds when they are above ``overrun_floor``
+(:class:`~h4_control.realtime.overruns.OverrunReport`).
 """
 
 from __future__ import annotations
 
+import time
 from typing import TYPE_CHECKING, Any
 
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+
+from h4_control.realtime.overruns import OverrunReport
 from h4_control.realtime.rt_loop import RtLoop, aligned_start_ns
 from h4_control.ros.nodes.parameters import ParamSpec
 
@@ -16,6 +26,12 @@ if TYPE_CHECKING:
     from collections.abc import Callable
 
     from rclpy.node import Node
+
+
+OVERRUN_INTERVAL = 10.0
+"""Period of the overrun summary in the log (s): at most one line per interval."""
+OVERRUN_FLOOR = 10.0
+"""Default ``overrun_floor`` (1/s): a bare SCHED_FIFO loop on a busy two-CPU virtual machine."""
 
 
 def rt_parameters(
@@ -72,6 +88,16 @@ def rt_parameters(
         ),
         ParamSpec('lock_memory', False, 'mlockall the process at start', read_only=True),
         ParamSpec(
+            'overrun_floor',
+            OVERRUN_FLOOR,
+            f'missed deadlines per second that the machine alone accounts for (what a bare'
+            f' loop misses here; bench_rt_loop.py measures it): the {thread} loop logs its'
+            f' missed deadlines every {OVERRUN_INTERVAL:g} s only when above it (1/s)',
+            0.0,
+            1000.0,
+            read_only=True,
+        ),
+        ParamSpec(
             'switch_interval',
             200e-6,
             f'Python GIL switch interval while the loop runs: bounds how long the'
@@ -120,15 +146,18 @@ def start_rt_loop(
 ) -> RtLoop:
     """Create the node's loop from its parameter values ``p`` and start it on its phase.
 
-    The loop reports its real-time set-up (what the OS granted, what it refused) through the
-    node's logger. With ``trigger`` it is event-driven (the lockstep clock, see
-    :class:`~h4_control.realtime.rt_loop.RtLoop`), with ``period`` as its longest wait.
+    The set-up is logged once: the facts at INFO, each refusal of the OS at WARN. With
+    ``trigger`` the loop is event-driven (the lockstep clock, see
+    :class:`~h4_control.realtime.rt_loop.RtLoop`), with ``period`` as its longest wait;
+    otherwise a timer of the node logs the missed deadlines above ``overrun_floor`` (at most
+    every :data:`OVERRUN_INTERVAL` s).
     """
+    log = node.get_logger()
     loop = RtLoop(
         callback,
         period,
         name=node.get_name(),
-        logger=node.get_logger().warning,
+        logger=log.error,
         priority=p['rt_priority'],
         lock_memory=p['lock_memory'],
         spin_window=p['spin_window'],
@@ -138,4 +167,35 @@ def start_rt_loop(
         trigger=trigger,
     )
     loop.start(None if trigger is not None else aligned_start_ns(period, p['rt_phase']))
+    log.info(setup_text(loop, p, event_driven=trigger is not None))
+    for step in loop.setup_steps:
+        if not step.granted:
+            log.warning(f"rt_loop '{loop.name}': {step.text}")
+    if trigger is None:
+        report = OverrunReport(loop.name, period, p['overrun_floor'], start=time.monotonic())
+
+        def overruns_cb() -> None:
+            line = report.update(time.monotonic(), loop.overruns, *loop.take_worst())
+            if line is not None:
+                log.warning(line)
+
+        node.create_timer(
+            OVERRUN_INTERVAL, overruns_cb, callback_group=MutuallyExclusiveCallbackGroup()
+        )
     return loop
+
+
+def setup_text(loop: RtLoop, p: dict[str, Any], *, event_driven: bool) -> str:
+    """One line of what the loop's set-up holds: timing, then each step the OS granted."""
+    if event_driven:
+        timing = f'one cycle per input (lockstep), longest wait {loop.period * 1e3:g} ms'
+    else:
+        timing = (
+            f'every {loop.period * 1e3:g} ms at phase {p["rt_phase"] * 1e3:g} ms,'
+            f' spin {p["spin_window"] * 1e6:g} us'
+        )
+    granted = [step.text for step in loop.setup_steps if step.granted]
+    if not p['lock_memory']:
+        granted.append('memory not locked (lock_memory false)')
+    granted.append(f'GIL switch interval {p["switch_interval"] * 1e6:g} us')
+    return f"rt_loop '{loop.name}': {timing}; " + '; '.join(granted)

@@ -1,10 +1,16 @@
 """The ``main()`` shared by every h4 node: init, spin, and a clean exit on SIGINT/SIGTERM.
 
-Follows the Jazzy pattern of the ``demo_nodes_py`` talker. Discovery defaults to
+Follows the Jazzy pattern of the ``demo_nodes_py`` talker, with the stop signals taken by
+:mod:`h4_control.ros.nodes.interrupts` instead of rclpy's handlers. The ROS context then
+stays valid until the node is destroyed, so the node's last lines (its loop's, its
+``close()``'s) still reach ``/rosout``: a signal stops the executor, the runner calls the
+node's ``close()``, destroys the node, and only then shuts the context down. A signal during
+start-up (imports, kernel loading, building the node) stops the node once it is built,
+without a traceback. A node exits with status 0 on one SIGINT, and also on two in quick
+succession: once the stop has begun, further signals are ignored so that destroying the
+node is never interrupted half way. Discovery defaults to
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` when the variable is unset (set it to ``SUBNET`` to
-reach other machines on purpose). A node exits with status 0 on one
-SIGINT, and also on two in quick succession: once shutdown has begun, further SIGINTs are
-ignored so that destroying the node is never interrupted half way.
+reach other machines on purpose).
 """
 
 from __future__ import annotations
@@ -12,6 +18,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import threading
 import traceback
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
@@ -19,8 +26,12 @@ from typing import TYPE_CHECKING
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
+
+from h4_control.ros.nodes import interrupts
 
 if TYPE_CHECKING:
+    from rclpy.executors import Executor
     from rclpy.node import Node
     from rclpy.publisher import Publisher
 
@@ -32,8 +43,9 @@ STARTUP_ERRORS = (ParameterException, ValueError, FileNotFoundError)
 def rt_publish(node: Node, publisher: Publisher, msg: object) -> bool:
     """Publish from a real-time thread; return False once the node's context has shut down.
 
-    On SIGINT rclpy shuts the context down before the node can stop its real-time thread, so
-    a cycle may still run in between: its publish fails, and is then dropped quietly.
+    When the context shuts down before the node has stopped its real-time thread (a shutdown
+    from outside the runner), a cycle may still run in between: its publish fails, and is
+    then dropped quietly.
     """
     try:
         publisher.publish(msg)
@@ -42,10 +54,6 @@ def rt_publish(node: Node, publisher: Publisher, msg: object) -> bool:
             raise
         return False
     return True
-
-
-def _ignore_signal(_signum: int, _frame: object) -> None:
-    """The Python-level SIGINT handler behind rclpy's: nothing left to do."""
 
 
 def _report(err: Exception) -> int:
@@ -64,7 +72,7 @@ def run_node(
     *,
     threads: int = 2,
 ) -> int:
-    """Create the node made by ``factory`` and spin it until shutdown.
+    """Create the node made by ``factory`` and spin it until a stop signal or shutdown.
 
     Args:
         factory: builds the node (called after ``rclpy.init``).
@@ -76,29 +84,31 @@ def run_node(
     """
     # DDS discovery stays on this machine unless the user asked for more.
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    # rclpy's own handler shuts the context down on SIGINT/SIGTERM and then calls the Python
-    # handler that was installed before it: make that one do nothing, so that a second SIGINT
-    # can never raise KeyboardInterrupt in the middle of the shutdown.
-    signal.signal(signal.SIGINT, _ignore_signal)
-    rclpy.init(args=list(args) if args is not None else sys.argv)
+    interrupts.install()
+    if interrupts.requested():
+        return 0  # stopped while the process was importing: nothing was started
+    rclpy.init(
+        args=list(args) if args is not None else sys.argv,
+        signal_handler_options=SignalHandlerOptions.NO,
+    )
     node: Node | None = None
     status = 0
     try:
-        # The executor first: once the node is visible, a SIGINT can no longer catch the
-        # executor half built.
         executor = MultiThreadedExecutor(num_threads=threads)
         node = factory()
         executor.add_node(node)
-        executor.spin()
+        reason = spin_until_stopped(executor)
+        if reason is not None:
+            node.get_logger().info(f'{reason}: stopping')
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as err:
-        if not rclpy.ok():
-            pass  # start-up or the executor tripped over the shutdown a signal began
-        else:
+        if rclpy.ok():
             status = _report(err)
+        # else: the node shut the context down itself, and something tripped over it
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         if node is not None:
             close = getattr(node, 'close', None)
             if callable(close):
@@ -106,3 +116,47 @@ def run_node(
             node.destroy_node()
         rclpy.try_shutdown()
     return status
+
+
+def spin_until_stopped(executor: Executor) -> str | None:
+    """Spin ``executor`` in a thread until a stop signal, or until its context shuts down.
+
+    The main thread only waits meanwhile, so a signal reaches it at once
+    (:func:`~h4_control.ros.nodes.interrupts.spinning`). On a signal the executor is shut
+    down (callbacks already running finish on their own) and its thread joined.
+
+    Returns:
+        The name of the signal that stopped it (``"SIGINT"``), or None when the context was
+        shut down (by the node itself).
+
+    Raises:
+        Exception: what a callback raised in the executor's thread.
+    """
+    done = threading.Event()
+    failures: list[Exception] = []
+
+    def spin() -> None:
+        try:
+            executor.spin()
+        except ExternalShutdownException:
+            pass
+        except Exception as err:  # raised again in the main thread
+            failures.append(err)
+        finally:
+            done.set()
+
+    thread = threading.Thread(target=spin, name='executor', daemon=True)
+    reason = None
+    try:
+        with interrupts.spinning():
+            thread.start()
+            done.wait()
+    except interrupts.StopRequested as stop:
+        reason = str(stop)
+    finally:
+        executor.shutdown()
+        if thread.ident is not None:
+            thread.join()
+    if failures:
+        raise failures[0]
+    return reason
