@@ -198,6 +198,54 @@ def test_refusals(kin, inverse_dynamics, limits, kwargs, error, match):
         _plan(kin, inverse_dynamics, limits, **kwargs)
 
 
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"space": 1.5}, "unknown space 1.5"),
+        ({"space": True}, "unknown space True"),
+        ({"space": math.nan}, "unknown space nan"),
+        ({"space": "0"}, "unknown space '0'"),
+        ({"space": None}, "unknown space None"),
+        ({"space": 2**70}, "unknown space"),
+        ({"duration": "0.1"}, "duration must be a number"),
+        ({"duration": None}, "duration must be a number"),
+        ({"duration": 10**400}, "duration must be a number"),
+        ({"duration": 61.0}, "longer than the longest move"),
+        ({"duration": -math.inf}, "not finite"),
+        ({"margin": None}, "margin must be a number"),
+        ({"margin": math.nan}, "margin nan"),
+        ({"dt": 0.0}, "control period 0.0 s"),
+        ({"dt": "1e-3"}, "control period must be a number"),
+        ({"target": "abc"}, "target must be 4 numbers"),
+        ({"target": [0.0, 0.0, -0.4, 1j]}, "target must be 4 numbers"),
+        ({"target": list(range(1000))}, r"got 1000: \[0\.0, .*\.\.\.$"),
+    ],
+)
+def test_malformed_requests_are_refused_with_a_reason(kin, inverse_dynamics, limits, kwargs, match):
+    with pytest.raises(InvalidMoveError, match=match):
+        _plan(kin, inverse_dynamics, limits, **kwargs)
+
+
+def test_an_integral_space_value_of_any_number_type_is_accepted(kin, inverse_dynamics, limits):
+    ref = _plan(kin, inverse_dynamics, limits)
+    for space in (0.0, np.int64(0), np.uint8(0)):
+        plan = _plan(kin, inverse_dynamics, limits, space=space)
+        assert plan.space == Space.CARTESIAN
+        assert plan.duration == ref.duration
+
+
+@pytest.mark.parametrize("duration", [1e-300, 5e-324, 1e-9])
+def test_a_tiny_duration_gives_the_minimum_in_a_short_message(
+    kin, inverse_dynamics, limits, duration, recwarn
+):
+    with pytest.raises(InfeasibleMoveError, match="minimum feasible duration") as err:
+        _plan(kin, inverse_dynamics, limits, duration=duration)
+    assert len(str(err.value)) < 300, str(err.value)
+    fastest = _plan(kin, inverse_dynamics, limits, duration=0.0)
+    assert err.value.min_duration == fastest.duration
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
+
+
 def test_unreachable_target_inside_a_wide_cube_is_refused(kin, inverse_dynamics, limits):
     wide = Limits(limits.peak_torque, limits.peak_speed, limits.joint_limits, cube_half_size=2.0)
     with pytest.raises(OutOfWorkspaceError, match="unreachable"):

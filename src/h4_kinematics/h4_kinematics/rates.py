@@ -38,7 +38,9 @@ __all__ = [
 
 
 def _matvec(M: FloatArray, v: FloatArray) -> FloatArray:
-    return np.einsum("...ij,...j->...i", M, v)
+    """Stacked products ``M v``, (..., 4, 4) by (..., 4)."""
+    out: FloatArray = np.einsum("...ij,...j->...i", M, v)
+    return out
 
 
 def _solve(M: FloatArray, b: FloatArray) -> FloatArray:

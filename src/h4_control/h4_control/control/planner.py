@@ -4,9 +4,9 @@
 or refuses it with a :class:`~h4_control.errors.PlanningError` whose message is
 the reason. In order, it refuses:
 
-1. a malformed request — NaN or infinite values, not 4 values, an unknown space, a negative
-   duration or one over :data:`MAX_DURATION`, a margin outside (0, 1]
-   (:class:`InvalidMoveError`);
+1. a malformed request — values that are not numbers, NaN or infinite values, not 4
+   values, an unknown space (anything but the integers 0 and 1), a negative duration or one
+   over :data:`MAX_DURATION`, a margin outside (0, 1] (:class:`InvalidMoveError`);
 2. a target outside the configured cube or theta range, unreachable by the inverse model,
    or beyond a joint's over-travel range (:class:`OutOfWorkspaceError`);
 3. a path that, somewhere between start and target, leaves the reachable set, a joint
@@ -52,13 +52,12 @@ from h4_control.errors import (
     OutOfWorkspaceError,
 )
 from h4_control.interfaces import Space
-from h4_kinematics.errors import H4KinematicsError
-from h4_kinematics.jacobian import condition_batch, jacobians_batch
+from h4_kinematics import H4KinematicsError, condition_batch, jacobians_batch, quintic
 
 if TYPE_CHECKING:
     from collections.abc import Callable
 
-    from numpy.typing import ArrayLike
+    from numpy.typing import ArrayLike, NDArray
 
     from h4_control.control.trajectory import FloatArray, InverseDynamics, Kinematics
     from h4_control.model.robot_params import MotorParams
@@ -68,6 +67,7 @@ __all__ = [
     "CHECK_SAMPLES",
     "DEFAULT_DT",
     "DEFAULT_MARGIN",
+    "MAX_DURATION",
     "Limits",
     "Plan",
     "plan_move",
@@ -132,11 +132,12 @@ class Limits:
 
     def resolved(self, geometry: H4Geometry) -> Limits:
         """These limits with every workspace field filled in from ``geometry``."""
+        c = geometry.center
         return replace(
             self,
             center=self.center
             if self.center is not None
-            else tuple(float(v) for v in geometry.center),  # type: ignore[arg-type]
+            else (float(c[0]), float(c[1]), float(c[2])),
             cube_half_size=(
                 self.cube_half_size
                 if self.cube_half_size is not None
@@ -186,13 +187,15 @@ class Plan(NamedTuple):
 
 
 def _vector4(value: ArrayLike, what: str, unit: str) -> FloatArray:
+    """``value`` as 4 finite numbers (in ``unit``), else :class:`InvalidMoveError`."""
     try:
         a = np.asarray(value, dtype=np.float64).reshape(-1)
     except (TypeError, ValueError):
         msg = f"{what} must be 4 numbers ({unit}), got {value!r}"
         raise InvalidMoveError(msg) from None
     if a.shape != (4,):
-        msg = f"{what} must have 4 values ({unit}), got {a.size}: {a.tolist()}"
+        shown = f"{a.tolist()}" if a.size <= 8 else f"{a[:8].tolist()} ..."
+        msg = f"{what} must have 4 values ({unit}), got {a.size}: {shown}"
         raise InvalidMoveError(msg)
     if not np.all(np.isfinite(a)):
         msg = f"{what} {_fmt(a)} is not finite: every value must be a finite number ({unit})"
@@ -201,10 +204,17 @@ def _vector4(value: ArrayLike, what: str, unit: str) -> FloatArray:
 
 
 def _fmt(a: FloatArray) -> str:
+    """Values in compact notation, ``[v1, v2, ...]``."""
     return "[" + ", ".join(f"{v:.6g}" for v in a) + "]"
 
 
+def _fixed(value: float, decimals: int) -> str:
+    """``value`` with ``decimals`` decimals, or in exponent notation from 1e6 up."""
+    return f"{value:.{decimals}f}" if abs(value) < 1e6 else f"{value:.4g}"
+
+
 def _fmt_pose(x: FloatArray) -> str:
+    """A pose (m, rad) in mm and deg."""
     return (
         f"[{x[0] * 1e3:.1f} mm, {x[1] * 1e3:.1f} mm, {x[2] * 1e3:.1f} mm, "
         f"{math.degrees(x[3]):.2f} deg]"
@@ -212,16 +222,37 @@ def _fmt_pose(x: FloatArray) -> str:
 
 
 def _space(space: object) -> Space:
+    """The :class:`Space` of an integer value (a bool or a fractional number is refused)."""
+    value: int | None = None
+    if isinstance(space, (bool, np.bool_)):
+        value = None
+    elif isinstance(space, (int, np.integer)) or (
+        isinstance(space, (float, np.floating)) and float(space).is_integer()
+    ):
+        value = int(space)
+    if value is not None and value in {s.value for s in Space}:
+        return Space(value)
+    choices = ", ".join(f"{s.value} ({s.name})" for s in Space)
+    msg = f"unknown space {space!r}: expected one of {choices}"
+    raise InvalidMoveError(msg)
+
+
+def _number(value: object, what: str, unit: str) -> float:
+    """``value`` as a float (in ``unit``), else :class:`InvalidMoveError`."""
+    msg = f"{what} must be a number ({unit}), got {value!r}"
+    if isinstance(value, (bool, np.bool_)) or not isinstance(
+        value, (int, float, np.integer, np.floating)
+    ):
+        raise InvalidMoveError(msg)
     try:
-        return Space(int(space))  # type: ignore[call-overload]
-    except (TypeError, ValueError):
-        choices = ", ".join(f"{s.value} ({s.name})" for s in Space)
-        msg = f"unknown space {space!r}: expected one of {choices}"
+        return float(value)
+    except OverflowError:
         raise InvalidMoveError(msg) from None
 
 
-def _duration(duration: float) -> float:
-    d = float(duration)
+def _duration(duration: object) -> float:
+    """A requested duration (s): finite, not negative, at most :data:`MAX_DURATION`."""
+    d = _number(duration, "duration", "s")
     if not math.isfinite(d):
         msg = f"duration {d} s is not finite"
         raise InvalidMoveError(msg)
@@ -234,11 +265,13 @@ def _duration(duration: float) -> float:
     return d
 
 
-def _margin(margin: float, dt: float) -> None:
-    if not (0.0 < margin <= 1.0):
+def _margin(margin: object, dt: object) -> None:
+    """Refuse a margin outside (0, 1] (dimensionless) or a bad control period (s)."""
+    if not (0.0 < _number(margin, "margin", "dimensionless") <= 1.0):
         msg = f"margin {margin!r} must be in (0, 1]"
         raise InvalidMoveError(msg)
-    if not (dt > 0.0 and math.isfinite(dt)):
+    period = _number(dt, "control period", "s")
+    if not (period > 0.0 and math.isfinite(period)):
         msg = f"control period {dt!r} s must be positive and finite"
         raise InvalidMoveError(msg)
 
@@ -276,13 +309,15 @@ def _check_joint_range(q: FloatArray, lim: Limits, what: str) -> None:
             raise OutOfWorkspaceError(msg)
 
 
-def _in_cube(X: FloatArray, lim: Limits) -> FloatArray:
+def _in_cube(X: FloatArray, lim: Limits) -> NDArray[np.bool_]:
+    """Which of the (N, 4) poses X (m, rad) lie in the cube and theta range."""
     assert lim.center is not None
     assert lim.cube_half_size is not None
     assert lim.theta_limit is not None
     c = np.asarray(lim.center)
     inside = np.all(np.abs(X[:, :3] - c) <= lim.cube_half_size + _TOL, axis=1)
-    return inside & (np.abs(X[:, 3]) <= lim.theta_limit + _TOL)
+    out: NDArray[np.bool_] = inside & (np.abs(X[:, 3]) <= lim.theta_limit + _TOL)
+    return out
 
 
 def _check_path(kin: Kinematics, sp: Setpoint, s: FloatArray, lim: Limits, space: Space) -> None:
@@ -370,7 +405,7 @@ def _limit_check(
     if np.any(over):
         i = int(np.argmax(speed / speed_limit))
         return _Check(
-            f"joint {i + 1} needs {speed[i]:.3f} rad/s, above {margin:g} x "
+            f"joint {i + 1} needs {_fixed(speed[i], 3)} rad/s, above {margin:g} x "
             f"{lim.peak_speed:.3f} rad/s = {speed_limit[i]:.3f} rad/s",
             peak_speed,
             math.nan,
@@ -380,7 +415,7 @@ def _limit_check(
         if np.any(acc > lim.max_joint_acceleration):
             i = int(np.argmax(acc))
             return _Check(
-                f"joint {i + 1} needs {acc[i]:.1f} rad/s^2, above the limit "
+                f"joint {i + 1} needs {_fixed(acc[i], 1)} rad/s^2, above the limit "
                 f"{lim.max_joint_acceleration:.1f} rad/s^2",
                 peak_speed,
                 math.nan,
@@ -398,7 +433,7 @@ def _limit_check(
     if np.any(peak > torque_limit):
         i = int(np.argmax(peak / torque_limit))
         return _Check(
-            f"joint {i + 1} needs {peak[i]:.2f} N m, above {margin:g} x "
+            f"joint {i + 1} needs {_fixed(peak[i], 2)} N m, above {margin:g} x "
             f"{lim.peak_torque:.2f} N m = {torque_limit[i]:.2f} N m",
             peak_speed,
             float(np.max(peak)),
@@ -454,6 +489,284 @@ def _plan_from(
 # ------------------------------------------------------------------------------ planner
 
 
+class _Request(NamedTuple):
+    """A Move request whose every value has been checked.
+
+    Attributes:
+        target: x, y, z (m), theta (rad) for a Cartesian move; q1..q4 (rad) for a joint one.
+        space: the space of the move.
+        duration: requested duration (s); 0 = the shortest within the limits.
+        q0: current joints, at rest (rad).
+        x0: current pose (m, rad).
+        start_time: start time of the trajectory (s), on the controller's clock.
+    """
+
+    target: FloatArray
+    space: Space
+    duration: float
+    q0: FloatArray
+    x0: FloatArray
+    start_time: float
+
+
+@dataclass(frozen=True)
+class _MoveProblem:
+    """What the duration search of one move works on.
+
+    Attributes:
+        kin: the kinematics.
+        dynamics_fn: nominal inverse dynamics (N·m), None = no torque check.
+        lim: the limits, workspace fields resolved.
+        margin: fraction of peak speed and torque the move may use (dimensionless).
+        dt: control period (s).
+        request: the checked request.
+        unit: the path at unit duration on the search grid (:data:`CHECK_SAMPLES` samples).
+        s: path parameter of each grid sample (dimensionless, 0 at the start, 1 at the target).
+    """
+
+    kin: Kinematics
+    dynamics_fn: InverseDynamics | None
+    lim: Limits
+    margin: float
+    dt: float
+    request: _Request
+    unit: Setpoint
+    s: FloatArray
+
+
+def _validate_request(
+    kin: Kinematics,
+    start_q: ArrayLike,
+    target: ArrayLike,
+    space: object,
+    duration: object,
+    start_x: ArrayLike | None,
+    margin: object,
+    dt: object,
+    start_time: float,
+) -> _Request:
+    """Check every value of a Move request and find the current pose.
+
+    Args:
+        kin: the kinematics, for the pose of ``start_q``.
+        start_q: current joints (rad).
+        target: the target (m, m, m, rad or rad).
+        space: the space value (0 or 1).
+        duration: requested duration (s).
+        start_x: current pose (m, rad); None = forward model from the workspace centre.
+        margin: fraction of the motor limits (dimensionless).
+        dt: control period (s).
+        start_time: start time of the trajectory (s).
+
+    Returns:
+        The checked request.
+
+    Raises:
+        InvalidMoveError: a malformed value, or a current pose the forward model cannot find.
+    """
+    target_v = _vector4(target, "target", "m, m, m, rad or rad")
+    space_v = _space(space)
+    duration_v = _duration(duration)
+    _margin(margin, dt)
+    q0 = _vector4(start_q, "current joint position", "rad")
+    return _Request(target_v, space_v, duration_v, q0, _start_pose(kin, q0, start_x), start_time)
+
+
+def _start_pose(kin: Kinematics, q0: FloatArray, start_x: ArrayLike | None) -> FloatArray:
+    """The current pose (m, rad): ``start_x`` checked, or the forward model of ``q0`` (rad)."""
+    try:
+        if start_x is None:
+            return kin.forward(q0, kin.geometry.center_pose)
+        return _vector4(start_x, "current pose", "m, m, m, rad")
+    except H4KinematicsError as err:
+        msg = f"current pose unknown: the forward model fails at joints {_fmt(q0)}: {err}"
+        raise InvalidMoveError(msg) from None
+
+
+def _resolve_target(kin: Kinematics, lim: Limits, request: _Request) -> FloatArray:
+    """The joints of the target (rad), refused outside the cube, reach or joint ranges.
+
+    A Cartesian target (m, m, m, rad) must lie in the cube and theta range, be reachable by
+    the inverse model, and need joints inside their over-travel ranges; a joint target (rad)
+    must be inside those ranges (its pose is checked on the sampled path).
+
+    Raises:
+        OutOfWorkspaceError: the target is outside one of those limits.
+    """
+    target = request.target
+    if request.space != Space.CARTESIAN:
+        _check_joint_range(target, lim, "target")
+        return target
+    _check_in_cube(target, lim, "target")
+    try:
+        q_target = np.asarray(kin.inverse(target), dtype=np.float64)
+    except H4KinematicsError as err:
+        msg = f"target {_fmt_pose(target)} is unreachable: {err}"
+        raise OutOfWorkspaceError(msg) from None
+    _check_joint_range(q_target, lim, "target")
+    return q_target
+
+
+def _make_trajectory(
+    kin: Kinematics, request: _Request, duration: float
+) -> JointTrajectory | CartesianTrajectory:
+    """The quintic trajectory of the request with the given duration (s).
+
+    Raises:
+        InvalidMoveError: the forward model fails at the start of a joint-space move.
+    """
+    r = request
+    if r.space == Space.CARTESIAN:
+        return CartesianTrajectory(kin, r.x0, r.target, duration, r.start_time)
+    try:
+        return JointTrajectory(kin, r.q0, r.target, duration, r.start_time, x_start=r.x0)
+    except H4KinematicsError as err:
+        msg = f"current pose unknown: the forward model fails at joints {_fmt(r.q0)}: {err}"
+        raise InvalidMoveError(msg) from None
+
+
+def _sample_path(kin: Kinematics, request: _Request) -> tuple[Setpoint, FloatArray]:
+    """The path at unit duration on the search grid of :data:`CHECK_SAMPLES` normalised times.
+
+    Returns:
+        The samples (a :class:`Setpoint` of (N, 4) arrays for ``T = 1 s``: rad, rad/s,
+        rad/s²; m, m/s, m/s² and rad, rad/s, rad/s²) and the path parameter ``s`` of each
+        (dimensionless).
+    """
+    tau = np.linspace(0.0, 1.0, CHECK_SAMPLES)
+    unit = _make_trajectory(kin, request, 1.0).unit_batch(tau)
+    return unit, quintic(tau)[0]
+
+
+def _check_sampled_path(problem: _MoveProblem) -> None:
+    """Refuse a path leaving the reach, the joint ranges or the cube, or badly conditioned.
+
+    The pose of a joint-space target (m, rad) must lie in the cube and theta range; every
+    grid sample is checked by :func:`_check_path`.
+
+    Raises:
+        OutOfWorkspaceError: the pose of a joint-space target is outside the cube.
+        IllConditionedPathError: a sample leaves those limits or exceeds the condition limit.
+    """
+    p = problem
+    space = p.request.space
+    if space == Space.JOINT and np.all(np.isfinite(p.unit.x[-1])):
+        _check_in_cube(p.unit.x[-1], p.lim, "target pose")
+    _check_path(p.kin, p.unit, p.s, p.lim, space)
+
+
+def _check_holding(problem: _MoveProblem) -> None:
+    """Refuse a path along which holding still against gravity needs too much torque (N·m).
+
+    Raises:
+        InfeasibleMoveError: the static torque exceeds ``margin * peak_torque`` somewhere.
+    """
+    p = problem
+    zeros = np.zeros_like(p.unit.q)
+    static = _limit_check(p.unit.q, zeros, zeros, p.unit.x, p.dynamics_fn, p.lim, p.margin)
+    if static.reason is not None:
+        msg = f"move infeasible at any duration: holding the path against gravity, {static.reason}"
+        raise InfeasibleMoveError(msg, p.request.duration, math.inf)
+
+
+def _grid_check(problem: _MoveProblem, duration: float) -> _Check:
+    """Motor limits of the search grid scaled to ``duration`` (s): rates as 1/T and 1/T²."""
+    p = problem
+    T = duration
+    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+        qd = p.unit.qd / T
+        qdd = p.unit.qdd / (T * T)
+    return _limit_check(p.unit.q, qd, qdd, p.unit.x, p.dynamics_fn, p.lim, p.margin)
+
+
+def _table_check(
+    problem: _MoveProblem, trajectory: JointTrajectory | CartesianTrajectory
+) -> tuple[_Check, Plan]:
+    """Tabulate ``trajectory`` at the control period and check every row the loop follows.
+
+    Returns:
+        The motor-limit check of the rows and the plan (``min_duration`` NaN).
+
+    Raises:
+        IllConditionedPathError: a row leaves the reach, a range or the cube, or is badly
+            conditioned.
+    """
+    p = problem
+    space = p.request.space
+    plan = _plan_from(trajectory, space, p.dt, p.dynamics_fn, math.nan)
+    t = plan.table.table
+    times = np.minimum(np.arange(plan.table.n) * p.dt, trajectory.duration)
+    _check_path(p.kin, t, quintic(times / trajectory.duration)[0], p.lim, space)
+    tau_ff = t.tau_ff if p.dynamics_fn is not None else None
+    check = _limit_check(t.q, t.qd, t.qdd, t.x, p.dynamics_fn, p.lim, p.margin, tau=tau_ff)
+    return check, plan
+
+
+def _fastest(problem: _MoveProblem) -> tuple[float, Plan | None]:
+    """The shortest feasible duration, a whole number of control periods, and its plan.
+
+    The joint speed bound gives a lower bound (exact on the grid, speed scales as 1/T); a
+    bisection on the grid check finds the shortest grid-feasible duration, and durations
+    from there are tried period by period until the tabulated rows pass too.
+
+    Returns:
+        The duration (s) and the plan, or ``(inf, None)`` when nothing up to
+        :data:`MAX_DURATION` is feasible.
+    """
+    p = problem
+    dt = p.dt
+    speed_unit = float(np.max(np.abs(p.unit.qd)))
+    n_lo = max(1, math.ceil(speed_unit / (p.margin * p.lim.peak_speed) / dt - 1e-9))
+    n_max = math.ceil(MAX_DURATION / dt)
+    n = _search(lambda k: _grid_check(p, _ticks(k, dt)).reason is None, n_lo, n_max)
+    while n is not None and n <= n_max:
+        T = _ticks(n, dt)
+        check, plan = _table_check(p, _make_trajectory(p.kin, p.request, T))
+        if check.reason is None:
+            return T, plan._replace(min_duration=T)
+        n += 1
+    return math.inf, None
+
+
+def _plan_fastest(problem: _MoveProblem) -> Plan:
+    """The plan of a request with duration 0: the shortest feasible duration.
+
+    Raises:
+        InfeasibleMoveError: no duration up to :data:`MAX_DURATION` is within the limits.
+    """
+    _, plan = _fastest(problem)
+    if plan is None:
+        msg = f"move infeasible: no duration up to {MAX_DURATION:g} s is within the limits"
+        raise InfeasibleMoveError(msg, problem.request.duration, math.inf)
+    return plan
+
+
+def _plan_explicit(problem: _MoveProblem) -> Plan:
+    """The plan of a request with an explicit duration (s), checked on the grid and the rows.
+
+    Raises:
+        IllConditionedPathError: a tabulated row leaves the limits of :func:`_check_path`.
+        InfeasibleMoveError: too fast for the motors; the message gives the minimum feasible
+            duration (s).
+    """
+    p = problem
+    T = p.request.duration
+    reason = _grid_check(p, T).reason
+    plan = None
+    if reason is None:
+        check, plan = _table_check(p, _make_trajectory(p.kin, p.request, T))
+        reason = check.reason
+    if reason is not None:
+        t_min, _ = _fastest(p)
+        msg = (
+            f"move too fast for the motors: in {T:.4g} s {reason}; minimum "
+            f"feasible duration {t_min:.3f} s (margin {p.margin:g})"
+        )
+        raise InfeasibleMoveError(msg, T, t_min)
+    assert plan is not None
+    return plan._replace(min_duration=math.nan)
+
+
 def plan_move(
     kin: Kinematics,
     dynamics_fn: InverseDynamics | None,
@@ -469,6 +782,10 @@ def plan_move(
     start_time: float = 0.0,
 ) -> Plan:
     """Plan a quintic move from rest at ``start_q`` to ``target``, or refuse it.
+
+    The steps, in order: validate the request, resolve the target, sample the path on the
+    search grid, check its reach, ranges and conditioning, check that holding it against
+    gravity is possible, then find the feasible duration and build the trajectory.
 
     Args:
         kin: the kinematics.
@@ -497,117 +814,23 @@ def plan_move(
         IllConditionedPathError: a path leaving those limits or badly conditioned.
         InfeasibleMoveError: too fast for the motors (``min_duration`` in the message).
     """
-    target_v = _vector4(target, "target", "m, m, m, rad or rad")
-    space_v = _space(space)
-    duration_v = _duration(duration)
-    _margin(margin, dt)
-    q0 = _vector4(start_q, "current joint position", "rad")
+    request = _validate_request(
+        kin, start_q, target, space, duration, start_x, margin, dt, start_time
+    )
     lim = limits.resolved(kin.geometry)
-    try:
-        if start_x is None:
-            x0 = kin.forward(q0, kin.geometry.center_pose)
-        else:
-            x0 = _vector4(start_x, "current pose", "m, m, m, rad")
-    except H4KinematicsError as err:
-        msg = f"current pose unknown: the forward model fails at joints {_fmt(q0)}: {err}"
-        raise InvalidMoveError(msg) from None
-
-    if space_v == Space.CARTESIAN:
-        _check_in_cube(target_v, lim, "target")
-        try:
-            q_target = kin.inverse(target_v)  # type: ignore[attr-defined]
-        except H4KinematicsError as err:
-            msg = f"target {_fmt_pose(target_v)} is unreachable: {err}"
-            raise OutOfWorkspaceError(msg) from None
-        _check_joint_range(np.asarray(q_target), lim, "target")
-
-        def make(T: float) -> JointTrajectory | CartesianTrajectory:
-            return CartesianTrajectory(kin, x0, target_v, T, start_time)
-    else:
-        _check_joint_range(target_v, lim, "target")
-
-        def make(T: float) -> JointTrajectory | CartesianTrajectory:
-            return JointTrajectory(kin, q0, target_v, T, start_time, x_start=x0)
-
-    # Geometry of the path on the search grid (unit duration).
-    unit_traj = make(1.0)
-    tau = np.linspace(0.0, 1.0, CHECK_SAMPLES)
-    unit = unit_traj.unit_batch(tau)
-    s_grid = _s_of(tau)
-    if space_v == Space.JOINT and np.all(np.isfinite(unit.x[-1])):
-        _check_in_cube(unit.x[-1], lim, "target pose")
-    _check_path(kin, unit, s_grid, lim, space_v)
-
-    # Holding the path against gravity must be possible at all.
-    zeros = np.zeros_like(unit.q)
-    static = _limit_check(unit.q, zeros, zeros, unit.x, dynamics_fn, lim, margin)
-    if static.reason is not None:
-        msg = f"move infeasible at any duration: holding the path against gravity, {static.reason}"
-        raise InfeasibleMoveError(msg, duration_v, math.inf)
-
-    def grid_check(T: float) -> _Check:
-        return _limit_check(
-            unit.q, unit.qd / T, unit.qdd / (T * T), unit.x, dynamics_fn, lim, margin
-        )
-
-    def table_check(trajectory: JointTrajectory | CartesianTrajectory) -> tuple[_Check, Plan]:
-        plan = _plan_from(trajectory, space_v, dt, dynamics_fn, math.nan)
-        t = plan.table.table
-        times = np.minimum(np.arange(plan.table.n) * dt, trajectory.duration)
-        _check_path(kin, t, _s_of(times / trajectory.duration), lim, space_v)
-        tau_ff = t.tau_ff if dynamics_fn is not None else None
-        check = _limit_check(t.q, t.qd, t.qdd, t.x, dynamics_fn, lim, margin, tau=tau_ff)
-        return check, plan
-
-    # Speed bound: exact on the grid, a lower bound on the duration.
-    speed_unit = float(np.max(np.abs(unit.qd)))
-    n_lo = max(1, math.ceil(speed_unit / (margin * lim.peak_speed) / dt - 1e-9))
-    n_max = math.ceil(MAX_DURATION / dt)
-
-    def feasible_n(n: int) -> bool:
-        return grid_check(_ticks(n, dt)).reason is None
-
-    def min_duration() -> tuple[float, Plan | None]:
-        n = _search(feasible_n, n_lo, n_max)
-        while n is not None and n <= n_max:
-            check, plan = table_check(make(_ticks(n, dt)))
-            if check.reason is None:
-                return _ticks(n, dt), plan._replace(min_duration=_ticks(n, dt))
-            n += 1
-        return math.inf, None
-
-    if duration_v == 0.0:
-        t_min, plan = min_duration()
-        if plan is None:
-            msg = f"move infeasible: no duration up to {MAX_DURATION:g} s is within the limits"
-            raise InfeasibleMoveError(msg, duration_v, math.inf)
-        return plan
-
-    reason = grid_check(duration_v).reason
-    plan = None
-    if reason is None:
-        check, plan = table_check(make(duration_v))
-        reason = check.reason
-    if reason is not None:
-        t_min, _ = min_duration()
-        msg = (
-            f"move too fast for the motors: in {duration_v:.4g} s {reason}; minimum "
-            f"feasible duration {t_min:.3f} s (margin {margin:g})"
-        )
-        raise InfeasibleMoveError(msg, duration_v, t_min)
-    assert plan is not None
-    return plan._replace(min_duration=math.nan)
+    _resolve_target(kin, lim, request)
+    unit, s = _sample_path(kin, request)
+    problem = _MoveProblem(kin, dynamics_fn, lim, float(margin), float(dt), request, unit, s)
+    _check_sampled_path(problem)
+    _check_holding(problem)
+    if request.duration == 0.0:
+        return _plan_fastest(problem)
+    return _plan_explicit(problem)
 
 
 def _ticks(n: int, dt: float) -> float:
     """Duration of n control periods (s), rounded to 1 ns."""
     return round(n * dt, 9)
-
-
-def _s_of(tau: FloatArray) -> FloatArray:
-    """Path parameter s (0 at the start, 1 at the target) at normalised times tau."""
-    t = np.clip(tau, 0.0, 1.0)
-    return t * t * t * (10.0 - 15.0 * t + 6.0 * t * t)
 
 
 def plan_stop(
@@ -691,7 +914,11 @@ def plan_stop(
 
     n_max = max(1, math.ceil(max_duration / dt))
     for accel in (a0, np.zeros(4)):
-        n = _search(lambda n, a=accel: violation(n, a) is None, 1, n_max)
+
+        def feasible(n: int, a: FloatArray = accel) -> bool:
+            return violation(n, a) is None
+
+        n = _search(feasible, 1, n_max)
         if n is not None:
             note = "" if accel is a0 else "initial acceleration not matched"
             return _plan_from(brake(n, accel), Space.JOINT, dt, check_dyn, _ticks(n, dt), note)

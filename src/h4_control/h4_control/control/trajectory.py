@@ -37,6 +37,7 @@ from typing import TYPE_CHECKING, NamedTuple, Protocol
 
 import numpy as np
 
+from h4_control.interfaces import Space
 from h4_kinematics import (
     H4KinematicsError,
     acceleration_bias,
@@ -47,8 +48,6 @@ from h4_kinematics import (
     joint_rates,
     quintic,
 )
-
-from h4_control.interfaces import Space
 
 if TYPE_CHECKING:
     from collections.abc import Callable
@@ -83,6 +82,10 @@ class Kinematics(Protocol):
 
     def inverse_batch(self, X: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
         """IK of (N, 4) poses: (N, 4) joints (NaN rows where unreachable) and the mask."""
+        ...
+
+    def inverse(self, x: FloatArray) -> FloatArray:
+        """IK of one pose ``x`` (m, rad): joints (rad); H4KinematicsError if unreachable."""
         ...
 
     def forward(self, q: FloatArray, x0: FloatArray) -> FloatArray:
