@@ -4,7 +4,7 @@
 SHELL := /bin/bash
 WITH_ENV := tools/with_env
 
-.PHONY: setup demo test lint unit graph bench lock clean help
+.PHONY: setup demo test lint unit graph bench soak lock clean help
 
 help:
 	@echo "make demo   set up, then run the paper's typical move, record it and analyse the bag"
@@ -12,7 +12,9 @@ help:
 	@echo "make test   set up, then lint, check the format and the types (mypy strict), and run"
 	@echo "            the whole test suite with the docstrings' examples"
 	@echo "make setup  create .venv, install requirements.lock, colcon build (incremental)"
-	@echo "make bench  run the benchmark scripts (prints figures; not part of the tests)"
+	@echo "make bench  run every benchmark and write BENCHMARKS.md (figures beside their goals)"
+	@echo "            (BENCH=quick: shorter phases, about 15 minutes)"
+	@echo "make soak   MINUTES (default 30) of random moves on the live graph, recorder on"
 	@echo "make lock   regenerate requirements.lock from the current .venv"
 	@echo "make clean  remove build/, install/ and log/ (keeps .venv)"
 
@@ -30,8 +32,14 @@ test: setup
 	@$(WITH_ENV) mypy
 	@$(WITH_ENV) python -m pytest
 
+BENCH ?= full
+MINUTES ?= 30
+
 bench: setup
-	@for b in test/benchmarks/bench_*.py; do echo "== $$b"; $(WITH_ENV) python $$b || exit 1; done
+	@$(WITH_ENV) python tools/bench_report.py --profile $(BENCH)
+
+soak: setup
+	@$(WITH_ENV) python tools/soak.py --minutes $(MINUTES)
 
 lock:
 	@{ sed -n '1,2p' requirements.lock; .venv/bin/python -m pip freeze --exclude-editable \

@@ -38,6 +38,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections import Counter
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -66,6 +67,8 @@ FLOOR_RATIO_GOAL = 2.0
 """Overruns of each loop at most this many times the bare loop's (same deadlines)."""
 WARM_UP = 60.0
 """Memory growth is measured from this long after the start of the moves (s)."""
+SHOWN_FAULTS = 20
+"""Faults printed as they happen; the report counts all of them by kind."""
 GRAPH_TOPICS = ('/h4/state', '/h4/drive/command', '/h4/drive/encoders', '/h4/loop_stats')
 
 
@@ -114,6 +117,30 @@ def stop_recorder(rec: NodeProcess) -> dict[str, Any]:
     }
 
 
+def move_errors(
+    mode: np.ndarray, x: np.ndarray, x_desired: np.ndarray
+) -> tuple[list[tuple[float, float]], int]:
+    """Per move that ended in HOLDING: its max position (m) and theta (rad) errors; moves cut.
+
+    A move is a run of MOVING samples; it is cut when the sample after it is not HOLDING
+    (a fault, a disable, or the end of the bag). Cut moves are counted, not measured.
+    """
+    moving = (mode == ControllerState.MODE_MOVING).astype(np.int8)
+    edges = np.diff(np.concatenate([[0], moving, [0]]))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    completed: list[tuple[float, float]] = []
+    cut = 0
+    for a, b in zip(starts, ends, strict=True):
+        if b >= mode.size or mode[b] != ControllerState.MODE_HOLDING:
+            cut += 1
+            continue
+        e = x[a:b] - x_desired[a:b]
+        completed.append(
+            (float(np.max(np.linalg.norm(e[:, :3], axis=1))), float(np.max(np.abs(e[:, 3]))))
+        )
+    return completed, cut
+
+
 def bag_figures(bag: Path, env: dict[str, str]) -> dict[str, Any]:
     """``h4 bag info`` on ``bag``, then the analysis' reading: loss and tracking errors."""
     info = subprocess.run(
@@ -130,22 +157,21 @@ def bag_figures(bag: Path, env: dict[str, str]) -> dict[str, Any]:
     out['messages'] = {topic: count for topic, (_, count) in data.topics.items()}
     out['lost'] = {loss.topic: loss.lost for loss in message_loss(data)}  # None: unknown
     state = data.state
-    out['max_position_error'] = math.nan
-    out['max_theta_error'] = math.nan
-    out['moves_in_bag'] = 0
+    out.update(
+        max_position_error=math.nan, max_theta_error=math.nan, median_position_error=math.nan
+    )
+    out.update(moves_in_bag=0, moves_cut=0, faults_in_bag=0)
     if state is not None:
-        moving = state.mode == ControllerState.MODE_MOVING
-        if np.any(moving):
-            e = state.x[moving] - state.x_desired[moving]
-            out['max_position_error'] = float(np.max(np.linalg.norm(e[:, :3], axis=1)))
-            out['max_theta_error'] = float(np.max(np.abs(e[:, 3])))
-            starts = np.flatnonzero(np.diff(moving.astype(np.int8)) == 1)
-            out['moves_in_bag'] = int(starts.size + bool(moving[0]))
-        out['faults_in_bag'] = int(
-            np.count_nonzero(
-                np.diff((state.mode == ControllerState.MODE_FAULT).astype(np.int8)) == 1
-            )
-        )
+        completed, cut = move_errors(state.mode, state.x, state.x_desired)
+        out['moves_in_bag'] = len(completed)
+        out['moves_cut'] = cut
+        if completed:
+            errors = np.array(completed)
+            out['max_position_error'] = float(errors[:, 0].max())
+            out['median_position_error'] = float(np.median(errors[:, 0]))
+            out['max_theta_error'] = float(errors[:, 1].max())
+        fault = (state.mode == ControllerState.MODE_FAULT).astype(np.int8)
+        out['faults_in_bag'] = int(np.count_nonzero(np.diff(fault) == 1))
     return out
 
 
@@ -229,7 +255,7 @@ def run_moves(
                 if reply.message.startswith('faulted'):  # a fault while holding
                     bench.faults.extend(bench.state().faults)
                     bench.enable()
-            for fault in bench.faults[faults:]:
+            for fault in bench.faults[faults:][: max(0, SHOWN_FAULTS - faults)]:
                 print(f'  {(time.monotonic() - t0) / 60:5.1f} min: FAULT {fault}', flush=True)
         except GraphError as err:
             if 'gave up waiting' in str(err):  # a process died: the soak is over
@@ -305,11 +331,18 @@ def report(fig: dict[str, Any]) -> bool:
         )
     faults = fig['faults'] + [f for f in fig['final_faults'] if f not in fig['faults']]
     ok &= not faults
-    print(f'| faults | {len(faults)} {faults[:3] if faults else ""} | 0 |')
+    kinds = Counter(re.sub(r'[\d.]+', 'N', f) for f in faults)
+    print(
+        f'| faults | {len(faults)}'
+        + ''.join(f'; {n} x {kind}' for kind, n in kinds.most_common(4))
+        + ' | 0 |'
+    )
     b = fig['bag']
     print(
-        f'| max tracking error | {b["max_position_error"] * 1e3:.3f} mm, '
-        f'{math.degrees(b["max_theta_error"]):.3f} deg over {b["moves_in_bag"]} moves | - |'
+        f'| max tracking error | {b["max_position_error"] * 1e3:.3f} mm (median of the moves '
+        f'{b["median_position_error"] * 1e3:.3f} mm), {math.degrees(b["max_theta_error"]):.3f} '
+        f'deg over the {b["moves_in_bag"]} moves that ended in HOLDING ({b["moves_cut"]} cut '
+        f'by a fault, not measured) | - |'
     )
     for k in fig['rss_end']:
         grow = fig['rss_end'][k] - fig['rss_warm'][k]

@@ -25,7 +25,7 @@ Prints figures, asserts nothing about time. In one run, on this machine:
 Usage (inside the environment, e.g. ``tools/with_env``)::
 
     python test/benchmarks/bench_bags.py [--seconds 60] [--bag-seconds 60] [--kills 5]
-                                         [--skip-graph]
+                                         [--skip-graph] [--json PATH]
 """
 
 from __future__ import annotations
@@ -47,6 +47,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'graph'))
 
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from report_figures import Figures
 from std_srvs.srv import SetBool
 
 from h4_bringup.processes import NodeProcess, allocate_domain, executable, ros_environment
@@ -78,8 +79,20 @@ rows: list[tuple[str, str]] = []
 RECORDER: dict[str, Any] = {}  # recorder parameters of the graph phases (--niceness)
 
 
-def report(name: str, value: str) -> None:
+FIGURES = Figures('bench_bags')
+
+
+def report(
+    name: str,
+    value: str,
+    number: float = math.nan,
+    unit: str = '',
+    goal: float | None = None,
+    op: str = '<=',
+) -> None:
+    """Print one figure (``value``, the text) and keep it; ``number`` for the JSON output."""
     rows.append((name, value))
+    FIGURES.add(name, number, unit, goal, op, note=value)
     print(f'  {name}: {value}', flush=True)
 
 
@@ -180,6 +193,10 @@ def read_speed(bag: Path) -> None:
         f'{total / best:,.0f} msg/s ({total:,} messages in '
         f'{best:.3f} s; {fast / best:,.0f} msg/s of the 4 topics it decodes) [goal >= '
         f'200,000 msg/s]',
+        total / best,
+        'msg/s',
+        200_000,
+        '>=',
     )
     t0 = time.perf_counter()
     data = read_bag(bag)
@@ -192,10 +209,18 @@ def read_speed(bag: Path) -> None:
         f'h4 analyze of a {data.duration:.0f} s bag',
         f'{t2 - t0:.2f} s (read and moves '
         f'{t1 - t0:.2f} s, figures and summaries {t2 - t1:.2f} s; {len(analysis.moves)} moves)',
+        t2 - t0,
+        's',
     )
 
 
 # --- 3. replay timing ----------------------------------------------------------------------
+def _microseconds(text: str) -> float:
+    """``'12.5 µs'``, ``'1.2 ms'`` or ``'0.1 s'`` in µs."""
+    number, unit = text.split()
+    return float(number) * {'µs': 1.0, 'us': 1.0, 'ms': 1e3, 's': 1e6}[unit]
+
+
 def replay_timing(bag: Path, rate: float = 1.0) -> None:
     lease = allocate_domain()
     tmp = Path(tempfile.mkdtemp(prefix='h4-bench-play-'))
@@ -233,6 +258,8 @@ def replay_timing(bag: Path, rate: float = 1.0) -> None:
             f'replay timing error (publish - due), rate {rate:g}',
             f'p50 {m[2]}, p99 {m[3]}, max {m[4]}, {m[5]} more than 1 ms late, over '
             f'{int(m[1]):,} messages ({again:,} recorded again)',
+            _microseconds(m[3]),
+            'us',
         )
     finally:
         lease.release()
@@ -332,6 +359,8 @@ def phase_line(name: str, w: dict[str, float], extra: str = '') -> None:
         f'lateness p99 {w["p99_median"] * 1e6:.0f} µs (median of 1 s windows; worst '
         f'window {w["p99_max"] * 1e6:.0f} µs, max {w["max"] * 1e3:.1f} ms), overruns '
         f'{w["overruns"]} of {w["cycles"] + w["overruns"]} deadlines{extra}',
+        w['p99_median'] * 1e6,
+        'us',
     )
 
 
@@ -379,6 +408,9 @@ def graph_benchmark(seconds: float, kills: int) -> None:
                 f'{loss.duplicates} duplicates)'
                 if loss.published is not None
                 else f'{loss.received} recorded, {loss.gaps} gaps (no LoopStats window)',
+                math.nan if loss.lost is None else loss.lost,
+                'messages',
+                0.0,
             )
 
         mark = len(bench.stats)
@@ -386,7 +418,7 @@ def graph_benchmark(seconds: float, kills: int) -> None:
         phase_line(
             f'controller, no recorder again ({seconds / 2:.0f} s, {n} moves)', bench.window(mark)
         )
-        report('faults during the moves (re-enabled)', str(bench.faults))
+        report('faults during the moves (re-enabled)', str(bench.faults), len(bench.faults), '', 0)
 
         # The drive's samples as this process receives them: polled after each kill (never
         # dispatched by the executor, which serves the service calls).
@@ -426,6 +458,9 @@ def graph_benchmark(seconds: float, kills: int) -> None:
                 f'newest message on disk {np.median(lost_ms):.0f} ms (median), '
                 f'{max(lost_ms):.0f} ms (worst) before the kill; recover discarded at most '
                 f'{max(discarded)} bytes [goal <= 100 ms]',
+                max(lost_ms),
+                'ms',
+                100.0,
             )
     finally:
         g.stop_all()
@@ -460,6 +495,7 @@ def main() -> int:
         help="the recorder's niceness in the graph phases (default: its own)",
     )
     parser.add_argument('--skip-offline', action='store_true', help='only the live graph phases')
+    parser.add_argument('--json', metavar='PATH', help='also write the figures as JSON')
     args = parser.parse_args()
     if args.niceness is not None:
         RECORDER['niceness'] = args.niceness
@@ -483,6 +519,7 @@ def main() -> int:
     print('\n| figure | value |\n|---|---|')
     for name, value in rows:
         print(f'| {name} | {value} |')
+    FIGURES.write(args.json)
     return 0
 
 
@@ -500,6 +537,10 @@ def offline(args: argparse.Namespace) -> None:
             f'write capacity, {label}',
             f'{rate:,.0f} msg/s = {rate / GRAPH_LOAD:.0f}x the '
             f'graph ({mib:.1f} MiB/s) [goal >= 50x]',
+            rate / GRAPH_LOAD,
+            'x the graph',
+            50.0,
+            '>=',
         )
     for flush in (0.025, 0.05, 0.0):
         c = paced_cost(samples, 5.0, flush)
@@ -507,6 +548,8 @@ def offline(args: argparse.Namespace) -> None:
             f'at the graph rate, flush {flush * 1e3:.0f} ms',
             f'{c["cpu"] * 100:.1f} % of one CPU for the sink, {c["chunks"]} chunks in 5 s, '
             f'{c["bytes_per_msg"]:.0f} bytes per message on disk',
+            c['cpu'] * 100,
+            '%',
         )
 
     with tempfile.TemporaryDirectory() as tmp:

@@ -52,6 +52,8 @@ import yaml
 ROOT = Path(__file__).resolve().parents[2]
 sys.path[:0] = [str(ROOT / "src" / "h4_kinematics"), str(ROOT / "src" / "h4_control")]
 
+from report_figures import Figures  # noqa: E402
+
 from h4_control.control import control_kernel as ck  # noqa: E402
 from h4_control.control.control_law import CascadeController  # noqa: E402
 from h4_control.control.controller_core import ControllerConfig, ControllerCore, Mode  # noqa: E402
@@ -64,6 +66,7 @@ from h4_control.simulation import CONFIG, PAPER_START, PAPER_TARGET, typical_mov
 
 GOAL_P50 = 25.0  # µs
 GOAL_P99 = 50.0  # µs
+FIGURES = Figures("bench_controller_core")
 
 
 def _percentiles(values: np.ndarray) -> str:
@@ -137,6 +140,8 @@ def closed_loop(robot, runs: int) -> None:
         for name, values in every.items():
             p50, p99 = np.percentile(np.concatenate(values), [50, 99])
             print(f"  {mode:12s} {name:8s} {_against_goals(p50, p99)}")
+            FIGURES.add(f"step p50, closed loop, {mode}, {name}", p50, "us", GOAL_P50)
+            FIGURES.add(f"step p99, closed loop, {mode}, {name}", p99, "us", GOAL_P99)
         print(
             f"  {mode:12s} tracking max {1e3 * m.max_position_error:.3f} mm, "
             f"{math.degrees(m.max_theta_error):.3f} deg"
@@ -155,6 +160,8 @@ def holding_alone(robot, runs: int) -> None:
         k += 1
     p50, p99 = np.percentile(wall / 1e3, [50, 99])
     print(f"\nstep() alone, holding, {wall.size} calls (µs): {_against_goals(p50, p99)}")
+    FIGURES.add("step p50, alone, holding", p50, "us", GOAL_P50)
+    FIGURES.add("step p99, alone, holding", p99, "us", GOAL_P99)
 
 
 def split(robot, number: int = 2000) -> None:
@@ -201,6 +208,8 @@ def split(robot, number: int = 2000) -> None:
         + ", ".join(f"{k} {v:.1f}" for k, v in parts.items())
         + f", rest {rest:.1f}"
     )
+    for k, v in {"step": total, **parts, "rest": rest}.items():
+        FIGURES.add(f"holding cycle split: {k}", v, "us")
 
 
 def planning_vs_loop(robot, seconds: float, priority: int) -> None:
@@ -306,6 +315,7 @@ def planning_vs_loop(robot, seconds: float, priority: int) -> None:
                 f"{np.percentile(step_us, 50):5.1f} p99 {np.percentile(step_us, 99):6.1f} | "
                 f"overruns {loop.stats().overruns}"
             )
+            FIGURES.add(f"loop lateness p99, {what}", p99, "us")
 
 
 def orders(robot, repeat: int) -> None:
@@ -318,6 +328,7 @@ def orders(robot, repeat: int) -> None:
         times.append(1e3 * (time.perf_counter() - t0))
         assert result.accepted, result.message
     print(f"  handle_move typical move, 150 ms      {_percentiles(np.array(times))}")
+    FIGURES.add("handle_move typical move 150 ms, p50", float(np.median(times)), "ms")
     times = []
     for _ in range(repeat):
         core, _ = _enabled_core(robot, PAPER_START)
@@ -329,6 +340,7 @@ def orders(robot, repeat: int) -> None:
         f"  handle_move typical move, fastest     {_percentiles(np.array(times))}  "
         f"({result.duration:.3f} s)"
     )
+    FIGURES.add("handle_move typical move fastest, p50", float(np.median(times)), "ms")
     center = robot.kin.geometry.center_pose
     q_target = robot.kin.inverse([0.1, -0.1, -0.45, 0.5])
     times = []
@@ -344,6 +356,7 @@ def orders(robot, repeat: int) -> None:
         times.append(1e3 * (time.perf_counter() - t0))
         assert ok, msg
     print(f"  handle_stop mid joint move            {_percentiles(np.array(times))}  ({msg})")
+    FIGURES.add("handle_stop mid joint move, p50", float(np.median(times)), "ms")
 
 
 def main() -> int:
@@ -367,6 +380,7 @@ def main() -> int:
         action="store_true",
         help="also measure a compile from an empty cache (fresh process)",
     )
+    parser.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
     args = parser.parse_args()
     robot = load_robot(CONFIG)
 
@@ -375,13 +389,17 @@ def main() -> int:
         f"kernels' warm-up in this process: {seconds:.3f} s (cache load, or the compile "
         "on a first start)"
     )
+    FIGURES.add("kernels' warm-up in this process", seconds, "s")
     if args.cold:
-        print(f"compile from an empty cache, fresh process: {_cold_compile_seconds():.2f} s")
+        cold = _cold_compile_seconds()
+        print(f"compile from an empty cache, fresh process: {cold:.2f} s")
+        FIGURES.add("compile from an empty cache", cold, "s")
     closed_loop(robot, args.runs)
     holding_alone(robot, args.runs)
     split(robot)
     planning_vs_loop(robot, args.planning_seconds, args.priority)
     orders(robot, args.repeat)
+    FIGURES.write(args.json)
     return 0
 
 

@@ -11,7 +11,7 @@ a tick; then the cost of one 1 ms tick at the default settings, p50 and p99 of
 path), next to the goal (p50 <= 30 µs, offline on an idle core). Each percentile is the best
 of several runs of the 170-tick open-loop move (on a shared machine, the least disturbed).
 
-    python test/benchmarks/bench_drive_model.py [config/h4.yaml]
+    python test/benchmarks/bench_drive_model.py [config/h4.yaml] [--json PATH]
 """
 
 from __future__ import annotations
@@ -27,6 +27,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path[:0] = [str(ROOT / "src" / "h4_kinematics"), str(ROOT / "src" / "h4_control")]
+
+from report_figures import Figures, json_option  # noqa: E402
 
 from h4_control.model.dynamics import H4Dynamics, ScalarInverseDynamics  # noqa: E402
 from h4_control.model.robot_params import (  # noqa: E402
@@ -105,13 +107,16 @@ GOAL_P50 = 30e-6
 
 
 def main() -> int:
-    config_path = Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "config" / "h4.yaml"
+    json_path, argv = json_option()
+    figures = Figures("bench_drive_model")
+    config_path = Path(argv[0]) if argv else ROOT / "config" / "h4.yaml"
     robot = load_robot(config_path)
     true = H4Dynamics(robot.kin, apply_plant_factors(robot.dynamics, PlantFactors()))
     nominal = H4Dynamics(robot.kin, robot.dynamics)
     gain = robot.motors.amplifier_gain
     seconds, compiled = DriveModel(robot).warm_up()
     print(f"plant kernels ready in {seconds:.3f} s ({'compiled' if compiled else 'cached'})\n")
+    figures.add("plant kernels ready", seconds, "s", note="compiled" if compiled else "cached")
 
     # --- the typical move ---------------------------------------------------------------
     print("typical move, 150 ms quintic Cartesian line (inverse dynamics, 1501 samples):")
@@ -168,6 +173,8 @@ def main() -> int:
     for name, node_path in (("command() + step()", False), ("command() + tick(), the node", True)):
         p50, p99 = tick_costs(model, volts, node_path, runs=20)
         verdict = "ok" if p50 <= GOAL_P50 else "MISSED"
+        figures.add(f"tick p50, {name}", 1e6 * p50, "us", 1e6 * GOAL_P50)
+        figures.add(f"tick p99, {name}", 1e6 * p99, "us")
         print(
             f"  {name:30s} p50 {1e6 * p50:6.1f} µs  p99 {1e6 * p99:6.1f} µs   "
             f"(goal p50 <= {1e6 * GOAL_P50:.0f} µs: {verdict})"
@@ -200,6 +207,8 @@ def main() -> int:
     for name, (stmt, number) in per_call.items():
         best = min(timeit.repeat(stmt, number=number, repeat=5)) / number
         print(f"  {name:44s} {1e6 * best:8.1f} µs")
+        figures.add(name, 1e6 * best, "us")
+    figures.write(json_path)
     return 0
 
 

@@ -6,12 +6,14 @@ middleware's receive time, and prints the period between samples (from the drive
 which are its deadlines, and as received here), the samples missing by ``seq``, and the
 drive's own loop statistics from ``/diagnostics``. Prints figures; asserts nothing.
 
-Usage (inside the environment): ``python test/benchmarks/bench_drive_node.py [--seconds 30]``.
+Usage (inside the environment):
+``python test/benchmarks/bench_drive_node.py [--seconds 30] [--json PATH]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -22,6 +24,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'graph'))
 
 from diagnostic_msgs.msg import DiagnosticArray
+from report_figures import Figures
 
 from h4_bringup.processes import allocate_domain
 from h4_control.ros.nodes.polled import PolledGroup
@@ -39,8 +42,12 @@ def main() -> None:
     """Run the benchmark and print its figures."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seconds', type=float, default=30.0)
+    parser.add_argument('--json', metavar='PATH', help='also write the figures as JSON')
     args = parser.parse_args()
+    figures = Figures('bench_drive_node')
     lease = allocate_domain()
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ['ROS_DOMAIN_ID'] = str(lease.domain_id)
     graph = Graph(lease.domain_id, Path(tempfile.mkdtemp(prefix='h4-bench-')))
     try:
         graph.start('h4_control', 'drive', params_file='drive.yaml')
@@ -70,6 +77,14 @@ def main() -> None:
             f'  samples missing by seq: {int(seq_a[-1] - seq_a[0] + 1 - len(seq_a))}'
             ' (cycles the drive skipped, or lost on the way)'
         )
+        period = np.diff(stamp)
+        arrival = np.diff(received)
+        missing = int(seq_a[-1] - seq_a[0] + 1 - len(seq_a))
+        figures.add('encoder period p50, drive stamps', np.percentile(period, 50) * 1e6, 'us')
+        figures.add('encoder period p99, drive stamps', np.percentile(period, 99) * 1e6, 'us')
+        figures.add('encoder period p99, as received', np.percentile(arrival, 99) * 1e6, 'us')
+        figures.add('encoder period max, as received', arrival.max() * 1e6, 'us')
+        figures.add(f'samples missing by seq in {args.seconds:g} s', missing, '')
         if diagnostics:
             values = {kv.key: kv.value for kv in diagnostics[-1].status[0].values}
             print(
@@ -77,6 +92,8 @@ def main() -> None:
                 f" overruns, lateness p99 {float(values['lateness p99 (s)']) * 1e6:.1f} us,"
                 f" compute p99 {float(values['compute p99 (s)']) * 1e6:.1f} us"
             )
+            figures.add('drive loop overruns', float(values.get('overruns', 'nan')), '')
+        figures.write(args.json)
     finally:
         graph.stop_all()
         graph.close()

@@ -24,7 +24,7 @@ For phases 2-4: CPU share of each process and of each real-time thread (``rt-dri
 
 Usage (inside the environment, e.g. ``tools/with_env``)::
 
-    python test/benchmarks/bench_graph.py [--seconds 60] [--moves 20] [--burst 100]
+    python test/benchmarks/bench_graph.py [--seconds 60] [--moves 20] [--burst 100] [--json PATH]
 """
 
 from __future__ import annotations
@@ -51,6 +51,7 @@ import yaml
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'graph'))
 
 from diagnostic_msgs.msg import DiagnosticArray
+from report_figures import Figures
 from std_srvs.srv import SetBool
 
 from h4_bringup.processes import allocate_domain, ros_environment
@@ -65,6 +66,8 @@ END = [0.025, 0.075, -0.500, math.radians(20.0)]
 BUDGET_CPU = 0.15  # share of one CPU per real-time thread
 BUDGET_COMPUTE = 100e-6  # s, compute p99 live
 SPLIT_KEY = 'cycle split (us)'
+BUDGET_TYPICAL = (1e-3, 3e-3, math.radians(0.2))  # ff median, worst (m), theta median (rad)
+FIGURES = Figures('bench_graph')
 
 BARE_LOOP = textwrap.dedent('''
     import json, sys, time
@@ -399,6 +402,12 @@ def lockstep_factors(domain_id: int, seconds: float, rng: np.random.Generator) -
                     f'  real_time_factor {factor:g} ({pace}), {phase:5s}: median '
                     f'{np.median(rtf):.3f}, lowest {min(rtf):.3f} (1-s windows)'
                 )
+                FIGURES.add(
+                    f'lockstep {pace}, {phase}: real-time factor, median',
+                    float(np.median(rtf)),
+                    '',
+                    note=f'paced to {factor:g}' if factor else 'unpaced',
+                )
         finally:
             graph.stop_all()
             graph.close()
@@ -440,7 +449,13 @@ def _us(v: float) -> str:
     return f'{v * 1e6:7.1f}' if math.isfinite(v) else '      -'
 
 
-def print_phase(name: str, cpu: dict[str, float], loops: dict[str, float], extra: str = '') -> None:
+def print_phase(
+    name: str,
+    cpu: dict[str, float],
+    loops: dict[str, float],
+    extra: str = '',
+    floor: dict[str, dict[str, float]] | None = None,
+) -> None:
     print(f'\n[{name}] {extra}')
     print(
         '  CPU share (of one CPU):  '
@@ -455,6 +470,24 @@ def print_phase(name: str, cpu: dict[str, float], loops: dict[str, float], extra
             f' {_us(loops[key + "_late_max"])})  compute p99 {_us(loops[key + "_comp"])} us'
             f' (worst {_us(loops[key + "_comp_max"])}; goal <= {BUDGET_COMPUTE * 1e6:.0f})'
         )
+        FIGURES.add(f'{name}: {side} rt thread CPU', rt * 100, '%', BUDGET_CPU * 100)
+        FIGURES.add(f'{name}: {side} process CPU', cpu.get(side, math.nan) * 100, '%')
+        FIGURES.add(
+            f'{name}: {side} compute p99', loops[key + '_comp'] * 1e6, 'us', BUDGET_COMPUTE * 1e6
+        )
+        FIGURES.add(f'{name}: {side} lateness p99', loops[key + '_late'] * 1e6, 'us')
+        if floor is not None:
+            bare = floor[side]['overruns']
+            ratio = loops[key + '_overruns'] / bare if bare else math.inf
+            if bare == 0 and loops[key + '_overruns'] == 0:
+                ratio = 0.0
+            FIGURES.add(
+                f'{name}: {side} overruns / bare loop',
+                ratio,
+                'x',
+                2.0,
+                note=f'{loops[key + "_overruns"]:.0f} vs {bare} in the same run',
+            )
 
 
 def main() -> None:
@@ -464,6 +497,8 @@ def main() -> None:
     parser.add_argument('--moves', type=int, default=20, help='typical moves per mode')
     parser.add_argument('--burst', type=int, default=100, help='Move requests in the burst')
     parser.add_argument('--seed', type=int, default=1)
+    parser.add_argument('--json', metavar='PATH', help='also write the figures as JSON')
+    parser.add_argument('--skip-lockstep', action='store_true', help='no lockstep phase')
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     lease = allocate_domain()
@@ -483,6 +518,9 @@ def main() -> None:
                 f'  {name:10s} cycles {f["cycles"]:8d}  overruns {f["overruns"]:5d}'
                 f'  CPU {f["cpu"] * 100:5.1f} %'
             )
+            FIGURES.add(
+                f'floor: bare {name} loop overruns in {args.seconds:g} s', f['overruns'], ''
+            )
 
         graph = Graph(lease.domain_id, Path(tempfile.mkdtemp(prefix='h4-bench-')))
         bench = Bench(graph)
@@ -493,7 +531,7 @@ def main() -> None:
             split_mark = {side: len(bench.watch.split.get(side, [])) for side in SIDES}
             bench.pause(args.seconds)
             rest = bench.watch.summary(mark)
-            print_phase('rest', meter.shares(), rest, f'IDLE, holding, {args.seconds:g} s')
+            print_phase('rest', meter.shares(), rest, f'IDLE, holding, {args.seconds:g} s', floor)
             print('  mean cost of one cycle by part (us, median of the 1-s windows):')
             for side in SIDES:
                 print(f'    {side:10s} {bench.watch.split_summary(side, split_mark[side])}')
@@ -507,7 +545,9 @@ def main() -> None:
                 moving,
                 f'{accepted} random moves ({refused} refused), '
                 f'{len(bench.faults) - faults0} faults {bench.faults[faults0:][:3]}',
+                floor,
             )
+            FIGURES.add('moves: faults', len(bench.faults) - faults0, '', 0.0)
 
             mark, meter, faults0 = bench.watch.mark(), CpuMeter(pids), len(bench.faults)
             t0 = time.monotonic()
@@ -524,6 +564,13 @@ def main() -> None:
             print(
                 f'  controller lateness p99 during the burst {_us(burst_loops["c_late"])} us'
                 f' vs at rest {_us(rest["c_late"])} us'
+            )
+            FIGURES.add(
+                'burst: controller lateness p99 / at rest',
+                burst_loops['c_late'] / rest['c_late'],
+                'x',
+                1.0,
+                note=f'{answered} requests, same run',
             )
 
             print(
@@ -542,6 +589,7 @@ def main() -> None:
                     errors, faulted = typical_errors(bench, args.moves)
                 except (RuntimeError, AssertionError) as err:  # the graph gave up
                     print(f'  {mode:12s} stopped: {err}')
+                    FIGURES.add(f'typical {mode}: runs completed', 0, '', note=str(err)[:80])
                     continue
                 live = np.array(errors or [(math.nan, math.nan)])
                 sim = typical_move(mode).metrics
@@ -553,11 +601,33 @@ def main() -> None:
                     f'{math.degrees(sim.max_theta_error):.3f}{faulted:8d}'
                     f'  {bench.faults[faults0:][:2]}'
                 )
+                ff = mode == 'feedforward'
+                FIGURES.add(
+                    f'typical {mode}: max position error, median',
+                    med[0] * 1e3,
+                    'mm',
+                    BUDGET_TYPICAL[0] * 1e3 if ff else None,
+                    note=f'offline {sim.max_position_error * 1e3:.3f} mm',
+                )
+                FIGURES.add(
+                    f'typical {mode}: max position error, worst',
+                    worst[0] * 1e3,
+                    'mm',
+                    BUDGET_TYPICAL[1] * 1e3 if ff else None,
+                )
+                FIGURES.add(
+                    f'typical {mode}: max theta error, median',
+                    math.degrees(med[1]),
+                    'deg',
+                    math.degrees(BUDGET_TYPICAL[2]) if ff else None,
+                )
+                FIGURES.add(f'typical {mode}: faults in {args.moves} runs', faulted, '', 0.0)
         finally:
             graph.stop_all()
             graph.close()
         try:
-            lockstep_factors(lease.domain_id, args.seconds / 2, rng)
+            if not args.skip_lockstep:
+                lockstep_factors(lease.domain_id, args.seconds / 2, rng)
         except (RuntimeError, AssertionError) as err:
             print(f'  lockstep stopped: {err}')
         print(
@@ -568,6 +638,7 @@ def main() -> None:
         )
     finally:
         lease.release()
+        FIGURES.write(args.json)
 
 
 if __name__ == '__main__':

@@ -4,7 +4,7 @@ Prints figures next to the goals (batch IK >= 1,000,000 poses/s; single inverse 
 forward from the previous 1 kHz sample <= 60 us with <= 3 iterations to 1e-9 m). Correctness
 is checked against reference computations before anything is timed.
 
-    python test/benchmarks/bench_kinematics.py [config/h4.yaml]
+    python test/benchmarks/bench_kinematics.py [config/h4.yaml] [--json PATH]
 """
 
 from __future__ import annotations
@@ -17,6 +17,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "src" / "h4_kinematics"))
+
+from report_figures import Figures, json_option  # noqa: E402
 
 from h4_kinematics import H4Geometry, H4Kinematics  # noqa: E402
 from h4_kinematics.design_report import TYPICAL_DURATION, TYPICAL_END, TYPICAL_START  # noqa: E402
@@ -37,7 +39,9 @@ def typical_move(rate: float = 1000.0) -> np.ndarray:
 
 
 def main() -> int:
-    config = Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "config" / "h4.yaml"
+    json_path, argv = json_option()
+    figures = Figures("bench_kinematics")
+    config = Path(argv[0]) if argv else ROOT / "config" / "h4.yaml"
     kin = H4Kinematics(H4Geometry.from_yaml(config))
     g = kin.geometry
     rng = np.random.default_rng(0)
@@ -75,11 +79,13 @@ def main() -> int:
     )
     t_batch = best_time(lambda: kin.inverse_batch(Xb), number=3, repeat=5)
     print(f"batch IK ({n} poses): {n / t_batch:,.0f} poses/s   (goal >= 1,000,000)")
+    figures.add("batch inverse", n / t_batch, "poses/s", 1e6, ">=")
 
     # --- single inverse ------------------------------------------------------------------
     x1 = np.array([0.025, 0.075, -0.45, 0.2])
     t_inv = best_time(lambda: kin.inverse(x1), number=20_000)
     print(f"single inverse: {t_inv * 1e6:.2f} us/call   (goal <= 20 us)")
+    figures.add("single inverse", t_inv * 1e6, "us", 20.0)
 
     # --- forward from the previous 1 kHz sample ------------------------------------------
     pairs = list(zip(Qp[1:], path[:-1], strict=True))
@@ -92,6 +98,8 @@ def main() -> int:
     it = np.array(iterations)
     hist = {int(k): int(v) for k, v in zip(*np.unique(it, return_counts=True), strict=True)}
     print(f"forward from previous 1 kHz sample: {t_fwd * 1e6:.2f} us/call   (goal <= 60 us)")
+    figures.add("forward from the previous 1 kHz sample", t_fwd * 1e6, "us", 60.0)
+    figures.add("Newton iterations per 1 kHz sample, max", float(it.max()), "", 3.0)
     print(
         f"Newton iterations per 1 kHz sample to 1e-9 m: max {it.max()}, mean {it.mean():.2f}"
         f", histogram {hist}"
@@ -124,6 +132,8 @@ def main() -> int:
     )
     t_all = best_time(lambda: kin.forward_all(q1), number=200, repeat=3)
     print(f"forward_all: {t_all * 1e3:.2f} ms/call ({len(kin.forward_all(q1))} modes)")
+    figures.add("jacobian(x, q, check=False)", t_jac * 1e6, "us")
+    figures.write(json_path)
     return 0
 
 

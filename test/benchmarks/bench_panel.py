@@ -42,6 +42,7 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / 'config'
+PANEL_CPU_BUDGET = 0.10  # share of one CPU for the panel process at 20 frames/s
 CHROMIUM = '/usr/bin/chromium'
 CHROMEDRIVER = '/usr/bin/chromedriver'
 BROWSER_FLAGS = (
@@ -217,6 +218,7 @@ def main() -> int:
         help='the panel alone, no page open (what the browser costs)',
     )
     parser.add_argument('--serve', help=argparse.SUPPRESS)
+    parser.add_argument('--json', metavar='PATH', help='also write the figures as JSON')
     args, ros_args = parser.parse_known_args()
     if args.serve:
         return serve(args.serve, [a for a in ros_args if a != '--ros-args'])
@@ -224,11 +226,15 @@ def main() -> int:
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
+    from report_figures import Figures
 
     from h4_bringup.processes import NodeProcess, allocate_domain, node_argv, ros_environment
     from h4_interfaces.msg import LoopStats
 
+    figures = Figures('bench_panel')
     lease = allocate_domain()
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ['ROS_DOMAIN_ID'] = str(lease.domain_id)
     env = ros_environment(lease.domain_id)
     logs = Path(tempfile.mkdtemp(prefix='h4-bench-panel-'))
     graph = [
@@ -375,6 +381,20 @@ def main() -> int:
                     ' frames/s'
                 )
             print(text)
+            figures.add(
+                f'{phase} the panel: controller lateness p99', med('p99_median') * 1e6, 'us'
+            )
+            figures.add(f'{phase} the panel: controller overruns', med('overruns'), '/s')
+            if phase == 'with':
+                figures.add(
+                    f'panel CPU ({args.variant}, {args.rate:g} frames/s)',
+                    med('panel_cpu') * 100,
+                    '%',
+                    PANEL_CPU_BUDGET * 100,
+                )
+                figures.add('browser CPU', med('browser_cpu') * 100, '%')
+                figures.add('page frames', med('frames'), '/s', note=f'asked {args.rate:g}/s')
+        figures.write(args.json)
     finally:
         spinning.set()
         spinner.join(timeout=2.0)

@@ -10,17 +10,19 @@ runs, one after the other and for the same duration:
 
 and prints cycles, overruns and lateness p50/p99/max (µs). Usage::
 
-    python test/benchmarks/bench_rt_loop.py --seconds 60 --priority 50
+    python test/benchmarks/bench_rt_loop.py --seconds 60 --priority 50 [--json PATH]
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import threading
 import time
 
 import numpy as np
+from report_figures import Figures
 
 from h4_control.realtime.rt_loop import LoopStats, RtLoop, set_fifo_priority, summarize
 
@@ -88,7 +90,9 @@ def main() -> None:
     p.add_argument("--period", type=float, default=1e-3, help="loop period (s)")
     p.add_argument("--priority", type=int, default=50, help="SCHED_FIFO priority")
     p.add_argument("--spin", type=float, default=100e-6, help="spin window of rt_loop (s)")
+    p.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
     a = p.parse_args()
+    figures = Figures("bench_rt_loop")
     policies = [a.priority] if fifo_allowed(a.priority) else []
     if not policies:
         print(f"SCHED_FIFO priority {a.priority} not allowed here: default policy only")
@@ -103,6 +107,7 @@ def main() -> None:
     )
     for prio in policies:
         policy = f"FIFO {prio}" if prio else "default"
+        overruns = {}
         for name, run in (
             ("rt_loop", lambda pr=prio: run_rt_loop(a.seconds, a.period, pr, a.spin)),
             ("bare", lambda pr=prio: run_bare(a.seconds, a.period, pr)),
@@ -114,6 +119,15 @@ def main() -> None:
                 f"{s.lateness_max * 1e6:>10.1f} {s.compute_p99 * 1e6:>8.1f}",
                 flush=True,
             )
+            overruns[name] = s.overruns
+            figures.add(f"{name} {policy}: overruns in {a.seconds:g} s", s.overruns, "")
+            figures.add(f"{name} {policy}: lateness p99", s.lateness_p99 * 1e6, "us")
+        if overruns["bare"]:
+            ratio = overruns["rt_loop"] / overruns["bare"]
+        else:  # no overruns of the bare loop: a ratio only when both have none
+            ratio = 0.0 if overruns["rt_loop"] == 0 else math.inf
+        figures.add(f"rt_loop / bare overruns, {policy}", ratio, "x", note="same run")
+    figures.write(a.json)
 
 
 if __name__ == "__main__":
