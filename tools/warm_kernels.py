@@ -31,7 +31,7 @@ def main() -> int:
         sys.path[:0] = [str(ROOT / 'src' / 'h4_kinematics'), str(ROOT / 'src' / 'h4_control')]
     t0 = time.perf_counter()
     import h4_control
-    from h4_control.control.controller_core import ControllerCore
+    from h4_control.control.core import ControllerCore
     from h4_control.model.robot_params import load_robot
     from h4_control.plant.drive_model import DriveModel
 

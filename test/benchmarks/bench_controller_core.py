@@ -14,7 +14,7 @@ p99 <= 50 µs):
 * the step alone, holding at rest (no drive model between steps), per call;
 * the split of one holding cycle: the forward model (:func:`~h4_control.control.control_kernel.
   sample_pose`), the law (``CascadeController.step``), the snapshot (the state block, its
-  copy and the :class:`~h4_control.control.controller_core.CoreSnapshot`), and the rest of the step
+  copy and the :class:`~h4_control.control.records.CoreSnapshot`), and the rest of the step
   (sample checks, orders, faults, setpoint, command), so that the next bottleneck shows;
 * the loop's lateness with and without planning in another thread: an
   :class:`~h4_control.realtime.rt_loop.RtLoop` runs the step at 1 kHz (switch interval and spin
@@ -56,9 +56,9 @@ from report_figures import Figures  # noqa: E402
 
 from h4_control.control import control_kernel as ck  # noqa: E402
 from h4_control.control.control_law import CascadeController  # noqa: E402
-from h4_control.control.controller_core import ControllerConfig, ControllerCore, Mode  # noqa: E402
+from h4_control.control.core import ControllerConfig, ControllerCore  # noqa: E402
 from h4_control.control.planner import plan_move  # noqa: E402
-from h4_control.control.trajectory import Space  # noqa: E402
+from h4_control.interfaces import Mode, Space  # noqa: E402
 from h4_control.model.robot_params import load_robot  # noqa: E402
 from h4_control.plant.drive_model import DriveConfig, DriveModel  # noqa: E402
 from h4_control.realtime.rt_loop import RtLoop  # noqa: E402
@@ -96,7 +96,7 @@ def _cold_compile_seconds() -> float:
     """Warm-up of a fresh process from an empty kernel cache (s), the real cache untouched."""
     code = (
         "import sys; sys.path[:0] = sys.argv[1:3]\n"
-        "from h4_control.control.controller_core import ControllerCore\n"
+        "from h4_control.control.core import ControllerCore\n"
         "from h4_control.model.robot_params import load_robot\n"
         "from h4_control.simulation import CONFIG\n"
         "print(ControllerCore(load_robot(CONFIG)).warm_up())\n"
@@ -177,11 +177,11 @@ def split(robot, number: int = 2000) -> None:
     for _ in range(200):
         step()
     # Scratch copies of the step's state with the same types: the core itself is untouched.
-    rc = core.rt_counts.copy()
-    block = core._rt_block.copy()
-    fk = core._fk.copy()
-    geometry = core._fk_geometry
-    hold = core.rt_hold.copy()
+    rc = core._sample.counts.copy()
+    block = core._block.copy()
+    fk = core._sample.fk.copy()
+    geometry = core._sample.geometry
+    hold = core._hold.rows.copy()
     motors = robot.motors
     law = CascadeController(
         core.config.gains,
@@ -191,7 +191,7 @@ def split(robot, number: int = 2000) -> None:
     law.reset(rc)
 
     def snapshot() -> None:  # the step's own last part: the same rows again, harmless
-        core._rt_publish(0.0, time.perf_counter_ns())
+        core._publish(0.0, time.perf_counter_ns())
 
     def best(fn) -> float:
         return min(timeit.repeat(fn, number=number, repeat=7)) / number * 1e6
@@ -250,7 +250,7 @@ def planning_vs_loop(robot, seconds: float, priority: int) -> None:
                 t0 = time.perf_counter()
                 plan_move(
                     core.kin,
-                    core._dynamics_fn,
+                    core.dynamics.inverse_dynamics,
                     core.limits,
                     snap.q_desired,
                     PAPER_TARGET,

@@ -19,7 +19,7 @@ from rosgraph_msgs.msg import Clock
 from std_srvs.srv import SetBool
 
 from h4_control.control.control_law import Gains
-from h4_control.control.controller_core import ControllerConfig
+from h4_control.control.core import ControllerConfig
 from h4_control.model.robot_params import PlantFactors, load_robot
 from h4_control.plant.drive_model import DriveConfig
 from h4_control.ros.nodes.controller import GAIN_NAMES

@@ -23,7 +23,7 @@ import pytest
 
 from h4_control.control import control_kernel as ck
 from h4_control.control.control_law import CascadeController, Gains
-from h4_control.control.controller_core import FK_MAX_ITER, FK_STEP_TOLERANCE
+from h4_control.control.core import FK_MAX_ITER, FK_STEP_TOLERANCE
 from h4_control.control.trajectory import CartesianTrajectory
 from h4_control.model.robot_params import load_robot
 from h4_control.simulation import CONFIG, PAPER_START, PAPER_TARGET

@@ -12,14 +12,15 @@ import numpy as np
 import pytest
 
 from h4_control.control.control_law import Gains
-from h4_control.control.controller_core import (
+from h4_control.control.core import (
+    FK_STEP_TOLERANCE,
     ControllerConfig,
     ControllerCore,
     DriveOutput,
 )
 from h4_control.control.planner import Limits, plan_move
 from h4_control.errors import ParameterError
-from h4_control.interfaces import DriveStatus, Mode, Space
+from h4_control.interfaces import STATE_ROW_NAMES, DriveStatus, Mode, Space
 from h4_control.model.robot_params import load_robot
 from h4_control.plant.drive_model import DriveConfig, DriveModel
 from h4_control.simulation import CONFIG, PAPER_START, PAPER_TARGET, enable, move, simulate, stop
@@ -124,14 +125,13 @@ def test_snapshot_before_the_first_step(robot):
     core = ControllerCore(robot)
     snap = core.snapshot()
     assert (snap.cycle, snap.mode, snap.faults, snap.sample_age) == (-1, Mode.DISABLED, (), -1)
-    assert core.rt_snapshot() is snap
 
 
-def test_rt_snapshot_is_the_step_s_latest(rig):
+def test_the_snapshot_is_the_step_s_latest(rig):
     rig.run(3)
-    snap = rig.core.rt_snapshot()
+    snap = rig.core.snapshot()
     assert snap.cycle == rig.k - 1
-    assert snap is rig.core.snapshot()  # the same record, written through the slot
+    assert snap is rig.snaps[-1]
 
 
 # ------------------------------------------------------------------- refusals
@@ -299,7 +299,7 @@ def test_mode_machine_and_the_move_starts_at_the_hold_setpoint(robot):
 def test_hold_uses_gravity_feedforward_in_feedforward_mode(rig):
     rig.run(50)
     v = rig.snap.voltage
-    tau = rig.core._gravity_fn(rig.snap.q_desired, np.zeros(4), np.zeros(4), rig.snap.x_desired)
+    tau = rig.core.gravity(rig.snap.q_desired, np.zeros(4), np.zeros(4), rig.snap.x_desired)
     # Holding at rest: the command is about the nominal gravity torque.
     np.testing.assert_allclose(v * rig.robot.motors.amplifier_gain, tau, atol=0.5)
     assert np.max(np.abs(tau)) > 0.5
@@ -437,7 +437,7 @@ def test_internal_error_becomes_a_fault(rig, monkeypatch):
     def boom(*args, **kwargs):
         raise RuntimeError("law exploded")
 
-    monkeypatch.setattr(rig.core.rt_ctl, "step", boom)
+    monkeypatch.setattr(rig.core.law, "step", boom)
     out = rig.run(1)
     _assert_faulted(rig, out, r"internal error in the control step: RuntimeError: law exploded")
 
@@ -514,7 +514,7 @@ def test_set_gains_at_run_time(rig):
     new = Gains(kp_position=100.0, ki_velocity=200.0)
     rig.core.set_gains(new)
     rig.run(1)
-    assert rig.core.rt_ctl.gains == new
+    assert rig.core.law.gains == new
     np.testing.assert_allclose(rig.snap.voltage, before, atol=0.05)  # bumpless
     with pytest.raises(ParameterError, match=r"must be a control_law\.Gains"):
         rig.core.set_gains({"kp_position": 1.0})  # type: ignore[arg-type]
@@ -559,7 +559,6 @@ def test_executor_and_real_time_threads(robot):
 
 def test_one_step_forward_recurrence_is_exact_enough_along_the_typical_move():
     """The loop's FK (one recurrence step from the extrapolated pose) against a tight solve."""
-    from h4_control.control.controller_core import FK_STEP_TOLERANCE
     from h4_control.control.trajectory import CartesianTrajectory
     from h4_control.model.robot_params import load_robot
 
@@ -585,13 +584,12 @@ def test_one_step_forward_recurrence_is_exact_enough_along_the_typical_move():
 
 def test_forward_model_failure_faults_with_the_reference_message(rig):
     """The kernel's status becomes the sentence h4_kinematics' own solver would raise."""
-    from h4_control.control.controller_core import FK_STEP_TOLERANCE
     from h4_kinematics.errors import H4KinematicsError
 
     rpc = 2 * math.pi / 654000
     counts = np.round(np.array([2.0, 2.0, 2.0, 2.0]) / rpc).astype(np.int64)  # cannot close
     q = counts * rpc
-    guess = rig.core.rt_x_guess.copy()
+    guess = rig.core._sample.fk[0:4].copy()  # the loop's next start
     with pytest.raises(H4KinematicsError) as raised:
         rig.robot.kin.forward(q, guess, tol=FK_STEP_TOLERANCE)
     out = rig.run(1, counts=counts)
@@ -614,7 +612,7 @@ def test_snapshots_never_change_once_written(rig):
     # The command is the snapshot's voltage; the rows are the snapshot's vectors.
     last = rig.snaps[-1]
     np.testing.assert_array_equal(rig.outs[-1].voltage, last.voltage)
-    for i, name in enumerate(("q", "q_desired", "qd", "qd_desired", "x", "x_desired", "voltage")):
+    for i, name in enumerate(STATE_ROW_NAMES):
         np.testing.assert_array_equal(getattr(last, name), last.block[i])
     assert last.mode == Mode.MOVING
     assert np.any(last.qd_desired != 0.0)
@@ -633,58 +631,41 @@ def test_snapshots_never_change_once_written(rig):
 
 
 def test_warm_up_compiles_without_touching_the_state(rig):
-    before = rig.core.rt_snapshot()
-    state = (
-        rig.core._rt_block.copy(),
-        rig.core._fk.copy(),
-        rig.core.rt_ctl.state.copy(),
-        rig.core.rt_counts.copy(),
-        rig.core.rt_hold.copy(),
-    )
-    seconds = rig.core.warm_up()
+    core = rig.core
+    before = core.snapshot()
+
+    def state():
+        return (
+            core._block,
+            core._sample.fk,
+            core.law.state,
+            core._sample.counts,
+            core._hold.rows,
+        )
+
+    copies = [a.copy() for a in state()]
+    seconds = core.warm_up()
     assert 0.0 < seconds < 120.0
-    assert rig.core.rt_snapshot() is before
-    after = (
-        rig.core._rt_block,
-        rig.core._fk,
-        rig.core.rt_ctl.state,
-        rig.core.rt_counts,
-        rig.core.rt_hold,
-    )
-    for a, b in zip(state, after, strict=True):
+    assert core.snapshot() is before
+    for a, b in zip(copies, state(), strict=True):
         np.testing.assert_array_equal(a, b)
     rig.run(5)
     assert rig.snap.mode == Mode.IDLE
 
 
 def test_the_snapshot_block_encodes_as_controller_state(rig):
-    """The node sends the block's bytes as they are: the same message as field by field."""
+    """The node sends the block's bytes as they are: the same message as row by row."""
     from h4_control.ros import wire
 
     rig.run(3)
-    snap = rig.core.rt_snapshot()
+    snap = rig.core.snapshot()
     stamp = 1_797_000_123_456_789_012
-    fields = (
-        snap.q,
-        snap.q_desired,
-        snap.qd,
-        snap.qd_desired,
-        snap.x,
-        snap.x_desired,
-        snap.voltage,
-    )
-    assert wire.encode_controller_state_block(
-        stamp,
-        snap.cycle,
-        snap.mode,
-        snap.block,
-        snap.lateness,
-        snap.compute_time,
+    rows = tuple(getattr(snap, name) for name in STATE_ROW_NAMES)
+    assert wire.encode_controller_state(
+        stamp, snap.cycle, snap.mode, snap.block, snap.lateness, snap.compute_time
     ) == wire.encode_controller_state(
-        stamp, snap.cycle, int(snap.mode), fields, snap.lateness, snap.compute_time
+        stamp, snap.cycle, int(snap.mode), rows, snap.lateness, snap.compute_time
     )
-    with pytest.raises(ValueError, match="little-endian float64"):
-        wire.encode_controller_state_block(stamp, 0, 0, snap.block.astype(np.float32), 0.0, 0.0)
 
 
 def test_the_node_feedback_messages_are_patched_templates():
@@ -698,16 +679,16 @@ def test_the_node_feedback_messages_are_patched_templates():
 
     stamp = 1_797_000_123_456_789_012
     joints = _joint_state_message()
-    for q, qd in (
-        ([0.1, -0.2, 0.3, 1e-9], [1.0, 2.0, -3.0, math.nan]),
-        ([0.0, 0.5, -0.5, 2.0], [0.0, 0.0, 0.25, -0.25]),
+    for q, qd, effort in (
+        ([0.1, -0.2, 0.3, 1e-9], [1.0, 2.0, -3.0, math.nan], [0.5, 0.0, -1.0, 2.0]),
+        ([0.0, 0.5, -0.5, 2.0], [0.0, 0.0, 0.25, -0.25], [0.0, 0.0, 0.0, 0.0]),
     ):
-        msg = deserialize_message(joints.encode(stamp, q, qd), JointState)
+        msg = deserialize_message(joints.encode(stamp, q, qd, effort), JointState)
         assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == divmod(stamp, 10**9)
         assert list(msg.name) == ["q1", "q2", "q3", "q4"]
         np.testing.assert_array_equal(msg.position, q)
         np.testing.assert_array_equal(msg.velocity, qd)
-        assert len(msg.effort) == 0
+        np.testing.assert_array_equal(msg.effort, effort)
     pose = _pose_message()
     msg = deserialize_message(
         pose.encode(stamp + 1, [0.01, 0.02, -0.5], [math.sin(0.1), math.cos(0.1)]), PoseStamped
@@ -717,3 +698,146 @@ def test_the_node_feedback_messages_are_patched_templates():
     p, o = msg.pose.position, msg.pose.orientation
     assert (p.x, p.y, p.z) == (0.01, 0.02, -0.5)
     assert (o.x, o.y, o.z, o.w) == (0.0, 0.0, math.sin(0.1), math.cos(0.1))
+
+
+# ------------------------------------------------------------------- honest state
+
+
+def _assert_measured(rig: Rig, snap) -> None:
+    """q, x and voltage of a DISABLED or FAULT snapshot are the measurement and the command."""
+    np.testing.assert_array_equal(snap.voltage, np.zeros(4))
+    np.testing.assert_array_equal(snap.q_desired, snap.q)
+    np.testing.assert_array_equal(snap.qd_desired, np.zeros(4))
+    exact = rig.robot.kin.forward(snap.q, snap.x, tol=1e-12)
+    np.testing.assert_allclose(snap.x, exact, atol=1e-7)
+    np.testing.assert_array_equal(snap.x_desired, snap.x)
+
+
+def _moving_fast(rig: Rig) -> None:
+    result = rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.2)
+    assert result.accepted, result.message
+    rig.run(100)  # mid-move: at speed
+    assert rig.snap.mode == Mode.MOVING
+    assert np.max(np.abs(rig.snap.qd)) > 1.0
+
+
+def test_in_fault_the_state_is_what_is_measured_now(robot):
+    """A fault mid-move: the brakes stop the robot, qd follows the encoders to zero."""
+    rig = Rig(robot).enabled()
+    _moving_fast(rig)
+    rig.run(1, status_or=int(DriveStatus.OVERTRAVEL))
+    assert rig.snap.mode == Mode.FAULT
+    rig.run(30)
+    snap = rig.snap
+    assert snap.mode == Mode.FAULT
+    np.testing.assert_allclose(snap.qd, 0.0, atol=1e-9)  # at rest on the brakes
+    _assert_measured(rig, snap)
+    assert not rig.outs[-1].enable
+
+
+def test_in_fault_without_brakes_qd_is_the_measured_fall(robot):
+    """Torque off without brakes: the robot falls and qd is its rate, not the fault's."""
+    rig = Rig(robot)
+    rig.drive = DriveModel(robot, config=DriveConfig(initial_pose=tuple(PAPER_START), brake=False))
+    rig.counts = rig.drive.counts()
+    rig.enabled()
+    _moving_fast(rig)
+    at_fault = rig.snap.qd.copy()
+    rig.run(1, status_or=int(DriveStatus.OVERTRAVEL))
+    rig.run(40)
+    snaps = rig.snaps[-20:]
+    assert all(s.mode == Mode.FAULT for s in snaps)
+    # The estimate is the rate of the measured joints (a finite difference of q) ...
+    q = np.array([s.q for s in snaps])
+    rate = np.diff(q, axis=0) / DT
+    qd = np.array([s.qd for s in snaps[1:]])
+    np.testing.assert_allclose(qd[-5:], rate[-5:], atol=0.5)
+    # ... and no longer the rate at the fault instant.
+    assert np.max(np.abs(qd[-1] - at_fault)) > 0.5
+    _assert_measured(rig, snaps[-1])
+
+
+def test_in_fault_without_samples_qd_is_unknown_and_returns_with_them(rig):
+    _moving_fast(rig)
+    rig.run(10, counts=None)  # the drive fell silent
+    snap = rig.snap
+    assert snap.mode == Mode.FAULT
+    assert np.all(np.isnan(snap.qd))  # no fresh sample: the rate is not known
+    np.testing.assert_array_equal(snap.voltage, np.zeros(4))
+    rig.run(20)  # samples again (the robot on its brakes)
+    assert rig.snap.mode == Mode.FAULT
+    np.testing.assert_allclose(rig.snap.qd, 0.0, atol=1e-9)
+    _assert_measured(rig, rig.snap)
+
+
+def test_disabled_the_state_is_what_is_measured_now(rig):
+    _moving_fast(rig)
+    ok, _ = rig.core.handle_enable(False)
+    assert ok
+    rig.run(30)
+    snap = rig.snap
+    assert snap.mode == Mode.DISABLED
+    np.testing.assert_allclose(snap.qd, 0.0, atol=1e-9)
+    _assert_measured(rig, snap)
+
+
+def test_before_any_enable_the_state_is_measured(robot):
+    rig = Rig(robot)
+    rig.run(10)
+    snap = rig.snap
+    assert snap.mode == Mode.DISABLED
+    np.testing.assert_allclose(snap.qd, 0.0, atol=1e-12)
+    _assert_measured(rig, snap)
+
+
+# ------------------------------------------------------------------- fault events
+
+
+def test_each_entry_into_fault_is_counted_once_with_its_reason(rig):
+    assert (rig.snap.fault_count, rig.snap.fault_reason, rig.snap.fault_cycle) == (0, "", -1)
+    rig.run(1, status_or=int(DriveStatus.OVERTRAVEL))
+    first = rig.snap
+    assert first.mode == Mode.FAULT
+    assert first.fault_count == 1
+    assert first.fault_cycle == first.cycle
+    assert first.fault_reason.startswith("drive fault: OVERTRAVEL")
+    assert first.fault_reason in first.faults
+    rig.run(10)
+    assert (rig.snap.fault_count, rig.snap.fault_reason) == (1, first.fault_reason)
+    rig.core._fault("a second reason")  # another reason while still in FAULT: no new entry
+    rig.run(1)
+    assert "a second reason" in rig.snap.faults
+    assert (rig.snap.fault_count, rig.snap.fault_reason) == (1, first.fault_reason)
+    rig.run(3)
+    ok, msg = rig.core.handle_enable(True)
+    assert ok, msg
+    rig.run(10)
+    assert rig.snap.mode == Mode.IDLE
+    assert rig.snap.fault_count == 1  # cleared faults, the count stays
+    rig.run(1, status_or=int(DriveStatus.WATCHDOG))
+    assert rig.snap.fault_count == 2
+    assert rig.snap.fault_reason.startswith("drive fault: WATCHDOG")
+
+
+def test_an_internal_error_is_an_entry_into_fault(rig, monkeypatch):
+    def boom(*args, **kwargs):
+        raise RuntimeError("law exploded")
+
+    monkeypatch.setattr(rig.core.law, "step", boom)
+    rig.run(3)
+    assert rig.snap.fault_count == 1
+    assert "law exploded" in rig.snap.fault_reason
+
+
+def test_the_snapshot_rows_are_the_state_rows():
+    """CoreSnapshot and SimulationResult derive their rows from interfaces.STATE_ROWS."""
+    from h4_control.control.records import CoreSnapshot
+    from h4_control.simulation import SimulationResult
+
+    block = np.arange(28.0).reshape(7, 4)
+    snap = CoreSnapshot(0, Mode.IDLE, block, 0.0, 0.0, ())
+    for i, name in enumerate(STATE_ROW_NAMES):
+        np.testing.assert_array_equal(getattr(snap, name), block[i])
+    fields = SimulationResult._fields
+    first = fields.index(STATE_ROW_NAMES[0])
+    assert fields[first : first + len(STATE_ROW_NAMES)] == STATE_ROW_NAMES

@@ -338,6 +338,13 @@ def test_stop_at_rest_is_one_period_and_stays(kin, inverse_dynamics, limits):
     np.testing.assert_allclose(stop.table.sample_index(5).q, q)
 
 
+@pytest.mark.parametrize("max_duration", [math.nan, math.inf, 0.0, -1.0, None])
+def test_stop_refuses_a_bad_longest_brake(kin, inverse_dynamics, limits, max_duration):
+    q = kin.inverse(X0)
+    with pytest.raises(InvalidMoveError, match="longest brake"):
+        plan_stop(kin, inverse_dynamics, limits, q, np.zeros(4), max_duration=max_duration)
+
+
 def test_stop_refuses_nan_state(kin, inverse_dynamics, limits):
     with pytest.raises(InvalidMoveError, match="not finite"):
         plan_stop(kin, inverse_dynamics, limits, np.zeros(4), [np.nan, 0, 0, 0])

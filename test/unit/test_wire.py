@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
+from h4_control.interfaces import STATE_ROW_NAMES
 from h4_control.ros import wire
 from h4_interfaces.msg import ControllerState, DriveCommand, EncoderCounts
 
@@ -45,17 +46,25 @@ def test_encoder_counts_matches_rclpy():
 
 def test_controller_state_matches_rclpy():
     rng = np.random.default_rng(1)
-    arrays = tuple(rng.normal(size=4) for _ in range(7))
-    data = wire.encode_controller_state(
-        STAMP, 42, ControllerState.MODE_MOVING, arrays, 12e-6, 80e-6
-    )
-    msg = deserialize_message(data, ControllerState)
-    assert (msg.cycle, msg.mode) == (42, ControllerState.MODE_MOVING)
-    fields = (msg.q, msg.q_desired, msg.qd, msg.qd_desired, msg.x, msg.x_desired, msg.voltage)
-    for got, want in zip(fields, arrays, strict=True):
-        np.testing.assert_array_equal(got, want)
-    assert (msg.lateness, msg.compute_time) == (12e-6, 80e-6)
-    assert len(serialize_message(msg)) == len(data)
+    block = rng.normal(size=(len(STATE_ROW_NAMES), 4))
+    for given in (block, tuple(block), block.astype(np.float32).astype(np.float64)):
+        data = wire.encode_controller_state(
+            STAMP, 42, ControllerState.MODE_MOVING, given, 12e-6, 80e-6
+        )
+        assert len(data) == wire.CONTROLLER_STATE_SIZE
+        msg = deserialize_message(data, ControllerState)
+        assert (msg.cycle, msg.mode) == (42, ControllerState.MODE_MOVING)
+        for name, want in zip(STATE_ROW_NAMES, np.asarray(given), strict=True):
+            np.testing.assert_array_equal(getattr(msg, name), want)
+        assert (msg.lateness, msg.compute_time) == (12e-6, 80e-6)
+        assert len(serialize_message(msg)) == len(data)
+
+
+def test_a_block_of_another_shape_is_refused():
+    with pytest.raises(ValueError, match=r'\(7, 4\) numbers, got shape \(6, 4\)'):
+        wire.encode_controller_state(STAMP, 0, 0, np.zeros((6, 4)), 0.0, 0.0)
+    with pytest.raises(ValueError, match=r'\(7, 4\) numbers'):
+        wire.encode_controller_state(STAMP, 0, 0, 'garbage', 0.0, 0.0)
 
 
 def test_nan_survives_the_state():

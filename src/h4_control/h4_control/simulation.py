@@ -31,8 +31,8 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 from h4_control.control.control_law import Gains
-from h4_control.control.controller_core import ControllerConfig, ControllerCore
-from h4_control.interfaces import Mode, Space
+from h4_control.control.core import ControllerConfig, ControllerCore
+from h4_control.interfaces import STATE_ROW_NAMES, Mode, Space
 from h4_control.model.robot_params import PlantFactors, default_robot_file, load_robot
 from h4_control.plant.drive_model import DriveConfig, DriveModel
 
@@ -166,6 +166,9 @@ class Metrics(NamedTuple):
 class SimulationResult(NamedTuple):
     """Per-cycle arrays of a run (row k = cycle k) and its summary.
 
+    The seven (N, 4) arrays from ``q`` to ``voltage`` are the controller's state rows
+    (:data:`h4_control.interfaces.STATE_ROWS`, same names, order and units), one per cycle.
+
     Attributes:
         t: time of the sample read at each cycle (s), (N,).
         mode: the controller mode after each cycle, (N,) int.
@@ -295,10 +298,10 @@ def simulate(
     n = max(1, round(duration / dt))
     script = sorted(orders, key=lambda o: o.t)
     cycles = [max(0, round(o.t / dt)) for o in script]
-    f4 = np.zeros((n, 4))
-    t = np.arange(n) * dt
+    t = np.arange(n, dtype=np.float64) * dt
     mode = np.zeros(n, dtype=np.int64)
-    q, q_des, qd, qd_des, x, x_des, volt, q_true, x_true = (f4.copy() for _ in range(9))
+    blocks = np.zeros((n, len(STATE_ROW_NAMES), 4))  # the state block of each cycle
+    q_true, x_true = np.zeros((n, 4)), np.zeros((n, 4))
     en = np.zeros(n, dtype=bool)
     status = np.zeros(n, dtype=np.int64)
     compute = np.zeros(n)
@@ -318,8 +321,7 @@ def simulate(
         out = core.step(sample_counts, sample_status, sample_echo, k)
         snap = core.snapshot()
         mode[k] = int(snap.mode)
-        q[k], q_des[k], qd[k], qd_des[k] = snap.q, snap.q_desired, snap.qd, snap.qd_desired
-        x[k], x_des[k], volt[k] = snap.x, snap.x_desired, snap.voltage
+        blocks[k] = snap.block
         en[k] = out.enable
         status[k] = sample_status
         compute[k] = snap.compute_time
@@ -334,16 +336,11 @@ def simulate(
         )
         sample_q, sample_x = sample.q, sample.x
         pending = out
+    rows = {name: np.ascontiguousarray(blocks[:, i]) for i, name in enumerate(STATE_ROW_NAMES)}
     result = SimulationResult(
         t=t,
         mode=mode,
-        q=q,
-        q_desired=q_des,
-        qd=qd,
-        qd_desired=qd_des,
-        x=x,
-        x_desired=x_des,
-        voltage=volt,
+        **rows,
         enable=en,
         status=status,
         q_true=q_true,

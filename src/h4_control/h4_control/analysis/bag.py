@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from h4_control.errors import BagError, EmptyBagError, MissingTopicError
+from h4_control.interfaces import STATE_ROW_NAMES
 from h4_control.recording.bagdir import BagDirectory, open_bag
 from h4_control.recording.cdr import decode_fixed, fixed_layout
 from h4_control.recording.mcapfile import McapFile
@@ -56,7 +57,11 @@ FloatArray = np.ndarray  # float64 arrays: (N,) or (N, 4)
 
 
 class StateSeries(NamedTuple):
-    """``/h4/state`` (ControllerState), N samples; rows in stamp order."""
+    """``/h4/state`` (ControllerState), N samples; rows in stamp order.
+
+    The (N, 4) fields from ``q`` to ``voltage`` are the controller's state rows
+    (:data:`h4_control.interfaces.STATE_ROWS`: same names, order and units).
+    """
 
     t: FloatArray  # (N,) s from t0
     cycle: np.ndarray  # (N,) uint64
@@ -130,9 +135,7 @@ _FIELDS: dict[str, tuple[str, dict[str, Any]]] = {
         {
             'cycle': np.uint64,
             'mode': np.uint8,
-            **dict.fromkeys(
-                ('q', 'q_desired', 'qd', 'qd_desired', 'x', 'x_desired', 'voltage'), np.float64
-            ),
+            **dict.fromkeys(STATE_ROW_NAMES, np.float64),
             'lateness': np.float64,
             'compute_time': np.float64,
         },
@@ -167,9 +170,7 @@ _FIELDS: dict[str, tuple[str, dict[str, Any]]] = {
         },
     ),
 }
-_MATRIX_FIELDS = frozenset(
-    {'q', 'q_desired', 'qd', 'qd_desired', 'x', 'x_desired', 'voltage', 'counts'}
-)
+_MATRIX_FIELDS = frozenset({*STATE_ROW_NAMES, 'counts'})
 _SERIES = {
     STATE_TOPIC: StateSeries,
     ENCODERS_TOPIC: EncoderSeries,

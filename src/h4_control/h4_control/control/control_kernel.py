@@ -464,7 +464,11 @@ LAW_STATE_ROWS = 12
 
 @kernel
 def velocity_estimate(
-    counts: FloatArray, h: float, rad_per_count: float, cutoff: float, state: FloatArray
+    counts: IntArray | FloatArray,
+    h: float,
+    rad_per_count: float,
+    cutoff: float,
+    state: FloatArray,
 ) -> int:
     """The law's velocity estimate from one encoder sample, in place in its ``state``.
 

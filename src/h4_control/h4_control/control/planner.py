@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from functools import partial
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -679,6 +680,11 @@ def _grid_check(problem: _MoveProblem, duration: float) -> _Check:
     return _limit_check(p.unit.q, qd, qdd, p.unit.x, p.dynamics_fn, p.lim, p.margin)
 
 
+def _grid_feasible(problem: _MoveProblem, n: int) -> bool:
+    """True when the grid check passes for a duration of ``n`` control periods."""
+    return _grid_check(problem, _ticks(n, problem.dt)).reason is None
+
+
 def _table_check(
     problem: _MoveProblem, trajectory: JointTrajectory | CartesianTrajectory
 ) -> tuple[_Check, Plan]:
@@ -718,7 +724,7 @@ def _fastest(problem: _MoveProblem) -> tuple[float, Plan | None]:
     speed_unit = float(np.max(np.abs(p.unit.qd)))
     n_lo = max(1, math.ceil(speed_unit / (p.margin * p.lim.peak_speed) / dt - 1e-9))
     n_max = math.ceil(MAX_DURATION / dt)
-    n = _search(lambda k: _grid_check(p, _ticks(k, dt)).reason is None, n_lo, n_max)
+    n = _search(partial(_grid_feasible, p), n_lo, n_max)
     while n is not None and n <= n_max:
         T = _ticks(n, dt)
         check, plan = _table_check(p, _make_trajectory(p.kin, p.request, T))
@@ -878,52 +884,119 @@ def plan_stop(
         The :class:`Plan` (space JOINT).
 
     Raises:
-        InvalidMoveError: a non-finite state or a bad margin or period.
+        InvalidMoveError: a non-finite state, a bad margin or period, or a longest brake
+            that is not positive and finite.
     """
     q0 = _vector4(q, "joint position", "rad")
     v0 = _vector4(qd, "joint velocity", "rad/s")
     a0 = np.zeros(4) if qdd is None else _vector4(qdd, "joint acceleration", "rad/s^2")
     _margin(margin, dt)
+    longest = _number(max_duration, "longest brake", "s")
+    if not (longest > 0.0 and math.isfinite(longest)):
+        msg = f"longest brake {max_duration!r} s must be positive and finite"
+        raise InvalidMoveError(msg)
     lim = limits.resolved(kin.geometry) if kin is not None else limits
     x0 = None if x is None else _vector4(x, "pose", "m, m, m, rad")
     check_dyn = dynamics_fn if kin is not None else None
-    grid = np.linspace(0.0, 1.0, 101)
-    torque_floor = None
+    p = _BrakeProblem(
+        kin, check_dyn, lim, float(margin), float(dt), q0, v0, a0, x0, start_time, None
+    )
     if check_dyn is not None:
-        first = BrakeTrajectory(kin, q0, v0, a0, dt, start_time, x_start=x0).sample_batch(
-            np.array([start_time])
-        )
-        torque_floor = np.abs(np.asarray(check_dyn(first.q, first.qd, first.qdd, first.x)))[0]
-
-    def brake(n: int, accel: FloatArray) -> BrakeTrajectory:
-        return BrakeTrajectory(kin, q0, v0, accel, _ticks(n, dt), start_time, x_start=x0)
-
-    def violation(n: int, accel: FloatArray) -> str | None:
-        b = brake(n, accel)
-        if check_dyn is None:
-            Q, Qd, Qdd = b.joint_batch(start_time + grid * b.duration)
-            X = np.zeros_like(Q)
-        else:
-            sp = b.sample_batch(start_time + grid * b.duration)
-            Q, Qd, Qdd, X = sp.q, sp.qd, sp.qdd, sp.x
-            if not np.all(np.isfinite(X)):
-                return "the forward model fails along the brake"
-        return _limit_check(
-            Q, Qd, Qdd, X, check_dyn, lim, margin, speed_floor=np.abs(v0), torque_floor=torque_floor
-        ).reason
-
-    n_max = max(1, math.ceil(max_duration / dt))
+        p = replace(p, torque_floor=_start_torque(p))
+    n_max = max(1, math.ceil(longest / dt))
     for accel in (a0, np.zeros(4)):
-
-        def feasible(n: int, a: FloatArray = accel) -> bool:
-            return violation(n, a) is None
-
-        n = _search(feasible, 1, n_max)
+        n = _search(partial(_brake_feasible, p, accel=accel), 1, n_max)
         if n is not None:
             note = "" if accel is a0 else "initial acceleration not matched"
-            return _plan_from(brake(n, accel), Space.JOINT, dt, check_dyn, _ticks(n, dt), note)
+            return _plan_from(_brake(p, n, accel), Space.JOINT, dt, check_dyn, _ticks(n, dt), note)
         if not np.any(a0):
             break
-    reason = violation(n_max, np.zeros(4))
-    note = f"no brake up to {max_duration:g} s within the limits ({reason})"
-    return _plan_from(brake(n_max, np.zeros(4)), Space.JOINT, dt, check_dyn, math.nan, note)
+    reason = _brake_violation(p, n_max, np.zeros(4))
+    note = f"no brake up to {longest:g} s within the limits ({reason})"
+    return _plan_from(_brake(p, n_max, np.zeros(4)), Space.JOINT, dt, check_dyn, math.nan, note)
+
+
+@dataclass(frozen=True)
+class _BrakeProblem:
+    """What the duration search of one brake works on.
+
+    Attributes:
+        kin: the kinematics, None = poses NaN and no torque check.
+        dynamics_fn: nominal inverse dynamics (N·m), None = no torque check.
+        lim: the limits.
+        margin: fraction of peak speed and torque the brake may use (dimensionless).
+        dt: control period (s).
+        q0: joints at the start of the brake (rad).
+        v0: joint velocities there (rad/s).
+        a0: joint accelerations there (rad/s²).
+        x0: pose of ``q0`` (m, rad), the forward model's guess; None = the workspace centre.
+        start_time: start of the brake (s).
+        torque_floor: per-joint torque of the start state (N·m), accepted as it is; None
+            without a torque check.
+    """
+
+    kin: Kinematics | None
+    dynamics_fn: InverseDynamics | None
+    lim: Limits
+    margin: float
+    dt: float
+    q0: FloatArray
+    v0: FloatArray
+    a0: FloatArray
+    x0: FloatArray | None
+    start_time: float
+    torque_floor: FloatArray | None
+
+
+_BRAKE_GRID = np.linspace(0.0, 1.0, 101)
+"""Normalised times at which a candidate brake is checked (dimensionless)."""
+
+
+def _brake(p: _BrakeProblem, n: int, accel: FloatArray) -> BrakeTrajectory:
+    """The brake of ``n`` control periods matching the acceleration ``accel`` (rad/s²)."""
+    return BrakeTrajectory(p.kin, p.q0, p.v0, accel, _ticks(n, p.dt), p.start_time, x_start=p.x0)
+
+
+def _start_torque(p: _BrakeProblem) -> FloatArray:
+    """Per-joint |torque| (N·m) of the start state ``(q0, v0, a0)``, by the dynamics."""
+    assert p.dynamics_fn is not None
+    first = BrakeTrajectory(p.kin, p.q0, p.v0, p.a0, p.dt, p.start_time, x_start=p.x0).sample_batch(
+        np.array([p.start_time])
+    )
+    tau = np.asarray(p.dynamics_fn(first.q, first.qd, first.qdd, first.x), dtype=np.float64)
+    out: FloatArray = np.abs(tau)[0]
+    return out
+
+
+def _brake_violation(p: _BrakeProblem, n: int, accel: FloatArray) -> str | None:
+    """Why the brake of ``n`` periods matching ``accel`` (rad/s²) breaks a limit, or None.
+
+    Joint speeds may reach ``max(margin * peak_speed, |v0|)`` (rad/s) and torques
+    ``max(margin * peak_torque, torque_floor)`` (N·m), joint by joint.
+    """
+    b = _brake(p, n, accel)
+    times = p.start_time + _BRAKE_GRID * b.duration
+    if p.dynamics_fn is None:
+        Q, Qd, Qdd = b.joint_batch(times)
+        X = np.zeros_like(Q)
+    else:
+        sp = b.sample_batch(times)
+        Q, Qd, Qdd, X = sp.q, sp.qd, sp.qdd, sp.x
+        if not np.all(np.isfinite(X)):
+            return "the forward model fails along the brake"
+    return _limit_check(
+        Q,
+        Qd,
+        Qdd,
+        X,
+        p.dynamics_fn,
+        p.lim,
+        p.margin,
+        speed_floor=np.abs(p.v0),
+        torque_floor=p.torque_floor,
+    ).reason
+
+
+def _brake_feasible(p: _BrakeProblem, n: int, *, accel: FloatArray) -> bool:
+    """True when the brake of ``n`` periods matching ``accel`` (rad/s²) is within the limits."""
+    return _brake_violation(p, n, accel) is None

@@ -17,9 +17,10 @@ Layouts (offsets after the header; Time = int32 sec, uint32 nanosec):
 - ``EncoderCounts``: stamp 0, seq u64 8, counts 4 x i64 16, command_seq u64 48,
   command_received 56, status u8 64; 72 bytes.
 - ``ControllerState``: stamp 0, cycle u64 8, mode u8 16, then from 24 the seven f64[4]
-  arrays q, q_desired, qd, qd_desired, x, x_desired, voltage, then lateness and compute_time
-  (f64); 268 bytes. The 28 doubles are contiguous, so :func:`encode_controller_state_block`
-  copies them from a (7, 4) float64 array's memory in one piece.
+  arrays of :data:`h4_control.interfaces.STATE_ROWS` (q, q_desired, qd, qd_desired, x,
+  x_desired, voltage), then lateness and compute_time (f64); 268 bytes. The 28 doubles are
+  contiguous, so :func:`encode_controller_state` copies them from the (7, 4) state block's
+  memory in one piece.
 """
 
 from __future__ import annotations
@@ -28,6 +29,8 @@ import struct
 from typing import TYPE_CHECKING, NamedTuple, TypeAlias
 
 import numpy as np
+
+from h4_control.interfaces import STATE_ROWS
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -40,13 +43,13 @@ _NS = 1_000_000_000
 
 _DRIVE_COMMAND = struct.Struct('<4siIQ4d?3x')
 _ENCODER_COUNTS = struct.Struct('<4siIQ4qQiIB3x')
-_CONTROLLER_STATE = struct.Struct('<4siIQB7x28d2d')
 _STATE_HEAD = struct.Struct('<4siIQB7x')  # up to the seven arrays
 _STATE_TAIL = struct.Struct('<2d')  # lateness, compute_time
 _F8 = np.dtype('<f8')
 DRIVE_COMMAND_SIZE = _DRIVE_COMMAND.size
 ENCODER_COUNTS_SIZE = _ENCODER_COUNTS.size
-CONTROLLER_STATE_SIZE = _CONTROLLER_STATE.size
+_BLOCK_SHAPE = (len(STATE_ROWS), 4)  # the state block: rows of interfaces.STATE_ROWS
+CONTROLLER_STATE_SIZE = _STATE_HEAD.size + 8 * 4 * len(STATE_ROWS) + _STATE_TAIL.size
 
 
 class EncoderSample(NamedTuple):
@@ -138,59 +141,42 @@ def encode_controller_state(
     stamp_ns: int,
     cycle: int,
     mode: int,
-    arrays: tuple[Vector4, ...],
+    block: np.ndarray | Sequence[Vector4],
     lateness: float,
     compute_time: float,
 ) -> bytes:
-    """Serialize a ``ControllerState``.
+    """Serialize a ``ControllerState`` from its state block.
+
+    The seven 4-vectors are contiguous in the message: a (7, 4) float64 array's 28 doubles
+    are copied from its memory at once (no Python float per value).
 
     Args:
         stamp_ns: stamp (ns, system clock).
         cycle: control cycle counter.
         mode: MODE_* value.
-        arrays: the seven 4-vectors q, q_desired, qd, qd_desired, x, x_desired, voltage
-            (rad, rad/s, m and rad, V).
-        lateness: this cycle's lateness (s).
-        compute_time: this cycle's compute time (s).
-    """
-    values: list[float] = []
-    for a in arrays:
-        values.extend(a)
-    return _CONTROLLER_STATE.pack(
-        HEADER, *_time(stamp_ns), cycle, mode, *values, lateness, compute_time
-    )
-
-
-def encode_controller_state_block(
-    stamp_ns: int,
-    cycle: int,
-    mode: int,
-    block: np.ndarray,
-    lateness: float,
-    compute_time: float,
-) -> bytes:
-    """Serialize a ``ControllerState`` whose seven arrays are the rows of one (7, 4) array.
-
-    The same bytes as :func:`encode_controller_state` with ``arrays`` the rows of ``block``;
-    the 28 doubles are copied from the array's memory at once (no Python float per value).
-
-    Args:
-        stamp_ns: stamp (ns, system clock).
-        cycle: control cycle counter.
-        mode: MODE_* value.
-        block: (7, 4) little-endian float64 numpy array, rows q, q_desired, qd, qd_desired,
-            x, x_desired, voltage (e.g.
-            :attr:`h4_control.control.controller_core.CoreSnapshot.block`).
+        block: the rows of :data:`h4_control.interfaces.STATE_ROWS` (q, q_desired, qd,
+            qd_desired, x, x_desired, voltage: rad, rad/s, m and rad, V), a (7, 4) float64
+            array (e.g. :attr:`h4_control.control.records.CoreSnapshot.block`) or any
+            sequence of seven 4-vectors.
         lateness: this cycle's lateness (s).
         compute_time: this cycle's compute time (s).
 
     Raises:
-        ValueError: ``block`` is not 28 little-endian float64 values.
+        ValueError: ``block`` is not 7 x 4 numbers.
     """
-    dtype = block.dtype
-    if not ((dtype is _F8 or dtype == _F8) and block.size == 28):
-        msg = f'the state block must be (7, 4) little-endian float64, got {block!r:.80}'
-        raise ValueError(msg)
+    if not (
+        type(block) is np.ndarray
+        and (block.dtype is _F8 or block.dtype == _F8)
+        and block.shape == _BLOCK_SHAPE
+    ):
+        try:
+            block = np.asarray(block, dtype=_F8)
+        except (TypeError, ValueError) as err:
+            msg = f'the state block must be {_BLOCK_SHAPE} numbers, got {block!r:.80}'
+            raise ValueError(msg) from err
+        if block.shape != _BLOCK_SHAPE:
+            msg = f'the state block must be {_BLOCK_SHAPE} numbers, got shape {block.shape}'
+            raise ValueError(msg)
     return b''.join(
         (
             _STATE_HEAD.pack(HEADER, *_time(stamp_ns), cycle, mode),

@@ -30,6 +30,10 @@ below the loop, which preempts them, but no longer behind ordinary processes.
 ``/diagnostics`` reports where a cycle's time goes (``cycle split (us)``: take, decode, step,
 encode, publish, feedback).
 
+Every entry into FAULT is logged once at ERROR with its reason and cycle: the loop sees the
+snapshot's ``fault_count`` grow and triggers a guard condition, whose callback logs from the
+executor (never from the loop thread).
+
 Gains are parameters that may change while running (validated together, refused with a
 reason, applied without a bump); the rest is read at start-up.
 """
@@ -56,8 +60,8 @@ from std_srvs.srv import SetBool, Trigger
 
 from h4_control.control.control_law import PARAMETERS as GAIN_PARAMETERS
 from h4_control.control.control_law import Gains, validate_gains
-from h4_control.control.controller_core import ControllerConfig, ControllerCore
-from h4_control.interfaces import Mode
+from h4_control.control.core import ControllerConfig, ControllerCore
+from h4_control.interfaces import STATE_ROW_NAMES, Mode
 from h4_control.model.robot_params import default_robot_file, load_robot
 from h4_control.realtime.lockstep import RateMeter
 from h4_control.realtime.rt_loop import CycleSplit
@@ -72,7 +76,7 @@ from h4_interfaces.srv import GetState, Move
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterator, Sequence
 
-    from h4_control.control.controller_core import CoreSnapshot
+    from h4_control.control.records import CoreSnapshot
 
 _CONFIG = ControllerConfig()
 
@@ -278,6 +282,10 @@ class Controller(Node):
         self._stats_pub = self.create_publisher(LoopStats, names.LOOP_STATS, 10)
         self._diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, 10)
         self.create_timer(1.0, self._stats_cb, callback_group=slow)
+        # Entries into FAULT: the loop triggers this guard condition, the executor logs them.
+        self._rt_fault_count = 0
+        self._faults_logged = 0
+        self._fault_event = self.create_guard_condition(self._log_faults, callback_group=slow)
 
         # Pre-allocated real-time state and messages.
         self._rt_status = 0
@@ -359,6 +367,19 @@ class Controller(Node):
         return response
 
     # --- slow topics -----------------------------------------------------------------------
+    def _log_faults(self) -> None:
+        """Log each entry into FAULT once, at ERROR, with its reason (executor thread)."""
+        snap = self._core.snapshot()
+        new = snap.fault_count - self._faults_logged
+        if new <= 0:
+            return
+        self._faults_logged = snap.fault_count
+        more = f' ({new - 1} more since the last report)' if new > 1 else ''
+        self.get_logger().error(
+            f'FAULT at cycle {snap.fault_cycle}: {snap.fault_reason}{more}; zero command, '
+            f'drive enable false; {names.absolute(names.ENABLE)} true clears it'
+        )
+
     def _publish_feedback(self, snap: CoreSnapshot, stamp_ns: int) -> None:
         """Publish /joint_states and /h4/nacelle_pose (every 10th cycle, from the loop)."""
         rows = snap.block.tolist()  # Python floats: q, q_desired, qd, qd_desired, x, ...
@@ -434,13 +455,8 @@ class Controller(Node):
         msg.stamp.sec, msg.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
         msg.cycle = max(int(snap.cycle), 0)
         msg.mode = int(snap.mode)
-        _fill4(msg.q, snap.q)
-        _fill4(msg.q_desired, snap.q_desired)
-        _fill4(msg.qd, snap.qd)
-        _fill4(msg.qd_desired, snap.qd_desired)
-        _fill4(msg.x, snap.x)
-        _fill4(msg.x_desired, snap.x_desired)
-        _fill4(msg.voltage, snap.voltage)
+        for name, row in zip(STATE_ROW_NAMES, snap.block, strict=True):
+            _fill4(getattr(msg, name), row)
         msg.lateness = float(snap.lateness)
         msg.compute_time = float(snap.compute_time)
 
@@ -499,6 +515,10 @@ class Controller(Node):
         """Step the core on ``counts`` (None: no new sample), publish command and state."""
         split = self._split
         out = self._core.step(counts, self._rt_status, self._rt_echo, cycle, lateness)
+        snap = self._core.snapshot()
+        if snap.fault_count != self._rt_fault_count:  # a new entry into FAULT: log it ...
+            self._rt_fault_count = snap.fault_count
+            self._fault_event.trigger()  # ... from the executor, never from this thread
         split.lap(_STEP)
 
         # The core's cycle, seq and enable are a non-negative int and a bool.
@@ -508,8 +528,7 @@ class Controller(Node):
         if not rt_publish(self, self._command_pub, command):
             return
         split.lap(_PUBLISH)
-        snap = self._core.rt_snapshot()
-        state = wire.encode_controller_state_block(
+        state = wire.encode_controller_state(
             stamp_ns, snap.cycle, snap.mode, snap.block, snap.lateness, snap.compute_time
         )
         split.lap(_ENCODE)

@@ -41,6 +41,7 @@ from rclpy.node import Node
 from std_srvs.srv import SetBool, Trigger
 
 from h4_control.errors import CommandError, OperatorError, UsageError
+from h4_control.interfaces import STATE_ROW_NAMES
 from h4_control.operator.commands import (
     Assignment,
     MoveOrder,
@@ -486,7 +487,7 @@ def controller_state_record(s: ControllerState) -> dict[str, Any]:
         'mode': MODE_NAMES.get(s.mode, str(s.mode)),
         'mode_code': int(s.mode),
     }
-    for field in ('q', 'q_desired', 'qd', 'qd_desired', 'x', 'x_desired', 'voltage'):
+    for field in STATE_ROW_NAMES:
         record[field] = [_number(v) for v in getattr(s, field)]
     theta = record['x'][3]
     record['tool_angle'] = None if theta is None else TOOL_GEAR * theta

@@ -1,0 +1,817 @@
+"""The controller's pure core: the paper's RTX process without ROS.
+
+:class:`ControllerCore` has two sides that run in two threads of one process:
+
+* the **executor side** -- :meth:`~ControllerCore.handle_move`,
+  :meth:`~ControllerCore.handle_stop`, :meth:`~ControllerCore.handle_enable`,
+  :meth:`~ControllerCore.set_gains` and :meth:`~ControllerCore.snapshot`, called from the
+  service callbacks (the paper's mailbox "orders"): the :class:`~.orders.OrderDesk`, which
+  plans moves and stops and posts them to the step's slots (:class:`~.records.OrderSlots`);
+* the **real-time side** -- :meth:`ControllerCore.step`, called once per control period by
+  the loop thread (ros2_control's ``read() -> update() -> write()``). It never waits on a
+  lock and never raises: every failure becomes mode FAULT with a zero command and
+  ``enable = false``. Its numerical work runs in compiled kernels
+  (:mod:`h4_control.control.control_kernel`: the forward recurrence, the velocity estimate,
+  the cascade law, the state block); :meth:`ControllerCore.warm_up` compiles or loads them
+  before the loop starts.
+
+The step polls the slots with the non-blocking ``read_rt`` and sees an order as new by its
+sequence number. It publishes a :class:`~.records.CoreSnapshot` every cycle by replacing one
+reference (atomic; a snapshot never changes once published).
+
+Modes (:class:`~h4_control.interfaces.Mode`)::
+
+    DISABLED --enable--> IDLE --move--> MOVING --end of trajectory--> HOLDING --move--> MOVING
+       ^                  |               |  stop: brake, still MOVING      |
+       +----disable-------+---------------+---------------------------------+
+    any enabled mode --fault--> FAULT --enable--> IDLE (faults cleared)
+
+IDLE and HOLDING hold a setpoint at rest (with its gravity torque as feedforward in mode
+``feedforward``): after an enable, the measured pose; after a trajectory, its last row. A
+move always starts from that hold setpoint, so the first row of a trajectory is exactly where
+the robot is held. A move while MOVING (a stop's brake included) is refused ("busy"): there
+is no preemption.
+
+The state is measured in every mode: each new encoder sample gives ``q``, the forward model
+``x`` and the velocity estimate ``qd`` (the law's own filter, run alone while DISABLED or
+FAULT); ``qd`` is NaN while no sample is fresh (older than ``stale_limit`` cycles); the
+voltage is the command sent, zero in DISABLED and FAULT.
+
+Timing convention (the graph's one-sample delay): the command computed at cycle ``k`` from the
+sample read at ``k`` is applied by the drive during cycle ``k + 1`` and shows in the sample
+read at ``k + 2``. The command is a torque held over ``[t_(k+1), t_(k+2)]``, whose middle is
+``t_k + 1.5 dt``: the feedforward torque is therefore read from the trajectory ahead of the
+sample's time, ``feedforward_lookahead`` samples (default 2; fractional values interpolate
+between rows; the velocity estimate's filter adds some lag to the 1.5 samples). The velocity
+feedforward and the position reference are best taken at the sample's own time
+(``velocity_lookahead`` 0). The shifted columns are prepared on the executor side when the
+trajectory is handed over (:func:`~.orders.prepare_track`), so the step only indexes arrays.
+
+Faults (each listed in :attr:`~.records.CoreSnapshot.faults` as a sentence):
+
+* no new encoder sample for more than ``stale_limit`` cycles, or an invalid sample;
+* following error ``|q_desired - q|`` over ``following_error_limit`` on any joint;
+* a drive status bit among WATCHDOG, OVERTRAVEL, BAD_COMMAND, and OVERSPEED when
+  ``overspeed_fault`` (default True: the planner keeps joint speeds at 80 % of the peak, so a
+  joint over the peak speed means the motion is no longer under control);
+* the drive not reporting ENABLED once it has applied the enable command, or not applying it
+  within ``drive_ack_limit`` cycles;
+* a failing forward model at the measured joints, a non-finite control input, or any
+  unexpected exception inside the step.
+
+Every entry into FAULT increments the snapshot's ``fault_count`` and sets its
+``fault_reason``: a reader outside the loop (the node) reports each entry once.
+
+The drive's latched faults clear only on an ``enable`` false -> true sequence, so after an
+enable the step sends ``enable = false`` for ``enable_low_cycles`` cycles, then true. The
+step's :class:`~.records.DriveOutput` carries ``seq`` (the cycle): the node publishes it as
+``DriveCommand.seq`` and passes the drive's echo (``EncoderCounts.command_seq``) back to the
+step, which ignores the drive's stale fault bits until the echo shows that the drive has
+applied the first ``enable = true`` command.
+
+While no new sample arrives (up to ``stale_limit`` cycles) the step repeats the previous
+command and the trajectory goes on; the next sample's velocity estimate uses the real time
+between the two samples. The ``cycle`` argument should count deadlines (after an overrun the
+cycle number jumps), so that trajectories follow real time and staleness counts missed cycles.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from h4_control.control import control_kernel as ck
+from h4_control.control.control_law import CascadeController, ControlStatus, Gains
+from h4_control.control.orders import ENABLED_MODES, OrderDesk, PlanningContext
+from h4_control.control.planner import Limits
+from h4_control.control.records import (
+    ControllerConfig,
+    CoreSnapshot,
+    DriveOutput,
+    EnableOrder,
+    GainsOrder,
+    MoveOrder,
+    MoveResult,
+    OrderSlots,
+    StopOrder,
+    Track,
+)
+from h4_control.interfaces import STATE_ROW_NAMES, DriveStatus, Mode
+from h4_control.jit import warm_up as run_warm_up
+from h4_control.model.dynamics import H4Dynamics, ScalarInverseDynamics
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from numpy.typing import NDArray
+
+    from h4_control.model.robot_params import RobotModel
+
+    FloatArray = NDArray[np.float64]
+    IntArray = NDArray[np.int64]
+
+FK_STEP_TOLERANCE = 2e-4
+"""Update size (m, rad) below which one step of the forward recurrence is taken as converged."""
+FK_MAX_ITER = 20
+"""Evaluation budget of the loop's forward recurrence (as ``H4Kinematics.forward``'s)."""
+
+__all__ = [
+    "FK_MAX_ITER",
+    "FK_STEP_TOLERANCE",
+    "ControllerConfig",
+    "ControllerCore",
+    "CoreSnapshot",
+    "DriveOutput",
+    "MoveResult",
+]
+
+_ENABLED = ENABLED_MODES
+_FAULT_BITS = (
+    DriveStatus.WATCHDOG,
+    DriveStatus.OVERTRAVEL,
+    DriveStatus.BAD_COMMAND,
+    DriveStatus.OVERSPEED,
+)
+_ENABLED_BIT = int(DriveStatus.ENABLED)
+_I64 = np.dtype(np.int64)
+_Q_ROW = STATE_ROW_NAMES.index("q")
+_QD_ROW = STATE_ROW_NAMES.index("qd")
+_X_ROW = STATE_ROW_NAMES.index("x")
+_AT_REST = (0.0, 0.0, 0.0, 0.0)  # joint rates and accelerations of a hold (rad/s, rad/s^2)
+_VOLTAGE_ROW = STATE_ROW_NAMES.index("voltage")
+
+
+# --- the step's state, in groups ---------------------------------------------------------------
+
+
+@dataclass(slots=True)
+class _Sample:
+    """The newest encoder sample and the loop's forward model of it.
+
+    ``counts`` (int64, 654000 per revolution) is the step's copy; ``fk`` the forward-model
+    state of :func:`~h4_control.control.control_kernel.sample_pose` (the next start, the
+    previous pose, the last solve's info, its settings); ``geometry`` its constants.
+    """
+
+    counts: IntArray
+    fk: FloatArray
+    geometry: FloatArray
+    have: bool = False  # a valid sample was ever received
+    cycle: int = -1  # cycle of the newest valid sample
+    status: int = 0  # the drive's status bits of the newest sample
+    bad: str = ""  # why this cycle's sample is invalid ("" = valid or none)
+    fk_error: str = ""  # why the forward model failed at the newest sample ("" = it did not)
+
+
+@dataclass(slots=True)
+class _Hold:
+    """The hold setpoint as setpoint rows (q, qd_ref = 0, tau_ff, qd = 0, x) and its id."""
+
+    rows: FloatArray
+    id: int = 0
+
+
+@dataclass(slots=True)
+class _Motion:
+    """The active trajectory (a move or a brake) and the stop order waiting for its cycle."""
+
+    track: Track | None = None
+    id: int = 0  # the order's sequence number
+    start: int = 0  # cycle of its first row
+    end: int = 0  # cycle of its last row
+    stop: StopOrder | None = None
+
+
+@dataclass(slots=True)
+class _DriveLink:
+    """The enable sequence with the drive: enable low, then high until the echo confirms it."""
+
+    low_left: int = 0  # cycles of enable = false still to send
+    enable_seq: int = -1  # cycle of the first enable = true command (-1: not yet sent)
+    confirmed: bool = False  # the drive has applied it
+    enable: bool = False  # this cycle's enable flag
+
+
+@dataclass(slots=True)
+class _Inbox:
+    """The orders the step has taken: the last sequence number per slot, the newest overall."""
+
+    enable: int = 0
+    move: int = 0
+    stop: int = 0
+    gains: int = 0
+    posted_seen: int = 0  # OrderSlots.posted when the slots were last polled
+    ack: int = 0  # highest sequence number taken
+
+
+@dataclass(slots=True)
+class _Faults:
+    """The active faults and the entries into FAULT."""
+
+    active: list[str] = field(default_factory=list)
+    shown: tuple[str, ...] = ()  # ``active`` as the snapshot shows it
+    count: int = 0  # entries into FAULT
+    reason: str = ""  # the reason of the latest entry
+    cycle: int = -1  # the cycle of the latest entry
+
+
+class ControllerCore:
+    """The controller without ROS: orders on the executor side, :meth:`step` in the loop.
+
+    Args:
+        robot: the robot design (kinematics, nominal dynamics, motors).
+        config: the controller settings.
+
+    Raises:
+        ParameterError: a bad configuration.
+    """
+
+    def __init__(self, robot: RobotModel, config: ControllerConfig | None = None) -> None:
+        self.robot = robot
+        self.config = cfg = ControllerConfig() if config is None else config
+        self.kin = robot.kin
+        self.dynamics = H4Dynamics(robot.kin, robot.dynamics)
+        base = cfg.limits if cfg.limits is not None else Limits.from_motors(robot.motors)
+        self.limits = base.resolved(robot.kin.geometry)
+        self.gravity = ScalarInverseDynamics(self.dynamics)
+        """Joint torques of the nominal model at one pose (N·m): the hold's feedforward."""
+        self._slots = OrderSlots()
+        planning = PlanningContext(self.kin, self.dynamics.inverse_dynamics, self.limits)
+        self._desk = OrderDesk(cfg, planning, self._slots, self.snapshot)
+
+        # The cycle's state block (rows of interfaces.STATE_ROWS): the kernels write it in
+        # place; the snapshot is a copy of it.
+        block = np.full((ck.SNAPSHOT_ROWS, 4), np.nan)
+        block[_VOLTAGE_ROW] = 0.0
+        # The step publishes each snapshot by replacing this one reference (atomic: a reader
+        # sees the previous snapshot or the new one, each complete and never changed).
+        self._last = CoreSnapshot(
+            cycle=-1, mode=Mode.DISABLED, block=block, lateness=0.0, compute_time=0.0, faults=()
+        )
+        self._block = block.copy()
+        self._voltage: FloatArray = self._block[_VOLTAGE_ROW]
+
+        # --- real-time side (pre-allocated) ------------------------------------------------
+        motors = robot.motors
+        self.law = CascadeController(
+            cfg.gains,
+            amplifier_gain=motors.amplifier_gain,
+            counts_per_rev=motors.encoder_counts_per_rev,
+            dt=cfg.period,
+        )
+        self._peak_error = self.law.peak_error  # largest |q_ref - q| and its joint
+        self._law_cycle = -1  # cycle of the sample the law (or the estimate) last took
+        self._control_status = ControlStatus.OK
+        self.mode = Mode.DISABLED
+        self.cycle = -1
+        self._sample = _Sample(
+            counts=np.zeros(4, dtype=np.int64),
+            fk=_forward_state(robot, 2.0 * math.pi / motors.encoder_counts_per_rev),
+            geometry=ck.forward_geometry(robot.kin.geometry),
+        )
+        self._hold = _Hold(np.zeros((ck.SETPOINT_ROWS, 4)))
+        self._motion = _Motion()
+        self._link = _DriveLink()
+        self._inbox = _Inbox()
+        self._faults = _Faults()
+        mask = int(DriveStatus.WATCHDOG | DriveStatus.OVERTRAVEL | DriveStatus.BAD_COMMAND)
+        if cfg.overspeed_fault:
+            mask |= int(DriveStatus.OVERSPEED)
+        self._fault_mask = mask
+        self._status_mask = mask | _ENABLED_BIT  # fault bits and ENABLED: all fine = ENABLED
+        # The settings the step reads every cycle, as plain attributes.
+        self._stale_limit = cfg.stale_limit
+        self._following_limit = cfg.following_error_limit
+        self._period = cfg.period
+        self._command = ck.COMMAND_KEEP  # what the publication does to the voltage row
+        self._sp = self._hold.rows  # this cycle's setpoint rows, for the snapshot ...
+        self._sp_measured = True  # ... or the measurement (DISABLED, FAULT)
+
+    def warm_up(self) -> float:
+        """Compile the step's kernels, or load them from the cache, before the loop starts.
+
+        Runs each kernel once on scratch copies of the real-time state (nothing of this
+        core changes), with the argument types the step passes; without it the first
+        enabled cycles would compile (seconds on a fresh install).
+
+        Returns:
+            The seconds it took: the compile time on a first start, the cache load after.
+        """
+        gains = self.config.gains
+        motors = self.robot.motors
+        hold = self._hold.rows.copy()
+        s = self._sample
+
+        def forward() -> None:
+            counts = s.counts.copy()
+            ck.sample_pose(counts, counts, self._block.copy(), s.fk.copy(), s.geometry)
+
+        def law() -> CascadeController:
+            ctl = CascadeController(
+                gains,
+                amplifier_gain=motors.amplifier_gain,
+                counts_per_rev=motors.encoder_counts_per_rev,
+                dt=self.config.period,
+            )
+            ctl.step(np.zeros(4, dtype=np.int64), hold, self.config.period)
+            return ctl
+
+        def estimate() -> None:
+            state = np.zeros((ck.LAW_STATE_ROWS, 4))
+            ck.velocity_estimate(s.counts.copy(), 1e-3, 1e-5, gains.velocity_cutoff, state)
+
+        def publish() -> None:
+            state = np.zeros((ck.LAW_STATE_ROWS, 4))
+            ck.publish_rows(self._block.copy(), hold, False, state, ck.COMMAND_LAW)
+
+        return run_warm_up(forward, law, estimate, publish)
+
+    # ================================================================== executor side
+
+    def snapshot(self) -> CoreSnapshot:
+        """The latest state written by the real-time step (any thread)."""
+        return self._last
+
+    @property
+    def gains(self) -> Gains:
+        """The gains last set (executor side)."""
+        return self._desk.gains
+
+    def handle_move(self, target: Sequence[float], space: int, duration: float) -> MoveResult:
+        """Plan a move from the hold setpoint and hand it to the loop, or refuse it.
+
+        See :meth:`h4_control.control.orders.OrderDesk.handle_move`.
+
+        Args:
+            target: x, y, z (m), theta (rad) for ``space`` 0 (Cartesian), q1..q4 (rad) for
+                ``space`` 1 (joint).
+            space: 0 = Cartesian straight line, 1 = quintic per joint.
+            duration: duration (s); 0 = the fastest within the limits.
+
+        Returns:
+            The :class:`~.records.MoveResult`.
+        """
+        return self._desk.handle_move(target, space, duration)
+
+    def handle_stop(self) -> tuple[bool, str]:
+        """Decelerate to rest within the limits (:meth:`.OrderDesk.handle_stop`).
+
+        Returns:
+            ``(success, message)``.
+        """
+        return self._desk.handle_stop()
+
+    def handle_enable(self, on: bool) -> tuple[bool, str]:
+        """Enable (hold the measured pose, clear faults) or disable (zero command).
+
+        See :meth:`h4_control.control.orders.OrderDesk.handle_enable`.
+
+        Args:
+            on: True to enable, False to disable.
+
+        Returns:
+            ``(success, message)``.
+        """
+        return self._desk.handle_enable(on)
+
+    def set_gains(self, gains: Gains) -> None:
+        """Use new gains from the next cycle on (:meth:`.OrderDesk.set_gains`).
+
+        Args:
+            gains: the new gains.
+
+        Raises:
+            ParameterError: ``gains`` is not a :class:`~h4_control.control.control_law.Gains`.
+        """
+        self._desk.set_gains(gains)
+
+    # ================================================================== real-time side
+
+    def step(
+        self,
+        counts: NDArray[np.int64] | None,
+        drive_status: int,
+        command_seq_echo: int,
+        cycle: int,
+        lateness: float = 0.0,
+    ) -> DriveOutput:
+        """One control period: encoder sample in, drive command out. Never raises.
+
+        Args:
+            counts: the newest encoder counts (4,) int64 (654000 per revolution), or None
+                when no new sample arrived this cycle.
+            drive_status: the drive's status bits (``EncoderCounts.status``).
+            command_seq_echo: the drive's ``command_seq`` (seq of the last command applied).
+            cycle: the cycle number (deadlines since the loop started).
+            lateness: this cycle's wake-up lateness, copied into the snapshot (s).
+
+        Returns:
+            The command: voltages (V), enable, and the seq to publish.
+        """
+        t0 = time.perf_counter_ns()
+        try:
+            self._step(counts, drive_status, command_seq_echo, cycle)
+        except Exception as err:
+            self._internal_fault(err)
+        try:
+            voltage = self._publish(lateness, t0)
+        except Exception:  # a missed snapshot is written next cycle; the command is not lost
+            voltage = self._apply_command()
+        # tuple.__new__: the NamedTuple without its Python-level __new__ (every field given).
+        return _new_tuple(DriveOutput, (voltage, self._link.enable, self.cycle))
+
+    def _apply_command(self) -> FloatArray:
+        """The voltage of this cycle's command, applied without the kernel (fallback)."""
+        if self._command == ck.COMMAND_LAW:
+            self._voltage[:] = self.law.voltage
+        elif self._command == ck.COMMAND_ZERO:
+            self._voltage[:] = 0.0
+        self._command = ck.COMMAND_KEEP
+        return self._voltage.copy()
+
+    def _internal_fault(self, err: Exception) -> None:
+        try:
+            self._fault(f"internal error in the control step: {type(err).__name__}: {err}")
+        except Exception:  # last resort: the safe command below, mode FAULT
+            if self.mode is not Mode.FAULT:
+                self._faults.count += 1
+                self._faults.reason = "internal error in the control step"
+                self._faults.cycle = self.cycle
+            self.mode = Mode.FAULT
+        self._voltage[:] = 0.0
+        self._command = ck.COMMAND_ZERO
+        self._link.enable = False
+
+    def _cycle_of(self, cycle: object) -> int:
+        c: int
+        try:
+            c = int(cycle)  # type: ignore[call-overload]
+        except (TypeError, ValueError, OverflowError):
+            c = self.cycle + 1
+        if c <= self.cycle:
+            c = self.cycle + 1
+        return c
+
+    def _read(self, counts: object) -> bool:
+        """Take a new encoder sample into the sample's counts, ``q`` and ``x``.
+
+        The forward model is one solve of the paper's recurrence per sample
+        (:func:`h4_control.control.control_kernel.sample_pose`): from the pose extrapolated
+        from the last two samples the update is at most ~1e-4 m (55 m/s^2 x 1 ms^2), and
+        Newton's quadratic convergence leaves an error of ~1e-8 m after it, far below the
+        encoder resolution (~3e-6 m at the nacelle). A larger update iterates on.
+
+        Returns:
+            False if there is no sample or an invalid one (its reason in ``bad``).
+        """
+        if counts is None:
+            return False
+        s = self._sample
+        if type(counts) is np.ndarray and counts.dtype is _I64 and counts.shape == (4,):
+            if (flags := counts.flags).c_contiguous and flags.writeable:
+                sample = counts  # the kernel's own argument type: it copies it into counts
+            else:  # another layout would compile another specialization of the kernel
+                s.counts[:] = counts
+                sample = s.counts
+        else:
+            try:
+                a = np.asarray(counts, dtype=np.float64)
+                ok = (
+                    a.shape == (4,)
+                    and bool(np.all(np.isfinite(a)))
+                    and bool(np.all(np.abs(a) < 2.0**62))
+                    and bool(np.all(a == np.floor(a)))
+                )
+            except (TypeError, ValueError, OverflowError):
+                ok = False
+            if not ok:
+                s.bad = f"invalid encoder sample {counts!r:.80}"
+                return False
+            s.counts[:] = a.astype(np.int64)
+            sample = s.counts
+        status = ck.sample_pose(sample, s.counts, self._block, s.fk, s.geometry)
+        if status:
+            why = ck.forward_message(status, s.fk[8:16], FK_STEP_TOLERANCE, FK_MAX_ITER)
+            q = self._block[_Q_ROW]
+            s.fk_error = (
+                f"forward model fails at the measured joints {np.round(q, 4).tolist()} rad: {why}"
+            )
+        elif s.fk_error:
+            s.fk_error = ""
+        return True
+
+    def _fault(self, reason: str) -> None:
+        f = self._faults
+        if reason not in f.active:
+            f.active.append(reason)
+            f.shown = tuple(f.active)
+        if self.mode is not Mode.FAULT:
+            f.count += 1
+            f.reason = reason
+            f.cycle = self.cycle
+        self.mode = Mode.FAULT
+        m = self._motion
+        m.track = None
+        m.stop = None
+        self.law.zero()
+        self._voltage[:] = 0.0
+        self._command = ck.COMMAND_ZERO
+        self._link.enable = False
+
+    def _orders(self, c: int) -> None:
+        slots = self._slots
+        inbox = self._inbox
+        posted = slots.posted
+        if posted == inbox.posted_seen:
+            return  # no new order: the slots are not even looked at
+        enable = slots.enable.read_rt().value
+        if enable is not None and enable.seq > inbox.enable:
+            inbox.enable = enable.seq
+            inbox.ack = max(inbox.ack, enable.seq)
+            self._enable_order(enable, c)
+        gains = slots.gains.read_rt().value
+        if gains is not None and gains.seq > inbox.gains:
+            inbox.gains = gains.seq
+            inbox.ack = max(inbox.ack, gains.seq)
+            self._gains_order(gains)
+        if self._link.low_left == 0:  # a move waits until the drive enable sequence is done
+            move = slots.move.read_rt().value
+            if move is not None and move.seq > inbox.move:
+                inbox.move = move.seq
+                inbox.ack = max(inbox.ack, move.seq)
+                self._move_order(move, c)
+        stop = slots.stop.read_rt().value
+        if stop is not None and stop.seq > inbox.stop:
+            inbox.stop = stop.seq
+            inbox.ack = max(inbox.ack, stop.seq)
+            if self.mode == Mode.MOVING and stop.move_id == self._motion.id:
+                self._motion.stop = stop
+        # A slot read fails only while the executor writes it, and then ``posted`` changes
+        # after the write, so the slots are polled again; a move waits while enable is low.
+        inbox.posted_seen = posted if self._link.low_left == 0 else -1
+
+    def _gains_order(self, order: GainsOrder) -> None:
+        self.law.set_gains(order.gains)
+
+    def _enable_order(self, order: EnableOrder, c: int) -> None:
+        m = self._motion
+        link = self._link
+        if not order.on:
+            self.mode = Mode.DISABLED
+            m.track = None
+            m.stop = None
+            link.low_left = 0
+            self.law.zero()
+            return
+        if self.mode in _ENABLED:
+            return
+        s = self._sample
+        if not s.have or c - s.cycle > self.config.stale_limit or s.fk_error:
+            return  # refused: the executor sees the mode unchanged
+        self._faults.active.clear()
+        self._faults.shown = ()
+        hold = self._hold
+        q = self._block[_Q_ROW]
+        x = self._block[_X_ROW]
+        hold.rows[0] = q
+        hold.rows[4] = x
+        try:
+            tau = self.gravity(q, _AT_REST, _AT_REST, x)
+            hold.rows[2] = tau
+            if not np.all(np.isfinite(hold.rows[2])):
+                hold.rows[2] = 0.0
+        except Exception:  # a singular pose: hold without gravity feedforward
+            hold.rows[2] = 0.0
+        hold.id += 1
+        m.track = None
+        m.stop = None
+        self.law.reset(s.counts)
+        self._law_cycle = s.cycle
+        self.mode = Mode.IDLE
+        link.low_left = self.config.enable_low_cycles
+        link.enable_seq = -1
+        link.confirmed = False
+
+    def _move_order(self, order: MoveOrder, c: int) -> None:
+        if self.mode not in (Mode.IDLE, Mode.HOLDING) or order.hold_id != self._hold.id:
+            return  # dropped: the state changed since the move was planned
+        m = self._motion
+        m.track = order.track
+        m.id = order.seq
+        m.start = c
+        m.end = c + order.track.table.n - 1
+        m.stop = None
+        self.mode = Mode.MOVING
+
+    def _check_faults(self, c: int, status: int, echo: int, new: bool) -> None:
+        cfg = self.config
+        s = self._sample
+        link = self._link
+        age = c - s.cycle
+        if s.bad:
+            self._fault(s.bad)
+            return
+        if age > cfg.stale_limit:
+            self._fault(
+                f"encoder sample stale: no new sample for {age} cycles (limit {cfg.stale_limit})"
+            )
+            return
+        if new and s.fk_error:
+            self._fault(s.fk_error)
+            return
+        if link.enable_seq < 0:
+            return  # still sending enable = false: the drive's old bits are not ours
+        if not link.confirmed:
+            if echo >= link.enable_seq:
+                link.confirmed = True
+            elif c - link.enable_seq > cfg.drive_ack_limit:
+                self._fault(
+                    f"drive has not applied the enable command within "
+                    f"{cfg.drive_ack_limit} cycles (command_seq echo {echo}, "
+                    f"expected >= {link.enable_seq})"
+                )
+                return
+            else:
+                return
+        if status & self._fault_mask:
+            bad = ", ".join(b.name or "?" for b in _FAULT_BITS if status & self._fault_mask & b)
+            self._fault(f"drive fault: {bad} (status 0x{status:02x})")
+        elif not status & _ENABLED_BIT:
+            self._fault(f"drive reports the torque off (status 0x{status:02x}) while enabled")
+
+    def _setpoint(self, c: int) -> FloatArray:
+        """This cycle's setpoint rows (q, qd_ref, tau_ff, qd, x): a trajectory row or the hold."""
+        m = self._motion
+        track = m.track
+        if self.mode is Mode.MOVING and track is not None:
+            stop = m.stop
+            if stop is not None and c >= stop.switch_cycle:
+                m.stop = None
+                if c - stop.switch_cycle <= self.config.late_stop_tolerance:
+                    track = m.track = stop.track
+                    m.id = stop.seq
+                    m.start = stop.switch_cycle
+                    m.end = stop.switch_cycle + stop.track.table.n - 1
+            k = c - m.start
+            last = track.rows.shape[0] - 1
+            if k < last:
+                return track.rows[k]  # type: ignore[no-any-return]
+            t = track.table.table
+            hold = self._hold
+            hold.rows[0] = t.q[last]
+            hold.rows[4] = t.x[last]
+            hold.rows[2] = t.tau_ff[last]
+            hold.id += 1
+            m.track = None
+            m.stop = None
+            self.mode = Mode.HOLDING
+        return self._hold.rows
+
+    def _observe(self, c: int) -> None:
+        """The velocity estimate from this cycle's sample, without a command (not enabled)."""
+        law = self.law
+        h = (c - self._law_cycle) * self._period
+        self._law_cycle = c
+        ck.velocity_estimate(
+            self._sample.counts, h, law.rad_per_count, law.gains.velocity_cutoff, law.state
+        )
+
+    def _step(self, counts: object, drive_status: object, echo_in: object, cycle: object) -> None:
+        c = cycle if type(cycle) is int and cycle > self.cycle else self._cycle_of(cycle)
+        self.cycle = c
+        s = self._sample
+        s.bad = ""
+        self._command = ck.COMMAND_KEEP  # no new sample: the previous command is repeated
+        new = self._read(counts)
+        if new:
+            s.have = True
+            s.cycle = c
+        if type(drive_status) is int:
+            status = drive_status
+        else:
+            try:
+                status = int(drive_status)  # type: ignore[call-overload]
+            except (TypeError, ValueError, OverflowError):
+                status = -1
+        if type(echo_in) is int:
+            echo = echo_in
+        else:
+            try:
+                echo = int(echo_in)  # type: ignore[call-overload]
+            except (TypeError, ValueError, OverflowError):
+                echo = -1
+        if new:
+            s.status = status
+        if self._slots.posted != self._inbox.posted_seen:
+            self._orders(c)
+        link = self._link
+        if self.mode in _ENABLED:
+            if status < 0 or status > 0xFF:
+                self._fault(f"invalid drive status {drive_status!r:.40}")
+            elif (
+                link.confirmed
+                and not s.bad
+                and c - s.cycle <= self._stale_limit
+                and not (new and s.fk_error)
+                and status & self._status_mask == _ENABLED_BIT
+            ):
+                pass  # the usual cycle: none of the faults of _check_faults
+            else:
+                self._check_faults(c, status, echo, new)
+        if self.mode not in _ENABLED:
+            if new:
+                self._observe(c)
+            self.law.zero()
+            self._command = ck.COMMAND_ZERO
+            link.enable = False
+            self._sp_measured = True
+            return
+        self._sp_measured = False
+        if link.low_left > 0:
+            link.low_left -= 1
+            if link.low_left == 0:
+                link.enable_seq = c + 1
+            self._command = ck.COMMAND_ZERO
+            link.enable = False
+            self._sp = self._hold.rows
+            return
+        self._sp = rows = self._hold.rows if self._motion.track is None else self._setpoint(c)
+        link.enable = True
+        if new:
+            dt = (c - self._law_cycle) * self._period
+            self._law_cycle = c
+            status_law = self.law.step(s.counts, rows, dt)
+            self._control_status = status_law
+            if status_law == ControlStatus.BAD_INPUT:
+                self._fault("control law: non-finite measurement or setpoint")
+                return
+            peak = self._peak_error  # [max |q_desired - q|, its joint], from the law
+            limit = self._following_limit
+            if peak[0] > limit:
+                self._fault(
+                    f"following error on joint {int(peak[1]) + 1}: {peak[0]:.4f} "
+                    f"rad > limit {limit:.4f} rad"
+                )
+                return
+            self._command = ck.COMMAND_LAW
+
+    def _publish(self, lateness: object, t0: int) -> FloatArray:
+        """Write this cycle's snapshot; return the command's voltage (a row of its block)."""
+        m = self._motion
+        s = self._sample
+        f = self._faults
+        ck.publish_rows(self._block, self._sp, self._sp_measured, self.law.state, self._command)
+        self._command = ck.COMMAND_KEEP
+        age = self.cycle - s.cycle if s.have else -1
+        if self._sp_measured and not 0 <= age <= self._stale_limit:
+            self._block[_QD_ROW] = math.nan  # no fresh sample: the rate is unknown
+        block = self._block.copy()
+        track = m.track
+        self._last = _new_tuple(
+            CoreSnapshot,
+            (
+                self.cycle,
+                self.mode,
+                block,
+                lateness if type(lateness) is float else _seconds(lateness),
+                (time.perf_counter_ns() - t0) * 1e-9,
+                f.shown,
+                s.status,
+                age,
+                self._inbox.ack,
+                m.id,
+                m.start,
+                m.end,
+                track.braking if track is not None else False,
+                self._hold.id,
+                int(self._control_status),
+                self._link.enable,
+                f.count,
+                f.reason,
+                f.cycle,
+            ),
+        )
+        return block[_VOLTAGE_ROW]  # type: ignore[no-any-return]
+
+
+def _forward_state(robot: RobotModel, rad_per_count: float) -> FloatArray:
+    """The loop's forward-model state (:data:`~.control_kernel.FK_STATE_SIZE`), at the centre."""
+    fk = np.zeros(ck.FK_STATE_SIZE)
+    fk[0:4] = robot.kin.geometry.center_pose
+    fk[4:8] = fk[0:4]
+    fk[17] = rad_per_count
+    fk[18] = FK_STEP_TOLERANCE
+    fk[19] = FK_MAX_ITER
+    return fk
+
+
+_new_tuple = tuple.__new__
+
+
+def _seconds(value: object) -> float:
+    """A lateness given to the step as a float (s), NaN when it is not a number."""
+    return float(value) if isinstance(value, int | float) else math.nan

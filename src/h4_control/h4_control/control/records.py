@@ -1,0 +1,348 @@
+"""The controller core's records: its settings, its answers, its snapshot and its orders.
+
+* :class:`ControllerConfig` -- the settings, validated at construction;
+* :class:`DriveOutput` -- the command of one cycle (``DriveCommand``);
+* :class:`MoveResult` -- the answer to a move order (``Move`` response);
+* :class:`CoreSnapshot` -- the state the real-time step writes every cycle
+  (``ControllerState``): its seven 4-vectors are the rows of one (7, 4) block, in the order
+  and units of :data:`h4_control.interfaces.STATE_ROWS`;
+* :class:`Track`, :class:`EnableOrder`, :class:`MoveOrder`, :class:`StopOrder`,
+  :class:`GainsOrder` and :class:`OrderSlots` -- what the executor side hands to the step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+
+from h4_control.control.control_law import Gains
+from h4_control.control.mailbox import LatestValue
+from h4_control.control.planner import Limits
+from h4_control.errors import ParameterError
+from h4_control.interfaces import STATE_ROW_NAMES, Mode
+
+if TYPE_CHECKING:
+    from numpy.typing import NDArray
+
+    from h4_control.control.trajectory import SampledTrajectory
+
+    FloatArray = NDArray[np.float64]
+
+__all__ = [
+    "ControllerConfig",
+    "CoreSnapshot",
+    "DriveOutput",
+    "EnableOrder",
+    "GainsOrder",
+    "MoveOrder",
+    "MoveResult",
+    "OrderSlots",
+    "StopOrder",
+    "Track",
+]
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Settings of the controller core (validated at construction).
+
+    Attributes:
+        period: control period (s).
+        gains: the cascade's gains and control mode.
+        margin: fraction of the motors' peak speed and torque a planned move or stop may use
+            (dimensionless, in (0, 1]).
+        following_error_limit: largest ``|q_desired - q|`` on any joint before FAULT (rad);
+            the default 0.15 rad is twice what mode ``paper`` needs on the paper's typical
+            move.
+        stale_limit: largest number of consecutive cycles without a new encoder sample
+            (cycles); one more is a fault.
+        feedforward_lookahead: how far ahead of the sample's time the feedforward torque is
+            read from the trajectory (samples, fractional values interpolate).
+        velocity_lookahead: same for the velocity feedforward ``qd_ref`` (samples).
+        limits: motor and workspace limits of planning; None = from the robot's motors and
+            geometry.
+        stop_allowance: time allowed to plan a stop; the brake starts that long after the
+            stop order (s). Doubled and re-planned when planning took longer.
+        late_stop_tolerance: cycles by which the step may still start a brake whose switch
+            cycle it missed (the setpoint then differs from the brake's by terms in jerk
+            times the lateness cubed); later than that the stop order is dropped (cycles).
+        order_timeout: how long the executor-side handlers wait for the step to take an
+            order (s); 0 = do not wait (the offline simulation).
+        enable_low_cycles: cycles of ``enable = false`` sent after an enable order, before
+            ``enable = true`` (cycles, >= 1).
+        drive_ack_limit: cycles the drive may take to apply the enable command (cycles).
+        overspeed_fault: the drive's OVERSPEED bit is a fault (True) or ignored (False).
+    """
+
+    period: float = 1e-3
+    gains: Gains = field(default_factory=Gains)
+    margin: float = 0.8
+    following_error_limit: float = 0.15
+    stale_limit: int = 5
+    feedforward_lookahead: float = 2.0
+    velocity_lookahead: float = 0.0
+    limits: Limits | None = None
+    stop_allowance: float = 0.1
+    late_stop_tolerance: int = 3
+    order_timeout: float = 0.0
+    enable_low_cycles: int = 1
+    drive_ack_limit: int = 50
+    overspeed_fault: bool = True
+
+    def __post_init__(self) -> None:
+        """Validate every field (ParameterError naming the field, the value and the unit)."""
+        positive = (
+            ("period", self.period, "s"),
+            ("margin", self.margin, "-"),
+            ("following_error_limit", self.following_error_limit, "rad"),
+            ("stop_allowance", self.stop_allowance, "s"),
+        )
+        for name, value, unit in positive:
+            if not _is_number(value) or not (math.isfinite(value) and value > 0.0):
+                msg = f"controller.{name}: must be a finite number > 0 ({unit}), got {value!r}"
+                raise ParameterError(msg)
+        if self.margin > 1.0:
+            msg = f"controller.margin: must be in (0, 1] (dimensionless), got {self.margin!r}"
+            raise ParameterError(msg)
+        ranges = (
+            ("feedforward_lookahead", self.feedforward_lookahead, 0.0, 10.0, "samples"),
+            ("velocity_lookahead", self.velocity_lookahead, 0.0, 10.0, "samples"),
+            ("order_timeout", self.order_timeout, 0.0, 10.0, "s"),
+        )
+        for name, value, low, high, unit in ranges:
+            if not _is_number(value) or not low <= value <= high:
+                msg = (
+                    f"controller.{name}: must be a number in [{low:g}, {high:g}] {unit}, "
+                    f"got {value!r}"
+                )
+                raise ParameterError(msg)
+        counts = (
+            ("stale_limit", self.stale_limit, 1),
+            ("enable_low_cycles", self.enable_low_cycles, 1),
+            ("late_stop_tolerance", self.late_stop_tolerance, 0),
+            ("drive_ack_limit", self.drive_ack_limit, 1),
+        )
+        for name, value, low in counts:
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                msg = f"controller.{name}: must be an integer >= {low} (cycles), got {value!r}"
+                raise ParameterError(msg)
+        if not isinstance(self.gains, Gains):
+            msg = f"controller.gains: must be a control_law.Gains, got {self.gains!r}"
+            raise ParameterError(msg)
+        if self.limits is not None and not isinstance(self.limits, Limits):
+            msg = f"controller.limits: must be a planner.Limits or None, got {self.limits!r}"
+            raise ParameterError(msg)
+        if not isinstance(self.overspeed_fault, bool):
+            msg = f"controller.overspeed_fault: must be a bool, got {self.overspeed_fault!r}"
+            raise ParameterError(msg)
+
+
+def _is_number(value: object) -> bool:
+    return not isinstance(value, bool) and isinstance(value, int | float)
+
+
+class DriveOutput(NamedTuple):
+    """The command of one cycle, for ``h4_interfaces/msg/DriveCommand``.
+
+    Attributes:
+        voltage: amplifier input per motor (4,) (V), within the voltage limit.
+        enable: amplifiers on.
+        seq: sequence number to publish as ``DriveCommand.seq`` (the cycle); the drive's
+            echo of it is the ``command_seq_echo`` of a later step.
+    """
+
+    voltage: FloatArray
+    enable: bool
+    seq: int = 0
+
+
+class MoveResult(NamedTuple):
+    """Answer to a move order (``h4_interfaces/srv/Move`` response).
+
+    Attributes:
+        accepted: True when the move was handed to the real-time loop.
+        message: the reason of a refusal, or a summary of the accepted plan.
+        duration: planned duration (s); 0 when refused.
+        peak_speed: peak nacelle speed of the plan (m/s).
+        peak_acceleration: peak nacelle acceleration of the plan (m/s²).
+        min_duration: shortest feasible duration of the path when known (s), else NaN.
+        move_id: the order's sequence number (0 when refused): the ``trajectory_id`` the
+            snapshot shows while this move runs.
+    """
+
+    accepted: bool
+    message: str
+    duration: float = 0.0
+    peak_speed: float = 0.0
+    peak_acceleration: float = 0.0
+    min_duration: float = math.nan
+    move_id: int = 0
+
+
+_Q, _Q_DESIRED, _QD, _QD_DESIRED, _X, _X_DESIRED, _VOLTAGE = (
+    STATE_ROW_NAMES.index(name)
+    for name in ("q", "q_desired", "qd", "qd_desired", "x", "x_desired", "voltage")
+)
+
+
+class CoreSnapshot(NamedTuple):
+    """The state written by the real-time step at the end of a cycle (``ControllerState``).
+
+    The seven 4-vectors of a cycle are the rows of one (7, 4) array, :attr:`block`, in the
+    order and units of :data:`h4_control.interfaces.STATE_ROWS`; the properties :attr:`q`,
+    :attr:`q_desired`, :attr:`qd`, :attr:`qd_desired`, :attr:`x`, :attr:`x_desired` and
+    :attr:`voltage` are views of its rows. A snapshot never changes once written.
+
+    In every mode the measured rows are what is measured now: ``q`` the newest sample,
+    ``qd`` the velocity estimate of the encoders (NaN while no sample is fresh), ``x`` the
+    forward model of ``q``, ``voltage`` the command sent (zero in DISABLED and FAULT).
+
+    Attributes:
+        cycle: the cycle of this state (-1 before the first step).
+        mode: the mode after this cycle.
+        block: (7, 4) rows q, q_desired, qd, qd_desired, x, x_desired, voltage.
+        lateness: wake-up time minus deadline of this cycle, as given to the step (s).
+        compute_time: duration of the step (s).
+        faults: active faults, human-readable (kept after a disable, cleared by an enable).
+        drive_status: the drive's status bits of the newest sample.
+        sample_age: cycles since the newest valid encoder sample (0 = this cycle).
+        order_ack: highest order sequence number the step has taken.
+        trajectory_id: sequence number of the move or stop order whose trajectory is or
+            was last active (0 = none).
+        trajectory_start: cycle of its first row.
+        trajectory_end: cycle of its last row.
+        braking: the active trajectory is a stop's brake.
+        hold_id: counter of hold setpoints; a move planned from one starts only if it is
+            still the current one.
+        control_status: :class:`~h4_control.control.control_law.ControlStatus` of the last
+            law step.
+        enable: the ``enable`` flag of this cycle's command.
+        fault_count: entries into FAULT since the core was made (a reader that sees it grow
+            has a new fault to report).
+        fault_reason: the reason of the latest entry into FAULT ("" before the first).
+        fault_cycle: the cycle of that entry (-1 before the first).
+    """
+
+    cycle: int
+    mode: Mode
+    block: FloatArray
+    lateness: float
+    compute_time: float
+    faults: tuple[str, ...]
+    drive_status: int = 0
+    sample_age: int = -1
+    order_ack: int = 0
+    trajectory_id: int = 0
+    trajectory_start: int = 0
+    trajectory_end: int = 0
+    braking: bool = False
+    hold_id: int = 0
+    control_status: int = 0
+    enable: bool = False
+    fault_count: int = 0
+    fault_reason: str = ""
+    fault_cycle: int = -1
+
+    def _row(self, index: int) -> FloatArray:
+        row: FloatArray = self.block[index]
+        return row
+
+    @property
+    def q(self) -> FloatArray:
+        """Measured joints (rad)."""
+        return self._row(_Q)
+
+    @property
+    def q_desired(self) -> FloatArray:
+        """Joint setpoint of this cycle (rad).
+
+        The hold setpoint in IDLE/HOLDING, the measured joints in DISABLED/FAULT.
+        """
+        return self._row(_Q_DESIRED)
+
+    @property
+    def qd(self) -> FloatArray:
+        """Joint rates estimated from the encoders (rad/s); NaN with no fresh sample."""
+        return self._row(_QD)
+
+    @property
+    def qd_desired(self) -> FloatArray:
+        """Joint rate setpoint (rad/s)."""
+        return self._row(_QD_DESIRED)
+
+    @property
+    def x(self) -> FloatArray:
+        """Pose from the forward model of ``q``: x, y, z (m), theta (rad)."""
+        return self._row(_X)
+
+    @property
+    def x_desired(self) -> FloatArray:
+        """Pose setpoint (m, rad)."""
+        return self._row(_X_DESIRED)
+
+    @property
+    def voltage(self) -> FloatArray:
+        """The command of this cycle (V)."""
+        return self._row(_VOLTAGE)
+
+
+class Track(NamedTuple):
+    """A trajectory prepared for the step: the table and its rows as the step reads them.
+
+    ``rows[k]`` is the (5, 4) setpoint of row k: q, the shifted velocity and torque
+    feedforward, qd, x (:data:`h4_control.control.control_kernel.SETPOINT_ROWS`).
+    """
+
+    table: SampledTrajectory
+    rows: FloatArray
+    braking: bool
+
+
+class EnableOrder(NamedTuple):
+    """Enable (``on``) or disable; ``seq`` is the order's sequence number."""
+
+    seq: int
+    on: bool
+
+
+class MoveOrder(NamedTuple):
+    """A planned move, valid while the hold setpoint ``hold_id`` it starts from is current."""
+
+    seq: int
+    hold_id: int
+    track: Track
+
+
+class StopOrder(NamedTuple):
+    """A brake for move ``move_id``, taken over at cycle ``switch_cycle``."""
+
+    seq: int
+    move_id: int
+    switch_cycle: int
+    track: Track
+
+
+class GainsOrder(NamedTuple):
+    """New gains from the next cycle on."""
+
+    seq: int
+    gains: Gains
+
+
+@dataclass(slots=True)
+class OrderSlots:
+    """The hand-over from the executor side to the step: one single slot per kind of order.
+
+    Each slot is a :class:`~h4_control.control.mailbox.LatestValue` (the executor writes, the
+    step reads without waiting); ``posted`` is the sequence number of the newest order
+    written, which the step compares with the last it saw before looking at any slot.
+    """
+
+    enable: LatestValue[EnableOrder] = field(default_factory=LatestValue)
+    move: LatestValue[MoveOrder] = field(default_factory=LatestValue)
+    stop: LatestValue[StopOrder] = field(default_factory=LatestValue)
+    gains: LatestValue[GainsOrder] = field(default_factory=LatestValue)
+    posted: int = 0
