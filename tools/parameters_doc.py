@@ -1,5 +1,8 @@
 """Write doc/parameters.md from the nodes' parameter tables (the one statement of each).
 
+Every table is a tuple of :class:`h4_control.validation.ParameterSpec`, the control law's gains
+included (``h4_control.control.control_law.PARAMETERS``).
+
 Usage: ``python tools/parameters_doc.py [--check]`` inside the environment; ``--check`` exits 1
 when the file differs from what the tables give (test_config_files runs it).
 """
@@ -9,6 +12,12 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable
+
+    from h4_control.validation import ParameterSpec
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / 'doc' / 'parameters.md'
@@ -34,15 +43,15 @@ def _num(v: float) -> str:
     return f'{v:g}'
 
 
-def table(specs: object) -> str:
-    """A markdown table of ``specs`` (ParamSpec)."""
+def table(specs: Iterable[ParameterSpec]) -> str:
+    """A markdown table of ``specs``."""
     rows = ['| name | default | range | set at run time | meaning |', '|---|---|---|---|---|']
-    for s in specs:  # type: ignore[attr-defined]
+    for s in specs:
         default = list(s.default) if isinstance(s.default, tuple) else s.default
         if s.choices:
             span = ' / '.join(s.choices)
         elif s.low is not None and s.high is not None:
-            span = f'{_num(s.low)} .. {_num(s.high)}'
+            span = f'{_num(s.low)} .. {_num(s.high)} {s.unit}'.rstrip()
         else:
             span = ''
         meaning = s.description.replace('|', '\\|')

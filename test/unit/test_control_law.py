@@ -53,19 +53,19 @@ def test_parameter_table_defaults_are_valid_and_match_gains():
 @pytest.mark.parametrize(
     ("values", "match"),
     [
-        ({"kp_velocity": -1.0}, r"kp_velocity = -1 N m s/rad is outside the range \[0, 100\]"),
-        ({"kp_position": math.inf}, "kp_position = inf is not a finite number"),
-        ({"ki_position": "fast"}, "ki_position must be a number"),
-        ({"ki_velocity": True}, "ki_velocity must be a number"),
-        ({"control_mode": "pid"}, "control_mode = 'pid' is not one of 'paper', 'feedforward'"),
-        ({"kq": 1.0}, "Unknown control parameter 'kq'"),
-        ({"voltage_limit": 12.0}, r"voltage_limit = 12 V is outside the range \[0, 10\] V"),
+        ({"kp_velocity": -1.0}, r"kp_velocity: is below the minimum 0 \(N m s/rad\), got -1\.0"),
+        ({"kp_position": math.inf}, r"kp_position: must be finite \(1/s\), got inf"),
+        ({"ki_position": "fast"}, r"ki_position: expected float \(1/s\^2\), got 'fast'"),
+        ({"ki_velocity": True}, r"ki_velocity: expected float \(N m/rad\), got True"),
+        ({"control_mode": "pid"}, "control_mode: is not one of paper, feedforward, got 'pid'"),
+        ({"kq": 1.0}, "kq: is no control parameter; known: control_mode, kp_position"),
+        ({"voltage_limit": 12.0}, r"voltage_limit: is above the maximum 10 \(V\), got 12\.0"),
     ],
 )
 def test_validation_returns_a_sentence(values, match):
     error = validate_gains(values)
     assert error is not None
-    assert error.endswith(".")
+    assert error.startswith(f"{next(iter(values))}: ")
     with pytest.raises(ParameterError, match=match):
         Gains.from_dict(values)
 

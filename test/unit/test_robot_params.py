@@ -76,18 +76,18 @@ def test_per_chain_scalar_is_broadcast() -> None:
     ("changes", "match"),
     [
         ({"nacelle_mass": None}, r"dynamics\.nacelle_mass: missing"),
-        ({"nacelle_mass": -1.0}, r"dynamics\.nacelle_mass: must be > 0 kg, got -1\.0"),
-        ({"theta_inertia": 0.0}, r"dynamics\.theta_inertia: must be > 0 kg m\^2"),
+        ({"nacelle_mass": -1.0}, r"dynamics\.nacelle_mass: must be > 0 \(kg\), got -1\.0"),
+        ({"theta_inertia": 0.0}, r"dynamics\.theta_inertia: must be > 0 \(kg m\^2\)"),
         ({"gravity": float("nan")}, r"dynamics\.gravity: must be finite"),
         ({"arm_mass": "heavy"}, r"dynamics\.arm_mass: must be a number \(kg\), got 'heavy'"),
         ({"arm_inertia": True}, r"dynamics\.arm_inertia: must be a number"),
         ({"viscous_friction": [0.0, 0.1]}, r"dynamics\.viscous_friction: must have 4 values"),
         (
             {"coulomb_friction": [0.0, 0.0, -0.1, 0.0]},
-            r"dynamics\.coulomb_friction\[2\]: must be >= 0 N m, got -0\.1",
+            r"dynamics\.coulomb_friction\[2\]: must be >= 0 \(N m\), got -0\.1",
         ),
         ({"mystery": 1.0}, r"dynamics: unknown key\(s\) \['mystery'\]"),
-        ({"friction_velocity": 0.0}, r"dynamics\.friction_velocity: must be > 0 rad/s"),
+        ({"friction_velocity": 0.0}, r"dynamics\.friction_velocity: must be > 0 \(rad/s\)"),
     ],
 )
 def test_bad_dynamics_are_named(changes: dict, match: str) -> None:
@@ -98,7 +98,7 @@ def test_bad_dynamics_are_named(changes: dict, match: str) -> None:
 @pytest.mark.parametrize(
     ("changes", "match"),
     [
-        ({"peak_torque": 0.0}, r"motors\.peak_torque: must be > 0 N m"),
+        ({"peak_torque": 0.0}, r"motors\.peak_torque: must be > 0 \(N m\)"),
         ({"amplifier_gain": None}, r"motors\.amplifier_gain: missing"),
         ({"encoder_counts_per_rev": 1000.5}, r"motors\.encoder_counts_per_rev: must be an integer"),
         ({"joint_limits": [[0.0, 1.0]] * 3}, r"motors\.joint_limits: must be 4 pairs"),
@@ -111,7 +111,7 @@ def test_bad_dynamics_are_named(changes: dict, match: str) -> None:
             r"motors\.joint_limits\[3\]: must be a pair",
         ),
         ({"dac_bits": 12.5}, r"motors\.dac_bits: must be an integer"),
-        ({"voltage_limit": -10.0}, r"motors\.voltage_limit: must be > 0 V"),
+        ({"voltage_limit": -10.0}, r"motors\.voltage_limit: must be > 0 \(V\)"),
     ],
 )
 def test_bad_motors_are_named(changes: dict, match: str) -> None:
@@ -124,7 +124,8 @@ def test_load_robot_names_the_bad_key(tmp_path: Path, design: dict) -> None:
     bad["motors"] = dict(design["motors"], peak_speed=-3.0)
     path = tmp_path / "bad.yaml"
     path.write_text(yaml.safe_dump(bad), encoding="utf-8")
-    with pytest.raises(ParameterError, match=r"motors\.peak_speed: must be > 0 rad/s, got -3\.0"):
+    match = r"motors\.peak_speed: must be > 0 \(rad/s\), got -3\.0"
+    with pytest.raises(ParameterError, match=match):
         load_robot(path)
     del bad["dynamics"]
     path.write_text(yaml.safe_dump(bad), encoding="utf-8")
@@ -162,7 +163,7 @@ def test_plant_factors_are_configurable_and_validated() -> None:
     assert factors == replace(PlantFactors(), nacelle_mass=1.2, extra_coulomb=0.0)
     with pytest.raises(ParameterError, match=r"plant_factors\.nacelle_mass: must be > 0"):
         PlantFactors(nacelle_mass=0.0)
-    match = r"plant_factors\.extra_viscous: must be >= 0 N m s/rad"
+    match = r"plant_factors\.extra_viscous: must be >= 0 \(N m s/rad\)"
     with pytest.raises(ParameterError, match=match):
         PlantFactors(extra_viscous=-0.1)
     with pytest.raises(ParameterError, match=r"unknown key\(s\) \['mass'\]"):

@@ -56,7 +56,28 @@ class H4ControlError(Exception):
 
 
 class ParameterError(H4ControlError, ValueError):
-    """A missing, malformed or out-of-range parameter (robot design, plant factors, drive)."""
+    """A missing, malformed or out-of-range parameter (robot design, plant factors, drive).
+
+    Raised by the checks of :mod:`h4_control.validation`, which fill the attributes.
+
+    Attributes:
+        key: the parameter's name (``section.key`` in a file), or None.
+        value: the offending value as given, or None.
+        reason: what is wrong with it (a phrase, without the key), or None.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        key: str | None = None,
+        value: object = None,
+        reason: str | None = None,
+    ) -> None:
+        super().__init__(message)
+        self.key = key
+        self.value = value
+        self.reason = reason
 
 
 class DynamicsError(H4ControlError):

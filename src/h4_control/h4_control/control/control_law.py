@@ -49,10 +49,10 @@ its PI zero at 25 rad/s; the loop stays stable with up to three samples of delay
 modes. A larger ``ki_velocity`` (600) or a faster position loop (kp 140) tracks slightly
 better with one sample of delay but oscillates with three.
 
-Parameters (gains, cut-off, limits) are described once, in :data:`PARAMETERS`, which the
-controller node declares as ROS parameters; :func:`validate_gains` checks a set of values
-and returns the error as a sentence (None when valid), like ros2_controllers'
-``validate_jtc_parameters``.
+Parameters (gains, cut-off, limits) are described once, in :data:`PARAMETERS`
+(:class:`~h4_control.validation.ParameterSpec`), which the controller node declares as ROS
+parameters; :func:`validate_gains` checks a set of values and returns the error as a sentence
+(None when valid), like ros2_controllers' ``validate_jtc_parameters``.
 """
 
 from __future__ import annotations
@@ -60,12 +60,13 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, replace
 from enum import IntEnum, StrEnum
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from h4_control.control import control_kernel as ck
 from h4_control.errors import ParameterError
+from h4_control.validation import ParameterSpec, describe, integer, positive_float
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
@@ -80,7 +81,6 @@ __all__ = [
     "ControlMode",
     "ControlStatus",
     "Gains",
-    "ParameterSpec",
     "validate_gains",
 ]
 
@@ -104,34 +104,9 @@ class ControlStatus(IntEnum):
     """A non-finite measurement or setpoint: the command is zero, the state unchanged."""
 
 
-class ParameterSpec(NamedTuple):
-    """Description of one control parameter, for ROS parameter declaration.
-
-    Attributes:
-        name: parameter name.
-        type: ``float`` or ``str``.
-        default: default value.
-        description: meaning and unit.
-        low: smallest valid value (floats), None for strings.
-        high: largest valid value (floats), None for strings.
-        unit: unit of the value ("" for dimensionless or strings).
-        choices: valid values of a string parameter.
-    """
-
-    name: str
-    type: type
-    default: float | str
-    description: str
-    low: float | None = None
-    high: float | None = None
-    unit: str = ""
-    choices: tuple[str, ...] = ()
-
-
 PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec(
         "control_mode",
-        str,
         ControlMode.FEEDFORWARD.value,
         "'paper': PID position + PI velocity cascade only; 'feedforward': the "
         "cascade plus velocity and inverse-dynamics torque feedforward",
@@ -139,19 +114,22 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ),
     ParameterSpec(
         "kp_position",
-        float,
         120.0,
         "position loop proportional gain: velocity reference per position error (1/s)",
         0.0,
         1000.0,
-        "1/s",
+        unit="1/s",
     ),
     ParameterSpec(
-        "ki_position", float, 200.0, "position loop integral gain (1/s^2)", 0.0, 1.0e5, "1/s^2"
+        "ki_position",
+        200.0,
+        "position loop integral gain (1/s^2)",
+        0.0,
+        1.0e5,
+        unit="1/s^2",
     ),
     ParameterSpec(
         "kd_position",
-        float,
         0.0,
         "position loop derivative gain on (qd_ref - qd_hat) (dimensionless)",
         0.0,
@@ -159,44 +137,39 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ),
     ParameterSpec(
         "kp_velocity",
-        float,
         6.0,
         "velocity loop proportional gain: torque per velocity error (N m s/rad)",
         0.0,
         100.0,
-        "N m s/rad",
+        unit="N m s/rad",
     ),
     ParameterSpec(
         "ki_velocity",
-        float,
         150.0,
         "velocity loop integral gain: torque per integrated velocity error (N m/rad)",
         0.0,
         1.0e5,
-        "N m/rad",
+        unit="N m/rad",
     ),
     ParameterSpec(
         "velocity_cutoff",
-        float,
         500.0,
         "cut-off frequency of the first-order low-pass on the encoder velocity "
         "(Hz); below the Nyquist frequency of the loop",
         1.0,
         2000.0,
-        "Hz",
+        unit="Hz",
     ),
     ParameterSpec(
         "antiwindup_time",
-        float,
         0.01,
         "back-calculation time constant of the velocity integrator while the torque saturates (s)",
         1.0e-4,
         10.0,
-        "s",
+        unit="s",
     ),
     ParameterSpec(
         "torque_feedforward_scale",
-        float,
         1.0,
         "factor on the inverse-dynamics feedforward torque in mode 'feedforward' (dimensionless)",
         0.0,
@@ -204,17 +177,26 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ),
     ParameterSpec(
         "voltage_limit",
-        float,
         10.0,
         "clip of the analog command (V), at most the amplifiers' 10 V",
         0.0,
         10.0,
-        "V",
+        unit="V",
     ),
 )
-"""Every control parameter with its type, default, description, range and unit."""
+"""Every control parameter with its default, description, range and unit; all may change
+while the controller runs (the node declares them as ROS parameters)."""
 
 _SPECS = {p.name: p for p in PARAMETERS}
+
+
+def _float_default(name: str) -> float:
+    """The default of the numeric control parameter ``name``."""
+    default = _SPECS[name].default
+    if isinstance(default, bool) or not isinstance(default, int | float):
+        msg = f"{name} is not a numeric parameter"
+        raise TypeError(msg)
+    return float(default)
 
 
 def validate_gains(values: Mapping[str, object]) -> str | None:
@@ -227,33 +209,20 @@ def validate_gains(values: Mapping[str, object]) -> str | None:
 
     Returns:
         None when every value is valid, else one sentence naming the first bad parameter,
-        its value and the valid range with the unit.
+        its value and the reason (:meth:`~h4_control.validation.ParameterSpec.check`).
 
     >>> validate_gains({"kp_position": 50.0}) is None
     True
     >>> validate_gains({"kp_velocity": -1.0})
-    'kp_velocity = -1 N m s/rad is outside the range [0, 100] N m s/rad.'
+    'kp_velocity: is below the minimum 0 (N m s/rad), got -1.0'
     """
     for name, value in values.items():
         spec = _SPECS.get(name)
         if spec is None:
-            known = ", ".join(sorted(_SPECS))
-            return f"Unknown control parameter '{name}'; known parameters: {known}."
-        if spec.type is str:
-            if not isinstance(value, str) or value not in spec.choices:
-                choices = ", ".join(f"'{c}'" for c in spec.choices)
-                return f"{name} = {value!r} is not one of {choices}."
-            continue
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            return f"{name} must be a number ({spec.unit or 'dimensionless'}), got {value!r}."
-        v = float(value)
-        unit = f" {spec.unit}" if spec.unit else ""
-        if not math.isfinite(v):
-            return f"{name} = {v} is not a finite number{unit}."
-        assert spec.low is not None
-        assert spec.high is not None
-        if not spec.low <= v <= spec.high:
-            return f"{name} = {v:g}{unit} is outside the range [{spec.low:g}, {spec.high:g}]{unit}."
+            return describe(name, value, f"is no control parameter; known: {', '.join(_SPECS)}")
+        reason = spec.check(value)
+        if reason is not None:
+            return reason
     return None
 
 
@@ -278,15 +247,15 @@ class Gains:
     """
 
     control_mode: str = str(_SPECS["control_mode"].default)
-    kp_position: float = float(_SPECS["kp_position"].default)
-    ki_position: float = float(_SPECS["ki_position"].default)
-    kd_position: float = float(_SPECS["kd_position"].default)
-    kp_velocity: float = float(_SPECS["kp_velocity"].default)
-    ki_velocity: float = float(_SPECS["ki_velocity"].default)
-    velocity_cutoff: float = float(_SPECS["velocity_cutoff"].default)
-    antiwindup_time: float = float(_SPECS["antiwindup_time"].default)
-    torque_feedforward_scale: float = float(_SPECS["torque_feedforward_scale"].default)
-    voltage_limit: float = float(_SPECS["voltage_limit"].default)
+    kp_position: float = _float_default("kp_position")
+    ki_position: float = _float_default("ki_position")
+    kd_position: float = _float_default("kd_position")
+    kp_velocity: float = _float_default("kp_velocity")
+    ki_velocity: float = _float_default("ki_velocity")
+    velocity_cutoff: float = _float_default("velocity_cutoff")
+    antiwindup_time: float = _float_default("antiwindup_time")
+    torque_feedforward_scale: float = _float_default("torque_feedforward_scale")
+    voltage_limit: float = _float_default("voltage_limit")
 
     def __post_init__(self) -> None:
         """Validate every field."""
@@ -304,6 +273,7 @@ class Gains:
         error = validate_gains(values)
         if error is not None:
             raise ParameterError(error)
+        # validate_gains has checked every name and value: the fields' own types.
         return replace(base if base is not None else cls(), **values)  # type: ignore[arg-type]
 
     def as_dict(self) -> dict[str, float | str]:
@@ -348,18 +318,11 @@ class CascadeController:
     def __init__(
         self, gains: Gains, *, amplifier_gain: float, counts_per_rev: int, dt: float = 1e-3
     ) -> None:
-        if not (amplifier_gain > 0.0 and math.isfinite(amplifier_gain)):
-            msg = f"amplifier gain {amplifier_gain!r} N m/V must be positive and finite"
-            raise ParameterError(msg)
-        if not counts_per_rev > 0:
-            msg = f"encoder resolution {counts_per_rev!r} counts/rev must be positive"
-            raise ParameterError(msg)
-        if not (dt > 0.0 and math.isfinite(dt)):
-            msg = f"control period {dt!r} s must be positive and finite"
-            raise ParameterError(msg)
-        self.amplifier_gain = float(amplifier_gain)
-        self.rad_per_count = 2.0 * math.pi / int(counts_per_rev)
-        self.dt = float(dt)
+        self.amplifier_gain = positive_float("amplifier_gain", amplifier_gain, "N m/V")
+        self.rad_per_count = (
+            2.0 * math.pi / integer("encoder_counts_per_rev", counts_per_rev, "counts/rev", low=1)
+        )
+        self.dt = positive_float("dt", dt, "s")
         self.state = np.zeros((ck.LAW_STATE_ROWS, 4))
         st = self.state
         self.q = st[ck.LAW_Q]
@@ -484,10 +447,14 @@ class CascadeController:
             ck.cascade_step(counts, setpoint, h, self._params, self.state, self.saturated)
         ]
 
-    def _reference(self, setpoint: Setpoint) -> NDArray[np.float64]:
-        """The rows q, qd, tau_ff of a setpoint in the pre-allocated (3, 4) array."""
+    def _reference(self, setpoint: Setpoint | NDArray[np.float64]) -> NDArray[np.float64]:
+        """The rows q, qd, tau_ff of a setpoint (or of a (3+, 4) array) in the (3, 4) array."""
         ref = self._ref
-        for row, values in enumerate((setpoint.q, setpoint.qd, setpoint.tau_ff)):
+        if isinstance(setpoint, np.ndarray):
+            rows: tuple[ArrayLike, ...] = tuple(setpoint[:3])
+        else:
+            rows = (setpoint.q, setpoint.qd, setpoint.tau_ff)
+        for row, values in enumerate(rows):
             a = np.asarray(values, dtype=np.float64)
             if a.shape != (4,):
                 msg = f"setpoint rows must have shape (4,), got {a.shape}"

@@ -7,14 +7,13 @@ a :class:`PlantFactors` (by default: nacelle mass +10 %, arm inertia +5 %, and v
 Coulomb friction that the nominal model does not have), so that a controller cannot rely on
 a perfect model.
 
-Validation happens once, here: every problem is reported as a
-:class:`~h4_control.errors.ParameterError` naming the key, the problem and the value with
-its unit, e.g. ``dynamics.nacelle_mass: must be > 0 kg, got -1.0``.
+Validation happens once, here, with the checks of :mod:`h4_control.validation`: every problem
+is reported as a :class:`~h4_control.errors.ParameterError` naming the key, the problem and the
+value with its unit, e.g. ``dynamics.nacelle_mass: must be > 0 (kg), got -1.0``.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, NamedTuple
@@ -22,6 +21,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import yaml
 
 from h4_control.errors import ParameterError
+from h4_control.validation import fail, finite_float, integer, vector4
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
@@ -41,27 +41,6 @@ Vec4 = tuple[float, float, float, float]
 Limits4 = tuple[tuple[float, float], ...]
 
 
-def _number(section: str, key: str, value: object, unit: str) -> float:
-    """Return ``value`` as a finite float or raise a ParameterError naming ``section.key``."""
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        msg = f"{section}.{key}: must be a number ({unit}), got {value!r}"
-        raise ParameterError(msg)
-    number = float(value)
-    if not math.isfinite(number):
-        msg = f"{section}.{key}: must be finite ({unit}), got {number!r}"
-        raise ParameterError(msg)
-    return number
-
-
-def _checked(section: str, key: str, value: float, unit: str, low: float, strict: bool) -> float:
-    """Check ``value > low`` (strict) or ``value >= low`` and return it."""
-    if (strict and value <= low) or (not strict and value < low):
-        relation = ">" if strict else ">="
-        msg = f"{section}.{key}: must be {relation} {low:g} {unit}, got {value!r}"
-        raise ParameterError(msg)
-    return value
-
-
 def _scalar(
     data: Mapping[str, object],
     section: str,
@@ -76,9 +55,8 @@ def _scalar(
     if key not in data:
         if default is not None:
             return default
-        msg = f"{section}.{key}: missing ({unit})"
-        raise ParameterError(msg)
-    return _checked(section, key, _number(section, key, data[key], unit), unit, low, strict)
+        fail(f"{section}.{key}", None, "missing", unit)
+    return finite_float(f"{section}.{key}", data[key], unit, low=low, strict=strict)
 
 
 def _per_chain(
@@ -95,19 +73,12 @@ def _per_chain(
     if key not in data:
         if default is not None:
             return (default,) * 4
-        msg = f"{section}.{key}: missing ({unit}, a number or a list of 4)"
-        raise ParameterError(msg)
+        fail(f"{section}.{key}", None, "missing (a number or a list of 4)", unit)
     raw = data[key]
     if isinstance(raw, list | tuple):
-        if len(raw) != 4:
-            msg = f"{section}.{key}: must have 4 values ({unit}), got {len(raw)}: {raw!r}"
-            raise ParameterError(msg)
-        items = [_number(section, f"{key}[{i}]", v, unit) for i, v in enumerate(raw)]
-    else:
-        items = [_number(section, key, raw, unit)] * 4
-    for i, item in enumerate(items):
-        _checked(section, f"{key}[{i}]", item, unit, low, strict)
-    return (items[0], items[1], items[2], items[3])
+        return vector4(f"{section}.{key}", raw, unit, low=low, strict=strict)
+    value = finite_float(f"{section}.{key}", raw, unit, low=low, strict=strict)
+    return (value, value, value, value)
 
 
 def _reject_unknown_keys(cls: type, data: Mapping[str, object], section: str) -> None:
@@ -230,22 +201,20 @@ class MotorParams:
         """
         _reject_unknown_keys(cls, data, section)
         s = section
-        cpr = _scalar(data, s, "encoder_counts_per_rev", "counts/rev")
-        if cpr != int(cpr):
-            msg = f"{s}.encoder_counts_per_rev: must be an integer (counts/rev), got {cpr!r}"
-            raise ParameterError(msg)
-        bits = _scalar(data, s, "dac_bits", "bits", default=16.0)
-        if bits != int(bits) or not 2 <= bits <= 32:
-            msg = f"{s}.dac_bits: must be an integer in [2, 32] (bits), got {bits!r}"
-            raise ParameterError(msg)
+        cpr = integer(
+            f"{s}.encoder_counts_per_rev",
+            _scalar(data, s, "encoder_counts_per_rev", "counts/rev"),
+            "counts/rev",
+        )
+        bits = integer(f"{s}.dac_bits", data.get("dac_bits", 16), "bits", low=2, high=32)
         return cls(
             peak_torque=_scalar(data, s, "peak_torque", "N m"),
             peak_speed=_scalar(data, s, "peak_speed", "rad/s"),
             amplifier_gain=_scalar(data, s, "amplifier_gain", "N m/V"),
-            encoder_counts_per_rev=int(cpr),
+            encoder_counts_per_rev=cpr,
             joint_limits=_joint_limits(data, s),
             voltage_limit=_scalar(data, s, "voltage_limit", "V", default=10.0),
-            dac_bits=int(bits),
+            dac_bits=bits,
         )
 
 
@@ -254,18 +223,15 @@ def _joint_limits(data: Mapping[str, object], section: str) -> Limits4:
     raw = data.get("joint_limits")
     key = f"{section}.joint_limits"
     if not isinstance(raw, list | tuple) or len(raw) != 4:
-        msg = f"{key}: must be 4 pairs [low, high] (rad), got {raw!r}"
-        raise ParameterError(msg)
+        fail(key, raw, "must be 4 pairs [low, high]", "rad")
     pairs = []
     for i, pair in enumerate(raw):
         if not isinstance(pair, list | tuple) or len(pair) != 2:
-            msg = f"{key}[{i}]: must be a pair [low, high] (rad), got {pair!r}"
-            raise ParameterError(msg)
-        low = _number(section, f"joint_limits[{i}][0]", pair[0], "rad")
-        high = _number(section, f"joint_limits[{i}][1]", pair[1], "rad")
+            fail(f"{key}[{i}]", pair, "must be a pair [low, high]", "rad")
+        low = finite_float(f"{key}[{i}][0]", pair[0], "rad")
+        high = finite_float(f"{key}[{i}][1]", pair[1], "rad")
         if not low < high:
-            msg = f"{key}[{i}]: low must be < high (rad), got [{low!r}, {high!r}]"
-            raise ParameterError(msg)
+            fail(f"{key}[{i}]", [low, high], "low must be < high", "rad")
         pairs.append((low, high))
     return tuple(pairs)
 
@@ -293,10 +259,10 @@ class PlantFactors:
     def __post_init__(self) -> None:
         """Validate: mass and inertia factors > 0, extra friction >= 0."""
         for f in fields(self):
-            value = _number("plant_factors", f.name, getattr(self, f.name), "-")
             extra = f.name.startswith("extra_")
-            unit = "N m s/rad" if f.name == "extra_viscous" else "N m" if extra else "-"
-            _checked("plant_factors", f.name, value, unit, 0.0, strict=not extra)
+            unit = "N m s/rad" if f.name == "extra_viscous" else "N m" if extra else ""
+            key = f"plant_factors.{f.name}"
+            finite_float(key, getattr(self, f.name), unit, low=0.0, strict=not extra)
 
     @classmethod
     def identity(cls) -> PlantFactors:
@@ -311,7 +277,8 @@ class PlantFactors:
             ParameterError: an unknown key or a bad value.
         """
         _reject_unknown_keys(cls, data, "plant_factors")
-        return cls(**{k: v for k, v in data.items()})  # type: ignore[arg-type]
+        values = {k: finite_float(f"plant_factors.{k}", v) for k, v in data.items()}
+        return cls(**values)
 
 
 def _scaled(values: Vec4, factor: float) -> Vec4:

@@ -89,6 +89,7 @@ from h4_control.jit import warm_up
 from h4_control.model.dynamics import H4Dynamics, chain_constants
 from h4_control.model.robot_params import PlantFactors, apply_plant_factors
 from h4_control.plant import plant_kernel as pk
+from h4_control.validation import finite_float, integer, positive_float, vector4
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -140,32 +141,15 @@ class DriveConfig:
 
     def __post_init__(self) -> None:
         """Validate every field (ParameterError naming the field, value and unit)."""
-        checks: tuple[tuple[str, float, float, str], ...] = (
-            ("substep_rate", self.substep_rate, 10_000.0, "Hz"),
-            ("watchdog_timeout", self.watchdog_timeout, 0.0, "s"),
-            ("foldback_band", self.foldback_band, 0.0, "-"),
-            ("stop_margin", self.stop_margin, 0.0, "rad"),
-            ("stop_stiffness", self.stop_stiffness, 0.0, "N m/rad"),
-            ("stop_damping", self.stop_damping, 0.0, "N m s/rad"),
-            ("constraint_rate", self.constraint_rate, 0.0, "1/s"),
-        )
-        for name, value, low, unit in checks:
-            if not (isinstance(value, int | float) and math.isfinite(value) and value >= low):
-                msg = f"drive.{name}: must be a finite number >= {low:g} {unit}, got {value!r}"
-                raise ParameterError(msg)
-        if self.foldback_band <= 0.0 or self.watchdog_timeout <= 0.0:
-            msg = (
-                f"drive.foldback_band and drive.watchdog_timeout must be > 0, got "
-                f"{self.foldback_band!r} and {self.watchdog_timeout!r} s"
-            )
-            raise ParameterError(msg)
-        if not isinstance(self.geometry_refresh, int) or self.geometry_refresh < 1:
-            msg = f"drive.geometry_refresh: must be an integer >= 1, got {self.geometry_refresh!r}"
-            raise ParameterError(msg)
-        pose = self.initial_pose
-        if len(pose) != 4 or not all(math.isfinite(float(v)) for v in pose):
-            msg = f"drive.initial_pose: must be 4 finite numbers (m, m, m, rad), got {pose!r}"
-            raise ParameterError(msg)
+        finite_float("drive.substep_rate", self.substep_rate, "Hz", low=10_000.0)
+        positive_float("drive.watchdog_timeout", self.watchdog_timeout, "s")
+        positive_float("drive.foldback_band", self.foldback_band)
+        finite_float("drive.stop_margin", self.stop_margin, "rad", low=0.0)
+        finite_float("drive.stop_stiffness", self.stop_stiffness, "N m/rad", low=0.0)
+        finite_float("drive.stop_damping", self.stop_damping, "N m s/rad", low=0.0)
+        finite_float("drive.constraint_rate", self.constraint_rate, "1/s", low=0.0)
+        integer("drive.geometry_refresh", self.geometry_refresh, low=1, exact=True)
+        vector4("drive.initial_pose", self.initial_pose, "m, m, m, rad")
 
 
 class DriveSample(NamedTuple):

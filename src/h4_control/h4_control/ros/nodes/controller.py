@@ -66,10 +66,11 @@ from h4_control.model.robot_params import default_robot_file, load_robot
 from h4_control.realtime.lockstep import RateMeter
 from h4_control.realtime.rt_loop import CycleSplit
 from h4_control.ros import names, wire
-from h4_control.ros.nodes.parameters import ParamSpec, declare
+from h4_control.ros.nodes.parameters import declare
 from h4_control.ros.nodes.polled import REGISTER_QOS, PolledGroup, SampleWaiter, take_latest
 from h4_control.ros.nodes.realtime import clock_parameters, rt_parameters, start_rt_loop
 from h4_control.ros.nodes.runner import rt_publish, run_node
+from h4_control.validation import ParameterSpec
 from h4_interfaces.msg import ControllerState, DriveCommand, EncoderCounts, LoopStats
 from h4_interfaces.srv import GetState, Move
 
@@ -81,11 +82,11 @@ if TYPE_CHECKING:
 _CONFIG = ControllerConfig()
 
 NODE_PARAMETERS = (
-    ParamSpec(
+    ParameterSpec(
         'robot_file', '', 'robot design YAML (empty = the installed config/h4.yaml)', read_only=True
     ),
-    ParamSpec('rate', 1000.0, 'control loop rate (Hz)', 100.0, 2000.0, read_only=True),
-    ParamSpec(
+    ParameterSpec('rate', 1000.0, 'control loop rate (Hz)', 100.0, 2000.0, read_only=True),
+    ParameterSpec(
         'margin',
         _CONFIG.margin,
         'fraction of the peak joint speed and torque the planner may use',
@@ -93,7 +94,7 @@ NODE_PARAMETERS = (
         1.0,
         read_only=True,
     ),
-    ParamSpec(
+    ParameterSpec(
         'following_error_limit',
         _CONFIG.following_error_limit,
         'largest |q_desired - q| on any joint before FAULT (rad)',
@@ -101,7 +102,7 @@ NODE_PARAMETERS = (
         1.0,
         read_only=True,
     ),
-    ParamSpec(
+    ParameterSpec(
         'stale_limit',
         _CONFIG.stale_limit,
         'cycles without a new encoder sample before FAULT',
@@ -109,7 +110,7 @@ NODE_PARAMETERS = (
         10_000,
         read_only=True,
     ),
-    ParamSpec(
+    ParameterSpec(
         'feedforward_lookahead',
         _CONFIG.feedforward_lookahead,
         'samples ahead the torque feedforward is read, for the graph delay',
@@ -122,15 +123,9 @@ NODE_PARAMETERS = (
 )
 
 
-def gain_specs() -> tuple[ParamSpec, ...]:
-    """The control-law parameters (:data:`~h4_control.control.control_law.PARAMETERS`)."""
-    specs = []
-    for g in GAIN_PARAMETERS:
-        text = g.description
-        if g.choices:
-            text = f'{text} (one of: {", ".join(g.choices)})'
-        specs.append(ParamSpec(g.name, g.type(g.default), text, g.low, g.high))
-    return tuple(specs)
+def gain_specs() -> tuple[ParameterSpec, ...]:
+    """The control-law parameters, as the law describes them (they may change while running)."""
+    return GAIN_PARAMETERS
 
 
 GAIN_NAMES = tuple(g.name for g in GAIN_PARAMETERS)

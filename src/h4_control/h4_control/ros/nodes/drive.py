@@ -39,11 +39,12 @@ from h4_control.plant.drive_model import DriveConfig, DriveModel
 from h4_control.realtime.lockstep import Pacer, RateMeter
 from h4_control.realtime.rt_loop import CycleSplit
 from h4_control.ros import names, wire
-from h4_control.ros.nodes.parameters import ParamSpec, declare
+from h4_control.ros.nodes.parameters import declare
 from h4_control.ros.nodes.polled import REGISTER_QOS, PolledGroup, SampleWaiter, take_latest
 from h4_control.ros.nodes.realtime import clock_parameters, rt_parameters, start_rt_loop
 from h4_control.ros.nodes.runner import rt_publish, run_node
 from h4_control.ros.wire import Command
+from h4_control.validation import ParameterSpec
 from h4_interfaces.msg import DriveCommand, EncoderCounts
 
 if TYPE_CHECKING:
@@ -59,13 +60,13 @@ _DEFAULTS = DriveConfig()
 _FACTORS = PlantFactors()
 
 PARAMETERS = (
-    ParamSpec(
+    ParameterSpec(
         'robot_file', '', 'robot design YAML (empty = the installed config/h4.yaml)', read_only=True
     ),
-    ParamSpec(
+    ParameterSpec(
         'rate', 1000.0, 'encoder sample and physics rate (Hz)', 100.0, 5000.0, read_only=True
     ),
-    ParamSpec(
+    ParameterSpec(
         'substep_rate',
         _DEFAULTS.substep_rate,
         'internal integration rate (Hz)',
@@ -73,7 +74,7 @@ PARAMETERS = (
         100_000.0,
         read_only=True,
     ),
-    ParamSpec(
+    ParameterSpec(
         'watchdog_timeout',
         _DEFAULTS.watchdog_timeout,
         'longest silence between commands while enabled before torque off (s)',
@@ -81,13 +82,13 @@ PARAMETERS = (
         1.0,
         read_only=True,
     ),
-    ParamSpec(
+    ParameterSpec(
         'initial_pose',
         tuple(_DEFAULTS.initial_pose),
         'pose x, y, z (m), theta (rad) the robot starts from, at rest',
         read_only=True,
     ),
-    ParamSpec(
+    ParameterSpec(
         'nacelle_mass_factor',
         _FACTORS.nacelle_mass,
         'true / nominal nacelle mass (dimensionless)',
@@ -95,7 +96,7 @@ PARAMETERS = (
         2.0,
         read_only=True,
     ),
-    ParamSpec(
+    ParameterSpec(
         'arm_inertia_factor',
         _FACTORS.arm_inertia,
         'true / nominal arm inertia (dimensionless)',
@@ -103,7 +104,7 @@ PARAMETERS = (
         2.0,
         read_only=True,
     ),
-    ParamSpec(
+    ParameterSpec(
         'extra_viscous_friction',
         _FACTORS.extra_viscous,
         'viscous friction the nominal model lacks, per joint (N m s/rad)',
@@ -111,7 +112,7 @@ PARAMETERS = (
         1.0,
         read_only=True,
     ),
-    ParamSpec(
+    ParameterSpec(
         'extra_coulomb_friction',
         _FACTORS.extra_coulomb,
         'Coulomb friction the nominal model lacks, per joint (N m)',
@@ -119,7 +120,7 @@ PARAMETERS = (
         5.0,
         read_only=True,
     ),
-    ParamSpec(
+    ParameterSpec(
         'brake',
         True,
         'holding brakes engaged while the torque is off (false: it falls)',
@@ -127,7 +128,7 @@ PARAMETERS = (
     ),
     *rt_parameters('physics', priority=60, cpu=0, phase=0.0, spin=50e-6),
     *clock_parameters(),
-    ParamSpec(
+    ParameterSpec(
         'real_time_factor',
         1.0,
         'lockstep: simulated seconds per wall second the drive paces itself to'

@@ -72,9 +72,10 @@ from h4_control.ros.nodes.operator import (
     python_value,
     recording_unavailable,
 )
-from h4_control.ros.nodes.parameters import ParamSpec, declare
+from h4_control.ros.nodes.parameters import declare
 from h4_control.ros.nodes.polled import PolledGroup
 from h4_control.ros.nodes.runner import run_node
+from h4_control.validation import ParameterSpec
 from h4_interfaces.msg import ControllerState, LoopStats
 from h4_interfaces.srv import GetState, Move
 
@@ -125,28 +126,28 @@ class SampleView:
 
 
 PARAMETERS = (
-    ParamSpec(
+    ParameterSpec(
         'port', PANEL_PORT, 'TCP port of the page (0 = any free port)', 0, 65535, read_only=True
     ),
-    ParamSpec(
+    ParameterSpec(
         'address',
         PANEL_ADDRESS,
         'address the page listens on: 127.0.0.1 = this machine only; another address'
         ' (0.0.0.0: every interface) opens the robot to that network, on purpose only',
         read_only=True,
     ),
-    ParamSpec(
+    ParameterSpec(
         'rate', 20.0, 'frames per second sent to each open page (Hz)', 1.0, 60.0, read_only=True
     ),
-    ParamSpec('window', 10.0, 'length of the plotted history (s)', 1.0, 60.0, read_only=True),
-    ParamSpec(
+    ParameterSpec('window', 10.0, 'length of the plotted history (s)', 1.0, 60.0, read_only=True),
+    ParameterSpec(
         'state_source',
         'polled',
         "'polled': take every /h4/state sample (1 kHz) at each frame, no executor"
         " callback; 'service': query /h4/get_state at the frame rate only",
         read_only=True,
     ),
-    ParamSpec(
+    ParameterSpec(
         'fault_query_period',
         2.0,
         'with state_source polled: /h4/get_state is asked for the faults at each change'
@@ -155,7 +156,7 @@ PARAMETERS = (
         60.0,
         read_only=True,
     ),
-    ParamSpec(
+    ParameterSpec(
         'controller_timeout',
         1.0,
         'time without news from the controller before the page says it is gone (s)',

@@ -1,8 +1,10 @@
 """Declare a node's ROS parameters from a table, and refuse bad values with a reason.
 
-Each parameter is a :class:`ParamSpec` (name, default, unit and description, range, whether it
-may change at run time). :func:`declare` declares them with a full ``ParameterDescriptor``
-(``ros2 param describe`` shows the unit and range) and installs one on-set callback that:
+Each parameter is a :class:`~h4_control.validation.ParameterSpec` (name, default, unit and
+description, range, whether it may change at run time), the one description of a parameter
+that the control law's gains use too. :func:`declare` declares them with a full
+``ParameterDescriptor`` (``ros2 param describe`` shows the unit and range) and installs one
+on-set callback that:
 
 - refuses a change of a read-only parameter, naming it;
 - refuses a value outside the range, or of the wrong type, naming it with its unit;
@@ -13,8 +15,6 @@ may change at run time). :func:`declare` declares them with a full ``ParameterDe
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from rcl_interfaces.msg import (
@@ -30,92 +30,40 @@ if TYPE_CHECKING:
 
     from rclpy.node import Node
 
+    from h4_control.validation import ParameterSpec
 
-@dataclass(frozen=True)
-class ParamSpec:
-    """One ROS parameter of a node.
 
-    Attributes:
-        name: parameter name.
-        default: default value (its Python type fixes the parameter type).
-        description: meaning, with the unit.
-        low: smallest allowed value (numbers), None = unbounded.
-        high: largest allowed value (numbers), None = unbounded.
-        read_only: True if it may only be set at start-up.
-        choices: the allowed values of a string parameter; empty = any string.
-    """
-
-    name: str
-    default: Any
-    description: str
-    low: float | None = None
-    high: float | None = None
-    read_only: bool = False
-    choices: tuple[str, ...] = ()
-
-    def descriptor(self) -> ParameterDescriptor:
-        """The ROS descriptor: description, read-only flag and the range where it applies."""
-        d = ParameterDescriptor(description=self.description, read_only=self.read_only)
-        bounded = self.low is not None and self.high is not None
-        if bounded and isinstance(self.default, bool):
-            pass
-        elif bounded and isinstance(self.default, int):
-            d.integer_range = [IntegerRange(from_value=int(self.low), to_value=int(self.high))]
-        elif bounded and isinstance(self.default, float):
-            d.floating_point_range = [
-                FloatingPointRange(from_value=float(self.low), to_value=float(self.high))
-            ]
+def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
+    """The ROS descriptor of ``spec``: description, read-only flag, range or choices."""
+    d = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
+    low, high = spec.low, spec.high
+    if spec.choices:
+        d.additional_constraints = f'one of: {", ".join(spec.choices)}'
+    if low is None or high is None or isinstance(spec.default, bool):
         return d
-
-    def check(self, value: Any) -> str | None:
-        """Return why ``value`` is not acceptable, or None."""
-        if isinstance(self.default, tuple | list):
-            if not isinstance(value, tuple | list) or len(value) != len(self.default):
-                return f'{self.name}: expected {len(self.default)} values, got {value!r}'
-            items = list(value)
-        else:
-            if isinstance(self.default, float) and _is_int(value):
-                value = float(value)
-            if type(value) is not type(self.default):
-                return (
-                    f'{self.name}: expected {type(self.default).__name__}, got'
-                    f' {type(value).__name__} ({value!r})'
-                )
-            items = [value]
-        if self.choices and value not in self.choices:
-            return f'{self.name}: {value!r} is not one of {", ".join(self.choices)}'
-        for v in items:
-            if isinstance(v, bool) or not isinstance(v, int | float):
-                continue
-            if not math.isfinite(v):
-                return f'{self.name}: {v!r} is not finite'
-            if self.low is not None and v < self.low:
-                return f'{self.name}: {v!r} is below the minimum {self.low!r} ({self.description})'
-            if self.high is not None and v > self.high:
-                return f'{self.name}: {v!r} is above the maximum {self.high!r} ({self.description})'
-        return None
+    if isinstance(spec.default, int):
+        d.integer_range = [IntegerRange(from_value=int(low), to_value=int(high))]
+    elif isinstance(spec.default, float):
+        d.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high))]
+    return d
 
 
-def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _normalise(spec: ParamSpec, value: Any) -> Any:
+def _normalise(spec: ParameterSpec, value: object) -> object:
     """Bring a ROS parameter value to the type of the spec's default (tuple/array -> list)."""
     if hasattr(value, 'tolist'):
         value = value.tolist()
     if isinstance(value, tuple):
         value = list(value)
-    if isinstance(spec.default, float) and _is_int(value):
+    if isinstance(spec.default, float) and isinstance(value, int) and not isinstance(value, bool):
         value = float(value)
-    if isinstance(spec.default, tuple | list) and isinstance(value, list):
-        value = [float(v) if _is_int(v) else v for v in value]
+    if isinstance(spec.default, tuple) and isinstance(value, list):
+        value = [float(v) if isinstance(v, int) and not isinstance(v, bool) else v for v in value]
     return value
 
 
 def declare(
     node: Node,
-    specs: Sequence[ParamSpec],
+    specs: Sequence[ParameterSpec],
     validate: Callable[[dict[str, Any]], str | None] | None = None,
     apply: Callable[[dict[str, Any]], None] | None = None,
 ) -> dict[str, Any]:
@@ -137,7 +85,7 @@ def declare(
     values: dict[str, Any] = {}
     for spec in specs:
         default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
-        declared = node.declare_parameter(spec.name, default, spec.descriptor())
+        declared = node.declare_parameter(spec.name, default, descriptor(spec))
         value = _normalise(spec, declared.value)
         reason = spec.check(value)
         if reason is not None:

@@ -20,7 +20,7 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 
 from h4_control.realtime.overruns import OverrunReport
 from h4_control.realtime.rt_loop import RtLoop, aligned_start_ns
-from h4_control.ros.nodes.parameters import ParamSpec
+from h4_control.validation import ParameterSpec
 
 if TYPE_CHECKING:
     from collections.abc import Callable
@@ -36,7 +36,7 @@ OVERRUN_FLOOR = 10.0
 
 def rt_parameters(
     thread: str, *, priority: int, cpu: int, phase: float, spin: float
-) -> tuple[ParamSpec, ...]:
+) -> tuple[ParameterSpec, ...]:
     """The loop's parameters, with this node's defaults.
 
     Args:
@@ -47,7 +47,7 @@ def rt_parameters(
         spin: default busy-wait before each deadline (s).
     """
     return (
-        ParamSpec(
+        ParameterSpec(
             'rt_priority',
             priority,
             f'SCHED_FIFO priority of the {thread} thread (0 = none; the drive runs above'
@@ -56,10 +56,10 @@ def rt_parameters(
             98,
             read_only=True,
         ),
-        ParamSpec(
+        ParameterSpec(
             'spin_window', spin, 'busy-wait before each deadline (s)', 0.0, 500e-6, read_only=True
         ),
-        ParamSpec(
+        ParameterSpec(
             'rt_phase',
             phase,
             'offset of the deadlines within each period (s): the drive samples at 0,'
@@ -68,7 +68,7 @@ def rt_parameters(
             0.01,
             read_only=True,
         ),
-        ParamSpec(
+        ParameterSpec(
             'rt_cpu',
             cpu,
             f'CPU the {thread} thread is pinned to (the drive takes the first, the'
@@ -77,7 +77,7 @@ def rt_parameters(
             63,
             read_only=True,
         ),
-        ParamSpec(
+        ParameterSpec(
             'cpu_latency',
             0,
             'CPU wake-up latency held through /dev/cpu_dma_latency while running (us);'
@@ -86,8 +86,8 @@ def rt_parameters(
             10_000,
             read_only=True,
         ),
-        ParamSpec('lock_memory', False, 'mlockall the process at start', read_only=True),
-        ParamSpec(
+        ParameterSpec('lock_memory', False, 'mlockall the process at start', read_only=True),
+        ParameterSpec(
             'overrun_floor',
             OVERRUN_FLOOR,
             f'missed deadlines per second that the machine alone accounts for (what a bare'
@@ -97,7 +97,7 @@ def rt_parameters(
             1000.0,
             read_only=True,
         ),
-        ParamSpec(
+        ParameterSpec(
             'switch_interval',
             200e-6,
             f'Python GIL switch interval while the loop runs: bounds how long the'
@@ -113,10 +113,10 @@ CLOCKS = ('realtime', 'lockstep')
 """The graph's clocks: the drive follows the wall clock, or owns time and waits for answers."""
 
 
-def clock_parameters() -> tuple[ParamSpec, ...]:
+def clock_parameters() -> tuple[ParameterSpec, ...]:
     """The clock settings that the drive and the controller share (set both alike)."""
     return (
-        ParamSpec(
+        ParameterSpec(
             'clock',
             'realtime',
             "'realtime': the drive follows the wall clock, like hardware; 'lockstep': the"
@@ -125,7 +125,7 @@ def clock_parameters() -> tuple[ParamSpec, ...]:
             read_only=True,
             choices=CLOCKS,
         ),
-        ParamSpec(
+        ParameterSpec(
             'lockstep_timeout',
             1.0,
             'lockstep: wall-clock time without an answer to the current sample before'
