@@ -172,7 +172,9 @@ def chain_terms(cc: ChainConstants, q: FloatArray, x: FloatArray) -> ChainTerms:
 def _solve(a: FloatArray, b: FloatArray) -> FloatArray:
     """Solve ``a y = b`` for stacks of 4x4 matrices and 4-vectors."""
     try:
-        return np.linalg.solve(a, b[..., None])[..., 0]
+        # numpy types solve's result as floating[Any]; float64 operands give float64.
+        result: FloatArray = np.linalg.solve(a, b[..., None])[..., 0]  # type: ignore[assignment]
+        return result
     except np.linalg.LinAlgError:
         msg = "singular Jacobian or mass matrix: the pose is at a singularity"
         raise DynamicsError(msg) from None
@@ -227,11 +229,12 @@ class H4Dynamics:
         z_cross_r = np.stack([-t.r[..., 1], t.r[..., 0], np.zeros_like(t.r[..., 0])], axis=-1)
         wd = l * qd[..., None] * t.de - (xd[..., None, :3] + xd[..., 3, None, None] * z_cross_r)
         thd = xd[..., 3, None]
-        return (
+        result: FloatArray = (
             np.sum(wd * wd, axis=-1)
             - l * qd * qd * np.sum(t.w * t.e, axis=-1)
             + thd * thd * (t.w[..., 0] * t.r[..., 0] + t.w[..., 1] * t.r[..., 1])
         )
+        return result
 
     def _jdot_qd(self, t: ChainTerms, qd: FloatArray, xd: FloatArray) -> FloatArray:
         """Return ``Jdot qd = Jx^-1 c`` (equations (D2), (D3)), in (m/s², rad/s²)."""
@@ -325,7 +328,8 @@ class H4Dynamics:
 
     def _gravity(self, q: FloatArray, j: FloatArray) -> FloatArray:
         arm = -self.g * self.arm_moment * np.cos(q)
-        return arm + j[..., 2, :] * (self.nacelle_mass * self.g)
+        result: FloatArray = arm + j[..., 2, :] * (self.nacelle_mass * self.g)
+        return result
 
     def bias(self, q: FloatArray, qd: FloatArray, x: FloatArray) -> FloatArray:
         """Coriolis/centripetal plus gravity torques, ``J^T Mx Jdot qd + g(q)`` ((D4), (D5)).
@@ -343,7 +347,8 @@ class H4Dynamics:
         j = _solve_matrix(t.jx, t.jq)
         xd = np.einsum("...ij,...j->...i", j, qd)
         fx = self.mx * self._jdot_qd(t, qd, xd)
-        return np.einsum("...ji,...j->...i", j, fx) + self._gravity(q, j)
+        result: FloatArray = np.einsum("...ji,...j->...i", j, fx) + self._gravity(q, j)
+        return result
 
     def friction(self, qd: FloatArray) -> FloatArray:
         """Joint friction ``b qd + F tanh(qd / v_s)`` (equation (F1)).
@@ -362,7 +367,8 @@ class H4Dynamics:
         [0.0, 0.3, -0.3, 0.1533]
         """
         qd = np.asarray(qd, dtype=float)
-        return self.viscous * qd + self.coulomb * np.tanh(qd / self.friction_velocity)
+        result: FloatArray = self.viscous * qd + self.coulomb * np.tanh(qd / self.friction_velocity)
+        return result
 
     def inverse_dynamics(
         self,
@@ -396,7 +402,8 @@ class H4Dynamics:
         tau = tau + self._gravity(q, j)
         if with_friction:
             tau = tau + self.friction(qd)
-        return tau
+        result: FloatArray = tau
+        return result
 
     def forward_dynamics(
         self,
@@ -441,7 +448,8 @@ class H4Dynamics:
         """
         qd = np.asarray(qd, dtype=float)
         m = self.mass_matrix(q, x)
-        return 0.5 * np.einsum("...i,...ij,...j->...", qd, m, qd)
+        result: FloatArray = 0.5 * np.einsum("...i,...ij,...j->...", qd, m, qd)
+        return result
 
     def potential_energy(self, q: FloatArray, x: FloatArray) -> FloatArray:
         """Gravitational potential energy, zero at z = 0 for every body (J).
@@ -459,7 +467,8 @@ class H4Dynamics:
         m_a = np.asarray(self.params.arm_mass, dtype=float)
         m_f = np.asarray(self.params.forearm_mass, dtype=float)
         heights = m_a * pz + 0.5 * m_f * pz - self.arm_moment * np.sin(q)
-        return self.g * (np.sum(heights, axis=-1) + self.nacelle_mass * x[..., 2])
+        result: FloatArray = self.g * (np.sum(heights, axis=-1) + self.nacelle_mass * x[..., 2])
+        return result
 
 
 def _solve_matrix(jx: FloatArray, jq: FloatArray) -> FloatArray:
@@ -474,7 +483,8 @@ def _solve_matrix(jx: FloatArray, jq: FloatArray) -> FloatArray:
 def _mass_from_jacobian(j: FloatArray, arm_inertia: FloatArray, mx: FloatArray) -> FloatArray:
     """Return ``diag(arm_inertia) + J^T diag(mx) J`` (equation (D1))."""
     m = np.einsum("...ki,k,...kj->...ij", j, mx, j)
-    return m + np.diag(arm_inertia)
+    result: FloatArray = m + np.diag(arm_inertia)
+    return result
 
 
 def _lu4(a: list[list[float]]) -> tuple[list[list[float]], list[int]]:
