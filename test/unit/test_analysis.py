@@ -387,3 +387,121 @@ def test_without_publisher_numbers_loop_stats_count_what_was_published(tmp_path)
     assert state.published == 3000 - 44
     command = losses['/h4/drive/command']
     assert (command.lost, command.skipped) == (1, 44)
+
+
+# --- moves that did not end as planned ------------------------------------------------------
+@pytest.fixture(scope='module')
+def early_ends(tmp_path_factory):
+    """Synthetic runs whose second move (1.30-1.45 s) ends early, by name."""
+    from h4_control.analysis.synthetic import Ending, write_synthetic_run
+
+    root = tmp_path_factory.mktemp('early')
+    kinds = {
+        'fault': {'ending': Ending('fault', 1.38)},
+        'stop': {'ending': Ending('stop', 1.36)},
+        'bag end': {'duration': 1.40},
+    }
+    runs = {}
+    for name, kw in kinds.items():
+        run = write_synthetic_run(root / name.replace(' ', '_'), **{'duration': 2.0, **kw})
+        runs[name] = analyze(read_bag(run.path))
+    return runs
+
+
+@pytest.mark.parametrize(
+    ('name', 'outcome', 'reason', 'tau_end'),
+    [
+        ('fault', 'FAULT', 'drive fault OVERTRAVEL in the encoder status, 80 ms into the move', 1),
+        ('stop', 'CUT', 'the desired path changed before its end (a stop order braked it)', 0.4),
+        ('bag end', 'CUT', 'the recording ends during the move', 1),
+    ],
+)
+def test_a_move_ended_early_says_how_and_reports_no_peaks(
+    early_ends, name, outcome, reason, tau_end
+):
+    first, second = early_ends[name].moves
+    assert (first.outcome, first.reason, first.typical) == ('done', '', True)
+    assert first.peak_speed_desired == pytest.approx(2.69, abs=0.01)
+    assert second.outcome == outcome
+    assert reason in second.reason
+    assert not second.typical
+    peaks = (
+        second.peak_speed_desired,
+        second.peak_speed_measured,
+        second.peak_acceleration_desired,
+        second.peak_acceleration_measured,
+        second.peak_acceleration_desired_g,
+    )
+    assert peaks == (None,) * 5
+    # The errors until the end are still measured: the injected bump (4 mm at mid-move,
+    # which a stop at tau = 0.4 never reaches).
+    bump = math.sin(math.pi * min(tau_end, 0.5)) ** 2
+    assert second.max_position_error == pytest.approx(0.004 * bump, abs=1e-5)
+
+
+def test_a_fault_would_otherwise_show_peaks_the_move_never_had(early_ends):
+    analysis = early_ends['fault']
+    move = analysis.moves[1]
+    state = analysis.data.state
+    during = (state.t >= move.t_start) & (state.t < move.t_end)
+    # The fit straddles the step of the desired pose to the measured one at the fault.
+    assert analysis.kinematics.speed_desired[during].max() > 1.5 * 2.69
+    assert analysis.kinematics.acceleration_desired[during].max() > 10 * 5.62 * G
+
+
+def test_the_fault_reason_names_what_the_bag_shows(early_ends):
+    reason = early_ends['fault'].moves[1].reason
+    assert 'following error' in reason
+    assert 'joint' in reason
+
+
+def test_tables_and_summary_say_fault_and_cut(early_ends, tmp_path):
+    from h4_control.analysis.report import moves_table
+
+    analysis = early_ends['fault']
+    table = moves_table(analysis.moves)
+    rows = {line.split()[0]: line.split() for line in table.splitlines() if line.strip()}
+    assert rows['1'][-1] == 'done'
+    assert rows['2'][-1] == 'FAULT'
+    assert rows['2'][6:8] == ['-', '-']  # speed and acceleration: no figures
+    assert 'move 2: FAULT: drive fault OVERTRAVEL' in table
+    md = moves_table(analysis.moves, markdown=True)
+    assert '| FAULT |' in md
+    assert '- move 2: FAULT:' in md
+    files = write_report(analysis, tmp_path / 'out')
+    info = json.loads(files.summary_json.read_text())
+    second = info['moves'][1]
+    assert second['outcome'] == 'FAULT'
+    assert 'OVERTRAVEL' in second['reason']
+    assert second['peak_speed_desired'] is None
+    assert second['peak_acceleration_measured_g'] is None
+    assert info['figures_move'] == 1  # the done typical move, not the faulted one
+
+
+def test_the_figures_show_a_faulted_move_when_asked(early_ends):
+    from h4_control.analysis.figures import focus_window, speed_figure
+
+    analysis = early_ends['stop']
+    window = focus_window(analysis.data.state, analysis.moves, 2)
+    fig = speed_figure(analysis.data.state, analysis.kinematics, window)
+    assert 'CUT: the desired path changed' in fig.texts[0].get_text()
+    only_cut = analysis.moves[1:]
+    assert focus_window(analysis.data.state, only_cut).move is only_cut[0]
+
+
+def test_one_quintic_or_not():
+    from h4_control.analysis.moves import follows_one_quintic
+
+    tau = np.linspace(0.0, 1.0, 201)
+    s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+    delta = np.array([0.025, 0.075, -0.2, 0.35])
+    path = s[:, None] * delta
+    k = np.arange(201.0)
+    assert follows_one_quintic(k, path)
+    assert follows_one_quintic(k * 1e-3, path + np.array([0.1, 0.0, -0.3, 0.0]))  # any origin
+    bent = path.copy()
+    bent[50:150, 0] += 1e-4  # off the straight line
+    assert not follows_one_quintic(k, bent)
+    slowed = (10 * (tau**1.1) ** 3 - 15 * (tau**1.1) ** 4 + 6 * (tau**1.1) ** 5)[:, None] * delta
+    assert not follows_one_quintic(k, slowed)  # on the line, another time law
+    assert follows_one_quintic(k, np.zeros((201, 4)))  # nothing moved: nothing to tell

@@ -58,7 +58,8 @@ def focus_window(state: StateSeries, moves: list[MoveMetrics], move: int | None 
         state: the ControllerState series.
         moves: the run's moves (:func:`~.moves.analyze_moves`).
         move: 1-based index of the move to show; default: the first of the paper's typical
-            move, else the move with the highest desired peak speed.
+            move, else the done move with the highest desired peak speed, else the first
+            move (all ended in a FAULT or were CUT).
 
     Returns:
         The move's span, padded by half its duration (at least 50 ms) on each side; the
@@ -76,7 +77,13 @@ def focus_window(state: StateSeries, moves: list[MoveMetrics], move: int | None 
         return Window(float(state.t[0]), float(state.t[-1]), float(state.t[0]), None)
     else:
         typical = [m for m in moves if m.typical]
-        chosen = typical[0] if typical else max(moves, key=lambda m: m.peak_speed_desired)
+        done = [m for m in moves if m.peak_speed_desired is not None]
+        if typical:
+            chosen = typical[0]
+        elif done:
+            chosen = max(done, key=lambda m: m.peak_speed_desired or 0.0)
+        else:
+            chosen = moves[0]
     pad = max(0.05, 0.5 * chosen.duration)
     return Window(chosen.t_start - pad, chosen.t_end + pad, chosen.t_start, chosen)
 
@@ -105,6 +112,8 @@ def _title(fig: Figure, text: str, window: Window) -> None:
         text += f' - move {m.index}, {m.duration * 1e3:.0f} ms' + (
             ' (the paper\'s typical move)' if m.typical else ''
         )
+        if not m.done:
+            text += f'\n{m.outcome}: {m.reason}'
     fig.suptitle(text)
 
 

@@ -14,6 +14,20 @@ measured pose (forward kinematics of encoder counts, quantised at 654,000 counts
 above about 30 Hz. Derivatives are taken against the controller's cycle clock (``cycle``
 times the median period, see :func:`cycle_time`), on which the loop samples the trajectory.
 
+How each move ended (:attr:`MoveMetrics.outcome`, with a sentence in ``reason``):
+
+- ``"done"``: it reached its target; the next sample is HOLDING and the desired path is the
+  planned one from end to end (:func:`follows_one_quintic`);
+- ``"FAULT"``: the controller went to FAULT during it; the reason gives what the bag shows
+  of the cause (drive fault bits in the encoder status, a gap in the encoder samples, the
+  following error at the last moving sample);
+- ``"CUT"``: it did not run to its end: the recording ends during it, it was disabled, or
+  its desired path changed before its end (a stop order's brake).
+
+The peaks of a move that did not end as planned are not figures of the move: its desired
+pose jumps to the measured one at a fault, or switches to a brake, and the derivative fits
+straddle that step. They are None, and the tables say why instead.
+
 Paper reference for its typical move (``PAPER_TYPICAL_MOVE``, 150 ms): tracking errors
 15 mm and 3 deg, peak speed about 3 m/s, peak acceleration 5 g (``PAPER_RESULTS``).
 """
@@ -26,9 +40,10 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 from h4_control.errors import AnalysisError
+from h4_control.interfaces import DriveStatus, Mode
 
 if TYPE_CHECKING:
-    from h4_control.analysis.bag import StateSeries
+    from h4_control.analysis.bag import EncoderSeries, StateSeries
 
 __all__ = [
     "DESIRED_WINDOW",
@@ -43,6 +58,7 @@ __all__ = [
     "TypicalMove",
     "analyze_moves",
     "cycle_time",
+    "follows_one_quintic",
     "local_poly_derivatives",
     "moving_intervals",
     "nacelle_kinematics",
@@ -88,6 +104,14 @@ PAPER_RESULTS = PaperResults(
 TYPICAL_POSITION_TOL = 0.002  # m
 TYPICAL_ANGLE_TOL = math.radians(1.0)  # rad
 TYPICAL_DURATION_TOL = 0.010  # s
+DONE, FAULT, CUT = 'done', 'FAULT', 'CUT'  # MoveMetrics.outcome
+QUINTIC_TOL = 1e-6  # relative spread of the path parameter and of T for one quintic
+_DRIVE_FAULT_BITS = (
+    DriveStatus.WATCHDOG,
+    DriveStatus.OVERTRAVEL,
+    DriveStatus.BAD_COMMAND,
+    DriveStatus.OVERSPEED,
+)
 
 
 class MoveMetrics(NamedTuple):
@@ -101,11 +125,13 @@ class MoveMetrics(NamedTuple):
     max_position_error: float  # m, max |x - x_desired| over x, y, z
     max_theta_error: float  # rad, max |theta - theta_desired|
     max_joint_error: float  # rad, max over joints of |q - q_desired|
-    peak_speed_desired: float  # m/s, nacelle point
-    peak_speed_measured: float  # m/s
-    peak_acceleration_desired: float  # m/s^2
-    peak_acceleration_measured: float  # m/s^2
-    typical: bool  # whether it is the paper's typical move
+    peak_speed_desired: float | None  # m/s, nacelle point; None unless the move is done
+    peak_speed_measured: float | None  # m/s
+    peak_acceleration_desired: float | None  # m/s^2
+    peak_acceleration_measured: float | None  # m/s^2
+    typical: bool  # whether it is the paper's typical move (and done)
+    outcome: str = DONE  # DONE, FAULT or CUT
+    reason: str = ''  # why a FAULT or CUT move ended, a sentence; '' when done
 
     @property
     def duration(self) -> float:
@@ -113,14 +139,21 @@ class MoveMetrics(NamedTuple):
         return self.t_end - self.t_start
 
     @property
-    def peak_acceleration_desired_g(self) -> float:
-        """Peak desired acceleration in units of g."""
-        return self.peak_acceleration_desired / G
+    def done(self) -> bool:
+        """Whether the move reached its end as planned (its peaks are figures of it)."""
+        return self.outcome == DONE
 
     @property
-    def peak_acceleration_measured_g(self) -> float:
-        """Peak measured acceleration in units of g."""
-        return self.peak_acceleration_measured / G
+    def peak_acceleration_desired_g(self) -> float | None:
+        """Peak desired acceleration in units of g (None unless done)."""
+        a = self.peak_acceleration_desired
+        return None if a is None else a / G
+
+    @property
+    def peak_acceleration_measured_g(self) -> float | None:
+        """Peak measured acceleration in units of g (None unless done)."""
+        a = self.peak_acceleration_measured
+        return None if a is None else a / G
 
 
 class Kinematics(NamedTuple):
@@ -285,15 +318,133 @@ def _is_typical(start: np.ndarray, end: np.ndarray, duration: float) -> bool:
     return bool(ok_pos and ok_ang and abs(duration - ref.duration) <= TYPICAL_DURATION_TOL)
 
 
-def analyze_moves(state: StateSeries, kinematics: Kinematics | None = None) -> list[MoveMetrics]:
-    """Segment the MOVING intervals of ``state`` and measure each move.
+def _quintic_inverse(s: np.ndarray) -> np.ndarray:
+    """Invert the quintic: the tau in [0, 1] where ``10 tau^3 - 15 tau^4 + 6 tau^5 = s``."""
+    grid = np.linspace(0.0, 1.0, 4097)
+    tau = np.interp(s, 10 * grid**3 - 15 * grid**4 + 6 * grid**5, grid)
+    for _ in range(3):  # Newton: the quintic is monotonic, its slope > 0 inside (0, 1)
+        value = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+        slope = np.maximum(30 * tau**2 - 60 * tau**3 + 30 * tau**4, 1e-12)
+        tau = np.clip(tau - (value - s) / slope, 0.0, 1.0)
+    inverse: np.ndarray = tau
+    return inverse
+
+
+def follows_one_quintic(k: np.ndarray, path: np.ndarray, tol: float = QUINTIC_TOL) -> bool:
+    """Whether ``path`` is one rest-to-rest quintic from its first row to its last.
+
+    A planned move is ``p(t) = p0 + s(tau) (p1 - p0)``, ``s`` the 10-15-6 quintic and
+    ``tau = t / T`` (joint space: p = q; Cartesian: p = x); a stop's brake replaces it before
+    its end by another time law. Each row gives ``s`` per moving coordinate (all equal on the
+    straight path), then ``T = t / tau(s)``, the same for every row of one quintic.
+
+    Args:
+        k: (N,) sample times from the move's first sample (cycles, or any unit of time).
+        path: (N, 4) desired positions, the row after the move last (its target).
+        tol: largest relative spread of ``s`` over the coordinates and of ``T`` over rows.
+
+    Returns:
+        True when it is one quintic, or when too little of it moved to tell.
+
+    >>> tau = np.arange(151) / 150
+    >>> line = np.outer(10 * tau**3 - 15 * tau**4 + 6 * tau**5, [0.025, 0.075, -0.2, 0.35])
+    >>> follows_one_quintic(np.arange(151.0), line)
+    True
+    >>> braked = line.copy(); braked[100:] = line[100] + 0.5 * (line[100:] - line[100])
+    >>> follows_one_quintic(np.arange(151.0), braked)
+    False
+    """
+    delta = path[-1] - path[0]
+    scale = np.abs(delta).max()
+    moving = np.abs(delta) > 1e-3 * scale if scale > 0.0 else np.zeros(4, dtype=bool)
+    if not moving.any():
+        return True
+    s_all = (path[:, moving] - path[0, moving]) / delta[moving]
+    s = s_all.mean(axis=1)
+    if np.abs(s_all - s[:, None]).max() > tol:
+        return False  # off the straight path
+    inner = (s > 0.05) & (s < 0.95)
+    if np.count_nonzero(inner) < 3:
+        return True
+    T = np.asarray(k, dtype=np.float64)[inner] / np.maximum(_quintic_inverse(s[inner]), 1e-12)
+    return bool((T.max() - T.min()) <= tol * np.median(T))
+
+
+def _fault_reason(
+    state: StateSeries, i_fault: int, t_move: float, encoders: EncoderSeries | None
+) -> str:
+    """What the bag shows of why the controller went to FAULT at sample ``i_fault``."""
+    t_fault = float(state.t[i_fault])
+    at = f'{(t_fault - t_move) * 1e3:.0f} ms into the move'
+    found = []
+    if encoders is not None and encoders.t.size:
+        near = (encoders.t >= t_fault - 0.005) & (encoders.t <= t_fault + 0.0005)
+        bits = (
+            int(np.bitwise_or.reduce(encoders.status[near].astype(np.int64))) if near.any() else 0
+        )
+        names = [b.name or '?' for b in _DRIVE_FAULT_BITS if bits & b]
+        if names:
+            found.append(f'drive fault {", ".join(names)} in the encoder status')
+        before = encoders.t[encoders.t <= t_fault]
+        period = float(np.median(np.diff(encoders.t))) if encoders.t.size > 1 else 0.0
+        if before.size and period > 0.0 and t_fault - before[-1] > 5 * period:
+            found.append(
+                f'no encoder sample for {(t_fault - before[-1]) * 1e3:.0f} ms before it'
+                ' (stale samples)'
+            )
+        elif before.size == 0:
+            found.append('no encoder sample before it')
+    last = max(i_fault - 1, 0)
+    err = np.abs(state.q[last] - state.q_desired[last])
+    joint = int(np.argmax(err))
+    follow = f'following error {float(err[joint]):.3f} rad on joint {joint + 1} just before it'
+    if not found:
+        return f'cause not in the bag (the controller logs it), {at}; {follow}'
+    return f'{"; ".join(found)}, {at}; {follow}'
+
+
+def _outcome(
+    state: StateSeries,
+    tc: np.ndarray,
+    i0: int,
+    i1: int,
+    encoders: EncoderSeries | None,
+) -> tuple[str, str]:
+    """How the move of samples ``[i0, i1)`` ended: (DONE, FAULT or CUT, the reason)."""
+    t_move = float(state.t[i0])
+    if i1 >= state.t.size:
+        return CUT, 'the recording ends during the move'
+    after = int(state.mode[i1])
+    if after == Mode.FAULT:
+        return FAULT, _fault_reason(state, i1, t_move, encoders)
+    if after != Mode.HOLDING:
+        name = Mode(after).name if after in Mode._value2member_map_ else str(after)
+        at = (float(state.t[i1]) - t_move) * 1e3
+        return CUT, f'mode {name} {at:.0f} ms into the move (disabled before its end)'
+    k = tc[i0 : i1 + 1] - tc[i0]
+    joint = follows_one_quintic(k, state.q_desired[i0 : i1 + 1])
+    cartesian = follows_one_quintic(k, state.x_desired[i0 : i1 + 1])
+    if not (joint or cartesian):
+        return CUT, 'the desired path changed before its end (a stop order braked it)'
+    return DONE, ''
+
+
+def analyze_moves(
+    state: StateSeries,
+    kinematics: Kinematics | None = None,
+    encoders: EncoderSeries | None = None,
+) -> list[MoveMetrics]:
+    """Segment the MOVING intervals of ``state``, measure each move and say how it ended.
 
     Args:
         state: the ControllerState series (at least ``FIT_ORDER + 1`` samples if it moves).
         kinematics: precomputed :func:`nacelle_kinematics` of ``state`` (computed if None).
+        encoders: the EncoderCounts series, for the causes of a FAULT (drive fault bits,
+            sample gaps); None = from the state alone.
 
     Returns:
-        One :class:`MoveMetrics` per move, in time order (empty if the robot never moved).
+        One :class:`MoveMetrics` per move, in time order (empty if the robot never moved);
+        the peaks of a move that is not done are None.
     """
     intervals = moving_intervals(state.mode)
     if not intervals:
@@ -312,6 +463,8 @@ def analyze_moves(state: StateSeries, kinematics: Kinematics | None = None) -> l
         start = state.x_desired[i0]
         end = state.x_desired[i1] if i1 < t.size else state.x_desired[i1 - 1]
         duration = t_end - float(t[i0])
+        outcome, reason = _outcome(state, tc, i0, i1, encoders)
+        done = outcome == DONE
         moves.append(
             MoveMetrics(
                 index=k,
@@ -322,11 +475,17 @@ def analyze_moves(state: StateSeries, kinematics: Kinematics | None = None) -> l
                 max_position_error=float(pos_err[sl].max()),
                 max_theta_error=float(theta_err[sl].max()),
                 max_joint_error=float(joint_err[sl].max()),
-                peak_speed_desired=float(kin.speed_desired[sl].max()),
-                peak_speed_measured=float(kin.speed_measured[sl].max()),
-                peak_acceleration_desired=float(kin.acceleration_desired[sl].max()),
-                peak_acceleration_measured=float(kin.acceleration_measured[sl].max()),
-                typical=_is_typical(start, end, duration),
+                peak_speed_desired=float(kin.speed_desired[sl].max()) if done else None,
+                peak_speed_measured=float(kin.speed_measured[sl].max()) if done else None,
+                peak_acceleration_desired=(
+                    float(kin.acceleration_desired[sl].max()) if done else None
+                ),
+                peak_acceleration_measured=(
+                    float(kin.acceleration_measured[sl].max()) if done else None
+                ),
+                typical=done and _is_typical(start, end, duration),
+                outcome=outcome,
+                reason=reason,
             )
         )
     return moves

@@ -81,7 +81,7 @@ def analyze(data: BagData, move: int | None = None) -> Analysis:
     """
     state = require_state(data)
     kin = nacelle_kinematics(state)
-    moves = analyze_moves(state, kin)
+    moves = analyze_moves(state, kin, data.encoders)
     return Analysis(data, moves, kin, figures.focus_window(state, moves, move))
 
 
@@ -167,17 +167,29 @@ _COLUMNS = (
     ('speed d/m (m/s)', '{:>15}'),
     ('accel d/m (g)', '{:>13}'),
     ('typical', '{:>7}'),
+    ('end', '{:>5}'),
 )
+NOT_MEASURED = '-'
+"""What a peak cell holds for a move that did not end as planned (FAULT, CUT)."""
 
 
 def _row(cells: list[str]) -> list[str]:
     return [fmt.format(c) for (_, fmt), c in zip(_COLUMNS, cells, strict=True)]
 
 
+def _pair(desired: float | None, measured: float | None, unit: float = 1.0) -> str:
+    """``"d/m"`` of two peaks in ``unit``; :data:`NOT_MEASURED` when the move has none."""
+    if desired is None or measured is None:
+        return NOT_MEASURED
+    return f'{desired / unit:.2f}/{measured / unit:.2f}'
+
+
 def moves_table(moves: list[MoveMetrics], *, markdown: bool = False) -> str:
     """Return the moves as a text table (or a Markdown one) with the paper's row last.
 
-    Speeds and accelerations are given as desired/measured.
+    Speeds and accelerations are given as desired/measured. The ``end`` column says how
+    each move ended (done, FAULT, CUT); a move that is not done has no peaks
+    (:data:`NOT_MEASURED`), and a line under the table gives its reason.
     """
     rows = [
         [
@@ -187,9 +199,10 @@ def moves_table(moves: list[MoveMetrics], *, markdown: bool = False) -> str:
             f'{m.max_position_error * 1e3:.2f}',
             f'{math.degrees(m.max_theta_error):.2f}',
             f'{math.degrees(m.max_joint_error):.2f}',
-            f'{m.peak_speed_desired:.2f}/{m.peak_speed_measured:.2f}',
-            f'{m.peak_acceleration_desired / G:.2f}/{m.peak_acceleration_measured / G:.2f}',
+            _pair(m.peak_speed_desired, m.peak_speed_measured),
+            _pair(m.peak_acceleration_desired, m.peak_acceleration_measured, G),
             'yes' if m.typical else '',
+            m.outcome,
         ]
         for m in moves
     ]
@@ -205,15 +218,19 @@ def moves_table(moves: list[MoveMetrics], *, markdown: bool = False) -> str:
             f'~{ref.peak_speed:.0f}',
             f'{ref.peak_acceleration / G:.0f}',
             'yes',
+            'done',
         ]
     )
     header = [name for name, _ in _COLUMNS]
+    notes = [f'move {m.index}: {m.outcome}: {m.reason}' for m in moves if not m.done]
     if markdown:
         lines = ['| ' + ' | '.join(header) + ' |', '|' + '---|' * len(header)]
         lines += ['| ' + ' | '.join(r) + ' |' for r in rows]
+        if notes:
+            lines += [''] + [f'- {note}' for note in notes]
         return '\n'.join(lines)
     lines = ['  '.join(_row(header))] + ['  '.join(_row(r)) for r in rows]
-    return '\n'.join(lines)
+    return '\n'.join(lines + notes)
 
 
 def _markdown(analysis: Analysis, info: dict[str, Any]) -> str:
@@ -230,6 +247,8 @@ def _markdown(analysis: Analysis, info: dict[str, Any]) -> str:
         'Errors are maxima during the move (MOVING samples); speed and acceleration are',
         'peaks of the nacelle point D, desired/measured, differentiated by local cubic fits',
         f'({DESIRED_WINDOW * 1e3:.0f} ms desired, {MEASURED_WINDOW * 1e3:.0f} ms measured).',
+        'A move that ended in a FAULT or was CUT (recording end, disable, stop order) has no',
+        'peaks: its desired pose steps at its end, and a fit across the step is no figure.',
         'The paper row is its typical move (section 6, Figures 15 and 16).',
         '',
         '## Control loop',

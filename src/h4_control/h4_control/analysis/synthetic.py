@@ -8,8 +8,12 @@ what the graph publishes: ``/h4/state``, ``/h4/drive/command`` and ``/h4/drive/e
 mid-move). The controller's loop may be made to overrun (deadlines skipped, so numbers missing
 from ``cycle`` and ``seq`` that were never published, and counted in ``LoopStats``), and
 messages may be dropped from the bag (a recording loss): the loss accounting of :mod:`.loss`
-is tested against both. Tests, benchmarks and demos use it; ``python -m
-h4_control.analysis.synthetic OUT [SECONDS]`` writes one.
+is tested against both. A move may end early, as on the live graph: in a fault (``fault``:
+the mode goes to FAULT, the robot stops where it is, the desired pose becomes the measured one
+and the drive reports its fault bits) or braked by a stop order (``stop``: a brake to rest in
+:data:`BRAKE_TIME`, then HOLDING); either way the run holds still until its end. Tests,
+benchmarks and demos use it; ``python -m h4_control.analysis.synthetic OUT [SECONDS]`` writes
+one.
 """
 
 from __future__ import annotations
@@ -30,9 +34,11 @@ if TYPE_CHECKING:
     from collections.abc import Iterable, Mapping
 
 __all__ = [
+    "BRAKE_TIME",
     "POSITION_ERROR",
     "T0_NS",
     "TOPICS",
+    "Ending",
     "SyntheticRun",
     "write_synthetic_run",
 ]
@@ -54,6 +60,15 @@ _JOINTS = np.array(
     [[1.0, 0.2, -2.0, 0.1], [-1.0, 0.3, -2.0, 0.1], [0.2, 1.0, -2.0, -0.1], [0.2, -1.0, -2.0, 0.3]]
 )
 _ERROR_DIRECTION = np.array([2.0, -1.0, 2.0]) / 3.0
+BRAKE_TIME = 0.04  # s, the brake of a stop order, from the move's velocity to rest
+FAULT_STATUS = 4  # EncoderCounts.STATUS_OVERTRAVEL, the drive's bits after a fault
+
+
+class Ending(NamedTuple):
+    """An early end of the move in progress at ``t`` (s): ``"fault"`` or ``"stop"``."""
+
+    kind: str
+    t: float
 
 
 class SyntheticRun(NamedTuple):
@@ -66,7 +81,9 @@ class SyntheticRun(NamedTuple):
     moves: int  # moves started
 
 
-def _poses(t: np.ndarray, move_every: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _poses(
+    t: np.ndarray, move_every: float, ending: Ending | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Desired pose, error and mode at times ``t`` (s): typical moves there and back."""
     a, b = np.array(PAPER_TYPICAL_MOVE.start), np.array(PAPER_TYPICAL_MOVE.end)
     dur = PAPER_TYPICAL_MOVE.duration
@@ -83,7 +100,54 @@ def _poses(t: np.ndarray, move_every: float) -> tuple[np.ndarray, np.ndarray, np
     err[:, :3] = bump[:, None] * POSITION_ERROR * _ERROR_DIRECTION
     err[:, 3] = bump * THETA_ERROR
     mode = np.where(moving, 2, np.where(k >= 0, 3, 1)).astype(np.uint8)
+    if ending is not None:
+        _end_early(t, move_every, ending, x_d, err, mode)
     return x_d, err, mode
+
+
+def _end_early(
+    t: np.ndarray,
+    move_every: float,
+    ending: Ending,
+    x_d: np.ndarray,
+    err: np.ndarray,
+    mode: np.ndarray,
+) -> None:
+    """End the move in progress at ``ending.t`` early; hold still afterwards (in place)."""
+    a, b = np.array(PAPER_TYPICAL_MOVE.start), np.array(PAPER_TYPICAL_MOVE.end)
+    dur = PAPER_TYPICAL_MOVE.duration
+    k = math.floor((ending.t - 0.3) / move_every)
+    tau = (ending.t - 0.3 - k * move_every) / dur
+    if k < 0 or not 0.0 < tau < 1.0:
+        msg = f'no move in progress at {ending.t} s to end early'
+        raise ValueError(msg)
+    frm, to = (a, b) if k % 2 == 0 else (b, a)
+    delta = to - frm
+    s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+    bump = math.sin(math.pi * tau) ** 2
+    e0 = np.zeros(4)
+    e0[:3] = bump * POSITION_ERROR * _ERROR_DIRECTION
+    e0[3] = bump * THETA_ERROR
+    x0 = frm + s * delta
+    late = t >= ending.t
+    if ending.kind == 'fault':
+        x_d[late] = x0 + e0  # the measured pose, where the robot stopped
+        err[late] = 0.0
+        mode[late] = 4  # FAULT
+        return
+    if ending.kind != 'stop':
+        msg = f'unknown early end {ending.kind!r}: "fault" or "stop"'
+        raise ValueError(msg)
+    # Brake: velocity v0 h00 + a0 T h10 (cubic Hermite to rest), integrated in closed form.
+    v0 = (30 * tau**2 - 60 * tau**3 + 30 * tau**4) / dur * delta
+    a0 = (60 * tau - 180 * tau**2 + 120 * tau**3) / dur**2 * delta
+    T = BRAKE_TIME
+    u = np.clip((t[late] - ending.t) / T, 0.0, 1.0)[:, None]
+    h00 = u**4 / 2 - u**3 + u
+    h10 = u**4 / 4 - 2 * u**3 / 3 + u**2 / 2
+    x_d[late] = x0 + T * (v0 * h00 + a0 * T * h10)
+    err[late] = e0 * (1.0 - (10 * u**3 - 15 * u**4 + 6 * u**5))
+    mode[late] = np.where(u[:, 0] < 1.0, 2, 3)  # MOVING while braking, then HOLDING
 
 
 def write_synthetic_run(
@@ -97,6 +161,7 @@ def write_synthetic_run(
     chunk_size: int = 16 * 1024,
     publisher_sequence: bool = True,
     seed: int = 1,
+    ending: Ending | None = None,
 ) -> SyntheticRun:
     """Write a synthetic run of ``duration`` s to the new bag directory ``path``.
 
@@ -113,6 +178,7 @@ def write_synthetic_run(
             publication order, dropped ones included) as the recorder does, and name the
             topics in ``custom_data``; False: the bag's own count, as other writers do.
         seed: of the random loop lateness.
+        ending: end the move in progress at that time early (a fault or a stop order).
 
     Returns:
         The path and the counts.
@@ -130,7 +196,7 @@ def write_synthetic_run(
     m = deadlines.size
     t = deadlines * 1e-3
     stamp_ns = T0_NS + deadlines * 1_000_000
-    x_d, err, mode = _poses(t, move_every)
+    x_d, err, mode = _poses(t, move_every, ending)
     x = x_d + err
     q_d = x_d @ _JOINTS.T
     q = x @ _JOINTS.T
@@ -185,7 +251,10 @@ def write_synthetic_run(
     d_ns = T0_NS + drive * 1_000_000
     d_sec, d_nsec = np.divmod(d_ns, 1_000_000_000)
     t_all = drive * 1e-3
-    xa_d, erra, _ = _poses(t_all, move_every)
+    xa_d, erra, _ = _poses(t_all, move_every, ending)
+    status = np.ones(n, dtype=np.uint8)  # ENABLED
+    if ending is not None and ending.kind == 'fault':
+        status[t_all >= ending.t - 1e-3] = FAULT_STATUS  # seen by the controller's last cycle
     counts = np.round((xa_d + erra) @ _JOINTS.T * 654_000 / (2 * math.pi)).astype(np.int64)
     msgs[ENCODERS] = fixed(
         TOPICS[ENCODERS],
@@ -197,7 +266,7 @@ def write_synthetic_run(
             'command_seq': np.maximum(drive - 1, 0),
             'command_received.sec': d_sec,
             'command_received.nanosec': d_nsec,
-            'status': np.ones(n, dtype=np.uint8),
+            'status': status,
         },
     )
     logs[ENCODERS] = d_ns + 100_000
