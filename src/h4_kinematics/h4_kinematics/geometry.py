@@ -124,7 +124,8 @@ class H4Geometry:
     @property
     def chain_bar_joints(self) -> FloatArray:
         """(4, 3) bar joint offset DC_j of each chain at theta = 0 (m)."""
-        return self.bar_joints[self.chain_bar]
+        result: FloatArray = self.bar_joints[self.chain_bar]
+        return result
 
     @property
     def chain_offsets(self) -> FloatArray:

@@ -96,7 +96,10 @@ class H4Kinematics:
         Returns:
             (4, 3) points (m).
         """
-        return elbows_batch(self.geometry, np.asarray(q, dtype=np.float64).reshape(1, 4))[0]
+        result: FloatArray = elbows_batch(
+            self.geometry, np.asarray(q, dtype=np.float64).reshape(1, 4)
+        )[0]
+        return result
 
     def attachment_points(self, x: ArrayLike4) -> Vec3x4:
         """Forearm end points ``A_i`` on the nacelle for pose x.
@@ -108,7 +111,8 @@ class H4Kinematics:
             (4, 3) points (m).
         """
         X = np.asarray(x, dtype=np.float64).reshape(1, 4)
-        return attachment_points_batch(self.geometry, X)[0]
+        result: FloatArray = attachment_points_batch(self.geometry, X)[0]
+        return result
 
     # Velocity model --------------------------------------------------------------------
 
@@ -337,7 +341,8 @@ class H4Kinematics:
         for x in self.forward_all(qq):
             Q, ok = inverse_batch(self.geometry, x[None])
             if ok[0] and np.max(np.abs(np.angle(np.exp(1j * (Q[0] - qq))))) < 1e-7:
-                return x
+                result: FloatArray = x
+                return result
         msg = (
             f"joint angles {np.round(qq, 6).tolist()} rad have no assembly mode with the "
             "design's branches"

@@ -197,12 +197,14 @@ def _plot_theta(geometry: H4Geometry, theta: float, path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
 
     h = geometry.cube_half_size
     limit = geometry.condition_limit
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.8), constrained_layout=True)
     image = None
-    for ax, plane in zip(axes, ("xy", "xz", "yz"), strict=True):
+    planes: tuple[Plane, ...] = ("xy", "xz", "yz")
+    for ax, plane in zip(axes, planes, strict=True):
         s = slice_map(geometry, plane, theta)
         iu, iv, _ = _AXES[plane]
         cond = np.where(s.reachable, s.condition, np.nan)
@@ -234,7 +236,7 @@ def _plot_theta(geometry: H4Geometry, theta: float, path: Path) -> None:
         )
         cu, cv = geometry.center[iu] * 1e3, geometry.center[iv] * 1e3
         ax.add_patch(
-            plt.Rectangle(
+            Rectangle(
                 (cu - h * 1e3, cv - h * 1e3), 2 * h * 1e3, 2 * h * 1e3, fill=False, ec="r", lw=1.5
             )
         )

@@ -126,9 +126,10 @@ N_LDL = 10
 @kernel
 def _coupling(a: FloatArray, b: FloatArray, inv_mass: float, inv_theta: float) -> float:
     """Entry ``(Jx Mx^-1 Jx^T)_ab`` of (S1) from the ``geo`` rows of chains a and b (m²/kg)."""
-    return (a[W_X] * b[W_X] + a[W_Y] * b[W_Y] + a[W_Z] * b[W_Z]) * inv_mass + a[JX_TH] * b[
+    result: float = (a[W_X] * b[W_X] + a[W_Y] * b[W_Y] + a[W_Z] * b[W_Z]) * inv_mass + a[JX_TH] * b[
         JX_TH
     ] * inv_theta
+    return result
 
 
 @kernel
@@ -464,7 +465,8 @@ def _quantise(v: float, consts: FloatArray) -> float:
     """DAC and amplifier for one valid voltage: the motor torque (N·m)."""
     code = min(max(np.rint(v / consts[LSB]), consts[CODE_MIN]), consts[CODE_MAX])
     tau = consts[GAIN] * (code * consts[LSB])
-    return min(max(tau, -consts[PEAK_TORQUE]), consts[PEAK_TORQUE])
+    result: float = min(max(tau, -consts[PEAK_TORQUE]), consts[PEAK_TORQUE])
+    return result
 
 
 @kernel
