@@ -1,4 +1,4 @@
-"""Benchmark of the drive node (issue 4): its encoder publish period over a run, as received.
+"""Benchmark of the drive node: its encoder publish period over a run, as received.
 
 Starts ``ros2 run h4_control drive`` (the params file of config/) on a domain of its own,
 takes every ``/h4/drive/encoders`` sample for ``--seconds`` (30 s by default) with the

@@ -37,14 +37,14 @@ smoothed over ``v_s = friction_velocity`` (default 0.01 rad/s), odd, continuous 
 ``qd = 0`` (no stiction: a joint at rest under a torque below ``F_i`` creeps slowly instead
 of sticking). The smoothing keeps the explicit integrator of the drive model stable.
 
-The Jacobians are computed from the geometry with the kinematics' formulas (DESIGN §4),
+The Jacobians are computed from the geometry with the kinematics' formulas
+(:mod:`h4_kinematics.geometry` states the conventions),
 vectorised over any leading batch dimension (the tests check them against
 ``H4Kinematics.jacobians``). Every method takes ``q`` and ``x`` of shape (4,) or (N, 4):
 the batch form serves the planner, which checks torques sample by sample along a path.
 The pose ``x`` must be the forward kinematics of ``q`` (the caller has it; no FK here).
 For the controller's per-cycle feedforward, :class:`ScalarInverseDynamics` evaluates (D5)
-for one sample in plain floats (about 21 µs, against 77 µs for the numpy form; a batch of
-150 samples costs about 0.3 ms in numpy).
+for one sample in plain floats, without the numpy form's per-call overhead.
 
 Typical move of the paper (150 ms quintic line ``[0, 0, -0.3 m, 0] -> [0.025, 0.075,
 -0.5 m, 20 deg]``, ``config/h4.yaml``): peak torque 9.1 N·m nominal, 9.4 N·m with the
@@ -95,7 +95,7 @@ class ChainConstants(NamedTuple):
 
 
 def chain_constants(kin: H4Kinematics) -> ChainConstants:
-    """Extract the constant chain geometry from the kinematics (see DESIGN §4).
+    """Extract the constant chain geometry from the kinematics (:mod:`h4_kinematics.geometry`).
 
     Args:
         kin: the kinematics.

@@ -59,19 +59,13 @@ updated in place; this class keeps the orchestration (watchdog, faults, brakes).
 configuration terms (``w``, ``Jx``, ``Jq`` and the factors of ``S``) can be frozen for
 ``geometry_refresh`` substeps (default 1: never).
 
-Accuracy of the integrator (produced by ``test/benchmarks/bench_drive_model.py``: the typical
-move driven open loop by its inverse-dynamics torques, 170 ms, against a 200 kHz reference):
-
-    substeps/ms  refresh  max |q - q_ref|   max |x - x_ref|
-        10          1        2.2e-07 rad       3.2e-08 m     (default)
-        10          2        8.9e-05 rad       1.5e-05 m
-        10          5        3.6e-04 rad       5.6e-05 m
-        20          1        6.3e-08 rad       9.4e-09 m
-
-Freezing the geometry saves little time for a large loss of accuracy, hence the default; the
-same benchmark prints the cost of a tick. Energy drift in free fall (no friction, 150 ms,
-1.8 J of kinetic energy gained): 1e-7 J at 10 kHz, a quarter of that at 20 kHz
-(``test_drive_model.py``).
+Accuracy of the integrator: ``test/benchmarks/bench_drive_model.py`` prints, for each
+substep rate and refresh interval, the joint and pose errors of the typical move driven open
+loop by its inverse-dynamics torques against a 200 kHz reference, and the cost of a tick.
+Freezing the geometry saves little time for a large loss of accuracy, hence the default. In
+free fall without friction the energy is conserved to 1e-3 of the kinetic energy gained, and
+twice the substep rate leaves less than 0.35 of the drift (velocity Verlet, second order), as
+``test_drive_model.py`` checks.
 """
 
 from __future__ import annotations

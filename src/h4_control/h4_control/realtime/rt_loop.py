@@ -814,7 +814,7 @@ class CycleSplit:
 
     The loop thread calls :meth:`begin` at the start of a cycle and :meth:`lap` at the end of
     each part; another thread calls :meth:`take` (once a second, say) for the mean cost of
-    each part per cycle since the previous :meth:`take`. About 0.1 µs per lap.
+    each part per cycle since the previous :meth:`take`.
 
     >>> split = CycleSplit(("take", "step"))
     >>> split.begin(); split.lap(0); split.lap(1); split.end_cycle()
