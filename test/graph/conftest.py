@@ -7,8 +7,7 @@ from typing import TYPE_CHECKING
 
 import pytest
 
-from h4_bringup.processes import allocate_domain
-from harness import Graph
+from harness import Graph, allocate_quiet_domain
 
 if TYPE_CHECKING:
     from collections.abc import Iterator
@@ -31,10 +30,14 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]):
 def graph(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Graph]:
     """Node processes and a test node on a fresh ROS domain; all stopped at teardown.
 
-    When the test fails, every node's log is printed (pytest shows it with the failure).
-    A node that needed more than SIGINT to stop, or exited non-zero, fails the test.
+    The domain is one no other h4 test holds and on which nobody else is seen (a domain
+    with someone's nodes on it is passed over, and said so in the test's output). When the
+    test fails, every node's log is printed (pytest shows it with the failure). A node that
+    needed more than SIGINT to stop, or exited non-zero, fails the test.
     """
-    lease = allocate_domain()
+    lease, skipped = allocate_quiet_domain()
+    for s in skipped:
+        print(f'ROS domain {s.domain_id} passed over: {", ".join(s.occupants)}')
     os.environ['ROS_DOMAIN_ID'] = str(lease.domain_id)
     graph = Graph(lease.domain_id, tmp_path)
     try:

@@ -5,25 +5,129 @@ processes themselves are managed by :mod:`h4_bringup.processes` (the launcher's 
 :class:`Graph` owns the processes of one test plus an in-process rclpy node on the same
 domain, waits for topics and services to become discoverable (naming what never appeared),
 and stops every process by PID at teardown: SIGINT, then SIGTERM, then SIGKILL.
+
+A test never joins nodes it did not start: :func:`allocate_quiet_domain` takes a domain id
+that no other h4 test holds (its lock file) *and* on which a short discovery sees nobody
+else (a user's graph started without a lock), else the next one.
 """
 
 from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from h4_bringup.processes import NodeProcess, node_argv, ros_environment, stop_all
+from h4_bringup.processes import (
+    DomainLease,
+    NodeProcess,
+    domain_order,
+    lease_domain,
+    node_argv,
+    ros_environment,
+    stop_all,
+)
 
 if TYPE_CHECKING:
-    from collections.abc import Callable, Sequence
+    from collections.abc import Callable, Iterable, Sequence
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config'
+PROBE_WINDOW = 1.0
+"""How long (s) a domain is listened to before it counts as empty. On this machine's
+loopback discovery answers in tens of ms (a participant answers a new one at once)."""
+PROBE_NODE = 'h4_domain_probe'
+
+
+class SkippedDomain(NamedTuple):
+    """A domain id passed over by :func:`allocate_quiet_domain`, and what was on it."""
+
+    domain_id: int
+    occupants: list[str]
+
+
+def domain_occupants(domain_id: int, window: float = PROBE_WINDOW) -> list[str]:
+    """Listen on ``domain_id`` for up to ``window`` s; return the nodes and topics of others.
+
+    A node of this process's own (``PROBE_NODE``, no rosout, no parameter services) joins
+    the domain with this process's discovery settings (LOCALHOST for the graph tests, which
+    also hears a graph started with the default SUBNET range on this machine). It returns
+    as soon as it sees another node, or a topic with an endpoint of another node; an empty
+    list after the whole window means nobody is there.
+    """
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    try:
+        node = Node(
+            PROBE_NODE, context=context, enable_rosout=False, start_parameter_services=False
+        )
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        try:
+            deadline = time.monotonic() + window
+            while True:
+                seen = _others(node)
+                if seen or time.monotonic() >= deadline:
+                    return seen
+                executor.spin_once(timeout_sec=0.01)
+        finally:
+            executor.shutdown()
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def _others(node: Node) -> list[str]:
+    """The nodes and topics of other participants that ``node`` has discovered."""
+    nodes = [
+        f'node {ns.rstrip("/")}/{name}'
+        for name, ns in node.get_node_names_and_namespaces()
+        if name != PROBE_NODE
+    ]
+    topics = [
+        f'topic {topic}'
+        for topic, _types in node.get_topic_names_and_types()
+        if any(
+            info.node_name != PROBE_NODE
+            for info in node.get_publishers_info_by_topic(topic)
+            + node.get_subscriptions_info_by_topic(topic)
+        )
+    ]
+    return nodes + topics
+
+
+def allocate_quiet_domain(
+    order: Iterable[int] | None = None, window: float = PROBE_WINDOW
+) -> tuple[DomainLease, list[SkippedDomain]]:
+    """Reserve a domain id no h4 test holds and on which nobody else is seen.
+
+    Args:
+        order: the ids to try, in order (default: :func:`h4_bringup.processes.domain_order`).
+        window: how long each candidate is listened to (s).
+
+    Returns:
+        The lease and the ids passed over because something was on them (ids held by another
+        h4 test are passed over silently).
+
+    Raises:
+        RuntimeError: when no id of ``order`` is both free and quiet.
+    """
+    skipped: list[SkippedDomain] = []
+    for domain_id in domain_order() if order is None else order:
+        lease = lease_domain(domain_id)
+        if lease is None:
+            continue  # another h4 test's
+        occupants = domain_occupants(domain_id, window)
+        if not occupants:
+            return lease, skipped
+        lease.release()
+        skipped.append(SkippedDomain(domain_id, occupants))
+    busy = '; '.join(f'{s.domain_id}: {", ".join(s.occupants[:3])}' for s in skipped)
+    msg = f'no free and quiet ROS domain id (busy: {busy or "none"}; the rest held by h4 tests)'
+    raise RuntimeError(msg)
 
 
 class GraphError(AssertionError):
@@ -42,6 +146,7 @@ class Graph:
         self.node = Node('h4_test', namespace='test', context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+        self._clients: dict[tuple[type, str], Any] = {}
 
     # --- processes -----------------------------------------------------------------------
     def start(
@@ -138,28 +243,38 @@ class Graph:
 
         ``resend`` (s), for queries only: send the request again when no response came in
         that long (a request sent just as the client matched the server can be lost).
+        One client per service is kept for the test's lifetime: a client made per call
+        would announce new endpoints to every node of the graph each time.
         """
-        client = self.node.create_client(srv_type, name)
-        try:
-            self.spin_until(client.service_is_ready, timeout, f'service {name} ready')
-            deadline = time.monotonic() + timeout
-            while True:
-                future = client.call_async(request)
-                wait = timeout if resend is None else min(resend, deadline - time.monotonic())
-                try:
-                    self.spin_until(future.done, max(wait, 0.0), f'response from {name}')
-                    return future.result()
-                except GraphError:
-                    if resend is None or time.monotonic() >= deadline:
-                        raise
-                    client.remove_pending_request(future)
-        finally:
-            self.node.destroy_client(client)
+        client = self.client(srv_type, name)
+        self.spin_until(client.service_is_ready, timeout, f'service {name} ready')
+        deadline = time.monotonic() + timeout
+        while True:
+            future = client.call_async(request)
+            wait = timeout if resend is None else min(resend, deadline - time.monotonic())
+            try:
+                self.spin_until(future.done, max(wait, 0.0), f'response from {name}')
+                return future.result()
+            except GraphError:
+                client.remove_pending_request(future)
+                if resend is None or time.monotonic() >= deadline:
+                    raise
 
-    def collect(self, msg_type: type, topic: str, qos: int = 100) -> list[Any]:
-        """Subscribe to ``topic``; return the list that received messages are appended to."""
+    def client(self, srv_type: type, name: str) -> Any:
+        """The test node's client of service ``name`` (made at the first use, then kept)."""
+        key = (srv_type, name)
+        if key not in self._clients:
+            self._clients[key] = self.node.create_client(srv_type, name)
+        return self._clients[key]
+
+    def collect(self, msg_type: type, topic: str, qos: int = 100, raw: bool = False) -> list[Any]:
+        """Subscribe to ``topic``; return the list that received messages are appended to.
+
+        ``raw``: append the serialized bytes instead (no decoding in the callback, for the
+        1 kHz topics; decode later with ``rclpy.serialization.deserialize_message``).
+        """
         received: list[Any] = []
-        self.node.create_subscription(msg_type, topic, received.append, qos)
+        self.node.create_subscription(msg_type, topic, received.append, qos, raw=raw)
         return received
 
     # --- teardown --------------------------------------------------------------------------

@@ -53,18 +53,29 @@ def allocate_domain() -> DomainLease:
     Raises:
         RuntimeError: when every id of ``DOMAIN_RANGE`` is taken.
     """
-    start = os.getpid() % len(DOMAIN_RANGE)
-    for k in range(len(DOMAIN_RANGE)):
-        domain_id = DOMAIN_RANGE[(start + k) % len(DOMAIN_RANGE)]
-        lock = open(f'/tmp/h4-ros-domain-{domain_id}.lock', 'w')  # noqa: SIM115 (held open)
-        try:
-            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            lock.close()
-            continue
-        return DomainLease(domain_id, lock)
+    for domain_id in domain_order():
+        lease = lease_domain(domain_id)
+        if lease is not None:
+            return lease
     msg = f'every ROS domain id in {DOMAIN_RANGE} is in use by another test'
     raise RuntimeError(msg)
+
+
+def domain_order() -> list[int]:
+    """The ids of ``DOMAIN_RANGE`` in the order this process tries them (from its PID on)."""
+    start = os.getpid() % len(DOMAIN_RANGE)
+    return [DOMAIN_RANGE[(start + k) % len(DOMAIN_RANGE)] for k in range(len(DOMAIN_RANGE))]
+
+
+def lease_domain(domain_id: int) -> DomainLease | None:
+    """Reserve ``domain_id`` unless another h4 process holds it (then return None)."""
+    lock = open(f'/tmp/h4-ros-domain-{domain_id}.lock', 'w')  # noqa: SIM115 (held open)
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        lock.close()
+        return None
+    return DomainLease(domain_id, lock)
 
 
 def ros_environment(domain_id: int) -> dict[str, str]:
