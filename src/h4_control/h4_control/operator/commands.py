@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import argparse
 import math
-from typing import NamedTuple
+from typing import NamedTuple, NoReturn
 
 from h4_control.errors import CommandError, UsageError
 
@@ -183,7 +183,7 @@ def move_orders(args: argparse.Namespace) -> list[MoveOrder]:
 class _Parser(argparse.ArgumentParser):
     """An ArgumentParser that raises CommandError instead of exiting (for the shell)."""
 
-    def error(self, message: str) -> None:  # type: ignore[override]
+    def error(self, message: str) -> NoReturn:
         raise CommandError(message)
 
 

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import struct
 from pathlib import Path
-from typing import NamedTuple
+from typing import BinaryIO, NamedTuple
 
 from h4_control.errors import BagError, EmptyBagError, IncompleteBagError
 from h4_control.recording.mcapfile import FOOTER_SIZE, MAGIC, Op
@@ -84,9 +84,9 @@ def check_mcap_file(path: Path, bag: Path | None = None) -> None:
     raise IncompleteBagError(msg)
 
 
-def _where_it_stops(f: object, size: int) -> str:
+def _where_it_stops(f: BinaryIO, size: int) -> str:
     """Describe where a file without a footer ends, by walking its top-level records."""
-    read, seek = f.read, f.seek  # type: ignore[attr-defined]
+    read, seek = f.read, f.seek
     pos = 8
     names = {
         Op.CHUNK: 'chunk',

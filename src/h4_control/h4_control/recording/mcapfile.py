@@ -766,7 +766,7 @@ def _decompressor(compression: str, where: str) -> Callable[[bytes, int], bytes]
             from backports import zstd
         return lambda data, _size: zstd.decompress(data)
     if compression == 'lz4':
-        from lz4.frame import decompress  # type: ignore[import-untyped]
+        from lz4.frame import decompress  # type: ignore[import-untyped]  # lz4 ships no types
 
         return lambda data, _size: decompress(data)
     msg = f'{where}: unsupported chunk compression {compression!r}'
