@@ -30,6 +30,7 @@ from h4_control.simulation import CONFIG, PAPER_START, PAPER_TARGET
 from h4_kinematics.errors import H4KinematicsError, SingularPose
 from h4_kinematics.forward import NewtonSolver
 from h4_kinematics.inverse import InverseSolver
+from h4_kinematics.scalar import WORK_ROWS
 from h4_kinematics.workspace import cube_grid
 
 BOUND = 1e-12
@@ -219,7 +220,8 @@ def test_forward_kernels_match_their_python_functions(robot, geometry):
         info = np.zeros(ck.INFO_SIZE)
         for x0 in (x + rng.normal(0.0, 1e-3, 4), np.array([0.0, 0.0, -3.0, 0.0])):
             d = np.zeros(4)
-            statuses.add(_compare(ck.forward_update, geometry, *x0, q, d, info, np.zeros((5, 4))))
+            work = np.zeros((WORK_ROWS, 4))
+            statuses.add(_compare(ck.forward_update, geometry, *x0, q, d, info, work))
             statuses.add(
                 _compare(
                     ck.forward_recurrence,

@@ -6,8 +6,8 @@ Two solvers:
   with ``q(n)`` the inverse model of ``x(n)`` and ``J = Jx^-1 Jq``. Started from the previous
   sample it converges quadratically to the assembly mode of the working configuration. Each
   iteration evaluates the inverse model and both Jacobians in one pass of scalar ``math``
-  (the elbow's cos q and sin q come from M, N, G without extra trigonometry) and solves
-  ``Jx dx = Jq (q_d - q(n))`` with a 4x4 elimination.
+  and solves ``Jx dx = Jq (q_d - q(n))``; the statement is
+  :func:`h4_kinematics.scalar.newton_solve`, which the controller's kernel compiles.
 * :func:`forward_all` -- every assembly mode for given joint angles, by elimination to a
   univariate polynomial of degree 8 (the paper's "8th degree polynomial").
 
@@ -36,17 +36,27 @@ deduplicated; rank-deficient cases (``det(K) = 0``) fall back to solving one row
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
 
-from .errors import ForwardConvergenceError, SingularPose, UnreachablePose
+from .chains import chain_table
+from .errors import ForwardConvergenceError, H4KinematicsError, SingularPose, UnreachablePose
 from .geometry import H4Geometry
 from .inverse import elbows_batch
-from .jacobian import solve4
+from .scalar import (
+    CONVERGED,
+    INFO_SIZE,
+    NOT_CONVERGED,
+    UNREACHABLE,
+    WORK_ROWS,
+    newton_solve,
+    newton_update,
+)
 from .types import FloatArray, Joints, Pose, PoseBatch
 
-__all__ = ["ForwardResult", "NewtonSolver", "forward_all"]
+__all__ = ["ForwardResult", "NewtonSolver", "forward_all", "forward_error"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -66,30 +76,17 @@ class ForwardResult(NamedTuple):
 
 
 class NewtonSolver:
-    """The paper's Newton recurrence for the forward model, in scalar ``math``."""
+    """The paper's Newton recurrence for the forward model, on plain Python floats.
+
+    A thin wrapper over :func:`h4_kinematics.scalar.newton_solve` (the one statement of the
+    recurrence, which the controller's kernel compiles) that raises the exception of a failed
+    outcome.
+    """
 
     def __init__(self, geometry: H4Geometry) -> None:
         self.geometry = geometry
-        ell = geometry.arm_length
-        d = geometry.chain_bar_joints
-        h = geometry.chain_offsets
-        self._chains = tuple(
-            (
-                float(d[i, 0]),
-                float(d[i, 1]),
-                float(h[i, 0]),
-                float(h[i, 1]),
-                float(h[i, 2]),
-                math.cos(float(geometry.azimuths[i])),
-                math.sin(float(geometry.azimuths[i])),
-                float(geometry.branches[i]),
-                float(geometry.motor_axes[i, 0]),
-                float(geometry.motor_axes[i, 1]),
-            )
-            for i in range(4)
-        )
-        self._ell = ell
-        self._k = geometry.forearm_length**2 - ell**2
+        self._table = chain_table(geometry).tolist()
+        self._work = [[0.0, 0.0, 0.0, 0.0] for _ in range(WORK_ROWS)]
 
     def step(self, x: float, y: float, z: float, theta: float, q_d: list[float]) -> list[float]:
         """One update ``J(x, q) (q_d - q)`` of the recurrence, q the inverse model of x.
@@ -108,60 +105,20 @@ class NewtonSolver:
             UnreachablePose: the current estimate is outside the workspace.
             SingularPose: Jx is singular at the current estimate.
         """
-        ct = math.cos(theta)
-        st = math.sin(theta)
-        ell = self._ell
-        two_l = 2.0 * ell
-        k = self._k
-        rows = []
-        rhs = []
-        for i, (dx, dy, hx, hy, hz, ca, sa, s, ux, uy) in enumerate(self._chains):
-            dcx = ct * dx - st * dy
-            dcy = st * dx + ct * dy
-            px = x + dcx + hx
-            py = y + dcy + hy
-            pz = z + hz
-            M = -two_l * (px * ca + py * sa)
-            N = two_l * pz
-            G = k - px * px - py * py - pz * pz
-            R2 = M * M + N * N
-            S2 = R2 - G * G
-            if not S2 >= 0.0:
-                R = math.sqrt(R2)
-                msg = (
-                    f"Newton estimate [{x:.6f} m, {y:.6f} m, {z:.6f} m, {theta:.6f} rad] "
-                    f"is unreachable by chain {i + 1} (|G|/sqrt(M^2+N^2) = "
-                    f"{abs(G) / R if R > 0 else math.inf:.6f} > 1)"
-                )
-                raise UnreachablePose(msg, i + 1, (x, y, z, theta))
-            R = math.sqrt(R2)
-            S = s * math.sqrt(S2)
-            q = math.atan2(N, M) + math.atan2(S, G)
-            cq = (M * G - N * S) / R2
-            sq = (N * G + M * S) / R2
-            r = q_d[i] - q
-            r = (r + math.pi) % _TWO_PI - math.pi
-            pbh = ell * cq
-            pbx = pbh * ca
-            pby = pbh * sa
-            pbz = -ell * sq
-            abx = pbx - px
-            aby = pby - py
-            abz = pbz - pz
-            rows.append([abx, aby, abz, dcx * aby - dcy * abx])
-            jq = ux * (pby * abz - pbz * aby) + uy * (pbz * abx - pbx * abz)
-            rhs.append(jq * r)
-        return solve4(rows, rhs)
+        d = [0.0, 0.0, 0.0, 0.0]
+        info = [0.0] * INFO_SIZE
+        status = newton_update(self._table, x, y, z, theta, q_d, d, info, self._work)
+        if status != CONVERGED:
+            raise forward_error(status, info, math.nan, 1)
+        return d
 
     def solve(
         self, q_d: list[float], x0: list[float], tol: float = 1e-12, max_iter: int = 20
     ) -> tuple[list[float], int, float]:
         """Iterate the recurrence from x0 until the update is below tol.
 
-        An update that would leave the workspace is halved (down to 1/1024), which keeps a
-        poor start from diverging; from the previous sample no damping happens. The count
-        returned is the number of evaluations of the inverse model and the Jacobians; the
-        last update (smaller than tol) is applied without a further evaluation.
+        See :func:`h4_kinematics.scalar.newton_solve` (damping of updates that leave the
+        workspace, count of evaluations).
 
         Args:
             q_d: the four joint angles (rad).
@@ -177,34 +134,45 @@ class NewtonSolver:
             UnreachablePose: x0 itself is outside the workspace.
             SingularPose: Jx is singular on the way.
         """
-        x, y, z, th = x0
-        d = self.step(x, y, z, th, q_d)
-        n = 1
-        while True:
-            size = max(abs(d[0]), abs(d[1]), abs(d[2]), abs(d[3]))
-            if size < tol:
-                return [x + d[0], y + d[1], z + d[2], th + d[3]], n, size
-            if n >= max_iter:
-                msg = (
-                    f"forward model did not converge in {max_iter} iterations "
-                    f"(last update {size:.3g} m or rad, tolerance {tol:.3g})"
-                )
-                raise ForwardConvergenceError(msg, n, size)
-            frac = 1.0
-            while True:
-                xn = x + frac * d[0]
-                yn = y + frac * d[1]
-                zn = z + frac * d[2]
-                tn = th + frac * d[3]
-                try:
-                    dn = self.step(xn, yn, zn, tn, q_d)
-                    break
-                except UnreachablePose:
-                    frac *= 0.5
-                    if frac < 1e-3:
-                        raise
-            x, y, z, th, d = xn, yn, zn, tn, dn
-            n += 1
+        x = [0.0, 0.0, 0.0, 0.0]
+        info = [0.0] * INFO_SIZE
+        status = newton_solve(self._table, q_d, x0, tol, max_iter, x, info, self._work)
+        if status != CONVERGED:
+            raise forward_error(status, info, tol, max_iter)
+        return x, int(info[0]), info[1]
+
+
+def forward_error(
+    status: int, info: Sequence[float] | FloatArray, tol: float, max_iter: int
+) -> H4KinematicsError:
+    """The exception of a failed outcome of the recurrence (:mod:`h4_kinematics.scalar`).
+
+    Args:
+        status: NOT_CONVERGED, UNREACHABLE or SINGULAR.
+        info: the ``info`` buffer of the solve (see :data:`~h4_kinematics.scalar.INFO_SIZE`).
+        tol: the tolerance of the solve (m, rad).
+        max_iter: its evaluation budget.
+
+    Returns:
+        ForwardConvergenceError, UnreachablePose or SingularPose, with its message.
+    """
+    if status == NOT_CONVERGED:
+        size = float(info[1])
+        msg = (
+            f"forward model did not converge in {max_iter} iterations "
+            f"(last update {size:.3g} m or rad, tolerance {tol:.3g})"
+        )
+        return ForwardConvergenceError(msg, int(info[0]), size)
+    x, y, z, theta = (float(v) for v in info[4:8])
+    if status == UNREACHABLE:
+        msg = (
+            f"Newton estimate [{x:.6f} m, {y:.6f} m, {z:.6f} m, {theta:.6f} rad] "
+            f"is unreachable by chain {int(info[2])} (|G|/sqrt(M^2+N^2) = "
+            f"{float(info[3]):.6f} > 1)"
+        )
+        return UnreachablePose(msg, int(info[2]), (x, y, z, theta))
+    msg = f"Jx is singular (pivot {float(info[3])} in column {int(info[2])})"
+    return SingularPose(msg, math.inf, math.inf)
 
 
 def _circle(

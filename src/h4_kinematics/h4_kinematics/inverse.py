@@ -25,6 +25,8 @@ from typing import Literal
 
 import numpy as np
 
+from . import scalar
+from .chains import BRANCH, chain_constants, chain_table
 from .errors import UnreachablePose
 from .geometry import H4Geometry
 from .types import BoolArray, FloatArray, JointsBatch, PoseBatch
@@ -85,7 +87,8 @@ def elbows_batch(geometry: H4Geometry, Q: JointsBatch) -> FloatArray:
     s = np.sin(Q)[:, :, None]
     e = geometry.arm_directions
     down = np.array([0.0, 0.0, -1.0])
-    return geometry.motor_points + geometry.arm_length * (c * e + s * down)
+    elbows: FloatArray = geometry.motor_points + geometry.arm_length * (c * e + s * down)
+    return elbows
 
 
 def ik_coefficients(
@@ -101,11 +104,12 @@ def ik_coefficients(
         M, N, G, each (N, 4) (m^2).
     """
     X = np.asarray(X, dtype=np.float64)
-    ell = geometry.arm_length
-    d = geometry.chain_bar_joints
-    h = geometry.chain_offsets
-    ca = np.cos(geometry.azimuths)
-    sa = np.sin(geometry.azimuths)
+    cc = chain_constants(geometry)
+    ell = cc.arm
+    d = cc.bar
+    h = cc.offsets
+    ca = cc.cos_a
+    sa = cc.sin_a
     ct = np.cos(X[:, 3])[:, None]
     st = np.sin(X[:, 3])[:, None]
     pax = ct * d[:, 0]
@@ -214,31 +218,14 @@ def inverse_batch(
 
 
 class InverseSolver:
-    """Scalar inverse model for one pose, with the design's constants pre-computed.
+    """Scalar inverse model for one pose, on the chain table (:mod:`h4_kinematics.scalar`).
 
     Plain ``math`` on Python floats: about ten times faster than numpy for a single pose.
     """
 
     def __init__(self, geometry: H4Geometry) -> None:
         self.geometry = geometry
-        ell = geometry.arm_length
-        d = geometry.chain_bar_joints
-        h = geometry.chain_offsets
-        self._chains = tuple(
-            (
-                float(d[i, 0]),
-                float(d[i, 1]),
-                float(h[i, 0]),
-                float(h[i, 1]),
-                float(h[i, 2]),
-                -2.0 * ell * math.cos(float(geometry.azimuths[i])),
-                -2.0 * ell * math.sin(float(geometry.azimuths[i])),
-                float(geometry.branches[i]),
-            )
-            for i in range(4)
-        )
-        self._two_l = 2.0 * ell
-        self._k = geometry.forearm_length**2 - ell**2
+        self._table = chain_table(geometry).tolist()
 
     def coefficients(
         self, x: float, y: float, z: float, theta: float
@@ -257,13 +244,9 @@ class InverseSolver:
         ct = math.cos(theta)
         st = math.sin(theta)
         out = []
-        two_l = self._two_l
-        k = self._k
-        for dx, dy, hx, hy, hz, mx, my, _ in self._chains:
-            px = x + ct * dx - st * dy + hx
-            py = y + st * dx + ct * dy + hy
-            pz = z + hz
-            out.append((mx * px + my * py, two_l * pz, k - px * px - py * py - pz * pz))
+        for c in self._table:
+            _, _, px, py, pz = scalar.chain_point(c, x, y, z, ct, st)
+            out.append(scalar.ik_coefficients(c, px, py, pz))
         return out
 
     def solve(self, x: float, y: float, z: float, theta: float) -> list[float]:
@@ -283,20 +266,14 @@ class InverseSolver:
         """
         ct = math.cos(theta)
         st = math.sin(theta)
-        two_l = self._two_l
-        k = self._k
         q = []
-        for i, (dx, dy, hx, hy, hz, mx, my, s) in enumerate(self._chains):
-            px = x + ct * dx - st * dy + hx
-            py = y + st * dx + ct * dy + hy
-            pz = z + hz
-            M = mx * px + my * py
-            N = two_l * pz
-            G = k - px * px - py * py - pz * pz
+        for i, c in enumerate(self._table):
+            _, _, px, py, pz = scalar.chain_point(c, x, y, z, ct, st)
+            M, N, G = scalar.ik_coefficients(c, px, py, pz)
             R = math.sqrt(M * M + N * N)
             if not abs(G) <= R:
                 raise _unreachable(i, (x, y, z, theta), G, R)
-            qi = math.atan2(N, M) + s * math.acos(G / R)
+            qi = math.atan2(N, M) + c[BRANCH] * math.acos(G / R)
             if qi >= math.pi:
                 qi -= _TWO_PI
             elif qi < -math.pi:

@@ -22,6 +22,8 @@ import math
 
 import numpy as np
 
+from . import scalar
+from .chains import chain_table
 from .errors import SingularPose
 from .geometry import H4Geometry
 from .inverse import attachment_points_batch, elbows_batch
@@ -109,13 +111,10 @@ def scaled_condition(J: Mat4, characteristic_length: float) -> float:
 
 
 def solve4(A: list[list[float]], b: list[float]) -> list[float]:
-    """Solve the 4x4 system ``A x = b`` by Gaussian elimination with partial pivoting.
-
-    Pure Python on floats, for the single-pose paths (several times faster than
-    ``numpy.linalg.solve`` at this size). ``A`` and ``b`` are overwritten.
+    """Solve the 4x4 system ``A x = b`` on plain floats (:func:`h4_kinematics.scalar.solve4`).
 
     Args:
-        A: four rows of four coefficients.
+        A: four rows of four coefficients (overwritten).
         b: four right-hand sides.
 
     Returns:
@@ -124,67 +123,20 @@ def solve4(A: list[list[float]], b: list[float]) -> list[float]:
     Raises:
         SingularPose: a pivot is exactly zero or not finite.
     """
-    for k in range(4):
-        p = k
-        big = abs(A[k][k])
-        for r in range(k + 1, 4):
-            v = abs(A[r][k])
-            if v > big:
-                big = v
-                p = r
-        if not big > 0.0 or big == math.inf:
-            msg = f"Jx is singular (pivot {big} in column {k + 1})"
-            raise SingularPose(msg, math.inf, math.inf)
-        if p != k:
-            A[k], A[p] = A[p], A[k]
-            b[k], b[p] = b[p], b[k]
-        rk = A[k]
-        inv = 1.0 / rk[k]
-        bk = b[k]
-        for r in range(k + 1, 4):
-            row = A[r]
-            f = row[k] * inv
-            if f != 0.0:
-                for c in range(k + 1, 4):
-                    row[c] -= f * rk[c]
-                b[r] -= f * bk
     x = [0.0, 0.0, 0.0, 0.0]
-    for k in (3, 2, 1, 0):
-        row = A[k]
-        acc = b[k]
-        for c in range(k + 1, 4):
-            acc -= row[c] * x[c]
-        x[k] = acc / row[k]
+    column = scalar.solve4(A, b, x)
+    if column != 0:
+        msg = f"Jx is singular (pivot {x[0]} in column {column})"
+        raise SingularPose(msg, math.inf, math.inf)
     return x
 
 
 class JacobianSolver:
-    """Scalar Jx and Jq for one pose, with the design's constants pre-computed."""
+    """Scalar Jx and Jq for one pose (:func:`h4_kinematics.scalar.jacobian_row`)."""
 
     def __init__(self, geometry: H4Geometry) -> None:
         self.geometry = geometry
-        ell = geometry.arm_length
-        d = geometry.chain_bar_joints
-        self._chains = tuple(
-            (
-                float(d[i, 0]),
-                float(d[i, 1]),
-                float(d[i, 2]),
-                float(geometry.attachments[i, 0]),
-                float(geometry.attachments[i, 1]),
-                float(geometry.attachments[i, 2]),
-                float(geometry.motor_points[i, 0]),
-                float(geometry.motor_points[i, 1]),
-                float(geometry.motor_points[i, 2]),
-                ell * math.cos(float(geometry.azimuths[i])),
-                ell * math.sin(float(geometry.azimuths[i])),
-                float(geometry.motor_axes[i, 0]),
-                float(geometry.motor_axes[i, 1]),
-                float(geometry.motor_axes[i, 2]),
-            )
-            for i in range(4)
-        )
-        self._ell = ell
+        self._table = chain_table(geometry).tolist()
 
     def matrices(
         self, x: float, y: float, z: float, theta: float, q: list[float]
@@ -203,25 +155,14 @@ class JacobianSolver:
         """
         ct = math.cos(theta)
         st = math.sin(theta)
-        ell = self._ell
-        rows = []
-        jq = []
-        for i, (dx, dy, dz, cx, cy, cz, px, py, pz, ex, ey, ux, uy, uz) in enumerate(self._chains):
-            dcx = ct * dx - st * dy
-            dcy = st * dx + ct * dy
-            cq = math.cos(q[i])
-            sq = math.sin(q[i])
-            pbx = cq * ex
-            pby = cq * ey
-            pbz = -ell * sq
-            abx = px + pbx - (x + dcx + cx)
-            aby = py + pby - (y + dcy + cy)
-            abz = pz + pbz - (z + dz + cz)
-            rows.append([abx, aby, abz, dcx * aby - dcy * abx])
-            jq.append(
-                ux * (pby * abz - pbz * aby)
-                + uy * (pbz * abx - pbx * abz)
-                + uz * (pbx * aby - pby * abx)
+        rows = [[0.0, 0.0, 0.0, 0.0] for _ in range(4)]
+        jq = [0.0, 0.0, 0.0, 0.0]
+        for i in range(4):
+            c = self._table[i]
+            dcx, dcy, px, py, pz = scalar.chain_point(c, x, y, z, ct, st)
+            qi = q[i]
+            jq[i] = scalar.jacobian_row(
+                c, dcx, dcy, px, py, pz, math.cos(qi), math.sin(qi), rows[i]
             )
         return rows, jq
 

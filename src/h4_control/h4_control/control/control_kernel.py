@@ -4,12 +4,11 @@ Both are plain-float loops over small float64 arrays, compiled by :func:`h4_cont
 (nopython, cached, GIL released, IEEE arithmetic in the order written). They never raise:
 an outcome is a status code, and the Python side turns it into the fault sentence.
 
-* :func:`forward_recurrence` -- the controller's fast path of the paper's forward recurrence
+* :func:`forward_recurrence` -- the paper's forward recurrence
   ``x(n+1) = x(n) + J(x(n)) (q_d - q(n))``, with ``q(n)`` the inverse model of ``x(n)`` and
-  ``J = Jx^-1 Jq``. It follows :meth:`h4_kinematics.forward.NewtonSolver.solve` statement by
-  statement (same update, same stop test ``max |dx| < tol``, the same halving of an update
-  that leaves the workspace, the same 4x4 elimination with partial pivoting), which stays
-  the readable reference; ``test_control_kernel.py`` holds the two together.
+  ``J = Jx^-1 Jq``, compiled: its one statement is
+  :func:`h4_kinematics.scalar.newton_solve`, which
+  :meth:`h4_kinematics.forward.NewtonSolver.solve` runs as plain Python.
   :func:`sample_pose` is the loop's use of it: encoder counts in, joints and pose out, the
   next start extrapolated from the last two poses.
 * :func:`cascade_step` -- the cascade law of :mod:`h4_control.control.control_law` (velocity
@@ -34,6 +33,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from h4_control.jit import kernel
+from h4_kinematics import scalar
+from h4_kinematics.chains import chain_table
+from h4_kinematics.forward import forward_error
 
 if TYPE_CHECKING:
     from numpy.typing import NDArray
@@ -65,18 +67,16 @@ __all__ = [
     "velocity_estimate",
 ]
 
-_TWO_PI = 2.0 * math.pi
-
 
 class ForwardStatus(IntEnum):
     """Outcome of :func:`forward_recurrence` (the exception the reference would raise)."""
 
-    CONVERGED = 0
-    NOT_CONVERGED = 1
+    CONVERGED = scalar.CONVERGED
+    NOT_CONVERGED = scalar.NOT_CONVERGED
     """``ForwardConvergenceError``: no update below tol within ``max_iter`` evaluations."""
-    UNREACHABLE = 2
+    UNREACHABLE = scalar.UNREACHABLE
     """``UnreachablePose``: the start, or every damped update, is outside the workspace."""
-    SINGULAR = 3
+    SINGULAR = scalar.SINGULAR
     """``SingularPose``: Jx has a zero or non-finite pivot."""
     NON_FINITE = 4
     """The pose converged to a non-finite value (:func:`sample_pose` only)."""
@@ -84,170 +84,27 @@ class ForwardStatus(IntEnum):
 
 # --- forward recurrence ----------------------------------------------------------------------
 
-INFO_SIZE = 8
-"""Length of the ``info`` array of :func:`forward_recurrence`.
+INFO_SIZE = scalar.INFO_SIZE
+"""Length of the ``info`` array of :func:`forward_recurrence` (see
+:data:`h4_kinematics.scalar.INFO_SIZE`)."""
 
-0: evaluations made; 1: size of the last update (m or rad); 2: failing chain (UNREACHABLE)
-or pivot column (SINGULAR), 1-based; 3: ``|G| / sqrt(M^2 + N^2)`` of that chain, or the
-pivot; 4-7: the estimate ``[x, y, z, theta]`` at which the failing update was evaluated.
-"""
+_WORK_ROWS = scalar.WORK_ROWS
 
 
 def forward_geometry(geometry: H4Geometry) -> FloatArray:
-    """The constants of the recurrence as one (5, 10) float64 array, built once.
-
-    Rows 0-3, per chain: bar joint offset ``d_x, d_y``; pose-independent offset
-    ``h_x, h_y, h_z`` (:attr:`~h4_kinematics.geometry.H4Geometry.chain_offsets`); ``cos`` and
-    ``sin`` of the arm azimuth; branch sign; motor axis ``u_x, u_y`` (m, dimensionless).
-    Row 4: arm length ``l`` (m), ``L^2 - l^2`` (m^2), then zeros. The same numbers, computed
-    the same way, as :class:`h4_kinematics.forward.NewtonSolver` keeps.
+    """The constants of the recurrence: the chain table of :func:`h4_kinematics.chain_table`.
 
     Args:
         geometry: the robot design.
 
     Returns:
-        The (5, 10) array.
+        The (4, N_CHAIN_COLUMNS) float64 table.
     """
-    ell = geometry.arm_length
-    d = geometry.chain_bar_joints
-    h = geometry.chain_offsets
-    g = np.zeros((5, 10))
-    for i in range(4):
-        a = float(geometry.azimuths[i])
-        g[i] = (
-            float(d[i, 0]),
-            float(d[i, 1]),
-            float(h[i, 0]),
-            float(h[i, 1]),
-            float(h[i, 2]),
-            math.cos(a),
-            math.sin(a),
-            float(geometry.branches[i]),
-            float(geometry.motor_axes[i, 0]),
-            float(geometry.motor_axes[i, 1]),
-        )
-    g[4, 0] = ell
-    g[4, 1] = geometry.forearm_length**2 - ell**2
-    return g
+    return chain_table(geometry)
 
 
-@kernel
-def forward_update(
-    g: FloatArray,
-    x: float,
-    y: float,
-    z: float,
-    theta: float,
-    q_d: FloatArray,
-    d: FloatArray,
-    info: FloatArray,
-    work: FloatArray,
-) -> int:
-    """One update ``J(x, q) (q_d - q)`` of the recurrence into ``d`` (NewtonSolver.step).
-
-    Args:
-        g: the constants of :func:`forward_geometry`.
-        x: nacelle x (m).
-        y: nacelle y (m).
-        z: nacelle z (m).
-        theta: nacelle angle (rad).
-        q_d: the four measured joint angles (rad).
-        d: (4,) output, the update ``[dx, dy, dz, dtheta]`` (m, rad).
-        info: (8,) output on failure (see :data:`INFO_SIZE`).
-        work: (>= 5, 4) scratch: the rows of Jx, then the right-hand side.
-
-    Returns:
-        CONVERGED (0) when the update was computed, UNREACHABLE or SINGULAR.
-    """
-    ct = math.cos(theta)
-    st = math.sin(theta)
-    ell = g[4, 0]
-    two_l = 2.0 * ell
-    k = g[4, 1]
-    a = work[0:4]
-    b = work[4]
-    for i in range(4):
-        dx = g[i, 0]
-        dy = g[i, 1]
-        ca = g[i, 5]
-        sa = g[i, 6]
-        dcx = ct * dx - st * dy
-        dcy = st * dx + ct * dy
-        px = x + dcx + g[i, 2]
-        py = y + dcy + g[i, 3]
-        pz = z + g[i, 4]
-        mm = -two_l * (px * ca + py * sa)
-        nn = two_l * pz
-        gg = k - px * px - py * py - pz * pz
-        r2 = mm * mm + nn * nn
-        s2 = r2 - gg * gg
-        if not s2 >= 0.0:
-            r = math.sqrt(r2)
-            info[2] = i + 1
-            info[3] = abs(gg) / r if r > 0 else math.inf
-            info[4] = x
-            info[5] = y
-            info[6] = z
-            info[7] = theta
-            return 2
-        s = g[i, 7] * math.sqrt(s2)
-        q = math.atan2(nn, mm) + math.atan2(s, gg)
-        cq = (mm * gg - nn * s) / r2
-        sq = (nn * gg + mm * s) / r2
-        res = q_d[i] - q
-        res = (res + math.pi) % _TWO_PI - math.pi
-        pbh = ell * cq
-        pbx = pbh * ca
-        pby = pbh * sa
-        pbz = -ell * sq
-        abx = pbx - px
-        aby = pby - py
-        abz = pbz - pz
-        a[i, 0] = abx
-        a[i, 1] = aby
-        a[i, 2] = abz
-        a[i, 3] = dcx * aby - dcy * abx
-        jq = g[i, 8] * (pby * abz - pbz * aby) + g[i, 9] * (pbz * abx - pbx * abz)
-        b[i] = jq * res
-    # solve4: Gaussian elimination with partial pivoting, as h4_kinematics.jacobian.solve4.
-    for kk in range(4):
-        p = kk
-        big = abs(a[kk, kk])
-        for r in range(kk + 1, 4):
-            v = abs(a[r, kk])
-            if v > big:
-                big = v
-                p = r
-        if not big > 0.0 or big == math.inf:
-            info[2] = kk + 1
-            info[3] = big
-            info[4] = x
-            info[5] = y
-            info[6] = z
-            info[7] = theta
-            return 3
-        if p != kk:
-            for c in range(4):
-                tmp = a[kk, c]
-                a[kk, c] = a[p, c]
-                a[p, c] = tmp
-            tmp = b[kk]
-            b[kk] = b[p]
-            b[p] = tmp
-        inv = 1.0 / a[kk, kk]
-        bk = b[kk]
-        for r in range(kk + 1, 4):
-            f = a[r, kk] * inv
-            if f != 0.0:
-                for c in range(kk + 1, 4):
-                    a[r, c] -= f * a[kk, c]
-                b[r] -= f * bk
-    for kk in range(3, -1, -1):
-        acc = b[kk]
-        for c in range(kk + 1, 4):
-            acc -= a[kk, c] * d[c]
-        d[kk] = acc / a[kk, kk]
-    return 0
+forward_update = kernel(scalar.newton_update)
+"""One update of the recurrence, :func:`h4_kinematics.scalar.newton_update` compiled."""
 
 
 @kernel
@@ -260,10 +117,10 @@ def forward_recurrence(
     x_out: FloatArray,
     info: FloatArray,
 ) -> int:
-    """The recurrence from ``x0`` until an update is below ``tol`` (NewtonSolver.solve).
+    """The recurrence from ``x0`` until an update is below ``tol``, compiled.
 
-    An update that would leave the workspace is halved (down to 1/1024); the last update
-    (below tol) is applied without a further evaluation.
+    :func:`h4_kinematics.scalar.newton_solve` (the statement that
+    :class:`h4_kinematics.forward.NewtonSolver` runs as Python) with its scratch buffer.
 
     Args:
         g: the constants of :func:`forward_geometry`.
@@ -278,56 +135,8 @@ def forward_recurrence(
     Returns:
         A :class:`ForwardStatus` value: CONVERGED, NOT_CONVERGED, UNREACHABLE or SINGULAR.
     """
-    x = x0[0]
-    y = x0[1]
-    z = x0[2]
-    th = x0[3]
-    work = np.empty((7, 4))  # Jx and the right-hand side, this update, the next one
-    d = work[5]
-    dn = work[6]
-    info[0] = 0.0
-    info[1] = math.nan
-    status = forward_update(g, x, y, z, th, q_d, d, info, work)
-    if status != 0:
-        return status
-    n = 1
-    while True:
-        # max() of four floats, in Python's order (a NaN first stays, a NaN later is skipped).
-        size = abs(d[0])
-        for j in range(1, 4):
-            if abs(d[j]) > size:
-                size = abs(d[j])
-        info[0] = n
-        info[1] = size
-        if size < tol:
-            x_out[0] = x + d[0]
-            x_out[1] = y + d[1]
-            x_out[2] = z + d[2]
-            x_out[3] = th + d[3]
-            return 0
-        if n >= max_iter:
-            return 1
-        frac = 1.0
-        while True:
-            xn = x + frac * d[0]
-            yn = y + frac * d[1]
-            zn = z + frac * d[2]
-            tn = th + frac * d[3]
-            status = forward_update(g, xn, yn, zn, tn, q_d, dn, info, work)
-            if status == 0:
-                break
-            if status != 2:
-                return status
-            frac *= 0.5
-            if frac < 1e-3:
-                return status
-        x = xn
-        y = yn
-        z = zn
-        th = tn
-        for j in range(4):
-            d[j] = dn[j]
-        n += 1
+    work = np.empty((_WORK_ROWS, 4))
+    return scalar.newton_solve(g, q_d, x0, tol, max_iter, x_out, info, work)
 
 
 FK_STATE_SIZE = 20
@@ -406,24 +215,11 @@ def forward_message(status: int, info: FloatArray, tol: float, max_iter: int) ->
         max_iter: its evaluation budget.
 
     Returns:
-        The message of ``ForwardConvergenceError``, ``UnreachablePose`` or ``SingularPose``
-        as :mod:`h4_kinematics.forward` words it, or "non-finite pose".
+        The message of :func:`h4_kinematics.forward.forward_error`, or "non-finite pose".
     """
-    if status == ForwardStatus.NOT_CONVERGED:
-        return (
-            f"forward model did not converge in {max_iter} iterations "
-            f"(last update {float(info[1]):.3g} m or rad, tolerance {tol:.3g})"
-        )
-    x, y, z, theta = (float(v) for v in info[4:8])
-    if status == ForwardStatus.UNREACHABLE:
-        return (
-            f"Newton estimate [{x:.6f} m, {y:.6f} m, {z:.6f} m, {theta:.6f} rad] "
-            f"is unreachable by chain {int(info[2])} (|G|/sqrt(M^2+N^2) = "
-            f"{float(info[3]):.6f} > 1)"
-        )
-    if status == ForwardStatus.SINGULAR:
-        return f"Jx is singular (pivot {float(info[3])} in column {int(info[2])})"
-    return "non-finite pose"
+    if status == ForwardStatus.NON_FINITE:
+        return "non-finite pose"
+    return str(forward_error(status, info, tol, max_iter))
 
 
 # --- cascade law -----------------------------------------------------------------------------
