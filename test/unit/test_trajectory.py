@@ -234,6 +234,23 @@ def test_an_integral_space_value_of_any_number_type_is_accepted(kin, inverse_dyn
         assert plan.duration == ref.duration
 
 
+@pytest.mark.parametrize(
+    ("target", "space", "words"),
+    [
+        ([1e300, 0.0, -0.4, 0.0], Space.CARTESIAN, "x = 1e+300 m is outside the workspace cube"),
+        ([0.0, 0.0, -0.4, -1e300], Space.CARTESIAN, "theta = -5.73e+301 deg (-1e+300 rad)"),
+        ([1e300, 0.0, 0.0, 0.0], Space.JOINT, "q1 = 1e+300 rad, outside its over-travel"),
+    ],
+)
+def test_huge_targets_are_refused_in_a_short_message(
+    kin, inverse_dynamics, limits, target, space, words
+):
+    with pytest.raises(OutOfWorkspaceError) as err:
+        _plan(kin, inverse_dynamics, limits, target=target, space=space)
+    assert words in str(err.value)
+    assert len(str(err.value)) < 200, str(err.value)
+
+
 @pytest.mark.parametrize("duration", [1e-300, 5e-324, 1e-9])
 def test_a_tiny_duration_gives_the_minimum_in_a_short_message(
     kin, inverse_dynamics, limits, duration, recwarn

@@ -286,14 +286,14 @@ def _check_in_cube(x: FloatArray, lim: Limits, what: str) -> None:
         c = lim.center[i]
         if abs(x[i] - c) > h + _TOL:
             msg = (
-                f"{what} {axis} = {x[i]:.4f} m is outside the workspace cube "
+                f"{what} {axis} = {_fixed(x[i], 4)} m is outside the workspace cube "
                 f"[{c - h:.4f}, {c + h:.4f}] m"
             )
             raise OutOfWorkspaceError(msg)
     if abs(x[3]) > lim.theta_limit + _TOL:
         msg = (
-            f"{what} theta = {math.degrees(x[3]):.2f} deg ({x[3]:.4f} rad) is outside the "
-            f"limit +-{math.degrees(lim.theta_limit):.2f} deg"
+            f"{what} theta = {_fixed(math.degrees(x[3]), 2)} deg ({_fixed(x[3], 4)} rad) is "
+            f"outside the limit +-{math.degrees(lim.theta_limit):.2f} deg"
         )
         raise OutOfWorkspaceError(msg)
 
@@ -304,7 +304,7 @@ def _check_joint_range(q: FloatArray, lim: Limits, what: str) -> None:
     for i, (lo, hi) in enumerate(lim.joint_limits):
         if not lo - _TOL <= q[i] <= hi + _TOL:
             msg = (
-                f"{what} needs q{i + 1} = {q[i]:.4f} rad, outside its over-travel range "
+                f"{what} needs q{i + 1} = {_fixed(q[i], 4)} rad, outside its over-travel range "
                 f"[{lo:.4f}, {hi:.4f}] rad"
             )
             raise OutOfWorkspaceError(msg)
