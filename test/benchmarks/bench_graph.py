@@ -300,6 +300,13 @@ class Bench:
             self.enable()
         return final
 
+    def recover(self) -> None:
+        """Re-enable after a fault that came while holding (counted), else nothing."""
+        now = self.state()
+        if now.state.mode == ControllerState.MODE_FAULT:
+            self.faults.extend(now.faults)
+            self.enable()
+
     def pause(self, seconds: float) -> None:
         until = time.monotonic() + seconds
         self.graph.spin_until(lambda: time.monotonic() > until, seconds + 5.0, 'time passing')
@@ -323,6 +330,7 @@ def random_moves(bench: Bench, seconds: float, rng: np.random.Generator) -> tupl
 
 def burst(bench: Bench, count: int, rng: np.random.Generator) -> tuple[int, int]:
     """``count`` Move requests while holding: even ones refused (too fast), odd ones valid."""
+    bench.recover()
     bench.move(START)
     bench.settle()
     answered = moved = 0
@@ -345,6 +353,7 @@ def typical_errors(bench: Bench, moves: int) -> tuple[list[tuple[float, float]],
     errors: list[tuple[float, float]] = []
     faults = 0
     for _ in range(moves):
+        bench.recover()
         bench.move(START)
         if bench.settle().state.mode == ControllerState.MODE_FAULT:
             faults += 1
