@@ -320,11 +320,14 @@ def random_moves(bench: Bench, seconds: float, rng: np.random.Generator) -> tupl
     end = time.monotonic() + seconds
     while time.monotonic() < end:
         target = (center + rng.uniform(-1.0, 1.0, 4) * span).tolist()
-        if bench.move(target).accepted:
+        reply = bench.move(target)
+        if reply.accepted:
             accepted += 1
             bench.settle()
         else:
             refused += 1
+            if reply.message.startswith('faulted'):  # a fault while holding
+                bench.recover()
     return accepted, refused
 
 
