@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -43,7 +44,7 @@ def _ctl(**gains) -> CascadeController:
 def test_parameter_table_defaults_are_valid_and_match_gains():
     defaults = {p.name: p.default for p in PARAMETERS}
     assert validate_gains(defaults) is None
-    assert Gains().as_dict() == defaults
+    assert asdict(Gains()) == defaults
     for p in PARAMETERS:
         assert p.description
         if p.type is float:

@@ -276,10 +276,6 @@ class Gains:
         # validate_gains has checked every name and value: the fields' own types.
         return replace(base if base is not None else cls(), **values)  # type: ignore[arg-type]
 
-    def as_dict(self) -> dict[str, float | str]:
-        """The gains as a name -> value mapping (as declared in :data:`PARAMETERS`)."""
-        return asdict(self)
-
     @property
     def mode(self) -> ControlMode:
         """The control mode as an enum."""
@@ -365,11 +361,6 @@ class CascadeController:
             self.amplifier_gain,
             1.0 if self._feedforward else 0.0,
         )
-
-    @property
-    def _initialized(self) -> bool:
-        """Whether the previous position is set (the next step differentiates from it)."""
-        return bool(self._misc[2] != 0.0)
 
     def reset(self, counts: ArrayLike | None = None) -> None:
         """Clear the integrators and the velocity estimate; take ``counts`` as the position.
