@@ -25,6 +25,8 @@ from rcl_interfaces.msg import (
 )
 from rclpy.parameter import Parameter
 
+from h4_control.errors import ParameterError
+
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
 
@@ -79,7 +81,8 @@ def declare(
         The start-up values (after overrides from the command line or a params file).
 
     Raises:
-        ValueError: a start-up value is out of range or refused by ``validate``.
+        ParameterError: a start-up value is out of range or refused by ``validate`` (a
+            ValueError).
     """
     by_name = {s.name: s for s in specs}
     values: dict[str, Any] = {}
@@ -89,12 +92,12 @@ def declare(
         value = _normalise(spec, declared.value)
         reason = spec.check(value)
         if reason is not None:
-            raise ValueError(reason)
+            raise ParameterError(reason)
         values[spec.name] = value
     if validate is not None:
         reason = validate(dict(values))
         if reason is not None:
-            raise ValueError(reason)
+            raise ParameterError(reason)
 
     def on_set(params: list[Parameter]) -> SetParametersResult:
         proposed = dict(values)
