@@ -331,17 +331,24 @@ class Drive(Node):
         # latches the newest command for the next period: a command computed from sample k
         # acts over [t_(k+1), t_(k+2)] and shows in sample k + 2, the graph's one-sample delay
         # (h4_control.simulation does the same offline).
-        gap_ns = deadline_ns - (self._rt_prev_deadline or deadline_ns - self._rt_period_ns)
+        #
+        # A cycle that starts a period or more after its deadline (this thread stalled, or the
+        # process was stopped) samples when it runs: its stamp is the time of the sample, the
+        # pause is counted before the commands that arrived during it are taken, and so their
+        # arrival is never in the drive's future (which would delay the watchdog).
+        now_ns = time.monotonic_ns()
+        at_ns = now_ns if now_ns - deadline_ns >= self._rt_period_ns else deadline_ns
+        gap_ns = at_ns - (self._rt_prev_deadline or at_ns - self._rt_period_ns)
         if not self._rt_t0_ns:
-            self._rt_t0_ns = deadline_ns - gap_ns
-        self._rt_prev_deadline = deadline_ns
+            self._rt_t0_ns = at_ns - gap_ns
+        self._rt_prev_deadline = at_ns
         step_ns = min(gap_ns, self._rt_max_step_ns)
         self._rt_paused_ns += gap_ns - step_ns
         split = self._split
         split.begin()
         status = self._model.tick(step_ns * 1e-9)  # under the held command; allocates nothing
         split.lap(_PHYSICS)
-        published = self._publish_sample(deadline_ns + self._rt_clock_offset_ns, cycle, status)
+        published = self._publish_sample(at_ns + self._rt_clock_offset_ns, cycle, status)
         split.lap(_PUBLISH)
         taken = take_latest(self._command_sub)  # the I/O board's input register
         split.lap(_TAKE)
