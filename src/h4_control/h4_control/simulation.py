@@ -380,7 +380,8 @@ def typical_move(
     robot = load_robot(CONFIG) if robot is None else robot
     base = config if config is not None else ControllerConfig()
     cfg = replace(base, gains=replace(base.gains, control_mode=mode))
-    center = tuple(float(v) for v in robot.kin.geometry.center_pose)
+    cx, cy, cz, ctheta = (float(v) for v in robot.kin.geometry.center_pose)
+    center = (cx, cy, cz, ctheta)
     t_move = 0.260
     orders = (
         enable(0.002),
@@ -393,7 +394,7 @@ def typical_move(
         end + 2e-3,
         robot=robot,
         config=cfg,
-        drive_config=DriveConfig(initial_pose=center),  # type: ignore[arg-type]
+        drive_config=DriveConfig(initial_pose=center),
         factors=factors,
         window=(t_move, end),
     )
