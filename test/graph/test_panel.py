@@ -271,6 +271,11 @@ def panel(graph):
     graph.start('h4_control', 'panel', parameters={'port': 0})
     graph.wait_for_services(SERVICES, timeout=30.0)
     wait_for_samples(graph)
+    return serving(graph)
+
+
+def serving(graph):
+    """Wait for the panel (the last process) to say where it serves; keep it as ``url``."""
     found = {}
 
     def said_where() -> bool:
@@ -537,11 +542,6 @@ def test_panel_enables_runs_the_typical_move_and_plots_it(panel, browser):
 
 @browser_test
 @pytest.mark.graph
-@pytest.mark.skip(
-    reason='known open fault: after the controller is restarted under a lockstep '
-    'drive, the first enable from the page is refused now and then (seen 2 of 4 '
-    'runs); to be found, not retried'
-)
 def test_panel_says_when_the_controller_is_gone_and_recovers(panel, browser):
     driver = browser
     driver.get(panel.url)
@@ -591,7 +591,45 @@ def test_panel_says_when_the_controller_is_gone_and_recovers(panel, browser):
     )
     sent = page(driver, 'h4panel.messages.length')
     driver.find_element('id', 'btn-enable').click()
-    assert last_message(panel, driver, sent + 1)['ok']
+    reply = last_message(panel, driver, sent + 1)
+    assert reply['ok'], f'{reply}\n{panel.logs()}'
+
+
+@browser_test
+@pytest.mark.graph
+def test_panel_says_when_the_controller_has_no_encoder_samples(graph, browser):
+    # A controller up before its drive (or before it has heard it): an enable is refused.
+    graph.start('h4_control', 'controller', params_file='controller.yaml', parameters=LOCKSTEP)
+    graph.start('h4_control', 'panel', parameters={'port': 0})
+    graph.wait_for_services(SERVICES, timeout=30.0)
+    driver = browser
+    driver.get(serving(graph).url)
+    wait_page(
+        graph,
+        driver,
+        "document.getElementById('controller-status').textContent"
+        ".includes('no fresh encoder sample')",
+        20.0,
+        'the page saying the controller has no encoder samples',
+    )
+    assert 'is the drive running' in text(driver, 'controller-status')
+    sent = page(driver, 'h4panel.messages.length')
+    driver.find_element('id', 'btn-enable').click()
+    refused = last_message(graph, driver, sent + 1)
+    assert not refused['ok']
+    assert 'no fresh encoder sample' in refused['text'], refused
+
+    graph.start('h4_control', 'drive', params_file='drive.yaml', parameters=LOCKSTEP)
+    wait_page(
+        graph,
+        driver,
+        "document.getElementById('controller-status').textContent === 'controller answers'",
+        30.0,
+        'the page seeing the encoder samples',
+    )
+    driver.find_element('id', 'btn-enable').click()
+    reply = last_message(graph, driver, sent + 2)
+    assert reply['ok'], f'{reply}\n{graph.logs()}'
 
 
 def test_setup_installs_the_browser_only_when_missing():

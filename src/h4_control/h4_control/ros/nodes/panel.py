@@ -234,6 +234,7 @@ class Panel(Node):
         self._state_at = -math.inf  # monotonic s of the newest state
         self._faults: list[str] | None = None
         self._faults_at = -math.inf
+        self._fresh_samples: bool | None = None  # the last get_state: qd known (a fresh sample)
         self._loop_stats: dict[str, Any] | None = None
         self._query: Any = None  # the pending get_state future
         self._query_sent = -math.inf
@@ -370,19 +371,41 @@ class Panel(Node):
         self._faults = list(response.faults)
         self._faults_at = now
         self._loop_stats = loop_stats_record(response.loop_stats)
+        s = response.state
+        self._fresh_samples = all(math.isfinite(v) for v in s.qd)
         if self.source == 'service':
-            s = response.state
             self._history.add(s.stamp.sec + s.stamp.nanosec * 1e-9, s.x, s.x_desired)
             self._state = s
             self._state_at = now
+        elif now - self._state_at > self._timeout:
+            # /h4/state is silent (a lockstep controller without samples does not cycle): show
+            # the state the controller answers, never the last one of a controller now gone.
+            self._state = s
 
     def _stats_cb(self, msg: LoopStats) -> None:
         self._loop_stats = loop_stats_record(msg)
 
-    def _controller_status(self, now: float) -> dict[str, Any]:
+    def _controller_status(self, now: float, record: dict[str, Any] | None) -> dict[str, Any]:
+        """Whether the controller answers, and whether it has encoder samples (``samples``).
+
+        A controller that answers but has no fresh encoder sample (its ``qd`` is unknown: none
+        received yet, or none for longer than its stale limit) cannot be enabled: the page
+        says so rather than offer an enable that would be refused.
+        """
         age = now - max(self._state_at, self._faults_at)
         if age <= self._timeout:
-            return {'up': True, 'message': 'the controller answers'}
+            unknown_qd = record is not None and any(v is None for v in record['qd'])
+            if unknown_qd or self._fresh_samples is False:
+                return {
+                    'up': True,
+                    'samples': False,
+                    'message': (
+                        'the controller answers but has no fresh encoder sample (is the drive'
+                        f' running, on this ROS_DOMAIN_ID?): {names.absolute(names.ENABLE)}'
+                        ' is refused until it has'
+                    ),
+                }
+            return {'up': True, 'samples': True, 'message': 'the controller answers'}
         seen = 'never' if math.isinf(age) else f'not for {age:.1f} s'
         ready = self._get_state.service_is_ready()
         return {
@@ -396,17 +419,16 @@ class Panel(Node):
         }
 
     def _publish_frame(self, now: float) -> None:
-        status = self._controller_status(now)
         state = self._state
+        record = controller_state_record(state) if state is not None else None
+        status = self._controller_status(now, record)
         up = status['up']
         base = {
             'time': time.time(),
             'rate': self.rate,
             'source': self.source,
             'controller': status,
-            'state': (
-                _page_fields(controller_state_record(state)) if state is not None and up else None
-            ),
+            'state': _page_fields(record) if record is not None and up else None,
             'faults': self._faults if up else None,
             'loop_stats': self._loop_stats if up else None,
             'recording': self._recording,

@@ -35,8 +35,10 @@ function apply(frame) {
   view.window = frame.window;
   view.controllerUp = frame.controller.up;
   view.state = frame.state;
-  setText('controller-status', frame.controller.up ? 'controller answers' : frame.controller.message);
-  setClass($('controller-status'), 'status ' + (frame.controller.up ? 'up' : 'gone'));
+  // Up with encoder samples: ready. Up without: the message says why an enable is refused.
+  const ready = frame.controller.up && frame.controller.samples !== false;
+  setText('controller-status', ready ? 'controller answers' : frame.controller.message);
+  setClass($('controller-status'), 'status ' + (ready ? 'up' : frame.controller.up ? 'waiting' : 'gone'));
   showState(frame.state, frame.faults, frame.loop_stats);
   for (const r of frame.rows) view.rows.push(r);
   const newest = view.rows.length ? view.rows[view.rows.length - 1][0] : 0;
