@@ -36,20 +36,26 @@ STILL = 2e-4  # rad: a joint that moved less than this after a refusal has not m
 NAN, INF = math.nan, math.inf
 CARTESIAN, JOINT = Move.Request.SPACE_CARTESIAN, Move.Request.SPACE_JOINT
 
+ORDINARY = [
+    ([0.01, 0.0, -0.31, 0.0], CARTESIAN, 0.0),
+    ([0.02, -0.01, -0.29, 0.1], CARTESIAN, 0.2),
+    ([0.0, 0.0, -0.3, 0.0], CARTESIAN, 0.0),  # back to the start
+]
+"""Short feasible moves: each one executed."""
 # (target (m, rad), space, duration (s)): malformed, outside, at the edge, near-singular,
 # too fast, and a few ordinary short moves between them.
 REQUESTS = [
     ([NAN, 0.0, -0.3, 0.0], CARTESIAN, 0.0),
     ([0.0, INF, -0.3, 0.0], CARTESIAN, 0.0),
     ([1e300, 0.0, -0.3, 0.0], CARTESIAN, 0.0),
-    ([0.01, 0.0, -0.31, 0.0], CARTESIAN, 0.0),  # ordinary
+    ORDINARY[0],
     (START, 2, 0.0),
     (START, 255, 0.0),
     ([0.0, 0.0, -0.32, 0.0], CARTESIAN, -1.0),
     ([0.0, 0.0, -0.32, 0.0], CARTESIAN, NAN),
     ([0.0, 0.0, -0.32, 0.0], CARTESIAN, 1e300),
     ([0.0, 0.0, -0.32, 0.0], CARTESIAN, 1e-300),
-    ([0.02, -0.01, -0.29, 0.1], CARTESIAN, 0.2),  # ordinary
+    ORDINARY[1],
     ([0.15 + 1e-6, 0.0, -0.4, 0.0], CARTESIAN, 0.0),  # just outside a face of the cube
     ([0.0, 0.0, -0.4, math.radians(45.0) + 1e-6], CARTESIAN, 0.0),  # just beyond theta
     ([0.24, 0.21, -0.55, -0.628], CARTESIAN, 0.0),  # near-singular, outside the cube
@@ -57,7 +63,7 @@ REQUESTS = [
     ([2.0, 0.0, 0.0, 0.0], JOINT, 0.0),  # beyond joint 1's range
     ([1.21, 1.21, 1.83, 1.83], JOINT, 0.0),  # the forward model has no solution on the way
     ([0.025, 0.075, -0.5, math.radians(20.0)], CARTESIAN, 0.02),  # too fast
-    ([0.0, 0.0, -0.3, 0.0], CARTESIAN, 0.0),  # ordinary, back to the start
+    ORDINARY[2],
     ([NAN, NAN, NAN, NAN], JOINT, INF),
 ]
 
@@ -80,6 +86,7 @@ def test_a_sample_of_bad_requests_executes_or_refuses_and_refusals_do_not_move(h
         reply = move(h4, target, duration, space)
         assert reply.message.strip(), f'empty message for {what}'
         assert 'internal error' not in reply.message, (what, reply.message)
+        assert reply.accepted == ((target, space, duration) in ORDINARY), (what, reply.message)
         if reply.accepted:
             accepted += 1
             end = settle_in(h4, (ControllerState.MODE_HOLDING,), timeout=20.0)
@@ -92,19 +99,19 @@ def test_a_sample_of_bad_requests_executes_or_refuses_and_refusals_do_not_move(h
             assert after.state.mode == before.mode, (what, reply.message, list(after.faults))
             moved = np.abs(np.array(after.state.q) - np.array(before.q)).max()
             assert moved < STILL, f'{what}: refused ({reply.message}) but moved {moved} rad'
-    assert accepted == 4, accepted  # the four ordinary moves
-    assert refused == len(REQUESTS) - 4
+    assert accepted == len(ORDINARY)
+    assert refused == len(REQUESTS) - len(ORDINARY)
 
 
 # --------------------------------------------------------------------------- parameter files
 @pytest.mark.parametrize(
     ('node', 'key', 'value', 'words'),
     [
-        ('controller', 'stale_limit', '0', ['stale_limit', '0', 'minimum']),
-        ('controller', 'margin', '1.5', ['margin', '1.5', 'maximum']),
+        ('controller', 'stale_limit', '0', ['stale_limit', '0', 'out of range']),
+        ('controller', 'margin', '1.5', ['margin', '1.5', 'out of range']),
         ('controller', 'control_mode', '"pid"', ['control_mode', 'pid']),
         ('drive', 'initial_pose', '[0.0, 0.0, -0.3]', ['initial_pose', '4 values']),
-        ('drive', 'watchdog_timeout', '0.0', ['watchdog_timeout', '0.0', 'minimum']),
+        ('drive', 'watchdog_timeout', '0.0', ['watchdog_timeout', '0.0', 'out of range']),
     ],
 )
 def test_a_bad_parameter_file_stops_the_node_with_key_value_and_reason(
@@ -151,11 +158,10 @@ def _get(graph, names):
 
 
 BAD_SETS = [
-    ('kp_velocity', -1.0, ['kp_velocity', '-1', 'minimum']),
+    ('kp_velocity', -1.0, ['kp_velocity', '-1', 'out of range']),
     ('kp_position', math.nan, ['kp_position', 'nan']),
-    ('velocity_cutoff', 1e9, ['velocity_cutoff', 'maximum']),
+    ('velocity_cutoff', 1e9, ['velocity_cutoff', 'out of range']),
     ('control_mode', 'pid', ['control_mode', 'pid']),
-    ('kp_velocity', 'fast', ['kp_velocity', 'str']),
     ('rate', 500.0, ['rate', 'read-only']),
     ('stale_limit', 3, ['stale_limit', 'read-only']),
 ]
@@ -174,3 +180,13 @@ def test_bad_parameter_sets_are_refused_and_change_nothing(h4):
             assert word in result.reason, (name, value, word, result.reason)
     assert _get(h4, names) == before
     assert state(h4).state.mode == ControllerState.MODE_IDLE  # still enabled, no fault
+
+
+@pytest.mark.xfail(strict=True, reason="rclpy's type check refuses without the name or value")
+def test_a_parameter_set_of_the_wrong_type_names_the_key_and_the_value(h4):
+    p = Parameter(name='kp_velocity', value=_value('fast'))
+    request = SetParameters.Request(parameters=[p])
+    (result,) = h4.call(SetParameters, '/h4/controller/set_parameters', request).results
+    assert not result.successful
+    assert 'kp_velocity' in result.reason, result.reason
+    assert 'fast' in result.reason, result.reason
