@@ -107,8 +107,8 @@ def _assert_nothing_moves(rig: Rig) -> None:
 @pytest.mark.parametrize(
     ("field", "value", "match"),
     [
-        ("period", -1e-3, r"controller\.period: must be a finite number > 0 \(s\)"),
-        ("margin", 1.5, r"controller\.margin: must be in \(0, 1\]"),
+        ("period", -1e-3, r"controller\.period: must be > 0 \(s\), got -0\.001"),
+        ("margin", 1.5, r"controller\.margin: is above the maximum 1, got 1\.5"),
         ("following_error_limit", math.nan, r"controller\.following_error_limit.*rad"),
         ("stale_limit", 0, r"controller\.stale_limit: must be an integer >= 1 \(cycles\)"),
         ("feedforward_lookahead", 20.0, r"controller\.feedforward_lookahead.*samples"),

@@ -23,6 +23,7 @@ from h4_control.control.mailbox import LatestValue
 from h4_control.control.planner import Limits
 from h4_control.errors import ParameterError
 from h4_control.interfaces import STATE_ROW_NAMES, Mode
+from h4_control.validation import finite_float, integer, positive_float
 
 if TYPE_CHECKING:
     from numpy.typing import NDArray
@@ -94,31 +95,17 @@ class ControllerConfig:
 
     def __post_init__(self) -> None:
         """Validate every field (ParameterError naming the field, the value and the unit)."""
-        positive = (
-            ("period", self.period, "s"),
-            ("margin", self.margin, "-"),
-            ("following_error_limit", self.following_error_limit, "rad"),
-            ("stop_allowance", self.stop_allowance, "s"),
-        )
-        for name, value, unit in positive:
-            if not _is_number(value) or not (math.isfinite(value) and value > 0.0):
-                msg = f"controller.{name}: must be a finite number > 0 ({unit}), got {value!r}"
-                raise ParameterError(msg)
-        if self.margin > 1.0:
-            msg = f"controller.margin: must be in (0, 1] (dimensionless), got {self.margin!r}"
-            raise ParameterError(msg)
+        positive_float("controller.period", self.period, "s")
+        finite_float("controller.margin", self.margin, low=0.0, high=1.0, strict=True)
+        positive_float("controller.following_error_limit", self.following_error_limit, "rad")
+        positive_float("controller.stop_allowance", self.stop_allowance, "s")
         ranges = (
-            ("feedforward_lookahead", self.feedforward_lookahead, 0.0, 10.0, "samples"),
-            ("velocity_lookahead", self.velocity_lookahead, 0.0, 10.0, "samples"),
-            ("order_timeout", self.order_timeout, 0.0, 10.0, "s"),
+            ("feedforward_lookahead", self.feedforward_lookahead, "samples"),
+            ("velocity_lookahead", self.velocity_lookahead, "samples"),
+            ("order_timeout", self.order_timeout, "s"),
         )
-        for name, value, low, high, unit in ranges:
-            if not _is_number(value) or not low <= value <= high:
-                msg = (
-                    f"controller.{name}: must be a number in [{low:g}, {high:g}] {unit}, "
-                    f"got {value!r}"
-                )
-                raise ParameterError(msg)
+        for name, value, unit in ranges:
+            finite_float(f"controller.{name}", value, unit, low=0.0, high=10.0)
         counts = (
             ("stale_limit", self.stale_limit, 1),
             ("enable_low_cycles", self.enable_low_cycles, 1),
@@ -126,9 +113,7 @@ class ControllerConfig:
             ("drive_ack_limit", self.drive_ack_limit, 1),
         )
         for name, value, low in counts:
-            if isinstance(value, bool) or not isinstance(value, int) or value < low:
-                msg = f"controller.{name}: must be an integer >= {low} (cycles), got {value!r}"
-                raise ParameterError(msg)
+            integer(f"controller.{name}", value, "cycles", low=low, exact=True)
         if not isinstance(self.gains, Gains):
             msg = f"controller.gains: must be a control_law.Gains, got {self.gains!r}"
             raise ParameterError(msg)
@@ -138,10 +123,6 @@ class ControllerConfig:
         if not isinstance(self.overspeed_fault, bool):
             msg = f"controller.overspeed_fault: must be a bool, got {self.overspeed_fault!r}"
             raise ParameterError(msg)
-
-
-def _is_number(value: object) -> bool:
-    return not isinstance(value, bool) and isinstance(value, int | float)
 
 
 class DriveOutput(NamedTuple):
