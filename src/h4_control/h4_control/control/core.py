@@ -336,11 +336,6 @@ class ControllerCore:
         """The latest state written by the real-time step (any thread)."""
         return self._last
 
-    @property
-    def gains(self) -> Gains:
-        """The gains last set (executor side)."""
-        return self._desk.gains
-
     def handle_move(self, target: Sequence[float], space: int, duration: float) -> MoveResult:
         """Plan a move from the hold setpoint and hand it to the loop, or refuse it.
 

@@ -134,13 +134,7 @@ class OrderDesk:
         self._snapshot = snapshot
         self._lock = threading.Lock()
         self._seq = 0
-        self._gains = config.gains
         self._last_move: tuple[int, Track] | None = None
-
-    @property
-    def gains(self) -> Gains:
-        """The gains last set."""
-        return self._gains
 
     def _next_seq(self) -> int:
         self._seq += 1
@@ -249,7 +243,6 @@ class OrderDesk:
             plan.duration,
             plan.peak_speed,
             plan.peak_acceleration,
-            plan.min_duration,
             seq,
         )
         if cfg.order_timeout > 0.0:
@@ -435,7 +428,6 @@ class OrderDesk:
             msg = f"gains must be a control_law.Gains, got {gains!r}"
             raise ParameterError(msg)
         with self._lock:
-            self._gains = gains
             seq = self._next_seq()
             self._slots.gains.write(GainsOrder(seq, gains))
             self._slots.posted = seq

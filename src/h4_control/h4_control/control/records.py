@@ -12,7 +12,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -149,7 +148,6 @@ class MoveResult(NamedTuple):
         duration: planned duration (s); 0 when refused.
         peak_speed: peak nacelle speed of the plan (m/s).
         peak_acceleration: peak nacelle acceleration of the plan (m/s²).
-        min_duration: shortest feasible duration of the path when known (s), else NaN.
         move_id: the order's sequence number (0 when refused): the ``trajectory_id`` the
             snapshot shows while this move runs.
     """
@@ -159,7 +157,6 @@ class MoveResult(NamedTuple):
     duration: float = 0.0
     peak_speed: float = 0.0
     peak_acceleration: float = 0.0
-    min_duration: float = math.nan
     move_id: int = 0
 
 
