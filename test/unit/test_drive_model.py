@@ -533,7 +533,7 @@ def kernel_case(model: DriveModel) -> tuple:
         model._chains,
         model._consts,
         model._geo.copy(),
-        model._ldl.copy(),
+        model._system.copy(),
         model._stale.copy(),
         model._out.copy(),
         model._work.copy(),

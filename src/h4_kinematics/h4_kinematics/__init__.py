@@ -8,6 +8,7 @@ Pure Python + numpy. Start from :class:`H4Kinematics`::
 
 from __future__ import annotations
 
+from .chains import ChainConstants, chain_constants, chain_table
 from .errors import (
     ForwardConvergenceError,
     GeometryError,
@@ -33,6 +34,7 @@ from .tool import nacelle_to_tool, tool_to_nacelle
 __all__ = [
     "QUINTIC_PEAK_ACCELERATION",
     "QUINTIC_PEAK_VELOCITY",
+    "ChainConstants",
     "ForwardConvergenceError",
     "ForwardResult",
     "GeometryError",
@@ -44,6 +46,8 @@ __all__ = [
     "acceleration_bias",
     "cartesian_accelerations",
     "cartesian_rates",
+    "chain_constants",
+    "chain_table",
     "condition_batch",
     "jacobian_rates",
     "jacobians_batch",

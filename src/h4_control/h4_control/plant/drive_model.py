@@ -56,7 +56,7 @@ at the start of each tick, where the held command may change. The arithmetic (th
 (S2), the integrator and the encoders) is stated once, in :mod:`h4_control.plant.plant_kernel`,
 compiled with numba (:mod:`h4_control.jit`) over float64 arrays that hold the state and are
 updated in place; this class keeps the orchestration (watchdog, faults, brakes). The
-configuration terms (``w``, ``Jx``, ``Jq`` and the factors of ``S``) can be frozen for
+configuration terms (``w``, ``Jx``, ``Jq`` and the matrix ``S``) can be frozen for
 ``geometry_refresh`` substeps (default 1: never).
 
 Accuracy of the integrator: ``test/benchmarks/bench_drive_model.py`` prints, for each
@@ -80,10 +80,11 @@ from numpy.typing import NDArray
 from h4_control.errors import ParameterError
 from h4_control.interfaces import DriveStatus
 from h4_control.jit import warm_up
-from h4_control.model.dynamics import H4Dynamics, chain_constants
+from h4_control.model.dynamics import H4Dynamics
 from h4_control.model.robot_params import PlantFactors, apply_plant_factors
 from h4_control.plant import plant_kernel as pk
 from h4_control.validation import finite_float, integer, positive_float, vector4
+from h4_kinematics.chains import N_CHAIN_COLUMNS, chain_table
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -215,7 +216,7 @@ class DriveModel:
         self._qdd, self._xdd, self._torque_out = self._out
         self._work = np.zeros((2, 4))
         self._geo = np.zeros((4, pk.N_GEO))
-        self._ldl = np.zeros(pk.N_LDL)
+        self._system = np.zeros((pk.N_SYSTEM_ROWS, 4))
         self._stale = np.zeros(1, dtype=np.int64)
         self._torque_cmd = np.zeros(4)
         self._no_torque = np.zeros(4)
@@ -228,14 +229,9 @@ class DriveModel:
         motors = self.robot.motors
         cfg = self.config
         dyn = self.dynamics
-        cc = chain_constants(self.robot.kin)
         limits = motors.joint_limits
         chains = np.zeros((4, pk.N_CHAIN))
-        chains[:, pk.P_X : pk.P_Z + 1] = cc.p
-        chains[:, pk.COS_A] = cc.cos_a
-        chains[:, pk.SIN_A] = cc.sin_a
-        chains[:, pk.A_X : pk.A_Z + 1] = cc.attach
-        chains[:, pk.R_X : pk.R_Z + 1] = cc.bar
+        chains[:, :N_CHAIN_COLUMNS] = chain_table(self.robot.kin.geometry)
         chains[:, pk.INV_IA] = 1.0 / np.asarray(dyn.arm_inertia, dtype=float)
         chains[:, pk.G_MOMENT] = dyn.g * np.asarray(dyn.arm_moment, dtype=float)
         chains[:, pk.VISCOUS] = dyn.viscous
@@ -246,8 +242,6 @@ class DriveModel:
         chains[:, pk.LIMIT_HI] = [hi for _, hi in limits]
         self._chains = chains
         consts = np.zeros(pk.N_CONST)
-        consts[pk.ARM] = cc.arm
-        consts[pk.FOREARM2] = cc.forearm * cc.forearm
         consts[pk.GRAVITY] = dyn.g
         consts[pk.INV_MASS] = 1.0 / dyn.nacelle_mass
         consts[pk.INV_THETA] = 1.0 / float(dyn.mx[3])
@@ -334,7 +328,7 @@ class DriveModel:
         out = np.zeros_like(self._out)
         tau = np.zeros(4)
         geo = self._geo.copy()
-        ldl = self._ldl.copy()
+        system = self._system.copy()
         stale = self._stale.copy()
         counts = np.zeros_like(self.counts_out)
         pk.dac(0.0, 0.0, 0.0, 0.0, self._consts, tau)
@@ -347,7 +341,7 @@ class DriveModel:
             self._chains,
             self._consts,
             geo,
-            ldl,
+            system,
             stale,
             out,
             np.zeros_like(self._work),
@@ -362,7 +356,7 @@ class DriveModel:
             self._chains,
             self._consts,
             geo,
-            ldl,
+            system,
             stale,
             out[0],
             out[1],
@@ -525,7 +519,7 @@ class DriveModel:
                 self._chains,
                 self._consts,
                 self._geo,
-                self._ldl,
+                self._system,
                 self._stale,
                 self._out,
                 self._work,
@@ -564,7 +558,7 @@ class DriveModel:
             self._chains,
             self._consts,
             self._geo,
-            self._ldl,
+            self._system,
             self._stale,
             self._qdd,
             self._xdd,

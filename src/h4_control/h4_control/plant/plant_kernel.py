@@ -17,20 +17,25 @@ with ``Jx`` the rows ``[w_i, (r_i x w_i)·z]`` (m), ``Jq = diag(l (w_i·e'_i))``
 ``Gx = [0, 0, m g, 0]`` (N), the joint torque ``tau' = tau_motor + g (m_a r_a + m_f l/2) cos q
 - b qd - F tanh(qd / v_s) + tau_stop`` (N·m) and ``c' = c - 2 omega (Jx xd - Jq qd) + omega²
 phi / 2`` (m²/s²): ``c`` of (D3) in :mod:`h4_control.model.dynamics` plus the Baumgarte terms that
-hold the state on the constraints ``phi_i = |w_i|² - L² = 0`` (m²). ``S`` (m²/kg) is solved by
-a hand-written LDL^T factorisation. The amplifier's fold-back and the mechanical stops are
-part of ``tau'``; see the :mod:`h4_control.plant.drive_model` docstring for the whole signal chain.
+hold the state on the constraints ``phi_i = |w_i|² - L² = 0`` (m²). The kinematic terms are
+the scalar statements of :mod:`h4_kinematics.scalar` (``w_i``, the Jx row and Jq_ii from
+``jacobian_row``, ``c_i`` from ``velocity_product``) and ``S lambda = ...`` (m²/kg) is solved by
+its 4x4 solver, ``solve4``, all compiled into these kernels. The amplifier's fold-back and the
+mechanical stops are part of ``tau'``; see the :mod:`h4_control.plant.drive_model` docstring
+for the whole signal chain.
 
 Array layouts (all float64 and C-contiguous unless stated; the column and index names below
 are module constants):
 
 * ``state`` (4, 4): rows :data:`Q`, :data:`QD`, :data:`X`, :data:`XD`: joints (rad), joint
   rates (rad/s), pose ``[x, y, z, theta]`` (m, rad), its rates (m/s, rad/s), updated in place;
-* ``chains`` (4, :data:`N_CHAIN`): per-chain constants, columns ``P_*`` ... ``STOP_HI``;
-* ``consts`` (:data:`N_CONST`,): scalar constants, ``ARM`` ... ``PEAK_TORQUE``;
-* ``geo`` (4, :data:`N_GEO`) and ``ldl`` (:data:`N_LDL`,): the configuration terms and the
-  factors of ``S``, a cache refreshed every ``refresh`` substeps (``stale``, int64 (1,),
-  counts the substeps since the last refresh);
+* ``chains`` (4, :data:`N_CHAIN`): per-chain constants: the chain table of
+  :func:`h4_kinematics.chain_table` (its columns), then ``INV_IA`` ... ``LIMIT_HI``;
+* ``consts`` (:data:`N_CONST`,): scalar constants, ``GRAVITY`` ... ``PEAK_TORQUE``;
+* ``geo`` (4, :data:`N_GEO`) and ``system`` (:data:`N_SYSTEM_ROWS`, 4): the configuration
+  terms and ``S`` (rows 0-3; rows 4-7 are the solver's scratch, row 8 ``lambda``), a cache
+  refreshed every ``refresh`` substeps (``stale``, int64 (1,), counts the substeps since the
+  last refresh);
 * ``out`` (3, 4): rows :data:`QDD`, :data:`XDD`, :data:`TORQUE`: accelerations (rad/s²;
   m/s², rad/s²) and motor torques after fold-back (N·m) of the last evaluation;
 * ``work`` (2, 4): scratch (the predicted velocities);
@@ -48,13 +53,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from h4_control.jit import kernel
+from h4_kinematics import scalar
+from h4_kinematics.chains import ARM, COS_A, FOREARM_SQ, N_CHAIN_COLUMNS, SIN_A
 
 __all__ = [
     "KERNELS",
     "N_CHAIN",
     "N_CONST",
     "N_GEO",
-    "N_LDL",
+    "N_SYSTEM_ROWS",
     "accel",
     "compiled_count",
     "dac",
@@ -72,38 +79,33 @@ Q, QD, X, XD = 0, 1, 2, 3
 QDD, XDD, TORQUE = 0, 1, 2
 
 # --- columns of the per-chain table ``chains`` (4, N_CHAIN) ------------------------------------
-P_X, P_Y, P_Z = 0, 1, 2  # motor point P_i (m)
-COS_A, SIN_A = 3, 4  # cos, sin of the arm azimuth
-A_X, A_Y, A_Z = 5, 6, 7  # attachment offset C_jA_i (m)
-R_X, R_Y, R_Z = 8, 9, 10  # bar vector DC_j of the chain's bar joint at theta = 0 (m)
-INV_IA = 11  # 1 / effective arm inertia (1/(kg·m²))
-G_MOMENT = 12  # g (m_a r_a + m_f l / 2), the arm's gravity torque at q = 0 (N·m)
-VISCOUS = 13  # viscous friction b (N·m·s/rad)
-COULOMB = 14  # Coulomb friction F (N·m)
-STOP_LO, STOP_HI = 15, 16  # mechanical stops (rad)
-LIMIT_LO, LIMIT_HI = 17, 18  # travel range, ``motors.joint_limits`` (rad)
-N_CHAIN = 19
+# 0 .. N_CHAIN_COLUMNS - 1: the chain table of h4_kinematics (h4_kinematics.chains), then:
+INV_IA = N_CHAIN_COLUMNS  # 1 / effective arm inertia (1/(kg·m²))
+G_MOMENT = N_CHAIN_COLUMNS + 1  # g (m_a r_a + m_f l / 2), the arm's gravity torque at q = 0 (N·m)
+VISCOUS = N_CHAIN_COLUMNS + 2  # viscous friction b (N·m·s/rad)
+COULOMB = N_CHAIN_COLUMNS + 3  # Coulomb friction F (N·m)
+STOP_LO, STOP_HI = N_CHAIN_COLUMNS + 4, N_CHAIN_COLUMNS + 5  # mechanical stops (rad)
+LIMIT_LO, LIMIT_HI = N_CHAIN_COLUMNS + 6, N_CHAIN_COLUMNS + 7  # ``motors.joint_limits`` (rad)
+N_CHAIN = N_CHAIN_COLUMNS + 8
 
 # --- scalar constants ``consts`` (N_CONST,) ----------------------------------------------------
-ARM = 0  # arm length l (m)
-FOREARM2 = 1  # forearm length squared L² (m²)
-GRAVITY = 2  # g (m/s²)
-INV_MASS = 3  # 1 / nacelle translating mass (1/kg)
-INV_THETA = 4  # 1 / nacelle rotation inertia (1/(kg·m²))
-INV_VS = 5  # 1 / friction smoothing velocity (s/rad)
-PEAK_SPEED = 6  # amplifier peak speed (rad/s)
-FOLD_SPAN = 7  # speed band of the torque fold-back (rad/s)
-K_STOP = 8  # stop stiffness (N·m/rad); 0 = no stops
-C_STOP = 9  # stop damping (N·m·s/rad)
-TWO_OMEGA = 10  # 2 omega, Baumgarte (1/s)
-HALF_OMEGA2 = 11  # omega² / 2, Baumgarte (1/s²)
-COUNTS_PER_RAD = 12  # encoder counts per radian
-V_LIMIT = 13  # valid command range +-V_LIMIT (V)
-LSB = 14  # DAC step (V)
-CODE_MIN, CODE_MAX = 15, 16  # DAC code range
-GAIN = 17  # amplifier gain (N·m/V)
-PEAK_TORQUE = 18  # amplifier peak torque (N·m)
-N_CONST = 19
+GRAVITY = 0  # g (m/s²)
+INV_MASS = 1  # 1 / nacelle translating mass (1/kg)
+INV_THETA = 2  # 1 / nacelle rotation inertia (1/(kg·m²))
+INV_VS = 3  # 1 / friction smoothing velocity (s/rad)
+PEAK_SPEED = 4  # amplifier peak speed (rad/s)
+FOLD_SPAN = 5  # speed band of the torque fold-back (rad/s)
+K_STOP = 6  # stop stiffness (N·m/rad); 0 = no stops
+C_STOP = 7  # stop damping (N·m·s/rad)
+TWO_OMEGA = 8  # 2 omega, Baumgarte (1/s)
+HALF_OMEGA2 = 9  # omega² / 2, Baumgarte (1/s²)
+COUNTS_PER_RAD = 10  # encoder counts per radian
+V_LIMIT = 11  # valid command range +-V_LIMIT (V)
+LSB = 12  # DAC step (V)
+CODE_MIN, CODE_MAX = 13, 14  # DAC code range
+GAIN = 15  # amplifier gain (N·m/V)
+PEAK_TORQUE = 16  # amplifier peak torque (N·m)
+N_CONST = 17
 
 # --- columns of the configuration terms ``geo`` (4, N_GEO) ------------------------------------
 W_X, W_Y, W_Z = 0, 1, 2  # w_i = B_i - A_i (m), the first three columns of the Jx row
@@ -117,10 +119,11 @@ PHI = 12  # phi_i = |w_i|² - L², the constraint error (m²)
 GRAV_TORQUE = 13  # g (m_a r_a + m_f l / 2) cos q_i (N·m)
 N_GEO = 14
 
-# --- entries of ``ldl`` (N_LDL,): S = L D L^T, L unit lower triangular -------------------------
-L10, L20, L30, L21, L31, L32 = 0, 1, 2, 3, 4, 5
-INV_D0, INV_D1, INV_D2, INV_D3 = 6, 7, 8, 9
-N_LDL = 10
+# --- rows of ``system`` (N_SYSTEM_ROWS, 4) ---------------------------------------------------
+S_ROWS = 0  # rows 0-3: S of (S1) (m²/kg)
+SCRATCH_ROWS = 4  # rows 4-7: the solver's copy of S
+LAMBDA = 8  # lambda (N/m)
+N_SYSTEM_ROWS = 9
 
 
 @kernel
@@ -139,9 +142,9 @@ def refresh_geometry(
     chains: FloatArray,
     consts: FloatArray,
     geo: FloatArray,
-    ldl: FloatArray,
+    system: FloatArray,
 ) -> None:
-    """Recompute the configuration terms ``geo`` at ``(q, x)`` and the LDL^T factors of S (S1).
+    """Recompute the configuration terms ``geo`` at ``(q, x)`` and the matrix S of (S1).
 
     Args:
         q: joint angles (4,) (rad).
@@ -149,72 +152,40 @@ def refresh_geometry(
         chains: per-chain constants (4, N_CHAIN).
         consts: scalar constants (N_CONST,).
         geo: output, configuration terms (4, N_GEO).
-        ldl: output, factors of S (N_LDL,): L below the diagonal, 1/D.
+        system: output, S in rows 0-3 (N_SYSTEM_ROWS, 4) (m²/kg).
     """
-    l = consts[ARM]  # noqa: E741
     ct = math.cos(x[3])
     st = math.sin(x[3])
     for i in range(4):
         c = chains[i]
         g = geo[i]
-        rx = ct * c[R_X] - st * c[R_Y]
-        ry = st * c[R_X] + ct * c[R_Y]
         cq = math.cos(q[i])
         sq = math.sin(q[i])
-        ex = cq * c[COS_A]
-        ey = cq * c[SIN_A]
-        dex = -sq * c[COS_A]
-        dey = -sq * c[SIN_A]
-        wx = c[P_X] + l * ex - (x[0] + rx + c[A_X])
-        wy = c[P_Y] + l * ey - (x[1] + ry + c[A_Y])
-        wz = c[P_Z] - l * sq - (x[2] + c[R_Z] + c[A_Z])
-        g[W_X] = wx
-        g[W_Y] = wy
-        g[W_Z] = wz
-        g[JX_TH] = rx * wy - ry * wx
-        g[JQ] = l * (wx * dex + wy * dey - wz * cq)
-        g[DE_X] = dex
-        g[DE_Y] = dey
+        dcx, dcy, px, py, pz = scalar.chain_point(c, x[0], x[1], x[2], ct, st)
+        g[JQ] = scalar.jacobian_row(c, dcx, dcy, px, py, pz, cq, sq, g)  # W_*, JX_TH
+        wx = g[W_X]
+        wy = g[W_Y]
+        wz = g[W_Z]
+        g[DE_X] = -sq * c[COS_A]
+        g[DE_Y] = -sq * c[SIN_A]
         g[DE_Z] = -cq
-        g[ROT_X] = rx
-        g[ROT_Y] = ry
-        g[W_E] = wx * ex + wy * ey - wz * sq
-        g[W_R] = wx * rx + wy * ry
-        g[PHI] = wx * wx + wy * wy + wz * wz - consts[FOREARM2]
+        g[ROT_X] = dcx
+        g[ROT_Y] = dcy
+        g[W_E] = (wx * c[COS_A] + wy * c[SIN_A]) * cq - wz * sq
+        g[W_R] = wx * dcx + wy * dcy
+        g[PHI] = wx * wx + wy * wy + wz * wz - c[FOREARM_SQ]
         g[GRAV_TORQUE] = c[G_MOMENT] * cq
     im = consts[INV_MASS]
     ii = consts[INV_THETA]
-    g0, g1, g2, g3 = geo[0], geo[1], geo[2], geo[3]
-    s00 = _coupling(g0, g0, im, ii) + g0[JQ] * g0[JQ] * chains[0, INV_IA]
-    s11 = _coupling(g1, g1, im, ii) + g1[JQ] * g1[JQ] * chains[1, INV_IA]
-    s22 = _coupling(g2, g2, im, ii) + g2[JQ] * g2[JQ] * chains[2, INV_IA]
-    s33 = _coupling(g3, g3, im, ii) + g3[JQ] * g3[JQ] * chains[3, INV_IA]
-    s10 = _coupling(g1, g0, im, ii)
-    s20 = _coupling(g2, g0, im, ii)
-    s30 = _coupling(g3, g0, im, ii)
-    s21 = _coupling(g2, g1, im, ii)
-    s31 = _coupling(g3, g1, im, ii)
-    s32 = _coupling(g3, g2, im, ii)
-    d0 = s00
-    l10 = s10 / d0
-    l20 = s20 / d0
-    l30 = s30 / d0
-    d1 = s11 - l10 * l10 * d0
-    l21 = (s21 - l20 * l10 * d0) / d1
-    l31 = (s31 - l30 * l10 * d0) / d1
-    d2 = s22 - l20 * l20 * d0 - l21 * l21 * d1
-    l32 = (s32 - l30 * l20 * d0 - l31 * l21 * d1) / d2
-    d3 = s33 - l30 * l30 * d0 - l31 * l31 * d1 - l32 * l32 * d2
-    ldl[L10] = l10
-    ldl[L20] = l20
-    ldl[L30] = l30
-    ldl[L21] = l21
-    ldl[L31] = l31
-    ldl[L32] = l32
-    ldl[INV_D0] = 1.0 / d0
-    ldl[INV_D1] = 1.0 / d1
-    ldl[INV_D2] = 1.0 / d2
-    ldl[INV_D3] = 1.0 / d3
+    for a in range(4):
+        ga = geo[a]
+        row = system[S_ROWS + a]
+        for b in range(a + 1):
+            entry = _coupling(ga, geo[b], im, ii)
+            if a == b:
+                entry += ga[JQ] * ga[JQ] * chains[a, INV_IA]
+            row[b] = entry
+            system[S_ROWS + b, a] = entry
 
 
 @kernel
@@ -227,12 +198,12 @@ def accel(
     chains: FloatArray,
     consts: FloatArray,
     geo: FloatArray,
-    ldl: FloatArray,
+    system: FloatArray,
     qdd: FloatArray,
     xdd: FloatArray,
     tau_out: FloatArray,
 ) -> bool:
-    """Solve (S1), (S2) at ``(q, qd, x, xd)`` with the configuration terms ``geo``, ``ldl``.
+    """Solve (S1), (S2) at ``(q, qd, x, xd)`` with the configuration terms ``geo``, ``system``.
 
     Args:
         q: joint angles (4,) (rad).
@@ -243,7 +214,8 @@ def accel(
         chains: per-chain constants (4, N_CHAIN).
         consts: scalar constants (N_CONST,).
         geo: configuration terms (4, N_GEO), from :func:`refresh_geometry`.
-        ldl: factors of S (N_LDL,), from :func:`refresh_geometry`.
+        system: S (N_SYSTEM_ROWS, 4), from :func:`refresh_geometry`; its scratch rows and
+            lambda are written.
         qdd: output, joint accelerations (4,) (rad/s²).
         xdd: output, nacelle accelerations (4,) (m/s², rad/s²).
         tau_out: output, motor torques after fold-back (4,) (N·m).
@@ -251,7 +223,6 @@ def accel(
     Returns:
         True when a joint exceeds the amplifiers' peak speed (OVERSPEED).
     """
-    l = consts[ARM]  # noqa: E741
     peak = consts[PEAK_SPEED]
     k_stop = consts[K_STOP]
     c_stop = consts[C_STOP]
@@ -283,11 +254,21 @@ def accel(
                 total -= max(0.0, k_stop * (qi - c[STOP_HI]) + c_stop * w)
         qdd[i] = total  # tau'_i for now; (S2) below turns it into qdd_i
         # c_i of (D3), the constraint velocity Jx xd - Jq qd, and the right side of (S1).
-        lw = l * w
-        wdx = lw * gi[DE_X] - vx + thd * gi[ROT_Y]
-        wdy = lw * gi[DE_Y] - vy - thd * gi[ROT_X]
-        wdz = lw * gi[DE_Z] - vz
-        ci = wdx * wdx + wdy * wdy + wdz * wdz - lw * w * gi[W_E] + thd * thd * gi[W_R]
+        ci = scalar.velocity_product(
+            c[ARM] * w,
+            w,
+            gi[DE_X],
+            gi[DE_Y],
+            gi[DE_Z],
+            vx,
+            vy,
+            vz,
+            thd,
+            gi[ROT_X],
+            gi[ROT_Y],
+            gi[W_E],
+            gi[W_R],
+        )
         ev = gi[W_X] * vx + gi[W_Y] * vy + gi[W_Z] * vz + gi[JX_TH] * thd - gi[JQ] * w
         xdd[i] = (
             gi[JQ] * total * c[INV_IA]
@@ -296,15 +277,18 @@ def accel(
             + consts[HALF_OMEGA2] * gi[PHI]
             + gi[W_Z] * g
         )  # right side of (S1) for now
-    # (S1): lambda by forward and back substitution with S = L D L^T.
-    y0 = xdd[0]
-    y1 = xdd[1] - ldl[L10] * y0
-    y2 = xdd[2] - ldl[L20] * y0 - ldl[L21] * y1
-    y3 = xdd[3] - ldl[L30] * y0 - ldl[L31] * y1 - ldl[L32] * y2
-    m3 = y3 * ldl[INV_D3]
-    m2 = y2 * ldl[INV_D2] - ldl[L32] * m3
-    m1 = y1 * ldl[INV_D1] - ldl[L21] * m2 - ldl[L31] * m3
-    m0 = y0 * ldl[INV_D0] - ldl[L10] * m1 - ldl[L20] * m2 - ldl[L30] * m3
+    # (S1): lambda by the 4x4 solver, on a copy of S (S stays valid for the next substeps).
+    for r in range(4):
+        for col in range(4):
+            system[SCRATCH_ROWS + r, col] = system[S_ROWS + r, col]
+    lam = system[LAMBDA]
+    if scalar.solve4(system[SCRATCH_ROWS : SCRATCH_ROWS + 4], xdd, lam) != 0:
+        for r in range(4):
+            lam[r] = math.nan  # a singular S: the state turns NaN, which the callers see
+    m0 = lam[0]
+    m1 = lam[1]
+    m2 = lam[2]
+    m3 = lam[3]
     # (S2).
     g0, g1, g2, g3 = geo[0], geo[1], geo[2], geo[3]
     qdd[0] = (qdd[0] - m0 * g0[JQ]) * chains[0, INV_IA]
@@ -330,7 +314,7 @@ def evaluate(
     chains: FloatArray,
     consts: FloatArray,
     geo: FloatArray,
-    ldl: FloatArray,
+    system: FloatArray,
     stale: IntArray,
     qdd: FloatArray,
     xdd: FloatArray,
@@ -351,7 +335,7 @@ def evaluate(
         chains: per-chain constants (4, N_CHAIN).
         consts: scalar constants (N_CONST,).
         geo: configuration terms (4, N_GEO), updated when due.
-        ldl: factors of S (N_LDL,), updated when due.
+        system: S and the solver's rows (N_SYSTEM_ROWS, 4), updated.
         stale: int64 (1,), substeps since the last refresh, updated.
         qdd: output, joint accelerations (4,) (rad/s²).
         xdd: output, nacelle accelerations (4,) (m/s², rad/s²).
@@ -361,9 +345,9 @@ def evaluate(
         The overspeed flag of :func:`accel`.
     """
     if stale[0] >= refresh:
-        refresh_geometry(q, x, chains, consts, geo, ldl)
+        refresh_geometry(q, x, chains, consts, geo, system)
         stale[0] = 0
-    return accel(q, qd, x, xd, tau_cmd, chains, consts, geo, ldl, qdd, xdd, tau_out)
+    return accel(q, qd, x, xd, tau_cmd, chains, consts, geo, system, qdd, xdd, tau_out)
 
 
 @kernel
@@ -398,7 +382,7 @@ def substeps(
     chains: FloatArray,
     consts: FloatArray,
     geo: FloatArray,
-    ldl: FloatArray,
+    system: FloatArray,
     stale: IntArray,
     out: FloatArray,
     work: FloatArray,
@@ -419,7 +403,7 @@ def substeps(
         chains: per-chain constants (4, N_CHAIN).
         consts: scalar constants (N_CONST,).
         geo: configuration terms (4, N_GEO), updated.
-        ldl: factors of S (N_LDL,), updated.
+        system: S and the solver's rows (N_SYSTEM_ROWS, 4), updated.
         stale: int64 (1,), substeps since the last refresh, updated.
         out: output ``[qdd, xdd, torque]`` (3, 4) of the last evaluation (rad/s²; m/s², rad/s²;
             N·m).
@@ -439,7 +423,7 @@ def substeps(
     px = work[1]
     half = 0.5 * h
     overspeed = evaluate(
-        refresh, q, qd, x, xd, tau_cmd, chains, consts, geo, ldl, stale, qdd, xdd, tau_out
+        refresh, q, qd, x, xd, tau_cmd, chains, consts, geo, system, stale, qdd, xdd, tau_out
     )
     for _ in range(n):
         for i in range(4):
@@ -451,7 +435,7 @@ def substeps(
             px[i] = xd[i] + half * xdd[i]
         stale[0] += 1
         if evaluate(
-            refresh, q, pq, x, px, tau_cmd, chains, consts, geo, ldl, stale, qdd, xdd, tau_out
+            refresh, q, pq, x, px, tau_cmd, chains, consts, geo, system, stale, qdd, xdd, tau_out
         ):
             overspeed = True
         for i in range(4):
