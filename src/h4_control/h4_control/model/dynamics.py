@@ -60,61 +60,27 @@ import numpy as np
 from numpy.typing import NDArray
 
 from h4_control.errors import DynamicsError
+from h4_kinematics import (
+    acceleration_bias,
+    cartesian_accelerations,
+    cartesian_rates,
+    chain_constants,
+    jacobians_batch,
+    joint_accelerations,
+    joint_rates,
+    scalar,
+)
+from h4_kinematics.chains import chain_table
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
     from h4_control.model.robot_params import DynamicParams
-    from h4_kinematics import H4Kinematics
+    from h4_kinematics import H4Geometry, H4Kinematics
 
-__all__ = ["ChainTerms", "H4Dynamics", "ScalarInverseDynamics", "chain_constants"]
+__all__ = ["ChainTerms", "H4Dynamics", "ScalarInverseDynamics", "chain_terms"]
 
 FloatArray: TypeAlias = NDArray[np.float64]
-
-
-class ChainConstants(NamedTuple):
-    """Constant geometry of the four chains, as arrays (SI units).
-
-    Attributes:
-        p: motor points P_i, (4, 3) (m).
-        cos_a: cos of the arm azimuths, (4,).
-        sin_a: sin of the arm azimuths, (4,).
-        arm: arm length l (m).
-        forearm: forearm length L (m).
-        bar: bar joint vector DC_j at theta = 0 for each chain, (4, 3) (m).
-        attach: attachment offsets C_jA_i, (4, 3) (m).
-    """
-
-    p: FloatArray
-    cos_a: FloatArray
-    sin_a: FloatArray
-    arm: float
-    forearm: float
-    bar: FloatArray
-    attach: FloatArray
-
-
-def chain_constants(kin: H4Kinematics) -> ChainConstants:
-    """Extract the constant chain geometry from the kinematics (:mod:`h4_kinematics.geometry`).
-
-    Args:
-        kin: the kinematics.
-
-    Returns:
-        The constants, one row per chain.
-    """
-    g = kin.geometry
-    azimuths = np.asarray(g.azimuths, dtype=float)
-    chain_bar = np.asarray(g.chain_bar, dtype=int)
-    return ChainConstants(
-        p=np.asarray(g.motor_points, dtype=float).reshape(4, 3).copy(),
-        cos_a=np.cos(azimuths),
-        sin_a=np.sin(azimuths),
-        arm=float(g.arm_length),
-        forearm=float(g.forearm_length),
-        bar=np.asarray(g.bar_joints, dtype=float).reshape(2, 3)[chain_bar].copy(),
-        attach=np.asarray(g.attachments, dtype=float).reshape(4, 3).copy(),
-    )
 
 
 class ChainTerms(NamedTuple):
@@ -123,50 +89,33 @@ class ChainTerms(NamedTuple):
     Attributes:
         jx: Jx, (..., 4, 4) (rows ``[A_iB_i^T, (DC_j x A_iB_i)·z]``, m).
         jq: diagonal of Jq, (..., 4) (m²).
-        w: A_iB_i = B_i - A_i, (..., 4, 3) (m).
-        e: arm directions, (..., 4, 3).
-        de: their derivatives with respect to q_i, (..., 4, 3).
-        r: bar vectors DC_j for each chain, (..., 4, 3) (m).
+        q: the joints, (N, 4) (rad), flattened over the batch.
+        x: the poses, (N, 4) (m, rad), flattened over the batch.
     """
 
     jx: FloatArray
     jq: FloatArray
-    w: FloatArray
-    e: FloatArray
-    de: FloatArray
-    r: FloatArray
+    q: FloatArray
+    x: FloatArray
 
 
-def chain_terms(cc: ChainConstants, q: FloatArray, x: FloatArray) -> ChainTerms:
-    """Evaluate the chain vectors and the Jacobians Jx, Jq (paper eq. (2)).
+def chain_terms(geometry: H4Geometry, q: FloatArray, x: FloatArray) -> ChainTerms:
+    """The Jacobians Jx, Jq (paper eq. (2)) of :func:`h4_kinematics.jacobians_batch`.
 
     Args:
-        cc: the constant chain geometry.
+        geometry: the robot design.
         q: joint angles, (..., 4) (rad).
         x: poses ``[x, y, z, theta]``, (..., 4) (m, rad), the FK of ``q``.
 
     Returns:
-        The terms, with the batch dimensions of ``q``.
+        The terms, with the batch dimensions of ``q`` and ``x`` broadcast together.
     """
-    cq = np.cos(q)[..., None]
-    sq = np.sin(q)[..., None]
-    horizontal = np.stack([cc.cos_a, cc.sin_a, np.zeros(4)], axis=-1)  # (4, 3)
-    down = np.array([0.0, 0.0, -1.0])
-    e = cq * horizontal + sq * down
-    de = -sq * horizontal + cq * down
-    th = x[..., 3, None]
-    ct, st = np.cos(th), np.sin(th)
-    dx, dy, dz = cc.bar[:, 0], cc.bar[:, 1], cc.bar[:, 2]
-    r = np.stack(
-        [ct * dx - st * dy, st * dx + ct * dy, np.broadcast_to(dz, (*ct.shape[:-1], 4))], axis=-1
-    )
-    b = cc.p + cc.arm * e
-    a = x[..., None, :3] + r + cc.attach
-    w = b - a
-    k = r[..., 0] * w[..., 1] - r[..., 1] * w[..., 0]
-    jx = np.concatenate([w, k[..., None]], axis=-1)
-    jq = cc.arm * np.sum(w * de, axis=-1)
-    return ChainTerms(jx=jx, jq=jq, w=w, e=e, de=de, r=r)
+    q, x = np.broadcast_arrays(q, x)
+    batch = q.shape[:-1]
+    q_flat = np.ascontiguousarray(q.reshape(-1, 4))
+    x_flat = np.ascontiguousarray(x.reshape(-1, 4))
+    jx, jq = jacobians_batch(geometry, x_flat, q_flat)
+    return ChainTerms(jx=jx.reshape(*batch, 4, 4), jq=jq.reshape(*batch, 4), q=q_flat, x=x_flat)
 
 
 def _solve(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -194,7 +143,7 @@ class H4Dynamics:
     def __init__(self, kin: H4Kinematics, params: DynamicParams) -> None:
         self.kin = kin
         self.params = params
-        self.chains = chain_constants(kin)
+        self.chains = chain_constants(kin.geometry)
         l = self.chains.arm  # noqa: E741
         m_f = np.asarray(params.forearm_mass, dtype=float)
         m_a = np.asarray(params.arm_mass, dtype=float)
@@ -215,8 +164,10 @@ class H4Dynamics:
     # --- kinematic terms -------------------------------------------------------------------
 
     def terms(self, q: FloatArray, x: FloatArray) -> ChainTerms:
-        """Chain vectors and Jacobians Jx, Jq at ``(q, x)`` (see :func:`chain_terms`)."""
-        return chain_terms(self.chains, np.asarray(q, dtype=float), np.asarray(x, dtype=float))
+        """Jacobians Jx, Jq at ``(q, x)`` (see :func:`chain_terms`)."""
+        return chain_terms(
+            self.kin.geometry, np.asarray(q, dtype=float), np.asarray(x, dtype=float)
+        )
 
     def jacobian(self, q: FloatArray, x: FloatArray) -> FloatArray:
         """Return J = Jx^-1 Jq, ``xd = J qd`` (paper eq. (2)), shape (..., 4, 4)."""
@@ -224,17 +175,13 @@ class H4Dynamics:
         return _solve_matrix(t.jx, t.jq)
 
     def _constraint_c(self, t: ChainTerms, qd: FloatArray, xd: FloatArray) -> FloatArray:
-        """Return ``c`` of equation (D3), ``Jx xdd = Jq qdd + c`` (m²/s²)."""
-        l = self.chains.arm  # noqa: E741
-        z_cross_r = np.stack([-t.r[..., 1], t.r[..., 0], np.zeros_like(t.r[..., 0])], axis=-1)
-        wd = l * qd[..., None] * t.de - (xd[..., None, :3] + xd[..., 3, None, None] * z_cross_r)
-        thd = xd[..., 3, None]
-        result: FloatArray = (
-            np.sum(wd * wd, axis=-1)
-            - l * qd * qd * np.sum(t.w * t.e, axis=-1)
-            + thd * thd * (t.w[..., 0] * t.r[..., 0] + t.w[..., 1] * t.r[..., 1])
-        )
-        return result
+        """Return ``c`` of equation (D3), ``Jx xdd = Jq qdd + c`` (m²/s²).
+
+        :func:`h4_kinematics.acceleration_bias`, over the batch of ``t``.
+        """
+        qd, xd = np.broadcast_arrays(qd, xd)
+        c = acceleration_bias(self.kin.geometry, t.x, t.q, xd.reshape(-1, 4), qd.reshape(-1, 4))
+        return c.reshape(t.jq.shape)
 
     def _jdot_qd(self, t: ChainTerms, qd: FloatArray, xd: FloatArray) -> FloatArray:
         """Return ``Jdot qd = Jx^-1 c`` (equations (D2), (D3)), in (m/s², rad/s²)."""
@@ -260,9 +207,9 @@ class H4Dynamics:
         """
         q, qd, qdd, x = (np.asarray(v, dtype=float) for v in (q, qd, qdd, x))
         t = self.terms(q, x)
-        j = _solve_matrix(t.jx, t.jq)
-        xd = np.einsum("...ij,...j->...i", j, qd)
-        return xd, np.einsum("...ij,...j->...i", j, qdd) + self._jdot_qd(t, qd, xd)
+        xd = _finite(cartesian_rates(t.jx, t.jq, qd), t.jx)
+        c = self._constraint_c(t, qd, xd)
+        return xd, _finite(cartesian_accelerations(t.jx, t.jq, qdd, c), t.jx)
 
     def joint_rates(
         self,
@@ -292,10 +239,9 @@ class H4Dynamics:
         if np.any(t.jq == 0.0):
             msg = f"serial singularity: Jq diagonal {t.jq!r} m^2 has a zero"
             raise DynamicsError(msg)
-        qd = np.einsum("...ij,...j->...i", t.jx, xd) / t.jq
+        qd = joint_rates(t.jx, t.jq, xd)
         c = self._constraint_c(t, qd, xd)
-        qdd = (np.einsum("...ij,...j->...i", t.jx, xdd) - c) / t.jq
-        return qd, qdd
+        return qd, joint_accelerations(t.jx, t.jq, xdd, c)
 
     # --- dynamics --------------------------------------------------------------------------
 
@@ -463,7 +409,7 @@ class H4Dynamics:
         """
         q = np.asarray(q, dtype=float)
         x = np.asarray(x, dtype=float)
-        pz = self.chains.p[:, 2]
+        pz = self.chains.motor_points[:, 2]
         m_a = np.asarray(self.params.arm_mass, dtype=float)
         m_f = np.asarray(self.params.forearm_mass, dtype=float)
         heights = m_a * pz + 0.5 * m_f * pz - self.arm_moment * np.sin(q)
@@ -480,6 +426,15 @@ def _solve_matrix(jx: FloatArray, jq: FloatArray) -> FloatArray:
         raise DynamicsError(msg) from None
 
 
+def _finite(result: FloatArray, jx: FloatArray) -> FloatArray:
+    """``result``, or DynamicsError where Jx is finite and the result is not (singular Jx)."""
+    bad = ~np.all(np.isfinite(result), axis=-1) & np.all(np.isfinite(jx), axis=(-2, -1))
+    if np.any(bad):
+        msg = "singular Jx: the pose is at a parallel singularity"
+        raise DynamicsError(msg)
+    return result
+
+
 def _mass_from_jacobian(j: FloatArray, arm_inertia: FloatArray, mx: FloatArray) -> FloatArray:
     """Return ``diag(arm_inertia) + J^T diag(mx) J`` (equation (D1))."""
     m = np.einsum("...ki,k,...kj->...ij", j, mx, j)
@@ -487,83 +442,25 @@ def _mass_from_jacobian(j: FloatArray, arm_inertia: FloatArray, mx: FloatArray) 
     return result
 
 
-def _lu4(a: list[list[float]]) -> tuple[list[list[float]], list[int]]:
-    """LU factorisation with partial pivoting of a 4x4 matrix (rows as lists), in place."""
-    perm = [0, 1, 2, 3]
-    for k in range(3):
-        pivot = max(range(k, 4), key=lambda r: abs(a[r][k]))
-        if a[pivot][k] == 0.0:
-            msg = "singular Jx: the pose is at a parallel singularity"
-            raise DynamicsError(msg)
-        if pivot != k:
-            a[k], a[pivot] = a[pivot], a[k]
-            perm[k], perm[pivot] = perm[pivot], perm[k]
-        rk = a[k]
-        inv = 1.0 / rk[k]
-        for r in range(k + 1, 4):
-            row = a[r]
-            f = row[k] * inv
-            row[k] = f
-            for c in range(k + 1, 4):
-                row[c] -= f * rk[c]
-    if a[3][3] == 0.0:
-        msg = "singular Jx: the pose is at a parallel singularity"
-        raise DynamicsError(msg)
-    return a, perm
-
-
-def _lu4_solve(lu: list[list[float]], perm: list[int], b: list[float]) -> list[float]:
-    """Solve ``A y = b`` from the factors of :func:`_lu4`."""
-    y = [b[perm[0]], b[perm[1]], b[perm[2]], b[perm[3]]]
-    for r in range(1, 4):
-        row = lu[r]
-        y[r] -= sum(row[c] * y[c] for c in range(r))
-    for r in (3, 2, 1, 0):
-        row = lu[r]
-        y[r] = (y[r] - sum(row[c] * y[c] for c in range(r + 1, 4))) / row[r]
-    return y
-
-
-def _lu4_solve_transposed(lu: list[list[float]], perm: list[int], b: list[float]) -> list[float]:
-    """Solve ``A^T y = b`` from the factors of :func:`_lu4` (``P A = L U``)."""
-    z = list(b)
-    for r in range(4):  # U^T z = b
-        z[r] = (z[r] - sum(lu[c][r] * z[c] for c in range(r))) / lu[r][r]
-    for r in (2, 1, 0):  # L^T w = z
-        z[r] -= sum(lu[c][r] * z[c] for c in range(r + 1, 4))
-    y = [0.0, 0.0, 0.0, 0.0]
-    for k in range(4):
-        y[perm[k]] = z[k]
-    return y
-
-
 class ScalarInverseDynamics:
     """Equation (D5) for one sample in plain Python floats: the controller's per-cycle path.
 
-    Same model and result as :meth:`H4Dynamics.inverse_dynamics` (with friction), about five
-    times cheaper for a single sample. In constraint form: ``Jx xd = Jq qd``, ``Jx xdd = Jq
-    qdd + c`` (D3), nacelle forces ``Jx^T lambda = Mx xdd + [0, 0, m_n g, 0]`` and ``tau =
-    Ia qdd + g_arm(q) + f(qd) + Jq lambda``, with one LU factorisation of Jx.
+    Same model and result as :meth:`H4Dynamics.inverse_dynamics` (with friction), on the
+    scalar statements of :mod:`h4_kinematics.scalar`. In constraint form: ``Jx xd = Jq qd``,
+    ``Jx xdd = Jq qdd + c`` (D3), nacelle forces ``Jx^T lambda = Mx xdd + [0, 0, m_n g, 0]``
+    and ``tau = Ia qdd + g_arm(q) + f(qd) + Jq lambda``, three solves of the 4x4 solver.
 
     Args:
         dyn: the model whose parameters are used.
     """
 
     def __init__(self, dyn: H4Dynamics) -> None:
-        cc = dyn.chains
-        self._l = cc.arm
-        self._chains = tuple(
+        self._table = chain_table(dyn.kin.geometry).tolist()
+        self._l = dyn.chains.arm
+        self._cos_a = dyn.chains.cos_a.tolist()
+        self._sin_a = dyn.chains.sin_a.tolist()
+        self._joint = tuple(
             (
-                float(cc.p[i, 0]),
-                float(cc.p[i, 1]),
-                float(cc.p[i, 2]),
-                float(cc.cos_a[i]),
-                float(cc.sin_a[i]),
-                float(cc.bar[i, 0]),
-                float(cc.bar[i, 1]),
-                float(cc.attach[i, 0]),
-                float(cc.attach[i, 1]),
-                float(cc.attach[i, 2] + cc.bar[i, 2]),
                 float(dyn.arm_inertia[i]),
                 dyn.g * float(dyn.arm_moment[i]),
                 float(dyn.viscous[i]),
@@ -601,60 +498,53 @@ class ScalarInverseDynamics:
         l = self._l  # noqa: E741
         ct = math.cos(th)
         st = math.sin(th)
-        rows = []
-        jq = []
+        rows = [[0.0, 0.0, 0.0, 0.0] for _ in range(4)]
+        jq = [0.0, 0.0, 0.0, 0.0]
         rest = []
-        for i, (px, py, pz, ca, sa, dx, dy, ax, ay, azd, _, _, _, _) in enumerate(self._chains):
-            rx = ct * dx - st * dy
-            ry = st * dx + ct * dy
+        for i in range(4):
             cq = math.cos(q[i])
             sq = math.sin(q[i])
-            wx = px + l * cq * ca - (px_ + rx + ax)
-            wy = py + l * cq * sa - (py_ + ry + ay)
-            wz = pz - l * sq - (pz_ + azd)
-            dex = -sq * ca
-            dey = -sq * sa
-            rows.append([wx, wy, wz, rx * wy - ry * wx])
-            jq.append(l * (wx * dex + wy * dey - wz * cq))
-            rest.append(
-                (
-                    wx,
-                    wy,
-                    wz,
-                    dex,
-                    dey,
-                    -cq,
-                    rx,
-                    ry,
-                    wx * cq * ca + wy * cq * sa - wz * sq,
-                    wx * rx + wy * ry,
-                    cq,
-                )
-            )
-        lu, perm = _lu4(rows)
-        vx, vy, vz, thd = _lu4_solve(lu, perm, [jq[i] * qd[i] for i in range(4)])
+            ca = self._cos_a[i]
+            sa = self._sin_a[i]
+            c = self._table[i]
+            dcx, dcy, px, py, pz = scalar.chain_point(c, px_, py_, pz_, ct, st)
+            row = rows[i]
+            jq[i] = scalar.jacobian_row(c, dcx, dcy, px, py, pz, cq, sq, row)
+            wx, wy, wz = row[0], row[1], row[2]
+            we = (wx * ca + wy * sa) * cq - wz * sq
+            rest.append((-sq * ca, -sq * sa, -cq, dcx, dcy, we, wx * dcx + wy * dcy, cq))
+        v = _solve4([list(r) for r in rows], [jq[i] * qd[i] for i in range(4)])
+        vx, vy, vz, thd = v
         rhs = []
         for i in range(4):
-            wx, wy, wz, dex, dey, dez, rx, ry, we, wr, _ = rest[i]
-            lw = l * qd[i]
-            wdx = lw * dex - vx + thd * ry
-            wdy = lw * dey - vy - thd * rx
-            wdz = lw * dez - vz
-            c = wdx * wdx + wdy * wdy + wdz * wdz - lw * qd[i] * we + thd * thd * wr
-            rhs.append(jq[i] * qdd[i] + c)
-        ax_, ay_, az_, at_ = _lu4_solve(lu, perm, rhs)
-        lam = _lu4_solve_transposed(
-            lu, perm, [self._m * ax_, self._m * ay_, self._m * az_ + self._mg, self._i * at_]
+            dex, dey, dez, rx, ry, we, wr, _ = rest[i]
+            c_i = scalar.velocity_product(
+                l * qd[i], qd[i], dex, dey, dez, vx, vy, vz, thd, rx, ry, we, wr
+            )
+            rhs.append(jq[i] * qdd[i] + c_i)
+        ax_, ay_, az_, at_ = _solve4([list(r) for r in rows], rhs)
+        transposed = [[rows[r][col] for r in range(4)] for col in range(4)]
+        lam = _solve4(
+            transposed, [self._m * ax_, self._m * ay_, self._m * az_ + self._mg, self._i * at_]
         )
         tau = []
         inv_vs = self._inv_vs
-        for i, ch in enumerate(self._chains):
+        for i, (inertia, moment, viscous, coulomb) in enumerate(self._joint):
             w = qd[i]
             tau.append(
-                ch[10] * qdd[i]
-                - ch[11] * rest[i][10]
-                + ch[12] * w
-                + ch[13] * math.tanh(w * inv_vs)
+                inertia * qdd[i]
+                - moment * rest[i][7]
+                + viscous * w
+                + coulomb * math.tanh(w * inv_vs)
                 + jq[i] * lam[i]
             )
         return tau
+
+
+def _solve4(a: list[list[float]], b: list[float]) -> list[float]:
+    """``a x = b`` by :func:`h4_kinematics.scalar.solve4`; DynamicsError when singular."""
+    x = [0.0, 0.0, 0.0, 0.0]
+    if scalar.solve4(a, b, x) != 0:
+        msg = "singular Jx: the pose is at a parallel singularity"
+        raise DynamicsError(msg)
+    return x
