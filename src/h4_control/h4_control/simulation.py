@@ -35,6 +35,7 @@ from h4_control.control.core import ControllerConfig, ControllerCore
 from h4_control.interfaces import STATE_ROW_NAMES, Mode, Space
 from h4_control.model.robot_params import PlantFactors, default_robot_file, load_robot
 from h4_control.plant.drive_model import DriveConfig, DriveModel
+from h4_kinematics import paper
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -64,12 +65,12 @@ __all__ = [
 
 CONFIG = default_robot_file()
 """The robot design of the workspace (``config/h4.yaml``, the installed copy if installed)."""
-PAPER_START = (0.0, 0.0, -0.300, 0.0)
-"""Start of the paper's typical move (m, m, m, rad)."""
-PAPER_TARGET = (0.025, 0.075, -0.500, math.radians(20.0))
-"""Target of the paper's typical move (m, m, m, rad)."""
-PAPER_DURATION = 0.150
-"""Duration of the paper's typical move (s)."""
+PAPER_START = paper.TYPICAL_START
+"""Start of the paper's typical move (m, m, m, rad), :mod:`h4_kinematics.paper`."""
+PAPER_TARGET = paper.TYPICAL_TARGET
+"""Target of the paper's typical move (m, m, m, rad), :mod:`h4_kinematics.paper`."""
+PAPER_DURATION = paper.TYPICAL_DURATION
+"""Duration of the paper's typical move (s), :mod:`h4_kinematics.paper`."""
 
 
 class Order(NamedTuple):

@@ -28,6 +28,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import yaml
 
+from . import paper
 from .errors import GeometryError
 from .geometry import H4Geometry
 from .inverse import inverse_batch
@@ -45,11 +46,11 @@ __all__ = [
     "typical_move",
 ]
 
-TYPICAL_START = np.array([0.0, 0.0, -0.300, 0.0])
-"""Start pose of the paper's typical move (m, rad)."""
-TYPICAL_END = np.array([0.025, 0.075, -0.500, math.radians(20.0)])
-"""End pose of the paper's typical move (m, rad)."""
-TYPICAL_DURATION = 0.150
+TYPICAL_START = np.array(paper.TYPICAL_START)
+"""Start pose of the paper's typical move (m, rad), :data:`h4_kinematics.paper.TYPICAL_START`."""
+TYPICAL_END = np.array(paper.TYPICAL_TARGET)
+"""End pose of the paper's typical move (m, rad), :data:`h4_kinematics.paper.TYPICAL_TARGET`."""
+TYPICAL_DURATION = paper.TYPICAL_DURATION
 """Duration of the paper's typical move (s)."""
 
 

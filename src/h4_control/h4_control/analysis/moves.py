@@ -41,6 +41,7 @@ import numpy as np
 
 from h4_control.errors import AnalysisError
 from h4_control.interfaces import DriveStatus, Mode
+from h4_kinematics import paper
 
 if TYPE_CHECKING:
     from h4_control.analysis.bag import EncoderSeries, StateSeries
@@ -64,7 +65,7 @@ __all__ = [
     "nacelle_kinematics",
 ]
 
-G = 9.80665  # m/s^2, standard gravity
+G = paper.STANDARD_GRAVITY  # m/s^2, standard gravity
 MODE_MOVING = 2  # ControllerState.MODE_MOVING
 DESIRED_WINDOW = 0.005  # s, fit window for the desired pose
 MEASURED_WINDOW = 0.021  # s, fit window for the measured pose
@@ -90,15 +91,13 @@ class PaperResults(NamedTuple):
 
 
 PAPER_TYPICAL_MOVE = TypicalMove(
-    start=(0.0, 0.0, -0.300, 0.0),
-    end=(0.025, 0.075, -0.500, math.radians(20.0)),
-    duration=0.150,
+    start=paper.TYPICAL_START, end=paper.TYPICAL_TARGET, duration=paper.TYPICAL_DURATION
 )
 PAPER_RESULTS = PaperResults(
-    max_position_error=0.015,
-    max_theta_error=math.radians(3.0),
-    peak_speed=3.0,
-    peak_acceleration=5.0 * G,
+    max_position_error=paper.MAX_POSITION_ERROR,
+    max_theta_error=paper.MAX_THETA_ERROR,
+    peak_speed=paper.PEAK_SPEED,
+    peak_acceleration=paper.PEAK_ACCELERATION,
 )
 # How close a move must come to PAPER_TYPICAL_MOVE to be called "typical".
 TYPICAL_POSITION_TOL = 0.002  # m
