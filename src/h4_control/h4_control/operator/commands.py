@@ -27,14 +27,15 @@ import math
 from typing import NamedTuple, NoReturn
 
 from h4_control.errors import CommandError, UsageError
+from h4_kinematics import paper
 
 SPACE_CARTESIAN = 0  # h4_interfaces/srv/Move.SPACE_CARTESIAN
 SPACE_JOINT = 1  # h4_interfaces/srv/Move.SPACE_JOINT
 
 # The paper's typical displacement (section 6), SI: x, y, z in m, theta in rad.
-TYPICAL_START = (0.0, 0.0, -0.300, 0.0)
-TYPICAL_END = (0.025, 0.075, -0.500, math.radians(20.0))
-TYPICAL_DURATION = 0.150  # s
+TYPICAL_START = paper.TYPICAL_START
+TYPICAL_END = paper.TYPICAL_TARGET
+TYPICAL_DURATION = paper.TYPICAL_DURATION  # s
 
 
 class MoveOrder(NamedTuple):
