@@ -625,6 +625,7 @@ def test_snapshots_never_change_once_written(rig):
         result.move_id,
     )
     assert (last.braking, last.enable, last.control_status, last.faults) == (False, True, 0, ())
+    assert last.last_fault == (0, "", -1)
     assert isinstance(last.lateness, float)
     assert 0.0 < last.compute_time < 1.0
     assert last.trajectory_end - last.trajectory_start == 150
@@ -794,29 +795,29 @@ def test_before_any_enable_the_state_is_measured(robot):
 
 
 def test_each_entry_into_fault_is_counted_once_with_its_reason(rig):
-    assert (rig.snap.fault_count, rig.snap.fault_reason, rig.snap.fault_cycle) == (0, "", -1)
+    assert tuple(rig.snap.last_fault) == (0, "", -1)
     rig.run(1, status_or=int(DriveStatus.OVERTRAVEL))
     first = rig.snap
     assert first.mode == Mode.FAULT
-    assert first.fault_count == 1
-    assert first.fault_cycle == first.cycle
-    assert first.fault_reason.startswith("drive fault: OVERTRAVEL")
-    assert first.fault_reason in first.faults
+    assert first.last_fault.number == 1
+    assert first.last_fault.cycle == first.cycle
+    assert first.last_fault.reason.startswith("drive fault: OVERTRAVEL")
+    assert first.last_fault.reason in first.faults
     rig.run(10)
-    assert (rig.snap.fault_count, rig.snap.fault_reason) == (1, first.fault_reason)
+    assert rig.snap.last_fault[:2] == (1, first.last_fault.reason)
     rig.core._fault("a second reason")  # another reason while still in FAULT: no new entry
     rig.run(1)
     assert "a second reason" in rig.snap.faults
-    assert (rig.snap.fault_count, rig.snap.fault_reason) == (1, first.fault_reason)
+    assert rig.snap.last_fault[:2] == (1, first.last_fault.reason)
     rig.run(3)
     ok, msg = rig.core.handle_enable(True)
     assert ok, msg
     rig.run(10)
     assert rig.snap.mode == Mode.IDLE
-    assert rig.snap.fault_count == 1  # cleared faults, the count stays
+    assert rig.snap.last_fault.number == 1  # cleared faults, the count stays
     rig.run(1, status_or=int(DriveStatus.WATCHDOG))
-    assert rig.snap.fault_count == 2
-    assert rig.snap.fault_reason.startswith("drive fault: WATCHDOG")
+    assert rig.snap.last_fault.number == 2
+    assert rig.snap.last_fault.reason.startswith("drive fault: WATCHDOG")
 
 
 def test_an_internal_error_is_an_entry_into_fault(rig, monkeypatch):
@@ -825,8 +826,8 @@ def test_an_internal_error_is_an_entry_into_fault(rig, monkeypatch):
 
     monkeypatch.setattr(rig.core.law, "step", boom)
     rig.run(3)
-    assert rig.snap.fault_count == 1
-    assert "law exploded" in rig.snap.fault_reason
+    assert rig.snap.last_fault.number == 1
+    assert "law exploded" in rig.snap.last_fault.reason
 
 
 def test_the_snapshot_rows_are_the_state_rows():

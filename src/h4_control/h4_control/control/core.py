@@ -59,8 +59,8 @@ Faults (each listed in :attr:`~.records.CoreSnapshot.faults` as a sentence):
 * a failing forward model at the measured joints, a non-finite control input, or any
   unexpected exception inside the step.
 
-Every entry into FAULT increments the snapshot's ``fault_count`` and sets its
-``fault_reason``: a reader outside the loop (the node) reports each entry once.
+Every entry into FAULT is the snapshot's new ``last_fault`` (number, reason, cycle): a reader
+outside the loop (the node) reports each entry once.
 
 The drive's latched faults clear only on an ``enable`` false -> true sequence, so after an
 enable the step sends ``enable = false`` for ``enable_low_cycles`` cycles, then true. The
@@ -89,10 +89,12 @@ from h4_control.control.control_law import CascadeController, ControlStatus, Gai
 from h4_control.control.orders import ENABLED_MODES, OrderDesk, PlanningContext
 from h4_control.control.planner import Limits
 from h4_control.control.records import (
+    NO_FAULT,
     ControllerConfig,
     CoreSnapshot,
     DriveOutput,
     EnableOrder,
+    FaultEntry,
     GainsOrder,
     MoveOrder,
     MoveResult,
@@ -214,9 +216,7 @@ class _Faults:
 
     active: list[str] = field(default_factory=list)
     shown: tuple[str, ...] = ()  # ``active`` as the snapshot shows it
-    count: int = 0  # entries into FAULT
-    reason: str = ""  # the reason of the latest entry
-    cycle: int = -1  # the cycle of the latest entry
+    last: FaultEntry = NO_FAULT  # the latest entry into FAULT
 
 
 class ControllerCore:
@@ -264,6 +264,7 @@ class ControllerCore:
             dt=cfg.period,
         )
         self._peak_error = self.law.peak_error  # largest |q_ref - q| and its joint
+        self._law_state = self.law.state  # the law's (12, 4) state, read by the publication
         self._law_cycle = -1  # cycle of the sample the law (or the estimate) last took
         self._control_status = ControlStatus.OK
         self.mode = Mode.DISABLED
@@ -407,7 +408,7 @@ class ControllerCore:
         Returns:
             The command: voltages (V), enable, and the seq to publish.
         """
-        t0 = time.perf_counter_ns()
+        t0 = _perf_ns()
         try:
             self._step(counts, drive_status, command_seq_echo, cycle)
         except Exception as err:
@@ -433,9 +434,9 @@ class ControllerCore:
             self._fault(f"internal error in the control step: {type(err).__name__}: {err}")
         except Exception:  # last resort: the safe command below, mode FAULT
             if self.mode is not Mode.FAULT:
-                self._faults.count += 1
-                self._faults.reason = "internal error in the control step"
-                self._faults.cycle = self.cycle
+                last = self._faults.last
+                why = "internal error in the control step"
+                self._faults.last = FaultEntry(last.number + 1, why, self.cycle)
             self.mode = Mode.FAULT
         self._voltage[:] = 0.0
         self._command = ck.COMMAND_ZERO
@@ -488,7 +489,7 @@ class ControllerCore:
                 return False
             s.counts[:] = a.astype(np.int64)
             sample = s.counts
-        status = ck.sample_pose(sample, s.counts, self._block, s.fk, s.geometry)
+        status = _sample_pose(sample, s.counts, self._block, s.fk, s.geometry)
         if status:
             why = ck.forward_message(status, s.fk[8:16], FK_STEP_TOLERANCE, FK_MAX_ITER)
             q = self._block[_Q_ROW]
@@ -505,9 +506,7 @@ class ControllerCore:
             f.active.append(reason)
             f.shown = tuple(f.active)
         if self.mode is not Mode.FAULT:
-            f.count += 1
-            f.reason = reason
-            f.cycle = self.cycle
+            f.last = FaultEntry(f.last.number + 1, reason, self.cycle)
         self.mode = Mode.FAULT
         m = self._motion
         m.track = None
@@ -680,11 +679,7 @@ class ControllerCore:
         self.cycle = c
         s = self._sample
         s.bad = ""
-        self._command = ck.COMMAND_KEEP  # no new sample: the previous command is repeated
-        new = self._read(counts)
-        if new:
-            s.have = True
-            s.cycle = c
+        self._command = _KEEP  # no new sample: the previous command is repeated
         if type(drive_status) is int:
             status = drive_status
         else:
@@ -699,7 +694,10 @@ class ControllerCore:
                 echo = int(echo_in)  # type: ignore[call-overload]
             except (TypeError, ValueError, OverflowError):
                 echo = -1
+        new = self._read(counts)
         if new:
+            s.have = True
+            s.cycle = c
             s.status = status
         if self._slots.posted != self._inbox.posted_seen:
             self._orders(c)
@@ -721,7 +719,7 @@ class ControllerCore:
             if new:
                 self._observe(c)
             self.law.zero()
-            self._command = ck.COMMAND_ZERO
+            self._command = _ZERO
             link.enable = False
             self._sp_measured = True
             return
@@ -741,7 +739,7 @@ class ControllerCore:
             self._law_cycle = c
             status_law = self.law.step(s.counts, rows, dt)
             self._control_status = status_law
-            if status_law == ControlStatus.BAD_INPUT:
+            if status_law is _BAD_INPUT:
                 self._fault("control law: non-finite measurement or setpoint")
                 return
             peak = self._peak_error  # [max |q_desired - q|, its joint], from the law
@@ -752,17 +750,18 @@ class ControllerCore:
                     f"rad > limit {limit:.4f} rad"
                 )
                 return
-            self._command = ck.COMMAND_LAW
+            self._command = _LAW
 
     def _publish(self, lateness: object, t0: int) -> FloatArray:
         """Write this cycle's snapshot; return the command's voltage (a row of its block)."""
         m = self._motion
         s = self._sample
         f = self._faults
-        ck.publish_rows(self._block, self._sp, self._sp_measured, self.law.state, self._command)
-        self._command = ck.COMMAND_KEEP
+        measured = self._sp_measured
+        _publish_rows(self._block, self._sp, measured, self._law_state, self._command)
+        self._command = _KEEP
         age = self.cycle - s.cycle if s.have else -1
-        if self._sp_measured and not 0 <= age <= self._stale_limit:
+        if measured and not 0 <= age <= self._stale_limit:
             self._block[_QD_ROW] = math.nan  # no fresh sample: the rate is unknown
         block = self._block.copy()
         track = m.track
@@ -773,7 +772,7 @@ class ControllerCore:
                 self.mode,
                 block,
                 lateness if type(lateness) is float else _seconds(lateness),
-                (time.perf_counter_ns() - t0) * 1e-9,
+                (_perf_ns() - t0) * 1e-9,
                 f.shown,
                 s.status,
                 age,
@@ -783,11 +782,9 @@ class ControllerCore:
                 m.end,
                 track.braking if track is not None else False,
                 self._hold.id,
-                int(self._control_status),
+                self._control_status,
                 self._link.enable,
-                f.count,
-                f.reason,
-                f.cycle,
+                f.last,
             ),
         )
         return block[_VOLTAGE_ROW]  # type: ignore[no-any-return]
@@ -805,6 +802,12 @@ def _forward_state(robot: RobotModel, rad_per_count: float) -> FloatArray:
 
 
 _new_tuple = tuple.__new__
+# The step's globals, bound once (a module attribute costs one more look-up per use).
+_KEEP, _LAW, _ZERO = ck.COMMAND_KEEP, ck.COMMAND_LAW, ck.COMMAND_ZERO
+_BAD_INPUT = ControlStatus.BAD_INPUT
+_publish_rows = ck.publish_rows
+_sample_pose = ck.sample_pose
+_perf_ns = time.perf_counter_ns
 
 
 def _seconds(value: object) -> float:

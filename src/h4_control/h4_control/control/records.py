@@ -3,6 +3,7 @@
 * :class:`ControllerConfig` -- the settings, validated at construction;
 * :class:`DriveOutput` -- the command of one cycle (``DriveCommand``);
 * :class:`MoveResult` -- the answer to a move order (``Move`` response);
+* :class:`FaultEntry` -- an entry into FAULT, with its reason;
 * :class:`CoreSnapshot` -- the state the real-time step writes every cycle
   (``ControllerState``): its seven 4-vectors are the rows of one (7, 4) block, in the order
   and units of :data:`h4_control.interfaces.STATE_ROWS`;
@@ -32,10 +33,12 @@ if TYPE_CHECKING:
     FloatArray = NDArray[np.float64]
 
 __all__ = [
+    "NO_FAULT",
     "ControllerConfig",
     "CoreSnapshot",
     "DriveOutput",
     "EnableOrder",
+    "FaultEntry",
     "GainsOrder",
     "MoveOrder",
     "MoveResult",
@@ -160,6 +163,23 @@ class MoveResult(NamedTuple):
     move_id: int = 0
 
 
+class FaultEntry(NamedTuple):
+    """An entry into FAULT.
+
+    Attributes:
+        number: entries into FAULT since the core was made, this one included (0: none).
+        reason: the fault that caused this entry ("" before the first).
+        cycle: the cycle of this entry (-1 before the first).
+    """
+
+    number: int = 0
+    reason: str = ""
+    cycle: int = -1
+
+
+NO_FAULT = FaultEntry()
+"""The :class:`FaultEntry` of a core that has not entered FAULT yet."""
+
 _Q, _Q_DESIRED, _QD, _QD_DESIRED, _X, _X_DESIRED, _VOLTAGE = (
     STATE_ROW_NAMES.index(name)
     for name in ("q", "q_desired", "qd", "qd_desired", "x", "x_desired", "voltage")
@@ -198,10 +218,8 @@ class CoreSnapshot(NamedTuple):
         control_status: :class:`~h4_control.control.control_law.ControlStatus` of the last
             law step.
         enable: the ``enable`` flag of this cycle's command.
-        fault_count: entries into FAULT since the core was made (a reader that sees it grow
-            has a new fault to report).
-        fault_reason: the reason of the latest entry into FAULT ("" before the first).
-        fault_cycle: the cycle of that entry (-1 before the first).
+        last_fault: the latest entry into FAULT (:class:`FaultEntry`; its number grows with
+            each entry, so a reader that sees it grow has a new fault to report).
     """
 
     cycle: int
@@ -220,9 +238,7 @@ class CoreSnapshot(NamedTuple):
     hold_id: int = 0
     control_status: int = 0
     enable: bool = False
-    fault_count: int = 0
-    fault_reason: str = ""
-    fault_cycle: int = -1
+    last_fault: FaultEntry = NO_FAULT
 
     def _row(self, index: int) -> FloatArray:
         row: FloatArray = self.block[index]

@@ -30,9 +30,9 @@ below the loop, which preempts them, but no longer behind ordinary processes.
 ``/diagnostics`` reports where a cycle's time goes (``cycle split (us)``: take, decode, step,
 encode, publish, feedback).
 
-Every entry into FAULT is logged once at ERROR with its reason and cycle: the loop sees the
-snapshot's ``fault_count`` grow and triggers a guard condition, whose callback logs from the
-executor (never from the loop thread).
+Every entry into FAULT is logged once at ERROR with its reason and cycle: the loop sees a
+new ``last_fault`` in the snapshot and triggers a guard condition, whose callback logs from
+the executor (never from the loop thread).
 
 Gains are parameters that may change while running (validated together, refused with a
 reason, applied without a bump); the rest is read at start-up.
@@ -278,7 +278,7 @@ class Controller(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, 10)
         self.create_timer(1.0, self._stats_cb, callback_group=slow)
         # Entries into FAULT: the loop triggers this guard condition, the executor logs them.
-        self._rt_fault_count = 0
+        self._rt_last_fault = self._core.snapshot().last_fault
         self._faults_logged = 0
         self._fault_event = self.create_guard_condition(self._log_faults, callback_group=slow)
 
@@ -364,14 +364,14 @@ class Controller(Node):
     # --- slow topics -----------------------------------------------------------------------
     def _log_faults(self) -> None:
         """Log each entry into FAULT once, at ERROR, with its reason (executor thread)."""
-        snap = self._core.snapshot()
-        new = snap.fault_count - self._faults_logged
+        fault = self._core.snapshot().last_fault
+        new = fault.number - self._faults_logged
         if new <= 0:
             return
-        self._faults_logged = snap.fault_count
+        self._faults_logged = fault.number
         more = f' ({new - 1} more since the last report)' if new > 1 else ''
         self.get_logger().error(
-            f'FAULT at cycle {snap.fault_cycle}: {snap.fault_reason}{more}; zero command, '
+            f'FAULT at cycle {fault.cycle}: {fault.reason}{more}; zero command, '
             f'drive enable false; {names.absolute(names.ENABLE)} true clears it'
         )
 
@@ -511,8 +511,8 @@ class Controller(Node):
         split = self._split
         out = self._core.step(counts, self._rt_status, self._rt_echo, cycle, lateness)
         snap = self._core.snapshot()
-        if snap.fault_count != self._rt_fault_count:  # a new entry into FAULT: log it ...
-            self._rt_fault_count = snap.fault_count
+        if snap.last_fault is not self._rt_last_fault:  # a new entry into FAULT: log it ...
+            self._rt_last_fault = snap.last_fault
             self._fault_event.trigger()  # ... from the executor, never from this thread
         split.lap(_STEP)
 
