@@ -156,7 +156,8 @@ def test_refusals_of_the_os_say_what_they_mean():
     loop.stop()
     refused = [step.text for step in loop.setup_steps if not step.granted]
     assert len(refused) == 2
-    assert any("SCHED_FIFO priority 100 not applied" in t and "default policy" in t for t in refused)
+    fifo = "SCHED_FIFO priority 100 not applied"
+    assert any(fifo in t and "default policy" in t for t in refused)
     assert any("CPU affinity 4096 not applied" in t and "any CPU" in t for t in refused)
     assert cpu_text(os.sched_getaffinity(0)) in loop.setup_report  # where it runs instead
 
