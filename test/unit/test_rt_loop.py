@@ -18,8 +18,14 @@ from h4_control.realtime.rt_loop import LoopStats, RtLoop, cpu_text, summarize
 def test_runs_cycles_in_order_on_absolute_deadlines():
     seen: list[tuple[int, int]] = []
     loop = RtLoop(lambda k, d: seen.append((k, d)), period=0.002, gc_mode="off")
-    stats = loop.run_for(0.1)
-    assert stats.cycles == len(seen) > 10
+    loop.start()
+    # Counted in cycles, not in wall time: a loaded machine may stall the thread for a while.
+    give_up = time.monotonic() + 60.0
+    while loop.cycles < 20 and time.monotonic() < give_up:
+        time.sleep(0.005)
+    loop.stop(timeout=None)
+    stats = loop.stats()
+    assert stats.cycles == len(seen) >= 20
     cycles = [k for k, _ in seen]
     assert cycles == list(range(len(seen)))
     deadlines = np.array([d for _, d in seen])
