@@ -100,13 +100,16 @@ def _others(node: Node) -> list[str]:
 
 
 def allocate_quiet_domain(
-    order: Iterable[int] | None = None, window: float = PROBE_WINDOW
+    order: Iterable[int] | None = None,
+    window: float = PROBE_WINDOW,
+    lease: Callable[[int], DomainLease | None] = lease_domain,
 ) -> tuple[DomainLease, list[SkippedDomain]]:
     """Reserve a domain id no h4 test holds and on which nobody else is seen.
 
     Args:
         order: the ids to try, in order (default: :func:`h4_bringup.processes.domain_order`).
         window: how long each candidate is listened to (s).
+        lease: reserves one id, or returns None when another h4 process holds it.
 
     Returns:
         The lease and the ids passed over because something was on them (ids held by another
@@ -117,13 +120,13 @@ def allocate_quiet_domain(
     """
     skipped: list[SkippedDomain] = []
     for domain_id in domain_order() if order is None else order:
-        lease = lease_domain(domain_id)
-        if lease is None:
+        held = lease(domain_id)
+        if held is None:
             continue  # another h4 test's
         occupants = domain_occupants(domain_id, window)
         if not occupants:
-            return lease, skipped
-        lease.release()
+            return held, skipped
+        held.release()
         skipped.append(SkippedDomain(domain_id, occupants))
     busy = '; '.join(f'{s.domain_id}: {", ".join(s.occupants[:3])}' for s in skipped)
     msg = f'no free and quiet ROS domain id (busy: {busy or "none"}; the rest held by h4 tests)'

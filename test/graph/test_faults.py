@@ -107,6 +107,11 @@ def quiet(graph, raw: list[bytes], seconds: float, what: str) -> None:
     graph.spin_until(done, 30.0, what)
 
 
+def receiving(graph, *raws: list) -> None:
+    """Spin until every one of ``raws`` has messages (this process's subscriptions matched)."""
+    graph.spin_until(lambda: all(raws), 30.0, 'the first messages of each subscription')
+
+
 def start_graph(graph):
     """Drive and controller with the shipped parameter files; encoder samples flowing."""
     drive = graph.start('h4_control', 'drive', params_file='drive.yaml')
@@ -220,6 +225,7 @@ def test_controller_faults_with_a_zero_command_when_the_drive_is_killed(graph):
     encoders = graph.collect(EncoderCounts, '/h4/drive/encoders', qos=5000, raw=True)
     states = graph.collect(ControllerState, '/h4/state', qos=5000, raw=True)
     commands = graph.collect(DriveCommand, '/h4/drive/command', qos=5000, raw=True)
+    receiving(graph, encoders, states, commands)
     at_start_then_far(graph)
     kill(drive)
     faulted = wait_mode(graph, (ControllerState.MODE_FAULT,), timeout=5.0)
@@ -272,6 +278,7 @@ def test_controller_faults_with_a_zero_command_when_the_drive_is_killed(graph):
 def test_drive_takes_the_torque_off_and_brakes_when_the_controller_is_killed(graph):
     _drive, controller = start_graph(graph)
     raw = graph.collect(EncoderCounts, '/h4/drive/encoders', qos=5000, raw=True)
+    receiving(graph, raw)
     at_start_then_far(graph)
     kill(controller)
     graph.spin_until(
@@ -319,6 +326,7 @@ def test_a_drive_stopped_for_50_ms_faults_cleanly_or_rides_through(graph):
     raw_enc = graph.collect(EncoderCounts, '/h4/drive/encoders', qos=5000, raw=True)
     raw_states = graph.collect(ControllerState, '/h4/state', qos=5000, raw=True)
     raw_cmd = graph.collect(DriveCommand, '/h4/drive/command', qos=5000, raw=True)
+    receiving(graph, raw_enc, raw_states, raw_cmd)
     at_start_then_far(graph)
     stopped_ns = time.time_ns()
     drive.signal(signal.SIGSTOP)
@@ -436,6 +444,7 @@ def start_recorder(graph, bag: Path, label: str) -> NodeProcess:
 def test_the_recorder_stopped_and_restarted_leaves_two_complete_bags(graph, tmp_path):
     start_graph(graph)
     raw = graph.collect(EncoderCounts, '/h4/drive/encoders', qos=5000, raw=True)
+    receiving(graph, raw)
     assert graph.call(SetBool, '/h4/enable', SetBool.Request(data=True)).success
     rng = np.random.default_rng(13)
     first, second = tmp_path / 'first', tmp_path / 'second'
@@ -498,6 +507,7 @@ def test_a_thousand_move_requests_while_moving_are_all_answered(graph):
     start_graph(graph)
     stats = graph.collect(LoopStats, '/h4/loop_stats')
     raw_states = graph.collect(ControllerState, '/h4/state', qos=5000, raw=True)
+    receiving(graph, raw_states)
     enable(graph)
     assert move(graph, START).accepted
     wait_mode(graph, (ControllerState.MODE_HOLDING,))
