@@ -148,6 +148,7 @@ def simulate_like(states: list[ControllerState], mode: str):
 def test_lockstep_graph_equals_the_offline_simulation(graph, mode):
     start(graph, mode)
     clock = graph.collect(Clock, '/clock', qos=100)
+    graph.spin_until(lambda: bool(clock), 30.0, 'the first /clock of the lockstep drive')
     states = run_typical_move(graph)
     sim, cycle = simulate_like(states, mode)
     fields = ('q', 'q_desired', 'qd', 'qd_desired', 'x', 'x_desired', 'voltage')
@@ -164,7 +165,9 @@ def test_lockstep_graph_equals_the_offline_simulation(graph, mode):
     # Every node on simulated time: the states and /clock carry k * 1 ms.
     stamps = np.array([s.stamp.sec + s.stamp.nanosec * 1e-9 for s in states])
     np.testing.assert_allclose(stamps, cycle * 1e-3, atol=1e-9)
-    assert clock, 'no /clock from the lockstep drive'
+    ticks = np.array([c.clock.sec * 1_000_000_000 + c.clock.nanosec for c in clock])
+    assert np.all(ticks % 1_000_000 == 0), 'a /clock that is not a whole step of 1 ms'
+    assert np.all(np.diff(ticks) >= 0), '/clock went backwards'
     # The tracking goal, on the live graph, every run.
     moving = [s for s in states if s.mode == ControllerState.MODE_MOVING]
     x = np.array([s.x for s in moving])

@@ -53,6 +53,7 @@ START_Q = KIN.inverse(START_POSE)
 
 STILL = 1e-4  # rad: a joint that moved less than this after a refusal has not moved
 JOINT_TOLERANCE = 2e-3  # rad beyond a joint range (tracking error of the loop)
+THETA_TOLERANCE = math.radians(0.2)  # rad beyond the theta range: the loop's tracking goal
 CUBE_TOLERANCE = 2e-3  # m beyond the cube (tracking error of the loop)
 
 SPECIAL = [math.nan, math.inf, -math.inf, 1e300, -1e300, 1e-300, -1e-300, 5e-324, 0.0]
@@ -223,7 +224,7 @@ def check_executed(run, target: tuple[float, ...], space: int, message: str) -> 
     x = run.x_true
     outside = (np.abs(x[:, :3] - CENTER) - H).max()
     assert outside <= CUBE_TOLERANCE, f'the nacelle {outside * 1e3:.2f} mm outside the cube'
-    assert (np.abs(x[:, 3]) - THETA).max() <= JOINT_TOLERANCE, message
+    assert (np.abs(x[:, 3]) - THETA).max() <= THETA_TOLERANCE, message
     if space == 0:
         np.testing.assert_allclose(run.x_desired[-1], target, atol=1e-9, err_msg=message)
     else:
@@ -234,9 +235,11 @@ def check_executed(run, target: tuple[float, ...], space: int, message: str) -> 
 @settings(
     max_examples=60,
     deadline=None,
+    derandomize=True,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
 )
 @given(move_requests())
+@example(((0.15, 0.0, -0.55, math.pi / 4), 0, 0.0))  # fastest, to the cube and theta edge
 @example(((0.0, 0.0, -0.35, 0.0), 0, 1e6))  # a huge duration, once tabulated
 @example(((0.0, 0.0, -0.35, 0.0), 0, 1e-300))  # a tiny one
 @example(((0.0, 0.0, -0.35, 0.0), 0, 0.0))  # the fastest
@@ -247,7 +250,12 @@ def test_each_request_is_executed_within_the_limits_or_refused(request_):
     run_request(target, space, duration)
 
 
-@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(
+    max_examples=15,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.too_slow],
+)
 @given(move_requests())
 def test_a_disabled_controller_refuses_everything(request_):
     target, space, duration = request_

@@ -366,6 +366,28 @@ def test_stale_encoder_sample_faults_after_more_than_five_cycles(rig):
     _assert_faulted(rig, out, "stale")  # still faulted once samples come back
 
 
+def test_a_pause_of_the_whole_loop_is_not_a_stale_sample(rig):
+    # The machine stalls drive and controller alike for 30 ms: the loop's cycle number jumps,
+    # the robot did not move meanwhile, and the next cycle has a new sample.
+    rig.run(5)
+    rig.k += 30
+    out = rig.run(5)
+    assert rig.snap.mode in (Mode.IDLE, Mode.HOLDING), rig.snap.faults
+    assert out.enable
+    assert rig.snap.sample_age == 0
+
+
+def test_stale_counts_the_cycles_the_loop_ran_without_a_sample(rig):
+    rig.run(3, counts=None)
+    rig.k += 30  # a stall of the loop in the middle counts as one cycle
+    out = rig.run(2, counts=None)
+    assert rig.snap.mode in (Mode.IDLE, Mode.HOLDING)
+    assert out.enable
+    assert rig.snap.sample_age == 5
+    out = rig.run(1, counts=None)
+    _assert_faulted(rig, out, r"encoder sample stale: no new sample for 6 cycles \(limit 5\)")
+
+
 def test_following_error_faults(robot):
     rig = Rig(robot, ControllerConfig(following_error_limit=0.05)).enabled()
     offset = round(0.06 / (2 * math.pi / 654000))  # 0.06 rad on joint 2

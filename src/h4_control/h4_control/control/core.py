@@ -72,7 +72,11 @@ applied the first ``enable = true`` command.
 While no new sample arrives (up to ``stale_limit`` cycles) the step repeats the previous
 command and the trajectory goes on; the next sample's velocity estimate uses the real time
 between the two samples. The ``cycle`` argument should count deadlines (after an overrun the
-cycle number jumps), so that trajectories follow real time and staleness counts missed cycles.
+cycle number jumps), so that trajectories follow real time. Staleness counts the cycles the
+loop ran without a new sample: a stall of the loop itself is one cycle, so a pause of the
+whole machine (drive and controller alike) is not taken for a dead drive, while a drive that
+stops publishing is found after ``stale_limit`` cycles of a running loop. A controller that
+stalls while the drive runs is caught by the drive's command watchdog.
 """
 
 from __future__ import annotations
@@ -164,6 +168,7 @@ class _Sample:
     geometry: FloatArray
     have: bool = False  # a valid sample was ever received
     cycle: int = -1  # cycle of the newest valid sample
+    missed: int = 0  # cycles run since the newest valid sample (a stall of the loop is one)
     status: int = 0  # the drive's status bits of the newest sample
     bad: str = ""  # why this cycle's sample is invalid ("" = valid or none)
     fk_error: str = ""  # why the forward model failed at the newest sample ("" = it did not)
@@ -564,7 +569,7 @@ class ControllerCore:
         if self.mode in _ENABLED:
             return
         s = self._sample
-        if not s.have or c - s.cycle > self.config.stale_limit or s.fk_error:
+        if not s.have or s.missed > self.config.stale_limit or s.fk_error:
             return  # refused: the executor sees the mode unchanged
         self._faults.active.clear()
         self._faults.shown = ()
@@ -605,7 +610,7 @@ class ControllerCore:
         cfg = self.config
         s = self._sample
         link = self._link
-        age = c - s.cycle
+        age = s.missed
         if s.bad:
             self._fault(s.bad)
             return
@@ -699,6 +704,9 @@ class ControllerCore:
             s.have = True
             s.cycle = c
             s.status = status
+            s.missed = 0
+        else:
+            s.missed += 1
         if self._slots.posted != self._inbox.posted_seen:
             self._orders(c)
         link = self._link
@@ -708,7 +716,7 @@ class ControllerCore:
             elif (
                 link.confirmed
                 and not s.bad
-                and c - s.cycle <= self._stale_limit
+                and s.missed <= self._stale_limit
                 and not (new and s.fk_error)
                 and status & self._status_mask == _ENABLED_BIT
             ):
@@ -760,7 +768,7 @@ class ControllerCore:
         measured = self._sp_measured
         _publish_rows(self._block, self._sp, measured, self._law_state, self._command)
         self._command = _KEEP
-        age = self.cycle - s.cycle if s.have else -1
+        age = s.missed if s.have else -1
         if measured and not 0 <= age <= self._stale_limit:
             self._block[_QD_ROW] = math.nan  # no fresh sample: the rate is unknown
         block = self._block.copy()

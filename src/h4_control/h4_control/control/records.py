@@ -60,8 +60,8 @@ class ControllerConfig:
         following_error_limit: largest ``|q_desired - q|`` on any joint before FAULT (rad);
             the default 0.15 rad is twice what mode ``paper`` needs on the paper's typical
             move.
-        stale_limit: largest number of consecutive cycles without a new encoder sample
-            (cycles); one more is a fault.
+        stale_limit: largest number of consecutive cycles the loop runs without a new
+            encoder sample (cycles; a stall of the loop counts as one); one more is a fault.
         feedforward_lookahead: how far ahead of the sample's time the feedforward torque is
             read from the trajectory (samples, fractional values interpolate).
         velocity_lookahead: same for the velocity feedforward ``qd_ref`` (samples).
