@@ -133,6 +133,7 @@ def spin_until_stopped(executor: Executor) -> str | None:
         Exception: what a callback raised in the executor's thread.
     """
     done = threading.Event()
+    stopping = threading.Event()
     failures: list[Exception] = []
 
     def spin() -> None:
@@ -141,7 +142,10 @@ def spin_until_stopped(executor: Executor) -> str | None:
         except ExternalShutdownException:
             pass
         except Exception as err:  # raised again in the main thread
-            failures.append(err)
+            # Once the main thread shuts the executor down, rclpy's spin may trip over the
+            # guard conditions it has just destroyed: that is the stop, not a failure.
+            if not stopping.is_set():
+                failures.append(err)
         finally:
             done.set()
 
@@ -154,6 +158,7 @@ def spin_until_stopped(executor: Executor) -> str | None:
     except interrupts.StopRequested as stop:
         reason = str(stop)
     finally:
+        stopping.set()
         executor.shutdown()
         if thread.ident is not None:
             thread.join()
