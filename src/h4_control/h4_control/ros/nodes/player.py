@@ -124,7 +124,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         '--wait-for-subscribers',
         action='store_true',
-        help='start once every topic played has at least one subscriber',
+        help='start once every topic played (and /clock, with --clock) has a subscriber',
     )
     return parser
 
@@ -231,7 +231,8 @@ class Player(Node):
 
     def _wait_for_subscribers(self) -> bool:
         while not self._stop.is_set():
-            if all(p.get_subscription_count() > 0 for p in self._topic_pubs.values()):
+            pubs = [*self._topic_pubs.values(), *([self._clock_pub] if self._clock_pub else [])]
+            if all(p.get_subscription_count() > 0 for p in pubs):
                 return True
             self._stop.wait(0.05)
         return False
