@@ -15,6 +15,8 @@
     stale_limit: 20
     feedforward_lookahead: 2.0      # samples ahead the torque feedforward is read
     rt_priority: 50                 # SCHED_FIFO priority of the control thread, 0 = none
+    middleware_priority: -1         # DDS threads (its input): -1 = rt_priority - 1
+    process_priority: 1             # every other thread (executor: the GIL), 0 = none
     rt_phase: 0.0005                # deadlines half a period after the drive's (s)
     spin_window: 0.0                # busy-wait before each deadline (s): none, see README
     switch_interval: 0.0002         # GIL switch interval while the loop runs (s)

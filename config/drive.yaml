@@ -13,6 +13,8 @@
     extra_coulomb_friction: 0.10        # friction the nominal model lacks (N m)
     brake: true                         # holding brakes while the torque is off
     rt_priority: 60                     # SCHED_FIFO priority of the physics thread, 0 = none
+    middleware_priority: -1             # DDS threads (its input): -1 = rt_priority - 1
+    process_priority: 1                 # every other thread (executor: the GIL), 0 = none
     rt_phase: 0.0                       # deadlines at this offset within each period (s)
     spin_window: 0.0                    # busy-wait before each deadline (s): none, see README
     rt_cpu: 0                           # pin the physics thread to CPU 0 (-2 = no pinning)

@@ -57,7 +57,7 @@ from report_figures import Figures  # noqa: E402
 from h4_control.control import control_kernel as ck  # noqa: E402
 from h4_control.control.control_law import CascadeController  # noqa: E402
 from h4_control.control.core import ControllerConfig, ControllerCore  # noqa: E402
-from h4_control.control.planner import plan_move  # noqa: E402
+from h4_control.control.planning import Planner, PlannerProcess  # noqa: E402
 from h4_control.interfaces import Mode, Space  # noqa: E402
 from h4_control.model.robot_params import load_robot  # noqa: E402
 from h4_control.plant.drive_model import DriveConfig, DriveModel  # noqa: E402
@@ -215,16 +215,16 @@ def split(robot, number: int = 2000) -> None:
 def planning_vs_loop(robot, seconds: float, priority: int) -> None:
     """Lateness of a 1 kHz loop running the step, with and without planning beside it.
 
-    Beside the loop thread: nothing; a thread planning the typical move again and again
-    (numpy, holding the GIL in slices) at the ordinary priority; the same at SCHED_FIFO 1 as
-    the controller node plans (:func:`h4_control.ros.nodes.controller.planning_priority`); or a
-    thread as busy but without the GIL (hashing large buffers, which CPython does with the GIL
-    released), which shows what is CPU contention rather than the GIL. GIL switch interval
+    Beside the loop thread: nothing; a thread planning the typical move again and again in
+    this process (numpy, holding the GIL in slices: :class:`~h4_control.control.planning.Planner`);
+    a thread asking a :class:`~h4_control.control.planning.PlannerProcess` for the same plans,
+    as the controller node does (the planning in a process of its own, the thread waiting
+    without the GIL); or a thread as busy but without the GIL (hashing large buffers, which
+    CPython does with the GIL released), which shows what is CPU contention rather than the
+    GIL. GIL switch interval
     and spin window as the shipped ``config/controller.yaml`` sets them. ``priority`` > 0
     runs the loop thread SCHED_FIFO (as the node does).
     """
-    from h4_control.ros.nodes.controller import planning_priority
-
     shipped = yaml.safe_load((ROOT / "config" / "controller.yaml").read_text())
     params = shipped["/h4/controller"]["ros__parameters"]
     interval, spin = float(params["switch_interval"]), float(params["spin_window"])
@@ -244,23 +244,19 @@ def planning_vs_loop(robot, seconds: float, priority: int) -> None:
     stop = threading.Event()
     done: list[float] = []
 
-    def planner(fifo: bool) -> None:
-        with planning_priority(fifo):
-            while not stop.is_set():
-                t0 = time.perf_counter()
-                plan_move(
-                    core.kin,
-                    core.dynamics.inverse_dynamics,
-                    core.limits,
-                    snap.q_desired,
-                    PAPER_TARGET,
-                    Space.CARTESIAN,
-                    0.0,
-                    start_x=snap.x_desired,
-                    margin=0.8,
-                    dt=1e-3,
-                )
-                done.append(time.perf_counter() - t0)
+    def planner(where: Planner) -> None:
+        while not stop.is_set():
+            t0 = time.perf_counter()
+            where.move(
+                snap.q_desired,
+                PAPER_TARGET,
+                Space.CARTESIAN,
+                0.0,
+                start_x=snap.x_desired,
+                margin=0.8,
+                dt=1e-3,
+            )
+            done.append(time.perf_counter() - t0)
 
     def burner() -> None:
         data = bytes(1 << 20)
@@ -275,10 +271,11 @@ def planning_vs_loop(robot, seconds: float, priority: int) -> None:
         f"({policy}; switch interval {interval * 1e6:.0f} µs, spin window {spin * 1e6:.0f} µs "
         "as config/controller.yaml):"
     )
+    child = PlannerProcess(core.planner.context)
     cases = (
         ("alone", None, ()),
-        ("planning", planner, (False,)),
-        ("planning at SCHED_FIFO 1", planner, (True,)),
+        ("planning in this process", planner, (core.planner,)),
+        ("planning in a PlannerProcess", planner, (child,)),
         ("busy thread without GIL", burner, ()),
     )
     for _ in range(2):
@@ -316,6 +313,7 @@ def planning_vs_loop(robot, seconds: float, priority: int) -> None:
                 f"overruns {loop.stats().overruns}"
             )
             FIGURES.add(f"loop lateness p99, {what}", p99, "us")
+    child.close()
 
 
 def orders(robot, repeat: int) -> None:

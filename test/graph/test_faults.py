@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from drive_clock import first_past, ns, since_arrival_ns
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
@@ -75,11 +76,6 @@ FAR_DURATION = 1.0  # s: slow enough to be mid-move for most of a second
 
 
 # --- helpers -----------------------------------------------------------------------------
-def ns(stamp) -> int:
-    """A builtin_interfaces/Time as ns."""
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
 def decoded(raw: list[bytes], msg_type: type) -> list:
     """The messages of a raw ``collect`` list."""
     return [deserialize_message(data, msg_type) for data in list(raw)]
@@ -208,18 +204,6 @@ def kill(proc: NodeProcess) -> int:
     return killed_ns
 
 
-def drive_pauses_ns(samples, start_ns: int, end_ns: int) -> int:
-    """Time (ns) the drive's simulated robot stood still between two stamps.
-
-    The drive advances its model by the time since its previous sample, at most two
-    periods: when its own thread stalls, the simulated robot pauses for the excess (the
-    gaps of the sample stamps beyond two periods).
-    """
-    stamps = np.array([ns(s.stamp) for s in samples if start_ns <= ns(s.stamp) <= end_ns])
-    gaps = np.diff(stamps)
-    return int(np.sum(np.maximum(gaps - 2 * PERIOD_NS, 0)))
-
-
 def is_zero(command) -> bool:
     return not command.enable and not any(command.voltage)
 
@@ -302,17 +286,20 @@ def test_drive_takes_the_torque_off_and_brakes_when_the_controller_is_killed(gra
     assert moving[0].status & TORQUE_ON  # the last command found the torque on: mid-move
     off = next(s for s in samples if ns(s.stamp) > last_received and not s.status & TORQUE_ON)
     reaction = ns(off.stamp) - last_received
-    paused = drive_pauses_ns(samples, last_received, ns(off.stamp))
+    # On the drive's own clock (which pauses the simulated robot while the simulator itself
+    # stalls) the torque goes off in the first sample past the watchdog, to the cycle.
+    elapsed = since_arrival_ns(samples, last_received, PERIOD_NS)
+    expiry = first_past(elapsed, WATCHDOG_NS)
     q_last = np.array(moving[0].counts) * RAD_PER_COUNT
     q_off = np.array(off.counts) * RAD_PER_COUNT
     print(
         f'controller killed mid-move: torque off {reaction / 1e6:.2f} ms after the last'
-        f' command arrived ({paused / 1e6:.2f} ms of it the drive itself stalled); watchdog'
-        f' {WATCHDOG_NS / 1e6:g} ms; largest joint travel on the last command'
-        f' {np.abs(q_off - q_last).max():.4f} rad'
+        f' command arrived, {elapsed[samples.index(off)] / 1e6:.2f} ms of them on the drive\'s'
+        f' clock (the rest the simulator stalled); watchdog {WATCHDOG_NS / 1e6:g} ms; largest'
+        f' joint travel on the last command {np.abs(q_off - q_last).max():.4f} rad'
     )
     assert off.status & EncoderCounts.STATUS_WATCHDOG, off.status
-    assert reaction - paused <= WATCHDOG_NS + 2 * PERIOD_NS
+    assert off.seq == samples[expiry].seq, (off.seq, samples[expiry].seq, elapsed[expiry])
     # The brakes hold: every later sample has the counts of the first one torque-off.
     later = [s for s in samples if s.seq >= off.seq]
     assert len(later) > 300
@@ -628,7 +615,7 @@ def test_state_is_measured_in_fault_and_after_a_new_drive(graph):
     assert np.abs([j.velocity for j in joints[-20:]]).max() <= noise
     # /joint_states' effort is the commanded torque of the same cycle.
     voltage = {ns(s.stamp): np.array(s.voltage) for s in decoded(states, ControllerState)}
-    matched = [j for j in joints[-20:] if ns(j.header.stamp) in voltage]
+    matched = [j for j in joints if ns(j.header.stamp) in voltage][-20:]
     assert matched
     for j in matched:
         np.testing.assert_allclose(j.effort, voltage[ns(j.header.stamp)] * AMPLIFIER_GAIN)

@@ -90,8 +90,9 @@ import numpy as np
 
 from h4_control.control import control_kernel as ck
 from h4_control.control.control_law import CascadeController, ControlStatus, Gains
-from h4_control.control.orders import ENABLED_MODES, OrderDesk, PlanningContext
+from h4_control.control.orders import ENABLED_MODES, OrderDesk
 from h4_control.control.planner import Limits
+from h4_control.control.planning import Planner, PlanningContext
 from h4_control.control.records import (
     NO_FAULT,
     ControllerConfig,
@@ -111,7 +112,7 @@ from h4_control.jit import warm_up as run_warm_up
 from h4_control.model.dynamics import H4Dynamics, ScalarInverseDynamics
 
 if TYPE_CHECKING:
-    from collections.abc import Sequence
+    from collections.abc import Callable, Sequence
 
     from numpy.typing import NDArray
 
@@ -230,12 +231,20 @@ class ControllerCore:
     Args:
         robot: the robot design (kinematics, nominal dynamics, motors).
         config: the controller settings.
+        planner: makes the planner of the orders from the robot's models and limits: by
+            default :class:`~h4_control.control.planning.Planner` (in the caller's thread);
+            the live node passes :class:`~h4_control.control.planning.PlannerProcess`.
 
     Raises:
         ParameterError: a bad configuration.
     """
 
-    def __init__(self, robot: RobotModel, config: ControllerConfig | None = None) -> None:
+    def __init__(
+        self,
+        robot: RobotModel,
+        config: ControllerConfig | None = None,
+        planner: Callable[[PlanningContext], Planner] = Planner,
+    ) -> None:
         self.robot = robot
         self.config = cfg = ControllerConfig() if config is None else config
         self.kin = robot.kin
@@ -246,7 +255,9 @@ class ControllerCore:
         """Joint torques of the nominal model at one pose (N·m): the hold's feedforward."""
         self._slots = OrderSlots()
         planning = PlanningContext(self.kin, self.dynamics.inverse_dynamics, self.limits)
-        self._desk = OrderDesk(cfg, planning, self._slots, self.snapshot)
+        self.planner = planner(planning)
+        """Plans the orders' moves and stops."""
+        self._desk = OrderDesk(cfg, self.planner, self._slots, self.snapshot)
 
         # The cycle's state block (rows of interfaces.STATE_ROWS): the kernels write it in
         # place; the snapshot is a copy of it.
@@ -337,6 +348,10 @@ class ControllerCore:
         return run_warm_up(forward, law, estimate, publish)
 
     # ================================================================== executor side
+
+    def close(self) -> None:
+        """Release the planner (a planning process ends)."""
+        self.planner.close()
 
     def snapshot(self) -> CoreSnapshot:
         """The latest state written by the real-time step (any thread)."""

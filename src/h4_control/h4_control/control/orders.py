@@ -16,13 +16,11 @@ from __future__ import annotations
 import math
 import threading
 import time
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from h4_control.control.control_law import Gains
-from h4_control.control.planner import Limits, plan_move, plan_stop
 from h4_control.control.records import (
     ControllerConfig,
     CoreSnapshot,
@@ -43,29 +41,15 @@ if TYPE_CHECKING:
 
     from numpy.typing import NDArray
 
-    from h4_control.control.trajectory import InverseDynamics, Kinematics, SampledTrajectory
+    from h4_control.control.planning import Planner
+    from h4_control.control.trajectory import SampledTrajectory
 
     FloatArray = NDArray[np.float64]
 
-__all__ = ["ENABLED_MODES", "OrderDesk", "PlanningContext", "prepare_track"]
+__all__ = ["ENABLED_MODES", "OrderDesk", "prepare_track"]
 
 ENABLED_MODES = (Mode.IDLE, Mode.MOVING, Mode.HOLDING)
 """The modes in which the amplifiers are on."""
-
-
-@dataclass(frozen=True)
-class PlanningContext:
-    """What planning a move or a stop needs from the robot.
-
-    Attributes:
-        kin: the kinematic model.
-        inverse_dynamics: the nominal model's joint torques ``tau(q, qd, qdd, x)`` (N·m).
-        limits: the resolved motor and workspace limits.
-    """
-
-    kin: Kinematics
-    inverse_dynamics: InverseDynamics
-    limits: Limits
 
 
 def prepare_track(table: SampledTrajectory, braking: bool, config: ControllerConfig) -> Track:
@@ -116,7 +100,7 @@ class OrderDesk:
 
     Args:
         config: the controller settings.
-        planning: the robot models and limits planning uses.
+        planner: plans the moves and the stops (in this thread or in a process of its own).
         slots: the slots the real-time step reads.
         snapshot: returns the latest snapshot the step wrote.
     """
@@ -124,12 +108,12 @@ class OrderDesk:
     def __init__(
         self,
         config: ControllerConfig,
-        planning: PlanningContext,
+        planner: Planner,
         slots: OrderSlots,
         snapshot: Callable[[], CoreSnapshot],
     ) -> None:
         self.config = config
-        self.planning = planning
+        self.planner = planner
         self._slots = slots
         self._snapshot = snapshot
         self._lock = threading.Lock()
@@ -207,12 +191,8 @@ class OrderDesk:
                 "not preempted, retry when it has ended",
             )
         cfg = self.config
-        ctx = self.planning
         try:
-            plan = plan_move(
-                ctx.kin,
-                ctx.inverse_dynamics,
-                ctx.limits,
+            plan = self.planner.move(
                 snap.q_desired,
                 target,
                 space,
@@ -279,7 +259,6 @@ class OrderDesk:
         if busy is not None:
             return False, busy
         cfg = self.config
-        ctx = self.planning
         allowance = cfg.stop_allowance
         for _ in range(4):
             snap = self._snapshot()
@@ -305,10 +284,7 @@ class OrderDesk:
                 )
             t = track.table.table
             k = switch - snap.trajectory_start
-            plan = plan_stop(
-                ctx.kin,
-                ctx.inverse_dynamics,
-                ctx.limits,
+            plan = self.planner.stop(
                 t.q[k],
                 t.qd[k],
                 t.qdd[k],

@@ -104,6 +104,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0 if args.command == 'watch' else 130
+    except Exception:
+        if rclpy.ok():
+            raise
+        # A Ctrl-C shuts the ROS context down at once (rclpy's signal handler), so a call in
+        # progress fails on the invalid context before Python raises KeyboardInterrupt.
+        return 0 if args.command == 'watch' else 130
     finally:
         operator.destroy_node()
         rclpy.try_shutdown()

@@ -20,12 +20,11 @@ The step's kernels are compiled (first start of an install) or loaded from their
 before the loop starts (logged as ``control kernels ready in X s``), so that no cycle
 compiles.
 
-Planning a move or a stop (tens of ms of numpy in the executor thread) shares the GIL with
-the loop. At the ordinary priority the planning thread can be descheduled by any other
-process while it holds the GIL, and the SCHED_FIFO loop then waits for it for milliseconds
-(a priority inversion; ``test/benchmarks/bench_controller_core.py`` measures it). So when the
-loop runs SCHED_FIFO above priority 1, the services plan at SCHED_FIFO priority 1: still
-below the loop, which preempts them, but no longer behind ordinary processes.
+Planning a move or a stop takes tens of ms of numpy. In the node's process it would share
+the GIL with the loop (which gets it back only at each switch interval while a service
+thread plans), so the node plans in a process of its own
+(:class:`~h4_control.control.planning.PlannerProcess`, started with the node, at
+``process_priority``); the service thread waits for the plan without holding the GIL.
 
 ``/diagnostics`` reports where a cycle's time goes (``cycle split (us)``: take, decode, step,
 encode, publish, feedback).
@@ -40,11 +39,9 @@ reason, applied without a bump); the rest is read at start-up.
 
 from __future__ import annotations
 
-import contextlib
+import functools
 import math
-import os
 import struct
-import threading
 import time
 from typing import TYPE_CHECKING, Any
 
@@ -61,6 +58,7 @@ from std_srvs.srv import SetBool, Trigger
 from h4_control.control.control_law import PARAMETERS as GAIN_PARAMETERS
 from h4_control.control.control_law import Gains, validate_gains
 from h4_control.control.core import ControllerConfig, ControllerCore
+from h4_control.control.planning import PlannerProcess
 from h4_control.interfaces import STATE_ROW_NAMES, Mode
 from h4_control.model.robot_params import default_robot_file, load_robot
 from h4_control.realtime.lockstep import RateMeter
@@ -75,7 +73,7 @@ from h4_interfaces.msg import ControllerState, DriveCommand, EncoderCounts, Loop
 from h4_interfaces.srv import GetState, Move
 
 if TYPE_CHECKING:
-    from collections.abc import Callable, Iterator, Sequence
+    from collections.abc import Callable, Sequence
 
     from h4_control.control.records import CoreSnapshot
 
@@ -132,8 +130,6 @@ GAIN_NAMES = tuple(g.name for g in GAIN_PARAMETERS)
 MODE_TEXT = {m: m.name for m in Mode}
 SPLIT_PARTS = ('take', 'decode', 'step', 'encode', 'publish', 'feedback')
 _TAKE, _DECODE, _STEP, _ENCODE, _PUBLISH, _FEEDBACK = range(len(SPLIT_PARTS))
-PLANNING_PRIORITY = 1
-"""SCHED_FIFO priority of a service thread while it plans (below the loop's ``rt_priority``)."""
 _NS = 1_000_000_000
 _STAMP = struct.Struct('<iI')
 _SENTINEL_STAMP = (0x1A2B3C4D, 0x3E5F6172)
@@ -143,30 +139,6 @@ def _fill4(target: Any, values: Any) -> None:
     """Copy 4 floats into a message's float64[4] field (NaN where unknown)."""
     for i in range(4):
         target[i] = float(values[i])
-
-
-@contextlib.contextmanager
-def planning_priority(enabled: bool) -> Iterator[None]:
-    """Run the block at SCHED_FIFO :data:`PLANNING_PRIORITY` when ``enabled`` and permitted.
-
-    The calling thread's policy is restored afterwards. Without the privilege (or off Linux)
-    the block runs at the thread's own priority.
-    """
-    if not enabled or not hasattr(os, 'sched_setscheduler'):
-        yield
-        return
-    tid = threading.get_native_id()
-    try:
-        policy, param = os.sched_getscheduler(tid), os.sched_getparam(tid)
-        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(PLANNING_PRIORITY))
-    except OSError:
-        yield
-        return
-    try:
-        yield
-    finally:
-        with contextlib.suppress(OSError):
-            os.sched_setscheduler(tid, policy, param)
 
 
 class _RawMessage:
@@ -243,8 +215,10 @@ class Controller(Node):
             feedforward_lookahead=p['feedforward_lookahead'],
             order_timeout=0.5,
         )
-        self._core = ControllerCore(robot, config)
-        self._plan_fifo = p['rt_priority'] > PLANNING_PRIORITY  # see the module docstring
+        planning_priority = p['process_priority'] if p['clock'] == 'realtime' else 0
+        planner = functools.partial(PlannerProcess, priority=planning_priority)
+        self._core = ControllerCore(robot, config, planner)
+        self.get_logger().info(self._core.planner.describe())
 
         # The 1 kHz topics: polled and published by the real-time thread.
         # Writer history of 1 s: a reader that falls behind (a recorder, a test, a panel) loses
@@ -326,10 +300,9 @@ class Controller(Node):
 
     # --- services (the mailbox) ------------------------------------------------------------
     def _move_cb(self, request: Move.Request, response: Move.Response) -> Move.Response:
-        with planning_priority(self._plan_fifo):
-            result = self._core.handle_move(
-                list(request.target), int(request.space), float(request.duration)
-            )
+        result = self._core.handle_move(
+            list(request.target), int(request.space), float(request.duration)
+        )
         response.accepted = result.accepted
         response.message = result.message
         response.duration = float(result.duration)
@@ -342,8 +315,7 @@ class Controller(Node):
         return response
 
     def _stop_cb(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        with planning_priority(self._plan_fifo):
-            response.success, response.message = self._core.handle_stop()
+        response.success, response.message = self._core.handle_stop()
         self.get_logger().info(f'stop: {response.message}')
         return response
 
@@ -535,8 +507,9 @@ class Controller(Node):
         split.end_cycle()
 
     def close(self) -> None:
-        """Stop the control thread (called by the runner before the node is destroyed)."""
+        """Stop the control thread and the planning process (the runner calls it first)."""
         self._loop.stop()
+        self._core.close()
 
 
 def _joint_state_message() -> _RawMessage:

@@ -1,6 +1,6 @@
 """The real-time parameters shared by the drive and the controller, and their loop.
 
-Both nodes run their 1 kHz work in an :class:`~h4_control.realtime.rt_loop.RtLoop`; the same eight
+Both nodes run their 1 kHz work in an :class:`~h4_control.realtime.rt_loop.RtLoop`; the same ten
 parameters set it up (only their defaults differ: the drive runs above the controller, on
 the first CPU, at phase 0; the controller on the last CPU, half a period later).
 
@@ -19,7 +19,8 @@ from typing import TYPE_CHECKING, Any
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 
 from h4_control.realtime.overruns import OverrunReport
-from h4_control.realtime.rt_loop import RtLoop, aligned_start_ns
+from h4_control.realtime.process_threads import raise_threads
+from h4_control.realtime.rt_loop import RtLoop, SetupStep, aligned_start_ns
 from h4_control.validation import ParameterSpec
 
 if TYPE_CHECKING:
@@ -52,6 +53,26 @@ def rt_parameters(
             priority,
             f'SCHED_FIFO priority of the {thread} thread (0 = none; the drive runs above'
             ' the controller, as hardware is never late)',
+            0,
+            98,
+            read_only=True,
+        ),
+        ParameterSpec(
+            'middleware_priority',
+            -1,
+            'SCHED_FIFO priority of the middleware\'s threads (DDS receive and events), so'
+            f' that a busy machine cannot hold the {thread} loop\'s input back'
+            ' (-1 = one below rt_priority, 0 = the default policy; realtime clock only)',
+            -1,
+            98,
+            read_only=True,
+        ),
+        ParameterSpec(
+            'process_priority',
+            1,
+            'SCHED_FIFO priority of every other thread of the process (the executor\'s, which'
+            f' hands the GIL back to the {thread} loop only while it runs; 0 = the default'
+            ' policy; realtime clock only)',
             0,
             98,
             read_only=True,
@@ -167,8 +188,12 @@ def start_rt_loop(
         trigger=trigger,
     )
     loop.start(None if trigger is not None else aligned_start_ns(period, p['rt_phase']))
-    log.info(setup_text(loop, p, event_driven=trigger is not None))
-    for step in loop.setup_steps:
+    if trigger is None:
+        threads = raise_threads(middleware_priority(p), p['process_priority'])
+    else:  # lockstep runs as fast as it can: under SCHED_FIFO it would starve every process
+        threads = SetupStep(True, 'the other threads under the default policy (lockstep)')
+    log.info(setup_text(loop, p, event_driven=trigger is not None, threads=threads))
+    for step in (*loop.setup_steps, threads):
         if not step.granted:
             log.warning(f"rt_loop '{loop.name}': {step.text}")
     if trigger is None:
@@ -185,7 +210,24 @@ def start_rt_loop(
     return loop
 
 
-def setup_text(loop: RtLoop, p: dict[str, Any], *, event_driven: bool) -> str:
+def middleware_priority(p: dict[str, Any]) -> int:
+    """The middleware threads' SCHED_FIFO priority from the parameters (0 = default policy).
+
+    >>> middleware_priority({'middleware_priority': -1, 'rt_priority': 50})
+    49
+    >>> middleware_priority({'middleware_priority': -1, 'rt_priority': 0})
+    0
+    >>> middleware_priority({'middleware_priority': 30, 'rt_priority': 50})
+    30
+    """
+    if p['middleware_priority'] >= 0:
+        return int(p['middleware_priority'])
+    return max(int(p['rt_priority']) - 1, 0)
+
+
+def setup_text(
+    loop: RtLoop, p: dict[str, Any], *, event_driven: bool, threads: SetupStep | None = None
+) -> str:
     """One line of what the loop's set-up holds: timing, then each step the OS granted."""
     if event_driven:
         timing = f'one cycle per input (lockstep), longest wait {loop.period * 1e3:g} ms'
@@ -198,4 +240,6 @@ def setup_text(loop: RtLoop, p: dict[str, Any], *, event_driven: bool) -> str:
     if not p['lock_memory']:
         granted.append('memory not locked (lock_memory false)')
     granted.append(f'GIL switch interval {p["switch_interval"] * 1e6:g} us')
+    if threads is not None and threads.granted:
+        granted.append(threads.text)
     return f"rt_loop '{loop.name}': {timing}; " + '; '.join(granted)

@@ -1,0 +1,282 @@
+"""Where moves and stops are planned: in the caller's thread, or in a process of its own.
+
+Planning a move takes tens of milliseconds of Python (a stop about as much). In the live
+controller the caller is a service thread of the node's process, the process of the 1 kHz
+loop, and every thread of a Python process shares one GIL: while a service thread plans, the
+loop gets the GIL back only at the switch interval, cycle after cycle, and misses deadlines.
+:class:`PlannerProcess` therefore plans in a child process with its own interpreter and GIL;
+the service thread waits for the answer in a pipe read, which holds no GIL. The offline
+simulation, whose caller runs the steps itself, plans in its own thread (:class:`Planner`).
+Both answer alike: a :class:`~h4_control.control.planner.Plan`, or the planner's own
+exception (a :class:`~h4_control.errors.PlanningError` with its reason).
+
+The child is a new interpreter (``python -m h4_control.control.planning``: a fork of a process
+with middleware threads is unsafe) that talks over a socket pair in
+:mod:`multiprocessing.connection` frames. It ignores SIGINT (a Ctrl-C in the terminal reaches
+the whole process group; the node stops it), takes the scheduling policy it is given, and ends
+when its socket closes: when the node closes it, and also when the node's process dies, since
+only the node holds the other end.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import signal
+import socket
+import subprocess
+import sys
+import threading
+from dataclasses import dataclass
+from multiprocessing.connection import Connection
+from typing import TYPE_CHECKING, Any
+
+from h4_control.control.planner import Limits, Plan, plan_move, plan_stop
+from h4_control.errors import PlanningError
+from h4_control.interfaces import Space
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from h4_control.control.trajectory import InverseDynamics, Kinematics
+
+__all__ = ["Planner", "PlannerProcess", "PlanningContext"]
+
+
+@dataclass(frozen=True)
+class PlanningContext:
+    """What planning a move or a stop needs from the robot.
+
+    Attributes:
+        kin: the kinematic model.
+        inverse_dynamics: the nominal model's joint torques ``tau(q, qd, qdd, x)`` (N·m).
+        limits: the resolved motor and workspace limits.
+    """
+
+    kin: Kinematics
+    inverse_dynamics: InverseDynamics
+    limits: Limits
+
+
+class Planner:
+    """Plans in the caller's thread.
+
+    Args:
+        context: the robot models and limits.
+    """
+
+    def __init__(self, context: PlanningContext) -> None:
+        self.context = context
+
+    def move(
+        self,
+        start_q: ArrayLike,
+        target: ArrayLike,
+        space: int | Space,
+        duration: float,
+        *,
+        start_x: ArrayLike | None,
+        margin: float,
+        dt: float,
+    ) -> Plan:
+        """:func:`~h4_control.control.planner.plan_move` from ``start_q`` (rad) to ``target``.
+
+        Raises:
+            PlanningError: the move is refused, with the reason.
+        """
+        c = self.context
+        return plan_move(
+            c.kin,
+            c.inverse_dynamics,
+            c.limits,
+            start_q,
+            target,
+            space,
+            duration,
+            start_x=start_x,
+            margin=margin,
+            dt=dt,
+        )
+
+    def stop(
+        self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike, *, x: ArrayLike, margin: float, dt: float
+    ) -> Plan:
+        """:func:`~h4_control.control.planner.plan_stop` from the joint state (rad, rad/s, rad/s²).
+
+        Raises:
+            PlanningError: no brake within the limits.
+        """
+        c = self.context
+        return plan_stop(c.kin, c.inverse_dynamics, c.limits, q, qd, qdd, x=x, margin=margin, dt=dt)
+
+    def describe(self) -> str:
+        """Where the planning runs, for the node's log."""
+        return "planning in the caller's thread"
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+
+class PlannerProcess(Planner):
+    """Plans in a child process: the planning never holds the caller's GIL.
+
+    One request at a time (a lock serialises the callers). When the child has died, the
+    request that finds it so is refused with the reason and a new child is started for the
+    next one.
+
+    Args:
+        context: the robot models and limits (sent to the child once).
+        priority: SCHED_FIFO priority the child takes (0: the default policy).
+    """
+
+    def __init__(self, context: PlanningContext, priority: int = 0) -> None:
+        super().__init__(context)
+        self.priority = priority
+        self._lock = threading.Lock()
+        self._conn: Connection | None = None
+        self._process: subprocess.Popen[bytes] | None = None
+        self._closed = False
+        self._setup = ""
+        with self._lock:
+            self._start()
+
+    def _start(self) -> None:
+        """Start the child and wait until it is ready (the lock held)."""
+        ours, theirs = socket.socketpair()
+        process = subprocess.Popen(
+            [sys.executable, "-m", __name__, str(theirs.fileno())],
+            pass_fds=(theirs.fileno(),),
+            stdin=subprocess.DEVNULL,
+            env={**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)},
+        )
+        theirs.close()  # the child holds the only other end: it sees EOF when we go
+        self._conn, self._process = Connection(ours.detach()), process
+        self._setup = self._request("setup", self.context, self.priority)
+
+    @property
+    def pid(self) -> int | None:
+        """The child's process id."""
+        return None if self._process is None else self._process.pid
+
+    def move(
+        self,
+        start_q: ArrayLike,
+        target: ArrayLike,
+        space: int | Space,
+        duration: float,
+        *,
+        start_x: ArrayLike | None,
+        margin: float,
+        dt: float,
+    ) -> Plan:
+        """Like :meth:`Planner.move`, in the child."""
+        plan: Plan = self._call(
+            "move", start_q, target, space, duration, start_x=start_x, margin=margin, dt=dt
+        )
+        return plan
+
+    def stop(
+        self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike, *, x: ArrayLike, margin: float, dt: float
+    ) -> Plan:
+        """Like :meth:`Planner.stop`, in the child."""
+        plan: Plan = self._call("stop", q, qd, qdd, x=x, margin=margin, dt=dt)
+        return plan
+
+    def describe(self) -> str:
+        """Where the planning runs, for the node's log."""
+        return f"planning in process {self.pid} ({self._setup})"
+
+    def _call(self, name: str, *args: Any, **kwargs: Any) -> Any:
+        with self._lock:
+            if self._closed:
+                msg = "the planning process is closed"
+                raise PlanningError(msg)
+            if self._conn is None:  # the previous child died: a new one for this request
+                self._start()
+            return self._request(name, *args, **kwargs)
+
+    def _request(self, name: str, *args: Any, **kwargs: Any) -> Any:
+        """Send one request and wait for its answer (the lock held)."""
+        assert self._conn is not None
+        try:
+            self._conn.send((name, args, kwargs))
+            ok, value = self._conn.recv()
+        except (EOFError, OSError) as err:
+            code = None if self._process is None else self._process.poll()
+            self._discard()
+            msg = (
+                f"the planning process ended (exit code {code}, {type(err).__name__}):"
+                " the next request starts a new one"
+            )
+            raise PlanningError(msg) from err
+        if ok:
+            return value
+        raise value
+
+    def _discard(self) -> None:
+        if self._conn is not None:
+            self._conn.close()
+        if self._process is not None:
+            try:
+                self._process.wait(timeout=2.0)
+            except subprocess.TimeoutExpired:
+                self._process.kill()
+                self._process.wait(timeout=2.0)
+        self._conn = self._process = None
+
+    def close(self) -> None:
+        """End the child (it exits when its pipe closes) and wait for it."""
+        with self._lock:
+            self._closed = True
+            self._discard()
+
+
+def _serve(conn: Connection) -> None:
+    """The child's loop: one request in, one answer out, until the pipe closes."""
+    planner: Planner | None = None
+    while True:
+        try:
+            name, args, kwargs = conn.recv()
+        except (EOFError, OSError):  # the node closed the pipe, or its process died
+            return
+        try:
+            if name == "setup":  # the context and the priority, once
+                context, priority = args
+                planner = Planner(context)
+                value: object = _set_policy(priority)
+            elif planner is not None and name == "move":
+                value = planner.move(*args, **kwargs)
+            elif planner is not None and name == "stop":
+                value = planner.stop(*args, **kwargs)
+            else:
+                conn.send((False, PlanningError(f"unexpected planning request {name!r}")))
+                continue
+            conn.send((True, value))
+        except Exception as err:  # refusals and internal errors alike go back to the caller
+            conn.send((False, _sendable(err)))
+
+
+def _set_policy(priority: int) -> str:
+    """Take SCHED_FIFO at ``priority`` (0: the default policy); say what holds."""
+    try:
+        if priority > 0:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            return f"SCHED_FIFO {priority}"
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except (OSError, AttributeError) as err:
+        return f"default policy: SCHED_FIFO {priority} refused ({err})"
+    return "default policy"
+
+
+def _sendable(err: Exception) -> Exception:
+    """``err`` if it survives pickling, otherwise a PlanningError with its text."""
+    try:
+        pickle.loads(pickle.dumps(err))
+    except Exception:
+        return PlanningError(f"{type(err).__name__}: {err}")
+    return err
+
+
+if __name__ == "__main__":  # the child: python -m h4_control.control.planning FD
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _serve(Connection(int(sys.argv[1])))

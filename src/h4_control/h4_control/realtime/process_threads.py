@@ -1,0 +1,118 @@
+"""Every thread of a real-time process under SCHED_FIFO: the loop's input and its GIL.
+
+A real-time loop in Python depends on two kinds of threads of its own process besides itself:
+
+- **the middleware's**: the loop reads its input (the drive its commands, the controller its
+  encoder samples) without blocking, but a message gets there only when Fast DDS's receive
+  thread (``dds.shm.<port>``, ``dds.udp.<port>``) has moved it from the port into the reader's
+  history, and a publish waits for the locks those threads and the event thread
+  (``dds.ev.<n>``) hold;
+- **the executor's**: between two cycles the loop needs the GIL back from the thread that
+  runs the node's callbacks (services, planning, diagnostics); the switch interval bounds
+  how long that thread keeps it, but only while that thread is on a CPU.
+
+Under the default policy any busy process of the machine makes these threads wait, and the
+loop waits with them: with two busy processes beside the graph, a loop under SCHED_FIFO of its
+own missed thousands of deadlines a minute and both sides faulted for stale input. So the
+node raises, once its loop runs, the middleware's threads to SCHED_FIFO just below the loop
+and every other thread of the process to a low SCHED_FIFO priority; threads started later
+inherit the policy of the thread that starts them.
+
+:func:`process_threads` lists the threads from ``/proc/self/task``; :func:`raise_threads`
+applies the priorities and says, in one :class:`~h4_control.realtime.rt_loop.SetupStep`,
+what the OS granted.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import NamedTuple
+
+from h4_control.realtime.rt_loop import SetupStep, set_fifo_priority
+
+MIDDLEWARE_PREFIXES = ('dds.',)
+"""Name prefix of Fast DDS's threads (receive ports, events, shared-memory watchdog)."""
+TASKS = Path('/proc/self/task')
+"""This process's threads, one directory per kernel thread id."""
+
+
+class ProcessThread(NamedTuple):
+    """One thread of this process.
+
+    Attributes:
+        tid: kernel thread id.
+        name: the thread's name (``comm``, at most 15 characters).
+        policy: its scheduling policy (``os.SCHED_OTHER``, ``os.SCHED_FIFO``, ...).
+    """
+
+    tid: int
+    name: str
+    policy: int
+
+    @property
+    def middleware(self) -> bool:
+        """True for a thread of the middleware (by its name)."""
+        return self.name.startswith(MIDDLEWARE_PREFIXES)
+
+
+def process_threads(task_dir: Path = TASKS) -> list[ProcessThread]:
+    """The threads of this process, sorted by id (empty without ``/proc``).
+
+    Args:
+        task_dir: the process's task directory.
+    """
+    found = []
+    try:
+        tasks = list(task_dir.iterdir())
+    except OSError:
+        return []
+    for task in tasks:
+        try:
+            tid = int(task.name)
+            name = (task / 'comm').read_text().strip()
+            policy = os.sched_getscheduler(tid)
+        except (OSError, ValueError):  # the thread ended meanwhile
+            continue
+        found.append(ProcessThread(tid, name, policy))
+    return sorted(found)
+
+
+def raise_threads(
+    middleware_priority: int, process_priority: int, task_dir: Path = TASKS
+) -> SetupStep:
+    """Put this process's threads under SCHED_FIFO; leave those already real-time alone.
+
+    Args:
+        middleware_priority: priority of the middleware's threads (1..98; 0 = leave them).
+        process_priority: priority of every other thread under the default policy (the
+            executor's, the main one; 0 = leave them).
+        task_dir: the process's task directory.
+
+    Returns:
+        What holds now: granted with the counts of threads raised, or refused with the OS's
+        reason and what it means.
+    """
+    if middleware_priority <= 0 and process_priority <= 0:
+        return SetupStep(True, 'the other threads under the default policy')
+    threads = [t for t in process_threads(task_dir) if t.policy == os.SCHED_OTHER]
+    plan = [
+        (t, middleware_priority if t.middleware else process_priority)
+        for t in threads
+        if (middleware_priority if t.middleware else process_priority) > 0
+    ]
+    for thread, priority in plan:
+        why = set_fifo_priority(priority, thread.tid)
+        if why is not None:
+            return SetupStep(
+                False,
+                f'thread {thread.name} ({thread.tid}): {why}: a busy machine can hold the'
+                ' loop\'s input and the GIL back from it',
+            )
+    middleware = sum(1 for t, _ in plan if t.middleware)
+    parts = []
+    if middleware_priority > 0:
+        parts.append(f'{middleware} middleware threads at SCHED_FIFO {middleware_priority}')
+    if process_priority > 0:
+        parts.append(f'{len(plan) - middleware} others at SCHED_FIFO {process_priority}')
+    return SetupStep(True, ', '.join(parts))
