@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from h4_control.control.core import ControllerCore
-from h4_control.control.planning import Planner, PlannerProcess
+from h4_control.control.planning import Planner, PlannerProcess, plan_here
 from h4_control.errors import OutOfWorkspaceError, PlanningError
 from h4_control.interfaces import Space
 from h4_control.model.robot_params import load_robot
@@ -115,3 +115,11 @@ def test_closing_the_core_ends_its_planning_process():
     core.close()
     assert core.planner.pid is None
     assert not os.path.exists(f"/proc/{pid}")
+
+
+def test_an_unknown_plan_is_refused_with_the_known_ones(planners):
+    here, child, _robot = planners
+    with pytest.raises(PlanningError, match=r"unknown plan 'turn' \(known: move, stop\)"):
+        plan_here(here.context, "turn")
+    with pytest.raises(PlanningError, match="unknown plan 'turn'"):
+        child._plan("turn")  # the child answers with the same refusal

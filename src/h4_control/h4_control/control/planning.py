@@ -40,7 +40,7 @@ if TYPE_CHECKING:
 
     from h4_control.control.trajectory import InverseDynamics, Kinematics
 
-__all__ = ["Planner", "PlannerProcess", "PlanningContext"]
+__all__ = ["PLANS", "Planner", "PlannerProcess", "PlanningContext", "plan_here"]
 
 
 @dataclass(frozen=True)
@@ -84,18 +84,8 @@ class Planner:
         Raises:
             PlanningError: the move is refused, with the reason.
         """
-        c = self.context
-        return plan_move(
-            c.kin,
-            c.inverse_dynamics,
-            c.limits,
-            start_q,
-            target,
-            space,
-            duration,
-            start_x=start_x,
-            margin=margin,
-            dt=dt,
+        return self._plan(
+            "move", start_q, target, space, duration, start_x=start_x, margin=margin, dt=dt
         )
 
     def stop(
@@ -106,8 +96,11 @@ class Planner:
         Raises:
             PlanningError: no brake within the limits.
         """
-        c = self.context
-        return plan_stop(c.kin, c.inverse_dynamics, c.limits, q, qd, qdd, x=x, margin=margin, dt=dt)
+        return self._plan("stop", q, qd, qdd, x=x, margin=margin, dt=dt)
+
+    def _plan(self, name: str, *args: Any, **kwargs: Any) -> Plan:
+        """Make the plan ``name`` ("move" or "stop") with these arguments."""
+        return plan_here(self.context, name, *args, **kwargs)
 
     def describe(self) -> str:
         """Where the planning runs, for the node's log."""
@@ -158,28 +151,9 @@ class PlannerProcess(Planner):
         """The child's process id."""
         return None if self._process is None else self._process.pid
 
-    def move(
-        self,
-        start_q: ArrayLike,
-        target: ArrayLike,
-        space: int | Space,
-        duration: float,
-        *,
-        start_x: ArrayLike | None,
-        margin: float,
-        dt: float,
-    ) -> Plan:
-        """Like :meth:`Planner.move`, in the child."""
-        plan: Plan = self._call(
-            "move", start_q, target, space, duration, start_x=start_x, margin=margin, dt=dt
-        )
-        return plan
-
-    def stop(
-        self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike, *, x: ArrayLike, margin: float, dt: float
-    ) -> Plan:
-        """Like :meth:`Planner.stop`, in the child."""
-        plan: Plan = self._call("stop", q, qd, qdd, x=x, margin=margin, dt=dt)
+    def _plan(self, name: str, *args: Any, **kwargs: Any) -> Plan:
+        """Make the plan in the child."""
+        plan: Plan = self._call(name, *args, **kwargs)
         return plan
 
     def describe(self) -> str:
@@ -231,9 +205,32 @@ class PlannerProcess(Planner):
             self._discard()
 
 
+PLANS = ("move", "stop")
+"""The plans a planner makes."""
+
+
+def plan_here(context: PlanningContext, name: str, *args: Any, **kwargs: Any) -> Plan:
+    """Make the plan ``name`` ("move" or "stop") in this thread.
+
+    That is :func:`~h4_control.control.planner.plan_move` or
+    :func:`~h4_control.control.planner.plan_stop` with the context's models and limits, then
+    ``args`` and ``kwargs``.
+
+    Raises:
+        PlanningError: the plan is refused, with the reason (or ``name`` is unknown).
+    """
+    models = (context.kin, context.inverse_dynamics, context.limits)
+    if name == "move":
+        return plan_move(*models, *args, **kwargs)
+    if name == "stop":
+        return plan_stop(*models, *args, **kwargs)
+    msg = f"unknown plan {name!r} (known: {', '.join(PLANS)})"
+    raise PlanningError(msg)
+
+
 def _serve(conn: Connection) -> None:
     """The child's loop: one request in, one answer out, until the pipe closes."""
-    planner: Planner | None = None
+    context: PlanningContext | None = None
     while True:
         try:
             name, args, kwargs = conn.recv()
@@ -242,14 +239,11 @@ def _serve(conn: Connection) -> None:
         try:
             if name == "setup":  # the context and the priority, once
                 context, priority = args
-                planner = Planner(context)
                 value: object = _set_policy(priority)
-            elif planner is not None and name == "move":
-                value = planner.move(*args, **kwargs)
-            elif planner is not None and name == "stop":
-                value = planner.stop(*args, **kwargs)
+            elif context is not None:
+                value = plan_here(context, name, *args, **kwargs)
             else:
-                conn.send((False, PlanningError(f"unexpected planning request {name!r}")))
+                conn.send((False, PlanningError("the planning process has no context yet")))
                 continue
             conn.send((True, value))
         except Exception as err:  # refusals and internal errors alike go back to the caller

@@ -23,8 +23,9 @@ compiles.
 Planning a move or a stop takes tens of ms of numpy. In the node's process it would share
 the GIL with the loop (which gets it back only at each switch interval while a service
 thread plans), so the node plans in a process of its own
-(:class:`~h4_control.control.planning.PlannerProcess`, started with the node, at
-``process_priority``); the service thread waits for the plan without holding the GIL.
+(:class:`~h4_control.control.planning.PlannerProcess`, started with the node) under the
+default policy: the service thread waits for the plan without holding the GIL, and the
+planning never delays a thread of the node, which all run SCHED_FIFO on the realtime clock.
 
 ``/diagnostics`` reports where a cycle's time goes (``cycle split (us)``: take, decode, step,
 encode, publish, feedback).
@@ -39,7 +40,6 @@ reason, applied without a bump); the rest is read at start-up.
 
 from __future__ import annotations
 
-import functools
 import math
 import struct
 import time
@@ -215,9 +215,7 @@ class Controller(Node):
             feedforward_lookahead=p['feedforward_lookahead'],
             order_timeout=0.5,
         )
-        planning_priority = p['process_priority'] if p['clock'] == 'realtime' else 0
-        planner = functools.partial(PlannerProcess, priority=planning_priority)
-        self._core = ControllerCore(robot, config, planner)
+        self._core = ControllerCore(robot, config, PlannerProcess)
         self.get_logger().info(self._core.planner.describe())
 
         # The 1 kHz topics: polled and published by the real-time thread.
