@@ -418,7 +418,7 @@ def graph_benchmark(seconds: float, kills: int) -> None:
         phase_line(
             f'controller, no recorder again ({seconds / 2:.0f} s, {n} moves)', bench.window(mark)
         )
-        report('faults during the moves (re-enabled)', str(bench.faults), len(bench.faults), '', 0)
+        report('faults during the moves (re-enabled)', str(bench.faults), bench.faults, '', 0)
 
         # The drive's samples as this process receives them: polled after each kill (never
         # dispatched by the executor, which serves the service calls).

@@ -21,8 +21,8 @@ p99 <= 50 µs):
   window of the shipped ``config/controller.yaml``; ``--priority`` for SCHED_FIFO, as the
   node) while
   a second thread plans the typical move again and again (the executor side of
-  ``/h4/move``, numpy holding the GIL in slices), at the ordinary priority and at
-  SCHED_FIFO 1 as the node plans;
+  ``/h4/move``): in this process (numpy holding the GIL in slices), and through a
+  :class:`~h4_control.control.planning.PlannerProcess` as the node plans;
 * ``handle_move`` for the typical move (explicit 150 ms, and duration 0 = the fastest), and
   ``handle_stop`` in the middle of a 0.6 s joint move (the brake planning).
 
