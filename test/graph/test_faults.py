@@ -657,7 +657,13 @@ def test_a_domain_with_someone_elses_nodes_is_passed_over(tmp_path):
         )
         assert taken.domain_id != busy
         assert skipped[0].domain_id == busy
-        assert any('heartbeat' in seen for seen in skipped[0].occupants)
+        # Whatever discovery showed first (the node, its heartbeat topic, or the /rosout and
+        # /parameter_events endpoints every node has), it is the user's node and nothing else.
+        assert skipped[0].occupants
+        assert all(
+            'heartbeat' in seen or seen in ('topic /rosout', 'topic /parameter_events')
+            for seen in skipped[0].occupants
+        ), skipped[0].occupants
     finally:
         assert user.stop() == 0, user.log()
     # Once the user's graph has gone, the domain is taken again.
