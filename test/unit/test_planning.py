@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
+import threading
 import time
 
 import numpy as np
@@ -123,3 +125,24 @@ def test_an_unknown_plan_is_refused_with_the_known_ones(planners):
         plan_here(here.context, "turn")
     with pytest.raises(PlanningError, match="unknown plan 'turn'"):
         child._plan("turn")  # the child answers with the same refusal
+
+
+def test_the_child_runs_under_the_default_policy_even_from_a_real_time_thread():
+    context = ControllerCore(load_robot(CONFIG)).planner.context
+    made: list[PlannerProcess] = []
+
+    def start() -> None:  # as the node does: from a thread that may run SCHED_FIFO 1
+        with contextlib.suppress(OSError):
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+        made.append(PlannerProcess(context))
+
+    thread = threading.Thread(target=start)
+    thread.start()
+    thread.join()
+    (child,) = made
+    try:
+        assert child.pid is not None
+        assert os.sched_getscheduler(child.pid) == os.SCHED_OTHER
+        assert child.describe().endswith("(default policy)")
+    finally:
+        child.close()

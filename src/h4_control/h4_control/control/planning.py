@@ -119,12 +119,10 @@ class PlannerProcess(Planner):
 
     Args:
         context: the robot models and limits (sent to the child once).
-        priority: SCHED_FIFO priority the child takes (0: the default policy).
     """
 
-    def __init__(self, context: PlanningContext, priority: int = 0) -> None:
+    def __init__(self, context: PlanningContext) -> None:
         super().__init__(context)
-        self.priority = priority
         self._lock = threading.Lock()
         self._conn: Connection | None = None
         self._process: subprocess.Popen[bytes] | None = None
@@ -144,7 +142,7 @@ class PlannerProcess(Planner):
         )
         theirs.close()  # the child holds the only other end: it sees EOF when we go
         self._conn, self._process = Connection(ours.detach()), process
-        self._setup = self._request("setup", self.context, self.priority)
+        self._setup = self._request("setup", self.context)
 
     @property
     def pid(self) -> int | None:
@@ -237,9 +235,9 @@ def _serve(conn: Connection) -> None:
         except (EOFError, OSError):  # the node closed the pipe, or its process died
             return
         try:
-            if name == "setup":  # the context and the priority, once
-                context, priority = args
-                value: object = _set_policy(priority)
+            if name == "setup":  # the context, once
+                (context,) = args
+                value: object = _default_policy()
             elif context is not None:
                 value = plan_here(context, name, *args, **kwargs)
             else:
@@ -250,15 +248,12 @@ def _serve(conn: Connection) -> None:
             conn.send((False, _sendable(err)))
 
 
-def _set_policy(priority: int) -> str:
-    """Take SCHED_FIFO at ``priority`` (0: the default policy); say what holds."""
+def _default_policy() -> str:
+    """Leave SCHED_FIFO (inherited from the node's thread that started the child); say so."""
     try:
-        if priority > 0:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-            return f"SCHED_FIFO {priority}"
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     except (OSError, AttributeError) as err:
-        return f"default policy: SCHED_FIFO {priority} refused ({err})"
+        return f"the policy of the node's thread: the default policy refused ({err})"
     return "default policy"
 
 

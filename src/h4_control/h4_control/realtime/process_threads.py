@@ -95,12 +95,9 @@ def raise_threads(
     """
     if middleware_priority <= 0 and process_priority <= 0:
         return SetupStep(True, 'the other threads under the default policy')
-    threads = [t for t in process_threads(task_dir) if t.policy == os.SCHED_OTHER]
-    plan = [
-        (t, middleware_priority if t.middleware else process_priority)
-        for t in threads
-        if (middleware_priority if t.middleware else process_priority) > 0
-    ]
+    ordinary = [t for t in process_threads(task_dir) if t.policy == os.SCHED_OTHER]
+    wanted = [(t, middleware_priority if t.middleware else process_priority) for t in ordinary]
+    plan = [(t, priority) for t, priority in wanted if priority > 0]
     for thread, priority in plan:
         why = set_fifo_priority(priority, thread.tid)
         if why is not None:

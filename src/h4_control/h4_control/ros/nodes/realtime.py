@@ -225,9 +225,7 @@ def middleware_priority(p: dict[str, Any]) -> int:
     return max(int(p['rt_priority']) - 1, 0)
 
 
-def setup_text(
-    loop: RtLoop, p: dict[str, Any], *, event_driven: bool, threads: SetupStep | None = None
-) -> str:
+def setup_text(loop: RtLoop, p: dict[str, Any], *, event_driven: bool, threads: SetupStep) -> str:
     """One line of what the loop's set-up holds: timing, then each step the OS granted."""
     if event_driven:
         timing = f'one cycle per input (lockstep), longest wait {loop.period * 1e3:g} ms'
@@ -240,6 +238,6 @@ def setup_text(
     if not p['lock_memory']:
         granted.append('memory not locked (lock_memory false)')
     granted.append(f'GIL switch interval {p["switch_interval"] * 1e6:g} us')
-    if threads is not None and threads.granted:
+    if threads.granted:
         granted.append(threads.text)
     return f"rt_loop '{loop.name}': {timing}; " + '; '.join(granted)
