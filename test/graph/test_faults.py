@@ -180,7 +180,8 @@ def pause(graph, seconds: float) -> None:
 def at_start_then_far(graph) -> None:
     """Enable, move to START, start the long move and return while it is under way."""
     enable(graph)
-    assert move(graph, START).accepted
+    reply = move(graph, START)
+    assert reply.accepted, reply.message
     wait_mode(graph, (ControllerState.MODE_HOLDING,))
     reply = move(graph, FAR, FAR_DURATION)
     assert reply.accepted, reply.message
@@ -232,27 +233,32 @@ def test_controller_faults_with_a_zero_command_when_the_drive_is_killed(graph):
         f'the controller faulted before the drive was killed: {list(faulted.faults)}'
     )
     before = [s for s in states if s.cycle < first_fault.cycle]
-    assert before[-1].mode == ControllerState.MODE_MOVING  # it faulted mid-move
+    assert before[-1].mode == ControllerState.MODE_MOVING, (  # it faulted mid-move
+        f'mode {before[-1].mode} before the fault at cycle {first_fault.cycle}:'
+        f' {list(faulted.faults)}'
+    )
     # The cycle that took the last sample: the first of the final run of equal q.
     final_q = list(first_fault.q)
     took = next((s for s in before if list(s.q) == final_q), None)
     assert took is not None, 'no state of the move has the q of the last sample'
-    skipped = (first_fault.cycle - took.cycle) - sum(
-        1 for s in states if took.cycle < s.cycle <= first_fault.cycle
-    )
+    ran = sum(1 for s in states if took.cycle < s.cycle <= first_fault.cycle)
+    skipped = (first_fault.cycle - took.cycle) - ran
     reaction = fault_ns - last_sample
-    delivery = ns(took.stamp) - last_sample
+    # A state is stamped with its cycle's deadline; the cycle ran ``lateness`` after it.
+    took_ns = ns(took.stamp) + round(took.lateness * 1e9)
     print(
         f'drive killed mid-move: FAULT {reaction / 1e6:.2f} ms after the last encoder sample'
-        f' ({delivery / 1e6:.2f} ms to the controller cycle that took it, then'
-        f' {first_fault.cycle - took.cycle} cycles; {skipped} deadlines skipped by the'
-        f' controller meanwhile); stale limit {STALE_LIMIT} cycles'
+        f' (taken {(took_ns - last_sample) / 1e6:.2f} ms after its stamp by the cycle that'
+        f' woke {took.lateness * 1e3:.2f} ms late, then {ran} cycles run and {skipped}'
+        f' deadlines skipped by the controller); stale limit {STALE_LIMIT} cycles'
     )
-    # The stale rule: the first cycle run with more than stale_limit cycles since the sample.
-    assert first_fault.cycle - took.cycle <= STALE_LIMIT + 1 + skipped
-    assert 0 < delivery <= PERIOD_NS + DELIVERY_ALLOWANCE_NS
-    bound = (STALE_LIMIT + 2 + skipped) * PERIOD_NS + DELIVERY_ALLOWANCE_NS
-    assert reaction <= bound, f'{reaction / 1e6:.2f} ms > {bound / 1e6:.2f} ms'
+    # The stale rule, on the controller's own clock: the fault comes in the first cycle run
+    # with more than stale_limit cycles since the last sample (a stall counts as one), and
+    # that sample was taken by a cycle that ran after the drive had stamped it.
+    assert took_ns > last_sample - CLOCK_TOLERANCE_NS
+    assert ran <= STALE_LIMIT + 1, (ran, skipped)
+    stale = f'no new sample for {STALE_LIMIT + 1} cycles'
+    assert any(stale in f for f in faulted.faults), list(faulted.faults)
     # The fault cycle's command, and every one after it, is zero with the amplifiers off.
     assert not any(first_fault.voltage)
     commands = decoded(commands, DriveCommand)
@@ -354,14 +360,17 @@ def test_a_drive_stopped_for_50_ms_faults_cleanly_or_rides_through(graph):
     states = decoded(raw_states, ControllerState)
     commands = decoded(raw_cmd, DriveCommand)
     fault = next((s for s in states if s.mode == ControllerState.MODE_FAULT), None)
-    # Without new samples the controller computes nothing new: once it has taken the last
-    # sample before the stop, it repeats that cycle's command until it faults (then zero).
-    during = [
-        c
-        for c in commands
-        if ns(last_before.stamp) + DELIVERY_ALLOWANCE_NS < ns(c.stamp) < ns(first_after.stamp)
-    ]
-    assert during
+    # Without new samples the controller computes nothing new: from the cycle that took the
+    # last sample before the stop to the one that took the first after it, it repeats that
+    # cycle's command until it faults (then zero). Those cycles are the run of states that
+    # report the last sample's q (a state's q is the measured q of the last sample taken).
+    woke = [ns(s.stamp) + round(s.lateness * 1e9) for s in states]  # deadline + lateness
+    stalled = [s for s, t in zip(states, woke, strict=True) if t < ns(first_after.stamp)][-1]
+    took = next(i for i, s in enumerate(states) if list(s.q) == list(stalled.q))
+    run = list(itertools.takewhile(lambda s: list(s.q) == list(stalled.q), states[took:]))
+    cycles = {s.cycle for s in run}
+    during = [c for c in commands if c.seq in cycles]
+    assert len(during) > 1
     assert len({tuple(c.voltage) for c in during if not is_zero(c)}) <= 1
     assert all(abs(v) <= VOLTAGE_LIMIT for c in commands for v in c.voltage)
     if fault is not None:
@@ -505,7 +514,8 @@ def test_a_thousand_move_requests_while_moving_are_all_answered(graph):
     raw_states = graph.collect(ControllerState, '/h4/state', qos=5000, raw=True)
     receiving(graph, raw_states)
     enable(graph)
-    assert move(graph, START).accepted
+    reply = move(graph, START)
+    assert reply.accepted, reply.message
     wait_mode(graph, (ControllerState.MODE_HOLDING,))
     graph.spin_until(lambda: len(stats) >= 3, 10.0, 'three LoopStats before')
     before = stats[-1].lateness_p99
