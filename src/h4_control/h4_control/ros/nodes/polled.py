@@ -22,17 +22,10 @@ if TYPE_CHECKING:
 
 
 REGISTER_QOS = QoSProfile(
-    depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT
+    depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE
 )
 """QoS of a subscription read like a register: the reader keeps only the newest message, so
-:func:`take_latest` needs one take (a deeper queue needs a second one to find it empty).
-
-Best effort, because a register holds the newest value and never an old one. A reliable
-reader delivers in order: one lost datagram holds back every later message until the writer
-repairs it, and the middleware repairs on its heartbeat (hundreds of ms), so a loop would see
-its link go stale although every later sample had arrived. A best-effort reader skips the
-lost one and takes the next, a period later. The writers stay reliable, so a recorder, a
-test or a panel subscribing reliably still receives every message."""
+:func:`take_latest` needs one take (a deeper queue needs a second one to find it empty)."""
 
 
 class PolledGroup(CallbackGroup):
