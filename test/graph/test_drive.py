@@ -107,25 +107,3 @@ def test_watchdog_turns_torque_off_in_the_first_sample_20_ms_after_the_last_comm
     print('watchdog reaction after receipt, wall clock (ms):', np.round(own * 1e3, 2))
     print('watchdog reaction after sending, wall clock (ms):', np.round(end_to_end * 1e3, 2))
     assert np.all(own >= 0.020), 'the watchdog tripped before 20 ms of silence'
-
-
-def sending_threads(graph, label: str) -> int:
-    """Start a drive, wait for its samples, stop it; return its number of sending threads."""
-    drive = graph.start('h4_control', 'drive', label=label)
-    samples = graph.collect(EncoderCounts, ENCODERS)
-    graph.spin_until(lambda: len(samples) > 10, 30.0, f'encoder samples of {label}')
-    tasks = Path(f'/proc/{drive.pid}/task').iterdir()
-    names = [(task / 'comm').read_text().strip() for task in tasks]
-    assert drive.stop() == 0
-    return sum(name.startswith('dds.asyn') for name in names)
-
-
-def test_the_drive_publishes_through_a_sending_thread_unless_the_user_chose(graph, monkeypatch):
-    # rmw_fastrtps writes each message to every reader from the publishing thread unless told
-    # otherwise; the nodes default to its sending thread (one more 'dds.asyn' thread than the
-    # discovery's own), and a user's setting stands.
-    monkeypatch.delenv('RMW_FASTRTPS_PUBLICATION_MODE', raising=False)
-    default = sending_threads(graph, 'drive-default')
-    monkeypatch.setenv('RMW_FASTRTPS_PUBLICATION_MODE', 'SYNCHRONOUS')
-    synchronous = sending_threads(graph, 'drive-synchronous')
-    assert default == synchronous + 1, (default, synchronous)

@@ -10,8 +10,7 @@ without a traceback. A node exits with status 0 on one SIGINT, and also on two i
 succession: once the stop has begun, further signals are ignored so that destroying the
 node is never interrupted half way. Discovery defaults to
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` when the variable is unset (set it to ``SUBNET`` to
-reach other machines on purpose). Fast DDS publishes asynchronously
-(``RMW_FASTRTPS_PUBLICATION_MODE=ASYNCHRONOUS``) when the variable is unset.
+reach other machines on purpose).
 """
 
 from __future__ import annotations
@@ -39,9 +38,6 @@ if TYPE_CHECKING:
 # Errors of configuration: reported in one line, without a traceback. (The h4 core's own
 # errors derive from ValueError where they are about bad input.)
 STARTUP_ERRORS = (ParameterException, ValueError, FileNotFoundError)
-PUBLICATION_MODE_VARIABLE = 'RMW_FASTRTPS_PUBLICATION_MODE'
-"""rmw_fastrtps' choice of who sends a published message to the readers (default: the
-publishing thread, ``SYNCHRONOUS``)."""
 
 
 def rt_publish(node: Node, publisher: Publisher, msg: object) -> bool:
@@ -88,10 +84,6 @@ def run_node(
     """
     # DDS discovery stays on this machine unless the user asked for more.
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    # A publish hands the message to Fast DDS's sending thread and returns, instead of writing
-    # it to every matched reader from the publishing thread (rmw_fastrtps' default): a loop's
-    # cycle then costs the same whoever listens, a reader process that died included.
-    os.environ.setdefault(PUBLICATION_MODE_VARIABLE, 'ASYNCHRONOUS')
     interrupts.install()
     if interrupts.requested():
         return 0  # stopped while the process was importing: nothing was started
