@@ -205,6 +205,12 @@ def kill(proc: NodeProcess) -> int:
     return killed_ns
 
 
+def woke_ns(state) -> int:
+    """When a controller cycle ran (ns): its state is stamped with the deadline, and
+    ``lateness`` (s) after it the cycle woke."""
+    return ns(state.stamp) + round(state.lateness * 1e9)
+
+
 def is_zero(command) -> bool:
     return not command.enable and not any(command.voltage)
 
@@ -244,8 +250,7 @@ def test_controller_faults_with_a_zero_command_when_the_drive_is_killed(graph):
     ran = sum(1 for s in states if took.cycle < s.cycle <= first_fault.cycle)
     skipped = (first_fault.cycle - took.cycle) - ran
     reaction = fault_ns - last_sample
-    # A state is stamped with its cycle's deadline; the cycle ran ``lateness`` after it.
-    took_ns = ns(took.stamp) + round(took.lateness * 1e9)
+    took_ns = woke_ns(took)
     print(
         f'drive killed mid-move: FAULT {reaction / 1e6:.2f} ms after the last encoder sample'
         f' (taken {(took_ns - last_sample) / 1e6:.2f} ms after its stamp by the cycle that'
@@ -364,8 +369,7 @@ def test_a_drive_stopped_for_50_ms_faults_cleanly_or_rides_through(graph):
     # last sample before the stop to the one that took the first after it, it repeats that
     # cycle's command until it faults (then zero). Those cycles are the run of states that
     # report the last sample's q (a state's q is the measured q of the last sample taken).
-    woke = [ns(s.stamp) + round(s.lateness * 1e9) for s in states]  # deadline + lateness
-    stalled = [s for s, t in zip(states, woke, strict=True) if t < ns(first_after.stamp)][-1]
+    stalled = [s for s in states if woke_ns(s) < ns(first_after.stamp)][-1]
     took = next(i for i, s in enumerate(states) if list(s.q) == list(stalled.q))
     run = list(itertools.takewhile(lambda s: list(s.q) == list(stalled.q), states[took:]))
     cycles = {s.cycle for s in run}
