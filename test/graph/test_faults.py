@@ -367,13 +367,15 @@ def test_a_drive_stopped_for_50_ms_faults_cleanly_or_rides_through(graph):
     fault = next((s for s in states if s.mode == ControllerState.MODE_FAULT), None)
     # Without new samples the controller computes nothing new: from the cycle that took the
     # last sample before the stop to the one that took the first after it, it repeats that
-    # cycle's command until it faults (then zero). Those cycles are the run of states that
-    # report the last sample's q (a state's q is the measured q of the last sample taken).
+    # cycle's command until it faults (then zero). Those cycles run from the first state that
+    # reports the last sample's q (a state's q is the measured q of the last sample taken) to
+    # the next state with another q; the commands in between count even where this process
+    # missed some of the states (they come on their own topic).
     stalled = [s for s in states if woke_ns(s) < ns(first_after.stamp)][-1]
     took = next(i for i, s in enumerate(states) if list(s.q) == list(stalled.q))
-    run = list(itertools.takewhile(lambda s: list(s.q) == list(stalled.q), states[took:]))
-    cycles = {s.cycle for s in run}
-    during = [c for c in commands if c.seq in cycles]
+    moved = next((s for s in states[took:] if list(s.q) != list(stalled.q)), None)
+    end = moved.cycle if moved is not None else math.inf
+    during = [c for c in commands if states[took].cycle <= c.seq < end]
     assert len(during) > 1
     assert len({tuple(c.voltage) for c in during if not is_zero(c)}) <= 1
     assert all(abs(v) <= VOLTAGE_LIMIT for c in commands for v in c.voltage)
