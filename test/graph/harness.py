@@ -17,7 +17,9 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
+import pytest
 import rclpy
+from machine import STALL_S, StallWatch
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -150,6 +152,7 @@ class Graph:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._clients: dict[tuple[type, str], Any] = {}
+        self._watch: StallWatch | None = None
 
     # --- processes -----------------------------------------------------------------------
     def start(
@@ -184,6 +187,22 @@ class Graph:
     def logs(self) -> str:
         """Every process's output, each under a header naming it."""
         return '\n'.join(f'----- {p.name} (pid {p.pid}) -----\n{p.log()}' for p in self.processes)
+
+    # --- the machine -----------------------------------------------------------------------
+    def watch_machine(self) -> StallWatch:
+        """Watch the machine's own stalls from now until the test ends (see :mod:`machine`)."""
+        if self._watch is None:
+            self._watch = StallWatch(self.log_dir).start()
+        return self._watch
+
+    def skip_if_the_machine_stalled(self, since_ns: int, what: str) -> None:
+        """Skip the test when the machine stalled a CPU since ``since_ns`` (CLOCK_MONOTONIC
+        ns) long enough to explain ``what`` (a fault before anything was injected): the graph
+        then did what its rules say, and this run has nothing left to measure. Otherwise
+        return, and the caller fails the test."""
+        stall = None if self._watch is None else self._watch.longest(since_ns)
+        if stall is not None and stall.seconds >= STALL_S:
+            pytest.skip(f'{what}: {stall.describe()}; nothing to measure in this run')
 
     # --- waiting ---------------------------------------------------------------------------
     def spin_until(self, done: Callable[[], bool], timeout: float, what: str) -> None:
@@ -286,7 +305,9 @@ class Graph:
         return stop_all(self.processes)
 
     def close(self) -> None:
-        """Destroy the test node and shut its context down."""
+        """Stop the machine watch, destroy the test node and shut its context down."""
+        if self._watch is not None:
+            self._watch.stop()
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)

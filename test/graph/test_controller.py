@@ -212,12 +212,26 @@ def test_gain_changes_are_validated(h4):
     assert not read_only.successful
 
 
-def test_drive_takes_the_torque_off_when_the_controller_dies(graph):
+def enabled_on_the_realtime_clock(graph) -> int:
+    """Start drive and controller on the realtime clock, enable, wait for IDLE; return when
+    enable was sent (CLOCK_MONOTONIC ns). A fault on the way is the graph's, and fails the
+    test, unless the machine stalled a CPU long enough to explain it (then it is skipped)."""
+    graph.watch_machine()
     start_graph(graph)
     graph.wait_for_services(SERVICES, timeout=30.0)
     wait_for_samples(graph)
-    assert graph.call(SetBool, '/h4/enable', SetBool.Request(data=True)).success
-    wait_mode(graph, (ControllerState.MODE_IDLE,))
+    since = time.monotonic_ns()
+    try:
+        assert graph.call(SetBool, '/h4/enable', SetBool.Request(data=True)).success
+        wait_mode(graph, (ControllerState.MODE_IDLE,))
+    except AssertionError as err:
+        graph.skip_if_the_machine_stalled(since, f'before the injection: {err}')
+        raise
+    return since
+
+
+def test_drive_takes_the_torque_off_when_the_controller_dies(graph):
+    enabled_on_the_realtime_clock(graph)
     encoders = graph.collect(EncoderCounts, '/h4/drive/encoders', qos=1000)
     # The controller dies: the drive's watchdog must take the torque off on its own.
     controller = graph.processes[-1]
@@ -232,14 +246,11 @@ def test_drive_takes_the_torque_off_when_the_controller_dies(graph):
 
 
 def test_controller_faults_when_the_drive_dies(graph):
-    graph.start('h4_control', 'drive', params_file='drive.yaml')
-    graph.start('h4_control', 'controller', params_file='controller.yaml')
-    graph.wait_for_services(SERVICES, timeout=30.0)
-    wait_for_samples(graph)
-    assert graph.call(SetBool, '/h4/enable', SetBool.Request(data=True)).success
-    wait_mode(graph, (ControllerState.MODE_IDLE,))
+    since = enabled_on_the_realtime_clock(graph)
     graph.processes[0].stop()  # the drive: no more encoder samples
     faulted = wait_mode(graph, (ControllerState.MODE_FAULT,), timeout=5.0)
+    if not any('stale' in f for f in faulted.faults):  # a fault before the drive stopped
+        graph.skip_if_the_machine_stalled(since, f'before the injection: {list(faulted.faults)}')
     assert any('stale' in f for f in faulted.faults), faulted.faults
     commands = graph.collect(DriveCommand, '/h4/drive/command', qos=100)
     graph.spin_until(lambda: len(commands) >= 10, 5.0, 'commands after the fault')

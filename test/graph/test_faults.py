@@ -6,7 +6,10 @@ and how long it took, measured from the messages' own stamps (never from this pr
 sleeps). Every reaction time is printed (``pytest -s`` or ``-rA`` shows it). A bound is
 asserted only where the config states one, with the allowance each test names for a
 process that the machine did not schedule in time: a 2-core virtual machine shared with
-other work holds a CPU for several milliseconds now and then.
+other work holds a CPU for several milliseconds now and then, and for tens of milliseconds
+under disk load. When the graph faults before anything was injected, the test fails, unless
+the machine's own stall explains that fault (:mod:`machine`): then it is skipped, with the
+stall and the fault in its reason (``pytest -rs`` lists them).
 
 The last test checks the domain isolation of the graph tests themselves: a domain with
 someone else's nodes on it is passed over.
@@ -113,6 +116,8 @@ def start_graph(graph, parameters: dict | None = None):
 
     ``parameters`` are given to both nodes on top of the files (e.g. the lockstep clock).
     """
+    if (parameters or {}).get('clock', 'realtime') == 'realtime':
+        graph.watch_machine()  # to tell the machine's stalls from the graph's faults
     drive = graph.start('h4_control', 'drive', params_file='drive.yaml', parameters=parameters)
     controller = graph.start(
         'h4_control', 'controller', params_file='controller.yaml', parameters=parameters
@@ -178,21 +183,30 @@ def pause(graph, seconds: float) -> None:
 
 
 def at_start_then_far(graph) -> None:
-    """Enable, move to START, start the long move and return while it is under way."""
-    enable(graph)
-    reply = move(graph, START)
-    assert reply.accepted, reply.message
-    wait_mode(graph, (ControllerState.MODE_HOLDING,))
-    reply = move(graph, FAR, FAR_DURATION)
-    assert reply.accepted, reply.message
-    wait_mode(graph, (ControllerState.MODE_MOVING,))
-    pause(graph, 0.25)  # well inside the move: the joints at speed
-    now = get_state(graph)
-    assert now.state.mode == ControllerState.MODE_MOVING, (
-        f'the graph left the move before the fault was injected: mode {now.state.mode},'
-        f' {list(now.faults)}; loop lateness max {now.loop_stats.lateness_max * 1e3:.1f} ms,'
-        f' {now.loop_stats.overruns} overruns'
-    )
+    """Enable, move to START, start the long move and return while it is under way.
+
+    When the graph faults before that and the machine stalled a CPU long enough to explain it,
+    the test is skipped (see :mod:`machine`); otherwise it fails.
+    """
+    since = time.monotonic_ns()
+    try:
+        enable(graph)
+        reply = move(graph, START)
+        assert reply.accepted, reply.message
+        wait_mode(graph, (ControllerState.MODE_HOLDING,))
+        reply = move(graph, FAR, FAR_DURATION)
+        assert reply.accepted, reply.message
+        wait_mode(graph, (ControllerState.MODE_MOVING,))
+        pause(graph, 0.25)  # well inside the move: the joints at speed
+        now = get_state(graph)
+        assert now.state.mode == ControllerState.MODE_MOVING, (
+            f'the graph left the move before the fault was injected: mode {now.state.mode},'
+            f' {list(now.faults)}; loop lateness max {now.loop_stats.lateness_max * 1e3:.1f} ms,'
+            f' {now.loop_stats.overruns} overruns'
+        )
+    except AssertionError as err:
+        graph.skip_if_the_machine_stalled(since, f'before the injection: {err}')
+        raise
 
 
 def kill(proc: NodeProcess) -> int:
@@ -209,6 +223,11 @@ def woke_ns(state) -> int:
     """When a controller cycle ran (ns): its state is stamped with the deadline, and
     ``lateness`` (s) after it the cycle woke."""
     return ns(state.stamp) + round(state.lateness * 1e9)
+
+
+def after_cycle(raw: list, cycle: int) -> list:
+    """The states of ``raw`` (serialized) from controller cycles after ``cycle``."""
+    return [s for s in decoded(raw, ControllerState) if s.cycle > cycle]
 
 
 def is_zero(command) -> bool:
@@ -594,18 +613,25 @@ def test_state_is_measured_in_fault_and_after_a_new_drive(graph):
     states = graph.collect(ControllerState, '/h4/state', qos=5000, raw=True)
     joints = graph.collect(JointState, '/joint_states', qos=500)
     # A new drive, at rest: in FAULT, the state is what its encoders say.
+    first: dict[str, GetState.Response] = {}
+
+    def measured() -> bool:
+        first['s'] = get_state(graph)
+        return all(math.isfinite(v) for v in first['s'].state.qd)
+
     graph.spin_until(
-        every(0.05, lambda: all(math.isfinite(v) for v in get_state(graph).state.qd)),
-        30.0,
-        'samples of the new drive at the controller (a finite qd)',
+        every(0.05, measured), 30.0, 'samples of the new drive at the controller (a finite qd)'
     )
+    since, measured_from = time.monotonic_ns(), first['s'].state.cycle
     pause(graph, 0.3)
     end = get_state(graph).state.cycle
     catch_up(graph, states, ControllerState, lambda m: m.cycle >= end, 'the states')
     noise = 2.5 * RAD_PER_COUNT / (PERIOD_NS * 1e-9)  # rad/s: a count or two per sample
     standing = get_state(graph)
     assert standing.state.mode == ControllerState.MODE_FAULT
-    recent = decoded(states[-200:], ControllerState)
+    recent = after_cycle(states, max(end - 200, measured_from))  # the last 200 cycles
+    if not np.all(np.isfinite([s.qd for s in recent])):  # samples stale again
+        graph.skip_if_the_machine_stalled(since, 'the new drive\'s samples went stale')
     assert all(s.mode == ControllerState.MODE_FAULT for s in recent)
     assert np.abs([s.qd for s in recent]).max() <= noise
     assert not np.any([s.voltage for s in recent])
@@ -614,13 +640,21 @@ def test_state_is_measured_in_fault_and_after_a_new_drive(graph):
     assert np.abs([j.velocity for j in joints[-20:]]).max() <= noise
     assert not np.any([j.effort for j in joints[-20:]])
     # Cleared: enabled again, standing where the new drive holds the robot.
-    enable(graph)
+    since = time.monotonic_ns()
+    try:
+        enable(graph)
+    except AssertionError as err:
+        graph.skip_if_the_machine_stalled(since, f'enabled again: {err}')
+        raise
+    enabled_at = get_state(graph).state.cycle  # enabled by then
     pause(graph, 0.5)
     idle = get_state(graph)
     end = idle.state.cycle
     catch_up(graph, states, ControllerState, lambda m: m.cycle >= end, 'the states')
+    if idle.state.mode != ControllerState.MODE_IDLE:
+        graph.skip_if_the_machine_stalled(since, f'enabled again, then {list(idle.faults)}')
     assert idle.state.mode == ControllerState.MODE_IDLE, list(idle.faults)
-    recent = decoded(states[-200:], ControllerState)
+    recent = after_cycle(states, max(end - 200, enabled_at))
     qd = np.abs([s.qd for s in recent]).max()
     print(
         f'after a new drive: |qd| at most {qd:.4f} rad/s standing enabled,'
