@@ -49,6 +49,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT / 'test' / 'benchmarks'), str(ROOT / 'test' / 'graph')]
 
 from bench_graph import Bench, bare_loops  # noqa: E402
+from machine import STALL_S, StallWatch  # noqa: E402
 
 from h4_bringup.processes import allocate_domain, executable, ros_environment  # noqa: E402
 from h4_control.analysis.bag import read_bag  # noqa: E402
@@ -87,6 +88,21 @@ def rss_bytes(pid: int) -> int:
 def load_average() -> str:
     """The 1, 5 and 15 minute load averages, as ``uptime`` prints them."""
     return ', '.join(f'{v:.2f}' for v in os.getloadavg())
+
+
+def machine_stalls(watch: StallWatch, since_ns: int) -> dict[str, Any]:
+    """The stalls of the machine's own CPUs since ``since_ns`` (CLOCK_MONOTONIC ns).
+
+    How many reached :data:`STALL_S` and 20 ms, and the longest (s); ``available`` is False
+    where the watch could not run (no SCHED_FIFO).
+    """
+    stalls = watch.stalls(since_ns) if watch.available else []
+    return {
+        'available': watch.available,
+        'at_least_stall_s': sum(s.seconds >= STALL_S for s in stalls),
+        'at_least_20_ms': sum(s.seconds >= 0.020 for s in stalls),
+        'longest': max((s.seconds for s in stalls), default=0.0),
+    }
 
 
 def start_recorder(graph: Graph, bag: Path) -> NodeProcess:
@@ -201,6 +217,8 @@ def soak(args: argparse.Namespace) -> dict[str, Any]:
             print(f'  {side:10s} overruns {f["overruns"]:5d} ({f["per_minute"]:.1f} / min)')
 
         graph = Graph(lease.domain_id, work)
+        watch = graph.watch_machine()  # the machine's own stalls, beside the graph's faults
+        watched_from = time.monotonic_ns()
         bench = Bench(graph)
         try:
             pids = bench.start('feedforward')
@@ -213,6 +231,7 @@ def soak(args: argparse.Namespace) -> dict[str, Any]:
                 flush=True,
             )
             fig.update(run_moves(bench, pids, args.minutes * 60.0, rng))
+            fig['machine'] = machine_stalls(watch, watched_from)
             fig['final_faults'] = list(bench.state().faults)
             fig['recorder'] = stop_recorder(rec)
         finally:
@@ -337,6 +356,13 @@ def report(fig: dict[str, Any]) -> bool:
         + ''.join(f'; {n} x {kind}' for kind, n in kinds.most_common(4))
         + ' | 0 |'
     )
+    m = fig.get('machine', {})
+    if m.get('available'):
+        print(
+            f'| machine stalls (a bare loop per CPU above the graph) | {m["at_least_stall_s"]}'
+            f' of {STALL_S * 1e3:g} ms or more, {m["at_least_20_ms"]} of 20 ms or more (the'
+            f' graph\'s limits); longest {m["longest"] * 1e3:.1f} ms | - |'
+        )
     b = fig['bag']
     print(
         f'| max tracking error | {b["max_position_error"] * 1e3:.3f} mm (median of the moves '
