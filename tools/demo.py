@@ -6,6 +6,9 @@ paper's start point [0, 0, -300 mm, 0], runs the typical move to [25, 75, -500 m
 150 ms, lets it settle, stops the graph and analyses the bag (Figures 14-16). It prints the
 moves table of each run beside the paper's numbers and says where the bags, figures and logs
 are. Usage: ``python tools/demo.py [--out DIR] [--modes feedforward,paper]``.
+
+Exit status: 0 when every move ran to its end; 2 when one ended in FAULT or was cut (it is
+recorded, analysed and named on stderr all the same); 1 when the graph did not answer.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import argparse
 import os
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -23,6 +27,7 @@ import rclpy
 from h4_bringup.launcher import Launcher, graph_specs
 from h4_bringup.processes import allocate_domain
 from h4_control.analysis.bag import read_bag
+from h4_control.analysis.moves import DONE, MoveMetrics
 from h4_control.analysis.report import analyze, moves_table, write_report
 from h4_control.errors import OperatorError
 from h4_control.operator.commands import (
@@ -65,6 +70,15 @@ def wait_for_recorder(operator: Operator, timeout: float) -> None:
         if time.monotonic() > deadline:
             raise OperatorError(f'the recorder never subscribed to {", ".join(missing)}')
         time.sleep(0.05)
+
+
+def unfinished_moves(mode: str, moves: Sequence[MoveMetrics]) -> list[str]:
+    """A sentence for each move of ``moves`` that did not run to its end (FAULT or CUT)."""
+    return [
+        f'{mode}: move {k} ended {m.outcome}: {m.reason}'
+        for k, m in enumerate(moves, start=1)
+        if m.outcome != DONE
+    ]
 
 
 def run_mode(mode: str, domain_id: int, out: Path, clock: str = 'realtime') -> Path:
@@ -119,6 +133,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     lease = allocate_domain()
     print(f'demo: ROS_DOMAIN_ID={lease.domain_id}, clock {args.clock}, output in {args.out}')
+    unfinished = []  # the moves that did not end as planned, as sentences
     try:
         for mode in args.modes.split(','):
             try:
@@ -133,9 +148,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f'\n== {mode} mode, {args.clock} clock: {bag}')
             print(moves_table(analysis.moves))
             print(f'figures and summary: {files.directory}\n')
+            unfinished += unfinished_moves(mode, analysis.moves)
     finally:
         lease.release()
-    return 0
+    for line in unfinished:  # recorded and analysed, but the move did not run to its end
+        print(f'demo: {line}', file=sys.stderr)
+    return 2 if unfinished else 0
 
 
 if __name__ == '__main__':
