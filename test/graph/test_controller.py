@@ -176,11 +176,18 @@ def test_refusals_leave_the_robot_still(h4):
     np.testing.assert_allclose(after.q, before.q, atol=2e-4)
 
 
+STOP_MOVE_S = 4.0
+"""Duration (s) of the move that the stop test stops 0.3 s in: long enough that the
+controller's own retries of a slow brake plan (0.1, 0.2, 0.4 and 0.8 s allowed) still find
+the move under way, on a machine that runs the planning slowly against simulated time."""
+
+
 def test_stop_brakes_a_move_to_rest(h4):
     enable(h4)
-    assert move(h4, [0.1, 0.1, -0.5, 0.5], 2.0).accepted
+    assert move(h4, [0.1, 0.1, -0.5, 0.5], STOP_MOVE_S).accepted
     started = wait_mode(h4, (ControllerState.MODE_MOVING,)).state.cycle
-    pause(h4, 0.3)
+    # 0.3 s into the move on the drive's simulated clock (lockstep), not on the wall clock.
+    h4.spin_until(lambda: state(h4).state.cycle >= started + 300, 30.0, '0.3 s of the move')
     stopped = h4.call(Trigger, '/h4/stop', Trigger.Request())
     assert stopped.success, stopped.message
     at_rest = wait_mode(
@@ -191,8 +198,9 @@ def test_stop_brakes_a_move_to_rest(h4):
     assert_no_fault(final)
     assert 'stopping' in stopped.message
     assert np.abs(final.state.qd).max() < 0.05
-    # At rest well before the 2 s move would have ended: the stop ended it, not the move.
-    assert at_rest - started < 1500, f'at rest {at_rest - started} cycles after the start'
+    # At rest a second before the move would have ended: the stop ended it, not the move.
+    end = round(STOP_MOVE_S * 1000)
+    assert at_rest - started < end - 1000, f'at rest {at_rest - started} cycles after the start'
 
 
 def test_gain_changes_are_validated(h4):
