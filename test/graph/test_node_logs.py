@@ -131,7 +131,8 @@ def test_every_node_exits_on_sigint_without_rosout_errors(graph, tmp_path, node)
 def test_sigusr1_writes_every_threads_stack_and_the_node_runs_on(graph):
     """What a node that does not stop is doing: the harness asks with SIGUSR1 before SIGTERM."""
     proc = graph.start('h4_control', 'drive', params_file='drive.yaml')
-    graph.wait_for_topics(['/h4/drive/encoders'], timeout=60.0)
+    # Built and running (its loop and executor threads started), not still in its constructor.
+    graph.spin_until(lambda: 'simulating the H4' in proc.log(), 60.0, 'the drive running')
     proc.signal(signal.SIGUSR1)
     graph.spin_until(
         lambda: proc.log().count('(most recent call first)') >= 2, 10.0, 'the threads\' stacks'
