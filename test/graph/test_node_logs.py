@@ -126,21 +126,3 @@ def test_every_node_exits_on_sigint_without_rosout_errors(graph, tmp_path, node)
     time.sleep(1.0)
     proc.signal(signal.SIGINT)
     assert_clean_exit(proc)
-
-
-def test_sigusr1_writes_every_threads_stack_and_the_node_runs_on(graph):
-    """What a node that does not stop is doing: the harness asks with SIGUSR1 before SIGTERM."""
-    proc = graph.start('h4_control', 'drive', params_file='drive.yaml')
-    # Built and running (its loop and executor threads started), not still in its constructor.
-    graph.spin_until(lambda: 'simulating the H4' in proc.log(), 60.0, 'the drive running')
-    proc.signal(signal.SIGUSR1)
-    graph.spin_until(
-        lambda: proc.log().count('(most recent call first)') >= 2, 10.0, 'the threads\' stacks'
-    )
-    log = proc.log()
-    assert 'Current thread' in log or 'Thread 0x' in log, log
-    assert "File " in log, log  # the frames, with their source files
-    assert proc.running(), log
-    time.sleep(0.5)
-    proc.signal(signal.SIGINT)
-    assert_clean_exit(proc)

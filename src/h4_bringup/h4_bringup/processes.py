@@ -29,7 +29,6 @@ if TYPE_CHECKING:
 DOMAIN_RANGE = range(20, 100)  # Fast DDS maps domains 0..232 to ports; keep well inside
 SIGINT_GRACE = 10.0  # s, time a node gets to exit after SIGINT
 SIGTERM_GRACE = 3.0  # s
-STACKS_GRACE = 1.0  # s, time a node that ignored SIGINT gets to write its threads' stacks
 
 
 @dataclass
@@ -185,9 +184,6 @@ class NodeProcess:
     def stop(self) -> int:
         """Stop the process: SIGINT, then SIGTERM, then SIGKILL; return its exit status.
 
-        A process still running a grace period after SIGINT is sent SIGUSR1 first: an h4 node
-        then writes the stack of each of its threads to its log (where it is stuck).
-
         Every signal beyond the first SIGINT is recorded in ``signals_needed``.
         """
         assert self.popen is not None
@@ -196,10 +192,6 @@ class NodeProcess:
             return self.popen.returncode
         self.signal(signal.SIGINT)
         status = self.wait(SIGINT_GRACE)
-        if status is None:
-            # Where it is stuck: an h4 node writes every thread's stack to its log on SIGUSR1.
-            self.signal(signal.SIGUSR1)
-            status = self.wait(STACKS_GRACE)
         if status is None:
             self.signals_needed.append('SIGTERM')
             self.signal(signal.SIGTERM)

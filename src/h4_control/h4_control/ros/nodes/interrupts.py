@@ -21,7 +21,6 @@ node's close) would fail to reach ``/rosout``. This module imports nothing heavy
 from __future__ import annotations
 
 import contextlib
-import faulthandler
 import os
 import signal
 from typing import TYPE_CHECKING
@@ -30,11 +29,9 @@ if TYPE_CHECKING:
     from collections.abc import Iterator
     from types import FrameType
 
-__all__ = ["STACKS_SIGNAL", "StopRequested", "install", "requested", "spinning"]
+__all__ = ["StopRequested", "install", "requested", "spinning"]
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-STACKS_SIGNAL = signal.SIGUSR1
-"""Writes every thread's stack to stderr (see :func:`install`)."""
 
 
 class StopRequested(BaseException):
@@ -71,17 +68,11 @@ def _handler(signum: int, _frame: FrameType | None) -> None:
 
 
 def install() -> None:
-    """Catch SIGINT and SIGTERM from now on (idempotent; the main thread only).
-
-    Also: SIGUSR1 (:data:`STACKS_SIGNAL`) writes the Python stack of every thread to stderr,
-    from C, without the GIL (:mod:`faulthandler`), so a process that does not stop can be
-    asked where it is.
-    """
+    """Catch SIGINT and SIGTERM from now on (idempotent; the main thread only)."""
     if _State.installed:
         return
     for sig in STOP_SIGNALS:
         signal.signal(sig, _handler)
-    faulthandler.register(STACKS_SIGNAL, all_threads=True)
     _State.installed = True
 
 
