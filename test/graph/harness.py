@@ -13,6 +13,7 @@ else (a user's graph started without a lock), else the next one.
 
 from __future__ import annotations
 
+import contextlib
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
@@ -35,7 +36,7 @@ from h4_bringup.processes import (
 )
 
 if TYPE_CHECKING:
-    from collections.abc import Callable, Iterable, Sequence
+    from collections.abc import Callable, Iterable, Iterator, Sequence
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config'
 PROBE_WINDOW = 1.0
@@ -194,6 +195,18 @@ class Graph:
         if self._watch is None:
             self._watch = StallWatch(self.log_dir).start()
         return self._watch
+
+    @contextlib.contextmanager
+    def unless_the_machine_stalled(self, what: str) -> Iterator[int]:
+        """Inside: a failed assertion fails the test, unless the machine stalled since the
+        block began long enough to explain it (:meth:`skip_if_the_machine_stalled`, the
+        failure and ``what`` in the reason). Yields when the block began (CLOCK_MONOTONIC ns)."""
+        since = time.monotonic_ns()
+        try:
+            yield since
+        except AssertionError as err:
+            self.skip_if_the_machine_stalled(since, f'{what}: {err}')
+            raise
 
     def skip_if_the_machine_stalled(self, since_ns: int, what: str) -> None:
         """Skip the test when the machine stalled a CPU since ``since_ns`` (CLOCK_MONOTONIC

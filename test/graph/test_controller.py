@@ -228,13 +228,9 @@ def enabled_on_the_realtime_clock(graph) -> int:
     start_graph(graph)
     graph.wait_for_services(SERVICES, timeout=30.0)
     wait_for_samples(graph)
-    since = time.monotonic_ns()
-    try:
+    with graph.unless_the_machine_stalled('before the injection') as since:
         assert graph.call(SetBool, '/h4/enable', SetBool.Request(data=True)).success
         wait_mode(graph, (ControllerState.MODE_IDLE,))
-    except AssertionError as err:
-        graph.skip_if_the_machine_stalled(since, f'before the injection: {err}')
-        raise
     return since
 
 

@@ -188,8 +188,7 @@ def at_start_then_far(graph) -> None:
     When the graph faults before that and the machine stalled a CPU long enough to explain it,
     the test is skipped (see :mod:`machine`); otherwise it fails.
     """
-    since = time.monotonic_ns()
-    try:
+    with graph.unless_the_machine_stalled('before the injection'):
         enable(graph)
         reply = move(graph, START)
         assert reply.accepted, reply.message
@@ -204,9 +203,6 @@ def at_start_then_far(graph) -> None:
             f' {list(now.faults)}; loop lateness max {now.loop_stats.lateness_max * 1e3:.1f} ms,'
             f' {now.loop_stats.overruns} overruns'
         )
-    except AssertionError as err:
-        graph.skip_if_the_machine_stalled(since, f'before the injection: {err}')
-        raise
 
 
 def kill(proc: NodeProcess) -> int:
@@ -645,12 +641,8 @@ def test_state_is_measured_in_fault_and_after_a_new_drive(graph):
     assert np.abs([j.velocity for j in joints[-20:]]).max() <= noise
     assert not np.any([j.effort for j in joints[-20:]])
     # Cleared: enabled again, standing where the new drive holds the robot.
-    since = time.monotonic_ns()
-    try:
+    with graph.unless_the_machine_stalled('enabled again') as since:
         enable(graph)
-    except AssertionError as err:
-        graph.skip_if_the_machine_stalled(since, f'enabled again: {err}')
-        raise
     enabled_at = get_state(graph).state.cycle  # enabled by then
     pause(graph, 0.5)
     idle = get_state(graph)
