@@ -46,7 +46,6 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'graph'))
 
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from report_figures import Figures
 from std_srvs.srv import SetBool
 
@@ -60,7 +59,6 @@ from h4_control.recording.mcapfile import McapFile
 from h4_control.recording.recover import recover_bag
 from h4_control.recording.typestore import h4_typestore, message_definition
 from h4_control.recording.writer import BagSink
-from h4_control.ros.nodes.polled import PolledGroup
 from h4_interfaces.msg import ControllerState, EncoderCounts, LoopStats
 from h4_interfaces.srv import GetState, Move
 from harness import Graph
@@ -420,15 +418,8 @@ def graph_benchmark(seconds: float, kills: int) -> None:
         )
         report('faults during the moves (re-enabled)', str(bench.faults), bench.faults, '', 0)
 
-        # The drive's samples as this process receives them: polled after each kill (never
-        # dispatched by the executor, which serves the service calls).
-        samples = g.node.create_subscription(
-            EncoderCounts,
-            '/h4/drive/encoders',
-            lambda _m: None,
-            QoSProfile(depth=10_000, reliability=ReliabilityPolicy.RELIABLE),
-            callback_group=PolledGroup(),
-        )
+        # The drive's samples as this process receives them: taken after each kill.
+        samples = g.polled(EncoderCounts, '/h4/drive/encoders', depth=10_000)
         lost_ms, missing, discarded = [], [], []
         for k in range(kills):
             bag = tmp / f'kill{k}'

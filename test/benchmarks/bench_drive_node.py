@@ -27,7 +27,6 @@ from diagnostic_msgs.msg import DiagnosticArray
 from report_figures import Figures
 
 from h4_bringup.processes import allocate_domain
-from h4_control.ros.nodes.polled import PolledGroup
 from h4_interfaces.msg import EncoderCounts
 from harness import Graph
 
@@ -53,9 +52,7 @@ def main() -> None:
         graph.start('h4_control', 'drive', params_file='drive.yaml')
         graph.wait_for_topics(['/h4/drive/encoders'])
         diagnostics = graph.collect(DiagnosticArray, '/diagnostics')
-        sub = graph.node.create_subscription(
-            EncoderCounts, '/h4/drive/encoders', lambda _m: None, 5000, callback_group=PolledGroup()
-        )
+        sub = graph.polled(EncoderCounts, '/h4/drive/encoders', depth=5000)
         seq, stamp, received = [], [], []
         end = time.monotonic() + args.seconds
         while time.monotonic() < end:

@@ -23,7 +23,9 @@ import rclpy
 from machine import STALL_S, StallWatch
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from h4_bringup.processes import (
     DomainLease,
@@ -37,6 +39,8 @@ from h4_bringup.processes import (
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterable, Iterator, Sequence
+
+    from rclpy.subscription import Subscription
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config'
 PROBE_WINDOW = 1.0
@@ -150,8 +154,16 @@ class Graph:
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = Node('h4_test', namespace='test', context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        # The events executor, not the single-threaded one: a test takes the 1 kHz topics
+        # (up to three of them, 3,000 messages a second), and the single-threaded executor,
+        # which builds its wait set again for each callback, handles about 750 a second on
+        # this machine, so the test fell further behind the graph each second and its service
+        # responses waited behind the backlog (measured: 113 against 892 us a message).
+        self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
+        # A node no executor spins, for the subscriptions a test reads itself (the events
+        # executor takes from every subscription of its nodes, whatever their callback group).
+        self._unspun = Node('h4_test_polled', namespace='test', context=self.context)
         self._clients: dict[tuple[type, str], Any] = {}
         self._watch: StallWatch | None = None
 
@@ -312,6 +324,16 @@ class Graph:
         self.node.create_subscription(msg_type, topic, received.append, qos, raw=raw)
         return received
 
+    def polled(self, msg_type: type, topic: str, depth: int) -> Subscription:
+        """A reliable subscription of ``depth`` that nothing takes from but the test.
+
+        Its messages wait in the reader's queue until the test takes them with
+        ``sub.handle.take_message(sub.msg_type, False)`` (the 1 kHz samples, read after the
+        fact, cost the executor nothing).
+        """
+        qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
+        return self._unspun.create_subscription(msg_type, topic, _never_called, qos)
+
     # --- teardown --------------------------------------------------------------------------
     def stop_all(self) -> list[str]:
         """Stop every process (last started first); return the problems seen."""
@@ -322,5 +344,10 @@ class Graph:
         if self._watch is not None:
             self._watch.stop()
         self.executor.shutdown()
+        self._unspun.destroy_node()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+def _never_called(_msg: object) -> None:
+    """The callback of a :meth:`Graph.polled` subscription, which no executor runs."""

@@ -15,7 +15,6 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import SetBool
@@ -30,7 +29,6 @@ from h4_control.analysis.synthetic import TOPICS, write_synthetic_run
 from h4_control.errors import IncompleteBagError
 from h4_control.recording.bagdir import open_bag
 from h4_control.recording.mcapfile import McapFile
-from h4_control.ros.nodes.polled import PolledGroup
 from h4_interfaces.msg import ControllerState, EncoderCounts
 from h4_interfaces.srv import GetState, Move
 from harness import GraphError
@@ -224,15 +222,8 @@ def test_the_graph_is_recorded_at_full_rate_with_nothing_lost(graph, tmp_path):
 def test_sigkill_loses_at_most_the_last_flush_and_recover_rebuilds_the_bag(graph, tmp_path, capsys):
     bag = tmp_path / 'bag'
     start_graph(graph)
-    # The drive's samples as this process receives them, polled after the kill (never
-    # dispatched: at 1 kHz they would crowd the test node's executor).
-    samples = graph.node.create_subscription(
-        EncoderCounts,
-        '/h4/drive/encoders',
-        lambda _m: None,
-        QoSProfile(depth=20_000, reliability=ReliabilityPolicy.RELIABLE),
-        callback_group=PolledGroup(),
-    )
+    # The drive's samples as this process receives them, taken after the kill.
+    samples = graph.polled(EncoderCounts, '/h4/drive/encoders', depth=20_000)
     rec = start_recorder(graph, bag)
     deadline = time.monotonic() + 4.0
     graph.spin_until(lambda: time.monotonic() > deadline, 10.0, 'recording')

@@ -463,11 +463,6 @@ def start_recorder(graph, bag: Path, label: str) -> NodeProcess:
     return rec
 
 
-@pytest.mark.xfail(
-    reason='known bug, not found yet: a /h4/move request goes unanswered for 10 s about a second'
-    ' after the second recorder joins (3 of the last 4 fresh-clone runs; see the closing note)',
-    strict=False,
-)
 def test_the_recorder_stopped_and_restarted_leaves_two_complete_bags(graph, tmp_path):
     start_graph(graph)
     raw = graph.collect(EncoderCounts, '/h4/drive/encoders', qos=5000, raw=True)
