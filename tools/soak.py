@@ -44,6 +44,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT / 'test' / 'benchmarks'), str(ROOT / 'test' / 'graph')]
@@ -66,6 +67,9 @@ SPAN = np.array([0.1, 0.1, 0.1, math.radians(30.0)])
 """Half range of the random targets around :data:`CENTER` (m, m, m, rad)."""
 FLOOR_RATIO_GOAL = 2.0
 """Overruns of each loop at most this many times the bare loop's (same deadlines)."""
+with (ROOT / 'config' / 'drive.yaml').open() as _f:
+    WATCHDOG_S = float(yaml.safe_load(_f)['/h4/drive']['ros__parameters']['watchdog_timeout'])
+"""The drive's watchdog (s), as shipped: the length of stall the graph's limits allow."""
 WARM_UP = 60.0
 """Memory growth is measured from this long after the start of the moves (s)."""
 SHOWN_FAULTS = 20
@@ -93,14 +97,14 @@ def load_average() -> str:
 def machine_stalls(watch: StallWatch, since_ns: int) -> dict[str, Any]:
     """The stalls of the machine's own CPUs since ``since_ns`` (CLOCK_MONOTONIC ns).
 
-    How many reached :data:`STALL_S` and 20 ms, and the longest (s); ``available`` is False
-    where the watch could not run (no SCHED_FIFO).
+    How many reached :data:`STALL_S` and :data:`WATCHDOG_S`, and the longest (s);
+    ``available`` is False where the watch could not run (no SCHED_FIFO).
     """
     stalls = watch.stalls(since_ns) if watch.available else []
     return {
         'available': watch.available,
         'at_least_stall_s': sum(s.seconds >= STALL_S for s in stalls),
-        'at_least_20_ms': sum(s.seconds >= 0.020 for s in stalls),
+        'at_least_watchdog': sum(s.seconds >= WATCHDOG_S for s in stalls),
         'longest': max((s.seconds for s in stalls), default=0.0),
     }
 
@@ -360,7 +364,8 @@ def report(fig: dict[str, Any]) -> bool:
     if m.get('available'):
         print(
             f'| machine stalls (a bare loop per CPU above the graph) | {m["at_least_stall_s"]}'
-            f' of {STALL_S * 1e3:g} ms or more, {m["at_least_20_ms"]} of 20 ms or more (the'
+            f' of {STALL_S * 1e3:g} ms or more, {m["at_least_watchdog"]} of'
+            f' {WATCHDOG_S * 1e3:g} ms or more (the'
             f' graph\'s limits); longest {m["longest"] * 1e3:.1f} ms | - |'
         )
     b = fig['bag']

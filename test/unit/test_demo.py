@@ -6,6 +6,7 @@ import importlib.util
 from pathlib import Path
 
 from h4_control.analysis.bag import read_bag
+from h4_control.analysis.moves import FAULT
 from h4_control.analysis.report import analyze
 from h4_control.analysis.synthetic import Ending, write_synthetic_run
 
@@ -31,6 +32,6 @@ def test_a_move_that_ended_in_fault_is_named_with_its_reason(tmp_path):
     moves = analyze(read_bag(run.path)).moves
     lines = load_demo().unfinished_moves('paper', moves)
     assert len(lines) == 1, lines
-    faulted = next(k for k, m in enumerate(moves, start=1) if m.outcome == 'FAULT')
-    assert lines[0].startswith(f'paper: move {faulted} ended FAULT: ')
-    assert len(lines[0]) > len(f'paper: move {faulted} ended FAULT: ')  # the reason is given
+    faulted = next(k for k, m in enumerate(moves, start=1) if m.outcome == FAULT)
+    assert lines[0].startswith(f'paper: move {faulted} ended {FAULT}: ')
+    assert len(lines[0]) > len(f'paper: move {faulted} ended {FAULT}: ')  # the reason is given
