@@ -46,17 +46,22 @@ def test_watchdog_turns_torque_off_in_the_first_sample_20_ms_after_the_last_comm
     pub = graph.node.create_publisher(DriveCommand, COMMAND, 10)
     graph.spin_until(lambda: graph.node.count_subscribers(COMMAND) > 0, 10.0, 'drive subscribed')
     volts = holding_voltages()
-    sent: dict = {'n': 0, 'stamps': {}, 'burst': 0, 'warmup': False}
+    sent: dict = {'n': 0, 'stamps': {}, 'burst': 0, 'warmup': False, 'clearing': 0}
 
     def send() -> None:
         if sent['burst'] <= 0:
             return
-        sent['burst'] -= 1
+        # Each burst starts with enable = false, which clears the previous trip, until the
+        # drive's samples echo one of those commands: the drive latches the newest command
+        # once a cycle, like an I/O board's register, so a single enable = false that came
+        # within the same cycle as the next command (the drive stalled 4 ms) cleared nothing.
+        if sent['clearing'] and any(m.command_seq >= sent['clearing'] for m in received):
+            sent['clearing'] = 0
+        enable = not sent['warmup'] and not sent['clearing']
+        sent['burst'] -= enable
         sent['n'] += 1
         stamp = graph.node.get_clock().now()
         sent['stamps'][sent['n']] = stamp.nanoseconds * 1e-9
-        # Each burst starts with enable = false, which clears the previous trip.
-        enable = not sent['warmup'] and sent['burst'] < 49
         msg = DriveCommand(seq=sent['n'], voltage=volts, enable=enable)
         msg.stamp = stamp.to_msg()
         pub.publish(msg)
@@ -67,9 +72,9 @@ def test_watchdog_turns_torque_off_in_the_first_sample_20_ms_after_the_last_comm
     graph.spin_until(lambda: any(m.command_seq for m in received), 10.0, 'a command applied')
     sent.update(warmup=False, burst=0)
     trips = []
-    for _ in range(5):  # five bursts of 50 commands, each followed by silence
+    for _ in range(5):  # five bursts of 50 enabling commands, each followed by silence
         del received[:]
-        sent['burst'] = 50
+        sent.update(burst=50, clearing=sent['n'] + 1)  # then 50 commands with enable = true
         graph.spin_until(  # the previous trip stays latched until enable false -> true
             lambda: any(m.status & EncoderCounts.STATUS_ENABLED for m in received),
             5.0,
