@@ -155,10 +155,11 @@ class Graph:
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = Node('h4_test', namespace='test', context=self.context)
         # The events executor, not the single-threaded one: a test takes up to three 1 kHz
-        # topics (3,000 messages a second), and the single-threaded executor, which builds its
-        # wait set again for each callback, handled 750 to 1,900 a second on this machine
-        # (361 to 892 us a message, against 94 to 113 us here). The test fell further behind
-        # the graph each second, and its service responses waited behind the backlog.
+        # topics (3,000 messages a second). The single-threaded executor builds a wait set in
+        # Python for each message of each topic; on this machine it handled 750 to 1,900 a
+        # second (361 to 892 us a message, against 94 to 113 us for the events executor). The
+        # test fell further behind the graph each second, and its service responses waited
+        # behind the backlog.
         self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
         # A node no executor spins, for the subscriptions a test reads itself (the events
