@@ -44,12 +44,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT / 'test' / 'benchmarks'), str(ROOT / 'test' / 'graph')]
 
-from bench_graph import Bench, bare_loops  # noqa: E402
+from bench_graph import Bench, bare_loops, rt_config  # noqa: E402
 from machine import STALL_S, StallWatch  # noqa: E402
 
 from h4_bringup.processes import allocate_domain, executable, ros_environment  # noqa: E402
@@ -67,8 +66,7 @@ SPAN = np.array([0.1, 0.1, 0.1, math.radians(30.0)])
 """Half range of the random targets around :data:`CENTER` (m, m, m, rad)."""
 FLOOR_RATIO_GOAL = 2.0
 """Overruns of each loop at most this many times the bare loop's (same deadlines)."""
-with (ROOT / 'config' / 'drive.yaml').open() as _f:
-    WATCHDOG_S = float(yaml.safe_load(_f)['/h4/drive']['ros__parameters']['watchdog_timeout'])
+WATCHDOG_S = float(rt_config('drive')['watchdog_timeout'])
 """The drive's watchdog (s), as shipped: the length of stall the graph's limits allow."""
 WARM_UP = 60.0
 """Memory growth is measured from this long after the start of the moves (s)."""

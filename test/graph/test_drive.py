@@ -58,7 +58,8 @@ def test_watchdog_turns_torque_off_in_the_first_sample_20_ms_after_the_last_comm
         if sent['clearing'] and any(m.command_seq >= sent['clearing'] for m in received):
             sent['clearing'] = 0
         enable = not sent['warmup'] and not sent['clearing']
-        sent['burst'] -= enable
+        if enable:
+            sent['burst'] -= 1
         sent['n'] += 1
         stamp = graph.node.get_clock().now()
         sent['stamps'][sent['n']] = stamp.nanoseconds * 1e-9
