@@ -29,7 +29,17 @@ def test_drive_command_matches_rclpy():
     assert msg.enable is True
     assert len(serialize_message(msg)) == len(data)
     back = wire.decode_drive_command(serialize_message(msg))
-    assert back == (STAMP, 12345678901, (1.5, -9.99, 0.0, 10.0), True)
+    assert back == (STAMP, 12345678901, (1.5, -9.99, 0.0, 10.0), True, False)
+
+
+@pytest.mark.parametrize('vacuum', [False, True])
+def test_the_vacuum_output_crosses_both_messages(vacuum):
+    data = wire.encode_drive_command(STAMP, 3, [0.0] * 4, True, vacuum)
+    assert deserialize_message(data, DriveCommand).vacuum is vacuum
+    assert wire.decode_drive_command(data).vacuum is vacuum
+    echo = wire.encode_encoder_counts(STAMP, 4, [0] * 4, 3, STAMP, 1, vacuum)
+    assert deserialize_message(echo, EncoderCounts).vacuum is vacuum
+    assert wire.decode_encoder_counts(echo).vacuum is vacuum
 
 
 def test_encoder_counts_matches_rclpy():
@@ -41,7 +51,7 @@ def test_encoder_counts_matches_rclpy():
     assert msg.command_received.sec * 10**9 + msg.command_received.nanosec == STAMP - 5000
     assert len(serialize_message(msg)) == len(data)
     sample = wire.decode_encoder_counts(serialize_message(msg))
-    assert sample == (STAMP, 77, tuple(counts.tolist()), 76, 9)
+    assert sample == (STAMP, 77, tuple(counts.tolist()), 76, 9, False)
 
 
 def test_controller_state_matches_rclpy():
@@ -49,14 +59,14 @@ def test_controller_state_matches_rclpy():
     block = rng.normal(size=(len(STATE_ROW_NAMES), 4))
     for given in (block, tuple(block), block.astype(np.float32).astype(np.float64)):
         data = wire.encode_controller_state(
-            STAMP, 42, ControllerState.MODE_MOVING, given, 12e-6, 80e-6
+            STAMP, 42, ControllerState.MODE_MOVING, given, 12e-6, 80e-6, 0.25
         )
         assert len(data) == wire.CONTROLLER_STATE_SIZE
         msg = deserialize_message(data, ControllerState)
         assert (msg.cycle, msg.mode) == (42, ControllerState.MODE_MOVING)
         for name, want in zip(STATE_ROW_NAMES, np.asarray(given), strict=True):
             np.testing.assert_array_equal(getattr(msg, name), want)
-        assert (msg.lateness, msg.compute_time) == (12e-6, 80e-6)
+        assert (msg.lateness, msg.compute_time, msg.speed_scale) == (12e-6, 80e-6, 0.25)
         assert len(serialize_message(msg)) == len(data)
 
 

@@ -40,6 +40,8 @@ class Mode(IntEnum):
     """A move ended (or was stopped); holding its final pose."""
     FAULT = 4
     """A fault stopped the robot; an enable clears it."""
+    STOPPING = 5
+    """A stop ramps the time scale to 0 on the path (IEC 60204-1 category 2), then HOLDING."""
 
 
 class DriveStatus(IntFlag):

@@ -8,3 +8,5 @@ uint64 seq
 float64[4] voltage        # V, amplifier input per motor, valid range [-10, 10]; torque = gain * V
 # false: amplifiers off (torque off). A latched drive fault clears on enable false -> true.
 bool enable
+# The gripper's vacuum output (digital out): true = on (holding the payload once set up).
+bool vacuum

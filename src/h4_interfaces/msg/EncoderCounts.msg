@@ -16,3 +16,5 @@ uint64 command_seq        # seq of the last DriveCommand applied
 # When the drive received that command (system clock): with stamp, the command's age.
 builtin_interfaces/Time command_received
 uint8 status              # bit set of STATUS_*
+# The vacuum output as the drive applies it (echo of DriveCommand.vacuum).
+bool vacuum

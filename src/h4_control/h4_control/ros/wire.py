@@ -13,12 +13,13 @@ the bytes as they are (``Publisher.publish(bytes)``), subscriptions give them wi
 
 Layouts (offsets after the header; Time = int32 sec, uint32 nanosec):
 
-- ``DriveCommand``: stamp 0, seq u64 8, voltage 4 x f64 16, enable bool 48; 56 bytes.
+- ``DriveCommand``: stamp 0, seq u64 8, voltage 4 x f64 16, enable bool 48, vacuum bool 49;
+  56 bytes.
 - ``EncoderCounts``: stamp 0, seq u64 8, counts 4 x i64 16, command_seq u64 48,
-  command_received 56, status u8 64; 72 bytes.
+  command_received 56, status u8 64, vacuum bool 65; 72 bytes.
 - ``ControllerState``: stamp 0, cycle u64 8, mode u8 16, then from 24 the seven f64[4]
   arrays of :data:`h4_control.interfaces.STATE_ROWS` (q, q_desired, qd, qd_desired, x,
-  x_desired, voltage), then lateness and compute_time (f64); 268 bytes. The 28 doubles are
+  x_desired, voltage), then lateness, compute_time and speed_scale (f64); 276 bytes. The 28 doubles are
   contiguous, so :func:`encode_controller_state` copies them from the (7, 4) state block's
   memory in one piece.
 """
@@ -41,10 +42,10 @@ Vector4: TypeAlias = 'Sequence[float] | np.ndarray'
 HEADER = b'\x00\x01\x00\x00'  # CDR, little endian
 _NS = 1_000_000_000
 
-_DRIVE_COMMAND = struct.Struct('<4siIQ4d?3x')
-_ENCODER_COUNTS = struct.Struct('<4siIQ4qQiIB3x')
+_DRIVE_COMMAND = struct.Struct('<4siIQ4d??2x')
+_ENCODER_COUNTS = struct.Struct('<4siIQ4qQiIB?2x')
 _STATE_HEAD = struct.Struct('<4siIQB7x')  # up to the seven arrays
-_STATE_TAIL = struct.Struct('<2d')  # lateness, compute_time
+_STATE_TAIL = struct.Struct('<3d')  # lateness, compute_time, speed_scale
 _F8 = np.dtype('<f8')
 DRIVE_COMMAND_SIZE = _DRIVE_COMMAND.size
 ENCODER_COUNTS_SIZE = _ENCODER_COUNTS.size
@@ -60,6 +61,7 @@ class EncoderSample(NamedTuple):
     counts: tuple[int, int, int, int]  # 654000 per revolution
     command_seq: int  # seq of the last DriveCommand applied
     status: int  # STATUS_* bits
+    vacuum: bool = False  # the vacuum output as applied
 
 
 class Command(NamedTuple):
@@ -69,6 +71,7 @@ class Command(NamedTuple):
     seq: int
     voltage: tuple[float, float, float, float]  # V
     enable: bool
+    vacuum: bool = False
 
 
 def _time(stamp_ns: int) -> tuple[int, int]:
@@ -76,7 +79,9 @@ def _time(stamp_ns: int) -> tuple[int, int]:
     return sec, nanosec
 
 
-def encode_drive_command(stamp_ns: int, seq: int, voltage: Vector4, enable: bool) -> bytes:
+def encode_drive_command(
+    stamp_ns: int, seq: int, voltage: Vector4, enable: bool, vacuum: bool = False
+) -> bytes:
     """Serialize a ``DriveCommand``.
 
     Args:
@@ -84,9 +89,10 @@ def encode_drive_command(stamp_ns: int, seq: int, voltage: Vector4, enable: bool
         seq: command counter.
         voltage: 4 amplifier inputs (V).
         enable: amplifiers on.
+        vacuum: the gripper's vacuum output on.
     """
     v0, v1, v2, v3 = voltage
-    return _DRIVE_COMMAND.pack(HEADER, *_time(stamp_ns), seq, v0, v1, v2, v3, enable)
+    return _DRIVE_COMMAND.pack(HEADER, *_time(stamp_ns), seq, v0, v1, v2, v3, enable, vacuum)
 
 
 def decode_drive_command(data: bytes) -> Command:
@@ -94,12 +100,18 @@ def decode_drive_command(data: bytes) -> Command:
     if len(data) != DRIVE_COMMAND_SIZE:
         msg = f'DriveCommand is {DRIVE_COMMAND_SIZE} bytes, got {len(data)}'
         raise ValueError(msg)
-    _, sec, nanosec, seq, v0, v1, v2, v3, enable = _DRIVE_COMMAND.unpack(data)
-    return Command(sec * _NS + nanosec, seq, (v0, v1, v2, v3), enable)
+    _, sec, nanosec, seq, v0, v1, v2, v3, enable, vacuum = _DRIVE_COMMAND.unpack(data)
+    return Command(sec * _NS + nanosec, seq, (v0, v1, v2, v3), enable, vacuum)
 
 
 def encode_encoder_counts(
-    stamp_ns: int, seq: int, counts: Vector4, command_seq: int, received_ns: int, status: int
+    stamp_ns: int,
+    seq: int,
+    counts: Vector4,
+    command_seq: int,
+    received_ns: int,
+    status: int,
+    vacuum: bool = False,
 ) -> bytes:
     """Serialize an ``EncoderCounts``.
 
@@ -110,6 +122,7 @@ def encode_encoder_counts(
         command_seq: seq of the last command applied.
         received_ns: when that command was received (ns, system clock).
         status: STATUS_* bits.
+        vacuum: the vacuum output as applied.
     """
     c0, c1, c2, c3 = counts
     return _ENCODER_COUNTS.pack(
@@ -123,6 +136,7 @@ def encode_encoder_counts(
         command_seq,
         *_time(received_ns),
         status,
+        vacuum,
     )
 
 
@@ -131,10 +145,10 @@ def decode_encoder_counts(data: bytes) -> EncoderSample:
     if len(data) != ENCODER_COUNTS_SIZE:
         msg = f'EncoderCounts is {ENCODER_COUNTS_SIZE} bytes, got {len(data)}'
         raise ValueError(msg)
-    (_, sec, nanosec, seq, c0, c1, c2, c3, command_seq, _rs, _rn, status) = _ENCODER_COUNTS.unpack(
-        data
+    (_, sec, nanosec, seq, c0, c1, c2, c3, command_seq, _rs, _rn, status, vacuum) = (
+        _ENCODER_COUNTS.unpack(data)
     )
-    return EncoderSample(sec * _NS + nanosec, seq, (c0, c1, c2, c3), command_seq, status)
+    return EncoderSample(sec * _NS + nanosec, seq, (c0, c1, c2, c3), command_seq, status, vacuum)
 
 
 def encode_controller_state(
@@ -144,6 +158,7 @@ def encode_controller_state(
     block: np.ndarray | Sequence[Vector4],
     lateness: float,
     compute_time: float,
+    speed_scale: float = 1.0,
 ) -> bytes:
     """Serialize a ``ControllerState`` from its state block.
 
@@ -160,6 +175,7 @@ def encode_controller_state(
             sequence of seven 4-vectors.
         lateness: this cycle's lateness (s).
         compute_time: this cycle's compute time (s).
+        speed_scale: the time scale in effect (0..1).
 
     Raises:
         ValueError: ``block`` is not 7 x 4 numbers.
@@ -181,6 +197,6 @@ def encode_controller_state(
         (
             _STATE_HEAD.pack(HEADER, *_time(stamp_ns), cycle, mode),
             block.tobytes(),
-            _STATE_TAIL.pack(lateness, compute_time),
+            _STATE_TAIL.pack(lateness, compute_time, speed_scale),
         )
     )

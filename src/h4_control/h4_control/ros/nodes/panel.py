@@ -94,7 +94,7 @@ PARAMS_EVERY = 2.0  # s between parameter refreshes while the controller answers
 STATE_VIEW = np.dtype(
     {
         'names': ['sec', 'nanosec', 'cycle', 'mode', 'arrays', 'timing'],
-        'formats': ['<i4', '<u4', '<u8', 'u1', ('<f8', (7, 4)), ('<f8', 2)],
+        'formats': ['<i4', '<u4', '<u8', 'u1', ('<f8', (7, 4)), ('<f8', 3)],
         'offsets': [4, 8, 12, 20, 28, 252],
         'itemsize': wire.CONTROLLER_STATE_SIZE,
     }
