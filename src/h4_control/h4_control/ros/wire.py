@@ -19,9 +19,9 @@ Layouts (offsets after the header; Time = int32 sec, uint32 nanosec):
   command_received 56, status u8 64, vacuum bool 65; 72 bytes.
 - ``ControllerState``: stamp 0, cycle u64 8, mode u8 16, then from 24 the seven f64[4]
   arrays of :data:`h4_control.interfaces.STATE_ROWS` (q, q_desired, qd, qd_desired, x,
-  x_desired, voltage), then lateness, compute_time and speed_scale (f64); 276 bytes. The 28 doubles are
-  contiguous, so :func:`encode_controller_state` copies them from the (7, 4) state block's
-  memory in one piece.
+  x_desired, voltage), then lateness, compute_time and speed_scale (f64); 276 bytes. The
+  28 doubles are contiguous, so :func:`encode_controller_state` copies them from the (7, 4)
+  state block's memory in one piece.
 """
 
 from __future__ import annotations
