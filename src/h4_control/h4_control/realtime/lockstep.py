@@ -1,11 +1,8 @@
 """Simulated time for the lockstep clock: pacing to a real-time factor, and measuring it.
 
-In lockstep the drive owns time: it advances the plant one sample at a time, each step only
-once the controller has answered the previous sample, and publishes ``/clock``. Nothing in
-the physics depends on the wall clock; :class:`Pacer` only holds the steps back so that the
-simulated clock runs at ``factor`` simulated seconds per wall second (1.0 = real time), and
-slows down instead of bursting to catch up when a process stalled. :class:`RateMeter` measures
-the factor reached.
+:class:`Pacer` holds the drive's steps back so that the simulated clock runs at ``factor``
+simulated seconds per wall second; :class:`RateMeter` measures the factor reached. See
+``doc/realtime.md`` (The lockstep clock).
 """
 
 from __future__ import annotations

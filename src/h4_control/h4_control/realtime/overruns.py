@@ -1,15 +1,9 @@
 """When a loop's missed deadlines are worth a line in the log: one summary per window.
 
-A loop on a shared or virtual machine misses a deadline now and then even when it does
-nothing: a virtual CPU stalls, another process runs at a higher priority. That rate is the
-machine's floor, what a bare loop on the same machine misses (the ``bare`` rows of
-``test/benchmarks/bench_rt_loop.py`` measure it). The user can do nothing about misses at that
-rate, so a window at or below the floor is not reported; above it something delays the loop
-(the process's own work, load on the machine, a refused SCHED_FIFO), and one line says how
-many deadlines were missed and how late the worst cycle was.
-
-The owner of the loop calls :meth:`OverrunReport.update` once per window (every 10 s in the
-nodes), so there is at most one line per window.
+:class:`OverrunReport` stays silent at or below the machine's floor of misses (what a bare
+loop misses on the same machine) and otherwise says how many deadlines were missed and how
+late the worst cycle was; its owner calls :meth:`~OverrunReport.update` once per window.
+See ``doc/realtime.md`` (Overruns).
 """
 
 from __future__ import annotations

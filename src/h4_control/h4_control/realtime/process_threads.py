@@ -1,26 +1,9 @@
 """Every thread of a real-time process under SCHED_FIFO: the loop's input and its GIL.
 
-A real-time loop in Python depends on two kinds of threads of its own process besides itself:
-
-- **the middleware's**: the loop reads its input (the drive its commands, the controller its
-  encoder samples) without blocking, but a message gets there only when Fast DDS's receive
-  thread (``dds.shm.<port>``, ``dds.udp.<port>``) has moved it from the port into the reader's
-  history, and a publish waits for the locks those threads and the event thread
-  (``dds.ev.<n>``) hold;
-- **the executor's**: between two cycles the loop needs the GIL back from the thread that
-  runs the node's callbacks (services, planning, diagnostics); the switch interval bounds
-  how long that thread keeps it, but only while that thread is on a CPU.
-
-Under the default policy any busy process of the machine makes these threads wait, and the
-loop waits with them: with two busy processes beside the graph, a loop under SCHED_FIFO of its
-own missed thousands of deadlines a minute and both sides faulted for stale input. So the
-node raises, once its loop runs, the middleware's threads to SCHED_FIFO just below the loop
-and every other thread of the process to a low SCHED_FIFO priority; threads started later
-inherit the policy of the thread that starts them.
-
 :func:`process_threads` lists the threads from ``/proc/self/task``; :func:`raise_threads`
-applies the priorities and says, in one :class:`~h4_control.realtime.rt_loop.SetupStep`,
-what the OS granted.
+puts the middleware's threads just below the loop and every other thread at a low
+SCHED_FIFO priority, and says in one :class:`~h4_control.realtime.os_setup.SetupStep` what
+the OS granted. Why the loop needs them: ``doc/realtime.md`` (The rest of the process).
 """
 
 from __future__ import annotations
@@ -29,7 +12,7 @@ import os
 from pathlib import Path
 from typing import NamedTuple
 
-from h4_control.realtime.rt_loop import SetupStep, set_fifo_priority
+from h4_control.realtime.os_setup import SetupStep, set_fifo_priority
 
 MIDDLEWARE_PREFIXES = ('dds.',)
 """Name prefix of Fast DDS's threads (receive ports, events, shared-memory watchdog)."""

@@ -1,84 +1,44 @@
-"""Periodic real-time loop on absolute CLOCK_MONOTONIC deadlines.
+"""Periodic real-time loop on absolute CLOCK_MONOTONIC deadlines: :class:`RtLoop`.
 
-The paper's RTX process runs its control task as a periodic 1 kHz task. Here that task is a
-dedicated :class:`threading.Thread` that calls a callback every ``period`` seconds on absolute
-deadlines ``t_k = t_0 + k * period`` (ns on ``CLOCK_MONOTONIC``), shared by the controller and
-the drive node.
-
-Timing:
-    Python has no ``clock_nanosleep``, so the thread sleeps with :func:`time.sleep` to
-    ``spin_window`` before the deadline (in chunks of at most 50 ms so that :meth:`RtLoop.stop`
-    is honoured quickly) and then busy-spins on :func:`time.monotonic_ns` until the deadline.
-    The thread's timer slack is set to 1 ns (``prctl(PR_SET_TIMERSLACK)``) so that the kernel
-    does not add its default 50 µs to every sleep. A spin holds the GIL and a core, so keep
-    the window short (a real-time thread that spins for more than about 100 µs per
-    cycle starves the other nodes and the DDS threads).
-
-Overruns:
-    When a cycle ends after the next deadline (a slow callback, a late wake-up, a stalled
-    virtual machine), the missed deadlines are skipped rather than run back to back: the next
-    deadline is the first one still in the future and every skipped deadline counts as one
-    overrun. The loop thread never logs them: it counts them (:attr:`RtLoop.overruns`) and
-    keeps the worst lateness and compute time since the last :meth:`RtLoop.take_worst`, and
-    another thread summarises them (:class:`~h4_control.realtime.overruns.OverrunReport`).
-    A first deadline that has already passed when the thread is ready (a slow start) is moved
-    on by whole periods, so a start is never counted as an overrun.
-
-Real-time set-up (each step is optional and reports a :class:`SetupStep` instead of failing:
-what was granted, or what the OS refused and what that means for the loop):
-    * ``priority > 0``: ``SCHED_FIFO`` at that priority for this thread only
-      (``os.sched_setscheduler`` on the thread's native id); 0 leaves the policy alone.
-    * ``cpu``: pin the loop thread to one CPU (``os.sched_setaffinity``).
-    * ``cpu_latency``: a PM QoS request on ``/dev/cpu_dma_latency`` that keeps idle CPUs in
-      shallow states while the loop runs (:func:`request_cpu_latency`).
-    * ``lock_memory``: ``mlockall(MCL_CURRENT | MCL_FUTURE)`` through libc, so page faults do
-      not stall the loop. This is process-wide and is not undone at stop.
-    * ``switch_interval``: :func:`sys.setswitchinterval` while the loop runs. A thread that
-      wakes while another Python thread holds the GIL waits up to that interval (5 ms by
-      default in CPython) before it may force a hand-over; a short interval bounds that wait.
-      Process-wide; the previous value is restored at stop. ``None`` leaves it alone.
-
-Garbage collection (``gc_mode="slack"``, the default):
-    At start the existing objects are moved to the permanent generation (:func:`gc.freeze`),
-    so later collections never traverse the start-up heap (modules, the node, numpy). The
-    automatic collector is then disabled (:func:`gc.disable`) while any loop runs, because it
-    would otherwise fire in the middle of whichever allocation crosses the threshold — on any
-    thread, inside the callback included. Instead, after each cycle, when at least
-    ``gc_slack`` seconds remain before the next deadline, the loop runs the collection the
-    automatic collector would have run (the youngest generation whose count exceeds its
-    threshold, as given by :func:`gc.get_threshold`), so cyclic garbage of every thread of the
-    process is still reclaimed, in the loop's idle time. Collections are cheap because the
-    frozen heap is excluded. Reference counting, which frees most objects, is unaffected.
-    The collector's state is restored when the last running loop stops. ``gc_mode="off"``
-    leaves the collector alone.
-
-Statistics:
-    Per-cycle lateness (wake-up time minus deadline, s) and compute time (callback duration,
-    s) go into pre-allocated numpy ring buffers of ``window`` samples; :meth:`RtLoop.stats`
-    summarises the last window as a :class:`LoopStats`.
-
-The callback is ``callback(cycle, deadline_ns)``: ``cycle`` counts the callbacks run (0, 1,
-2, ...), ``deadline_ns`` is the absolute deadline of this cycle (ns, ``CLOCK_MONOTONIC``);
-after overruns ``(deadline_ns - start_ns) // period_ns - cycle`` equals the overruns so far.
-It must return quickly and never block on ROS. If it raises, the loop reports the exception
-through ``logger``, keeps it in :attr:`RtLoop.exception` and stops.
+A dedicated thread calls ``callback(cycle, deadline_ns)`` every ``period`` on deadlines
+``t_k = t_0 + k * period`` (sleep, then spin), skips and counts the deadlines it missed,
+collects garbage in its slack time and keeps ring buffers of lateness and compute time.
+The OS set-up it applies is in :mod:`~h4_control.realtime.os_setup`, the statistics in
+:mod:`~h4_control.realtime.loop_stats`; the phases of a cycle and the reasons for each
+choice are in ``doc/realtime.md``.
 """
 
 from __future__ import annotations
 
 import contextlib
-import ctypes
-import functools
 import gc
 import os
 import sys
 import threading
 import time
 from collections.abc import Callable
-from typing import NamedTuple
 
 import numpy as np
 
+from h4_control.realtime.loop_stats import CycleSplit, LoopStats, summarize
+from h4_control.realtime.os_setup import (
+    SetupStep,
+    affinity_steps,
+    cpu_latency_step,
+    cpu_text,
+    fifo_step,
+    lock_process_memory,
+    memory_lock_step,
+    request_cpu_latency,
+    set_cpu_affinity,
+    set_fifo_priority,
+    set_thread_os_name,
+    set_timer_slack_ns,
+    thread_os_name,
+)
+
+# The set-up and statistics names stay importable from here, where the nodes and the
+# benchmarks import them.
 __all__ = [
     "CycleSplit",
     "LoopStats",
@@ -96,134 +56,9 @@ __all__ = [
 
 _NS = 1_000_000_000
 _MAX_SLEEP_CHUNK_NS = 50_000_000
-_MCL_CURRENT = 1
-_MCL_FUTURE = 2
-_PR_SET_TIMERSLACK = 29
-_PR_SET_NAME = 15
 
 Logger = Callable[[str], object]
 Callback = Callable[[int, int], object]
-
-
-class SetupStep(NamedTuple):
-    """One step of a loop's real-time set-up, as the OS answered it.
-
-    Attributes:
-        granted: True when the step was applied (or deliberately left alone).
-        text: what holds now; for a refusal, the OS's reason and what it means for the loop.
-    """
-
-    granted: bool
-    text: str
-
-
-class LoopStats(NamedTuple):
-    """Summary of a periodic loop over its last window (all times in s).
-
-    Attributes:
-        cycles: callbacks run since start.
-        overruns: deadlines skipped since start.
-        period: target period (s).
-        lateness_p50: median wake-up time minus deadline over the window (s).
-        lateness_p99: 99th percentile of the lateness (s).
-        lateness_max: largest lateness in the window (s).
-        compute_p50: median callback duration over the window (s).
-        compute_p99: 99th percentile of the callback duration (s).
-        compute_max: largest callback duration in the window (s).
-        samples: number of cycles in the window.
-    """
-
-    cycles: int
-    overruns: int
-    period: float
-    lateness_p50: float
-    lateness_p99: float
-    lateness_max: float
-    compute_p50: float
-    compute_p99: float
-    compute_max: float
-    samples: int
-
-
-def summarize(
-    lateness: np.ndarray, compute: np.ndarray, *, cycles: int, overruns: int, period: float
-) -> LoopStats:
-    """Summarise lateness and compute-time samples into a :class:`LoopStats`.
-
-    Args:
-        lateness: wake-up time minus deadline per cycle (s).
-        compute: callback duration per cycle (s).
-        cycles: callbacks run.
-        overruns: deadlines skipped.
-        period: target period (s).
-
-    Returns:
-        The summary; percentiles are 0.0 when there are no samples.
-
-    >>> s = summarize(np.array([0.0, 1e-5]), np.array([2e-5, 2e-5]), cycles=2, overruns=0,
-    ...               period=1e-3)
-    >>> (s.samples, s.lateness_max, s.compute_p50)
-    (2, 1e-05, 2e-05)
-    """
-    n = int(min(len(lateness), len(compute)))
-    if n == 0:
-        return LoopStats(cycles, overruns, period, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0)
-    lat = np.percentile(lateness[:n], [50.0, 99.0])
-    com = np.percentile(compute[:n], [50.0, 99.0])
-    return LoopStats(
-        cycles=cycles,
-        overruns=overruns,
-        period=period,
-        lateness_p50=float(lat[0]),
-        lateness_p99=float(lat[1]),
-        lateness_max=float(np.max(lateness[:n])),
-        compute_p50=float(com[0]),
-        compute_p99=float(com[1]),
-        compute_max=float(np.max(compute[:n])),
-        samples=n,
-    )
-
-
-@functools.cache
-def _libc() -> ctypes.CDLL | None:
-    try:
-        return ctypes.CDLL(None, use_errno=True)
-    except OSError:
-        return None
-
-
-def lock_process_memory() -> str | None:
-    """Lock the process's current and future pages in RAM (``mlockall``).
-
-    Returns:
-        None on success, otherwise a sentence saying why memory could not be locked.
-    """
-    libc = _libc()
-    if libc is None or not hasattr(libc, "mlockall"):
-        return "memory not locked: mlockall is not available on this system"
-    if libc.mlockall(_MCL_CURRENT | _MCL_FUTURE) != 0:
-        err = ctypes.get_errno()
-        return f"memory not locked: mlockall failed ({os.strerror(err)}, errno {err})"
-    return None
-
-
-def set_fifo_priority(priority: int, native_id: int = 0) -> str | None:
-    """Put a thread under ``SCHED_FIFO`` at ``priority``.
-
-    Args:
-        priority: SCHED_FIFO priority (1..99 on Linux).
-        native_id: the thread's kernel id (:func:`threading.get_native_id`); 0 = the caller.
-
-    Returns:
-        None on success, otherwise a sentence saying why the policy was not applied.
-    """
-    if not hasattr(os, "sched_setscheduler"):
-        return "SCHED_FIFO not applied: os.sched_setscheduler is not available on this system"
-    try:
-        os.sched_setscheduler(native_id, os.SCHED_FIFO, os.sched_param(priority))
-    except (OSError, ValueError) as err:
-        return f"SCHED_FIFO priority {priority} not applied: {err}"
-    return None
 
 
 def aligned_start_ns(period: float, phase: float, lead: float = 0.02) -> int:
@@ -251,111 +86,6 @@ def aligned_start_ns(period: float, phase: float, lead: float = 0.02) -> int:
     earliest = time.monotonic_ns() + round(lead * _NS)
     base = earliest - earliest % period_ns + phase_ns
     return base if base >= earliest else base + period_ns
-
-
-def request_cpu_latency(latency_us: int) -> tuple[int | None, str | None]:
-    """Ask the kernel to keep every CPU's wake-up latency under ``latency_us`` (PM QoS).
-
-    Writes the value to ``/dev/cpu_dma_latency`` and keeps the file open, as cyclictest
-    does: while it is open, idle CPUs stay in shallow idle states, so a loop that sleeps
-    most of its period wakes on a CPU that is still warm (on virtual machines whose idle
-    CPUs halt, this divides the cost of a cycle after a sleep by about three). Closing the
-    file descriptor withdraws the request.
-
-    Args:
-        latency_us: the largest acceptable wake-up latency (µs); 0 = the shallowest state.
-
-    Returns:
-        The open file descriptor (close it to withdraw), or None and the reason.
-    """
-    try:
-        fd = os.open("/dev/cpu_dma_latency", os.O_WRONLY)
-    except OSError as err:
-        return None, f"CPU wake-up latency not requested: /dev/cpu_dma_latency: {err.strerror}"
-    try:
-        os.write(fd, int(latency_us).to_bytes(4, sys.byteorder, signed=True))
-    except OSError as err:
-        os.close(fd)
-        return None, f"CPU wake-up latency not requested: {err.strerror}"
-    return fd, None
-
-
-def set_cpu_affinity(cpu: int) -> str | None:
-    """Pin the calling thread to one CPU.
-
-    Args:
-        cpu: CPU index; negative counts from the last one (-1 = the last CPU).
-
-    Returns:
-        None on success, otherwise a sentence saying why the affinity was not applied.
-    """
-    count = os.cpu_count() or 1
-    index = cpu % count if cpu < 0 else cpu
-    if not hasattr(os, "sched_setaffinity"):
-        return "CPU affinity not applied: os.sched_setaffinity is not available on this system"
-    try:
-        os.sched_setaffinity(0, {index})
-    except (OSError, ValueError) as err:
-        return f"CPU affinity {cpu} not applied: {err}"
-    return None
-
-
-def cpu_text(cpus: set[int] | frozenset[int]) -> str:
-    """Say where a thread whose CPU affinity is ``cpus`` runs.
-
-    Args:
-        cpus: the thread's affinity (:func:`os.sched_getaffinity`), CPU indices.
-
-    Returns:
-        ``"pinned to CPU k"`` for one CPU, else the CPUs it may run on.
-
-    >>> cpu_text({1})
-    'pinned to CPU 1'
-    >>> cpu_text({0, 1, 2, 5})
-    'not pinned: runs on any of CPUs 0-2, 5'
-    """
-    if len(cpus) == 1:
-        return f"pinned to CPU {next(iter(cpus))}"
-    runs: list[list[int]] = []
-    for c in sorted(cpus):
-        if runs and c == runs[-1][-1] + 1:
-            runs[-1].append(c)
-        else:
-            runs.append([c])
-    text = ", ".join(f"{r[0]}-{r[-1]}" if len(r) > 1 else f"{r[0]}" for r in runs)
-    return f"not pinned: runs on any of CPUs {text}"
-
-
-def _thread_cpus() -> set[int] | None:
-    """The calling thread's CPU affinity, or None where the OS cannot say."""
-    if not hasattr(os, "sched_getaffinity"):
-        return None
-    try:
-        return set(os.sched_getaffinity(0))
-    except OSError:
-        return None
-
-
-def _set_timer_slack_ns(slack_ns: int) -> None:
-    libc = _libc()
-    if libc is not None and hasattr(libc, "prctl"):
-        libc.prctl(_PR_SET_TIMERSLACK, ctypes.c_ulong(slack_ns), 0, 0, 0)
-
-
-def thread_os_name(name: str) -> str:
-    """The kernel name (``/proc/PID/task/TID/comm``, 15 bytes) of the loop thread ``name``.
-
-    >>> thread_os_name("controller")
-    'rt-controller'
-    """
-    return f"rt-{name}".encode()[:15].decode(errors="ignore")
-
-
-def _set_thread_os_name(name: str) -> None:
-    """Name the calling thread for ``top -H``, ``ps -L`` and ``/proc`` (PR_SET_NAME)."""
-    libc = _libc()
-    if libc is not None and hasattr(libc, "prctl"):
-        libc.prctl(_PR_SET_NAME, ctypes.c_char_p(thread_os_name(name).encode()), 0, 0, 0)
 
 
 class _GcGuard:
@@ -629,51 +359,15 @@ class RtLoop:
         """Apply the real-time set-up in the loop thread; one :class:`SetupStep` per step."""
         steps = self.setup_steps
         self.native_id = threading.get_native_id()
-        _set_thread_os_name(self.name)
-        _set_timer_slack_ns(1)
-        if self.priority > 0:
-            why = set_fifo_priority(self.priority, self.native_id)
-            steps.append(
-                SetupStep(True, f"SCHED_FIFO priority {self.priority}")
-                if why is None
-                else SetupStep(
-                    False,
-                    f"{why}: the thread runs under the default policy, where any busy process"
-                    " can delay its cycles (allow it with an rtprio limit or CAP_SYS_NICE)",
-                )
-            )
-        else:
-            steps.append(SetupStep(True, "default scheduling policy (priority 0)"))
-        why = None if self.cpu is None else set_cpu_affinity(self.cpu)
-        if why is not None:
-            steps.append(
-                SetupStep(False, f"{why}: the thread may run on any CPU, beside other work")
-            )
-        cpus = _thread_cpus()
-        if cpus is not None:
-            steps.append(SetupStep(True, cpu_text(cpus)))
+        set_thread_os_name(self.name)
+        set_timer_slack_ns(1)
+        steps.append(fifo_step(self.priority, self.native_id))
+        steps.extend(affinity_steps(self.cpu))
         if self.cpu_latency is not None:
-            self._latency_fd, why = request_cpu_latency(self.cpu_latency)
-            steps.append(
-                SetupStep(True, f"CPU wake-up latency held at {self.cpu_latency} us")
-                if why is None
-                else SetupStep(
-                    False,
-                    f"{why}: idle CPUs may sleep deeply and wake the loop later (it needs"
-                    " write access to /dev/cpu_dma_latency)",
-                )
-            )
+            self._latency_fd, step = cpu_latency_step(self.cpu_latency)
+            steps.append(step)
         if self.lock_memory:
-            why = lock_process_memory()
-            steps.append(
-                SetupStep(True, "memory locked")
-                if why is None
-                else SetupStep(
-                    False,
-                    f"{why}: a page fault can stall a cycle (raise the locked-memory limit,"
-                    " ulimit -l)",
-                )
-            )
+            steps.append(memory_lock_step())
         if self.gc_mode == "slack":
             _GcGuard.acquire()
             steps.append(SetupStep(True, "garbage collector frozen, collections in slack time"))
@@ -807,53 +501,3 @@ class RtLoop:
                         generation = 2 if counts[2] > thresholds[2] else 1
                     gc.collect(generation)
                     self._rt_gc_collections += 1
-
-
-class CycleSplit:
-    """Where a cycle's time goes: the time of each named part, summed over a window.
-
-    The loop thread calls :meth:`begin` at the start of a cycle and :meth:`lap` at the end of
-    each part; another thread calls :meth:`take` (once a second, say) for the mean cost of
-    each part per cycle since the previous :meth:`take`.
-
-    >>> split = CycleSplit(("take", "step"))
-    >>> split.begin(); split.lap(0); split.lap(1); split.end_cycle()
-    >>> sorted(split.take()) == ["step", "take"]
-    True
-    """
-
-    def __init__(self, parts: tuple[str, ...]) -> None:
-        self.parts = parts
-        self._sums = [0] * len(parts)
-        self._cycles = 0
-        self._t = 0
-
-    def begin(self) -> None:
-        """Start timing a cycle (loop thread)."""
-        self._t = time.perf_counter_ns()
-
-    def lap(self, part: int) -> None:
-        """End part number ``part`` of this cycle (loop thread)."""
-        now = time.perf_counter_ns()
-        self._sums[part] += now - self._t
-        self._t = now
-
-    def end_cycle(self) -> None:
-        """Count the cycle (loop thread)."""
-        self._cycles += 1
-
-    def take(self) -> dict[str, float]:
-        """Mean time of each part per cycle since the last call (s); starts a new window.
-
-        A lap that races the swap lands in one window or the other; nothing blocks.
-        """
-        sums, self._sums = self._sums, [0] * len(self.parts)
-        cycles, self._cycles = self._cycles, 0
-        return {
-            name: total / max(cycles, 1) * 1e-9
-            for name, total in zip(self.parts, sums, strict=True)
-        }
-
-    def text(self) -> str:
-        """:meth:`take` as ``"take 2.1, step 12.3"`` (µs), for a diagnostics value."""
-        return ", ".join(f"{name} {t * 1e6:.1f}" for name, t in self.take().items())

@@ -1,11 +1,8 @@
 """Subscriptions that a real-time thread polls, the way it would read an I/O board's registers.
 
-A 1 kHz topic delivered through an rclpy executor costs a Python callback dispatch per
-message in the executor thread, which then competes with the real-time thread for the GIL.
-Instead, a subscription created in a :class:`PolledGroup` is never put in an executor's wait
-set: the real-time thread takes from its DDS reader queue itself, once per cycle, without
-waiting (``rcl_take`` returns at once when the queue is empty). The executor thread is left
-with services, parameters and the slow timers.
+A subscription in a :class:`PolledGroup` is never put in an executor's wait set; the loop
+thread takes from its reader queue once per cycle (:func:`take_latest`), without waiting.
+See ``doc/realtime.md`` (Polled subscriptions).
 """
 
 from __future__ import annotations

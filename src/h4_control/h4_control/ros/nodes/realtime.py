@@ -1,14 +1,9 @@
 """The real-time parameters shared by the drive and the controller, and their loop.
 
-Both nodes run their 1 kHz work in an :class:`~h4_control.realtime.rt_loop.RtLoop`; the same ten
-parameters set it up (only their defaults differ: the drive runs above the controller, on
-the first CPU, at phase 0; the controller on the last CPU, half a period later).
-
-What the loop reports goes to the node's log from the node's threads, never from the loop's:
-its set-up once at start (what was granted in one INFO line, each refusal of the OS in a
-WARN line that says what it means), and its missed deadlines every
-:data:`OVERRUN_INTERVAL` seconds when they are above ``overrun_floor``
-(:class:`~h4_control.realtime.overruns.OverrunReport`).
+:func:`rt_parameters` declares them, :func:`start_rt_loop` starts the node's
+:class:`~h4_control.realtime.rt_loop.RtLoop` and logs, from the node's threads, its set-up
+once and its missed deadlines every :data:`OVERRUN_INTERVAL` s. See ``doc/realtime.md``
+(In the nodes).
 """
 
 from __future__ import annotations
@@ -18,9 +13,10 @@ from typing import TYPE_CHECKING, Any
 
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 
+from h4_control.realtime.os_setup import SetupStep
 from h4_control.realtime.overruns import OverrunReport
 from h4_control.realtime.process_threads import raise_threads
-from h4_control.realtime.rt_loop import RtLoop, SetupStep, aligned_start_ns
+from h4_control.realtime.rt_loop import RtLoop, aligned_start_ns
 from h4_control.validation import ParameterSpec
 
 if TYPE_CHECKING:
