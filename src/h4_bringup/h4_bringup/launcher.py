@@ -42,7 +42,7 @@ from h4_bringup.processes import (
 )
 
 if TYPE_CHECKING:
-    from collections.abc import Sequence
+    from collections.abc import Mapping, Sequence
     from typing import IO
 
 
@@ -98,6 +98,62 @@ def graph_specs(
     return specs
 
 
+LAUNCH_ARGUMENTS: tuple[tuple[str, str, str], ...] = (
+    ('control_mode', 'feedforward', 'controller mode: feedforward or paper'),
+    (
+        'clock',
+        'realtime',
+        'realtime (wall clock) or lockstep (the drive owns time and steps with the controller)',
+    ),
+    ('record', 'false', 'also start the recorder'),
+    ('bag', '', "the recorder's new bag directory (default bags/<UTC time>)"),
+    ('panel', 'false', 'also start the operator panel (web page)'),
+    ('panel_port', '8044', 'TCP port of the panel, on 127.0.0.1'),
+)
+"""The arguments of ``h4.launch.py``: name, default value, description."""
+
+
+def launch_flag(name: str, value: str) -> bool:
+    """A launch argument's ``true``/``false`` (or ``1``/``0``), as launch's conditions read it.
+
+    >>> launch_flag('record', 'True'), launch_flag('panel', '0')
+    (True, False)
+    """
+    text = value.strip().lower()
+    if text in ('true', '1'):
+        return True
+    if text in ('false', '0'):
+        return False
+    msg = f"launch argument {name}:={value!r} must be 'true' or 'false'"
+    raise ValueError(msg)
+
+
+def launch_specs(arguments: Mapping[str, str]) -> list[NodeSpec]:
+    """The nodes ``h4.launch.py`` starts for its arguments' values (strings, as launch has them).
+
+    The launch file and ``main`` both go through :func:`graph_specs`, so the graph is described
+    once.
+
+    Args:
+        arguments: the value of each of :data:`LAUNCH_ARGUMENTS` (missing: its default).
+
+    Raises:
+        ValueError: on a flag that is neither true nor false, or a port that is not a number.
+    """
+    value = {name: default for name, default, _ in LAUNCH_ARGUMENTS} | dict(arguments)
+    return graph_specs(
+        value['control_mode'],
+        record=value['bag'] if launch_flag('record', value['record']) else None,
+        clock=value['clock'],
+        panel_port=int(value['panel_port']) if launch_flag('panel', value['panel']) else None,
+    )
+
+
+def spec_parameters(spec: NodeSpec, config: Path) -> tuple[list[Path], dict[str, object]]:
+    """The parameter files (in ``config``) and the overrides a node of the graph starts with."""
+    return ([config / spec.params_file] if spec.params_file else []), dict(spec.parameters)
+
+
 class Launcher:
     """Starts node processes on one domain and stops them all, by PID."""
 
@@ -110,8 +166,8 @@ class Launcher:
     def start(self, spec: NodeSpec) -> NodeProcess:
         """Start one node of ``h4_control``."""
         config = Path(get_package_share_directory('h4_control')) / 'config'
-        files = [config / spec.params_file] if spec.params_file else []
-        argv = node_argv('h4_control', spec.name, dict(spec.parameters), files)
+        files, parameters = spec_parameters(spec, config)
+        argv = node_argv('h4_control', spec.name, parameters, files)
         proc = NodeProcess(
             name=spec.name,
             argv=argv,
@@ -192,6 +248,12 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def cli_specs(args: argparse.Namespace) -> list[NodeSpec]:
+    """The nodes ``main`` starts for its parsed command line (:func:`build_parser`)."""
+    panel_port = args.panel_port if args.panel else None
+    return graph_specs(args.mode, args.record, clock=args.clock, panel_port=panel_port)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run h4_bringup launch``; returns the exit status."""
     args = build_parser().parse_args(argv)
@@ -213,8 +275,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f'launch: ROS_DOMAIN_ID={domain_id}, logs in {log_dir}', flush=True)
     status = 0
     try:
-        panel_port = args.panel_port if args.panel else None
-        for spec in graph_specs(args.mode, args.record, clock=args.clock, panel_port=panel_port):
+        for spec in cli_specs(args):
             launcher.start(spec)
         while stopping['signal'] is None:
             dead = launcher.exited()
