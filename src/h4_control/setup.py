@@ -30,6 +30,7 @@ setup(
             'player = h4_control.ros.nodes.entry:player',
             'heartbeat = h4_control.ros.nodes.entry:heartbeat',
             'panel = h4_control.ros.nodes.entry:panel',
+            'markers = h4_control.ros.nodes.markers:main',
             'h4 = h4_control.operator.cli:main',
         ],
     },

@@ -14,6 +14,7 @@ CONTROLLER_NODE = 'controller'
 OPERATOR_NODE = 'operator'
 RECORDER_NODE = 'recorder'
 HEARTBEAT_NODE = 'heartbeat'
+MARKERS_NODE = 'markers'
 
 # Topics.
 DRIVE_COMMAND = 'drive/command'  # h4_interfaces/msg/DriveCommand, controller -> drive, 1 kHz
@@ -23,6 +24,7 @@ LOOP_STATS = 'loop_stats'  # h4_interfaces/msg/LoopStats, 1 Hz
 JOINT_STATES = '/joint_states'  # sensor_msgs/msg/JointState, 100 Hz
 NACELLE_POSE = 'nacelle_pose'  # geometry_msgs/msg/PoseStamped, 100 Hz
 DIAGNOSTICS = '/diagnostics'  # diagnostic_msgs/msg/DiagnosticArray, 1 Hz
+ROBOT_MARKERS = 'robot_markers'  # visualization_msgs/msg/MarkerArray, markers node, 30 Hz
 CLOCK = '/clock'  # rosgraph_msgs/msg/Clock, drive -> all, 1 kHz (lockstep clock only)
 
 # Services of the controller (the paper's mailbox).
