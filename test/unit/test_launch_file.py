@@ -172,8 +172,9 @@ def test_the_launch_file_takes_its_nodes_from_the_launcher_only():
     assert {'launch_specs', 'spec_parameters'} <= called
 
 
-def test_the_default_graph_is_the_drive_and_the_controller():
-    assert [s.name for s in launch_specs({})] == ['drive', 'controller']
+def test_the_default_graph_is_the_drive_the_controller_and_the_markers():
+    assert [s.name for s in launch_specs({})] == ['drive', 'controller', 'markers']
+    assert [s.name for s in launch_specs({'markers': 'false'})] == ['drive', 'controller']
     assert launch_specs({'record': 'true'})[-1] == NodeSpec('recorder', None, (('output', ''),))
 
 

@@ -3,11 +3,12 @@
 ``ros2 run h4_bringup launch`` does what ``ros2 launch h4_bringup h4.launch.py`` does on a
 native install, for machines where the ``launch`` package is not available:
 
-    ros2 run h4_bringup launch                          # drive + controller
+    ros2 run h4_bringup launch                          # drive + controller + markers
     ros2 run h4_bringup launch --record bags/run1       # ... + recorder
     ros2 run h4_bringup launch --mode paper             # the paper's cascade, no feedforward
     ros2 run h4_bringup launch --panel                  # ... + the panel, http://127.0.0.1:8044
     ros2 run h4_bringup launch --clock lockstep         # simulated time, stepped with the loop
+    ros2 run h4_bringup launch --no-markers             # without /h4/robot_markers
 
 Each node runs as its own process (``install/h4_control/lib/h4_control/<node>``, as ``ros2 run``
 starts it) with the parameter files of ``share/h4_control/config``. Their output appears here,
@@ -72,6 +73,7 @@ def graph_specs(
     topics: Sequence[str] = (),
     clock: str = 'realtime',
     panel_port: int | None = None,
+    markers: bool = True,
 ) -> list[NodeSpec]:
     """The nodes of the H4 graph, in start order.
 
@@ -83,12 +85,15 @@ def graph_specs(
             owns time and steps with the controller).
         panel_port: TCP port of the operator panel (on 127.0.0.1; 0 = any free port), or
             None for no panel.
+        markers: start the markers node (the robot drawn on ``/h4/robot_markers``).
     """
     on_clock = clock_parameters(clock)
     specs = [
         NodeSpec('drive', 'drive.yaml', on_clock),
         NodeSpec('controller', 'controller.yaml', (('control_mode', mode), *on_clock)),
     ]
+    if markers:
+        specs.append(NodeSpec('markers'))
     if record is not None:
         extra = (('topics', list(topics)),) if topics else ()
         sim_time = on_clock[1:]  # the recorder takes use_sim_time only
@@ -109,6 +114,7 @@ LAUNCH_ARGUMENTS: tuple[tuple[str, str, str], ...] = (
     ('bag', '', "the recorder's new bag directory (default bags/<UTC time>)"),
     ('panel', 'false', 'also start the operator panel (web page)'),
     ('panel_port', '8044', 'TCP port of the panel, on 127.0.0.1'),
+    ('markers', 'true', 'start the markers node: the robot drawn on /h4/robot_markers'),
 )
 """The arguments of ``h4.launch.py``: name, default value, description."""
 
@@ -146,6 +152,7 @@ def launch_specs(arguments: Mapping[str, str]) -> list[NodeSpec]:
         record=value['bag'] if launch_flag('record', value['record']) else None,
         clock=value['clock'],
         panel_port=int(value['panel_port']) if launch_flag('panel', value['panel']) else None,
+        markers=launch_flag('markers', value['markers']),
     )
 
 
@@ -235,6 +242,12 @@ def build_parser() -> argparse.ArgumentParser:
         help='TCP port of the panel (default 8044; 0 = any free port)',
     )
     parser.add_argument(
+        '--no-markers',
+        dest='markers',
+        action='store_false',
+        help='do not start the markers node (the robot drawn on /h4/robot_markers, 30 Hz)',
+    )
+    parser.add_argument(
         '--domain-id',
         default='env',
         help="ROS domain: a number, 'env' (ROS_DOMAIN_ID, default) or 'auto'",
@@ -251,7 +264,9 @@ def build_parser() -> argparse.ArgumentParser:
 def cli_specs(args: argparse.Namespace) -> list[NodeSpec]:
     """The nodes ``main`` starts for its parsed command line (:func:`build_parser`)."""
     panel_port = args.panel_port if args.panel else None
-    return graph_specs(args.mode, args.record, clock=args.clock, panel_port=panel_port)
+    return graph_specs(
+        args.mode, args.record, clock=args.clock, panel_port=panel_port, markers=args.markers
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -4,7 +4,8 @@ Arguments: ``control_mode:=feedforward|paper`` (default feedforward), ``clock:=r
 (default realtime; lockstep: the drive owns time, every node on ``use_sim_time``),
 ``record:=true`` to add the recorder (``bag:=DIR``, default ``bags/<UTC time>`` of the working
 directory), ``panel:=true`` to add the operator panel (a web page on http://127.0.0.1:8044;
-``panel_port:=N`` for another port). The nodes and their parameters come from
+``panel_port:=N`` for another port), ``markers:=false`` to leave out the markers node (the robot
+drawn on ``/h4/robot_markers``, started by default). The nodes and their parameters come from
 :func:`h4_bringup.launcher.launch_specs`, that is from ``graph_specs``, the graph that
 ``ros2 run h4_bringup launch`` starts where ``launch`` is not installed. Discovery defaults to
 LOCALHOST unless ROS_AUTOMATIC_DISCOVERY_RANGE is set.
@@ -50,7 +51,7 @@ def graph_nodes(context: LaunchContext) -> list[Node]:
 
 
 def generate_launch_description() -> LaunchDescription:
-    """The drive, the controller and (optionally) the recorder and the panel, in /h4."""
+    """The drive, the controller, the markers and (optionally) the recorder and the panel."""
     return LaunchDescription(
         [
             *(
