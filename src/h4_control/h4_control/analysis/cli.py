@@ -1,7 +1,10 @@
-"""``h4 analyze BAG [--out DIR] [--move N]``: Figures 14-16 and a summary of a recorded run.
+"""``h4 analyze BAG [--out DIR] [--move N] [--movie [--slow N]]``: Figures 14-16 and a summary.
 
 Reads the bag, prints a table of its moves beside the paper's typical move, and writes the
-figures, ``summary.json`` and ``summary.md`` into ``DIR`` (default ``BAG/analysis``).
+figures, ``summary.json`` and ``summary.md`` into ``DIR`` (default ``BAG/analysis``). With
+``--movie``, also a movie of the run (the robot in three views beside its tracking error,
+:mod:`h4_control.analysis.movie`), drawn from ``/h4/state`` alone, at real speed or
+``--slow N`` times slower.
 Exit status: 0 done, 1 the bag cannot be analysed (the reason on stderr), 2 bad usage.
 """
 
@@ -16,6 +19,8 @@ from h4_control.errors import AnalysisError
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
+
+    from h4_control.analysis.bag import BagData
 
 __all__ = ["build_parser", "main"]
 
@@ -41,6 +46,18 @@ def build_parser() -> argparse.ArgumentParser:
         help='1-based move shown in the figures (default: the paper\'s '
         'typical move if recorded, else the fastest)',
     )
+    parser.add_argument(
+        '--movie',
+        action='store_true',
+        help='also write a movie of the run into DIR: movie.mp4 (a GIF without ffmpeg)',
+    )
+    parser.add_argument(
+        '--slow',
+        type=float,
+        default=1.0,
+        metavar='N',
+        help='with --movie: play the run N times slower (default 1, real speed)',
+    )
     return parser
 
 
@@ -51,6 +68,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
     except SystemExit as exc:  # argparse: -h (0) or bad usage (2)
         return int(exc.code or 0)
+    if not (args.slow >= 1.0 and args.slow < float('inf')):
+        print(f'{PROG}: error: --slow must be 1 or more, got {args.slow:g}', file=sys.stderr)
+        return 2
 
     from h4_control.analysis.bag import read_bag
     from h4_control.analysis.report import (
@@ -82,6 +102,40 @@ def main(argv: Sequence[str] | None = None) -> int:
     for seq in summary(analysis)['sequences'].values():
         print(f'{seq["topic"]}: {loss_text(seq)}')
     print(f'figures and summary written to {files.directory}')
+    if args.movie:
+        return _movie(data, out, args.slow)
+    return 0
+
+
+def _movie(data: BagData, out: Path, slow: float) -> int:
+    """Write the movie of the run in ``data`` into ``out``; return the exit status."""
+    from h4_control.analysis.bag import STATE_TOPIC
+    from h4_control.analysis.movie import progress_bar, write_movie
+    from h4_control.model.robot_params import default_robot_file
+    from h4_kinematics import H4Geometry
+
+    state = data.state
+    if state is None or state.t.size < 2:
+        present = ', '.join(sorted(data.topics)) or 'no topics'
+        msg = (
+            f'no movie: bag {data.path} has no {STATE_TOPIC} messages (it holds {present});'
+            f' the movie is drawn from {STATE_TOPIC} (ControllerState: q, x, x_desired)'
+        )
+        print(f'{PROG}: error: {msg}', file=sys.stderr)
+        return 1
+    geometry = H4Geometry.from_yaml(default_robot_file())
+    title = f'{data.path.name}: {state.t[-1] - state.t[0]:.2f} s'
+    try:
+        movie = write_movie(
+            state, geometry, out, slow=slow, title=title, progress=progress_bar(sys.stderr)
+        )
+    except (AnalysisError, OSError) as err:
+        print(f'{PROG}: error: no movie: {err}', file=sys.stderr)
+        return 1
+    print(
+        f'movie written to {movie.path}: {movie.frames} frames at {movie.fps} fps,'
+        f' {movie.duration:.2f} s for {movie.run_duration:.2f} s of the run'
+    )
     return 0
 
 
