@@ -61,6 +61,26 @@ else
         || die "apt-get installed chromium chromium-driver, but /usr/bin/chromium or /usr/bin/chromedriver is still missing"
 fi
 
+# --- the movie writer of `h4 analyze --movie`: Debian's ffmpeg ---------------------------
+# The movie is piped to /usr/bin/ffmpeg (H.264 MP4) and its test reads it with ffprobe. Without
+# them the movie is a GIF, so a machine where ffmpeg cannot be installed is told, not stopped.
+if [ -x /usr/bin/ffmpeg ] && [ -x /usr/bin/ffprobe ]; then
+    say "ffmpeg for the movies present (/usr/bin/ffmpeg, /usr/bin/ffprobe)"
+elif ! command -v apt-get >/dev/null 2>&1; then
+    say "no /usr/bin/ffmpeg and no apt-get to install it: h4 analyze --movie writes GIFs (install ffmpeg for MP4)"
+else
+    as_root=()
+    [ "$(id -u)" -ne 0 ] && command -v sudo >/dev/null 2>&1 && as_root=(sudo)
+    say "installing Debian's ffmpeg for the movies (apt-get install; log in log/h4-apt-ffmpeg.txt)"
+    mkdir -p log
+    if ! { "${as_root[@]}" apt-get update \
+            && DEBIAN_FRONTEND=noninteractive "${as_root[@]}" apt-get install -y ffmpeg; } \
+            >log/h4-apt-ffmpeg.txt 2>&1; then
+        tail -n 5 log/h4-apt-ffmpeg.txt >&2
+        say "apt-get could not install ffmpeg (log/h4-apt-ffmpeg.txt): h4 analyze --movie writes GIFs"
+    fi
+fi
+
 # --- venv and pinned requirements -----------------------------------------------------
 want_version="$("$python" -c 'import sys; print("%d.%d" % sys.version_info[:2])')"
 if [ -x "$venv/bin/python" ]; then
