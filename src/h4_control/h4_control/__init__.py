@@ -1,9 +1,8 @@
-"""Pure core of the H4 controller and of its simulated drive (no rclpy here).
+"""The H4 controller, its simulated plant, their nodes and the recording and analysis tools.
 
-Modules: :mod:`~h4_control.model.robot_params` (robot design and plant factors from
-``config/h4.yaml``), :mod:`~h4_control.model.dynamics` (rigid-body model in joint space),
-:mod:`~h4_control.plant.drive_model` (amplifiers, encoders, faults and the integrated plant).
-The ROS nodes live in :mod:`h4_control.ros.nodes` and are thin wrappers around these modules.
+The pure sub-packages (``model``, ``control``, ``plant``, ``realtime``, ``recording``,
+``analysis``) import no rclpy; the nodes live in :mod:`h4_control.ros`. The module map:
+``doc/architecture.md``.
 """
 
 from __future__ import annotations

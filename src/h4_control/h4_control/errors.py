@@ -1,26 +1,8 @@
-"""The one error tree of :mod:`h4_control`.
+"""The one error tree of :mod:`h4_control`: :class:`H4ControlError` and below.
 
-Callers catch :class:`H4ControlError` for any failure of the package, or a subclass for a
-specific one. Messages name the offending key or quantity and its value with its unit. Errors
-about bad input also derive from :class:`ValueError`, so a node reports them in one line.
-
-* configuration: :class:`ParameterError`; the models: :class:`DynamicsError`;
-* the planner's refusals: :class:`PlanningError` and its subclasses. Each message is the
-  reason returned to the operator (``Move`` response ``message``); nothing moves when one is
-  raised:
-
-  - :class:`InvalidMoveError` — the request itself is malformed: NaN or infinite values, a
-    wrong number of values, an unknown space, a negative duration, a bad margin;
-  - :class:`OutOfWorkspaceError` — the target is outside the configured cube or theta
-    range, unreachable, or beyond a joint's over-travel range;
-  - :class:`IllConditionedPathError` — the path leaves the reachable set, the cube or a
-    joint range, or crosses a badly conditioned region, between start and target;
-  - :class:`InfeasibleMoveError` — the move is too fast for the motors (joint speed or
-    torque over the margin), or the path cannot be held against gravity at all;
-
-* the operator side: :class:`CommandError` (bad command line), :class:`OperatorError`
-  (a service that is missing, silent or refusing);
-* recording and analysis: :class:`AnalysisError` and its subclasses.
+Messages name the offending key or quantity and its value with its unit; errors about bad
+input also derive from :class:`ValueError`. The planner's refusals are :class:`PlanningError`s
+(their message is the operator's reason). The whole tree: ``doc/conventions.md`` (Errors).
 """
 
 from __future__ import annotations

@@ -1,32 +1,9 @@
 """Compilation of the 1 kHz hot paths with numba: one decorator, one cache, one warm-up.
 
-The real-time kernels (the plant's substep integration, the controller's forward recurrence
-and cascade law) are plain-float functions over small float64 arrays. :func:`kernel`
-compiles them with numba in ``nopython`` mode:
-
-* ``cache=True``: the machine code is written beside the module (``__pycache__``, or
-  ``NUMBA_CACHE_DIR`` when set), so only the very first start of a fresh clone or install
-  compiles; later processes load it in milliseconds;
-* the GIL is kept (no ``nogil``): the kernels take microseconds, and a real-time thread that
-  lets go of the GIL in the middle of its cycle hands it to whichever thread of the process
-  is waiting (the executor, planning a move), then waits up to the switch interval to get it
-  back, which turns a cycle of microseconds into one of hundreds;
-* ``error_model="numpy"``: a division by zero gives inf/nan as numpy does (the callers check
-  finiteness) instead of raising inside a real-time cycle;
-* no ``fastmath``: the arithmetic is IEEE in the order written, so a kernel agrees with its
-  numpy reference to rounding.
-
-Formulas shared with h4_kinematics (the scalar statements of :mod:`h4_kinematics.scalar`,
-plain Python run as it is by the kinematics) are compiled into the kernels that call them:
-each is registered once with numba (:data:`SHARED`), and every kernel's cache entry is
-stamped with the content of that module as well as its own, so that a change of a shared
-formula recompiles the kernels (numba alone watches only the kernel's own file).
-
-With ``NUMBA_DISABLE_JIT=1`` the same functions run as ordinary Python (slowly), which is how
-a debugger or coverage sees them.
-
-Compilation happens at the first call; the nodes call :func:`warm_up` (through their core
-objects) before their loop thread starts, so that no cycle ever compiles.
+:func:`kernel` compiles in ``nopython`` mode, cached, GIL kept, numpy's error model, no
+fastmath; the shared statements of :mod:`h4_kinematics.scalar` (:data:`SHARED`) are stamped
+into each kernel's cache entry. :func:`warm_up` compiles before the loop starts. Why each
+choice: ``doc/conventions.md`` (Compiled kernels).
 """
 
 from __future__ import annotations

@@ -1,26 +1,8 @@
 """Checks of configuration values, in one place: each names the key, the value and the reason.
 
-Every setting of the package (the robot design, the plant factors, the simulated drive, the
-control law's gains, the nodes' ROS parameters) is validated by these functions, once, where
-it enters. A failure is a :class:`~h4_control.errors.ParameterError` whose message reads
-
-    ``<key>: <reason> (<unit>), got <value>``
-
-and whose attributes ``key``, ``value`` and ``reason`` hold the three parts. The helpers
-return the value converted (``float``, ``int``, a 4-tuple), so a caller writes
-``rate = finite_float('drive.rate', raw, 'Hz', low=1.0)``.
-
-:class:`ParameterSpec` describes one parameter (default, unit, range, choices, whether it may
-change at run time); the nodes declare their ROS parameters from tuples of them and
-``doc/parameters.md`` is generated from the same tuples. :meth:`ParameterSpec.check` returns
-the reason as a sentence instead of raising, for the ROS on-set callbacks.
-
->>> finite_float('motors.peak_speed', 30, 'rad/s', low=0.0, strict=True)
-30.0
->>> finite_float('motors.peak_speed', -3.0, 'rad/s', low=0.0, strict=True)
-Traceback (most recent call last):
-...
-h4_control.errors.ParameterError: motors.peak_speed: must be > 0 (rad/s), got -3.0
+A failure is a :class:`~h4_control.errors.ParameterError` reading
+``<key>: <reason> (<unit>), got <value>`` (e.g. :func:`finite_float`); :class:`ParameterSpec`
+describes one node parameter or gain. See ``doc/conventions.md`` (Validation).
 """
 
 from __future__ import annotations
@@ -119,6 +101,13 @@ def finite_float(
 
     Raises:
         ParameterError: not a number, not finite or out of range (key, value, reason, unit).
+
+    >>> finite_float('motors.peak_speed', 30, 'rad/s', low=0.0, strict=True)
+    30.0
+    >>> finite_float('motors.peak_speed', -3.0, 'rad/s', low=0.0, strict=True)
+    Traceback (most recent call last):
+    ...
+    h4_control.errors.ParameterError: motors.peak_speed: must be > 0 (rad/s), got -3.0
     """
     reason = number_reason(value, low=low, high=high, strict=strict)
     v = _number(value)

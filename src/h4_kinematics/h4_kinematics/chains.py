@@ -1,16 +1,8 @@
 """The constants of the four chains: the one place they are derived from the design.
 
-Every model of the robot (the inverse, forward and velocity models here, the dynamics, the
-simulated plant and the controller's compiled kernels) reads the per-chain geometry through
-:func:`chain_constants` (arrays, for numpy code) or :func:`chain_table` (one float64 row per
-chain, for the scalar statements of :mod:`h4_kinematics.scalar` and the kernels compiled
-from them).
-
-With ``P_i`` the motor point, ``DC_j`` the bar joint offset of the chain's bar joint ``j``
-and ``C_jA_i`` the forearm attachment, the forearm end seen from the motor is
-``P_iA_i = D + Rz(theta) DC_j + C_jA_i - P_i``; the bar turns about z, so
-``h_i = C_jA_i - P_i + (0, 0, DC_jz)`` does not depend on the pose and
-``P_iA_i = D + (Rz(theta) DC_j)_xy + h_i``.
+:func:`chain_constants` (arrays, for numpy code) and :func:`chain_table` (one float64 row per
+chain, for :mod:`h4_kinematics.scalar` and the kernels) are what every model reads. The
+derivation of ``h_i`` and ``P_iA_i``: ``doc/kinematics.md`` (The chains' constants).
 """
 
 from __future__ import annotations

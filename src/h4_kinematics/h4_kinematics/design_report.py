@@ -1,20 +1,8 @@
 """Feasibility of the paper's typical move for a design: joint speeds and a torque estimate.
 
-The typical move (paper section 6) goes from ``[0, 0, -0.300 m, 0]`` to
-``[0.025, 0.075, -0.500 m, 20 deg]`` in 150 ms: a straight Cartesian line with theta
-interpolated, timed by the quintic ``s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5``
-(:func:`~h4_kinematics.quintic`). Joint rates ``qdot = Jq^-1 Jx xdot`` and accelerations
-``qddot = Jq^-1 (Jx xddot - c)`` are exact (:mod:`h4_kinematics.rates`).
-
-Torques use a lumped rigid-body model (an estimate for sizing, not the dynamic model):
-
-    tau_i = (I_arm + m_f / 2 l^2) qdd_i - (m_arm r_arm + m_f / 2 l) g cos q_i + (J^T F)_i
-
-with half of each forearm lumped at its elbow and half at the nacelle, and F the wrench the
-chains exert on the nacelle: ``F = [m (xdd, ydd, zdd + g), I_theta thetadd]``,
-``m = m_nacelle + 2 m_f``. ``J^T F = Jq Jx^-T F`` (virtual work).
-
-Run ``python -m h4_kinematics.design_report config/h4.yaml`` to print the figures.
+The joint rates are exact (:mod:`h4_kinematics.rates`); the torques come from a lumped
+rigid-body estimate for sizing, stated in ``doc/kinematics.md`` (The design report). Run
+``python -m h4_kinematics.design_report config/h4.yaml`` to print the figures.
 """
 
 from __future__ import annotations

@@ -1,36 +1,9 @@
 """Forward geometric model of the H4 (paper section 4).
 
-Two solvers:
-
-* :class:`NewtonSolver` -- the paper's recurrence ``x(n+1) = x(n) + J(x(n), q(n)) (q_d - q(n))``
-  with ``q(n)`` the inverse model of ``x(n)`` and ``J = Jx^-1 Jq``. Started from the previous
-  sample it converges quadratically to the assembly mode of the working configuration. Each
-  iteration evaluates the inverse model and both Jacobians in one pass of scalar ``math``
-  and solves ``Jx dx = Jq (q_d - q(n))``; the statement is
-  :func:`h4_kinematics.scalar.newton_solve`, which the controller's kernel compiles.
-* :func:`forward_all` -- every assembly mode for given joint angles, by elimination to a
-  univariate polynomial of degree 8 (the paper's "8th degree polynomial").
-
-Elimination used by :func:`forward_all`. With the elbows B_i known, the forearm end
-``A_i = C_j + c_i`` lies on the sphere of radius L about ``w_i = B_i - c_i``; the two chains of
-bar joint j put C_j on the circle where their spheres meet:
-``C_j(phi_j) = o_j + r_j (cos phi_j e_j + sin phi_j f_j)``. The bar then imposes, with
-``delta = d_1 - d_2`` (theta only turns it about z),
-
-    (C_1 - C_2) . z = delta . z            (E1)
-    |C_1 - C_2|^2 = |delta|^2              (E2)
-
-For a given phi_1 both are linear in ``(cos phi_2, sin phi_2)``: ``K(phi_1) [c, s]^T = u(phi_1)``,
-where every entry of K and u is a trigonometric polynomial of degree 1 in phi_1 (the quadratic
-terms of ``|C_1 - o_2|^2`` cancel because e_1, f_1 are orthonormal). Eliminating ``c^2 + s^2 = 1``
-gives ``F(phi_1) = |adj(K) u|^2 - det(K)^2 = 0``, a real trigonometric polynomial of degree 4, i.e.
-``z^4 F = P(z)`` with P of degree 8 in ``z = exp(i phi_1)``. Its nine Fourier coefficients are
-computed exactly (up to rounding) by an FFT of 16 samples; the real assembly modes are the
-roots of P on the unit circle (``numpy.roots``, a companion-matrix eigenvalue solver that
-returns all of them). This finds every mode because no solution can escape the parametrisation
-(the circle angle is periodic, with no point at infinity as with tan-half-angle substitution).
-Each root is back-substituted, polished by Newton's method on the closure equations and
-deduplicated; rank-deficient cases (``det(K) = 0``) fall back to solving one row directly.
+:class:`NewtonSolver` runs the paper's recurrence ``x(n+1) = x(n) + J (q_d - q(n))`` from the
+previous pose (the 1 kHz path); :func:`forward_all` finds every assembly mode through the
+paper's 8th degree polynomial. The elimination that leads to it, and why no mode is missed:
+``doc/kinematics.md`` (Forward model).
 """
 
 from __future__ import annotations

@@ -1,15 +1,8 @@
 """The H4 design: its geometric parameters and the workspace specification.
 
-:class:`H4Geometry` is a small frozen record read once from ``config/h4.yaml`` by
-:meth:`H4Geometry.from_yaml`, which validates every value at the boundary and names the key and
-the problem when one is wrong. Only the ``geometry:`` and ``workspace:`` sections are read here;
-``dynamics:`` and ``motors:`` belong to the dynamic model.
-
-Conventions (paper section 4; the package README states them too): base frame z up, nacelle
-below the base. Chain i has motor point P_i, motor axis u_i and arm azimuth alpha_i; the elbow is
-``B_i = P_i + l (cos q_i (cos alpha_i, sin alpha_i, 0) + sin q_i (0, 0, -1))``, so the motor axis
-must be ``u_i = (-sin alpha_i, cos alpha_i, 0)`` (positive q_i = arm down). The nacelle bar joints
-are ``C_j = D + Rz(theta) d_j`` and the forearm ends ``A_i = C_j + c_i`` with j = chain_bar[i].
+:class:`H4Geometry` is read once from ``config/h4.yaml`` by :meth:`H4Geometry.from_yaml`,
+which validates every value and names the key and the problem. The frames and the symbols
+(P_i, u_i, alpha_i, B_i, C_j, A_i): ``doc/kinematics.md`` (Conventions).
 """
 
 from __future__ import annotations

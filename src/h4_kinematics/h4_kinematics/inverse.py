@@ -1,21 +1,8 @@
-"""Inverse geometric model of the H4 (paper section 4, equation 1).
+"""Inverse geometric model of the H4 (paper section 4, equation (1)).
 
-For each chain, ``||A_i B_i||^2 = L^2`` gives equation (1), ``M_i cos q_i + N_i sin q_i = G_i``,
-with ``M_i = -2 l (P_iA_ix cos alpha_i + P_iA_iy sin alpha_i)``, ``N_i = 2 l P_iA_iz`` and
-``G_i = L^2 - l^2 - ||P_iA_i||^2``. Two closed forms solve it:
-
-* the singularity-free form ``q_i = atan2(N_i, M_i) + s_i acos(G_i / sqrt(M_i^2 + N_i^2))``;
-* the tan-half-angle form ``q_i = 2 atan((-b_i + s_i sqrt(b_i^2 - 4 a_i c_i)) / (2 a_i))`` with
-  ``a_i = G_i + M_i``, ``b_i = -2 N_i``, ``c_i = G_i - M_i``.
-
-The same branch sign s_i (``geometry.branches``) selects the same root in both forms. The
-tan-half-angle form is singular where ``a_i = 0`` (q_i = pi); there it is evaluated through the
-product of the roots, ``t = 2 c_i / (-b_i - s_i sqrt(...))``, which is the same number.
-Results are wrapped to [-pi, pi).
-
-Batch functions take (N, 4) poses and are vectorised over poses and chains;
-:class:`InverseSolver` is the scalar path for single poses (plain ``math``, constants
-pre-computed), used by the 1 kHz controller and by the forward model.
+:func:`inverse_batch` solves ``M_i cos q_i + N_i sin q_i = G_i`` for (N, 4) poses;
+:class:`InverseSolver` is the scalar path for single poses (the 1 kHz controller, the forward
+model). The two closed forms and the choice of root: ``doc/kinematics.md`` (Inverse model).
 """
 
 from __future__ import annotations

@@ -1,19 +1,8 @@
 """Velocity model of the H4: the Jacobians Jx and Jq of paper equation (2).
 
-Applying ``V(A) . AB = V(B) . AB`` (paper equation 3) to the forearm of each chain gives
-``Jx xdot = Jq qdot`` (equation 2) with, exactly as in the paper,
-
-* ``Jx`` row i ``= [A_iB_i^T, (DC_j x A_iB_i) . z]``, DC_1 on rows 1 and 4, DC_2 on rows 2 and 3
-  (in general j = ``chain_bar[i]``), ``DC_j = Rz(theta) d_j`` the rotated bar joint offset;
-* ``Jq = diag((P_iB_i x A_iB_i) . u_i)``;
-
-and ``J = Jx^-1 Jq``, so that ``xdot = J qdot`` (m/s and rad/s per rad/s).
-
-The condition number is taken on ``S J`` with ``S = diag(1, 1, 1, lc)``, lc the workspace's
-characteristic length: theta rates are converted to the speed of a point at distance lc from
-the rotation axis, so that all four rows are in m/s. ``cond(S J) = cond(Jq^-1 Jx S^-1)``, which is
-what is evaluated (no inverse of Jx is needed, so singular poses give ``inf`` instead of an
-error).
+:func:`jacobians_batch` gives ``Jx`` and ``Jq`` of ``Jx xdot = Jq qdot``; the condition
+number is taken on ``diag(1, 1, 1, lc) J``. The rows and the scaling:
+``doc/kinematics.md`` (Velocity model).
 """
 
 from __future__ import annotations

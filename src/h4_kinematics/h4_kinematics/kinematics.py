@@ -1,15 +1,7 @@
 """The :class:`H4Kinematics` facade: every geometric and velocity model of one H4 design.
 
-Single-pose methods run scalar ``math`` code with the design's constants pre-computed in the
-constructor (a few microseconds per call); batch methods are numpy-vectorised.
-
->>> from pathlib import Path
->>> path = Path(__file__).resolve().parents[3] / "config" / "h4.yaml"
->>> kin = H4Kinematics(H4Geometry.from_yaml(path))
->>> x = [0.025, 0.075, -0.5, 0.349]
->>> q = kin.inverse(x)
->>> bool(np.allclose(kin.forward(q, kin.geometry.center_pose), x, atol=1e-12))
-True
+Single-pose methods run scalar ``math`` code with the design's constants pre-computed;
+batch methods are numpy-vectorised. See ``doc/kinematics.md``.
 """
 
 from __future__ import annotations
@@ -46,6 +38,14 @@ class H4Kinematics:
 
     Args:
         geometry: the validated design, e.g. ``H4Geometry.from_yaml("config/h4.yaml")``.
+
+    >>> from pathlib import Path
+    >>> path = Path(__file__).resolve().parents[3] / "config" / "h4.yaml"
+    >>> kin = H4Kinematics(H4Geometry.from_yaml(path))
+    >>> x = [0.025, 0.075, -0.5, 0.349]
+    >>> q = kin.inverse(x)
+    >>> bool(np.allclose(kin.forward(q, kin.geometry.center_pose), x, atol=1e-12))
+    True
     """
 
     def __init__(self, geometry: H4Geometry) -> None:

@@ -1,22 +1,9 @@
 """Rate mappings of the H4: joint <-> nacelle velocities and accelerations (paper eq. (2)).
 
-The velocity model ``Jx xd = Jq qd`` (:func:`~h4_kinematics.jacobian.jacobians_batch`) and
-its time derivative ``Jx xdd + Jx' xd = Jq qdd + Jq' qd`` give, with the velocity-product
-term ``c = Jq' qd - Jx' xd`` (:func:`acceleration_bias`),
-
-    qd  = Jq^-1 Jx xd               (:func:`joint_rates`)
-    qdd = Jq^-1 (Jx xdd - c)        (:func:`joint_accelerations`)
-    xd  = Jx^-1 Jq qd               (:func:`cartesian_rates`)
-    xdd = Jx^-1 (Jq qdd + c)        (:func:`cartesian_accelerations`)
-
-Jq is diagonal, so the joint side needs no inversion; the Cartesian side solves a 4x4
-system per sample. ``Jx'`` and ``Jq'`` are the analytic time derivatives of
-:func:`jacobian_rates`.
-
-Every function works on one sample (arrays of shape (4,), Jacobians (4, 4)) or a stack
-(shape (..., 4) and (..., 4, 4)). Where the mapping has no value (a zero Jq entry, a
-singular Jx, non-finite inputs) the result is NaN or infinite rather than an error: callers
-that must refuse such poses test ``np.isfinite`` on the result.
+:func:`joint_rates`, :func:`joint_accelerations`, :func:`cartesian_rates` and
+:func:`cartesian_accelerations` map one sample or a stack; where a mapping has no value the
+result is NaN or infinite, not an error. The four formulas and the velocity-product term
+``c`` (:func:`acceleration_bias`): ``doc/kinematics.md`` (Rates and accelerations).
 """
 
 from __future__ import annotations

@@ -1,24 +1,9 @@
 """Scalar statements of the models for one pose: plain Python that numba can also compile.
 
-Each function here is the one statement of its formula for a single pose. It uses only
-``math``, arithmetic, ``range`` and indexing (``a[i]``, ``a[i][j]``), so that it runs as it is
-on Python lists (the single-pose paths of :class:`~h4_kinematics.H4Kinematics`, where plain
-floats are fastest) and compiles unchanged with numba on float64 arrays (the real-time
-kernels of h4_control compile them into theirs). Outputs are written into the caller's
-buffers; nothing is allocated and nothing raises: an outcome is a status code, and
-:func:`h4_kinematics.forward.forward_error` turns it into the exception.
-
-``c`` is one row of :func:`h4_kinematics.chains.chain_table` (one chain's constants).
-
-* :func:`chain_point` -- ``P_iA_i`` and the rotated bar offset of chain i at a pose;
-* :func:`ik_coefficients` -- ``M_i, N_i, G_i`` of equation (1), ``M cos q + N sin q = G``;
-* :func:`jacobian_row` -- row i of ``Jx`` and ``Jq_ii`` (paper equation 2);
-* :func:`velocity_product` -- ``c_i`` of ``Jx xdd = Jq qdd + c``;
-* :func:`solve4` -- the one 4x4 linear solver (Gaussian elimination with partial pivoting),
-  whose reference is ``numpy.linalg.solve``;
-* :func:`newton_update`, :func:`newton_solve` -- the paper's forward recurrence
-  ``x(n+1) = x(n) + J(x(n), q(n)) (q_d - q(n))``, ``J = Jx^-1 Jq``, with ``q(n)`` the inverse
-  model of ``x(n)``.
+Each function is the one statement of its formula for a single pose (``math``, arithmetic and
+indexing only): it runs on Python lists in :class:`~h4_kinematics.H4Kinematics` and compiles
+unchanged into h4_control's kernels. Outputs go into the caller's buffers and an outcome is
+a status code. The list of statements: ``doc/kinematics.md`` (Scalar statements).
 """
 
 from __future__ import annotations

@@ -1,10 +1,7 @@
 """The paper's 5th-order time law: ``s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5``.
 
-The paper's trajectories follow "a 5th order polynomial in position, which insures
-acceleration continuity": with ``tau = t / T``, ``s`` goes from 0 to 1 with zero first and
-second derivatives at both ends. Its peaks, ``ds/dtau = 15/8`` at tau = 1/2 and
-``|d2s/dtau2| = 10 / sqrt(3)`` at tau = 1/2 -+ sqrt(3)/6, bound the speed and acceleration
-of any move timed by it: velocities scale as ``1/T`` and accelerations as ``1/T^2``.
+Its peaks (``ds/dtau = 15/8``, ``|d2s/dtau2| = 10 / sqrt(3)``) bound the speed and the
+acceleration of a move of duration T; see ``doc/kinematics.md`` (The time law).
 """
 
 from __future__ import annotations

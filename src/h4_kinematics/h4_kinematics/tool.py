@@ -1,13 +1,7 @@
 """The nacelle's 4:1 gear: nacelle angle theta <-> tool angle (paper section 3, Figure 8).
 
-The gear amplifies the nacelle rotation, so the tool turns ``gear_ratio * theta``: the nacelle's
-+-45 deg give the tool +-180 deg.
-
->>> import math
->>> round(math.degrees(nacelle_to_tool(math.radians(20.0))), 9)
-80.0
->>> round(math.degrees(tool_to_nacelle(math.pi)), 9)
-45.0
+:func:`nacelle_to_tool` and :func:`tool_to_nacelle`; the nacelle's +-45 deg give the tool
++-180 deg.
 """
 
 from __future__ import annotations
@@ -44,6 +38,10 @@ def nacelle_to_tool(theta: AngleT, ratio: float = GEAR_RATIO) -> AngleT:
 
     Raises:
         ValueError: the ratio is not positive.
+
+    >>> import math
+    >>> round(math.degrees(nacelle_to_tool(math.radians(20.0))), 9)
+    80.0
     """
     _check_ratio(ratio)
     return theta * ratio
@@ -61,6 +59,10 @@ def tool_to_nacelle(angle: AngleT, ratio: float = GEAR_RATIO) -> AngleT:
 
     Raises:
         ValueError: the ratio is not positive.
+
+    >>> import math
+    >>> round(math.degrees(tool_to_nacelle(math.pi)), 9)
+    45.0
     """
     _check_ratio(ratio)
     return angle / ratio

@@ -1,6 +1,5 @@
 """Workspace of the H4: reachable set and conditioning maps (the analogue of paper Figure 11).
 
-All maps are computed on grids with the batch inverse model and batch Jacobians (vectorised).
 :func:`cube_report` checks the specified 300 mm cube; :func:`main` writes the figures::
 
     python -m h4_kinematics.workspace config/h4.yaml src/h4_kinematics/doc

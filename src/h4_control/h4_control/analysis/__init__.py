@@ -1,10 +1,8 @@
-"""Recording and analysis of h4 runs: rosbag2 (MCAP) bags in, the paper's figures out.
+"""Analysis of h4 runs: rosbag2 (MCAP) bags in, the paper's figures out (no rclpy).
 
-Pure (no rclpy): :mod:`.recording` (the queue-fed bag writer of the ``recorder`` node),
-:mod:`.typestore` (message definitions), :mod:`.bag` (a bag as numpy arrays), :mod:`.moves`
-(moves and their figures of merit), :mod:`.figures` (Figures 14-16, loop timing),
-:mod:`.report` (figures + summary.json + summary.md) and :mod:`.cli` (``h4 analyze``).
-The modules load rosbags and matplotlib, so import them individually where speed matters.
+:mod:`.bag` (a bag as numpy arrays), :mod:`.moves`, :mod:`.figures`, :mod:`.report` and the
+``h4 analyze`` / ``h4 bag`` / ``h4 play`` front ends; the bag writer is in
+:mod:`h4_control.recording`. See ``doc/analysis.md``.
 """
 
 from __future__ import annotations

@@ -1,14 +1,7 @@
 """The paper's Figures 14-16, redrawn from a recorded run, and a loop-timing figure.
 
-Each function returns a :class:`matplotlib.figure.Figure` built without pyplot (no global
-state, no display; PNG output through the Agg canvas). Desired quantities are dashed,
-measured ones solid, in the same colour. Motion figures show a window around one move with
-time in ms from its start; positions in mm and angles in degrees, as the paper plots them.
-
-- :func:`motion_figure` (Figure 14): joint positions, nacelle x, y, z and theta.
-- :func:`errors_figure` (Figure 15): position tracking error (mm) and theta error (deg).
-- :func:`speed_figure` (Figure 16): nacelle speed (m/s) and acceleration (g).
-- :func:`timing_figure`: the control loop's lateness and compute time (µs), whole run.
+:func:`motion_figure` (14), :func:`errors_figure` (15), :func:`speed_figure` (16) and
+:func:`timing_figure` return figures built without pyplot; see ``doc/analysis.md``.
 """
 
 from __future__ import annotations

@@ -1,35 +1,8 @@
 """The moves of a recorded run and their figures of merit, beside the paper's (section 6).
 
-A move is a maximal run of ControllerState samples in ``MODE_MOVING``. For each one,
-:func:`analyze_moves` reports its duration, the largest tracking errors during it (nacelle
-position, nacelle angle theta, joints) and the peak nacelle speed and acceleration, computed
-both from the desired and from the measured pose.
-
-Differentiation (:func:`local_poly_derivatives`): each sample's velocity and acceleration
-are those of a cubic fitted by least squares to the samples within a window centred on it
-(a Savitzky-Golay filter that also accepts an uneven time grid). The desired pose is smooth
-and uses a short window (``DESIRED_WINDOW``, 5 ms: exact to rounding for a quintic); the
-measured pose (forward kinematics of encoder counts, quantised at 654,000 counts/rev) uses
-``MEASURED_WINDOW`` (21 ms), which removes the quantisation steps and attenuates content
-above about 30 Hz. Derivatives are taken against the controller's cycle clock (``cycle``
-times the median period, see :func:`cycle_time`), on which the loop samples the trajectory.
-
-How each move ended (:attr:`MoveMetrics.outcome`, with a sentence in ``reason``):
-
-- ``"done"``: it reached its target; the next sample is HOLDING and the desired path is the
-  planned one from end to end (:func:`follows_one_quintic`);
-- ``"FAULT"``: the controller went to FAULT during it; the reason gives what the bag shows
-  of the cause (drive fault bits in the encoder status, a gap in the encoder samples, the
-  following error at the last moving sample);
-- ``"CUT"``: it did not run to its end: the recording ends during it, it was disabled, or
-  its desired path changed before its end (a stop order's brake).
-
-The peaks of a move that did not end as planned are not figures of the move: its desired
-pose jumps to the measured one at a fault, or switches to a brake, and the derivative fits
-straddle that step. They are None, and the tables say why instead.
-
-Paper reference for its typical move (``PAPER_TYPICAL_MOVE``, 150 ms): tracking errors
-15 mm and 3 deg, peak speed about 3 m/s, peak acceleration 5 g (``PAPER_RESULTS``).
+:func:`analyze_moves` finds each run of ``MODE_MOVING`` samples and reports its duration,
+tracking errors, peak speed and acceleration (desired and measured) and how it ended
+(``done``, ``FAULT``, ``CUT``). The derivative fits and the outcomes: ``doc/analysis.md``.
 """
 
 from __future__ import annotations

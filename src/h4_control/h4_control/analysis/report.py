@@ -1,9 +1,7 @@
 """The analysis of a recorded run, written to a directory: figures, summary.json, summary.md.
 
-:func:`analyze` computes everything from a :class:`~.bag.BagData`; :func:`write_report`
-writes it: ``fig14_motion.png``, ``fig15_tracking_errors.png``, ``fig16_speed_acceleration.png``,
-``loop_timing.png``, ``summary.json`` (machine-readable, SI units) and ``summary.md`` (the
-moves table beside the paper's figures). :func:`moves_table` is the table the CLI prints.
+:func:`analyze` computes it from a :class:`~.bag.BagData`, :func:`write_report` writes it;
+the files are listed in ``doc/analysis.md`` (The report).
 """
 
 from __future__ import annotations

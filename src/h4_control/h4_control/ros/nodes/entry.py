@@ -1,10 +1,7 @@
 """The entry points of the node executables: ``ros2 run h4_control <node>``.
 
-Each one takes the stop signals first (:func:`~h4_control.ros.nodes.interrupts.install`) and
-only then imports its node's module, whose imports (numpy, numba, rclpy) take seconds: a
-Ctrl-C in those seconds stops the process quietly, with status 0, instead of with a
-``KeyboardInterrupt`` traceback. (The interactive ``operator`` shell keeps Python's own
-Ctrl-C, so it is not started from here.)
+Each takes the stop signals first, then imports its node's module (seconds of imports), so
+a Ctrl-C at start-up exits quietly; see ``doc/nodes.md`` (Entry points).
 """
 
 from __future__ import annotations

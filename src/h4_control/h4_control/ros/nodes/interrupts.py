@@ -1,21 +1,9 @@
 """A node process's stop signals (SIGINT, SIGTERM), caught from its first instant.
 
-Python turns a SIGINT into ``KeyboardInterrupt`` wherever the main thread happens to be: in
-the middle of importing numba, of loading the compiled kernels, of building the node. So a
-node process takes both signals itself, before its heavy imports (:func:`install`, called by
-the entry points of :mod:`h4_control.ros.nodes.entry`), and turns them into a stop request
-whose effect depends on the phase of the process:
-
-- while it starts (imports, ``rclpy.init``, building the node): the request is remembered
-  and one line says so; the runner stops the node as soon as it is built, in order;
-- while it spins: the request is raised as :class:`StopRequested` in the main thread, which
-  is then only waiting (:func:`spinning`);
-- once a stop has begun: further signals are ignored, so a second Ctrl-C can never break
-  the shutdown half way.
-
-rclpy's own handlers are not installed (the runner passes ``SignalHandlerOptions.NO``): they
-would shut the ROS context down at once, and every line logged after that (the loop's, the
-node's close) would fail to reach ``/rosout``. This module imports nothing heavy.
+:func:`install` (before the heavy imports) turns a signal into a stop request: remembered
+while the process starts, raised as :class:`StopRequested` while it spins
+(:func:`spinning`), ignored once a stop has begun. This module imports nothing heavy. See
+``doc/nodes.md`` (Stop signals).
 """
 
 from __future__ import annotations

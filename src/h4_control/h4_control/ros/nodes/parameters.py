@@ -1,16 +1,8 @@
 """Declare a node's ROS parameters from a table, and refuse bad values with a reason.
 
-Each parameter is a :class:`~h4_control.validation.ParameterSpec` (name, default, unit and
-description, range, whether it may change at run time), the one description of a parameter
-that the control law's gains use too. :func:`declare` declares them with a full
-``ParameterDescriptor`` (``ros2 param describe`` shows the unit and range) and installs one
-on-set callback that:
-
-- refuses a change of a read-only parameter, naming it;
-- refuses a value outside the range, or of the wrong type, naming it with its unit;
-- runs the node's own ``validate(values) -> str | None`` on the would-be set of values and
-  refuses with that sentence, so that nothing changes when any value is bad;
-- otherwise accepts, and calls ``apply(values)`` with the complete new set.
+:func:`declare` declares each :class:`~h4_control.validation.ParameterSpec` with its unit
+and range and guards every later change (read-only, range, type, the node's own
+``validate``); see ``doc/nodes.md`` (Parameters).
 """
 
 from __future__ import annotations

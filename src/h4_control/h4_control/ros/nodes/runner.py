@@ -1,16 +1,8 @@
 """The ``main()`` shared by every h4 node: init, spin, and a clean exit on SIGINT/SIGTERM.
 
-Follows the Jazzy pattern of the ``demo_nodes_py`` talker, with the stop signals taken by
-:mod:`h4_control.ros.nodes.interrupts` instead of rclpy's handlers. The ROS context then
-stays valid until the node is destroyed, so the node's last lines (its loop's, its
-``close()``'s) still reach ``/rosout``: a signal stops the executor, the runner calls the
-node's ``close()``, destroys the node, and only then shuts the context down. A signal during
-start-up (imports, kernel loading, building the node) stops the node once it is built,
-without a traceback. A node exits with status 0 on one SIGINT, and also on two in quick
-succession: once the stop has begun, further signals are ignored so that destroying the
-node is never interrupted half way. Discovery defaults to
-``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` when the variable is unset (set it to ``SUBNET`` to
-reach other machines on purpose).
+:func:`run_node` keeps the ROS context valid until the node is destroyed, so its last log
+lines still reach ``/rosout``. The order of the shutdown and what a signal does in each
+phase: ``doc/nodes.md`` (The runner).
 """
 
 from __future__ import annotations
