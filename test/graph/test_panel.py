@@ -540,6 +540,61 @@ def test_panel_enables_runs_the_typical_move_and_plots_it(panel, browser):
     assert shot.stat().st_size > 10_000
 
 
+NACELLES = (
+    "[...document.querySelectorAll('#robot .nacelle')]"
+    ".map((c) => [Number(c.getAttribute('cx')), Number(c.getAttribute('cy'))])"
+)
+
+
+def drawn_segments(driver, view: str, group: str) -> np.ndarray:
+    """The segments of one group of links in one view of the page, (K, 2, 2) (mm, SVG axes)."""
+    d = page(driver, f"document.querySelector('#view-{view} .link-{group}').getAttribute('d')")
+    numbers = [float(v) for v in re.findall(r'-?\d+(?:\.\d+)?', d)]
+    return np.array(numbers).reshape(-1, 2, 2)
+
+
+@browser_test
+@pytest.mark.graph
+def test_panel_draws_the_robot_and_the_drawing_follows_a_move(panel, browser):
+    driver = browser
+    driver.get(panel.url)
+    wait_page(
+        panel,
+        driver,
+        "window.h4panel && h4panel.robotDraws > 3"
+        " && document.querySelector('#view-top .link-arms').getAttribute('d').length > 0",
+        20.0,
+        'the robot drawn on the page',
+    )
+    assert page(driver, "document.querySelectorAll('#robot .cube').length") == 2
+    assert drawn_segments(driver, 'top', 'arms').shape == (4, 2, 2)
+    assert drawn_segments(driver, 'side', 'rods').shape == (8, 2, 2)
+    before = page(driver, NACELLES)
+    side_arms = drawn_segments(driver, 'side', 'arms')
+    draws = page(driver, 'h4panel.robotDraws')
+
+    enable_and_run_typical(panel, driver)  # ends at rest at [25, 75, -500 mm, 20 deg]
+    end = (25.0, 75.0, -500.0)
+
+    def at_the_end() -> bool:
+        (tx, ty), (_, sz) = page(driver, NACELLES)
+        return abs(tx - end[0]) < 1.0 and abs(ty + end[1]) < 1.0 and abs(sz + end[2]) < 1.0
+
+    panel.spin_until(at_the_end, 10.0, 'the drawn nacelle at the end of the move')
+    (tx, _), (sx, _) = page(driver, NACELLES)
+    assert sx == pytest.approx(tx, abs=0.05)  # one x in both views
+    assert page(driver, NACELLES) != before
+    assert not np.allclose(drawn_segments(driver, 'side', 'arms'), side_arms)
+    assert page(driver, 'h4panel.robotDraws') > draws + 10
+    target = page(driver, "document.querySelector('#view-top .target').getAttribute('d')")
+    cross = np.array([float(v) for v in re.findall(r'-?\d+(?:\.\d+)?', target)]).reshape(4, 2)
+    np.testing.assert_allclose(cross.mean(axis=0), [end[0], -end[1]], atol=0.2)
+    if os.environ.get('H4_UPDATE_SCREENSHOT'):
+        drawing = driver.find_element('id', 'robot')
+        driver.execute_script('arguments[0].scrollIntoView()', drawing)
+        drawing.screenshot(str(ROOT / 'doc' / 'panel-robot.png'))
+
+
 @browser_test
 @pytest.mark.graph
 def test_panel_says_when_the_controller_is_gone_and_recovers(panel, browser):

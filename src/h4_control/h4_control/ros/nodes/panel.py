@@ -29,7 +29,7 @@ import time
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
-from rcl_interfaces.msg import Parameter, ParameterValue
+from rcl_interfaces.msg import Parameter
 from rcl_interfaces.srv import (
     DescribeParameters,
     GetParameters,
@@ -42,6 +42,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool, Trigger
 
 from h4_control.errors import CommandError, OperatorError
+from h4_control.model.robot_params import default_robot_file
 from h4_control.operator.commands import (
     PANEL_ADDRESS,
     PANEL_PORT,
@@ -55,22 +56,23 @@ from h4_control.operator.commands import (
     joints_to_si,
     move_orders,
 )
+from h4_control.operator.panel.drawing import robot_drawing, view_boxes
 from h4_control.operator.panel.history import TrackingHistory
 from h4_control.operator.panel.server import PanelServer
+from h4_control.ros import client as operator_client
 from h4_control.ros import names, wire
-from h4_control.ros.nodes.operator import (
+from h4_control.ros.client import (
     CONTROLLER,
-    MODE_NAMES,
     RECORD_SERVICES,
-    RESEND_AFTER,
-    ROS_PARAMETERS,
-    controller_state_record,
-    format_move,
-    loop_stats_record,
     parameter_kind,
     parameter_value,
     python_value,
     recording_unavailable,
+)
+from h4_control.ros.nodes.operator import (
+    controller_state_record,
+    format_move,
+    loop_stats_record,
 )
 from h4_control.ros.nodes.parameters import declare
 from h4_control.ros.nodes.polled import PolledGroup
@@ -78,6 +80,7 @@ from h4_control.ros.nodes.runner import run_node
 from h4_control.validation import ParameterSpec
 from h4_interfaces.msg import ControllerState, LoopStats
 from h4_interfaces.srv import GetState, Move
+from h4_kinematics import H4Geometry
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -122,7 +125,7 @@ class SampleView:
         arrays = row['arrays']
         for k, name in enumerate(_ARRAYS):
             setattr(self, name, arrays[k].tolist())
-        self.lateness, self.compute_time = (float(v) for v in row['timing'])
+        self.lateness, self.compute_time, self.speed_scale = (float(v) for v in row['timing'])
 
 
 PARAMETERS = (
@@ -195,6 +198,10 @@ class Panel(Node):
         self._timeout = float(p['controller_timeout'])
         self._query_every = float(p['fault_query_period'])
         self._history = TrackingHistory(window=float(p['window']))
+        # The robot drawn on the page: the design's skeleton, the last Cartesian target sent.
+        self._geometry = H4Geometry.from_yaml(default_robot_file())
+        self._views = view_boxes(self._geometry)
+        self._target: list[float] | None = None
 
         self._clients_group = MutuallyExclusiveCallbackGroup()
         self._move = self._client(Move, names.absolute(names.MOVE))
@@ -432,6 +439,8 @@ class Panel(Node):
             'faults': self._faults if up else None,
             'loop_stats': self._loop_stats if up else None,
             'recording': self._recording,
+            'robot': robot_drawing(self._geometry, record if up else None, self._target),
+            'views': self._views,
         }
         with self._tick_changed:
             self._tick += 1
@@ -470,8 +479,7 @@ class Panel(Node):
     def _call(self, client: Client, request: Any, resend: bool = False) -> Any:
         """Call a service from a thread that is not the executor's; wait for the response.
 
-        ``resend``, for queries only: send again after :data:`RESEND_AFTER` without a
-        response (a request sent just as a server reappears can be lost).
+        ``resend`` for queries only (:func:`h4_control.ros.client.call`).
 
         Raises:
             OperatorError: the service is not there, or did not answer within
@@ -483,33 +491,22 @@ class Panel(Node):
                 ' this ROS_DOMAIN_ID?'
             )
             raise OperatorError(msg)
-        deadline = time.monotonic() + CALL_TIMEOUT
-        while True:
-            done = threading.Event()
-            future = client.call_async(request)
-            future.add_done_callback(lambda _f, done=done: done.set())
-            left = deadline - time.monotonic()
-            if done.wait(min(RESEND_AFTER, left) if resend else left):
-                return future.result()
-            client.remove_pending_request(future)
-            if not resend or time.monotonic() >= deadline:
-                msg = f'no response from {client.srv_name} within {CALL_TIMEOUT:g} s'
-                raise OperatorError(msg)
+        wait = operator_client.in_thread
+        return operator_client.call(client, request, timeout=CALL_TIMEOUT, wait=wait, resend=resend)
+
+    def _parameter_query(self, srv_type: type, name: str, request: Any) -> Any:
+        """A query of one of the controller's parameter services, sent again if lost."""
+        clients = (self._list_params, self._describe_params, self._get_params)
+        client = next(c for c in clients if c.srv_name == name and c.srv_type is srv_type)
+        return self._call(client, request, resend=True)
 
     def _refresh_params(self) -> None:
         """Read the controller's run-time parameters (names and descriptions once)."""
         if not self._param_names:
-            listed = self._call(self._list_params, ListParameters.Request(), resend=True)
-            candidates = [n for n in listed.result.names if n not in ROS_PARAMETERS]
-            described = self._call(
-                self._describe_params, DescribeParameters.Request(names=candidates), resend=True
-            )
-            runtime = [d for d in described.descriptors if not d.read_only]
+            runtime = operator_client.runtime_parameters(self._parameter_query)
             self._param_descriptions = {d.name: d.description for d in runtime}
             self._param_names = [d.name for d in runtime]
-        values = self._call(
-            self._get_params, GetParameters.Request(names=self._param_names), resend=True
-        ).values
+        values = operator_client.parameter_values(self._parameter_query, self._param_names)
         params = [
             {
                 'name': n,
@@ -574,6 +571,8 @@ class Panel(Node):
             target=list(order.target), space=order.space, duration=order.duration
         )
         response = self._call(self._move, request)
+        if response.accepted and order.space == SPACE_CARTESIAN:
+            self._target = list(order.target)
         if not response.accepted:
             return {
                 'ok': False,
@@ -623,16 +622,10 @@ class Panel(Node):
             self._busy.release()
 
     def _wait_until_settled(self, timeout: float) -> None:
-        """Query the state until the controller is no longer MOVING (as ``h4 typical``)."""
-        deadline = time.monotonic() + timeout
-        while True:
-            response = self._call(self._get_state, GetState.Request(), resend=True)
-            if response.state.mode != ControllerState.MODE_MOVING:
-                return
-            if time.monotonic() > deadline:
-                msg = f'still {MODE_NAMES[ControllerState.MODE_MOVING]} after {timeout:g} s'
-                raise OperatorError(msg)
-            time.sleep(0.05)
+        """Query the state until the controller is at rest (as ``h4 typical``)."""
+        operator_client.wait_until_settled(
+            lambda: self._call(self._get_state, GetState.Request(), resend=True), timeout
+        )
 
     def _act_param(self, body: dict[str, Any]) -> dict[str, Any]:
         name = str(body.get('name', ''))
@@ -640,10 +633,8 @@ class Panel(Node):
         if not name or not text:
             msg = f'a parameter change needs a name and a value, got {body!r}'
             raise CommandError(msg)
-        values = self._call(
-            self._get_params, GetParameters.Request(names=[name]), resend=True
-        ).values
-        current = values[0] if values else ParameterValue()  # none: not a parameter of it
+        # type NOT_SET when the controller has no such parameter
+        (current,) = operator_client.parameter_values(self._parameter_query, [name])
         value = coerce_value(text, parameter_kind(current))
         request = SetParameters.Request(
             parameters=[Parameter(name=name, value=parameter_value(value))]

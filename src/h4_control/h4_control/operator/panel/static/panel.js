@@ -9,7 +9,7 @@ const STALE_MS = 2000;  // no frame for this long: the panel itself does not ans
 
 const view = {  // also window.h4panel, for tests and the curious
   frames: 0, lastFrameAt: 0, cursor: 0, paramsVersion: -1, rows: [], window: 10,
-  params: [], state: null, controllerUp: false, draws: 0, messages: [],
+  params: [], state: null, controllerUp: false, draws: 0, messages: [], robotDraws: 0,
 };
 window.h4panel = view;
 
@@ -51,6 +51,7 @@ function apply(frame) {
     showParams(frame.params);
   }
   showRecording(frame.recording);
+  if (frame.robot && frame.views) drawRobot(frame.robot, frame.views);
   requestDraw();
 }
 
@@ -131,6 +132,90 @@ function showRecording(rec) {
     if ($(id).disabled === rec.available) $(id).disabled = !rec.available;
   }
   setText('recording-status', rec.message);
+}
+
+// --- the robot: top and side views (SVG) ------------------------------------------------
+// The server sends the skeleton's 3-D segments (m, base frame, z up); each view draws two of
+// the axes, in mm, up the page. Only attributes that changed are written.
+const SVG_NS = 'http://www.w3.org/2000/svg';
+const VIEW_AXES = { top: [0, 1], side: [0, 2] };
+const VIEW_TITLES = { top: 'top (x-y)', side: 'side (x-z)' };
+const LINK_GROUPS = ['base', 'rods', 'arms', 'lateral', 'bar', 'tool'];
+const robotViews = {};
+
+function svgEl(kind, attrs, parent) {
+  const el = document.createElementNS(SVG_NS, kind);
+  for (const [k, v] of Object.entries(attrs)) el.setAttribute(k, v);
+  parent.append(el);
+  return el;
+}
+
+function setAttr(el, name, value) {
+  if (el.getAttribute(name) !== value) el.setAttribute(name, value);
+}
+
+function buildRobotViews(boxes) {
+  ['top', 'side'].forEach((name, k) => {
+    const g = $('view-' + name);
+    g.replaceChildren();
+    const [u0, v0, u1, v1] = boxes[name];
+    const x = 10 + k * 495;
+    svgEl('rect', { class: 'frame', x, y: 22, width: 485, height: 400 }, g);
+    svgEl('text', { class: 'label', x: x + 6, y: 16 }, g).textContent = VIEW_TITLES[name];
+    const box = [u0 * MM, -v1 * MM, (u1 - u0) * MM, (v1 - v0) * MM].map((v) => v.toFixed(1));
+    const svg = svgEl('svg', { x, y: 22, width: 485, height: 400, viewBox: box.join(' '),
+      preserveAspectRatio: 'xMidYMid meet', class: 'view' }, g);
+    const parts = { cube: svgEl('rect', { class: 'cube' }, svg),
+      ghost: svgEl('path', { class: 'ghost', d: '' }, svg), links: {} };
+    for (const group of LINK_GROUPS) {
+      parts.links[group] = svgEl('path', { class: 'link-' + group, d: '' }, svg);
+    }
+    parts.nacelle = svgEl('circle', { class: 'nacelle', r: 10, cx: 0, cy: 0 }, svg);
+    parts.target = svgEl('path', { class: 'target', d: '' }, svg);
+    robotViews[name] = parts;
+  });
+}
+
+function pathOf(rows, [i, j]) {  // rows [x1, y1, z1, x2, y2, z2] (m) -> 'M u v L u v ...' (mm)
+  let d = '';
+  for (const r of rows) {
+    d += `M${(r[i] * MM).toFixed(1)} ${(-r[j] * MM).toFixed(1)}`
+      + `L${(r[3 + i] * MM).toFixed(1)} ${(-r[3 + j] * MM).toFixed(1)}`;
+  }
+  return d;
+}
+
+function drawRobot(robot, boxes) {
+  if (!robotViews.top) buildRobotViews(boxes);
+  for (const [name, axes] of Object.entries(VIEW_AXES)) {
+    const parts = robotViews[name];
+    const [i, j] = axes;
+    const c = robot.cube.center;
+    const h = robot.cube.half;
+    setAttr(parts.cube, 'x', ((c[i] - h) * MM).toFixed(1));
+    setAttr(parts.cube, 'y', (-(c[j] + h) * MM).toFixed(1));
+    setAttr(parts.cube, 'width', (2 * h * MM).toFixed(1));
+    setAttr(parts.cube, 'height', (2 * h * MM).toFixed(1));
+    for (const group of LINK_GROUPS) {
+      setAttr(parts.links[group], 'd', robot.robot ? pathOf(robot.robot[group], axes) : '');
+    }
+    setAttr(parts.ghost, 'd', robot.ghost
+      ? LINK_GROUPS.map((group) => pathOf(robot.ghost[group], axes)).join('') : '');
+    const n = robot.nacelle;
+    setAttr(parts.nacelle, 'visibility', n ? 'visible' : 'hidden');
+    if (n) {
+      setAttr(parts.nacelle, 'cx', (n[i] * MM).toFixed(1));
+      setAttr(parts.nacelle, 'cy', (-n[j] * MM).toFixed(1));
+    }
+    const t = robot.target;
+    const u = t ? t[i] * MM : 0;
+    const v = t ? -t[j] * MM : 0;
+    setAttr(parts.target, 'd', t
+      ? `M${(u - 15).toFixed(1)} ${(v - 15).toFixed(1)}L${(u + 15).toFixed(1)} ${(v + 15).toFixed(1)}`
+        + `M${(u - 15).toFixed(1)} ${(v + 15).toFixed(1)}L${(u + 15).toFixed(1)} ${(v - 15).toFixed(1)}`
+      : '');
+  }
+  view.robotDraws += 1;
 }
 
 // --- orders ------------------------------------------------------------------------------
