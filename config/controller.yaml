@@ -27,6 +27,9 @@
     clock: "realtime"               # realtime: deadlines on the wall clock; lockstep: one step
                                     # per encoder sample, on the drive's simulated time
     lockstep_timeout: 1.0           # lockstep: (the drive's watchdog) wall-clock silence (s)
+    # Speed override (0..1, may change while running): the time scale of the running move
+    # and the next ones, like a teach pendant's (h4 speed 50 = half speed).
+    speed_scaling: 1.0
     # control law (may change while running)
     control_mode: "feedforward"     # "paper": the PID/PI cascade only; "feedforward": + model
     kp_position: 120.0              # position loop P: velocity reference per error (1/s)

@@ -412,7 +412,7 @@ def early_ends(tmp_path_factory):
     ('name', 'outcome', 'reason', 'tau_end'),
     [
         ('fault', 'FAULT', 'drive fault OVERTRAVEL in the encoder status, 80 ms into the move', 1),
-        ('stop', 'CUT', 'the desired path changed before its end (a stop order braked it)', 0.4),
+        ('stop', 'CUT', 'stopped on its path 60 ms into the move (a stop order)', 0.4),
         ('bag end', 'CUT', 'the recording ends during the move', 1),
     ],
 )
@@ -484,7 +484,7 @@ def test_the_figures_show_a_faulted_move_when_asked(early_ends):
     analysis = early_ends['stop']
     window = focus_window(analysis.data.state, analysis.moves, 2)
     fig = speed_figure(analysis.data.state, analysis.kinematics, window)
-    assert 'CUT: the desired path changed' in fig.texts[0].get_text()
+    assert 'CUT: stopped on its path' in fig.texts[0].get_text()
     only_cut = analysis.moves[1:]
     assert focus_window(analysis.data.state, only_cut).move is only_cut[0]
 

@@ -23,7 +23,18 @@ from h4_control.errors import ParameterError
 from h4_control.interfaces import STATE_ROW_NAMES, DriveStatus, Mode, Space
 from h4_control.model.robot_params import load_robot
 from h4_control.plant.drive_model import DriveConfig, DriveModel
-from h4_control.simulation import CONFIG, PAPER_START, PAPER_TARGET, enable, move, simulate, stop
+from h4_control.simulation import (
+    CONFIG,
+    PAPER_START,
+    PAPER_TARGET,
+    enable,
+    gains,
+    move,
+    pause,
+    simulate,
+    speed,
+    stop,
+)
 
 DT = 1e-3
 
@@ -247,7 +258,9 @@ def test_move_refused_while_moving_is_busy(rig):
     assert rig.snap.mode == Mode.MOVING
     busy = rig.core.handle_move(PAPER_START, Space.CARTESIAN, 0.2)
     assert not busy.accepted
-    assert re.match(r"busy: a move is in progress \(ends in 0\.19\d s\)", busy.message)
+    assert re.match(
+        r"busy: a move is in progress \(ends in 0\.19\d s at speed scale 1", busy.message
+    )
     assert rig.snap.trajectory_id == first.move_id
 
 
@@ -464,7 +477,7 @@ def test_internal_error_becomes_a_fault(rig, monkeypatch):
     _assert_faulted(rig, out, r"internal error in the control step: RuntimeError: law exploded")
 
 
-# ------------------------------------------------------------------- stop
+# ------------------------------------------------------------------- stop, pause, speed
 
 
 @pytest.fixture(scope="module")
@@ -479,52 +492,209 @@ def stopped_run(robot):
     return free, stopped
 
 
-def test_stop_decelerates_smoothly_to_rest(stopped_run):
+def _path_length(x):
+    return float(np.sum(np.linalg.norm(np.diff(x[:, :3], axis=0), axis=1)))
+
+
+def test_stop_ramps_the_time_scale_to_rest_on_the_path(stopped_run):
     free, run = stopped_run
     reply = run.replies[-1]
-    assert reply.kind == "stop"
-    assert reply.accepted
+    assert (reply.kind, reply.accepted) == ("stop", True)
     found = re.match(
-        r"stopping: brake of (\d\.\d+) s starting in 0\.100 s \(cycle (\d+)\)", reply.message
+        r"stopping from the next cycle: at rest in (\d\.\d+) s after (\d+\.\d+) mm", reply.message
     )
     assert found, reply.message
-    switch = int(found.group(2))
-    brake_end = switch + round(float(found.group(1)) / DT)
-    # Identical to the unstopped move up to the switch cycle.
-    np.testing.assert_array_equal(run.q_desired[: switch + 1], free.q_desired[: switch + 1])
-    assert np.any(run.q_desired[switch + 5] != free.q_desired[switch + 5])
-    # No step: the position setpoint moves at most at the joint speed limit per cycle, the
-    # velocity setpoint changes by a fraction of the speed at the switch per cycle (a step
-    # to rest would change it by all of it), and the command stays inside the clip.
-    peak = run.qd_desired[switch]
+    k0 = reply.cycle  # the cycle that takes the order: the first STOPPING state
+    rest = round(float(found.group(1)) / DT)
+    # Identical to the unstopped move up to the stop, STOPPING from the next cycle on.
+    np.testing.assert_array_equal(run.q_desired[:k0], free.q_desired[:k0])
+    assert run.mode[k0 - 1] == Mode.MOVING
+    assert run.mode[k0] == Mode.STOPPING
+    k1 = k0 + int(np.argmax(run.mode[k0:] != Mode.STOPPING))
+    assert run.mode[k1] == Mode.HOLDING
+    assert k1 - k0 + 1 <= rest  # at rest within the predicted time (from the order)
+    # On the planned path: each setpoint of the stop is a point of the free move's path
+    # (a joint-space line), and the nacelle covers the predicted distance.
+    q0, q1 = free.q_desired[20], free.q_desired[-1]
+    u = (q1 - q0) / np.linalg.norm(q1 - q0)
+    d = run.q_desired[k0 : k1 + 1] - q0
+    np.testing.assert_allclose(d - np.outer(d @ u, u), 0.0, atol=1e-9)
+    assert _path_length(run.x_desired[k0 - 1 : k1 + 1]) == pytest.approx(
+        float(found.group(2)) * 1e-3, rel=1e-3, abs=1e-5
+    )
+    # No step: the velocity setpoint changes by a fraction of the speed at the stop per
+    # cycle, the command stays inside the clip; then at rest and holding, no fault.
+    peak = run.qd_desired[k0]
     assert np.max(np.abs(peak)) > 1.0  # the stop happens at speed
-    dq = np.abs(np.diff(run.q_desired[10:], axis=0))
-    assert np.max(dq) <= 0.8 * 2.4 * 2 * math.pi * DT
-    dqd = np.abs(np.diff(run.qd_desired[switch - 5 : brake_end + 5], axis=0))
+    dqd = np.abs(np.diff(run.qd_desired[k0 - 5 : k1 + 5], axis=0))
     assert np.all(dqd <= 0.2 * np.abs(peak) + 1e-9)
-    assert np.max(np.abs(run.voltage[switch : brake_end + 20])) < 10.0
-    # At rest, holding, before the move would have ended, and no fault.
-    assert run.mode[brake_end + 1] == Mode.HOLDING
-    assert brake_end < 610
+    assert np.max(np.abs(run.voltage[k0 : k1 + 20])) < 10.0
     assert run.faults == ()
-    np.testing.assert_array_equal(run.qd_desired[brake_end + 1 :], 0.0)
+    np.testing.assert_array_equal(run.qd_desired[k1:], 0.0)
     np.testing.assert_allclose(run.q_true[-1], run.q_desired[-1], atol=2e-4)
     assert np.max(np.abs(np.diff(run.q_true[-20:], axis=0))) < 1e-5  # < 10 mrad/s
 
 
-def test_stop_when_not_moving_or_ending_first(rig):
+def test_stop_when_not_moving_or_stopping_already(rig):
     assert rig.core.handle_stop() == (True, "not moving: already at rest")
     result = rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.15)
     assert result.accepted
     rig.run(100)
-    ok, msg = rig.core.handle_stop()  # the move ends in 50 ms, before a brake could start
-    assert ok
-    assert msg.startswith("not moving for long: the move ends in 0.05")
-    rig.run(60)
+    ok, msg = rig.core.handle_stop()
+    assert ok, msg
+    rig.run(1)
+    assert rig.snap.mode == Mode.STOPPING
+    again = rig.core.handle_stop()
+    assert again[0], again
+    assert again[1].startswith("already stopping: at rest in"), again
+    busy = rig.core.handle_move(PAPER_START, Space.CARTESIAN, 0.2)
+    assert not busy.accepted
+    assert busy.message.startswith("busy: a stop is in progress")
+    rig.run(80)
     assert rig.snap.mode == Mode.HOLDING
     disabled = Rig(rig.robot)
     disabled.run(2)
     assert disabled.core.handle_stop() == (True, "not moving: disabled")
+
+
+def test_a_stop_while_paused_ends_the_move_where_it_waits(rig):
+    assert rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.15).accepted
+    rig.run(60)
+    ok, msg = rig.core.handle_pause(True)
+    assert ok, msg
+    assert msg.startswith("pausing on the path: at rest in"), msg
+    rig.run(80)
+    waiting = rig.snap
+    assert (waiting.mode, waiting.paused, waiting.speed_scale) == (Mode.MOVING, True, 0.0)
+    assert rig.core.handle_stop()[0]
+    rig.run(3)
+    assert rig.snap.mode == Mode.HOLDING
+    np.testing.assert_array_equal(rig.snap.x_desired, waiting.x_desired)
+
+
+def test_pause_and_resume_end_on_the_target(robot):
+    center = tuple(float(v) for v in robot.kin.geometry.center_pose)
+    script = [
+        enable(0.002),
+        move(0.010, PAPER_START, duration=0.2),
+        move(0.26, PAPER_TARGET, duration=0.15),
+        pause(0.30),
+        pause(0.45, on=False),
+    ]
+    run = simulate(script, 0.8, robot=robot, drive_config=DriveConfig(initial_pose=center))
+    replies = {r.kind: r for r in run.replies}
+    assert replies["pause"].accepted, run.replies
+    assert replies["resume"].accepted, run.replies
+    k = round(0.44 / DT)  # paused: at rest on the path
+    assert run.mode[k] == Mode.MOVING
+    np.testing.assert_array_equal(run.qd_desired[k], 0.0)
+    assert run.mode[-1] == Mode.HOLDING
+    np.testing.assert_allclose(run.x_desired[-1], PAPER_TARGET, atol=1e-9)
+    np.testing.assert_allclose(run.x_true[-1, :3], PAPER_TARGET[:3], atol=1e-4)
+    assert run.faults == ()
+
+
+def test_pause_and_resume_refusals(rig):
+    assert rig.core.handle_pause(True) == (
+        False,
+        "cannot pause: no move is running (mode IDLE)",
+    )
+    assert rig.core.handle_pause(False)[0] is False
+    assert rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.15).accepted
+    rig.run(20)
+    assert rig.core.handle_pause(False) == (False, "cannot resume: the move is not paused")
+    assert rig.core.handle_pause(True)[0]
+    rig.run(2)
+    assert rig.core.handle_pause(True) == (False, "cannot pause: the move is already paused")
+    refused = rig.core.handle_move(PAPER_START, Space.CARTESIAN, 0.2)
+    assert not refused.accepted
+    assert refused.message == "paused: a move is paused; resume or stop it first"
+
+
+def test_half_speed_override_halves_the_nacelle_speed_on_the_same_path(robot):
+    center = tuple(float(v) for v in robot.kin.geometry.center_pose)
+    drive = DriveConfig(initial_pose=center)
+    script = [
+        enable(0.002),
+        move(0.010, PAPER_START, duration=0.2),
+        move(0.26, PAPER_TARGET, duration=0.15),
+    ]
+    free = simulate(script, 0.6, robot=robot, drive_config=drive)
+    half = simulate([*script, speed(0.29, 0.5)], 0.8, robot=robot, drive_config=drive)
+    assert half.faults == ()
+    v_free = np.linalg.norm(np.diff(free.x_desired[:, :3], axis=0), axis=1) / DT
+    v_half = np.linalg.norm(np.diff(half.x_desired[:, :3], axis=0), axis=1) / DT
+    # Where both are at the same place on the line (50 mm along it), half the speed.
+    a = np.asarray(PAPER_START[:3])
+    u = np.asarray(PAPER_TARGET[:3]) - a
+    u /= np.linalg.norm(u)
+    s_free = (free.x_desired[:, :3] - a) @ u
+    s_half = (half.x_desired[:, :3] - a) @ u
+    i = int(np.argmax(s_free[260:] > 0.05)) + 260
+    j = int(np.argmax(s_half[260:] > 0.05)) + 260
+    assert v_half[j] == pytest.approx(0.5 * v_free[i], rel=0.05)
+    assert half.mode[-1] == Mode.HOLDING
+    np.testing.assert_allclose(half.x_desired[-1], PAPER_TARGET, atol=1e-9)
+    error = np.linalg.norm(half.x[260:, :3] - half.x_desired[260:, :3], axis=1)
+    assert np.max(error) < 1e-3  # m, feedforward
+    assert half.metrics.max_position_error < 1e-3
+
+
+@pytest.mark.parametrize("value", [-1.0, math.nan, 2.0, "fast", None])
+def test_a_bad_speed_scaling_is_refused_and_changes_nothing(rig, value):
+    with pytest.raises(ParameterError, match="speed_scaling"):
+        rig.core.set_speed_scaling(value)
+    assert rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.15).accepted
+    rig.run(10)
+    assert rig.snap.speed_scale == 1.0
+
+
+def test_speed_scaling_zero_refuses_moves_until_raised(rig):
+    rig.core.set_speed_scaling(0.0)
+    rig.run(1)
+    refused = rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.15)
+    assert not refused.accepted
+    assert refused.message.startswith("speed_scaling is 0")
+    rig.core.set_speed_scaling(0.25)
+    rig.run(1)
+    assert rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.15).accepted
+    rig.run(5)
+    assert rig.snap.speed_scale == 0.25
+
+
+def test_a_mode_change_leaves_no_offset_for_the_next_move(robot):
+    """After paper-mode moves, the typical move in feedforward tracks as from a fresh start."""
+    center = tuple(float(v) for v in robot.kin.geometry.center_pose)
+    drive = DriveConfig(initial_pose=center)
+    ff = Gains()
+    plain = replace(ff, control_mode="paper")
+    there_and_back = [
+        move(0.01, PAPER_START, duration=0.2),
+        move(0.26, PAPER_TARGET, duration=0.15),
+        move(0.62, PAPER_START, duration=0.3),
+        move(2.0, PAPER_TARGET, duration=0.15),
+    ]
+    window = (2.0, 2.25)
+    fresh = simulate(
+        [enable(0.002), *there_and_back], 2.3, robot=robot, drive_config=drive, window=window
+    )
+    switched = simulate(
+        [
+            enable(0.002),
+            gains(0.005, plain),
+            *there_and_back[:2],
+            gains(0.6, ff),
+            *there_and_back[2:],
+        ],
+        2.3,
+        robot=robot,
+        drive_config=drive,
+        window=window,
+    )
+    assert switched.faults == ()
+    assert switched.metrics.max_position_error == pytest.approx(
+        fresh.metrics.max_position_error, rel=0.05
+    )
 
 
 # ------------------------------------------------------------------- gains
@@ -646,7 +816,8 @@ def test_snapshots_never_change_once_written(rig):
         result.move_id,
         result.move_id,
     )
-    assert (last.braking, last.enable, last.control_status, last.faults) == (False, True, 0, ())
+    assert (last.paused, last.enable, last.control_status, last.faults) == (False, True, 0, ())
+    assert (last.speed_scale, last.scale_rate) == (1.0, 0.0)
     assert last.last_fault == (0, "", -1)
     assert isinstance(last.lateness, float)
     assert 0.0 < last.compute_time < 1.0

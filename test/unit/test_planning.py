@@ -46,17 +46,17 @@ def test_a_move_planned_in_the_child_equals_the_one_planned_here(planners):
         np.testing.assert_array_equal(getattr(b.table.table, name), getattr(a.table.table, name))
 
 
-def test_a_stop_planned_in_the_child_equals_the_one_planned_here(planners):
+def test_the_plan_carries_its_time_scaling_terms_from_the_child(planners):
     here, child, robot = planners
     q0 = _start_q(robot)
-    move = here.move(q0, PAPER_TARGET, Space.CARTESIAN, 0.15, **MOVE).table.table
-    k = 60  # mid-move: a brake from speed
-    state = (move.q[k], move.qd[k], move.qdd[k])
-    a = here.stop(*state, x=move.x[k], margin=0.8, dt=1e-3)
-    b = child.stop(*state, x=move.x[k], margin=0.8, dt=1e-3)
-    assert a.duration > 0.0
-    assert b.duration == a.duration
-    np.testing.assert_array_equal(b.table.table.q, a.table.table.q)
+    a = here.move(q0, PAPER_TARGET, Space.CARTESIAN, 0.0, max_speed=2.0, **MOVE)
+    b = child.move(q0, PAPER_TARGET, Space.CARTESIAN, 0.0, max_speed=2.0, **MOVE)
+    assert a.peak_speed <= 2.0 * (1 + 1e-6)  # max_speed reaches the planner
+    assert a.path is not None
+    assert b.path is not None
+    assert a.path.shape == (a.table.n, 8, 4)
+    np.testing.assert_array_equal(a.path[:, 0], a.table.table.q)
+    np.testing.assert_array_equal(b.path, a.path)
 
 
 def test_a_refusal_in_the_child_comes_back_as_the_same_error(planners):
@@ -121,7 +121,7 @@ def test_closing_the_core_ends_its_planning_process():
 
 def test_an_unknown_plan_is_refused_with_the_known_ones(planners):
     here, child, _robot = planners
-    with pytest.raises(PlanningError, match=r"unknown plan 'turn' \(known: move, stop\)"):
+    with pytest.raises(PlanningError, match=r"unknown plan 'turn' \(known: move\)"):
         plan_here(here.context, "turn")
     with pytest.raises(PlanningError, match="unknown plan 'turn'"):
         child._plan("turn")  # the child answers with the same refusal

@@ -8,9 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from h4_control.control.planner import Limits, plan_move, plan_stop
+from h4_control.control.planner import Limits, plan_move
 from h4_control.control.trajectory import (
-    BrakeTrajectory,
     CartesianTrajectory,
     JointTrajectory,
     Space,
@@ -115,32 +114,6 @@ def test_table_rows_equal_the_analytic_samples(kin, inverse_dynamics):
     np.testing.assert_allclose(
         sp.tau_ff, inverse_dynamics(sp.q[None], sp.qd[None], sp.qdd[None], sp.x[None])[0]
     )
-
-
-def test_brake_starts_at_the_state_and_ends_at_rest(kin):
-    q0 = kin.inverse(X0)
-    v0 = np.array([3.0, -2.0, 1.0, 0.5])
-    a0 = np.array([-50.0, 20.0, 0.0, 10.0])
-    brake = BrakeTrajectory(kin, q0, v0, a0, 0.08, start_time=1.0, x_start=X0)
-    sp = brake.sample(1.0)
-    np.testing.assert_allclose(sp.q, q0)
-    np.testing.assert_allclose(sp.qd, v0)
-    np.testing.assert_allclose(sp.qdd, a0)
-    end = brake.sample(1.08)
-    np.testing.assert_allclose(end.qd, 0.0, atol=1e-12)
-    np.testing.assert_allclose(end.qdd, 0.0, atol=1e-12)
-    np.testing.assert_allclose(end.q, brake.q_end)
-    np.testing.assert_allclose(brake.sample(9.0).q, brake.q_end)
-    t = np.linspace(1.001, 1.079, 40)
-    h = 1e-6
-    _q, qd, qdd = brake.joint_batch(t)
-    qp, qdp, _ = brake.joint_batch(t + h)
-    qm, qdm, _ = brake.joint_batch(t - h)
-    np.testing.assert_allclose(qd, (qp - qm) / (2 * h), atol=1e-6)
-    np.testing.assert_allclose(qdd, (qdp - qdm) / (2 * h), atol=1e-4)
-
-
-# ---------------------------------------------------------------- planner
 
 
 def test_typical_move_is_accepted(kin, inverse_dynamics, limits):
@@ -327,41 +300,32 @@ def test_gravity_alone_over_the_limit_is_refused(kin, inverse_dynamics, limits):
     assert err.value.min_duration == math.inf
 
 
-def test_stop_from_the_middle_of_a_move_is_within_limits(kin, inverse_dynamics, limits):
-    plan = _plan(kin, inverse_dynamics, limits)
-    sp = plan.table.sample_index(60)
-    stop = plan_stop(kin, inverse_dynamics, limits, sp.q, sp.qd, sp.qdd, x=sp.x)
-    assert stop.message == ""
-    first = stop.table.sample_index(0)
-    np.testing.assert_allclose(first.q, sp.q)
-    np.testing.assert_allclose(first.qd, sp.qd)
-    np.testing.assert_allclose(first.qdd, sp.qdd)
-    last = stop.table.sample_index(stop.table.n - 1)
-    np.testing.assert_allclose(last.qd, 0.0, atol=1e-12)
-    assert stop.peak_joint_speed <= max(0.8 * limits.peak_speed, np.max(np.abs(sp.qd))) + 1e-9
-    start_torque = np.abs(first.tau_ff)
-    assert np.all(
-        np.max(np.abs(stop.table.table.tau_ff), axis=0)
-        <= np.maximum(0.8 * limits.peak_torque, start_torque) * (1 + 1e-6)
+def test_max_speed_bounds_the_fastest_cartesian_move(kin, inverse_dynamics, limits):
+    fastest = _plan(kin, inverse_dynamics, limits, duration=0.0)
+    bound = 0.5 * fastest.peak_speed
+    slow = _plan(kin, inverse_dynamics, limits, duration=0.0, max_speed=bound)
+    assert slow.peak_speed <= bound * (1 + 1e-6)
+    assert slow.duration > fastest.duration
+    # The shortest within it: one period less is above the bound (peak speed ~ 1/T).
+    assert slow.peak_speed * slow.duration / (slow.duration - 1e-3) > bound
+
+
+def test_max_speed_bounds_each_joint_of_a_joint_move(kin, inverse_dynamics, limits):
+    q0 = kin.inverse(X0)
+    target = q0 + np.array([0.3, -0.2, 0.1, 0.25])
+    plan = plan_move(
+        kin, inverse_dynamics, limits, q0, target, Space.JOINT, 0.0, start_x=X0, max_speed=2.0
     )
-    # The shortest: one period less breaks a limit.
-    assert stop.duration > 1e-3
+    assert plan.peak_joint_speed <= 2.0 * (1 + 1e-6)
+    assert plan.peak_joint_speed > 1.9
 
 
-def test_stop_at_rest_is_one_period_and_stays(kin, inverse_dynamics, limits):
-    q = kin.inverse(X0)
-    stop = plan_stop(kin, inverse_dynamics, limits, q, np.zeros(4))
-    assert stop.duration == pytest.approx(1e-3)
-    np.testing.assert_allclose(stop.table.sample_index(5).q, q)
+def test_an_explicit_duration_faster_than_max_speed_is_refused(kin, inverse_dynamics, limits):
+    with pytest.raises(InfeasibleMoveError, match=r"exceeds max_speed 0\.5"):
+        _plan(kin, inverse_dynamics, limits, duration=0.3, max_speed=0.5)
 
 
-@pytest.mark.parametrize("max_duration", [math.nan, math.inf, 0.0, -1.0, None])
-def test_stop_refuses_a_bad_longest_brake(kin, inverse_dynamics, limits, max_duration):
-    q = kin.inverse(X0)
-    with pytest.raises(InvalidMoveError, match="longest brake"):
-        plan_stop(kin, inverse_dynamics, limits, q, np.zeros(4), max_duration=max_duration)
-
-
-def test_stop_refuses_nan_state(kin, inverse_dynamics, limits):
-    with pytest.raises(InvalidMoveError, match="not finite"):
-        plan_stop(kin, inverse_dynamics, limits, np.zeros(4), [np.nan, 0, 0, 0])
+@pytest.mark.parametrize("max_speed", [-1.0, math.nan, math.inf, "fast"])
+def test_a_bad_max_speed_is_refused(kin, inverse_dynamics, limits, max_speed):
+    with pytest.raises(InvalidMoveError, match="max_speed"):
+        _plan(kin, inverse_dynamics, limits, duration=0.0, max_speed=max_speed)

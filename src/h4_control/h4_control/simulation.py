@@ -32,6 +32,7 @@ import numpy as np
 
 from h4_control.control.control_law import Gains
 from h4_control.control.core import ControllerConfig, ControllerCore
+from h4_control.errors import ParameterError
 from h4_control.interfaces import STATE_ROW_NAMES, Mode, Space
 from h4_control.model.robot_params import PlantFactors, default_robot_file, load_robot
 from h4_control.plant.drive_model import DriveConfig, DriveModel
@@ -58,7 +59,9 @@ __all__ = [
     "main",
     "metrics",
     "move",
+    "pause",
     "simulate",
+    "speed",
     "stop",
     "typical_move",
 ]
@@ -78,11 +81,14 @@ class Order(NamedTuple):
 
     Attributes:
         t: time at which it is given (s), rounded to a cycle.
-        kind: ``"enable"``, ``"disable"``, ``"move"``, ``"stop"`` or ``"gains"``.
+        kind: ``"enable"``, ``"disable"``, ``"move"``, ``"stop"``, ``"pause"``,
+            ``"resume"``, ``"speed"`` or ``"gains"``.
         target: move target (m, m, m, rad or rad).
         space: move space (0 Cartesian, 1 joint).
         duration: move duration (s); 0 = the fastest.
         gains: new gains for ``"gains"``.
+        value: the speed override of ``"speed"`` (0..1); the ``max_speed`` of ``"move"``
+            (m/s or rad/s, 0 = none).
     """
 
     t: float
@@ -91,6 +97,7 @@ class Order(NamedTuple):
     space: int = int(Space.CARTESIAN)
     duration: float = 0.0
     gains: Gains | None = None
+    value: float = 0.0
 
 
 def enable(t: float, on: bool = True) -> Order:
@@ -99,15 +106,30 @@ def enable(t: float, on: bool = True) -> Order:
 
 
 def move(
-    t: float, target: Sequence[float], space: int = int(Space.CARTESIAN), duration: float = 0.0
+    t: float,
+    target: Sequence[float],
+    space: int = int(Space.CARTESIAN),
+    duration: float = 0.0,
+    max_speed: float = 0.0,
 ) -> Order:
     """A move order at time ``t`` (s) to ``target`` (m, rad) in ``duration`` (s)."""
-    return Order(t, "move", tuple(float(v) for v in target), int(space), float(duration))
+    target_v = tuple(float(v) for v in target)
+    return Order(t, "move", target_v, int(space), float(duration), value=float(max_speed))
 
 
 def stop(t: float) -> Order:
     """A stop order at time ``t`` (s)."""
     return Order(t, "stop")
+
+
+def pause(t: float, on: bool = True) -> Order:
+    """A pause (or, with ``on = False``, a resume) order at time ``t`` (s)."""
+    return Order(t, "pause" if on else "resume")
+
+
+def speed(t: float, value: float) -> Order:
+    """The speed override ``value`` (0..1) from time ``t`` (s)."""
+    return Order(t, "speed", value=float(value))
 
 
 def gains(t: float, new: Gains) -> Order:
@@ -255,11 +277,20 @@ def _give(core: ControllerCore, order: Order) -> tuple[bool, str, float]:
         ok, msg = core.handle_enable(False)
         return ok, msg, 0.0
     if order.kind == "move":
-        r = core.handle_move(order.target, order.space, order.duration)
+        r = core.handle_move(order.target, order.space, order.duration, order.value)
         return r.accepted, r.message, r.duration
     if order.kind == "stop":
         ok, msg = core.handle_stop()
         return ok, msg, 0.0
+    if order.kind in ("pause", "resume"):
+        ok, msg = core.handle_pause(order.kind == "pause")
+        return ok, msg, 0.0
+    if order.kind == "speed":
+        try:
+            core.set_speed_scaling(order.value)
+        except ParameterError as err:
+            return False, str(err), 0.0
+        return True, f"speed scaling {order.value:g}", 0.0
     if order.kind == "gains" and order.gains is not None:
         core.set_gains(order.gains)
         return True, "gains set", 0.0

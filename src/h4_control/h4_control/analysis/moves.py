@@ -40,6 +40,7 @@ __all__ = [
 
 G = paper.STANDARD_GRAVITY  # m/s^2, standard gravity
 MODE_MOVING = 2  # ControllerState.MODE_MOVING
+MODE_STOPPING = 5  # ControllerState.MODE_STOPPING: a stop ramps the move's time scale to 0
 DESIRED_WINDOW = 0.005  # s, fit window for the desired pose
 MEASURED_WINDOW = 0.021  # s, fit window for the measured pose
 FIT_ORDER = 3  # degree of the local polynomial
@@ -138,12 +139,15 @@ class Kinematics(NamedTuple):
 
 
 def moving_intervals(mode: np.ndarray) -> list[tuple[int, int]]:
-    """Return the index ranges ``[i0, i1)`` of the maximal runs of ``mode == MODE_MOVING``.
+    """Return the index ranges ``[i0, i1)`` of the maximal runs of MOVING (or STOPPING) samples.
 
-    >>> moving_intervals(np.array([1, 2, 2, 3, 2, 2, 2]))
-    [(1, 3), (4, 7)]
+    A move that is stopped goes on through STOPPING to its rest point: one run.
+
+    >>> moving_intervals(np.array([1, 2, 2, 3, 2, 2, 5, 5, 3]))
+    [(1, 3), (4, 8)]
     """
-    moving = np.concatenate(([False], np.asarray(mode) == MODE_MOVING, [False]))
+    m = np.asarray(mode)
+    moving = np.concatenate(([False], (m == MODE_MOVING) | (m == MODE_STOPPING), [False]))
     edges = np.flatnonzero(np.diff(moving.astype(np.int8)))
     return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2], strict=True)]
 
@@ -389,6 +393,10 @@ def _outcome(
     after = int(state.mode[i1])
     if after == Mode.FAULT:
         return FAULT, _fault_reason(state, i1, t_move, encoders)
+    stopping = np.flatnonzero(state.mode[i0:i1] == MODE_STOPPING)
+    if stopping.size:
+        at = (float(state.t[i0 + stopping[0]]) - t_move) * 1e3
+        return CUT, f'stopped on its path {at:.0f} ms into the move (a stop order)'
     if after != Mode.HOLDING:
         name = Mode(after).name if after in Mode._value2member_map_ else str(after)
         at = (float(state.t[i1]) - t_move) * 1e3
@@ -397,7 +405,7 @@ def _outcome(
     joint = follows_one_quintic(k, state.q_desired[i0 : i1 + 1])
     cartesian = follows_one_quintic(k, state.x_desired[i0 : i1 + 1])
     if not (joint or cartesian):
-        return CUT, 'the desired path changed before its end (a stop order braked it)'
+        return CUT, 'the desired path was not one quintic in time (a speed override or a pause)'
     return DONE, ''
 
 

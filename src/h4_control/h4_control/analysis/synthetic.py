@@ -147,7 +147,7 @@ def _end_early(
     h10 = u**4 / 4 - 2 * u**3 / 3 + u**2 / 2
     x_d[late] = x0 + T * (v0 * h00 + a0 * T * h10)
     err[late] = e0 * (1.0 - (10 * u**3 - 15 * u**4 + 6 * u**5))
-    mode[late] = np.where(u[:, 0] < 1.0, 2, 3)  # MOVING while braking, then HOLDING
+    mode[late] = np.where(u[:, 0] < 1.0, 5, 3)  # STOPPING while braking, then HOLDING
 
 
 def write_synthetic_run(

@@ -338,12 +338,28 @@ class CascadeController:
         self._ref = np.zeros((3, 4))
         self.set_gains(gains)
 
-    def set_gains(self, gains: Gains) -> None:
-        """Use new gains from the next step on (bumpless: integrators are kept).
+    def set_gains(
+        self, gains: Gains, setpoint: Setpoint | NDArray[np.float64] | None = None
+    ) -> None:
+        """Use new gains from the next step on, bumpless.
+
+        The integrators hold gain-weighted values, so a change of gains keeps the command.
+        A change of the feedforward (the control mode or ``torque_feedforward_scale``) at
+        ``setpoint`` is transferred (equation (B1) of ``doc/motion.md``): ``I_v`` takes the
+        change of ``k_ff tau_ff`` (N·m), so the torque the feedforward takes over (the hold's
+        gravity) is carried once; to mode ``paper``, ``I_p`` takes the velocity feedforward
+        ``qd_ref`` (rad/s), so the velocity reference is continuous; to mode
+        ``feedforward``, ``I_p`` starts from 0, as after a fresh start (what the paper's
+        cascade held there stood in for the feedforward, which now acts itself).
 
         Args:
             gains: the new gains (already validated by construction).
+            setpoint: the setpoint of the current cycle (rows q, qd_ref, tau_ff of a
+                (3+, 4) array, or a :class:`Setpoint`); None = no transfer.
         """
+        old = getattr(self, "gains", None)
+        if old is not None and setpoint is not None:
+            self._transfer(old, gains, setpoint)
         self.gains = gains
         self._feedforward = gains.mode == ControlMode.FEEDFORWARD
         self._tau_max = self.amplifier_gain * gains.voltage_limit
@@ -361,6 +377,28 @@ class CascadeController:
             self.amplifier_gain,
             1.0 if self._feedforward else 0.0,
         )
+
+    def _transfer(self, old: Gains, new: Gains, setpoint: Setpoint | NDArray[np.float64]) -> None:
+        """Move the change of the feedforward terms at ``setpoint`` into the integrators."""
+        ff_old = old.mode == ControlMode.FEEDFORWARD
+        ff_new = new.mode == ControlMode.FEEDFORWARD
+        k_old = old.torque_feedforward_scale if ff_old else 0.0
+        k_new = new.torque_feedforward_scale if ff_new else 0.0
+        if ff_old == ff_new and k_old == k_new:
+            return
+        try:
+            ref = self._reference(setpoint)
+        except (TypeError, ValueError, AttributeError):
+            return
+        if not np.all(np.isfinite(ref[1:3])):
+            return
+        if ff_new and not ff_old:
+            self.rt_integral_position[:] = 0.0
+        elif ff_old and not ff_new:
+            self.rt_integral_position += ref[1]
+        self.rt_integral_velocity += (k_old - k_new) * ref[2]
+        tau_max = self.amplifier_gain * new.voltage_limit
+        np.clip(self.rt_integral_velocity, -tau_max, tau_max, out=self.rt_integral_velocity)
 
     def reset(self, counts: ArrayLike | None = None) -> None:
         """Clear the integrators and the velocity estimate; take ``counts`` as the position.

@@ -104,8 +104,21 @@ from h4_control.control.records import (
     MoveOrder,
     MoveResult,
     OrderSlots,
+    PauseOrder,
+    SpeedOrder,
     StopOrder,
     Track,
+)
+from h4_control.control.time_scaling import (
+    ADVANCING,
+    AT_END,
+    AT_REST,
+    SCALE_STATE_SIZE,
+    ScaleLimits,
+    advance,
+    predict,
+    scale_params,
+    scaled_setpoint,
 )
 from h4_control.interfaces import STATE_ROW_NAMES, DriveStatus, Mode
 from h4_control.jit import warm_up as run_warm_up
@@ -183,15 +196,25 @@ class _Hold:
     id: int = 0
 
 
+def _scale_state() -> FloatArray:
+    return np.zeros(SCALE_STATE_SIZE)
+
+
 @dataclass(slots=True)
 class _Motion:
-    """The active trajectory (a move or a brake) and the stop order waiting for its cycle."""
+    """The active trajectory and where it is read: the time-scaling state.
+
+    ``scale`` holds the path position ``s`` (samples), the time scale ``r``, its rate (1/s)
+    and its target (:data:`~h4_control.control.time_scaling.SCALE_STATE_SIZE`).
+    """
 
     track: Track | None = None
     id: int = 0  # the order's sequence number
     start: int = 0  # cycle of its first row
-    end: int = 0  # cycle of its last row
-    stop: StopOrder | None = None
+    end: int = 0  # cycle of its last row at full speed
+    last: int = 0  # cycle at which ``scale`` was last advanced
+    paused: bool = False
+    scale: FloatArray = field(default_factory=_scale_state)
 
 
 @dataclass(slots=True)
@@ -211,6 +234,8 @@ class _Inbox:
     enable: int = 0
     move: int = 0
     stop: int = 0
+    pause: int = 0
+    speed: int = 0
     gains: int = 0
     posted_seen: int = 0  # OrderSlots.posted when the slots were last polled
     ack: int = 0  # highest sequence number taken
@@ -256,8 +281,20 @@ class ControllerCore:
         self._slots = OrderSlots()
         planning = PlanningContext(self.kin, self.dynamics.inverse_dynamics, self.limits)
         self.planner = planner(planning)
-        """Plans the orders' moves and stops."""
-        self._desk = OrderDesk(cfg, self.planner, self._slots, self.snapshot)
+        """Plans the orders' moves."""
+        dyn = self.dynamics
+        self._scale_prm = scale_params(
+            ScaleLimits(
+                cfg.scale_rate_limit,
+                cfg.scale_acceleration_limit,
+                cfg.margin * self.limits.peak_torque,
+            ),
+            cfg.period,
+            cfg.feedforward_lookahead,
+            cfg.velocity_lookahead,
+            (dyn.viscous, dyn.coulomb, dyn.friction_velocity),
+        )
+        self._desk = OrderDesk(cfg, self.planner, self._slots, self.snapshot, self._scale_prm)
 
         # The cycle's state block (rows of interfaces.STATE_ROWS): the kernels write it in
         # place; the snapshot is a copy of it.
@@ -292,6 +329,8 @@ class ControllerCore:
         )
         self._hold = _Hold(np.zeros((ck.SETPOINT_ROWS, 4)))
         self._motion = _Motion()
+        self._override = cfg.speed_scaling  # the speed override of the moves (0..1)
+        self._scaled = np.zeros((ck.SETPOINT_ROWS, 4))  # setpoint rows read off full speed
         self._link = _DriveLink()
         self._inbox = _Inbox()
         self._faults = _Faults()
@@ -345,7 +384,14 @@ class ControllerCore:
             state = np.zeros((ck.LAW_STATE_ROWS, 4))
             ck.publish_rows(self._block.copy(), hold, False, state, ck.COMMAND_LAW)
 
-        return run_warm_up(forward, law, estimate, publish)
+        def scaling() -> None:
+            path = np.zeros((3, 8, 4))
+            sc = np.array([0.5, 0.5, -1.0, 0.0, 0.0, 0.0])
+            advance(path, sc, self._scale_prm, 1)
+            scaled_setpoint(path, sc, self._scale_prm, np.zeros((ck.SETPOINT_ROWS, 4)))
+            predict(path, sc, self._scale_prm, 3, np.zeros(2))
+
+        return run_warm_up(forward, law, estimate, publish, scaling)
 
     # ================================================================== executor side
 
@@ -357,7 +403,9 @@ class ControllerCore:
         """The latest state written by the real-time step (any thread)."""
         return self._last
 
-    def handle_move(self, target: Sequence[float], space: int, duration: float) -> MoveResult:
+    def handle_move(
+        self, target: Sequence[float], space: int, duration: float, max_speed: float = 0.0
+    ) -> MoveResult:
         """Plan a move from the hold setpoint and hand it to the loop, or refuse it.
 
         See :meth:`h4_control.control.orders.OrderDesk.handle_move`.
@@ -367,19 +415,43 @@ class ControllerCore:
                 ``space`` 1 (joint).
             space: 0 = Cartesian straight line, 1 = quintic per joint.
             duration: duration (s); 0 = the fastest within the limits.
+            max_speed: peak nacelle speed (m/s, Cartesian) or joint speed (rad/s, joint);
+                0 = only the motors' limits.
 
         Returns:
             The :class:`~.records.MoveResult`.
         """
-        return self._desk.handle_move(target, space, duration)
+        return self._desk.handle_move(target, space, duration, max_speed)
 
     def handle_stop(self) -> tuple[bool, str]:
-        """Decelerate to rest within the limits (:meth:`.OrderDesk.handle_stop`).
+        """Stop the move on its path, in the loop (:meth:`.OrderDesk.handle_stop`).
 
         Returns:
             ``(success, message)``.
         """
         return self._desk.handle_stop()
+
+    def handle_pause(self, paused: bool) -> tuple[bool, str]:
+        """Pause or resume the move on its path (:meth:`.OrderDesk.handle_pause`).
+
+        Args:
+            paused: True to pause, False to resume.
+
+        Returns:
+            ``(success, message)``.
+        """
+        return self._desk.handle_pause(paused)
+
+    def set_speed_scaling(self, value: float) -> None:
+        """The speed override (0..1) of the running move and the next ones.
+
+        Args:
+            value: the time scale (dimensionless).
+
+        Raises:
+            ParameterError: not a finite number in [0, 1].
+        """
+        self._desk.set_speed_scaling(value)
 
     def handle_enable(self, on: bool) -> tuple[bool, str]:
         """Enable (hold the measured pose, clear faults) or disable (zero command).
@@ -528,9 +600,7 @@ class ControllerCore:
         if self.mode is not Mode.FAULT:
             f.last = FaultEntry(f.last.number + 1, reason, self.cycle)
         self.mode = Mode.FAULT
-        m = self._motion
-        m.track = None
-        m.stop = None
+        self._motion.track = None
         self.law.zero()
         self._voltage[:] = 0.0
         self._command = ck.COMMAND_ZERO
@@ -562,14 +632,41 @@ class ControllerCore:
         if stop is not None and stop.seq > inbox.stop:
             inbox.stop = stop.seq
             inbox.ack = max(inbox.ack, stop.seq)
-            if self.mode == Mode.MOVING and stop.move_id == self._motion.id:
-                self._motion.stop = stop
+            self._stop_order(stop)
+        pause = slots.pause.read_rt().value
+        if pause is not None and pause.seq > inbox.pause:
+            inbox.pause = pause.seq
+            inbox.ack = max(inbox.ack, pause.seq)
+            self._pause_order(pause)
+        speed = slots.speed.read_rt().value
+        if speed is not None and speed.seq > inbox.speed:
+            inbox.speed = speed.seq
+            inbox.ack = max(inbox.ack, speed.seq)
+            self._speed_order(speed)
         # A slot read fails only while the executor writes it, and then ``posted`` changes
         # after the write, so the slots are polled again; a move waits while enable is low.
         inbox.posted_seen = posted if self._link.low_left == 0 else -1
 
     def _gains_order(self, order: GainsOrder) -> None:
-        self.law.set_gains(order.gains)
+        self.law.set_gains(order.gains, self._sp)
+
+    def _stop_order(self, order: StopOrder) -> None:
+        m = self._motion
+        if self.mode is Mode.MOVING and order.move_id == m.id and m.track is not None:
+            self.mode = Mode.STOPPING
+            m.scale[_TARGET] = 0.0
+
+    def _pause_order(self, order: PauseOrder) -> None:
+        m = self._motion
+        if self.mode is Mode.MOVING and order.move_id == m.id:
+            m.paused = order.paused
+            m.scale[_TARGET] = 0.0 if order.paused else self._override
+
+    def _speed_order(self, order: SpeedOrder) -> None:
+        self._override = order.value
+        m = self._motion
+        if self.mode is Mode.MOVING and not m.paused:
+            m.scale[_TARGET] = order.value
 
     def _enable_order(self, order: EnableOrder, c: int) -> None:
         m = self._motion
@@ -577,7 +674,6 @@ class ControllerCore:
         if not order.on:
             self.mode = Mode.DISABLED
             m.track = None
-            m.stop = None
             link.low_left = 0
             self.law.zero()
             return
@@ -602,7 +698,6 @@ class ControllerCore:
             hold.rows[2] = 0.0
         hold.id += 1
         m.track = None
-        m.stop = None
         self.law.reset(s.counts)
         self._law_cycle = s.cycle
         self.mode = Mode.IDLE
@@ -616,9 +711,12 @@ class ControllerCore:
         m = self._motion
         m.track = order.track
         m.id = order.seq
-        m.start = c
+        m.start = m.last = c
         m.end = c + order.track.table.n - 1
-        m.stop = None
+        m.paused = False
+        sc = m.scale
+        sc[:] = 0.0
+        sc[_R] = sc[_TARGET] = self._override  # from rest: the path's speed is 0 at s = 0
         self.mode = Mode.MOVING
 
     def _check_faults(self, c: int, status: int, echo: int, new: bool) -> None:
@@ -658,31 +756,55 @@ class ControllerCore:
             self._fault(f"drive reports the torque off (status 0x{status:02x}) while enabled")
 
     def _setpoint(self, c: int) -> FloatArray:
-        """This cycle's setpoint rows (q, qd_ref, tau_ff, qd, x): a trajectory row or the hold."""
+        """This cycle's setpoint rows (q, qd_ref, tau_ff, qd, x): the scaled path or the hold.
+
+        The path position advances by the time scale (:func:`~.time_scaling.advance`); at
+        full speed on a whole sample the prepared row is read as it is, otherwise the
+        rows are interpolated and scaled (:func:`~.time_scaling.scaled_setpoint`). At the
+        path's end, or at rest after a stop, the robot holds there (HOLDING).
+        """
         m = self._motion
         track = m.track
-        if self.mode is Mode.MOVING and track is not None:
-            stop = m.stop
-            if stop is not None and c >= stop.switch_cycle:
-                m.stop = None
-                if c - stop.switch_cycle <= self.config.late_stop_tolerance:
-                    track = m.track = stop.track
-                    m.id = stop.seq
-                    m.start = stop.switch_cycle
-                    m.end = stop.switch_cycle + stop.track.table.n - 1
-            k = c - m.start
-            last = track.rows.shape[0] - 1
-            if k < last:
-                return track.rows[k]  # type: ignore[no-any-return]
+        if track is None:
+            return self._hold.rows
+        sc = m.scale
+        status = ADVANCING
+        cycles = c - m.last
+        if cycles > 0:
+            m.last = c
+            if sc[_R] == 1.0 and sc[_TARGET] == 1.0 and sc[_RD] == 0.0:
+                s = sc[_S] + cycles  # full speed: no ramp to compute
+                last = track.rows.shape[0] - 1
+                if s >= last:
+                    s = last
+                    status = AT_END
+                sc[_S] = s
+            else:
+                status = _advance(track.path, sc, self._scale_prm, cycles)
+        if status == AT_END:
             t = track.table.table
+            k = track.rows.shape[0] - 1
             hold = self._hold
-            hold.rows[0] = t.q[last]
-            hold.rows[4] = t.x[last]
-            hold.rows[2] = t.tau_ff[last]
-            hold.id += 1
-            m.track = None
-            m.stop = None
-            self.mode = Mode.HOLDING
+            hold.rows[:] = 0.0
+            hold.rows[0] = t.q[k]
+            hold.rows[4] = t.x[k]
+            hold.rows[2] = t.tau_ff[k]
+            return self._hold_here()
+        s = sc[_S]
+        if sc[_R] == 1.0 and sc[_RD] == 0.0 and s == math.floor(s):
+            return track.rows[int(s)]  # type: ignore[no-any-return]
+        rows = self._scaled
+        _scaled_setpoint(track.path, sc, self._scale_prm, rows)
+        if status == AT_REST and self.mode is Mode.STOPPING:
+            self._hold.rows[:] = rows
+            return self._hold_here()
+        return rows
+
+    def _hold_here(self) -> FloatArray:
+        """End the active trajectory: hold the hold rows just written (mode HOLDING)."""
+        self._hold.id += 1
+        self._motion.track = None
+        self.mode = Mode.HOLDING
         return self._hold.rows
 
     def _observe(self, c: int) -> None:
@@ -787,7 +909,8 @@ class ControllerCore:
         if measured and not 0 <= age <= self._stale_limit:
             self._block[_QD_ROW] = math.nan  # no fresh sample: the rate is unknown
         block = self._block.copy()
-        track = m.track
+        moving = m.track is not None
+        sc = m.scale
         self._last = _new_tuple(
             CoreSnapshot,
             (
@@ -803,11 +926,14 @@ class ControllerCore:
                 m.id,
                 m.start,
                 m.end,
-                track.braking if track is not None else False,
                 self._hold.id,
                 self._control_status,
                 self._link.enable,
                 f.last,
+                float(sc[_R]) if moving else 1.0,
+                float(sc[_S]) if moving else 0.0,
+                float(sc[_RD]) if moving else 0.0,
+                moving and m.paused,
             ),
         )
         return block[_VOLTAGE_ROW]  # type: ignore[no-any-return]
@@ -828,6 +954,9 @@ _new_tuple = tuple.__new__
 # The step's globals, bound once (a module attribute costs one more look-up per use).
 _KEEP, _LAW, _ZERO = ck.COMMAND_KEEP, ck.COMMAND_LAW, ck.COMMAND_ZERO
 _BAD_INPUT = ControlStatus.BAD_INPUT
+_S, _R, _RD, _TARGET = 0, 1, 2, 3  # rows of the time-scaling state
+_advance = advance
+_scaled_setpoint = scaled_setpoint
 _publish_rows = ck.publish_rows
 _sample_pose = ck.sample_pose
 _perf_ns = time.perf_counter_ns

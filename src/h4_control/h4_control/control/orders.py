@@ -1,7 +1,8 @@
 """The controller core's executor side: the orders of the mailbox (move, stop, enable, gains).
 
-:class:`OrderDesk` runs in the service threads (the paper's mailbox "orders"). It may take
-tens of milliseconds: planning a move or a stop happens here, never in the real-time step.
+:class:`OrderDesk` runs in the service threads (the paper's mailbox "orders"). A move may take
+tens of milliseconds to plan, here, never in the real-time step; a stop, a pause or a speed
+change is only posted (the step ramps the time scale itself) and never waits behind a plan.
 Each order goes to the step through its own single slot of :class:`~.records.OrderSlots`
 with a global sequence number; the step's snapshot carries the highest one it has taken
 (``order_ack``), so the desk knows when an order has reached the loop
@@ -16,7 +17,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -29,11 +30,15 @@ from h4_control.control.records import (
     MoveOrder,
     MoveResult,
     OrderSlots,
+    PauseOrder,
+    SpeedOrder,
     StopOrder,
     Track,
 )
+from h4_control.control.time_scaling import path_terms, predict_rest
 from h4_control.errors import ParameterError, PlanningError
 from h4_control.interfaces import Mode, Space
+from h4_control.validation import finite_float
 from h4_kinematics.errors import H4KinematicsError
 
 if TYPE_CHECKING:
@@ -41,6 +46,7 @@ if TYPE_CHECKING:
 
     from numpy.typing import NDArray
 
+    from h4_control.control.mailbox import LatestValue
     from h4_control.control.planning import Planner
     from h4_control.control.trajectory import SampledTrajectory
 
@@ -48,16 +54,19 @@ if TYPE_CHECKING:
 
 __all__ = ["ENABLED_MODES", "OrderDesk", "prepare_track"]
 
-ENABLED_MODES = (Mode.IDLE, Mode.MOVING, Mode.HOLDING)
+ENABLED_MODES = (Mode.IDLE, Mode.MOVING, Mode.HOLDING, Mode.STOPPING)
 """The modes in which the amplifiers are on."""
 
 
-def prepare_track(table: SampledTrajectory, braking: bool, config: ControllerConfig) -> Track:
+def prepare_track(
+    table: SampledTrajectory, path: FloatArray | None, config: ControllerConfig
+) -> Track:
     """A trajectory's rows as the step reads them, the feedforward columns shifted ahead.
 
     Args:
         table: the tabulated trajectory.
-        braking: the trajectory is a stop's brake.
+        path: its samples with the torque terms of time scaling
+            (:func:`~.time_scaling.path_terms`); None = computed here without torque terms.
         config: the lookaheads (samples).
 
     Returns:
@@ -75,7 +84,9 @@ def prepare_track(table: SampledTrajectory, braking: bool, config: ControllerCon
         ],
         axis=1,
     )
-    return Track(table, np.ascontiguousarray(rows, dtype=np.float64), braking)
+    if path is None:
+        path = path_terms(table, None)
+    return Track(table, np.ascontiguousarray(rows, dtype=np.float64), path)
 
 
 def _shifted(column: FloatArray, lookahead: float) -> FloatArray:
@@ -103,6 +114,8 @@ class OrderDesk:
         planner: plans the moves and the stops (in this thread or in a process of its own).
         slots: the slots the real-time step reads.
         snapshot: returns the latest snapshot the step wrote.
+        scale_params: the step's time-scaling parameters
+            (:func:`~.time_scaling.scale_params`), for the predictions of stops and pauses.
     """
 
     def __init__(
@@ -111,18 +124,25 @@ class OrderDesk:
         planner: Planner,
         slots: OrderSlots,
         snapshot: Callable[[], CoreSnapshot],
+        scale_params: FloatArray,
     ) -> None:
         self.config = config
         self.planner = planner
         self._slots = slots
         self._snapshot = snapshot
-        self._lock = threading.Lock()
+        self._scale_params = scale_params
+        self._lock = threading.Lock()  # one move or enable at a time
+        self._motion_lock = threading.Lock()  # stops, pauses, speed: never behind a plan
+        self._seq_lock = threading.Lock()
         self._seq = 0
+        self._stops = 0  # stop requests so far: a move planned across one is dropped
+        self._speed = config.speed_scaling
         self._last_move: tuple[int, Track] | None = None
 
     def _next_seq(self) -> int:
-        self._seq += 1
-        return self._seq
+        with self._seq_lock:
+            self._seq += 1
+            return self._seq
 
     def _wait_taken(self, seq: int, timeout: float | None = None) -> CoreSnapshot:
         """Poll the snapshot until the step has taken order ``seq`` or the timeout (s)."""
@@ -136,6 +156,14 @@ class OrderDesk:
             snap = self._snapshot()
         return snap
 
+    def _remaining(self, snap: CoreSnapshot) -> str:
+        """How long the active move still runs at its current speed scale, in words."""
+        last = self._last_move
+        if snap.speed_scale <= 0.0 or last is None or last[0] != snap.trajectory_id:
+            return "paused on its path" if snap.speed_scale <= 0.0 else "running"
+        left = (last[1].path.shape[0] - 1 - snap.path_position) * self.config.period
+        return f"ends in {left / snap.speed_scale:.3f} s at speed scale {snap.speed_scale:.2f}"
+
     def _not_taken(self) -> str | None:
         """Why a new order must wait: the previous one has not reached the loop yet."""
         snap = self._wait_taken(self._seq)
@@ -145,11 +173,15 @@ class OrderDesk:
 
     # --- move ------------------------------------------------------------------------------
 
-    def handle_move(self, target: Sequence[float], space: int, duration: float) -> MoveResult:
+    def handle_move(
+        self, target: Sequence[float], space: int, duration: float, max_speed: float = 0.0
+    ) -> MoveResult:
         """Plan a move from the hold setpoint and hand it to the loop, or refuse it.
 
         Refusals (nothing moves): mode DISABLED ("disabled"), FAULT ("faulted", with the
-        active faults), MOVING ("busy"), an order not yet taken by the loop ("busy"), and
+        active faults), MOVING or STOPPING ("busy"; "paused" while paused), a speed override
+        of 0, a stop requested while the move was planned, an order not yet taken by the
+        loop ("busy"), and
         every refusal of :func:`h4_control.control.planner.plan_move`: NaN or infinite
         values, an unknown space, a negative duration, a target outside the cube, the theta
         range or the reachable set, a path through a badly conditioned region, a move too
@@ -160,19 +192,24 @@ class OrderDesk:
                 ``space`` 1 (joint).
             space: 0 = Cartesian straight line, 1 = quintic per joint.
             duration: duration (s); 0 = the fastest within the limits.
+            max_speed: the paper's "maximal velocity": m/s at the nacelle point (Cartesian),
+                rad/s per joint (joint); 0 = only the motors' limits.
 
         Returns:
             The :class:`~.records.MoveResult`.
         """
         with self._lock:
             try:
-                return self._handle_move(target, space, duration)
+                return self._handle_move(target, space, duration, max_speed)
             except Exception as err:
                 return MoveResult(
                     False, f"move refused: internal error: {type(err).__name__}: {err}"
                 )
 
-    def _handle_move(self, target: Sequence[float], space: int, duration: float) -> MoveResult:
+    def _handle_move(
+        self, target: Sequence[float], space: int, duration: float, max_speed: float
+    ) -> MoveResult:
+        stops = self._stops
         busy = self._not_taken()
         if busy is not None:
             return MoveResult(False, busy)
@@ -182,14 +219,19 @@ class OrderDesk:
         if snap.mode == Mode.FAULT:
             faults = "; ".join(snap.faults) or "unknown fault"
             return MoveResult(False, f"faulted: {faults}; clear with enable true")
-        if snap.mode == Mode.MOVING:
-            what = "a stop is in progress" if snap.braking else "a move is in progress"
-            remaining = max(0, snap.trajectory_end - snap.cycle) * self.config.period
+        if snap.mode == Mode.MOVING and snap.paused:
+            return MoveResult(False, "paused: a move is paused; resume or stop it first")
+        if snap.mode in (Mode.MOVING, Mode.STOPPING):
+            what = (
+                "a stop is in progress" if snap.mode == Mode.STOPPING else "a move is in progress"
+            )
             return MoveResult(
                 False,
-                f"busy: {what} (ends in {remaining:.3f} s); moves are "
+                f"busy: {what} ({self._remaining(snap)}); moves are "
                 "not preempted, retry when it has ended",
             )
+        if self._speed == 0.0:
+            return MoveResult(False, "speed_scaling is 0: raise it (e.g. h4 speed 100) to move")
         cfg = self.config
         try:
             plan = self.planner.move(
@@ -200,13 +242,16 @@ class OrderDesk:
                 start_x=snap.x_desired,
                 margin=cfg.margin,
                 dt=cfg.period,
+                max_speed=max_speed,
             )
         except PlanningError as err:
             return MoveResult(False, str(err))
         except (H4KinematicsError, ValueError, TypeError) as err:
             return MoveResult(False, f"move refused: {err}")
+        if self._stops != stops:
+            return MoveResult(False, "stopped: a stop was requested while the move was planned")
         seq = self._next_seq()
-        track = prepare_track(plan.table, False, cfg)
+        track = prepare_track(plan.table, plan.path, cfg)
         self._last_move = (seq, track)
         self._slots.move.write(MoveOrder(seq, snap.hold_id, track))
         self._slots.posted = seq
@@ -235,100 +280,117 @@ class OrderDesk:
                 )
         return result
 
-    # --- stop ------------------------------------------------------------------------------
+    # --- stop, pause, resume, speed ---------------------------------------------------------
 
     def handle_stop(self) -> tuple[bool, str]:
-        """Decelerate to rest within the limits, never with a setpoint step.
+        """Stop the running move on its path (IEC 60204-1 category 2: controlled, power kept).
 
-        The brake (:func:`h4_control.control.planner.plan_stop`) starts from the trajectory's
-        own setpoint (position, velocity, acceleration) at a predicted switch cycle, ``now +
-        stop_allowance``, and the step switches to it exactly at that cycle. If the move
-        ends first, the stop is a no-op (success).
+        The step itself ramps the time scale to 0 from the cycle that takes the order (mode
+        STOPPING), then holds where it stopped (HOLDING); nothing is planned here. The
+        answer gives the stopping time and the nacelle's distance, predicted from the first
+        STOPPING state with the step's own ramp (:func:`~.time_scaling.predict`).
 
         Returns:
             ``(success, message)``.
         """
-        with self._lock:
+        with self._motion_lock:
             try:
                 return self._handle_stop()
             except Exception as err:
                 return False, f"stop failed: internal error: {type(err).__name__}: {err}"
 
     def _handle_stop(self) -> tuple[bool, str]:
-        busy = self._not_taken()
-        if busy is not None:
-            return False, busy
-        cfg = self.config
-        allowance = cfg.stop_allowance
-        for _ in range(4):
-            snap = self._snapshot()
-            if snap.mode != Mode.MOVING:
-                state = {Mode.DISABLED: "disabled", Mode.FAULT: "faulted"}.get(
-                    snap.mode, "already at rest"
-                )
-                return True, f"not moving: {state}"
-            if snap.braking:
-                return True, (
-                    f"already stopping: at rest in "
-                    f"{max(0, snap.trajectory_end - snap.cycle) * cfg.period:.3f} s"
-                )
-            if self._last_move is None or self._last_move[0] != snap.trajectory_id:
-                return False, "stop failed: the active trajectory is unknown to the executor"
-            move_id, track = self._last_move
-            switch = snap.cycle + math.ceil(allowance / cfg.period - 1e-9)
-            if switch >= snap.trajectory_end:
-                left = (snap.trajectory_end - snap.cycle) * cfg.period
-                return True, (
-                    f"not moving for long: the move ends in {left:.3f} s, before "
-                    "a brake could start; it ends at rest"
-                )
-            t = track.table.table
-            k = switch - snap.trajectory_start
-            plan = self.planner.stop(
-                t.q[k],
-                t.qd[k],
-                t.qdd[k],
-                x=t.x[k],
-                margin=cfg.margin,
-                dt=cfg.period,
+        self._stops += 1
+        snap = self._snapshot()
+        if snap.mode not in (Mode.MOVING, Mode.STOPPING):
+            state = {Mode.DISABLED: "disabled", Mode.FAULT: "faulted"}.get(
+                snap.mode, "already at rest"
             )
-            now = self._snapshot().cycle
-            if now + 1 < switch:
-                seq = self._next_seq()
-                brake = prepare_track(plan.table, True, cfg)
-                self._slots.stop.write(StopOrder(seq, move_id, switch, brake))
-                self._slots.posted = seq
-                note = f"; {plan.message}" if plan.message else ""
-                msg = (
-                    f"stopping: brake of {plan.duration:.3f} s starting in "
-                    f"{(switch - now) * cfg.period:.3f} s (cycle {switch}){note}"
-                )
-                if cfg.order_timeout > 0.0:
-                    wait = (switch - now) * cfg.period + cfg.order_timeout
-                    self._wait_taken(seq, wait)
-                    if not self._brake_started(seq, switch, wait):
-                        allowance *= 2.0  # the loop reached the switch too late: plan again
-                        continue
-                return True, msg
-            allowance *= 2.0
-        return False, (
-            f"stop failed: planning the brake took longer than {allowance / 2.0:.3f} s four times"
+            return True, f"not moving: {state}"
+        if snap.mode == Mode.STOPPING:
+            return True, f"already stopping{self._prediction(snap)}"
+        seq = self._post(self._slots.stop, StopOrder(self._next_seq(), snap.trajectory_id))
+        if self.config.order_timeout <= 0.0:  # the caller steps the loop: from the next cycle
+            return True, f"stopping from the next cycle{self._prediction(snap, 1)}"
+        after = self._wait_taken(seq)
+        if after.mode == Mode.STOPPING:
+            return True, f"stopping{self._prediction(after)}"
+        if after.order_ack < seq:
+            return True, "stop order sent; the control loop has not taken it yet"
+        return True, f"stopped: {after.mode.name}"
+
+    def _prediction(self, snap: CoreSnapshot, ahead: int = 0) -> str:
+        """'': at rest in T s after D mm', from the scaling state of ``snap``.
+
+        ``ahead`` cycles are added to the time: the ramp starts that many cycles after
+        ``snap`` (0: ``snap`` is its first state).
+        """
+        last = self._last_move
+        if last is None or last[0] != snap.trajectory_id:
+            return ""
+        cycles, length = predict_rest(
+            last[1].path, snap.path_position, snap.speed_scale, snap.scale_rate, self._scale_params
+        )
+        return (
+            f": at rest in {(cycles + ahead) * self.config.period:.3f} s after "
+            f"{length * 1e3:.2f} mm on the path (speed scale {snap.speed_scale:.2f})"
         )
 
-    def _brake_started(self, seq: int, switch: int, timeout: float) -> bool:
-        """Whether the step started brake ``seq`` (or the move ended) once past ``switch``.
+    def handle_pause(self, paused: bool) -> tuple[bool, str]:
+        """Pause (ramp the time scale to 0 on the path and hold there) or resume the move.
 
-        A step that reaches the switch cycle more than ``late_stop_tolerance`` cycles late
-        (this thread stalled) drops the brake rather than jump the setpoint; the caller then
-        plans another one.
+        Refused when no move runs, while stopping, a pause when paused and a resume when
+        not paused.
+
+        Args:
+            paused: True to pause, False to resume.
+
+        Returns:
+            ``(success, message)``.
         """
-        last = switch + self.config.late_stop_tolerance
-        deadline = time.monotonic() + timeout
+        with self._motion_lock:
+            try:
+                return self._handle_pause(bool(paused))
+            except Exception as err:
+                verb = "pause" if paused else "resume"
+                return False, f"{verb} failed: internal error: {type(err).__name__}: {err}"
+
+    def _handle_pause(self, paused: bool) -> tuple[bool, str]:
+        verb = "pause" if paused else "resume"
         snap = self._snapshot()
-        while snap.mode == Mode.MOVING and snap.cycle <= last and time.monotonic() < deadline:
-            time.sleep(self.config.period / 2.0)
-            snap = self._snapshot()
-        return snap.mode != Mode.MOVING or snap.trajectory_id == seq
+        if snap.mode == Mode.STOPPING:
+            return False, f"cannot {verb}: the move is stopping"
+        if snap.mode != Mode.MOVING:
+            return False, f"cannot {verb}: no move is running (mode {snap.mode.name})"
+        if snap.paused == paused:
+            return False, f"cannot {verb}: the move is {'already' if paused else 'not'} paused"
+        seq = self._post(
+            self._slots.pause, PauseOrder(self._next_seq(), snap.trajectory_id, paused)
+        )
+        after = self._wait_taken(seq)
+        if paused:
+            return True, f"pausing on the path{self._prediction(after)}"
+        return True, f"resuming at speed scale {self._speed:.2f}"
+
+    def set_speed_scaling(self, value: float) -> None:
+        """The speed override (0..1) for the running move and the next ones.
+
+        Args:
+            value: the time scale to run at (dimensionless).
+
+        Raises:
+            ParameterError: not a finite number in [0, 1].
+        """
+        v = finite_float("speed_scaling", value, low=0.0, high=1.0)
+        with self._motion_lock:
+            self._speed = v
+            self._post(self._slots.speed, SpeedOrder(self._next_seq(), v))
+
+    def _post(self, slot: LatestValue[Any], order: Any) -> int:
+        """Write ``order`` to ``slot`` and announce it to the step; return its seq."""
+        slot.write(order)
+        self._slots.posted = order.seq
+        return int(order.seq)
 
     # --- enable ----------------------------------------------------------------------------
 

@@ -25,9 +25,9 @@ the chosen trajectory is then checked again on every control-period sample, whic
 samples the controller will follow. Feasibility is assumed monotonic in T: longer is never
 harder (true for the rigid-body torques, which are gravity plus terms in 1/T and 1/T²).
 
-:func:`plan_stop` brakes from the current joint state to rest (a
-:class:`~h4_control.control.trajectory.BrakeTrajectory`, matching velocity and acceleration, never a
-step), in the shortest whole number of control periods within the same limits.
+A ``max_speed`` (the paper's "maximal velocity") bounds the peak nacelle speed (Cartesian)
+or joint speed (joint) as well. Stops are not planned: the real-time step ramps the time
+scale of the active move (:mod:`h4_control.control.time_scaling`).
 """
 
 from __future__ import annotations
@@ -40,7 +40,6 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 from h4_control.control.trajectory import (
-    BrakeTrajectory,
     CartesianTrajectory,
     JointTrajectory,
     SampledTrajectory,
@@ -72,7 +71,6 @@ __all__ = [
     "Limits",
     "Plan",
     "plan_move",
-    "plan_stop",
 ]
 
 DEFAULT_MARGIN = 0.8
@@ -170,9 +168,11 @@ class Plan(NamedTuple):
         peak_joint_speed: peak |qd| over the joints (rad/s).
         peak_torque: peak |tau_ff| over the joints (N·m), NaN without a dynamic model.
         message: a remark on the plan, empty when there is none.
+        path: the table's samples with the torque terms of time scaling
+            (:func:`~h4_control.control.time_scaling.path_terms`); None until computed.
     """
 
-    trajectory: JointTrajectory | CartesianTrajectory | BrakeTrajectory
+    trajectory: JointTrajectory | CartesianTrajectory
     table: SampledTrajectory
     space: Space
     duration: float
@@ -182,6 +182,7 @@ class Plan(NamedTuple):
     peak_joint_speed: float
     peak_torque: float
     message: str = ""
+    path: FloatArray | None = None
 
 
 # --------------------------------------------------------------------------- validation
@@ -463,7 +464,7 @@ def _search(feasible: Callable[[int], bool], n_lo: int, n_max: int) -> int | Non
 
 
 def _plan_from(
-    trajectory: JointTrajectory | CartesianTrajectory | BrakeTrajectory,
+    trajectory: JointTrajectory | CartesianTrajectory,
     space: Space,
     dt: float,
     dynamics_fn: InverseDynamics | None,
@@ -500,6 +501,8 @@ class _Request(NamedTuple):
         q0: current joints, at rest (rad).
         x0: current pose (m, rad).
         start_time: start time of the trajectory (s), on the controller's clock.
+        max_speed: the paper's maximal velocity: m/s at the nacelle point (Cartesian), rad/s
+            per joint (joint); 0 = none.
     """
 
     target: FloatArray
@@ -508,6 +511,7 @@ class _Request(NamedTuple):
     q0: FloatArray
     x0: FloatArray
     start_time: float
+    max_speed: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -545,6 +549,7 @@ def _validate_request(
     margin: object,
     dt: object,
     start_time: float,
+    max_speed: object = 0.0,
 ) -> _Request:
     """Check every value of a Move request and find the current pose.
 
@@ -558,6 +563,7 @@ def _validate_request(
         margin: fraction of the motor limits (dimensionless).
         dt: control period (s).
         start_time: start time of the trajectory (s).
+        max_speed: the maximal velocity (m/s or rad/s, >= 0; 0 = none).
 
     Returns:
         The checked request.
@@ -570,7 +576,13 @@ def _validate_request(
     duration_v = _duration(duration)
     _margin(margin, dt)
     q0 = _vector4(start_q, "current joint position", "rad")
-    return _Request(target_v, space_v, duration_v, q0, _start_pose(kin, q0, start_x), start_time)
+    speed_unit = "m/s" if space_v == Space.CARTESIAN else "rad/s"
+    speed = _number(max_speed, "max_speed", speed_unit)
+    if not (speed >= 0.0 and math.isfinite(speed)):
+        msg = f"move refused: max_speed {max_speed!r} {speed_unit} must be finite and >= 0"
+        raise InvalidMoveError(msg)
+    x0 = _start_pose(kin, q0, start_x)
+    return _Request(target_v, space_v, duration_v, q0, x0, start_time, speed)
 
 
 def _start_pose(kin: Kinematics, q0: FloatArray, start_x: ArrayLike | None) -> FloatArray:
@@ -677,7 +689,26 @@ def _grid_check(problem: _MoveProblem, duration: float) -> _Check:
     with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
         qd = p.unit.qd / T
         qdd = p.unit.qdd / (T * T)
-    return _limit_check(p.unit.q, qd, qdd, p.unit.x, p.dynamics_fn, p.lim, p.margin)
+    check = _limit_check(p.unit.q, qd, qdd, p.unit.x, p.dynamics_fn, p.lim, p.margin)
+    if check.reason is None and p.request.max_speed > 0.0:
+        peak = _unit_speed(p) / T
+        if peak > p.request.max_speed * (1.0 + 1e-9):
+            unit = "m/s at the nacelle" if p.request.space == Space.CARTESIAN else "rad/s"
+            reason = f"the peak speed {peak:.3f} {unit} exceeds max_speed {p.request.max_speed:g}"
+            return check._replace(reason=reason)
+    return check
+
+
+def _unit_speed(problem: _MoveProblem) -> float:
+    """Peak speed of the path at unit duration, in the units of ``max_speed``.
+
+    The nacelle point's speed (m/s) for a Cartesian move, the fastest joint's (rad/s) for a
+    joint move; at duration ``T`` it is this divided by ``T``.
+    """
+    unit = problem.unit
+    if problem.request.space == Space.CARTESIAN:
+        return float(np.max(np.linalg.norm(unit.xd[:, :3], axis=1)))
+    return float(np.max(np.abs(unit.qd)))
 
 
 def _grid_feasible(problem: _MoveProblem, n: int) -> bool:
@@ -723,6 +754,8 @@ def _fastest(problem: _MoveProblem) -> tuple[float, Plan | None]:
     dt = p.dt
     speed_unit = float(np.max(np.abs(p.unit.qd)))
     n_lo = max(1, math.ceil(speed_unit / (p.margin * p.lim.peak_speed) / dt - 1e-9))
+    if p.request.max_speed > 0.0:  # the maximal velocity: peak speed scales as 1/T
+        n_lo = max(n_lo, math.ceil(_unit_speed(p) / p.request.max_speed / dt - 1e-9))
     n_max = math.ceil(MAX_DURATION / dt)
     n = _search(partial(_grid_feasible, p), n_lo, n_max)
     while n is not None and n <= n_max:
@@ -786,6 +819,7 @@ def plan_move(
     margin: float = DEFAULT_MARGIN,
     dt: float = DEFAULT_DT,
     start_time: float = 0.0,
+    max_speed: float = 0.0,
 ) -> Plan:
     """Plan a quintic move from rest at ``start_q`` to ``target``, or refuse it.
 
@@ -809,6 +843,9 @@ def plan_move(
         margin: fraction of peak speed and peak torque the move may use (default 0.8).
         dt: control period (s): the table step and the step of chosen durations.
         start_time: start time of the trajectory (s), on the controller's clock.
+        max_speed: the paper's "maximal velocity": the peak nacelle speed (m/s, Cartesian)
+            or joint speed (rad/s, joint) the move may reach; 0 = only the motor limits.
+            With ``duration`` 0 the move is the shortest within it as well.
 
     Returns:
         The :class:`Plan`.
@@ -821,7 +858,7 @@ def plan_move(
         InfeasibleMoveError: too fast for the motors (``min_duration`` in the message).
     """
     request = _validate_request(
-        kin, start_q, target, space, duration, start_x, margin, dt, start_time
+        kin, start_q, target, space, duration, start_x, margin, dt, start_time, max_speed
     )
     lim = limits.resolved(kin.geometry)
     _resolve_target(kin, lim, request)
@@ -837,166 +874,3 @@ def plan_move(
 def _ticks(n: int, dt: float) -> float:
     """Duration of n control periods (s), rounded to 1 ns."""
     return round(n * dt, 9)
-
-
-def plan_stop(
-    kin: Kinematics | None,
-    dynamics_fn: InverseDynamics | None,
-    limits: Limits,
-    q: ArrayLike,
-    qd: ArrayLike,
-    qdd: ArrayLike | None = None,
-    *,
-    x: ArrayLike | None = None,
-    margin: float = DEFAULT_MARGIN,
-    dt: float = DEFAULT_DT,
-    start_time: float = 0.0,
-    max_duration: float = 5.0,
-) -> Plan:
-    """Plan a brake from the joint state ``(q, qd, qdd)`` to rest, within the limits.
-
-    The brake (:class:`~h4_control.control.trajectory.BrakeTrajectory`) matches the initial velocity
-    and acceleration, so neither the position, the velocity nor the acceleration setpoint
-    steps. Its duration is the shortest whole number of control periods that keeps joint
-    speeds within ``max(margin * peak_speed, |qd|)`` and torques within
-    ``max(margin * peak_torque, |tau(start)|)`` per joint (the current state is accepted as
-    it is). If no duration up to ``max_duration`` satisfies them with the initial
-    acceleration matched, the acceleration is not matched (the feedforward torque then
-    steps once; positions and velocities still do not); if that fails too, the brake with
-    the smallest excess is returned and :attr:`Plan.message` says so. A stop never raises
-    for a finite state.
-
-    Args:
-        kin: the kinematics, for the nacelle poses; None = poses NaN, no torque check.
-        dynamics_fn: ``tau = f(q, qd, qdd, x)`` on (N, 4) arrays (N·m); None = no torque
-            check.
-        limits: motor limits.
-        q: current (or desired) joints (rad).
-        qd: joint velocities (rad/s).
-        qdd: joint accelerations (rad/s²); None = zero.
-        x: pose of ``q`` (m, rad), the forward model's guess; None = the workspace centre.
-        margin: fraction of peak speed and torque the brake may use (default 0.8).
-        dt: control period (s).
-        start_time: start of the brake (s).
-        max_duration: longest brake considered (s).
-
-    Returns:
-        The :class:`Plan` (space JOINT).
-
-    Raises:
-        InvalidMoveError: a non-finite state, a bad margin or period, or a longest brake
-            that is not positive and finite.
-    """
-    q0 = _vector4(q, "joint position", "rad")
-    v0 = _vector4(qd, "joint velocity", "rad/s")
-    a0 = np.zeros(4) if qdd is None else _vector4(qdd, "joint acceleration", "rad/s^2")
-    _margin(margin, dt)
-    longest = _number(max_duration, "longest brake", "s")
-    if not (longest > 0.0 and math.isfinite(longest)):
-        msg = f"longest brake {max_duration!r} s must be positive and finite"
-        raise InvalidMoveError(msg)
-    lim = limits.resolved(kin.geometry) if kin is not None else limits
-    x0 = None if x is None else _vector4(x, "pose", "m, m, m, rad")
-    check_dyn = dynamics_fn if kin is not None else None
-    p = _BrakeProblem(
-        kin, check_dyn, lim, float(margin), float(dt), q0, v0, a0, x0, start_time, None
-    )
-    if check_dyn is not None:
-        p = replace(p, torque_floor=_start_torque(p))
-    n_max = max(1, math.ceil(longest / dt))
-    for accel in (a0, np.zeros(4)):
-        n = _search(partial(_brake_feasible, p, accel=accel), 1, n_max)
-        if n is not None:
-            note = "" if accel is a0 else "initial acceleration not matched"
-            return _plan_from(_brake(p, n, accel), Space.JOINT, dt, check_dyn, _ticks(n, dt), note)
-        if not np.any(a0):
-            break
-    reason = _brake_violation(p, n_max, np.zeros(4))
-    note = f"no brake up to {longest:g} s within the limits ({reason})"
-    return _plan_from(_brake(p, n_max, np.zeros(4)), Space.JOINT, dt, check_dyn, math.nan, note)
-
-
-@dataclass(frozen=True)
-class _BrakeProblem:
-    """What the duration search of one brake works on.
-
-    Attributes:
-        kin: the kinematics, None = poses NaN and no torque check.
-        dynamics_fn: nominal inverse dynamics (N·m), None = no torque check.
-        lim: the limits.
-        margin: fraction of peak speed and torque the brake may use (dimensionless).
-        dt: control period (s).
-        q0: joints at the start of the brake (rad).
-        v0: joint velocities there (rad/s).
-        a0: joint accelerations there (rad/s²).
-        x0: pose of ``q0`` (m, rad), the forward model's guess; None = the workspace centre.
-        start_time: start of the brake (s).
-        torque_floor: per-joint torque of the start state (N·m), accepted as it is; None
-            without a torque check.
-    """
-
-    kin: Kinematics | None
-    dynamics_fn: InverseDynamics | None
-    lim: Limits
-    margin: float
-    dt: float
-    q0: FloatArray
-    v0: FloatArray
-    a0: FloatArray
-    x0: FloatArray | None
-    start_time: float
-    torque_floor: FloatArray | None
-
-
-_BRAKE_GRID = np.linspace(0.0, 1.0, 101)
-"""Normalised times at which a candidate brake is checked (dimensionless)."""
-
-
-def _brake(p: _BrakeProblem, n: int, accel: FloatArray) -> BrakeTrajectory:
-    """The brake of ``n`` control periods matching the acceleration ``accel`` (rad/s²)."""
-    return BrakeTrajectory(p.kin, p.q0, p.v0, accel, _ticks(n, p.dt), p.start_time, x_start=p.x0)
-
-
-def _start_torque(p: _BrakeProblem) -> FloatArray:
-    """Per-joint |torque| (N·m) of the start state ``(q0, v0, a0)``, by the dynamics."""
-    assert p.dynamics_fn is not None
-    first = BrakeTrajectory(p.kin, p.q0, p.v0, p.a0, p.dt, p.start_time, x_start=p.x0).sample_batch(
-        np.array([p.start_time])
-    )
-    tau = np.asarray(p.dynamics_fn(first.q, first.qd, first.qdd, first.x), dtype=np.float64)
-    out: FloatArray = np.abs(tau)[0]
-    return out
-
-
-def _brake_violation(p: _BrakeProblem, n: int, accel: FloatArray) -> str | None:
-    """Why the brake of ``n`` periods matching ``accel`` (rad/s²) breaks a limit, or None.
-
-    Joint speeds may reach ``max(margin * peak_speed, |v0|)`` (rad/s) and torques
-    ``max(margin * peak_torque, torque_floor)`` (N·m), joint by joint.
-    """
-    b = _brake(p, n, accel)
-    times = p.start_time + _BRAKE_GRID * b.duration
-    if p.dynamics_fn is None:
-        Q, Qd, Qdd = b.joint_batch(times)
-        X = np.zeros_like(Q)
-    else:
-        sp = b.sample_batch(times)
-        Q, Qd, Qdd, X = sp.q, sp.qd, sp.qdd, sp.x
-        if not np.all(np.isfinite(X)):
-            return "the forward model fails along the brake"
-    return _limit_check(
-        Q,
-        Qd,
-        Qdd,
-        X,
-        p.dynamics_fn,
-        p.lim,
-        p.margin,
-        speed_floor=np.abs(p.v0),
-        torque_floor=p.torque_floor,
-    ).reason
-
-
-def _brake_feasible(p: _BrakeProblem, n: int, *, accel: FloatArray) -> bool:
-    """True when the brake of ``n`` periods matching ``accel`` (rad/s²) is within the limits."""
-    return _brake_violation(p, n, accel) is None

@@ -1,6 +1,6 @@
-"""Where moves and stops are planned: in the caller's thread, or in a process of its own.
+"""Where moves are planned: in the caller's thread, or in a process of its own.
 
-Planning a move takes tens of milliseconds of Python (a stop about as much). In the live
+Planning a move takes tens of milliseconds of Python. In the live
 controller the caller is a service thread of the node's process, the process of the 1 kHz
 loop, and every thread of a Python process shares one GIL: while a service thread plans, the
 loop gets the GIL back only at the switch interval, cycle after cycle, and misses deadlines.
@@ -31,7 +31,8 @@ from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import TYPE_CHECKING, Any
 
-from h4_control.control.planner import Limits, Plan, plan_move, plan_stop
+from h4_control.control.planner import Limits, Plan, plan_move
+from h4_control.control.time_scaling import path_terms
 from h4_control.errors import PlanningError
 from h4_control.interfaces import Space
 
@@ -45,7 +46,7 @@ __all__ = ["PLANS", "Planner", "PlannerProcess", "PlanningContext", "plan_here"]
 
 @dataclass(frozen=True)
 class PlanningContext:
-    """What planning a move or a stop needs from the robot.
+    """What planning a move needs from the robot.
 
     Attributes:
         kin: the kinematic model.
@@ -78,28 +79,30 @@ class Planner:
         start_x: ArrayLike | None,
         margin: float,
         dt: float,
+        max_speed: float = 0.0,
     ) -> Plan:
         """:func:`~h4_control.control.planner.plan_move` from ``start_q`` (rad) to ``target``.
+
+        The plan carries its path samples with the torque terms of time scaling
+        (:attr:`~h4_control.control.planner.Plan.path`).
 
         Raises:
             PlanningError: the move is refused, with the reason.
         """
         return self._plan(
-            "move", start_q, target, space, duration, start_x=start_x, margin=margin, dt=dt
+            "move",
+            start_q,
+            target,
+            space,
+            duration,
+            start_x=start_x,
+            margin=margin,
+            dt=dt,
+            max_speed=max_speed,
         )
 
-    def stop(
-        self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike, *, x: ArrayLike, margin: float, dt: float
-    ) -> Plan:
-        """:func:`~h4_control.control.planner.plan_stop` from the joint state (rad, rad/s, rad/s²).
-
-        Raises:
-            PlanningError: no brake within the limits.
-        """
-        return self._plan("stop", q, qd, qdd, x=x, margin=margin, dt=dt)
-
     def _plan(self, name: str, *args: Any, **kwargs: Any) -> Plan:
-        """Make the plan ``name`` ("move" or "stop") with these arguments."""
+        """Make the plan ``name`` ("move") with these arguments."""
         return plan_here(self.context, name, *args, **kwargs)
 
     def describe(self) -> str:
@@ -203,25 +206,25 @@ class PlannerProcess(Planner):
             self._discard()
 
 
-PLANS = ("move", "stop")
+PLANS = ("move",)
 """The plans a planner makes."""
 
 
 def plan_here(context: PlanningContext, name: str, *args: Any, **kwargs: Any) -> Plan:
-    """Make the plan ``name`` ("move" or "stop") in this thread.
+    """Make the plan ``name`` ("move") in this thread.
 
-    That is :func:`~h4_control.control.planner.plan_move` or
-    :func:`~h4_control.control.planner.plan_stop` with the context's models and limits, then
-    ``args`` and ``kwargs``.
+    That is :func:`~h4_control.control.planner.plan_move` with the context's models and
+    limits, then ``args`` and ``kwargs``, and the plan's path samples for time scaling
+    (:func:`~h4_control.control.time_scaling.path_terms`, computed here, off the loop's
+    process when this runs in the planning process).
 
     Raises:
         PlanningError: the plan is refused, with the reason (or ``name`` is unknown).
     """
     models = (context.kin, context.inverse_dynamics, context.limits)
     if name == "move":
-        return plan_move(*models, *args, **kwargs)
-    if name == "stop":
-        return plan_stop(*models, *args, **kwargs)
+        plan = plan_move(*models, *args, **kwargs)
+        return plan._replace(path=path_terms(plan.table, context.inverse_dynamics))
     msg = f"unknown plan {name!r} (known: {', '.join(PLANS)})"
     raise PlanningError(msg)
 

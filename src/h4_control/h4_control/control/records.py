@@ -8,7 +8,8 @@
   (``ControllerState``): its seven 4-vectors are the rows of one (7, 4) block, in the order
   and units of :data:`h4_control.interfaces.STATE_ROWS`;
 * :class:`Track`, :class:`EnableOrder`, :class:`MoveOrder`, :class:`StopOrder`,
-  :class:`GainsOrder` and :class:`OrderSlots` -- what the executor side hands to the step.
+  :class:`PauseOrder`, :class:`SpeedOrder`, :class:`GainsOrder` and :class:`OrderSlots` --
+  what the executor side hands to the step.
 """
 
 from __future__ import annotations
@@ -43,6 +44,8 @@ __all__ = [
     "MoveOrder",
     "MoveResult",
     "OrderSlots",
+    "PauseOrder",
+    "SpeedOrder",
     "StopOrder",
     "Track",
 ]
@@ -67,11 +70,11 @@ class ControllerConfig:
         velocity_lookahead: same for the velocity feedforward ``qd_ref`` (samples).
         limits: motor and workspace limits of planning; None = from the robot's motors and
             geometry.
-        stop_allowance: time allowed to plan a stop; the brake starts that long after the
-            stop order (s). Doubled and re-planned when planning took longer.
-        late_stop_tolerance: cycles by which the step may still start a brake whose switch
-            cycle it missed (the setpoint then differs from the brake's by terms in jerk
-            times the lateness cubed); later than that the stop order is dropped (cycles).
+        speed_scaling: the speed override at start (0..1): the time scale a move runs at.
+        scale_rate_limit: largest rate of change of the time scale (1/s): a stop from full
+            speed lasts at least its inverse.
+        scale_acceleration_limit: largest second derivative of the time scale (1/s²), so
+            that the torque of a ramp starts and ends without a step.
         order_timeout: how long the executor-side handlers wait for the step to take an
             order (s); 0 = do not wait (the offline simulation).
         enable_low_cycles: cycles of ``enable = false`` sent after an enable order, before
@@ -88,8 +91,9 @@ class ControllerConfig:
     feedforward_lookahead: float = 2.0
     velocity_lookahead: float = 0.0
     limits: Limits | None = None
-    stop_allowance: float = 0.1
-    late_stop_tolerance: int = 3
+    speed_scaling: float = 1.0
+    scale_rate_limit: float = 50.0
+    scale_acceleration_limit: float = 2500.0
     order_timeout: float = 0.0
     enable_low_cycles: int = 1
     drive_ack_limit: int = 50
@@ -100,7 +104,11 @@ class ControllerConfig:
         positive_float("controller.period", self.period, "s")
         finite_float("controller.margin", self.margin, low=0.0, high=1.0, strict=True)
         positive_float("controller.following_error_limit", self.following_error_limit, "rad")
-        positive_float("controller.stop_allowance", self.stop_allowance, "s")
+        finite_float("controller.speed_scaling", self.speed_scaling, low=0.0, high=1.0)
+        positive_float("controller.scale_rate_limit", self.scale_rate_limit, "1/s")
+        positive_float(
+            "controller.scale_acceleration_limit", self.scale_acceleration_limit, "1/s^2"
+        )
         ranges = (
             ("feedforward_lookahead", self.feedforward_lookahead, "samples"),
             ("velocity_lookahead", self.velocity_lookahead, "samples"),
@@ -111,7 +119,6 @@ class ControllerConfig:
         counts = (
             ("stale_limit", self.stale_limit, 1),
             ("enable_low_cycles", self.enable_low_cycles, 1),
-            ("late_stop_tolerance", self.late_stop_tolerance, 0),
             ("drive_ack_limit", self.drive_ack_limit, 1),
         )
         for name, value, low in counts:
@@ -212,7 +219,6 @@ class CoreSnapshot(NamedTuple):
             was last active (0 = none).
         trajectory_start: cycle of its first row.
         trajectory_end: cycle of its last row.
-        braking: the active trajectory is a stop's brake.
         hold_id: counter of hold setpoints; a move planned from one starts only if it is
             still the current one.
         control_status: :class:`~h4_control.control.control_law.ControlStatus` of the last
@@ -220,6 +226,10 @@ class CoreSnapshot(NamedTuple):
         enable: the ``enable`` flag of this cycle's command.
         last_fault: the latest entry into FAULT (:class:`FaultEntry`; its number grows with
             each entry, so a reader that sees it grow has a new fault to report).
+        speed_scale: the time scale ``r`` in effect (0..1; 1 outside a move).
+        path_position: where the active trajectory is read (samples from its start).
+        scale_rate: ``dr/dt`` this cycle (1/s).
+        paused: the active move is paused (or pausing).
     """
 
     cycle: int
@@ -234,11 +244,14 @@ class CoreSnapshot(NamedTuple):
     trajectory_id: int = 0
     trajectory_start: int = 0
     trajectory_end: int = 0
-    braking: bool = False
     hold_id: int = 0
     control_status: int = 0
     enable: bool = False
     last_fault: FaultEntry = NO_FAULT
+    speed_scale: float = 1.0
+    path_position: float = 0.0
+    scale_rate: float = 0.0
+    paused: bool = False
 
     def _row(self, index: int) -> FloatArray:
         row: FloatArray = self.block[index]
@@ -286,13 +299,15 @@ class CoreSnapshot(NamedTuple):
 class Track(NamedTuple):
     """A trajectory prepared for the step: the table and its rows as the step reads them.
 
-    ``rows[k]`` is the (5, 4) setpoint of row k: q, the shifted velocity and torque
-    feedforward, qd, x (:data:`h4_control.control.control_kernel.SETPOINT_ROWS`).
+    ``rows[k]`` is the (5, 4) setpoint of row k at full speed: q, the shifted velocity and
+    torque feedforward, qd, x (:data:`h4_control.control.control_kernel.SETPOINT_ROWS`);
+    ``path`` the samples with the torque terms of time scaling
+    (:func:`h4_control.control.time_scaling.path_terms`), read at any other speed.
     """
 
     table: SampledTrajectory
     rows: FloatArray
-    braking: bool
+    path: FloatArray
 
 
 class EnableOrder(NamedTuple):
@@ -311,12 +326,25 @@ class MoveOrder(NamedTuple):
 
 
 class StopOrder(NamedTuple):
-    """A brake for move ``move_id``, taken over at cycle ``switch_cycle``."""
+    """Stop move ``move_id`` on its path: the time scale ramps to 0, then HOLDING."""
 
     seq: int
     move_id: int
-    switch_cycle: int
-    track: Track
+
+
+class PauseOrder(NamedTuple):
+    """Pause (``paused``) or resume move ``move_id``: the time scale ramps to 0 or back."""
+
+    seq: int
+    move_id: int
+    paused: bool
+
+
+class SpeedOrder(NamedTuple):
+    """The speed override ``value`` (0..1), for the running move and the next ones."""
+
+    seq: int
+    value: float
 
 
 class GainsOrder(NamedTuple):
@@ -338,5 +366,7 @@ class OrderSlots:
     enable: LatestValue[EnableOrder] = field(default_factory=LatestValue)
     move: LatestValue[MoveOrder] = field(default_factory=LatestValue)
     stop: LatestValue[StopOrder] = field(default_factory=LatestValue)
+    pause: LatestValue[PauseOrder] = field(default_factory=LatestValue)
+    speed: LatestValue[SpeedOrder] = field(default_factory=LatestValue)
     gains: LatestValue[GainsOrder] = field(default_factory=LatestValue)
     posted: int = 0

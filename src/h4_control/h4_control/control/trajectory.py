@@ -10,9 +10,6 @@ continuity". Here:
   the same duration; the nacelle pose comes from the forward kinematics.
 * :class:`CartesianTrajectory` — ``x(t) = x0 + s(t) (x1 - x0)``: a straight line in x, y, z
   with theta interpolated, through the inverse kinematics at every sample.
-* :class:`BrakeTrajectory` — from a moving state ``(q, qd, qdd)`` to rest in joint space,
-  with the velocity a cubic Hermite polynomial (the position a quartic, a quintic with a
-  zero leading coefficient) matching the initial velocity and acceleration: never a step.
 * :class:`SampledTrajectory` — any of them tabulated at the control period, with the
   feedforward torque, for O(1) look-ups in the real-time loop.
 
@@ -22,9 +19,9 @@ joints (:func:`cartesian_to_joint`, no inversion of Jx), a joint path its joint 
 nacelle (:func:`joint_to_cartesian`).
 
 Every trajectory's ``sample(t)`` is valid at any time: before the start it holds the start
-point, after the end the end point, with zero velocity and acceleration (a brake holds its
-rest point). Samples of an unreachable Cartesian pose are NaN; :mod:`h4_control.control.planner`
-refuses such paths before a trajectory is ever sampled by the controller.
+point, after the end the end point, with zero velocity and acceleration. Samples of an
+unreachable Cartesian pose are NaN; :mod:`h4_control.control.planner` refuses such paths
+before a trajectory is ever sampled by the controller.
 
 Time-scaled paths (joint and Cartesian) are evaluated at unit duration and scaled: with
 ``tau = t / T``, velocities scale as ``1/T`` and accelerations as ``1/T^2``.
@@ -60,7 +57,6 @@ if TYPE_CHECKING:
     InverseDynamics = Callable[[FloatArray, FloatArray, FloatArray, FloatArray], FloatArray]
 
 __all__ = [
-    "BrakeTrajectory",
     "CartesianTrajectory",
     "JointTrajectory",
     "Kinematics",
@@ -334,105 +330,6 @@ class CartesianTrajectory(_TimeScaledPath):
         Xdd = s2[:, None] * self.delta
         Q, Qd, Qdd = cartesian_to_joint(self.kin, X, Xd, Xdd)
         return Setpoint(Q, Qd, Qdd, X, Xd, Xdd, np.zeros_like(Q))
-
-
-class BrakeTrajectory:
-    """From ``(q0, v0, a0)`` to rest in time T, in joint space, without a step.
-
-    Per joint, with ``tau = (t - t0) / T`` and the cubic Hermite basis
-    ``h00 = 2 tau^3 - 3 tau^2 + 1``, ``h10 = tau^3 - 2 tau^2 + tau``:
-
-        qd(t)  = v0 h00 + a0 T h10                        (rad/s)
-        q(t)   = q0 + T (v0 (tau^4/2 - tau^3 + tau) + a0 T (tau^4/4 - 2 tau^3/3 + tau^2/2))
-        qdd(t) = (v0 (6 tau^2 - 6 tau) + a0 T (3 tau^2 - 4 tau + 1)) / T
-
-    so that ``qd(t0) = v0``, ``qdd(t0) = a0``, ``qd = qdd = 0`` at ``t0 + T``; the stopping
-    distance is ``T (v0 / 2 + a0 T / 12)`` (rad). Before t0 it holds the initial state's
-    position with the initial rates; after ``t0 + T`` it holds the rest point.
-
-    Args:
-        kin: the kinematics, for the nacelle pose of each sample; None = poses are NaN.
-        q0: joints at the start of the brake (rad).
-        qd0: joint velocities (rad/s).
-        qdd0: joint accelerations (rad/s²).
-        duration: T (s), > 0.
-        start_time: t0 (s).
-        x_start: pose of ``q0`` (m, rad), the forward model's first guess.
-    """
-
-    def __init__(
-        self,
-        kin: Kinematics | None,
-        q0: ArrayLike,
-        qd0: ArrayLike,
-        qdd0: ArrayLike,
-        duration: float,
-        start_time: float = 0.0,
-        x_start: ArrayLike | None = None,
-    ) -> None:
-        if not (duration > 0.0 and math.isfinite(duration)):
-            msg = f"duration {duration} s must be positive and finite"
-            raise ValueError(msg)
-        self.kin = kin
-        self.q0 = _as4(q0, "q0")
-        self.qd0 = _as4(qd0, "qd0")
-        self.qdd0 = _as4(qdd0, "qdd0")
-        self.duration = float(duration)
-        self.start_time = float(start_time)
-        if kin is not None:
-            guess = kin.geometry.center_pose if x_start is None else _as4(x_start, "x_start")
-            self.x_start: FloatArray | None = kin.forward(self.q0, guess)
-        else:
-            self.x_start = None
-        T = self.duration
-        self.q_end = self.q0 + T * (self.qd0 / 2.0 + self.qdd0 * T / 12.0)
-
-    @property
-    def end_time(self) -> float:
-        """Time at which the robot is at rest (s)."""
-        return self.start_time + self.duration
-
-    def joint_batch(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Joint positions, velocities and accelerations at times ``t`` (s).
-
-        Args:
-            t: (N,) times (s).
-
-        Returns:
-            ``(Q, Qd, Qdd)``, (N, 4) each (rad, rad/s, rad/s²).
-        """
-        T = self.duration
-        tau = (np.atleast_1d(np.asarray(t, dtype=np.float64)) - self.start_time) / T
-        tau = np.clip(tau, 0.0, 1.0)[:, None]
-        t2 = tau * tau
-        t3 = t2 * tau
-        t4 = t3 * tau
-        v0 = self.qd0
-        a0T = self.qdd0 * T
-        Q = self.q0 + T * (
-            v0 * (t4 / 2.0 - t3 + tau) + a0T * (t4 / 4.0 - 2.0 * t3 / 3.0 + t2 / 2.0)
-        )
-        Qd = v0 * (2.0 * t3 - 3.0 * t2 + 1.0) + a0T * (t3 - 2.0 * t2 + tau)
-        Qdd = (v0 * (6.0 * t2 - 6.0 * tau) + a0T * (3.0 * t2 - 4.0 * tau + 1.0)) / T
-        return Q, Qd, Qdd
-
-    def sample_batch(self, t: ArrayLike) -> Setpoint:
-        """Setpoints at times ``t`` (s), vectorised; see :class:`Setpoint`."""
-        Q, Qd, Qdd = self.joint_batch(t)
-        if self.kin is None or self.x_start is None:
-            nan = np.full(Q.shape, np.nan)
-            return Setpoint(Q, Qd, Qdd, nan, nan.copy(), nan.copy(), np.zeros_like(Q))
-        X, Xd, Xdd = joint_to_cartesian(self.kin, Q, Qd, Qdd, self.x_start)
-        return Setpoint(Q, Qd, Qdd, X, Xd, Xdd, np.zeros_like(Q))
-
-    def sample(self, t: float) -> Setpoint:
-        """The setpoint at time ``t`` (s); see :class:`Setpoint`."""
-        b = self.sample_batch(np.array([t]))
-        return Setpoint(*(a[0] for a in b))
-
-    def tabulate(self, dt: float, dynamics_fn: InverseDynamics | None = None) -> SampledTrajectory:
-        """Tabulate at the control period (see :meth:`SampledTrajectory.from_trajectory`)."""
-        return SampledTrajectory.from_trajectory(self, dt, dynamics_fn)
 
 
 class _Sampleable(Protocol):

@@ -3,11 +3,12 @@
 The paper's GUI "lets us set displacement parameters (desired position, maximal velocity ...)
 and control parameters; user can query data as well". Here those orders are words:
 
-    enable | disable | stop | wait [TIMEOUT]
+    enable | disable | stop | pause | resume | wait [TIMEOUT]
+    speed PERCENT                                the speed override (0-100 %, a time scale)
     state [--si] [--json]                        query data (JSON: SI units)
     watch [--rate HZ] [--si] [--count N]         a refreshed state line until Ctrl-C
-    move X Y Z THETA [--duration S] [--si]       Cartesian target, straight line
-    joints Q1 Q2 Q3 Q4 [--duration S] [--si]     joint target, quintic per joint
+    move X Y Z THETA [--duration S] [--max-speed M/S] [--si]   Cartesian target, straight line
+    joints Q1 Q2 Q3 Q4 [--duration S] [--max-speed DEG/S] [--si]   joint target, quintic
     typical [--duration S]                       the paper's typical move (section 6)
     gains | gains set NAME=VALUE ...             control parameters: show, or change
     mode paper|feedforward                       the control law (parameter control_mode)
@@ -44,6 +45,7 @@ class MoveOrder(NamedTuple):
     target: tuple[float, float, float, float]  # m, m, m, rad (Cartesian) or rad (joint)
     space: int  # SPACE_CARTESIAN or SPACE_JOINT
     duration: float  # s, 0 = fastest within the motor limits
+    max_speed: float = 0.0  # m/s at the nacelle (Cartesian) or rad/s (joint); 0 = none
 
 
 CONTROL_MODES = ('feedforward', 'paper')  # h4_control.control.control_law.ControlMode values
@@ -162,6 +164,34 @@ def check_duration(duration: float) -> float:
     return duration
 
 
+def check_max_speed(args: argparse.Namespace) -> float:
+    """``--max-speed`` in SI (m/s for ``move``, rad/s for ``joints``), CommandError if < 0.
+
+    ``move`` takes m/s (the paper's unit of nacelle speed); ``joints`` takes deg/s, or rad/s
+    with ``--si``.
+    """
+    value = float(getattr(args, 'max_speed', 0.0))
+    unit = 'm/s' if args.command == 'move' else ('rad/s' if args.si else 'deg/s')
+    if not math.isfinite(value) or value < 0.0:
+        msg = f'--max-speed must be >= 0 {unit} (0 = the motors\' limits only), got {value}'
+        raise CommandError(msg)
+    if args.command == 'joints' and not args.si:
+        return math.radians(value)
+    return value
+
+
+def speed_fraction(percent: float) -> float:
+    """The speed override as a fraction, from a percentage (CommandError outside 0-100).
+
+    >>> speed_fraction(50)
+    0.5
+    """
+    if not (math.isfinite(percent) and 0.0 <= percent <= 100.0):
+        msg = f'speed must be a percentage in 0..100, got {percent}'
+        raise CommandError(msg)
+    return percent / 100.0
+
+
 def move_orders(args: argparse.Namespace) -> list[MoveOrder]:
     """Turn parsed ``move``/``joints``/``typical`` arguments into SI :class:`MoveOrder` s.
 
@@ -176,9 +206,10 @@ def move_orders(args: argparse.Namespace) -> list[MoveOrder]:
         ]
     values = [getattr(args, label) for label in args.labels]
     check_finite(values, 'target values')
+    speed = check_max_speed(args)
     if args.command == 'move':
-        return [MoveOrder(cartesian_to_si(values, args.si), SPACE_CARTESIAN, duration)]
-    return [MoveOrder(joints_to_si(values, args.si), SPACE_JOINT, duration)]
+        return [MoveOrder(cartesian_to_si(values, args.si), SPACE_CARTESIAN, duration, speed)]
+    return [MoveOrder(joints_to_si(values, args.si), SPACE_JOINT, duration, speed)]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -203,7 +234,16 @@ def build_parser(prog: str = 'h4', *, exit_on_error: bool = True) -> argparse.Ar
     sub = parser.add_subparsers(dest='command', required=True, parser_class=cls)
     sub.add_parser('enable', help='switch the amplifiers on (clears a fault)')
     sub.add_parser('disable', help='switch the amplifiers off')
-    sub.add_parser('stop', help='decelerate to rest within the limits and hold')
+    sub.add_parser(
+        'stop', help='stop the move on its path (ramp its speed to 0 in the loop) and hold there'
+    )
+    sub.add_parser('pause', help='ramp the move to rest on its path and wait there (resume)')
+    sub.add_parser('resume', help='ramp a paused move back to the speed override')
+    speed = sub.add_parser(
+        'speed',
+        help='the speed override in percent (0-100): the running move and the next ones',
+    )
+    speed.add_argument('percent', type=float, help='% of the planned speed (100 = as planned)')
     state = sub.add_parser('state', help='print the controller state, faults and loop stats')
     state.add_argument('--si', action='store_true', help='print m and rad instead of mm and deg')
     state.add_argument(
@@ -238,6 +278,18 @@ def build_parser(prog: str = 'h4', *, exit_on_error: bool = True) -> argparse.Ar
             )
         cmd.set_defaults(labels=tuple(label.lower() for label in labels))
         cmd.add_argument('--duration', type=float, default=0.0, help='s (0 = fastest)')
+        cmd.add_argument(
+            '--max-speed',
+            type=float,
+            default=0.0,
+            help='the maximal velocity: '
+            + (
+                'm/s at the nacelle point'
+                if name == 'move'
+                else 'deg/s per joint (rad/s with --si)'
+            )
+            + ' (0 = the motors\' limits only)',
+        )
         cmd.add_argument('--si', action='store_true', help='values in m and rad, not mm and deg')
     typical = sub.add_parser(
         'typical',

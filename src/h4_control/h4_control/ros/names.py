@@ -30,6 +30,8 @@ CLOCK = '/clock'  # rosgraph_msgs/msg/Clock, drive -> all, 1 kHz (lockstep clock
 # Services of the controller (the paper's mailbox).
 MOVE = 'move'  # h4_interfaces/srv/Move
 STOP = 'stop'  # std_srvs/srv/Trigger
+PAUSE = 'pause'  # std_srvs/srv/Trigger
+RESUME = 'resume'  # std_srvs/srv/Trigger
 ENABLE = 'enable'  # std_srvs/srv/SetBool
 GET_STATE = 'get_state'  # h4_interfaces/srv/GetState
 

@@ -117,6 +117,13 @@ NODE_PARAMETERS = (
         read_only=True,
     ),
     *rt_parameters('control', priority=50, cpu=-1, phase=5e-4, spin=100e-6),
+    ParameterSpec(
+        'speed_scaling',
+        _CONFIG.speed_scaling,
+        'speed override of the running move and the next ones (0..1, a time scale)',
+        0.0,
+        1.0,
+    ),
     *clock_parameters(),
 )
 
@@ -127,6 +134,7 @@ def gain_specs() -> tuple[ParameterSpec, ...]:
 
 
 GAIN_NAMES = tuple(g.name for g in GAIN_PARAMETERS)
+_RUNTIME_NAMES = (*GAIN_NAMES, 'speed_scaling')  # the parameters that change while running
 MODE_TEXT = {m: m.name for m in Mode}
 SPLIT_PARTS = ('take', 'decode', 'step', 'encode', 'publish', 'feedback')
 _TAKE, _DECODE, _STEP, _ENCODE, _PUBLISH, _FEEDBACK = range(len(SPLIT_PARTS))
@@ -214,7 +222,9 @@ class Controller(Node):
             stale_limit=p['stale_limit'],
             feedforward_lookahead=p['feedforward_lookahead'],
             order_timeout=0.5,
+            speed_scaling=p['speed_scaling'],
         )
+        self._applied = {k: p[k] for k in _RUNTIME_NAMES}
         self._core = ControllerCore(robot, config, PlannerProcess)
         self.get_logger().info(self._core.planner.describe())
 
@@ -235,8 +245,12 @@ class Controller(Node):
         # The mailbox and the slow topics: the executor threads.
         services = MutuallyExclusiveCallbackGroup()
         self.create_service(Move, names.MOVE, self._move_cb, callback_group=services)
-        self.create_service(Trigger, names.STOP, self._stop_cb, callback_group=services)
         self.create_service(SetBool, names.ENABLE, self._enable_cb, callback_group=services)
+        # Stop, pause and resume never wait behind a move being planned: a group of their own.
+        motion = MutuallyExclusiveCallbackGroup()
+        self.create_service(Trigger, names.STOP, self._stop_cb, callback_group=motion)
+        self.create_service(Trigger, names.PAUSE, self._pause_cb, callback_group=motion)
+        self.create_service(Trigger, names.RESUME, self._resume_cb, callback_group=motion)
         self.create_service(
             GetState,
             names.GET_STATE,
@@ -293,13 +307,23 @@ class Controller(Node):
         return validate_gains({k: values[k] for k in GAIN_NAMES})
 
     def _apply_cb(self, values: dict[str, Any]) -> None:
-        if hasattr(self, '_core'):
+        if not hasattr(self, '_core'):
+            return
+        changed = {k for k in _RUNTIME_NAMES if values[k] != self._applied[k]}
+        self._applied = {k: values[k] for k in _RUNTIME_NAMES}
+        if 'speed_scaling' in changed:
+            self._core.set_speed_scaling(values['speed_scaling'])
+            self.get_logger().info(f'speed_scaling {values["speed_scaling"]:g}')
+        if changed - {'speed_scaling'}:
             self._core.set_gains(Gains.from_dict({k: values[k] for k in GAIN_NAMES}))
 
     # --- services (the mailbox) ------------------------------------------------------------
     def _move_cb(self, request: Move.Request, response: Move.Response) -> Move.Response:
         result = self._core.handle_move(
-            list(request.target), int(request.space), float(request.duration)
+            list(request.target),
+            int(request.space),
+            float(request.duration),
+            float(request.max_speed),
         )
         response.accepted = result.accepted
         response.message = result.message
@@ -315,6 +339,16 @@ class Controller(Node):
     def _stop_cb(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         response.success, response.message = self._core.handle_stop()
         self.get_logger().info(f'stop: {response.message}')
+        return response
+
+    def _pause_cb(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        response.success, response.message = self._core.handle_pause(True)
+        self.get_logger().info(f'pause: {response.message}')
+        return response
+
+    def _resume_cb(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        response.success, response.message = self._core.handle_pause(False)
+        self.get_logger().info(f'resume: {response.message}')
         return response
 
     def _enable_cb(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
@@ -424,6 +458,7 @@ class Controller(Node):
             _fill4(getattr(msg, name), row)
         msg.lateness = float(snap.lateness)
         msg.compute_time = float(snap.compute_time)
+        msg.speed_scale = float(snap.speed_scale)
 
     # --- real-time thread ------------------------------------------------------------------
     def _cycle(self, _cycle: int, deadline_ns: int) -> None:
@@ -494,7 +529,13 @@ class Controller(Node):
             return
         split.lap(_PUBLISH)
         state = wire.encode_controller_state(
-            stamp_ns, snap.cycle, snap.mode, snap.block, snap.lateness, snap.compute_time
+            stamp_ns,
+            snap.cycle,
+            snap.mode,
+            snap.block,
+            snap.lateness,
+            snap.compute_time,
+            snap.speed_scale,
         )
         split.lap(_ENCODE)
         rt_publish(self, self._state_pub, state)

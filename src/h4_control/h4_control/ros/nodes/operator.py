@@ -25,14 +25,11 @@ import os
 import shlex
 import sys
 import time
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any
 
 import rclpy
-from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.msg import Parameter, ParameterValue
 from rcl_interfaces.srv import (
-    DescribeParameters,
-    GetParameters,
-    ListParameters,
     SetParameters,
     SetParametersAtomically,
 )
@@ -51,16 +48,28 @@ from h4_control.operator.commands import (
     coerce_value,
     move_orders,
     parse_assignments,
+    speed_fraction,
 )
+from h4_control.ros import client as operator_client
 from h4_control.ros import names
+from h4_control.ros.client import (
+    CONTROLLER,
+    RECORD_SERVICES,
+    RECORDER,
+    ParamInfo,
+    parameter_kind,
+    parameter_value,
+    python_value,
+    recording_unavailable,
+)
+from h4_control.ros.client import wait_ready as _wait_ready
 from h4_interfaces.msg import ControllerState, LoopStats
 from h4_interfaces.srv import GetState, Move
 
 if TYPE_CHECKING:
     import argparse
-    from collections.abc import Callable, Mapping, Sequence
+    from collections.abc import Callable, Sequence
 
-    from rclpy.client import Client
     from rclpy.context import Context
 
 MODE_NAMES = {
@@ -69,111 +78,13 @@ MODE_NAMES = {
     ControllerState.MODE_MOVING: 'MOVING',
     ControllerState.MODE_HOLDING: 'HOLDING',
     ControllerState.MODE_FAULT: 'FAULT',
+    ControllerState.MODE_STOPPING: 'STOPPING',
 }
+_MOTION_MODES = (ControllerState.MODE_MOVING, ControllerState.MODE_STOPPING)
 
 
-CONTROLLER = names.absolute(names.CONTROLLER_NODE)  # /h4/controller
-RECORDER = names.absolute(names.RECORDER_NODE)  # /h4/recorder
-# The recorder's start/stop services (std_srvs/srv/Trigger) that recording control would use:
-# the recorder offers none today (it records from its start until it is stopped).
-RECORD_SERVICES = {'start': f'{RECORDER}/start', 'stop': f'{RECORDER}/stop'}
-# Parameters every rclpy node declares, not the controller's own.
-ROS_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
-
-_KIND = {
-    ParameterType.PARAMETER_BOOL: 'bool',
-    ParameterType.PARAMETER_INTEGER: 'int',
-    ParameterType.PARAMETER_DOUBLE: 'double',
-    ParameterType.PARAMETER_STRING: 'string',
-    ParameterType.PARAMETER_DOUBLE_ARRAY: 'double_array',
-}
-
-
-RESEND_AFTER = 1.0  # s without a response before a query is sent again
 TOOL_GEAR = 4.0  # tool angle = 4 x theta (h4_kinematics.tool.GEAR_RATIO; not imported here,
 #                  the kinematics package would cost the command line half a second)
-
-
-class ParamInfo(NamedTuple):
-    """One run-time parameter of the controller, as its parameter services describe it."""
-
-    name: str
-    value: ParamValue | None  # None when not set
-    kind: str | None  # 'bool', 'int', 'double', 'string', 'double_array', None = unknown
-    description: str
-
-
-def parameter_value(value: ParamValue) -> ParameterValue:
-    """Wrap a Python value in an ``rcl_interfaces/msg/ParameterValue`` of the matching type."""
-    if isinstance(value, bool):
-        return ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value)
-    if isinstance(value, int):
-        return ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=value)
-    if isinstance(value, float):
-        return ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
-    if isinstance(value, list):
-        return ParameterValue(
-            type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[float(v) for v in value]
-        )
-    return ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=str(value))
-
-
-def python_value(value: ParameterValue) -> ParamValue | None:
-    """The Python value of an ``rcl_interfaces/msg/ParameterValue`` (None when not set)."""
-    kind = _KIND.get(value.type)
-    if kind is None:
-        return None
-    if kind == 'double_array':
-        return [float(v) for v in value.double_array_value]
-    result: ParamValue = getattr(value, f'{"integer" if kind == "int" else kind}_value')
-    return result
-
-
-def parameter_kind(value: ParameterValue) -> str | None:
-    """The type of a ParameterValue, named as :func:`.operator_commands.coerce_value` takes it."""
-    return _KIND.get(value.type)
-
-
-def recording_unavailable(node: Node, clients: Mapping[str, Client]) -> str | None:
-    """Why recording cannot be started or stopped from here, or None when it can.
-
-    Recording control needs the recorder's ``start``/``stop`` services
-    (:data:`RECORD_SERVICES`, ``std_srvs/srv/Trigger``), with a server behind each of
-    ``clients`` (by action); the graph is taken as ``node`` has discovered it so far.
-    """
-    if all(client.service_is_ready() for client in clients.values()):
-        return None
-    running = any(
-        f'{ns.rstrip("/")}/{n}' == RECORDER for n, ns in node.get_node_names_and_namespaces()
-    )
-    how = (
-        'it records from its start until it is stopped: start it with'
-        ' `ros2 run h4_control recorder` or `ros2 run h4_bringup launch --record BAG`'
-    )
-    if running:
-        return (
-            f'recording control is unavailable: {RECORDER} runs but offers no'
-            f' {RECORD_SERVICES["start"]} / {RECORD_SERVICES["stop"]} service'
-            f' (std_srvs/srv/Trigger); {how}'
-        )
-    return (
-        f'recording control is unavailable: no recorder ({RECORDER}) is running, so no'
-        f' {RECORD_SERVICES["start"]} / {RECORD_SERVICES["stop"]} service; {how}'
-    )
-
-
-def _wait_ready(client: Client, timeout: float) -> bool:
-    """Poll ``client`` until its service is there, ``timeout`` s of wall time at most.
-
-    (``Client.wait_for_service`` polls every 0.25 s and counts its sleeps, not the time that
-    passed: on a busy machine it waits longer than asked, and sees a service late.)
-    """
-    deadline = time.monotonic() + timeout
-    while not client.service_is_ready():
-        if time.monotonic() >= deadline or not client.context.ok():
-            return False
-        time.sleep(0.02)
-    return True
 
 
 class Operator(Node):
@@ -242,23 +153,15 @@ class Operator(Node):
     def _call(self, client: Any, request: Any, resend: bool = False) -> Any:
         """Send ``request`` and wait for the response (OperatorError naming what is missing).
 
-        ``resend``, for queries only: send the request again when no response came within
-        :data:`RESEND_AFTER` (a request sent just as the client matched the server can be
-        lost: the server is seen before its responses can reach this client).
+        ``resend`` for queries only (:func:`h4_control.ros.client.call`).
         """
         self._wait_for(client)
-        deadline = time.monotonic() + self.timeout
-        while True:
-            future = client.call_async(request)
-            left = deadline - time.monotonic()
-            wait = min(RESEND_AFTER, left) if resend else left
-            self._executor.spin_until_future_complete(future, timeout_sec=max(wait, 0.0))
-            if future.done():
-                return future.result()
-            client.remove_pending_request(future)
-            if not resend or time.monotonic() >= deadline:
-                msg = f'no response from {client.srv_name} within {self.timeout:g} s'
-                raise OperatorError(msg)
+        wait = operator_client.spinning(self._executor)
+        return operator_client.call(client, request, timeout=self.timeout, wait=wait, resend=resend)
+
+    def _query(self, srv_type: type, name: str, request: Any) -> Any:
+        """A query of service ``name`` (absolute), sent again if its response is lost."""
+        return self._call(self._client(srv_type, name), request, resend=True)
 
     def _handshake(self, client: Any) -> None:
         """Before the first order, one query (sent again if lost) until the controller answers.
@@ -280,9 +183,20 @@ class Operator(Node):
         return message
 
     def stop(self) -> str:
-        """Stop the current move (decelerate to rest); return the controller's message."""
-        self._handshake(self._stop)
-        response = self._call(self._stop, Trigger.Request())
+        """Stop the current move on its path; return the controller's message."""
+        return self.trigger(names.STOP)
+
+    def trigger(self, service: str) -> str:
+        """Call the controller's Trigger service ``service`` (stop, pause, resume).
+
+        Returns:
+            The controller's message (OperatorError when it refused, with its reason).
+        """
+        client = (
+            self._stop if service == names.STOP else self._client(Trigger, names.absolute(service))
+        )
+        self._handshake(client)
+        response = self._call(client, Trigger.Request())
         if not response.success:
             raise OperatorError(response.message)
         message: str = response.message
@@ -291,7 +205,10 @@ class Operator(Node):
     def move(self, order: MoveOrder) -> Move.Response:
         """Send a Move order; return the accepted response (OperatorError when refused)."""
         request = Move.Request(
-            target=list(order.target), space=order.space, duration=order.duration
+            target=list(order.target),
+            space=order.space,
+            duration=order.duration,
+            max_speed=order.max_speed,
         )
         self._handshake(self._move)
         response = self._call(self._move, request)
@@ -330,18 +247,7 @@ class Operator(Node):
         The list comes from the controller itself (``list_parameters``, then
         ``describe_parameters``): every parameter that may change while it runs.
         """
-        listed = self._call(
-            self._client(ListParameters, f'{CONTROLLER}/list_parameters'),
-            ListParameters.Request(),
-            resend=True,
-        )
-        candidates = [n for n in listed.result.names if n not in ROS_PARAMETERS]
-        described = self._call(
-            self._client(DescribeParameters, f'{CONTROLLER}/describe_parameters'),
-            DescribeParameters.Request(names=candidates),
-            resend=True,
-        )
-        runtime = [d for d in described.descriptors if not d.read_only]
+        runtime = operator_client.runtime_parameters(self._query)
         values = self.get_parameters([d.name for d in runtime])
         return [
             ParamInfo(d.name, python_value(v), parameter_kind(v), d.description)
@@ -350,16 +256,7 @@ class Operator(Node):
 
     def get_parameters(self, names_: Sequence[str]) -> list[ParameterValue]:
         """The controller's values of ``names_`` (type NOT_SET where it has no such one)."""
-        client = self._client(GetParameters, f'{CONTROLLER}/get_parameters')
-        values = list(
-            self._call(client, GetParameters.Request(names=list(names_)), resend=True).values
-        )
-        if len(values) != len(names_):  # rclpy leaves out the names it does not know
-            values = []
-            for name in names_:
-                one = self._call(client, GetParameters.Request(names=[name]), resend=True)
-                values.append(one.values[0] if one.values else ParameterValue())
-        return values
+        return operator_client.parameter_values(self._query, names_)
 
     def set_controller_parameters(self, assignments: Sequence[Assignment]) -> str:
         """Set controller parameters; return what changed (OperatorError: the refusal).
@@ -410,16 +307,8 @@ class Operator(Node):
         return message
 
     def wait_until_settled(self, timeout: float) -> GetState.Response:
-        """Poll the state until the controller is no longer MOVING (OperatorError on timeout)."""
-        deadline = time.monotonic() + timeout
-        while True:
-            response = self.state()
-            if response.state.mode != ControllerState.MODE_MOVING:
-                return response
-            if time.monotonic() > deadline:
-                msg = f'still moving after {timeout:g} s'
-                raise OperatorError(msg)
-            time.sleep(0.05)
+        """Poll the state until the controller is at rest (OperatorError on timeout)."""
+        return operator_client.wait_until_settled(self.state, timeout)
 
 
 def format_state(response: GetState.Response, si: bool = False) -> str:
@@ -430,7 +319,8 @@ def format_state(response: GetState.Response, si: bool = False) -> str:
     q = [v * ang for v in s.q]
     stats = response.loop_stats
     lines = [
-        f'mode      {MODE_NAMES.get(s.mode, s.mode)}   cycle {s.cycle}',
+        f'mode      {MODE_NAMES.get(s.mode, s.mode)}   cycle {s.cycle}'
+        f'   speed scale {s.speed_scale * 100.0:.0f} %',
         f'pose      x {x[0]:.3f} {lu}  y {x[1]:.3f} {lu}  z {x[2]:.3f} {lu}'
         f'  theta {x[3]:.3f} {au} (tool {TOOL_GEAR * x[3]:.3f} {au})',
         'joints    ' + '  '.join(f'q{i + 1} {v:.4f} {au}' for i, v in enumerate(q)),
@@ -493,6 +383,7 @@ def controller_state_record(s: ControllerState) -> dict[str, Any]:
     record['tool_angle'] = None if theta is None else TOOL_GEAR * theta
     record['lateness'] = _number(s.lateness)
     record['compute_time'] = _number(s.compute_time)
+    record['speed_scale'] = _number(s.speed_scale)
     return record
 
 
@@ -602,6 +493,11 @@ def execute(
         return operator.enable(args.command == 'enable')
     if args.command == 'stop':
         return operator.stop()
+    if args.command in ('pause', 'resume'):
+        return operator.trigger(names.PAUSE if args.command == 'pause' else names.RESUME)
+    if args.command == 'speed':
+        value = speed_fraction(args.percent)
+        return operator.set_controller_parameters([Assignment('speed_scaling', str(value))])
     if args.command == 'state':
         response = operator.state()
         if args.json:
