@@ -36,6 +36,8 @@ from h4_bringup.processes import (
     ros_environment,
     stop_all,
 )
+from h4_control.errors import OperatorError
+from h4_control.ros import client as operator_client
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -296,17 +298,28 @@ class Graph:
         """
         client = self.client(srv_type, name)
         self.spin_until(client.service_is_ready, timeout, f'service {name} ready')
-        deadline = time.monotonic() + timeout
-        while True:
-            future = client.call_async(request)
-            wait = timeout if resend is None else min(resend, deadline - time.monotonic())
-            try:
-                self.spin_until(future.done, max(wait, 0.0), f'response from {name}')
-                return future.result()
-            except GraphError:
-                client.remove_pending_request(future)
-                if resend is None or time.monotonic() >= deadline:
-                    raise
+        try:
+            return operator_client.call(
+                client,
+                request,
+                timeout=timeout,
+                wait=self._wait_response,
+                resend=resend is not None,
+                resend_after=operator_client.RESEND_AFTER if resend is None else resend,
+            )
+        except OperatorError as err:
+            raise GraphError(str(err)) from None
+
+    def _wait_response(self, future: Any, seconds: float) -> bool:
+        """Spin the test node until ``future`` is done or ``seconds`` passed; return done.
+
+        GraphError when a node of the graph exited meanwhile (waiting longer is pointless).
+        """
+        end = time.monotonic() + seconds
+        self.spin_until(
+            lambda: future.done() or time.monotonic() >= end, seconds + 5.0, 'a response'
+        )
+        return bool(future.done())
 
     def client(self, srv_type: type, name: str) -> Any:
         """The test node's client of service ``name`` (made at the first use, then kept)."""
