@@ -10,14 +10,8 @@ native install, for machines where the ``launch`` package is not available:
     ros2 run h4_bringup launch --clock lockstep         # simulated time, stepped with the loop
     ros2 run h4_bringup launch --no-markers             # without /h4/robot_markers
 
-Each node runs as its own process (``install/h4_control/lib/h4_control/<node>``, as ``ros2 run``
-starts it) with the parameter files of ``share/h4_control/config``. Their output appears here,
-each line prefixed with the node's name, and in ``<log dir>/<node>.log``. The graph runs on
-the ROS_DOMAIN_ID of this shell, or on a free one of its own with ``--domain-id auto``;
-discovery stays on this machine (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST).
-
-Ctrl-C (SIGINT) or SIGTERM stops every node by PID: SIGINT, then SIGTERM, then SIGKILL. If a
-node exits on its own, the others are stopped too, and the exit status is 1.
+The graph is :func:`graph_specs`, which ``h4.launch.py`` starts too. How the processes run,
+log and stop: ``doc/nodes.md`` (Launching the graph).
 """
 
 from __future__ import annotations
