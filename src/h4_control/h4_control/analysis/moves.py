@@ -1,6 +1,6 @@
 """The moves of a recorded run and their figures of merit, beside the paper's (section 6).
 
-:func:`analyze_moves` finds each run of ``MODE_MOVING`` samples and reports its duration,
+:func:`analyze_moves` finds each run of MOVING (or STOPPING) samples and reports its duration,
 tracking errors, peak speed and acceleration (desired and measured) and how it ended
 (``done``, ``FAULT``, ``CUT``). The derivative fits and the outcomes: ``doc/analysis.md``.
 """
