@@ -12,6 +12,7 @@
     extra_viscous_friction: 0.02        # friction the nominal model lacks (N m s/rad)
     extra_coulomb_friction: 0.10        # friction the nominal model lacks (N m)
     brake: true                         # holding brakes while the torque is off
+    payload_mass: 0.0                   # held while the command's vacuum is on (kg)
     rt_priority: 60                     # SCHED_FIFO priority of the physics thread, 0 = none
     middleware_priority: -1             # DDS threads (its input): -1 = rt_priority - 1
     process_priority: 1                 # every other thread (executor: the GIL), 0 = none

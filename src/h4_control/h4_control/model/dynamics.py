@@ -12,6 +12,8 @@ Model (bodies and assumptions):
   a rotation theta about z with inertia ``I_theta = theta_inertia`` (bar + tool reflected
   through the 4:1 gear). The lateral parts translate only; their offsets from ``D`` are not
   modelled (they are assumed symmetric about ``D``, so no translation/rotation coupling).
+* **Payload** (``payload_mass``): a point mass at ``D`` added to ``m_n`` when the model is
+  built ``carrying`` it (the gripper's vacuum on); the empty-handed model ignores it.
 * Gravity is ``-gravity * z``; joints are frictionless here except for :meth:`friction`.
 * The chains are massless constraints ``|B_i(q_i) - A_i(x)| = L`` (rigid, no backlash).
 
@@ -135,14 +137,17 @@ class H4Dynamics:
     Args:
         kin: the kinematics (geometry).
         params: dynamic parameters (nominal for the controller, true for the plant).
+        carrying: the nacelle carries ``params.payload_mass`` (the gripper's vacuum on).
 
     Every ``q``, ``qd``, ``qdd``, ``x`` argument has shape (4,) or (N, 4); results have the
     same batch shape.
     """
 
-    def __init__(self, kin: H4Kinematics, params: DynamicParams) -> None:
+    def __init__(self, kin: H4Kinematics, params: DynamicParams, *, carrying: bool = False) -> None:
         self.kin = kin
         self.params = params
+        self.carrying = bool(carrying)
+        payload = float(params.payload_mass) if carrying else 0.0
         self.chains = chain_constants(kin.geometry)
         l = self.chains.arm  # noqa: E741
         m_f = np.asarray(params.forearm_mass, dtype=float)
@@ -153,13 +158,20 @@ class H4Dynamics:
         """Effective arm inertia about the motor axis, elbow half-forearm included (kg·m²)."""
         self.arm_moment = m_a * r_a + 0.5 * m_f * l
         """First moment of arm + elbow mass about the motor axis (kg·m)."""
-        self.nacelle_mass = float(params.nacelle_mass) + 0.5 * float(np.sum(m_f))
-        """Translating mass at the nacelle point, half-forearms included (kg)."""
+        self.nacelle_mass = float(params.nacelle_mass) + 0.5 * float(np.sum(m_f)) + payload
+        """Translating mass at the nacelle point, half-forearms (and a payload carried)
+        included (kg)."""
         self.mx = np.array([self.nacelle_mass] * 3 + [float(params.theta_inertia)])
         """Diagonal of the nacelle's Cartesian mass matrix Mx (kg, kg, kg, kg·m²)."""
         self.viscous = np.asarray(params.viscous_friction, dtype=float)
         self.coulomb = np.asarray(params.coulomb_friction, dtype=float)
         self.friction_velocity = float(params.friction_velocity)
+
+    def with_payload(self, carrying: bool = True) -> H4Dynamics:
+        """The same model carrying ``params.payload_mass`` (or, False, empty-handed)."""
+        if carrying == self.carrying:
+            return self
+        return H4Dynamics(self.kin, self.params, carrying=carrying)
 
     # --- kinematic terms -------------------------------------------------------------------
 

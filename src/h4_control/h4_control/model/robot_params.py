@@ -119,6 +119,9 @@ class DynamicParams:
         coulomb_friction: Coulomb friction torque per joint (N·m).
         friction_velocity: velocity scale of the smoothed Coulomb term
             ``coulomb * tanh(qd / friction_velocity)`` (rad/s).
+        payload_mass: mass the gripper carries while its vacuum is on, a point mass at the
+            nacelle point (kg); 0 = none. :class:`~h4_control.model.dynamics.H4Dynamics`
+            adds it only when built ``carrying`` it.
     """
 
     arm_inertia: Vec4
@@ -131,6 +134,11 @@ class DynamicParams:
     viscous_friction: Vec4
     coulomb_friction: Vec4
     friction_velocity: float = 0.01
+    payload_mass: float = 0.0
+
+    def __post_init__(self) -> None:
+        """Validate the payload: finite and not negative (kg)."""
+        finite_float("dynamics.payload_mass", self.payload_mass, "kg", low=0.0, strict=False)
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, object], section: str = "dynamics") -> DynamicParams:
@@ -160,6 +168,7 @@ class DynamicParams:
             viscous_friction=_per_chain(data, s, "viscous_friction", "N m s/rad", strict=False),
             coulomb_friction=_per_chain(data, s, "coulomb_friction", "N m", strict=False),
             friction_velocity=_scalar(data, s, "friction_velocity", "rad/s", default=0.01),
+            payload_mass=_scalar(data, s, "payload_mass", "kg", strict=False, default=0.0),
         )
 
 

@@ -24,6 +24,10 @@ Signal chain, per joint:
 * **Mechanical stops** (not in the paper, for a torque-off fall): a stiff one-sided
   spring-damper ``stop_margin`` beyond each joint limit.
 
+**Gripper**: ``command(..., vacuum=True)`` turns the vacuum on; while it is on the nacelle
+carries ``payload_mass`` (a point mass at the nacelle point, added to the translating mass
+of (S1)-(S2)); the sample echoes the vacuum as applied.
+
 Faults are status bits matching ``h4_interfaces/msg/EncoderCounts``
 (:class:`~h4_control.interfaces.DriveStatus`).
 WATCHDOG (enabled and no command for more than ``watchdog_timeout``, 20 ms), OVERTRAVEL (a
@@ -121,6 +125,7 @@ class DriveConfig:
         brake: holding brakes on the motor shafts, engaged whenever the torque is off (an
             ideal brake: the joints stop and stay where they are); False lets the robot fall
             onto its stops under gravity.
+        payload_mass: mass the gripper holds while its vacuum is on (kg).
     """
 
     substep_rate: float = 10_000.0
@@ -133,6 +138,7 @@ class DriveConfig:
     stop_damping: float = 10.0
     constraint_rate: float = 1000.0
     brake: bool = True
+    payload_mass: float = 0.0
 
     def __post_init__(self) -> None:
         """Validate every field (ParameterError naming the field, value and unit)."""
@@ -145,6 +151,7 @@ class DriveConfig:
         finite_float("drive.constraint_rate", self.constraint_rate, "1/s", low=0.0)
         integer("drive.geometry_refresh", self.geometry_refresh, low=1, exact=True)
         vector4("drive.initial_pose", self.initial_pose, "m, m, m, rad")
+        finite_float("drive.payload_mass", self.payload_mass, "kg", low=0.0)
 
 
 class DriveSample(NamedTuple):
@@ -159,6 +166,7 @@ class DriveSample(NamedTuple):
         qd: true joint rates (4,) (rad/s).
         x: true pose ``[x, y, z, theta]`` (4,) (m, rad).
         torque: motor torque applied at the end of the tick, after fold-back (4,) (N·m).
+        vacuum: the gripper's vacuum as applied (on: the payload is carried).
     """
 
     t: float
@@ -169,6 +177,7 @@ class DriveSample(NamedTuple):
     qd: FloatArray
     x: FloatArray
     torque: FloatArray
+    vacuum: bool = False
 
 
 _ENABLED = int(DriveStatus.ENABLED)
@@ -244,6 +253,7 @@ class DriveModel:
         consts = np.zeros(pk.N_CONST)
         consts[pk.GRAVITY] = dyn.g
         consts[pk.INV_MASS] = 1.0 / dyn.nacelle_mass
+        self._inv_mass = (1.0 / dyn.nacelle_mass, 1.0 / (dyn.nacelle_mass + cfg.payload_mass))
         consts[pk.INV_THETA] = 1.0 / float(dyn.mx[3])
         consts[pk.INV_VS] = 1.0 / dyn.friction_velocity
         consts[pk.PEAK_SPEED] = motors.peak_speed
@@ -302,6 +312,7 @@ class DriveModel:
         self._overspeed = False
         self._torque_cmd.fill(0.0)
         self._out.fill(0.0)
+        self._set_vacuum(False)
         # The joints inside their range, which arms the over-travel check (the same kernel as
         # every tick's, run as Python here so that making a model compiles nothing).
         sensors = getattr(pk.sensors, "py_func", pk.sensors)
@@ -372,6 +383,8 @@ class DriveModel:
         enable: bool,
         seq: int,
         t: float | None = None,
+        *,
+        vacuum: bool = False,
     ) -> None:
         """Receive an analog command; it is held until the next one (zero-order hold).
 
@@ -380,7 +393,10 @@ class DriveModel:
             enable: amplifiers on. A false -> true sequence clears the latched faults.
             seq: the command's sequence number (reported as ``command_seq``).
             t: arrival time on the drive clock (s); default: now.
+            vacuum: the gripper's vacuum output (on: the nacelle carries the payload).
         """
+        if bool(vacuum) != self._vacuum:
+            self._set_vacuum(bool(vacuum))
         self._last_command_ns = self._t_ns if t is None else round(t * 1e9)
         self._command_seq = int(seq)
         enable = bool(enable)
@@ -398,6 +414,28 @@ class DriveModel:
         if not valid:
             self._latched |= _BAD_COMMAND
             self._torque_cmd.fill(0.0)
+
+    def _set_vacuum(self, on: bool) -> None:
+        """Apply the vacuum: the nacelle's translating mass with or without the payload."""
+        self._vacuum = on
+        self._consts[pk.INV_MASS] = self._inv_mass[1 if on else 0]
+        self._stale[0] = self._refresh  # S of (S1) depends on the mass: refresh it
+
+    def set_payload_mass(self, mass: float) -> None:
+        """Change the payload the gripper holds while the vacuum is on (kg), from now on.
+
+        Raises:
+            ParameterError: a negative or non-finite mass.
+        """
+        m = finite_float("drive.payload_mass", mass, "kg", low=0.0)
+        nacelle = 1.0 / self._inv_mass[0]
+        self._inv_mass = (self._inv_mass[0], 1.0 / (nacelle + m))
+        self._set_vacuum(self._vacuum)
+
+    @property
+    def vacuum(self) -> bool:
+        """The gripper's vacuum as applied (on: the payload is carried)."""
+        return self._vacuum
 
     def trip_watchdog(self) -> None:
         """Latch WATCHDOG now: torque off until the enable false -> true sequence.
@@ -470,6 +508,7 @@ class DriveModel:
             qd=self._qd.copy(),
             x=self._x.copy(),
             torque=self._torque_out.copy(),
+            vacuum=self._vacuum,
         )
 
     def tick(self, dt: float) -> int:

@@ -25,7 +25,7 @@ from __future__ import annotations
 import collections
 import time
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -126,6 +126,13 @@ PARAMETERS = (
         'holding brakes engaged while the torque is off (false: it falls)',
         read_only=True,
     ),
+    ParameterSpec(
+        'payload_mass',
+        _DEFAULTS.payload_mass,
+        'mass the gripper holds while the command vacuum is on (kg)',
+        0.0,
+        10.0,
+    ),
     *rt_parameters('physics', priority=60, cpu=0, phase=0.0, spin=50e-6),
     *clock_parameters(),
     ParameterSpec(
@@ -190,7 +197,7 @@ class Drive(Node):
 
     def __init__(self) -> None:
         super().__init__(names.DRIVE_NODE, namespace=names.NAMESPACE)
-        p = declare(self, PARAMETERS)
+        p = declare(self, PARAMETERS, apply=self._parameters_cb)
         robot = load_robot(p['robot_file'] or default_robot_file())
         factors = PlantFactors(
             nacelle_mass=p['nacelle_mass_factor'],
@@ -203,6 +210,7 @@ class Drive(Node):
             watchdog_timeout=p['watchdog_timeout'],
             initial_pose=tuple(p['initial_pose']),
             brake=p['brake'],
+            payload_mass=p['payload_mass'],
         )
         self._model = DriveModel(robot, factors, config)
         self._events: collections.deque[tuple[int, int]] = collections.deque(maxlen=64)
@@ -271,6 +279,10 @@ class Drive(Node):
         )
 
     # --- executor thread ---------------------------------------------------------------------
+    def _parameters_cb(self, values: dict[str, Any]) -> None:
+        """Apply the parameters that may change while running (the payload)."""
+        self._model.set_payload_mass(float(values['payload_mass']))
+
     def _events_cb(self) -> None:
         while self._alerts:
             self.get_logger().error(self._alerts.popleft())
@@ -357,7 +369,13 @@ class Drive(Node):
             c = wire.decode_drive_command(data)
             split.lap(_DECODE)
             origin = self._rt_clock_offset_ns + self._rt_t0_ns + self._rt_paused_ns
-            self._model.command(c.voltage, c.enable, c.seq, max(received_ns - origin, 0) * 1e-9)
+            self._model.command(
+                c.voltage,
+                c.enable,
+                c.seq,
+                max(received_ns - origin, 0) * 1e-9,
+                vacuum=c.vacuum,
+            )
             self._rt_received_ns = received_ns
         split.end_cycle()
         if published:
@@ -367,7 +385,13 @@ class Drive(Node):
         """Encode and publish the encoder sample of the model's current state."""
         model = self._model
         data = wire.encode_encoder_counts(
-            stamp_ns, seq, model.counts_out, model.command_seq, self._rt_received_ns, status
+            stamp_ns,
+            seq,
+            model.counts_out,
+            model.command_seq,
+            self._rt_received_ns,
+            status,
+            model.vacuum,
         )
         self._split.lap(_ENCODE)
         return rt_publish(self, self._pub, data)
@@ -421,7 +445,7 @@ class Drive(Node):
         split.begin()
         held = ls.held
         if held is not None:
-            self._model.command(held.voltage, held.enable, held.seq)
+            self._model.command(held.voltage, held.enable, held.seq, vacuum=held.vacuum)
             self._rt_received_ns = ls.held_received_ns
         split.lap(_DECODE)
         status = self._model.tick(ls.dt)
