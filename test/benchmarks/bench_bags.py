@@ -55,7 +55,7 @@ from h4_control.analysis.loss import message_loss
 from h4_control.analysis.report import analyze, write_report
 from h4_control.analysis.synthetic import TOPICS, write_synthetic_run
 from h4_control.recording.bagdir import open_bag
-from h4_control.recording.mcapfile import McapFile
+from h4_control.recording.mcap_reader import McapFile
 from h4_control.recording.recover import recover_bag
 from h4_control.recording.typestore import h4_typestore, message_definition
 from h4_control.recording.writer import BagSink

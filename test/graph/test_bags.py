@@ -28,7 +28,7 @@ from h4_control.analysis.report import analyze, moves_table, summary
 from h4_control.analysis.synthetic import TOPICS, write_synthetic_run
 from h4_control.errors import IncompleteBagError
 from h4_control.recording.bagdir import open_bag
-from h4_control.recording.mcapfile import McapFile
+from h4_control.recording.mcap_reader import McapFile
 from h4_interfaces.msg import ControllerState, EncoderCounts
 from h4_interfaces.srv import GetState, Move
 from harness import GraphError

@@ -21,7 +21,9 @@ from rosbags.highlevel import AnyReader
 
 from h4_control import errors
 from h4_control.analysis.synthetic import TOPICS, write_synthetic_run
-from h4_control.recording.mcapfile import McapFile, McapWriter, salvage
+from h4_control.recording.mcap_reader import McapFile
+from h4_control.recording.mcap_salvage import salvage
+from h4_control.recording.mcap_writer import McapWriter
 from h4_control.recording.typestore import h4_typestore, message_definition, new_message
 from h4_control.recording.writer import BagSink
 
@@ -86,7 +88,8 @@ def test_the_file_is_valid_record_by_record_with_every_crc(run):
     kinds = Counter(type(r).__name__ for r in records)
     assert kinds['Header'] == kinds['Footer'] == kinds['DataEnd'] == kinds['Statistics'] == 1
     assert kinds['Chunk'] == kinds['ChunkIndex'] >= 1
-    assert kinds['Schema'] == 2 * len(TOPICS)  # in the data section and in the summary
+    # in the data section (inside the first chunk, as the mcap library writes it) and the summary
+    assert inner['Schema'] == 2 * len(TOPICS)
     chunks = [r for r in records if type(r).__name__ == 'Chunk']
     assert all(c.uncompressed_crc == zlib.crc32(c.data) for c in chunks)
     with path.open('rb') as f:

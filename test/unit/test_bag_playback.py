@@ -25,7 +25,7 @@ from h4_control.analysis.playback import (
 )
 from h4_control.analysis.synthetic import T0_NS, TOPICS, write_synthetic_run
 from h4_control.recording.bagdir import open_bag
-from h4_control.recording.mcapfile import McapFile
+from h4_control.recording.mcap_reader import McapFile
 
 
 @pytest.fixture(scope='module')

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import os
 import shutil
 import signal
@@ -14,7 +15,10 @@ from pathlib import Path
 
 import pytest
 import yaml
+from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
+from mcap.records import Chunk, Message
+from mcap.stream_reader import breakup_chunk
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
@@ -24,7 +28,7 @@ from h4_control.analysis.bag_cli import main as bag_main
 from h4_control.analysis.cli import main as analyze_main
 from h4_control.analysis.synthetic import write_synthetic_run
 from h4_control.recording.bagdir import open_bag
-from h4_control.recording.mcapfile import McapFile
+from h4_control.recording.mcap_reader import McapFile
 from h4_control.recording.recover import recover_bag
 from h4_control.recording.writer import BagSink
 
@@ -70,8 +74,11 @@ def messages_before(bag, cut):
 
 
 def count_in_chunk(bag, ci):
-    with McapFile(next(bag.glob('*.mcap'))) as f:
-        return sum(1 for _ in f._chunk_messages(ci, set(f.channels), 0))
+    raw = next(bag.glob('*.mcap')).read_bytes()[
+        ci.chunk_start_offset : ci.chunk_start_offset + ci.chunk_length
+    ]
+    chunk = Chunk.read(ReadDataStream(io.BytesIO(raw[9:])))
+    return sum(1 for r in breakup_chunk(chunk, validate_crc=True) if isinstance(r, Message))
 
 
 def assert_readable(bag, expected_messages):
@@ -156,7 +163,8 @@ def test_a_bag_with_only_its_header_recovers_empty(chunky, tmp_path):
     (f,) = recover_bag(tmp_path / 'k').files
     assert f.messages == 0
     meta = assert_readable(tmp_path / 'k', 0)
-    assert len(meta['topics_with_message_count']) == 7  # the channels were on disk
+    # the channels are written with the first chunk's messages (the mcap library's way)
+    assert meta['topics_with_message_count'] == []
     assert analyze_main([str(tmp_path / 'k')]) == 1
 
 

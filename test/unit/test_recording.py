@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -12,6 +14,7 @@ pytest.importorskip('rosbags')
 from rosbags.highlevel import AnyReader
 
 from h4_control.errors import BagExistsError, RecordingError, UnknownTypeError
+from h4_control.recording.bagdir import open_bag
 from h4_control.recording.typestore import (
     ensure_registered,
     h4_typestore,
@@ -21,6 +24,7 @@ from h4_control.recording.typestore import (
 from h4_control.recording.writer import DEFAULT_TOPICS, BagSink, TopicSelection
 
 ENC = 'h4_interfaces/msg/EncoderCounts'
+T0 = 1_700_000_000_000_000_000
 
 
 @pytest.fixture(scope='module')
@@ -226,3 +230,40 @@ def test_a_negative_flush_period_is_refused(tmp_path):
     with pytest.raises(RecordingError, match='flush_period -1 s'):
         BagSink(tmp_path / 'run', flush_period=-1)
     assert not (tmp_path / 'run').exists()
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 4 MiB tmpfs mounted for the test (root only), unmounted after it."""
+    disk = tmp_path / 'disk'
+    disk.mkdir()
+    mounted = subprocess.run(
+        ['mount', '-t', 'tmpfs', '-o', 'size=4m', 'tmpfs', str(disk)], capture_output=True
+    )
+    if mounted.returncode != 0:
+        pytest.skip(f'cannot mount a tmpfs: {mounted.stderr.decode().strip()}')
+    try:
+        yield disk
+    finally:
+        subprocess.run(['umount', str(disk)], check=True)
+
+
+def test_a_full_disk_closes_the_bag_with_every_message_written_until_then(small_disk, typestore):
+    sink = BagSink(small_disk / 'full', flush_period=0.001)
+    sink.add_topic('/h4/drive/encoders', ENC, *message_definition(typestore, ENC))
+    data = encoder_bytes(typestore, 1) + b'\0' * 4000  # big messages fill the disk quickly
+    sent = 0
+    while sent < 5000 and sink.error is None:
+        sink.put_many('/h4/drive/encoders', [data] * 10, [T0 + sent + k for k in range(10)])
+        sent += 10
+        time.sleep(0.002)
+    report = sink.close()
+    assert report.error is not None
+    assert 'is full' in report.error
+    (topic,) = report.topics
+    assert 0 < topic.written < topic.received == sent
+    bag = open_bag(small_disk / 'full')  # whole: metadata.yaml and an indexed file
+    assert bag.info.message_count == topic.written
+    with AnyReader([small_disk / 'full']) as reader:
+        assert sum(1 for _ in reader.messages()) == topic.written
+    assert not list(small_disk.glob('full/.*reserve'))

@@ -23,7 +23,7 @@ from h4_control.errors import BagError, EmptyBagError, MissingTopicError
 from h4_control.interfaces import STATE_ROW_NAMES
 from h4_control.recording.bagdir import BagDirectory, open_bag
 from h4_control.recording.cdr import decode_fixed, fixed_layout
-from h4_control.recording.mcapfile import McapFile
+from h4_control.recording.mcap_reader import McapFile
 from h4_control.recording.writer import PUBLISHER_SEQUENCE_KEY
 
 if TYPE_CHECKING:
@@ -31,7 +31,7 @@ if TYPE_CHECKING:
 
     from rosbags.typesys.store import Typestore
 
-    from h4_control.recording.mcapfile import ChannelRecords
+    from h4_control.recording.mcap_reader import ChannelRecords
 
 __all__ = [
     "BagData",
@@ -325,9 +325,9 @@ def _read_rosbags(
 def read_bag(path: Path | str) -> BagData:
     """Read the h4 topics of a bag into numpy arrays.
 
-    MCAP bags are read with :class:`~.mcapfile.McapFile` and their fixed-size messages
-    decoded in bulk (:mod:`.cdr`, with the definitions the bag embeds); other storage
-    (SQLite 3) through rosbags' ``AnyReader``. Both give the same arrays.
+    MCAP bags are read with :class:`~h4_control.recording.mcap_reader.McapFile` and their
+    fixed-size messages decoded in bulk (:mod:`.cdr`, with the definitions the bag embeds);
+    other storage (SQLite 3) through rosbags' ``AnyReader``. Both give the same arrays.
 
     Args:
         path: the bag directory (``metadata.yaml`` and its storage files).

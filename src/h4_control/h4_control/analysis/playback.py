@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 from h4_control.errors import PlaybackError
-from h4_control.recording.mcapfile import McapFile
+from h4_control.recording.mcap_reader import McapFile
 
 if TYPE_CHECKING:
     from collections.abc import Iterator, Sequence

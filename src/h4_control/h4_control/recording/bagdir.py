@@ -22,8 +22,10 @@ import struct
 from pathlib import Path
 from typing import BinaryIO, NamedTuple
 
+from mcap.opcode import Opcode as Op
+
 from h4_control.errors import BagError, EmptyBagError, IncompleteBagError
-from h4_control.recording.mcapfile import FOOTER_SIZE, MAGIC, Op
+from h4_control.recording.mcap_reader import FOOTER_SIZE, MAGIC
 from h4_control.recording.metadata import METADATA_FILE, BagInfo, load_metadata
 
 __all__ = ["BagDirectory", "check_mcap_file", "open_bag", "require_messages"]

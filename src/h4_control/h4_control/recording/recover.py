@@ -3,7 +3,7 @@
 A recording that did not finish (the recorder killed with SIGKILL, a crash, a full disk)
 leaves an MCAP file without summary or footer and no ``metadata.yaml``; a copy cut short
 leaves a file that stops inside a record. :func:`recover_bag` reads each storage file record
-by record (:func:`~.mcapfile.salvage`): every complete record is kept, and so are the complete
+by record (:func:`~.mcap_salvage.salvage`): every complete record is kept, and so are the complete
 messages of a chunk cut short. It writes them into a new, indexed MCAP file with the same
 schemas, channels (QoS included) and message times, moves the original aside
 (``<name>.mcap.orig``, unless ``backup=False``) and writes ``metadata.yaml``, with the
@@ -25,7 +25,9 @@ from rosbags.rosbag2.metadata import parse_qos
 
 from h4_control.errors import BagError
 from h4_control.recording.bagdir import check_mcap_file
-from h4_control.recording.mcapfile import McapFile, McapWriter, salvage
+from h4_control.recording.mcap_reader import McapFile
+from h4_control.recording.mcap_salvage import salvage
+from h4_control.recording.mcap_writer import McapWriter
 from h4_control.recording.metadata import (
     METADATA_FILE,
     BagInfo,

@@ -2,7 +2,7 @@
 
 :class:`BagSink` is the core of the ``recorder`` node, free of ROS: the node hands it each
 message as received (CDR bytes, untouched) with its receive and send times, and a writer
-thread writes them into an MCAP file (:class:`~h4_control.recording.mcapfile.McapWriter`). The
+thread writes them into an MCAP file (:class:`~h4_control.recording.mcap_writer.McapWriter`). The
 caller only appends to a queue, so taking messages never waits on the disk;
 :meth:`BagSink.close` drains the queue, writes the MCAP summary and ``metadata.yaml``, and
 reports, per topic, how many messages were received and how many were written.
@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, NamedTuple
 
 from h4_control.errors import BagExistsError, RecordingError
-from h4_control.recording.mcapfile import McapWriter
+from h4_control.recording.mcap_writer import McapWriter
 from h4_control.recording.metadata import (
     BagInfo,
     FileInfo,
@@ -63,6 +63,7 @@ _GLOB_CHARS = frozenset('*?[')
 DEFAULT_FLUSH_PERIOD = 0.025  # s, longest time a received message waits before it is on disk
 CHUNK_SIZE = 1 << 20  # bytes of messages after which a chunk is written at once
 CUSTOM_DATA_RECORD = 'h4_custom_data'  # MCAP metadata record holding the bag's custom_data
+DISK_RESERVE = 2 << 20  # bytes kept free to close the bag on a full disk (summary, metadata)
 # custom_data key: the topics (space-separated) whose MCAP message sequence numbers are their
 # single publisher's own count (DDS publication sequence numbers), as the recorder stores them.
 PUBLISHER_SEQUENCE_KEY = 'single_publisher_topics'
@@ -215,6 +216,7 @@ class BagSink:
             chunk_size=chunk_size,
             flush_period=flush_period,
             metadata={CUSTOM_DATA_RECORD: self.custom_data},
+            reserve=DISK_RESERVE,
         )
         self._opened_ns = time.time_ns()
         self._queue: queue.SimpleQueue[object] = queue.SimpleQueue()
@@ -227,6 +229,7 @@ class BagSink:
         self._error: str | None = None
         self._report: SinkReport | None = None
         self._extra: dict[str, str] = {}
+        self._full = False  # closed early on a full disk
         self._thread = threading.Thread(target=self._run, name='h4-bag-writer', daemon=True)
         self._thread.start()
 
@@ -306,7 +309,8 @@ class BagSink:
             if self._closed:
                 return False
             self._received[topic] += len(datas)
-            self._queue.put((topic, datas, timestamps, publish_times, sequences))
+            if not self._full:
+                self._queue.put((topic, datas, timestamps, publish_times, sequences))
         return True
 
     def counts(self) -> tuple[int, int, int]:
@@ -363,6 +367,8 @@ class BagSink:
                 continue
             if item is _STOP:
                 break
+            if writer.closed:
+                continue  # closed on a full disk: the report counts what was not written
             if self._error is not None:
                 continue  # keep draining; the report says what was lost
             try:
@@ -385,9 +391,20 @@ class BagSink:
                         },
                     )
                 writer.flush_if_due()
-            except Exception as err:  # a full disk, a bad definition: report, do not die
+            except Exception as err:  # a bad definition, a disk error: report, do not die
                 self._error = f'writing {self.path}: {type(err).__name__}: {err}'
+            if writer.full and self._error is None:
+                self._error = self._disk_full()
         self._finish()
+
+    def _disk_full(self) -> str:
+        """Close the bag at once on a full disk, with every message written until then."""
+        self._full = True  # put_many counts what comes next, as received and not written
+        self._finish()
+        return (
+            f'the disk of {self.path} is full: the bag was closed with the '
+            f'{self._writer.stats().messages} messages written until then'
+        )
 
     def _flush_if_due(self) -> None:
         if self._error is not None:
@@ -396,6 +413,13 @@ class BagSink:
             self._writer.flush_if_due()
         except Exception as err:
             self._error = f'writing {self.path}: {type(err).__name__}: {err}'
+        if self._writer.full and self._error is None:
+            self._error = self._disk_full()
+
+    @property
+    def error(self) -> str | None:
+        """The first write error (a full disk closes the bag), None while all is written."""
+        return self._error
 
     def bag_info(self) -> BagInfo:
         """The ``metadata.yaml`` content of what is written so far."""
@@ -427,6 +451,8 @@ class BagSink:
 
     def _finish(self) -> None:
         writer = self._writer
+        if writer.closed:
+            return
         try:
             writer.flush()
             info = self.bag_info()
