@@ -6,7 +6,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from visualization_msgs.msg import Marker
+from rclpy.serialization import deserialize_message, serialize_message
+from visualization_msgs.msg import Marker, MarkerArray
 
 from h4_control.ros.robot_markers import (
     BASE_FRAME,
@@ -99,3 +100,16 @@ def test_cube_edges_are_twelve_of_the_full_length():
     lengths = np.linalg.norm(edges[:, 1] - edges[:, 0], axis=1)
     np.testing.assert_allclose(lengths, 0.3)
     assert len({tuple(np.round(p, 9)) for p in edges.reshape(-1, 3)}) == 8
+
+
+@pytest.mark.parametrize("mode", [ControllerState.MODE_HOLDING, ControllerState.MODE_MOVING])
+def test_the_cdr_bytes_are_the_message(kin, mode):
+    a, b = RobotMarkers(kin), RobotMarkers(kin)
+    x = np.array([0.05, -0.03, -0.45, 0.3])
+    for k in range(5):  # a path of several points when moving
+        xd = x + np.array([0.002 * k, 0.0, 0.0, 0.0])
+        s = state_at(kin, x, xd, mode=mode, sec=1_700_000_123, nanosec=987_654_321)
+        raw, message = a.encode(s), b.build(s)
+        assert len(raw) == len(serialize_message(message))  # the same layout (padding aside)
+        reference = deserialize_message(serialize_message(message), MarkerArray)  # float32s
+        assert deserialize_message(raw, MarkerArray) == reference

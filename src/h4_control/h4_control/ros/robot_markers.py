@@ -1,7 +1,8 @@
 """The robot as a ``visualization_msgs/MarkerArray``: the skeleton, its ghost, the cube, the path.
 
 Pure conversion (no rclpy): :class:`RobotMarkers` turns one ControllerState into the markers
-the ``markers`` node publishes on ``/h4/robot_markers``, every point from
+the ``markers`` node publishes on ``/h4/robot_markers`` (as CDR bytes,
+:mod:`h4_control.ros.marker_cdr`), every point from
 :func:`h4_kinematics.skeleton.skeleton` (frame ``h4_base``: the controller's base frame, z up,
 metres). Namespaces: ``robot`` (measured q, the nacelle from the forward model), ``ghost``
 (the desired pose, faint), ``workspace`` (the specified cube) and ``path`` (the desired
@@ -10,6 +11,7 @@ nacelle positions since the current move began).
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -18,6 +20,7 @@ from geometry_msgs.msg import Point
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray  # type: ignore[import-untyped]
 
+from h4_control.ros.marker_cdr import MarkerSpec, encode_markers
 from h4_kinematics import H4KinematicsError
 from h4_kinematics.skeleton import Skeleton, segments, skeleton, skeleton_of_joints
 
@@ -46,14 +49,6 @@ _GROUP_IDS = {name: k for k, name in enumerate(_STYLE)}
 JOINTS_ID = len(_STYLE)  # sphere list of every joint
 NACELLE_ID = JOINTS_ID + 1  # sphere at the nacelle point D
 GHOST_ALPHA = 0.25
-
-
-def _color(rgb: tuple[float, float, float], alpha: float) -> ColorRGBA:
-    return ColorRGBA(r=rgb[0], g=rgb[1], b=rgb[2], a=alpha)
-
-
-def _points(array: FloatArray) -> list[Point]:
-    return [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in array.reshape(-1, 3)]
 
 
 def cube_edges(center: FloatArray, half: float) -> FloatArray:
@@ -94,7 +89,7 @@ class PathTrace:
 
 
 class RobotMarkers:
-    """Builds the MarkerArray of one ControllerState.
+    """Builds the markers of one ControllerState: as a MarkerArray, or as its CDR bytes.
 
     Args:
         kin: the kinematic models of the design.
@@ -107,7 +102,7 @@ class RobotMarkers:
         self.path = PathTrace()
         self.forward_failures = 0
         g = kin.geometry
-        self._cube = _points(cube_edges(np.asarray(g.center), g.cube_half_size))
+        self._cube = cube_edges(np.asarray(g.center), g.cube_half_size).reshape(-1, 3)
 
     def measured(self, state: ControllerState) -> Skeleton:
         """The skeleton of the measured q, the nacelle from the forward model (hint: ``x``)."""
@@ -119,55 +114,83 @@ class RobotMarkers:
             self.forward_failures += 1
             return skeleton(self.kin.geometry, q, x)
 
-    def build(self, state: ControllerState) -> MarkerArray:
-        """The markers of ``state``, stamped with its stamp."""
+    def specs(self, state: ControllerState) -> list[MarkerSpec]:
+        """The markers of ``state``: robot, ghost, workspace cube, path (takes the state)."""
         self.path.add(int(state.mode), np.asarray(state.x_desired))
+        markers = _skeleton_specs('robot', self.measured(state), 1.0)
+        ghost = skeleton(self.kin.geometry, state.q_desired, state.x_desired)
+        markers += _skeleton_specs('ghost', ghost, GHOST_ALPHA)
+        markers.append(
+            MarkerSpec(
+                'workspace', 0, Marker.LINE_LIST, Marker.ADD, _IDENTITY, (0.002,) * 3,
+                (0.3, 0.7, 0.3, 0.6), self._cube,
+            )
+        )  # fmt: skip
+        path = np.array(self.path.points, dtype=np.float64).reshape(-1, 3)
+        drawn = len(path) >= 2  # no move yet: nothing to draw
+        markers.append(
+            MarkerSpec(
+                'path', 0, Marker.LINE_STRIP, Marker.ADD if drawn else Marker.DELETE,
+                _IDENTITY, (0.003,) * 3, (0.8, 0.2, 0.8, 0.9), path if drawn else _NO_POINTS,
+            )
+        )  # fmt: skip
+        return markers
+
+    def encode(self, state: ControllerState) -> bytes:
+        """The serialized MarkerArray of ``state``, stamped with its stamp."""
+        return encode_markers(
+            self.specs(state), state.stamp.sec, state.stamp.nanosec, self.frame_id
+        )
+
+    def build(self, state: ControllerState) -> MarkerArray:
+        """The MarkerArray of ``state``, stamped with its stamp (the message objects)."""
         header = Header(
             stamp=Time(sec=state.stamp.sec, nanosec=state.stamp.nanosec), frame_id=self.frame_id
         )
-        markers = self._skeleton_markers(header, 'robot', self.measured(state), 1.0)
-        ghost = skeleton(self.kin.geometry, state.q_desired, state.x_desired)
-        markers += self._skeleton_markers(header, 'ghost', ghost, GHOST_ALPHA)
-        cube = self._marker(header, 'workspace', 0, Marker.LINE_LIST, 0.002)
-        cube.color = _color((0.3, 0.7, 0.3), 0.6)
-        cube.points = self._cube
-        markers.append(cube)
-        path = self._marker(header, 'path', 0, Marker.LINE_STRIP, 0.003)
-        path.color = _color((0.8, 0.2, 0.8), 0.9)
-        path.points = [Point(x=p[0], y=p[1], z=p[2]) for p in self.path.points]
-        if len(path.points) < 2:
-            path.action = Marker.DELETE  # no move yet: nothing to draw
-        markers.append(path)
-        return MarkerArray(markers=markers)
+        return MarkerArray(markers=[_message(header, m) for m in self.specs(state)])
 
-    def _marker(self, header: Header, ns: str, mid: int, kind: int, width: float) -> Marker:
-        m = Marker(header=header, ns=ns, id=mid, type=kind, action=Marker.ADD)
-        m.pose.orientation.w = 1.0
-        m.scale.x = m.scale.y = m.scale.z = width
-        m.frame_locked = False
-        return m
 
-    def _skeleton_markers(self, header: Header, ns: str, s: Skeleton, alpha: float) -> list[Marker]:
-        out = []
-        for name, segs in segments(s).items():
-            rgb, width = _STYLE[name]
-            m = self._marker(header, ns, _GROUP_IDS[name], Marker.LINE_LIST, width)
-            m.color = _color(rgb, alpha)
-            m.points = _points(segs)
-            out.append(m)
-        joints = np.concatenate(
-            [s.motors, s.elbows, s.forearm_ends[:, 1], s.bar, s.tool[1:]], axis=0
+_IDENTITY = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+_NO_POINTS = np.zeros((0, 3))
+
+
+def _skeleton_specs(ns: str, s: Skeleton, alpha: float) -> list[MarkerSpec]:
+    out = []
+    for name, segs in segments(s).items():
+        rgb, width = _STYLE[name]
+        out.append(
+            MarkerSpec(
+                ns, _GROUP_IDS[name], Marker.LINE_LIST, Marker.ADD, _IDENTITY, (width,) * 3,
+                (*rgb, alpha), segs.reshape(-1, 3),
+            )
+        )  # fmt: skip
+    joints = np.concatenate([s.motors, s.elbows, s.forearm_ends[:, 1], s.bar, s.tool[1:]])
+    out.append(
+        MarkerSpec(
+            ns, JOINTS_ID, Marker.SPHERE_LIST, Marker.ADD, _IDENTITY, (0.02,) * 3,
+            (0.2, 0.2, 0.25, alpha), joints,
         )
-        spheres = self._marker(header, ns, JOINTS_ID, Marker.SPHERE_LIST, 0.02)
-        spheres.color = _color((0.2, 0.2, 0.25), alpha)
-        spheres.points = _points(joints)
-        out.append(spheres)
-        nacelle = self._marker(header, ns, NACELLE_ID, Marker.SPHERE, 0.035)
-        nacelle.color = _color((0.95, 0.55, 0.1), alpha)
-        d = s.nacelle
-        nacelle.pose.position = Point(x=float(d[0]), y=float(d[1]), z=float(d[2]))
-        half = 0.5 * float(d[3])
-        nacelle.pose.orientation.z = float(np.sin(half))
-        nacelle.pose.orientation.w = float(np.cos(half))
-        out.append(nacelle)
-        return out
+    )  # fmt: skip
+    d = s.nacelle
+    half = 0.5 * float(d[3])
+    pose = (float(d[0]), float(d[1]), float(d[2]), 0.0, 0.0, math.sin(half), math.cos(half))
+    out.append(
+        MarkerSpec(
+            ns, NACELLE_ID, Marker.SPHERE, Marker.ADD, pose, (0.035,) * 3,
+            (0.95, 0.55, 0.1, alpha), _NO_POINTS,
+        )
+    )  # fmt: skip
+    return out
+
+
+def _message(header: Header, spec: MarkerSpec) -> Marker:
+    """The Marker message of ``spec``."""
+    m = Marker(header=header, ns=spec.ns, id=spec.id, type=spec.type, action=spec.action)
+    p = spec.pose
+    m.pose.position = Point(x=p[0], y=p[1], z=p[2])
+    m.pose.orientation.x, m.pose.orientation.y = p[3], p[4]
+    m.pose.orientation.z, m.pose.orientation.w = p[5], p[6]
+    m.scale.x, m.scale.y, m.scale.z = spec.scale
+    m.color = ColorRGBA(r=spec.color[0], g=spec.color[1], b=spec.color[2], a=spec.color[3])
+    m.points = [Point(x=float(v[0]), y=float(v[1]), z=float(v[2])) for v in spec.points]
+    return m

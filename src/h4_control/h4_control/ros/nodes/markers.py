@@ -104,7 +104,7 @@ class Markers(Node):
         if taken is None:
             return
         failures = self._builder.forward_failures
-        self._pub.publish(self._builder.build(taken[0]))
+        self._pub.publish(self._builder.encode(taken[0]))  # CDR bytes: no message objects
         self.published += 1
         if self._builder.forward_failures != failures:
             self.get_logger().warning(
