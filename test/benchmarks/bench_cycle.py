@@ -1,0 +1,114 @@
+"""Benchmark of the standard pick-and-place cycle, offline: plan, bound and closed loop.
+
+The standard cycle (25 mm up, 305 mm across the cube's diagonal, 25 mm down and back, the
+tool turning 90 degrees; :mod:`h4_control.control.cycle`) at z = -500 mm, planned by
+:func:`h4_control.control.program_planner.plan_program` and run in the offline closed loop
+(:mod:`h4_control.program_simulation`: the controller core in feedforward mode against the
+drive model with its true-plant factors), at 0.1 and 1 kg, without and with the gripper's
+20 ms set-up time at the pick and at the place. Prints per case the cycle time of the steady
+runs, the time-optimal bound of the same path and limits (0.25 mm grid, no continuity of
+the acceleration) and their ratio, the peaks (speed, acceleration, torque against
+``margin * 15 N m``), the largest tracking error (forward model of the counts against the
+setpoint) and the wall time of the case, planning included; then the anchors: the six
+quintic moves from rest (0.582 s), the Adept Quattro s650H (0.30 s at 0.1 kg, 0.36 s at
+1 kg) and the ABB IRB 360-1/1130 (0.300 s at 0.1 kg, 0.353 s at 1 kg).
+
+    python test/benchmarks/bench_cycle.py [--runs N] [--json PATH]
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path[:0] = [str(ROOT / "src" / "h4_kinematics"), str(ROOT / "src" / "h4_control")]
+
+from report_figures import Figures, json_option  # noqa: E402
+
+from h4_control.control.cycle import standard_cycle  # noqa: E402
+from h4_control.control.planner import Limits  # noqa: E402
+from h4_control.control.program_planner import leg_bound  # noqa: E402
+from h4_control.model.dynamics import H4Dynamics  # noqa: E402
+from h4_control.model.robot_params import default_robot_file, load_robot  # noqa: E402
+from h4_control.program_simulation import simulate_program  # noqa: E402
+
+GOAL_CYCLE = 0.40  # s, mean cycle time at 0.1 kg (issue's target)
+GOAL_RATIO = 1.10  # achieved / bound
+GOAL_TRACKING = 1e-3  # m, feedforward
+ANCHORS = (
+    ("six quintic moves from rest (before programs)", 0.582, None),
+    ("Adept (Omron) Quattro s650H", 0.30, 0.36),
+    ("ABB IRB 360-1/1130", 0.300, 0.353),
+)
+
+
+def main() -> int:
+    """Run every case, print the table and the anchors."""
+    json_path, argv = json_option()
+    runs = int(argv[argv.index("--runs") + 1]) if "--runs" in argv else 3
+    figures = Figures("bench_cycle")
+    robot = load_robot(default_robot_file())
+    kin = robot.kin
+    limits = Limits.from_motors(robot.motors)
+    print(
+        f"Standard cycle at z = -500 mm, {runs} runs each, offline closed loop (feedforward, "
+        "true plant: nacelle +10 %, arm inertia +5 %, extra friction)"
+    )
+    print(
+        f"{'payload':>8s}{'dwell':>7s}{'cycle':>8s}{'bound':>8s}{'ratio':>7s}{'speed':>7s}"
+        f"{'accel':>7s}{'torque':>8s}{'track':>8s}{'wall':>7s}  faults"
+    )
+    print(
+        f"{'(kg)':>8s}{'(ms)':>7s}{'(s)':>8s}{'(s)':>8s}{'':>7s}{'(m/s)':>7s}{'(g)':>7s}"
+        f"{'/limit':>8s}{'(mm)':>8s}{'(s)':>7s}"
+    )
+    for payload in (0.1, 1.0):
+        for dwell in (0.0, 0.020):
+            program = standard_cycle(kin.geometry, dwell=dwell, count=runs)
+            t0 = time.perf_counter()
+            run = simulate_program(program, robot=robot, payload_mass=payload)
+            elapsed = time.perf_counter() - t0
+            plan = run.plan
+            dynamics = H4Dynamics(kin, replace(robot.dynamics, payload_mass=payload))
+            steady = [leg for leg in plan.legs if leg.first_row >= int(plan.waypoint_rows[1, 0])]
+            steady = steady[: len(steady) // (runs - 1)] if runs > 1 else steady
+            dwells = plan.cycle_time - sum(leg.duration for leg in steady)
+            bound = dwells + sum(
+                leg_bound(kin, dynamics.with_payload(leg.carrying), limits, leg.path, grid=2.5e-4)
+                for leg in steady
+            )
+            m = run.result.metrics
+            faults = "; ".join(run.result.faults) or "none"
+            print(
+                f"{payload:8.1f}{dwell * 1e3:7.0f}{plan.cycle_time:8.3f}{bound:8.3f}"
+                f"{plan.cycle_time / bound:7.3f}{plan.peak_speed:7.2f}"
+                f"{plan.peak_acceleration / 9.81:7.1f}{plan.peak_torque / plan.torque_limit:8.3f}"
+                f"{m.max_position_error * 1e3:8.3f}{elapsed:7.1f}  {faults}"
+            )
+            case = f"{payload:g} kg, dwell {dwell * 1e3:g} ms"
+            goal = GOAL_CYCLE if payload == 0.1 and dwell == 0.0 else None
+            figures.add(f"cycle time, {case}", plan.cycle_time, "s", goal)
+            figures.add(f"ratio to the bound, {case}", plan.cycle_time / bound, "", GOAL_RATIO)
+            figures.add(
+                f"largest tracking error, {case}",
+                m.max_position_error * 1e3,
+                "mm",
+                GOAL_TRACKING * 1e3 if payload == 0.1 else None,
+            )
+            figures.add(f"peak speed, {case}", plan.peak_speed, "m/s")
+            figures.add(f"peak acceleration, {case}", plan.peak_acceleration / 9.81, "g")
+    print(
+        "Anchors (vendors' figures on the same cycle; whether a gripper dwell is counted varies):"
+    )
+    for name, light, heavy in ANCHORS:
+        both = f"{light:.3f} s at 0.1 kg" + (f", {heavy:.3f} s at 1 kg" if heavy else "")
+        print(f"  {name}: {both}")
+    figures.write(json_path)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
