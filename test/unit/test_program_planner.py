@@ -141,7 +141,8 @@ def test_path_terms_take_each_rows_model(setup):
     from h4_control.control.time_scaling import P_G, path_terms
 
     _, dyn, _, _, plan = setup
-    terms = program_path_terms(plan, dyn)
+    assert plan.payload_mass == PAYLOAD
+    terms = program_path_terms(plan, H4Dynamics(dyn.kin, replace(dyn.params, payload_mass=0.0)))
     assert terms.shape[0] == plan.table.n
     assert plan.carrying.sum() > 0
     assert not plan.carrying.all()

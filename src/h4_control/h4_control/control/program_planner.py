@@ -137,6 +137,7 @@ class ProgramPlan(NamedTuple):
         carrying: (N,) bool, the row's ``tau_ff`` is the model carrying the payload.
         periodic: the table ends where it starts, with the vacuum as at the start: it can
             be run again as it is.
+        payload_mass: the payload of the model between a pick and a place (kg).
     """
 
     table: SampledTrajectory
@@ -153,6 +154,7 @@ class ProgramPlan(NamedTuple):
     torque_limit: float
     carrying: NDArray[np.bool_]
     periodic: bool
+    payload_mass: float
 
 
 @dataclass(frozen=True)
@@ -564,6 +566,7 @@ def plan_program(
         torque_limit=float(margin) * lim.peak_torque,
         carrying=_carrying_rows(table.n, b.events, initially),
         periodic=_same(t.x[0], t.x[-1], weights) and bool(carrying == initially),
+        payload_mass=float(dynamics.params.payload_mass),
     )
 
 
@@ -575,19 +578,23 @@ def _carrying_rows(n: int, events: list[tuple[int, bool]], initially: bool) -> N
     return out
 
 
-def program_path_terms(plan: ProgramPlan, dynamics: H4Dynamics) -> FloatArray:
+def program_path_terms(
+    plan: ProgramPlan, inverse_dynamics: H4Dynamics | InverseDynamics
+) -> FloatArray:
     """:func:`~h4_control.control.time_scaling.path_terms` of a program's table.
 
     Each stretch of rows takes its terms from the model that gave its ``tau_ff``: carrying
-    the payload or not (:attr:`ProgramPlan.carrying`).
+    the plan's payload or not (:attr:`ProgramPlan.carrying`).
 
     Args:
         plan: the program's plan.
-        dynamics: the nominal model, empty-handed (as given to :func:`plan_program`).
+        inverse_dynamics: the nominal model or its ``inverse_dynamics`` method, as given to
+            :func:`plan_program` (its payload is the plan's).
 
     Returns:
         (N, PATH_ROWS, 4) float64, C-contiguous.
     """
+    dynamics = _nominal_model(inverse_dynamics, plan.payload_mass)
     table = plan.table
     out = np.empty((table.n, PATH_ROWS, 4))
     edges = [0, *(int(k) + 1 for k in np.flatnonzero(np.diff(plan.carrying))), table.n]
