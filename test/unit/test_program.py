@@ -132,3 +132,29 @@ def test_standard_cycle_is_valid_and_spans_305_mm(robot, lim):
     assert p.loop == 3
     assert [w.gripper for w in p.waypoints].count(Gripper.PICK) == 1
     validate_program(robot.kin, lim, p, np.array(pick))
+
+
+def test_the_documented_example_plans(tmp_path, robot):
+    import h4_control.control.program as module
+    from h4_control.control.program_planner import plan_program
+    from h4_control.model.dynamics import H4Dynamics
+
+    doc = module.__doc__
+    block = doc[doc.index("    loop: 1") :].split("\n\"\"\"")[0]
+    text = "\n".join(line[4:] for line in block.splitlines())
+    (tmp_path / "example.yaml").write_text(text)
+    program = load_program(tmp_path / "example.yaml")
+    assert len(program.waypoints) == 5
+    kin = robot.kin
+    start = np.array([0.0, 0.0, -0.45, 0.0])
+    plan = plan_program(
+        kin,
+        H4Dynamics(kin, robot.dynamics),
+        Limits.from_motors(robot.motors),
+        program,
+        kin.inverse(start),
+        start_x=start,
+        payload_mass=0.5,
+    )
+    assert [on for _, on in plan.events] == [True]
+    assert not plan.periodic

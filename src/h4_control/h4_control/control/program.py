@@ -15,7 +15,7 @@ YAML form (``h4 program FILE.yaml``), units as on the wire (m, rad, s)::
       - {target: [0.0, 0.0, -0.475, 0.0], blend: 0.0125}
       - {target: [0.1, 0.1, -0.475, 0.39], blend: 0.0125}
       - {target: [0.1, 0.1, -0.5, 0.39], gripper: pick, dwell: 0.02}
-      - {target: [0.5, 0.2, 0.3, 0.1], space: joint}
+      - {target: [0.083, 0.293, 0.52, 0.575], space: joint}
 """
 
 from __future__ import annotations
