@@ -177,9 +177,7 @@ def test_refusals_leave_the_robot_still(h4):
 
 
 STOP_MOVE_S = 4.0
-"""Duration (s) of the move that the stop test stops 0.3 s in: long enough that the
-controller's own retries of a slow brake plan (0.1, 0.2, 0.4 and 0.8 s allowed) still find
-the move under way, on a machine that runs the planning slowly against simulated time."""
+"""Duration (s) of the move that the stop test stops 0.3 s in (its end is far away)."""
 
 
 def test_stop_brakes_a_move_to_rest(h4):

@@ -214,6 +214,8 @@ class _Motion:
     end: int = 0  # cycle of its last row at full speed
     last: int = 0  # cycle at which ``scale`` was last advanced
     paused: bool = False
+    stop_cycle: int = -1  # cycle of the first STOPPING state (-1: not stopping)
+    stop_from: tuple[float, ...] = ()  # s, r, rd of that state
     scale: FloatArray = field(default_factory=_scale_state)
 
 
@@ -655,6 +657,7 @@ class ControllerCore:
         if self.mode is Mode.MOVING and order.move_id == m.id and m.track is not None:
             self.mode = Mode.STOPPING
             m.scale[_TARGET] = 0.0
+            m.stop_cycle = self.cycle
 
     def _pause_order(self, order: PauseOrder) -> None:
         m = self._motion
@@ -714,6 +717,8 @@ class ControllerCore:
         m.start = m.last = c
         m.end = c + order.track.table.n - 1
         m.paused = False
+        m.stop_cycle = -1
+        m.stop_from = ()
         sc = m.scale
         sc[:] = 0.0
         sc[_R] = sc[_TARGET] = self._override  # from rest: the path's speed is 0 at s = 0
@@ -781,6 +786,8 @@ class ControllerCore:
                 sc[_S] = s
             else:
                 status = _advance(track.path, sc, self._scale_prm, cycles)
+        if m.stop_cycle == c:
+            m.stop_from = (float(sc[_S]), float(sc[_R]), float(sc[_RD]))
         if status == AT_END:
             t = track.table.table
             k = track.rows.shape[0] - 1
@@ -930,10 +937,12 @@ class ControllerCore:
                 self._control_status,
                 self._link.enable,
                 f.last,
-                float(sc[_R]) if moving else 1.0,
+                float(sc[_R]) if moving else self._override,
                 float(sc[_S]) if moving else 0.0,
                 float(sc[_RD]) if moving else 0.0,
                 moving and m.paused,
+                m.stop_cycle if moving else -1,
+                m.stop_from if moving else (),
             ),
         )
         return block[_VOLTAGE_ROW]  # type: ignore[no-any-return]

@@ -322,15 +322,16 @@ class OrderDesk:
     def _prediction(self, snap: CoreSnapshot, ahead: int = 0) -> str:
         """'': at rest in T s after D mm', from the scaling state of ``snap``.
 
-        ``ahead`` cycles are added to the time: the ramp starts that many cycles after
-        ``snap`` (0: ``snap`` is its first state).
+        From the first STOPPING state when ``snap`` is one of the stop's (it may be a later
+        one); otherwise from ``snap``, the ramp starting ``ahead`` cycles after it.
         """
         last = self._last_move
         if last is None or last[0] != snap.trajectory_id:
             return ""
-        cycles, length = predict_rest(
-            last[1].path, snap.path_position, snap.speed_scale, snap.scale_rate, self._scale_params
-        )
+        s, r, rd = snap.path_position, snap.speed_scale, snap.scale_rate
+        if snap.mode == Mode.STOPPING and len(snap.stop_from) == 3:
+            s, r, rd = snap.stop_from
+        cycles, length = predict_rest(last[1].path, s, r, rd, self._scale_params)
         return (
             f": at rest in {(cycles + ahead) * self.config.period:.3f} s after "
             f"{length * 1e3:.2f} mm on the path (speed scale {snap.speed_scale:.2f})"

@@ -226,10 +226,14 @@ class CoreSnapshot(NamedTuple):
         enable: the ``enable`` flag of this cycle's command.
         last_fault: the latest entry into FAULT (:class:`FaultEntry`; its number grows with
             each entry, so a reader that sees it grow has a new fault to report).
-        speed_scale: the time scale ``r`` in effect (0..1; 1 outside a move).
+        speed_scale: the time scale ``r`` in effect (0..1); outside a move the speed
+            override the next move starts at.
         path_position: where the active trajectory is read (samples from its start).
         scale_rate: ``dr/dt`` this cycle (1/s).
         paused: the active move is paused (or pausing).
+        stop_cycle: the cycle of the first STOPPING state of the active move (-1: none).
+        stop_from: the time-scaling state of that state: path position (samples), time
+            scale, its rate (1/s); empty before a stop.
     """
 
     cycle: int
@@ -252,6 +256,8 @@ class CoreSnapshot(NamedTuple):
     path_position: float = 0.0
     scale_rate: float = 0.0
     paused: bool = False
+    stop_cycle: int = -1
+    stop_from: tuple[float, ...] = ()
 
     def _row(self, index: int) -> FloatArray:
         row: FloatArray = self.block[index]
