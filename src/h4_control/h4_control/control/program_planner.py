@@ -480,6 +480,7 @@ def plan_program(
     run_bounds: list[float] = []
     bound_run = 0.0
     pending: list[_Stop] = []  # the blended waypoints of the leg being gathered
+    aliases: list[tuple[_Stop, int]] = []  # repeats of a pending waypoint (its index)
     for occ in occurrences:
         if occ.waypoint == 0:
             run_rows.append(b.rows - 1)
@@ -489,6 +490,8 @@ def plan_program(
         previous = pending[-1].x if pending else b.x
         if _same(occ.x, previous, weights):
             wp_rows[occ.run, occ.waypoint] = b.rows - 1
+            if pending and not occ.stops:  # passed with the blended waypoint it repeats
+                aliases.append((occ, len(pending) - 1))
             if not occ.stops:
                 continue
         else:
@@ -514,6 +517,10 @@ def plan_program(
             for p, row in zip(pending[:-1], leg.corner_rows, strict=True):
                 wp_rows[p.run, p.waypoint] = first + row
             wp_rows[occ.run, occ.waypoint] = b.rows - 1
+            for alias, k in aliases:
+                original = pending[k]
+                wp_rows[alias.run, alias.waypoint] = wp_rows[original.run, original.waypoint]
+            aliases = []
             t = leg.rows
             b.legs.append(
                 LegPlan(
