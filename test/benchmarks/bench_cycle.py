@@ -11,7 +11,8 @@ the acceleration) and their ratio, the peaks (speed, acceleration, torque agains
 ``margin * 15 N m``), the largest tracking error (forward model of the counts against the
 setpoint) and the wall time of the case, planning included; then the anchors: the six
 quintic moves from rest (0.582 s), the Adept Quattro s650H (0.30 s at 0.1 kg, 0.36 s at
-1 kg) and the ABB IRB 360-1/1130 (0.300 s at 0.1 kg, 0.353 s at 1 kg).
+1 kg) and the ABB IRB 360-1/1130 (0.300 s at 0.1 kg, 0.353 s at 1 kg); last, the 0.1 kg
+cycle with the controller's margin at 0.85 instead of 0.8.
 
     python test/benchmarks/bench_cycle.py [--runs N] [--json PATH]
 """
@@ -31,6 +32,7 @@ from report_figures import Figures, json_option  # noqa: E402
 from h4_control.control.cycle import standard_cycle  # noqa: E402
 from h4_control.control.planner import Limits  # noqa: E402
 from h4_control.control.program_planner import leg_bound  # noqa: E402
+from h4_control.control.records import ControllerConfig  # noqa: E402
 from h4_control.model.dynamics import H4Dynamics  # noqa: E402
 from h4_control.model.robot_params import default_robot_file, load_robot  # noqa: E402
 from h4_control.program_simulation import simulate_program  # noqa: E402
@@ -100,6 +102,26 @@ def main() -> int:
             )
             figures.add(f"peak speed, {case}", plan.peak_speed, "m/s")
             figures.add(f"peak acceleration, {case}", plan.peak_acceleration / 9.81, "g")
+            figures.add(
+                f"peak torque / margin limit, {case}", plan.peak_torque / plan.torque_limit, ""
+            )
+    # What a larger share of the motors' torque buys (the controller's margin parameter).
+    program = standard_cycle(kin.geometry, count=runs)
+    wider = simulate_program(
+        program, robot=robot, payload_mass=0.1, config=ControllerConfig(margin=0.85)
+    )
+    m = wider.result.metrics
+    print(
+        f"margin 0.85, 0.1 kg, no dwell: cycle {wider.plan.cycle_time:.3f} s, bound "
+        f"{wider.plan.bound:.3f} s (1 mm grid), tracking {m.max_position_error * 1e3:.3f} mm, "
+        f"largest command {m.max_voltage:.2f} V of 10 V"
+    )
+    figures.add("cycle time, 0.1 kg, dwell 0 ms, margin 0.85", wider.plan.cycle_time, "s")
+    figures.add(
+        "largest tracking error, 0.1 kg, dwell 0 ms, margin 0.85",
+        m.max_position_error * 1e3,
+        "mm",
+    )
     print(
         "Anchors (vendors' figures on the same cycle; whether a gripper dwell is counted varies):"
     )
