@@ -20,7 +20,7 @@ from std_srvs.srv import Trigger
 from test_controller import LOCKSTEP, start_graph, wait_for_samples
 
 from h4_bringup.processes import NodeProcess, executable, ros_environment
-from h4_interfaces.srv import GetState
+from h4_interfaces.srv import GetState, StartRecording
 
 pytestmark = pytest.mark.graph
 
@@ -256,8 +256,8 @@ def test_record_uses_the_recorders_services_where_they_exist(graph):
     calls = []
 
     def answer(action):
-        def cb(_request, response):
-            calls.append(action)
+        def cb(request, response):
+            calls.append(f'{action} {getattr(request, "name", "")}'.strip())
             response.success = True
             response.message = f'recording: {action}'
             return response
@@ -267,10 +267,11 @@ def test_record_uses_the_recorders_services_where_they_exist(graph):
     recorder = rclpy.create_node('recorder', namespace='h4', context=graph.context)
     graph.executor.add_node(recorder)
     try:
-        for action in ('start', 'stop'):
-            recorder.create_service(Trigger, f'/h4/recorder/{action}', answer(action))
+        for action in ('start', 'stop', 'status'):
+            kind = StartRecording if action == 'start' else Trigger
+            recorder.create_service(kind, f'/h4/recorder/{action}', answer(action))
         proc = subprocess.Popen(
-            [str(executable('h4_control', 'h4')), 'record', 'start'],
+            [str(executable('h4_control', 'h4')), 'record', 'start', 'run1'],
             env=cli_environment(graph),
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
@@ -279,7 +280,7 @@ def test_record_uses_the_recorders_services_where_they_exist(graph):
         graph.spin_until(lambda: proc.poll() is not None, 30.0, 'h4 record start')
         assert proc.returncode == 0, proc.stderr.read()
         assert proc.stdout.read().strip() == 'recording: start'
-        assert calls == ['start']
+        assert calls == ['start run1']
     finally:
         graph.executor.remove_node(recorder)
         recorder.destroy_node()

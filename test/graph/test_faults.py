@@ -463,12 +463,6 @@ def start_recorder(graph, bag: Path, label: str) -> NodeProcess:
     return rec
 
 
-@pytest.mark.xfail(
-    reason='known bug: a recorder whose takes stall for more than a second (1.7 s once in 4'
-    ' fresh-clone runs, its reader queue full, the writers\' 1 s history overrun) loses samples'
-    ' of the 1 kHz topics; see the closing note',
-    strict=False,
-)
 def test_the_recorder_stopped_and_restarted_leaves_two_complete_bags(graph, tmp_path):
     start_graph(graph)
     raw = graph.collect(EncoderCounts, '/h4/drive/encoders', qos=5000, raw=True)

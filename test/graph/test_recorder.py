@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import re
 import signal
+import subprocess
 import time
 
 import pytest
 import yaml
 from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
+
+from h4_bringup.processes import executable, ros_environment
 
 pytestmark = pytest.mark.graph
 
@@ -126,3 +129,129 @@ def test_refuses_to_overwrite_a_bag(graph, tmp_path):
     assert rec.wait(20.0) == 1
     assert 'exists already' in rec.log()
     assert list(bag.iterdir()) == []
+
+
+# --- start and stop from the operator ------------------------------------------------------
+def h4(graph, *args):
+    """The ``h4`` command line on the graph's domain."""
+    env = ros_environment(graph.domain_id)
+    env['H4_DISCOVERY_TIMEOUT'] = '20'
+    return subprocess.run(
+        [str(executable('h4_control', 'h4')), *args],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+
+
+def idle_recorder(graph, bags, label='recorder'):
+    rec = graph.start(
+        'h4_control', 'recorder', parameters={'idle': True, 'bags_dir': str(bags)}, label=label
+    )
+    wait_until_recording(graph, rec)
+    return rec
+
+
+def read_by_both(bag):
+    """Messages of the heartbeat's topic as rosbags and as the mcap library read them."""
+    with AnyReader([bag]) as reader:
+        by_rosbags = [t for c, t, _raw in reader.messages() if c.topic == TOPIC]
+    with next(bag.glob('*.mcap')).open('rb') as f:
+        by_mcap = [m.log_time for _s, ch, m in make_reader(f).iter_messages() if ch.topic == TOPIC]
+    assert by_rosbags == sorted(by_mcap)
+    return by_rosbags
+
+
+def test_start_stop_start_stop_makes_two_bags_and_bad_orders_are_refused(graph, tmp_path):
+    bags = tmp_path / 'bags'
+    graph.start('h4_control', 'heartbeat', parameters={'rate': 1000.0})
+    rec = idle_recorder(graph, bags)
+    status = h4(graph, 'record', 'status')
+    assert status.returncode == 0, status.stderr
+    assert 'idle' in status.stdout
+    stop = h4(graph, 'record', 'stop')  # nothing to stop
+    assert stop.returncode != 0
+    assert 'not recording' in stop.stderr
+    for bad in ('a/b', '..', '../up'):
+        out = h4(graph, 'record', 'start', bad)
+        assert out.returncode != 0, out.stdout
+        assert 'bag name' in out.stderr
+    assert not bags.exists()  # nothing was created for them
+
+    start = h4(graph, 'record', 'start', 'a')
+    assert start.returncode == 0, start.stderr
+    assert f'recording to {bags / "a"}' in start.stdout
+    again = h4(graph, 'record', 'start', 'c')  # while recording
+    assert again.returncode != 0
+    assert 'already recording' in again.stderr
+    record_seconds(graph, 1.0)
+    status = h4(graph, 'record', 'status')
+    assert f'recording to {bags / "a"}' in status.stdout
+    stop = h4(graph, 'record', 'stop')
+    assert stop.returncode == 0, stop.stderr
+    assert 'closed on request' in stop.stdout
+    again = h4(graph, 'record', 'start', 'a')  # a bag is never overwritten
+    assert again.returncode != 0
+    assert 'exists already' in again.stderr
+
+    assert h4(graph, 'record', 'start', 'b').returncode == 0
+    record_seconds(graph, 1.0)
+    assert h4(graph, 'record', 'stop').returncode == 0
+    rec.signal(signal.SIGINT)
+    assert rec.wait(15.0) == 0, rec.log()
+    assert 'Traceback' not in rec.log()
+    assert sorted(p.name for p in bags.iterdir()) == ['a', 'b']
+    a, b = read_by_both(bags / 'a'), read_by_both(bags / 'b')
+    assert len(a) > 500
+    assert len(b) > 500
+    assert a[-1] < b[0]  # the second bag starts after the first one stopped
+    for bag, n in ((bags / 'a', len(a)), (bags / 'b', len(b))):
+        info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+        counts = {
+            t['topic_metadata']['name']: t['message_count']
+            for t in info['topics_with_message_count']
+        }
+        assert counts[TOPIC] == n
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 3 MiB tmpfs mounted for the test (root only), unmounted after it."""
+    disk = tmp_path / 'disk'
+    disk.mkdir()
+    mounted = subprocess.run(
+        ['mount', '-t', 'tmpfs', '-o', 'size=3m', 'tmpfs', str(disk)], capture_output=True
+    )
+    if mounted.returncode != 0:
+        pytest.skip(f'cannot mount a tmpfs: {mounted.stderr.decode().strip()}')
+    try:
+        yield disk
+    finally:
+        subprocess.run(['umount', '-l', str(disk)], check=False)
+
+
+def test_a_full_disk_closes_the_bag_whole_and_the_recorder_says_so(graph, small_disk):
+    graph.start('h4_control', 'heartbeat', parameters={'rate': 1000.0})
+    rec = idle_recorder(graph, small_disk)
+    assert h4(graph, 'record', 'start', 'full').returncode == 0
+
+    def idle_again():
+        return 'idle' in h4(graph, 'record', 'status').stdout
+
+    graph.spin_until(idle_again, 60.0, 'the disk to fill')  # about 3 MB at 100 kB/s
+    status = h4(graph, 'record', 'status').stdout
+    assert 'the disk is full' in status
+    stop = h4(graph, 'record', 'stop')
+    assert stop.returncode != 0
+    assert 'not recording' in stop.stderr
+    rec.signal(signal.SIGINT)
+    assert rec.wait(15.0) == 0, rec.log()
+    assert 'Traceback' not in rec.log()
+    info = h4(graph, 'bag', 'info', str(small_disk / 'full'))
+    assert info.returncode == 0, info.stderr
+    written = int(re.search(r'Messages:\s+(\d+)', info.stdout)[1])
+    assert written == len(read_by_both(small_disk / 'full')) > 1000
+    received, on_disk = counts_in_log(rec.log())[TOPIC]
+    assert on_disk == written < received  # what came after the disk filled was not written

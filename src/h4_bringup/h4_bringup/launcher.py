@@ -68,6 +68,7 @@ def graph_specs(
     clock: str = 'realtime',
     panel_port: int | None = None,
     markers: bool = True,
+    idle: bool = False,
 ) -> list[NodeSpec]:
     """The nodes of the H4 graph, in start order.
 
@@ -80,6 +81,8 @@ def graph_specs(
         panel_port: TCP port of the operator panel (on 127.0.0.1; 0 = any free port), or
             None for no panel.
         markers: start the markers node (the robot drawn on ``/h4/robot_markers``).
+        idle: start a recorder without a bag (``record`` None): it records on
+            ``h4 record start NAME``, a new bag each time.
     """
     on_clock = clock_parameters(clock)
     specs = [
@@ -88,10 +91,11 @@ def graph_specs(
     ]
     if markers:
         specs.append(NodeSpec('markers'))
-    if record is not None:
+    if record is not None or idle:
         extra = (('topics', list(topics)),) if topics else ()
         sim_time = on_clock[1:]  # the recorder takes use_sim_time only
-        specs.append(NodeSpec('recorder', None, (('output', record), *extra, *sim_time)))
+        first = (('output', record),) if record is not None else (('idle', True),)
+        specs.append(NodeSpec('recorder', None, (*first, *extra, *sim_time)))
     if panel_port is not None:
         specs.append(NodeSpec('panel', None, (('port', panel_port),)))
     return specs
@@ -106,6 +110,7 @@ LAUNCH_ARGUMENTS: tuple[tuple[str, str, str], ...] = (
     ),
     ('record', 'false', 'also start the recorder'),
     ('bag', '', "the recorder's new bag directory (default bags/<UTC time>)"),
+    ('record_idle', 'false', 'start the recorder idle: a bag on each h4 record start NAME'),
     ('panel', 'false', 'also start the operator panel (web page)'),
     ('panel_port', '8044', 'TCP port of the panel, on 127.0.0.1'),
     ('markers', 'true', 'start the markers node: the robot drawn on /h4/robot_markers'),
@@ -147,6 +152,7 @@ def launch_specs(arguments: Mapping[str, str]) -> list[NodeSpec]:
         clock=value['clock'],
         panel_port=int(value['panel_port']) if launch_flag('panel', value['panel']) else None,
         markers=launch_flag('markers', value['markers']),
+        idle=launch_flag('record_idle', value['record_idle']),
     )
 
 
@@ -224,6 +230,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument('--record', metavar='BAG', help='also record to this new bag directory')
     parser.add_argument(
+        '--idle',
+        action='store_true',
+        help='also start the recorder, idle: a new bag on each `h4 record start NAME`',
+    )
+    parser.add_argument(
         '--panel',
         action='store_true',
         help='also start the operator panel (a web page on 127.0.0.1)',
@@ -259,7 +270,12 @@ def cli_specs(args: argparse.Namespace) -> list[NodeSpec]:
     """The nodes ``main`` starts for its parsed command line (:func:`build_parser`)."""
     panel_port = args.panel_port if args.panel else None
     return graph_specs(
-        args.mode, args.record, clock=args.clock, panel_port=panel_port, markers=args.markers
+        args.mode,
+        args.record,
+        clock=args.clock,
+        panel_port=panel_port,
+        markers=args.markers,
+        idle=args.idle,
     )
 
 

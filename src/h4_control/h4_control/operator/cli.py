@@ -8,7 +8,7 @@
     h4 watch [--rate HZ]            a refreshed state line until Ctrl-C
     h4 gains | h4 gains set kp_position=100 ki_position=150
     h4 mode paper|feedforward       the control law
-    h4 record start|stop            the recorder, where it offers start/stop services
+    h4 record start NAME | stop | status   a new bag NAME (under the recorder's bags/), close it
     h4 panel [--port 8044]          the operator panel, a web page on http://127.0.0.1:8044
     h4 analyze bags/<run> [--out DIR]   Figures 14-16 and a summary of a recorded run
 

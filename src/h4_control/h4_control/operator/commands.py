@@ -12,7 +12,7 @@ and control parameters; user can query data as well". Here those orders are word
     typical [--duration S]                       the paper's typical move (section 6)
     gains | gains set NAME=VALUE ...             control parameters: show, or change
     mode paper|feedforward                       the control law (parameter control_mode)
-    record start|stop                            the recorder, where it offers that
+    record start [NAME]|stop|status              the recorder: a new bag NAME, close it, ask
     panel [--port N] [--address ADDR]            the operator panel (a local web page)
 
 Units: like the paper, positions are in mm and angles in degrees unless ``--si`` is given (then
@@ -318,8 +318,11 @@ def build_parser(prog: str = 'h4', *, exit_on_error: bool = True) -> argparse.Ar
         choices=CONTROL_MODES,
         help="'paper': PID/PI cascade only; 'feedforward': plus the model",
     )
-    record = sub.add_parser('record', help='start or stop recording, where the recorder can')
-    record.add_argument('action', choices=('start', 'stop'))
+    record = sub.add_parser('record', help='start, stop or ask the recorder (bags one by one)')
+    record.add_argument('action', choices=('start', 'stop', 'status'))
+    record.add_argument(
+        'name', nargs='?', default='', help="start: the new bag's name (default: the UTC time)"
+    )
     panel = sub.add_parser('panel', help='serve the operator panel (a web page) until Ctrl-C')
     panel.add_argument(
         '--port', type=int, default=PANEL_PORT, help=f'TCP port (default {PANEL_PORT})'

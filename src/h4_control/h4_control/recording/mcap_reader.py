@@ -174,7 +174,7 @@ class McapFile:
             return
         topics = [self.channels[c].topic for c in wanted if c in self.channels]
         try:
-            for _schema, _channel, m in self._reader.iter_messages(topics, start_time=start):
+            for _schema, _channel, m in self._reader.iter_messages(topics, starting_at=start):
                 yield m.channel_id, m.log_time, m.publish_time, m.data
         except ValueError as err:  # the library's CRC check
             msg = f'{self.path}: chunk CRC mismatch (the chunk is corrupt): {err}'

@@ -16,10 +16,12 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters
 from rclpy.task import Future
+from std_srvs.srv import Trigger
 
 from h4_control.errors import OperatorError
 from h4_control.ros import names
 from h4_interfaces.msg import ControllerState
+from h4_interfaces.srv import StartRecording
 
 if TYPE_CHECKING:
     from collections.abc import Collection, Mapping, Sequence
@@ -37,6 +39,7 @@ __all__ = [
     "MOTION_MODES",
     "RECORDER",
     "RECORD_SERVICES",
+    "RECORD_TYPES",
     "RESEND_AFTER",
     "ROS_PARAMETERS",
     "ParamInfo",
@@ -48,6 +51,7 @@ __all__ = [
     "parameter_value",
     "parameter_values",
     "python_value",
+    "record_request",
     "recording_unavailable",
     "runtime_parameters",
     "spinning",
@@ -61,8 +65,24 @@ RECORDER = names.absolute(names.RECORDER_NODE)
 """The recorder's full name (``/h4/recorder``)."""
 RESEND_AFTER = 1.0
 """Time without a response before a query is sent again (s)."""
-RECORD_SERVICES = {'start': f'{RECORDER}/start', 'stop': f'{RECORDER}/stop'}
-"""The recorder's start/stop services (``std_srvs/srv/Trigger``) that recording control uses."""
+RECORD_SERVICES = {
+    'start': f'{RECORDER}/start',
+    'stop': f'{RECORDER}/stop',
+    'status': f'{RECORDER}/status',
+}
+"""The recorder's services: ``start`` (``h4_interfaces/srv/StartRecording``, a bag name),
+``stop`` and ``status`` (``std_srvs/srv/Trigger``)."""
+RECORD_TYPES: dict[str, Any] = {'start': StartRecording, 'stop': Trigger, 'status': Trigger}
+"""The service type of each of :data:`RECORD_SERVICES`."""
+
+
+def record_request(action: str, name: str = '') -> Any:
+    """The request of the recorder's service ``action``; ``name``: the new bag's (start)."""
+    if action == 'start':
+        return StartRecording.Request(name=name)
+    return Trigger.Request()
+
+
 ROS_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
 """Parameters every rclpy node declares, not the controller's own."""
 MOTION_MODES = (ControllerState.MODE_MOVING, ControllerState.MODE_STOPPING)
@@ -236,14 +256,13 @@ def recording_unavailable(node: Node, clients: Mapping[str, Client]) -> str | No
         f'{ns.rstrip("/")}/{n}' == RECORDER for n, ns in node.get_node_names_and_namespaces()
     )
     how = (
-        'it records from its start until it is stopped: start it with'
-        ' `ros2 run h4_control recorder` or `ros2 run h4_bringup launch --record BAG`'
+        'start one, idle until `h4 record start NAME`, with `ros2 run h4_control recorder'
+        ' --ros-args -p idle:=true` or `ros2 run h4_bringup launch --idle`'
     )
     if running:
         return (
-            f'recording control is unavailable: {RECORDER} runs but offers no'
-            f' {RECORD_SERVICES["start"]} / {RECORD_SERVICES["stop"]} service'
-            f' (std_srvs/srv/Trigger); {how}'
+            f'recording control is unavailable: {RECORDER} runs but does not answer on'
+            f' {RECORD_SERVICES["start"]} / {RECORD_SERVICES["stop"]} (yet)'
         )
     return (
         f'recording control is unavailable: no recorder ({RECORDER}) is running, so no'

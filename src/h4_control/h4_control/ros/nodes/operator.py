@@ -55,11 +55,13 @@ from h4_control.ros import names
 from h4_control.ros.client import (
     CONTROLLER,
     RECORD_SERVICES,
+    RECORD_TYPES,
     RECORDER,
     ParamInfo,
     parameter_kind,
     parameter_value,
     python_value,
+    record_request,
     recording_unavailable,
 )
 from h4_control.ros.client import wait_ready as _wait_ready
@@ -288,20 +290,27 @@ class Operator(Node):
             raise OperatorError(f'refused {what}: {result.reason}')
         return f'set {what}'
 
-    def record(self, action: str) -> str:
-        """Start or stop the recorder (``action``: 'start' or 'stop'); return its message.
+    def record(self, action: str, name: str = '') -> str:
+        """Start, stop or ask the recorder (``action``: 'start', 'stop', 'status').
+
+        Args:
+            action: a key of ``RECORD_SERVICES``.
+            name: the new bag's name (start; '' = the recorder's UTC time).
+
+        Returns:
+            The recorder's message (status: what it records, or that it is idle).
 
         Raises:
             OperatorError: the recorder offers no such service (the message says why), or
-                refused.
+                refused (start while recording, stop while idle, a bad name).
         """
-        clients = {a: self._client(Trigger, name) for a, name in RECORD_SERVICES.items()}
+        clients = {a: self._client(RECORD_TYPES[a], n) for a, n in RECORD_SERVICES.items()}
         client = clients[action]
         discovery = self.timeout if self.discovery_timeout is None else self.discovery_timeout
         if not _wait_ready(client, discovery):
             raise OperatorError(recording_unavailable(self, clients) or 'the recorder vanished')
-        response = self._call(client, Trigger.Request())
-        if not response.success:
+        response = self._call(client, record_request(action, name))
+        if not response.success and action != 'status':
             raise OperatorError(f'record {action} refused: {response.message}')
         message: str = response.message
         return message
@@ -515,7 +524,7 @@ def execute(
     if args.command == 'mode':
         return operator.set_controller_parameters([Assignment('control_mode', args.mode)])
     if args.command == 'record':
-        return operator.record(args.action)
+        return operator.record(args.action, args.name or '')
     if args.command == 'panel':
         msg = 'the panel is a process of its own: run `h4 panel` (or `ros2 run h4_control panel`)'
         raise UsageError(msg)

@@ -64,9 +64,11 @@ from h4_control.ros import names, wire
 from h4_control.ros.client import (
     CONTROLLER,
     RECORD_SERVICES,
+    RECORD_TYPES,
     parameter_kind,
     parameter_value,
     python_value,
+    record_request,
     recording_unavailable,
 )
 from h4_control.ros.nodes.operator import (
@@ -214,7 +216,7 @@ class Panel(Node):
         )
         self._get_params = self._client(GetParameters, f'{CONTROLLER}/get_parameters')
         self._set_params = self._client(SetParameters, f'{CONTROLLER}/set_parameters')
-        self._record = {a: self._client(Trigger, s) for a, s in RECORD_SERVICES.items()}
+        self._record = {a: self._client(RECORD_TYPES[a], s) for a, s in RECORD_SERVICES.items()}
 
         self._state_sub = None
         if self.source == 'polled':
@@ -462,11 +464,15 @@ class Panel(Node):
 
     def _slow_work(self) -> None:
         reason = recording_unavailable(self, self._record)
-        self._recording = (
-            {'available': True, 'message': 'the recorder takes start/stop'}
-            if reason is None
-            else {'available': False, 'message': reason}
-        )
+        if reason is None:
+            status = self._call(self._record['status'], Trigger.Request())
+            self._recording = {
+                'available': True,
+                'recording': bool(status.success),
+                'message': status.message,
+            }
+        else:
+            self._recording = {'available': False, 'message': reason}
         up = self._base.get('controller', {}).get('up', False)
         if not up:
             self._param_names = []  # a controller that comes back is asked afresh
@@ -647,13 +653,14 @@ class Panel(Node):
 
     def _act_record(self, body: dict[str, Any]) -> dict[str, Any]:
         action = body.get('action')
-        if action not in RECORD_SERVICES:
+        if action not in ('start', 'stop'):
             msg = f"record takes action 'start' or 'stop', got {action!r}"
             raise CommandError(msg)
         reason = recording_unavailable(self, self._record)
         if reason is not None:
             return {'ok': False, 'message': reason}
-        response = self._call(self._record[action], Trigger.Request())
+        name = str(body.get('name') or '')
+        response = self._call(self._record[action], record_request(action, name))
         return {'ok': bool(response.success), 'message': response.message}
 
     def close(self) -> None:

@@ -1,4 +1,4 @@
-"""The ``recorder`` node: records the h4 graph into a rosbag2 bag (MCAP storage).
+"""The ``recorder`` node: records the h4 graph into rosbag2 bags (MCAP storage).
 
 ``ros2 run h4_control recorder`` starts ``/h4/recorder``. Every 0.5 s it looks at the graph
 and subscribes to each new topic that ``topics`` selects and that has a publisher. Messages
@@ -8,12 +8,30 @@ does the disk I/O. On SIGINT or SIGTERM, or after ``max_duration``, it takes wha
 waiting in the subscriptions, writes every queued message, closes the bag and logs, per
 topic, how many messages it received and wrote.
 
+Bags, one at a time: the recorder opens its first bag at its start (``output``), or starts
+idle (``idle``) and waits for ``~/start``. Services (``/h4/recorder/...``):
+
+- ``start`` (``h4_interfaces/srv/StartRecording``): a new bag ``<bags_dir>/<name>`` (a name,
+  not a path; '' = the UTC time); refused while a bag is recorded or if it exists;
+- ``stop`` (``std_srvs/srv/Trigger``): close the bag; its message says what it holds;
+- ``status`` (``std_srvs/srv/Trigger``): what is recorded, where, how many messages.
+
+A full disk closes the bag at once with every message written until then (the writer keeps
+a reserve for the summary): the bag stays whole (``h4 bag info`` reads it) and the recorder
+goes idle; ``status`` says why.
+
 Taking: an rclpy executor dispatches one message per wake-up, at a cost far above that of a
 take, and would fall behind a graph with several 1 kHz topics. The subscriptions are therefore
-in a :class:`~h4_control.ros.nodes.polled.PolledGroup` (never in the executor's wait set) and a
-100 Hz timer takes everything waiting on each of them and hands it to the sink as one batch
-per topic; the DDS reader queues (``QOS_DEPTH``) hold what arrives in between. Each message
-keeps its receive time (the bag's log time) and its send time (the MCAP publish time).
+in a :class:`~h4_control.ros.nodes.polled.PolledGroup` (never in the executor's wait set) and
+a thread of its own takes, every 10 ms, everything waiting on each of them and hands it to the
+sink as one batch per topic; the DDS reader queues (``QOS_DEPTH``) hold what arrives in
+between. The take thread runs under SCHED_FIFO at ``rt_priority`` (below the loops of the
+drive and the controller), the middleware's receive threads at the same priority, and every
+other thread of the process (executor, writer) at SCHED_FIFO 1, so that no thread holding the
+GIL waits behind the machine's busy processes: under the default policy at niceness 10, four
+busy processes beside the graph held the takes back for up to 1.7 s, longer than the
+publishers' 1 s history. Each message keeps its receive time (the bag's log time) and its send
+time (the MCAP publish time).
 
 Crash safety: the sink writes a chunk at the latest ``flush_period`` (25 ms) after its first
 message, so after a SIGKILL the bag lacks at most the messages of the last take period and
@@ -27,17 +45,22 @@ recorder follows them and counts the messages that never reached it (``custom_da
 :mod:`h4_control.analysis.loss` uses to tell lost messages from skipped cycles.
 
 Parameters (read-only once started):
-    output (string): bag directory to create; '' = ``bags/<UTC start, YYYYmmddTHHMMSSZ>``
-        relative to the working directory. An existing directory is never overwritten.
+    output (string): the first bag directory to create; '' = ``bags/<UTC start,
+        YYYYmmddTHHMMSSZ>`` relative to the working directory. Never overwritten.
+    idle (bool): start without a bag (default false): record on ``~/start``.
+    bags_dir (string): where ``~/start NAME`` creates its bag (default ``bags``).
     topics (string[]): topic names or shell patterns; relative names are under ``/h4``;
         default ``['/h4/*', '/joint_states', '/diagnostics']``.
     max_duration (double, s): stop recording after this long; 0 = until stopped.
     flush_period (double, s): longest time a received message stays in memory before its
         chunk is written to the file (default 0.025); 0 = write full chunks (1 MiB) only.
+    rt_priority (int): SCHED_FIFO priority of the take and middleware threads (default 20;
+        0 = the default policy, at ``niceness``).
+    niceness (int): nice value of the recorder's threads when ``rt_priority`` is 0.
 
 QoS: reliable (best effort if a publisher offers only that), transient-local when every
-publisher is, keep-last ``QOS_DEPTH`` so that a burst of a 1 kHz topic is not dropped while
-the executor is busy. The bag's ``metadata.yaml`` records each topic's offered QoS.
+publisher is, keep-last ``QOS_DEPTH``. The bag's ``metadata.yaml`` records each topic's
+offered QoS.
 """
 
 from __future__ import annotations
@@ -49,7 +72,7 @@ import threading
 import time
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import rclpy.logging
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
@@ -64,8 +87,11 @@ from rosbags.interfaces import (
     QosReliability,
     QosTime,
 )
+from std_srvs.srv import Trigger
 
 from h4_control.errors import RecordingError, UnknownTypeError
+from h4_control.realtime.os_setup import set_fifo_priority, set_thread_os_name
+from h4_control.realtime.process_threads import raise_threads
 from h4_control.recording.typestore import ensure_registered, h4_typestore, message_definition
 from h4_control.recording.writer import (
     DEFAULT_FLUSH_PERIOD,
@@ -77,6 +103,7 @@ from h4_control.recording.writer import (
 from h4_control.ros import names
 from h4_control.ros.nodes.polled import PolledGroup
 from h4_control.ros.nodes.runner import run_node
+from h4_interfaces.srv import StartRecording
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -87,6 +114,8 @@ DISCOVERY_PERIOD = 0.5  # s, how often the graph is searched for new topics
 TAKE_PERIOD = 0.01  # s, how often the subscriptions are emptied
 PROGRESS_PERIOD = 10.0  # s, how often a progress line is logged
 QOS_DEPTH = 2000  # messages a subscription holds between takes (2 s of a 1 kHz topic)
+LATE_TAKE = 0.02  # s between two takes (twice the period) counted as a late take
+RT_PRIORITY = 20  # SCHED_FIFO of the take thread: below the loops (drive 60, controller 50)
 
 
 def default_output(now: datetime | None = None) -> Path:
@@ -132,120 +161,323 @@ def subscription_qos(publishers: Sequence[TopicEndpointInfo]) -> QoSProfile:
     )
 
 
+class _Bag:
+    """One bag being recorded: its sink and what the takes learn about its topics."""
+
+    def __init__(self, sink: BagSink) -> None:
+        self.sink = sink
+        self.started = time.monotonic()
+        # DDS publication sequence numbers of single-publisher topics: last seen, gaps.
+        self.dds_last: dict[str, int] = {}
+        self.dds_gaps: dict[str, int] = {}
+        self.queue_full: dict[str, int] = {}  # takes that found a topic's queue full
+        self.longest_take_gap = 0.0  # s, the longest time between two takes (starvation)
+        self.late_takes = 0  # takes more than LATE_TAKE after the one before
+        self.longest_parts = (0.0, 0.0, 0.0)  # s: woken late, waited for the lock, took
+
+
+class _Topic(NamedTuple):
+    msgtype: str
+    msgdef: str
+    type_hash: str
+    qos: tuple[Qos, ...]
+    single_publisher: bool
+
+
+def bag_name_problem(name: str) -> str | None:
+    """Why ``name`` cannot name a new bag under the bags directory, or None when it can.
+
+    >>> bag_name_problem('run1') is None, bag_name_problem('a/b'), bag_name_problem('..')
+    (True, "bag name 'a/b': a name, not a path (no '/')", "bag name '..': not '.' or '..'")
+    """
+    if '/' in name or '\\' in name:
+        return f"bag name {name!r}: a name, not a path (no '/')"
+    if name in ('.', '..') or '..' in name:
+        return f"bag name {name!r}: not '.' or '..'"
+    if name.startswith(('.', '-')) or any(not c.isprintable() or c.isspace() for c in name):
+        return f'bag name {name!r}: letters, digits and _-+=,@ (not starting with . or -)'
+    return None
+
+
 class Recorder(Node):
-    """Subscribes to the selected topics as they appear and writes them to a bag."""
+    """Subscribes to the selected topics as they appear and writes them to bags."""
 
     def __init__(self) -> None:
         super().__init__(names.RECORDER_NODE, namespace=names.NAMESPACE)
-        output = self.declare_parameter(
-            'output',
-            '',
-            ParameterDescriptor(
-                type=ParameterType.PARAMETER_STRING,
-                read_only=True,
-                description="bag directory to create; '' = bags/<UTC start time> "
-                '(relative to the working directory); never overwritten',
-            ),
-        ).value
-        topics = self.declare_parameter(
-            'topics',
-            list(DEFAULT_TOPICS),
-            ParameterDescriptor(
-                type=ParameterType.PARAMETER_STRING_ARRAY,
-                read_only=True,
-                description='topic names or shell patterns (/h4/* = all under /h4); '
-                'relative names are under /h4',
-            ),
-        ).value
-        max_duration = self.declare_parameter(
-            'max_duration',
-            0.0,
-            ParameterDescriptor(
-                type=ParameterType.PARAMETER_DOUBLE,
-                read_only=True,
-                description='stop recording after this long (s); 0 = until stopped',
-            ),
-        ).value
-        niceness = self.declare_parameter(
-            'niceness',
-            10,
-            ParameterDescriptor(
-                type=ParameterType.PARAMETER_INTEGER,
-                read_only=True,
-                description='CPU priority (nice, 0..19) of the recorder\'s own threads, '
-                'which take and write: on two CPUs they yield to the drive and '
-                'controller processes. The middleware\'s receive threads, started '
-                'before, keep the default (a starved reader loses samples)',
-            ),
-        ).value
-        flush_period = self.declare_parameter(
-            'flush_period',
-            DEFAULT_FLUSH_PERIOD,
-            ParameterDescriptor(
-                type=ParameterType.PARAMETER_DOUBLE,
-                read_only=True,
-                description='longest time a received message waits in memory before it is '
-                'written (s): what a SIGKILL can lose; 0 = full chunks only',
-            ),
-        ).value
-        if not math.isfinite(flush_period) or flush_period < 0.0:
-            msg = f'flush_period {flush_period} s: must be >= 0 s (0 = full chunks only)'
-            raise RecordingError(msg)
-        if not math.isfinite(max_duration) or max_duration < 0.0:
-            msg = f'max_duration {max_duration} s: must be >= 0 s (0 = until stopped)'
-            raise RecordingError(msg)
-        if not 0 <= niceness <= 19:
-            msg = f'niceness {niceness}: must be in 0..19'
-            raise RecordingError(msg)
-        os.nice(niceness)  # Linux: this thread and those it starts later, not the DDS ones
-        self._selection = TopicSelection(topics, namespace=f'/{names.NAMESPACE}')
-        path = Path(output) if output else default_output()
-
+        p = self._declare_parameters()
+        self._selection = TopicSelection(p['topics'], namespace=f'/{names.NAMESPACE}')
+        self._flush_period = float(p['flush_period'])
+        self._rt_priority = int(p['rt_priority'])
+        self._bags_dir = Path(p['bags_dir'])
+        if self._rt_priority == 0:
+            os.nice(p['niceness'])  # this thread and those it starts later, not the DDS ones
         self._typestore = h4_typestore()
-        self._sink = BagSink(
-            path,
-            flush_period=flush_period,
-            custom_data={
-                'recorded_by': self.get_fully_qualified_name(),
-                'topics': ' '.join(self._selection.entries),
-                'start_utc': datetime.now(UTC).isoformat(timespec='seconds'),
-                'flush_period': f'{flush_period:g} s',
-            },
-        )
         self._recorded: dict[str, Any] = {}
-        # DDS publication sequence numbers of single-publisher topics: last seen, gaps.
-        self._dds_last: dict[str, int] = {}
-        self._dds_gaps: dict[str, int] = {}
+        self._topics: dict[str, _Topic] = {}
         self._ignored: set[str] = set()
+        self._bag: _Bag | None = None
+        self._last_closed = 'no bag recorded yet'
         self._closed = False
-        self._take_lock = threading.Lock()
+        self._take_lock = threading.Lock()  # the subscriptions and the bag
+        self._control_lock = threading.Lock()  # start/stop, one at a time
         self._polled = PolledGroup()
-        self._take_group = MutuallyExclusiveCallbackGroup()
         self._graph_group = MutuallyExclusiveCallbackGroup()
+        self._service_group = MutuallyExclusiveCallbackGroup()
         self._last_progress = time.monotonic()
-        self._last_take = 0.0
-        self._longest_take_gap = 0.0  # s, the longest time between two takes (starvation)
-        self._queue_full: dict[str, int] = {}  # takes that found a topic's queue full
-
-        self.get_logger().info(
-            f'recording to {path}/ (MCAP): {", ".join(self._selection.entries)}'
-            + (f', for {max_duration:g} s' if max_duration > 0 else ', until stopped')
+        self._priorities = ''
+        if not p['idle']:
+            output = Path(p['output']) if p['output'] else default_output()
+            self._start(output)
+        else:
+            self.get_logger().info(
+                f'idle: {names.absolute(names.RECORDER_NODE)}/start NAME records to '
+                f'{self._bags_dir}/NAME/'
+            )
+        self.create_service(
+            StartRecording, '~/start', self._start_cb, callback_group=self._service_group
+        )
+        self.create_service(Trigger, '~/stop', self._stop_cb, callback_group=self._service_group)
+        self.create_service(
+            Trigger, '~/status', self._status_cb, callback_group=self._service_group
         )
         self._discover_timer = self.create_timer(
             DISCOVERY_PERIOD, self._discover_cb, callback_group=self._graph_group
         )
-        self._take_timer = self.create_timer(
-            TAKE_PERIOD, self._take_cb, callback_group=self._take_group
-        )
-        if max_duration > 0.0:
+        self._stop_taking = threading.Event()
+        self._taker = threading.Thread(target=self._take_loop, name='h4-rec-take', daemon=True)
+        self._taker.start()
+        if p['max_duration'] > 0.0:
             self._stop_timer = self.create_timer(
-                max_duration, self._max_duration_cb, callback_group=self._graph_group
+                p['max_duration'], self._max_duration_cb, callback_group=self._graph_group
             )
+
+    def _declare_parameters(self) -> dict[str, Any]:
+        def declare(name: str, default: Any, kind: int, text: str) -> Any:
+            descriptor = ParameterDescriptor(type=kind, read_only=True, description=text)
+            return self.declare_parameter(name, default, descriptor).value
+
+        string, double, integer = (
+            ParameterType.PARAMETER_STRING,
+            ParameterType.PARAMETER_DOUBLE,
+            ParameterType.PARAMETER_INTEGER,
+        )
+        p = {
+            'output': declare(
+                'output',
+                '',
+                string,
+                "the first bag directory to create; '' = bags/<UTC start time> (relative to "
+                'the working directory); never overwritten',
+            ),
+            'topics': declare(
+                'topics',
+                list(DEFAULT_TOPICS),
+                ParameterType.PARAMETER_STRING_ARRAY,
+                'topic names or shell patterns (/h4/* = all under /h4); relative names are '
+                'under /h4',
+            ),
+            'max_duration': declare(
+                'max_duration', 0.0, double, 'stop recording after this long (s); 0 = until stopped'
+            ),
+            'niceness': declare(
+                'niceness',
+                10,
+                integer,
+                "CPU priority (nice, 0..19) of the recorder's threads when rt_priority is 0",
+            ),
+            'rt_priority': declare(
+                'rt_priority',
+                RT_PRIORITY,
+                integer,
+                'SCHED_FIFO priority of the take thread and of the middleware threads (the '
+                'loops run above it); every other thread of the recorder runs at SCHED_FIFO 1 '
+                '(0 = none: the default policy at the niceness)',
+            ),
+            'flush_period': declare(
+                'flush_period',
+                DEFAULT_FLUSH_PERIOD,
+                double,
+                'longest time a received message waits in memory before it is written (s): '
+                'what a SIGKILL can lose; 0 = full chunks only',
+            ),
+            'idle': declare(
+                'idle',
+                False,
+                ParameterType.PARAMETER_BOOL,
+                'start without a bag: record when ~/start is called',
+            ),
+            'bags_dir': declare(
+                'bags_dir', 'bags', string, 'where ~/start NAME creates the bag NAME'
+            ),
+        }
+        if not math.isfinite(p['flush_period']) or p['flush_period'] < 0.0:
+            msg = f'flush_period {p["flush_period"]} s: must be >= 0 s (0 = full chunks only)'
+            raise RecordingError(msg)
+        if not math.isfinite(p['max_duration']) or p['max_duration'] < 0.0:
+            msg = f'max_duration {p["max_duration"]} s: must be >= 0 s (0 = until stopped)'
+            raise RecordingError(msg)
+        if not 0 <= p['niceness'] <= 19:
+            msg = f'niceness {p["niceness"]}: must be in 0..19'
+            raise RecordingError(msg)
+        if not 0 <= p['rt_priority'] <= 98:
+            msg = f'rt_priority {p["rt_priority"]}: must be in 0..98 (0 = none)'
+            raise RecordingError(msg)
+        return p
+
+    # --- bags ------------------------------------------------------------------------
+    def _start(self, path: Path) -> str:
+        """Open a new bag at ``path`` and record every known topic into it; say so.
+
+        Raises:
+            RecordingError: a bag is being recorded, or this one cannot be created.
+        """
+        if self._bag is not None:
+            msg = (
+                f'already recording to {self._bag.sink.path}/: stop it first '
+                '(h4 record stop), then start the next bag'
+            )
+            raise RecordingError(msg)
+        sink = BagSink(
+            path,
+            flush_period=self._flush_period,
+            custom_data={
+                'recorded_by': self.get_fully_qualified_name(),
+                'topics': ' '.join(self._selection.entries),
+                'start_utc': datetime.now(UTC).isoformat(timespec='seconds'),
+                'flush_period': f'{self._flush_period:g} s',
+            },
+        )
+        bag = _Bag(sink)
+        for topic, t in self._topics.items():
+            self._add_to(bag, topic, t)
+        with self._take_lock:
+            self._take_all()  # what arrived before the start is not in the bag
+            self._bag = bag
+        text = f'recording to {path}/ (MCAP): {", ".join(self._selection.entries)}'
+        self.get_logger().info(text)
+        return text
+
+    @staticmethod
+    def _add_to(bag: _Bag, topic: str, t: _Topic) -> None:
+        bag.sink.add_topic(topic, t.msgtype, t.msgdef, t.type_hash, t.qos)
+        if t.single_publisher:
+            bag.dds_last[topic] = -1
+            bag.dds_gaps[topic] = 0
+
+    def _stop(self, reason: str = '') -> str:
+        """Close the bag being recorded (every message taken until now); say what it holds."""
+        with self._take_lock:
+            bag = self._bag
+            if bag is None:
+                return ''
+            try:
+                self._take_all()  # what arrived since the last take
+            except Exception as err:  # the middleware may be gone already
+                self._log().warning(f'last take failed: {err}')
+            self._bag = None
+        self._last_closed = self._close_bag(bag, reason)
+        return self._last_closed
+
+    def _close_bag(self, bag: _Bag, reason: str) -> str:
+        gaps = ' '.join(f'{t}={n}' for t, n in sorted(bag.dds_gaps.items()))
+        extra = {
+            'longest_take_gap': f'{bag.longest_take_gap * 1e3:.1f} ms',
+            'late_takes': f'{bag.late_takes} over {LATE_TAKE * 1e3:.0f} ms after the one before',
+            'longest_take_gap_parts': 'woken {:.1f} ms late, {:.1f} ms for the lock, take '
+            '{:.1f} ms'.format(*(1e3 * x for x in bag.longest_parts)),
+            'message_sequence': 'DDS publication sequence number (mod 2**32)',
+            PUBLISHER_SEQUENCE_KEY: ' '.join(sorted(bag.dds_gaps)),
+        }
+        if self._priorities:
+            extra['priorities'] = self._priorities
+        if gaps:
+            extra['dds_sequence_gaps'] = gaps
+        if bag.queue_full:
+            extra['reader_queue_full'] = ' '.join(
+                f'{t}={n}' for t, n in sorted(bag.queue_full.items())
+            )
+        report = bag.sink.close(custom_data=extra)
+        log = self._log()
+        width = max((len(t.topic) for t in report.topics), default=0)
+        for t in report.topics:
+            gap = (
+                f', {bag.dds_gaps[t.topic]} never received (DDS sequence gaps)'
+                if bag.dds_gaps.get(t.topic)
+                else ''
+            )
+            log.info(
+                f'{t.topic:<{width}}  {t.received:>8} received  {t.written:>8} written'
+                f'  ({t.msgtype}){gap}'
+            )
+        summary = (
+            f'bag {report.path}/ closed{reason}: {report.received} messages received, '
+            f'{report.written} written, {len(report.topics)} topics; longest time '
+            f'between two takes {bag.longest_take_gap * 1e3:.0f} ms'
+        )
+        if bag.queue_full:
+            log.warning(
+                f'a reader queue ({QOS_DEPTH} messages) was full at '
+                f'{sum(bag.queue_full.values())} take(s): the recorder was starved '
+                'of CPU and older messages were dropped'
+            )
+        if report.complete:
+            log.info(summary)
+            return summary
+        summary += f'; {report.error}' if report.error else '; messages lost'
+        log.error(summary)
+        return summary
+
+    def _log(self) -> Any:
+        # Once the context is shut down, rosout is gone: log to the console only.
+        return rclpy.logging.get_logger(f'{self.get_logger().name}.bag')
+
+    # --- services ----------------------------------------------------------------------
+    def _start_cb(
+        self, request: StartRecording.Request, response: StartRecording.Response
+    ) -> StartRecording.Response:
+        name = request.name.strip() or default_output().name
+        problem = bag_name_problem(name)
+        if problem is not None:
+            response.success, response.message = False, problem
+            return response
+        path = self._bags_dir / name
+        with self._control_lock:
+            try:
+                response.message = self._start(path)
+                response.success, response.path = True, str(path)
+            except RecordingError as err:
+                response.success, response.message = False, str(err)
+        return response
+
+    def _stop_cb(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        with self._control_lock:
+            if self._bag is None:
+                response.success = False
+                response.message = f'not recording (nothing to stop); {self._last_closed}'
+                return response
+            response.message = self._stop(' on request')
+            response.success = True
+        return response
+
+    def _status_cb(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        bag = self._bag
+        response.success = bag is not None
+        if bag is None:
+            response.message = f'idle; {self._last_closed}'
+            return response
+        received, written, queued = bag.sink.counts()
+        response.message = (
+            f'recording to {bag.sink.path}/ for {time.monotonic() - bag.started:.1f} s: '
+            f'{len(self._recorded)} topics, {received} messages received, {written} '
+            f'written, {queued} queued'
+        )
+        return response
 
     # --- discovery -------------------------------------------------------------------
     def _discover_cb(self) -> None:
         if self._closed:
             return
+        self._raise_threads()
         for topic, types in self.get_topic_names_and_types():
             if topic in self._recorded or topic in self._ignored:
                 continue
@@ -255,7 +487,22 @@ class Recorder(Node):
             if not publishers:
                 continue  # known only through subscribers: wait for a publisher (its QoS)
             self._subscribe(topic, types, publishers)
+        bag = self._bag
+        if bag is not None and bag.sink.error is not None:  # a full disk closed it
+            with self._control_lock:
+                if self._bag is bag:
+                    self._stop(': the disk is full')
         self._progress()
+
+    def _raise_threads(self) -> None:
+        """Every thread under SCHED_FIFO: the middleware's at rt_priority, the others at 1."""
+        if self._rt_priority <= 0:
+            return
+        step = raise_threads(self._rt_priority, 1)
+        if not step.granted:
+            self.get_logger().warning(f'real-time priority refused: {step.text}', once=True)
+        elif not self._priorities:  # the first call raises them; threads started later inherit
+            self._priorities = f'take thread SCHED_FIFO {self._rt_priority}; {step.text}'
 
     def _subscribe(
         self, topic: str, types: Sequence[str], publishers: Sequence[TopicEndpointInfo]
@@ -274,39 +521,75 @@ class Recorder(Node):
             self.get_logger().error(f'not recording {topic}: {err}')
             return
         same_type = [p for p in publishers if p.topic_type == msgtype] or list(publishers)
-        try:
-            self._sink.add_topic(
-                topic, msgtype, msgdef, type_hash, [offered_qos(p) for p in same_type]
-            )
-        except RecordingError:  # closed meanwhile: shutting down
-            return
+        t = _Topic(
+            msgtype,
+            msgdef,
+            type_hash,
+            tuple(offered_qos(p) for p in same_type),
+            len(publishers) == 1,
+        )
         qos = subscription_qos(same_type)
-        if len(publishers) == 1:
-            self._dds_last[topic] = -1
-            self._dds_gaps[topic] = 0
-        self._recorded[topic] = self.create_subscription(
+        # Created outside the lock (it takes tens of ms): the takes go on meanwhile.
+        sub = self.create_subscription(
             msg_class, topic, _never_called, qos, raw=True, callback_group=self._polled
         )
+        with self._take_lock:
+            if self._closed:
+                return
+            self._topics[topic] = t
+            if self._bag is not None:
+                self._add_to(self._bag, topic, t)
+            self._recorded[topic] = sub
         self.get_logger().info(
             f'recording {topic} ({msgtype}, {qos.reliability.name.lower()}, '
             f'{qos.durability.name.lower()})'
         )
 
     # --- taking ----------------------------------------------------------------------
-    def _take_cb(self) -> None:
-        with self._take_lock:
-            if not self._closed:
+    def _take_loop(self) -> None:
+        """The take thread: every TAKE_PERIOD, take what waits on every subscription."""
+        if self._rt_priority > 0:
+            why = set_fifo_priority(self._rt_priority)
+            if why is not None:
+                self.get_logger().warning(f'take thread: {why}')
+        set_thread_os_name('h4-rec-take')
+        last = 0.0
+        deadline = time.monotonic()
+        while not self._stop_taking.is_set():
+            deadline += TAKE_PERIOD
+            wait = deadline - time.monotonic()
+            if wait > 0.0:
+                self._stop_taking.wait(wait)
+            else:
+                deadline = time.monotonic()  # late: do not run the missed takes back to back
+            woke = time.monotonic()
+            with self._take_lock:
+                if self._closed:
+                    return
                 now = time.monotonic()
-                if self._last_take:
-                    self._longest_take_gap = max(self._longest_take_gap, now - self._last_take)
-                self._last_take = now
-                self._take_all()
+                bag = self._bag
+                try:
+                    self._take_all()
+                except Exception as err:  # the context shut down under the take
+                    if not self._closed and rclpy.ok():
+                        self._log().error(f'take failed: {err}')
+                    return
+                if bag is not None and last:
+                    gap = now - last
+                    bag.late_takes += gap > LATE_TAKE
+                    if gap > bag.longest_take_gap:  # where the time went: wake, lock, take
+                        bag.longest_take_gap = gap
+                        bag.longest_parts = (woke - deadline, now - woke, time.monotonic() - now)
+                last = now
 
     def _take_all(self) -> None:
-        """Queue every message waiting on every subscription (caller holds the lock)."""
-        sink = self._sink
+        """Hand every message waiting on every subscription to the bag (caller holds the lock).
+
+        Without a bag the messages are taken and dropped (they were sent before the start).
+        """
+        bag = self._bag
         now = time.time_ns
-        for topic, sub in list(self._recorded.items()):
+        for topic, sub in self._recorded.items():
             datas: list[bytes] = []
             received: list[int] = []
             sent: list[int] = []
@@ -320,26 +603,27 @@ class Recorder(Node):
                     received.append(info['received_timestamp'] or now())
                     sent.append(info['source_timestamp'] or received[-1])
                     numbers.append(info['publication_sequence_number'] or 0)
-            if datas:
-                sink.put_many(topic, datas, received, sent, numbers)
-                if topic in self._dds_last:
-                    self._count_gaps(topic, numbers)
+            if datas and bag is not None:
+                bag.sink.put_many(topic, datas, received, sent, numbers)
+                if topic in bag.dds_last:
+                    self._count_gaps(bag, topic, numbers)
                 if len(datas) >= QOS_DEPTH:  # the reader queue was full: older samples dropped
-                    self._queue_full[topic] = self._queue_full.get(topic, 0) + 1
+                    bag.queue_full[topic] = bag.queue_full.get(topic, 0) + 1
 
-    def _count_gaps(self, topic: str, numbers: list[int]) -> None:
+    @staticmethod
+    def _count_gaps(bag: _Bag, topic: str, numbers: list[int]) -> None:
         """Follow a single publisher's DDS sequence numbers; count the ones never received."""
-        last = self._dds_last[topic]
+        last = bag.dds_last[topic]
         gaps = 0
         for n in numbers:
             if last >= 0 and n > last + 1:
                 gaps += n - last - 1
             elif last >= 0 and n <= last:  # a new publisher, or numbers not kept: stop
-                del self._dds_last[topic], self._dds_gaps[topic]
+                del bag.dds_last[topic], bag.dds_gaps[topic]
                 return
             last = n
-        self._dds_last[topic] = last
-        self._dds_gaps[topic] += gaps
+        bag.dds_last[topic] = last
+        bag.dds_gaps[topic] += gaps
 
     @staticmethod
     def _msg_class(msgtype: str) -> type:
@@ -351,10 +635,11 @@ class Recorder(Node):
     # --- progress and stopping -------------------------------------------------------
     def _progress(self) -> None:
         now = time.monotonic()
-        if now - self._last_progress < PROGRESS_PERIOD:
+        bag = self._bag
+        if now - self._last_progress < PROGRESS_PERIOD or bag is None:
             return
         self._last_progress = now
-        received, written, queued = self._sink.counts()
+        received, written, queued = bag.sink.counts()
         self.get_logger().info(
             f'{len(self._recorded)} topics: {received} messages received, '
             f'{written} written, {queued} queued'
@@ -367,57 +652,14 @@ class Recorder(Node):
 
     def close(self) -> None:
         """Stop recording: write every queued message, close the bag, log the counts."""
-        with self._take_lock:
+        self._stop_taking.set()
+        if self._taker.is_alive() and self._taker is not threading.current_thread():
+            self._taker.join(5.0)
+        with self._control_lock:
             if self._closed:
                 return
+            self._stop()
             self._closed = True
-            try:
-                self._take_all()  # what arrived since the last take
-            except Exception as err:  # the middleware may be gone already
-                rclpy.logging.get_logger(f'{self.get_logger().name}.bag').warning(
-                    f'last take failed: {err}'
-                )
-        gaps = ' '.join(f'{t}={n}' for t, n in sorted(self._dds_gaps.items()))
-        extra = {
-            'longest_take_gap': f'{self._longest_take_gap * 1e3:.1f} ms',
-            'message_sequence': 'DDS publication sequence number (mod 2**32)',
-            PUBLISHER_SEQUENCE_KEY: ' '.join(sorted(self._dds_gaps)),
-        }
-        if gaps:
-            extra['dds_sequence_gaps'] = gaps
-        if self._queue_full:
-            extra['reader_queue_full'] = ' '.join(
-                f'{t}={n}' for t, n in sorted(self._queue_full.items())
-            )
-        report = self._sink.close(custom_data=extra)
-        # The context is shut down by now: log to the console only (rosout is gone).
-        log = rclpy.logging.get_logger(f'{self.get_logger().name}.bag')
-        width = max((len(t.topic) for t in report.topics), default=0)
-        for t in report.topics:
-            gap = (
-                f', {self._dds_gaps[t.topic]} never received (DDS sequence gaps)'
-                if self._dds_gaps.get(t.topic)
-                else ''
-            )
-            log.info(
-                f'{t.topic:<{width}}  {t.received:>8} received  {t.written:>8} written'
-                f'  ({t.msgtype}){gap}'
-            )
-        summary = (
-            f'bag {report.path}/ closed: {report.received} messages received, '
-            f'{report.written} written, {len(report.topics)} topics; longest time '
-            f'between two takes {self._longest_take_gap * 1e3:.0f} ms'
-        )
-        if self._queue_full:
-            log.warning(
-                f'a reader queue ({QOS_DEPTH} messages) was full at '
-                f'{sum(self._queue_full.values())} take(s): the recorder was starved '
-                'of CPU and older messages were dropped'
-            )
-        if report.complete:
-            log.info(summary)
-        else:
-            log.error(summary + (f'; {report.error}' if report.error else '; messages lost'))
 
 
 def _never_called(_msg: object) -> None:

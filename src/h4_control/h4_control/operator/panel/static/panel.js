@@ -128,8 +128,10 @@ function showParams(params) {
 }
 
 function showRecording(rec) {
-  for (const id of ['btn-record-start', 'btn-record-stop']) {
-    if ($(id).disabled === rec.available) $(id).disabled = !rec.available;
+  const can = { 'btn-record-start': rec.available && !rec.recording,
+                'btn-record-stop': rec.available && !!rec.recording };
+  for (const [id, enabled] of Object.entries(can)) {
+    if ($(id).disabled === enabled) $(id).disabled = !enabled;
   }
   setText('recording-status', rec.message);
 }
@@ -254,7 +256,8 @@ function bind() {
   $('btn-typical').addEventListener('click', () => order('typical'));
   $('btn-mode').addEventListener('click',
     () => order('param', { name: 'control_mode', value: $('mode-select').value }));
-  $('btn-record-start').addEventListener('click', () => order('record', { action: 'start' }));
+  $('btn-record-start').addEventListener('click', () =>
+    order('record', { action: 'start', name: $('record-name').value }));
   $('btn-record-stop').addEventListener('click', () => order('record', { action: 'stop' }));
   const labels = {
     cartesian: ['x mm', 'y mm', 'z mm', 'θ deg'], joint: ['q1 deg', 'q2 deg', 'q3 deg', 'q4 deg'],
