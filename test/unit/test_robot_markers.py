@@ -60,15 +60,17 @@ def test_markers_draw_the_measured_robot_in_the_base_frame(kin):
     np.testing.assert_allclose([ghost.pose.position.x, ghost.pose.position.z], xd[[0, 2]])
     assert ghost.color.a == pytest.approx(GHOST_ALPHA)
     g = kin.geometry
-    for ns in ('robot', 'ghost'):
-        arms = pairs(markers[ns, 1])
-        rods = pairs(markers[ns, 2])
-        np.testing.assert_allclose(
-            np.linalg.norm(arms[:, 1] - arms[:, 0], axis=1), g.arm_length, atol=1e-6
-        )
-        np.testing.assert_allclose(
-            np.linalg.norm(rods[:, 1] - rods[:, 0], axis=1), g.forearm_length, atol=1e-6
-        )
+    arms = pairs(markers['robot', 1])
+    rods = pairs(markers['robot', 2])
+    np.testing.assert_allclose(
+        np.linalg.norm(arms[:, 1] - arms[:, 0], axis=1), g.arm_length, atol=1e-6
+    )
+    np.testing.assert_allclose(
+        np.linalg.norm(rods[:, 1] - rods[:, 0], axis=1), g.forearm_length, atol=1e-6
+    )
+    links = sum(len(markers['robot', k].points) for k in range(6))
+    assert len(markers['ghost', 0].points) == links  # every link, in one faint list
+    assert [m.ns for m in array.markers].count('ghost') == 2  # the links, the nacelle
     cube = pairs(markers['workspace', 0])
     assert cube.shape == (12, 2, 3)
     np.testing.assert_allclose(

@@ -20,6 +20,8 @@ or is given with q when it is known already (the controller's ``x``, :func:`skel
 
 from __future__ import annotations
 
+import functools
+import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -82,12 +84,34 @@ class Skeleton(NamedTuple):
     tool_angle: float
 
 
-def _base_outline(motors: Vec3x4) -> Vec3x4:
-    """The motor points ordered around their centre (a convex outline of the base plate)."""
+class _Constants(NamedTuple):
+    motors: Vec3x4
+    directions: Vec3x4  # arm directions at q = 0
+    rods: FloatArray  # (4, 1, 3) rod half spacing along each motor axis
+    bar_joints: FloatArray  # (2, 3) d_j
+    chain_bar: np.ndarray  # (4,) bar joint of each chain
+    attachments: Vec3x4  # c_i
+    base: Vec3x4  # the base plate's outline
+
+
+@functools.lru_cache(maxsize=8)
+def _constants(geometry: H4Geometry) -> _Constants:
+    """The design's arrays a skeleton is made of, once per design (it is frozen)."""
+    motors = np.array(geometry.motor_points, dtype=np.float64)
     c = motors.mean(axis=0)
     order = np.argsort(np.arctan2(motors[:, 1] - c[1], motors[:, 0] - c[0]))
-    result: Vec3x4 = motors[order]
-    return result
+    k = _Constants(
+        motors=motors,
+        directions=np.array(geometry.arm_directions),
+        rods=ROD_HALF_SPACING * np.asarray(geometry.motor_axes)[:, None, :],
+        bar_joints=np.array(geometry.bar_joints, dtype=np.float64),
+        chain_bar=np.array(geometry.chain_bar),
+        attachments=np.array(geometry.attachments, dtype=np.float64),
+        base=motors[order],
+    )
+    for array in k:
+        array.setflags(write=False)  # shared by every skeleton of the design
+    return k
 
 
 def skeleton(
@@ -107,29 +131,29 @@ def skeleton(
     Returns:
         The points (see :class:`Skeleton`).
     """
+    k = _constants(geometry)
     qq = np.asarray(q, dtype=np.float64)
     xx = np.array(x, dtype=np.float64)
-    motors = np.array(geometry.motor_points, dtype=np.float64)
-    down = np.array([0.0, 0.0, -1.0])
-    elbows = motors + geometry.arm_length * (
-        np.cos(qq)[:, None] * geometry.arm_directions + np.sin(qq)[:, None] * down
-    )
+    elbows = k.motors + geometry.arm_length * k.directions * np.cos(qq)[:, None]
+    elbows[:, 2] -= geometry.arm_length * np.sin(qq)
     d_point: Vec3 = xx[:3]
-    ct, st = np.cos(xx[3]), np.sin(xx[3])
+    ct, st = math.cos(xx[3]), math.sin(xx[3])
     rot = np.array([[ct, -st, 0.0], [st, ct, 0.0], [0.0, 0.0, 1.0]])
-    bar = d_point + np.asarray(geometry.bar_joints) @ rot.T
-    joints = bar[np.asarray(geometry.chain_bar)]
-    ends = joints + np.asarray(geometry.attachments)
+    bar = d_point + k.bar_joints @ rot.T
+    joints = bar[k.chain_bar]
+    ends = joints + k.attachments
     forearm_ends = np.stack([elbows, ends], axis=1)
-    w = ROD_HALF_SPACING * np.asarray(geometry.motor_axes)[:, None, :]
-    rods = np.stack([forearm_ends + w, forearm_ends - w], axis=1)
+    rods = np.stack([forearm_ends + k.rods, forearm_ends - k.rods], axis=1)
     lateral = np.stack([joints, ends], axis=1)
-    tool_point = d_point + TOOL_DROP * down
+    tool_point = d_point.copy()
+    tool_point[2] -= TOOL_DROP
     angle = float(nacelle_to_tool(float(xx[3]), geometry.gear_ratio))
-    mark = tool_point + TOOL_RADIUS * np.array([np.cos(angle), np.sin(angle), 0.0])
+    mark = tool_point.copy()
+    mark[0] += TOOL_RADIUS * math.cos(angle)
+    mark[1] += TOOL_RADIUS * math.sin(angle)
     return Skeleton(
-        base=_base_outline(motors),
-        motors=motors,
+        base=k.base,
+        motors=k.motors,
         elbows=elbows,
         forearm_ends=forearm_ends,
         rods=rods,

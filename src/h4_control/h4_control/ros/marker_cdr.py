@@ -45,29 +45,37 @@ class MarkerSpec(NamedTuple):
     points: np.ndarray
 
 
-class _Writer:
-    """CDR output: alignment counted from the end of the encapsulation header."""
+def _string(text: str) -> bytes:
+    """A CDR string (length with the NUL, the bytes, the NUL), starting 4-aligned."""
+    data = text.encode()
+    return struct.pack('<I', len(data) + 1) + data + b'\x00'
 
-    def __init__(self) -> None:
-        self.buf = bytearray(_HEADER)
 
-    def align(self, n: int) -> None:
-        pad = -(len(self.buf) - 4) % n
-        if pad:
-            self.buf += b'\x00' * pad
+def _padded(data: bytes) -> bytes:
+    """``data`` followed by the padding that brings its length to a multiple of 4."""
+    return data + b'\x00' * (-len(data) % 4)
 
-    def pack(self, fmt: str, *values: object, alignment: int) -> None:
-        self.align(alignment)
-        self.buf += struct.pack(fmt, *values)
 
-    def string(self, text: str) -> None:
-        if not text:
-            self.align(4)
-            self.buf += _EMPTY_STRING
-            return
-        data = text.encode()
-        self.pack('<I', len(data) + 1, alignment=4)
-        self.buf += data + b'\x00'
+# Everything of a Marker after its points is empty and only 4-aligned: one constant, written
+# from a 4-aligned offset (colors, texture_resource, texture, uv_coordinates, text,
+# mesh_resource, mesh_file, mesh_use_embedded_materials).
+_TAIL = (
+    struct.pack('<I', 0)
+    + _padded(_EMPTY_STRING)
+    + struct.pack('<iI', 0, 0)
+    + _padded(_EMPTY_STRING)
+    + _padded(_EMPTY_STRING)
+    + struct.pack('<II', 0, 0)
+    + _padded(_EMPTY_STRING)
+    + _padded(_EMPTY_STRING)
+    + _padded(_EMPTY_STRING)
+    + struct.pack('<I', 0)
+    + b'\x00'
+)
+_ENUMS = struct.Struct('<iii')  # id, type, action
+_POSE_SCALE = struct.Struct('<10d')  # pose (position, orientation), scale
+_COLOR_LIFE = struct.Struct('<4fiIx')  # color, lifetime (0: forever), frame_locked false
+_COUNT = struct.Struct('<I')
 
 
 def encode_markers(markers: list[MarkerSpec], sec: int, nanosec: int, frame_id: str) -> bytes:
@@ -80,35 +88,28 @@ def encode_markers(markers: list[MarkerSpec], sec: int, nanosec: int, frame_id: 
         frame_id: the frame of every marker.
 
     Returns:
-        The serialized message, as ``serialize_message`` gives it.
+        The serialized message, as ``serialize_message`` lays it out.
     """
-    w = _Writer()
-    w.pack('<I', len(markers), alignment=4)
+    buf = bytearray(_HEADER)
+    buf += _COUNT.pack(len(markers))
+    header = _padded(struct.pack('<iI', sec, nanosec) + _string(frame_id))
+    names: dict[str, bytes] = {}
     for m in markers:
-        w.pack('<iI', sec, nanosec, alignment=4)  # header.stamp
-        w.string(frame_id)
-        w.string(m.ns)
-        w.pack('<iii', m.id, m.type, m.action, alignment=4)
-        w.pack('<7d', *m.pose, alignment=8)
-        w.pack('<3d', *m.scale, alignment=8)
-        w.pack('<4f', *m.color, alignment=4)
-        w.pack('<iI', 0, 0, alignment=4)  # lifetime: forever
-        w.buf += b'\x00'  # frame_locked false
+        buf += b'\x00' * (-len(buf) % 4)  # the offset from the data: len(buf) - 4
+        ns = names.get(m.ns)
+        if ns is None:
+            ns = names[m.ns] = _padded(_string(m.ns))
+        buf += header
+        buf += ns
+        buf += _ENUMS.pack(m.id, m.type, m.action)
+        buf += b'\x00' * (-(len(buf) - 4) % 8)
+        buf += _POSE_SCALE.pack(*m.pose, *m.scale)
+        buf += _COLOR_LIFE.pack(*m.color, 0, 0)
+        buf += b'\x00' * (-len(buf) % 4)
         points = np.ascontiguousarray(m.points, dtype='<f8').reshape(-1, 3)
-        w.pack('<I', len(points), alignment=4)
+        buf += _COUNT.pack(len(points))
         if len(points):
-            w.align(8)
-            w.buf += points.tobytes()
-        w.pack('<I', 0, alignment=4)  # colors
-        w.string('')  # texture_resource
-        w.pack('<iI', 0, 0, alignment=4)  # texture.header.stamp
-        w.string('')  # texture.header.frame_id
-        w.string('')  # texture.format
-        w.pack('<I', 0, alignment=4)  # texture.data
-        w.pack('<I', 0, alignment=4)  # uv_coordinates
-        w.string('')  # text
-        w.string('')  # mesh_resource
-        w.string('')  # mesh_file.filename
-        w.pack('<I', 0, alignment=4)  # mesh_file.data
-        w.buf += b'\x00'  # mesh_use_embedded_materials false
-    return bytes(w.buf)
+            buf += b'\x00' * (-(len(buf) - 4) % 8)
+            buf += points.tobytes()
+        buf += _TAIL
+    return bytes(buf)

@@ -5,8 +5,8 @@ the ``markers`` node publishes on ``/h4/robot_markers`` (as CDR bytes,
 :mod:`h4_control.ros.marker_cdr`), every point from
 :func:`h4_kinematics.skeleton.skeleton` (frame ``h4_base``: the controller's base frame, z up,
 metres). Namespaces: ``robot`` (measured q, the nacelle from the forward model), ``ghost``
-(the desired pose, faint), ``workspace`` (the specified cube) and ``path`` (the desired
-nacelle positions since the current move began).
+(the desired pose, one faint line list), ``workspace`` (the specified cube) and ``path`` (the
+desired nacelle positions since the current move began, one per frame).
 """
 
 from __future__ import annotations
@@ -155,22 +155,33 @@ _NO_POINTS = np.zeros((0, 3))
 
 
 def _skeleton_specs(ns: str, s: Skeleton, alpha: float) -> list[MarkerSpec]:
+    """The links (a line list per group), joints and nacelle; a ghost (alpha < 1): one list."""
     out = []
-    for name, segs in segments(s).items():
-        rgb, width = _STYLE[name]
+    groups = segments(s)
+    if alpha < 1.0:
+        every = np.concatenate([v.reshape(-1, 3) for v in groups.values()])
         out.append(
             MarkerSpec(
-                ns, _GROUP_IDS[name], Marker.LINE_LIST, Marker.ADD, _IDENTITY, (width,) * 3,
-                (*rgb, alpha), segs.reshape(-1, 3),
+                ns, 0, Marker.LINE_LIST, Marker.ADD, _IDENTITY, (0.01,) * 3,
+                (0.13, 0.67, 0.53, alpha), every,
             )
         )  # fmt: skip
-    joints = np.concatenate([s.motors, s.elbows, s.forearm_ends[:, 1], s.bar, s.tool[1:]])
-    out.append(
-        MarkerSpec(
-            ns, JOINTS_ID, Marker.SPHERE_LIST, Marker.ADD, _IDENTITY, (0.02,) * 3,
-            (0.2, 0.2, 0.25, alpha), joints,
-        )
-    )  # fmt: skip
+    else:
+        for name, segs in groups.items():
+            rgb, width = _STYLE[name]
+            out.append(
+                MarkerSpec(
+                    ns, _GROUP_IDS[name], Marker.LINE_LIST, Marker.ADD, _IDENTITY,
+                    (width,) * 3, (*rgb, alpha), segs.reshape(-1, 3),
+                )
+            )  # fmt: skip
+        joints = np.concatenate([s.motors, s.elbows, s.forearm_ends[:, 1], s.bar, s.tool[1:]])
+        out.append(
+            MarkerSpec(
+                ns, JOINTS_ID, Marker.SPHERE_LIST, Marker.ADD, _IDENTITY, (0.02,) * 3,
+                (0.2, 0.2, 0.25, alpha), joints,
+            )
+        )  # fmt: skip
     d = s.nacelle
     half = 0.5 * float(d[3])
     pose = (float(d[0]), float(d[1]), float(d[2]), 0.0, 0.0, math.sin(half), math.cos(half))
