@@ -22,9 +22,14 @@ For phases 2-4: CPU share of each process and of each real-time thread (``rt-dri
 ``rt-controller``: ``/proc/PID/task/TID/schedstat``), overruns and lateness of both loops
 (``/h4/loop_stats`` and the drive's ``/diagnostics``), and faults.
 
+With ``--markers``, instead: **markers on/off**, the rest and moves phases twice, without
+and with the ``markers`` node (``/h4/robot_markers`` at 30 Hz), side by side, and the ratio of
+each figure with the markers to the one without (goal: within 10 %).
+
 Usage (inside the environment, e.g. ``tools/with_env``)::
 
     python test/benchmarks/bench_graph.py [--seconds 60] [--moves 20] [--burst 100] [--json PATH]
+    python test/benchmarks/bench_graph.py --markers [--seconds 60]
 """
 
 from __future__ import annotations
@@ -53,6 +58,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'graph'))
 from diagnostic_msgs.msg import DiagnosticArray
 from report_figures import Figures
 from std_srvs.srv import SetBool
+from visualization_msgs.msg import MarkerArray
 
 from h4_bringup.processes import allocate_domain, ros_environment
 from h4_control.realtime.rt_loop import thread_os_name
@@ -291,7 +297,10 @@ class Bench:
 
         def done() -> bool:
             box['s'] = self.state()
-            return box['s'].state.mode != ControllerState.MODE_MOVING
+            return box["s"].state.mode not in (
+                ControllerState.MODE_MOVING,
+                ControllerState.MODE_STOPPING,
+            )
 
         self.graph.spin_until(done, timeout, 'the end of the move')
         final = box['s']
@@ -425,6 +434,74 @@ def lockstep_factors(domain_id: int, seconds: float, rng: np.random.Generator) -
             graph.close()
 
 
+MARKERS_FIGURES = (  # summary key, label, unit scale, unit
+    ('c_comp', 'controller compute p99', 1e6, 'us'),
+    ('c_late', 'controller lateness p99', 1e6, 'us'),
+    ('c_overruns', 'controller overruns', 1.0, ''),
+    ('d_comp', 'drive compute p99', 1e6, 'us'),
+    ('d_late', 'drive lateness p99', 1e6, 'us'),
+    ('d_overruns', 'drive overruns', 1.0, ''),
+)
+MARKERS_TOLERANCE = 0.10  # figures with the markers within 10 % of those without
+
+
+def markers_comparison(domain_id: int, seconds: float, seed: int) -> None:
+    """The graph's figures at rest and moving, without and with the markers node.
+
+    Both variants run the same random moves (the same seed).
+    """
+    print(f'\n[markers] without and with the markers node, {seconds:g} s per phase')
+    figures: dict[str, dict[str, dict[str, float]]] = {}
+    for variant in ('off', 'on'):
+        rng = np.random.default_rng(seed)
+        graph = Graph(domain_id, Path(tempfile.mkdtemp(prefix='h4-bench-')))
+        bench = Bench(graph)
+        try:
+            pids = bench.start('feedforward')
+            if variant == 'on':
+                pids['markers'] = graph.start('h4_control', 'markers').pid
+                seen: list[object] = []
+                graph.node.create_subscription(MarkerArray, '/h4/robot_markers', seen.append, 10)
+                graph.spin_until(lambda seen=seen: len(seen) >= 3, 30.0, 'markers')
+            bench.pause(3.0)
+            for phase in ('rest', 'moves'):
+                mark, meter = bench.watch.mark(), CpuMeter(pids)
+                if phase == 'rest':
+                    bench.pause(seconds)
+                else:
+                    random_moves(bench, seconds, rng)
+                out = bench.watch.summary(mark)
+                shares = meter.shares()
+                for side in SIDES:
+                    out[f'{side}_rt_cpu'] = shares.get(f'{side} {thread_os_name(side)}', math.nan)
+                out['markers_cpu'] = shares.get('markers', math.nan)
+                figures.setdefault(phase, {})[variant] = out
+        finally:
+            graph.stop_all()
+            graph.close()
+    rows = [
+        *MARKERS_FIGURES,
+        ('drive_rt_cpu', 'drive rt thread CPU', 100.0, '%'),
+        ('controller_rt_cpu', 'controller rt thread CPU', 100.0, '%'),
+    ]
+    for phase, both in figures.items():
+        print(f'  {phase}: {"":28s}{"off":>10s}{"on":>10s}{"on / off":>10s}')
+        for key, label, scale, unit in rows:
+            off, on = both['off'][key] * scale, both['on'][key] * scale
+            ratio = on / off if off else (1.0 if on == off else math.inf)
+            print(f'    {label + " (" + unit + ")":34s}{off:10.1f}{on:10.1f}{ratio:10.2f}')
+            FIGURES.add(
+                f'markers {phase}: {label}, on / off',
+                ratio,
+                'x',
+                1.0 + MARKERS_TOLERANCE,
+                note=f'{off:.1f} -> {on:.1f} {unit}',
+            )
+        cpu = both['on']['markers_cpu'] * 100
+        print(f'    markers process CPU (%){"":11s}{"":10s}{cpu:10.1f}')
+        FIGURES.add(f'markers {phase}: markers process CPU', cpu, '%')
+
+
 # --- the floor -----------------------------------------------------------------------------
 def rt_config(name: str) -> dict[str, Any]:
     with open(CONFIG / f'{name}.yaml') as f:
@@ -511,6 +588,11 @@ def main() -> None:
     parser.add_argument('--seed', type=int, default=1)
     parser.add_argument('--json', metavar='PATH', help='also write the figures as JSON')
     parser.add_argument('--skip-lockstep', action='store_true', help='no lockstep phase')
+    parser.add_argument(
+        '--markers',
+        action='store_true',
+        help='only compare the graph without and with the markers node (rest, moves)',
+    )
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     lease = allocate_domain()
@@ -522,6 +604,13 @@ def main() -> None:
         f'{platform.node()}: {os.cpu_count()} CPUs, {platform.processor() or platform.machine()}'
         f', Python {platform.python_version()}'
     )
+    if args.markers:
+        try:
+            markers_comparison(lease.domain_id, args.seconds, args.seed)
+        finally:
+            lease.release()
+            FIGURES.write(args.json)
+        return
     try:
         floor = bare_loops(args.seconds, env)
         print(f'\n[floor] bare loops alone, graph stopped, {args.seconds:g} s, same deadlines')
