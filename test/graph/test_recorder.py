@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import json
 import re
 import signal
 import subprocess
 import time
+import urllib.request
 
 import pytest
 import yaml
@@ -255,3 +257,46 @@ def test_a_full_disk_closes_the_bag_whole_and_the_recorder_says_so(graph, small_
     assert written == len(read_by_both(small_disk / 'full')) > 1000
     received, on_disk = counts_in_log(rec.log())[TOPIC]
     assert on_disk == written < received  # what came after the disk filled was not written
+
+
+def test_the_panels_record_buttons_start_and_stop_a_named_bag(graph, tmp_path):
+    bags = tmp_path / 'bags'
+    graph.start('h4_control', 'heartbeat', parameters={'rate': 1000.0})
+    panel = graph.start('h4_control', 'panel', parameters={'port': 0}, label='panel')
+    rec = idle_recorder(graph, bags)
+    found = {}
+
+    def said_where():
+        m = re.search(r'panel on (http://127\.0\.0\.1:\d+/)', panel.log())
+        found['url'] = m.group(1) if m else None
+        return m is not None
+
+    graph.spin_until(said_where, 30.0, 'the panel saying where it serves')
+
+    def post(action, **body):
+        req = urllib.request.Request(
+            f'{found["url"]}api/record',
+            data=json.dumps({'action': action, **body}).encode(),
+            headers={'Content-Type': 'application/json'},
+        )
+        with urllib.request.urlopen(req, timeout=30) as response:
+            return json.loads(response.read())
+
+    def frame_recording():
+        with urllib.request.urlopen(f'{found["url"]}api/state', timeout=10) as response:
+            return json.loads(response.read())['recording']
+
+    graph.spin_until(lambda: frame_recording()['available'], 30.0, 'the panel seeing it')
+    assert not frame_recording()['recording']
+    started = post('start', name='from-panel')
+    assert started['ok'], started
+    graph.spin_until(lambda: frame_recording()['recording'], 30.0, 'the panel showing it')
+    assert not post('start', name='again')['ok']  # one bag at a time
+    record_seconds(graph, 1.0)
+    stopped = post('stop')
+    assert stopped['ok'], stopped
+    assert 'closed on request' in stopped['message']
+    rec.signal(signal.SIGINT)
+    assert rec.wait(15.0) == 0, rec.log()
+    assert [p.name for p in bags.iterdir()] == ['from-panel']
+    assert len(read_by_both(bags / 'from-panel')) > 500
