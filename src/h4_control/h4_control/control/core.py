@@ -84,7 +84,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -282,6 +282,8 @@ class ControllerCore:
         """Joint torques of the nominal model at one pose (N·m): the hold's feedforward."""
         self._slots = OrderSlots()
         planning = PlanningContext(self.kin, self.dynamics.inverse_dynamics, self.limits)
+        self.planning = planning
+        """What planning needs from the robot (models, limits): a mailbox process plans too."""
         self.planner = planner(planning)
         """Plans the orders' moves."""
         dyn = self.dynamics
@@ -296,7 +298,7 @@ class ControllerCore:
             cfg.velocity_lookahead,
             (dyn.viscous, dyn.coulomb, dyn.friction_velocity),
         )
-        self._desk = OrderDesk(cfg, self.planner, self._slots, self.snapshot, self._scale_prm)
+        self._desk = OrderDesk(cfg, self.planner, self._slots.post, self.snapshot, self._scale_prm)
 
         # The cycle's state block (rows of interfaces.STATE_ROWS): the kernels write it in
         # place; the snapshot is a copy of it.
@@ -404,6 +406,18 @@ class ControllerCore:
     def snapshot(self) -> CoreSnapshot:
         """The latest state written by the real-time step (any thread)."""
         return self._last
+
+    def post_order(self, kind: str, order: NamedTuple) -> None:
+        """Hand an order made elsewhere (a mailbox process's desk) to the step's slot ``kind``.
+
+        See :meth:`~.records.OrderSlots.post`.
+        """
+        self._slots.post(kind, order)
+
+    @property
+    def scale_params(self) -> FloatArray:
+        """The time-scaling parameters of the step (:func:`~.time_scaling.scale_params`)."""
+        return self._scale_prm
 
     def handle_move(
         self, target: Sequence[float], space: int, duration: float, max_speed: float = 0.0
@@ -621,8 +635,7 @@ class ControllerCore:
             self._enable_order(enable, c)
         gains = slots.gains.read_rt().value
         if gains is not None and gains.seq > inbox.gains:
-            inbox.gains = gains.seq
-            inbox.ack = max(inbox.ack, gains.seq)
+            inbox.gains = gains.seq  # not acknowledged: gains and speed are fire and forget
             self._gains_order(gains)
         if self._link.low_left == 0:  # a move waits until the drive enable sequence is done
             move = slots.move.read_rt().value
@@ -643,7 +656,6 @@ class ControllerCore:
         speed = slots.speed.read_rt().value
         if speed is not None and speed.seq > inbox.speed:
             inbox.speed = speed.seq
-            inbox.ack = max(inbox.ack, speed.seq)
             self._speed_order(speed)
         # A slot read fails only while the executor writes it, and then ``posted`` changes
         # after the write, so the slots are polled again; a move waits while enable is low.

@@ -29,7 +29,6 @@ from h4_control.control.records import (
     GainsOrder,
     MoveOrder,
     MoveResult,
-    OrderSlots,
     PauseOrder,
     SpeedOrder,
     StopOrder,
@@ -46,7 +45,6 @@ if TYPE_CHECKING:
 
     from numpy.typing import NDArray
 
-    from h4_control.control.mailbox import LatestValue
     from h4_control.control.planning import Planner
     from h4_control.control.trajectory import SampledTrajectory
 
@@ -112,7 +110,9 @@ class OrderDesk:
     Args:
         config: the controller settings.
         planner: plans the moves and the stops (in this thread or in a process of its own).
-        slots: the slots the real-time step reads.
+        post: hands an order to the step: ``post(kind, order)`` with a slot name of
+            :class:`~.records.OrderSlots` (its :meth:`~.records.OrderSlots.post`, or the
+            connection to the loop's process).
         snapshot: returns the latest snapshot the step wrote.
         scale_params: the step's time-scaling parameters
             (:func:`~.time_scaling.scale_params`), for the predictions of stops and pauses.
@@ -122,13 +122,13 @@ class OrderDesk:
         self,
         config: ControllerConfig,
         planner: Planner,
-        slots: OrderSlots,
+        post: Callable[[str, Any], None],
         snapshot: Callable[[], CoreSnapshot],
         scale_params: FloatArray,
     ) -> None:
         self.config = config
         self.planner = planner
-        self._slots = slots
+        self._send = post
         self._snapshot = snapshot
         self._scale_params = scale_params
         self._lock = threading.Lock()  # one move or enable at a time
@@ -136,6 +136,7 @@ class OrderDesk:
         self._seq_lock = threading.Lock()
         self._seq = 0
         self._stops = 0  # stop requests so far: a move planned across one is dropped
+        self._awaited = 0  # seq of the newest order whose taking the step acknowledges
         self._speed = config.speed_scaling
         self._last_move: tuple[int, Track] | None = None
 
@@ -166,8 +167,8 @@ class OrderDesk:
 
     def _not_taken(self) -> str | None:
         """Why a new order must wait: the previous one has not reached the loop yet."""
-        snap = self._wait_taken(self._seq)
-        if snap.order_ack < self._seq:
+        snap = self._wait_taken(self._awaited)
+        if snap.order_ack < self._awaited:
             return "busy: the previous order has not been taken by the control loop yet; retry"
         return None
 
@@ -253,8 +254,7 @@ class OrderDesk:
         seq = self._next_seq()
         track = prepare_track(plan.table, plan.path, cfg)
         self._last_move = (seq, track)
-        self._slots.move.write(MoveOrder(seq, snap.hold_id, track))
-        self._slots.posted = seq
+        self._post("move", MoveOrder(seq, snap.hold_id, track))
         space_name = Space(plan.space).name.lower()
         minimum = "" if math.isnan(plan.min_duration) else f" (fastest: {plan.min_duration:.3f} s)"
         msg = (
@@ -309,7 +309,7 @@ class OrderDesk:
             return True, f"not moving: {state}"
         if snap.mode == Mode.STOPPING:
             return True, f"already stopping{self._prediction(snap)}"
-        seq = self._post(self._slots.stop, StopOrder(self._next_seq(), snap.trajectory_id))
+        seq = self._post("stop", StopOrder(self._next_seq(), snap.trajectory_id))
         if self.config.order_timeout <= 0.0:  # the caller steps the loop: from the next cycle
             return True, f"stopping from the next cycle{self._prediction(snap, 1)}"
         after = self._wait_taken(seq)
@@ -366,7 +366,7 @@ class OrderDesk:
         if snap.paused == paused:
             return False, f"cannot {verb}: the move is {'already' if paused else 'not'} paused"
         seq = self._post(
-            self._slots.pause, PauseOrder(self._next_seq(), snap.trajectory_id, paused)
+            "pause", PauseOrder(self._next_seq(), snap.trajectory_id, paused)
         )
         after = self._wait_taken(seq)
         if paused:
@@ -385,12 +385,17 @@ class OrderDesk:
         v = finite_float("speed_scaling", value, low=0.0, high=1.0)
         with self._motion_lock:
             self._speed = v
-            self._post(self._slots.speed, SpeedOrder(self._next_seq(), v))
+            self._post("speed", SpeedOrder(self._next_seq(), v))
 
-    def _post(self, slot: LatestValue[Any], order: Any) -> int:
-        """Write ``order`` to ``slot`` and announce it to the step; return its seq."""
-        slot.write(order)
-        self._slots.posted = order.seq
+    def _post(self, kind: str, order: Any) -> int:
+        """Hand ``order`` to the step's slot ``kind``; return its seq.
+
+        The step acknowledges the orders it takes (``order_ack``) except the speed and the
+        gains (fire and forget: they may come from another writer than the services).
+        """
+        if kind not in ("speed", "gains"):
+            self._awaited = int(order.seq)
+        self._send(kind, order)
         return int(order.seq)
 
     # --- enable ----------------------------------------------------------------------------
@@ -419,8 +424,7 @@ class OrderDesk:
         cfg = self.config
         if not on:
             seq = self._next_seq()
-            self._slots.enable.write(EnableOrder(seq, False))
-            self._slots.posted = seq
+            self._post("enable", EnableOrder(seq, False))
             self._wait_taken(seq)
             return True, "disabled: zero voltage, drive enable false"
         busy = self._not_taken()
@@ -439,8 +443,7 @@ class OrderDesk:
                 f"cannot enable: no fresh encoder sample ({last}; limit {cfg.stale_limit} cycles)"
             )
         seq = self._next_seq()
-        self._slots.enable.write(EnableOrder(seq, True))
-        self._slots.posted = seq
+        self._post("enable", EnableOrder(seq, True))
         cleared = f"; cleared faults: {'; '.join(snap.faults)}" if snap.faults else ""
         if cfg.order_timeout <= 0.0:
             return True, f"enabling: holding the measured pose from the next cycle{cleared}"
@@ -468,5 +471,4 @@ class OrderDesk:
             raise ParameterError(msg)
         with self._lock:
             seq = self._next_seq()
-            self._slots.gains.write(GainsOrder(seq, gains))
-            self._slots.posted = seq
+            self._post("gains", GainsOrder(seq, gains))

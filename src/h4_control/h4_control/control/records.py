@@ -14,8 +14,9 @@
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -35,6 +36,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "NO_FAULT",
+    "ORDER_KINDS",
     "ControllerConfig",
     "CoreSnapshot",
     "DriveOutput",
@@ -365,8 +367,8 @@ class OrderSlots:
     """The hand-over from the executor side to the step: one single slot per kind of order.
 
     Each slot is a :class:`~h4_control.control.mailbox.LatestValue` (the executor writes, the
-    step reads without waiting); ``posted`` is the sequence number of the newest order
-    written, which the step compares with the last it saw before looking at any slot.
+    step reads without waiting); ``posted`` counts the orders written (:meth:`post`), which
+    the step compares with the count it saw before looking at any slot.
     """
 
     enable: LatestValue[EnableOrder] = field(default_factory=LatestValue)
@@ -376,3 +378,24 @@ class OrderSlots:
     speed: LatestValue[SpeedOrder] = field(default_factory=LatestValue)
     gains: LatestValue[GainsOrder] = field(default_factory=LatestValue)
     posted: int = 0
+    _lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def post(self, kind: str, order: NamedTuple) -> None:
+        """Write ``order`` to the slot ``kind`` (``"move"``, ``"stop"``, ...) and count it.
+
+        Any thread; several writers (the services, the parameters) may post at once.
+
+        Raises:
+            ValueError: ``kind`` is not a slot.
+        """
+        if kind not in ORDER_KINDS:
+            msg = f"unknown order kind {kind!r} (known: {', '.join(ORDER_KINDS)})"
+            raise ValueError(msg)
+        slot: LatestValue[Any] = getattr(self, kind)
+        with self._lock:
+            slot.write(order)
+            self.posted += 1
+
+
+ORDER_KINDS = ("enable", "move", "stop", "pause", "speed", "gains")
+"""The slots of :class:`OrderSlots`."""

@@ -53,24 +53,22 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
-from std_srvs.srv import SetBool, Trigger
 
 from h4_control.control.control_law import PARAMETERS as GAIN_PARAMETERS
 from h4_control.control.control_law import Gains, validate_gains
 from h4_control.control.core import ControllerConfig, ControllerCore
-from h4_control.control.planning import PlannerProcess
-from h4_control.interfaces import STATE_ROW_NAMES, Mode
+from h4_control.interfaces import Mode
 from h4_control.model.robot_params import default_robot_file, load_robot
 from h4_control.realtime.lockstep import RateMeter
 from h4_control.realtime.rt_loop import CycleSplit
 from h4_control.ros import names, wire
+from h4_control.ros.nodes.mailbox import MailboxProcess
 from h4_control.ros.nodes.parameters import declare
 from h4_control.ros.nodes.polled import REGISTER_QOS, PolledGroup, SampleWaiter, take_latest
 from h4_control.ros.nodes.realtime import clock_parameters, rt_parameters, start_rt_loop
 from h4_control.ros.nodes.runner import rt_publish, run_node
 from h4_control.validation import ParameterSpec
 from h4_interfaces.msg import ControllerState, DriveCommand, EncoderCounts, LoopStats
-from h4_interfaces.srv import GetState, Move
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
@@ -135,6 +133,19 @@ def gain_specs() -> tuple[ParameterSpec, ...]:
 
 GAIN_NAMES = tuple(g.name for g in GAIN_PARAMETERS)
 _RUNTIME_NAMES = (*GAIN_NAMES, 'speed_scaling')  # the parameters that change while running
+_STATS_FIELDS = (
+    'cycles',
+    'overruns',
+    'period',
+    'lateness_p50',
+    'lateness_p99',
+    'lateness_max',
+    'compute_p50',
+    'compute_p99',
+    'compute_max',
+    'clock',
+    'real_time_factor',
+)
 MODE_TEXT = {m: m.name for m in Mode}
 SPLIT_PARTS = ('take', 'decode', 'step', 'encode', 'publish', 'feedback')
 _TAKE, _DECODE, _STEP, _ENCODE, _PUBLISH, _FEEDBACK = range(len(SPLIT_PARTS))
@@ -225,8 +236,7 @@ class Controller(Node):
             speed_scaling=p['speed_scaling'],
         )
         self._applied = {k: p[k] for k in _RUNTIME_NAMES}
-        self._core = ControllerCore(robot, config, PlannerProcess)
-        self.get_logger().info(self._core.planner.describe())
+        self._core = ControllerCore(robot, config)
 
         # The 1 kHz topics: polled and published by the real-time thread.
         # Writer history of 1 s: a reader that falls behind (a recorder, a test, a panel) loses
@@ -242,21 +252,7 @@ class Controller(Node):
             callback_group=PolledGroup(),
             raw=True,
         )
-        # The mailbox and the slow topics: the executor threads.
-        services = MutuallyExclusiveCallbackGroup()
-        self.create_service(Move, names.MOVE, self._move_cb, callback_group=services)
-        self.create_service(SetBool, names.ENABLE, self._enable_cb, callback_group=services)
-        # Stop, pause and resume never wait behind a move being planned: a group of their own.
-        motion = MutuallyExclusiveCallbackGroup()
-        self.create_service(Trigger, names.STOP, self._stop_cb, callback_group=motion)
-        self.create_service(Trigger, names.PAUSE, self._pause_cb, callback_group=motion)
-        self.create_service(Trigger, names.RESUME, self._resume_cb, callback_group=motion)
-        self.create_service(
-            GetState,
-            names.GET_STATE,
-            self._get_state_cb,
-            callback_group=MutuallyExclusiveCallbackGroup(),
-        )
+        # The slow topics: the executor threads. The services are the mailbox process's.
         slow = MutuallyExclusiveCallbackGroup()
         self._joint_pub = self.create_publisher(JointState, names.JOINT_STATES, 10)
         self._pose_pub = self.create_publisher(PoseStamped, names.NACELLE_POSE, 10)
@@ -284,6 +280,20 @@ class Controller(Node):
         seconds = self._core.warm_up()
         self.get_logger().info(f'control kernels ready in {seconds:.3f} s')
         self.clock = p['clock']
+        # The services run in a process of their own (the paper's split): they read the
+        # loop's state from shared memory and send their orders over a socket, so a burst
+        # of requests never takes this process's GIL from the loop.
+        realtime = self.clock != 'lockstep'
+        sim_time = ['--ros-args', '-p', 'use_sim_time:=true'] if self._sim_time() else []
+        self._mailbox = MailboxProcess(
+            self._core,
+            p['process_priority'] if realtime else 0,
+            sim_time,
+            self.get_logger().error,
+        )
+        self._shared = self._mailbox.shared
+        self._shared.write_snapshot(self._core.snapshot())
+        self.get_logger().info(f'services served by the mailbox process {self._mailbox.pid}')
         self._rate_meter = RateMeter()
         self._rt_last_seq = -1
         self._rt_last_command = b''
@@ -316,54 +326,6 @@ class Controller(Node):
             self.get_logger().info(f'speed_scaling {values["speed_scaling"]:g}')
         if changed - {'speed_scaling'}:
             self._core.set_gains(Gains.from_dict({k: values[k] for k in GAIN_NAMES}))
-
-    # --- services (the mailbox) ------------------------------------------------------------
-    def _move_cb(self, request: Move.Request, response: Move.Response) -> Move.Response:
-        result = self._core.handle_move(
-            list(request.target),
-            int(request.space),
-            float(request.duration),
-            float(request.max_speed),
-        )
-        response.accepted = result.accepted
-        response.message = result.message
-        response.duration = float(result.duration)
-        response.peak_speed = float(result.peak_speed)
-        response.peak_acceleration = float(result.peak_acceleration)
-        if result.accepted:
-            self.get_logger().info(f'move accepted: {result.message}')
-        else:
-            self.get_logger().warning(f'move refused: {result.message}')
-        return response
-
-    def _stop_cb(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        response.success, response.message = self._core.handle_stop()
-        self.get_logger().info(f'stop: {response.message}')
-        return response
-
-    def _pause_cb(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        response.success, response.message = self._core.handle_pause(True)
-        self.get_logger().info(f'pause: {response.message}')
-        return response
-
-    def _resume_cb(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        response.success, response.message = self._core.handle_pause(False)
-        self.get_logger().info(f'resume: {response.message}')
-        return response
-
-    def _enable_cb(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
-        response.success, response.message = self._core.handle_enable(bool(request.data))
-        self.get_logger().info(f'{"enable" if request.data else "disable"}: {response.message}')
-        return response
-
-    def _get_state_cb(
-        self, _request: GetState.Request, response: GetState.Response
-    ) -> GetState.Response:
-        snap = self._core.snapshot()
-        self._fill_state(response.state, snap, self.get_clock().now().nanoseconds)
-        self._fill_stats(response.loop_stats)
-        response.faults = list(snap.faults)
-        return response
 
     # --- slow topics -----------------------------------------------------------------------
     def _log_faults(self) -> None:
@@ -400,6 +362,7 @@ class Controller(Node):
         stats = LoopStats()
         self._fill_stats(stats)
         self._stats_pub.publish(stats)
+        self._shared.write_stats({k: getattr(stats, k) for k in _STATS_FIELDS})
         snap = self._core.snapshot()
         level = (
             DiagnosticStatus.ERROR
@@ -448,17 +411,6 @@ class Controller(Node):
         msg.clock = self.clock
         # Sample time (the drive's clock: simulated in lockstep) per wall second.
         msg.real_time_factor = self._rate_meter.update(self._rt_sample_stamp_ns * 1e-9)
-
-    @staticmethod
-    def _fill_state(msg: ControllerState, snap: CoreSnapshot, stamp_ns: int) -> None:
-        msg.stamp.sec, msg.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
-        msg.cycle = max(int(snap.cycle), 0)
-        msg.mode = int(snap.mode)
-        for name, row in zip(STATE_ROW_NAMES, snap.block, strict=True):
-            _fill4(getattr(msg, name), row)
-        msg.lateness = float(snap.lateness)
-        msg.compute_time = float(snap.compute_time)
-        msg.speed_scale = float(snap.speed_scale)
 
     # --- real-time thread ------------------------------------------------------------------
     def _cycle(self, _cycle: int, deadline_ns: int) -> None:
@@ -519,6 +471,7 @@ class Controller(Node):
         if snap.last_fault is not self._rt_last_fault:  # a new entry into FAULT: log it ...
             self._rt_last_fault = snap.last_fault
             self._fault_event.trigger()  # ... from the executor, never from this thread
+        self._shared.write_snapshot(snap)  # for the mailbox process's services
         split.lap(_STEP)
 
         # The core's cycle, seq and enable are a non-negative int and a bool.
@@ -546,9 +499,13 @@ class Controller(Node):
         split.end_cycle()
 
     def close(self) -> None:
-        """Stop the control thread and the planning process (the runner calls it first)."""
+        """Stop the control thread and the mailbox process (the runner calls it first)."""
         self._loop.stop()
+        self._mailbox.close()
         self._core.close()
+
+    def _sim_time(self) -> bool:
+        return bool(self.get_parameter('use_sim_time').value)
 
 
 def _joint_state_message() -> _RawMessage:
