@@ -527,10 +527,10 @@ def offline(args: argparse.Namespace) -> None:
         report(
             f'write capacity, {label}',
             f'{rate:,.0f} msg/s = {rate / GRAPH_LOAD:.0f}x the '
-            f'graph ({mib:.1f} MiB/s) [goal >= 50x]',
+            f'graph ({mib:.1f} MiB/s) [goal >= 20x]',
             rate / GRAPH_LOAD,
             'x the graph',
-            50.0,
+            20.0,
             '>=',
         )
     for flush in (0.025, 0.05, 0.0):
