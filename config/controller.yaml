@@ -30,6 +30,9 @@
     # Speed override (0..1, may change while running): the time scale of the running move
     # and the next ones, like a teach pendant's (h4 speed 50 = half speed).
     speed_scaling: 1.0
+    # The payload the controller's model of a program carries between a pick and a place
+    # (kg, may change while running; h4 cycle --payload sets it with the drive's).
+    payload_mass: 0.0
     # control law (may change while running)
     control_mode: "feedforward"     # "paper": the PID/PI cascade only; "feedforward": + model
     kp_position: 120.0              # position loop P: velocity reference per error (1/s)

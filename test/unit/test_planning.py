@@ -121,7 +121,7 @@ def test_closing_the_core_ends_its_planning_process():
 
 def test_an_unknown_plan_is_refused_with_the_known_ones(planners):
     here, child, _robot = planners
-    with pytest.raises(PlanningError, match=r"unknown plan 'turn' \(known: move\)"):
+    with pytest.raises(PlanningError, match=r"unknown plan 'turn' \(known: move, program\)"):
         plan_here(here.context, "turn")
     with pytest.raises(PlanningError, match="unknown plan 'turn'"):
         child._plan("turn")  # the child answers with the same refusal

@@ -37,6 +37,8 @@ def _snapshot(cycle: int, **fields) -> CoreSnapshot:
         "paused": False,
         "stop_cycle": cycle - 3,
         "stop_from": (40.0, 0.5, -10.0),
+        "vacuum": True,
+        "tracking_error_max": 3.5e-4,
     }
     base.update(fields)
     return CoreSnapshot(**base)

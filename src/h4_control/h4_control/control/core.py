@@ -163,6 +163,7 @@ _QD_ROW = STATE_ROW_NAMES.index("qd")
 _X_ROW = STATE_ROW_NAMES.index("x")
 _AT_REST = (0.0, 0.0, 0.0, 0.0)  # joint rates and accelerations of a hold (rad/s, rad/s^2)
 _VOLTAGE_ROW = STATE_ROW_NAMES.index("voltage")
+_XD_ROW = STATE_ROW_NAMES.index("x_desired")
 
 
 # --- the step's state, in groups ---------------------------------------------------------------
@@ -216,6 +217,9 @@ class _Motion:
     paused: bool = False
     stop_cycle: int = -1  # cycle of the first STOPPING state (-1: not stopping)
     stop_from: tuple[float, ...] = ()  # s, r, rd of that state
+    events: tuple[tuple[int, bool], ...] = ()  # (row, vacuum) of the gripper
+    next_event: int = 0  # index of the next event to apply
+    error_max: float = 0.0  # largest |x - x_desired| of the trajectory so far (m)
     scale: FloatArray = field(default_factory=_scale_state)
 
 
@@ -334,6 +338,10 @@ class ControllerCore:
         self._hold = _Hold(np.zeros((ck.SETPOINT_ROWS, 4)))
         self._motion = _Motion()
         self._override = cfg.speed_scaling  # the speed override of the moves (0..1)
+        self._vacuum = False  # the gripper's output
+        # A gripper event takes effect when the torque feedforward (read this many samples
+        # ahead) reaches its row, so the mass in the model and in the plant change together.
+        self._event_ahead = round(cfg.feedforward_lookahead)
         self._scaled = np.zeros((ck.SETPOINT_ROWS, 4))  # setpoint rows read off full speed
         self._link = _DriveLink()
         self._inbox = _Inbox()
@@ -526,7 +534,7 @@ class ControllerCore:
         except Exception:  # a missed snapshot is written next cycle; the command is not lost
             voltage = self._apply_command()
         # tuple.__new__: the NamedTuple without its Python-level __new__ (every field given).
-        return _new_tuple(DriveOutput, (voltage, self._link.enable, self.cycle))
+        return _new_tuple(DriveOutput, (voltage, self._link.enable, self.cycle, self._vacuum))
 
     def _apply_command(self) -> FloatArray:
         """The voltage of this cycle's command, applied without the kernel (fallback)."""
@@ -731,6 +739,9 @@ class ControllerCore:
         m.paused = False
         m.stop_cycle = -1
         m.stop_from = ()
+        m.events = order.events
+        m.next_event = 0
+        m.error_max = 0.0
         sc = m.scale
         sc[:] = 0.0
         sc[_R] = sc[_TARGET] = self._override  # from rest: the path's speed is 0 at s = 0
@@ -800,6 +811,8 @@ class ControllerCore:
                 status = _advance(track.path, sc, self._scale_prm, cycles)
         if m.stop_cycle == c:
             m.stop_from = (float(sc[_S]), float(sc[_R]), float(sc[_RD]))
+        if m.next_event < len(m.events):
+            self._gripper(m, sc[_S] + self._event_ahead, status == AT_END)
         if status == AT_END:
             t = track.table.table
             k = track.rows.shape[0] - 1
@@ -818,6 +831,13 @@ class ControllerCore:
             self._hold.rows[:] = rows
             return self._hold_here()
         return rows
+
+    def _gripper(self, m: _Motion, reached: float, end: bool) -> None:
+        """Apply the gripper events of the rows up to ``reached`` (all of them at the end)."""
+        events = m.events
+        while m.next_event < len(events) and (end or events[m.next_event][0] <= reached):
+            self._vacuum = events[m.next_event][1]
+            m.next_event += 1
 
     def _hold_here(self) -> FloatArray:
         """End the active trajectory: hold the hold rows just written (mode HOLDING)."""
@@ -930,6 +950,11 @@ class ControllerCore:
         block = self._block.copy()
         moving = m.track is not None
         sc = m.scale
+        if moving:
+            e = block[_X_ROW] - block[_XD_ROW]
+            error = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+            if error > m.error_max:  # NaN (no pose) never counts
+                m.error_max = error
         self._last = _new_tuple(
             CoreSnapshot,
             (
@@ -955,6 +980,8 @@ class ControllerCore:
                 moving and m.paused,
                 m.stop_cycle if moving else -1,
                 m.stop_from if moving else (),
+                self._vacuum,
+                m.error_max,
             ),
         )
         return block[_VOLTAGE_ROW]  # type: ignore[no-any-return]

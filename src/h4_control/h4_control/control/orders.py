@@ -46,6 +46,7 @@ if TYPE_CHECKING:
     from numpy.typing import NDArray
 
     from h4_control.control.planning import Planner
+    from h4_control.control.program_planner import ProgramPlan
     from h4_control.control.trajectory import SampledTrajectory
 
     FloatArray = NDArray[np.float64]
@@ -138,6 +139,8 @@ class OrderDesk:
         self._stops = 0  # stop requests so far: a move planned across one is dropped
         self._awaited = 0  # seq of the newest order whose taking the step acknowledges
         self._speed = config.speed_scaling
+        self.payload_mass = 0.0
+        """The payload the model of a program carries between a pick and a place (kg)."""
         self._last_move: tuple[int, Track] | None = None
 
     def _next_seq(self) -> int:
@@ -211,28 +214,13 @@ class OrderDesk:
         self, target: Sequence[float], space: int, duration: float, max_speed: float
     ) -> MoveResult:
         stops = self._stops
-        busy = self._not_taken()
+        busy = self._busy()
         if busy is not None:
             return MoveResult(False, busy)
         snap = self._snapshot()
-        if snap.mode == Mode.DISABLED:
-            return MoveResult(False, "disabled: enable the controller first (enable true)")
-        if snap.mode == Mode.FAULT:
-            faults = "; ".join(snap.faults) or "unknown fault"
-            return MoveResult(False, f"faulted: {faults}; clear with enable true")
-        if snap.mode == Mode.MOVING and snap.paused:
-            return MoveResult(False, "paused: a move is paused; resume or stop it first")
-        if snap.mode in (Mode.MOVING, Mode.STOPPING):
-            what = (
-                "a stop is in progress" if snap.mode == Mode.STOPPING else "a move is in progress"
-            )
-            return MoveResult(
-                False,
-                f"busy: {what} ({self._remaining(snap)}); moves are "
-                "not preempted, retry when it has ended",
-            )
-        if self._speed == 0.0:
-            return MoveResult(False, "speed_scaling is 0: raise it (e.g. h4 speed 100) to move")
+        refusal = self._unable(snap)
+        if refusal is not None:
+            return MoveResult(False, refusal)
         cfg = self.config
         try:
             plan = self.planner.move(
@@ -279,6 +267,99 @@ class OrderDesk:
                     f"{after.mode.name}) before the move could start",
                 )
         return result
+
+    # --- program ---------------------------------------------------------------------------
+
+    def handle_program(
+        self, waypoints: Sequence[Any], loop: int
+    ) -> tuple[MoveResult, ProgramPlan | None]:
+        """Plan a program from the hold setpoint and hand it to the loop as one trajectory.
+
+        The refusals of a move (disabled, faulted, busy, paused, speed 0) and every refusal
+        of :func:`~h4_control.control.program_planner.plan_program`, which names the
+        waypoint and the reason. The model carries :attr:`payload_mass` between a pick and a
+        place. The gripper's events travel with the trajectory (:class:`.MoveOrder`).
+
+        Args:
+            waypoints: the program's waypoints (records, messages or mappings).
+            loop: runs of the program (0 = once).
+
+        Returns:
+            The answer and, when accepted, the plan (its rows of the waypoints, its times).
+        """
+        with self._lock:
+            try:
+                return self._handle_program(waypoints, loop)
+            except Exception as err:
+                why = f"program refused: internal error: {type(err).__name__}: {err}"
+                return MoveResult(False, why), None
+
+    def _handle_program(
+        self, waypoints: Sequence[Any], loop: int
+    ) -> tuple[MoveResult, ProgramPlan | None]:
+        stops = self._stops
+        snap = self._snapshot()
+        refusal = self._busy() or self._unable(snap)
+        if refusal is not None:
+            return MoveResult(False, refusal), None
+        cfg = self.config
+        try:
+            planned = self.planner.program_plan(
+                waypoints,
+                snap.q_desired,
+                start_x=snap.x_desired,
+                margin=cfg.margin,
+                dt=cfg.period,
+                payload_mass=self.payload_mass,
+                loop=int(loop),
+            )
+        except PlanningError as err:
+            return MoveResult(False, str(err)), None
+        except (H4KinematicsError, ValueError, TypeError) as err:
+            return MoveResult(False, f"program refused: {err}"), None
+        if self._stops != stops:
+            return MoveResult(False, "stopped: a stop was requested while it was planned"), None
+        plan = planned.plan
+        seq = self._next_seq()
+        track = prepare_track(plan.table, planned.path, cfg)
+        self._last_move = (seq, track)
+        self._post("move", MoveOrder(seq, snap.hold_id, track, plan.events))
+        msg = (
+            f"accepted: program of {len(plan.legs)} legs, {plan.duration:.3f} s, cycle "
+            f"{plan.cycle_time:.3f} s (bound {plan.bound:.3f} s), peak {plan.peak_speed:.2f} "
+            f"m/s, {plan.peak_acceleration:.1f} m/s^2"
+        )
+        result = MoveResult(True, msg, plan.duration, plan.peak_speed, plan.peak_acceleration, seq)
+        if cfg.order_timeout > 0.0:
+            after = self._wait_taken(seq)
+            if after.order_ack >= seq and after.trajectory_id != seq:
+                why = f"refused: the controller changed state (mode {after.mode.name})"
+                return MoveResult(False, why), None
+        return result, plan
+
+    def _busy(self) -> str | None:
+        """Why no new motion may be posted now: the previous order not yet taken."""
+        return self._not_taken()
+
+    def _unable(self, snap: CoreSnapshot) -> str | None:
+        """Why no motion can start from the state ``snap``, or None."""
+        if snap.mode == Mode.DISABLED:
+            return "disabled: enable the controller first (enable true)"
+        if snap.mode == Mode.FAULT:
+            faults = "; ".join(snap.faults) or "unknown fault"
+            return f"faulted: {faults}; clear with enable true"
+        if snap.mode == Mode.MOVING and snap.paused:
+            return "paused: a move is paused; resume or stop it first"
+        if snap.mode in (Mode.MOVING, Mode.STOPPING):
+            stopping = snap.mode == Mode.STOPPING
+            what = "a stop is in progress" if stopping else "a move is in progress"
+            return (
+                f"busy: {what} ({self._remaining(snap)}); moves are "
+                "not preempted, retry when it has ended"
+            )
+        if self._speed == 0.0:
+            return "speed_scaling is 0: raise it (e.g. h4 speed 100) to move"
+        return None
 
     # --- stop, pause, resume, speed ---------------------------------------------------------
 
@@ -365,9 +446,7 @@ class OrderDesk:
             return False, f"cannot {verb}: no move is running (mode {snap.mode.name})"
         if snap.paused == paused:
             return False, f"cannot {verb}: the move is {'already' if paused else 'not'} paused"
-        seq = self._post(
-            "pause", PauseOrder(self._next_seq(), snap.trajectory_id, paused)
-        )
+        seq = self._post("pause", PauseOrder(self._next_seq(), snap.trajectory_id, paused))
         after = self._wait_taken(seq)
         if paused:
             return True, f"pausing on the path{self._prediction(after)}"

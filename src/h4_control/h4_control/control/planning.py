@@ -32,6 +32,8 @@ from multiprocessing.connection import Connection
 from typing import TYPE_CHECKING, Any
 
 from h4_control.control.planner import Limits, Plan, plan_move
+from h4_control.control.program_planner import plan_program, program_path_terms
+from h4_control.control.records import ProgramPlanWithPath
 from h4_control.control.time_scaling import path_terms
 from h4_control.errors import PlanningError
 from h4_control.interfaces import Space
@@ -41,7 +43,14 @@ if TYPE_CHECKING:
 
     from h4_control.control.trajectory import InverseDynamics, Kinematics
 
-__all__ = ["PLANS", "Planner", "PlannerProcess", "PlanningContext", "plan_here"]
+__all__ = [
+    "PLANS",
+    "Planner",
+    "PlannerProcess",
+    "PlanningContext",
+    "ProgramPlanWithPath",
+    "plan_here",
+]
 
 
 @dataclass(frozen=True)
@@ -89,7 +98,7 @@ class Planner:
         Raises:
             PlanningError: the move is refused, with the reason.
         """
-        return self._plan(
+        plan: Plan = self._plan(
             "move",
             start_q,
             target,
@@ -100,9 +109,38 @@ class Planner:
             dt=dt,
             max_speed=max_speed,
         )
+        return plan
 
-    def _plan(self, name: str, *args: Any, **kwargs: Any) -> Plan:
-        """Make the plan ``name`` ("move") with these arguments."""
+    def program_plan(
+        self,
+        waypoints: Any,
+        start_q: ArrayLike,
+        *,
+        start_x: ArrayLike | None,
+        margin: float,
+        dt: float,
+        payload_mass: float,
+        loop: int,
+    ) -> ProgramPlanWithPath:
+        """:func:`~h4_control.control.program_planner.plan_program` from ``start_q`` (rad).
+
+        Raises:
+            PlanningError: the program is refused, with the waypoint and the reason.
+        """
+        plan: ProgramPlanWithPath = self._plan(
+            "program",
+            waypoints,
+            start_q,
+            start_x=start_x,
+            margin=margin,
+            dt=dt,
+            payload_mass=payload_mass,
+            loop=loop,
+        )
+        return plan
+
+    def _plan(self, name: str, *args: Any, **kwargs: Any) -> Any:
+        """Make the plan ``name`` ("move", "program") with these arguments."""
         return plan_here(self.context, name, *args, **kwargs)
 
     def describe(self) -> str:
@@ -152,10 +190,9 @@ class PlannerProcess(Planner):
         """The child's process id."""
         return None if self._process is None else self._process.pid
 
-    def _plan(self, name: str, *args: Any, **kwargs: Any) -> Plan:
+    def _plan(self, name: str, *args: Any, **kwargs: Any) -> Any:
         """Make the plan in the child."""
-        plan: Plan = self._call(name, *args, **kwargs)
-        return plan
+        return self._call(name, *args, **kwargs)
 
     def describe(self) -> str:
         """Where the planning runs, for the node's log."""
@@ -206,11 +243,11 @@ class PlannerProcess(Planner):
             self._discard()
 
 
-PLANS = ("move",)
+PLANS = ("move", "program")
 """The plans a planner makes."""
 
 
-def plan_here(context: PlanningContext, name: str, *args: Any, **kwargs: Any) -> Plan:
+def plan_here(context: PlanningContext, name: str, *args: Any, **kwargs: Any) -> Any:
     """Make the plan ``name`` ("move") in this thread.
 
     That is :func:`~h4_control.control.planner.plan_move` with the context's models and
@@ -225,6 +262,9 @@ def plan_here(context: PlanningContext, name: str, *args: Any, **kwargs: Any) ->
     if name == "move":
         plan = plan_move(*models, *args, **kwargs)
         return plan._replace(path=path_terms(plan.table, context.inverse_dynamics))
+    if name == "program":
+        program = plan_program(*models, *args, **kwargs)
+        return ProgramPlanWithPath(program, program_path_terms(program, context.inverse_dynamics))
     msg = f"unknown plan {name!r} (known: {', '.join(PLANS)})"
     raise PlanningError(msg)
 

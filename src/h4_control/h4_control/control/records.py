@@ -47,6 +47,7 @@ __all__ = [
     "MoveResult",
     "OrderSlots",
     "PauseOrder",
+    "ProgramPlanWithPath",
     "SpeedOrder",
     "StopOrder",
     "Track",
@@ -144,11 +145,13 @@ class DriveOutput(NamedTuple):
         enable: amplifiers on.
         seq: sequence number to publish as ``DriveCommand.seq`` (the cycle); the drive's
             echo of it is the ``command_seq_echo`` of a later step.
+        vacuum: the gripper's vacuum output (``DriveCommand.vacuum``).
     """
 
     voltage: FloatArray
     enable: bool
     seq: int = 0
+    vacuum: bool = False
 
 
 class MoveResult(NamedTuple):
@@ -236,6 +239,9 @@ class CoreSnapshot(NamedTuple):
         stop_cycle: the cycle of the first STOPPING state of the active move (-1: none).
         stop_from: the time-scaling state of that state: path position (samples), time
             scale, its rate (1/s); empty before a stop.
+        vacuum: the gripper's vacuum output of this cycle's command.
+        tracking_error_max: largest nacelle position error ``|x - x_desired|`` of the active
+            (or the last) trajectory so far (m).
     """
 
     cycle: int
@@ -260,6 +266,8 @@ class CoreSnapshot(NamedTuple):
     paused: bool = False
     stop_cycle: int = -1
     stop_from: tuple[float, ...] = ()
+    vacuum: bool = False
+    tracking_error_max: float = 0.0
 
     def _row(self, index: int) -> FloatArray:
         row: FloatArray = self.block[index]
@@ -318,6 +326,17 @@ class Track(NamedTuple):
     path: FloatArray
 
 
+class ProgramPlanWithPath(NamedTuple):
+    """A planned program and its path samples for time scaling.
+
+    ``plan`` is a :class:`~.program_planner.ProgramPlan`, ``path`` its (N, PATH_ROWS, 4)
+    samples (:func:`~.program_planner.program_path_terms`).
+    """
+
+    plan: Any
+    path: FloatArray
+
+
 class EnableOrder(NamedTuple):
     """Enable (``on``) or disable; ``seq`` is the order's sequence number."""
 
@@ -326,11 +345,16 @@ class EnableOrder(NamedTuple):
 
 
 class MoveOrder(NamedTuple):
-    """A planned move, valid while the hold setpoint ``hold_id`` it starts from is current."""
+    """A planned move, valid while the hold setpoint ``hold_id`` it starts from is current.
+
+    ``events``: ``(row, vacuum)`` pairs in row order, the gripper's vacuum output from that
+    row of the track on (a program's picks and places).
+    """
 
     seq: int
     hold_id: int
     track: Track
+    events: tuple[tuple[int, bool], ...] = ()
 
 
 class StopOrder(NamedTuple):

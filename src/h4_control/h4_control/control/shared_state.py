@@ -27,9 +27,9 @@ __all__ = ["SharedState"]
 _SEQ = struct.Struct("<Q")
 # Integers: cycle, mode, drive_status, sample_age, order_ack, trajectory_id, trajectory_start,
 # trajectory_end, hold_id, control_status, enable, paused, stop_cycle, fault number, fault
-# cycle, stop_from length, text version; floats: lateness, compute_time, speed_scale,
-# path_position, scale_rate, stop_from (3).
-_FIXED = struct.Struct("<17q8d")
+# cycle, stop_from length, text version, vacuum; floats: lateness, compute_time,
+# speed_scale, path_position, scale_rate, stop_from (3), tracking_error_max.
+_FIXED = struct.Struct("<18q9d")
 _BLOCK = 7 * 4 * 8
 _TEXT = 64 * 1024  # the faults and the last fault's reason, pickled
 _STATS = 4 * 1024  # the loop statistics, pickled
@@ -105,12 +105,14 @@ class SharedState:
             s.last_fault.cycle,
             len(s.stop_from),
             self._text_version,
+            int(s.vacuum),
             s.lateness,
             s.compute_time,
             s.speed_scale,
             s.path_position,
             s.scale_rate,
             *stop_from,
+            s.tracking_error_max,
         )
         self._block[:] = s.block.reshape(28)
         _SEQ.pack_into(m, 0, seq + 1)
@@ -157,8 +159,8 @@ class SharedState:
             cycle=fixed[0],
             mode=Mode(fixed[1]),
             block=block,
-            lateness=fixed[17],
-            compute_time=fixed[18],
+            lateness=fixed[18],
+            compute_time=fixed[19],
             faults=tuple(faults),
             drive_status=fixed[2],
             sample_age=fixed[3],
@@ -170,12 +172,14 @@ class SharedState:
             control_status=fixed[9],
             enable=bool(fixed[10]),
             last_fault=FaultEntry(fixed[13], reason, fixed[14]),
-            speed_scale=fixed[19],
-            path_position=fixed[20],
-            scale_rate=fixed[21],
+            speed_scale=fixed[20],
+            path_position=fixed[21],
+            scale_rate=fixed[22],
             paused=bool(fixed[11]),
             stop_cycle=fixed[12],
-            stop_from=tuple(fixed[22 : 22 + n_from]),
+            stop_from=tuple(fixed[23 : 23 + n_from]),
+            vacuum=bool(fixed[17]),
+            tracking_error_max=fixed[26],
         )
 
     def stats(self) -> dict[str, Any]:

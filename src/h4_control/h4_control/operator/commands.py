@@ -28,6 +28,7 @@ import math
 from typing import NamedTuple, NoReturn
 
 from h4_control.errors import CommandError, UsageError
+from h4_control.operator.program_client import add_program_parsers
 from h4_kinematics import paper
 
 SPACE_CARTESIAN = 0  # h4_interfaces/srv/Move.SPACE_CARTESIAN
@@ -318,6 +319,7 @@ def build_parser(prog: str = 'h4', *, exit_on_error: bool = True) -> argparse.Ar
         choices=CONTROL_MODES,
         help="'paper': PID/PI cascade only; 'feedforward': plus the model",
     )
+    add_program_parsers(sub)  # cycle, program: the /h4/run_program action
     record = sub.add_parser('record', help='start, stop or ask the recorder (bags one by one)')
     record.add_argument('action', choices=('start', 'stop', 'status'))
     record.add_argument(

@@ -34,6 +34,7 @@ PAUSE = 'pause'  # std_srvs/srv/Trigger
 RESUME = 'resume'  # std_srvs/srv/Trigger
 ENABLE = 'enable'  # std_srvs/srv/SetBool
 GET_STATE = 'get_state'  # h4_interfaces/srv/GetState
+RUN_PROGRAM = 'run_program'  # h4_interfaces/action/RunProgram (the mailbox's action)
 
 # Joint names, as published on /joint_states.
 JOINT_NAMES = ('q1', 'q2', 'q3', 'q4')

@@ -116,6 +116,13 @@ NODE_PARAMETERS = (
     ),
     *rt_parameters('control', priority=50, cpu=-1, phase=5e-4, spin=100e-6),
     ParameterSpec(
+        'payload_mass',
+        0.0,
+        'the payload the model of a program carries between a pick and a place (kg)',
+        0.0,
+        10.0,
+    ),
+    ParameterSpec(
         'speed_scaling',
         _CONFIG.speed_scaling,
         'speed override of the running move and the next ones (0..1, a time scale)',
@@ -132,7 +139,11 @@ def gain_specs() -> tuple[ParameterSpec, ...]:
 
 
 GAIN_NAMES = tuple(g.name for g in GAIN_PARAMETERS)
-_RUNTIME_NAMES = (*GAIN_NAMES, 'speed_scaling')  # the parameters that change while running
+_RUNTIME_NAMES = (
+    *GAIN_NAMES,
+    'speed_scaling',
+    'payload_mass',
+)  # the parameters that change while running
 _STATS_FIELDS = (
     'cycles',
     'overruns',
@@ -292,6 +303,7 @@ class Controller(Node):
             self.get_logger().error,
         )
         self._shared = self._mailbox.shared
+        self._mailbox.set('payload_mass', p['payload_mass'])
         self._shared.write_snapshot(self._core.snapshot())
         self.get_logger().info(f'services served by the mailbox process {self._mailbox.pid}')
         self._rate_meter = RateMeter()
@@ -317,14 +329,17 @@ class Controller(Node):
         return validate_gains({k: values[k] for k in GAIN_NAMES})
 
     def _apply_cb(self, values: dict[str, Any]) -> None:
-        if not hasattr(self, '_core'):
+        if not hasattr(self, '_mailbox'):
             return
         changed = {k for k in _RUNTIME_NAMES if values[k] != self._applied[k]}
         self._applied = {k: values[k] for k in _RUNTIME_NAMES}
+        if 'payload_mass' in changed:
+            self._mailbox.set('payload_mass', values['payload_mass'])
+            self.get_logger().info(f'payload_mass {values["payload_mass"]:g} kg (the model)')
         if 'speed_scaling' in changed:
             self._core.set_speed_scaling(values['speed_scaling'])
             self.get_logger().info(f'speed_scaling {values["speed_scaling"]:g}')
-        if changed - {'speed_scaling'}:
+        if changed - {'speed_scaling', 'payload_mass'}:
             self._core.set_gains(Gains.from_dict({k: values[k] for k in GAIN_NAMES}))
 
     # --- slow topics -----------------------------------------------------------------------
@@ -475,7 +490,7 @@ class Controller(Node):
         split.lap(_STEP)
 
         # The core's cycle, seq and enable are a non-negative int and a bool.
-        command = wire.encode_drive_command(stamp_ns, out.seq, out.voltage, out.enable)
+        command = wire.encode_drive_command(stamp_ns, out.seq, out.voltage, out.enable, out.vacuum)
         split.lap(_ENCODE)
         self._rt_last_command = command
         if not rt_publish(self, self._command_pub, command):

@@ -9,17 +9,21 @@ process over a socket, so that no service call takes the loop's GIL. See ``doc/n
 
 from __future__ import annotations
 
+import itertools
+import math
 import os
 import signal
 import socket
 import subprocess
 import sys
 import threading
+import time
 from multiprocessing.connection import Connection
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import rclpy
+from rclpy.action.server import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
@@ -30,8 +34,9 @@ from h4_control.control.orders import OrderDesk
 from h4_control.control.planning import PlannerProcess
 from h4_control.control.shared_state import SharedState
 from h4_control.control.time_scaling import PATH_ROWS, predict_rest
-from h4_control.interfaces import STATE_ROW_NAMES
+from h4_control.interfaces import STATE_ROW_NAMES, Mode
 from h4_control.ros import names
+from h4_interfaces.action import RunProgram
 from h4_interfaces.srv import GetState, Move
 
 if TYPE_CHECKING:
@@ -40,9 +45,11 @@ if TYPE_CHECKING:
     from h4_control.control.core import ControllerCore
     from h4_interfaces.msg import ControllerState, LoopStats
 
-__all__ = ["MailboxProcess", "fill_state", "fill_stats", "main"]
+__all__ = ["MailboxProcess", "ProgramProgress", "fill_state", "fill_stats", "main"]
 
 MAILBOX_NODE = "mailbox"
+PROGRESS_PERIOD = 0.02
+"""Seconds between two looks at a running program's progress (its feedback rate)."""
 
 
 def fill_state(msg: ControllerState, snap: Any, stamp_ns: int) -> None:
@@ -100,7 +107,81 @@ class Mailbox(Node):
             self._get_state_cb,
             callback_group=MutuallyExclusiveCallbackGroup(),
         )
+        self._program = ActionServer(
+            self,
+            RunProgram,
+            names.RUN_PROGRAM,
+            self._run_program,
+            callback_group=MutuallyExclusiveCallbackGroup(),
+            goal_callback=lambda _goal: GoalResponse.ACCEPT,
+            cancel_callback=lambda _handle: CancelResponse.ACCEPT,
+        )
         self.get_logger().info(desk.planner.describe())
+
+    def _run_program(self, handle: Any) -> Any:
+        """Plan the program, run it in the loop, report its progress; cancel = the stop."""
+        goal = handle.request
+        result = RunProgram.Result()
+        answer, plan = self._desk.handle_program(list(goal.waypoints), int(goal.loop))
+        if not answer.accepted or plan is None:
+            self.get_logger().warning(f'program refused: {answer.message}')
+            result.message = answer.message
+            handle.abort()
+            return result
+        self.get_logger().info(f'program {answer.message}')
+        period = self._desk.config.period
+        progress = ProgramProgress(plan.waypoint_rows, plan.table.n, period)
+        feedback = RunProgram.Feedback()
+        cancelled = False
+        snap = self._shared.snapshot()
+        while True:
+            snap = self._shared.snapshot()
+            mine = snap.trajectory_id == answer.move_id
+            moving = snap.mode in (Mode.MOVING, Mode.STOPPING)
+            if mine and moving:
+                run, waypoint, share = progress.update(snap.cycle, snap.path_position)
+                feedback.waypoint, feedback.cycle, feedback.progress = waypoint, run, share
+                feedback.tracking_error_max = float(snap.tracking_error_max)
+                handle.publish_feedback(feedback)
+            if handle.is_cancel_requested and not cancelled:
+                cancelled = True
+                self._desk.handle_stop()
+            if not (moving and mine) and snap.order_ack >= answer.move_id:
+                break
+            time.sleep(PROGRESS_PERIOD)
+        times = progress.cycle_times(snap.cycle)
+        done = snap.mode == Mode.HOLDING and not cancelled
+        complete = len(times) if done else max(len(times) - 1, 0)
+        result.cycles = complete
+        result.waypoint = int(feedback.waypoint)
+        # The first run starts from where the robot was, the others from the program's end:
+        # the cycle time is theirs (the first one's alone when it ran once).
+        timed = times[1:complete] if complete > 1 else times[:complete]
+        result.cycle_time_mean = float(np.mean(timed)) if timed else 0.0
+        result.cycle_time_max = float(np.max(timed)) if timed else 0.0
+        result.tracking_error_max = float(snap.tracking_error_max)
+        if done:
+            result.success = True
+            result.message = (
+                f'done: {complete} runs, cycle {result.cycle_time_mean:.3f} s (mean), '
+                f'tracking {result.tracking_error_max * 1e3:.2f} mm'
+            )
+            handle.succeed()
+        elif cancelled:
+            result.message = (
+                f'cancelled: stopped on the path in run {feedback.cycle}, heading for '
+                f'waypoint {feedback.waypoint}'
+            )
+            handle.canceled()
+        else:
+            faults = '; '.join(snap.faults) or f'mode {snap.mode.name}'
+            result.message = (
+                f'stopped in run {feedback.cycle}, heading for waypoint {feedback.waypoint}: '
+                f'{faults}'
+            )
+            handle.abort()
+        self.get_logger().info(f'program: {result.message}')
+        return result
 
     def _move_cb(self, request: Move.Request, response: Move.Response) -> Move.Response:
         result = self._desk.handle_move(
@@ -149,6 +230,47 @@ class Mailbox(Node):
         return response
 
 
+class ProgramProgress:
+    """Where a running program is, from the loop's snapshots: run, waypoint, times.
+
+    Args:
+        waypoint_rows: (runs, waypoints) rows of the table at which each waypoint is passed.
+        rows: rows of the whole table.
+        period: the control period (s).
+    """
+
+    def __init__(self, waypoint_rows: np.ndarray, rows: int, period: float) -> None:
+        self._rows = np.asarray(waypoint_rows, dtype=np.float64)
+        self._n = max(rows - 1, 1)
+        self._period = period
+        self._starts = [0.0]  # loop cycles at which each run starts, interpolated
+        self._last: tuple[float, float] | None = None  # (cycle, path position)
+
+    def update(self, cycle: int, position: float) -> tuple[int, int, float]:
+        """Take a snapshot's cycle and path position; return (run, waypoint, progress)."""
+        runs, count = self._rows.shape
+        if self._last is None:
+            self._starts = [float(cycle) - position]
+        else:
+            c0, s0 = self._last
+            while len(self._starts) < runs:
+                start = self._rows[len(self._starts), 0] if count else math.inf
+                if not s0 < start <= position:
+                    break
+                share = (start - s0) / (position - s0)
+                self._starts.append(c0 + share * (cycle - c0))
+        self._last = (float(cycle), position)
+        run = max(len(self._starts) - 1, 0)
+        ahead = np.flatnonzero(self._rows[run] > position)
+        waypoint = int(ahead[0]) if ahead.size else count - 1
+        return run, waypoint, min(position / self._n, 1.0)
+
+    def cycle_times(self, end_cycle: int) -> list[float]:
+        """The duration of each run seen complete (s), the last one ending at ``end_cycle``."""
+        edges = [*self._starts, float(end_cycle)]
+        return [(b - a) * self._period for a, b in itertools.pairwise(edges)]
+
+
 class MailboxProcess:
     """The mailbox process of a controller node: started with it, ended with it.
 
@@ -179,6 +301,7 @@ class MailboxProcess:
         theirs.close()
         self._conn = Connection(ours.detach())
         self._conn.send((core.config, core.planning, core.scale_params))
+        self._send_lock = threading.Lock()
         self._core = core
         self._log = log
         self._thread = threading.Thread(target=self._orders, name='mailbox-orders', daemon=True)
@@ -200,6 +323,11 @@ class MailboxProcess:
                 self._core.post_order(kind, order)
             except Exception as err:
                 self._log(f'mailbox order {kind!r} dropped: {type(err).__name__}: {err}')
+
+    def set(self, name: str, value: float) -> None:
+        """Pass a setting of the controller to the child's desk (``payload_mass``, kg)."""
+        with self._send_lock:
+            self._conn.send((name, value))
 
     def close(self) -> None:
         """End the child (it exits when its socket closes) and wait for it."""
@@ -242,7 +370,10 @@ def main(argv: list[str] | None = None) -> int:
     spinner = threading.Thread(target=executor.spin, name='mailbox-executor', daemon=True)
     spinner.start()
     try:
-        conn.recv()  # nothing more comes: this returns when the controller closes it
+        while True:  # the controller's settings, until it closes the socket
+            name, value = conn.recv()
+            if name == 'payload_mass':
+                desk.payload_mass = float(value)
     except (EOFError, OSError):
         pass
     finally:

@@ -50,6 +50,7 @@ from h4_control.operator.commands import (
     parse_assignments,
     speed_fraction,
 )
+from h4_control.operator.program_client import execute_program
 from h4_control.ros import client as operator_client
 from h4_control.ros import names
 from h4_control.ros.client import (
@@ -525,6 +526,8 @@ def execute(
         return operator.set_controller_parameters([Assignment('control_mode', args.mode)])
     if args.command == 'record':
         return operator.record(args.action, args.name or '')
+    if args.command in ('cycle', 'program'):
+        return execute_program(operator, args)
     if args.command == 'panel':
         msg = 'the panel is a process of its own: run `h4 panel` (or `ros2 run h4_control panel`)'
         raise UsageError(msg)
