@@ -9,6 +9,7 @@ process over a socket, so that no service call takes the loop's GIL. See ``doc/n
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import math
 import os
@@ -299,7 +300,8 @@ class MailboxProcess:
             env={**os.environ, 'PYTHONPATH': os.pathsep.join(p for p in sys.path if p)},
         )
         theirs.close()
-        self._conn = Connection(ours.detach())
+        self._socket = ours  # kept to shut it down: that wakes the order thread's read
+        self._conn = Connection(os.dup(ours.fileno()))
         self._conn.send((core.config, core.planning, core.scale_params))
         self._send_lock = threading.Lock()
         self._core = core
@@ -331,6 +333,9 @@ class MailboxProcess:
 
     def close(self) -> None:
         """End the child (it exits when its socket closes) and wait for it."""
+        with contextlib.suppress(OSError):
+            self._socket.shutdown(socket.SHUT_RDWR)  # EOF for the child and the order thread
+        self._socket.close()
         self._conn.close()
         try:
             self._process.wait(timeout=5.0)
@@ -377,10 +382,11 @@ def main(argv: list[str] | None = None) -> int:
     except (EOFError, OSError):
         pass
     finally:
-        executor.shutdown(timeout_sec=2.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
+        # The context's shutdown wakes the executor (its spin returns) and leaves the graph
+        # (the other nodes see the services go at once, not after a lease).
         planner.close()
+        rclpy.try_shutdown()
+        spinner.join(timeout=2.0)
     return 0
 
 
