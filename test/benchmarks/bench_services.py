@@ -31,6 +31,7 @@ from rclpy.serialization import deserialize_message
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'graph'))
 
 from bench_graph import Bench
+from report_figures import Figures
 
 from h4_bringup.processes import allocate_domain
 from h4_interfaces.msg import ControllerState
@@ -99,6 +100,7 @@ def main() -> None:
     parser.add_argument('--seconds', type=float, default=10.0)
     parser.add_argument('--rounds', type=int, default=2)
     parser.add_argument('--burst', type=int, default=60)
+    parser.add_argument('--json', type=Path, help='the figures, for tools/bench_report.py')
     args = parser.parse_args()
     rng = np.random.default_rng(3)
     lease = allocate_domain()
@@ -128,6 +130,10 @@ def main() -> None:
         graph.close()
         lease.release()
     print(f'ratio (goal <= 1.5): {", ".join(f"{r:.2f}" for r in ratios)}')
+    figures = Figures('bench_services')
+    for k, ratio in enumerate(ratios):
+        figures.add(f'lateness p99, service burst / rest, round {k + 1}', ratio, '', 1.5)
+    figures.write(args.json)
 
 
 if __name__ == '__main__':

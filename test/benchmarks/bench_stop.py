@@ -39,6 +39,7 @@ from std_srvs.srv import Trigger
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'graph'))
 
 from bench_graph import Bench
+from report_figures import Figures
 
 from h4_bringup.processes import allocate_domain
 from h4_control import simulation as sim
@@ -210,6 +211,19 @@ def trials(bench: Bench, raw: list[bytes], n: int, rng: np.random.Generator) -> 
     return [one_stop(bench, raw, LONG, 1.0, float(rng.uniform(0.2, 0.7))) for _ in range(n)]
 
 
+def add_figures(figures: Figures, label: str, rows: list[dict[str, Any]]) -> None:
+    """The goals of the stop (issue of record: median <= 3 ms, worst <= 10 ms, no failure)."""
+    reaction = np.array([r['reaction_ms'] for r in rows if 'reaction_ms' in r])
+    failed = sum('error' in r or r.get('rest_mode') != HOLDING for r in rows)
+    late = sum(r.get('stop_ms', 0.0) > r.get('predicted_ms', math.inf) + 2.0 for r in rows)
+    median = float(np.median(reaction)) if reaction.size else math.nan
+    worst = float(reaction.max()) if reaction.size else math.nan
+    figures.add(f'stop {label}: request to first STOPPING state, median', median, 'ms', 3.0)
+    figures.add(f'stop {label}: request to first STOPPING state, worst', worst, 'ms', 10.0)
+    figures.add(f'stop {label}: stops failed or not at rest', failed, '', 0.0)
+    figures.add(f'stop {label}: at rest later than predicted + 2 ms', late, '', 0.0)
+
+
 def print_trials(title: str, rows: list[dict[str, Any]], load: tuple[float, ...]) -> None:
     bad = [r for r in rows if 'error' in r or r.get('rest_mode') != HOLDING]
     late = [r for r in rows if r.get('stop_ms', 0.0) > r.get('predicted_ms', math.inf) + 2.0]
@@ -228,7 +242,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--trials', type=int, default=10)
     parser.add_argument('--hogs', type=int, default=4)
-    parser.add_argument('--json', type=Path)
+    parser.add_argument('--json', type=Path, help='the figures, for tools/bench_report.py')
+    parser.add_argument('--raw', type=Path, help='every trial, as JSON')
     args = parser.parse_args()
     rng = np.random.default_rng(7)
     fractions = (0.33, 0.66, 1.0)
@@ -267,8 +282,18 @@ def main() -> None:
             f'{off["distance_mm"]:8.2f}   {live.get("speed", math.nan):6.2f} '
             f'{live.get("stop_ms", math.nan):6.0f} {live.get("distance_mm", math.nan):8.2f}'
         )
-    if args.json:
-        args.json.write_text(json.dumps(results, indent=2, default=str))
+    figures = Figures('bench_stop')
+    add_figures(figures, 'at rest', results['rest'])
+    add_figures(figures, f'with {args.hogs} CPU-bound processes', results['hogs'])
+    for off, live in zip(results['offline'], results['live'], strict=True):
+        pct = f'{off["fraction"] * 100:.0f} %'
+        figures.add(f'stopping time from {pct} of peak speed, offline', off['time_ms'], 'ms')
+        figures.add(f'stopping distance from {pct}, offline', off['distance_mm'], 'mm')
+        figures.add(f'stopping time from {pct}, live', live.get('stop_ms', math.nan), 'ms')
+        figures.add(f'stopping distance from {pct}, live', live.get('distance_mm', math.nan), 'mm')
+    figures.write(args.json)
+    if args.raw:
+        args.raw.write_text(json.dumps(results, indent=2, default=str))
 
 
 if __name__ == '__main__':

@@ -553,6 +553,8 @@ class Panel(Node):
         handler = {
             'enable': self._act_enable,
             'stop': self._act_stop,
+            'pause': self._act_pause,
+            'resume': self._act_resume,
             'move': self._act_move,
             'typical': self._act_typical,
             'param': self._act_param,
@@ -572,9 +574,22 @@ class Panel(Node):
         response = self._call(self._stop, Trigger.Request())
         return {'ok': bool(response.success), 'message': response.message}
 
+    def _act_pause(self, _body: dict[str, Any]) -> dict[str, Any]:
+        client = self._client(Trigger, names.absolute(names.PAUSE))
+        response = self._call(client, Trigger.Request())
+        return {'ok': bool(response.success), 'message': response.message}
+
+    def _act_resume(self, _body: dict[str, Any]) -> dict[str, Any]:
+        client = self._client(Trigger, names.absolute(names.RESUME))
+        response = self._call(client, Trigger.Request())
+        return {'ok': bool(response.success), 'message': response.message}
+
     def _send_move(self, order: MoveOrder) -> dict[str, Any]:
         request = Move.Request(
-            target=list(order.target), space=order.space, duration=order.duration
+            target=list(order.target),
+            space=order.space,
+            duration=order.duration,
+            max_speed=order.max_speed,
         )
         response = self._call(self._move, request)
         if response.accepted and order.space == SPACE_CARTESIAN:
@@ -598,6 +613,7 @@ class Panel(Node):
         try:
             values = [float(v) for v in body.get('target', [])]
             duration = float(body.get('duration', 0.0) or 0.0)
+            max_speed = float(body.get('max_speed', 0.0) or 0.0)
         except (TypeError, ValueError):
             msg = f'target and duration must be numbers, got {body!r}'
             raise CommandError(msg) from None
@@ -606,10 +622,15 @@ class Panel(Node):
             raise CommandError(msg)
         check_finite(values, 'target values')
         check_duration(duration)
-        if space == 'cartesian':
-            order = MoveOrder(cartesian_to_si(values, si=False), SPACE_CARTESIAN, duration)
-        else:
-            order = MoveOrder(joints_to_si(values, si=False), SPACE_JOINT, duration)
+        if not (math.isfinite(max_speed) and max_speed >= 0.0):
+            msg = f'max speed must be >= 0 (0 = the motors\' limits only), got {max_speed}'
+            raise CommandError(msg)
+        if space == 'cartesian':  # m/s at the nacelle
+            target = cartesian_to_si(values, si=False)
+            order = MoveOrder(target, SPACE_CARTESIAN, duration, max_speed)
+        else:  # deg/s per joint
+            target = joints_to_si(values, si=False)
+            order = MoveOrder(target, SPACE_JOINT, duration, math.radians(max_speed))
         return self._send_move(order)
 
     def _act_typical(self, _body: dict[str, Any]) -> dict[str, Any]:

@@ -253,6 +253,12 @@ function bind() {
   $('btn-enable').addEventListener('click', () => order('enable', { on: true }));
   $('btn-disable').addEventListener('click', () => order('enable', { on: false }));
   $('btn-stop').addEventListener('click', () => order('stop'));
+  $('btn-pause').addEventListener('click', () => order('pause'));
+  $('btn-resume').addEventListener('click', () => order('resume'));
+  $('speed-scale').addEventListener('input',
+    () => setText('speed-value', `${$('speed-scale').value} %`));
+  $('speed-scale').addEventListener('change', () => order('param',
+    { name: 'speed_scaling', value: String(Number($('speed-scale').value) / 100) }));
   $('btn-typical').addEventListener('click', () => order('typical'));
   $('btn-mode').addEventListener('click',
     () => order('param', { name: 'control_mode', value: $('mode-select').value }));
@@ -272,7 +278,8 @@ function bind() {
     event.preventDefault();
     const target = ['a', 'b', 'c', 'd'].map((k) => Number($('move-' + k).value));
     const duration = $('move-fastest').checked ? 0 : Number($('move-duration').value);
-    order('move', { space: $('move-space').value, target, duration });
+    const maxSpeed = Number($('move-max-speed').value) || 0;
+    order('move', { space: $('move-space').value, target, duration, max_speed: maxSpeed });
   });
 }
 
