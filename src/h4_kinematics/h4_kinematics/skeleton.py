@@ -1,21 +1,9 @@
 """Every joint of the robot for a q: the one statement each picture of the H4 is drawn from.
 
-The markers on ``/h4/robot_markers``, the panel's top and side views and the movie of
-``h4 analyze --movie`` all draw the points of :func:`skeleton` (conventions: DESIGN.md
-section 4). The nacelle pose comes from the forward model of q (:func:`skeleton_of_joints`),
-or is given with q when it is known already (the controller's ``x``, :func:`skeleton`).
-
->>> from pathlib import Path
->>> from h4_kinematics import H4Geometry, H4Kinematics
->>> path = Path(__file__).resolve().parents[3] / "config" / "h4.yaml"
->>> kin = H4Kinematics(H4Geometry.from_yaml(path))
->>> s = skeleton_of_joints(kin, kin.inverse([0.0, 0.0, -0.4, 0.2]))
->>> [round(float(v), 9) + 0.0 for v in s.nacelle]
-[0.0, 0.0, -0.4, 0.2]
->>> round(float(s.tool_angle), 9)
-0.8
->>> round(float(np.linalg.norm(s.forearm_ends[0, 1] - s.forearm_ends[0, 0])), 9)
-0.48
+:func:`skeleton` gives the points of every joint for q and the nacelle pose;
+:func:`skeleton_of_joints` takes the pose from the forward model of q. The markers, the
+panel's views and the movie of ``h4 analyze --movie`` all draw them:
+``doc/kinematics.md`` (The skeleton).
 """
 
 from __future__ import annotations
@@ -183,6 +171,19 @@ def skeleton_of_joints(
     Raises:
         ForwardConvergenceError, UnreachablePose, SingularPose: as
             :meth:`~h4_kinematics.H4Kinematics.forward`.
+
+    Examples:
+        >>> from pathlib import Path
+        >>> from h4_kinematics import H4Geometry, H4Kinematics
+        >>> path = Path(__file__).resolve().parents[3] / "config" / "h4.yaml"
+        >>> kin = H4Kinematics(H4Geometry.from_yaml(path))
+        >>> s = skeleton_of_joints(kin, kin.inverse([0.0, 0.0, -0.4, 0.2]))
+        >>> [round(float(v), 9) + 0.0 for v in s.nacelle]
+        [0.0, 0.0, -0.4, 0.2]
+        >>> round(float(s.tool_angle), 9)
+        0.8
+        >>> round(float(np.linalg.norm(s.forearm_ends[0, 1] - s.forearm_ends[0, 0])), 9)
+        0.48
     """
     return skeleton(kin.geometry, q, kin.forward(q, x0))
 

@@ -1,28 +1,10 @@
 """Messages lost between the publishers and the bag, told apart from numbers never published.
 
-A gap in a message's own number is not always a loss: the controller numbers its messages by
-deadline (``ControllerState.cycle`` and ``DriveCommand.seq`` are the index of the cycle's
-deadline), and a loop that overruns skips deadlines, so those numbers jump where nothing was
-ever published. What each publisher sent is therefore counted its own way:
-
-- ``/h4/drive/encoders``: ``EncoderCounts.seq`` is the drive's count of cycles run (the loop's
-  callback counter; skipped deadlines do not advance it), one sample per cycle. Between the
-  first and the last sample recorded the drive published ``last - first + 1`` samples; every
-  number missing is a message lost.
-- ``/h4/state`` and ``/h4/drive/command``, in a bag of the ``recorder``: each message carries,
-  as its MCAP sequence number, the DDS publication sequence number its publisher gave it, one
-  per message it published (the bag's ``custom_data`` ``single_publisher_topics`` names the
-  topics with one publisher, whose numbers run without a gap). Between the first and the last
-  message recorded the controller published ``last - first + 1``; the messages missing from
-  that count are lost, and the cycles missing beyond them were skipped by overruns (exact).
-- the same topics in another bag (no publisher numbers): ``LoopStats`` (1 Hz) gives, at its
-  stamp, ``cycles`` (callbacks run) and ``overruns`` (deadlines skipped); the next cycle to run
-  then has deadline index ``D = cycles + overruns``. Between two samples a and b the controller
-  published ``cycles_b - cycles_a`` messages, with numbers in ``[D_a, D_b)``. The window is from
-  the first to the last LoopStats sample inside the span recorded (``window``). The loop
-  updates ``cycles`` and ``overruns`` one after the other, so a sample taken between the two
-  updates is off by the deadlines just skipped: with many overruns this count can be off by a
-  few (even negative), and only the gaps are sure.
+:func:`message_loss` counts, per topic of a :class:`~h4_control.analysis.bag.BagData`, what its
+publisher sent and what the bag lacks (:class:`TopicLoss`): the drive's sample numbers, the
+DDS publication numbers a ``recorder`` bag keeps, or else the loop statistics. Why a gap in a
+message's own number is not always a loss, and how each topic is counted:
+``doc/analysis.md`` (Lost messages).
 """
 
 from __future__ import annotations

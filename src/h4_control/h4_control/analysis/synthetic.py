@@ -1,19 +1,10 @@
 """A synthetic h4 run written as a bag: every topic of the graph at its rate, with known moves.
 
-:func:`write_synthetic_run` writes, through the recorder's own :class:`~.recording.BagSink`,
-what the graph publishes: ``/h4/state``, ``/h4/drive/command`` and ``/h4/drive/encoders`` at
-1 kHz, ``/joint_states`` and ``/h4/nacelle_pose`` at 100 Hz, ``/h4/loop_stats`` and
-``/diagnostics`` at 1 Hz. The nacelle repeats the paper's typical move (there and back,
-150 ms quintics) with a known tracking error (a half-sine bump, ``POSITION_ERROR`` at
-mid-move). The controller's loop may be made to overrun (deadlines skipped, so numbers missing
-from ``cycle`` and ``seq`` that were never published, and counted in ``LoopStats``), and
-messages may be dropped from the bag (a recording loss): the loss accounting of :mod:`.loss`
-is tested against both. A move may end early, as on the live graph: in a fault (``fault``:
-the mode goes to FAULT, the robot stops where it is, the desired pose becomes the measured one
-and the drive reports its fault bits) or braked by a stop order (``stop``: a brake to rest in
-:data:`BRAKE_TIME`, then HOLDING); either way the run holds still until its end. Tests,
-benchmarks and demos use it; ``python -m h4_control.analysis.synthetic OUT [SECONDS]`` writes
-one.
+:func:`write_synthetic_run` writes, through the recorder's own
+:class:`~h4_control.recording.BagSink`, the paper's typical move there and back with a known
+tracking error, optionally with overruns, dropped messages and a move ended by a fault or a
+stop; ``python -m h4_control.analysis.synthetic OUT [SECONDS]`` writes one. What it holds:
+``doc/analysis.md`` (A synthetic run).
 """
 
 from __future__ import annotations

@@ -1,27 +1,11 @@
 """The controller's compiled kernels: the forward recurrence and the cascade law (1 kHz).
 
-Both are plain-float loops over small float64 arrays, compiled by :func:`h4_control.jit.kernel`
-(nopython, cached, GIL released, IEEE arithmetic in the order written). They never raise:
-an outcome is a status code, and the Python side turns it into the fault sentence.
-
-* :func:`forward_recurrence` -- the paper's forward recurrence
-  ``x(n+1) = x(n) + J(x(n)) (q_d - q(n))``, with ``q(n)`` the inverse model of ``x(n)`` and
-  ``J = Jx^-1 Jq``, compiled: its one statement is
-  :func:`h4_kinematics.scalar.newton_solve`, which
-  :meth:`h4_kinematics.forward.NewtonSolver.solve` runs as plain Python.
-  :func:`sample_pose` is the loop's use of it: encoder counts in, joints and pose out, the
-  next start extrapolated from the last two poses.
-* :func:`cascade_step` -- the cascade law of :mod:`h4_control.control.control_law` (velocity
-  estimate, PID position loop, PI velocity loop with anti-windup, torque clip, voltage). Its
-  arithmetic exists only here:
-  :meth:`h4_control.control.control_law.CascadeController.step` calls it.
-* :func:`publish_rows` -- the controller's per-cycle state block (the seven 4-vectors of
-  ``ControllerState``), completed with this cycle's setpoint rows and command; the core
-  copies it once per cycle for its snapshot.
-
-Array layouts (rows of 4 floats unless said otherwise) are given by the constants below
-(``*_ROW``, ``LAW_*``, ``*_SIZE``); the Python owners keep views of the rows as their
-attributes.
+Plain-float loops over small float64 arrays, compiled by :func:`h4_control.jit.kernel`; they
+never raise (an outcome is a status code). :func:`forward_recurrence` and :func:`sample_pose`
+(the paper's forward recurrence, from encoder counts to the pose), :func:`cascade_step` (the
+law of :mod:`h4_control.control.control_law`, whose arithmetic exists only here) and
+:func:`publish_rows` (the state block). The array layouts are the module's constants
+(``*_ROW``, ``LAW_*``, ``*_SIZE``). More: ``doc/controller.md`` (The compiled kernels).
 """
 
 from __future__ import annotations

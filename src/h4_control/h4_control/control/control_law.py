@@ -1,58 +1,11 @@
 """The joint control law: the paper's PID position loop cascaded with a PI velocity loop.
 
-Per joint i, every control period ``dt`` (paper section 5 and conclusion: "a simple PID
-controller in the joint position loop together with a PI controller in the velocity loop"):
-
-    q        = counts * 2 pi / counts_per_rev                         (rad)
-    qd_raw   = (q - q_prev) / dt                                      (rad/s)
-    qd_hat  += a (qd_raw - qd_hat),   a = 1 - exp(-2 pi f_c dt)       (rad/s, first order)
-    e        = q_ref - q
-    v_ref    = kp_p e + I_p + kd_p (qd_ref - qd_hat) [+ qd_ref]        (rad/s)
-    tau_u    = kp_v (v_ref - qd_hat) + I_v [+ k_ff tau_ff]            (N·m)
-    tau      = clip(tau_u, -gain * V_max, gain * V_max)
-    voltage  = tau / gain                                             (V, |voltage| <= V_max)
-
-with the bracketed feedforward terms in mode ``feedforward`` only (mode ``paper`` is the
-cascade alone). ``tau_ff`` is the torque of the inverse dynamics with the nominal
-parameters along the trajectory (the planner tabulates it), ``qd_ref`` the trajectory's
-joint velocity.
-
-Velocity estimate: the encoder quantum is 2 pi / 654000 = 9.6 µrad, i.e. 9.6 mrad/s per
-count at 1 kHz. The finite difference is smoothed by a first-order low-pass at
-``velocity_cutoff`` (default 500 Hz, a = 0.96 at 1 kHz, i.e. a light smoothing: every 0.1 ms
-of filter lag costs phase margin of the velocity loop, which already has 1.5 ms of sample
-delay and zero-order hold, while the count noise is small — one count is 9.6 mrad/s at
-1 kHz, 0.06 N·m through the default ``kp_velocity``). The filter runs with the actual time
-between samples when a ``dt`` is passed to :meth:`CascadeController.step`.
-
-Anti-windup, when the torque saturates:
-    * position integrator ``I_p`` (rad/s): conditional integration — it is frozen on a joint
-      whose torque is saturated in the direction the position error pushes it;
-    * velocity integrator ``I_v`` (N·m): back-calculation,
-      ``I_v += dt (ki_v (v_ref - qd_hat) + (tau - tau_u) / antiwindup_time)``, and clamped
-      to the torque range.
-Integrators hold gain-weighted values, so a change of gains is bumpless.
-
-The step never raises: a non-finite measurement or setpoint gives status
-:attr:`ControlStatus.BAD_INPUT`, a zero command, and leaves the state untouched.
-
-The arithmetic above is written once, in the compiled kernel
-:func:`h4_control.control.control_kernel.cascade_step`; :class:`CascadeController` keeps its
-parameters and state and calls it.
-
-Default gains (tuned in closed loop against :class:`h4_control.plant.drive_model.DriveModel`, with
-the true plant 10 % heavier at the nacelle, 5 % at the arms and unmodelled friction, one
-sample of delay between measurement and command): ``kp_position = 120 1/s``,
-``ki_position = 200 1/s²``, ``kd_position = 0``, ``kp_velocity = 6 N·m·s/rad``,
-``ki_velocity = 150 N·m/rad``. The velocity loop's crossover is then about 150 rad/s with
-its PI zero at 25 rad/s; the loop stays stable with up to three samples of delay, in both
-modes. A larger ``ki_velocity`` (600) or a faster position loop (kp 140) tracks slightly
-better with one sample of delay but oscillates with three.
-
-Parameters (gains, cut-off, limits) are described once, in :data:`PARAMETERS`
-(:class:`~h4_control.validation.ParameterSpec`), which the controller node declares as ROS
-parameters; :func:`validate_gains` checks a set of values and returns the error as a sentence
-(None when valid), like ros2_controllers' ``validate_jtc_parameters``.
+:class:`CascadeController` keeps the law's parameters and state and calls the compiled
+:func:`h4_control.control.control_kernel.cascade_step` once per period: velocity estimate
+(first-order low-pass), PID position loop, PI velocity loop with anti-windup, torque clip,
+voltage; the feedforward terms in mode ``feedforward`` only. :data:`PARAMETERS` describes the
+gains once; :func:`validate_gains` checks a set of them. The equations, the velocity filter,
+the anti-windup and the tuning of the default gains: ``doc/controller.md`` (The cascade law).
 """
 
 from __future__ import annotations

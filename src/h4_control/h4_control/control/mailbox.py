@@ -1,19 +1,10 @@
 """The paper's mailbox, recast for a real-time thread and a ROS executor thread.
 
-The paper's Windows NT and RTX processes share a memory "mailbox" with "functions to send an
-order, to wait for a response and to reply to an order". Here the orders are ROS services:
-the executor thread handles a request (plans a move, checks an enable) and answers it
-itself, and the order the real-time thread must carry out travels through a
-:class:`LatestValue`, one slot per kind of order — the "swapped single slot" of
+:class:`LatestValue` is one slot per kind of order, the "swapped single slot" of
 ros2_control's ``RealtimeBuffer``: a writer replaces the value, a reader gets the newest one
-and its write count, which tells it whether the order is new.
-
-The real-time side never waits: :meth:`LatestValue.try_write` and :meth:`LatestValue.read_rt`
-take the lock with a non-blocking acquire and, when the other thread holds it at that
-instant, give up for this cycle ("Retrying in next cycle", as ros2_control's
-``manage_switch()`` does): ``try_write`` returns False and ``read_rt`` returns the value it
-obtained last. The lock is held by the other side only to copy a reference, so a retry
-succeeds on the next cycle.
+and its write count. The real-time side never waits: :meth:`LatestValue.try_write` and
+:meth:`LatestValue.read_rt` give up for this cycle when the other thread holds the lock.
+Why: ``doc/controller.md`` (The order slots).
 """
 
 from __future__ import annotations

@@ -1,32 +1,10 @@
 """Paths with blended corners, and their timing as fast as the motors allow.
 
-A leg of a program is one continuous path from rest to rest: :class:`BlendedPath` joins its
-waypoints by straight lines and rounds each inner corner over a zone of ``blend`` before and
-after it, so that the nacelle does not stop there. The path is a function ``x(s)`` of a
-path length ``s`` (m, theta weighted by the characteristic length) with continuous first
-and second derivatives. On a corner of lines ``u1`` then ``u2`` (unit directions), with
-``sigma = (s - s_a) / (2 d)`` and ``h`` a smooth step whose slope is a trapezoid
-(:func:`_smooth_step`, ramps over :data:`RAMP` of the zone)::
-
-    x'(s)  = u1 (1 - h(sigma)) + u2 h(sigma)
-    x''(s) = h'(sigma) (u2 - u1) / (2 d)
-
-so the corner lies inside the triangle of its zone's ends and the corner point, and its
-curvature rises and falls continuously (so does the nacelle's acceleration).
-
-:func:`time_optimal` times a path on a grid of ``s`` by reachability analysis (the discrete
-form of TOPP-RA, Pham and Pham 2018): with ``x = sdot²`` and ``u = sddot`` the joint torques
-are linear, ``tau = a(s) u + b(s) x + c(s)`` (gravity in ``c``; the friction bounded from
-above by lines in ``x``), the speed limit bounds ``x`` and each grid interval has a constant
-``u``, the torques checked at both ends of each interval (linear in ``(u, x)`` there too,
-so they hold along it). A backward pass finds the largest controllable ``x`` at each point,
-a forward pass
-takes the largest ``u`` that stays controllable. The result is the time-optimal bang-bang
-profile, whose acceleration steps. :func:`smooth_profile` then averages the path
-acceleration over a window of ``w`` seconds (a moving average of ``s(t)``), which makes the
-acceleration continuous and its rate bounded at the cost of ``w`` per leg, and stretches the
-leg to a whole number of control periods. The result is checked by the caller, and timed
-again with limits tightened where it fails.
+:class:`BlendedPath` joins a leg's waypoints by straight lines and rounds each inner corner
+(continuous curvature); :func:`time_optimal` times it within the torque and speed limits by
+reachability analysis (TOPP-RA); :func:`smooth_profile` makes the acceleration of that
+bang-bang profile continuous. The corner's formula and the timing:
+``doc/programs.md`` (Blended paths and their timing).
 """
 
 from __future__ import annotations

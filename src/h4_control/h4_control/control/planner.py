@@ -1,33 +1,10 @@
 """Move planning: validate a request, choose the duration, check the path sample by sample.
 
-:func:`plan_move` turns a ``Move`` request (target, space, duration) into a :class:`Plan`
-or refuses it with a :class:`~h4_control.errors.PlanningError` whose message is
-the reason. In order, it refuses:
-
-1. a malformed request — values that are not numbers, NaN or infinite values, not 4
-   values, an unknown space (anything but the integers 0 and 1), a negative duration or one
-   over :data:`MAX_DURATION`, a margin outside (0, 1] (:class:`InvalidMoveError`);
-2. a target outside the configured cube or theta range, unreachable by the inverse model,
-   or beyond a joint's over-travel range (:class:`OutOfWorkspaceError`);
-3. a path that, somewhere between start and target, leaves the reachable set, a joint
-   range or (joint-space moves) the cube, or whose scaled condition number exceeds the
-   limit (:class:`IllConditionedPathError`). Path limits that the *start* already violates
-   are relaxed to the start's value, so that a move out of a bad region is possible;
-4. a move too fast for the motors (:class:`InfeasibleMoveError`): a joint speed over
-   ``margin * peak_speed`` or an estimated torque ``|inverse_dynamics(q, qd, qdd)|``
-   (gravity included) over ``margin * peak_torque``. For ``duration == 0`` the planner
-   instead picks the shortest feasible duration, a whole number of control periods; for an
-   explicit duration the message gives that minimum.
-
-Durations are searched on a fixed normalised-time grid of :data:`CHECK_SAMPLES` points
-(joint speed scales exactly as 1/T, the torque is re-evaluated for each candidate T), and
-the chosen trajectory is then checked again on every control-period sample, which are the
-samples the controller will follow. Feasibility is assumed monotonic in T: longer is never
-harder (true for the rigid-body torques, which are gravity plus terms in 1/T and 1/T²).
-
-A ``max_speed`` (the paper's "maximal velocity") bounds the peak nacelle speed (Cartesian)
-or joint speed (joint) as well. Stops are not planned: the real-time step ramps the time
-scale of the active move (:mod:`h4_control.control.time_scaling`).
+:func:`plan_move` turns a ``Move`` request (target, space, duration) into a :class:`Plan` or
+refuses it with a :class:`~h4_control.errors.PlanningError` whose message is the reason: a
+malformed request, a target out of the workspace, a path that leaves it or is ill
+conditioned, a move too fast for the motors. A duration of 0 asks for the shortest feasible
+one. The refusals in order and the duration search: ``doc/planning.md``.
 """
 
 from __future__ import annotations

@@ -1,21 +1,11 @@
 """Where moves are planned: in the caller's thread, or in a process of its own.
 
-Planning a move takes tens of milliseconds of Python. In the live
-controller the caller is a service thread of the node's process, the process of the 1 kHz
-loop, and every thread of a Python process shares one GIL: while a service thread plans, the
-loop gets the GIL back only at the switch interval, cycle after cycle, and misses deadlines.
-:class:`PlannerProcess` therefore plans in a child process with its own interpreter and GIL;
-the service thread waits for the answer in a pipe read, which holds no GIL. The offline
-simulation, whose caller runs the steps itself, plans in its own thread (:class:`Planner`).
-Both answer alike: a :class:`~h4_control.control.planner.Plan`, or the planner's own
-exception (a :class:`~h4_control.errors.PlanningError` with its reason).
-
-The child is a new interpreter (``python -m h4_control.control.planning``: a fork of a process
-with middleware threads is unsafe) that talks over a socket pair in
-:mod:`multiprocessing.connection` frames. It ignores SIGINT (a Ctrl-C in the terminal reaches
-the whole process group; the node stops it), takes the scheduling policy it is given, and ends
-when its socket closes: when the node closes it, and also when the node's process dies, since
-only the node holds the other end.
+:class:`Planner` plans in the caller's thread (the offline simulation); :class:`PlannerProcess`
+plans in a child interpreter (``python -m h4_control.control.planning``) with its own GIL, so
+that planning never holds the GIL of the 1 kHz loop's process. Both answer alike: a
+:class:`~h4_control.control.planner.Plan`, or the planner's own
+:class:`~h4_control.errors.PlanningError`. Why, and how the child starts and ends:
+``doc/planning.md`` (The planning process).
 """
 
 from __future__ import annotations

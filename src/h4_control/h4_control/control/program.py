@@ -1,13 +1,8 @@
 """Programs of waypoints: the record, its YAML form, and the checks made before any motion.
 
-A program is a list of :class:`Waypoint` (the fields of ``h4_interfaces/msg/Waypoint``):
-a target in Cartesian or joint space, a corner zone ``blend`` (m), a ``dwell`` (s) and a
-gripper action. :func:`validate_program` refuses, before anything moves, an empty program,
-more than :data:`MAX_WAYPOINTS` waypoints, a value of the wrong type, a negative or
-non-finite dwell or blend, an unreachable waypoint, or a blend wider than half of either
-adjacent segment; the message names the waypoint's index (from 0) and the reason.
-
-YAML form (``h4 program FILE.yaml``), units as on the wire (m, rad, s)::
+A :class:`Program` is a list of :class:`Waypoint`; :func:`load_program` reads its YAML form
+and :func:`validate_program` refuses, before anything moves, a program that cannot run
+(the checks: ``doc/programs.md``). The YAML form (``h4 program FILE.yaml``; m, rad, s)::
 
     loop: 1                       # optional: times to run it
     waypoints:

@@ -1,21 +1,9 @@
 """Plan a program: its legs blended and timed, the whole run tabulated as one trajectory.
 
-:func:`plan_program` validates a :class:`~h4_control.control.program.Program` (nothing moves
-on a refusal, see :func:`~h4_control.control.program.validate_program`), cuts it into legs
-at the waypoints where the motion stops (a zero blend, a dwell or a gripper action, and the
-last waypoint), rounds the inner corners of each leg (:class:`~.path_timing.BlendedPath`)
-and times it as fast as the motors allow (:func:`~.path_timing.time_optimal`, the torques of
-the nominal model within ``margin * peak_torque`` and the joint speeds within ``margin *
-peak_speed``), with its acceleration made continuous by :func:`~.path_timing.smooth_profile`.
-A leg whose table fails the planner's checks is timed again with its limits tightened on the
-stretch of path around each failing row (the averaging window mixes the path accelerations
-of a few millimetres).
-
-The result is one :class:`~h4_control.control.trajectory.SampledTrajectory` from rest to
-rest every ``dt``, dwells included as rest rows, with ``tau_ff`` the nominal model's inverse
-dynamics: the model carries ``payload_mass`` from a pick's row to the next place's row. The
-whole table then passes the checks a move's table passes (:mod:`h4_control.control.planner`:
-reach, joint ranges, conditioning, the cube, speeds and torques within the margin).
+:func:`plan_program` validates a :class:`~h4_control.control.program.Program`, cuts it into
+legs where the motion stops, blends and times each leg (:mod:`.path_timing`) and tabulates
+the whole run as one :class:`~h4_control.control.trajectory.SampledTrajectory`, which then
+passes the checks of a move's table. The steps: ``doc/programs.md`` (Planning a program).
 """
 
 from __future__ import annotations

@@ -1,30 +1,10 @@
 """Trajectories of the H4: the paper's 5th-order polynomial, in joint or Cartesian space.
 
-The paper's real-time process generates its trajectories "both in Joint Space and in
-Cartesian Space, according a 5th order polynomial in position, which insures acceleration
-continuity". Here:
-
-* :func:`h4_kinematics.quintic` — the time law ``s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5``,
-  ``tau = t / T``, with zero velocity and acceleration at both ends.
-* :class:`JointTrajectory` — ``q(t) = q0 + s(t) (q1 - q0)``: one quintic per joint, all with
-  the same duration; the nacelle pose comes from the forward kinematics.
-* :class:`CartesianTrajectory` — ``x(t) = x0 + s(t) (x1 - x0)``: a straight line in x, y, z
-  with theta interpolated, through the inverse kinematics at every sample.
-* :class:`SampledTrajectory` — any of them tabulated at the control period, with the
-  feedforward torque, for O(1) look-ups in the real-time loop.
-
-Rates come from the velocity model (paper eq. (2), ``Jx xd = Jq qd``) and its derivative,
-exactly, through :mod:`h4_kinematics.rates`: a Cartesian path maps its nacelle rates to the
-joints (:func:`cartesian_to_joint`, no inversion of Jx), a joint path its joint rates to the
-nacelle (:func:`joint_to_cartesian`).
-
-Every trajectory's ``sample(t)`` is valid at any time: before the start it holds the start
-point, after the end the end point, with zero velocity and acceleration. Samples of an
-unreachable Cartesian pose are NaN; :mod:`h4_control.control.planner` refuses such paths
-before a trajectory is ever sampled by the controller.
-
-Time-scaled paths (joint and Cartesian) are evaluated at unit duration and scaled: with
-``tau = t / T``, velocities scale as ``1/T`` and accelerations as ``1/T^2``.
+:class:`JointTrajectory` (one quintic per joint) and :class:`CartesianTrajectory` (a straight
+line through the inverse kinematics) are sampled at any time by ``sample(t)``;
+:class:`SampledTrajectory` tabulates one at the control period, with the feedforward torque,
+for O(1) look-ups in the loop. Rates come exactly from the velocity model, paper eq. (2).
+How each is built and sampled: ``doc/planning.md`` (Trajectories).
 """
 
 from __future__ import annotations

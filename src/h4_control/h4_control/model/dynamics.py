@@ -1,56 +1,10 @@
 """Rigid-body dynamics of the H4 in joint space (lumped model, mapped through the Jacobian).
 
-Model (bodies and assumptions):
-
-* **Arms** rotate about the motor axes ``u_i``; ``arm_inertia`` is arm + DD rotor about that
-  axis. The arm's centre of mass lies on the arm at ``arm_com`` from the axis.
-* **Forearms** (parallelograms) are two point masses: half of ``forearm_mass`` at the elbow
-  ``B_i`` (it turns with the arm: ``m_f/2 * l**2`` is added to the arm inertia, and its
-  weight to the arm's gravity torque), half at the nacelle point ``D``. Their own rotational
-  inertia is neglected (thin carbon rods), as is usual for Delta-like robots.
-* **Nacelle**: a translating mass ``m_n = nacelle_mass + sum(forearm_mass)/2`` at ``D`` and
-  a rotation theta about z with inertia ``I_theta = theta_inertia`` (bar + tool reflected
-  through the 4:1 gear). The lateral parts translate only; their offsets from ``D`` are not
-  modelled (they are assumed symmetric about ``D``, so no translation/rotation coupling).
-* **Payload** (``payload_mass``): a point mass at ``D`` added to ``m_n`` when the model is
-  built ``carrying`` it (the gripper's vacuum on); the empty-handed model ignores it.
-* Gravity is ``-gravity * z``; joints are frictionless here except for :meth:`friction`.
-* The chains are massless constraints ``|B_i(q_i) - A_i(x)| = L`` (rigid, no backlash).
-
-Equations. With ``xd = J qd``, ``J = Jx^-1 Jq`` (paper eq. (2), rows ``[A_iB_i^T,
-(DC_j x A_iB_i)·z]`` and ``Jq = diag((P_iB_i x A_iB_i)·u_i)``), the nacelle's Cartesian mass
-matrix ``Mx = diag(m_n, m_n, m_n, I_theta)`` is constant, so Lagrange's equations give
-
-    (D1)  M(q) = Ia + J^T Mx J                              (kg·m²)
-    (D2)  xdd = J qdd + Jd_qd,   Jd_qd = Jx^-1 c            (the ``Jdot qd`` term)
-    (D3)  c_i = |wd_i|² - l qd_i² (w_i·e_i) + thd² (w_i·r_i,xy)
-    (D4)  g(q) = -g (m_a r_a + m_f l / 2) cos q  +  J^T [0, 0, m_n g, 0]
-    (D5)  tau = M qdd + J^T Mx Jd_qd + g(q) + f(qd)
-
-where ``Ia = diag(arm_inertia + m_f l²/2)``, ``w_i = B_i - A_i`` (the vector A_iB_i),
-``e_i = (cos q cos a, cos q sin a, -sin q)`` the arm direction, ``r_i = DC_j`` the bar
-vector of the chain's bar joint, ``wd_i = l qd_i e'_i - (v + thd z x r_i)`` its rate and
-``f`` the friction of :meth:`H4Dynamics.friction`. (D3) is the second time-derivative of
-the constraint ``|w_i|² = L²``. The energy is ``T = qd^T M qd / 2`` and
-``V = g sum(m_a (P_iz - r_a sin q_i) + m_f/2 (P_iz - l sin q_i)) + m_n g z``.
-
-Friction (F1): ``f_i = b_i qd_i + F_i tanh(qd_i / v_s)``: viscous plus a Coulomb term
-smoothed over ``v_s = friction_velocity`` (default 0.01 rad/s), odd, continuous and zero at
-``qd = 0`` (no stiction: a joint at rest under a torque below ``F_i`` creeps slowly instead
-of sticking). The smoothing keeps the explicit integrator of the drive model stable.
-
-The Jacobians are computed from the geometry with the kinematics' formulas
-(:mod:`h4_kinematics.geometry` states the conventions),
-vectorised over any leading batch dimension (the tests check them against
-``H4Kinematics.jacobians``). Every method takes ``q`` and ``x`` of shape (4,) or (N, 4):
-the batch form serves the planner, which checks torques sample by sample along a path.
-The pose ``x`` must be the forward kinematics of ``q`` (the caller has it; no FK here).
-For the controller's per-cycle feedforward, :class:`ScalarInverseDynamics` evaluates (D5)
-for one sample in plain floats, without the numpy form's per-call overhead.
-
-Typical move of the paper (150 ms quintic line ``[0, 0, -0.3 m, 0] -> [0.025, 0.075,
--0.5 m, 20 deg]``, ``config/h4.yaml``): peak torque 9.1 N·m nominal, 9.4 N·m with the
-true plant factors (limit 15 N·m); peak joint speed 9.3 rad/s = 1.48 rev/s (limit 2.4).
+:class:`H4Dynamics` evaluates the mass matrix (D1), the ``Jdot qd`` term (D2)-(D3), gravity
+(D4), the inverse dynamics (D5) and the friction (F1), batched over (N, 4) samples for the
+planner; :class:`ScalarInverseDynamics` evaluates (D5) for one sample in plain floats, for the
+controller's per-cycle feedforward. The pose ``x`` must be the forward kinematics of ``q``.
+The bodies, the assumptions and the equations: ``doc/plant.md`` (The rigid-body model).
 """
 
 from __future__ import annotations

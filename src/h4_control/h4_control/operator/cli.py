@@ -1,23 +1,9 @@
 """The ``h4`` command line: one operator command per call, and bag analysis.
 
-    h4 enable                       switch on (clears a fault)
-    h4 typical                      the paper's typical move (start point, then 150 ms move)
-    h4 move 25 75 -500 20           Cartesian move (mm, deg) in the fastest feasible time
-    h4 joints 10 10 0 0 --duration 0.5
-    h4 stop | h4 disable | h4 wait | h4 state [--si] [--json]
-    h4 watch [--rate HZ]            a refreshed state line until Ctrl-C
-    h4 gains | h4 gains set kp_position=100 ki_position=150
-    h4 mode paper|feedforward       the control law
-    h4 record start NAME | stop | status   a new bag NAME (under the recorder's bags/), close it
-    h4 panel [--port 8044]          the operator panel, a web page on http://127.0.0.1:8044
-    h4 analyze bags/<run> [--out DIR]   Figures 14-16 and a summary of a recorded run
-
-Positions are in mm and angles in degrees unless ``--si`` (m and rad). Each command starts a
-short-lived ``/h4/operator`` node on the current ROS_DOMAIN_ID (LOCALHOST discovery unless
-ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise), sends its order through the controller's
-services and prints the response; when no controller answers, it names the missing service
-within :data:`DISCOVERY_TIMEOUT`. Exit status: 0 done (also ``watch`` and ``panel`` ended by
-Ctrl-C), 1 refused or unreachable, 2 bad usage.
+:func:`main` runs one command (``h4 enable``, ``h4 move 25 75 -500 20``, ``h4 analyze BAG``,
+...) through a short-lived ``/h4/operator`` node and prints the answer; positions in mm and
+angles in degrees unless ``--si``. Exit status: 0 done, 1 refused or unreachable, 2 bad
+usage. The commands: ``doc/operator.md`` (The ``h4`` command line).
 """
 
 from __future__ import annotations

@@ -1,24 +1,10 @@
 """The operator's command language, shared by the ``h4`` command line and the operator shell.
 
-The paper's GUI "lets us set displacement parameters (desired position, maximal velocity ...)
-and control parameters; user can query data as well". Here those orders are words:
-
-    enable | disable | stop | pause | resume | wait [TIMEOUT]
-    speed PERCENT                                the speed override (0-100 %, a time scale)
-    state [--si] [--json]                        query data (JSON: SI units)
-    watch [--rate HZ] [--si] [--count N]         a refreshed state line until Ctrl-C
-    move X Y Z THETA [--duration S] [--max-speed M/S] [--si]   Cartesian target, straight line
-    joints Q1 Q2 Q3 Q4 [--duration S] [--max-speed DEG/S] [--si]   joint target, quintic
-    typical [--duration S]                       the paper's typical move (section 6)
-    gains | gains set NAME=VALUE ...             control parameters: show, or change
-    mode paper|feedforward                       the control law (parameter control_mode)
-    record start [NAME]|stop|status              the recorder: a new bag NAME, close it, ask
-    panel [--port N] [--address ADDR]            the operator panel (a local web page)
-
-Units: like the paper, positions are in mm and angles in degrees unless ``--si`` is given (then
-m and rad). THETA is the nacelle angle before the 4:1 gear (the tool turns 4 x THETA). A
-duration of 0 (the default) asks the controller for the fastest move within the motor limits.
-Everything is converted to SI here, at the edge; the wire carries m, rad and s.
+:func:`build_parser` parses the words (``enable``, ``move X Y Z THETA``, ``gains set``,
+``record``, ...); the converters (:func:`cartesian_to_si`, :func:`joints_to_si`,
+:func:`move_orders`) take the command line's mm and degrees (unless ``--si``) to SI at the
+edge, so the wire carries m, rad and s. The language and its units:
+``doc/operator.md`` (The command language).
 """
 
 from __future__ import annotations

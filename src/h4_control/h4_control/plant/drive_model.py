@@ -1,75 +1,12 @@
 """The simulated plant: amplifiers, DAC, encoders, faults and the H4 dynamics, integrated.
 
-:class:`DriveModel` stands in for the paper's lab-made I/O board, the amplifiers, the DD
-motors and the robot. It is pure (no ROS) and deterministic: the same calls give the same
-results bit for bit, so the same model drives the offline closed-loop simulation and the
-drive node. Usage: ``command(voltages, enable, seq, t)`` whenever a command arrives (it is
-held, like an analog input, until the next one), then ``step(dt)`` every cycle, which
-advances the plant by ``dt`` and returns the encoder sample. A real-time loop calls
-``warm_up()`` once before it starts, then ``tick(dt)`` instead of ``step``: the same advance,
-returning the status bits and leaving the counts in ``counts_out``, without allocating.
-
-Signal chain, per joint:
-
-* **DAC**: the command must be finite and within ``[-10, 10]`` V; otherwise the whole
-  command is applied as 0 V and BAD_COMMAND is latched (a partial command would apply three
-  torques out of four to a parallel robot). A valid voltage is quantised to the 16-bit DAC,
-  ``code = clip(round(v / lsb), -2**15, 2**15 - 1)`` with ``lsb = 20 V / 2**16``.
-* **Amplifier** (torque mode): ``tau = gain * v``, clipped to the peak torque (15 N·m).
-  Above the peak speed (2.4 rev/s) the *motoring* torque (same sign as the speed) folds back
-  linearly to zero over ``foldback_band`` (10 %) of the peak speed; braking torque is
-  never reduced. OVERSPEED is set for any tick in which a joint exceeded the peak speed.
-* **Encoder**: ``counts = floor(q * 654000 / (2 pi))``, an integer count from an index at
-  ``q = 0`` (int64).
-* **Mechanical stops** (not in the paper, for a torque-off fall): a stiff one-sided
-  spring-damper ``stop_margin`` beyond each joint limit.
-
-**Gripper**: ``command(..., vacuum=True)`` turns the vacuum on; while it is on the nacelle
-carries ``payload_mass`` (a point mass at the nacelle point, added to the translating mass
-of (S1)-(S2)); the sample echoes the vacuum as applied.
-
-Faults are status bits matching ``h4_interfaces/msg/EncoderCounts``
-(:class:`~h4_control.interfaces.DriveStatus`).
-WATCHDOG (enabled and no command for more than ``watchdog_timeout``, 20 ms), OVERTRAVEL (a
-joint *leaves* its ``motors.joint_limits`` range: edge-triggered, so the drive can be
-re-enabled while a joint is still outside to bring it back) and BAD_COMMAND are latched and
-turn the torque off. A latched fault clears only when a command with ``enable = false`` is
-followed by one with ``enable = true``. ``enable = false`` turns the torque off without a
-fault. ENABLED is set while torque is applied. With the torque off, holding brakes keep the
-joints where they are (``DriveConfig.brake``, default on, as on most industrial arms);
-without them (``brake=False``) the robot falls under
-gravity onto its stops, as the real one would.
-
-Integration (per tick of ``dt``, ``n = ceil(dt * substep_rate)`` substeps of ``h = dt/n``):
-the state is ``(q, qd)`` and the nacelle's ``(x, xd)``, coupled by the four constraints
-``|B_i(q_i) - A_i(x)|² = L²`` with multipliers ``lambda`` (the forearm tensions). The
-accelerations solve the equations (D1)-(D5) of :mod:`h4_control.model.dynamics` written in
-constraint form (same model, no inverse of Jx):
-
-    (S1)  S lambda = Jq Ia^-1 tau' + c' + Jx Mx^-1 Gx,   S = Jx Mx^-1 Jx^T + Jq Ia^-1 Jq
-    (S2)  qdd = Ia^-1 (tau' - Jq lambda),   xdd = Mx^-1 (Jx^T lambda - Gx)
-
-with ``tau' = tau_motor + g (m_a r_a + m_f l/2) cos q - f(qd) + tau_stop``, ``c`` of (D3)
-plus Baumgarte terms ``c' = c - 2 omega (Jx xd - Jq qd) + omega² phi / 2`` (``phi_i =
-|w_i|² - L²``, omega = ``constraint_rate``, 1000/s) that hold the pose on the constraints.
-``S`` is symmetric positive definite whenever Jq has no zero or Jx is regular, so the model
-also runs through parallel singularities. The step is velocity Verlet (kick-drift-kick,
-second order): ``v += h/2 a; p += h v; a = a(p, v + h/2 a); v += h/2 a``, the acceleration
-at the new position taken with the predicted velocity; one evaluation per substep plus one
-at the start of each tick, where the held command may change. The arithmetic (the DAC, (S1),
-(S2), the integrator and the encoders) is stated once, in :mod:`h4_control.plant.plant_kernel`,
-compiled with numba (:mod:`h4_control.jit`) over float64 arrays that hold the state and are
-updated in place; this class keeps the orchestration (watchdog, faults, brakes). The
-configuration terms (``w``, ``Jx``, ``Jq`` and the matrix ``S``) can be frozen for
-``geometry_refresh`` substeps (default 1: never).
-
-Accuracy of the integrator: ``test/benchmarks/bench_drive_model.py`` prints, for each
-substep rate and refresh interval, the joint and pose errors of the typical move driven open
-loop by its inverse-dynamics torques against a 200 kHz reference, and the cost of a tick.
-Freezing the geometry saves little time for a large loss of accuracy, hence the default. In
-free fall without friction the energy is conserved to 1e-3 of the kinetic energy gained, and
-twice the substep rate leaves less than 0.35 of the drift (velocity Verlet, second order), as
-``test_drive_model.py`` checks.
+:class:`DriveModel` stands in for the paper's I/O board, amplifiers, DD motors and robot;
+pure (no ROS) and deterministic. ``command(voltages, enable, seq, t)`` holds a command until
+the next one; ``step(dt)`` (or, in a real-time loop after ``warm_up()``, ``tick(dt)``, which
+allocates nothing) advances the plant and gives the encoder sample. The arithmetic, equations
+(S1)-(S2) integrated by velocity Verlet, is in :mod:`h4_control.plant.plant_kernel`; this
+class keeps the watchdog, the faults and the brakes. The signal chain, the faults, the brakes
+and the integration: ``doc/plant.md`` (The drive model).
 """
 
 from __future__ import annotations

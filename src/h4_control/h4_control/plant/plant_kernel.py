@@ -1,47 +1,11 @@
 """The plant's arithmetic, compiled: DAC, equations (S1)-(S2), velocity Verlet, encoders.
 
 These are the numba kernels (:func:`h4_control.jit.kernel`) that
-:class:`h4_control.plant.drive_model.DriveModel` runs every tick; the model keeps the
-orchestration (watchdog, fault latching, brakes) in Python. Every formula of the integrated
-plant is stated here once; ``kernel.py_func`` is the same function run as plain Python (the
-tests compare the two).
-
-Equations, per evaluation of the accelerations at ``(q, qd, x, xd)`` (SI units: rad, rad/s,
-m, m/s; ``lambda`` in N/m, the forearm tensions divided by their length):
-
-    (S1)  S lambda = Jq Ia^-1 tau' + c' + Jx Mx^-1 Gx,   S = Jx Mx^-1 Jx^T + Jq Ia^-1 Jq
-    (S2)  qdd = Ia^-1 (tau' - Jq lambda),   xdd = Mx^-1 (Jx^T lambda - Gx)
-
-with ``Jx`` the rows ``[w_i, (r_i x w_i)·z]`` (m), ``Jq = diag(l (w_i·e'_i))`` (m²),
-``Ia = diag(arm_inertia)`` (kg·m²), ``Mx = diag(m, m, m, I_theta)`` (kg, kg·m²),
-``Gx = [0, 0, m g, 0]`` (N), the joint torque ``tau' = tau_motor + g (m_a r_a + m_f l/2) cos q
-- b qd - F tanh(qd / v_s) + tau_stop`` (N·m) and ``c' = c - 2 omega (Jx xd - Jq qd) + omega²
-phi / 2`` (m²/s²): ``c`` of (D3) in :mod:`h4_control.model.dynamics` plus the Baumgarte terms that
-hold the state on the constraints ``phi_i = |w_i|² - L² = 0`` (m²). The kinematic terms are
-the scalar statements of :mod:`h4_kinematics.scalar` (``w_i``, the Jx row and Jq_ii from
-``jacobian_row``, ``c_i`` from ``velocity_product``) and ``S lambda = ...`` (m²/kg) is solved by
-its 4x4 solver, ``solve4``, all compiled into these kernels. The amplifier's fold-back and the
-mechanical stops are part of ``tau'``; see the :mod:`h4_control.plant.drive_model` docstring
-for the whole signal chain.
-
-Array layouts (all float64 and C-contiguous unless stated; the column and index names below
-are module constants):
-
-* ``state`` (4, 4): rows :data:`Q`, :data:`QD`, :data:`X`, :data:`XD`: joints (rad), joint
-  rates (rad/s), pose ``[x, y, z, theta]`` (m, rad), its rates (m/s, rad/s), updated in place;
-* ``chains`` (4, :data:`N_CHAIN`): per-chain constants: the chain table of
-  :func:`h4_kinematics.chain_table` (its columns), then ``INV_IA`` ... ``LIMIT_HI``;
-* ``consts`` (:data:`N_CONST`,): scalar constants, ``GRAVITY`` ... ``PEAK_TORQUE``;
-* ``geo`` (4, :data:`N_GEO`) and ``system`` (:data:`N_SYSTEM_ROWS`, 4): the configuration
-  terms and ``S`` (rows 0-3; rows 4-7 are the solver's scratch, row 8 ``lambda``), a cache
-  refreshed every ``refresh`` substeps (``stale``, int64 (1,), counts the substeps since the
-  last refresh);
-* ``out`` (3, 4): rows :data:`QDD`, :data:`XDD`, :data:`TORQUE`: accelerations (rad/s²;
-  m/s², rad/s²) and motor torques after fold-back (N·m) of the last evaluation;
-* ``work`` (2, 4): scratch (the predicted velocities);
-* ``counts`` int64 (4,): the encoder counts ``floor(q * counts_per_rad)``.
-
-The kernels allocate nothing: every output is written into the caller's arrays.
+:class:`~h4_control.plant.drive_model.DriveModel` runs every tick (:func:`substeps`); the model
+keeps the orchestration in Python. Every formula of the integrated plant is stated here once,
+and ``kernel.py_func`` runs it as plain Python. The kernels allocate nothing: every output is
+written into the caller's arrays, whose layouts are the module's constants. The equations
+and the arrays: ``doc/plant.md`` (The compiled plant).
 """
 
 from __future__ import annotations

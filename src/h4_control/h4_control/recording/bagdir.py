@@ -1,19 +1,10 @@
 """Opening a bag directory, with a clear word for every way a bag can be unfinished.
 
-:func:`open_bag` is the one door of ``h4 analyze``, ``h4 bag info`` and ``h4 play``: it reads
-``metadata.yaml`` and checks that every storage file it lists is there and, for MCAP, whole
-(magic, header, footer). Each failure is a :class:`~.errors.BagError` whose message names the
-file and says what to do:
-
-- no directory: ``bag 'X' not found``;
-- a directory without ``metadata.yaml`` but with ``.mcap`` files (a recording killed before
-  it closed): :class:`~.errors.IncompleteBagError`, run ``h4 bag recover X``;
-- an MCAP file that stops before its footer, e.g. inside a chunk (killed, disk full, copy cut
-  short): :class:`~.errors.IncompleteBagError` with the byte offsets, run ``h4 bag recover X``;
-- an MCAP file of 0 bytes: nothing to recover, remove the bag.
-
-A bag with no message at all opens (``h4 bag info`` shows it); :func:`require_messages`
-refuses it where messages are needed.
+:func:`open_bag` is the one door of ``h4 analyze``, ``h4 bag info`` and ``h4 play``: it checks
+``metadata.yaml`` and that every storage file is there and whole; each failure is a
+:class:`~.errors.BagError` that names the file and says what to do (``h4 bag recover X`` for
+an unfinished recording). :func:`require_messages` refuses an empty bag where messages are
+needed. The cases: ``doc/recording.md`` (Opening a bag).
 """
 
 from __future__ import annotations

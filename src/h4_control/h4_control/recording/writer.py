@@ -1,22 +1,10 @@
 """Writing a rosbag2 bag from a stream of serialized messages, off the caller's thread.
 
-:class:`BagSink` is the core of the ``recorder`` node, free of ROS: the node hands it each
-message as received (CDR bytes, untouched) with its receive and send times, and a writer
-thread writes them into an MCAP file (:class:`~h4_control.recording.mcap_writer.McapWriter`). The
-caller only appends to a queue, so taking messages never waits on the disk;
-:meth:`BagSink.close` drains the queue, writes the MCAP summary and ``metadata.yaml``, and
-reports, per topic, how many messages were received and how many were written.
-
-Crash safety: the writer closes a chunk and hands it to the kernel ``flush_period`` (default
-25 ms) after its first message at the latest, so a recorder killed with SIGKILL leaves every
-message older than that on disk (``h4 bag recover`` rebuilds the index and the
-``metadata.yaml`` the killed process never wrote). The ``custom_data`` is written into the
-MCAP file when it is created, so a recovered bag keeps it too.
-
-The bag is a rosbag2 directory: ``metadata.yaml`` (format version 9, ``ros_distro: jazzy``)
-and ``<name>_0.mcap`` (the name ``ros2 bag record`` gives its first file), each topic's
-message definition embedded as a ``ros2msg`` schema. :class:`TopicSelection` decides which
-topics of the graph to record.
+:class:`BagSink` is the core of the ``recorder`` node, free of ROS: the caller appends each
+message (CDR bytes, receive and send times) to a queue, a writer thread writes the MCAP file,
+and :meth:`BagSink.close` writes the summary and ``metadata.yaml`` and reports the counts per
+topic. :class:`TopicSelection` decides which topics to record. Crash safety and the bag's
+layout: ``doc/recording.md`` (The bag sink).
 """
 
 from __future__ import annotations

@@ -1,27 +1,10 @@
 """CDR codecs of the three 1 kHz messages, for the real-time threads.
 
-The loops of the drive and the controller trade ``DriveCommand``, ``EncoderCounts`` and
-``ControllerState`` every millisecond. Converting them between rclpy message objects and the
-wire format costs an order of magnitude more in Python than packing and unpacking the few
-fixed-size fields with :mod:`struct` (``test/benchmarks/bench_graph.py`` prints each node's
-split of a cycle, encoding included). These codecs write and read exactly what rclpy's
-serializer does (XCDR1, little endian: a 4-byte encapsulation header, then each field aligned
-to its size relative to the end of the header, the whole padded to a multiple of 4);
-``test_wire.py`` checks them against ``rclpy.serialization`` field by field. Publishers take
-the bytes as they are (``Publisher.publish(bytes)``), subscriptions give them with
-``raw=True``.
-
-Layouts (offsets after the header; Time = int32 sec, uint32 nanosec):
-
-- ``DriveCommand``: stamp 0, seq u64 8, voltage 4 x f64 16, enable bool 48, vacuum bool 49;
-  56 bytes.
-- ``EncoderCounts``: stamp 0, seq u64 8, counts 4 x i64 16, command_seq u64 48,
-  command_received 56, status u8 64, vacuum bool 65; 72 bytes.
-- ``ControllerState``: stamp 0, cycle u64 8, mode u8 16, then from 24 the seven f64[4]
-  arrays of :data:`h4_control.interfaces.STATE_ROWS` (q, q_desired, qd, qd_desired, x,
-  x_desired, voltage), then lateness, compute_time and speed_scale (f64); 276 bytes. The
-  28 doubles are contiguous, so :func:`encode_controller_state` copies them from the (7, 4)
-  state block's memory in one piece.
+:func:`encode_drive_command`, :func:`decode_drive_command`, :func:`encode_encoder_counts`,
+:func:`decode_encoder_counts` and :func:`encode_controller_state` write and read exactly what
+rclpy's serializer does (XCDR1, little endian) for ``DriveCommand``, ``EncoderCounts`` and
+``ControllerState``, with :mod:`struct`, an order of magnitude faster. Why, and the byte
+layouts: ``doc/nodes.md`` (The 1 kHz messages on the wire).
 """
 
 from __future__ import annotations

@@ -1,20 +1,10 @@
 """The panel's web server: the standard library's threading HTTP server, no framework.
 
-Routes (everything the page needs comes from here; nothing is fetched from elsewhere):
-
-- ``GET /``, ``/panel.js``, ``/panel.css``: the page (files of ``static/``, read at start);
-- ``GET /api/stream``: Server-Sent Events, one JSON frame per tick of the backend (20 Hz or
-  more): state, faults, loop statistics, the plot rows new to this connection, the
-  parameters when they changed, recording availability, whether the controller answers;
-- ``GET /api/state?cursor=N&params=V``: one such frame, for clients without SSE;
-- ``POST /api/<action>`` with a JSON object: an order (``enable``, ``stop``, ``move``, ...),
-  answered with the backend's JSON result (``ok``, ``message`` as the controller gave it).
-
-The server trusts only this machine by default: it listens on 127.0.0.1, answers only
-requests whose ``Host`` is that address (a page elsewhere cannot reach it through DNS
-rebinding), takes orders only as ``application/json`` (which a page of another origin cannot
-send without a CORS pre-flight that is never granted), and tells the browser with a
-Content-Security-Policy that the page loads nothing from anywhere else.
+:class:`PanelServer` serves the page (``static/``), a Server-Sent Events stream of the
+backend's frames (``/api/stream``), one frame (``/api/state``) and the orders
+(``POST /api/<action>``, JSON). It trusts only this machine by default (loopback, ``Host``
+checked, JSON orders only, a Content-Security-Policy). The routes and why each guard:
+``doc/operator.md`` (The panel's web server).
 """
 
 from __future__ import annotations

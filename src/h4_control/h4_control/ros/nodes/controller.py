@@ -1,41 +1,11 @@
 """The controller node: the paper's RTX process, a 1 kHz loop around :class:`ControllerCore`.
 
-``ros2 run h4_control controller`` starts ``/h4/controller``:
-
-- a real-time thread (:class:`~h4_control.realtime.rt_loop.RtLoop`, absolute deadlines) that every
-  period takes the newest ``/h4/drive/encoders`` sample (polled, never waiting), runs
-  :meth:`ControllerCore.step` (forward kinematics, trajectory setpoint, cascade control law)
-  and publishes ``/h4/drive/command`` and ``/h4/state``;
-- the mailbox services, served from the executor thread and handed to the loop through the
-  core's swapped single slots: ``/h4/move`` (``h4_interfaces/srv/Move``), ``/h4/stop``
-  (``std_srvs/srv/Trigger``), ``/h4/enable`` (``std_srvs/srv/SetBool``), ``/h4/get_state``
-  (``h4_interfaces/srv/GetState``);
-- ``/joint_states`` and ``/h4/nacelle_pose`` at 100 Hz (every 10th cycle of the loop, so the
-  executor thread wakes only for the services and the 1 Hz ``/h4/loop_stats`` and
-  ``/diagnostics``: each wake-up of it costs the loop thread a GIL hand-over). Both are
-  serialized once at start-up; a cycle only patches the stamp and the floats of those bytes
-  (:class:`_RawMessage`), as the 1 kHz messages are encoded by :mod:`h4_control.ros.wire`.
-
-The step's kernels are compiled (first start of an install) or loaded from their cache
-before the loop starts (logged as ``control kernels ready in X s``), so that no cycle
-compiles.
-
-Planning a move or a stop takes tens of ms of numpy. In the node's process it would share
-the GIL with the loop (which gets it back only at each switch interval while a service
-thread plans), so the node plans in a process of its own
-(:class:`~h4_control.control.planning.PlannerProcess`, started with the node) under the
-default policy: the service thread waits for the plan without holding the GIL, and the
-planning never delays a thread of the node, which all run SCHED_FIFO on the realtime clock.
-
-``/diagnostics`` reports where a cycle's time goes (``cycle split (us)``: take, decode, step,
-encode, publish, feedback).
-
-Every entry into FAULT is logged once at ERROR with its reason and cycle: the loop sees a
-new ``last_fault`` in the snapshot and triggers a guard condition, whose callback logs from
-the executor (never from the loop thread).
-
-Gains are parameters that may change while running (validated together, refused with a
-reason, applied without a bump); the rest is read at start-up.
+``ros2 run h4_control controller`` starts ``/h4/controller`` (:class:`Controller`): a
+real-time thread that every period takes the newest encoder sample, runs
+:meth:`ControllerCore.step` and publishes ``/h4/drive/command`` and ``/h4/state``; the
+mailbox process that serves the motion services; ``/joint_states`` and ``/h4/nacelle_pose``
+at 100 Hz, ``/h4/loop_stats`` and ``/diagnostics`` at 1 Hz. Gains may change while running.
+What runs where and why: ``doc/controller.md`` (The node), ``doc/nodes.md``.
 """
 
 from __future__ import annotations

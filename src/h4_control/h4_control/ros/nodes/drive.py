@@ -1,23 +1,9 @@
 """The drive node: simulated DD motors, amplifiers and H4 dynamics behind an analog interface.
 
-``ros2 run h4_control drive`` starts ``/h4/drive``, the stand-in for the paper's lab-made I/O
-board, amplifiers, direct-drive motors and the robot itself:
-
-- subscribes to ``/h4/drive/command`` (``h4_interfaces/msg/DriveCommand``: voltages, enable),
-  applied as a zero-order hold until the next command arrives, like an analog input;
-- every period (1 kHz) advances :class:`~h4_control.plant.drive_model.DriveModel` by the time since
-  the previous cycle (at most two periods: a stall of the simulator pauses the simulated robot)
-  and publishes ``/h4/drive/encoders`` (``EncoderCounts``: counts, the seq
-  of the last command applied, status bits);
-- publishes ``/diagnostics`` at 1 Hz and logs each fault once, when it appears and clears.
-
-The physics and the publishing run in a dedicated real-time thread on absolute deadlines
-(:class:`~h4_control.realtime.rt_loop.RtLoop`). That thread also reads the command topic
-itself, once per cycle and without waiting (:mod:`h4_control.ros.nodes.polled`), like an I/O
-board's input register; the executor thread only serves parameters and the slow timers. The
-plant's numba
-kernels are compiled (first start of an install) or loaded from their cache before that
-thread starts (logged as ``kernels ready in X s``), so that no cycle compiles.
+``ros2 run h4_control drive`` starts ``/h4/drive`` (:class:`Drive`): a real-time thread that
+every period reads ``/h4/drive/command`` without waiting (a zero-order hold), advances
+:class:`~h4_control.plant.drive_model.DriveModel` and publishes ``/h4/drive/encoders``; the
+executor serves the parameters and ``/diagnostics``. More: ``doc/plant.md`` (The node).
 """
 
 from __future__ import annotations

@@ -1,20 +1,10 @@
 """The operator node: the paper's GUI process, as a ROS client of the controller's services.
 
-``ros2 run h4_control operator`` starts ``/h4/operator`` with an interactive shell::
-
-    h4> enable
-    h4> typical
-    h4> move 25 75 -500 20 --duration 0.15
-    h4> state
-    h4> gains set kp_position=100
-
-The same commands work one at a time from the shell as ``h4 <command>`` (see
-:mod:`h4_control.operator.cli`). The services replace the paper's mailbox: a command sends an order
-(``/h4/move``, ``/h4/stop``, ``/h4/enable``), waits for the response and prints it; ``state``
-queries data (``/h4/get_state``). The control parameters ("control parameters" of the paper's
-GUI) go through the controller's standard parameter services
-(``/h4/controller/get_parameters``, ``set_parameters``, ...), so ``ros2 param`` sees the same
-values. Units on the command line are mm and deg unless ``--si``.
+``ros2 run h4_control operator`` starts ``/h4/operator`` (:class:`Operator`) with an
+interactive shell (:func:`shell`) that takes the commands of ``h4 <command>``
+(:mod:`h4_control.operator.cli`); :func:`execute` runs one. Orders and queries go through the
+controller's services, the control parameters through its parameter services. More:
+``doc/operator.md`` (The operator node).
 """
 
 from __future__ import annotations

@@ -1,22 +1,10 @@
 """The ``player`` node (``h4 play``): publishes a bag's messages again, on the bag's timing.
 
-``ros2 run h4_control player BAG [options]`` and ``h4 play BAG [options]`` start
-``/h4/player``, in the manner of ``ros2 bag play``: every topic of the bag (or ``--topics``)
-gets a publisher of the recorded type, with the recorded reliability and durability
-(:func:`~h4_control.analysis.playback.playback_qos`), and each message is published as it was
-recorded (the CDR bytes, untouched, stamps included) when its time comes: a message logged
-``t`` after the start is published ``t / rate`` after playback began.
-
-Options: ``--rate R`` (speed factor), ``--loop``, ``--topics T ...``, ``--start-offset S`` (s),
-``--delay S`` (s before playing, each loop), ``--clock [HZ]`` (publish ``/clock``,
-rosgraph_msgs/Clock, from the bag time at HZ, default 40 Hz, so that nodes with
-``use_sim_time`` follow the bag), ``--wait-for-subscribers`` (start once every topic has a
-subscriber). ROS arguments go after ``--ros-args``.
-
-A dedicated thread publishes (the executor only serves parameters): it sleeps until each
-message is due, publishes, and records how late it was. At the end (or on Ctrl-C, which stops
-it cleanly with status 0) it waits for reliable subscribers to acknowledge, and prints what it
-played and the timing error: p50, p99 and max of publish time minus due time.
+``ros2 run h4_control player BAG [options]`` starts ``/h4/player`` (:class:`Player`), in the
+manner of ``ros2 bag play``: each topic with its recorded type and QoS, each message's CDR
+bytes untouched when its time comes (``--rate``, ``--loop``, ``--clock``, ...;
+:func:`build_parser`); at the end it prints the timing error. The options and the timing:
+``doc/recording.md`` (The player node).
 """
 
 from __future__ import annotations

@@ -1,66 +1,11 @@
 """The ``recorder`` node: records the h4 graph into rosbag2 bags (MCAP storage).
 
-``ros2 run h4_control recorder`` starts ``/h4/recorder``. Every 0.5 s it looks at the graph
-and subscribes to each new topic that ``topics`` selects and that has a publisher. Messages
-are taken raw (CDR bytes, not deserialised) and handed with their receive time (the
-middleware's, ns) to a :class:`~h4_control.recording.writer.BagSink`, whose writer thread
-does the disk I/O. On SIGINT or SIGTERM, or after ``max_duration``, it takes what is still
-waiting in the subscriptions, writes every queued message, closes the bag and logs, per
-topic, how many messages it received and wrote.
-
-Bags, one at a time: the recorder opens its first bag at its start (``output``), or starts
-idle (``idle``) and waits for ``~/start``. Services (``/h4/recorder/...``):
-
-- ``start`` (``h4_interfaces/srv/StartRecording``): a new bag ``<bags_dir>/<name>`` (a name,
-  not a path; '' = the UTC time); refused while a bag is recorded or if it exists;
-- ``stop`` (``std_srvs/srv/Trigger``): close the bag; its message says what it holds;
-- ``status`` (``std_srvs/srv/Trigger``): what is recorded, where, how many messages.
-
-A full disk closes the bag at once with every message written until then (the writer keeps
-a reserve for the summary): the bag stays whole (``h4 bag info`` reads it) and the recorder
-goes idle; ``status`` says why.
-
-Taking: an rclpy executor dispatches one message per wake-up, at a cost far above that of a
-take, and would fall behind a graph with several 1 kHz topics. The subscriptions are therefore
-in a :class:`~h4_control.ros.nodes.polled.PolledGroup` (never in the executor's wait set) and
-a thread of its own takes, every 10 ms, everything waiting on each of them and hands it to the
-sink as one batch per topic; the DDS reader queues (``QOS_DEPTH``) hold what arrives in
-between. The take thread runs under SCHED_FIFO at ``rt_priority`` (below the loops of the
-drive and the controller), the middleware's receive threads at the same priority, and every
-other thread of the process (executor, writer) at SCHED_FIFO 1, so that no thread holding the
-GIL waits behind the machine's busy processes: under the default policy at niceness 10, four
-busy processes beside the graph held the takes back for up to 1.7 s, longer than the
-publishers' 1 s history. Each message keeps its receive time (the bag's log time) and its send
-time (the MCAP publish time).
-
-Crash safety: the sink writes a chunk at the latest ``flush_period`` (25 ms) after its first
-message, so after a SIGKILL the bag lacks at most the messages of the last take period and
-flush period (``h4 bag recover DIR`` then rebuilds its index and ``metadata.yaml``).
-
-Transport check: each message's DDS publication sequence number (the publisher's count of
-what it sent) is stored as its MCAP ``sequence``. For a topic with a single publisher the
-recorder follows them and counts the messages that never reached it (``custom_data``
-``dds_sequence_gaps``, and the closing log lines); ``custom_data``
-``single_publisher_topics`` lists those topics, whose sequence numbers
-:mod:`h4_control.analysis.loss` uses to tell lost messages from skipped cycles.
-
-Parameters (read-only once started):
-    output (string): the first bag directory to create; '' = ``bags/<UTC start,
-        YYYYmmddTHHMMSSZ>`` relative to the working directory. Never overwritten.
-    idle (bool): start without a bag (default false): record on ``~/start``.
-    bags_dir (string): where ``~/start NAME`` creates its bag (default ``bags``).
-    topics (string[]): topic names or shell patterns; relative names are under ``/h4``;
-        default ``['/h4/*', '/joint_states', '/diagnostics']``.
-    max_duration (double, s): stop recording after this long; 0 = until stopped.
-    flush_period (double, s): longest time a received message stays in memory before its
-        chunk is written to the file (default 0.025); 0 = write full chunks (1 MiB) only.
-    rt_priority (int): SCHED_FIFO priority of the take and middleware threads (default 20;
-        0 = the default policy, at ``niceness``).
-    niceness (int): nice value of the recorder's threads when ``rt_priority`` is 0.
-
-QoS: reliable (best effort if a publisher offers only that), transient-local when every
-publisher is, keep-last ``QOS_DEPTH``. The bag's ``metadata.yaml`` records each topic's
-offered QoS.
+``ros2 run h4_control recorder`` starts ``/h4/recorder`` (:class:`Recorder`): it subscribes
+to each topic that ``topics`` selects, takes the messages raw in a SCHED_FIFO thread of its
+own and hands them to a :class:`~h4_control.recording.writer.BagSink`; the services
+``~/start``, ``~/stop`` and ``~/status`` open and close one bag at a time. Taking, crash
+safety, the transport check, the parameters and the QoS:
+``doc/recording.md`` (The recorder node).
 """
 
 from __future__ import annotations
