@@ -1,24 +1,10 @@
 """Offline closed-loop simulation: the controller core and the drive model in lockstep at 1 kHz.
 
-Pure (no ROS) and deterministic: the same orders give the same arrays bit for bit (only
-:attr:`SimulationResult.compute_time`, the measured cost of each step, varies). Per cycle k,
-as in the live graph with its one-sample delay::
-
-    out_k    = core.step(sample_k)          # command computed from the sample read at k
-    drive.command(out_(k-1))                # the previous command reaches the drive ...
-    sample_(k+1) = drive.step(dt)           # ... and acts during this tick
-
-so the command computed at cycle k is applied during cycle k + 1 and shows in the sample
-read at k + 2. Scripted orders (:func:`enable`, :func:`move`, :func:`stop`, :func:`gains`) are
-handed to the core's executor side at their time, before the step of that cycle; the core
-runs with ``order_timeout = 0`` (its handlers return at once, the step takes the order at
-the next cycle), so an order given at the same cycle as the previous one is refused as
-"busy": space scripted orders by at least one cycle.
-
-:func:`typical_move` runs the paper's typical move: enable at the workspace centre, move to
-``[0, 0, -300 mm, 0]``, then ``[25, 75, -500 mm, 20 deg]`` in 150 ms (Cartesian quintic) and
-settle. ``python -m h4_control.simulation`` prints its tracking errors in both control modes
-next to the paper's (15 mm, 3 deg) and the goals (1 mm, 0.2 deg).
+:func:`simulate` runs scripted orders (:func:`enable`, :func:`move`, :func:`stop`, ...)
+through the core against the drive model with the live graph's one-sample delay; pure and
+deterministic. :func:`typical_move` runs the paper's typical move, and
+``python -m h4_control.simulation`` prints its tracking errors in both control modes. The
+cycle's order and the scripting rules: ``doc/controller.md`` (The offline simulation).
 """
 
 from __future__ import annotations

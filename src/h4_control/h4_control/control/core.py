@@ -1,82 +1,12 @@
 """The controller's pure core: the paper's RTX process without ROS.
 
-:class:`ControllerCore` has two sides that run in two threads of one process:
-
-* the **executor side** -- :meth:`~ControllerCore.handle_move`,
-  :meth:`~ControllerCore.handle_stop`, :meth:`~ControllerCore.handle_enable`,
-  :meth:`~ControllerCore.set_gains` and :meth:`~ControllerCore.snapshot`, called from the
-  service callbacks (the paper's mailbox "orders"): the :class:`~.orders.OrderDesk`, which
-  plans moves and stops and posts them to the step's slots (:class:`~.records.OrderSlots`);
-* the **real-time side** -- :meth:`ControllerCore.step`, called once per control period by
-  the loop thread (ros2_control's ``read() -> update() -> write()``). It never waits on a
-  lock and never raises: every failure becomes mode FAULT with a zero command and
-  ``enable = false``. Its numerical work runs in compiled kernels
-  (:mod:`h4_control.control.control_kernel`: the forward recurrence, the velocity estimate,
-  the cascade law, the state block); :meth:`ControllerCore.warm_up` compiles or loads them
-  before the loop starts.
-
-The step polls the slots with the non-blocking ``read_rt`` and sees an order as new by its
-sequence number. It publishes a :class:`~.records.CoreSnapshot` every cycle by replacing one
-reference (atomic; a snapshot never changes once published).
-
-Modes (:class:`~h4_control.interfaces.Mode`)::
-
-    DISABLED --enable--> IDLE --move--> MOVING --end of trajectory--> HOLDING --move--> MOVING
-       ^                  |               |  stop: brake, still MOVING      |
-       +----disable-------+---------------+---------------------------------+
-    any enabled mode --fault--> FAULT --enable--> IDLE (faults cleared)
-
-IDLE and HOLDING hold a setpoint at rest (with its gravity torque as feedforward in mode
-``feedforward``): after an enable, the measured pose; after a trajectory, its last row. A
-move always starts from that hold setpoint, so the first row of a trajectory is exactly where
-the robot is held. A move while MOVING (a stop's brake included) is refused ("busy"): there
-is no preemption.
-
-The state is measured in every mode: each new encoder sample gives ``q``, the forward model
-``x`` and the velocity estimate ``qd`` (the law's own filter, run alone while DISABLED or
-FAULT); ``qd`` is NaN while no sample is fresh (older than ``stale_limit`` cycles); the
-voltage is the command sent, zero in DISABLED and FAULT.
-
-Timing convention (the graph's one-sample delay): the command computed at cycle ``k`` from the
-sample read at ``k`` is applied by the drive during cycle ``k + 1`` and shows in the sample
-read at ``k + 2``. The command is a torque held over ``[t_(k+1), t_(k+2)]``, whose middle is
-``t_k + 1.5 dt``: the feedforward torque is therefore read from the trajectory ahead of the
-sample's time, ``feedforward_lookahead`` samples (default 2; fractional values interpolate
-between rows; the velocity estimate's filter adds some lag to the 1.5 samples). The velocity
-feedforward and the position reference are best taken at the sample's own time
-(``velocity_lookahead`` 0). The shifted columns are prepared on the executor side when the
-trajectory is handed over (:func:`~.orders.prepare_track`), so the step only indexes arrays.
-
-Faults (each listed in :attr:`~.records.CoreSnapshot.faults` as a sentence):
-
-* no new encoder sample for more than ``stale_limit`` cycles, or an invalid sample;
-* following error ``|q_desired - q|`` over ``following_error_limit`` on any joint;
-* a drive status bit among WATCHDOG, OVERTRAVEL, BAD_COMMAND, and OVERSPEED when
-  ``overspeed_fault`` (default True: the planner keeps joint speeds at 80 % of the peak, so a
-  joint over the peak speed means the motion is no longer under control);
-* the drive not reporting ENABLED once it has applied the enable command, or not applying it
-  within ``drive_ack_limit`` cycles;
-* a failing forward model at the measured joints, a non-finite control input, or any
-  unexpected exception inside the step.
-
-Every entry into FAULT is the snapshot's new ``last_fault`` (number, reason, cycle): a reader
-outside the loop (the node) reports each entry once.
-
-The drive's latched faults clear only on an ``enable`` false -> true sequence, so after an
-enable the step sends ``enable = false`` for ``enable_low_cycles`` cycles, then true. The
-step's :class:`~.records.DriveOutput` carries ``seq`` (the cycle): the node publishes it as
-``DriveCommand.seq`` and passes the drive's echo (``EncoderCounts.command_seq``) back to the
-step, which ignores the drive's stale fault bits until the echo shows that the drive has
-applied the first ``enable = true`` command.
-
-While no new sample arrives (up to ``stale_limit`` cycles) the step repeats the previous
-command and the trajectory goes on; the next sample's velocity estimate uses the real time
-between the two samples. The ``cycle`` argument should count deadlines (after an overrun the
-cycle number jumps), so that trajectories follow real time. Staleness counts the cycles the
-loop ran without a new sample: a stall of the loop itself is one cycle, so a pause of the
-whole machine (drive and controller alike) is not taken for a dead drive, while a drive that
-stops publishing is found after ``stale_limit`` cycles of a running loop. A controller that
-stalls while the drive runs is caught by the drive's command watchdog.
+:class:`ControllerCore` has an executor side (the order handlers, :meth:`~ControllerCore.snapshot`)
+and a real-time side, :meth:`ControllerCore.step`, called once per control period: it never
+waits on a lock and never raises (every failure is mode FAULT with a zero command), and its
+numbers run in the kernels of :mod:`h4_control.control.control_kernel`
+(:meth:`~ControllerCore.warm_up` compiles them before the loop starts). The modes, the
+faults, the timing convention (the one-sample delay, the feedforward look-ahead) and the
+enable sequence: ``doc/controller.md`` (The core's step).
 """
 
 from __future__ import annotations

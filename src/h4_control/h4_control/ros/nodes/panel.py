@@ -1,23 +1,10 @@
 """The panel node: the paper's GUI process as a local web page on the live graph.
 
-``ros2 run h4_control panel`` (or ``h4 panel``) starts ``/h4/panel`` and serves a page on
-http://127.0.0.1:8044 (parameters ``port`` and ``address``; loopback only unless another
-address is given on purpose). The page shows, 20 times a second or more (``rate``), the mode,
-faults, pose (mm, deg, tool angle = 4 x theta), joints, voltages and loop statistics, and plots
-the last seconds of position and theta tracking error and nacelle speed; it enables, stops and
-moves the robot, runs the paper's typical move, sets the control mode and gains, and starts or
-stops recording where the recorder can.
-
-It talks to the controller only through the ROS API the ``h4`` command line uses: the
-services ``/h4/move``, ``/h4/stop``, ``/h4/enable``, ``/h4/get_state``, the controller's
-parameter services, and the topics. The 1 kHz ``/h4/state`` is never dispatched through an
-executor callback: with ``state_source: polled`` (the default) the panel's frame thread takes
-every sample waiting in a best-effort subscription of its own at once (like the controller's
-loop takes its encoder samples, :mod:`h4_control.ros.nodes.polled`); with ``state_source:
-service`` it only queries ``/h4/get_state`` at the frame rate (which costs the controller a
-service callback per frame). The fault texts come from ``/h4/get_state``, asked at each change
-of mode and every ``fault_query_period`` while a page is open; loop statistics from
-``/h4/loop_stats``. Every refusal is passed to the page as the controller worded it.
+``ros2 run h4_control panel`` (or ``h4 panel``) starts ``/h4/panel`` (:class:`Panel`) and
+serves a page on http://127.0.0.1:8044 (parameters ``port`` and ``address``) that shows the
+state, plots the tracking errors and gives the orders, through the same ROS API as the ``h4``
+command line; the 1 kHz ``/h4/state`` is polled by the frame thread, never dispatched by the
+executor. More: ``doc/operator.md`` (The panel node).
 """
 
 from __future__ import annotations
