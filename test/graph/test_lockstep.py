@@ -109,6 +109,12 @@ def simulate_like(states: list[ControllerState], mode: str):
         move(starts[0] * dt, PAPER_START),
         move(starts[1] * dt, PAPER_TARGET, duration=PAPER_DURATION),
     ]
+    return offline_like(orders, cycle, mode)
+
+
+def offline_like(orders, cycle, mode: str):
+    """The offline simulation of ``orders`` with the shipped parameters, up to ``cycle[-1]``."""
+    dt = 1e-3
     c, d = params('controller'), params('drive')
     gains = Gains.from_dict(
         {k: v for k, v in c.items() if k in GAIN_NAMES} | {'control_mode': mode}

@@ -5,6 +5,7 @@ On the lockstep clock, so the outcome is the control law's alone.
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from rclpy.action.client import ActionClient
 from test_controller import (
@@ -17,10 +18,13 @@ from test_controller import (
     wait_for_samples,
     wait_mode,
 )
+from test_lockstep import EQUAL, offline_like
 
 from h4_control.control.cycle import standard_cycle
 from h4_control.model.robot_params import default_robot_file, load_robot
 from h4_control.operator.program_client import program_goal
+from h4_control.simulation import enable as enable_order
+from h4_control.simulation import program as program_order
 from h4_interfaces.action import RunProgram
 from h4_interfaces.msg import ControllerState, EncoderCounts
 
@@ -108,3 +112,41 @@ def test_cancel_stops_the_program_on_its_path(programs):
     final = wait_mode(graph, (ControllerState.MODE_HOLDING,))
     assert_no_fault(final)
     assert result.cycles < 20
+
+
+def test_a_program_on_the_lockstep_graph_equals_the_offline_simulation(graph):
+    start_graph(graph, LOCKSTEP)
+    graph.wait_for_services(SERVICES, timeout=30.0)
+    states = graph.collect(ControllerState, '/h4/state', qos=20000)
+    wait_for_samples(graph)
+    enable(graph)
+    client = ActionClient(graph.node, RunProgram, '/h4/run_program')
+    try:
+        graph.spin_until(lambda: client.wait_for_server(timeout_sec=0.01), 20.0, 'the action')
+        program = standard_cycle(GEOMETRY)
+        goal = program_goal(program)
+        goal.loop = 2
+        result = result_of(graph, send(graph, client, goal)).result
+    finally:
+        client.destroy()
+    assert result.success, result.message
+    end = state(graph).state.cycle + 100
+    graph.spin_until(lambda: bool(states) and states[-1].cycle >= end, 20.0, 'the states')
+    cycle = np.array([s.cycle for s in states])
+    assert np.all(np.diff(cycle) == 1), 'this test process lost /h4/state samples'
+    modes = np.array([s.mode for s in states])
+    # The orders at the cycles the loop took them.
+    enabled = cycle[np.flatnonzero(modes != ControllerState.MODE_DISABLED)[0]]
+    moving = modes == ControllerState.MODE_MOVING
+    started = cycle[1:][moving[1:] & ~moving[:-1]]
+    assert len(started) == 1, started
+    dt = 1e-3
+    orders = [enable_order(enabled * dt), program_order(started[0] * dt, program.waypoints, 2)]
+    sim, cycle = offline_like(orders, cycle, 'feedforward')
+    worst = {}
+    for name in ('q', 'q_desired', 'qd_desired', 'x_desired', 'voltage'):
+        live = np.array([getattr(s, name) for s in states])
+        worst[name] = float(np.max(np.abs(live - getattr(sim, name)[cycle])))
+    print('program: largest |live - offline| per field:', {k: f'{v:.1e}' for k, v in worst.items()})
+    assert max(worst.values()) <= EQUAL, worst
+    np.testing.assert_array_equal(modes, sim.mode[cycle])

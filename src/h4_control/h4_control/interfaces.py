@@ -35,7 +35,7 @@ class Mode(IntEnum):
     IDLE = 1
     """Enabled, holding the pose reached at enable, no move yet."""
     MOVING = 2
-    """Following a planned trajectory (a move or a stop's brake)."""
+    """Following a planned trajectory (a move or a program), paused or not."""
     HOLDING = 3
     """A move ended (or was stopped); holding its final pose."""
     FAULT = 4

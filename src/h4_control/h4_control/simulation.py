@@ -46,6 +46,7 @@ __all__ = [
     "metrics",
     "move",
     "pause",
+    "program",
     "simulate",
     "speed",
     "stop",
@@ -67,14 +68,15 @@ class Order(NamedTuple):
 
     Attributes:
         t: time at which it is given (s), rounded to a cycle.
-        kind: ``"enable"``, ``"disable"``, ``"move"``, ``"stop"``, ``"pause"``,
-            ``"resume"``, ``"speed"`` or ``"gains"``.
+        kind: ``"enable"``, ``"disable"``, ``"move"``, ``"program"``, ``"stop"``,
+            ``"pause"``, ``"resume"``, ``"speed"`` or ``"gains"``.
         target: move target (m, m, m, rad or rad).
         space: move space (0 Cartesian, 1 joint).
         duration: move duration (s); 0 = the fastest.
         gains: new gains for ``"gains"``.
         value: the speed override of ``"speed"`` (0..1); the ``max_speed`` of ``"move"``
-            (m/s or rad/s, 0 = none).
+            (m/s or rad/s, 0 = none); the runs of ``"program"``.
+        waypoints: the waypoints of ``"program"``.
     """
 
     t: float
@@ -84,6 +86,7 @@ class Order(NamedTuple):
     duration: float = 0.0
     gains: Gains | None = None
     value: float = 0.0
+    waypoints: tuple[object, ...] = ()
 
 
 def enable(t: float, on: bool = True) -> Order:
@@ -106,6 +109,11 @@ def move(
 def stop(t: float) -> Order:
     """A stop order at time ``t`` (s)."""
     return Order(t, "stop")
+
+
+def program(t: float, waypoints: Sequence[object], loop: int = 1) -> Order:
+    """A program order at time ``t`` (s): ``waypoints`` run ``loop`` times."""
+    return Order(t, "program", value=float(loop), waypoints=tuple(waypoints))
 
 
 def pause(t: float, on: bool = True) -> Order:
@@ -268,6 +276,9 @@ def _give(core: ControllerCore, order: Order) -> tuple[bool, str, float]:
     if order.kind == "stop":
         ok, msg = core.handle_stop()
         return ok, msg, 0.0
+    if order.kind == "program":
+        r, _plan = core.handle_program(order.waypoints, int(order.value))
+        return r.accepted, r.message, r.duration
     if order.kind in ("pause", "resume"):
         ok, msg = core.handle_pause(order.kind == "pause")
         return ok, msg, 0.0
@@ -345,7 +356,7 @@ def simulate(
         compute[k] = snap.compute_time
         q_true[k], x_true[k] = sample_q, sample_x
         if pending is not None:
-            drive.command(pending.voltage, pending.enable, pending.seq)
+            drive.command(pending.voltage, pending.enable, pending.seq, vacuum=pending.vacuum)
         sample = drive.step(dt)
         sample_counts, sample_status, sample_echo = (
             sample.counts,

@@ -310,9 +310,10 @@ def follows_one_quintic(k: np.ndarray, path: np.ndarray, tol: float = QUINTIC_TO
     """Whether ``path`` is one rest-to-rest quintic from its first row to its last.
 
     A planned move is ``p(t) = p0 + s(tau) (p1 - p0)``, ``s`` the 10-15-6 quintic and
-    ``tau = t / T`` (joint space: p = q; Cartesian: p = x); a stop's brake replaces it before
-    its end by another time law. Each row gives ``s`` per moving coordinate (all equal on the
-    straight path), then ``T = t / tau(s)``, the same for every row of one quintic.
+    ``tau = t / T`` (joint space: p = q; Cartesian: p = x); a speed override or a pause
+    changes its time law on the same path. Each row gives ``s`` per moving coordinate (all
+    equal on the straight path), then ``T = t / tau(s)``, the same for every row of one
+    quintic.
 
     Args:
         k: (N,) sample times from the move's first sample (cycles, or any unit of time).

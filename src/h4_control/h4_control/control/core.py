@@ -59,6 +59,7 @@ if TYPE_CHECKING:
 
     from numpy.typing import NDArray
 
+    from h4_control.control.program_planner import ProgramPlan
     from h4_control.model.robot_params import RobotModel
 
     FloatArray = NDArray[np.float64]
@@ -376,6 +377,20 @@ class ControllerCore:
             The :class:`~.records.MoveResult`.
         """
         return self._desk.handle_move(target, space, duration, max_speed)
+
+    def handle_program(
+        self, waypoints: Sequence[object], loop: int
+    ) -> tuple[MoveResult, ProgramPlan | None]:
+        """Plan a program; hand it to the loop as one move (:meth:`.OrderDesk.handle_program`).
+
+        Args:
+            waypoints: the program's waypoints.
+            loop: runs of the program (0 = once).
+
+        Returns:
+            The answer and, when accepted, the plan.
+        """
+        return self._desk.handle_program(waypoints, loop)
 
     def handle_stop(self) -> tuple[bool, str]:
         """Stop the move on its path, in the loop (:meth:`.OrderDesk.handle_stop`).

@@ -23,11 +23,13 @@ from rcl_interfaces.srv import (
     ListParameters,
     SetParameters,
 )
+from rclpy.action.client import ActionClient
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool, Trigger
 
+from h4_control.control.cycle import standard_cycle
 from h4_control.errors import CommandError, OperatorError
 from h4_control.model.robot_params import default_robot_file
 from h4_control.operator.commands import (
@@ -46,6 +48,7 @@ from h4_control.operator.commands import (
 from h4_control.operator.panel.drawing import robot_drawing, view_boxes
 from h4_control.operator.panel.history import TrackingHistory
 from h4_control.operator.panel.server import PanelServer
+from h4_control.operator.program_client import program_goal
 from h4_control.ros import client as operator_client
 from h4_control.ros import names, wire
 from h4_control.ros.client import (
@@ -67,6 +70,7 @@ from h4_control.ros.nodes.parameters import declare
 from h4_control.ros.nodes.polled import PolledGroup
 from h4_control.ros.nodes.runner import run_node
 from h4_control.validation import ParameterSpec
+from h4_interfaces.action import RunProgram
 from h4_interfaces.msg import ControllerState, LoopStats
 from h4_interfaces.srv import GetState, Move
 from h4_kinematics import H4Geometry
@@ -195,6 +199,12 @@ class Panel(Node):
         self._clients_group = MutuallyExclusiveCallbackGroup()
         self._move = self._client(Move, names.absolute(names.MOVE))
         self._stop = self._client(Trigger, names.absolute(names.STOP))
+        self._program = ActionClient(
+            self,
+            RunProgram,
+            names.absolute(names.RUN_PROGRAM),
+            callback_group=self._clients_group,
+        )
         self._enable = self._client(SetBool, names.absolute(names.ENABLE))
         self._get_state = self._client(GetState, names.absolute(names.GET_STATE))
         self._list_params = self._client(ListParameters, f'{CONTROLLER}/list_parameters')
@@ -544,6 +554,7 @@ class Panel(Node):
             'resume': self._act_resume,
             'move': self._act_move,
             'typical': self._act_typical,
+            'cycle': self._act_cycle,
             'param': self._act_param,
             'record': self._act_record,
         }[action]
@@ -634,6 +645,37 @@ class Panel(Node):
             return typical
         finally:
             self._busy.release()
+
+    def _act_cycle(self, body: dict[str, Any]) -> dict[str, Any]:
+        """The standard pick-and-place cycle ``count`` times (the /h4/run_program action)."""
+        try:
+            count = int(body.get('count', 1))
+        except (TypeError, ValueError):
+            count = -1
+        if not 1 <= count <= 1000:
+            msg = f'a cycle count is a whole number in 1..1000, got {body.get("count")!r}'
+            raise CommandError(msg)
+        if not self._program.server_is_ready():
+            msg = f'action {names.absolute(names.RUN_PROGRAM)} not available: is {CONTROLLER} up?'
+            raise OperatorError(msg)
+        goal = program_goal(standard_cycle(self._geometry))
+        goal.loop = count
+        sent = self._program.send_goal_async(goal)
+        if not operator_client.in_thread(sent, CALL_TIMEOUT):
+            raise OperatorError('no answer from the program action')
+        handle = sent.result()
+        if handle is None or not handle.accepted:
+            raise OperatorError('the program was not accepted')
+        done = handle.get_result_async()
+        if not operator_client.in_thread(done, 30.0 + 2.0 * count):
+            raise OperatorError('the program did not end in time')
+        result = done.result().result
+        return {
+            'ok': bool(result.success),
+            'message': result.message,
+            'cycle_time': float(result.cycle_time_mean),
+            'cycles': int(result.cycles),
+        }
 
     def _wait_until_settled(self, timeout: float) -> None:
         """Query the state until the controller is at rest (as ``h4 typical``)."""

@@ -260,6 +260,12 @@ function bind() {
   $('speed-scale').addEventListener('change', () => order('param',
     { name: 'speed_scaling', value: String(Number($('speed-scale').value) / 100) }));
   $('btn-typical').addEventListener('click', () => order('typical'));
+  $('btn-cycle').addEventListener('click', async () => {
+    const reply = await order('cycle', { count: Number($('cycle-count').value) });
+    if (reply && reply.ok) {
+      setText('cycle-time', `cycle ${(reply.cycle_time * 1000).toFixed(0)} ms (mean of ${reply.cycles})`);
+    }
+  });
   $('btn-mode').addEventListener('click',
     () => order('param', { name: 'control_mode', value: $('mode-select').value }));
   $('btn-record-start').addEventListener('click', () =>
