@@ -1,6 +1,7 @@
 """``h4 analyze BAG [--out DIR] [--move N] [--movie [--slow N]]``: Figures 14-16 and a summary.
 
-Reads the bag, prints a table of its moves beside the paper's typical move, and writes the
+Reads the bag, prints a table of its moves beside the paper's typical move (and, for each
+program run, its cycles and legs, :mod:`h4_control.analysis.program_runs`), and writes the
 figures, ``summary.json`` and ``summary.md`` into ``DIR`` (default ``BAG/analysis``). With
 ``--movie``, also a movie of the run (the robot in three views beside its tracking error,
 :mod:`h4_control.analysis.movie`), drawn from ``/h4/state`` alone, at real speed or
@@ -73,6 +74,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
 
     from h4_control.analysis.bag import read_bag
+    from h4_control.analysis.program_runs import cycles_table, legs_table
     from h4_control.analysis.report import (
         analyze,
         loss_text,
@@ -99,6 +101,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(moves_table(analysis.moves))
     else:
         print('no move recorded (the controller never was in MODE_MOVING)')
+    for run in analysis.programs:
+        print(f'program run {run.index}: {run.t_start:.3f} s to {run.t_end:.3f} s')
+        print(cycles_table(run))
+        print(legs_table(run))
     for seq in summary(analysis)['sequences'].values():
         print(f'{seq["topic"]}: {loss_text(seq)}')
     print(f'figures and summary written to {files.directory}')

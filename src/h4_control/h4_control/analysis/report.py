@@ -25,10 +25,18 @@ from h4_control.analysis.moves import (
     analyze_moves,
     nacelle_kinematics,
 )
+from h4_control.analysis.program_figure import path_figure
+from h4_control.analysis.program_runs import (
+    cycles_table,
+    find_program_runs,
+    legs_table,
+    run_dict,
+)
 
 if TYPE_CHECKING:
     from h4_control.analysis.bag import BagData
     from h4_control.analysis.moves import Kinematics, MoveMetrics
+    from h4_control.analysis.program_runs import ProgramRunMetrics
 
 __all__ = [
     "Analysis",
@@ -36,6 +44,7 @@ __all__ = [
     "analyze",
     "loss_text",
     "moves_table",
+    "program_figure_name",
     "summary",
     "write_report",
 ]
@@ -55,6 +64,7 @@ class Analysis(NamedTuple):
     moves: list[MoveMetrics]
     kinematics: Kinematics
     window: figures.Window
+    programs: tuple[ProgramRunMetrics, ...] = ()  # the program runs, cut into cycles, legs
 
 
 class ReportFiles(NamedTuple):
@@ -80,7 +90,22 @@ def analyze(data: BagData, move: int | None = None) -> Analysis:
     state = require_state(data)
     kin = nacelle_kinematics(state)
     moves = analyze_moves(state, kin, data.encoders)
-    return Analysis(data, moves, kin, figures.focus_window(state, moves, move))
+    programs = tuple(find_program_runs(state, kin, _vacuum(data)))
+    return Analysis(data, moves, kin, figures.focus_window(state, moves, move), programs)
+
+
+def _vacuum(data: BagData) -> tuple[np.ndarray, np.ndarray] | None:
+    """The gripper's vacuum per sample ``(t, on)``: the drive's echo, else the command's."""
+    for series in (data.encoders, data.commands):
+        on = getattr(series, 'vacuum', None)
+        if series is not None and on is not None and np.size(on) == series.t.size:
+            return series.t, np.asarray(on, dtype=bool)
+    return None
+
+
+def program_figure_name(index: int) -> str:
+    """File name of the path figure of program run ``index`` (1-based)."""
+    return 'program_path.png' if index == 1 else f'program_path_{index}.png'
 
 
 def _seq_gaps(seq: np.ndarray) -> int:
@@ -152,6 +177,7 @@ def summary(analysis: Analysis) -> dict[str, Any]:
         },
         'loop': loop,
         'sequences': sequences,
+        'programs': [run_dict(r) for r in analysis.programs],
     }
 
 
@@ -264,8 +290,18 @@ def _markdown(analysis: Analysis, info: dict[str, Any]) -> str:
         lines.append(f'- overruns (LoopStats): {loop["overruns"]}')
     for name, s in info['sequences'].items():
         lines.append(f'- {name}: {loss_text(s)}')
+    for run in analysis.programs:
+        lines += [
+            '',
+            f'## Program run {run.index} ({run.t_start:.3f} s to {run.t_end:.3f} s)',
+            '',
+            cycles_table(run, markdown=True),
+            '',
+            legs_table(run, markdown=True),
+        ]
     lines += ['', '## Figures', '']
     lines += [f'![{key}]({name})' for key, name in FIGURE_FILES.items()]
+    lines += [f'![program {r.index}]({program_figure_name(r.index)})' for r in analysis.programs]
     return '\n'.join(lines) + '\n'
 
 
@@ -297,6 +333,10 @@ def write_report(analysis: Analysis, out_dir: Path | str) -> ReportFiles:
         'timing': figures.timing_figure(state, analysis.data.loop_stats),
     }
     paths = {k: figures.save_figure(fig, out / FIGURE_FILES[k]) for k, fig in made.items()}
+    for run in analysis.programs:
+        fig = path_figure(state, analysis.kinematics, run)
+        name = program_figure_name(run.index)
+        paths[name.removesuffix('.png')] = figures.save_figure(fig, out / name)
     info = summary(analysis)
     summary_json = out / 'summary.json'
     summary_json.write_text(json.dumps(info, indent=2) + '\n')
