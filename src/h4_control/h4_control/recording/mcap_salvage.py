@@ -4,56 +4,34 @@
 every complete record in order, and stops where a record is cut, corrupt or the data section
 ends. The one thing the library leaves out is kept here: the complete message records at the
 start of an uncompressed chunk that the end of the file cuts (their CRC cannot be checked:
-the chunk's covers the bytes that are missing).
+the chunk's covers the bytes that are missing); the library's ``breakup_chunk`` reads them.
 """
 
 from __future__ import annotations
 
-import io
 import struct
-from collections.abc import Callable
 from pathlib import Path
 from typing import NamedTuple
 
-from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile, McapError
 from mcap.opcode import Opcode
-from mcap.records import (
-    Channel,
-    Chunk,
-    DataEnd,
-    Footer,
-    Header,
-    Message,
-    MessageIndex,
-    Metadata,
-    Schema,
-)
+from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 from h4_control.errors import McapFormatError
-from h4_control.recording.mcap_reader import FOOTER_SIZE, MAGIC
+from h4_control.recording.mcap_reader import CHUNK_HEAD, check_start
 
 __all__ = ["Salvage", "salvage"]
-
-_RECORD = struct.Struct('<BQ')
-_READERS: dict[int, Callable[[ReadDataStream], object]] = {
-    Opcode.SCHEMA: Schema.read,
-    Opcode.CHANNEL: Channel.read,
-}
-_CHUNK_HEAD = 9 + 8 + 8 + 8 + 4  # opcode, length, start, end, size, crc; then compression
 
 
 class Salvage(NamedTuple):
     """What :func:`salvage` found in a file, complete or not."""
 
-    library: str  # the writer named in the header ('' if none)
     schemas: list[Schema]
     channels: list[Channel]
     metadata: list[tuple[str, dict[str, str]]]
     messages: list[tuple[int, int, int, bytes]]  # channel, log time, publish time, data
     sequences: list[int]  # the MCAP sequence of each message, in the order of ``messages``
-    chunks: int  # complete chunks read
     partial_messages: int  # messages kept from a chunk cut short
     valid_end: int  # bytes up to the end of the last complete record kept
     size: int  # bytes in the file
@@ -74,82 +52,43 @@ def salvage(path: Path | str) -> Salvage:
     """
     path = Path(path)
     size = path.stat().st_size
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
-    metadata: list[tuple[str, dict[str, str]]] = []
-    messages: list[tuple[int, int, int, bytes]] = []
-    sequences: list[int] = []
-    library, chunks, partial, error, complete = '', 0, 0, None, False
-
-    def keep(record: object) -> None:
-        if isinstance(record, Schema):
-            schemas[record.id] = record
-        elif isinstance(record, Channel):
-            channels[record.id] = record
-        elif isinstance(record, Message):
-            messages.append((record.channel_id, record.log_time, record.publish_time, record.data))
-            sequences.append(record.sequence)
-
+    records: list[object] = []
+    partial, error, valid_end = 0, None, 8
     with path.open('rb') as f:
-        head = f.read(8)
-        if head != MAGIC:
-            what = (
-                'is empty (0 bytes)'
-                if size == 0
-                else f'ends after {size} bytes, inside the MCAP magic'
-                if head == MAGIC[: len(head)]
-                else f'is not an MCAP file (first bytes {head!r})'
-            )
-            msg = f'{path} {what}: there is nothing to recover'
-            raise McapFormatError(msg)
-        f.seek(max(size - 8 - FOOTER_SIZE, 0))
-        tail = f.read()
-        complete = tail[-8:] == MAGIC and tail[0] == Opcode.FOOTER and size > 16 + FOOTER_SIZE
-        valid_end = 8
-        f.seek(0)
+        try:
+            complete = check_start(path, f, size) is not None
+        except McapFormatError as err:
+            raise McapFormatError(f'{err}: there is nothing to recover') from None
         try:
             for record in StreamReader(f, emit_chunks=True, record_size_limit=size).records:
-                if isinstance(record, Header):
-                    library = record.library
-                elif isinstance(record, Metadata):
-                    metadata.append((record.name, dict(record.metadata)))
-                elif isinstance(record, Chunk):
-                    for inner in breakup_chunk(record, validate_crc=True):
-                        keep(inner)
-                    chunks += 1
-                elif isinstance(record, DataEnd | Footer):
-                    valid_end = f.tell()
-                    break
-                elif not isinstance(record, Schema | Channel | Message | MessageIndex):
-                    break  # a summary record: the data section ended without DataEnd
-                else:
-                    keep(record)
+                records += breakup_chunk(record, True) if isinstance(record, Chunk) else [record]
                 valid_end = f.tell()
+                if isinstance(record, DataEnd | Footer):
+                    break
         except (EndOfFile, McapError, ValueError, struct.error) as err:
             f.seek(valid_end)
             rest = f.read()
-            cut = len(rest) < 9 or 9 + _RECORD.unpack_from(rest)[1] > len(rest)
-            if not rest:
-                pass  # the file ends between two records: nothing is cut
-            elif cut and len(rest) >= 9 and rest[0] == Opcode.CHUNK:
-                partial, used = _cut_chunk(rest, keep)
+            cut = len(rest) < 9 or 9 + struct.unpack_from('<Q', rest, 1)[0] > len(rest)
+            if rest and cut and rest[0] == Opcode.CHUNK:
+                kept, used = _cut_chunk(rest)
+                partial = sum(isinstance(r, Message) for r in kept)
+                records += kept
                 valid_end += used
                 error = (
                     f'the file ends at byte {size} inside the chunk at byte '
                     f'{valid_end - used}; {partial} complete message(s) kept from it'
                 )
-            elif cut:
+            elif rest and cut:
                 error = f'the file ends at byte {size} inside a record at byte {valid_end}'
-            else:
+            elif rest:
                 error = f'the record at byte {valid_end} is corrupt ({err or type(err).__name__})'
+    messages = [r for r in records if isinstance(r, Message)]
     return Salvage(
-        library,
-        sorted(schemas.values(), key=lambda s: s.id),
-        sorted(channels.values(), key=lambda c: c.id),
-        metadata,
-        messages,
-        sequences,
-        chunks,
+        sorted({r.id: r for r in records if isinstance(r, Schema)}.values(), key=lambda s: s.id),
+        sorted({r.id: r for r in records if isinstance(r, Channel)}.values(), key=lambda c: c.id),
+        [(r.name, dict(r.metadata)) for r in records if isinstance(r, Metadata)],
+        [(m.channel_id, m.log_time, m.publish_time, m.data) for m in messages],
+        [m.sequence for m in messages],
         partial,
         valid_end,
         size,
@@ -158,28 +97,19 @@ def salvage(path: Path | str) -> Salvage:
     )
 
 
-def _cut_chunk(raw: bytes, keep: Callable[[object], None]) -> tuple[int, int]:
-    """Keep the complete message records of an uncompressed chunk cut short.
+def _cut_chunk(raw: bytes) -> tuple[list[object], int]:
+    """The complete records at the start of an uncompressed chunk cut short.
 
     Returns:
-        The messages kept and the bytes of ``raw`` up to the end of the last one (0: none).
+        The records (read by the library) and the bytes of ``raw`` up to the end of the last
+        one (0: no message in them).
     """
-    if len(raw) < _CHUNK_HEAD + 4:
-        return 0, 0
-    (clen,) = struct.unpack_from('<I', raw, _CHUNK_HEAD)
-    pos = _CHUNK_HEAD + 4 + clen + 8
-    if clen or pos > len(raw):
-        return 0, 0  # compressed, or cut inside its header: nothing can be read
-    kept = 0
-    while pos + 9 <= len(raw):
-        op, length = _RECORD.unpack_from(raw, pos)
-        if pos + 9 + length > len(raw):
-            break
-        body = ReadDataStream(io.BytesIO(raw[pos + 9 : pos + 9 + length]))
-        if op == Opcode.MESSAGE:
-            keep(Message.read(body, length))
-            kept += 1
-        elif op in _READERS:
-            keep(_READERS[op](body))
-        pos += 9 + length
-    return kept, pos if kept else 0
+    compression = struct.unpack_from('<I', raw, CHUNK_HEAD)[0] if len(raw) >= CHUNK_HEAD + 4 else 1
+    if compression:
+        return [], 0  # compressed, or cut inside its header: nothing can be read
+    start = end = CHUNK_HEAD + 4 + 8
+    while end + 9 <= len(raw) and end + 9 + struct.unpack_from('<Q', raw, end + 1)[0] <= len(raw):
+        end += 9 + struct.unpack_from('<Q', raw, end + 1)[0]
+    chunk = Chunk('', raw[start:end], 0, 0, 0, end - start)  # compression, data, ..., size
+    records: list[object] = list(breakup_chunk(chunk))
+    return records, end if any(isinstance(r, Message) for r in records) else 0
