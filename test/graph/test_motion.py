@@ -62,6 +62,7 @@ def lockstep(graph):
 
 @pytest.fixture
 def realtime(graph):
+    graph.watch_machine()  # to tell the machine's stalls from the graph's faults
     ready(graph, None)
     return graph
 
@@ -96,7 +97,8 @@ def line_offset(x):
 
 def stop_mid_move(graph, states, into_cycles):
     """A 1 s move, stopped ``into_cycles`` cycles in; return the reply and the stop's states."""
-    assert move(graph, list(END), 1.0).accepted
+    reply = move(graph, list(END), 1.0)
+    assert reply.accepted, reply.message
     started = wait_mode(graph, (MOVING,)).state.cycle
     graph.spin_until(
         lambda: state(graph).state.cycle >= started + into_cycles, 30.0, 'the move under way'
@@ -236,8 +238,11 @@ def test_move_max_speed_is_the_bound_of_the_fastest_move(lockstep):
 def test_every_stop_on_the_realtime_clock_comes_to_rest_as_predicted(realtime):
     states = realtime.collect(ControllerState, '/h4/state', qos=20000)
     for into in (100, 400):
-        stopped, run = stop_mid_move(realtime, states, into)
-        assert_stopped_as_predicted(stopped, run)
-        assert_no_fault(state(realtime))
-        assert move(realtime, list(START)).accepted
-        wait_mode(realtime, (HOLDING,))
+        # A fault (refusing the move, or during it) is a failure unless a stall of the
+        # machine itself explains it (then the run has nothing to measure: skipped).
+        with realtime.unless_the_machine_stalled(f'the stop {into} ms into the move'):
+            stopped, run = stop_mid_move(realtime, states, into)
+            assert_stopped_as_predicted(stopped, run)
+            assert_no_fault(state(realtime))
+            assert move(realtime, list(START)).accepted
+            wait_mode(realtime, (HOLDING,))

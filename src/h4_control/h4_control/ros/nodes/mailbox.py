@@ -32,9 +32,10 @@ from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import SetBool, Trigger
 
 from h4_control.control.orders import OrderDesk
-from h4_control.control.planning import PlannerProcess
+from h4_control.control.planning import Planner, PlannerProcess, PlanningContext
 from h4_control.control.shared_state import SharedState
 from h4_control.control.time_scaling import PATH_ROWS, predict_rest
+from h4_control.errors import PlanningError
 from h4_control.interfaces import STATE_ROW_NAMES, Mode
 from h4_control.ros import names
 from h4_interfaces.action import RunProgram
@@ -49,6 +50,8 @@ if TYPE_CHECKING:
 __all__ = ["MailboxProcess", "ProgramProgress", "fill_state", "fill_stats", "main"]
 
 MAILBOX_NODE = "mailbox"
+STARTUP_TIMEOUT = 60.0
+"""Longest wait for the planning process to start (s)."""
 PROGRESS_PERIOD = 0.02
 """Seconds between two looks at a running program's progress (its feedback rate)."""
 
@@ -117,7 +120,9 @@ class Mailbox(Node):
             goal_callback=lambda _goal: GoalResponse.ACCEPT,
             cancel_callback=lambda _handle: CancelResponse.ACCEPT,
         )
-        self.get_logger().info(desk.planner.describe())
+        threading.Thread(  # once the planning process is up
+            target=lambda: self.get_logger().info(desk.planner.describe()), daemon=True
+        ).start()
 
     def _run_program(self, handle: Any) -> Any:
         """Plan the program, run it in the loop, report its progress; cancel = the stop."""
@@ -272,6 +277,49 @@ class ProgramProgress:
         return [(b - a) * self._period for a, b in itertools.pairwise(edges)]
 
 
+class _StartingPlanner(Planner):
+    """A :class:`~.planning.PlannerProcess` started in the background.
+
+    The services come up at once; a plan asked for before the child is ready waits for it.
+    """
+
+    def __init__(self, context: PlanningContext) -> None:
+        super().__init__(context)
+        self._ready = threading.Event()
+        self._child: PlannerProcess | None = None
+        self._error = ''
+        threading.Thread(target=self._start, name='planner-start', daemon=True).start()
+
+    def _start(self) -> None:
+        try:
+            self._child = PlannerProcess(self.context)
+        except Exception as err:
+            self._error = f'{type(err).__name__}: {err}'
+        finally:
+            self._ready.set()
+
+    def _started(self) -> PlannerProcess:
+        self._ready.wait(STARTUP_TIMEOUT)
+        if self._child is None:
+            why = self._error or f'not started within {STARTUP_TIMEOUT:g} s'
+            msg = f'the planning process is not available: {why}'
+            raise PlanningError(msg)
+        return self._child
+
+    def _plan(self, name: str, *args: Any, **kwargs: Any) -> Any:
+        return self._started()._plan(name, *args, **kwargs)
+
+    def describe(self) -> str:
+        """Where the planning runs, for the log."""
+        return self._started().describe()
+
+    def close(self) -> None:
+        """End the child once it has started."""
+        self._ready.wait(STARTUP_TIMEOUT)
+        if self._child is not None:
+            self._child.close()
+
+
 class MailboxProcess:
     """The mailbox process of a controller node: started with it, ended with it.
 
@@ -366,7 +414,7 @@ def main(argv: list[str] | None = None) -> int:
     _raise_priority(int(args[2]))
     config, planning, scale = conn.recv()
     predict_rest(np.zeros((2, PATH_ROWS, 4)), 0.0, 1.0, 0.0, scale)  # load the kernel now
-    planner = PlannerProcess(planning)
+    planner = _StartingPlanner(planning)
     desk = OrderDesk(config, planner, _Sender(conn).post, shared.snapshot, scale)
     rclpy.init(args=['mailbox', *args[3:]], signal_handler_options=SignalHandlerOptions.NO)
     node = Mailbox(desk, shared)

@@ -83,6 +83,7 @@ if TYPE_CHECKING:
 PANEL_NODE = 'panel'
 STATE_SOURCES = ('polled', 'service')
 CALL_TIMEOUT = 5.0  # s for a response of the controller
+SERVICE_WAIT = 3.0  # s a service that is not there yet may take to appear (a new controller)
 PARAMS_EVERY = 2.0  # s between parameter refreshes while the controller answers
 # The wire layout of ControllerState (h4_control.ros.wire, which has an encoder only; the test
 # of the panel checks this view against it): stamp at byte 4, then from byte 28 the seven
@@ -411,6 +412,15 @@ class Panel(Node):
                         ' is refused until it has'
                     ),
                 }
+            if not self._enable.service_is_ready():  # its mailbox process still starting
+                return {
+                    'up': True,
+                    'samples': False,
+                    'message': (
+                        'the controller runs but its services are not up yet'
+                        f' ({names.absolute(names.ENABLE)} is not available)'
+                    ),
+                }
             return {'up': True, 'samples': True, 'message': 'the controller answers'}
         seen = 'never' if math.isinf(age) else f'not for {age:.1f} s'
         ready = self._get_state.service_is_ready()
@@ -488,7 +498,7 @@ class Panel(Node):
             OperatorError: the service is not there, or did not answer within
                 :data:`CALL_TIMEOUT`.
         """
-        if not client.service_is_ready():
+        if not _ready_within(client, SERVICE_WAIT):
             msg = (
                 f'service {client.srv_name} not available: is {CONTROLLER} running on'
                 ' this ROS_DOMAIN_ID?'
@@ -753,6 +763,16 @@ def _plain(value: Any) -> Any:
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run h4_control panel``."""
     return run_node(Panel, args)
+
+
+def _ready_within(client: Client, seconds: float) -> bool:
+    """Whether ``client``'s service is there, or appears within ``seconds`` (polled)."""
+    deadline = time.monotonic() + seconds
+    while not client.service_is_ready():
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.05)
+    return True
 
 
 if __name__ == '__main__':
