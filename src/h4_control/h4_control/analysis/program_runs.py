@@ -1,24 +1,9 @@
 """A program's run cut into cycles and legs: times, tracking and peaks (numpy, no rclpy).
 
-A program runs as one long MOVING interval of ``/h4/state`` (it may end STOPPING, then
-HOLDING, when cancelled). Inside it the desired pose ``x_desired`` comes to rest at each
-stop waypoint (a pick or place point; a blended corner does not stop).
-:func:`find_program_runs` finds those rests and cuts the interval into:
-
-- **legs**: the stretches of the desired path between two rests. A rest is a run of at
-  least ``min_rest`` samples whose desired speed is below ``rest_speed`` (m/s, and
-  ``rest_rate`` rad/s for theta); its arrival and departure are the first and last samples
-  of the run within ``rest_tolerance`` (m) of its pose. A stop without a dwell is at rest
-  for a single sample: arrival and departure are then that sample.
-- **cycles**: the program's repeats. With the gripper's vacuum (``EncoderCounts.vacuum``),
-  a cycle runs from one pick (the rest nearest a vacuum-on edge) to the next, the last one
-  to the final rest; without it, from the repeat of the rest poses: the smallest period
-  ``p`` such that rest ``i`` and rest ``i + p`` are the same pose for every ``i``. A
-  cycle's time runs from the arrival at its first rest to the arrival at its last, as a
-  plan's ``cycle_time`` does.
-
-An interval with fewer than two legs is a single move, not a program: it is left to
-:mod:`.moves`.
+:func:`find_program_runs` cuts each MOVING interval of ``/h4/state`` with two or more legs
+(stretches of the desired path between two rests) into legs and cycles (the program's
+repeats: from one pick to the next by the gripper's vacuum, or by the repeat of the rest
+poses). How rests and cycles are found: ``doc/analysis.md`` (Program runs).
 """
 
 from __future__ import annotations
