@@ -52,6 +52,8 @@ QUICK: dict[str, list[str]] = {
     'bench_rt_loop': ['--seconds', '5'],
 }
 """Arguments of the ``quick`` profile, by benchmark (the others run with their defaults)."""
+SECOND_RUNS: dict[str, list[str]] = {'bench_graph': ['--markers']}
+"""Benchmarks run a second time with these arguments (a mode of their own), after the first."""
 TIMEOUT = 3600.0
 """Longest a single benchmark may run (s)."""
 
@@ -118,6 +120,7 @@ def run_benchmark(path: Path, args: list[str]) -> dict[str, Any]:
         figures = json.loads(out.read_text())['figures'] if out.is_file() else []
     return {
         'name': path.stem,
+        'script': path.name,
         'args': args,
         'status': status,
         'seconds': time.monotonic() - t0,
@@ -178,7 +181,7 @@ def render(results: list[dict[str, Any]], profile: str, started: str) -> str:
             '',
             f'## {r["name"]}',
             '',
-            f'`python test/benchmarks/{r["name"]}.py {" ".join(r["args"])}`: exit {r["status"]},'
+            f'`python test/benchmarks/{r["script"]} {" ".join(r["args"])}`: exit {r["status"]},'
             f' {r["seconds"]:.0f} s; load average before {r["load_before"]}, after'
             f' {r["load_after"]}.',
         ]
@@ -218,6 +221,10 @@ def main(argv: list[str] | None = None) -> int:
     for path in paths:
         extra = QUICK.get(path.stem, []) if args.profile == 'quick' else []
         results.append(run_benchmark(path, extra))
+        if path.stem in SECOND_RUNS:
+            second = run_benchmark(path, [*SECOND_RUNS[path.stem], *extra])
+            second['name'] = f'{path.stem} {" ".join(SECOND_RUNS[path.stem])}'
+            results.append(second)
     args.out.write_text(render(results, args.profile, started))
     print(f'\nwrote {args.out}')
     return 1 if any(r['status'] != 0 for r in results) else 0

@@ -13,6 +13,7 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>h4_interfaces</exec_depend>
   <exec_depend>h4_kinematics</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

@@ -115,3 +115,18 @@ def test_the_cdr_bytes_are_the_message(kin, mode):
         assert len(raw) == len(serialize_message(message))  # the same layout (padding aside)
         reference = deserialize_message(serialize_message(message), MarkerArray)  # float32s
         assert deserialize_message(raw, MarkerArray) == reference
+
+
+def test_a_state_without_measurement_or_desired_pose_draws_no_error(kin):
+    """Before the drive's first counts (q NaN) nothing is drawn; before enable, no ghost."""
+    x = np.array([0.0, 0.0, -0.4, 0.0])
+    s = state_at(kin, x, x)
+    builder = RobotMarkers(kin)
+    assert builder.drawable(s)
+    s.q_desired = [float("nan")] * 4
+    s.x_desired = [float("nan")] * 4
+    spaces = {m.ns for m in builder.build(s).markers}
+    assert "robot" in spaces
+    assert "ghost" not in spaces
+    s.q = [float("nan")] * 4
+    assert not builder.drawable(s)

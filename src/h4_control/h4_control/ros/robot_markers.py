@@ -18,7 +18,7 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point
 from std_msgs.msg import ColorRGBA, Header
-from visualization_msgs.msg import Marker, MarkerArray  # type: ignore[import-untyped]
+from visualization_msgs.msg import Marker, MarkerArray
 
 from h4_control.ros.marker_cdr import MarkerSpec, encode_markers
 from h4_kinematics import H4KinematicsError
@@ -104,6 +104,11 @@ class RobotMarkers:
         g = kin.geometry
         self._cube = cube_edges(np.asarray(g.center), g.cube_half_size).reshape(-1, 3)
 
+    @staticmethod
+    def drawable(state: ControllerState) -> bool:
+        """Whether ``state`` carries a measured q (not before the drive's first counts)."""
+        return bool(np.all(np.isfinite(np.asarray(state.q, dtype=np.float64))))
+
     def measured(self, state: ControllerState) -> Skeleton:
         """The skeleton of the measured q, the nacelle from the forward model (hint: ``x``)."""
         q = np.asarray(state.q, dtype=np.float64)
@@ -118,8 +123,10 @@ class RobotMarkers:
         """The markers of ``state``: robot, ghost, workspace cube, path (takes the state)."""
         self.path.add(int(state.mode), np.asarray(state.x_desired))
         markers = _skeleton_specs('robot', self.measured(state), 1.0)
-        ghost = skeleton(self.kin.geometry, state.q_desired, state.x_desired)
-        markers += _skeleton_specs('ghost', ghost, GHOST_ALPHA)
+        desired = np.concatenate((state.q_desired, state.x_desired))
+        if np.all(np.isfinite(desired)):  # no desired pose yet (not enabled): no ghost
+            ghost = skeleton(self.kin.geometry, state.q_desired, state.x_desired)
+            markers += _skeleton_specs('ghost', ghost, GHOST_ALPHA)
         markers.append(
             MarkerSpec(
                 'workspace', 0, Marker.LINE_LIST, Marker.ADD, _IDENTITY, (0.002,) * 3,

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from visualization_msgs.msg import MarkerArray  # type: ignore[import-untyped]
+from visualization_msgs.msg import MarkerArray
 
 from h4_control.model.robot_params import default_robot_file
 from h4_control.ros import names
@@ -101,8 +101,8 @@ class Markers(Node):
 
     def _frame(self) -> None:
         taken = take_latest(self._sub)
-        if taken is None:
-            return
+        if taken is None or not self._builder.drawable(taken[0]):
+            return  # no new sample, or none measured yet: nothing to draw
         failures = self._builder.forward_failures
         self._pub.publish(self._builder.encode(taken[0]))  # CDR bytes: no message objects
         self.published += 1
