@@ -1,6 +1,8 @@
-"""The player's core without ROS: options, order, timeline, timing statistics, QoS."""
+"""The player's core without ROS: options, order, timeline, playing, timing statistics, QoS."""
 
 from __future__ import annotations
+
+import threading
 
 import numpy as np
 import pytest
@@ -16,6 +18,7 @@ from rosbags.interfaces import (
 from h4_control import errors
 from h4_control.analysis.playback import (
     MIN_DEPTH,
+    Playback,
     PlayOptions,
     Timeline,
     TimingStats,
@@ -116,6 +119,43 @@ def test_playback_keeps_reliability_and_durability_with_a_deep_history():
     assert playback_qos([qos(rel, vol)]) == (True, False, MIN_DEPTH)
     assert playback_qos([qos(rel, tl, 5000)]) == (True, True, 5000)
     assert playback_qos([qos(rel, tl), qos(be, vol)]) == (False, False, MIN_DEPTH)
+
+
+def test_playback_publishes_every_message_in_order_on_the_timeline(bag):
+    got: list[tuple[str, bytes]] = []
+    publish = {t: (lambda data, t=t: got.append((t, data))) for t in TOPICS}
+    playback = Playback(bag, PlayOptions(rate=50.0), publish, threading.Event())
+    assert playback.clock_ns() == bag.info.starting_time  # before playing: the bag's start
+    assert playback.play()
+    assert playback.finished
+    assert playback.error is None
+    expected = [(t, data) for t, _, data in bag_messages(bag, list(TOPICS))]
+    assert got == expected
+    assert playback.played == len(expected) == playback.stats.count
+    assert playback.clock_ns() == bag.info.end_time  # the clock stops at the last message
+    report = playback.report('h4 play', len(TOPICS))
+    assert report.startswith(f'h4 play: played {len(expected)} messages of {len(TOPICS)} topics')
+    assert '(rate 50); timing error (publish minus due): p50 ' in report
+    assert report.endswith('% more than 1 ms late')
+
+
+def test_playback_starts_at_the_offset_and_stops_when_asked(bag):
+    stop = threading.Event()
+    got: list[str] = []
+
+    def publish(_data: bytes) -> None:
+        got.append('x')
+        if len(got) == 10:
+            stop.set()
+
+    options = PlayOptions(rate=1.0, start_offset=0.5)
+    playback = Playback(bag, options, dict.fromkeys(TOPICS, publish), stop)
+    assert playback.bag_0 == bag.info.starting_time + 500_000_000
+    assert not playback.play()
+    assert not playback.finished
+    # the messages already due go out; the next sleep sees the stop
+    assert 10 <= len(got) == playback.played < bag.info.message_count // 2
+    assert playback.report('h4 play', 1).startswith(f'h4 play: stopped after {len(got)} messages')
 
 
 def test_the_play_command_refuses_bad_arguments_before_starting_ros(bag, tmp_path, capsys):

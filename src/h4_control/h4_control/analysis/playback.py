@@ -2,21 +2,24 @@
 
 The ``player`` node (``h4 play``) publishes; this module decides. :class:`PlayOptions` holds
 what ``ros2 bag play`` offers (rate, loop, topics, start offset, delay, ``/clock``) and
-:func:`check_options` refuses what makes no sense for a given bag. :func:`bag_messages`
-(:func:`bag_batches`, in lists) yields a bag's messages in log-time order (every storage file,
-chunks read as needed).
+:func:`check_options` refuses what makes no sense for a given bag. :func:`bag_batches`
+(:func:`bag_messages`, one by one) yields a bag's messages in log-time order.
 :class:`Timeline` maps bag time to the wall clock: a message logged at ``t`` is due at
 ``wall_0 + (t - bag_0) / rate``, ``bag_0`` being the bag's start plus the start offset.
-:class:`TimingStats` keeps the publishing error (publish time minus due time), whose p99 the
-player prints at the end. :func:`playback_qos` chooses each publisher's QoS from the ones the
-bag's publishers offered.
+:class:`Playback` publishes on that timeline from the player's thread (its reader thread
+reads ahead) and keeps the error, publish minus due time, in :class:`TimingStats`.
+:func:`playback_qos` chooses each publisher's QoS from the ones the bag's publishers offered.
+The player: ``doc/recording.md`` (The player node).
 """
 
 from __future__ import annotations
 
 import heapq
 import math
+import queue
 import random
+import threading
+import time
 from array import array
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -26,7 +29,7 @@ from h4_control.errors import PlaybackError
 from h4_control.recording.mcap_reader import McapFile
 
 if TYPE_CHECKING:
-    from collections.abc import Iterator, Sequence
+    from collections.abc import Callable, Iterator, Mapping, Sequence
 
     from rosbags.interfaces import Qos
 
@@ -36,6 +39,7 @@ __all__ = [
     "LATE_NS",
     "MIN_DEPTH",
     "PlayOptions",
+    "Playback",
     "PublisherQos",
     "Timeline",
     "TimingStats",
@@ -48,6 +52,11 @@ __all__ = [
 
 MIN_DEPTH = 1000  # keep-last depth of every player publisher at least (messages)
 LATE_NS = 1_000_000  # ns: a message published more than this after its time is counted late
+_SLEEP_SLICE = 0.05  # s, longest sleep between two checks of the stop flag
+_READ_AHEAD_BATCHES = 200  # lists (about a chunk each) read ahead of the publishing thread
+_PREFILL_BATCHES = 20  # lists read before the clock starts (or the whole bag, if fewer)
+_PREFILL_TIMEOUT = 2.0  # s
+_Batch = list[tuple[str, int, bytes]]  # (topic, log time ns, CDR bytes), in log-time order
 
 
 class PlayOptions(NamedTuple):
@@ -249,3 +258,154 @@ class TimingStats:
             return TimingSummary(0, 0.0, 0.0, 0.0)
         p50, p99 = np.percentile(np.frombuffer(self._errors, dtype=np.int64), [50, 99]) * 1e-9
         return TimingSummary(self.count, float(p50), float(p99), self.max_ns * 1e-9, self.late)
+
+
+def _duration_text(seconds: float) -> str:
+    if seconds >= 1e-3:
+        return f'{seconds * 1e3:.2f} ms'
+    return f'{seconds * 1e6:.0f} µs'
+
+
+class Playback:
+    """Publishes a bag's messages on time, on the calling thread; a thread of its own reads.
+
+    Args:
+        bag: the opened bag.
+        options: how to play it (checked with :func:`check_options`).
+        publish: per topic played, the function that publishes one message's CDR bytes.
+        stop: set to stop playing (looked at every ``_SLEEP_SLICE``, 50 ms, at the latest).
+    """
+
+    def __init__(
+        self,
+        bag: BagDirectory,
+        options: PlayOptions,
+        publish: Mapping[str, Callable[[bytes], object]],
+        stop: threading.Event,
+    ) -> None:
+        self._bag = bag
+        self._options = options
+        self._publish = publish
+        self._stop = stop
+        self.bag_0 = bag.info.starting_time + round(options.start_offset * 1e9)  # ns
+        self.stats = TimingStats()
+        self.played = 0  # messages published
+        self.started = 0.0  # s (monotonic) when the first message was due; 0 = not yet
+        self.ended = 0.0  # s (monotonic) when the last loop ended; 0 = not yet
+        self.finished = False  # played to the end (not stopped)
+        self.error: str | None = None
+        self.timeline: Timeline | None = None
+
+    def play(self) -> bool:
+        """Play the bag (again and again with ``loop``); False when stopped or on an error."""
+        while not self._stop.is_set():
+            if not self._play_once(self.bag_0):
+                return False
+            if not self._options.loop:
+                break
+        self.finished = True
+        self.ended = time.monotonic()
+        return True
+
+    def clock_ns(self) -> int:
+        """The bag time (ns) for ``/clock`` now: bag_0 until playing, never past the end."""
+        timeline = self.timeline
+        if timeline is None:
+            return self.bag_0
+        return min(timeline.bag_time(time.monotonic_ns()), self._bag.info.end_time)
+
+    def report(self, prog: str, topics: int) -> str:
+        """What was played, in how long, and the timing error (publish minus due time)."""
+        t = self.stats.summary()
+        ended = self.ended or time.monotonic()
+        elapsed = ended - self.started if self.started else 0.0
+        how = 'played' if self.finished else 'stopped after'
+        return (
+            f'{prog}: {how} {self.played} messages of {topics} topics '
+            f'in {elapsed:.2f} s (rate {self._options.rate:g}); timing error (publish minus '
+            f'due): p50 {_duration_text(t.p50)}, p99 {_duration_text(t.p99)}, max '
+            f'{_duration_text(t.max)}; {100.0 * t.late / max(t.count, 1):.2f} % more than '
+            '1 ms late'
+        )
+
+    def _sleep_until(self, wall_ns: int) -> bool:
+        """Sleep until ``wall_ns`` (monotonic); False if asked to stop meanwhile."""
+        while True:
+            wait = wall_ns - time.monotonic_ns()
+            if wait <= 0:
+                return not self._stop.is_set()
+            if self._stop.wait(min(wait * 1e-9, _SLEEP_SLICE)):
+                return False
+
+    def _read_ahead(self, bag_0: int, out: queue.Queue[_Batch | None]) -> None:
+        """Read the bag into ``out``, in lists, ahead of the publishing thread (then None)."""
+        try:
+            for batch in bag_batches(self._bag, list(self._publish), bag_0):
+                while not self._stop.is_set():
+                    try:
+                        out.put(batch, timeout=_SLEEP_SLICE)
+                        break
+                    except queue.Full:
+                        continue
+                if self._stop.is_set():
+                    return
+        except Exception as err:
+            self.error = f'reading {self._bag.path}: {type(err).__name__}: {err}'
+        finally:
+            while not self._stop.is_set():
+                try:
+                    out.put(None, timeout=_SLEEP_SLICE)
+                    break
+                except queue.Full:
+                    continue
+
+    def _next(self, ahead: queue.Queue[_Batch | None]) -> _Batch | None:
+        """The next list of messages read ahead; None at the end of the bag or when stopping."""
+        while not self._stop.is_set():
+            try:
+                return ahead.get(timeout=_SLEEP_SLICE)
+            except queue.Empty:
+                continue
+        return None
+
+    def _play_once(self, bag_0: int) -> bool:
+        """Play the bag once: read ahead, wait for the first messages, then publish on time."""
+        publish = self._publish
+        stats = self.stats
+        clock = time.monotonic_ns
+        ahead: queue.Queue[_Batch | None] = queue.Queue(_READ_AHEAD_BATCHES)
+        reader = threading.Thread(
+            target=self._read_ahead, args=(bag_0, ahead), name='h4-player-read', daemon=True
+        )
+        reader.start()
+        try:
+            batch = self._next(ahead)  # the clock starts once something is ready
+            filled = time.monotonic() + _PREFILL_TIMEOUT
+            while (
+                ahead.qsize() < _PREFILL_BATCHES
+                and reader.is_alive()
+                and time.monotonic() < filled
+                and not self._stop.is_set()
+            ):
+                time.sleep(0.005)
+            start = clock() + round(self._options.delay * 1e9)
+            timeline = self.timeline = Timeline(start, bag_0, self._options.rate)
+            if batch is None or not self._sleep_until(start):
+                return self.error is None and not self._stop.is_set()
+            if not self.started:
+                self.started = time.monotonic()
+            wall_0, rate = timeline.wall_0, timeline.rate
+            while batch is not None:
+                for topic, log_ns, data in batch:
+                    due = wall_0 + round((log_ns - bag_0) / rate)  # Timeline.due, inlined
+                    if due > clock() and not self._sleep_until(due):
+                        return False
+                    now = clock()
+                    publish[topic](data)
+                    stats.add(now - due)
+                    self.played += 1
+                batch = self._next(ahead)
+            return self.error is None and not self._stop.is_set()
+        finally:
+            if reader.is_alive() and not self._stop.is_set():
+                reader.join()

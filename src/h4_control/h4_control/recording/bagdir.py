@@ -4,12 +4,14 @@
 ``metadata.yaml`` and that every storage file is there and whole; each failure is a
 :class:`~.errors.BagError` that names the file and says what to do (``h4 bag recover X`` for
 an unfinished recording). :func:`require_messages` refuses an empty bag where messages are
-needed. The cases: ``doc/recording.md`` (Opening a bag).
+needed. :func:`bag_name_problem` and :func:`default_output` name a new bag for the
+``recorder``. The cases: ``doc/recording.md`` (Opening a bag).
 """
 
 from __future__ import annotations
 
 import struct
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import BinaryIO, NamedTuple
 
@@ -19,7 +21,14 @@ from h4_control.errors import BagError, EmptyBagError, IncompleteBagError
 from h4_control.recording.mcap_reader import FOOTER_SIZE, MAGIC
 from h4_control.recording.metadata import METADATA_FILE, BagInfo, load_metadata
 
-__all__ = ["BagDirectory", "check_mcap_file", "open_bag", "require_messages"]
+__all__ = [
+    "BagDirectory",
+    "bag_name_problem",
+    "check_mcap_file",
+    "default_output",
+    "open_bag",
+    "require_messages",
+]
 
 
 class BagDirectory(NamedTuple):
@@ -168,3 +177,24 @@ def require_messages(bag: BagDirectory) -> None:
             'again while the graph runs'
         )
         raise EmptyBagError(msg)
+
+
+def default_output(now: datetime | None = None) -> Path:
+    """Return ``bags/<UTC time, YYYYmmddTHHMMSSZ>`` (relative to the working directory)."""
+    now = now or datetime.now(UTC)
+    return Path('bags') / now.strftime('%Y%m%dT%H%M%SZ')
+
+
+def bag_name_problem(name: str) -> str | None:
+    """Why ``name`` cannot name a new bag under the bags directory, or None when it can.
+
+    >>> bag_name_problem('run1') is None, bag_name_problem('a/b'), bag_name_problem('..')
+    (True, "bag name 'a/b': a name, not a path (no '/')", "bag name '..': not '.' or '..'")
+    """
+    if '/' in name or '\\' in name:
+        return f"bag name {name!r}: a name, not a path (no '/')"
+    if name in ('.', '..') or '..' in name:
+        return f"bag name {name!r}: not '.' or '..'"
+    if name.startswith(('.', '-')) or any(not c.isprintable() or c.isspace() for c in name):
+        return f'bag name {name!r}: letters, digits and _-+=,@ (not starting with . or -)'
+    return None

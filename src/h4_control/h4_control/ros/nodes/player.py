@@ -3,8 +3,9 @@
 ``ros2 run h4_control player BAG [options]`` starts ``/h4/player`` (:class:`Player`), in the
 manner of ``ros2 bag play``: each topic with its recorded type and QoS, each message's CDR
 bytes untouched when its time comes (``--rate``, ``--loop``, ``--clock``, ...;
-:func:`build_parser`); at the end it prints the timing error. The options and the timing:
-``doc/recording.md`` (The player node).
+:func:`build_parser`), published by :class:`~h4_control.analysis.playback.Playback`; at the
+end it prints the timing error. The options and the timing: ``doc/recording.md`` (The
+player node).
 """
 
 from __future__ import annotations
@@ -12,29 +13,22 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
-import queue
 import sys
 import threading
-import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
-from h4_control.analysis.playback import (
-    PlayOptions,
-    Timeline,
-    TimingStats,
-    bag_batches,
-    check_options,
-    playback_qos,
-)
+from h4_control.analysis.playback import Playback, PlayOptions, check_options, playback_qos
 from h4_control.errors import AnalysisError
+from h4_control.realtime.os_setup import set_timer_slack_ns
 from h4_control.ros import names
 from h4_control.ros.nodes.runner import run_node
+from h4_control.ros.qos_match import publisher_qos
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -43,16 +37,12 @@ if TYPE_CHECKING:
 
     from h4_control.recording.bagdir import BagDirectory
 
-_Batch = list[tuple[str, int, bytes]]  # (topic, log time ns, CDR bytes), in log-time order
 PLAYER_NODE = 'player'
 PROG = 'h4 play'
 DEFAULT_CLOCK_RATE = 40.0  # Hz, as ros2 bag play --clock
-_SLEEP_SLICE = 0.05  # s, longest sleep between two checks of the stop flag
 _ACK_TIMEOUT = 5.0  # s, wait for reliable subscribers at the end
-_READ_AHEAD_BATCHES = 200  # lists (about a chunk each) read ahead of the publishing thread
-_PREFILL_BATCHES = 20  # lists read before the clock starts (or the whole bag, if fewer)
-_PREFILL_TIMEOUT = 2.0  # s
 _SWITCH_INTERVAL = 0.0005  # s, GIL switch interval: the publisher waits at most this long
+_TIMER_SLACK = 1000  # ns: the player's sleeps end within 1 µs of their time (Linux: 50 µs)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -123,22 +113,6 @@ def _msg_class(msgtype: str) -> type:
     return cls
 
 
-def _fine_timer_slack() -> None:
-    """Let this thread's sleeps end within 1 µs of their time (Linux default: 50 µs)."""
-    try:
-        import ctypes
-
-        ctypes.CDLL(None).prctl(29, 1000, 0, 0, 0)  # PR_SET_TIMERSLACK, ns
-    except (OSError, AttributeError):
-        pass
-
-
-def _ns_text(seconds: float) -> str:
-    if seconds >= 1e-3:
-        return f'{seconds * 1e3:.2f} ms'
-    return f'{seconds * 1e6:.0f} µs'
-
-
 class Player(Node):
     """Publishes the bag's messages from a thread of its own.
 
@@ -150,7 +124,6 @@ class Player(Node):
 
     def __init__(self, bag: BagDirectory, options: PlayOptions, topics: Sequence[str]) -> None:
         super().__init__(PLAYER_NODE, namespace=names.NAMESPACE)
-        self._bag = bag
         self._options = options
         self._topic_pubs: dict[str, Publisher] = {}
         offered = {t.name: t for t in bag.info.topics}
@@ -163,33 +136,16 @@ class Player(Node):
                     f'not playing {topic}: no Python type support for {info.type} ({err})'
                 )
                 continue
-            q = playback_qos(info.offered_qos_profiles)
-            qos = QoSProfile(
-                history=HistoryPolicy.KEEP_LAST,
-                depth=q.depth,
-                reliability=(
-                    ReliabilityPolicy.RELIABLE if q.reliable else ReliabilityPolicy.BEST_EFFORT
-                ),
-                durability=(
-                    DurabilityPolicy.TRANSIENT_LOCAL
-                    if q.transient_local
-                    else DurabilityPolicy.VOLATILE
-                ),
-            )
+            qos = publisher_qos(playback_qos(info.offered_qos_profiles))
             self._topic_pubs[topic] = self.create_publisher(msg_class, topic, qos)
         self._clock_pub = None
         if options.clock > 0.0:
             self._clock_pub = self.create_publisher(
                 Clock, '/clock', QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
             )
-        self._stats = TimingStats()
         self._stop = threading.Event()
-        self._played = 0
-        self._started = 0.0
-        self._ended = 0.0
-        self._finished = False
-        self._error: str | None = None
-        self._timeline: Timeline | None = None
+        publish = {topic: pub.publish for topic, pub in self._topic_pubs.items()}
+        self._playback = Playback(bag, options, publish, self._stop)
         self.get_logger().info(
             f'playing {bag.path} ({len(self._topic_pubs)} topics, rate {options.rate:g}'
             + (f', from {options.start_offset:g} s' if options.start_offset else '')
@@ -208,15 +164,6 @@ class Player(Node):
             self._clock_thread.start()
 
     # --- playback thread -------------------------------------------------------------
-    def _sleep_until(self, wall_ns: int) -> bool:
-        """Sleep until ``wall_ns`` (monotonic); False if asked to stop meanwhile."""
-        while True:
-            wait = wall_ns - time.monotonic_ns()
-            if wait <= 0:
-                return not self._stop.is_set()
-            if self._stop.wait(min(wait * 1e-9, _SLEEP_SLICE)):
-                return False
-
     def _wait_for_subscribers(self) -> bool:
         while not self._stop.is_set():
             pubs = [*self._topic_pubs.values(), *([self._clock_pub] if self._clock_pub else [])]
@@ -226,108 +173,26 @@ class Player(Node):
         return False
 
     def _run(self) -> None:
-        _fine_timer_slack()
+        set_timer_slack_ns(_TIMER_SLACK)
         try:
             if self._options.wait_for_subscribers and not self._wait_for_subscribers():
                 return
-            bag_0 = self._bag.info.starting_time + round(self._options.start_offset * 1e9)
-            while not self._stop.is_set():
-                if not self._play_once(bag_0):
-                    return
-                if not self._options.loop:
-                    break
-            self._finished = True
-            self._ended = time.monotonic()
+            if not self._playback.play():
+                return
             for pub in self._topic_pubs.values():
                 pub.wait_for_all_acked(Duration(seconds=_ACK_TIMEOUT))
         except Exception as err:  # the context went down under us, a bad file: say so
             if self.context.ok():
-                self._error = f'{type(err).__name__}: {err}'
+                self._playback.error = f'{type(err).__name__}: {err}'
         finally:
             self.context.try_shutdown()  # ends the executor: the process exits
-
-    def _read_ahead(self, bag_0: int, out: queue.Queue[_Batch | None]) -> None:
-        """Read the bag into ``out``, in lists, ahead of the publishing thread (then None)."""
-        try:
-            for batch in bag_batches(self._bag, list(self._topic_pubs), bag_0):
-                while not self._stop.is_set():
-                    try:
-                        out.put(batch, timeout=_SLEEP_SLICE)
-                        break
-                    except queue.Full:
-                        continue
-                if self._stop.is_set():
-                    return
-        except Exception as err:
-            self._error = f'reading {self._bag.path}: {type(err).__name__}: {err}'
-        finally:
-            while not self._stop.is_set():
-                try:
-                    out.put(None, timeout=_SLEEP_SLICE)
-                    break
-                except queue.Full:
-                    continue
-
-    def _next(self, ahead: queue.Queue[_Batch | None]) -> _Batch | None:
-        """The next list of messages read ahead; None at the end of the bag or when stopping."""
-        while not self._stop.is_set():
-            try:
-                return ahead.get(timeout=_SLEEP_SLICE)
-            except queue.Empty:
-                continue
-        return None
-
-    def _play_once(self, bag_0: int) -> bool:
-        """Play the bag once: read ahead, wait for the first messages, then publish on time."""
-        publishers = self._topic_pubs
-        stats = self._stats
-        clock = time.monotonic_ns
-        ahead: queue.Queue[_Batch | None] = queue.Queue(_READ_AHEAD_BATCHES)
-        reader = threading.Thread(
-            target=self._read_ahead, args=(bag_0, ahead), name='h4-player-read', daemon=True
-        )
-        reader.start()
-        try:
-            batch = self._next(ahead)  # the clock starts once something is ready
-            filled = time.monotonic() + _PREFILL_TIMEOUT
-            while (
-                ahead.qsize() < _PREFILL_BATCHES
-                and reader.is_alive()
-                and time.monotonic() < filled
-                and not self._stop.is_set()
-            ):
-                time.sleep(0.005)
-            start = clock() + round(self._options.delay * 1e9)
-            timeline = self._timeline = Timeline(start, bag_0, self._options.rate)
-            if batch is None or not self._sleep_until(start):
-                return self._error is None and not self._stop.is_set()
-            if not self._started:
-                self._started = time.monotonic()
-            wall_0, rate = timeline.wall_0, timeline.rate
-            while batch is not None:
-                for topic, log_ns, data in batch:
-                    due = wall_0 + round((log_ns - bag_0) / rate)  # Timeline.due, inlined
-                    if due > clock() and not self._sleep_until(due):
-                        return False
-                    now = clock()
-                    publishers[topic].publish(data)
-                    stats.add(now - due)
-                    self._played += 1
-                batch = self._next(ahead)
-            return self._error is None and not self._stop.is_set()
-        finally:
-            if reader.is_alive() and not self._stop.is_set():
-                reader.join()
 
     def _clock_run(self) -> None:
         period = 1.0 / self._options.clock
         msg = Clock()
-        bag_0 = self._bag.info.starting_time + round(self._options.start_offset * 1e9)
-        end = self._bag.info.end_time  # the clock stops at the last message
         try:
             while not self._stop.is_set():
-                timeline = self._timeline
-                ns = min(timeline.bag_time(time.monotonic_ns()), end) if timeline else bag_0
+                ns = self._playback.clock_ns()  # the clock stops at the last message
                 msg.clock.sec, msg.clock.nanosec = divmod(ns, 1_000_000_000)
                 assert self._clock_pub is not None
                 self._clock_pub.publish(msg)
@@ -342,19 +207,9 @@ class Player(Node):
         self._thread.join(timeout=_ACK_TIMEOUT + 2.0)
         if self._clock_thread is not None:
             self._clock_thread.join(timeout=2.0)
-        t = self._stats.summary()
-        ended = self._ended or time.monotonic()
-        elapsed = ended - self._started if self._started else 0.0
-        how = 'played' if self._finished else 'stopped after'
-        print(
-            f'{PROG}: {how} {self._played} messages of {len(self._topic_pubs)} topics '
-            f'in {elapsed:.2f} s (rate {self._options.rate:g}); timing error (publish minus '
-            f'due): p50 {_ns_text(t.p50)}, p99 {_ns_text(t.p99)}, max {_ns_text(t.max)}; '
-            f'{100.0 * t.late / max(t.count, 1):.2f} % more than 1 ms late',
-            flush=True,
-        )
-        if self._error:
-            print(f'{PROG}: error: {self._error}', file=sys.stderr, flush=True)
+        print(self._playback.report(PROG, len(self._topic_pubs)), flush=True)
+        if self._playback.error:
+            print(f'{PROG}: error: {self._playback.error}', file=sys.stderr, flush=True)
 
 
 def main(args: Sequence[str] | None = None) -> int:
