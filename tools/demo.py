@@ -37,7 +37,8 @@ from h4_control.operator.commands import (
     TYPICAL_START,
     MoveOrder,
 )
-from h4_control.ros.nodes.operator import Operator, format_move
+from h4_control.operator.formatting import format_move
+from h4_control.ros.nodes.operator import Operator
 
 # Every topic of the graph (the recorder's default selection: /h4/*, /joint_states and
 # /diagnostics), the two 1 kHz drive topics included; the demo waits until the recorder has

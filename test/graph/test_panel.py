@@ -115,7 +115,7 @@ def test_the_panel_reads_the_state_where_wire_writes_it():
 def test_a_sample_read_from_its_bytes_is_the_message():
     from rclpy.serialization import deserialize_message
 
-    from h4_control.ros.nodes.operator import controller_state_record
+    from h4_control.operator.formatting import controller_state_record
     from h4_control.ros.nodes.panel import STATE_VIEW, SampleView
     from h4_interfaces.msg import ControllerState
 

@@ -196,7 +196,7 @@ def test_cli_help_lists_the_verbs(capsys):
 
 
 def test_json_state_record_has_si_fields_and_no_nan():
-    from h4_control.ros.nodes.operator import TOOL_GEAR, format_watch_line, state_record
+    from h4_control.operator.formatting import TOOL_GEAR, format_watch_line, state_record
     from h4_interfaces.msg import ControllerState
     from h4_interfaces.srv import GetState
     from h4_kinematics.tool import GEAR_RATIO

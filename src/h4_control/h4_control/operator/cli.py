@@ -65,7 +65,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
-    from h4_control.ros.nodes.operator import Operator, execute
+    from h4_control.operator.shell import execute
+    from h4_control.ros.nodes.operator import Operator
 
     rclpy.init(args=['h4'])
     try:

@@ -45,6 +45,11 @@ from h4_control.operator.commands import (
     joints_to_si,
     move_orders,
 )
+from h4_control.operator.formatting import (
+    controller_state_record,
+    format_move,
+    loop_stats_record,
+)
 from h4_control.operator.panel.drawing import robot_drawing, view_boxes
 from h4_control.operator.panel.history import TrackingHistory
 from h4_control.operator.panel.server import PanelServer
@@ -60,11 +65,6 @@ from h4_control.ros.client import (
     python_value,
     record_request,
     recording_unavailable,
-)
-from h4_control.ros.nodes.operator import (
-    controller_state_record,
-    format_move,
-    loop_stats_record,
 )
 from h4_control.ros.nodes.parameters import declare
 from h4_control.ros.nodes.polled import PolledGroup
@@ -108,7 +108,7 @@ class _Stamp(NamedTuple):
 class SampleView:
     """One /h4/state sample read from its bytes, with the fields of a ControllerState.
 
-    What :func:`~h4_control.ros.nodes.operator.controller_state_record` reads: ``stamp``,
+    What :func:`~h4_control.operator.formatting.controller_state_record` reads: ``stamp``,
     ``cycle``, ``mode``, the seven arrays, ``lateness``, ``compute_time``.
     """
 
