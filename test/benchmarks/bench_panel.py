@@ -83,9 +83,7 @@ def serve(variant: str, ros_args: list[str]) -> int:
             )
 
         def _state_cb(self, msg: ControllerState) -> None:
-            self._history.add(msg.stamp.sec + msg.stamp.nanosec * 1e-9, msg.x, msg.x_desired)
-            self._state = msg
-            self._state_at = time.monotonic()
+            self._frames.show(msg, time.monotonic())
 
     class FastApiPanel(Panel):
         """The same node, served by FastAPI + uvicorn."""

@@ -95,7 +95,7 @@ def test_history_cursor_window_gaps_and_bad_samples():
 
 
 def test_the_panel_reads_the_state_where_wire_writes_it():
-    from h4_control.ros.nodes.panel import STATE_VIEW, X_DESIRED, X
+    from h4_control.operator.panel.frames import STATE_VIEW, X_DESIRED, X
 
     arrays = tuple(tuple(float(10 * k + i) for i in range(4)) for k in range(7))
     raws = [
@@ -116,7 +116,7 @@ def test_a_sample_read_from_its_bytes_is_the_message():
     from rclpy.serialization import deserialize_message
 
     from h4_control.operator.formatting import controller_state_record
-    from h4_control.ros.nodes.panel import STATE_VIEW, SampleView
+    from h4_control.operator.panel.frames import STATE_VIEW, SampleView
     from h4_interfaces.msg import ControllerState
 
     arrays = tuple(tuple(0.1 * k + 0.01 * i for i in range(4)) for k in range(7))
