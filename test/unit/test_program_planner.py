@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from h4_control.control.cycle import standard_cycle
-from h4_control.control.planner import Limits, _limit_check
+from h4_control.control.path_checks import _limit_check
+from h4_control.control.planner import Limits
 from h4_control.control.program import Gripper, parse_program
 from h4_control.control.program_planner import leg_bound, plan_program
 from h4_control.errors import InvalidMoveError, OutOfWorkspaceError

@@ -4,7 +4,9 @@
 refuses it with a :class:`~h4_control.errors.PlanningError` whose message is the reason: a
 malformed request, a target out of the workspace, a path that leaves it or is ill
 conditioned, a move too fast for the motors. A duration of 0 asks for the shortest feasible
-one. The refusals in order and the duration search: ``doc/planning.md``.
+one. The request's checks are in :mod:`~h4_control.control.move_request`, the path's and
+the motor limits' in :mod:`~h4_control.control.path_checks`. The refusals in order and the
+duration search: ``doc/planning.md``.
 """
 
 from __future__ import annotations
@@ -16,6 +18,20 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from h4_control.control.move_request import (
+    MAX_DURATION,
+    _fmt,
+    _fmt_pose,
+    _Request,
+    _validate_request,
+)
+from h4_control.control.path_checks import (
+    _Check,
+    _check_in_cube,
+    _check_joint_range,
+    _check_path,
+    _limit_check,
+)
 from h4_control.control.trajectory import (
     CartesianTrajectory,
     JointTrajectory,
@@ -23,18 +39,17 @@ from h4_control.control.trajectory import (
     Setpoint,
 )
 from h4_control.errors import (
-    IllConditionedPathError,
     InfeasibleMoveError,
     InvalidMoveError,
     OutOfWorkspaceError,
 )
 from h4_control.interfaces import Space
-from h4_kinematics import H4KinematicsError, condition_batch, jacobians_batch, quintic
+from h4_kinematics import H4KinematicsError, quintic
 
 if TYPE_CHECKING:
     from collections.abc import Callable
 
-    from numpy.typing import ArrayLike, NDArray
+    from numpy.typing import ArrayLike
 
     from h4_control.control.trajectory import FloatArray, InverseDynamics, Kinematics
     from h4_control.model.robot_params import MotorParams
@@ -56,9 +71,6 @@ DEFAULT_DT = 1e-3
 """Control period, the step of planned durations and of the trajectory table (s)."""
 CHECK_SAMPLES = 201
 """Points of the normalised-time grid used to search the duration."""
-MAX_DURATION = 60.0
-"""Longest duration the planner considers (s)."""
-_TOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -162,264 +174,6 @@ class Plan(NamedTuple):
     path: FloatArray | None = None
 
 
-# --------------------------------------------------------------------------- validation
-
-
-def _vector4(value: ArrayLike, what: str, unit: str) -> FloatArray:
-    """``value`` as 4 finite numbers (in ``unit``), else :class:`InvalidMoveError`."""
-    try:
-        a = np.asarray(value, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
-        msg = f"{what} must be 4 numbers ({unit}), got {value!r}"
-        raise InvalidMoveError(msg) from None
-    if a.shape != (4,):
-        shown = f"{a.tolist()}" if a.size <= 8 else f"{a[:8].tolist()} ..."
-        msg = f"{what} must have 4 values ({unit}), got {a.size}: {shown}"
-        raise InvalidMoveError(msg)
-    if not np.all(np.isfinite(a)):
-        msg = f"{what} {_fmt(a)} is not finite: every value must be a finite number ({unit})"
-        raise InvalidMoveError(msg)
-    return a
-
-
-def _fmt(a: FloatArray) -> str:
-    """Values in compact notation, ``[v1, v2, ...]``."""
-    return "[" + ", ".join(f"{v:.6g}" for v in a) + "]"
-
-
-def _fixed(value: float, decimals: int) -> str:
-    """``value`` with ``decimals`` decimals, or in exponent notation from 1e6 up."""
-    return f"{value:.{decimals}f}" if abs(value) < 1e6 else f"{value:.4g}"
-
-
-def _fmt_pose(x: FloatArray) -> str:
-    """A pose (m, rad) in mm and deg."""
-    return (
-        f"[{x[0] * 1e3:.1f} mm, {x[1] * 1e3:.1f} mm, {x[2] * 1e3:.1f} mm, "
-        f"{math.degrees(x[3]):.2f} deg]"
-    )
-
-
-def _space(space: object) -> Space:
-    """The :class:`Space` of an integer value (a bool or a fractional number is refused)."""
-    value: int | None = None
-    if isinstance(space, (bool, np.bool_)):
-        value = None
-    elif isinstance(space, (int, np.integer)) or (
-        isinstance(space, (float, np.floating)) and float(space).is_integer()
-    ):
-        value = int(space)
-    if value is not None and value in {s.value for s in Space}:
-        return Space(value)
-    choices = ", ".join(f"{s.value} ({s.name})" for s in Space)
-    msg = f"unknown space {space!r}: expected one of {choices}"
-    raise InvalidMoveError(msg)
-
-
-def _number(value: object, what: str, unit: str) -> float:
-    """``value`` as a float (in ``unit``), else :class:`InvalidMoveError`."""
-    msg = f"{what} must be a number ({unit}), got {value!r}"
-    if isinstance(value, (bool, np.bool_)) or not isinstance(
-        value, (int, float, np.integer, np.floating)
-    ):
-        raise InvalidMoveError(msg)
-    try:
-        return float(value)
-    except OverflowError:
-        raise InvalidMoveError(msg) from None
-
-
-def _duration(duration: object) -> float:
-    """A requested duration (s): finite, not negative, at most :data:`MAX_DURATION`."""
-    d = _number(duration, "duration", "s")
-    if not math.isfinite(d):
-        msg = f"duration {d} s is not finite"
-        raise InvalidMoveError(msg)
-    if d < 0.0:
-        msg = f"duration {d:g} s is negative: give a positive duration, or 0 for the fastest move"
-        raise InvalidMoveError(msg)
-    if d > MAX_DURATION:
-        msg = f"duration {d:g} s is longer than the longest move, {MAX_DURATION:g} s"
-        raise InvalidMoveError(msg)
-    return d
-
-
-def _margin(margin: object, dt: object) -> None:
-    """Refuse a margin outside (0, 1] (dimensionless) or a bad control period (s)."""
-    if not (0.0 < _number(margin, "margin", "dimensionless") <= 1.0):
-        msg = f"margin {margin!r} must be in (0, 1]"
-        raise InvalidMoveError(msg)
-    period = _number(dt, "control period", "s")
-    if not (period > 0.0 and math.isfinite(period)):
-        msg = f"control period {dt!r} s must be positive and finite"
-        raise InvalidMoveError(msg)
-
-
-def _check_in_cube(x: FloatArray, lim: Limits, what: str) -> None:
-    assert lim.center is not None
-    assert lim.cube_half_size is not None
-    assert lim.theta_limit is not None
-    h = lim.cube_half_size
-    for i, axis in enumerate("xyz"):
-        c = lim.center[i]
-        if abs(x[i] - c) > h + _TOL:
-            msg = (
-                f"{what} {axis} = {_fixed(x[i], 4)} m is outside the workspace cube "
-                f"[{c - h:.4f}, {c + h:.4f}] m"
-            )
-            raise OutOfWorkspaceError(msg)
-    if abs(x[3]) > lim.theta_limit + _TOL:
-        msg = (
-            f"{what} theta = {_fixed(math.degrees(x[3]), 2)} deg ({_fixed(x[3], 4)} rad) is "
-            f"outside the limit +-{math.degrees(lim.theta_limit):.2f} deg"
-        )
-        raise OutOfWorkspaceError(msg)
-
-
-def _check_joint_range(q: FloatArray, lim: Limits, what: str) -> None:
-    if lim.joint_limits is None:
-        return
-    for i, (lo, hi) in enumerate(lim.joint_limits):
-        if not lo - _TOL <= q[i] <= hi + _TOL:
-            msg = (
-                f"{what} needs q{i + 1} = {_fixed(q[i], 4)} rad, outside its over-travel range "
-                f"[{lo:.4f}, {hi:.4f}] rad"
-            )
-            raise OutOfWorkspaceError(msg)
-
-
-def _in_cube(X: FloatArray, lim: Limits) -> NDArray[np.bool_]:
-    """Which of the (N, 4) poses X (m, rad) lie in the cube and theta range."""
-    assert lim.center is not None
-    assert lim.cube_half_size is not None
-    assert lim.theta_limit is not None
-    c = np.asarray(lim.center)
-    inside = np.all(np.abs(X[:, :3] - c) <= lim.cube_half_size + _TOL, axis=1)
-    out: NDArray[np.bool_] = inside & (np.abs(X[:, 3]) <= lim.theta_limit + _TOL)
-    return out
-
-
-def _check_path(kin: Kinematics, sp: Setpoint, s: FloatArray, lim: Limits, space: Space) -> None:
-    """Reachability, joint ranges, cube (joint moves) and conditioning, sample by sample."""
-    finite = np.all(np.isfinite(sp.q), axis=1) & np.all(np.isfinite(sp.x), axis=1)
-    if not np.all(finite):
-        k = int(np.argmin(finite))
-        where = _fmt_pose(sp.x[k]) if np.all(np.isfinite(sp.x[k])) else f"joints {_fmt(sp.q[k])}"
-        model = "inverse" if space == Space.CARTESIAN else "forward"
-        msg = (
-            f"path leaves the reachable workspace at s = {s[k]:.3f} ({where}): the {model} "
-            "model has no solution there"
-        )
-        raise IllConditionedPathError(msg, float(s[k]))
-    if lim.joint_limits is not None:
-        lo = np.array([a for a, _ in lim.joint_limits])
-        hi = np.array([b for _, b in lim.joint_limits])
-        inside = (sp.q >= lo - _TOL) & (sp.q <= hi + _TOL)
-        enforced = inside[0]
-        bad = ~inside & enforced
-        if np.any(bad):
-            k, i = (int(v) for v in np.argwhere(bad)[0])
-            msg = (
-                f"path takes q{i + 1} to {sp.q[k, i]:.4f} rad at s = {s[k]:.3f}, outside its "
-                f"over-travel range [{lo[i]:.4f}, {hi[i]:.4f}] rad"
-            )
-            raise IllConditionedPathError(msg, float(s[k]))
-    if space == Space.JOINT:
-        inside = _in_cube(sp.x, lim)
-        if inside[0] and not np.all(inside):
-            k = int(np.argmin(inside))
-            msg = (
-                f"joint-space path leaves the workspace cube at s = {s[k]:.3f} "
-                f"({_fmt_pose(sp.x[k])}); a Cartesian move stays on the straight line"
-            )
-            raise IllConditionedPathError(msg, float(s[k]))
-    Jx, jq = jacobians_batch(kin.geometry, sp.x, sp.q)
-    cond = condition_batch(kin.geometry, Jx, jq)
-    assert lim.condition_limit is not None
-    limit = max(lim.condition_limit, float(cond[0]) if np.isfinite(cond[0]) else 0.0)
-    bad = ~(cond <= limit)
-    if np.any(bad):
-        k = int(np.argmax(bad))
-        msg = (
-            f"path crosses a badly conditioned region at s = {s[k]:.3f} "
-            f"({_fmt_pose(sp.x[k])}): scaled condition number {cond[k]:.4g} > limit "
-            f"{limit:.4g}"
-        )
-        raise IllConditionedPathError(msg, float(s[k]))
-
-
-# ------------------------------------------------------------------------- motor limits
-
-
-class _Check(NamedTuple):
-    """Result of a limit check: a reason when infeasible, and the peaks found."""
-
-    reason: str | None
-    peak_joint_speed: float
-    peak_torque: float
-
-
-def _limit_check(
-    q: FloatArray,
-    qd: FloatArray,
-    qdd: FloatArray,
-    x: FloatArray,
-    dynamics_fn: InverseDynamics | None,
-    lim: Limits,
-    margin: float,
-    speed_floor: FloatArray | None = None,
-    torque_floor: FloatArray | None = None,
-    tau: FloatArray | None = None,
-) -> _Check:
-    """Check joint speeds, accelerations and torques of samples against the margin.
-
-    ``tau`` (N·m), when given, is used instead of evaluating ``dynamics_fn``.
-    """
-    speed = np.max(np.abs(qd), axis=0)
-    speed_limit = np.full(4, margin * lim.peak_speed)
-    if speed_floor is not None:
-        speed_limit = np.maximum(speed_limit, speed_floor * (1.0 + 1e-9))
-    peak_speed = float(np.max(speed))
-    over = speed > speed_limit
-    if np.any(over):
-        i = int(np.argmax(speed / speed_limit))
-        return _Check(
-            f"joint {i + 1} needs {_fixed(speed[i], 3)} rad/s, above {margin:g} x "
-            f"{lim.peak_speed:.3f} rad/s = {speed_limit[i]:.3f} rad/s",
-            peak_speed,
-            math.nan,
-        )
-    if lim.max_joint_acceleration is not None:
-        acc = np.max(np.abs(qdd), axis=0)
-        if np.any(acc > lim.max_joint_acceleration):
-            i = int(np.argmax(acc))
-            return _Check(
-                f"joint {i + 1} needs {_fixed(acc[i], 1)} rad/s^2, above the limit "
-                f"{lim.max_joint_acceleration:.1f} rad/s^2",
-                peak_speed,
-                math.nan,
-            )
-    if dynamics_fn is None:
-        return _Check(None, peak_speed, math.nan)
-    if tau is None:
-        tau = np.asarray(dynamics_fn(q, qd, qdd, x), dtype=np.float64)
-    peak = np.max(np.abs(tau), axis=0)
-    torque_limit = np.full(4, margin * lim.peak_torque)
-    if torque_floor is not None:
-        torque_limit = np.maximum(torque_limit, torque_floor * (1.0 + 1e-9))
-    if not np.all(np.isfinite(peak)):
-        return _Check("the dynamic model gives a non-finite torque", peak_speed, math.inf)
-    if np.any(peak > torque_limit):
-        i = int(np.argmax(peak / torque_limit))
-        return _Check(
-            f"joint {i + 1} needs {_fixed(peak[i], 2)} N m, above {margin:g} x "
-            f"{lim.peak_torque:.2f} N m = {torque_limit[i]:.2f} N m",
-            peak_speed,
-            float(np.max(peak)),
-        )
-    return _Check(None, peak_speed, float(np.max(peak)))
-
-
 def _search(feasible: Callable[[int], bool], n_lo: int, n_max: int) -> int | None:
     """Smallest n in [n_lo, n_max] with feasible(n), assuming monotonic feasibility."""
     if feasible(n_lo):
@@ -468,29 +222,6 @@ def _plan_from(
 # ------------------------------------------------------------------------------ planner
 
 
-class _Request(NamedTuple):
-    """A Move request whose every value has been checked.
-
-    Attributes:
-        target: x, y, z (m), theta (rad) for a Cartesian move; q1..q4 (rad) for a joint one.
-        space: the space of the move.
-        duration: requested duration (s); 0 = the shortest within the limits.
-        q0: current joints, at rest (rad).
-        x0: current pose (m, rad).
-        start_time: start time of the trajectory (s), on the controller's clock.
-        max_speed: the paper's maximal velocity: m/s at the nacelle point (Cartesian), rad/s
-            per joint (joint); 0 = none.
-    """
-
-    target: FloatArray
-    space: Space
-    duration: float
-    q0: FloatArray
-    x0: FloatArray
-    start_time: float
-    max_speed: float = 0.0
-
-
 @dataclass(frozen=True)
 class _MoveProblem:
     """What the duration search of one move works on.
@@ -514,63 +245,6 @@ class _MoveProblem:
     request: _Request
     unit: Setpoint
     s: FloatArray
-
-
-def _validate_request(
-    kin: Kinematics,
-    start_q: ArrayLike,
-    target: ArrayLike,
-    space: object,
-    duration: object,
-    start_x: ArrayLike | None,
-    margin: object,
-    dt: object,
-    start_time: float,
-    max_speed: object = 0.0,
-) -> _Request:
-    """Check every value of a Move request and find the current pose.
-
-    Args:
-        kin: the kinematics, for the pose of ``start_q``.
-        start_q: current joints (rad).
-        target: the target (m, m, m, rad or rad).
-        space: the space value (0 or 1).
-        duration: requested duration (s).
-        start_x: current pose (m, rad); None = forward model from the workspace centre.
-        margin: fraction of the motor limits (dimensionless).
-        dt: control period (s).
-        start_time: start time of the trajectory (s).
-        max_speed: the maximal velocity (m/s or rad/s, >= 0; 0 = none).
-
-    Returns:
-        The checked request.
-
-    Raises:
-        InvalidMoveError: a malformed value, or a current pose the forward model cannot find.
-    """
-    target_v = _vector4(target, "target", "m, m, m, rad or rad")
-    space_v = _space(space)
-    duration_v = _duration(duration)
-    _margin(margin, dt)
-    q0 = _vector4(start_q, "current joint position", "rad")
-    speed_unit = "m/s" if space_v == Space.CARTESIAN else "rad/s"
-    speed = _number(max_speed, "max_speed", speed_unit)
-    if not (speed >= 0.0 and math.isfinite(speed)):
-        msg = f"move refused: max_speed {max_speed!r} {speed_unit} must be finite and >= 0"
-        raise InvalidMoveError(msg)
-    x0 = _start_pose(kin, q0, start_x)
-    return _Request(target_v, space_v, duration_v, q0, x0, start_time, speed)
-
-
-def _start_pose(kin: Kinematics, q0: FloatArray, start_x: ArrayLike | None) -> FloatArray:
-    """The current pose (m, rad): ``start_x`` checked, or the forward model of ``q0`` (rad)."""
-    try:
-        if start_x is None:
-            return kin.forward(q0, kin.geometry.center_pose)
-        return _vector4(start_x, "current pose", "m, m, m, rad")
-    except H4KinematicsError as err:
-        msg = f"current pose unknown: the forward model fails at joints {_fmt(q0)}: {err}"
-        raise InvalidMoveError(msg) from None
 
 
 def _resolve_target(kin: Kinematics, lim: Limits, request: _Request) -> FloatArray:

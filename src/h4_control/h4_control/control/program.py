@@ -24,14 +24,8 @@ from typing import TYPE_CHECKING, cast
 import numpy as np
 import yaml
 
-from h4_control.control.planner import (
-    _check_in_cube,
-    _check_joint_range,
-    _fmt_pose,
-    _number,
-    _space,
-    _vector4,
-)
+from h4_control.control.move_request import _fmt_pose, _number, _space, _vector4
+from h4_control.control.path_checks import _check_in_cube, _check_joint_range
 from h4_control.errors import InvalidMoveError, OutOfWorkspaceError
 from h4_control.interfaces import Space
 from h4_kinematics import H4KinematicsError

@@ -15,6 +15,8 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from h4_control.control.move_request import _fmt_pose, _margin, _vector4
+from h4_control.control.path_checks import _check_path, _in_cube, _limit_check
 from h4_control.control.path_timing import (
     BlendedPath,
     PathProfile,
@@ -24,16 +26,7 @@ from h4_control.control.path_timing import (
     time_optimal,
     torque_coefficients,
 )
-from h4_control.control.planner import (
-    DEFAULT_DT,
-    DEFAULT_MARGIN,
-    _check_path,
-    _fmt_pose,
-    _in_cube,
-    _limit_check,
-    _margin,
-    _vector4,
-)
+from h4_control.control.planner import DEFAULT_DT, DEFAULT_MARGIN
 from h4_control.control.program import Gripper, Program, parse_program, validate_program
 from h4_control.control.time_scaling import PATH_ROWS, path_terms
 from h4_control.control.trajectory import SampledTrajectory, Setpoint, cartesian_to_joint
