@@ -4,46 +4,49 @@
 and a real-time side, :meth:`ControllerCore.step`, called once per control period: it never
 waits on a lock and never raises (every failure is mode FAULT with a zero command), and its
 numbers run in the kernels of :mod:`h4_control.control.control_kernel`
-(:meth:`~ControllerCore.warm_up` compiles them before the loop starts). The modes, the
-faults, the timing convention (the one-sample delay, the feedforward look-ahead) and the
-enable sequence: ``doc/controller.md`` (The core's step).
+(:meth:`~ControllerCore.warm_up` compiles them before the loop starts). Its parts: the
+executor side in :mod:`~h4_control.control.core_executor`, the motion (orders, setpoint) in
+:mod:`~h4_control.control.motion`, the faults in :mod:`~h4_control.control.core_faults`, the
+step's state records in :mod:`~h4_control.control.core_state`. The modes, the faults, the
+timing convention (the one-sample delay, the feedforward look-ahead) and the enable
+sequence: ``doc/controller.md`` (The core's step).
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from h4_control.control import control_kernel as ck
-from h4_control.control.control_law import CascadeController, ControlStatus, Gains
+from h4_control.control.control_law import CascadeController, ControlStatus
+from h4_control.control.core_executor import ExecutorSide
+from h4_control.control.core_faults import _ENABLED_BIT, FaultSide
+from h4_control.control.core_state import (
+    FK_MAX_ITER,
+    FK_STEP_TOLERANCE,
+    _DriveLink,
+    _Faults,
+    _forward_state,
+    _Inbox,
+    _Sample,
+)
+from h4_control.control.motion import _R, _RD, _S, MotionSide, _Hold, _Motion
 from h4_control.control.orders import ENABLED_MODES, OrderDesk
 from h4_control.control.planner import Limits
 from h4_control.control.planning import Planner, PlanningContext
 from h4_control.control.records import (
-    NO_FAULT,
     ControllerConfig,
     CoreSnapshot,
     DriveOutput,
     EnableOrder,
-    FaultEntry,
     GainsOrder,
-    MoveOrder,
     MoveResult,
     OrderSlots,
-    PauseOrder,
-    SpeedOrder,
-    StopOrder,
-    Track,
 )
 from h4_control.control.time_scaling import (
-    ADVANCING,
-    AT_END,
-    AT_REST,
-    SCALE_STATE_SIZE,
     ScaleLimits,
     advance,
     predict,
@@ -55,20 +58,13 @@ from h4_control.jit import warm_up as run_warm_up
 from h4_control.model.dynamics import H4Dynamics, ScalarInverseDynamics
 
 if TYPE_CHECKING:
-    from collections.abc import Callable, Sequence
+    from collections.abc import Callable
 
     from numpy.typing import NDArray
 
-    from h4_control.control.program_planner import ProgramPlan
     from h4_control.model.robot_params import RobotModel
 
     FloatArray = NDArray[np.float64]
-    IntArray = NDArray[np.int64]
-
-FK_STEP_TOLERANCE = 2e-4
-"""Update size (m, rad) below which one step of the forward recurrence is taken as converged."""
-FK_MAX_ITER = 20
-"""Evaluation budget of the loop's forward recurrence (as ``H4Kinematics.forward``'s)."""
 
 __all__ = [
     "FK_MAX_ITER",
@@ -81,13 +77,6 @@ __all__ = [
 ]
 
 _ENABLED = ENABLED_MODES
-_FAULT_BITS = (
-    DriveStatus.WATCHDOG,
-    DriveStatus.OVERTRAVEL,
-    DriveStatus.BAD_COMMAND,
-    DriveStatus.OVERSPEED,
-)
-_ENABLED_BIT = int(DriveStatus.ENABLED)
 _I64 = np.dtype(np.int64)
 _Q_ROW = STATE_ROW_NAMES.index("q")
 _QD_ROW = STATE_ROW_NAMES.index("qd")
@@ -97,97 +86,7 @@ _VOLTAGE_ROW = STATE_ROW_NAMES.index("voltage")
 _XD_ROW = STATE_ROW_NAMES.index("x_desired")
 
 
-# --- the step's state, in groups ---------------------------------------------------------------
-
-
-@dataclass(slots=True)
-class _Sample:
-    """The newest encoder sample and the loop's forward model of it.
-
-    ``counts`` (int64, 654000 per revolution) is the step's copy; ``fk`` the forward-model
-    state of :func:`~h4_control.control.control_kernel.sample_pose` (the next start, the
-    previous pose, the last solve's info, its settings); ``geometry`` its constants.
-    """
-
-    counts: IntArray
-    fk: FloatArray
-    geometry: FloatArray
-    have: bool = False  # a valid sample was ever received
-    cycle: int = -1  # cycle of the newest valid sample
-    missed: int = 0  # cycles run since the newest valid sample (a stall of the loop is one)
-    status: int = 0  # the drive's status bits of the newest sample
-    bad: str = ""  # why this cycle's sample is invalid ("" = valid or none)
-    fk_error: str = ""  # why the forward model failed at the newest sample ("" = it did not)
-
-
-@dataclass(slots=True)
-class _Hold:
-    """The hold setpoint as setpoint rows (q, qd_ref = 0, tau_ff, qd = 0, x) and its id."""
-
-    rows: FloatArray
-    id: int = 0
-
-
-def _scale_state() -> FloatArray:
-    return np.zeros(SCALE_STATE_SIZE)
-
-
-@dataclass(slots=True)
-class _Motion:
-    """The active trajectory and where it is read: the time-scaling state.
-
-    ``scale`` holds the path position ``s`` (samples), the time scale ``r``, its rate (1/s)
-    and its target (:data:`~h4_control.control.time_scaling.SCALE_STATE_SIZE`).
-    """
-
-    track: Track | None = None
-    id: int = 0  # the order's sequence number
-    start: int = 0  # cycle of its first row
-    end: int = 0  # cycle of its last row at full speed
-    last: int = 0  # cycle at which ``scale`` was last advanced
-    paused: bool = False
-    stop_cycle: int = -1  # cycle of the first STOPPING state (-1: not stopping)
-    stop_from: tuple[float, ...] = ()  # s, r, rd of that state
-    events: tuple[tuple[int, bool], ...] = ()  # (row, vacuum) of the gripper
-    next_event: int = 0  # index of the next event to apply
-    error_max: float = 0.0  # largest |x - x_desired| of the trajectory so far (m)
-    scale: FloatArray = field(default_factory=_scale_state)
-
-
-@dataclass(slots=True)
-class _DriveLink:
-    """The enable sequence with the drive: enable low, then high until the echo confirms it."""
-
-    low_left: int = 0  # cycles of enable = false still to send
-    enable_seq: int = -1  # cycle of the first enable = true command (-1: not yet sent)
-    confirmed: bool = False  # the drive has applied it
-    enable: bool = False  # this cycle's enable flag
-
-
-@dataclass(slots=True)
-class _Inbox:
-    """The orders the step has taken: the last sequence number per slot, the newest overall."""
-
-    enable: int = 0
-    move: int = 0
-    stop: int = 0
-    pause: int = 0
-    speed: int = 0
-    gains: int = 0
-    posted_seen: int = 0  # OrderSlots.posted when the slots were last polled
-    ack: int = 0  # highest sequence number taken
-
-
-@dataclass(slots=True)
-class _Faults:
-    """The active faults and the entries into FAULT."""
-
-    active: list[str] = field(default_factory=list)
-    shown: tuple[str, ...] = ()  # ``active`` as the snapshot shows it
-    last: FaultEntry = NO_FAULT  # the latest entry into FAULT
-
-
-class ControllerCore:
+class ControllerCore(ExecutorSide, MotionSide, FaultSide):
     """The controller without ROS: orders on the executor side, :meth:`step` in the loop.
 
     Args:
@@ -336,116 +235,6 @@ class ControllerCore:
 
         return run_warm_up(forward, law, estimate, publish, scaling)
 
-    # ================================================================== executor side
-
-    def close(self) -> None:
-        """Release the planner (a planning process ends)."""
-        self.planner.close()
-
-    def snapshot(self) -> CoreSnapshot:
-        """The latest state written by the real-time step (any thread)."""
-        return self._last
-
-    def post_order(self, kind: str, order: NamedTuple) -> None:
-        """Hand an order made elsewhere (a mailbox process's desk) to the step's slot ``kind``.
-
-        See :meth:`~.records.OrderSlots.post`.
-        """
-        self._slots.post(kind, order)
-
-    @property
-    def scale_params(self) -> FloatArray:
-        """The time-scaling parameters of the step (:func:`~.time_scaling.scale_params`)."""
-        return self._scale_prm
-
-    def handle_move(
-        self, target: Sequence[float], space: int, duration: float, max_speed: float = 0.0
-    ) -> MoveResult:
-        """Plan a move from the hold setpoint and hand it to the loop, or refuse it.
-
-        See :meth:`h4_control.control.orders.OrderDesk.handle_move`.
-
-        Args:
-            target: x, y, z (m), theta (rad) for ``space`` 0 (Cartesian), q1..q4 (rad) for
-                ``space`` 1 (joint).
-            space: 0 = Cartesian straight line, 1 = quintic per joint.
-            duration: duration (s); 0 = the fastest within the limits.
-            max_speed: peak nacelle speed (m/s, Cartesian) or joint speed (rad/s, joint);
-                0 = only the motors' limits.
-
-        Returns:
-            The :class:`~.records.MoveResult`.
-        """
-        return self._desk.handle_move(target, space, duration, max_speed)
-
-    def handle_program(
-        self, waypoints: Sequence[object], loop: int
-    ) -> tuple[MoveResult, ProgramPlan | None]:
-        """Plan a program; hand it to the loop as one move (:meth:`.OrderDesk.handle_program`).
-
-        Args:
-            waypoints: the program's waypoints.
-            loop: runs of the program (0 = once).
-
-        Returns:
-            The answer and, when accepted, the plan.
-        """
-        return self._desk.handle_program(waypoints, loop)
-
-    def handle_stop(self) -> tuple[bool, str]:
-        """Stop the move on its path, in the loop (:meth:`.OrderDesk.handle_stop`).
-
-        Returns:
-            ``(success, message)``.
-        """
-        return self._desk.handle_stop()
-
-    def handle_pause(self, paused: bool) -> tuple[bool, str]:
-        """Pause or resume the move on its path (:meth:`.OrderDesk.handle_pause`).
-
-        Args:
-            paused: True to pause, False to resume.
-
-        Returns:
-            ``(success, message)``.
-        """
-        return self._desk.handle_pause(paused)
-
-    def set_speed_scaling(self, value: float) -> None:
-        """The speed override (0..1) of the running move and the next ones.
-
-        Args:
-            value: the time scale (dimensionless).
-
-        Raises:
-            ParameterError: not a finite number in [0, 1].
-        """
-        self._desk.set_speed_scaling(value)
-
-    def handle_enable(self, on: bool) -> tuple[bool, str]:
-        """Enable (hold the measured pose, clear faults) or disable (zero command).
-
-        See :meth:`h4_control.control.orders.OrderDesk.handle_enable`.
-
-        Args:
-            on: True to enable, False to disable.
-
-        Returns:
-            ``(success, message)``.
-        """
-        return self._desk.handle_enable(on)
-
-    def set_gains(self, gains: Gains) -> None:
-        """Use new gains from the next cycle on (:meth:`.OrderDesk.set_gains`).
-
-        Args:
-            gains: the new gains.
-
-        Raises:
-            ParameterError: ``gains`` is not a :class:`~h4_control.control.control_law.Gains`.
-        """
-        self._desk.set_gains(gains)
-
     # ================================================================== real-time side
 
     def step(
@@ -489,19 +278,6 @@ class ControllerCore:
             self._voltage[:] = 0.0
         self._command = ck.COMMAND_KEEP
         return self._voltage.copy()
-
-    def _internal_fault(self, err: Exception) -> None:
-        try:
-            self._fault(f"internal error in the control step: {type(err).__name__}: {err}")
-        except Exception:  # last resort: the safe command below, mode FAULT
-            if self.mode is not Mode.FAULT:
-                last = self._faults.last
-                why = "internal error in the control step"
-                self._faults.last = FaultEntry(last.number + 1, why, self.cycle)
-            self.mode = Mode.FAULT
-        self._voltage[:] = 0.0
-        self._command = ck.COMMAND_ZERO
-        self._link.enable = False
 
     def _cycle_of(self, cycle: object) -> int:
         c: int
@@ -561,20 +337,6 @@ class ControllerCore:
             s.fk_error = ""
         return True
 
-    def _fault(self, reason: str) -> None:
-        f = self._faults
-        if reason not in f.active:
-            f.active.append(reason)
-            f.shown = tuple(f.active)
-        if self.mode is not Mode.FAULT:
-            f.last = FaultEntry(f.last.number + 1, reason, self.cycle)
-        self.mode = Mode.FAULT
-        self._motion.track = None
-        self.law.zero()
-        self._voltage[:] = 0.0
-        self._command = ck.COMMAND_ZERO
-        self._link.enable = False
-
     def _orders(self, c: int) -> None:
         slots = self._slots
         inbox = self._inbox
@@ -617,25 +379,6 @@ class ControllerCore:
     def _gains_order(self, order: GainsOrder) -> None:
         self.law.set_gains(order.gains, self._sp)
 
-    def _stop_order(self, order: StopOrder) -> None:
-        m = self._motion
-        if self.mode is Mode.MOVING and order.move_id == m.id and m.track is not None:
-            self.mode = Mode.STOPPING
-            m.scale[_TARGET] = 0.0
-            m.stop_cycle = self.cycle
-
-    def _pause_order(self, order: PauseOrder) -> None:
-        m = self._motion
-        if self.mode is Mode.MOVING and order.move_id == m.id:
-            m.paused = order.paused
-            m.scale[_TARGET] = 0.0 if order.paused else self._override
-
-    def _speed_order(self, order: SpeedOrder) -> None:
-        self._override = order.value
-        m = self._motion
-        if self.mode is Mode.MOVING and not m.paused:
-            m.scale[_TARGET] = order.value
-
     def _enable_order(self, order: EnableOrder, c: int) -> None:
         m = self._motion
         link = self._link
@@ -672,124 +415,6 @@ class ControllerCore:
         link.low_left = self.config.enable_low_cycles
         link.enable_seq = -1
         link.confirmed = False
-
-    def _move_order(self, order: MoveOrder, c: int) -> None:
-        if self.mode not in (Mode.IDLE, Mode.HOLDING) or order.hold_id != self._hold.id:
-            return  # dropped: the state changed since the move was planned
-        m = self._motion
-        m.track = order.track
-        m.id = order.seq
-        m.start = m.last = c
-        m.end = c + order.track.table.n - 1
-        m.paused = False
-        m.stop_cycle = -1
-        m.stop_from = ()
-        m.events = order.events
-        m.next_event = 0
-        m.error_max = 0.0
-        sc = m.scale
-        sc[:] = 0.0
-        sc[_R] = sc[_TARGET] = self._override  # from rest: the path's speed is 0 at s = 0
-        self.mode = Mode.MOVING
-
-    def _check_faults(self, c: int, status: int, echo: int, new: bool) -> None:
-        cfg = self.config
-        s = self._sample
-        link = self._link
-        age = s.missed
-        if s.bad:
-            self._fault(s.bad)
-            return
-        if age > cfg.stale_limit:
-            self._fault(
-                f"encoder sample stale: no new sample for {age} cycles (limit {cfg.stale_limit})"
-            )
-            return
-        if new and s.fk_error:
-            self._fault(s.fk_error)
-            return
-        if link.enable_seq < 0:
-            return  # still sending enable = false: the drive's old bits are not ours
-        if not link.confirmed:
-            if echo >= link.enable_seq:
-                link.confirmed = True
-            elif c - link.enable_seq > cfg.drive_ack_limit:
-                self._fault(
-                    f"drive has not applied the enable command within "
-                    f"{cfg.drive_ack_limit} cycles (command_seq echo {echo}, "
-                    f"expected >= {link.enable_seq})"
-                )
-                return
-            else:
-                return
-        if status & self._fault_mask:
-            bad = ", ".join(b.name or "?" for b in _FAULT_BITS if status & self._fault_mask & b)
-            self._fault(f"drive fault: {bad} (status 0x{status:02x})")
-        elif not status & _ENABLED_BIT:
-            self._fault(f"drive reports the torque off (status 0x{status:02x}) while enabled")
-
-    def _setpoint(self, c: int) -> FloatArray:
-        """This cycle's setpoint rows (q, qd_ref, tau_ff, qd, x): the scaled path or the hold.
-
-        The path position advances by the time scale (:func:`~.time_scaling.advance`); at
-        full speed on a whole sample the prepared row is read as it is, otherwise the
-        rows are interpolated and scaled (:func:`~.time_scaling.scaled_setpoint`). At the
-        path's end, or at rest after a stop, the robot holds there (HOLDING).
-        """
-        m = self._motion
-        track = m.track
-        if track is None:
-            return self._hold.rows
-        sc = m.scale
-        status = ADVANCING
-        cycles = c - m.last
-        if cycles > 0:
-            m.last = c
-            if sc[_R] == 1.0 and sc[_TARGET] == 1.0 and sc[_RD] == 0.0:
-                s = sc[_S] + cycles  # full speed: no ramp to compute
-                last = track.rows.shape[0] - 1
-                if s >= last:
-                    s = last
-                    status = AT_END
-                sc[_S] = s
-            else:
-                status = _advance(track.path, sc, self._scale_prm, cycles)
-        if m.stop_cycle == c:
-            m.stop_from = (float(sc[_S]), float(sc[_R]), float(sc[_RD]))
-        if m.next_event < len(m.events):
-            self._gripper(m, sc[_S] + self._event_ahead, status == AT_END)
-        if status == AT_END:
-            t = track.table.table
-            k = track.rows.shape[0] - 1
-            hold = self._hold
-            hold.rows[:] = 0.0
-            hold.rows[0] = t.q[k]
-            hold.rows[4] = t.x[k]
-            hold.rows[2] = t.tau_ff[k]
-            return self._hold_here()
-        s = sc[_S]
-        if sc[_R] == 1.0 and sc[_RD] == 0.0 and s == math.floor(s):
-            return track.rows[int(s)]  # type: ignore[no-any-return]
-        rows = self._scaled
-        _scaled_setpoint(track.path, sc, self._scale_prm, rows)
-        if status == AT_REST and self.mode is Mode.STOPPING:
-            self._hold.rows[:] = rows
-            return self._hold_here()
-        return rows
-
-    def _gripper(self, m: _Motion, reached: float, end: bool) -> None:
-        """Apply the gripper events of the rows up to ``reached`` (all of them at the end)."""
-        events = m.events
-        while m.next_event < len(events) and (end or events[m.next_event][0] <= reached):
-            self._vacuum = events[m.next_event][1]
-            m.next_event += 1
-
-    def _hold_here(self) -> FloatArray:
-        """End the active trajectory: hold the hold rows just written (mode HOLDING)."""
-        self._hold.id += 1
-        self._motion.track = None
-        self.mode = Mode.HOLDING
-        return self._hold.rows
 
     def _observe(self, c: int) -> None:
         """The velocity estimate from this cycle's sample, without a command (not enabled)."""
@@ -932,24 +557,10 @@ class ControllerCore:
         return block[_VOLTAGE_ROW]  # type: ignore[no-any-return]
 
 
-def _forward_state(robot: RobotModel, rad_per_count: float) -> FloatArray:
-    """The loop's forward-model state (:data:`~.control_kernel.FK_STATE_SIZE`), at the centre."""
-    fk = np.zeros(ck.FK_STATE_SIZE)
-    fk[0:4] = robot.kin.geometry.center_pose
-    fk[4:8] = fk[0:4]
-    fk[17] = rad_per_count
-    fk[18] = FK_STEP_TOLERANCE
-    fk[19] = FK_MAX_ITER
-    return fk
-
-
 _new_tuple = tuple.__new__
 # The step's globals, bound once (a module attribute costs one more look-up per use).
 _KEEP, _LAW, _ZERO = ck.COMMAND_KEEP, ck.COMMAND_LAW, ck.COMMAND_ZERO
 _BAD_INPUT = ControlStatus.BAD_INPUT
-_S, _R, _RD, _TARGET = 0, 1, 2, 3  # rows of the time-scaling state
-_advance = advance
-_scaled_setpoint = scaled_setpoint
 _publish_rows = ck.publish_rows
 _sample_pose = ck.sample_pose
 _perf_ns = time.perf_counter_ns
