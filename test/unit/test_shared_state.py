@@ -73,9 +73,10 @@ def test_a_reader_never_sees_a_half_written_snapshot():
     writer = SharedState()
     reader = SharedState(os.dup(writer.fd))
     done = threading.Event()
+    writer.write_snapshot(_snapshot(0))  # as the controller does before the mailbox starts
 
     def write() -> None:
-        k = 0
+        k = 1
         while not done.is_set():
             writer.write_snapshot(_snapshot(k))
             k += 1
