@@ -16,8 +16,8 @@ from h4_control.realtime.rt_loop import LoopStats, RtLoop, cpu_text, summarize
 
 
 def test_runs_cycles_in_order_on_absolute_deadlines():
-    seen: list[tuple[int, int]] = []
-    loop = RtLoop(lambda k, d: seen.append((k, d)), period=0.002, gc_mode="off")
+    seen: list[tuple[int, int, int]] = []  # cycle, deadline, deadlines skipped before it
+    loop = RtLoop(lambda k, d: seen.append((k, d, loop.overruns)), period=0.002, gc_mode="off")
     loop.start()
     # Counted in cycles, not in wall time: a loaded machine may stall the thread for a while.
     give_up = time.monotonic() + 60.0
@@ -26,15 +26,16 @@ def test_runs_cycles_in_order_on_absolute_deadlines():
     loop.stop(timeout=None)
     stats = loop.stats()
     assert stats.cycles == len(seen) >= 20
-    cycles = [k for k, _ in seen]
+    cycles = [k for k, _, _ in seen]
     assert cycles == list(range(len(seen)))
-    deadlines = np.array([d for _, d in seen])
+    deadlines = np.array([d for _, d, _ in seen])
     steps = np.diff(deadlines)
     # Deadlines are whole multiples of the period after the start deadline.
     assert np.all((deadlines - loop.start_ns) % loop.period_ns == 0)
     assert np.all(steps >= loop.period_ns)
-    # Skipped deadlines are exactly the overruns.
-    assert int(np.sum(steps // loop.period_ns - 1)) == stats.overruns
+    # Skipped deadlines are exactly the overruns counted up to the last callback (the last
+    # cycle may overrun too: those deadlines are counted, with no callback after them).
+    assert int(np.sum(steps // loop.period_ns - 1)) == seen[-1][2] <= stats.overruns
 
 
 def test_stats_are_sane():
