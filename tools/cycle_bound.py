@@ -1,10 +1,11 @@
 """The offline time-optimal bound of the standard pick-and-place cycle, beside the plan.
 
 For the same blended path and the same limits as the planner (the nominal model's torques
-within ``margin * peak_torque``, joint speeds within ``margin * peak_speed``), each leg's
-time-optimal duration without the continuity of the acceleration (a bang-bang profile, by
-reachability analysis on a path-length grid), on grids of 1, 0.5 and 0.25 mm so that the
-figure's convergence shows. The bound of a cycle is the sum of its legs' plus its dwells.
+within ``margin * peak_torque``, joint speeds within ``margin * peak_speed``, ``margin`` the
+controller's ``program_margin``), each leg's time-optimal duration without the continuity
+of the acceleration (a bang-bang profile, by reachability analysis on a path-length grid),
+on grids of 1, 0.5 and 0.25 mm so that the figure's convergence shows. The bound of a
+cycle is the sum of its legs' plus its dwells.
 
     tools/with_env python tools/cycle_bound.py [--z MM] [--payload KG] [--dwell S] [--json]
 """
@@ -33,14 +34,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--z", type=float, default=-500.0, help="height of the cycle (mm)")
     parser.add_argument("--payload", type=float, default=0.1, help="payload (kg)")
     parser.add_argument("--dwell", type=float, default=0.0, help="gripper set-up time (s)")
-    parser.add_argument("--margin", type=float, default=None, help="default: the controller's")
+    parser.add_argument(
+        "--margin", type=float, default=None, help="default: the controller's program_margin"
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args(argv)
     robot = load_robot(default_robot_file())
     kin = robot.kin
     from h4_control.control.records import ControllerConfig
 
-    margin = ControllerConfig().margin if args.margin is None else args.margin
+    margin = ControllerConfig().program_margin if args.margin is None else args.margin
     limits = Limits.from_motors(robot.motors)
     dynamics = H4Dynamics(kin, replace(robot.dynamics, payload_mass=args.payload))
     program = standard_cycle(kin.geometry, args.z * 1e-3, dwell=args.dwell, count=2)

@@ -1,12 +1,19 @@
-"""A program through the controller core: one trajectory, the gripper's events, the stop."""
+"""A program through the controller core: one trajectory, the gripper's events, the stop.
+
+Its legs use the controller's ``program_margin`` of the motors, the ramps of a stop too.
+"""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pytest
 
 from h4_control.control.core import ControllerCore
 from h4_control.control.cycle import standard_cycle
+from h4_control.control.records import ControllerConfig
+from h4_control.errors import ParameterError
 from h4_control.interfaces import Mode
 from h4_control.model.robot_params import load_robot
 from h4_control.plant.drive_model import DriveConfig, DriveModel
@@ -107,3 +114,41 @@ def test_a_stop_ends_a_program_on_its_path(loop):
     assert snap.mode == Mode.HOLDING, snap.faults
     assert snap.path_position == 0.0  # a hold: no trajectory
     assert len(loop.vacuum) == loop.k
+
+
+def test_a_program_uses_the_program_margin_of_the_motors(loop):
+    cfg = loop.core.config
+    assert cfg.program_margin > cfg.margin
+    program = standard_cycle(loop.core.robot.kin.geometry)
+    answer, plan = loop.core.handle_program(list(program.waypoints), 1)
+    assert answer.accepted, answer.message
+    peak = loop.core.limits.peak_torque
+    assert plan.torque_limit == pytest.approx(cfg.program_margin * peak)
+    assert cfg.margin * peak < plan.peak_torque <= plan.torque_limit + 1e-9
+
+
+@pytest.mark.parametrize("cycles", [290, 310])
+def test_a_stop_brakes_at_once_where_a_program_uses_more_than_the_margin(loop, cycles):
+    """The ramps keep the torque within the program's margin, not the single moves'.
+
+    Within the single moves' margin, a stop on this stretch of the return leg (its model
+    torque above it) would have to wait tens of milliseconds before braking.
+    """
+    program = standard_cycle(loop.core.robot.kin.geometry)
+    answer, _plan = loop.core.handle_program(list(program.waypoints), 3)
+    assert answer.accepted, answer.message
+    loop.run(cycles)
+    ok, msg = loop.core.handle_stop()
+    assert ok, msg
+    loop.run(2)
+    snap = loop.core.snapshot()
+    assert snap.mode == Mode.STOPPING
+    assert snap.scale_rate < 0.0
+    loop.run(100)  # about 85 ms from there, the torque of the ramp within the margin
+    assert loop.core.snapshot().mode == Mode.HOLDING
+
+
+@pytest.mark.parametrize("value", [0.0, 1.5, math.nan])
+def test_the_program_margin_is_validated(value):
+    with pytest.raises(ParameterError, match=r"controller\.program_margin"):
+        ControllerConfig(program_margin=value)

@@ -69,7 +69,11 @@ class ProgramRun(NamedTuple):
 
 
 class _ProgramPlanner(Planner):
-    """A planner whose next move is the program: its table from the hold setpoint."""
+    """A planner whose next move is the program: its table from the hold setpoint.
+
+    The program is planned within ``margin`` (the controller's ``program_margin``), as the
+    controller plans a program, not within the margin of the move it stands for.
+    """
 
     def __init__(
         self,
@@ -77,11 +81,13 @@ class _ProgramPlanner(Planner):
         program: Program,
         dynamics: H4Dynamics,
         window: float,
+        margin: float,
     ) -> None:
         super().__init__(context)
         self.program = program
         self.dynamics = dynamics
         self.window = window
+        self.margin = margin
         self.plan: ProgramPlan | None = None
 
     def move(
@@ -96,8 +102,8 @@ class _ProgramPlanner(Planner):
         dt: float,
         **_: Any,
     ) -> Plan:
-        """The program planned from ``start_q`` (rad) (the target and duration are unused)."""
-        del target, space, duration
+        """The program planned from ``start_q`` (rad) (the target, duration, margin unused)."""
+        del target, space, duration, margin
         ctx = self.context
         plan = plan_program(
             ctx.kin,
@@ -106,7 +112,7 @@ class _ProgramPlanner(Planner):
             self.program,
             start_q,
             start_x=start_x,
-            margin=margin,
+            margin=self.margin,
             dt=dt,
             window=self.window,
         )
@@ -145,7 +151,7 @@ def simulate_program(
         program: the program.
         robot: the robot design; None = ``config/h4.yaml``.
         config: controller settings (``order_timeout`` forced to 0, the gains' mode to
-            ``mode``).
+            ``mode``); the program is planned within its ``program_margin``.
         factors: true-plant factors; None = the default :class:`PlantFactors`.
         payload_mass: the payload the drive's plant carries while the vacuum is on (kg).
         model_payload: the payload of the controller's model (kg); None = ``payload_mass``.
@@ -170,7 +176,7 @@ def simulate_program(
     made: list[_ProgramPlanner] = []
 
     def planner(context: PlanningContext) -> Planner:
-        p = _ProgramPlanner(context, program, dynamics, window)
+        p = _ProgramPlanner(context, program, dynamics, window, cfg.program_margin)
         made.append(p)
         return p
 

@@ -125,7 +125,7 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
             ScaleLimits(
                 cfg.scale_rate_limit,
                 cfg.scale_acceleration_limit,
-                cfg.margin * self.limits.peak_torque,
+                max(cfg.margin, cfg.program_margin) * self.limits.peak_torque,  # a program's too
             ),
             cfg.period,
             cfg.feedforward_lookahead,

@@ -277,8 +277,9 @@ class OrderDesk:
 
         The refusals of a move (disabled, faulted, busy, paused, speed 0) and every refusal
         of :func:`~h4_control.control.program_planner.plan_program`, which names the
-        waypoint and the reason. The model carries :attr:`payload_mass` between a pick and a
-        place. The gripper's events travel with the trajectory (:class:`.MoveOrder`).
+        waypoint and the reason. The legs use ``config.program_margin`` of the motors; the
+        model carries :attr:`payload_mass` between a pick and a place. The gripper's events
+        travel with the trajectory (:class:`.MoveOrder`).
 
         Args:
             waypoints: the program's waypoints (records, messages or mappings).
@@ -308,7 +309,7 @@ class OrderDesk:
                 waypoints,
                 snap.q_desired,
                 start_x=snap.x_desired,
-                margin=cfg.margin,
+                margin=cfg.program_margin,
                 dt=cfg.period,
                 payload_mass=self.payload_mass,
                 loop=int(loop),

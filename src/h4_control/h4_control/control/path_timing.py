@@ -34,8 +34,11 @@ _EPS = 1e-12
 
 BLEND_TOLERANCE = 1e-4
 """A blend this much wider than half a segment (m) is narrowed to the half, not refused."""
-RAMP = 0.25
-"""Fraction of a corner zone over which its curvature ramps up (and down) (dimensionless)."""
+RAMP = 0.1
+"""Fraction of a corner zone over which its curvature ramps up (and down) (dimensionless).
+
+The peak curvature is ``1 / (1 - RAMP)`` times the mean: a short ramp makes the corner nearly
+an arc, and faster, its curvature (so the acceleration) still continuous."""
 
 
 def _ramp(sigma: FloatArray, r: float) -> tuple[FloatArray, FloatArray, FloatArray]:

@@ -61,8 +61,11 @@ class ControllerConfig:
     Attributes:
         period: control period (s).
         gains: the cascade's gains and control mode.
-        margin: fraction of the motors' peak speed and torque a planned move or stop may use
+        margin: fraction of the motors' peak speed and torque a planned move may use
             (dimensionless, in (0, 1]).
+        program_margin: the same for the legs of a program (dimensionless, in (0, 1]); the
+            ramps of the time scale (a stop, a pause, the override) keep the model's torque
+            within the larger of the two.
         following_error_limit: largest ``|q_desired - q|`` on any joint before FAULT (rad);
             the default 0.15 rad is twice what mode ``paper`` needs on the paper's typical
             move.
@@ -89,6 +92,7 @@ class ControllerConfig:
     period: float = 1e-3
     gains: Gains = field(default_factory=Gains)
     margin: float = 0.8
+    program_margin: float = 0.83
     following_error_limit: float = 0.15
     stale_limit: int = 5
     feedforward_lookahead: float = 2.0
@@ -106,6 +110,9 @@ class ControllerConfig:
         """Validate every field (ParameterError naming the field, the value and the unit)."""
         positive_float("controller.period", self.period, "s")
         finite_float("controller.margin", self.margin, low=0.0, high=1.0, strict=True)
+        finite_float(
+            "controller.program_margin", self.program_margin, low=0.0, high=1.0, strict=True
+        )
         positive_float("controller.following_error_limit", self.following_error_limit, "rad")
         finite_float("controller.speed_scaling", self.speed_scaling, low=0.0, high=1.0)
         positive_float("controller.scale_rate_limit", self.scale_rate_limit, "1/s")

@@ -359,15 +359,13 @@ def execute_program(operator: Any, args: argparse.Namespace) -> str:
     program = program_of(args, geometry)
     if args.command == "cycle" and args.payload is not None:
         set_payload(operator, args.payload, operator.timeout)
+    from h4_control.control.records import ControllerConfig
     from h4_control.ros.client import python_value
 
-    margin = python_value(operator.get_parameters(["margin"])[0])
+    value = python_value(operator.get_parameters(["program_margin"])[0])
+    margin = float(value) if isinstance(value, (int, float)) else ControllerConfig().program_margin
     try:
-        planned = _planned(
-            program,
-            getattr(args, "payload", None),
-            float(margin) if isinstance(margin, (int, float)) else 0.8,
-        )
+        planned = _planned(program, getattr(args, "payload", None), margin)
     except PlanningError as err:
         raise CommandError(f"program refused: {err}") from None
     result = run_program(operator, program_goal(program), timeout=operator.timeout)
