@@ -11,11 +11,13 @@ each benchmark) and the date, and marks each figure with a goal as met or missed
 benchmark that fails is listed with its exit status and the end of its output.
 
 Profiles: ``full`` (each benchmark's own defaults; the figures of record) and ``quick``
-(shorter phases, about 15 minutes in all, for a first look).
+(shorter phases, about 15 minutes in all, for a first look). ``--update`` rewrites only the
+sections of the benchmarks run (``--only``) in the existing report, the rest left as it is.
 
 Usage (inside the environment, e.g. ``tools/with_env``)::
 
-    python tools/bench_report.py [--profile full|quick] [--only kinematics,graph] [--out FILE]
+    python tools/bench_report.py [--profile full|quick] [--only kinematics,graph] [--update]
+        [--out FILE]
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ import argparse
 import json
 import os
 import platform
+import re
 import subprocess
 import sys
 import tempfile
@@ -100,6 +103,7 @@ def run_benchmark(path: Path, args: list[str]) -> dict[str, Any]:
     """Run one benchmark with ``--json``; its figures, status, wall time, load and output."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / 'figures.json'
+        started = f'{datetime.now(UTC):%Y-%m-%d %H:%M} UTC'
         load_before = load_average()
         t0 = time.monotonic()
         argv = [sys.executable, str(path), *args, '--json', str(out)]
@@ -117,16 +121,19 @@ def run_benchmark(path: Path, args: list[str]) -> dict[str, Any]:
         except subprocess.TimeoutExpired:
             proc.kill()
             status = -9
-        figures = json.loads(out.read_text())['figures'] if out.is_file() else []
+        written = json.loads(out.read_text()) if out.is_file() else {}
     return {
         'name': path.stem,
         'script': path.name,
         'args': args,
         'status': status,
+        'started': started,
         'seconds': time.monotonic() - t0,
         'load_before': load_before,
         'load_after': load_average(),
-        'figures': figures,
+        'figures': written.get('figures', []),
+        'title': written.get('title', ''),
+        'markdown': written.get('markdown', []),
         'tail': ''.join(lines[-15:]),
     }
 
@@ -138,6 +145,61 @@ def _number(value: float | None) -> str:
     if v == 0 or 0.01 <= v < 1e6:
         return f'{value:,.3g}' if v < 100 else f'{value:,.0f}'
     return f'{value:.3g}'
+
+
+MARK = '<!-- {} -->'
+"""The comment under a benchmark's heading that names its section (for ``--update``)."""
+
+
+def section(r: dict[str, Any]) -> list[str]:
+    """The lines of one benchmark's section: heading, command, its markdown, its figures."""
+    command = ' '.join(['python', f'test/benchmarks/{r["script"]}', *r['args']])
+    lines = [
+        f'## {r["title"] or r["name"]}',
+        MARK.format(r['name']),
+        '',
+        f'`{command}`: exit {r["status"]},'
+        f' {r["seconds"]:.0f} s, {r["started"]}; load average before {r["load_before"]},'
+        f' after {r["load_after"]}.',
+    ]
+    if r['status'] != 0:
+        lines += ['', 'It failed; the end of its output:', '', '```', r['tail'].rstrip(), '```']
+    if r['markdown']:
+        lines += ['', *r['markdown']]
+    if r['figures']:
+        lines += ['', '| figure | value | goal | |', '|---|---|---|---|']
+        for f in r['figures']:
+            value = f'{_number(f["value"])} {f["unit"]}'.strip()
+            goal = f'{f["op"]} {_number(f["goal"])} {f["unit"]}' if f['goal'] is not None else ''
+            mark = {True: 'met', False: '**missed**', None: ''}[f['met']]
+            note = f' ({f["note"]})' if f['note'] and f['value'] is not None else ''
+            if f['value'] is None and f['note']:
+                value = f['note']
+            lines.append(f'| {f["name"]}{note} | {value} | {goal.strip()} | {mark} |')
+    return lines
+
+
+def update(text: str, results: list[dict[str, Any]]) -> str:
+    """``text`` (a report) with the sections of ``results`` replaced, or added at its end.
+
+    A section runs from its heading to the next heading of the same level; it is found by
+    its mark (:data:`MARK`), or by a heading that is its benchmark's name or title.
+    """
+    parts = re.split(r'(?m)^(?=## )', text)
+    for r in results:
+        new = '\n'.join(section(r)) + '\n\n'
+        headings = {f'## {r["name"]}', f'## {r["title"]}'} - {'## '}
+        found = [
+            i
+            for i, part in enumerate(parts)
+            if MARK.format(r['name']) in part or part.split('\n', 1)[0].strip() in headings
+        ]
+        if found:
+            parts[found[0]] = new
+        else:
+            parts[-1] = parts[-1].rstrip('\n') + '\n\n'
+            parts.append(new)
+    return ''.join(parts).rstrip('\n') + '\n'
 
 
 def render(results: list[dict[str, Any]], profile: str, started: str) -> str:
@@ -177,28 +239,7 @@ def render(results: list[dict[str, Any]], profile: str, started: str) -> str:
             for name, f in missed
         ]
     for r in results:
-        lines += [
-            '',
-            f'## {r["name"]}',
-            '',
-            f'`python test/benchmarks/{r["script"]} {" ".join(r["args"])}`: exit {r["status"]},'
-            f' {r["seconds"]:.0f} s; load average before {r["load_before"]}, after'
-            f' {r["load_after"]}.',
-        ]
-        if r['status'] != 0:
-            lines += ['', 'It failed; the end of its output:', '', '```', r['tail'].rstrip(), '```']
-        if r['figures']:
-            lines += ['', '| figure | value | goal | |', '|---|---|---|---|']
-            for f in r['figures']:
-                value = f'{_number(f["value"])} {f["unit"]}'.strip()
-                goal = (
-                    f'{f["op"]} {_number(f["goal"])} {f["unit"]}' if f['goal'] is not None else ''
-                )
-                mark = {True: 'met', False: '**missed**', None: ''}[f['met']]
-                note = f' ({f["note"]})' if f['note'] and f['value'] is not None else ''
-                if f['value'] is None and f['note']:
-                    value = f['note']
-                lines.append(f'| {f["name"]}{note} | {value} | {goal.strip()} | {mark} |')
+        lines += ['', *section(r)]
     return '\n'.join(lines) + '\n'
 
 
@@ -210,6 +251,9 @@ def main(argv: list[str] | None = None) -> int:
         '--only', default='', help='comma-separated benchmarks to run (e.g. kinematics,graph)'
     )
     parser.add_argument('--out', type=Path, default=ROOT / 'BENCHMARKS.md', help='report file')
+    parser.add_argument(
+        '--update', action='store_true', help='rewrite only these sections of the report'
+    )
     args = parser.parse_args(argv)
     wanted = {f'bench_{n.strip()}' for n in args.only.split(',') if n.strip()}
     paths = [p for p in sorted(BENCHMARKS.glob('bench_*.py')) if not wanted or p.stem in wanted]
@@ -225,7 +269,10 @@ def main(argv: list[str] | None = None) -> int:
             second = run_benchmark(path, [*SECOND_RUNS[path.stem], *extra])
             second['name'] = f'{path.stem} {" ".join(SECOND_RUNS[path.stem])}'
             results.append(second)
-    args.out.write_text(render(results, args.profile, started))
+    if args.update and args.out.is_file():
+        args.out.write_text(update(args.out.read_text(), results))
+    else:
+        args.out.write_text(render(results, args.profile, started))
     print(f'\nwrote {args.out}')
     return 1 if any(r['status'] != 0 for r in results) else 0
 

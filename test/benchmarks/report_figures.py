@@ -9,7 +9,9 @@ to ``PATH`` as one JSON object::
 
 ``goal`` is None for a figure without a goal (shown for context); ``op`` says which side of
 the goal is good (``<=`` or ``>=``); ``met`` is None without a goal, or when the value is not
-a finite number (a phase that did not run).
+a finite number (a phase that did not run). A benchmark may also give its section a
+``title`` and ``markdown`` lines (a table of its own), which the report prints before the
+figures.
 """
 
 from __future__ import annotations
@@ -24,11 +26,19 @@ __all__ = ['Figures', 'json_option']
 
 
 class Figures:
-    """The figures of one benchmark run, in the order they were measured."""
+    """The figures of one benchmark run, in the order they were measured.
 
-    def __init__(self, bench: str) -> None:
+    Args:
+        bench: the benchmark's name.
+        title: the heading of its section in the report ('' = the name).
+    """
+
+    def __init__(self, bench: str, title: str = '') -> None:
         self.bench = bench
+        self.title = title
         self.rows: list[dict[str, Any]] = []
+        self.markdown: list[str] = []
+        """Lines of markdown the report prints in the section, before the figures."""
 
     def add(
         self,
@@ -63,7 +73,12 @@ class Figures:
         """Write the figures as JSON to ``path`` (nothing when ``path`` is None)."""
         if path is None:
             return
-        Path(path).write_text(json.dumps({'bench': self.bench, 'figures': self.rows}, indent=1))
+        out: dict[str, Any] = {'bench': self.bench, 'figures': self.rows}
+        if self.title:
+            out['title'] = self.title
+        if self.markdown:
+            out['markdown'] = self.markdown
+        Path(path).write_text(json.dumps(out, indent=1))
 
 
 def json_option(argv: list[str] | None = None) -> tuple[str | None, list[str]]:
