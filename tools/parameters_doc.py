@@ -65,12 +65,15 @@ def table(specs: Iterable[ParameterSpec]) -> str:
 def render() -> str:
     """The whole file."""
     sys.path[:0] = [str(ROOT / 'src' / 'h4_kinematics'), str(ROOT / 'src' / 'h4_control')]
-    from h4_control.ros.nodes.controller import NODE_PARAMETERS, gain_specs
-    from h4_control.ros.nodes.drive import PARAMETERS
+    from h4_control.ros.nodes.loop_parameters import (
+        CONTROLLER_PARAMETERS,
+        DRIVE_PARAMETERS,
+        gain_specs,
+    )
 
     return (
-        f'{HEAD}\n## /h4/drive\n\n{table(PARAMETERS)}\n## /h4/controller\n\n'
-        f'{table(NODE_PARAMETERS)}\n### Control law (may change while running)\n\n'
+        f'{HEAD}\n## /h4/drive\n\n{table(DRIVE_PARAMETERS)}\n## /h4/controller\n\n'
+        f'{table(CONTROLLER_PARAMETERS)}\n### Control law (may change while running)\n\n'
         f'{table(gain_specs())}{TAIL}'
     )
 

@@ -22,7 +22,7 @@ from h4_control.control.control_law import Gains
 from h4_control.control.core import ControllerConfig
 from h4_control.model.robot_params import PlantFactors, load_robot
 from h4_control.plant.drive_model import DriveConfig
-from h4_control.ros.nodes.controller import GAIN_NAMES
+from h4_control.ros.nodes.loop_parameters import GAIN_NAMES
 from h4_control.simulation import PAPER_DURATION, PAPER_START, PAPER_TARGET, enable, move
 from h4_control.simulation import simulate as run_simulation
 from h4_interfaces.msg import ControllerState

@@ -8,8 +8,11 @@ from pathlib import Path
 import pytest
 import yaml
 
-from h4_control.ros.nodes.controller import NODE_PARAMETERS, gain_specs
-from h4_control.ros.nodes.drive import PARAMETERS as DRIVE_PARAMETERS
+from h4_control.ros.nodes.loop_parameters import (
+    CONTROLLER_PARAMETERS,
+    DRIVE_PARAMETERS,
+    gain_specs,
+)
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config'
 
@@ -18,7 +21,7 @@ CONFIG = Path(__file__).resolve().parents[2] / 'config'
     ('file', 'node', 'specs'),
     [
         ('drive.yaml', '/h4/drive', DRIVE_PARAMETERS),
-        ('controller.yaml', '/h4/controller', NODE_PARAMETERS + gain_specs()),
+        ('controller.yaml', '/h4/controller', CONTROLLER_PARAMETERS + gain_specs()),
     ],
 )
 def test_parameter_file_matches_the_node(file, node, specs):
@@ -219,14 +222,14 @@ def _with(file: str, node: str, key: str, value: str) -> str:
 
 def _controller_gains(values):
     from h4_control.control.control_law import validate_gains
-    from h4_control.ros.nodes.controller import GAIN_NAMES
+    from h4_control.ros.nodes.loop_parameters import GAIN_NAMES
 
     return validate_gains({k: v for k, v in values.items() if k in GAIN_NAMES})
 
 
 NODE_FILES = {
     'drive.yaml': ('/h4/drive', DRIVE_PARAMETERS, None),
-    'controller.yaml': ('/h4/controller', NODE_PARAMETERS + gain_specs(), _controller_gains),
+    'controller.yaml': ('/h4/controller', CONTROLLER_PARAMETERS + gain_specs(), _controller_gains),
 }
 
 

@@ -869,10 +869,10 @@ def test_the_node_feedback_messages_are_patched_templates():
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
 
-    from h4_control.ros.nodes.controller import _joint_state_message, _pose_message
+    from h4_control.ros.raw_messages import joint_state_message, pose_message
 
     stamp = 1_797_000_123_456_789_012
-    joints = _joint_state_message()
+    joints = joint_state_message()
     for q, qd, effort in (
         ([0.1, -0.2, 0.3, 1e-9], [1.0, 2.0, -3.0, math.nan], [0.5, 0.0, -1.0, 2.0]),
         ([0.0, 0.5, -0.5, 2.0], [0.0, 0.0, 0.25, -0.25], [0.0, 0.0, 0.0, 0.0]),
@@ -883,7 +883,7 @@ def test_the_node_feedback_messages_are_patched_templates():
         np.testing.assert_array_equal(msg.position, q)
         np.testing.assert_array_equal(msg.velocity, qd)
         np.testing.assert_array_equal(msg.effort, effort)
-    pose = _pose_message()
+    pose = pose_message()
     msg = deserialize_message(
         pose.encode(stamp + 1, [0.01, 0.02, -0.5], [math.sin(0.1), math.cos(0.1)]), PoseStamped
     )

@@ -10,27 +10,27 @@ from __future__ import annotations
 
 import collections
 import time
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
-from h4_control.interfaces import DriveStatus
-from h4_control.model.robot_params import PlantFactors, default_robot_file, load_robot
-from h4_control.plant.drive_model import DriveConfig, DriveModel
-from h4_control.realtime.lockstep import Pacer, RateMeter
+from h4_control.model.robot_params import default_robot_file, load_robot
+from h4_control.plant.drive_faults import status_changes
+from h4_control.plant.drive_model import DriveModel
+from h4_control.realtime.lockstep import RateMeter
 from h4_control.realtime.rt_loop import CycleSplit
 from h4_control.ros import names, wire
+from h4_control.ros.drive_lockstep import REPUBLISH_PERIOD, LockstepState
+from h4_control.ros.loop_reports import drive_diagnostics
+from h4_control.ros.nodes.loop_parameters import DRIVE_PARAMETERS, drive_config
 from h4_control.ros.nodes.parameters import declare
 from h4_control.ros.nodes.polled import REGISTER_QOS, PolledGroup, SampleWaiter, take_latest
-from h4_control.ros.nodes.realtime import clock_parameters, rt_parameters, start_rt_loop
+from h4_control.ros.nodes.realtime import start_rt_loop
 from h4_control.ros.nodes.runner import rt_publish, run_node
-from h4_control.ros.wire import Command
-from h4_control.validation import ParameterSpec
 from h4_interfaces.msg import DriveCommand, EncoderCounts
 
 if TYPE_CHECKING:
@@ -42,140 +42,9 @@ SPLIT_PARTS = ('take', 'decode', 'physics', 'encode', 'publish')
 physics includes applying the command)."""
 _TAKE, _DECODE, _PHYSICS, _ENCODE, _PUBLISH = range(len(SPLIT_PARTS))
 
-_DEFAULTS = DriveConfig()
-_FACTORS = PlantFactors()
-
-PARAMETERS = (
-    ParameterSpec(
-        'robot_file', '', 'robot design YAML (empty = the installed config/h4.yaml)', read_only=True
-    ),
-    ParameterSpec(
-        'rate', 1000.0, 'encoder sample and physics rate (Hz)', 100.0, 5000.0, read_only=True
-    ),
-    ParameterSpec(
-        'substep_rate',
-        _DEFAULTS.substep_rate,
-        'internal integration rate (Hz)',
-        10_000.0,
-        100_000.0,
-        read_only=True,
-    ),
-    ParameterSpec(
-        'watchdog_timeout',
-        _DEFAULTS.watchdog_timeout,
-        'longest silence between commands while enabled before torque off (s)',
-        0.002,
-        1.0,
-        read_only=True,
-    ),
-    ParameterSpec(
-        'initial_pose',
-        tuple(_DEFAULTS.initial_pose),
-        'pose x, y, z (m), theta (rad) the robot starts from, at rest',
-        read_only=True,
-    ),
-    ParameterSpec(
-        'nacelle_mass_factor',
-        _FACTORS.nacelle_mass,
-        'true / nominal nacelle mass (dimensionless)',
-        0.5,
-        2.0,
-        read_only=True,
-    ),
-    ParameterSpec(
-        'arm_inertia_factor',
-        _FACTORS.arm_inertia,
-        'true / nominal arm inertia (dimensionless)',
-        0.5,
-        2.0,
-        read_only=True,
-    ),
-    ParameterSpec(
-        'extra_viscous_friction',
-        _FACTORS.extra_viscous,
-        'viscous friction the nominal model lacks, per joint (N m s/rad)',
-        0.0,
-        1.0,
-        read_only=True,
-    ),
-    ParameterSpec(
-        'extra_coulomb_friction',
-        _FACTORS.extra_coulomb,
-        'Coulomb friction the nominal model lacks, per joint (N m)',
-        0.0,
-        5.0,
-        read_only=True,
-    ),
-    ParameterSpec(
-        'brake',
-        True,
-        'holding brakes engaged while the torque is off (false: it falls)',
-        read_only=True,
-    ),
-    ParameterSpec(
-        'payload_mass',
-        _DEFAULTS.payload_mass,
-        'mass the gripper holds while the command vacuum is on (kg)',
-        0.0,
-        10.0,
-    ),
-    *rt_parameters('physics', priority=60, cpu=0, phase=0.0, spin=50e-6),
-    *clock_parameters(),
-    ParameterSpec(
-        'real_time_factor',
-        1.0,
-        'lockstep: simulated seconds per wall second the drive paces itself to'
-        ' (0 = as fast as the controller answers)',
-        0.0,
-        1000.0,
-        read_only=True,
-    ),
-)
-REPUBLISH_PERIOD = 0.1
-"""Lockstep: while waiting for an answer, sample k is published again this often (s)."""
-
-
-@dataclass
-class _Lockstep:
-    """The lockstep clock's state (real-time thread only).
-
-    Attributes:
-        dt: simulated time per step (s); dt_ns the same in ns.
-        timeout: wall-clock silence before the watchdog trips while enabled (s).
-        pacer: holds the steps to the real-time factor; None = as fast as possible.
-        k: index of the sample last published (simulated time k * dt).
-        answer: the command answering sample k, once it arrived; held: the one that
-            answered sample k - 1 (applied during step k -> k + 1).
-    """
-
-    dt: float
-    dt_ns: int
-    timeout: float
-    pacer: Pacer | None
-    k: int = 0
-    answer: Command | None = None
-    answer_received_ns: int = 0
-    held: Command | None = None
-    held_received_ns: int = 0
-    published_at: float = 0.0
-    republished_at: float = 0.0
-
-
-_FAULT_TEXT = {
-    DriveStatus.WATCHDOG: 'command watchdog: no command within the timeout, torque off',
-    DriveStatus.OVERTRAVEL: 'over-travel: a joint left its configured range, torque off',
-    DriveStatus.OVERSPEED: 'overspeed: a joint exceeds 2.4 rev/s, torque folded back',
-    DriveStatus.BAD_COMMAND: 'bad command: NaN, infinite or out-of-range voltage, applied as 0',
-}
-
 
 def _never_called(_msg: object) -> None:
     """Callback of the polled command subscription (the real-time thread takes instead)."""
-
-
-def fault_lines(status: int) -> list[str]:
-    """Human-readable lines for the fault bits set in ``status``."""
-    return [text for bit, text in _FAULT_TEXT.items() if status & bit]
 
 
 class Drive(Node):
@@ -183,21 +52,9 @@ class Drive(Node):
 
     def __init__(self) -> None:
         super().__init__(names.DRIVE_NODE, namespace=names.NAMESPACE)
-        p = declare(self, PARAMETERS, apply=self._parameters_cb)
+        p = declare(self, DRIVE_PARAMETERS, apply=self._parameters_cb)
         robot = load_robot(p['robot_file'] or default_robot_file())
-        factors = PlantFactors(
-            nacelle_mass=p['nacelle_mass_factor'],
-            arm_inertia=p['arm_inertia_factor'],
-            extra_viscous=p['extra_viscous_friction'],
-            extra_coulomb=p['extra_coulomb_friction'],
-        )
-        config = DriveConfig(
-            substep_rate=p['substep_rate'],
-            watchdog_timeout=p['watchdog_timeout'],
-            initial_pose=tuple(p['initial_pose']),
-            brake=p['brake'],
-            payload_mass=p['payload_mass'],
-        )
+        factors, config = drive_config(p)
         self._model = DriveModel(robot, factors, config)
         self._events: collections.deque[tuple[int, int]] = collections.deque(maxlen=64)
         # ROS time (system clock) minus CLOCK_MONOTONIC, to stamp samples at their deadline.
@@ -237,12 +94,8 @@ class Drive(Node):
             f'kernels ready in {seconds:.3f} s ({"compiled" if compiled else "cached"})'
         )
         if self.clock == 'lockstep':
-            factor = p['real_time_factor']
-            self._ls = _Lockstep(
-                dt=self._rt_period_ns * 1e-9,
-                dt_ns=self._rt_period_ns,
-                timeout=p['lockstep_timeout'],
-                pacer=Pacer(factor) if factor > 0.0 else None,
+            self._ls = LockstepState.start(
+                self._rt_period_ns, p['lockstep_timeout'], p['real_time_factor']
             )
             self._clock_pub = self.create_publisher(Clock, names.CLOCK, 10)
             self._clock_msg = Clock()
@@ -251,12 +104,7 @@ class Drive(Node):
             self._loop = start_rt_loop(
                 self, self._lockstep_cycle, 0.05, p, trigger=self._lockstep_ready
             )
-            pace = f'real-time factor {factor:g}' if factor > 0.0 else 'as fast as possible'
-            self.get_logger().info(
-                f'clock lockstep: this drive owns time ({names.CLOCK}); one step of'
-                f' {self._ls.dt * 1e3:g} ms per answered sample, {pace}; watchdog after'
-                f' {self._ls.timeout:g} s of wall-clock silence'
-            )
+            self.get_logger().info(self._ls.describe())
         else:
             self._loop = start_rt_loop(self, self._cycle, 1.0 / p['rate'], p)
         self.get_logger().info(
@@ -270,51 +118,30 @@ class Drive(Node):
         self._model.set_payload_mass(float(values['payload_mass']))
 
     def _events_cb(self) -> None:
+        """Log the loop's alerts, and each fault raised or cleared and torque switched."""
+        log = self.get_logger()
         while self._alerts:
-            self.get_logger().error(self._alerts.popleft())
+            log.error(self._alerts.popleft())
         while self._events:
-            old, new = self._events.popleft()
-            for line in fault_lines(new & ~old):
-                self.get_logger().error(line)
-            for line in fault_lines(old & ~new):
-                self.get_logger().info(f'cleared: {line}')
-            if (new ^ old) & DriveStatus.ENABLED:
-                on = bool(new & DriveStatus.ENABLED)
-                self.get_logger().info('torque on' if on else 'torque off')
+            for error, line in status_changes(*self._events.popleft()):
+                if error:  # one call site per severity: rclpy refuses a site that changes it
+                    log.error(line)
+                else:
+                    log.info(line)
 
     def _diagnostics_cb(self) -> None:
-        status = self._rt_status  # written by the loop each cycle; an int read is atomic
-        stats = self._loop.stats()
-        faults = fault_lines(status)
-        level = (
-            DiagnosticStatus.ERROR
-            if status & ~(DriveStatus.ENABLED | DriveStatus.OVERSPEED)
-            else DiagnosticStatus.WARN
-            if faults
-            else DiagnosticStatus.OK
+        """Publish /diagnostics (1 Hz, executor thread)."""
+        self._diag_pub.publish(
+            drive_diagnostics(
+                self._rt_status,  # written by the loop each cycle; an int read is atomic
+                self._loop.stats(),
+                self._split.text(),
+                self.clock,
+                self._rate_meter.update(self._model.t),
+                f'{self.get_namespace().rstrip("/")}/{self.get_name()}',
+                self.get_clock().now().to_msg(),
+            )
         )
-        values = {
-            'status bits': str(status),
-            'torque on': str(bool(status & DriveStatus.ENABLED)),
-            'cycles': str(stats.cycles),
-            'overruns': str(stats.overruns),
-            'lateness p99 (s)': f'{stats.lateness_p99:.6f}',
-            'compute p99 (s)': f'{stats.compute_p99:.6f}',
-            'cycle split (us)': self._split.text(),
-            'clock': self.clock,
-            'real-time factor': f'{self._rate_meter.update(self._model.t):.3f}',
-        }
-        diag = DiagnosticStatus(
-            level=level,
-            name=f'{self.get_namespace().rstrip("/")}/{self.get_name()}',
-            message='; '.join(faults)
-            or ('torque on' if status & DriveStatus.ENABLED else 'torque off'),
-            hardware_id='h4 simulated drive',
-            values=[KeyValue(key=k, value=v) for k, v in values.items()],
-        )
-        array = DiagnosticArray(status=[diag])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(array)
 
     # --- real-time thread: realtime clock ----------------------------------------------------
     def _cycle(self, cycle: int, deadline_ns: int) -> None:
