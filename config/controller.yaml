@@ -7,6 +7,7 @@
     robot_file: ""                  # robot design; "" = the installed config/h4.yaml
     rate: 1000.0                    # control loop rate (Hz)
     margin: 0.8                     # fraction of peak joint speed and torque the planner uses
+    program_margin: 0.83            # the same for a program's legs (stops: the larger one)
     # Largest |q_desired - q| before FAULT (rad): twice what the paper's cascade needs (0.075).
     following_error_limit: 0.15
     # Cycles without a new encoder sample before FAULT. The node's default is 5; a shared

@@ -122,6 +122,7 @@ def offline_like(orders, cycle, mode: str):
     config = ControllerConfig(
         gains=gains,
         margin=c['margin'],
+        program_margin=c['program_margin'],
         following_error_limit=c['following_error_limit'],
         stale_limit=c['stale_limit'],
         feedforward_lookahead=c['feedforward_lookahead'],

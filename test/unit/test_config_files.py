@@ -249,6 +249,7 @@ NODE_FILES = {
         ('controller.yaml', 'stale_limit', '0', '0', 'below the minimum'),
         ('controller.yaml', 'stale_limit', '2.5', '2.5', 'expected int'),
         ('controller.yaml', 'margin', '1.5', '1.5', 'above the maximum'),
+        ('controller.yaml', 'program_margin', '0.0', '0.0', 'below the minimum'),
         ('controller.yaml', 'following_error_limit', '.inf', 'inf', 'expected float'),
         ('controller.yaml', 'kp_velocity', '-1.0', '-1', 'below the minimum'),
         ('controller.yaml', 'control_mode', '"pid"', 'pid', 'not one of'),
@@ -266,6 +267,18 @@ def test_a_bad_node_parameter_file_is_refused_with_key_value_and_reason(
     assert key in problems[0], problems
     assert shown in problems[0], problems
     assert reason in problems[0], problems
+
+
+def test_the_controller_config_is_the_files_values(tmp_path):
+    """Each start-up value of controller.yaml reaches the core's configuration."""
+    from h4_control.ros.nodes.loop_parameters import controller_config
+
+    node, specs, _ = NODE_FILES['controller.yaml']
+    values = {s.name: s.default for s in specs}
+    values.update(_file_values((CONFIG / 'controller.yaml').read_text(), node, tmp_path))
+    config = controller_config(values)
+    assert config.margin == values['margin'] == 0.8
+    assert config.program_margin == values['program_margin'] == 0.83
 
 
 def test_gains_are_validated_together(tmp_path):

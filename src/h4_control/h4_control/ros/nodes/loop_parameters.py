@@ -47,6 +47,15 @@ CONTROLLER_PARAMETERS = (
         read_only=True,
     ),
     ParameterSpec(
+        'program_margin',
+        _CONFIG.program_margin,
+        "fraction of the peak joint speed and torque a program's legs may use (a stop's "
+        'ramp: the larger of margin and this)',
+        0.1,
+        1.0,
+        read_only=True,
+    ),
+    ParameterSpec(
         'following_error_limit',
         _CONFIG.following_error_limit,
         'largest |q_desired - q| on any joint before FAULT (rad)',
@@ -116,6 +125,7 @@ def controller_config(p: dict[str, Any]) -> ControllerConfig:
         period=1.0 / p['rate'],
         gains=gains_of(p),
         margin=p['margin'],
+        program_margin=p['program_margin'],
         following_error_limit=p['following_error_limit'],
         stale_limit=p['stale_limit'],
         feedforward_lookahead=p['feedforward_lookahead'],
