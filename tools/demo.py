@@ -26,7 +26,7 @@ import rclpy
 
 from h4_bringup.launcher import Launcher, graph_specs
 from h4_bringup.processes import allocate_domain
-from h4_control.analysis.bag import read_bag
+from h4_control.analysis.bag_series import read_bag
 from h4_control.analysis.moves import DONE, MoveMetrics
 from h4_control.analysis.report import analyze, moves_table, write_report
 from h4_control.errors import OperatorError

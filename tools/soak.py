@@ -52,7 +52,7 @@ from bench_graph import Bench, bare_loops, rt_config  # noqa: E402
 from machine import STALL_S, StallWatch  # noqa: E402
 
 from h4_bringup.processes import allocate_domain, executable, ros_environment  # noqa: E402
-from h4_control.analysis.bag import read_bag  # noqa: E402
+from h4_control.analysis.bag_series import read_bag  # noqa: E402
 from h4_control.analysis.loss import message_loss  # noqa: E402
 from h4_interfaces.msg import ControllerState  # noqa: E402
 from harness import Graph, GraphError  # noqa: E402

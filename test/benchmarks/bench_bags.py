@@ -50,7 +50,7 @@ from report_figures import Figures
 from std_srvs.srv import SetBool
 
 from h4_bringup.processes import NodeProcess, allocate_domain, executable, ros_environment
-from h4_control.analysis.bag import read_bag
+from h4_control.analysis.bag_series import read_bag
 from h4_control.analysis.loss import message_loss
 from h4_control.analysis.report import analyze, write_report
 from h4_control.analysis.synthetic import TOPICS, write_synthetic_run

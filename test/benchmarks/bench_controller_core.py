@@ -12,7 +12,7 @@ p99 <= 50 µs):
   over ``--runs`` runs together (the snapshot's ``compute_time``: wall time, so on a shared
   machine the p99 also holds the moments another process had the CPU);
 * the step alone, holding at rest (no drive model between steps), per call;
-* the split of one holding cycle: the forward model (:func:`~h4_control.control.control_kernel.
+* the split of one holding cycle: the forward model (:func:`~h4_control.control.core_kernels.
   sample_pose`), the law (``CascadeController.step``), the snapshot (the state block, its
   copy and the :class:`~h4_control.control.records.CoreSnapshot`), and the rest of the step
   (sample checks, orders, faults, setpoint, command), so that the next bottleneck shows;
@@ -22,7 +22,7 @@ p99 <= 50 µs):
   node) while
   a second thread plans the typical move again and again (the executor side of
   ``/h4/move``): in this process (numpy holding the GIL in slices), and through a
-  :class:`~h4_control.control.planning.PlannerProcess` as the node plans;
+  :class:`~h4_control.control.planner_process.PlannerProcess` as the node plans;
 * ``handle_move`` for the typical move (explicit 150 ms, and duration 0 = the fastest), and
   ``handle_stop`` in the middle of a 0.6 s joint move (the brake planning).
 
@@ -54,10 +54,10 @@ sys.path[:0] = [str(ROOT / "src" / "h4_kinematics"), str(ROOT / "src" / "h4_cont
 
 from report_figures import Figures  # noqa: E402
 
-from h4_control.control import control_kernel as ck  # noqa: E402
+from h4_control.control import core_kernels as ck  # noqa: E402
 from h4_control.control.control_law import CascadeController  # noqa: E402
 from h4_control.control.core import ControllerConfig, ControllerCore  # noqa: E402
-from h4_control.control.planning import Planner, PlannerProcess  # noqa: E402
+from h4_control.control.planner_process import Planner, PlannerProcess  # noqa: E402
 from h4_control.interfaces import Mode, Space  # noqa: E402
 from h4_control.model.robot_params import load_robot  # noqa: E402
 from h4_control.plant.drive_model import DriveConfig, DriveModel  # noqa: E402
@@ -216,9 +216,10 @@ def planning_vs_loop(robot, seconds: float, priority: int) -> None:
     """Lateness of a 1 kHz loop running the step, with and without planning beside it.
 
     Beside the loop thread: nothing; a thread planning the typical move again and again in
-    this process (numpy, holding the GIL in slices: :class:`~h4_control.control.planning.Planner`);
-    a thread asking a :class:`~h4_control.control.planning.PlannerProcess` for the same plans,
-    as the controller node does (the planning in a process of its own, the thread waiting
+    this process (numpy, holding the GIL in slices:
+    :class:`~h4_control.control.planner_process.Planner`); a thread asking a
+    :class:`~h4_control.control.planner_process.PlannerProcess` for the same plans, as the
+    controller node does (the planning in a process of its own, the thread waiting
     without the GIL); or a thread as busy but without the GIL (hashing large buffers, which
     CPython does with the GIL released), which shows what is CPU contention rather than the
     GIL. GIL switch interval

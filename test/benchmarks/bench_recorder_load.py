@@ -37,7 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'graph'))
 from bench_bags import GraphBench, cpu_seconds, start_recorder
 
 from h4_bringup.processes import allocate_domain
-from h4_control.analysis.bag import read_bag
+from h4_control.analysis.bag_series import read_bag
 from h4_control.analysis.loss import message_loss
 from h4_control.recording.bagdir import open_bag
 from harness import Graph

@@ -20,9 +20,9 @@ from rosgraph_msgs.msg import Clock
 from std_srvs.srv import SetBool
 
 from h4_bringup.processes import NodeProcess, executable, ros_environment
-from h4_control.analysis.bag import read_bag
-from h4_control.analysis.bag_cli import main as bag_main
-from h4_control.analysis.cli import main as analyze_main
+from h4_control.analysis.analyze_command import main as analyze_main
+from h4_control.analysis.bag_command import main as bag_main
+from h4_control.analysis.bag_series import read_bag
 from h4_control.analysis.loss import message_loss
 from h4_control.analysis.report import analyze, moves_table, summary
 from h4_control.analysis.synthetic import TOPICS, write_synthetic_run

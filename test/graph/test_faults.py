@@ -33,7 +33,7 @@ from std_srvs.srv import SetBool
 from test_bags import GRAPH_TOPICS, assert_interoperable, stop_recorder
 
 from h4_bringup.processes import DOMAIN_RANGE, NodeProcess, executable, ros_environment
-from h4_control.analysis.bag import read_bag
+from h4_control.analysis.bag_series import read_bag
 from h4_control.analysis.loss import message_loss
 from h4_interfaces.msg import ControllerState, DriveCommand, EncoderCounts, LoopStats
 from h4_interfaces.srv import GetState, Move

@@ -14,8 +14,8 @@ pytest.importorskip('matplotlib')
 
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from h4_control.analysis.bag import read_bag
-from h4_control.analysis.cli import main as analyze_main
+from h4_control.analysis.analyze_command import main as analyze_main
+from h4_control.analysis.bag_series import read_bag
 from h4_control.analysis.moves import (
     PAPER_TYPICAL_MOVE,
     G,
@@ -324,7 +324,7 @@ def test_a_topic_of_the_wrong_type_is_refused(tmp_path):
 
 def test_mcap_and_rosbags_readers_give_the_same_arrays(bag):
     """The bulk MCAP path against rosbags' AnyReader, message by message."""
-    from h4_control.analysis import bag as bag_module
+    from h4_control.analysis import bag_series as bag_module
     from h4_control.recording.bagdir import open_bag
 
     fast = read_bag(bag)

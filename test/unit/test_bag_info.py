@@ -7,7 +7,7 @@ import re
 import pytest
 import yaml
 
-from h4_control.analysis.bag_cli import main as bag_main
+from h4_control.analysis.bag_command import main as bag_main
 from h4_control.analysis.bag_info import format_size, format_time
 from h4_control.analysis.synthetic import T0_NS, TOPICS, write_synthetic_run
 from h4_control.operator.cli import main as h4_main

@@ -23,9 +23,9 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
 from h4_control import errors
-from h4_control.analysis.bag import read_bag
-from h4_control.analysis.bag_cli import main as bag_main
-from h4_control.analysis.cli import main as analyze_main
+from h4_control.analysis.analyze_command import main as analyze_main
+from h4_control.analysis.bag_command import main as bag_main
+from h4_control.analysis.bag_series import read_bag
 from h4_control.analysis.synthetic import write_synthetic_run
 from h4_control.recording.bagdir import open_bag
 from h4_control.recording.mcap_reader import McapFile

@@ -5,7 +5,7 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 
-from h4_control.analysis.bag import read_bag
+from h4_control.analysis.bag_series import read_bag
 from h4_control.analysis.moves import FAULT
 from h4_control.analysis.report import analyze
 from h4_control.analysis.synthetic import Ending, write_synthetic_run

@@ -13,7 +13,7 @@ from h4_control.errors import ParameterError
 from h4_control.interfaces import DriveStatus
 from h4_control.model.dynamics import H4Dynamics
 from h4_control.model.robot_params import PlantFactors, RobotModel, load_robot
-from h4_control.plant import plant_kernel
+from h4_control.plant import drive_model_kernels
 from h4_control.plant.drive_model import DriveConfig, DriveModel
 
 CONFIG = Path(__file__).resolve().parents[2] / "config" / "h4.yaml"
@@ -509,11 +509,11 @@ def test_a_long_step_turns_the_torque_off_when_the_watchdog_expires(drive: Drive
 
 
 def as_python(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Make every kernel of plant_kernel call the others as plain Python (their py_func)."""
-    for name in dir(plant_kernel):
-        fn = getattr(plant_kernel, name)
+    """Make every kernel of drive_model_kernels call the others as plain Python (their py_func)."""
+    for name in dir(drive_model_kernels):
+        fn = getattr(drive_model_kernels, name)
         if hasattr(fn, "py_func"):
-            monkeypatch.setattr(plant_kernel, name, fn.py_func)
+            monkeypatch.setattr(drive_model_kernels, name, fn.py_func)
 
 
 def assert_agree(compiled: np.ndarray, python: np.ndarray) -> None:
@@ -544,12 +544,12 @@ def run_kernels(case: tuple, volts: np.ndarray) -> tuple:
     """One 1 ms tick of substeps, the sensors and the DAC on copies of ``case``'s arrays."""
     refresh, *arrays = case
     arrays = [a.copy() for a in arrays]
-    flag = plant_kernel.substeps(10, 1e-4, refresh, *arrays)
+    flag = drive_model_kernels.substeps(10, 1e-4, refresh, *arrays)
     state, _, chains, consts = arrays[:4]
     counts = np.zeros(4, dtype=np.int64)
-    inside = plant_kernel.sensors(state[0], chains, consts, counts)
+    inside = drive_model_kernels.sensors(state[0], chains, consts, counts)
     tau = np.full(4, np.nan)
-    valid = plant_kernel.dac(*map(float, volts), consts, tau)
+    valid = drive_model_kernels.dac(*map(float, volts), consts, tau)
     return bool(flag), int(inside), counts, bool(valid), tau, arrays
 
 
@@ -564,7 +564,7 @@ def test_kernels_agree_with_their_python_statement(
     over valid and out-of-range voltages. Agreement to 1e-12 (relative): no fastmath, so
     the compiled arithmetic is the IEEE arithmetic in the order written (and the same libm).
     """
-    if not hasattr(plant_kernel.substeps, "py_func"):
+    if not hasattr(drive_model_kernels.substeps, "py_func"):
         pytest.skip("NUMBA_DISABLE_JIT: the kernels are Python already")
     rng = np.random.default_rng(11)
     peak = robot.motors.peak_speed
@@ -635,7 +635,7 @@ def test_warm_up_compiles_everything_and_leaves_the_state(robot: RobotModel) -> 
     for a, b in zip(model.state(), before, strict=True):
         np.testing.assert_array_equal(a, b)
     assert model.t == 0.0
-    signatures = [list(getattr(fn, "signatures", [])) for fn in plant_kernel.KERNELS]
+    signatures = [list(getattr(fn, "signatures", [])) for fn in drive_model_kernels.KERNELS]
     model.command(np.array(hold_voltages(model)), True, 1)  # numpy floats
     model.tick(DT)
     model.command([0, 1, 0, 0], True, 2)  # ints
@@ -648,4 +648,4 @@ def test_warm_up_compiles_everything_and_leaves_the_state(robot: RobotModel) -> 
     braked.tick(DT)
     braked.command([1.0] * 4, True, 4, t=0.0)
     braked.tick(0.030)  # split where the watchdog expires
-    assert [list(getattr(fn, "signatures", [])) for fn in plant_kernel.KERNELS] == signatures
+    assert [list(getattr(fn, "signatures", [])) for fn in drive_model_kernels.KERNELS] == signatures

@@ -52,7 +52,7 @@ def test_every_row_has_a_unit_and_a_meaning():
 
 
 def test_the_kernel_rows_are_the_state_rows():
-    from h4_control.control import control_kernel as ck
+    from h4_control.control import core_kernels as ck
 
     assert len(STATE_ROWS) == ck.SNAPSHOT_ROWS
     rows = (

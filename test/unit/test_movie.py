@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from h4_control.analysis.bag import StateSeries
-from h4_control.analysis.cli import main as analyze_main
+from h4_control.analysis.analyze_command import main as analyze_main
+from h4_control.analysis.bag_series import StateSeries
 from h4_control.analysis.movie import FPS, GIF_FPS, write_movie
 from h4_control.analysis.synthetic import write_synthetic_run
 from h4_kinematics import H4Geometry, H4Kinematics

@@ -7,7 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
-from h4_control.analysis.bag import StateSeries
+from h4_control.analysis.bag_series import StateSeries
 from h4_control.analysis.moves import nacelle_kinematics
 from h4_control.analysis.program_figure import path_figure
 from h4_control.analysis.program_runs import (
@@ -140,7 +140,7 @@ def test_tables_json_and_figure(simulated, tmp_path):
 
 
 def test_h4_analyze_prints_the_cycles_and_draws_the_path(simulated, tmp_path, capsys):
-    from h4_control.analysis.cli import main
+    from h4_control.analysis.analyze_command import main
     from h4_control.analysis.program_bag import write_program_bag
 
     run, _, _ = simulated

@@ -28,7 +28,7 @@ import numpy as np
 from h4_control.control.core import ControllerConfig, ControllerCore
 from h4_control.control.cycle import standard_cycle
 from h4_control.control.planner import Plan
-from h4_control.control.planning import Planner, PlanningContext
+from h4_control.control.planner_process import Planner, PlanningContext
 from h4_control.control.program_planner import DEFAULT_WINDOW, ProgramPlan, plan_program
 from h4_control.interfaces import STATE_ROW_NAMES, Mode, Space
 from h4_control.model.dynamics import H4Dynamics

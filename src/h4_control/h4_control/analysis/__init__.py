@@ -1,6 +1,6 @@
 """Analysis of h4 runs: rosbag2 (MCAP) bags in, the paper's figures out (no rclpy).
 
-:mod:`.bag` (a bag as numpy arrays), :mod:`.moves`, :mod:`.figures`, :mod:`.report` and the
+:mod:`.bag_series` (a bag as numpy arrays), :mod:`.moves`, :mod:`.figures`, :mod:`.report` and the
 ``h4 analyze`` / ``h4 bag`` / ``h4 play`` front ends; the bag writer is in
 :mod:`h4_control.recording`. See ``doc/analysis.md``.
 """

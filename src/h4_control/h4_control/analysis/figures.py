@@ -18,7 +18,7 @@ if TYPE_CHECKING:
 
     from matplotlib.axes import Axes
 
-    from h4_control.analysis.bag import LoopStatsSeries, StateSeries
+    from h4_control.analysis.bag_series import LoopStatsSeries, StateSeries
     from h4_control.analysis.moves import Kinematics, MoveMetrics
 
 __all__ = [

@@ -1,6 +1,6 @@
 """Messages lost between the publishers and the bag, told apart from numbers never published.
 
-:func:`message_loss` counts, per topic of a :class:`~h4_control.analysis.bag.BagData`, what its
+:func:`message_loss` counts, per topic of a :class:`~.bag_series.BagData`, what its
 publisher sent and what the bag lacks (:class:`TopicLoss`): the drive's sample numbers, the
 DDS publication numbers a ``recorder`` bag keeps, or else the loop statistics. Why a gap in a
 message's own number is not always a loss, and how each topic is counted:
@@ -13,10 +13,10 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from h4_control.analysis.bag import COMMAND_TOPIC, ENCODERS_TOPIC, STATE_TOPIC
+from h4_control.analysis.bag_series import COMMAND_TOPIC, ENCODERS_TOPIC, STATE_TOPIC
 
 if TYPE_CHECKING:
-    from h4_control.analysis.bag import BagData, LoopStatsSeries
+    from h4_control.analysis.bag_series import BagData, LoopStatsSeries
 
 __all__ = ["METHODS", "TopicLoss", "message_loss"]
 

@@ -17,7 +17,7 @@ from h4_control.interfaces import DriveStatus, Mode
 from h4_kinematics import paper
 
 if TYPE_CHECKING:
-    from h4_control.analysis.bag import EncoderSeries, StateSeries
+    from h4_control.analysis.bag_series import EncoderSeries, StateSeries
 
 __all__ = [
     "DESIRED_WINDOW",

@@ -35,7 +35,7 @@ if TYPE_CHECKING:
     from matplotlib.lines import Line2D
     from matplotlib.patches import Rectangle
 
-    from h4_control.analysis.bag import StateSeries
+    from h4_control.analysis.bag_series import StateSeries
     from h4_kinematics import H4Geometry
 
 __all__ = ["FPS", "GIF_FPS", "MovieResult", "frame_times", "movie_path", "write_movie"]

@@ -12,7 +12,7 @@ from matplotlib.figure import Figure
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-    from h4_control.analysis.bag import StateSeries
+    from h4_control.analysis.bag_series import StateSeries
     from h4_control.analysis.moves import Kinematics
     from h4_control.analysis.program_runs import ProgramRunMetrics
 

@@ -17,7 +17,7 @@ import numpy as np
 from h4_control.analysis.moves import MODE_STOPPING, G, cycle_time, moving_intervals
 
 if TYPE_CHECKING:
-    from h4_control.analysis.bag import StateSeries
+    from h4_control.analysis.bag_series import StateSeries
     from h4_control.analysis.moves import Kinematics
 
 __all__ = [

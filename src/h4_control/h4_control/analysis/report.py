@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from h4_control.analysis import figures
-from h4_control.analysis.bag import COMMAND_TOPIC, ENCODERS_TOPIC, STATE_TOPIC, require_state
+from h4_control.analysis.bag_series import COMMAND_TOPIC, ENCODERS_TOPIC, STATE_TOPIC, require_state
 from h4_control.analysis.loss import METHODS, message_loss
 from h4_control.analysis.moves import (
     DESIRED_WINDOW,
@@ -34,7 +34,7 @@ from h4_control.analysis.program_runs import (
 )
 
 if TYPE_CHECKING:
-    from h4_control.analysis.bag import BagData
+    from h4_control.analysis.bag_series import BagData
     from h4_control.analysis.moves import Kinematics, MoveMetrics
     from h4_control.analysis.program_runs import ProgramRunMetrics
 

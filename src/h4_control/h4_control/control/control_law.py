@@ -1,7 +1,7 @@
 """The joint control law: the paper's PID position loop cascaded with a PI velocity loop.
 
 :class:`CascadeController` keeps the law's parameters and state and calls the compiled
-:func:`h4_control.control.control_kernel.cascade_step` once per period: velocity estimate
+:func:`h4_control.control.core_kernels.cascade_step` once per period: velocity estimate
 (first-order low-pass), PID position loop, PI velocity loop with anti-windup, torque clip,
 voltage; the feedforward terms in mode ``feedforward`` only. :data:`PARAMETERS` describes the
 gains once; :func:`validate_gains` checks a set of them. The equations, the velocity filter,
@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from h4_control.control import control_kernel as ck
+from h4_control.control import core_kernels as ck
 from h4_control.errors import ParameterError
 from h4_control.validation import ParameterSpec, describe, integer, positive_float
 
@@ -238,7 +238,7 @@ class Gains:
 class CascadeController:
     """The cascade for four joints, with pre-allocated state; :meth:`step` never raises.
 
-    The law's arithmetic is :func:`h4_control.control.control_kernel.cascade_step` (compiled); this
+    The law's arithmetic is :func:`h4_control.control.core_kernels.cascade_step` (compiled); this
     class holds its parameters and state and checks the inputs' types.
 
     Args:
@@ -253,7 +253,7 @@ class CascadeController:
     cycle's values (arrays reused every cycle, views of the kernel's state), and
     ``peak_error`` holds the largest ``|q_ref - q|`` (rad) and its joint (0-3). ``state``
     is the kernel's whole (12, 4) state, rows
-    :data:`~h4_control.control.control_kernel.LAW_STATE_ROWS`.
+    :data:`~h4_control.control.core_kernels.LAW_STATE_ROWS`.
 
     >>> ctl = CascadeController(Gains(), amplifier_gain=1.5, counts_per_rev=654000)
     >>> from h4_control.control.trajectory import Setpoint

@@ -3,7 +3,7 @@
 :class:`ControllerCore` has an executor side (the order handlers, :meth:`~ControllerCore.snapshot`)
 and a real-time side, :meth:`ControllerCore.step`, called once per control period: it never
 waits on a lock and never raises (every failure is mode FAULT with a zero command), and its
-numbers run in the kernels of :mod:`h4_control.control.control_kernel`
+numbers run in the kernels of :mod:`h4_control.control.core_kernels`
 (:meth:`~ControllerCore.warm_up` compiles them before the loop starts). Its parts: the
 executor side in :mod:`~h4_control.control.core_executor`, the motion (orders, setpoint) in
 :mod:`~h4_control.control.motion`, the faults in :mod:`~h4_control.control.core_faults`, the
@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from h4_control.control import control_kernel as ck
+from h4_control.control import core_kernels as ck
 from h4_control.control.control_law import CascadeController, ControlStatus
 from h4_control.control.core_executor import ExecutorSide
 from h4_control.control.core_faults import _ENABLED_BIT, FaultSide
@@ -36,7 +36,7 @@ from h4_control.control.core_state import (
 from h4_control.control.motion import _R, _RD, _S, MotionSide, _Hold, _Motion
 from h4_control.control.orders import ENABLED_MODES, OrderDesk
 from h4_control.control.planner import Limits
-from h4_control.control.planning import Planner, PlanningContext
+from h4_control.control.planner_process import Planner, PlanningContext
 from h4_control.control.records import (
     ControllerConfig,
     CoreSnapshot,
@@ -93,8 +93,8 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
         robot: the robot design (kinematics, nominal dynamics, motors).
         config: the controller settings.
         planner: makes the planner of the orders from the robot's models and limits: by
-            default :class:`~h4_control.control.planning.Planner` (in the caller's thread);
-            the live node passes :class:`~h4_control.control.planning.PlannerProcess`.
+            default :class:`~h4_control.control.planner_process.Planner` (in the caller's thread);
+            the live node passes :class:`~h4_control.control.planner_process.PlannerProcess`.
 
     Raises:
         ParameterError: a bad configuration.
@@ -293,7 +293,7 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
         """Take a new encoder sample into the sample's counts, ``q`` and ``x``.
 
         The forward model is one solve of the paper's recurrence per sample
-        (:func:`h4_control.control.control_kernel.sample_pose`): from the pose extrapolated
+        (:func:`h4_control.control.core_kernels.sample_pose`): from the pose extrapolated
         from the last two samples the update is at most ~1e-4 m (55 m/s^2 x 1 ms^2), and
         Newton's quadratic convergence leaves an error of ~1e-8 m after it, far below the
         encoder resolution (~3e-6 m at the nacelle). A larger update iterates on.

@@ -19,7 +19,7 @@ if TYPE_CHECKING:
 
     from h4_control.control.control_law import Gains
     from h4_control.control.orders import OrderDesk
-    from h4_control.control.planning import Planner
+    from h4_control.control.planner_process import Planner
     from h4_control.control.program_planner import ProgramPlan
     from h4_control.control.records import CoreSnapshot, MoveResult, OrderSlots
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from h4_control.control import control_kernel as ck
+from h4_control.control import core_kernels as ck
 from h4_control.control.records import FaultEntry
 from h4_control.interfaces import DriveStatus, Mode
 

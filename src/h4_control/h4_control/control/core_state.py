@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from h4_control.control import control_kernel as ck
+from h4_control.control import core_kernels as ck
 from h4_control.control.records import NO_FAULT, FaultEntry
 
 if TYPE_CHECKING:
@@ -39,7 +39,7 @@ class _Sample:
     """The newest encoder sample and the loop's forward model of it.
 
     ``counts`` (int64, 654000 per revolution) is the step's copy; ``fk`` the forward-model
-    state of :func:`~h4_control.control.control_kernel.sample_pose` (the next start, the
+    state of :func:`~h4_control.control.core_kernels.sample_pose` (the next start, the
     previous pose, the last solve's info, its settings); ``geometry`` its constants.
     """
 
@@ -88,7 +88,7 @@ class _Faults:
 
 
 def _forward_state(robot: RobotModel, rad_per_count: float) -> FloatArray:
-    """The loop's forward-model state (:data:`~.control_kernel.FK_STATE_SIZE`), at the centre."""
+    """The loop's forward-model state (:data:`~.core_kernels.FK_STATE_SIZE`), at the centre."""
     fk = np.zeros(ck.FK_STATE_SIZE)
     fk[0:4] = robot.kin.geometry.center_pose
     fk[4:8] = fk[0:4]

@@ -45,7 +45,7 @@ if TYPE_CHECKING:
 
     from numpy.typing import NDArray
 
-    from h4_control.control.planning import Planner
+    from h4_control.control.planner_process import Planner
     from h4_control.control.program_planner import ProgramPlan
     from h4_control.control.trajectory import SampledTrajectory
 

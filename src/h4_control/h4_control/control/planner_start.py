@@ -1,7 +1,7 @@
 """A planning process started in the background, so that the services come up at once.
 
 :class:`StartingPlanner` is the mailbox process's planner: a
-:class:`~h4_control.control.planning.PlannerProcess` that a thread starts while the services
+:class:`~h4_control.control.planner_process.PlannerProcess` that a thread starts while the services
 already answer; a plan asked for before the child is ready waits for it (at most
 :data:`STARTUP_TIMEOUT`). See ``doc/planning.md`` (The planning process).
 """
@@ -11,7 +11,7 @@ from __future__ import annotations
 import threading
 from typing import Any
 
-from h4_control.control.planning import Planner, PlannerProcess, PlanningContext
+from h4_control.control.planner_process import Planner, PlannerProcess, PlanningContext
 from h4_control.errors import PlanningError
 
 __all__ = ["STARTUP_TIMEOUT", "StartingPlanner"]

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from h4_control.control.control_law import Gains
-from h4_control.control.mailbox import LatestValue
+from h4_control.control.latest_value import LatestValue
 from h4_control.control.planner import Limits
 from h4_control.errors import ParameterError
 from h4_control.interfaces import STATE_ROW_NAMES, Mode
@@ -323,7 +323,7 @@ class Track(NamedTuple):
     """A trajectory prepared for the step: the table and its rows as the step reads them.
 
     ``rows[k]`` is the (5, 4) setpoint of row k at full speed: q, the shifted velocity and
-    torque feedforward, qd, x (:data:`h4_control.control.control_kernel.SETPOINT_ROWS`);
+    torque feedforward, qd, x (:data:`h4_control.control.core_kernels.SETPOINT_ROWS`);
     ``path`` the samples with the torque terms of time scaling
     (:func:`h4_control.control.time_scaling.path_terms`), read at any other speed.
     """
@@ -397,7 +397,7 @@ class GainsOrder(NamedTuple):
 class OrderSlots:
     """The hand-over from the executor side to the step: one single slot per kind of order.
 
-    Each slot is a :class:`~h4_control.control.mailbox.LatestValue` (the executor writes, the
+    Each slot is a :class:`~h4_control.control.latest_value.LatestValue` (the executor writes, the
     step reads without waiting); ``posted`` counts the orders written (:meth:`post`), which
     the step compares with the count it saw before looking at any slot.
     """

@@ -27,11 +27,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``h4`` console script; returns the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == 'analyze':
-        from h4_control.analysis.cli import main as analyze  # no ROS needed
+        from h4_control.analysis.analyze_command import main as analyze  # no ROS needed
 
         return analyze(argv[1:])
     if argv and argv[0] == 'bag':
-        from h4_control.analysis.bag_cli import main as bag  # info, recover: no ROS needed
+        from h4_control.analysis.bag_command import main as bag  # info, recover: no ROS needed
 
         return bag(argv[1:])
     if argv and argv[0] == 'play':

@@ -4,7 +4,7 @@
 pure (no ROS) and deterministic. ``command(voltages, enable, seq, t)`` holds a command until
 the next one; ``step(dt)`` (or, in a real-time loop after ``warm_up()``, ``tick(dt)``, which
 allocates nothing) advances the plant and gives the encoder sample. The arithmetic, equations
-(S1)-(S2) integrated by velocity Verlet, is in :mod:`h4_control.plant.plant_kernel`; this
+(S1)-(S2) integrated by velocity Verlet, is in :mod:`h4_control.plant.drive_model_kernels`; this
 class keeps the watchdog, the faults and the brakes. The signal chain, the faults, the brakes
 and the integration: ``doc/plant.md`` (The drive model).
 """
@@ -23,7 +23,7 @@ from h4_control.interfaces import DriveStatus
 from h4_control.jit import warm_up
 from h4_control.model.dynamics import H4Dynamics
 from h4_control.model.robot_params import PlantFactors, apply_plant_factors
-from h4_control.plant import plant_kernel as pk
+from h4_control.plant import drive_model_kernels as pk
 from h4_control.validation import finite_float, integer, positive_float, vector4
 from h4_kinematics.chains import N_CHAIN_COLUMNS, chain_table
 

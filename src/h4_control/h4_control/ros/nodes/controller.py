@@ -36,9 +36,9 @@ from h4_control.ros.nodes.loop_parameters import (
     gains_of,
     validate_gains_of,
 )
+from h4_control.ros.nodes.node_loop import start_rt_loop
 from h4_control.ros.nodes.parameters import declare
 from h4_control.ros.nodes.polled import REGISTER_QOS, PolledGroup, SampleWaiter, take_latest
-from h4_control.ros.nodes.realtime import start_rt_loop
 from h4_control.ros.nodes.runner import rt_publish, run_node
 from h4_control.ros.raw_messages import joint_state_message, pose_message
 from h4_interfaces.msg import ControllerState, DriveCommand, EncoderCounts, LoopStats

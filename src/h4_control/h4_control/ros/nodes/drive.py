@@ -27,9 +27,9 @@ from h4_control.ros import names, wire
 from h4_control.ros.drive_lockstep import REPUBLISH_PERIOD, LockstepState
 from h4_control.ros.loop_reports import drive_diagnostics
 from h4_control.ros.nodes.loop_parameters import DRIVE_PARAMETERS, drive_config
+from h4_control.ros.nodes.node_loop import start_rt_loop
 from h4_control.ros.nodes.parameters import declare
 from h4_control.ros.nodes.polled import REGISTER_QOS, PolledGroup, SampleWaiter, take_latest
-from h4_control.ros.nodes.realtime import start_rt_loop
 from h4_control.ros.nodes.runner import rt_publish, run_node
 from h4_interfaces.msg import DriveCommand, EncoderCounts
 

@@ -16,7 +16,7 @@ from h4_control.control.control_law import Gains, validate_gains
 from h4_control.control.records import ControllerConfig
 from h4_control.model.robot_params import PlantFactors
 from h4_control.plant.drive_model import DriveConfig
-from h4_control.ros.nodes.realtime import clock_parameters, rt_parameters
+from h4_control.ros.nodes.node_loop import clock_parameters, rt_parameters
 from h4_control.validation import ParameterSpec
 
 __all__ = [

@@ -21,7 +21,7 @@ from h4_control.errors import AnalysisError
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
-    from h4_control.analysis.bag import BagData
+    from h4_control.analysis.bag_series import BagData
 
 __all__ = ["build_parser", "main"]
 
@@ -73,7 +73,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'{PROG}: error: --slow must be 1 or more, got {args.slow:g}', file=sys.stderr)
         return 2
 
-    from h4_control.analysis.bag import read_bag
+    from h4_control.analysis.bag_series import read_bag
     from h4_control.analysis.program_runs import cycles_table, legs_table
     from h4_control.analysis.report import (
         analyze,
@@ -115,7 +115,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _movie(data: BagData, out: Path, slow: float) -> int:
     """Write the movie of the run in ``data`` into ``out``; return the exit status."""
-    from h4_control.analysis.bag import STATE_TOPIC
+    from h4_control.analysis.bag_series import STATE_TOPIC
     from h4_control.analysis.movie import progress_bar, write_movie
     from h4_control.model.robot_params import default_robot_file
     from h4_kinematics import H4Geometry

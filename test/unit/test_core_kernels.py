@@ -1,7 +1,7 @@
 """Tests of the controller's compiled kernels against their references.
 
-* the forward recurrence (:func:`~h4_control.control.control_kernel.forward_recurrence`,
-  :func:`~h4_control.control.control_kernel.sample_pose`) against ``H4Kinematics.forward``, the
+* the forward recurrence (:func:`~h4_control.control.core_kernels.forward_recurrence`,
+  :func:`~h4_control.control.core_kernels.sample_pose`) against ``H4Kinematics.forward``, the
   readable reference of h4_kinematics, over the workspace and in every failure it reports;
 * every kernel compiled against its own Python function (``kernel.py_func``).
 
@@ -21,7 +21,7 @@ import math
 import numpy as np
 import pytest
 
-from h4_control.control import control_kernel as ck
+from h4_control.control import core_kernels as ck
 from h4_control.control.control_law import CascadeController, Gains
 from h4_control.control.core import FK_MAX_ITER, FK_STEP_TOLERANCE
 from h4_control.control.trajectory import CartesianTrajectory

@@ -1,7 +1,7 @@
 """Where moves are planned: in the caller's thread, or in a process of its own.
 
 :class:`Planner` plans in the caller's thread (the offline simulation); :class:`PlannerProcess`
-plans in a child interpreter (``python -m h4_control.control.planning``) with its own GIL, so
+plans in a child interpreter (``python -m h4_control.control.planner_process``) with its own GIL, so
 that planning never holds the GIL of the 1 kHz loop's process. Both answer alike: a
 :class:`~h4_control.control.planner.Plan`, or the planner's own
 :class:`~h4_control.errors.PlanningError`. Why, and how the child starts and ends:
@@ -299,6 +299,6 @@ def _sendable(err: Exception) -> Exception:
     return err
 
 
-if __name__ == "__main__":  # the child: python -m h4_control.control.planning FD
+if __name__ == "__main__":  # the child: python -m h4_control.control.planner_process FD
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _serve(Connection(int(sys.argv[1])))

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from h4_control.control.core import ControllerCore
-from h4_control.control.planning import Planner, PlannerProcess, plan_here
+from h4_control.control.planner_process import Planner, PlannerProcess, plan_here
 from h4_control.errors import OutOfWorkspaceError, PlanningError
 from h4_control.interfaces import Space
 from h4_control.model.robot_params import load_robot

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import threading
 
-from h4_control.control.mailbox import LatestValue, Sample
+from h4_control.control.latest_value import LatestValue, Sample
 
 
 def test_rt_side_never_waits_while_the_lock_is_held():
