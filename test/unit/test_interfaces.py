@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 
 from h4_control.interfaces import (
+    LOOP_STATS_FIGURES,
     STATE_ROW_NAMES,
     STATE_ROWS,
     DriveStatus,
@@ -65,3 +66,11 @@ def test_the_kernel_rows_are_the_state_rows():
         ck.VOLTAGE_ROW,
     )
     assert rows == tuple(STATE_ROW_NAMES.index(n) for n in STATE_ROW_NAMES)
+
+
+def test_loop_stats_figures_are_the_messages_float_fields_after_its_counts():
+    fields = msg.LoopStats.get_fields_and_field_types()
+    names = list(fields)
+    first = names.index("overruns") + 1
+    assert tuple(names[first : first + len(LOOP_STATS_FIGURES)]) == LOOP_STATS_FIGURES
+    assert {fields[k] for k in LOOP_STATS_FIGURES} == {"double"}

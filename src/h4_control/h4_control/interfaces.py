@@ -18,6 +18,7 @@ from enum import IntEnum, IntFlag
 from typing import NamedTuple
 
 __all__ = [
+    "LOOP_STATS_FIGURES",
     "STATE_ROWS",
     "STATE_ROW_NAMES",
     "DriveStatus",
@@ -99,3 +100,15 @@ STATE_ROW_NAMES: tuple[str, ...] = tuple(row.name for row in STATE_ROWS)
 >>> STATE_ROW_NAMES.index("qd"), STATE_ROW_NAMES.index("voltage")
 (2, 6)
 """
+
+
+LOOP_STATS_FIGURES = (
+    "period",
+    "lateness_p50",
+    "lateness_p99",
+    "lateness_max",
+    "compute_p50",
+    "compute_p99",
+    "compute_max",
+)
+"""The float figures of ``LoopStats`` (s), after its counts ``cycles`` and ``overruns``."""

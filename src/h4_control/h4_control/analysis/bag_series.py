@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from h4_control.errors import BagError, EmptyBagError, MissingTopicError
-from h4_control.interfaces import STATE_ROW_NAMES
+from h4_control.interfaces import LOOP_STATS_FIGURES, STATE_ROW_NAMES
 from h4_control.recording.bagdir import BagDirectory, open_bag
 from h4_control.recording.cdr import decode_fixed, fixed_layout
 from h4_control.recording.mcap_reader import McapFile
@@ -155,18 +155,7 @@ _FIELDS: dict[str, tuple[str, dict[str, Any]]] = {
         {
             'cycles': np.uint64,
             'overruns': np.uint64,
-            **dict.fromkeys(
-                (
-                    'period',
-                    'lateness_p50',
-                    'lateness_p99',
-                    'lateness_max',
-                    'compute_p50',
-                    'compute_p99',
-                    'compute_max',
-                ),
-                np.float64,
-            ),
+            **dict.fromkeys(LOOP_STATS_FIGURES, np.float64),
         },
     ),
 }

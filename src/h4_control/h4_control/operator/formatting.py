@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Any
 
-from h4_control.interfaces import STATE_ROW_NAMES, Mode
+from h4_control.interfaces import LOOP_STATS_FIGURES, STATE_ROW_NAMES, Mode
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -125,18 +125,7 @@ def loop_stats_record(stats: LoopStats) -> dict[str, Any]:
     return {
         'cycles': int(stats.cycles),
         'overruns': int(stats.overruns),
-        **{
-            k: _number(getattr(stats, k))
-            for k in (
-                'period',
-                'lateness_p50',
-                'lateness_p99',
-                'lateness_max',
-                'compute_p50',
-                'compute_p99',
-                'compute_max',
-            )
-        },
+        **{k: _number(getattr(stats, k)) for k in LOOP_STATS_FIGURES},
     }
 
 

@@ -21,7 +21,7 @@ from std_srvs.srv import Trigger
 from h4_control.errors import OperatorError
 from h4_control.ros import names
 from h4_interfaces.msg import ControllerState
-from h4_interfaces.srv import StartRecording
+from h4_interfaces.srv import Move, StartRecording
 
 if TYPE_CHECKING:
     from collections.abc import Collection, Mapping, Sequence
@@ -31,7 +31,7 @@ if TYPE_CHECKING:
     from rclpy.executors import Executor
     from rclpy.node import Node
 
-    from h4_control.operator.commands import ParamValue
+    from h4_control.operator.commands import MoveOrder, ParamValue
     from h4_interfaces.srv import GetState
 
 __all__ = [
@@ -74,6 +74,16 @@ RECORD_SERVICES = {
 ``stop`` and ``status`` (``std_srvs/srv/Trigger``)."""
 RECORD_TYPES: dict[str, Any] = {'start': StartRecording, 'stop': Trigger, 'status': Trigger}
 """The service type of each of :data:`RECORD_SERVICES`."""
+
+
+def move_request(order: MoveOrder) -> Move.Request:
+    """The /h4/move request of ``order`` (SI: m, rad, s; ``max_speed`` m/s or rad/s)."""
+    return Move.Request(
+        target=list(order.target),
+        space=order.space,
+        duration=order.duration,
+        max_speed=order.max_speed,
+    )
 
 
 def record_request(action: str, name: str = '') -> Any:

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-from h4_control.interfaces import STATE_ROW_NAMES, DriveStatus, Mode
+from h4_control.interfaces import LOOP_STATS_FIGURES, STATE_ROW_NAMES, DriveStatus, Mode
 from h4_control.plant.drive_faults import fault_lines
 from h4_control.ros import names
 from h4_interfaces.msg import LoopStats
@@ -35,19 +35,7 @@ __all__ = [
     "stats_values",
 ]
 
-STATS_FIELDS = (
-    'cycles',
-    'overruns',
-    'period',
-    'lateness_p50',
-    'lateness_p99',
-    'lateness_max',
-    'compute_p50',
-    'compute_p99',
-    'compute_max',
-    'clock',
-    'real_time_factor',
-)
+STATS_FIELDS = ('cycles', 'overruns', *LOOP_STATS_FIGURES, 'clock', 'real_time_factor')
 """The fields of a LoopStats message that the mailbox process reads from shared memory."""
 MODE_TEXT = {m: m.name for m in Mode}
 

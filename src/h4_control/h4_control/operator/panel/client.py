@@ -106,12 +106,7 @@ class PanelClient:
 
     def move(self, order: MoveOrder) -> Move.Response:
         """Send ``order`` to /h4/move; return the response."""
-        request = Move.Request(
-            target=list(order.target),
-            space=order.space,
-            duration=order.duration,
-            max_speed=order.max_speed,
-        )
+        request = operator_client.move_request(order)
         return self._call(self._move, request)
 
     def wait_until_settled(self, timeout: float) -> GetState.Response:

@@ -167,12 +167,7 @@ class Operator(Node):
 
     def move(self, order: MoveOrder) -> Move.Response:
         """Send a Move order; return the accepted response (OperatorError when refused)."""
-        request = Move.Request(
-            target=list(order.target),
-            space=order.space,
-            duration=order.duration,
-            max_speed=order.max_speed,
-        )
+        request = operator_client.move_request(order)
         self._handshake(self._move)
         response = self._call(self._move, request)
         if not response.accepted:
