@@ -63,7 +63,8 @@ def lockstep(graph):
 @pytest.fixture
 def realtime(graph):
     graph.watch_machine()  # to tell the machine's stalls from the graph's faults
-    ready(graph, None)
+    with graph.unless_the_machine_stalled('setting up the graph'):  # a fault there too
+        ready(graph, None)
     return graph
 
 
