@@ -17,6 +17,7 @@ import threading
 from multiprocessing.connection import Connection
 from typing import TYPE_CHECKING
 
+from h4_control.control.order_link import recv_order
 from h4_control.control.shared_state import SharedState
 
 if TYPE_CHECKING:
@@ -83,7 +84,7 @@ class MailboxProcess:
         """Hand each order from the child to the step's slots, until the child goes."""
         while True:
             try:
-                kind, order = self._conn.recv()
+                kind, order = recv_order(self._socket)
             except (EOFError, OSError):
                 return
             try:

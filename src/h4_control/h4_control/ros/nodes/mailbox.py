@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
 import sys
 import threading
 from multiprocessing.connection import Connection
@@ -26,6 +27,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import SetBool, Trigger
 
+from h4_control.control.order_link import send_order
 from h4_control.control.orders import OrderDesk
 from h4_control.control.planner_start import StartingPlanner
 from h4_control.control.shared_state import SharedState
@@ -47,13 +49,13 @@ MAILBOX_NODE = "mailbox"
 class _Sender:
     """Sends ``(kind, order)`` to the loop's process (one sender at a time)."""
 
-    def __init__(self, conn: Connection) -> None:
-        self._conn = conn
+    def __init__(self, sock: socket.socket) -> None:
+        self._socket = sock
         self._lock = threading.Lock()
 
     def post(self, kind: str, order: Any) -> None:
         with self._lock:
-            self._conn.send((kind, order))
+            send_order(self._socket, (kind, order))
 
 
 class Mailbox(Node):
@@ -162,7 +164,8 @@ def main(argv: list[str] | None = None) -> int:
     config, planning, scale = conn.recv()
     predict_rest(np.zeros((2, PATH_ROWS, 4)), 0.0, 1.0, 0.0, scale)  # load the kernel now
     planner = StartingPlanner(planning)
-    desk = OrderDesk(config, planner, _Sender(conn).post, shared.snapshot, scale)
+    orders = socket.socket(fileno=os.dup(int(args[0])))  # the orders' way: arrays out of band
+    desk = OrderDesk(config, planner, _Sender(orders).post, shared.snapshot, scale)
     rclpy.init(args=['mailbox', *args[3:]], signal_handler_options=SignalHandlerOptions.NO)
     node = Mailbox(desk, shared)
     executor = MultiThreadedExecutor(num_threads=3)
