@@ -87,7 +87,7 @@ def test_record_text_and_json():
         "cycles": 2,
         "waypoint": 6,
         "cycle_time_mean": 0.41,
-        "cycle_time_min": None,
+        "cycle_time_min": 0.40,
         "cycle_time_max": 0.42,
         "tracking_error_max": 0.0006,
         "cancelled": False,
@@ -102,7 +102,7 @@ def test_record_text_and_json():
         "faults": [],
     }
     text = format_program_record(record)
-    assert "cycle time: mean 0.410 s, min -, max 0.420 s" in text
+    assert "cycle time: mean 0.410 s, min 0.400 s, max 0.420 s" in text
     assert "largest tracking error: 0.600 mm" in text
     assert "ratio 1.020" in text
     assert "faults: none" in text

@@ -34,16 +34,16 @@ def test_the_cycle_time_is_the_later_runs_once_a_program_ran_twice():
     progress = _two_runs()
     for cycle, position in ((100, 0.0), (115, 15.0), (135, 35.0), (140, 40.0)):
         progress.update(cycle, position)
-    complete, mean, longest = progress.summary(140, done=True)
+    complete, mean, shortest, longest = progress.summary(140, done=True)
     assert complete == 2
-    assert (mean, longest) == (pytest.approx(0.010), pytest.approx(0.010))
-    complete, mean, longest = progress.summary(140, done=False)  # stopped in run 1
+    assert (mean, shortest, longest) == (pytest.approx(0.010),) * 3
+    complete, mean, shortest, longest = progress.summary(140, done=False)  # stopped in run 1
     assert complete == 1
-    assert (mean, longest) == (pytest.approx(0.030), pytest.approx(0.030))
+    assert (mean, shortest, longest) == (pytest.approx(0.030),) * 3
 
 
 def test_a_program_stopped_in_its_first_run_has_no_cycle_time():
-    assert ProgramProgress([[5.0]], 11, 1e-3).summary(5, done=False) == (0, 0.0, 0.0)
+    assert ProgramProgress([[5.0]], 11, 1e-3).summary(5, done=False) == (0, 0.0, 0.0, 0.0)
 
 
 def test_a_planner_that_failed_to_start_refuses_with_the_reason(monkeypatch):

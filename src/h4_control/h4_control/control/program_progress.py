@@ -55,8 +55,8 @@ class ProgramProgress:
         edges = [*self._starts, float(end_cycle)]
         return [(b - a) * self._period for a, b in itertools.pairwise(edges)]
 
-    def summary(self, end_cycle: int, done: bool) -> tuple[int, float, float]:
-        """The runs complete, and their mean and longest cycle time (s; 0.0 when none).
+    def summary(self, end_cycle: int, done: bool) -> tuple[int, float, float, float]:
+        """The runs complete, and their mean, shortest and longest cycle time (s; 0.0: none).
 
         ``done``: the program ended in HOLDING (its last run complete), else it was stopped
         in its last run. The first run starts from where the robot was, the others from the
@@ -66,5 +66,6 @@ class ProgramProgress:
         complete = len(times) if done else max(len(times) - 1, 0)
         timed = times[1:complete] if complete > 1 else times[:complete]
         mean = float(np.mean(timed)) if timed else 0.0
+        shortest = float(np.min(timed)) if timed else 0.0
         longest = float(np.max(timed)) if timed else 0.0
-        return complete, mean, longest
+        return complete, mean, shortest, longest

@@ -14,11 +14,10 @@ and waits for its result. ``h4 cycle`` runs the standard pick-and-place cycle
 
 from __future__ import annotations
 
-import itertools
 import json
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from h4_control.control.cycle import DEFAULT_Z, standard_cycle
@@ -149,11 +148,9 @@ def _spin(node: Node, future: Any, seconds: float) -> bool:
 
 @dataclass
 class _Seen:
-    """What the feedback has shown: its last arrival and each run's start (monotonic s)."""
+    """When the last feedback came (monotonic s)."""
 
     last: float
-    cycle: int = -1
-    starts: list[float] = field(default_factory=list)
 
 
 def run_program(
@@ -177,9 +174,9 @@ def run_program(
 
     Returns:
         The result as a record: ``success``, ``message``, ``cycles``, ``waypoint``,
-        ``cycle_time_mean``, ``cycle_time_max`` (s), ``tracking_error_max`` (m), and from the
-        feedback ``cycle_time_min`` (s, the shortest interval between the starts of two
-        runs seen by this client, None with fewer than two intervals), ``cancelled``.
+        ``cycle_time_mean``, ``cycle_time_min``, ``cycle_time_max`` (s, the controller's
+        time: simulated time on the lockstep clock), ``tracking_error_max`` (m),
+        ``cancelled``.
 
     Raises:
         OperatorError: no server, the goal refused, or the run silent for ``stall`` seconds.
@@ -199,14 +196,9 @@ def run_program(
         seen = _Seen(time.monotonic())
 
         def feedback_cb(message: Any) -> None:
-            fb = message.feedback
-            now = time.monotonic()
-            seen.last = now
-            if fb.cycle != seen.cycle:
-                seen.cycle = int(fb.cycle)
-                seen.starts.append(now)
+            seen.last = time.monotonic()
             if on_feedback is not None:
-                on_feedback(fb)
+                on_feedback(message.feedback)
 
         sent = client.send_goal_async(goal, feedback_callback=feedback_cb)
         if not _spin(node, sent, timeout):
@@ -231,14 +223,13 @@ def run_program(
             if not result_future.done():
                 raise
         result = result_future.result().result
-        gaps = [b - a for a, b in itertools.pairwise(seen.starts)]
         return {
             "success": bool(result.success),
             "message": str(result.message),
             "cycles": int(result.cycles),
             "waypoint": int(result.waypoint),
             "cycle_time_mean": float(result.cycle_time_mean),
-            "cycle_time_min": min(gaps) if len(gaps) >= 2 else None,
+            "cycle_time_min": float(result.cycle_time_min),
             "cycle_time_max": float(result.cycle_time_max),
             "tracking_error_max": float(result.tracking_error_max),
             "cancelled": cancelled,

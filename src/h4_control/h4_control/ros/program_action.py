@@ -65,7 +65,9 @@ def run_program(handle: Any, desk: OrderDesk, shared: SharedState, logger: Any) 
             break
         time.sleep(PROGRESS_PERIOD)
     done = snap.mode == Mode.HOLDING and not cancelled
-    complete, result.cycle_time_mean, result.cycle_time_max = progress.summary(snap.cycle, done)
+    complete, result.cycle_time_mean, result.cycle_time_min, result.cycle_time_max = (
+        progress.summary(snap.cycle, done)
+    )
     result.cycles = complete
     result.waypoint = int(feedback.waypoint)
     result.tracking_error_max = float(snap.tracking_error_max)
