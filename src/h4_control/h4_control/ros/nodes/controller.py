@@ -38,7 +38,13 @@ from h4_control.ros.nodes.loop_parameters import (
 )
 from h4_control.ros.nodes.node_loop import start_rt_loop
 from h4_control.ros.nodes.parameters import declare
-from h4_control.ros.nodes.polled import REGISTER_QOS, PolledGroup, SampleWaiter, take_latest
+from h4_control.ros.nodes.polled import (
+    REGISTER_QOS,
+    PolledGroup,
+    SampleWaiter,
+    never_called,
+    take_latest,
+)
 from h4_control.ros.nodes.runner import rt_publish, run_node
 from h4_control.ros.raw_messages import joint_state_message, pose_message
 from h4_interfaces.msg import ControllerState, DriveCommand, EncoderCounts, LoopStats
@@ -74,7 +80,7 @@ class Controller(Node):
         self._encoder_sub = self.create_subscription(
             EncoderCounts,
             names.DRIVE_ENCODERS,
-            _never_called,
+            never_called,
             REGISTER_QOS,
             callback_group=PolledGroup(),
             raw=True,
@@ -281,10 +287,6 @@ class Controller(Node):
         self._loop.stop()
         self._mailbox.close()
         self._core.close()
-
-
-def _never_called(_msg: object) -> None:
-    """Callback of the polled encoder subscription (the real-time thread takes instead)."""
 
 
 def main(args: Sequence[str] | None = None) -> int:

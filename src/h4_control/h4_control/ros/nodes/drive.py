@@ -29,7 +29,13 @@ from h4_control.ros.loop_reports import drive_diagnostics
 from h4_control.ros.nodes.loop_parameters import DRIVE_PARAMETERS, drive_config
 from h4_control.ros.nodes.node_loop import start_rt_loop
 from h4_control.ros.nodes.parameters import declare
-from h4_control.ros.nodes.polled import REGISTER_QOS, PolledGroup, SampleWaiter, take_latest
+from h4_control.ros.nodes.polled import (
+    REGISTER_QOS,
+    PolledGroup,
+    SampleWaiter,
+    never_called,
+    take_latest,
+)
 from h4_control.ros.nodes.runner import rt_publish, run_node
 from h4_interfaces.msg import DriveCommand, EncoderCounts
 
@@ -41,10 +47,6 @@ SPLIT_PARTS = ('take', 'decode', 'physics', 'encode', 'publish')
 """The parts of one cycle whose mean cost ``/diagnostics`` reports (``cycle split (us)``;
 physics includes applying the command)."""
 _TAKE, _DECODE, _PHYSICS, _ENCODE, _PUBLISH = range(len(SPLIT_PARTS))
-
-
-def _never_called(_msg: object) -> None:
-    """Callback of the polled command subscription (the real-time thread takes instead)."""
 
 
 class Drive(Node):
@@ -71,7 +73,7 @@ class Drive(Node):
         self._command_sub = self.create_subscription(
             DriveCommand,
             '~/command',
-            _never_called,
+            never_called,
             REGISTER_QOS,
             callback_group=PolledGroup(),
             raw=True,

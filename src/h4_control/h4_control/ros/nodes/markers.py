@@ -25,7 +25,7 @@ from visualization_msgs.msg import MarkerArray
 from h4_control.model.robot_params import default_robot_file
 from h4_control.ros import names
 from h4_control.ros.nodes.parameters import declare
-from h4_control.ros.nodes.polled import PolledGroup, take_latest
+from h4_control.ros.nodes.polled import PolledGroup, never_called, take_latest
 from h4_control.ros.nodes.runner import run_node
 from h4_control.ros.robot_markers import BASE_FRAME, RobotMarkers
 from h4_control.validation import ParameterSpec
@@ -49,10 +49,6 @@ STATE_QOS = QoSProfile(
 """The newest /h4/state only: the reader keeps one sample, :func:`take_latest` takes it."""
 
 
-def _never_called(_msg: object) -> None:
-    """Callback of the polled state subscription (the frame thread takes instead)."""
-
-
 class Markers(Node):
     """Publishes the robot's markers from the newest /h4/state, off the real-time path."""
 
@@ -67,7 +63,7 @@ class Markers(Node):
         self._sub = self.create_subscription(
             ControllerState,
             names.absolute(names.STATE),
-            _never_called,
+            never_called,
             STATE_QOS,
             callback_group=PolledGroup(),
         )

@@ -28,7 +28,7 @@ from h4_control.operator.panel.server import PanelServer
 from h4_control.operator.panel.settings import PARAMETERS, validate
 from h4_control.ros import names
 from h4_control.ros.nodes.parameters import declare
-from h4_control.ros.nodes.polled import PolledGroup
+from h4_control.ros.nodes.polled import PolledGroup, never_called
 from h4_control.ros.nodes.runner import run_node
 from h4_interfaces.msg import ControllerState, LoopStats
 from h4_interfaces.srv import GetState
@@ -38,10 +38,6 @@ if TYPE_CHECKING:
     from collections.abc import Sequence
 
 PANEL_NODE = 'panel'
-
-
-def _never_called(_msg: object) -> None:
-    """Callback of the polled state subscription (the frame thread takes instead)."""
 
 
 class Panel(Node):
@@ -81,7 +77,7 @@ class Panel(Node):
             self._state_sub = self.create_subscription(
                 ControllerState,
                 names.absolute(names.STATE),
-                _never_called,
+                never_called,
                 qos,
                 callback_group=PolledGroup(),
             )

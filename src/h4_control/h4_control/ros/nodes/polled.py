@@ -40,6 +40,10 @@ class PolledGroup(CallbackGroup):
         """Nothing to end."""
 
 
+def never_called(_msg: object) -> None:
+    """The callback of a polled subscription: no executor runs it (the owner takes instead)."""
+
+
 def take_latest(sub: Subscription) -> tuple[Any, int] | None:
     """Take every message waiting on ``sub``; return the newest with its receive time.
 

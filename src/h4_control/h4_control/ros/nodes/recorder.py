@@ -30,7 +30,7 @@ from h4_control.recording.session import PARAMETERS, Session, TopicRecord, check
 from h4_control.recording.typestore import ensure_registered, h4_typestore, message_definition
 from h4_control.recording.writer import TopicSelection
 from h4_control.ros import names
-from h4_control.ros.nodes.polled import PolledGroup
+from h4_control.ros.nodes.polled import PolledGroup, never_called
 from h4_control.ros.nodes.runner import run_node
 from h4_control.ros.qos_match import offered_qos, subscription_qos
 from h4_interfaces.srv import StartRecording
@@ -211,7 +211,7 @@ class Recorder(Node):
         qos = subscription_qos(same_type)
         # Created outside the lock (it takes tens of ms): the takes go on meanwhile.
         sub = self.create_subscription(
-            msg_class, topic, _never_called, qos, raw=True, callback_group=self._polled
+            msg_class, topic, never_called, qos, raw=True, callback_group=self._polled
         )
         if not self._session.add(topic, t, sub):
             return
@@ -262,10 +262,6 @@ class Recorder(Node):
                 return
             self._session.stop()
             self._session.closed = True
-
-
-def _never_called(_msg: object) -> None:
-    """Callback of the polled subscriptions (no executor runs it)."""
 
 
 def main(args: Sequence[str] | None = None) -> int:
