@@ -179,8 +179,11 @@ def assert_interoperable(bag, *, strict=False):
     return counts
 
 
+CYCLE_NS = 1_000_000  # the graph's period: the synthetic run's messages of one cycle
+
+
 def messages_by_topic(bag):
-    """{topic: [CDR bytes, ...]} in log-time order, and the global (topic, bytes) order."""
+    """{topic: [CDR bytes, ...]} in log-time order, and the topics in the bag's global order."""
     out: dict[str, list[bytes]] = {}
     order = []
     for file in sorted(bag.glob('*.mcap')):
@@ -188,8 +191,34 @@ def messages_by_topic(bag):
             for cid, _log, _pub, data in f.messages():
                 topic = f.channels[cid].topic
                 out.setdefault(topic, []).append(data)
-                order.append((topic, data))
+                order.append(topic)
     return out, order
+
+
+def log_times_by_topic(bag):
+    """{topic: [log time (ns), ...]} in the bag's order."""
+    out: dict[str, list[int]] = {}
+    for file in sorted(bag.glob('*.mcap')):
+        with McapFile(file) as f:
+            for cid, log, _pub, _data in f.messages():
+                out.setdefault(f.channels[cid].topic, []).append(log)
+    return out
+
+
+def original_times_in_order(order, times):
+    """The original log time of each message of a replay, in the replay's order.
+
+    ``order`` is the replay's topics in its global order, ``times`` the original bag's log
+    times per topic: the k-th message of a topic in the replay is the k-th of the original
+    (the per-topic equality is checked on its own).
+    """
+    seen: dict[str, int] = {}
+    out = []
+    for topic in order:
+        k = seen.get(topic, 0)
+        seen[topic] = k + 1
+        out.append(times[topic][k])
+    return out
 
 
 # --- tests -------------------------------------------------------------------------------
@@ -293,7 +322,14 @@ def test_a_replay_recorded_again_is_the_same_bag(graph, tmp_path):
     replayed, replayed_order = messages_by_topic(again)
     for topic in TOPICS:
         assert replayed[topic] == original[topic], topic
-    assert replayed_order == original_order
+    # Across topics the replay keeps the order of the cycles. Within one cycle the messages of
+    # different topics (logged 10-50 us apart) are published back to back and the recorder
+    # takes them from two readers, so either may come first: DDS orders per writer only.
+    assert len(replayed_order) == len(original_order)
+    played = original_times_in_order(replayed_order, log_times_by_topic(src))
+    earlier = np.maximum.accumulate(np.asarray(played))
+    behind = earlier - np.asarray(played)
+    assert behind.max() < CYCLE_NS, f'a message replayed after one logged {behind.max()} ns later'
     assert_interoperable(again)
 
     a, b = analyze(read_bag(src)), analyze(read_bag(again))
