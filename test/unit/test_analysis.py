@@ -29,6 +29,7 @@ from h4_control.recording.typestore import h4_typestore, new_message
 
 STATE = 'h4_interfaces/msg/ControllerState'
 ENC = 'h4_interfaces/msg/EncoderCounts'
+VACUUM_ON = (700, 900)  # the encoder samples that echo the vacuum on
 LOOP = 'h4_interfaces/msg/LoopStats'
 TIME = 'builtin_interfaces/msg/Time'
 PERIOD = 0.001  # s
@@ -135,7 +136,14 @@ def write_state_bag(path, *, state=True, encoders=True, loop_stats=True, quantum
                 )
                 writer.write(c_state, ns + 200_000, data)
             if encoders and i != 500:  # one encoder sample lost
-                data = cdr(ENC, stamp=stamp(ns), seq=i, command_seq=max(i - 1, 0), status=1)
+                data = cdr(
+                    ENC,
+                    stamp=stamp(ns),
+                    seq=i,
+                    command_seq=max(i - 1, 0),
+                    status=1,
+                    vacuum=VACUUM_ON[0] <= i < VACUUM_ON[1],
+                )
                 writer.write(c_enc, ns + 100_000, data)
             if loop_stats and i % 500 == 499:
                 data = cdr(
@@ -190,6 +198,8 @@ def test_read_bag_gives_arrays_from_one_origin(bag):
     assert data.t0_ns >= T0_NS
     assert np.all(np.diff(data.state.t) > 0)
     assert data.encoders.seq.size == n - 1
+    on = data.encoders.seq[data.encoders.vacuum]
+    np.testing.assert_array_equal(on, np.arange(*VACUUM_ON))
     assert data.loop_stats.t.size == n // 500
     assert data.commands is None  # absent topic
     assert data.topics['/h4/state'] == ('h4_interfaces/msg/ControllerState', n)
@@ -505,3 +515,32 @@ def test_one_quintic_or_not():
     slowed = (10 * (tau**1.1) ** 3 - 15 * (tau**1.1) ** 4 + 6 * (tau**1.1) ** 5)[:, None] * delta
     assert not follows_one_quintic(k, slowed)  # on the line, another time law
     assert follows_one_quintic(k, np.zeros((201, 4)))  # nothing moved: nothing to tell
+
+
+OLD_ENCODER_COUNTS = """
+builtin_interfaces/Time stamp
+uint64 seq
+int64[4] counts
+uint64 command_seq
+builtin_interfaces/Time command_received
+uint8 status
+"""
+
+
+def test_a_bag_from_before_the_vacuum_reads_it_as_off(tmp_path):
+    """EncoderCounts as it was recorded before ``vacuum``: read, vacuum False throughout."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    typestore.register(get_types_from_msg(OLD_ENCODER_COUNTS, ENC))
+    with Writer(tmp_path / 'old', version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        c_enc = writer.add_connection('/h4/drive/encoders', ENC, typestore=typestore)
+        for i in range(5):
+            ns = T0_NS + i * 1_000_000
+            stamp = new_message(typestore, TIME, sec=ns // 10**9, nanosec=ns % 10**9)
+            msg = new_message(typestore, ENC, stamp=stamp, seq=i, status=1)
+            writer.write(c_enc, ns, typestore.serialize_cdr(msg, ENC))
+    data = read_bag(tmp_path / 'old')
+    np.testing.assert_array_equal(data.encoders.seq, np.arange(5))
+    assert data.encoders.vacuum.dtype == bool
+    assert not data.encoders.vacuum.any()

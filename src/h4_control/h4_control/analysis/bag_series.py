@@ -85,6 +85,7 @@ class EncoderSeries(NamedTuple):
     counts: np.ndarray  # (N, 4) int64, 654000 per revolution
     command_seq: np.ndarray  # (N,) uint64
     status: np.ndarray  # (N,) uint8, EncoderCounts.STATUS_* bits
+    vacuum: np.ndarray  # (N,) bool, the gripper's vacuum as the drive applied it
 
 
 class CommandSeries(NamedTuple):
@@ -94,6 +95,7 @@ class CommandSeries(NamedTuple):
     seq: np.ndarray  # (N,) uint64
     voltage: FloatArray  # (N, 4) V
     enable: np.ndarray  # (N,) bool
+    vacuum: np.ndarray  # (N,) bool, the gripper's vacuum output
 
 
 class LoopStatsSeries(NamedTuple):
@@ -147,9 +149,13 @@ _FIELDS: dict[str, tuple[str, dict[str, Any]]] = {
             'counts': np.int64,
             'command_seq': np.uint64,
             'status': np.uint8,
+            'vacuum': bool,
         },
     ),
-    COMMAND_TOPIC: (COMMAND_TYPE, {'seq': np.uint64, 'voltage': np.float64, 'enable': bool}),
+    COMMAND_TOPIC: (
+        COMMAND_TYPE,
+        {'seq': np.uint64, 'voltage': np.float64, 'enable': bool, 'vacuum': bool},
+    ),
     LOOP_STATS_TOPIC: (
         LOOP_STATS_TYPE,
         {
@@ -160,6 +166,9 @@ _FIELDS: dict[str, tuple[str, dict[str, Any]]] = {
     ),
 }
 _MATRIX_FIELDS = frozenset({*STATE_ROW_NAMES, 'counts'})
+# Fields added to a message after bags were recorded with it: read as this value from an
+# older bag, whose message definition does not have them.
+_LATER_FIELDS: Mapping[str, Any] = {'vacuum': False}
 _SERIES = {
     STATE_TOPIC: StateSeries,
     ENCODERS_TOPIC: EncoderSeries,
@@ -177,7 +186,13 @@ class _Part(NamedTuple):
 
 
 def _columns_from_records(records: np.ndarray, fields: Mapping[str, Any]) -> dict[str, np.ndarray]:
-    return {f: np.asarray(records[f], dtype=dt) for f, dt in fields.items()}
+    names = records.dtype.names or ()
+    return {
+        f: np.asarray(records[f], dtype=dt)
+        if f in names or f not in _LATER_FIELDS
+        else np.full(records.shape[0], _LATER_FIELDS[f], dtype=dt)
+        for f, dt in fields.items()
+    }
 
 
 def _columns_from_messages(msgs: list[Any], fields: Mapping[str, Any]) -> dict[str, np.ndarray]:
@@ -189,6 +204,8 @@ def _columns_from_messages(msgs: list[Any], fields: Mapping[str, Any]) -> dict[s
                 if msgs
                 else np.zeros((0, 4), dtype=dt)
             )
+        elif f in _LATER_FIELDS:
+            out[f] = np.array([getattr(m, f, _LATER_FIELDS[f]) for m in msgs], dtype=dt)
         else:
             out[f] = np.array([getattr(m, f) for m in msgs], dtype=dt)
     return out
