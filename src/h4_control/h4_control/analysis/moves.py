@@ -406,7 +406,10 @@ def _outcome(
     joint = follows_one_quintic(k, state.q_desired[i0 : i1 + 1])
     cartesian = follows_one_quintic(k, state.x_desired[i0 : i1 + 1])
     if not (joint or cartesian):
-        return CUT, 'the desired path was not one quintic in time (a speed override or a pause)'
+        return CUT, (
+            'the desired path was not one quintic in time (a speed override, a pause, or a'
+            " program's blended path: its cycles and legs are in the program table)"
+        )
     return DONE, ''
 
 
