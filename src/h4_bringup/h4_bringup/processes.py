@@ -7,7 +7,8 @@ Shared by the stand-alone launcher and the graph-test harness:
 - :func:`ros_environment` is the environment of a node process: LOCALHOST discovery on that
   domain, so DDS traffic never leaves this machine;
 - :class:`NodeProcess` starts one installed entry point (what ``ros2 run`` starts), its output
-  in a log file, and stops it by PID: SIGINT, then SIGTERM, then SIGKILL.
+  in a log file, and stops it by PID: SIGINT, then SIGTERM, then SIGKILL; before it starts,
+  the Fast DDS shared-memory files of dead processes go (:mod:`h4_bringup.stale_shm`).
 """
 
 from __future__ import annotations
@@ -22,6 +23,8 @@ from pathlib import Path
 from typing import IO, TYPE_CHECKING
 
 from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+from h4_bringup.stale_shm import remove_stale_files
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -134,6 +137,13 @@ class NodeProcess:
         """
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         log = self.log_path.open('wb')
+        removed = remove_stale_files()
+        if removed:  # before this node's participant can open one of them
+            log.write(
+                f'[h4] removed {len(removed)} stale Fast DDS files from /dev/shm:'
+                f' {" ".join(removed)}\n'.encode()
+            )
+            log.flush()
         self.popen = subprocess.Popen(
             self.argv,
             stdout=log if echo is None else subprocess.PIPE,

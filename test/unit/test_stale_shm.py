@@ -1,0 +1,59 @@
+"""The Fast DDS shared-memory files of dead processes: found by /proc maps and age, removed."""
+
+from __future__ import annotations
+
+import mmap
+import os
+import time
+
+from h4_bringup.stale_shm import mapped_files, remove_stale_files, stale_files
+
+OLD = 60.0  # s: older than MIN_AGE
+
+
+def make(directory, name, age=OLD, size=4096):
+    path = directory / name
+    path.write_bytes(b'\0' * size)
+    t = time.time() - age
+    os.utime(path, (t, t))
+    return path
+
+
+def test_only_fastdds_files_nobody_maps_and_old_enough_are_stale(tmp_path):
+    for name in (
+        'fastrtps_port7001',  # a dead participant's port
+        'sem.fastrtps_port7001_mutex',  # its named mutex
+        'fastrtps_0123456789abcdef',  # a dead participant's segment
+        'fastrtps_0123456789abcdef_el',  # and its lock file
+        'fastrtps_port27163',  # a live port (mapped below)
+        'fastrtps_fedcba9876543210_el',  # the lock file of a live segment
+        'fastrtps_fedcba9876543210',
+        'lttng-ust-wait-6',  # not Fast DDS's
+        'fastrtps_port7002_notes',  # not a name Fast DDS makes
+    ):
+        make(tmp_path, name)
+    make(tmp_path, 'fastrtps_port7003', age=1.0)  # being set up right now
+    mapped = {'fastrtps_port27163', 'fastrtps_fedcba9876543210'}
+    stale = {p.name for p in stale_files(tmp_path, mapped=mapped)}
+    assert stale == {
+        'fastrtps_port7001',
+        'sem.fastrtps_port7001_mutex',
+        'fastrtps_0123456789abcdef',
+        'fastrtps_0123456789abcdef_el',
+    }
+
+
+def test_a_file_this_process_maps_is_seen_in_its_maps_and_kept(tmp_path):
+    live = make(tmp_path, 'fastrtps_port7005')
+    dead = make(tmp_path, 'fastrtps_port7007')
+    with live.open('r+b') as f, mmap.mmap(f.fileno(), 4096) as _m:
+        assert 'fastrtps_port7005' in mapped_files(shm_dir=tmp_path)
+        assert 'fastrtps_port7007' not in mapped_files(shm_dir=tmp_path)
+        assert stale_files(tmp_path) == [dead]
+        assert remove_stale_files(tmp_path) == ['fastrtps_port7007']
+    assert live.exists()
+    assert not dead.exists()
+
+
+def test_nothing_to_remove_is_an_empty_list(tmp_path):
+    assert remove_stale_files(tmp_path) == []
