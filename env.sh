@@ -2,8 +2,9 @@
 #
 # Activates .venv (made by `make setup`), puts the venv prefix on the ament and CMake prefix
 # paths (the ROS wheels install there, so this is how the ament index finds std_msgs),
-# sources the colcon workspace in install/, and keeps DDS discovery on this machine
-# (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless already set). Works from any directory.
+# sources the colcon workspace in install/, keeps DDS discovery on this machine
+# (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless already set) and points Fast DDS at
+# config/fastdds.xml (unless FASTRTPS_DEFAULT_PROFILES_FILE is set). Works from any directory.
 
 _h4_root="$(cd "$(dirname "${BASH_SOURCE[0]:-$0}")" && pwd)"
 if [ ! -x "$_h4_root/.venv/bin/python" ]; then
@@ -33,5 +34,7 @@ if ! command -v ros2 >/dev/null 2>&1; then
 fi
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
+# Fast DDS discovery settings of every h4 process (config/fastdds.xml says why).
+export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$_h4_root/config/fastdds.xml}"
 export H4_ROOT="$_h4_root"
 unset _h4_root _h4_prefix

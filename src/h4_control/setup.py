@@ -12,8 +12,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        # The workspace's config/ (robot design and node parameters), via the config link.
-        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        # The workspace's config/ (robot design, node parameters, the Fast DDS profile).
+        ('share/' + package_name + '/config', [*glob('config/*.yaml'), 'config/fastdds.xml']),
     ],
     install_requires=['setuptools', 'numpy', 'numba', 'PyYAML'],
     zip_safe=True,

@@ -608,6 +608,7 @@ def test_state_is_measured_in_fault_and_after_a_new_drive(graph):
     graph.start('h4_control', 'drive', params_file='drive.yaml', label='drive-2')
     states = graph.collect(ControllerState, '/h4/state', qos=5000, raw=True)
     joints = graph.collect(JointState, '/joint_states', qos=500)
+    echoes = graph.polled(EncoderCounts, '/h4/drive/encoders', 1)
     # A new drive, at rest: in FAULT, the state is what its encoders say.
     first: dict[str, GetState.Response] = {}
 
@@ -635,7 +636,17 @@ def test_state_is_measured_in_fault_and_after_a_new_drive(graph):
     assert not any(standing.state.voltage)
     assert np.abs([j.velocity for j in joints[-20:]]).max() <= noise
     assert not np.any([j.effort for j in joints[-20:]])
-    # Cleared: enabled again, standing where the new drive holds the robot.
+
+    # Cleared: enabled again, standing where the new drive holds the robot. The enable is
+    # checked against the drive's echo of the commands, so first the new drive must hear the
+    # controller (its samples reached the controller above; the other way is a port of its own).
+    def commands_heard() -> bool:
+        taken = echoes.handle.take_message(echoes.msg_type, False)
+        return taken is not None and taken[0].command_seq > 0
+
+    graph.spin_until(
+        every(0.02, commands_heard), 30.0, "the controller's commands at the new drive"
+    )
     with graph.unless_the_machine_stalled('enabled again') as since:
         enable(graph)
     enabled_at = get_state(graph).state.cycle  # enabled by then

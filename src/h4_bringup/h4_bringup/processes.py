@@ -5,7 +5,7 @@ Shared by the stand-alone launcher and the graph-test harness:
 - :func:`allocate_domain` reserves a ROS_DOMAIN_ID that no other h4 launcher or test on this
   machine holds (an flock on ``/tmp/h4-ros-domain-<id>.lock``, held while the lease lives);
 - :func:`ros_environment` is the environment of a node process: LOCALHOST discovery on that
-  domain, so DDS traffic never leaves this machine;
+  domain, so DDS traffic never leaves this machine, and h4's Fast DDS profile;
 - :class:`NodeProcess` starts one installed entry point (what ``ros2 run`` starts), its output
   in a log file, and stops it by PID: SIGINT, then SIGTERM, then SIGKILL; before it starts,
   the Fast DDS shared-memory files of dead processes go (:mod:`h4_bringup.stale_shm`).
@@ -22,7 +22,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, TYPE_CHECKING
 
-from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+from ament_index_python.packages import (
+    PackageNotFoundError,
+    get_package_prefix,
+    get_package_share_directory,
+)
 
 from h4_bringup.stale_shm import remove_stale_files
 
@@ -88,9 +92,21 @@ def ros_environment(domain_id: int) -> dict[str, str]:
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env.pop('ROS_STATIC_PEERS', None)
     env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+    profile = fastdds_profile()
+    if profile is not None:
+        env.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE', str(profile))
     env['PYTHONUNBUFFERED'] = '1'
     env['RCUTILS_COLORIZED_OUTPUT'] = '0'
     return env
+
+
+def fastdds_profile() -> Path | None:
+    """The installed ``config/fastdds.xml`` (h4's Fast DDS discovery settings), or None."""
+    try:
+        path = Path(get_package_share_directory('h4_control')) / 'config' / 'fastdds.xml'
+    except PackageNotFoundError:
+        return None
+    return path if path.is_file() else None
 
 
 def executable(package: str, name: str) -> Path:
