@@ -8,8 +8,8 @@
   each other's first announcements otherwise found each other up to 3 s later, and the first
   message one then sends to the other's shared-memory port opens that port: an old port whose
   listener is idle can make that open sleep 333 ms with the sender's participant blocked (the
-  1 kHz loops stopped; doc/realtime.md, "A known limit"). Found within the first second,
-  ports are new and the open does not wait.
+  1 kHz loops stopped; doc/realtime.md, "Fast DDS's shared-memory ports"). Found within the
+  first second, ports are new and the open does not wait.
 
   The transports stay rmw_fastrtps's for ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST.
 -->

@@ -26,6 +26,7 @@ def test_only_fastdds_files_nobody_maps_and_old_enough_are_stale(tmp_path):
         'fastrtps_0123456789abcdef',  # a dead participant's segment
         'fastrtps_0123456789abcdef_el',  # and its lock file
         'fastrtps_port27163',  # a live port (mapped below)
+        'sem.fastrtps_port27163_mutex',  # its named mutex, not mapped between opens
         'fastrtps_fedcba9876543210_el',  # the lock file of a live segment
         'fastrtps_fedcba9876543210',
         'lttng-ust-wait-6',  # not Fast DDS's

@@ -5,8 +5,9 @@ shared-memory ports and segments in ``/dev/shm``. Port names do not depend on th
 (``fastrtps_port7001`` is the second participant's of every domain), so the next participant
 that gets the same index opens the dead one's port: its health check waits for a listener that
 never answers, three times 333 ms, holding the port's named mutex, and every process that
-opens the port meanwhile waits with it, its participant's sends blocked (doc/realtime.md, "A
-known limit"). :func:`remove_stale_files` deletes the files that no live process maps.
+opens the port meanwhile waits with it, its participant's sends blocked (doc/realtime.md,
+"Fast DDS's shared-memory ports"). :func:`remove_stale_files` deletes the files of ports and
+segments that no live process maps.
 """
 
 from __future__ import annotations
@@ -50,8 +51,9 @@ def stale_files(
 ) -> list[Path]:
     """Fast DDS's files in ``shm_dir`` that no live process maps, older than ``min_age`` (s).
 
-    A participant segment's lock file (``..._el``, opened, never mapped) is stale when its
-    segment is: unmapped, or gone.
+    A participant segment's lock file (``..._el``, opened, never mapped) and a port's named
+    mutex (``sem....._mutex``, mapped only while a process opens the port) are stale when what
+    they belong to is: unmapped, or gone.
     """
     mapped = mapped_files(shm_dir=shm_dir) if mapped is None else mapped
     now = time.time() if now is None else now
@@ -59,8 +61,7 @@ def stale_files(
     out = []
     for name in sorted(names):
         path = shm_dir / name
-        owner = name.removesuffix('_el')
-        if owner in mapped:
+        if owner_of(name) in mapped or name in mapped:
             continue
         try:
             age = now - path.stat().st_mtime
@@ -69,6 +70,13 @@ def stale_files(
         if age >= min_age:
             out.append(path)
     return out
+
+
+def owner_of(name: str) -> str:
+    """The port or segment a Fast DDS file belongs to (itself for a port or a segment)."""
+    if name.startswith('sem.') and name.endswith('_mutex'):
+        return name[len('sem.') : -len('_mutex')]
+    return name.removesuffix('_el')
 
 
 def remove_stale_files(shm_dir: Path = SHM_DIR, min_age: float = MIN_AGE) -> list[str]:
