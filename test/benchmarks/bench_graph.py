@@ -24,12 +24,13 @@ For phases 2-4: CPU share of each process and of each real-time thread (``rt-dri
 
 With ``--markers``, instead: **markers on/off**, the rest and moves phases twice, without
 and with the ``markers`` node (``/h4/robot_markers`` at 30 Hz), side by side, and the ratio of
-each figure with the markers to the one without (goal: within 10 %).
+each figure with the markers to the one without (goal: within 10 %); ``--rounds N`` alternates
+N graphs of each variant and compares medians, beside the spread between rounds of one variant.
 
 Usage (inside the environment, e.g. ``tools/with_env``)::
 
     python test/benchmarks/bench_graph.py [--seconds 60] [--moves 20] [--burst 100] [--json PATH]
-    python test/benchmarks/bench_graph.py --markers [--seconds 60]
+    python test/benchmarks/bench_graph.py --markers [--seconds 60] [--rounds 3]
 """
 
 from __future__ import annotations
@@ -445,59 +446,84 @@ MARKERS_FIGURES = (  # summary key, label, unit scale, unit
 MARKERS_TOLERANCE = 0.10  # figures with the markers within 10 % of those without
 
 
-def markers_comparison(domain_id: int, seconds: float, seed: int) -> None:
+def markers_variant(
+    domain_id: int, variant: str, seconds: float, seed: int
+) -> dict[str, dict[str, float]]:
+    """One graph, with (``on``) or without (``off``) the markers node: {phase: figures}.
+
+    Every variant runs the same random moves (the same seed).
+    """
+    rng = np.random.default_rng(seed)
+    graph = Graph(domain_id, Path(tempfile.mkdtemp(prefix='h4-bench-')))
+    bench = Bench(graph)
+    figures: dict[str, dict[str, float]] = {}
+    try:
+        pids = bench.start('feedforward')
+        if variant == 'on':
+            pids['markers'] = graph.start('h4_control', 'markers').pid
+            seen: list[object] = []
+            graph.node.create_subscription(MarkerArray, '/h4/robot_markers', seen.append, 10)
+            graph.spin_until(lambda seen=seen: len(seen) >= 3, 30.0, 'markers')
+        bench.pause(3.0)
+        for phase in ('rest', 'moves'):
+            mark, meter = bench.watch.mark(), CpuMeter(pids)
+            if phase == 'rest':
+                bench.pause(seconds)
+            else:
+                random_moves(bench, seconds, rng)
+            out = bench.watch.summary(mark)
+            shares = meter.shares()
+            for side in SIDES:
+                out[f'{side}_rt_cpu'] = shares.get(f'{side} {thread_os_name(side)}', math.nan)
+            out['markers_cpu'] = shares.get('markers', math.nan)
+            figures[phase] = out
+    finally:
+        graph.stop_all()
+        graph.close()
+    return figures
+
+
+def markers_comparison(domain_id: int, seconds: float, seed: int, rounds: int = 1) -> None:
     """The graph's figures at rest and moving, without and with the markers node.
 
-    Both variants run the same random moves (the same seed).
+    With ``rounds`` > 1 the variants alternate (off, on, on, off, off, on, ...) and each figure
+    is the median over its rounds; beside each ratio, the spread of the figure between rounds of
+    the same variant (max / min of the off rounds): what one round can resolve.
     """
-    print(f'\n[markers] without and with the markers node, {seconds:g} s per phase')
-    figures: dict[str, dict[str, dict[str, float]]] = {}
-    for variant in ('off', 'on'):
-        rng = np.random.default_rng(seed)
-        graph = Graph(domain_id, Path(tempfile.mkdtemp(prefix='h4-bench-')))
-        bench = Bench(graph)
-        try:
-            pids = bench.start('feedforward')
-            if variant == 'on':
-                pids['markers'] = graph.start('h4_control', 'markers').pid
-                seen: list[object] = []
-                graph.node.create_subscription(MarkerArray, '/h4/robot_markers', seen.append, 10)
-                graph.spin_until(lambda seen=seen: len(seen) >= 3, 30.0, 'markers')
-            bench.pause(3.0)
-            for phase in ('rest', 'moves'):
-                mark, meter = bench.watch.mark(), CpuMeter(pids)
-                if phase == 'rest':
-                    bench.pause(seconds)
-                else:
-                    random_moves(bench, seconds, rng)
-                out = bench.watch.summary(mark)
-                shares = meter.shares()
-                for side in SIDES:
-                    out[f'{side}_rt_cpu'] = shares.get(f'{side} {thread_os_name(side)}', math.nan)
-                out['markers_cpu'] = shares.get('markers', math.nan)
-                figures.setdefault(phase, {})[variant] = out
-        finally:
-            graph.stop_all()
-            graph.close()
+    print(
+        f'\n[markers] without and with the markers node, {seconds:g} s per phase,'
+        f' {rounds} round(s) of each'
+    )
+    order = [('off', 'on') if k % 2 == 0 else ('on', 'off') for k in range(rounds)]
+    runs: dict[str, list[dict[str, dict[str, float]]]] = {'off': [], 'on': []}
+    for pair in order:
+        for variant in pair:
+            runs[variant].append(markers_variant(domain_id, variant, seconds, seed))
     rows = [
         *MARKERS_FIGURES,
         ('drive_rt_cpu', 'drive rt thread CPU', 100.0, '%'),
         ('controller_rt_cpu', 'controller rt thread CPU', 100.0, '%'),
     ]
-    for phase, both in figures.items():
-        print(f'  {phase}: {"":28s}{"off":>10s}{"on":>10s}{"on / off":>10s}')
+    for phase in ('rest', 'moves'):
+        header = f'  {phase}: {"":28s}{"off":>10s}{"on":>10s}{"on / off":>10s}'
+        print(header + (f'{"off spread":>12s}' if rounds > 1 else ''))
         for key, label, scale, unit in rows:
-            off, on = both['off'][key] * scale, both['on'][key] * scale
+            offs = [r[phase][key] * scale for r in runs['off']]
+            off = float(np.median(offs))
+            on = float(np.median([r[phase][key] * scale for r in runs['on']]))
             ratio = on / off if off else (1.0 if on == off else math.inf)
-            print(f'    {label + " (" + unit + ")":34s}{off:10.1f}{on:10.1f}{ratio:10.2f}')
+            spread = max(offs) / min(offs) if min(offs) > 0 else math.inf
+            line = f'    {label + " (" + unit + ")":34s}{off:10.1f}{on:10.1f}{ratio:10.2f}'
+            print(line + (f'{spread:12.2f}' if rounds > 1 else ''))
             FIGURES.add(
                 f'markers {phase}: {label}, on / off',
                 ratio,
                 'x',
                 1.0 + MARKERS_TOLERANCE,
-                note=f'{off:.1f} -> {on:.1f} {unit}',
+                note=f'{off:.1f} -> {on:.1f} {unit}'
+                + (f', off rounds spread {spread:.2f}' if rounds > 1 else ''),
             )
-        cpu = both['on']['markers_cpu'] * 100
+        cpu = float(np.median([r[phase]['markers_cpu'] for r in runs['on']])) * 100
         print(f'    markers process CPU (%){"":11s}{"":10s}{cpu:10.1f}')
         FIGURES.add(f'markers {phase}: markers process CPU', cpu, '%')
 
@@ -593,7 +619,15 @@ def main() -> None:
         action='store_true',
         help='only compare the graph without and with the markers node (rest, moves)',
     )
+    parser.add_argument(
+        '--rounds',
+        type=int,
+        default=1,
+        help='with --markers: rounds of each variant, alternated; medians (default 1)',
+    )
     args = parser.parse_args()
+    if args.rounds < 1:
+        parser.error(f'--rounds {args.rounds}: at least 1')
     rng = np.random.default_rng(args.seed)
     lease = allocate_domain()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -606,7 +640,7 @@ def main() -> None:
     )
     if args.markers:
         try:
-            markers_comparison(lease.domain_id, args.seconds, args.seed)
+            markers_comparison(lease.domain_id, args.seconds, args.seed, args.rounds)
         finally:
             lease.release()
             FIGURES.write(args.json)
