@@ -609,13 +609,25 @@ def test_state_is_measured_in_fault_and_after_a_new_drive(graph):
     states = graph.collect(ControllerState, '/h4/state', qos=5000, raw=True)
     joints = graph.collect(JointState, '/joint_states', qos=500)
     echoes = graph.polled(EncoderCounts, '/h4/drive/encoders', 1)
-    # A new drive, at rest: in FAULT, the state is what its encoders say.
+    # A new drive, at rest: in FAULT, the state is what its encoders say. Measured once the
+    # new drive has met every process it sends to (the controller and this one) and hears the
+    # controller: a process's first send to another opens that one's shared-memory port, which
+    # can stop it for 333 ms (doc/realtime.md), and that is not what this test is about.
     first: dict[str, GetState.Response] = {}
+
+    def commands_heard() -> bool:
+        taken = echoes.handle.take_message(echoes.msg_type, False)
+        return taken is not None and taken[0].command_seq > 0
 
     def measured() -> bool:
         first['s'] = get_state(graph)
         return all(math.isfinite(v) for v in first['s'].state.qd)
 
+    graph.spin_until(
+        every(0.02, commands_heard),
+        30.0,
+        "the new drive's samples here, and it hearing the controller",
+    )
     graph.spin_until(
         every(0.05, measured), 30.0, 'samples of the new drive at the controller (a finite qd)'
     )
@@ -637,16 +649,8 @@ def test_state_is_measured_in_fault_and_after_a_new_drive(graph):
     assert np.abs([j.velocity for j in joints[-20:]]).max() <= noise
     assert not np.any([j.effort for j in joints[-20:]])
 
-    # Cleared: enabled again, standing where the new drive holds the robot. The enable is
-    # checked against the drive's echo of the commands, so first the new drive must hear the
-    # controller (its samples reached the controller above; the other way is a port of its own).
-    def commands_heard() -> bool:
-        taken = echoes.handle.take_message(echoes.msg_type, False)
-        return taken is not None and taken[0].command_seq > 0
-
-    graph.spin_until(
-        every(0.02, commands_heard), 30.0, "the controller's commands at the new drive"
-    )
+    # Cleared: enabled again, standing where the new drive holds the robot (the enable is
+    # checked against the drive's echo of the commands, which the new drive hears: above).
     with graph.unless_the_machine_stalled('enabled again') as since:
         enable(graph)
     enabled_at = get_state(graph).state.cycle  # enabled by then
