@@ -65,6 +65,7 @@ from harness import Graph
 
 GRAPH_RATES = {
     '/h4/state': 1000,
+    '/h4/state_100hz': 100,
     '/h4/drive/command': 1000,
     '/h4/drive/encoders': 1000,
     '/joint_states': 100,
@@ -121,7 +122,7 @@ def write_capacity(
             sink.add_topic(topic, msgtype, *message_definition(ts, msgtype))
         # Batches in the proportions of the graph: 10 per 1 kHz topic per 10 ms.
         plan = [(t, samples[t][:batch]) for t in GRAPH_RATES if GRAPH_RATES[t] >= 1000]
-        slow = [(t, samples[t][:1]) for t in GRAPH_RATES if GRAPH_RATES[t] < 1000]
+        slow = [(t, samples[t][:1]) for t in GRAPH_RATES if GRAPH_RATES[t] < 1000 and t in samples]
         n = 0
         log = 1_700_000_000_000_000_000
         t0 = time.perf_counter()

@@ -37,6 +37,7 @@ pytestmark = pytest.mark.graph
 
 GRAPH_TOPICS = [
     '/h4/state',
+    '/h4/state_100hz',
     '/h4/drive/command',
     '/h4/drive/encoders',
     '/h4/loop_stats',

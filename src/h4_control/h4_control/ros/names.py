@@ -20,6 +20,7 @@ MARKERS_NODE = 'markers'
 DRIVE_COMMAND = 'drive/command'  # h4_interfaces/msg/DriveCommand, controller -> drive, 1 kHz
 DRIVE_ENCODERS = 'drive/encoders'  # h4_interfaces/msg/EncoderCounts, drive -> controller, 1 kHz
 STATE = 'state'  # h4_interfaces/msg/ControllerState, 1 kHz
+STATE_100HZ = 'state_100hz'  # every 10th /h4/state message, the same bytes, 100 Hz
 LOOP_STATS = 'loop_stats'  # h4_interfaces/msg/LoopStats, 1 Hz
 JOINT_STATES = '/joint_states'  # sensor_msgs/msg/JointState, 100 Hz
 NACELLE_POSE = 'nacelle_pose'  # geometry_msgs/msg/PoseStamped, 100 Hz

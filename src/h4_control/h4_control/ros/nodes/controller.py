@@ -77,6 +77,13 @@ class Controller(Node):
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self._command_pub = self.create_publisher(DriveCommand, names.DRIVE_COMMAND, qos)
         self._state_pub = self.create_publisher(ControllerState, names.STATE, qos)
+        # Every 10th state, for the readers that draw (the markers): a 1 kHz reader costs the
+        # loop a shared-memory delivery each cycle, this one a tenth of that.
+        self._state_slow_pub = self.create_publisher(
+            ControllerState,
+            names.STATE_100HZ,
+            QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE),
+        )
         self._encoder_sub = self.create_subscription(
             EncoderCounts,
             names.DRIVE_ENCODERS,
@@ -108,6 +115,7 @@ class Controller(Node):
         self._amplifier_gain = robot.motors.amplifier_gain  # N m per command volt
         self._pose = pose_message()
         self._feedback_every = max(1, round(p['rate'] / 100.0))  # 100 Hz
+        self._state_slow_phase = self._feedback_every // 2  # not on the feedback's cycles
         self._split = CycleSplit(SPLIT_PARTS)
         # Compile (first start) or load the step's kernels now, never in a cycle.
         log.info(f'control kernels ready in {self._core.warm_up():.3f} s')
@@ -277,8 +285,12 @@ class Controller(Node):
         split.lap(_ENCODE)
         rt_publish(self, self._state_pub, state)
         split.lap(_PUBLISH)
-        if cycle % self._feedback_every == 0:
+        phase = cycle % self._feedback_every
+        if phase == 0:
             self._publish_feedback(snap, stamp_ns)
+        if phase == self._state_slow_phase:
+            rt_publish(self, self._state_slow_pub, state)
+        if phase in (0, self._state_slow_phase):
             split.lap(_FEEDBACK)
         split.end_cycle()
 

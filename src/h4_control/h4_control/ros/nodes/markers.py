@@ -6,10 +6,12 @@
 and the path of the current move (:mod:`h4_control.ros.robot_markers`). Each array carries
 the stamp of the ``/h4/state`` sample it draws.
 
-It stays off the real-time path: ``/h4/state`` (1 kHz) is never dispatched to an executor
-callback; a thread of its own takes the newest sample from a keep-last-1 subscription at each
-frame (:func:`~h4_control.ros.nodes.polled.take_latest`) and drops the rest. No new sample
-(the controller gone, or a lockstep graph at rest): nothing is published.
+It stays off the real-time path: it reads ``/h4/state_100hz`` (every 10th ``/h4/state``
+message, the same bytes), so the controller's loop delivers to it 100 times a second, not
+1000; the samples are never dispatched to an executor callback: a thread of its own takes
+the newest one from a keep-last-1 subscription at each frame
+(:func:`~h4_control.ros.nodes.polled.take_latest`) and drops the rest. No new sample (the
+controller gone, or a lockstep graph at rest): nothing is published.
 """
 
 from __future__ import annotations
@@ -46,11 +48,11 @@ PARAMETERS = (
 STATE_QOS = QoSProfile(
     depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT
 )
-"""The newest /h4/state only: the reader keeps one sample, :func:`take_latest` takes it."""
+"""The newest state only: the reader keeps one sample, :func:`take_latest` takes it."""
 
 
 class Markers(Node):
-    """Publishes the robot's markers from the newest /h4/state, off the real-time path."""
+    """Publishes the robot's markers from the newest /h4/state_100hz, off the real-time path."""
 
     def __init__(self) -> None:
         super().__init__(names.MARKERS_NODE, namespace=names.NAMESPACE)
@@ -62,7 +64,7 @@ class Markers(Node):
         self._pub = self.create_publisher(MarkerArray, names.ROBOT_MARKERS, 10)
         self._sub = self.create_subscription(
             ControllerState,
-            names.absolute(names.STATE),
+            names.absolute(names.STATE_100HZ),
             never_called,
             STATE_QOS,
             callback_group=PolledGroup(),
@@ -73,7 +75,7 @@ class Markers(Node):
         self._thread.start()
         self.get_logger().info(
             f'publishing {self._pub.topic_name} at {self.rate:g} Hz from'
-            f' {names.absolute(names.STATE)}, frame {self._builder.frame_id}'
+            f' {names.absolute(names.STATE_100HZ)}, frame {self._builder.frame_id}'
         )
 
     def _loop(self) -> None:
