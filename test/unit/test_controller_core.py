@@ -1035,3 +1035,83 @@ def test_the_snapshot_rows_are_the_state_rows():
     fields = SimulationResult._fields
     first = fields.index(STATE_ROW_NAMES[0])
     assert fields[first : first + len(STATE_ROW_NAMES)] == STATE_ROW_NAMES
+
+
+# ------------------------------------------------------------------- sampling times
+
+
+def _rt_step(rig: Rig, drive_dt: float, sample_time: float | None) -> DriveOutput:
+    """One controller cycle ``rig.k`` on the drive's current sample, then ``drive_dt`` (s) of
+    the drive under the command it holds (the new one reaches it with this cycle's output)."""
+    out = rig.core.step(rig.counts, rig.status, rig.echo, rig.k, 0.0, sample_time)
+    rig.snaps.append(rig.core.snapshot())
+    if rig.pending is not None:
+        rig.drive.command(rig.pending.voltage, rig.pending.enable, rig.pending.seq)
+    sample = rig.drive.step(drive_dt)
+    rig.counts, rig.status, rig.echo = sample.counts, int(sample.status), sample.command_seq
+    rig.pending = out
+    return out
+
+
+def _stalled_mid_move(robot, timed: bool) -> tuple[Rig, list, np.ndarray]:
+    """Both loops stall in the typical move, as seen live: the controller's cycle k0 + 1 to
+    k0 + 3 never run, and the drive, after its sample A (at k0 + 0.5), stalls until k0 + 4.5,
+    its robot moving on under the command it holds. The controller's cycle k0 + 4 takes A
+    (3.5 cycles old), its cycle k0 + 5 the drive's next sample B (at k0 + 4.5).
+
+    Returns the rig, the commands of cycles k0, k0 + 4 and k0 + 5, and the true joint rates
+    at B (rad/s)."""
+    rig = Rig(robot).enabled()
+    assert rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.15).accepted
+    for _ in range(70):  # to mid-move, the nacelle at about 1.5 m/s
+        _rt_step(rig, DT, rig.k - 0.5 if timed else None)
+        rig.k += 1
+    assert rig.snap.mode == Mode.MOVING
+    k0 = rig.k
+    outs = [_rt_step(rig, DT, k0 - 0.5 if timed else None)]  # then the drive samples A
+    a = (rig.counts, rig.status, rig.echo)
+    b = rig.drive.step(4 * DT)  # the stalled drive: 4 ms under the command it held
+    qd_at_b = rig.drive.state()[1]
+    rig.k = k0 + 4
+    rig.counts, rig.status, rig.echo = a
+    outs.append(_rt_step(rig, DT, k0 + 0.5 if timed else None))  # takes A
+    rig.k = k0 + 5
+    rig.counts, rig.status, rig.echo = b.counts, int(b.status), b.command_seq
+    outs.append(_rt_step(rig, DT, k0 + 4.5 if timed else None))  # takes B
+    return rig, outs, qd_at_b
+
+
+def test_a_late_sample_holds_the_command_and_the_estimate_divides_by_the_sampling_times(robot):
+    rig, outs, qd_at_b = _stalled_mid_move(robot, timed=True)
+    np.testing.assert_array_equal(outs[1].voltage, outs[0].voltage)  # A is late: held
+    assert rig.snaps[-2].sample_age == 0  # a new sample all the same
+    assert not np.array_equal(outs[2].voltage, outs[0].voltage)  # B: a command again
+    # B's rate: its 4 ms of travel over the 4 ms between A and B (low-passed, so within the
+    # change of the rate over those 4 ms).
+    np.testing.assert_allclose(rig.snaps[-1].qd, qd_at_b, rtol=0.05)
+
+
+def test_without_sampling_times_a_stall_misleads_the_estimate(robot):
+    # The same stall, each sample taken as if sampled half a cycle before its cycle: A's
+    # 1 ms of travel is divided by 4 ms, B's 4 ms by 1 ms (what the timed run avoids).
+    rig, outs, qd_at_b = _stalled_mid_move(robot, timed=False)
+    assert not np.array_equal(outs[1].voltage, outs[0].voltage)  # A drove a command
+    assert np.max(np.abs(rig.snaps[-1].qd - qd_at_b)) > 0.5 * np.max(np.abs(qd_at_b))
+
+
+def test_cycles_without_a_current_sample_leave_the_tracking_error_alone(robot):
+    rig = Rig(robot).enabled()
+    assert rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.15).accepted
+    for _ in range(70):
+        _rt_step(rig, DT, rig.k - 0.5)
+        rig.k += 1
+    before = rig.snap.tracking_error_max
+    apparent = []
+    for _ in range(3):  # no new sample: the controller's q stays, the setpoint goes on
+        rig.core.step(None, rig.status, rig.echo, rig.k, 0.0, None)
+        snap = rig.core.snapshot()
+        apparent.append(float(np.linalg.norm(snap.x[:3] - snap.x_desired[:3])))
+        assert snap.tracking_error_max == before
+        rig.drive.step(DT)
+        rig.k += 1
+    assert max(apparent) > before  # what they would have counted: the setpoint's travel

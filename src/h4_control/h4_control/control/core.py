@@ -85,6 +85,12 @@ _AT_REST = (0.0, 0.0, 0.0, 0.0)  # joint rates and accelerations of a hold (rad/
 _VOLTAGE_ROW = STATE_ROW_NAMES.index("voltage")
 _XD_ROW = STATE_ROW_NAMES.index("x_desired")
 
+LATE_SAMPLE = 1.25
+"""Age (cycles) past which a sample is late: the graph's drive samples half a cycle before
+the controller's deadline, so a sample older than one cycle and a quarter is from before the
+previous deadline (both loops stalled, or it was delivered late)."""
+_AGE_TRUSTED = 1000.0  # cycles: an older sampling time is not believed (a clock stepped)
+
 
 class ControllerCore(ExecutorSide, MotionSide, FaultSide):
     """The controller without ROS: orders on the executor side, :meth:`step` in the loop.
@@ -156,7 +162,8 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
         )
         self._peak_error = self.law.peak_error  # largest |q_ref - q| and its joint
         self._law_state = self.law.state  # the law's (12, 4) state, read by the publication
-        self._law_cycle = -1  # cycle of the sample the law (or the estimate) last took
+        self._law_time: float = -1  # sampling time (cycles) of the sample the law last took
+        self._tracked = False  # this cycle took a current sample: its error counts
         self._control_status = ControlStatus.OK
         self.mode = Mode.DISABLED
         self.cycle = -1
@@ -244,6 +251,7 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
         command_seq_echo: int,
         cycle: int,
         lateness: float = 0.0,
+        sample_time: float | None = None,
     ) -> DriveOutput:
         """One control period: encoder sample in, drive command out. Never raises.
 
@@ -254,13 +262,18 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
             command_seq_echo: the drive's ``command_seq`` (seq of the last command applied).
             cycle: the cycle number (deadlines since the loop started).
             lateness: this cycle's wake-up lateness, copied into the snapshot (s).
+            sample_time: when the drive sampled ``counts``, on this clock (cycles, a float:
+                ``cycle - 0.5`` for the graph's phases). None: at ``cycle`` (the offline
+                simulation, the lockstep clock). The velocity estimate divides by the time
+                between samples, and a sample older than :data:`LATE_SAMPLE` cycles (both
+                loops stalled, or it came late) updates the estimate but not the command.
 
         Returns:
             The command: voltages (V), enable, and the seq to publish.
         """
         t0 = _perf_ns()
         try:
-            self._step(counts, drive_status, command_seq_echo, cycle)
+            self._step(counts, drive_status, command_seq_echo, cycle, sample_time)
         except Exception as err:
             self._internal_fault(err)
         try:
@@ -410,26 +423,35 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
         hold.id += 1
         m.track = None
         self.law.reset(s.counts)
-        self._law_cycle = s.cycle
+        self._law_time = s.time
         self.mode = Mode.IDLE
         link.low_left = self.config.enable_low_cycles
         link.enable_seq = -1
         link.confirmed = False
 
-    def _observe(self, c: int) -> None:
-        """The velocity estimate from this cycle's sample, without a command (not enabled)."""
+    def _observe(self) -> None:
+        """The velocity estimate from this cycle's sample, without a command."""
         law = self.law
-        h = (c - self._law_cycle) * self._period
-        self._law_cycle = c
+        t = self._sample.time
+        h = (t - self._law_time) * self._period
+        self._law_time = t
         ck.velocity_estimate(
             self._sample.counts, h, law.rad_per_count, law.gains.velocity_cutoff, law.state
         )
 
-    def _step(self, counts: object, drive_status: object, echo_in: object, cycle: object) -> None:
+    def _step(
+        self,
+        counts: object,
+        drive_status: object,
+        echo_in: object,
+        cycle: object,
+        sample_time: float | None = None,
+    ) -> None:
         c = cycle if type(cycle) is int and cycle > self.cycle else self._cycle_of(cycle)
         self.cycle = c
         s = self._sample
         s.bad = ""
+        self._tracked = False
         self._command = _KEEP  # no new sample: the previous command is repeated
         if type(drive_status) is int:
             status = drive_status
@@ -449,6 +471,17 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
         if new:
             s.have = True
             s.cycle = c
+            previous = s.time
+            s.time = c
+            s.late = False
+            if sample_time is not None:
+                age = c - sample_time
+                # A time that is not a number, in the future, ages old (a clock set between the
+                # starts of the two processes) or not after the previous sample's says
+                # nothing: the cycle's own is used.
+                if -0.5 < age <= _AGE_TRUSTED and sample_time > previous:
+                    s.time = sample_time
+                    s.late = age > LATE_SAMPLE
             s.status = status
             s.missed = 0
         else:
@@ -471,7 +504,7 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
                 self._check_faults(c, status, echo, new)
         if self.mode not in _ENABLED:
             if new:
-                self._observe(c)
+                self._observe()
             self.law.zero()
             self._command = _ZERO
             link.enable = False
@@ -488,9 +521,13 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
             return
         self._sp = rows = self._hold.rows if self._motion.track is None else self._setpoint(c)
         link.enable = True
+        if new and s.late:
+            self._observe()  # an old sample: set against this cycle's setpoint it would
+            return  # show its age as an error (its speed times the age): the command is held
         if new:
-            dt = (c - self._law_cycle) * self._period
-            self._law_cycle = c
+            dt = (s.time - self._law_time) * self._period
+            self._law_time = s.time
+            self._tracked = True
             status_law = self.law.step(s.counts, rows, dt)
             self._control_status = status_law
             if status_law is _BAD_INPUT:
@@ -520,7 +557,7 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
         block = self._block.copy()
         moving = m.track is not None
         sc = m.scale
-        if moving:
+        if moving and self._tracked:  # a cycle without a current sample has no new error
             e = block[_X_ROW] - block[_XD_ROW]
             error = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
             if error > m.error_max:  # NaN (no pose) never counts

@@ -218,6 +218,8 @@ class Controller(Node):
         taken = take_latest(self._encoder_sub)  # the I/O board's counter inputs
         split.lap(_TAKE)
         counts = None
+        sample_time = None
+        stamp_ns = deadline_ns + self._rt_clock_offset_ns
         if taken is not None:
             sample = wire.decode_encoder_counts(taken[0])
             counts = self._rt_counts  # the step copies it: the array is reused
@@ -225,8 +227,11 @@ class Controller(Node):
             self._rt_status = sample.status
             self._rt_echo = sample.command_seq
             self._rt_sample_stamp_ns = sample.stamp_ns
+            # When the drive sampled, on this loop's cycle clock (both stamp on the system
+            # clock): half a cycle before this deadline, unless a loop stalled.
+            sample_time = cycle - (stamp_ns - sample.stamp_ns) / self._rt_period_ns
         split.lap(_DECODE)
-        self._control(counts, cycle, deadline_ns + self._rt_clock_offset_ns, lateness)
+        self._control(counts, cycle, stamp_ns, lateness, sample_time)
 
     def _lockstep_cycle(self, _cycle: int, _wake_ns: int) -> None:
         # Lockstep: one step per new sample, the sample's seq as the cycle and its simulated
@@ -254,11 +259,20 @@ class Controller(Node):
         self._control(counts, sample.seq, sample.stamp_ns, 0.0)
 
     def _control(
-        self, counts: np.ndarray | None, cycle: int, stamp_ns: int, lateness: float
+        self,
+        counts: np.ndarray | None,
+        cycle: int,
+        stamp_ns: int,
+        lateness: float,
+        sample_time: float | None = None,
     ) -> None:
-        """Step the core on ``counts`` (None: no new sample), publish command and state."""
+        """Step the core on ``counts`` (None: no new sample), publish command and state.
+
+        ``sample_time``: when the drive sampled them, in cycles of this loop (None: at
+        ``cycle``, the lockstep clock).
+        """
         split = self._split
-        out = self._core.step(counts, self._rt_status, self._rt_echo, cycle, lateness)
+        out = self._core.step(counts, self._rt_status, self._rt_echo, cycle, lateness, sample_time)
         snap = self._core.snapshot()
         if snap.last_fault is not self._rt_last_fault:  # a new entry into FAULT: log it ...
             self._rt_last_fault = snap.last_fault
