@@ -12,6 +12,11 @@
   first second, ports are new and the open does not wait.
 
   The transports stay rmw_fastrtps's for ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST.
+  Reliable writers send a heartbeat every 10 ms while data is unacknowledged: each
+  acknowledgement then covers about 10 samples of a 1 kHz topic. With the default period an
+  acknowledgement covered hundreds, and processing it under the writer's lock took 2-3 ms, which
+  the 1 kHz loop's next publish waited for (a recorder's reliable readers stalled both loops
+  about every 0.8 s; doc/realtime.md).
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <participant profile_name="h4_participant" is_default_profile="true">
@@ -27,4 +32,9 @@
       </builtin>
     </rtps>
   </participant>
+  <data_writer profile_name="h4_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod><sec>0</sec><nanosec>10000000</nanosec></heartbeatPeriod>
+    </times>
+  </data_writer>
 </profiles>

@@ -1115,3 +1115,27 @@ def test_cycles_without_a_current_sample_leave_the_tracking_error_alone(robot):
         rig.drive.step(DT)
         rig.k += 1
     assert max(apparent) > before  # what they would have counted: the setpoint's travel
+
+
+def test_samples_that_keep_coming_late_are_used(robot):
+    # A link that delays every sample by a cycle more than usual: only the first is held,
+    # then each drives a command (a run of holds would leave the robot without control).
+    rig = Rig(robot).enabled()
+    assert rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.15).accepted
+    for _ in range(40):
+        last = _rt_step(rig, DT, rig.k - 0.5)
+        rig.k += 1
+    # The cycle at which the delay grows has no new sample (the command is repeated) ...
+    counts = rig.counts
+    rig.counts = None
+    last = _rt_step(rig, DT, None)
+    rig.k += 1
+    rig.counts = counts  # ... and from the next on each sample is 1.5 cycles old
+    outs = []
+    for _ in range(10):
+        outs.append(_rt_step(rig, DT, rig.k - 1.5))
+        rig.k += 1
+    np.testing.assert_array_equal(outs[0].voltage, last.voltage)  # the first: held
+    volts = {tuple(o.voltage) for o in outs}
+    assert len(volts) == 10, 'each later late sample drives a command of its own'
+    assert rig.snap.mode == Mode.MOVING

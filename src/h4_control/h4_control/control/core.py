@@ -266,7 +266,8 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
                 ``cycle - 0.5`` for the graph's phases). None: at ``cycle`` (the offline
                 simulation, the lockstep clock). The velocity estimate divides by the time
                 between samples, and a sample older than :data:`LATE_SAMPLE` cycles (both
-                loops stalled, or it came late) updates the estimate but not the command.
+                loops stalled, or it came late) updates the estimate but not the command
+                (the first of a run of late samples only).
 
         Returns:
             The command: voltages (V), enable, and the seq to publish.
@@ -468,10 +469,11 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
             except (TypeError, ValueError, OverflowError):
                 echo = -1
         new = self._read(counts)
+        hold = False
         if new:
             s.have = True
             s.cycle = c
-            previous = s.time
+            previous, was_late = s.time, s.late
             s.time = c
             s.late = False
             if sample_time is not None:
@@ -482,6 +484,7 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
                 if -0.5 < age <= _AGE_TRUSTED and sample_time > previous:
                     s.time = sample_time
                     s.late = age > LATE_SAMPLE
+                    hold = s.late and not was_late
             s.status = status
             s.missed = 0
         else:
@@ -521,9 +524,12 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
             return
         self._sp = rows = self._hold.rows if self._motion.track is None else self._setpoint(c)
         link.enable = True
-        if new and s.late:
-            self._observe()  # an old sample: set against this cycle's setpoint it would
-            return  # show its age as an error (its speed times the age): the command is held
+        if hold:
+            # An old sample: set against this cycle's setpoint it would show its age as an
+            # error (its speed times the age), so the command is held; only the first of a
+            # run of late samples is (samples that keep coming late are the link's delay).
+            self._observe()
+            return
         if new:
             dt = (s.time - self._law_time) * self._period
             self._law_time = s.time

@@ -19,10 +19,15 @@ if TYPE_CHECKING:
 
 
 REGISTER_QOS = QoSProfile(
-    depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE
+    depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT
 )
 """QoS of a subscription read like a register: the reader keeps only the newest message, so
-:func:`take_latest` needs one take (a deeper queue needs a second one to find it empty)."""
+:func:`take_latest` needs one take (a deeper queue needs a second one to find it empty).
+
+Best effort: a lost sample or command is replaced by the next one a period later, and a
+reliable reader of a 1 kHz writer costs that writer's loop: the acknowledgements it sends
+are processed under the writer's lock, which the loop's next publish waits for (2-3 ms about
+every 0.8 s with the writers' 1000-deep histories; doc/realtime.md)."""
 
 
 class PolledGroup(CallbackGroup):
