@@ -48,6 +48,20 @@ SPLIT_PARTS = ('take', 'decode', 'physics', 'encode', 'publish')
 physics includes applying the command)."""
 _TAKE, _DECODE, _PHYSICS, _ENCODE, _PUBLISH = range(len(SPLIT_PARTS))
 
+STALL_FOLLOWED = 0.025
+"""The longest gap between two cycles (s) over which the simulated robot moves on.
+
+When the drive's own thread stalls, the robot it simulates does not: it goes on under the held
+command, as the real one would under its amplifiers' last input (the controller, without new
+samples, repeats its command too), and the watchdog, which counts on this clock, turns the
+torque off at its expiry within the gap. Beyond this (the process stopped, a debugger) the
+robot pauses for the excess, so that one cycle never integrates seconds."""
+
+
+def max_step_ns(period_ns: int) -> int:
+    """The largest step (ns) of the simulated robot in one cycle of ``period_ns`` (ns)."""
+    return max(2 * period_ns, round(STALL_FOLLOWED * 1e9))
+
 
 class Drive(Node):
     """The simulated drive: command in, physics in a real-time thread, encoder counts out."""
@@ -86,7 +100,7 @@ class Drive(Node):
         self._rt_received_ns = 0
         self._split = CycleSplit(SPLIT_PARTS)
         self._rt_period_ns = round(1e9 / p['rate'])
-        self._rt_max_step_ns = 2 * self._rt_period_ns
+        self._rt_max_step_ns = max_step_ns(self._rt_period_ns)
         self._alerts: collections.deque[str] = collections.deque(maxlen=64)
         self.clock = p['clock']
         self._rate_meter = RateMeter()
@@ -147,12 +161,14 @@ class Drive(Node):
 
     # --- real-time thread: realtime clock ----------------------------------------------------
     def _cycle(self, cycle: int, deadline_ns: int) -> None:
-        # The model advances by the real time since the previous cycle, up to two periods:
-        # when this thread itself stalls (the simulator, not the robot, is late), the
-        # simulated robot pauses for the excess rather than integrate the whole gap under a
-        # command the controller may have replaced meanwhile. Drive time is CLOCK_MONOTONIC
-        # since one period before the first deadline, minus those pauses; the watchdog counts
-        # from each command's arrival on it, so it measures the controller's real silence.
+        # The model advances by the real time since the previous cycle, up to STALL_FOLLOWED:
+        # when this thread itself stalls (the simulator is late, not the robot), the
+        # simulated robot moves on under the held command, as the real one would (a robot
+        # that paused while the controller's trajectory went on would show the stall as a
+        # tracking error of its speed times the pause); only beyond that does it pause for
+        # the excess. Drive time is CLOCK_MONOTONIC since one period before the first
+        # deadline, minus those pauses; the watchdog counts from each command's arrival on
+        # it, so it measures the controller's real silence.
         #
         # Like a synchronous I/O board, the drive samples the encoders at the deadline and then
         # latches the newest command for the next period: a command computed from sample k
