@@ -21,10 +21,12 @@ from h4_control.analysis.moves import (
     G,
     analyze_moves,
     local_poly_derivatives,
+    measured_cycles,
     moving_intervals,
 )
 from h4_control.analysis.report import analyze, write_report
 from h4_control.errors import BagError, MissingTopicError
+from h4_control.interfaces import Mode
 from h4_control.recording.typestore import h4_typestore, new_message
 
 STATE = 'h4_interfaces/msg/ControllerState'
@@ -544,3 +546,21 @@ def test_a_bag_from_before_the_vacuum_reads_it_as_off(tmp_path):
     np.testing.assert_array_equal(data.encoders.seq, np.arange(5))
     assert data.encoders.vacuum.dtype == bool
     assert not data.encoders.vacuum.any()
+
+
+def test_a_cycle_without_a_new_sample_is_no_tracking_error(bag, moves):
+    # The controller took no sample in one cycle mid-move: it reports the last q (and x)
+    # again, against a setpoint that went on. That is the setpoint's travel, not an error.
+    state = read_bag(bag).state
+    i = int(np.argmax(state.mode == Mode.MOVING)) + 60  # mid-move, the nacelle fast
+    q, x = state.q.copy(), state.x.copy()
+    q[i], x[i] = q[i - 1], x[i - 1]
+    repeated = state._replace(q=q, x=x)
+    assert not measured_cycles(repeated)[i]
+    assert measured_cycles(repeated).sum() == len(q) - 1 - int(
+        np.sum(np.all(state.q[1:] == state.q[:-1], axis=1))
+    )
+    apparent = np.linalg.norm(x[i, :3] - state.x_desired[i, :3])
+    assert apparent > moves[0].max_position_error  # what it would have counted
+    again = analyze_moves(repeated)
+    assert again[0].max_position_error == moves[0].max_position_error

@@ -172,6 +172,21 @@ def cycle_time(state: StateSeries) -> np.ndarray:
     return uniform
 
 
+def measured_cycles(state: StateSeries) -> np.ndarray:
+    """Which states carry a new measurement: (N,) bool.
+
+    False where ``q`` repeats the state's before it (the controller took no new sample that
+    cycle and reports the last one). Tracking errors are maxima over these only, as the
+    controller's own ``tracking_error_max``: a repeated ``q`` set against a setpoint that moved
+    on reads the setpoint's travel in a cycle (2.7 mm at 2.7 m/s) as an error of the robot.
+    Where the robot stands, a repeated ``q`` is the same error as the state before it.
+    """
+    fresh = np.ones(len(state.q), dtype=bool)
+    if len(fresh) > 1:
+        fresh[1:] = np.any(state.q[1:] != state.q[:-1], axis=1)
+    return fresh
+
+
 def _pose(row: np.ndarray) -> tuple[float, float, float, float]:
     """One (4,) pose row as a tuple of floats (m, m, m, rad)."""
     return (float(row[0]), float(row[1]), float(row[2]), float(row[3]))
@@ -437,9 +452,10 @@ def analyze_moves(
     t = state.t
     tc = cycle_time(state)
     period = float(np.median(np.diff(tc))) if t.size > 1 else 0.0
-    pos_err = np.linalg.norm(state.x[:, :3] - state.x_desired[:, :3], axis=1)
-    theta_err = np.abs(state.x[:, 3] - state.x_desired[:, 3])
-    joint_err = np.abs(state.q - state.q_desired).max(axis=1)
+    fresh = measured_cycles(state)
+    pos_err = np.where(fresh, np.linalg.norm(state.x[:, :3] - state.x_desired[:, :3], axis=1), 0.0)
+    theta_err = np.where(fresh, np.abs(state.x[:, 3] - state.x_desired[:, 3]), 0.0)
+    joint_err = np.where(fresh, np.abs(state.q - state.q_desired).max(axis=1), 0.0)
     moves = []
     for k, (i0, i1) in enumerate(intervals, start=1):
         sl = slice(i0, i1)

@@ -14,7 +14,13 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from h4_control.analysis.moves import MODE_STOPPING, G, cycle_time, moving_intervals
+from h4_control.analysis.moves import (
+    MODE_STOPPING,
+    G,
+    cycle_time,
+    measured_cycles,
+    moving_intervals,
+)
 
 if TYPE_CHECKING:
     from h4_control.analysis.bag_series import StateSeries
@@ -258,7 +264,7 @@ def find_program_runs(
         return []
     tc = cycle_time(state)
     xd = np.asarray(state.x_desired, dtype=np.float64)
-    err = np.linalg.norm(state.x[:, :3] - xd[:, :3], axis=1)
+    err = np.where(measured_cycles(state), np.linalg.norm(state.x[:, :3] - xd[:, :3], axis=1), 0.0)
     all_rests = rest_runs(tc, xd, rest_speed=rest_speed, min_rest=min_rest)
     runs: list[ProgramRunMetrics] = []
     for i0, i1 in moving_intervals(state.mode):
