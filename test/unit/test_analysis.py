@@ -557,10 +557,21 @@ def test_a_cycle_without_a_new_sample_is_no_tracking_error(bag, moves):
     q[i], x[i] = q[i - 1], x[i - 1]
     repeated = state._replace(q=q, x=x)
     assert not measured_cycles(repeated)[i]
-    assert measured_cycles(repeated).sum() == len(q) - 1 - int(
-        np.sum(np.all(state.q[1:] == state.q[:-1], axis=1))
-    )
+    others = np.arange(len(q)) != i
+    np.testing.assert_array_equal(measured_cycles(repeated)[others], measured_cycles(state)[others])
     apparent = np.linalg.norm(x[i, :3] - state.x_desired[i, :3])
     assert apparent > moves[0].max_position_error  # what it would have counted
     again = analyze_moves(repeated)
     assert again[0].max_position_error == moves[0].max_position_error
+
+
+def test_a_robot_that_stands_while_the_setpoint_goes_on_is_a_tracking_error(bag, moves):
+    # More repeated states than the stale limit: the robot stood (its brakes, a jam), and
+    # those errors count.
+    state = read_bag(bag).state
+    i = int(np.argmax(state.mode == Mode.MOVING)) + 40
+    q, x = state.q.copy(), state.x.copy()
+    q[i : i + 30], x[i : i + 30] = q[i - 1], x[i - 1]
+    stood = state._replace(q=q, x=x)
+    assert measured_cycles(stood)[i : i + 30].all()
+    assert analyze_moves(stood)[0].max_position_error > moves[0].max_position_error

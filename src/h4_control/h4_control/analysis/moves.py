@@ -172,18 +172,32 @@ def cycle_time(state: StateSeries) -> np.ndarray:
     return uniform
 
 
+SAMPLE_GAP_MAX = 20
+"""The longest run of states (cycles) with a repeated ``q`` that is taken for missing samples:
+the controller's stale limit. A longer run is a robot that stands still."""
+
+
 def measured_cycles(state: StateSeries) -> np.ndarray:
     """Which states carry a new measurement: (N,) bool.
 
-    False where ``q`` repeats the state's before it (the controller took no new sample that
-    cycle and reports the last one). Tracking errors are maxima over these only, as the
-    controller's own ``tracking_error_max``: a repeated ``q`` set against a setpoint that moved
-    on reads the setpoint's travel in a cycle (2.7 mm at 2.7 m/s) as an error of the robot.
-    Where the robot stands, a repeated ``q`` is the same error as the state before it.
+    False where ``q`` repeats the state's before it, in runs of at most
+    :data:`SAMPLE_GAP_MAX` states: the controller took no new sample in those cycles and
+    reports the last one. Tracking errors are maxima over the others, as the controller's own
+    ``tracking_error_max``: a repeated ``q`` set against a setpoint that moved on reads the
+    setpoint's travel (2.7 mm a cycle at 2.7 m/s) as an error of the robot. A longer run is a
+    robot that stands still (at rest, or held by its brakes while the setpoint goes on), and its
+    errors count.
     """
-    fresh = np.ones(len(state.q), dtype=bool)
-    if len(fresh) > 1:
-        fresh[1:] = np.any(state.q[1:] != state.q[:-1], axis=1)
+    n = len(state.q)
+    fresh = np.ones(n, dtype=bool)
+    if n < 2:
+        return fresh
+    repeat = np.zeros(n, dtype=bool)
+    repeat[1:] = np.all(state.q[1:] == state.q[:-1], axis=1)
+    edges = np.diff(np.concatenate(([0], repeat.view(np.int8), [0])))
+    for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
+        if b - a <= SAMPLE_GAP_MAX:
+            fresh[a:b] = False
     return fresh
 
 
