@@ -3,7 +3,7 @@
   Fast DDS profile of every h4 process (env.sh and the launcher point
   FASTRTPS_DEFAULT_PROFILES_FILE here unless it is set already).
 
-  Discovery only: participants announce themselves every 0.5 s (Fast DDS's default is 3 s)
+  Discovery: participants announce themselves every 0.5 s (Fast DDS's default is 3 s)
   and ten times at 0.1 s when they start (default five). A pair of participants that missed
   each other's first announcements otherwise found each other up to 3 s later, and the first
   message one then sends to the other's shared-memory port opens that port: an old port whose
@@ -12,7 +12,8 @@
   first second, ports are new and the open does not wait.
 
   The transports stay rmw_fastrtps's for ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST.
-  Reliable writers send a heartbeat every 10 ms while data is unacknowledged: each
+
+  Writers: reliable writers send a heartbeat every 10 ms while data is unacknowledged: each
   acknowledgement then covers about 10 samples of a 1 kHz topic. With the default period an
   acknowledgement covered hundreds, and processing it under the writer's lock took 2-3 ms, which
   the 1 kHz loop's next publish waited for (a recorder's reliable readers stalled both loops

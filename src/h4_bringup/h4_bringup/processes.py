@@ -101,7 +101,7 @@ def ros_environment(domain_id: int) -> dict[str, str]:
 
 
 def fastdds_profile() -> Path | None:
-    """The installed ``config/fastdds.xml`` (h4's Fast DDS discovery settings), or None."""
+    """The installed ``config/fastdds.xml`` (h4's Fast DDS discovery and heartbeat), or None."""
     try:
         path = Path(get_package_share_directory('h4_control')) / 'config' / 'fastdds.xml'
     except PackageNotFoundError:
