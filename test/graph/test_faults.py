@@ -386,8 +386,12 @@ def test_a_drive_stopped_for_50_ms_faults_cleanly_or_rides_through(graph):
     # cycle's command until it faults (then zero). Those cycles run from the first state that
     # reports the last sample's q (a state's q is the measured q of the last sample taken) to
     # the next state with another q; the commands in between count even where this process
-    # missed some of the states (they come on their own topic).
-    stalled = [s for s in states if woke_ns(s) < ns(first_after.stamp)][-1]
+    # missed some of the states (they come on their own topic). The last sample the
+    # controller took before the stop is the one of its last state in the delivery allowance
+    # after it: a sample stamped before the stop may be published only after SIGCONT (the
+    # drive stopped between its stamp and its publication), and the cycle that takes it is
+    # after the stop.
+    stalled = [s for s in states if woke_ns(s) < stopped_ns + DELIVERY_ALLOWANCE_NS][-1]
     took = next(i for i, s in enumerate(states) if list(s.q) == list(stalled.q))
     moved = next((s for s in states[took:] if list(s.q) != list(stalled.q)), None)
     end = moved.cycle if moved is not None else math.inf
