@@ -17,7 +17,7 @@ from h4_control.control.core import (
     ControllerConfig,
     ControllerCore,
     DriveOutput,
-    RobotTime,
+    cycle_of_sample,
 )
 from h4_control.control.planner import Limits, plan_move
 from h4_control.errors import ParameterError
@@ -1054,57 +1054,51 @@ def _rt_step(rig: Rig, drive_dt: float, sample_time: float | None) -> DriveOutpu
     return out
 
 
-def _stalled_mid_move(robot, timed: bool) -> tuple[Rig, np.ndarray]:
+def _stalled_mid_move(robot, timed: bool) -> tuple[Rig, list, np.ndarray]:
     """Both loops stall in the typical move, as seen live: the controller's cycle k0 + 1 to
-    k0 + 3 never run, and the drive, after its sample A (at k0 + 0.5), takes its next sample B
-    4 ms later, its robot having moved on under the command it holds (what a stall of the
-    controller alone does, its samples carrying the robot's time). The controller's cycle
-    k0 + 4 takes A (3.5 cycles old), its cycle k0 + 5 B (at k0 + 4.5).
+    k0 + 3 never run, and the drive, after its sample A (at k0 + 0.5), stalls until k0 + 4.5,
+    its robot moving on under the command it holds. The controller's cycle k0 + 4 takes A
+    (3.5 cycles old), its cycle k0 + 5 the drive's next sample B (at k0 + 4.5).
 
-    Returns the rig and the true joint rates at B (rad/s)."""
-    rig = Rig(robot, ControllerConfig(robot_clock=timed)).enabled()
+    Returns the rig, the commands of cycles k0, k0 + 4 and k0 + 5, and the true joint rates
+    at B (rad/s)."""
+    rig = Rig(robot).enabled()
     assert rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.15).accepted
     for _ in range(70):  # to mid-move, the nacelle at about 1.5 m/s
         _rt_step(rig, DT, rig.k - 0.5 if timed else None)
         rig.k += 1
     assert rig.snap.mode == Mode.MOVING
     k0 = rig.k
-    _rt_step(rig, DT, k0 - 0.5 if timed else None)  # then the drive samples A
+    outs = [_rt_step(rig, DT, k0 - 0.5 if timed else None)]  # then the drive samples A
     a = (rig.counts, rig.status, rig.echo)
-    b = rig.drive.step(4 * DT)  # 4 ms under the command it held
+    b = rig.drive.step(4 * DT)  # the stalled drive: 4 ms under the command it held
     qd_at_b = rig.drive.state()[1]
     rig.k = k0 + 4
     rig.counts, rig.status, rig.echo = a
-    _rt_step(rig, DT, k0 + 0.5 if timed else None)  # takes A
+    outs.append(_rt_step(rig, DT, k0 + 0.5 if timed else None))  # takes A
     rig.k = k0 + 5
     rig.counts, rig.status, rig.echo = b.counts, int(b.status), b.command_seq
-    _rt_step(rig, DT, k0 + 4.5 if timed else None)  # takes B
-    return rig, qd_at_b
+    outs.append(_rt_step(rig, DT, k0 + 4.5 if timed else None))  # takes B
+    return rig, outs, qd_at_b
 
 
-def _error(snap) -> float:
-    return float(np.linalg.norm(snap.x[:3] - snap.x_desired[:3]))
-
-
-def test_with_the_robot_s_time_a_stall_reads_neither_an_error_nor_a_wrong_rate(robot):
-    rig, qd_at_b = _stalled_mid_move(robot, timed=True)
-    before, at_a, at_b = rig.snaps[-3], rig.snaps[-2], rig.snaps[-1]
-    # Each sample is set against the setpoint of its own time: A (3.5 cycles old) against
-    # k0 + 1's, B against k0 + 5's; the errors stay those of the move.
-    assert at_a.path_position == pytest.approx(before.path_position + 1)
-    assert at_b.path_position == pytest.approx(before.path_position + 5)
-    assert max(_error(at_a), _error(at_b)) < _error(before) + 0.2e-3
+def test_a_late_sample_holds_the_command_and_the_estimate_divides_by_the_sampling_times(robot):
+    rig, outs, qd_at_b = _stalled_mid_move(robot, timed=True)
+    # A is late and its own cycle (k0 + 1) never ran, so no setpoint of its time is kept: held.
+    np.testing.assert_array_equal(outs[1].voltage, outs[0].voltage)
+    assert rig.snaps[-2].sample_age == 0  # a new sample all the same
+    assert not np.array_equal(outs[2].voltage, outs[0].voltage)  # B: a command again
     # B's rate: its 4 ms of travel over the 4 ms between A and B (low-passed, so within the
     # change of the rate over those 4 ms).
-    np.testing.assert_allclose(at_b.qd, qd_at_b, rtol=0.05)
+    np.testing.assert_allclose(rig.snaps[-1].qd, qd_at_b, rtol=0.05)
 
 
 def test_without_sampling_times_a_stall_misleads_the_estimate(robot):
-    # The same stall, each sample taken as if sampled at its cycle: A's 1 ms of travel is
-    # divided by 4 ms, B's 4 ms by 1 ms, and A is set against k0 + 4's setpoint.
-    rig, qd_at_b = _stalled_mid_move(robot, timed=False)
+    # The same stall, each sample taken as if sampled half a cycle before its cycle: A's
+    # 1 ms of travel is divided by 4 ms, B's 4 ms by 1 ms (what the timed run avoids).
+    rig, outs, qd_at_b = _stalled_mid_move(robot, timed=False)
+    assert not np.array_equal(outs[1].voltage, outs[0].voltage)  # A drove a command
     assert np.max(np.abs(rig.snaps[-1].qd - qd_at_b)) > 0.5 * np.max(np.abs(qd_at_b))
-    assert _error(rig.snaps[-2]) > 3.0e-3  # A's age (3.5 ms) times the speed
 
 
 def test_cycles_without_a_current_sample_leave_the_tracking_error_alone(robot):
@@ -1118,22 +1112,20 @@ def test_cycles_without_a_current_sample_leave_the_tracking_error_alone(robot):
     for _ in range(3):  # no new sample: the controller's q stays, the setpoint goes on
         rig.core.step(None, rig.status, rig.echo, rig.k, 0.0, None)
         snap = rig.core.snapshot()
-        apparent.append(_error(snap))
+        apparent.append(float(np.linalg.norm(snap.x[:3] - snap.x_desired[:3])))
         assert snap.tracking_error_max == before
         rig.drive.step(DT)
         rig.k += 1
     assert max(apparent) > before  # what they would have counted: the setpoint's travel
 
 
-def _late_link(
-    robot, delay_from: int | None, robot_clock: bool = True, cycles: int = 60
-) -> tuple[list, list]:
+def _late_link(robot, delay_from: int | None, cycles: int = 60) -> tuple[list, list]:
     """The typical move, each sample taken half a cycle after the drive took it; from cycle
     ``delay_from`` on (None: never) the link delays every sample by a cycle more: that cycle
     has none, and each later one takes the sample before the newest (1.5 cycles old).
 
     Returns the commands and the snapshots of every cycle."""
-    rig = Rig(robot, ControllerConfig(robot_clock=robot_clock)).enabled()
+    rig = Rig(robot).enabled()
     assert rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.15).accepted
     k0 = rig.k
     samples = [(rig.counts, rig.status, rig.echo)]  # [j]: the one cycle k0 + j takes on time
@@ -1155,61 +1147,69 @@ def _late_link(
     return outs, snaps
 
 
-def test_samples_that_keep_coming_late_are_set_against_the_setpoints_of_their_time(robot):
+def _error(snap) -> float:
+    return float(np.linalg.norm(snap.x[:3] - snap.x_desired[:3]))
+
+
+def test_samples_that_keep_coming_late_are_set_against_the_setpoints_of_their_cycles(robot):
     # A link that delays every sample by a cycle more than usual: each late sample drives a
-    # command, set against the setpoint of its own time, so the error is the robot's, not
-    # the sample's age; read at the cycle's own setpoint it is the age times the speed.
+    # command (holding them all would leave the robot without control), set against the
+    # setpoint of its own cycle, so the error is the robot's, not the sample's age.
     on_time = _late_link(robot, None)[1]
     outs, snaps = _late_link(robot, 40)
     late = range(41, 51)
     assert len({tuple(outs[j].voltage) for j in late}) == 10
     assert all(snaps[j].mode == Mode.MOVING for j in late)
+    travel = min(
+        float(np.linalg.norm(on_time[j].x_desired[:3] - on_time[j - 1].x_desired[:3])) for j in late
+    )
+    assert travel > 1.0e-3  # the setpoint moves a millimetre a cycle: an age shows
     assert max(_error(snaps[j]) for j in late) < max(_error(on_time[j]) for j in late) + 0.2e-3
-    cycle_clock = _late_link(robot, 40, robot_clock=False)[1]
-    assert max(_error(cycle_clock[j]) for j in late) > 1.0e-3
 
 
-def _drive_pause(robot, robot_clock: bool) -> tuple[object, object]:
-    """The drive's thread stalls mid-move for 4 cycles and its robot pauses with it: the
-    controller runs those cycles without a sample, then takes the drive's next one, whose
-    time is one cycle after the last (``RobotTime``: one period a drive cycle).
+def test_a_late_wake_runs_as_the_cycle_whose_deadline_follows_its_sample():
+    assert cycle_of_sample(100, 99.5, 0.02) == 100  # the usual sample, half a cycle old
+    assert cycle_of_sample(100, 98.5, 0.02) == 100  # an old one (the drive stalled)
+    assert cycle_of_sample(100, 100.5, 1.1) == 101  # woke 1.1 cycles late
+    assert cycle_of_sample(100, 100.5, 0.7) == 101  # woke after the drive's next sample
+    assert cycle_of_sample(100, 104.5, 5.06) == 105  # a 5 ms stall of the controller
+    assert cycle_of_sample(100, 100.0, 0.3) == 100  # sampled at the deadline itself
+    assert cycle_of_sample(100, 110.0, 0.02) == 100  # newer than the wake explains: clocks
+    assert cycle_of_sample(100, math.nan, 0.02) == 100
 
-    Returns the snapshots of the cycle before the stall and of the one after it."""
-    rig = Rig(robot, ControllerConfig(robot_clock=robot_clock)).enabled()
+
+def _controller_stall(robot, treated: bool) -> tuple[float, float]:
+    """The controller stalls mid-move for 4 cycles while the drive runs on under the command
+    it holds; it wakes 4.06 cycles late and takes the drive's newest sample (at k0 + 4.5).
+
+    Returns the tracking error (m) of the cycle before the stall and of the late cycle, run
+    as the deadline's cycle (``treated`` False) or as :func:`cycle_of_sample` says."""
+    rig = Rig(robot).enabled()
     assert rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.15).accepted
-    robot_k = rig.k  # the robot's time, in cycles: it stops while the drive stalls
-    for _ in range(70):
-        _rt_step(rig, DT, robot_k - 0.5)
+    for _ in range(70):  # to mid-move, the nacelle at about 1.5 m/s
+        _rt_step(rig, DT, rig.k - 0.5)
         rig.k += 1
-        robot_k += 1
     before = rig.snap
-    held = (rig.counts, rig.status, rig.echo)
-    for _ in range(4):  # no sample: the drive stalls, its robot does not move
-        rig.core.step(None, rig.status, rig.echo, rig.k, 0.0, None)
-        rig.k += 1
-    rig.counts, rig.status, rig.echo = held
-    _rt_step(rig, DT, robot_k - 0.5)
-    return before, rig.snap
+    rig.drive.command(rig.pending.voltage, rig.pending.enable, rig.pending.seq)
+    sample = rig.drive.step(4 * DT)  # the cycles k0 + 1 .. k0 + 4 never run
+    rig.counts, rig.status, rig.echo = sample.counts, int(sample.status), sample.command_seq
+    k0 = rig.k - 1
+    woke, sampled = k0 + 1, k0 + 4.5
+    rig.k = cycle_of_sample(woke, sampled, 4.06) if treated else woke
+    _rt_step(rig, DT, sampled)
+    late = rig.snap
+    assert late.mode == Mode.MOVING
+    return (
+        float(np.linalg.norm(before.x[:3] - before.x_desired[:3])),
+        float(np.linalg.norm(late.x[:3] - late.x_desired[:3])),
+    )
 
 
-def test_a_pause_of_the_drive_s_robot_pauses_the_trajectory(robot):
-    before, after = _drive_pause(robot, robot_clock=True)
-    assert after.mode == Mode.MOVING
-    assert after.path_position == pytest.approx(before.path_position + 1)
-    assert _error(after) < _error(before) + 0.2e-3
-    # On the cycle clock the trajectory went on 5 cycles while the robot moved 1.
-    _, cycle_clock = _drive_pause(robot, robot_clock=False)
-    assert _error(cycle_clock) > 3.0e-3
-
-
-def test_the_robot_s_time_of_a_sample_counts_the_drive_s_cycles():
-    rt = RobotTime()
-    assert rt.of(10, 99.5) == 99.5  # the first sample sets it
-    assert rt.of(11, 100.5) == 100.5
-    assert rt.of(12, 101.8) == 101.5  # stamped late (the drive woke late): on the grid
-    assert rt.of(13, 105.5) == 102.5  # the drive skipped 3 deadlines: its robot is behind
-    assert rt.of(14, 106.5) == 103.5
-    assert rt.of(20, 112.5) == 109.5  # samples lost on the way: the counter says
-    assert rt.of(0, 200.5) == 200.5  # a new drive: counted again
-    assert rt.of(1, 201.5) == 201.5
-    assert rt.of(2, math.nan) == 202.5  # a stamp that is not a number changes nothing
+def test_a_controller_stall_reads_no_error_of_its_own_lateness(robot):
+    before, treated = _controller_stall(robot, treated=True)
+    _, untreated = _controller_stall(robot, treated=False)
+    # Run as its deadline's cycle, the late cycle sets a sample 3.5 cycles newer against
+    # the setpoint: the error is the speed times 3.5 ms (the test can fail); run as the
+    # sample's cycle it is what the robot's 4 ms without a new command left.
+    assert untreated > 3.0e-3
+    assert treated < before + 0.5e-3
