@@ -17,7 +17,6 @@ from h4_control.control.core import (
     ControllerConfig,
     ControllerCore,
     DriveOutput,
-    cycle_of_sample,
 )
 from h4_control.control.planner import Limits, plan_move
 from h4_control.errors import ParameterError
@@ -1084,8 +1083,7 @@ def _stalled_mid_move(robot, timed: bool) -> tuple[Rig, list, np.ndarray]:
 
 def test_a_late_sample_holds_the_command_and_the_estimate_divides_by_the_sampling_times(robot):
     rig, outs, qd_at_b = _stalled_mid_move(robot, timed=True)
-    # A is late and its own cycle (k0 + 1) never ran, so no setpoint of its time is kept: held.
-    np.testing.assert_array_equal(outs[1].voltage, outs[0].voltage)
+    np.testing.assert_array_equal(outs[1].voltage, outs[0].voltage)  # A is late: held
     assert rig.snaps[-2].sample_age == 0  # a new sample all the same
     assert not np.array_equal(outs[2].voltage, outs[0].voltage)  # B: a command again
     # B's rate: its 4 ms of travel over the 4 ms between A and B (low-passed, so within the
@@ -1119,97 +1117,25 @@ def test_cycles_without_a_current_sample_leave_the_tracking_error_alone(robot):
     assert max(apparent) > before  # what they would have counted: the setpoint's travel
 
 
-def _late_link(robot, delay_from: int | None, cycles: int = 60) -> tuple[list, list]:
-    """The typical move, each sample taken half a cycle after the drive took it; from cycle
-    ``delay_from`` on (None: never) the link delays every sample by a cycle more: that cycle
-    has none, and each later one takes the sample before the newest (1.5 cycles old).
-
-    Returns the commands and the snapshots of every cycle."""
+def test_samples_that_keep_coming_late_are_used(robot):
+    # A link that delays every sample by a cycle more than usual: only the first is held,
+    # then each drives a command (a run of holds would leave the robot without control).
     rig = Rig(robot).enabled()
     assert rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.15).accepted
-    k0 = rig.k
-    samples = [(rig.counts, rig.status, rig.echo)]  # [j]: the one cycle k0 + j takes on time
-    outs, snaps = [], []
-    for j in range(cycles):
-        counts, status, echo = samples[j]
-        t = k0 + j - 0.5
-        if delay_from is not None and j >= delay_from:
-            counts, status, echo = samples[j - 1] if j > delay_from else (None, status, echo)
-            t -= 1.0
-        out = rig.core.step(counts, status, echo, k0 + j, 0.0, t if counts is not None else None)
-        outs.append(out)
-        snaps.append(rig.core.snapshot())
-        if rig.pending is not None:
-            rig.drive.command(rig.pending.voltage, rig.pending.enable, rig.pending.seq)
-        sample = rig.drive.step(DT)
-        samples.append((sample.counts, int(sample.status), sample.command_seq))
-        rig.pending = out
-    return outs, snaps
-
-
-def _error(snap) -> float:
-    return float(np.linalg.norm(snap.x[:3] - snap.x_desired[:3]))
-
-
-def test_samples_that_keep_coming_late_are_set_against_the_setpoints_of_their_cycles(robot):
-    # A link that delays every sample by a cycle more than usual: each late sample drives a
-    # command (holding them all would leave the robot without control), set against the
-    # setpoint of its own cycle, so the error is the robot's, not the sample's age.
-    on_time = _late_link(robot, None)[1]
-    outs, snaps = _late_link(robot, 40)
-    late = range(41, 51)
-    assert len({tuple(outs[j].voltage) for j in late}) == 10
-    assert all(snaps[j].mode == Mode.MOVING for j in late)
-    travel = min(
-        float(np.linalg.norm(on_time[j].x_desired[:3] - on_time[j - 1].x_desired[:3])) for j in late
-    )
-    assert travel > 1.0e-3  # the setpoint moves a millimetre a cycle: an age shows
-    assert max(_error(snaps[j]) for j in late) < max(_error(on_time[j]) for j in late) + 0.2e-3
-
-
-def test_a_late_wake_runs_as_the_cycle_whose_deadline_follows_its_sample():
-    assert cycle_of_sample(100, 99.5, 0.02) == 100  # the usual sample, half a cycle old
-    assert cycle_of_sample(100, 98.5, 0.02) == 100  # an old one (the drive stalled)
-    assert cycle_of_sample(100, 100.5, 1.1) == 101  # woke 1.1 cycles late
-    assert cycle_of_sample(100, 100.5, 0.7) == 101  # woke after the drive's next sample
-    assert cycle_of_sample(100, 104.5, 5.06) == 105  # a 5 ms stall of the controller
-    assert cycle_of_sample(100, 100.0, 0.3) == 100  # sampled at the deadline itself
-    assert cycle_of_sample(100, 110.0, 0.02) == 100  # newer than the wake explains: clocks
-    assert cycle_of_sample(100, math.nan, 0.02) == 100
-
-
-def _controller_stall(robot, treated: bool) -> tuple[float, float]:
-    """The controller stalls mid-move for 4 cycles while the drive runs on under the command
-    it holds; it wakes 4.06 cycles late and takes the drive's newest sample (at k0 + 4.5).
-
-    Returns the tracking error (m) of the cycle before the stall and of the late cycle, run
-    as the deadline's cycle (``treated`` False) or as :func:`cycle_of_sample` says."""
-    rig = Rig(robot).enabled()
-    assert rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.15).accepted
-    for _ in range(70):  # to mid-move, the nacelle at about 1.5 m/s
-        _rt_step(rig, DT, rig.k - 0.5)
+    for _ in range(40):
+        last = _rt_step(rig, DT, rig.k - 0.5)
         rig.k += 1
-    before = rig.snap
-    rig.drive.command(rig.pending.voltage, rig.pending.enable, rig.pending.seq)
-    sample = rig.drive.step(4 * DT)  # the cycles k0 + 1 .. k0 + 4 never run
-    rig.counts, rig.status, rig.echo = sample.counts, int(sample.status), sample.command_seq
-    k0 = rig.k - 1
-    woke, sampled = k0 + 1, k0 + 4.5
-    rig.k = cycle_of_sample(woke, sampled, 4.06) if treated else woke
-    _rt_step(rig, DT, sampled)
-    late = rig.snap
-    assert late.mode == Mode.MOVING
-    return (
-        float(np.linalg.norm(before.x[:3] - before.x_desired[:3])),
-        float(np.linalg.norm(late.x[:3] - late.x_desired[:3])),
-    )
-
-
-def test_a_controller_stall_reads_no_error_of_its_own_lateness(robot):
-    before, treated = _controller_stall(robot, treated=True)
-    _, untreated = _controller_stall(robot, treated=False)
-    # Run as its deadline's cycle, the late cycle sets a sample 3.5 cycles newer against
-    # the setpoint: the error is the speed times 3.5 ms (the test can fail); run as the
-    # sample's cycle it is what the robot's 4 ms without a new command left.
-    assert untreated > 3.0e-3
-    assert treated < before + 0.5e-3
+    # The cycle at which the delay grows has no new sample (the command is repeated) ...
+    counts = rig.counts
+    rig.counts = None
+    last = _rt_step(rig, DT, None)
+    rig.k += 1
+    rig.counts = counts  # ... and from the next on each sample is 1.5 cycles old
+    outs = []
+    for _ in range(10):
+        outs.append(_rt_step(rig, DT, rig.k - 1.5))
+        rig.k += 1
+    np.testing.assert_array_equal(outs[0].voltage, last.voltage)  # the first: held
+    volts = {tuple(o.voltage) for o in outs}
+    assert len(volts) == 10, 'each later late sample drives a command of its own'
+    assert rig.snap.mode == Mode.MOVING

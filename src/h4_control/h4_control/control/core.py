@@ -69,13 +69,11 @@ if TYPE_CHECKING:
 __all__ = [
     "FK_MAX_ITER",
     "FK_STEP_TOLERANCE",
-    "SETPOINT_HISTORY",
     "ControllerConfig",
     "ControllerCore",
     "CoreSnapshot",
     "DriveOutput",
     "MoveResult",
-    "cycle_of_sample",
 ]
 
 _ENABLED = ENABLED_MODES
@@ -86,42 +84,12 @@ _X_ROW = STATE_ROW_NAMES.index("x")
 _AT_REST = (0.0, 0.0, 0.0, 0.0)  # joint rates and accelerations of a hold (rad/s, rad/s^2)
 _VOLTAGE_ROW = STATE_ROW_NAMES.index("voltage")
 _XD_ROW = STATE_ROW_NAMES.index("x_desired")
-_TAU_FF_ROW = 2  # the torque feedforward's row of a setpoint (ck.SETPOINT_ROWS)
 
 LATE_SAMPLE = 1.25
 """Age (cycles) past which a sample is late: the graph's drive samples half a cycle before
 the controller's deadline, so a sample older than one cycle and a quarter is from before the
 previous deadline (both loops stalled, or it was delivered late)."""
-
-SETPOINT_HISTORY = 8
-"""Cycles of setpoints the step keeps: a sample up to this many cycles late is set against
-the setpoint of the cycle it belongs to (the first whose deadline follows it); an older one
-holds the command."""
 _AGE_TRUSTED = 1000.0  # cycles: an older sampling time is not believed (a clock stepped)
-
-
-def cycle_of_sample(cycle: int, sample_time: float, lateness: float) -> int:
-    """The cycle a loop that woke late runs as: the first whose deadline follows its sample.
-
-    A loop that wakes late may find a sample the drive took after the loop's deadline. Set
-    against that deadline's setpoint, the sample would read the wake's lateness times the
-    speed as a tracking error, and its velocity estimate would divide by too short a time;
-    run as the cycle whose deadline follows the sample, setpoint and sample are of the same
-    time (the sample's age is the usual one) and the trajectory is where real time says.
-
-    Args:
-        cycle: the cycle of the deadline the loop woke for.
-        sample_time: when the drive sampled, on the same cycle clock (cycles).
-        lateness: how late the loop woke after that deadline (cycles).
-
-    Returns:
-        ``cycle``, or a later one when the sample is newer than its deadline; a sample newer
-        than the lateness explains (clocks that disagree) leaves ``cycle`` as it is.
-    """
-    ahead = math.ceil(sample_time - cycle) if math.isfinite(sample_time) else 0
-    if 0 < ahead <= 1.0 + lateness:
-        return cycle + ahead
-    return cycle
 
 
 class ControllerCore(ExecutorSide, MotionSide, FaultSide):
@@ -227,11 +195,6 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
         self._command = ck.COMMAND_KEEP  # what the publication does to the voltage row
         self._sp = self._hold.rows  # this cycle's setpoint rows, for the snapshot ...
         self._sp_measured = True  # ... or the measurement (DISABLED, FAULT)
-        # The setpoints of the last SETPOINT_HISTORY cycles (slot c % SETPOINT_HISTORY) and
-        # their cycles: a late sample is set against the setpoint of its own cycle.
-        self._sp_past = np.zeros((SETPOINT_HISTORY, ck.SETPOINT_ROWS, 4))
-        self._sp_past_cycle = [-1] * SETPOINT_HISTORY
-        self._sp_aligned = np.zeros((ck.SETPOINT_ROWS, 4))
 
     def warm_up(self) -> float:
         """Compile the step's kernels, or load them from the cache, before the loop starts.
@@ -561,24 +524,10 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
             return
         self._sp = rows = self._hold.rows if self._motion.track is None else self._setpoint(c)
         link.enable = True
-        slot = c % SETPOINT_HISTORY
-        self._sp_past[slot] = rows
-        self._sp_past_cycle[slot] = c
-        if new and s.late:
-            # A late sample is set against the setpoint of its own cycle, with this cycle's
-            # torque feedforward (the command acts from now on): against this cycle's it would
-            # read its age as an error (its speed times the age).
-            own = math.ceil(s.time)
-            past = own % SETPOINT_HISTORY
-            if own < c and self._sp_past_cycle[past] == own:
-                aligned = self._sp_aligned
-                aligned[:] = self._sp_past[past]
-                aligned[_TAU_FF_ROW] = rows[_TAU_FF_ROW]
-                self._sp = rows = aligned
-                hold = False
         if hold:
-            # Older than the setpoints kept: the command is held; only the first of a run of
-            # late samples is (samples that keep coming late are the link's delay).
+            # An old sample: set against this cycle's setpoint it would show its age as an
+            # error (its speed times the age), so the command is held; only the first of a
+            # run of late samples is (samples that keep coming late are the link's delay).
             self._observe()
             return
         if new:

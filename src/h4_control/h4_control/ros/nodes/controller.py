@@ -22,7 +22,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from h4_control.control.core import ControllerCore, cycle_of_sample
+from h4_control.control.core import ControllerCore
 from h4_control.model.robot_params import default_robot_file, load_robot
 from h4_control.realtime.lockstep import RateMeter
 from h4_control.realtime.rt_loop import CycleSplit
@@ -108,10 +108,7 @@ class Controller(Node):
         self._rt_status = 0
         self._rt_echo = 0
         self._rt_first_deadline = 0
-        self._rt_cycle = -1  # the last cycle run (realtime clock)
-        self._rt_pending: tuple[Any, int] | None = None  # a sample taken in a skipped cycle
         self._rt_period_ns = round(config.period * 1e9)
-        self._rt_period_s = self._rt_period_ns * 1e-9
         self._rt_clock_offset_ns = self.get_clock().now().nanoseconds - time.monotonic_ns()
         self._rt_counts = np.zeros(4, dtype=np.int64)  # each sample's counts, decoded in place
         self._joints = joint_state_message()
@@ -220,16 +217,6 @@ class Controller(Node):
         cycle = (deadline_ns - self._rt_first_deadline) // self._rt_period_ns
         taken = take_latest(self._encoder_sub)  # the I/O board's counter inputs
         split.lap(_TAKE)
-        if cycle <= self._rt_cycle:
-            # This deadline's cycle ran already, early, on the sample that the previous
-            # cycle's late wake found (below); a sample taken now waits for the next one.
-            if taken is not None:
-                self._rt_pending = taken
-            split.end_cycle()
-            return
-        if taken is None:
-            taken = self._rt_pending
-        self._rt_pending = None
         counts = None
         sample_time = None
         stamp_ns = deadline_ns + self._rt_clock_offset_ns
@@ -243,12 +230,6 @@ class Controller(Node):
             # When the drive sampled, on this loop's cycle clock (both stamp on the system
             # clock): half a cycle before this deadline, unless a loop stalled.
             sample_time = cycle - (stamp_ns - sample.stamp_ns) / self._rt_period_ns
-            # A wake so late that the drive sampled after this deadline runs as the cycle
-            # whose deadline follows the sample (that deadline's cycle is then skipped).
-            ahead = cycle_of_sample(cycle, sample_time, lateness / self._rt_period_s) - cycle
-            cycle += ahead
-            stamp_ns += ahead * self._rt_period_ns
-        self._rt_cycle = cycle
         split.lap(_DECODE)
         self._control(counts, cycle, stamp_ns, lateness, sample_time)
 
