@@ -1,8 +1,8 @@
 """The drive's own clock, rebuilt from the stamps of its encoder samples.
 
-The realtime drive advances its simulated robot by the time since its previous sample, at
-most :func:`h4_control.ros.nodes.drive.max_step_ns` (25 ms): when its own thread stalls longer
-(the process stopped), the robot pauses for the excess. Its watchdog counts on that clock,
+The realtime drive advances its simulated robot by one period in each cycle it runs
+(:func:`h4_control.ros.nodes.drive.max_step_ns`): when its own thread stalls (the process
+stopped), the robot pauses with it. Its watchdog counts on that clock,
 from each command's arrival, which the drive dates when it takes the command (after
 publishing the sample of that cycle): ``arrival = T_j - (s_j - received)``, with ``s_j`` the
 stamp and ``T_j`` the drive time of the sample published just before the take. A command
@@ -36,7 +36,8 @@ def since_arrival_ns(samples: Sequence[Any], received_ns: int, period_ns: int) -
         samples: consecutive EncoderCounts samples (seq increasing by one, nothing lost),
             including the one published just before the command was taken.
         received_ns: the command's arrival (its ``command_received``, ns, system clock).
-        period_ns: the drive's period (ns); a step is at most ``max_step_ns(period_ns)``.
+        period_ns: the drive's period (ns); each sample is ``max_step_ns(period_ns)`` after
+            the one before it on the drive's clock.
 
     Returns:
         One value per sample; NaN before the take (samples published before it).
@@ -52,7 +53,7 @@ def since_arrival_ns(samples: Sequence[Any], received_ns: int, period_ns: int) -
         raise ValueError('no sample after the one before the take reports the command')
     taken_after = reports[0] - 1  # the sample published in the cycle that took it
     stamps = np.array([ns(s.stamp) for s in samples], dtype=np.int64)
-    steps = np.minimum(np.diff(stamps), max_step_ns(period_ns))
+    steps = np.full(len(stamps) - 1, max_step_ns(period_ns), dtype=np.int64)
     drive_t = np.concatenate(([0], np.cumsum(steps))).astype(float)  # drive time of each
     arrival = drive_t[taken_after] - (stamps[taken_after] - received_ns)
     elapsed = drive_t - arrival

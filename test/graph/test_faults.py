@@ -313,9 +313,8 @@ def test_drive_takes_the_torque_off_and_brakes_when_the_controller_is_killed(gra
     assert moving[0].status & TORQUE_ON  # the last command found the torque on: mid-move
     off = next(s for s in samples if ns(s.stamp) > last_received and not s.status & TORQUE_ON)
     reaction = ns(off.stamp) - last_received
-    # On the drive's own clock (which pauses the simulated robot only for the excess of a
-    # stall of the simulator longer than 25 ms) the torque goes off in the first sample past
-    # the watchdog, to the cycle.
+    # On the drive's own clock (which pauses the simulated robot while the simulator itself
+    # stalls) the torque goes off in the first sample past the watchdog, to the cycle.
     elapsed = since_arrival_ns(samples, last_received, PERIOD_NS)
     expiry = first_past(elapsed, WATCHDOG_NS)
     q_last = np.array(moving[0].counts) * RAD_PER_COUNT
@@ -372,9 +371,8 @@ def test_a_drive_stopped_for_50_ms_faults_cleanly_or_rides_through(graph):
     assert ns(last_before.stamp) <= stopped_ns + DELIVERY_ALLOWANCE_NS
     assert stall >= 50_000_000 - DELIVERY_ALLOWANCE_NS
     # No lurch at the drive: no sample moved a joint farther than the peak speed allows
-    # over the drive's longest step (the robot moves on through a stall of the simulator
-    # for up to 25 ms, its watchdog turning the torque off within it); an applied command
-    # is never from the future of the sample that reports it.
+    # over the drive's step (one period: the robot pauses while the simulator stalls); an
+    # applied command is never from the future of the sample that reports it.
     q = np.array([s.counts for s in samples]) * RAD_PER_COUNT
     jump = np.abs(np.diff(q, axis=0)).max()
     assert jump <= PEAK_SPEED * max_step_ns(PERIOD_NS) * 1e-9 + RAD_PER_COUNT

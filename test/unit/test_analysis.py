@@ -17,6 +17,8 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from h4_control.analysis.analyze_command import main as analyze_main
 from h4_control.analysis.bag_series import read_bag
 from h4_control.analysis.moves import (
+    CUT,
+    DONE,
     PAPER_TYPICAL_MOVE,
     G,
     analyze_moves,
@@ -26,7 +28,7 @@ from h4_control.analysis.moves import (
 )
 from h4_control.analysis.report import analyze, write_report
 from h4_control.errors import BagError, MissingTopicError
-from h4_control.interfaces import Mode
+from h4_control.interfaces import STATE_ROW_NAMES, Mode
 from h4_control.recording.typestore import h4_typestore, new_message
 
 STATE = 'h4_interfaces/msg/ControllerState'
@@ -128,6 +130,7 @@ def write_state_bag(path, *, state=True, encoders=True, loop_stats=True, quantum
                     STATE,
                     stamp=stamp(ns),
                     cycle=int(cycle[i]) + 1000,
+                    trajectory_cycle=int(cycle[i]) + 1000,
                     mode=int(mode[i]),
                     q=q[i],
                     q_desired=q_d[i],
@@ -575,3 +578,55 @@ def test_a_robot_that_stands_while_the_setpoint_goes_on_is_a_tracking_error(bag,
     stood = state._replace(q=q, x=x)
     assert measured_cycles(stood)[i : i + 30].all()
     assert analyze_moves(stood)[0].max_position_error > moves[0].max_position_error
+
+
+def _drive_stalled(state, at: int, cycles: int):
+    """``state`` with the drive stalled for ``cycles`` after sample ``at``: the deadlines and
+    the stamps go on, the robot and the trajectory wait (their rows repeat)."""
+    n = state.t.size
+    rows = np.concatenate((np.arange(at + 1), np.full(cycles, at), np.arange(at + 1, n)))
+    series = {f: getattr(state, f)[rows] for f in ('mode', *STATE_ROW_NAMES, 'lateness')}
+    k = np.arange(rows.size)
+    return state._replace(
+        t=state.t[0] + k * PERIOD,
+        cycle=(state.cycle[0] + k).astype(np.uint64),
+        trajectory_cycle=state.trajectory_cycle[rows],
+        compute_time=state.compute_time[rows],
+        **series,
+    )
+
+
+def test_a_move_that_waited_for_the_drive_is_one_quintic_on_the_trajectory_s_clock(bag, moves):
+    state = read_bag(bag).state
+    i = int(np.argmax(state.mode == Mode.MOVING)) + 70  # mid-move, at its top speed
+    stalled = _drive_stalled(state, i, 5)
+    first = analyze_moves(stalled)[0]
+    assert (first.outcome, first.typical) == (DONE, True)
+    assert first.duration == pytest.approx(moves[0].duration + 5 * PERIOD, abs=1e-4)  # wall
+    v_d, _, a_d, _ = truth_peaks(*MOVES[0][:2])
+    assert first.peak_speed_desired == pytest.approx(v_d, rel=2e-3)
+    assert first.peak_acceleration_desired == pytest.approx(a_d, rel=2e-3)
+    assert first.max_position_error == moves[0].max_position_error
+    # Read on the deadlines' clock, the same move is not one quintic.
+    blind = analyze_moves(stalled._replace(trajectory_cycle=None))[0]
+    assert blind.outcome == CUT
+
+
+def test_a_bag_from_before_the_trajectory_cycle_reads_the_cycle(tmp_path):
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    definition = (
+        Path(__file__).parents[2] / 'src/h4_interfaces/msg/ControllerState.msg'
+    ).read_text()
+    old = definition[: definition.index('uint64 trajectory_cycle')]
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    typestore.register(get_types_from_msg(old, STATE))
+    with Writer(tmp_path / 'old', version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        c_state = writer.add_connection('/h4/state', STATE, typestore=typestore)
+        for i in range(5):
+            ns = T0_NS + i * 1_000_000
+            stamp = new_message(typestore, TIME, sec=ns // 10**9, nanosec=ns % 10**9)
+            msg = new_message(typestore, STATE, stamp=stamp, cycle=40 + i, mode=IDLE)
+            writer.write(c_state, ns, typestore.serialize_cdr(msg, STATE))
+    data = read_bag(tmp_path / 'old')
+    np.testing.assert_array_equal(data.state.trajectory_cycle, np.arange(40, 45))

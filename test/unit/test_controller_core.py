@@ -17,6 +17,7 @@ from h4_control.control.core import (
     ControllerConfig,
     ControllerCore,
     DriveOutput,
+    RobotTime,
 )
 from h4_control.control.planner import Limits, plan_move
 from h4_control.errors import ParameterError
@@ -1053,50 +1054,57 @@ def _rt_step(rig: Rig, drive_dt: float, sample_time: float | None) -> DriveOutpu
     return out
 
 
-def _stalled_mid_move(robot, timed: bool) -> tuple[Rig, list, np.ndarray]:
+def _stalled_mid_move(robot, timed: bool) -> tuple[Rig, np.ndarray]:
     """Both loops stall in the typical move, as seen live: the controller's cycle k0 + 1 to
-    k0 + 3 never run, and the drive, after its sample A (at k0 + 0.5), stalls until k0 + 4.5,
-    its robot moving on under the command it holds. The controller's cycle k0 + 4 takes A
-    (3.5 cycles old), its cycle k0 + 5 the drive's next sample B (at k0 + 4.5).
+    k0 + 3 never run, and the drive, after its sample A (at k0 + 0.5), takes its next sample B
+    4 ms later, its robot having moved on under the command it holds (what a stall of the
+    controller alone does, its samples carrying the robot's time). The controller's cycle
+    k0 + 4 takes A (3.5 cycles old), its cycle k0 + 5 B (at k0 + 4.5).
 
-    Returns the rig, the commands of cycles k0, k0 + 4 and k0 + 5, and the true joint rates
-    at B (rad/s)."""
-    rig = Rig(robot).enabled()
+    Returns the rig and the true joint rates at B (rad/s)."""
+    rig = Rig(robot, ControllerConfig(robot_clock=timed)).enabled()
     assert rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.15).accepted
     for _ in range(70):  # to mid-move, the nacelle at about 1.5 m/s
         _rt_step(rig, DT, rig.k - 0.5 if timed else None)
         rig.k += 1
     assert rig.snap.mode == Mode.MOVING
     k0 = rig.k
-    outs = [_rt_step(rig, DT, k0 - 0.5 if timed else None)]  # then the drive samples A
+    _rt_step(rig, DT, k0 - 0.5 if timed else None)  # then the drive samples A
     a = (rig.counts, rig.status, rig.echo)
-    b = rig.drive.step(4 * DT)  # the stalled drive: 4 ms under the command it held
+    b = rig.drive.step(4 * DT)  # 4 ms under the command it held
     qd_at_b = rig.drive.state()[1]
     rig.k = k0 + 4
     rig.counts, rig.status, rig.echo = a
-    outs.append(_rt_step(rig, DT, k0 + 0.5 if timed else None))  # takes A
+    _rt_step(rig, DT, k0 + 0.5 if timed else None)  # takes A
     rig.k = k0 + 5
     rig.counts, rig.status, rig.echo = b.counts, int(b.status), b.command_seq
-    outs.append(_rt_step(rig, DT, k0 + 4.5 if timed else None))  # takes B
-    return rig, outs, qd_at_b
+    _rt_step(rig, DT, k0 + 4.5 if timed else None)  # takes B
+    return rig, qd_at_b
 
 
-def test_a_late_sample_holds_the_command_and_the_estimate_divides_by_the_sampling_times(robot):
-    rig, outs, qd_at_b = _stalled_mid_move(robot, timed=True)
-    np.testing.assert_array_equal(outs[1].voltage, outs[0].voltage)  # A is late: held
-    assert rig.snaps[-2].sample_age == 0  # a new sample all the same
-    assert not np.array_equal(outs[2].voltage, outs[0].voltage)  # B: a command again
+def _error(snap) -> float:
+    return float(np.linalg.norm(snap.x[:3] - snap.x_desired[:3]))
+
+
+def test_with_the_robot_s_time_a_stall_reads_neither_an_error_nor_a_wrong_rate(robot):
+    rig, qd_at_b = _stalled_mid_move(robot, timed=True)
+    before, at_a, at_b = rig.snaps[-3], rig.snaps[-2], rig.snaps[-1]
+    # Each sample is set against the setpoint of its own time: A (3.5 cycles old) against
+    # k0 + 1's, B against k0 + 5's; the errors stay those of the move.
+    assert at_a.path_position == pytest.approx(before.path_position + 1)
+    assert at_b.path_position == pytest.approx(before.path_position + 5)
+    assert max(_error(at_a), _error(at_b)) < _error(before) + 0.2e-3
     # B's rate: its 4 ms of travel over the 4 ms between A and B (low-passed, so within the
     # change of the rate over those 4 ms).
-    np.testing.assert_allclose(rig.snaps[-1].qd, qd_at_b, rtol=0.05)
+    np.testing.assert_allclose(at_b.qd, qd_at_b, rtol=0.05)
 
 
 def test_without_sampling_times_a_stall_misleads_the_estimate(robot):
-    # The same stall, each sample taken as if sampled half a cycle before its cycle: A's
-    # 1 ms of travel is divided by 4 ms, B's 4 ms by 1 ms (what the timed run avoids).
-    rig, outs, qd_at_b = _stalled_mid_move(robot, timed=False)
-    assert not np.array_equal(outs[1].voltage, outs[0].voltage)  # A drove a command
+    # The same stall, each sample taken as if sampled at its cycle: A's 1 ms of travel is
+    # divided by 4 ms, B's 4 ms by 1 ms, and A is set against k0 + 4's setpoint.
+    rig, qd_at_b = _stalled_mid_move(robot, timed=False)
     assert np.max(np.abs(rig.snaps[-1].qd - qd_at_b)) > 0.5 * np.max(np.abs(qd_at_b))
+    assert _error(rig.snaps[-2]) > 3.0e-3  # A's age (3.5 ms) times the speed
 
 
 def test_cycles_without_a_current_sample_leave_the_tracking_error_alone(robot):
@@ -1110,32 +1118,103 @@ def test_cycles_without_a_current_sample_leave_the_tracking_error_alone(robot):
     for _ in range(3):  # no new sample: the controller's q stays, the setpoint goes on
         rig.core.step(None, rig.status, rig.echo, rig.k, 0.0, None)
         snap = rig.core.snapshot()
-        apparent.append(float(np.linalg.norm(snap.x[:3] - snap.x_desired[:3])))
+        apparent.append(_error(snap))
         assert snap.tracking_error_max == before
         rig.drive.step(DT)
         rig.k += 1
     assert max(apparent) > before  # what they would have counted: the setpoint's travel
 
 
-def test_samples_that_keep_coming_late_are_used(robot):
-    # A link that delays every sample by a cycle more than usual: only the first is held,
-    # then each drives a command (a run of holds would leave the robot without control).
-    rig = Rig(robot).enabled()
+def _late_link(
+    robot, delay_from: int | None, robot_clock: bool = True, cycles: int = 60
+) -> tuple[list, list]:
+    """The typical move, each sample taken half a cycle after the drive took it; from cycle
+    ``delay_from`` on (None: never) the link delays every sample by a cycle more: that cycle
+    has none, and each later one takes the sample before the newest (1.5 cycles old).
+
+    Returns the commands and the snapshots of every cycle."""
+    rig = Rig(robot, ControllerConfig(robot_clock=robot_clock)).enabled()
     assert rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.15).accepted
-    for _ in range(40):
-        last = _rt_step(rig, DT, rig.k - 0.5)
+    k0 = rig.k
+    samples = [(rig.counts, rig.status, rig.echo)]  # [j]: the one cycle k0 + j takes on time
+    outs, snaps = [], []
+    for j in range(cycles):
+        counts, status, echo = samples[j]
+        t = k0 + j - 0.5
+        if delay_from is not None and j >= delay_from:
+            counts, status, echo = samples[j - 1] if j > delay_from else (None, status, echo)
+            t -= 1.0
+        out = rig.core.step(counts, status, echo, k0 + j, 0.0, t if counts is not None else None)
+        outs.append(out)
+        snaps.append(rig.core.snapshot())
+        if rig.pending is not None:
+            rig.drive.command(rig.pending.voltage, rig.pending.enable, rig.pending.seq)
+        sample = rig.drive.step(DT)
+        samples.append((sample.counts, int(sample.status), sample.command_seq))
+        rig.pending = out
+    return outs, snaps
+
+
+def test_samples_that_keep_coming_late_are_set_against_the_setpoints_of_their_time(robot):
+    # A link that delays every sample by a cycle more than usual: each late sample drives a
+    # command, set against the setpoint of its own time, so the error is the robot's, not
+    # the sample's age; read at the cycle's own setpoint it is the age times the speed.
+    on_time = _late_link(robot, None)[1]
+    outs, snaps = _late_link(robot, 40)
+    late = range(41, 51)
+    assert len({tuple(outs[j].voltage) for j in late}) == 10
+    assert all(snaps[j].mode == Mode.MOVING for j in late)
+    assert max(_error(snaps[j]) for j in late) < max(_error(on_time[j]) for j in late) + 0.2e-3
+    cycle_clock = _late_link(robot, 40, robot_clock=False)[1]
+    assert max(_error(cycle_clock[j]) for j in late) > 1.0e-3
+
+
+def _drive_pause(robot, robot_clock: bool) -> tuple[object, object]:
+    """The drive's thread stalls mid-move for 4 cycles and its robot pauses with it: the
+    controller runs those cycles without a sample, then takes the drive's next one, whose
+    time is one cycle after the last (``RobotTime``: one period a drive cycle).
+
+    Returns the snapshots of the cycle before the stall and of the one after it."""
+    rig = Rig(robot, ControllerConfig(robot_clock=robot_clock)).enabled()
+    assert rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.15).accepted
+    robot_k = rig.k  # the robot's time, in cycles: it stops while the drive stalls
+    for _ in range(70):
+        _rt_step(rig, DT, robot_k - 0.5)
         rig.k += 1
-    # The cycle at which the delay grows has no new sample (the command is repeated) ...
-    counts = rig.counts
-    rig.counts = None
-    last = _rt_step(rig, DT, None)
-    rig.k += 1
-    rig.counts = counts  # ... and from the next on each sample is 1.5 cycles old
-    outs = []
-    for _ in range(10):
-        outs.append(_rt_step(rig, DT, rig.k - 1.5))
+        robot_k += 1
+    before = rig.snap
+    held = (rig.counts, rig.status, rig.echo)
+    for _ in range(4):  # no sample: the drive stalls, its robot does not move
+        rig.core.step(None, rig.status, rig.echo, rig.k, 0.0, None)
         rig.k += 1
-    np.testing.assert_array_equal(outs[0].voltage, last.voltage)  # the first: held
-    volts = {tuple(o.voltage) for o in outs}
-    assert len(volts) == 10, 'each later late sample drives a command of its own'
-    assert rig.snap.mode == Mode.MOVING
+    rig.counts, rig.status, rig.echo = held
+    _rt_step(rig, DT, robot_k - 0.5)
+    return before, rig.snap
+
+
+def test_a_pause_of_the_drive_s_robot_pauses_the_trajectory(robot):
+    before, after = _drive_pause(robot, robot_clock=True)
+    assert after.mode == Mode.MOVING
+    assert after.path_position == pytest.approx(before.path_position + 1)
+    assert _error(after) < _error(before) + 0.2e-3
+    # The state says where the trajectory was read: 4 cycles behind the deadlines now.
+    assert after.cycle - before.cycle == 5
+    assert after.trajectory_cycle - before.trajectory_cycle == 1
+    # On the cycle clock the trajectory went on 5 cycles while the robot moved 1.
+    before_cc, cycle_clock = _drive_pause(robot, robot_clock=False)
+    assert _error(cycle_clock) > 3.0e-3
+    assert cycle_clock.trajectory_cycle - before_cc.trajectory_cycle == 5
+    assert cycle_clock.trajectory_cycle == cycle_clock.cycle
+
+
+def test_the_robot_s_time_of_a_sample_counts_the_drive_s_cycles():
+    rt = RobotTime()
+    assert rt.of(10, 99.5) == 99.5  # the first sample sets it
+    assert rt.of(11, 100.5) == 100.5
+    assert rt.of(12, 101.8) == 101.5  # stamped late (the drive woke late): on the grid
+    assert rt.of(13, 105.5) == 102.5  # the drive skipped 3 deadlines: its robot is behind
+    assert rt.of(14, 106.5) == 103.5
+    assert rt.of(20, 112.5) == 109.5  # samples lost on the way: the counter says
+    assert rt.of(0, 200.5) == 200.5  # a new drive: counted again
+    assert rt.of(1, 201.5) == 201.5
+    assert rt.of(2, math.nan) == 202.5  # a stamp that is not a number changes nothing

@@ -39,6 +39,7 @@ def _snapshot(cycle: int, **fields) -> CoreSnapshot:
         "stop_from": (40.0, 0.5, -10.0),
         "vacuum": True,
         "tracking_error_max": 3.5e-4,
+        "trajectory_cycle": cycle - 7,
     }
     base.update(fields)
     return CoreSnapshot(**base)

@@ -59,7 +59,7 @@ def test_controller_state_matches_rclpy():
     block = rng.normal(size=(len(STATE_ROW_NAMES), 4))
     for given in (block, tuple(block), block.astype(np.float32).astype(np.float64)):
         data = wire.encode_controller_state(
-            STAMP, 42, ControllerState.MODE_MOVING, given, 12e-6, 80e-6, 0.25
+            STAMP, 42, ControllerState.MODE_MOVING, given, 12e-6, 80e-6, 0.25, 39
         )
         assert len(data) == wire.CONTROLLER_STATE_SIZE
         msg = deserialize_message(data, ControllerState)
@@ -67,7 +67,10 @@ def test_controller_state_matches_rclpy():
         for name, want in zip(STATE_ROW_NAMES, np.asarray(given), strict=True):
             np.testing.assert_array_equal(getattr(msg, name), want)
         assert (msg.lateness, msg.compute_time, msg.speed_scale) == (12e-6, 80e-6, 0.25)
+        assert msg.trajectory_cycle == 39
         assert len(serialize_message(msg)) == len(data)
+    untold = wire.encode_controller_state(STAMP, 42, 0, block, 0.0, 0.0)
+    assert deserialize_message(untold, ControllerState).trajectory_cycle == 42
 
 
 def test_a_block_of_another_shape_is_refused():

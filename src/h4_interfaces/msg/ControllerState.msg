@@ -20,3 +20,6 @@ float64[4] voltage        # V, the command sent this cycle
 float64 lateness          # s, wake-up time minus deadline, this cycle
 float64 compute_time      # s, this cycle
 float64 speed_scale       # time scale r in effect (0..1): path time advances by r dt a cycle
+uint64 trajectory_cycle   # the cycle the trajectory was read at: the robot's time in cycles (same
+                          # origin as cycle). Equals cycle offline and on the lockstep clock; on the
+                          # realtime clock it waits while the drive stalls (its robot pauses too)

@@ -75,6 +75,9 @@ class StateSeries(NamedTuple):
     voltage: FloatArray  # (N, 4) V
     lateness: FloatArray  # (N,) s
     compute_time: FloatArray  # (N,) s
+    # (N,) uint64: the cycle the trajectory was read at, the robot's time (it waits while the
+    # realtime drive stalls); a bag recorded before the field existed gives ``cycle``.
+    trajectory_cycle: np.ndarray | None = None
 
 
 class EncoderSeries(NamedTuple):
@@ -140,6 +143,7 @@ _FIELDS: dict[str, tuple[str, dict[str, Any]]] = {
             **dict.fromkeys(STATE_ROW_NAMES, np.float64),
             'lateness': np.float64,
             'compute_time': np.float64,
+            'trajectory_cycle': np.uint64,
         },
     ),
     ENCODERS_TOPIC: (
@@ -169,6 +173,8 @@ _MATRIX_FIELDS = frozenset({*STATE_ROW_NAMES, 'counts'})
 # Fields added to a message after bags were recorded with it: read as this value from an
 # older bag, whose message definition does not have them.
 _LATER_FIELDS: Mapping[str, Any] = {'vacuum': False}
+# Fields added later that an older bag reads as a copy of another field of its message.
+_LATER_COPIES: Mapping[str, str] = {'trajectory_cycle': 'cycle'}
 _SERIES = {
     STATE_TOPIC: StateSeries,
     ENCODERS_TOPIC: EncoderSeries,
@@ -187,12 +193,15 @@ class _Part(NamedTuple):
 
 def _columns_from_records(records: np.ndarray, fields: Mapping[str, Any]) -> dict[str, np.ndarray]:
     names = records.dtype.names or ()
-    return {
-        f: np.asarray(records[f], dtype=dt)
-        if f in names or f not in _LATER_FIELDS
-        else np.full(records.shape[0], _LATER_FIELDS[f], dtype=dt)
-        for f, dt in fields.items()
-    }
+    out = {}
+    for f, dt in fields.items():
+        if f in names or (f not in _LATER_FIELDS and f not in _LATER_COPIES):
+            out[f] = np.asarray(records[f], dtype=dt)
+        elif f in _LATER_COPIES:
+            out[f] = np.asarray(records[_LATER_COPIES[f]], dtype=dt)
+        else:
+            out[f] = np.full(records.shape[0], _LATER_FIELDS[f], dtype=dt)
+    return out
 
 
 def _columns_from_messages(msgs: list[Any], fields: Mapping[str, Any]) -> dict[str, np.ndarray]:
@@ -206,6 +215,9 @@ def _columns_from_messages(msgs: list[Any], fields: Mapping[str, Any]) -> dict[s
             )
         elif f in _LATER_FIELDS:
             out[f] = np.array([getattr(m, f, _LATER_FIELDS[f]) for m in msgs], dtype=dt)
+        elif f in _LATER_COPIES:
+            copy = _LATER_COPIES[f]
+            out[f] = np.array([getattr(m, f, getattr(m, copy)) for m in msgs], dtype=dt)
         else:
             out[f] = np.array([getattr(m, f) for m in msgs], dtype=dt)
     return out

@@ -153,10 +153,13 @@ def moving_intervals(mode: np.ndarray) -> list[tuple[int, int]]:
 
 
 def cycle_time(state: StateSeries) -> np.ndarray:
-    """Return the samples' times on the controller's cycle clock (s, same origin as ``t``).
+    """Return the samples' times on the trajectory's clock (s, same origin as ``t``).
 
-    ``t[0] + (cycle - cycle[0]) * period``, the period being the median stamp interval per
-    cycle. Falls back to the stamps ``t`` when the cycle counter does not increase strictly.
+    ``t[0] + (trajectory_cycle - cycle[0]) * period``, the period being the median stamp
+    interval per cycle: the robot's time, at which the controller read its trajectory (on the
+    realtime clock it waits while the drive stalls, and a move is one quintic on it). A bag
+    without ``trajectory_cycle``, or with one that goes back, uses ``cycle``. Falls back to
+    the stamps ``t`` when the cycle counter does not increase strictly.
     """
     t = np.asarray(state.t, dtype=np.float64)
     cycle = np.asarray(state.cycle, dtype=np.int64)
@@ -168,7 +171,12 @@ def cycle_time(state: StateSeries) -> np.ndarray:
     period = float(np.median(np.diff(t) / dc))
     if not period > 0.0:
         return t
-    uniform: np.ndarray = t[0] + (cycle - cycle[0]) * period
+    clock = cycle
+    if state.trajectory_cycle is not None and state.trajectory_cycle.size == t.size:
+        robot = np.asarray(state.trajectory_cycle, dtype=np.int64)
+        if robot.any() and not np.any(np.diff(robot) < 0):  # all zeros: a writer left it out
+            clock = robot
+    uniform: np.ndarray = t[0] + (clock - cycle[0]) * period
     return uniform
 
 
@@ -304,10 +312,17 @@ def nacelle_kinematics(
         |v| (m/s) and |a| (m/s^2), desired and measured.
     """
     tc = cycle_time(state)
-    _, vd, ad = local_poly_derivatives(tc, state.x_desired[:, :3], desired_window)
-    _, vm, am = local_poly_derivatives(tc, state.x[:, :3], measured_window)
+    # Samples of one time (the trajectory waited for the drive) are fitted once, by the
+    # newest of them, whose derivatives each of them shows.
+    newest = np.flatnonzero(np.append(np.diff(tc) > 0, True))
+    of = np.searchsorted(newest, np.arange(tc.size))
+    t_fit = tc[newest]
+    _, vd, ad = local_poly_derivatives(t_fit, state.x_desired[newest, :3], desired_window)
+    _, vm, am = local_poly_derivatives(t_fit, state.x[newest, :3], measured_window)
     norm = np.linalg.norm
-    return Kinematics(norm(vd, axis=1), norm(vm, axis=1), norm(ad, axis=1), norm(am, axis=1))
+    return Kinematics(
+        norm(vd, axis=1)[of], norm(vm, axis=1)[of], norm(ad, axis=1)[of], norm(am, axis=1)[of]
+    )
 
 
 def _is_typical(start: np.ndarray, end: np.ndarray, duration: float) -> bool:
@@ -476,7 +491,9 @@ def analyze_moves(
         t_end = float(t[i1]) if i1 < t.size else float(t[i1 - 1]) + period
         start = state.x_desired[i0]
         end = state.x_desired[i1] if i1 < t.size else state.x_desired[i1 - 1]
-        duration = t_end - float(t[i0])
+        # The planned duration is on the trajectory's clock (a stall of the drive paused it).
+        tc_end = float(tc[i1]) if i1 < t.size else float(tc[i1 - 1]) + period
+        duration = tc_end - float(tc[i0])
         outcome, reason = _outcome(state, tc, i0, i1, encoders)
         done = outcome == DONE
         moves.append(

@@ -76,6 +76,7 @@ def write_program_bag(path: Path | str, run: ProgramRun) -> Path:
             {
                 **stamps,
                 'cycle': k,
+                'trajectory_cycle': k,
                 'mode': r.mode,
                 'q': r.q,
                 'q_desired': r.q_desired,

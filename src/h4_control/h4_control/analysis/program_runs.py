@@ -146,7 +146,8 @@ def rest_runs(
     of the run within ``tolerance`` of that pose.
 
     Args:
-        tc: (N,) sample times (s), increasing.
+        tc: (N,) sample times (s), not decreasing (the samples of one time, when the
+            trajectory waited, are one pose).
         x_desired: (N, 4) desired poses (m, m, m, rad).
         rest_speed: at rest below this nacelle speed (m/s).
         rest_rate: and below this theta rate (rad/s).
@@ -163,6 +164,7 @@ def rest_runs(
     if n < 2:
         return [(0, n - 1)] if n else []
     dt = np.diff(tc)
+    dt = np.where(dt > 0.0, dt, np.inf)  # a step of no time is one of no motion
     step = np.linalg.norm(np.diff(x_desired[:, :3], axis=0), axis=1) / dt
     rate = np.abs(np.diff(x_desired[:, 3])) / dt
     slow = (step < rest_speed) & (rate < rest_rate)  # (N - 1,) steps

@@ -216,6 +216,7 @@ def write_synthetic_run(
             'stamp.sec': sec,
             'stamp.nanosec': nsec,
             'cycle': deadlines,
+            'trajectory_cycle': deadlines,
             'mode': mode,
             'q': q,
             'q_desired': q_d,

@@ -74,6 +74,7 @@ __all__ = [
     "CoreSnapshot",
     "DriveOutput",
     "MoveResult",
+    "RobotTime",
 ]
 
 _ENABLED = ENABLED_MODES
@@ -85,11 +86,35 @@ _AT_REST = (0.0, 0.0, 0.0, 0.0)  # joint rates and accelerations of a hold (rad/
 _VOLTAGE_ROW = STATE_ROW_NAMES.index("voltage")
 _XD_ROW = STATE_ROW_NAMES.index("x_desired")
 
-LATE_SAMPLE = 1.25
-"""Age (cycles) past which a sample is late: the graph's drive samples half a cycle before
-the controller's deadline, so a sample older than one cycle and a quarter is from before the
-previous deadline (both loops stalled, or it was delivered late)."""
-_AGE_TRUSTED = 1000.0  # cycles: an older sampling time is not believed (a clock stepped)
+
+class RobotTime:
+    """The robot's time of each encoder sample, on the controller's cycle clock (cycles).
+
+    The realtime drive advances its simulated robot by one period in each cycle it runs,
+    numbered by the sample's ``seq``: when the drive's thread stalls, its robot pauses. So the
+    robot's time of sample ``seq`` is ``seq + base``, with ``base`` the least ``wall - seq``
+    seen, ``wall`` being when the drive took the sample on the controller's cycle clock (from
+    the two stamps): the first sample taken on time sets it, and a drive that skipped
+    deadlines shows a larger ``wall - seq`` from then on, its robot that far behind. A
+    counter that does not go on (a new drive) starts it again.
+    """
+
+    def __init__(self) -> None:
+        self._base = math.inf
+        self._seq = -1
+
+    def of(self, seq: int, wall: float) -> float:
+        """The robot's time (cycles) of sample ``seq``, taken at ``wall`` (cycles).
+
+        Returns infinity for a sample whose ``wall`` is not a number (no time known).
+        """
+        if seq <= self._seq:
+            self._base = math.inf
+        self._seq = seq
+        base = wall - seq
+        if base < self._base:
+            self._base = base
+        return seq + self._base
 
 
 class ControllerCore(ExecutorSide, MotionSide, FaultSide):
@@ -195,6 +220,8 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
         self._command = ck.COMMAND_KEEP  # what the publication does to the voltage row
         self._sp = self._hold.rows  # this cycle's setpoint rows, for the snapshot ...
         self._sp_measured = True  # ... or the measurement (DISABLED, FAULT)
+        self._robot_clock = cfg.robot_clock
+        self._trajectory_cycle = -1  # the cycle the trajectory is read at (robot_clock)
 
     def warm_up(self) -> float:
         """Compile the step's kernels, or load them from the cache, before the loop starts.
@@ -262,12 +289,12 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
             command_seq_echo: the drive's ``command_seq`` (seq of the last command applied).
             cycle: the cycle number (deadlines since the loop started).
             lateness: this cycle's wake-up lateness, copied into the snapshot (s).
-            sample_time: when the drive sampled ``counts``, on this clock (cycles, a float:
-                ``cycle - 0.5`` for the graph's phases). None: at ``cycle`` (the offline
-                simulation, the lockstep clock). The velocity estimate divides by the time
-                between samples, and a sample older than :data:`LATE_SAMPLE` cycles (both
-                loops stalled, or it came late) updates the estimate but not the command
-                (the first of a run of late samples only).
+            sample_time: the robot's time of ``counts`` on this clock (cycles, a float:
+                ``cycle - 0.5`` for the graph's phases when neither loop stalled; see
+                :class:`RobotTime`). None: ``cycle`` (the offline simulation, the lockstep
+                clock). The velocity estimate divides by the time between samples; with
+                ``robot_clock`` the trajectory is read at the cycle whose deadline follows
+                the newest sample.
 
         Returns:
             The command: voltages (V), enable, and the seq to publish.
@@ -351,7 +378,7 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
             s.fk_error = ""
         return True
 
-    def _orders(self, c: int) -> None:
+    def _orders(self, c: int, tc: int) -> None:
         slots = self._slots
         inbox = self._inbox
         posted = slots.posted
@@ -371,7 +398,7 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
             if move is not None and move.seq > inbox.move:
                 inbox.move = move.seq
                 inbox.ack = max(inbox.ack, move.seq)
-                self._move_order(move, c)
+                self._move_order(move, tc)
         stop = slots.stop.read_rt().value
         if stop is not None and stop.seq > inbox.stop:
             inbox.stop = stop.seq
@@ -469,28 +496,28 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
             except (TypeError, ValueError, OverflowError):
                 echo = -1
         new = self._read(counts)
-        hold = False
         if new:
             s.have = True
             s.cycle = c
-            previous, was_late = s.time, s.late
+            previous = s.time
             s.time = c
-            s.late = False
-            if sample_time is not None:
-                age = c - sample_time
-                # A time that is not a number, in the future, ages old (a clock set between the
-                # starts of the two processes) or not after the previous sample's says
-                # nothing: the cycle's own is used.
-                if -0.5 < age <= _AGE_TRUSTED and sample_time > previous:
-                    s.time = sample_time
-                    s.late = age > LATE_SAMPLE
-                    hold = s.late and not was_late
+            # The sample's time (the robot's, on this clock) when told: a time that is not a
+            # number or not after the previous sample's says nothing, the cycle's is used.
+            if sample_time is not None and previous < sample_time < math.inf:
+                s.time = sample_time
+            if self._robot_clock:
+                own = math.ceil(s.time)  # the cycle whose deadline follows the sample
+                if own > self._trajectory_cycle:
+                    self._trajectory_cycle = own
             s.status = status
             s.missed = 0
         else:
             s.missed += 1
+        tc = self._trajectory_cycle if self._robot_clock else c
+        if not self._robot_clock:
+            self._trajectory_cycle = c
         if self._slots.posted != self._inbox.posted_seen:
-            self._orders(c)
+            self._orders(c, tc)
         link = self._link
         if self.mode in _ENABLED:
             if status < 0 or status > 0xFF:
@@ -522,14 +549,8 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
             link.enable = False
             self._sp = self._hold.rows
             return
-        self._sp = rows = self._hold.rows if self._motion.track is None else self._setpoint(c)
+        self._sp = rows = self._hold.rows if self._motion.track is None else self._setpoint(tc)
         link.enable = True
-        if hold:
-            # An old sample: set against this cycle's setpoint it would show its age as an
-            # error (its speed times the age), so the command is held; only the first of a
-            # run of late samples is (samples that keep coming late are the link's delay).
-            self._observe()
-            return
         if new:
             dt = (s.time - self._law_time) * self._period
             self._law_time = s.time
@@ -595,6 +616,7 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
                 m.stop_from if moving else (),
                 self._vacuum,
                 m.error_max,
+                self._trajectory_cycle,
             ),
         )
         return block[_VOLTAGE_ROW]  # type: ignore[no-any-return]

@@ -49,7 +49,6 @@ class _Sample:
     have: bool = False  # a valid sample was ever received
     cycle: int = -1  # cycle of the newest valid sample
     time: float = -1.0  # its sampling time, in cycles (the cycle itself unless told)
-    late: bool = False  # it was sampled more than LATE_SAMPLE cycles before the cycle took it
     missed: int = 0  # cycles run since the newest valid sample (a stall of the loop is one)
     status: int = 0  # the drive's status bits of the newest sample
     bad: str = ""  # why this cycle's sample is invalid ("" = valid or none)

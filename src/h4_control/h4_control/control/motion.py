@@ -81,6 +81,7 @@ class MotionSide:
 
     mode: Mode
     cycle: int
+    _trajectory_cycle: int  # the cycle the trajectory is read at this step
     _motion: _Motion
     _hold: _Hold
     _override: float  # the speed override of the moves (0..1)
@@ -94,7 +95,7 @@ class MotionSide:
         if self.mode is Mode.MOVING and order.move_id == m.id and m.track is not None:
             self.mode = Mode.STOPPING
             m.scale[_TARGET] = 0.0
-            m.stop_cycle = self.cycle
+            m.stop_cycle = self._trajectory_cycle
 
     def _pause_order(self, order: PauseOrder) -> None:
         m = self._motion

@@ -87,6 +87,10 @@ class ControllerConfig:
             ``enable = true`` (cycles, >= 1).
         drive_ack_limit: cycles the drive may take to apply the enable command (cycles).
         overspeed_fault: the drive's OVERSPEED bit is a fault (True) or ignored (False).
+        robot_clock: the trajectory's time is the robot's (the realtime clock): each new
+            sample's ``sample_time`` moves it on to the cycle whose deadline follows the
+            sample, and it waits while no new sample comes, so that a pause of the simulated
+            robot pauses the trajectory too. False: the trajectory follows ``cycle``.
     """
 
     period: float = 1e-3
@@ -105,6 +109,7 @@ class ControllerConfig:
     enable_low_cycles: int = 1
     drive_ack_limit: int = 50
     overspeed_fault: bool = True
+    robot_clock: bool = False
 
     def __post_init__(self) -> None:
         """Validate every field (ParameterError naming the field, the value and the unit)."""
@@ -138,6 +143,9 @@ class ControllerConfig:
             raise ParameterError(msg)
         if self.limits is not None and not isinstance(self.limits, Limits):
             msg = f"controller.limits: must be a planner.Limits or None, got {self.limits!r}"
+            raise ParameterError(msg)
+        if not isinstance(self.robot_clock, bool):
+            msg = f"controller.robot_clock: must be a bool, got {self.robot_clock!r}"
             raise ParameterError(msg)
         if not isinstance(self.overspeed_fault, bool):
             msg = f"controller.overspeed_fault: must be a bool, got {self.overspeed_fault!r}"
@@ -249,6 +257,9 @@ class CoreSnapshot(NamedTuple):
         vacuum: the gripper's vacuum output of this cycle's command.
         tracking_error_max: largest nacelle position error ``|x - x_desired|`` of the active
             (or the last) trajectory so far (m).
+        trajectory_cycle: the cycle the trajectory (or the hold) was read at: ``cycle``, or
+            with ``ControllerConfig.robot_clock`` the robot's time (it waits while no new
+            sample comes); -1 before the first step.
     """
 
     cycle: int
@@ -275,6 +286,7 @@ class CoreSnapshot(NamedTuple):
     stop_from: tuple[float, ...] = ()
     vacuum: bool = False
     tracking_error_max: float = 0.0
+    trajectory_cycle: int = -1
 
     def _row(self, index: int) -> FloatArray:
         row: FloatArray = self.block[index]

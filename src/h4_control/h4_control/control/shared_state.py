@@ -27,9 +27,9 @@ __all__ = ["SharedState"]
 _SEQ = struct.Struct("<Q")
 # Integers: cycle, mode, drive_status, sample_age, order_ack, trajectory_id, trajectory_start,
 # trajectory_end, hold_id, control_status, enable, paused, stop_cycle, fault number, fault
-# cycle, stop_from length, text version, vacuum; floats: lateness, compute_time,
+# cycle, stop_from length, text version, vacuum, trajectory_cycle; floats: lateness, compute_time,
 # speed_scale, path_position, scale_rate, stop_from (3), tracking_error_max.
-_FIXED = struct.Struct("<18q9d")
+_FIXED = struct.Struct("<19q9d")
 _BLOCK = 7 * 4 * 8
 _TEXT = 64 * 1024  # the faults and the last fault's reason, pickled
 _STATS = 4 * 1024  # the loop statistics, pickled
@@ -106,6 +106,7 @@ class SharedState:
             len(s.stop_from),
             self._text_version,
             int(s.vacuum),
+            s.trajectory_cycle,
             s.lateness,
             s.compute_time,
             s.speed_scale,
@@ -159,8 +160,8 @@ class SharedState:
             cycle=fixed[0],
             mode=Mode(fixed[1]),
             block=block,
-            lateness=fixed[18],
-            compute_time=fixed[19],
+            lateness=fixed[19],
+            compute_time=fixed[20],
             faults=tuple(faults),
             drive_status=fixed[2],
             sample_age=fixed[3],
@@ -172,14 +173,15 @@ class SharedState:
             control_status=fixed[9],
             enable=bool(fixed[10]),
             last_fault=FaultEntry(fixed[13], reason, fixed[14]),
-            speed_scale=fixed[20],
-            path_position=fixed[21],
-            scale_rate=fixed[22],
+            speed_scale=fixed[21],
+            path_position=fixed[22],
+            scale_rate=fixed[23],
             paused=bool(fixed[11]),
             stop_cycle=fixed[12],
-            stop_from=tuple(fixed[23 : 23 + n_from]),
+            stop_from=tuple(fixed[24 : 24 + n_from]),
             vacuum=bool(fixed[17]),
-            tracking_error_max=fixed[26],
+            tracking_error_max=fixed[27],
+            trajectory_cycle=fixed[18],
         )
 
     def stats(self) -> dict[str, Any]:

@@ -182,6 +182,7 @@ def fill_state(msg: ControllerState, snap: Any, stamp_ns: int) -> None:
     msg.lateness = float(snap.lateness)
     msg.compute_time = float(snap.compute_time)
     msg.speed_scale = float(snap.speed_scale)
+    msg.trajectory_cycle = max(int(snap.trajectory_cycle), 0)
 
 
 def fill_stats(msg: LoopStats, stats: dict[str, Any], stamp_ns: int) -> None:

@@ -28,7 +28,7 @@ _NS = 1_000_000_000
 _DRIVE_COMMAND = struct.Struct('<4siIQ4d??2x')
 _ENCODER_COUNTS = struct.Struct('<4siIQ4qQiIB?2x')
 _STATE_HEAD = struct.Struct('<4siIQB7x')  # up to the seven arrays
-_STATE_TAIL = struct.Struct('<3d')  # lateness, compute_time, speed_scale
+_STATE_TAIL = struct.Struct('<3dQ')  # lateness, compute_time, speed_scale, trajectory_cycle
 _F8 = np.dtype('<f8')
 DRIVE_COMMAND_SIZE = _DRIVE_COMMAND.size
 ENCODER_COUNTS_SIZE = _ENCODER_COUNTS.size
@@ -142,6 +142,7 @@ def encode_controller_state(
     lateness: float,
     compute_time: float,
     speed_scale: float = 1.0,
+    trajectory_cycle: int | None = None,
 ) -> bytes:
     """Serialize a ``ControllerState`` from its state block.
 
@@ -159,6 +160,8 @@ def encode_controller_state(
         lateness: this cycle's lateness (s).
         compute_time: this cycle's compute time (s).
         speed_scale: the time scale in effect (0..1).
+        trajectory_cycle: the cycle the trajectory was read at (the robot's time); None =
+            ``cycle``.
 
     Raises:
         ValueError: ``block`` is not 7 x 4 numbers.
@@ -180,6 +183,11 @@ def encode_controller_state(
         (
             _STATE_HEAD.pack(HEADER, *_time(stamp_ns), cycle, mode),
             block.tobytes(),
-            _STATE_TAIL.pack(lateness, compute_time, speed_scale),
+            _STATE_TAIL.pack(
+                lateness,
+                compute_time,
+                speed_scale,
+                cycle if trajectory_cycle is None else trajectory_cycle,
+            ),
         )
     )

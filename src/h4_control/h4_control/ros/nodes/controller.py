@@ -22,7 +22,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from h4_control.control.core import ControllerCore
+from h4_control.control.core import ControllerCore, RobotTime
 from h4_control.model.robot_params import default_robot_file, load_robot
 from h4_control.realtime.lockstep import RateMeter
 from h4_control.realtime.rt_loop import CycleSplit
@@ -108,6 +108,7 @@ class Controller(Node):
         self._rt_status = 0
         self._rt_echo = 0
         self._rt_first_deadline = 0
+        self._robot_time = RobotTime()
         self._rt_period_ns = round(config.period * 1e9)
         self._rt_clock_offset_ns = self.get_clock().now().nanoseconds - time.monotonic_ns()
         self._rt_counts = np.zeros(4, dtype=np.int64)  # each sample's counts, decoded in place
@@ -206,9 +207,11 @@ class Controller(Node):
 
     # --- real-time thread ------------------------------------------------------------------
     def _cycle(self, _cycle: int, deadline_ns: int) -> None:
-        # Controller time counts deadlines, not cycles run: after an overrun the trajectory
-        # is where real time says (the drive follows the same clock), and staleness counts
-        # the deadlines that passed without a new sample.
+        # Controller time counts deadlines, not cycles run: staleness counts the deadlines
+        # that passed without a new sample. The trajectory follows the robot's time, which the
+        # samples carry (the core's robot_clock): the drive's robot advances one period per
+        # cycle the drive runs, so a stall of the simulator pauses robot and trajectory alike,
+        # while a stall of this loop alone finds the robot moved on.
         lateness = (time.monotonic_ns() - deadline_ns) * 1e-9
         split = self._split
         split.begin()
@@ -227,9 +230,9 @@ class Controller(Node):
             self._rt_status = sample.status
             self._rt_echo = sample.command_seq
             self._rt_sample_stamp_ns = sample.stamp_ns
-            # When the drive sampled, on this loop's cycle clock (both stamp on the system
-            # clock): half a cycle before this deadline, unless a loop stalled.
-            sample_time = cycle - (stamp_ns - sample.stamp_ns) / self._rt_period_ns
+            sample_time = self._robot_time.of(
+                sample.seq, cycle - (stamp_ns - sample.stamp_ns) / self._rt_period_ns
+            )
         split.lap(_DECODE)
         self._control(counts, cycle, stamp_ns, lateness, sample_time)
 
@@ -295,6 +298,7 @@ class Controller(Node):
             snap.lateness,
             snap.compute_time,
             snap.speed_scale,
+            max(snap.trajectory_cycle, 0),
         )
         split.lap(_ENCODE)
         rt_publish(self, self._state_pub, state)

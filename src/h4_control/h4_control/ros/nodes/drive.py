@@ -48,19 +48,17 @@ SPLIT_PARTS = ('take', 'decode', 'physics', 'encode', 'publish')
 physics includes applying the command)."""
 _TAKE, _DECODE, _PHYSICS, _ENCODE, _PUBLISH = range(len(SPLIT_PARTS))
 
-STALL_FOLLOWED = 0.025
-"""The longest gap between two cycles (s) over which the simulated robot moves on.
-
-When the drive's own thread stalls, the robot it simulates does not: it goes on under the held
-command, as the real one would under its amplifiers' last input (the controller, without new
-samples, repeats its command too), and the watchdog, which counts on this clock, turns the
-torque off at its expiry within the gap. Beyond this (the process stopped, a debugger) the
-robot pauses for the excess, so that one cycle never integrates seconds."""
-
 
 def max_step_ns(period_ns: int) -> int:
-    """The largest step (ns) of the simulated robot in one cycle of ``period_ns`` (ns)."""
-    return max(2 * period_ns, round(STALL_FOLLOWED * 1e9))
+    """The step (ns) of the simulated robot in each cycle of ``period_ns`` (ns): one period.
+
+    The realtime drive advances its robot by one period in each cycle it runs, like the
+    lockstep drive: when the drive's own thread stalls (the simulator is late, not the robot)
+    the robot pauses with it, and the controller, whose trajectory follows the robot's time
+    (``seq`` counts the cycles run), pauses its trajectory too. A stall of the controller
+    alone finds the robot moved on under the held command, as the real one would.
+    """
+    return period_ns
 
 
 class Drive(Node):
@@ -100,7 +98,6 @@ class Drive(Node):
         self._rt_received_ns = 0
         self._split = CycleSplit(SPLIT_PARTS)
         self._rt_period_ns = round(1e9 / p['rate'])
-        self._rt_max_step_ns = max_step_ns(self._rt_period_ns)
         self._alerts: collections.deque[str] = collections.deque(maxlen=64)
         self.clock = p['clock']
         self._rate_meter = RateMeter()
@@ -161,14 +158,12 @@ class Drive(Node):
 
     # --- real-time thread: realtime clock ----------------------------------------------------
     def _cycle(self, cycle: int, deadline_ns: int) -> None:
-        # The model advances by the real time since the previous cycle, up to STALL_FOLLOWED:
-        # when this thread itself stalls (the simulator is late, not the robot), the
-        # simulated robot moves on under the held command, as the real one would (a robot
-        # that paused while the controller's trajectory went on would show the stall as a
-        # tracking error of its speed times the pause); only beyond that does it pause for
-        # the excess. Drive time is CLOCK_MONOTONIC since one period before the first
-        # deadline, minus those pauses; the watchdog counts from each command's arrival on
-        # it, so it measures the controller's real silence.
+        # The model advances by one period in each cycle (max_step_ns): when this thread
+        # stalls (the simulator is late, not the robot) the simulated robot pauses, and the
+        # controller's trajectory, which follows the robot's time (seq counts the cycles
+        # run), waits with it. Drive time is CLOCK_MONOTONIC since one period before the
+        # first deadline, minus the deadlines this loop skipped; the watchdog counts from
+        # each command's arrival on it.
         #
         # Like a synchronous I/O board, the drive samples the encoders at the deadline and then
         # latches the newest command for the next period: a command computed from sample k
@@ -185,7 +180,7 @@ class Drive(Node):
         if not self._rt_t0_ns:
             self._rt_t0_ns = at_ns - gap_ns
         self._rt_prev_deadline = at_ns
-        step_ns = min(gap_ns, self._rt_max_step_ns)
+        step_ns = self._rt_period_ns
         self._rt_paused_ns += gap_ns - step_ns
         split = self._split
         split.begin()

@@ -131,6 +131,7 @@ def controller_config(p: dict[str, Any]) -> ControllerConfig:
         feedforward_lookahead=p['feedforward_lookahead'],
         order_timeout=0.5,
         speed_scaling=p['speed_scaling'],
+        robot_clock=p['clock'] == 'realtime',
     )
 
 
