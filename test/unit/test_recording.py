@@ -267,3 +267,28 @@ def test_a_full_disk_closes_the_bag_with_every_message_written_until_then(small_
     with AnyReader([small_disk / 'full']) as reader:
         assert sum(1 for _ in reader.messages()) == topic.written
     assert not list(small_disk.glob('full/.*reserve'))
+
+
+def test_a_full_disk_that_leaves_the_bag_unfinished_says_so(small_disk, typestore, monkeypatch):
+    import errno
+
+    import h4_control.recording.writer as writer_module
+
+    def no_room(directory, info):
+        raise OSError(errno.ENOSPC, 'No space left on device')
+
+    monkeypatch.setattr(writer_module, 'write_metadata', no_room)
+    sink = BagSink(small_disk / 'full', flush_period=0.001)
+    sink.add_topic('/h4/drive/encoders', ENC, *message_definition(typestore, ENC))
+    data = encoder_bytes(typestore, 1) + b'\0' * 4000
+    sent = 0
+    while sent < 5000 and sink.error is None:
+        sink.put_many('/h4/drive/encoders', [data] * 10, [T0 + sent + k for k in range(10)])
+        sent += 10
+        time.sleep(0.002)
+    report = sink.close()
+    assert report.error is not None
+    assert 'is full, and the bag could not be closed whole' in report.error
+    assert 'No space left on device' in report.error
+    assert f'h4 bag recover {small_disk / "full"}' in report.error
+    assert not (small_disk / 'full' / 'metadata.yaml').exists()

@@ -389,6 +389,11 @@ class BagSink:
         """Close the bag at once on a full disk, with every message written until then."""
         self._full = True  # put_many counts what comes next, as received and not written
         self._finish()
+        if self._error is not None:  # _finish could not close it whole: say so, and why
+            return (
+                f'the disk of {self.path} is full, and the bag could not be closed whole '
+                f'({self._error}); `h4 bag recover {self.path}` rebuilds what was written'
+            )
         return (
             f'the disk of {self.path} is full: the bag was closed with the '
             f'{self._writer.stats().messages} messages written until then'
