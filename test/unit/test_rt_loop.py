@@ -12,6 +12,7 @@ import time
 import numpy as np
 import pytest
 
+from h4_control.realtime.loop_stats import CycleSplit
 from h4_control.realtime.rt_loop import LoopStats, RtLoop, cpu_text, summarize
 
 
@@ -230,3 +231,28 @@ def test_summarize_percentiles():
     assert s.overruns == 2
     empty = summarize(np.zeros(0), np.zeros(0), cycles=0, overruns=0, period=1e-3)
     assert empty.samples == 0
+
+
+def test_the_cycle_split_says_which_part_a_long_cycle_spent_its_time_in():
+    split = CycleSplit(("take", "publish"))
+    for stalled in (False, False, True, False):
+        split.begin()
+        split.lap(0)
+        if stalled:
+            time.sleep(0.02)  # one publish waits 20 ms
+        split.lap(1)
+        split.end_cycle()
+    means, longest = split.take_with_longest()
+    assert longest["publish"] >= 0.02 > longest["take"]
+    assert 0.005 <= means["publish"] < longest["publish"]  # a quarter of it, per cycle
+    again, longest_again = split.take_with_longest()  # a new window
+    assert again == {"take": 0.0, "publish": 0.0}
+    assert longest_again == again
+    split.begin()
+    split.lap(0)
+    split.lap(1)
+    split.end_cycle()
+    text = split.text()
+    assert text.startswith("take ")
+    assert ", publish " in text
+    assert "(longest " in text

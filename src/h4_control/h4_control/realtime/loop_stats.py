@@ -98,6 +98,7 @@ class CycleSplit:
     def __init__(self, parts: tuple[str, ...]) -> None:
         self.parts = parts
         self._sums = [0] * len(parts)
+        self._longest = [0] * len(parts)
         self._cycles = 0
         self._t = 0
 
@@ -108,7 +109,10 @@ class CycleSplit:
     def lap(self, part: int) -> None:
         """End part number ``part`` of this cycle (loop thread)."""
         now = time.perf_counter_ns()
-        self._sums[part] += now - self._t
+        spent = now - self._t
+        self._sums[part] += spent
+        if spent > self._longest[part]:
+            self._longest[part] = spent
         self._t = now
 
     def end_cycle(self) -> None:
@@ -120,13 +124,29 @@ class CycleSplit:
 
         A lap that races the swap lands in one window or the other; nothing blocks.
         """
+        return self.take_with_longest()[0]
+
+    def take_with_longest(self) -> tuple[dict[str, float], dict[str, float]]:
+        """:meth:`take`, and the longest time of each part in one cycle of the window (s).
+
+        The longest says where a stalled cycle spent its time (a publish that waited for the
+        middleware, a take, the step), which the means hide.
+        """
         sums, self._sums = self._sums, [0] * len(self.parts)
+        longest, self._longest = self._longest, [0] * len(self.parts)
         cycles, self._cycles = self._cycles, 0
-        return {
+        means = {
             name: total / max(cycles, 1) * 1e-9
             for name, total in zip(self.parts, sums, strict=True)
         }
+        return means, {name: t * 1e-9 for name, t in zip(self.parts, longest, strict=True)}
 
     def text(self) -> str:
-        """:meth:`take` as ``"take 2.1, step 12.3"`` (µs), for a diagnostics value."""
-        return ", ".join(f"{name} {t * 1e6:.1f}" for name, t in self.take().items())
+        """The window's mean and longest time of each part (µs), for a diagnostics value.
+
+        ``"take 2.1 (longest 30.2), step 12.3 (longest 80.0)"``; starts a new window.
+        """
+        means, longest = self.take_with_longest()
+        return ", ".join(
+            f"{name} {t * 1e6:.1f} (longest {longest[name] * 1e6:.1f})" for name, t in means.items()
+        )
