@@ -26,11 +26,14 @@ With ``--markers``, instead: **markers on/off**, the rest and moves phases twice
 and with the ``markers`` node (``/h4/robot_markers`` at 30 Hz), side by side, and the ratio of
 each figure with the markers to the one without (goal: within 10 %); ``--rounds N`` alternates
 N graphs of each variant and compares medians, beside the spread between rounds of one variant.
+With ``--pinning``, the same with the shipped pinning (each loop on a CPU of its own: the drive
+the first, the controller the last) against both loops on the last CPU.
 
 Usage (inside the environment, e.g. ``tools/with_env``)::
 
     python test/benchmarks/bench_graph.py [--seconds 60] [--moves 20] [--burst 100] [--json PATH]
     python test/benchmarks/bench_graph.py --markers [--seconds 60] [--rounds 3]
+    python test/benchmarks/bench_graph.py --pinning [--seconds 60] [--rounds 3]
 """
 
 from __future__ import annotations
@@ -245,7 +248,11 @@ class Bench:
         self.faults: list[str] = []
 
     def start(
-        self, mode: str = 'feedforward', clock: str = 'realtime', factor: float = 1.0
+        self,
+        mode: str = 'feedforward',
+        clock: str = 'realtime',
+        factor: float = 1.0,
+        drive_parameters: dict[str, Any] | None = None,
     ) -> dict[str, int]:
         g = self.graph
         on_clock = {} if clock == 'realtime' else {'clock': clock, 'use_sim_time': True}
@@ -254,7 +261,7 @@ class Bench:
             'drive',
             params_file='drive.yaml',
             label=f'drive-{mode}',
-            parameters={**on_clock, 'real_time_factor': factor},
+            parameters={**on_clock, 'real_time_factor': factor, **(drive_parameters or {})},
         )
         controller = g.start(
             'h4_control',
@@ -446,10 +453,16 @@ MARKERS_FIGURES = (  # summary key, label, unit scale, unit
 MARKERS_TOLERANCE = 0.10  # figures with the markers within 10 % of those without
 
 
-def markers_variant(
-    domain_id: int, variant: str, seconds: float, seed: int
+def graph_variant(
+    domain_id: int,
+    seconds: float,
+    seed: int,
+    *,
+    markers: bool = False,
+    drive_cpu: int | None = None,
 ) -> dict[str, dict[str, float]]:
-    """One graph, with (``on``) or without (``off``) the markers node: {phase: figures}.
+    """One graph, with or without the markers node, the drive's loop on ``drive_cpu`` (None:
+    the shipped ``rt_cpu``): {phase: figures}.
 
     Every variant runs the same random moves (the same seed).
     """
@@ -457,9 +470,10 @@ def markers_variant(
     graph = Graph(domain_id, Path(tempfile.mkdtemp(prefix='h4-bench-')))
     bench = Bench(graph)
     figures: dict[str, dict[str, float]] = {}
+    drive_parameters = {} if drive_cpu is None else {'rt_cpu': drive_cpu}
     try:
-        pids = bench.start('feedforward')
-        if variant == 'on':
+        pids = bench.start('feedforward', drive_parameters=drive_parameters)
+        if markers:
             pids['markers'] = graph.start('h4_control', 'markers').pid
             seen: list[object] = []
             graph.node.create_subscription(MarkerArray, '/h4/robot_markers', seen.append, 10)
@@ -484,21 +498,53 @@ def markers_variant(
 
 
 def markers_comparison(domain_id: int, seconds: float, seed: int, rounds: int = 1) -> None:
-    """The graph's figures at rest and moving, without and with the markers node.
+    """The graph's figures at rest and moving, without and with the markers node."""
+    print(
+        f'\n[markers] without and with the markers node, {seconds:g} s per phase,'
+        f' {rounds} round(s) of each'
+    )
+    side_by_side(
+        'markers',
+        {'off': {}, 'on': {'markers': True}},
+        domain_id,
+        seconds,
+        seed,
+        rounds,
+        extra='markers_cpu',
+    )
+
+
+def pinning_comparison(domain_id: int, seconds: float, seed: int, rounds: int = 1) -> None:
+    """The graph's figures with the shipped pinning (``off``: the drive's loop on the first
+    CPU, the controller's on the last) and with both loops on the last CPU (``on``)."""
+    print(
+        f"\n[pinning] the drive's loop on CPU 0 (off) and on the controller's CPU (on),"
+        f' {seconds:g} s per phase, {rounds} round(s) of each'
+    )
+    side_by_side('pinning', {'off': {}, 'on': {'drive_cpu': -1}}, domain_id, seconds, seed, rounds)
+
+
+def side_by_side(
+    name: str,
+    variants: dict[str, dict[str, Any]],
+    domain_id: int,
+    seconds: float,
+    seed: int,
+    rounds: int,
+    extra: str | None = None,
+) -> None:
+    """Two variants of the graph (``off`` and ``on``: :func:`graph_variant` keywords), their
+    figures at rest and moving and the ratio of each, on / off.
 
     With ``rounds`` > 1 the variants alternate (off, on, on, off, off, on, ...) and each figure
     is the median over its rounds; beside each ratio, the spread of the figure between rounds of
     the same variant (max / min of the off rounds): what one round can resolve.
     """
-    print(
-        f'\n[markers] without and with the markers node, {seconds:g} s per phase,'
-        f' {rounds} round(s) of each'
-    )
     order = [('off', 'on') if k % 2 == 0 else ('on', 'off') for k in range(rounds)]
     runs: dict[str, list[dict[str, dict[str, float]]]] = {'off': [], 'on': []}
     for pair in order:
         for variant in pair:
-            runs[variant].append(markers_variant(domain_id, variant, seconds, seed))
+            runs[variant].append(graph_variant(domain_id, seconds, seed, **variants[variant]))
     rows = [
         *MARKERS_FIGURES,
         ('drive_rt_cpu', 'drive rt thread CPU', 100.0, '%'),
@@ -516,16 +562,17 @@ def markers_comparison(domain_id: int, seconds: float, seed: int, rounds: int = 
             line = f'    {label + " (" + unit + ")":34s}{off:10.1f}{on:10.1f}{ratio:10.2f}'
             print(line + (f'{spread:12.2f}' if rounds > 1 else ''))
             FIGURES.add(
-                f'markers {phase}: {label}, on / off',
+                f'{name} {phase}: {label}, on / off',
                 ratio,
                 'x',
                 1.0 + MARKERS_TOLERANCE,
                 note=f'{off:.1f} -> {on:.1f} {unit}'
                 + (f', off rounds spread {spread:.2f}' if rounds > 1 else ''),
             )
-        cpu = float(np.median([r[phase]['markers_cpu'] for r in runs['on']])) * 100
-        print(f'    markers process CPU (%){"":11s}{"":10s}{cpu:10.1f}')
-        FIGURES.add(f'markers {phase}: markers process CPU', cpu, '%')
+        if extra is not None:
+            cpu = float(np.median([r[phase][extra] for r in runs['on']])) * 100
+            print(f'    markers process CPU (%){"":11s}{"":10s}{cpu:10.1f}')
+            FIGURES.add(f'{name} {phase}: markers process CPU', cpu, '%')
 
 
 # --- the floor -----------------------------------------------------------------------------
@@ -620,14 +667,21 @@ def main() -> None:
         help='only compare the graph without and with the markers node (rest, moves)',
     )
     parser.add_argument(
+        '--pinning',
+        action='store_true',
+        help="only compare the drive's loop on CPU 0 (shipped) and on the controller's CPU",
+    )
+    parser.add_argument(
         '--rounds',
         type=int,
         default=1,
-        help='with --markers: rounds of each variant, alternated; medians (default 1)',
+        help='with --markers or --pinning: rounds of each variant, alternated; medians',
     )
     args = parser.parse_args()
     if args.rounds < 1:
         parser.error(f'--rounds {args.rounds}: at least 1')
+    if args.markers and args.pinning:
+        parser.error('--markers and --pinning: one comparison at a time')
     rng = np.random.default_rng(args.seed)
     lease = allocate_domain()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -638,9 +692,10 @@ def main() -> None:
         f'{platform.node()}: {os.cpu_count()} CPUs, {platform.processor() or platform.machine()}'
         f', Python {platform.python_version()}'
     )
-    if args.markers:
+    if args.markers or args.pinning:
+        compare = markers_comparison if args.markers else pinning_comparison
         try:
-            markers_comparison(lease.domain_id, args.seconds, args.seed, args.rounds)
+            compare(lease.domain_id, args.seconds, args.seed, args.rounds)
         finally:
             lease.release()
             FIGURES.write(args.json)
