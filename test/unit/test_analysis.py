@@ -522,6 +522,25 @@ def test_one_quintic_or_not():
     assert follows_one_quintic(k, np.zeros((201, 4)))  # nothing moved: nothing to tell
 
 
+def write_old_bag(path, topic, msgtype, definition, **fields):
+    """Five messages of ``msgtype`` as an older ``definition`` had it, 1 ms apart, into an
+    MCAP bag at ``path``; the one integer field named first in ``fields`` counts up from its
+    value, the others are as given."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    typestore.register(get_types_from_msg(definition, msgtype))
+    counted = next(iter(fields))
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        connection = writer.add_connection(topic, msgtype, typestore=typestore)
+        for i in range(5):
+            ns = T0_NS + i * 1_000_000
+            stamp = new_message(typestore, TIME, sec=ns // 10**9, nanosec=ns % 10**9)
+            values = {**fields, counted: fields[counted] + i}
+            msg = new_message(typestore, msgtype, stamp=stamp, **values)
+            writer.write(connection, ns, typestore.serialize_cdr(msg, msgtype))
+
+
 OLD_ENCODER_COUNTS = """
 builtin_interfaces/Time stamp
 uint64 seq
@@ -534,17 +553,8 @@ uint8 status
 
 def test_a_bag_from_before_the_vacuum_reads_it_as_off(tmp_path):
     """EncoderCounts as it was recorded before ``vacuum``: read, vacuum False throughout."""
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-    typestore = get_typestore(Stores.ROS2_JAZZY)
-    typestore.register(get_types_from_msg(OLD_ENCODER_COUNTS, ENC))
-    with Writer(tmp_path / 'old', version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        c_enc = writer.add_connection('/h4/drive/encoders', ENC, typestore=typestore)
-        for i in range(5):
-            ns = T0_NS + i * 1_000_000
-            stamp = new_message(typestore, TIME, sec=ns // 10**9, nanosec=ns % 10**9)
-            msg = new_message(typestore, ENC, stamp=stamp, seq=i, status=1)
-            writer.write(c_enc, ns, typestore.serialize_cdr(msg, ENC))
+    write_old_bag(tmp_path / 'old', '/h4/drive/encoders', ENC, OLD_ENCODER_COUNTS, seq=0, status=1)
     data = read_bag(tmp_path / 'old')
     np.testing.assert_array_equal(data.encoders.seq, np.arange(5))
     assert data.encoders.vacuum.dtype == bool
@@ -613,20 +623,10 @@ def test_a_move_that_waited_for_the_drive_is_one_quintic_on_the_trajectory_s_clo
 
 
 def test_a_bag_from_before_the_trajectory_cycle_reads_the_cycle(tmp_path):
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-
     definition = (
         Path(__file__).parents[2] / 'src/h4_interfaces/msg/ControllerState.msg'
     ).read_text()
     old = definition[: definition.index('uint64 trajectory_cycle')]
-    typestore = get_typestore(Stores.ROS2_JAZZY)
-    typestore.register(get_types_from_msg(old, STATE))
-    with Writer(tmp_path / 'old', version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        c_state = writer.add_connection('/h4/state', STATE, typestore=typestore)
-        for i in range(5):
-            ns = T0_NS + i * 1_000_000
-            stamp = new_message(typestore, TIME, sec=ns // 10**9, nanosec=ns % 10**9)
-            msg = new_message(typestore, STATE, stamp=stamp, cycle=40 + i, mode=IDLE)
-            writer.write(c_state, ns, typestore.serialize_cdr(msg, STATE))
+    write_old_bag(tmp_path / 'old', '/h4/state', STATE, old, cycle=40, mode=IDLE)
     data = read_bag(tmp_path / 'old')
     np.testing.assert_array_equal(data.state.trajectory_cycle, np.arange(40, 45))

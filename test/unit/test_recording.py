@@ -248,8 +248,10 @@ def small_disk(tmp_path):
         subprocess.run(['umount', str(disk)], check=True)
 
 
-def test_a_full_disk_closes_the_bag_with_every_message_written_until_then(small_disk, typestore):
-    sink = BagSink(small_disk / 'full', flush_period=0.001)
+def _fill(disk, typestore):
+    """Record big encoder messages into ``disk/full`` until the disk is full (or 5000 are
+    sent); return the sink's report and the count sent."""
+    sink = BagSink(disk / 'full', flush_period=0.001)
     sink.add_topic('/h4/drive/encoders', ENC, *message_definition(typestore, ENC))
     data = encoder_bytes(typestore, 1) + b'\0' * 4000  # big messages fill the disk quickly
     sent = 0
@@ -257,7 +259,11 @@ def test_a_full_disk_closes_the_bag_with_every_message_written_until_then(small_
         sink.put_many('/h4/drive/encoders', [data] * 10, [T0 + sent + k for k in range(10)])
         sent += 10
         time.sleep(0.002)
-    report = sink.close()
+    return sink.close(), sent
+
+
+def test_a_full_disk_closes_the_bag_with_every_message_written_until_then(small_disk, typestore):
+    report, sent = _fill(small_disk, typestore)
     assert report.error is not None
     assert 'is full' in report.error
     (topic,) = report.topics
@@ -278,15 +284,7 @@ def test_a_full_disk_that_leaves_the_bag_unfinished_says_so(small_disk, typestor
         raise OSError(errno.ENOSPC, 'No space left on device')
 
     monkeypatch.setattr(writer_module, 'write_metadata', no_room)
-    sink = BagSink(small_disk / 'full', flush_period=0.001)
-    sink.add_topic('/h4/drive/encoders', ENC, *message_definition(typestore, ENC))
-    data = encoder_bytes(typestore, 1) + b'\0' * 4000
-    sent = 0
-    while sent < 5000 and sink.error is None:
-        sink.put_many('/h4/drive/encoders', [data] * 10, [T0 + sent + k for k in range(10)])
-        sent += 10
-        time.sleep(0.002)
-    report = sink.close()
+    report, _ = _fill(small_disk, typestore)
     assert report.error is not None
     assert 'is full, and the bag could not be closed whole' in report.error
     assert 'No space left on device' in report.error
