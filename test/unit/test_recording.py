@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
 import subprocess
 import threading
 import time
@@ -290,3 +292,24 @@ def test_a_full_disk_that_leaves_the_bag_unfinished_says_so(small_disk, typestor
     assert 'No space left on device' in report.error
     assert f'h4 bag recover {small_disk / "full"}' in report.error
     assert not (small_disk / 'full' / 'metadata.yaml').exists()
+
+
+def test_a_reserve_that_cannot_grow_on_a_full_disk_closes_the_file_at_once(small_disk):
+    # The disk fills to its last block between two chunks: the next chunk's index does not fit
+    # in the reserve any more, and the writer must close on what it holds (not raise).
+    from h4_control.recording.mcap_writer import _Disk
+
+    disk = _Disk(small_disk / 'run.mcap', reserve=64 * 1024)
+    try:
+        disk.write(b'\1' * 40_000, disk._spool)  # chunk indexes, inside the reserve
+        with (small_disk / 'filler').open('wb', buffering=0) as filler:
+            for block in (1 << 16, 1):
+                with contextlib.suppress(OSError):
+                    while True:
+                        filler.write(b'\0' * block)
+        disk.grow_reserve()  # 80 kB more: refused
+        assert disk.full
+        disk.write(b'\2' * 5_000)  # the summary: written on the reserve it frees
+        assert os.path.getsize(small_disk / 'run.mcap') == 5_000
+    finally:
+        disk.close()

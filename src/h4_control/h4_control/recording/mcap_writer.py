@@ -12,7 +12,9 @@ times of :meth:`McapWriter.stats` are the library's own statistics, as of the la
 A full disk: the anonymous file of chunk indexes is allocated ``reserve`` bytes ahead of what
 it holds (grown with the summary the file will need). The first write the disk refuses frees
 them and is done again, the writer is then :attr:`McapWriter.full` and its owner closes the
-file at once: every message written until then is in a complete, indexed file.
+file at once: every message written until then is in a complete, indexed file. A disk that
+fills to its last block between two writes refuses the reserve's growth instead: the writer is
+full then too, and closes on the reserve it has.
 """
 
 from __future__ import annotations
@@ -60,7 +62,8 @@ class _Disk:
     def __init__(self, path: Path, reserve: int) -> None:
         self.file = path.open('xb', buffering=0)
         self._spool = tempfile.TemporaryFile(dir=path.parent, buffering=0)  # noqa: SIM115
-        self.reserve, self.full = reserve, False  # full: the reserve was used, close now
+        # full: the reserve was used, or could not grow: close now
+        self.reserve, self.full = reserve, False
         self.position = self.chunks = 0
         self.grow_reserve()
 
@@ -83,10 +86,19 @@ class _Disk:
         """Nothing is buffered here: every ``write`` is a system call."""
 
     def grow_reserve(self) -> None:
-        """Allocate ``reserve`` bytes, and as many as the chunk indexes hold, past their end."""
-        if self.reserve:
+        """Allocate ``reserve`` bytes, and as many as the chunk indexes hold, past their end.
+
+        A disk too full to grow it is full: the owner closes the file now, on the reserve
+        allocated so far (a write refused from then on frees it).
+        """
+        if self.reserve and not self.full:
             at = self._spool.tell()  # the summary will need about as many bytes as they hold
-            os.posix_fallocate(self._spool.fileno(), at, self.reserve + at)
+            try:
+                os.posix_fallocate(self._spool.fileno(), at, self.reserve + at)
+            except OSError as err:
+                if err.errno != errno.ENOSPC:
+                    raise
+                self.full = True
 
     def append(self, index: ChunkIndex) -> None:
         """Keep a chunk index (``Writer`` appends each chunk's to its list of them)."""
