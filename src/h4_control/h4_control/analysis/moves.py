@@ -155,11 +155,13 @@ def moving_intervals(mode: np.ndarray) -> list[tuple[int, int]]:
 def cycle_time(state: StateSeries) -> np.ndarray:
     """Return the samples' times on the trajectory's clock (s, same origin as ``t``).
 
-    ``t[0] + (trajectory_cycle - cycle[0]) * period``, the period being the median stamp
-    interval per cycle: the robot's time, at which the controller read its trajectory (on the
-    realtime clock it waits while the drive stalls, and a move is one quintic on it). A bag
-    without ``trajectory_cycle``, or with one that goes back, uses ``cycle``. Falls back to
-    the stamps ``t`` when the cycle counter does not increase strictly.
+    ``t[0] + (trajectory_cycle - lag - cycle[0]) * period``, the period being the median
+    stamp interval per cycle and ``lag`` the median of ``trajectory_cycle - cycle`` (so that
+    the clock keeps the stamps' origin): the robot's time, at which the controller read its
+    trajectory (on the realtime clock it waits while the drive stalls, and a move is one
+    quintic on it). A bag without ``trajectory_cycle``, or with one that goes back, uses
+    ``cycle``. Falls back to the stamps ``t`` when the cycle counter does not increase
+    strictly.
     """
     t = np.asarray(state.t, dtype=np.float64)
     cycle = np.asarray(state.cycle, dtype=np.int64)
@@ -175,7 +177,7 @@ def cycle_time(state: StateSeries) -> np.ndarray:
     if state.trajectory_cycle is not None and state.trajectory_cycle.size == t.size:
         robot = np.asarray(state.trajectory_cycle, dtype=np.int64)
         if robot.any() and not np.any(np.diff(robot) < 0):  # all zeros: a writer left it out
-            clock = robot
+            clock = robot - int(np.median(robot - cycle))
     uniform: np.ndarray = t[0] + (clock - cycle[0]) * period
     return uniform
 
