@@ -9,12 +9,10 @@ indexes (one per chunk: 40 a second at the 25 ms deadline) are kept in an anonym
 beside the bag instead of in memory, so a long recording's memory stays flat. The counts and
 times of :meth:`McapWriter.stats` are the library's own statistics, as of the last flush.
 
-A full disk: the anonymous file of chunk indexes is allocated ``reserve`` bytes ahead of what
-it holds (grown with the summary the file will need). The first write the disk refuses frees
-them and is done again, the writer is then :attr:`McapWriter.full` and its owner closes the
-file at once: every message written until then is in a complete, indexed file. A disk that
-fills to its last block between two writes refuses the reserve's growth instead: the writer is
-full then too, and closes on the reserve it has.
+A full disk: the chunk indexes' file is allocated ``reserve`` bytes ahead (grown with the
+summary the file will need). A write the disk refuses frees them and is done again; that, or
+a refused growth, makes the writer :attr:`McapWriter.full`, and its owner closes the file at
+once: every message written until then is in a complete, indexed file.
 """
 
 from __future__ import annotations
