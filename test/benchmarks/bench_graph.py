@@ -44,6 +44,7 @@ import json
 import math
 import os
 import platform
+import re
 import subprocess
 import sys
 import tempfile
@@ -76,6 +77,10 @@ END = [0.025, 0.075, -0.500, math.radians(20.0)]
 BUDGET_CPU = 0.15  # share of one CPU per real-time thread
 BUDGET_COMPUTE = 100e-6  # s, compute p99 live
 SPLIT_KEY = 'cycle split (us)'
+# One part of its value, "step 47.5 (longest 93.0)": the mean and the longest (µs).
+SPLIT_PART = re.compile(
+    r'(?P<name>[a-z_]+) (?P<mean>[0-9.]+)(?: \(longest (?P<longest>[0-9.]+)\))?'
+)
 BUDGET_TYPICAL = (1e-3, 3e-3, math.radians(0.2))  # ff median, worst (m), theta median (rad)
 FIGURES = Figures('bench_graph')
 
@@ -172,15 +177,24 @@ class LoopWatch:
                     )
 
     def split_summary(self, side: str, since: int) -> str:
-        """Median over the 1-s windows since ``since`` of each part's mean cost (µs)."""
+        """Median over the 1-s windows since ``since`` of each part's mean cost (µs), and
+        the longest time of the part in one cycle over those windows."""
         rows = self.split.get(side, [])[since:]
         parts: dict[str, list[float]] = {}
+        longest: dict[str, float] = {}
         for row in rows:
-            for item in row.split(','):
-                name, _, value = item.strip().rpartition(' ')
-                if name:
-                    parts.setdefault(name, []).append(float(value))
-        return ', '.join(f'{k} {np.median(v):.1f}' for k, v in parts.items()) or 'not reported'
+            for found in SPLIT_PART.finditer(row):
+                name = found['name']
+                parts.setdefault(name, []).append(float(found['mean']))
+                if found['longest'] is not None:
+                    longest[name] = max(longest.get(name, 0.0), float(found['longest']))
+        return (
+            ', '.join(
+                f'{k} {np.median(v):.1f}' + (f' (longest {longest[k]:.0f})' if k in longest else '')
+                for k, v in parts.items()
+            )
+            or 'not reported'
+        )
 
     def mark(self) -> tuple[int, int]:
         return len(self.stats), len(self.drive)
