@@ -195,12 +195,12 @@ def _columns_from_records(records: np.ndarray, fields: Mapping[str, Any]) -> dic
     names = records.dtype.names or ()
     out = {}
     for f, dt in fields.items():
-        if f in names or (f not in _LATER_FIELDS and f not in _LATER_COPIES):
-            out[f] = np.asarray(records[f], dtype=dt)
-        elif f in _LATER_COPIES:
+        if f not in names and f in _LATER_COPIES:
             out[f] = np.asarray(records[_LATER_COPIES[f]], dtype=dt)
-        else:
+        elif f not in names and f in _LATER_FIELDS:
             out[f] = np.full(records.shape[0], _LATER_FIELDS[f], dtype=dt)
+        else:
+            out[f] = np.asarray(records[f], dtype=dt)
     return out
 
 
