@@ -261,6 +261,10 @@ def _fill(disk, typestore):
         sink.put_many('/h4/drive/encoders', [data] * 10, [T0 + sent + k for k in range(10)])
         sent += 10
         time.sleep(0.002)
+    # Messages keep coming after the disk filled (a graph does not stop publishing): they are
+    # received and not written, whether or not any came while the bag was being closed.
+    sink.put_many('/h4/drive/encoders', [data] * 10, [T0 + sent + k for k in range(10)])
+    sent += 10
     return sink.close(), sent
 
 
