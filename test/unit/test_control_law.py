@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from h4_control.control import core_kernels as ck
 from h4_control.control.control_law import (
     PARAMETERS,
     CascadeController,
@@ -121,6 +122,30 @@ def test_velocity_estimate_from_counts():
         counts = np.full(4, math.floor(rate * k * 1e-3 * CPR / (2 * math.pi)))
         ctl.step(counts, _sp(q=counts * 2 * math.pi / CPR))
     assert ctl.qd == pytest.approx(np.full(4, rate), abs=0.02)
+
+
+def test_after_missed_samples_the_rate_is_the_rate_now_not_the_mean_over_the_gap():
+    accel = 200.0  # rad/s^2, the rate 2.0 rad/s at 10 ms
+    period = 1e-3
+
+    def counts_at(t: float) -> np.ndarray:
+        return np.full(4, round(0.5 * accel * t * t * CPR / (2 * math.pi)), dtype=np.int64)
+
+    def estimate(gap: int, period: float) -> float:
+        state = np.zeros((ck.LAW_STATE_ROWS, 4))
+        for k in range(11):  # every millisecond to 10 ms: the filter follows the ramp
+            ck.velocity_estimate(counts_at(k * 1e-3), 1e-3, 2 * math.pi / CPR, 500.0, period, state)
+        t = (10 + gap) * 1e-3  # then nothing for gap - 1 samples
+        ck.velocity_estimate(counts_at(t), gap * 1e-3, 2 * math.pi / CPR, 500.0, period, state)
+        return float(state[1, 0])
+
+    now = accel * 18e-3  # 3.6 rad/s at the sample 8 ms after the last
+    # Within the lag of the estimate it starts from (half a period of finite difference and
+    # the filter's, about 0.8 ms: 0.16 rad/s at this acceleration).
+    assert estimate(8, period) == pytest.approx(now, abs=0.16)
+    # Read as one long sample interval (a period of 8 ms): the mean rate over the gap, which
+    # lags by half of it (0.8 rad/s here), as the estimate did before.
+    assert estimate(8, 8e-3) < now - 0.5
 
 
 def test_anti_windup_limits_the_integrators_while_saturated():

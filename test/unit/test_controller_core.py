@@ -1107,6 +1107,41 @@ def test_without_sampling_times_a_stall_misleads_the_estimate(robot):
     assert _error(rig.snaps[-2]) > 3.0e-3  # A's age (3.5 ms) times the speed
 
 
+def _controller_stall(robot, cycles: int, planned: bool, at: int = 60) -> float:
+    """The typical move; the controller's cycles ``at`` to ``at + cycles - 1`` never run while
+    the drive runs on, with the commands planned ahead (``planned``) or holding the last one.
+
+    Returns the largest tracking error the controller reads after it (m)."""
+    rig = Rig(robot, ControllerConfig(robot_clock=True)).enabled()
+    core, drive = rig.core, rig.drive
+    assert core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.15).accepted
+    pending, sent, errors = rig.pending, False, []
+    for i in range(190):
+        runs = not at <= i < at + cycles
+        if runs:
+            out = core.step(rig.counts, rig.status, rig.echo, rig.k, 0.0, rig.k - 0.5)
+            if i > at and core.snapshot().mode == Mode.MOVING:
+                errors.append(_error(core.snapshot()))
+        if pending is not None and not sent:  # the last command reaches the drive
+            ahead = pending.ahead if planned and pending.ahead is not None else ()
+            drive.command(pending.voltage, pending.enable, pending.seq, ahead=ahead)
+            sent = True
+        if runs:
+            pending, sent = out, False
+        sample = drive.step(DT)
+        rig.counts, rig.status, rig.echo = sample.counts, int(sample.status), sample.command_seq
+        rig.k += 1
+    return max(errors)
+
+
+def test_the_commands_planned_ahead_carry_the_robot_through_a_controller_stall(robot):
+    alone = _controller_stall(robot, 0, planned=True)
+    # 8 ms without the controller at 1.5 m/s: the drive plays the planned commands.
+    assert _controller_stall(robot, 8, planned=True) < alone + 0.03e-3
+    # Holding the last command instead, the robot drifts off the path meanwhile.
+    assert _controller_stall(robot, 8, planned=False) > alone + 0.1e-3
+
+
 def test_cycles_without_a_current_sample_leave_the_tracking_error_alone(robot):
     rig = Rig(robot).enabled()
     assert rig.core.handle_move(PAPER_TARGET, Space.CARTESIAN, 0.15).accepted

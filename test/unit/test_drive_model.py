@@ -362,6 +362,46 @@ def test_zero_order_hold_and_command_time(drive: DriveModel) -> None:
     assert drive.step(DT).status & S.WATCHDOG
 
 
+def test_ticks_without_a_command_apply_the_commands_planned_ahead(drive: DriveModel) -> None:
+    gain = drive.robot.motors.amplifier_gain
+    ahead = [[2.0, 0.0, 0.0, 0.0], [3.0, 0.0, 0.0, 0.0]]
+    drive.command([1.0, 0.0, 0.0, 0.0], enable=True, seq=5, ahead=ahead)
+    torques = [drive.step(DT).torque[0] / gain for _ in range(4)]
+    # This command, then its plan a cycle each, then the last planned row held.
+    np.testing.assert_allclose(torques, [1.0, 2.0, 3.0, 3.0], atol=1e-3)
+    # A command every tick: its own voltage, the plan never used (the zero-order hold).
+    for seq, v in ((6, 4.0), (7, 5.0)):
+        drive.command([v, 0.0, 0.0, 0.0], enable=True, seq=seq, ahead=ahead)
+        assert drive.step(DT).torque[0] / gain == pytest.approx(v, abs=1e-3)
+
+
+def test_a_repeat_goes_on_with_the_plan_and_refreshes_the_watchdog(drive: DriveModel) -> None:
+    gain = drive.robot.motors.amplifier_gain
+    drive.command([1.0, 0.0, 0.0, 0.0], enable=True, seq=5, ahead=[[2.0, 0, 0, 0], [3.0, 0, 0, 0]])
+    assert drive.step(DT).torque[0] / gain == pytest.approx(1.0, abs=1e-3)
+    for seq, planned in ((6, 2.0), (7, 3.0)):
+        drive.command([1.0, 0.0, 0.0, 0.0], enable=True, seq=seq, repeat=True)
+        sample = drive.step(DT)
+        assert sample.torque[0] / gain == pytest.approx(planned, abs=1e-3)
+        assert sample.command_seq == seq
+    for seq in range(8, 40):  # 32 ms of repeats: the watchdog is fed
+        drive.command([1.0, 0.0, 0.0, 0.0], enable=True, seq=seq, repeat=True)
+        assert drive.step(DT).status == S.ENABLED
+    # A repeat without a plan is a command like any other.
+    drive.command([4.0, 0.0, 0.0, 0.0], enable=True, seq=40)
+    drive.command([4.5, 0.0, 0.0, 0.0], enable=True, seq=41, repeat=True)
+    assert drive.step(DT).torque[0] / gain == pytest.approx(4.5, abs=1e-3)
+
+
+@pytest.mark.parametrize('row', [[math.nan, 0.0, 0.0, 0.0], [12.0, 0.0, 0.0, 0.0]])
+def test_a_bad_planned_row_is_a_bad_command_when_applied(drive: DriveModel, row: list) -> None:
+    drive.command([1.0, 0.0, 0.0, 0.0], enable=True, seq=1, ahead=[row])
+    assert drive.step(DT).status == S.ENABLED
+    sample = drive.step(DT)
+    assert sample.status == S.BAD_COMMAND
+    np.testing.assert_array_equal(sample.torque, 0.0)
+
+
 def test_disable_turns_the_torque_off_without_a_fault(drive: DriveModel) -> None:
     drive.command([2.0] * 4, enable=True, seq=1)
     assert drive.step(DT).torque.any()

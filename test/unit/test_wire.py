@@ -29,7 +29,24 @@ def test_drive_command_matches_rclpy():
     assert msg.enable is True
     assert len(serialize_message(msg)) == len(data)
     back = wire.decode_drive_command(serialize_message(msg))
-    assert back == (STAMP, 12345678901, (1.5, -9.99, 0.0, 10.0), True, False)
+    assert back == (STAMP, 12345678901, (1.5, -9.99, 0.0, 10.0), True, False, False, ())
+
+
+def test_the_commands_planned_ahead_cross_as_rclpy_reads_them():
+    ahead = np.arange(12.0).reshape(3, 4) - 5.5
+    data = wire.encode_drive_command(STAMP, 9, [1.0, 2.0, 3.0, 4.0], True, False, True, ahead)
+    msg = deserialize_message(data, DriveCommand)
+    assert (msg.repeat, msg.ahead_count) == (True, 3)
+    assert list(msg.voltage_ahead[:12]) == ahead.reshape(-1).tolist()
+    assert not any(msg.voltage_ahead[12:])
+    back = wire.decode_drive_command(serialize_message(msg))
+    assert back.repeat is True
+    assert back.ahead == tuple(ahead.reshape(-1))
+
+
+def test_more_cycles_ahead_than_the_message_holds_are_refused():
+    with pytest.raises(ValueError, match='at most 10 cycles'):
+        wire.encode_drive_command(STAMP, 9, [0.0] * 4, True, ahead=np.zeros((11, 4)))
 
 
 @pytest.mark.parametrize('vacuum', [False, True])

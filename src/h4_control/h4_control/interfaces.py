@@ -18,6 +18,7 @@ from enum import IntEnum, IntFlag
 from typing import NamedTuple
 
 __all__ = [
+    "AHEAD_CYCLES",
     "LOOP_STATS_FIGURES",
     "STATE_ROWS",
     "STATE_ROW_NAMES",
@@ -26,6 +27,10 @@ __all__ = [
     "Space",
     "StateRow",
 ]
+
+
+AHEAD_CYCLES = 10
+"""Cycles of commands planned ahead in one ``DriveCommand`` (``voltage_ahead``, 4 V each)."""
 
 
 class Mode(IntEnum):

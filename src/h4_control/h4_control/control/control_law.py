@@ -291,6 +291,23 @@ class CascadeController:
         self._ref = np.zeros((3, 4))
         self.set_gains(gains)
 
+    def plan_ahead(
+        self,
+        rows: NDArray[np.float64],
+        s: int,
+        ff_now: NDArray[np.float64],
+        out: NDArray[np.float64],
+    ) -> int:
+        """The voltages of the cycles after this step on a path read at full speed (V).
+
+        This step's feedback torque held, with the feedforward of path rows ``s + 1`` on
+        (:func:`~h4_control.control.core_kernels.plan_ahead`), written to ``out`` (cycles, 4).
+
+        Returns:
+            The cycles written (0 in mode ``paper``, which has no feedforward).
+        """
+        return int(ck.plan_ahead(rows, s, ff_now, self._params, self.state, out))
+
     def set_gains(
         self, gains: Gains, setpoint: Setpoint | NDArray[np.float64] | None = None
     ) -> None:
@@ -329,6 +346,7 @@ class CascadeController:
             self._tau_max,
             self.amplifier_gain,
             1.0 if self._feedforward else 0.0,
+            self.dt,
         )
 
     def _transfer(self, old: Gains, new: Gains, setpoint: Setpoint | NDArray[np.float64]) -> None:

@@ -53,7 +53,7 @@ from h4_control.control.time_scaling import (
     scale_params,
     scaled_setpoint,
 )
-from h4_control.interfaces import STATE_ROW_NAMES, DriveStatus, Mode
+from h4_control.interfaces import AHEAD_CYCLES, STATE_ROW_NAMES, DriveStatus, Mode
 from h4_control.jit import warm_up as run_warm_up
 from h4_control.model.dynamics import H4Dynamics, ScalarInverseDynamics
 
@@ -205,6 +205,7 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
         # ahead) reaches its row, so the mass in the model and in the plant change together.
         self._event_ahead = round(cfg.feedforward_lookahead)
         self._scaled = np.zeros((ck.SETPOINT_ROWS, 4))  # setpoint rows read off full speed
+        self._ahead = np.zeros((AHEAD_CYCLES, 4))  # V, the commands planned ahead
         self._link = _DriveLink()
         self._inbox = _Inbox()
         self._faults = _Faults()
@@ -254,11 +255,14 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
 
         def estimate() -> None:
             state = np.zeros((ck.LAW_STATE_ROWS, 4))
-            ck.velocity_estimate(s.counts.copy(), 1e-3, 1e-5, gains.velocity_cutoff, state)
+            ck.velocity_estimate(s.counts.copy(), 1e-3, 1e-5, gains.velocity_cutoff, 1e-3, state)
 
         def publish() -> None:
             state = np.zeros((ck.LAW_STATE_ROWS, 4))
             ck.publish_rows(self._block.copy(), hold, False, state, ck.COMMAND_LAW)
+            rows = np.zeros((3, ck.SETPOINT_ROWS, 4))
+            params = np.zeros(ck.LAW_PARAM_SIZE)
+            ck.plan_ahead(rows, 0, hold[2], params, state, np.zeros((AHEAD_CYCLES, 4)))
 
         def scaling() -> None:
             path = np.zeros((3, 8, 4))
@@ -304,12 +308,23 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
             self._step(counts, drive_status, command_seq_echo, cycle, sample_time)
         except Exception as err:
             self._internal_fault(err)
+        kind = self._command
         try:
             voltage = self._publish(lateness, t0)
         except Exception:  # a missed snapshot is written next cycle; the command is not lost
             voltage = self._apply_command()
+        ahead = None
+        if kind == _LAW:
+            try:
+                ahead = self._plan_ahead()
+            except Exception:  # the drive then holds the command
+                ahead = None
+        enable = self._link.enable
         # tuple.__new__: the NamedTuple without its Python-level __new__ (every field given).
-        return _new_tuple(DriveOutput, (voltage, self._link.enable, self.cycle, self._vacuum))
+        return _new_tuple(
+            DriveOutput,
+            (voltage, enable, self.cycle, self._vacuum, kind == _KEEP and enable, ahead),
+        )
 
     def _apply_command(self) -> FloatArray:
         """The voltage of this cycle's command, applied without the kernel (fallback)."""
@@ -464,7 +479,7 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
         h = (t - self._law_time) * self._period
         self._law_time = t
         ck.velocity_estimate(
-            self._sample.counts, h, law.rad_per_count, law.gains.velocity_cutoff, law.state
+            self._sample.counts, h, law.rad_per_count, law.gains.velocity_cutoff, law.dt, law.state
         )
 
     def _step(

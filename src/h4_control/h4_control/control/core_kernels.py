@@ -46,6 +46,7 @@ __all__ = [
     "forward_message",
     "forward_recurrence",
     "forward_update",
+    "plan_ahead",
     "publish_rows",
     "sample_pose",
     "velocity_estimate",
@@ -208,13 +209,13 @@ def forward_message(status: int, info: FloatArray, tol: float, max_iter: int) ->
 
 # --- cascade law -----------------------------------------------------------------------------
 
-LAW_PARAM_SIZE = 12
+LAW_PARAM_SIZE = 13
 """Length of the law's parameter array (:func:`cascade_step`'s ``params``).
 
 0 rad per count; 1 kp_position (1/s); 2 ki_position (1/s²); 3 kd_position; 4 kp_velocity
 (N·m·s/rad); 5 ki_velocity (N·m/rad); 6 velocity_cutoff (Hz); 7 antiwindup_time (s);
 8 torque_feedforward_scale; 9 torque limit (N·m); 10 amplifier gain (N·m/V); 11 1.0 in mode
-``feedforward``, else 0.0.
+``feedforward``, else 0.0; 12 the sampling period (s).
 """
 
 LAW_STATE_ROWS = 12
@@ -248,13 +249,18 @@ def velocity_estimate(
     h: float,
     rad_per_count: float,
     cutoff: float,
+    period: float,
     state: FloatArray,
 ) -> int:
     """The law's velocity estimate from one encoder sample, in place in its ``state``.
 
     Per joint: ``q = counts * rad_per_count``; ``qd += a ((q - q_prev) / h - qd)`` with
     ``a = 1 - exp(-2 pi f_c h)`` (a finite difference through a first-order low-pass);
-    ``q_prev = q``. The first sample after a reset only sets ``q_prev``. :func:`cascade_step`
+    ``q_prev = q``. After missed samples (``h`` over 1.5 periods) the mean rate over ``h``
+    is the rate at ``t - h / 2``, and the rate at ``t`` its line through the estimate at
+    ``t - h``: ``qd = 2 (q - q_prev) / h - qd`` (exact at a constant acceleration; the
+    filtered difference would lag by ``h / 2`` and kick the velocity loop). The first
+    sample after a reset only sets ``q_prev``. :func:`cascade_step`
     starts with it; the controller also runs it alone while disabled or faulted, so that the
     estimate follows the encoders in every mode.
 
@@ -263,6 +269,7 @@ def velocity_estimate(
         h: time since the previous sample (s), > 0.
         rad_per_count: radians per encoder count.
         cutoff: the low-pass cut-off ``f_c`` (Hz).
+        period: the sampling period (s).
         state: the law's (12, 4) state (:data:`LAW_STATE_ROWS`): rows q, qd, previous q
             and the flag of ``LAW_MISC`` are updated.
 
@@ -279,6 +286,11 @@ def velocity_estimate(
         for i in range(4):
             q_prev[i] = q[i]
         misc[2] = 1.0
+    if h > 1.5 * period:  # samples missed: the mean rate over h is the rate at t - h / 2
+        for i in range(4):
+            qd[i] = 2.0 * (q[i] - q_prev[i]) / h - qd[i]
+            q_prev[i] = q[i]
+        return 0
     alpha = 1.0 - math.exp(-2.0 * math.pi * cutoff * h)
     for i in range(4):
         wi = q[i] - q_prev[i]
@@ -358,7 +370,7 @@ def cascade_step(
     i_p = state[5]
     i_v = state[6]
     e = state[8]
-    velocity_estimate(counts, h, rpc, params[6], state)
+    velocity_estimate(counts, h, rpc, params[6], params[12], state)
     w = state[10]
     tau_u = state[11]
     any_sat = False
@@ -422,6 +434,49 @@ def cascade_step(
                 torque[j] = 0.0
             return 3
     return 1 if any_sat else 0
+
+
+@kernel
+def plan_ahead(
+    rows: FloatArray,
+    s: int,
+    ff_now: FloatArray,
+    params: FloatArray,
+    state: FloatArray,
+    out: FloatArray,
+) -> int:
+    """The voltages of the next cycles on a path read at full speed, in place (V).
+
+    Cycle ``d`` of ``out`` (the ``d + 1``-th after this one) gets this cycle's torque with
+    the path's feedforward of row ``s + 1 + d`` in place of this row's (``ff_now``): the
+    feedback part is held, the rows past the path's end repeat its last row, each torque is
+    clipped to the limit (``DriveCommand.voltage_ahead``).
+
+    Args:
+        rows: (N, >= 3, 4) setpoint rows of the path (row 2: tau_ff, N·m).
+        s: the path row of this cycle.
+        ff_now: (4,) this cycle's feedforward torque (N·m).
+        params: the law's parameters (:data:`LAW_PARAM_SIZE`).
+        state: the law's state after this cycle's step (:data:`LAW_STATE_ROWS`).
+        out: (cycles, 4) output.
+
+    Returns:
+        The cycles written: ``out``'s, or 0 without the feedforward (the paper's law).
+    """
+    if params[11] == 0.0:
+        return 0
+    last = rows.shape[0] - 1
+    k_ff = params[8]
+    tau_max = params[9]
+    gain = params[10]
+    tau_u = state[11]
+    for d in range(out.shape[0]):
+        k = min(s + 1 + d, last)
+        for j in range(4):
+            t = tau_u[j] + k_ff * (rows[k, 2, j] - ff_now[j])
+            t = min(max(t, -tau_max), tau_max)
+            out[d, j] = t / gain
+    return out.shape[0]
 
 
 # --- the controller's state block ------------------------------------------------------------

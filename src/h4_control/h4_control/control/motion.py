@@ -30,6 +30,7 @@ from h4_control.interfaces import Mode
 if TYPE_CHECKING:
     from numpy.typing import NDArray
 
+    from h4_control.control.control_law import CascadeController
     from h4_control.control.records import MoveOrder, PauseOrder, SpeedOrder, StopOrder, Track
 
     FloatArray = NDArray[np.float64]
@@ -89,6 +90,9 @@ class MotionSide:
     _event_ahead: int  # samples ahead at which a gripper event takes effect
     _scaled: FloatArray  # setpoint rows read off full speed
     _scale_prm: FloatArray  # the time-scaling parameters
+    _sp: FloatArray  # this cycle's setpoint rows
+    _ahead: FloatArray  # (AHEAD_CYCLES, 4) the voltages planned ahead (V)
+    law: CascadeController
 
     def _stop_order(self, order: StopOrder) -> None:
         m = self._motion
@@ -176,6 +180,24 @@ class MotionSide:
             self._hold.rows[:] = rows
             return self._hold_here()
         return rows
+
+    def _plan_ahead(self) -> FloatArray | None:
+        """The voltages planned for the next cycles (``DriveCommand.voltage_ahead``), or None.
+
+        Planned on a path read at full speed on a whole row, the prepared rows; not in a
+        ramp of the time scale (a stop, a pause, an override), a hold, or mode ``paper``:
+        the drive then holds the command.
+        """
+        m = self._motion
+        track = m.track
+        if track is None:
+            return None
+        sc = m.scale
+        s = sc[_S]
+        if sc[_R] != 1.0 or sc[_RD] != 0.0 or sc[_TARGET] != 1.0 or s != math.floor(s):
+            return None
+        n = self.law.plan_ahead(track.rows, int(s), self._sp[2], self._ahead)
+        return self._ahead[:n].copy() if n else None
 
     def _gripper(self, m: _Motion, reached: float, end: bool) -> None:
         """Apply the gripper events of the rows up to ``reached`` (all of them at the end)."""

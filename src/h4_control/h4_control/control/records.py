@@ -161,12 +161,18 @@ class DriveOutput(NamedTuple):
         seq: sequence number to publish as ``DriveCommand.seq`` (the cycle); the drive's
             echo of it is the ``command_seq_echo`` of a later step.
         vacuum: the gripper's vacuum output (``DriveCommand.vacuum``).
+        repeat: no new sample this cycle: the command of the cycle before
+            (``DriveCommand.repeat``).
+        ahead: (n, 4) the voltages planned for the next n cycles (V), or None
+            (``DriveCommand.voltage_ahead``).
     """
 
     voltage: FloatArray
     enable: bool
     seq: int = 0
     vacuum: bool = False
+    repeat: bool = False
+    ahead: FloatArray | None = None
 
 
 class MoveResult(NamedTuple):

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from h4_control.errors import ParameterError
-from h4_control.interfaces import DriveStatus
+from h4_control.interfaces import AHEAD_CYCLES, DriveStatus
 from h4_control.jit import warm_up
 from h4_control.model.dynamics import H4Dynamics
 from h4_control.model.robot_params import PlantFactors, apply_plant_factors
@@ -166,6 +166,10 @@ class DriveModel:
         self._stale = np.zeros(1, dtype=np.int64)
         self._torque_cmd = np.zeros(4)
         self._no_torque = np.zeros(4)
+        self._ahead = np.zeros((AHEAD_CYCLES, 4))  # V, the commands planned after the last
+        self._ahead_n = 0  # rows of _ahead that are valid
+        self._ahead_i = 0  # the next row to apply
+        self._fresh = False  # a command came since the last tick
         self.counts_out = np.zeros(4, dtype=np.int64)
         self.reset()
 
@@ -248,6 +252,8 @@ class DriveModel:
         self._latched = 0
         self._overspeed = False
         self._torque_cmd.fill(0.0)
+        self._ahead_n = self._ahead_i = 0
+        self._fresh = False
         self._out.fill(0.0)
         self._set_vacuum(False)
         # The joints inside their range, which arms the over-travel check (the same kernel as
@@ -322,8 +328,16 @@ class DriveModel:
         t: float | None = None,
         *,
         vacuum: bool = False,
+        repeat: bool = False,
+        ahead: Sequence[float] | FloatArray = (),
     ) -> None:
         """Receive an analog command; it is held until the next one (zero-order hold).
+
+        A tick that starts without a command since the one before applies instead the next
+        of the commands planned ``ahead`` of the last one, and then holds the last of them
+        (``DriveCommand.voltage_ahead``); a ``repeat`` refreshes the watchdog, the seq, the
+        enable and the vacuum and goes on with that plan. A planned row that is not a
+        number or out of range is a bad command when it is applied.
 
         Args:
             voltages: amplifier input per motor (V), valid range [-10, 10].
@@ -331,6 +345,9 @@ class DriveModel:
             seq: the command's sequence number (reported as ``command_seq``).
             t: arrival time on the drive clock (s); default: now.
             vacuum: the gripper's vacuum output (on: the nacelle carries the payload).
+            repeat: the sender's last command again (it had no new sample).
+            ahead: 4 voltages per cycle planned after this command (V), at most
+                ``AHEAD_CYCLES`` cycles, flat or (n, 4); ignored with ``repeat``.
         """
         if bool(vacuum) != self._vacuum:
             self._set_vacuum(bool(vacuum))
@@ -341,6 +358,10 @@ class DriveModel:
             self._latched = 0
         self._prev_enable = enable
         self._enable = enable
+        if repeat and self._ahead_n:
+            return
+        self._fresh = True
+        self._ahead_n = self._ahead_i = 0
         try:
             v0, v1, v2, v3 = voltages
             valid = pk.dac(
@@ -351,6 +372,27 @@ class DriveModel:
         if not valid:
             self._latched |= _BAD_COMMAND
             self._torque_cmd.fill(0.0)
+        elif len(ahead):
+            self._plan(ahead)
+
+    def _plan(self, ahead: Sequence[float] | FloatArray) -> None:
+        """Keep the rows planned ahead (4 numbers each; a misshaped plan is none)."""
+        try:
+            rows = np.asarray(ahead, dtype=np.float64).reshape(-1, 4)
+        except (TypeError, ValueError):
+            return
+        n = min(rows.shape[0], AHEAD_CYCLES)
+        self._ahead[:n] = rows[:n]
+        self._ahead_n = n
+
+    def _apply_planned(self) -> None:
+        """A tick without a new command: the next planned row, if one is left, held from now."""
+        a = self._ahead[self._ahead_i]
+        self._ahead_i += 1
+        if not pk.dac(a[0], a[1], a[2], a[3], self._consts, self._torque_cmd):
+            self._latched |= _BAD_COMMAND
+            self._torque_cmd.fill(0.0)
+            self._ahead_n = 0
 
     def _set_vacuum(self, on: bool) -> None:
         """Apply the vacuum: the nacelle's translating mass with or without the payload."""
@@ -467,6 +509,9 @@ class DriveModel:
             msg = f"drive step dt must be a finite positive time, got {dt!r} s"
             raise ParameterError(msg)
         dt_ns = round(dt * 1e9)
+        if not self._fresh and self._ahead_i < self._ahead_n:
+            self._apply_planned()
+        self._fresh = False
         # A step longer than the watchdog's remaining time (a stalled caller) is split where
         # the watchdog expires, so the torque goes off at that instant, not at the step's end.
         expiry_ns = self._last_command_ns + self._watchdog_ns + 1

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, NamedTuple, TypeAlias
 
 import numpy as np
 
-from h4_control.interfaces import STATE_ROWS
+from h4_control.interfaces import AHEAD_CYCLES, STATE_ROWS
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -25,7 +25,7 @@ Vector4: TypeAlias = 'Sequence[float] | np.ndarray'
 HEADER = b'\x00\x01\x00\x00'  # CDR, little endian
 _NS = 1_000_000_000
 
-_DRIVE_COMMAND = struct.Struct('<4siIQ4d??2x')
+_DRIVE_COMMAND = struct.Struct(f'<4siIQ4d???B4x{4 * AHEAD_CYCLES}d')
 _ENCODER_COUNTS = struct.Struct('<4siIQ4qQiIB?2x')
 _STATE_HEAD = struct.Struct('<4siIQB7x')  # up to the seven arrays
 _STATE_TAIL = struct.Struct('<3dQ')  # lateness, compute_time, speed_scale, trajectory_cycle
@@ -55,6 +55,8 @@ class Command(NamedTuple):
     voltage: tuple[float, float, float, float]  # V
     enable: bool
     vacuum: bool = False
+    repeat: bool = False  # no new sample: the last command again
+    ahead: tuple[float, ...] = ()  # V, 4 per cycle planned after this one (ahead_count cycles)
 
 
 def _time(stamp_ns: int) -> tuple[int, int]:
@@ -63,7 +65,13 @@ def _time(stamp_ns: int) -> tuple[int, int]:
 
 
 def encode_drive_command(
-    stamp_ns: int, seq: int, voltage: Vector4, enable: bool, vacuum: bool = False
+    stamp_ns: int,
+    seq: int,
+    voltage: Vector4,
+    enable: bool,
+    vacuum: bool = False,
+    repeat: bool = False,
+    ahead: np.ndarray | None = None,
 ) -> bytes:
     """Serialize a ``DriveCommand``.
 
@@ -73,9 +81,28 @@ def encode_drive_command(
         voltage: 4 amplifier inputs (V).
         enable: amplifiers on.
         vacuum: the gripper's vacuum output on.
+        repeat: the last command again (no new sample this cycle).
+        ahead: (n, 4) voltages planned for the next n cycles (V), n <= ``AHEAD_CYCLES``;
+            None: none.
     """
     v0, v1, v2, v3 = voltage
-    return _DRIVE_COMMAND.pack(HEADER, *_time(stamp_ns), seq, v0, v1, v2, v3, enable, vacuum)
+    n = 0 if ahead is None else len(ahead)
+    rows = _NO_AHEAD if n == 0 else _ahead_values(ahead, n)  # type: ignore[arg-type]
+    return _DRIVE_COMMAND.pack(
+        HEADER, *_time(stamp_ns), seq, v0, v1, v2, v3, enable, vacuum, repeat, n, *rows
+    )
+
+
+_NO_AHEAD = (0.0,) * (4 * AHEAD_CYCLES)
+
+
+def _ahead_values(ahead: np.ndarray, n: int) -> list[float]:
+    """The ``voltage_ahead`` field's 40 numbers: ``n`` rows of 4, then zeros."""
+    if n > AHEAD_CYCLES:
+        msg = f'at most {AHEAD_CYCLES} cycles ahead, got {n}'
+        raise ValueError(msg)
+    values: list[float] = np.asarray(ahead, dtype=np.float64).reshape(-1).tolist()
+    return values + [0.0] * (4 * AHEAD_CYCLES - len(values))
 
 
 def decode_drive_command(data: bytes) -> Command:
@@ -83,8 +110,11 @@ def decode_drive_command(data: bytes) -> Command:
     if len(data) != DRIVE_COMMAND_SIZE:
         msg = f'DriveCommand is {DRIVE_COMMAND_SIZE} bytes, got {len(data)}'
         raise ValueError(msg)
-    _, sec, nanosec, seq, v0, v1, v2, v3, enable, vacuum = _DRIVE_COMMAND.unpack(data)
-    return Command(sec * _NS + nanosec, seq, (v0, v1, v2, v3), enable, vacuum)
+    _, sec, nanosec, seq, v0, v1, v2, v3, enable, vacuum, repeat, n, *rows = _DRIVE_COMMAND.unpack(
+        data
+    )
+    ahead = tuple(rows[: 4 * min(n, AHEAD_CYCLES)])
+    return Command(sec * _NS + nanosec, seq, (v0, v1, v2, v3), enable, vacuum, repeat, ahead)
 
 
 def encode_encoder_counts(

@@ -284,7 +284,9 @@ class Controller(Node):
         split.lap(_STEP)
 
         # The core's cycle, seq and enable are a non-negative int and a bool.
-        command = wire.encode_drive_command(stamp_ns, out.seq, out.voltage, out.enable, out.vacuum)
+        command = wire.encode_drive_command(
+            stamp_ns, out.seq, out.voltage, out.enable, out.vacuum, out.repeat, out.ahead
+        )
         split.lap(_ENCODE)
         self._rt_last_command = command
         if not rt_publish(self, self._command_pub, command):

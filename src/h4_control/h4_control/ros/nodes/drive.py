@@ -201,6 +201,8 @@ class Drive(Node):
                 c.seq,
                 max(received_ns - origin, 0) * 1e-9,
                 vacuum=c.vacuum,
+                repeat=c.repeat,
+                ahead=c.ahead,
             )
             self._rt_received_ns = received_ns
         split.end_cycle()
