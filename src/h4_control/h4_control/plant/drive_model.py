@@ -167,8 +167,9 @@ class DriveModel:
         self._torque_cmd = np.zeros(4)
         self._no_torque = np.zeros(4)
         self._ahead = np.zeros((AHEAD_CYCLES, 4))  # V, the commands planned after the last
-        self._ahead_n = 0  # rows of _ahead that are valid
+        self._ahead_n = 0  # rows of _ahead that are valid (-1: in _ahead_src, not read yet)
         self._ahead_i = 0  # the next row to apply
+        self._ahead_src: Sequence[float] | FloatArray = ()
         self._fresh = False  # a command came since the last tick
         self.counts_out = np.zeros(4, dtype=np.int64)
         self.reset()
@@ -376,17 +377,21 @@ class DriveModel:
             self._plan(ahead)
 
     def _plan(self, ahead: Sequence[float] | FloatArray) -> None:
-        """Keep the rows planned ahead (4 numbers each; a misshaped plan is none)."""
-        try:
-            rows = np.asarray(ahead, dtype=np.float64).reshape(-1, 4)
-        except (TypeError, ValueError):
-            return
-        n = min(rows.shape[0], AHEAD_CYCLES)
-        self._ahead[:n] = rows[:n]
-        self._ahead_n = n
+        """Keep the rows planned ahead, read when the first is applied (most never are)."""
+        self._ahead_src = ahead
+        self._ahead_n = -1  # not read yet
 
     def _apply_planned(self) -> None:
         """A tick without a new command: the next planned row, if one is left, held from now."""
+        if self._ahead_n < 0:  # the plan's first use: 4 numbers a row (misshaped: none)
+            try:
+                rows = np.asarray(self._ahead_src, dtype=np.float64).reshape(-1, 4)
+            except (TypeError, ValueError):
+                rows = self._ahead[:0]
+            self._ahead_n = min(rows.shape[0], AHEAD_CYCLES)
+            self._ahead[: self._ahead_n] = rows[: self._ahead_n]
+            if self._ahead_n == 0:
+                return
         a = self._ahead[self._ahead_i]
         self._ahead_i += 1
         if not pk.dac(a[0], a[1], a[2], a[3], self._consts, self._torque_cmd):
@@ -509,7 +514,7 @@ class DriveModel:
             msg = f"drive step dt must be a finite positive time, got {dt!r} s"
             raise ParameterError(msg)
         dt_ns = round(dt * 1e9)
-        if not self._fresh and self._ahead_i < self._ahead_n:
+        if not self._fresh and (self._ahead_n < 0 or self._ahead_i < self._ahead_n):
             self._apply_planned()
         self._fresh = False
         # A step longer than the watchdog's remaining time (a stalled caller) is split where
