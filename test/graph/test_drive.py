@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import struct
 from pathlib import Path
 
 import numpy as np
@@ -113,3 +114,30 @@ def test_watchdog_turns_torque_off_in_the_first_sample_20_ms_after_the_last_comm
     print('watchdog reaction after receipt, wall clock (ms):', np.round(own * 1e3, 2))
     print('watchdog reaction after sending, wall clock (ms):', np.round(end_to_end * 1e3, 2))
     assert np.all(own >= 0.020), 'the watchdog tripped before 20 ms of silence'
+
+
+def test_a_command_of_another_layout_is_ignored_and_said(graph):
+    # A 56-byte DriveCommand, the layout before the commands planned ahead (a bag of an
+    # older definition played into the graph), then commands of this one.
+    drive = graph.start('h4_control', 'drive', parameters={'rt_priority': 50})
+    graph.wait_for_topics([ENCODERS])
+    received = graph.collect(EncoderCounts, ENCODERS, qos=1000)
+    pub = graph.node.create_publisher(DriveCommand, COMMAND, 10)
+    graph.spin_until(lambda: graph.node.count_subscribers(COMMAND) > 0, 10.0, 'drive subscribed')
+    volts = holding_voltages()
+    old = struct.pack('<4siIQ4d??2x', b'\x00\x01\x00\x00', 0, 0, 7, *volts, True, False)
+    sent = {'n': 0}
+
+    def send() -> None:
+        sent['n'] += 1
+        if sent['n'] % 2:
+            pub.publish(old)
+        else:
+            pub.publish(DriveCommand(seq=sent['n'], voltage=volts, enable=True))
+
+    graph.node.create_timer(0.004, send)
+    graph.spin_until(lambda: any(m.command_seq >= 20 for m in received), 10.0, 'commands applied')
+    graph.spin_until(lambda: 'of another layout' in drive.log(), 5.0, 'the drive says so')
+    # The drive ran on and applied only the commands it could read (even seqs), never 7.
+    assert {m.command_seq for m in received} <= set(range(0, sent['n'] + 1, 2))
+    assert received[-1].status & EncoderCounts.STATUS_ENABLED

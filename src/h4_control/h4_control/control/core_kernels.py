@@ -476,7 +476,7 @@ def plan_ahead(
             t = tau_u[j] + k_ff * (rows[k, 2, j] - ff_now[j])
             t = min(max(t, -tau_max), tau_max)
             out[d, j] = t / gain
-    return out.shape[0]
+    return int(out.shape[0])
 
 
 # --- the controller's state block ------------------------------------------------------------

@@ -99,6 +99,7 @@ class Drive(Node):
         self._split = CycleSplit(SPLIT_PARTS)
         self._rt_period_ns = round(1e9 / p['rate'])
         self._alerts: collections.deque[str] = collections.deque(maxlen=64)
+        self._unreadable = 0  # commands of another layout, ignored
         self.clock = p['clock']
         self._rate_meter = RateMeter()
         # Compile (first start) or load the plant's kernels now, never in a cycle.
@@ -190,9 +191,9 @@ class Drive(Node):
         split.lap(_PUBLISH)
         taken = take_latest(self._command_sub)  # the I/O board's input register
         split.lap(_TAKE)
-        if taken is not None:
-            data, received_ns = taken
-            c = wire.decode_drive_command(data)
+        c = None if taken is None else self._decode(taken[0])
+        if c is not None and taken is not None:
+            received_ns = taken[1]
             split.lap(_DECODE)
             origin = self._rt_clock_offset_ns + self._rt_t0_ns + self._rt_paused_ns
             self._model.command(
@@ -208,6 +209,19 @@ class Drive(Node):
         split.end_cycle()
         if published:
             self._note_status(status)
+
+    def _decode(self, data: bytes) -> wire.Command | None:
+        """The command in ``data``, or None for one of another layout (ignored, and said)."""
+        try:
+            return wire.decode_drive_command(data)
+        except ValueError as err:
+            self._unreadable += 1
+            if self._unreadable % 1000 == 1:
+                self._alerts.append(
+                    f'ignored {self._unreadable} command(s) of another layout ({err}): a bag of'
+                    ' an older DriveCommand played into the graph?'
+                )
+            return None
 
     def _publish_sample(self, stamp_ns: int, seq: int, status: int) -> bool:
         """Encode and publish the encoder sample of the model's current state."""
@@ -241,12 +255,11 @@ class Drive(Node):
         end = time.monotonic() + timeout
         while ls.answer is None:
             taken = take_latest(self._command_sub)
-            if taken is not None:
-                c = wire.decode_drive_command(taken[0])
-                if c.seq >= ls.k:  # the answer to sample k (an older command is stale)
-                    ls.answer = c
-                    ls.answer_received_ns = taken[1]
-                    break
+            c = None if taken is None else self._decode(taken[0])
+            if c is not None and taken is not None and c.seq >= ls.k:
+                ls.answer = c  # the answer to sample k (an older command is stale)
+                ls.answer_received_ns = taken[1]
+                break
             now = time.monotonic()
             silent = now - ls.published_at
             if self._model.torque_on and silent > ls.timeout:
