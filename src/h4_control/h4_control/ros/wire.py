@@ -87,7 +87,7 @@ def encode_drive_command(
     """
     v0, v1, v2, v3 = voltage
     n = 0 if ahead is None else len(ahead)
-    rows = _NO_AHEAD if n == 0 else _ahead_values(ahead, n)  # type: ignore[arg-type]
+    rows = _NO_AHEAD if ahead is None or n == 0 else _ahead_values(ahead, n)
     return _DRIVE_COMMAND.pack(
         HEADER, *_time(stamp_ns), seq, v0, v1, v2, v3, enable, vacuum, repeat, n, *rows
     )

@@ -191,8 +191,7 @@ class Drive(Node):
         split.lap(_PUBLISH)
         taken = take_latest(self._command_sub)  # the I/O board's input register
         split.lap(_TAKE)
-        c = None if taken is None else self._decode(taken[0])
-        if c is not None and taken is not None:
+        if taken is not None and (c := self._decode(taken[0])) is not None:
             received_ns = taken[1]
             split.lap(_DECODE)
             origin = self._rt_clock_offset_ns + self._rt_t0_ns + self._rt_paused_ns
@@ -255,8 +254,7 @@ class Drive(Node):
         end = time.monotonic() + timeout
         while ls.answer is None:
             taken = take_latest(self._command_sub)
-            c = None if taken is None else self._decode(taken[0])
-            if c is not None and taken is not None and c.seq >= ls.k:
+            if taken is not None and (c := self._decode(taken[0])) is not None and c.seq >= ls.k:
                 ls.answer = c  # the answer to sample k (an older command is stale)
                 ls.answer_received_ns = taken[1]
                 break
