@@ -143,6 +143,6 @@ def test_the_child_runs_under_the_default_policy_even_from_a_real_time_thread():
     try:
         assert child.pid is not None
         assert os.sched_getscheduler(child.pid) == os.SCHED_OTHER
-        assert child.describe().endswith("(default policy)")
+        assert child.describe().endswith("(default policy)")  # and it started there
     finally:
         child.close()

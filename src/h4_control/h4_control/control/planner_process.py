@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import TYPE_CHECKING, Any
 
+from h4_control.child_processes import children_at_default_policy
 from h4_control.control.planner import Limits, Plan, plan_move
 from h4_control.control.program_planner import plan_program, program_path_terms
 from h4_control.control.records import ProgramPlanWithPath
@@ -165,12 +166,13 @@ class PlannerProcess(Planner):
     def _start(self) -> None:
         """Start the child and wait until it is ready (the lock held)."""
         ours, theirs = socket.socketpair()
-        process = subprocess.Popen(
-            [sys.executable, "-m", __name__, str(theirs.fileno())],
-            pass_fds=(theirs.fileno(),),
-            stdin=subprocess.DEVNULL,
-            env={**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)},
-        )
+        with children_at_default_policy():  # never SCHED_FIFO: doc/planning.md
+            process = subprocess.Popen(
+                [sys.executable, "-m", __name__, str(theirs.fileno())],
+                pass_fds=(theirs.fileno(),),
+                stdin=subprocess.DEVNULL,
+                env={**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)},
+            )
         theirs.close()  # the child holds the only other end: it sees EOF when we go
         self._conn, self._process = Connection(ours.detach()), process
         self._setup = self._request("setup", self.context)
@@ -282,12 +284,19 @@ def _serve(conn: Connection) -> None:
 
 
 def _default_policy() -> str:
-    """Leave SCHED_FIFO (inherited from the node's thread that started the child); say so."""
+    """Run under the default policy; say so, and whether the child started under another.
+
+    The child starts under the default policy (:meth:`PlannerProcess._start`); one started
+    under SCHED_FIFO (an older node's way) leaves it here, after its start-up.
+    """
     try:
+        started = os.sched_getscheduler(0)
+        if started == os.SCHED_OTHER:
+            return "default policy"
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     except (OSError, AttributeError) as err:
         return f"the policy of the node's thread: the default policy refused ({err})"
-    return "default policy"
+    return f"default policy since its setup; it started under policy {started}"
 
 
 def _sendable(err: Exception) -> Exception:

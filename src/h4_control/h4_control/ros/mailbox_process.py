@@ -17,6 +17,7 @@ import threading
 from multiprocessing.connection import Connection
 from typing import TYPE_CHECKING
 
+from h4_control.child_processes import children_at_default_policy
 from h4_control.control.order_link import recv_order
 from h4_control.control.shared_state import SharedState
 
@@ -52,19 +53,20 @@ class MailboxProcess:
         self.shared = SharedState()
         ours, theirs = socket.socketpair()
         fds = (theirs.fileno(), self.shared.fd)
-        self._process = subprocess.Popen(
-            [
-                sys.executable,
-                '-m',
-                CHILD_MODULE,
-                *(str(fd) for fd in fds),
-                str(priority),
-                *ros_args,
-            ],
-            pass_fds=fds,
-            stdin=subprocess.DEVNULL,
-            env={**os.environ, 'PYTHONPATH': os.pathsep.join(p for p in sys.path if p)},
-        )
+        with children_at_default_policy():  # it raises its own threads once it is set up
+            self._process = subprocess.Popen(
+                [
+                    sys.executable,
+                    '-m',
+                    CHILD_MODULE,
+                    *(str(fd) for fd in fds),
+                    str(priority),
+                    *ros_args,
+                ],
+                pass_fds=fds,
+                stdin=subprocess.DEVNULL,
+                env={**os.environ, 'PYTHONPATH': os.pathsep.join(p for p in sys.path if p)},
+            )
         theirs.close()
         self._socket = ours  # kept to shut it down: that wakes the order thread's read
         self._conn = Connection(os.dup(ours.fileno()))

@@ -160,9 +160,9 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     conn = Connection(int(args[0]))
     shared = SharedState(int(args[1]))
-    _raise_priority(int(args[2]))
     config, planning, scale = conn.recv()
     predict_rest(np.zeros((2, PATH_ROWS, 4)), 0.0, 1.0, 0.0, scale)  # load the kernel now
+    _raise_priority(int(args[2]))  # once the start-up's CPU is spent (doc/nodes.md)
     planner = StartingPlanner(planning)
     orders = socket.socket(fileno=os.dup(int(args[0])))  # the orders' way: arrays out of band
     desk = OrderDesk(config, planner, _Sender(orders).post, shared.snapshot, scale)
