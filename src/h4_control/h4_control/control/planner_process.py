@@ -286,8 +286,8 @@ def _serve(conn: Connection) -> None:
 def _default_policy() -> str:
     """Run under the default policy; say so, and whether the child started under another.
 
-    The child starts under the default policy (:meth:`PlannerProcess._start`); one started
-    under SCHED_FIFO (an older node's way) leaves it here, after its start-up.
+    :meth:`PlannerProcess._start` starts the child under the default policy; a child that
+    another caller started under SCHED_FIFO leaves it here, after its start-up.
     """
     try:
         started = os.sched_getscheduler(0)
