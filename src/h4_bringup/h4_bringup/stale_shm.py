@@ -6,8 +6,10 @@ shared-memory ports and segments in ``/dev/shm``. Port names do not depend on th
 that gets the same index opens the dead one's port: its health check waits for a listener that
 never answers, three times 333 ms, holding the port's named mutex, and every process that
 opens the port meanwhile waits with it, its participant's sends blocked (doc/realtime.md,
-"Fast DDS's shared-memory ports"). :func:`remove_stale_files` deletes the files of ports and
-segments that no live process maps.
+"Fast DDS's shared-memory ports"). :func:`remove_stale_files` deletes the files of segments
+that no live process maps, and of ports whose listener is gone: no live process maps them, or
+nobody binds their number as a UDP port (each participant binds the UDP port of each of its
+shared-memory ports; a dead one's port stays mapped by the live processes that sent to it).
 """
 
 from __future__ import annotations
@@ -19,10 +21,12 @@ from pathlib import Path
 
 SHM_DIR = Path('/dev/shm')
 PROC_DIR = Path('/proc')
+UDP_TABLES = (Path('/proc/net/udp'), Path('/proc/net/udp6'))
 MIN_AGE = 5.0  # s: a file younger than this may be one a live process is setting up
 # Fast DDS's files: port segments, participant segments with their lock files, and the ports'
 # named mutexes (POSIX semaphores, ``sem.`` + name).
 FASTDDS_FILE = re.compile(r'^(sem\.)?fastrtps_(port\d+(_mutex)?|[0-9a-f]{16}(_el)?)$')
+PORT = re.compile(r'^fastrtps_port(\d+)$')
 
 
 def mapped_files(proc_dir: Path = PROC_DIR, shm_dir: Path = SHM_DIR) -> set[str]:
@@ -43,25 +47,49 @@ def mapped_files(proc_dir: Path = PROC_DIR, shm_dir: Path = SHM_DIR) -> set[str]
     return names
 
 
+def bound_udp_ports(tables: tuple[Path, ...] = UDP_TABLES) -> set[int] | None:
+    """The local port numbers of the machine's UDP sockets; None when no table is readable."""
+    ports: set[int] = set()
+    read = False
+    for table in tables:
+        try:
+            lines = table.read_text().splitlines()[1:]
+        except OSError:
+            continue
+        read = True
+        for line in lines:
+            fields = line.split()
+            if len(fields) > 1 and ':' in fields[1]:
+                ports.add(int(fields[1].rsplit(':', 1)[1], 16))
+    return ports if read else None
+
+
 def stale_files(
     shm_dir: Path = SHM_DIR,
     mapped: set[str] | None = None,
     now: float | None = None,
     min_age: float = MIN_AGE,
+    bound: set[int] | None = None,
 ) -> list[Path]:
-    """Fast DDS's files in ``shm_dir`` that no live process maps, older than ``min_age`` (s).
+    """Fast DDS's files in ``shm_dir`` whose owner is gone, older than ``min_age`` (s).
 
-    A participant segment's lock file (``..._el``, opened, never mapped) and a port's named
-    mutex (``sem....._mutex``, mapped only while a process opens the port) are stale when what
-    they belong to is: unmapped, or gone.
+    A segment is gone when no live process maps it; a port, also when no live process binds
+    its number as a UDP port (``bound``, default :func:`bound_udp_ports`; not checked when
+    unknown). A participant segment's lock file (``..._el``) and a port's named mutex
+    (``sem....._mutex``, mapped only while a process opens the port) go with what they
+    belong to.
     """
     mapped = mapped_files(shm_dir=shm_dir) if mapped is None else mapped
+    bound = bound_udp_ports() if bound is None else bound
     now = time.time() if now is None else now
     names = {p.name for p in shm_dir.iterdir() if FASTDDS_FILE.match(p.name)}
     out = []
     for name in sorted(names):
         path = shm_dir / name
-        if owner_of(name) in mapped or name in mapped:
+        owner = owner_of(name)
+        port = PORT.match(owner)
+        listener_gone = bound is not None and port is not None and int(port[1]) not in bound
+        if (owner in mapped or name in mapped) and not listener_gone:
             continue
         try:
             age = now - path.stat().st_mtime
@@ -79,10 +107,12 @@ def owner_of(name: str) -> str:
     return name.removesuffix('_el')
 
 
-def remove_stale_files(shm_dir: Path = SHM_DIR, min_age: float = MIN_AGE) -> list[str]:
+def remove_stale_files(
+    shm_dir: Path = SHM_DIR, min_age: float = MIN_AGE, bound: set[int] | None = None
+) -> list[str]:
     """Remove :func:`stale_files`; return the names removed (not those removed meanwhile)."""
     removed = []
-    for path in stale_files(shm_dir, min_age=min_age):
+    for path in stale_files(shm_dir, min_age=min_age, bound=bound):
         try:
             os.unlink(path)
         except FileNotFoundError:
