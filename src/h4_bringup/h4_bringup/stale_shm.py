@@ -10,6 +10,8 @@ opens the port meanwhile waits with it, its participant's sends blocked (doc/rea
 that no live process maps, and of ports whose listener is gone: no live process maps them, or
 nobody binds their number as a UDP port (each participant binds the UDP port of each of its
 shared-memory ports; a dead one's port stays mapped by the live processes that sent to it).
+A participant with shared memory and no UDP transport would have its ports taken for dead:
+h4's always have both (rmw_fastrtps's LOCALHOST range), other configurations are not checked.
 """
 
 from __future__ import annotations
