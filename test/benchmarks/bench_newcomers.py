@@ -75,18 +75,13 @@ NEWCOMER = textwrap.dedent('''
 
 
 def phase_figures(bench: Bench, mark: tuple[int, int], meter: CpuMeter) -> dict[str, float]:
-    """Overruns, the controller's longest cycle and compute p99, the rt threads' CPU."""
-    c = bench.watch.stats[mark[0] :]
-    d = bench.watch.drive[mark[1] :]
+    """:meth:`LoopWatch.summary` (overruns, compute p99), the controller's longest cycle and
+    latest wake-up, the rt threads' CPU."""
+    out = bench.watch.summary(mark)
+    c = bench.watch.stats[mark[0] + 1 :]
+    out['c_longest'] = max((s.compute_max for s in c), default=math.nan)
+    out['c_latest'] = max((s.lateness_max for s in c), default=math.nan)
     shares = meter.shares()
-    out = {
-        'c_overruns': float(c[-1].overruns - c[0].overruns) if len(c) >= 2 else math.nan,
-        'd_overruns': d[-1]['overruns'] - d[0]['overruns'] if len(d) >= 2 else math.nan,
-        'c_longest': max((s.compute_max for s in c[1:]), default=math.nan),
-        'c_late_max': max((s.lateness_max for s in c[1:]), default=math.nan),
-        'c_comp': float(np.median([s.compute_p99 for s in c[1:]])) if len(c) > 1 else math.nan,
-        'd_comp': float(np.median([s['compute_p99'] for s in d[1:]])) if len(d) > 1 else math.nan,
-    }
     for side in ('drive', 'controller'):
         out[f'{side}_cpu'] = shares.get(f'{side} {thread_os_name(side)}', math.nan)
     return out
@@ -103,7 +98,7 @@ def start_figures(bench: Bench, started: float, failed: str) -> dict[str, Any]:
         'c_overruns': float(c[-1].overruns) if c else math.nan,
         'd_overruns': d[-1]['overruns'] if d else math.nan,
         'c_longest': max((s.compute_max for s in c), default=math.nan),
-        'c_late_max': max((s.lateness_max for s in c), default=math.nan),
+        'c_latest': max((s.lateness_max for s in c), default=math.nan),
         'faults': len(faults),
         'fault_texts': faults[:2],
     }
@@ -161,7 +156,7 @@ ROWS = (
     ('d_overruns', 'drive overruns', 1.0, ''),
     ('c_overruns', 'controller overruns', 1.0, ''),
     ('c_longest', 'controller longest cycle', 1e3, 'ms'),
-    ('c_late_max', 'controller latest wake-up', 1e3, 'ms'),
+    ('c_latest', 'controller latest wake-up', 1e3, 'ms'),
     ('d_comp', 'drive compute p99', 1e6, 'us'),
     ('c_comp', 'controller compute p99', 1e6, 'us'),
     ('drive_cpu', 'drive rt thread CPU', 100.0, '%'),
