@@ -1123,7 +1123,7 @@ def _controller_stall(robot, cycles: int, planned: bool, at: int = 60) -> float:
             if i > at and core.snapshot().mode == Mode.MOVING:
                 errors.append(_error(core.snapshot()))
         if pending is not None and not sent:  # the last command reaches the drive
-            ahead = pending.ahead if planned and pending.ahead is not None else ()
+            ahead = pending.ahead if planned else None
             drive.command(pending.voltage, pending.enable, pending.seq, ahead=ahead)
             sent = True
         if runs:

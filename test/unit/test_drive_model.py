@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from h4_control.errors import ParameterError
-from h4_control.interfaces import DriveStatus
+from h4_control.interfaces import DriveStatus, PlannedCommands
 from h4_control.model.dynamics import H4Dynamics
 from h4_control.model.robot_params import PlantFactors, RobotModel, load_robot
 from h4_control.plant import drive_model_kernels
@@ -362,12 +362,25 @@ def test_zero_order_hold_and_command_time(drive: DriveModel) -> None:
     assert drive.step(DT).status & S.WATCHDOG
 
 
+def _plan(
+    volts: list[list[float]],
+    *,
+    position: list[list[float]] | None = None,
+    stiffness: float = 0.0,
+    vacuum: int = 0,
+) -> PlannedCommands:
+    """Planned cycles of these voltages (V); no correction unless a stiffness is given."""
+    v = np.asarray(volts, dtype=float)
+    p = np.zeros_like(v) if position is None else np.asarray(position, dtype=float)
+    return PlannedCommands(v, p, np.zeros_like(v), np.full(4, stiffness), np.zeros(4), vacuum)
+
+
 def test_ticks_without_a_command_apply_the_commands_planned_ahead(drive: DriveModel) -> None:
     gain = drive.robot.motors.amplifier_gain
-    ahead = [[2.0, 0.0, 0.0, 0.0], [3.0, 0.0, 0.0, 0.0]]
+    ahead = _plan([[2.0, 0.0, 0.0, 0.0], [3.0, 0.0, 0.0, 0.0]])
     drive.command([1.0, 0.0, 0.0, 0.0], enable=True, seq=5, ahead=ahead)
     torques = [drive.step(DT).torque[0] / gain for _ in range(4)]
-    # This command, then its plan a cycle each, then the last planned row held.
+    # This command, then its plan a cycle each, then the last planned cycle held.
     np.testing.assert_allclose(torques, [1.0, 2.0, 3.0, 3.0], atol=1e-3)
     # A command every tick: its own voltage, the plan never used (the zero-order hold).
     for seq, v in ((6, 4.0), (7, 5.0)):
@@ -375,9 +388,37 @@ def test_ticks_without_a_command_apply_the_commands_planned_ahead(drive: DriveMo
         assert drive.step(DT).torque[0] / gain == pytest.approx(v, abs=1e-3)
 
 
+def test_a_planned_cycle_corrects_for_where_the_encoders_are(drive: DriveModel) -> None:
+    # The law's proportional part on the sample the controller would have read: a tick old.
+    gain = drive.robot.motors.amplifier_gain
+    drive.command([0.0] * 4, enable=True, seq=1)
+    drive.step(DT)
+    q_read = drive.counts() * 2 * math.pi / drive.robot.motors.encoder_counts_per_rev
+    expected = q_read + 1e-3  # the plan expected the joints 1 mrad further on
+    plan = _plan([[0.5] * 4] * 2, position=[list(expected)] * 2, stiffness=400.0)
+    drive.command([0.0] * 4, enable=True, seq=2, ahead=plan)
+    drive.step(DT)
+    sample = drive.step(DT)  # the first planned cycle
+    np.testing.assert_allclose(sample.torque / gain, 0.5 + 400.0 * 1e-3, atol=0.05)
+    # A correction beyond the amplifier's range is clipped to it, not a bad command.
+    plan = _plan([[9.5] * 4] * 2, position=[list(expected + 0.01)] * 2, stiffness=400.0)
+    drive.command([0.0] * 4, enable=True, seq=3, ahead=plan)
+    drive.step(DT)
+    sample = drive.step(DT)
+    assert sample.status == S.ENABLED
+    np.testing.assert_allclose(sample.torque / gain, 10.0, atol=1e-3)
+
+
+def test_the_planned_cycles_carry_the_vacuum(drive: DriveModel) -> None:
+    drive.command([0.0] * 4, enable=True, seq=1, ahead=_plan([[0.0] * 4] * 3, vacuum=0b110))
+    vacuum = [drive.step(DT).vacuum for _ in range(4)]
+    assert vacuum == [False, False, True, True]  # the command's, then bits 0, 1, 2
+
+
 def test_a_repeat_goes_on_with_the_plan_and_refreshes_the_watchdog(drive: DriveModel) -> None:
     gain = drive.robot.motors.amplifier_gain
-    drive.command([1.0, 0.0, 0.0, 0.0], enable=True, seq=5, ahead=[[2.0, 0, 0, 0], [3.0, 0, 0, 0]])
+    plan = _plan([[2.0, 0, 0, 0], [3.0, 0, 0, 0]])
+    drive.command([1.0, 0.0, 0.0, 0.0], enable=True, seq=5, ahead=plan)
     assert drive.step(DT).torque[0] / gain == pytest.approx(1.0, abs=1e-3)
     for seq, planned in ((6, 2.0), (7, 3.0)):
         drive.command([1.0, 0.0, 0.0, 0.0], enable=True, seq=seq, repeat=True)
@@ -393,9 +434,8 @@ def test_a_repeat_goes_on_with_the_plan_and_refreshes_the_watchdog(drive: DriveM
     assert drive.step(DT).torque[0] / gain == pytest.approx(4.5, abs=1e-3)
 
 
-@pytest.mark.parametrize('row', [[math.nan, 0.0, 0.0, 0.0], [12.0, 0.0, 0.0, 0.0]])
-def test_a_bad_planned_row_is_a_bad_command_when_applied(drive: DriveModel, row: list) -> None:
-    drive.command([1.0, 0.0, 0.0, 0.0], enable=True, seq=1, ahead=[row])
+def test_a_bad_planned_cycle_is_a_bad_command_when_applied(drive: DriveModel) -> None:
+    drive.command([1.0, 0.0, 0.0, 0.0], enable=True, seq=1, ahead=_plan([[math.nan, 0, 0, 0]]))
     assert drive.step(DT).status == S.ENABLED
     sample = drive.step(DT)
     assert sample.status == S.BAD_COMMAND

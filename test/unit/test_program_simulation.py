@@ -42,3 +42,24 @@ def test_a_wrong_payload_in_the_model_shows_in_the_tracking(robot):
     wrong = simulate_program(program, robot=robot, payload_mass=1.0, model_payload=0.0, settle=0.0)
     assert right.result.metrics.max_position_error < 2e-3
     assert wrong.result.metrics.max_position_error > 5.0 * right.result.metrics.max_position_error
+
+
+def _error_after(run, stall: tuple[int, int] | None) -> float:
+    """The largest distance of the nacelle from its setpoint outside the stall (m)."""
+    res, i0 = run.result, run.start_cycle
+    e = np.linalg.norm(res.x_true[:, :3] - res.x_desired[:, :3], axis=1)
+    if stall is not None:
+        e[i0 + stall[0] : i0 + stall[0] + stall[1]] = 0.0  # rows repeated, not measured
+    return float(e[i0:].max())
+
+
+@pytest.mark.parametrize("at", [145, 245])  # across at full speed; the approach to a place
+def test_the_drive_carries_the_cycle_through_a_controller_stall_of_15_ms(robot, at):
+    # The drive runs the law on the 20 planned cycles, the gripper's events with them, and
+    # the controller's rate after the gap is the path's: the error stays near its own.
+    program = standard_cycle(robot.kin.geometry, count=1)
+    alone = _error_after(simulate_program(program, robot=robot, payload_mass=0.1), None)
+    stall = (at, 15)
+    run = simulate_program(program, robot=robot, payload_mass=0.1, stall=stall)
+    assert not run.result.faults
+    assert _error_after(run, stall) < alone + 0.2e-3

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
-from h4_control.interfaces import STATE_ROW_NAMES
+from h4_control.interfaces import STATE_ROW_NAMES, PlannedCommands
 from h4_control.ros import wire
 from h4_interfaces.msg import ControllerState, DriveCommand, EncoderCounts
 
@@ -29,24 +29,38 @@ def test_drive_command_matches_rclpy():
     assert msg.enable is True
     assert len(serialize_message(msg)) == len(data)
     back = wire.decode_drive_command(serialize_message(msg))
-    assert back == (STAMP, 12345678901, (1.5, -9.99, 0.0, 10.0), True, False, False, ())
+    assert back == (STAMP, 12345678901, (1.5, -9.99, 0.0, 10.0), True, False, False, None)
+
+
+def _plan(n: int) -> PlannedCommands:
+    rows = np.arange(12.0 * n).reshape(3, n, 4) - 5.5
+    return PlannedCommands(
+        rows[0], rows[1] / 7, rows[2] * 3, np.full(4, 21.5), np.full(4, 0.75), 0b101
+    )
 
 
 def test_the_commands_planned_ahead_cross_as_rclpy_reads_them():
-    ahead = np.arange(12.0).reshape(3, 4) - 5.5
-    data = wire.encode_drive_command(STAMP, 9, [1.0, 2.0, 3.0, 4.0], True, False, True, ahead)
+    plan = _plan(3)
+    data = wire.encode_drive_command(STAMP, 9, [1.0, 2.0, 3.0, 4.0], True, False, True, plan)
     msg = deserialize_message(data, DriveCommand)
-    assert (msg.repeat, msg.ahead_count) == (True, 3)
-    assert list(msg.voltage_ahead[:12]) == ahead.reshape(-1).tolist()
-    assert not any(msg.voltage_ahead[12:])
+    assert (msg.repeat, msg.ahead_count, msg.vacuum_ahead) == (True, 3, 0b101)
+    for name, rows in zip(('voltage', 'position', 'velocity'), plan[:3], strict=True):
+        field = getattr(msg, f'{name}_ahead')
+        assert list(field[:12]) == rows.reshape(-1).tolist()
+        assert not any(field[12:])
+    assert list(msg.ahead_stiffness) == [21.5] * 4
+    assert list(msg.ahead_damping) == [0.75] * 4
     back = wire.decode_drive_command(serialize_message(msg))
     assert back.repeat is True
-    assert back.ahead == tuple(ahead.reshape(-1))
+    assert back.ahead is not None
+    for got, sent in zip(back.ahead[:5], plan[:5], strict=True):
+        assert np.array_equal(got, sent)
+    assert back.ahead.vacuum == 0b101
 
 
 def test_more_cycles_ahead_than_the_message_holds_are_refused():
-    with pytest.raises(ValueError, match='at most 10 cycles'):
-        wire.encode_drive_command(STAMP, 9, [0.0] * 4, True, ahead=np.zeros((11, 4)))
+    with pytest.raises(ValueError, match='at most 20 cycles'):
+        wire.encode_drive_command(STAMP, 9, [0.0] * 4, True, ahead=_plan(21))
 
 
 @pytest.mark.parametrize('vacuum', [False, True])

@@ -15,7 +15,11 @@ to the generated message constants.
 from __future__ import annotations
 
 from enum import IntEnum, IntFlag
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
+
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
 
 __all__ = [
     "AHEAD_CYCLES",
@@ -24,13 +28,40 @@ __all__ = [
     "STATE_ROW_NAMES",
     "DriveStatus",
     "Mode",
+    "PlannedCommands",
     "Space",
     "StateRow",
 ]
 
 
-AHEAD_CYCLES = 10
-"""Cycles of commands planned ahead in one ``DriveCommand`` (``voltage_ahead``, 4 V each)."""
+AHEAD_CYCLES = 20
+"""Cycles planned ahead in one ``DriveCommand``: as long as the drive's watchdog (20 ms)."""
+
+
+class PlannedCommands(NamedTuple):
+    """The cycles a command plans after itself, for a late link (``DriveCommand.*_ahead``).
+
+    In the ``d``-th drive cycle after the command that carries them, when no newer command
+    has come, the drive applies ``voltage[d] + stiffness (position[d] - q) + damping
+    (velocity[d] - qd)`` clipped to the voltage limit, with ``q`` the encoder sample of the
+    cycle before and ``qd`` its rate over one cycle (what the controller would have read),
+    and sets the vacuum output to bit ``d`` of ``vacuum``; after the last, it holds that.
+
+    Attributes:
+        voltage: (n, 4) the command if the encoders read ``position`` at ``velocity`` (V).
+        position: (n, 4) the joint positions the plan expects to read (rad).
+        velocity: (n, 4) the joint rates it expects (rad/s).
+        stiffness: (4,) the law's torque per position error, over the amplifier gain (V/rad).
+        damping: (4,) the same per rate error (V per rad/s).
+        vacuum: bit ``d``: the vacuum output in cycle ``d``.
+    """
+
+    voltage: NDArray[np.float64]
+    position: NDArray[np.float64]
+    velocity: NDArray[np.float64]
+    stiffness: NDArray[np.float64]
+    damping: NDArray[np.float64]
+    vacuum: int = 0
 
 
 class Mode(IntEnum):

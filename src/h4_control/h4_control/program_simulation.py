@@ -30,7 +30,7 @@ from h4_control.control.cycle import standard_cycle
 from h4_control.control.planner import Plan
 from h4_control.control.planner_process import Planner, PlanningContext
 from h4_control.control.program_planner import DEFAULT_WINDOW, ProgramPlan, plan_program
-from h4_control.interfaces import STATE_ROW_NAMES, Mode, Space
+from h4_control.interfaces import AHEAD_CYCLES, STATE_ROW_NAMES, Mode, Space
 from h4_control.model.dynamics import H4Dynamics
 from h4_control.model.robot_params import PlantFactors, default_robot_file, load_robot
 from h4_control.plant.drive_model import DriveConfig, DriveModel
@@ -141,6 +141,7 @@ def simulate_program(
     mode: str = "feedforward",
     window: float = DEFAULT_WINDOW,
     settle: float = 0.05,
+    stall: tuple[int, int] | None = None,
 ) -> ProgramRun:
     """Run ``program`` closed loop from rest at its first waypoint (a Cartesian one).
 
@@ -158,6 +159,10 @@ def simulate_program(
         mode: control mode, ``"feedforward"`` or ``"paper"``.
         window: averaging window of each leg's acceleration (s).
         settle: time simulated after the table's end (s).
+        stall: ``(cycle, cycles)``: the controller misses ``cycles`` cycles from the
+            ``cycle``-th after the motion starts, while the drive runs on the cycles its
+            last command planned (a shared machine's stall; ``doc/controller.md``). Their
+            rows repeat the last cycle's state.
 
     Returns:
         The :class:`ProgramRun`; ``result.metrics`` over the program's rows and the settling.
@@ -205,7 +210,7 @@ def simulate_program(
     # so that the plant's mass changes when the model's does.
     lead = round(cfg.feedforward_lookahead)
     events = {max(0, row - lead): on for row, on in plan.events}
-    end = _run(core, drive, rows, k, n, {}, replies, events=events)
+    end = _run(core, drive, rows, k, n, {}, replies, events=events, stall=stall)
     del end
     start_cycle = int(np.argmax(rows.mode == int(Mode.MOVING)))
     result = rows.result(dt, tuple(replies), core.snapshot().faults)
@@ -217,6 +222,15 @@ def simulate_program(
     for a, b in itertools.pairwise(marks):
         per_run.append(metrics(result, t0 + a * dt, t0 + b * dt))
     return ProgramRun(result, plan, start_cycle, rows.vacuum.copy(), tuple(per_run))
+
+
+def _planned_vacuum(events: dict[int, bool], first: int, on: bool) -> int:
+    """Bit ``d``: the vacuum of cycle ``first + d`` after the motion's start, from ``on``."""
+    bits = 0
+    for d in range(AHEAD_CYCLES):
+        on = events.get(first + d, on)
+        bits |= int(on) << d
+    return bits
 
 
 class _Rows:
@@ -279,19 +293,48 @@ def _run(
     replies: list[Reply],
     *,
     events: dict[int, bool] | None = None,
+    stall: tuple[int, int] | None = None,
 ) -> int:
-    """Cycles ``k0`` to ``k1 - 1`` of the loop of :func:`h4_control.simulation.simulate`."""
+    """Cycles ``k0`` to ``k1 - 1`` of the loop of :func:`h4_control.simulation.simulate`.
+
+    In a ``stall`` (cycles after the motion's start) the core does not run and the drive
+    gets no command.
+    """
     dt = core.config.period
     if rows.sample is None:
         q, _, x, _ = drive.state()
         rows.sample = (drive.counts(), int(drive.status), 0, q, x)
     vacuum = bool(rows.vacuum[k0 - 1]) if k0 > 0 else False
     start = -1
+    missed = range(0) if stall is None else range(stall[0], stall[0] + stall[1])
     for k in range(k0, k1):
         if k in orders:
             ok, msg = core.handle_enable(True)
             replies.append(Reply(k * dt, k, orders[k], ok, msg))
         counts, status, echo, q, x = rows.sample
+        rows.q_true[k], rows.x_true[k] = q, x
+        if start >= 0 and k - start in missed:  # the core stalls: its rows stay as they were
+            for a in (rows.mode, rows.blocks, rows.enable, rows.compute):
+                a[k] = a[k - 1]
+            if events is not None and k - start in events:
+                vacuum = events[k - start]
+            rows.status[k], rows.vacuum[k] = status, vacuum
+            if rows.pending is not None:  # the last command, sent before the stall
+                p_out, p_vacuum = rows.pending
+                ahead = p_out.ahead
+                if ahead is not None and events is not None:  # this core holds no events
+                    ahead = ahead._replace(vacuum=_planned_vacuum(events, k - start, p_vacuum))
+                drive.command(p_out.voltage, p_out.enable, p_out.seq, vacuum=p_vacuum, ahead=ahead)
+                rows.pending = None
+            sample = drive.step(dt)
+            rows.sample = (
+                sample.counts,
+                int(sample.status),
+                sample.command_seq,
+                sample.q,
+                sample.x,
+            )
+            continue
         out = core.step(counts, status, echo, k)
         snap = core.snapshot()
         rows.mode[k] = int(snap.mode)
@@ -299,7 +342,6 @@ def _run(
         rows.enable[k] = out.enable
         rows.status[k] = status
         rows.compute[k] = snap.compute_time
-        rows.q_true[k], rows.x_true[k] = q, x
         if events is not None:
             if start < 0 and snap.mode == Mode.MOVING:
                 start = k
@@ -308,7 +350,9 @@ def _run(
         rows.vacuum[k] = vacuum
         if rows.pending is not None:
             p_out, p_vacuum = rows.pending
-            drive.command(p_out.voltage, p_out.enable, p_out.seq, vacuum=p_vacuum)
+            drive.command(
+                p_out.voltage, p_out.enable, p_out.seq, vacuum=p_vacuum, ahead=p_out.ahead
+            )
         sample = drive.step(dt)
         rows.sample = (sample.counts, int(sample.status), sample.command_seq, sample.q, sample.x)
         rows.pending = (out, vacuum)

@@ -295,18 +295,20 @@ class CascadeController:
         self,
         rows: NDArray[np.float64],
         s: int,
-        ff_now: NDArray[np.float64],
+        now: NDArray[np.float64],
         out: NDArray[np.float64],
     ) -> int:
-        """The voltages of the cycles after this step on a path read at full speed (V).
+        """The cycles after this step on a path read at full speed, written to ``out``.
 
-        This step's feedback torque held, with the feedforward of path rows ``s + 1`` on
-        (:func:`~h4_control.control.core_kernels.plan_ahead`), written to ``out`` (cycles, 4).
+        ``out`` (3, cycles, 4): the voltage if the errors stay (V), the positions (rad) and
+        the rates (rad/s) the encoders then read, from path rows ``s + 1`` on and this
+        step's setpoint rows ``now``
+        (:func:`~h4_control.control.core_kernels.plan_ahead`).
 
         Returns:
             The cycles written (0 in mode ``paper``, which has no feedforward).
         """
-        return int(ck.plan_ahead(rows, s, ff_now, self._params, self.state, out))
+        return int(ck.plan_ahead(rows, s, now, self._params, self.state, out))
 
     def set_gains(
         self, gains: Gains, setpoint: Setpoint | NDArray[np.float64] | None = None
@@ -348,6 +350,11 @@ class CascadeController:
             1.0 if self._feedforward else 0.0,
             self.dt,
         )
+        # The torque's slope in the error and in the rate error over the gain: the part of
+        # the law the drive applies in a planned cycle (PlannedCommands; V/rad, V per rad/s).
+        self.plan_gain = np.empty((2, 4))
+        self.plan_gain[0] = gains.kp_velocity * gains.kp_position / self.amplifier_gain
+        self.plan_gain[1] = gains.kp_velocity * (1.0 + gains.kd_position) / self.amplifier_gain
 
     def _transfer(self, old: Gains, new: Gains, setpoint: Setpoint | NDArray[np.float64]) -> None:
         """Move the change of the feedforward terms at ``setpoint`` into the integrators."""

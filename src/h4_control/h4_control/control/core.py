@@ -205,7 +205,7 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
         # ahead) reaches its row, so the mass in the model and in the plant change together.
         self._event_ahead = round(cfg.feedforward_lookahead)
         self._scaled = np.zeros((ck.SETPOINT_ROWS, 4))  # setpoint rows read off full speed
-        self._ahead = np.zeros((AHEAD_CYCLES, 4))  # V, the commands planned ahead
+        self._ahead = np.zeros((3, AHEAD_CYCLES, 4))  # the cycles planned ahead (V, rad, rad/s)
         self._link = _DriveLink()
         self._inbox = _Inbox()
         self._faults = _Faults()
@@ -262,7 +262,7 @@ class ControllerCore(ExecutorSide, MotionSide, FaultSide):
             ck.publish_rows(self._block.copy(), hold, False, state, ck.COMMAND_LAW)
             rows = np.zeros((3, ck.SETPOINT_ROWS, 4))
             params = np.zeros(ck.LAW_PARAM_SIZE)
-            ck.plan_ahead(rows, 0, hold[2], params, state, np.zeros((AHEAD_CYCLES, 4)))
+            ck.plan_ahead(rows, 0, hold, params, state, np.zeros((3, AHEAD_CYCLES, 4)))
 
         def scaling() -> None:
             path = np.zeros((3, 8, 4))

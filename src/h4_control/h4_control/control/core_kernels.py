@@ -313,7 +313,11 @@ def cascade_step(
 ) -> int:
     """One period of the cascade for four joints (the law of :mod:`h4_control.control.control_law`).
 
-    Per joint: ``q`` and ``qd`` from :func:`velocity_estimate`; ``e = q_ref - q``;
+    Per joint: ``q`` and ``qd`` from :func:`velocity_estimate`, but after missed samples
+    (``h`` over 1.5 periods) ``qd`` is the mean rate over ``h`` plus what the path's rate
+    gained on the path's own mean rate over ``h``: ``(q - q_prev) / h + qd_ref - (q_ref -
+    q_ref_prev) / h``, exact when the error moved at a constant rate meanwhile (the drive
+    runs the law on the planned cycles, ``doc/controller.md``); ``e = q_ref - q``;
     ``v_ref = kp_p e + I_p [+ kd_p (qd_ref - qd)] [+ qd_ref]``;
     ``tau_u = kp_v (v_ref - qd) + I_v [+ k_ff tau_ff]``; ``tau`` the clip of ``tau_u`` to the
     torque limit; integrators with conditional integration (``I_p``) and back-calculation
@@ -370,8 +374,17 @@ def cascade_step(
     i_p = state[5]
     i_v = state[6]
     e = state[8]
-    velocity_estimate(counts, h, rpc, params[6], params[12], state)
     w = state[10]
+    q_prev = state[7]
+    gap = h > 1.5 * params[12] and state[9, 2] != 0.0
+    if gap:  # the rate after the gap, in w until velocity_estimate has run
+        for i in range(4):
+            path_mean = (ref[0, i] - (e[i] + q_prev[i])) / h  # q_ref_prev = e + q_prev
+            w[i] = (float(counts[i]) * rpc - q_prev[i]) / h + ref[1, i] - path_mean
+    velocity_estimate(counts, h, rpc, params[6], params[12], state)
+    if gap:
+        for i in range(4):
+            qd[i] = w[i]
     tau_u = state[11]
     any_sat = False
     for i in range(4):
@@ -440,25 +453,31 @@ def cascade_step(
 def plan_ahead(
     rows: FloatArray,
     s: int,
-    ff_now: FloatArray,
+    now: FloatArray,
     params: FloatArray,
     state: FloatArray,
     out: FloatArray,
 ) -> int:
-    """The voltages of the next cycles on a path read at full speed, in place (V).
+    """The cycles after this one on a path read at full speed, in place.
 
-    Cycle ``d`` of ``out`` (the ``d + 1``-th after this one) gets this cycle's torque with
-    the path's feedforward of row ``s + 1 + d`` in place of this row's (``ff_now``): the
-    feedback part is held, the rows past the path's end repeat its last row, each torque is
-    clipped to the limit (``DriveCommand.voltage_ahead``).
+    Cycle ``d`` of ``out`` (the ``d + 1``-th after this one, path row ``k = s + 1 + d``;
+    the rows past the path's end repeat its last row):
+
+    * ``out[0, d]``: this cycle's torque before its clip, with row ``k``'s feedforward in
+      place of this row's, over the gain (V): the command if the errors stay as they are;
+    * ``out[1, d]``: ``q_ref[k] - e``, the position the encoders read then if it does (rad);
+    * ``out[2, d]``: ``qd_ref[k] - (qd_ref - qd)``, the rate they read then (rad/s),
+
+    with ``e``, ``qd_ref - qd`` this cycle's errors (``DriveCommand.*_ahead``; the drive adds
+    the law's proportional and derivative parts on what it reads instead).
 
     Args:
-        rows: (N, >= 3, 4) setpoint rows of the path (row 2: tau_ff, N·m).
+        rows: (N, >= 3, 4) setpoint rows of the path (rows q, qd_ref, tau_ff: rad, rad/s, N·m).
         s: the path row of this cycle.
-        ff_now: (4,) this cycle's feedforward torque (N·m).
+        now: (>= 3, 4) this cycle's setpoint rows (the same units).
         params: the law's parameters (:data:`LAW_PARAM_SIZE`).
         state: the law's state after this cycle's step (:data:`LAW_STATE_ROWS`).
-        out: (cycles, 4) output.
+        out: (3, cycles, 4) output.
 
     Returns:
         The cycles written: ``out``'s, or 0 without the feedforward (the paper's law).
@@ -467,16 +486,17 @@ def plan_ahead(
         return 0
     last = rows.shape[0] - 1
     k_ff = params[8]
-    tau_max = params[9]
     gain = params[10]
     tau_u = state[11]
-    for d in range(out.shape[0]):
+    qd = state[1]
+    e = state[8]
+    for d in range(out.shape[1]):
         k = min(s + 1 + d, last)
         for j in range(4):
-            t = tau_u[j] + k_ff * (rows[k, 2, j] - ff_now[j])
-            t = min(max(t, -tau_max), tau_max)
-            out[d, j] = t / gain
-    return int(out.shape[0])
+            out[0, d, j] = (tau_u[j] + k_ff * (rows[k, 2, j] - now[2, j])) / gain
+            out[1, d, j] = rows[k, 0, j] - e[j]
+            out[2, d, j] = rows[k, 1, j] - (now[1, j] - qd[j])
+    return int(out.shape[1])
 
 
 # --- the controller's state block ------------------------------------------------------------

@@ -25,7 +25,7 @@ from h4_control.control.time_scaling import (
     advance,
     scaled_setpoint,
 )
-from h4_control.interfaces import Mode
+from h4_control.interfaces import Mode, PlannedCommands
 
 if TYPE_CHECKING:
     from numpy.typing import NDArray
@@ -91,7 +91,7 @@ class MotionSide:
     _scaled: FloatArray  # setpoint rows read off full speed
     _scale_prm: FloatArray  # the time-scaling parameters
     _sp: FloatArray  # this cycle's setpoint rows
-    _ahead: FloatArray  # (AHEAD_CYCLES, 4) the voltages planned ahead (V)
+    _ahead: FloatArray  # (3, AHEAD_CYCLES, 4) the cycles planned ahead (V, rad, rad/s)
     law: CascadeController
 
     def _stop_order(self, order: StopOrder) -> None:
@@ -181,8 +181,8 @@ class MotionSide:
             return self._hold_here()
         return rows
 
-    def _plan_ahead(self) -> FloatArray | None:
-        """The voltages planned for the next cycles (``DriveCommand.voltage_ahead``), or None.
+    def _plan_ahead(self) -> PlannedCommands | None:
+        """The cycles planned after this one (``DriveCommand.*_ahead``), or None.
 
         Planned on a path read at full speed on a whole row, the prepared rows; not in a
         ramp of the time scale (a stop, a pause, an override), a hold, or mode ``paper``:
@@ -196,8 +196,34 @@ class MotionSide:
         s = sc[_S]
         if sc[_R] != 1.0 or sc[_RD] != 0.0 or sc[_TARGET] != 1.0 or s != math.floor(s):
             return None
-        n = self.law.plan_ahead(track.rows, int(s), self._sp[2], self._ahead)
-        return self._ahead[:n].copy() if n else None
+        n = self.law.plan_ahead(track.rows, int(s), self._sp, self._ahead)
+        if not n:
+            return None
+        rows = self._ahead[:, :n].copy()
+        gain = self.law.plan_gain
+        return PlannedCommands(
+            rows[0], rows[1], rows[2], gain[0], gain[1], self._planned_vacuum(m, int(s), n)
+        )
+
+    def _planned_vacuum(self, m: _Motion, s: int, n: int) -> int:
+        """Bit ``d``: the gripper's output ``d + 1`` cycles on (path row ``s + 1 + d``).
+
+        The events :meth:`_gripper` applies by then: those of the rows up to the row reached
+        plus the events' look-ahead, and all of them at the path's end.
+        """
+        full = (1 << n) - 1
+        bits = full if self._vacuum else 0
+        events = m.events
+        last = 0 if m.track is None else m.track.rows.shape[0] - 1
+        at_end = max(last - s - 1, 0)  # the first cycle d at the path's end
+        for i in range(m.next_event, len(events)):
+            row, on = events[i]
+            d = min(max(row - self._event_ahead - s - 1, 0), at_end)
+            if d >= n:
+                break
+            kept = (1 << d) - 1  # the cycles before the event
+            bits = (bits & kept) | (full & ~kept if on else 0)
+        return bits
 
     def _gripper(self, m: _Motion, reached: float, end: bool) -> None:
         """Apply the gripper events of the rows up to ``reached`` (all of them at the end)."""

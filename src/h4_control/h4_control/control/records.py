@@ -24,7 +24,7 @@ from h4_control.control.control_law import Gains
 from h4_control.control.latest_value import LatestValue
 from h4_control.control.planner import Limits
 from h4_control.errors import ParameterError
-from h4_control.interfaces import STATE_ROW_NAMES, Mode
+from h4_control.interfaces import STATE_ROW_NAMES, Mode, PlannedCommands
 from h4_control.validation import finite_float, integer, positive_float
 
 if TYPE_CHECKING:
@@ -163,8 +163,8 @@ class DriveOutput(NamedTuple):
         vacuum: the gripper's vacuum output (``DriveCommand.vacuum``).
         repeat: no new sample this cycle: the command of the cycle before
             (``DriveCommand.repeat``).
-        ahead: (n, 4) the voltages planned for the next n cycles (V), or None
-            (``DriveCommand.voltage_ahead``).
+        ahead: the next cycles planned (``DriveCommand.*_ahead``), or None: the drive
+            holds this command.
     """
 
     voltage: FloatArray
@@ -172,7 +172,7 @@ class DriveOutput(NamedTuple):
     seq: int = 0
     vacuum: bool = False
     repeat: bool = False
-    ahead: FloatArray | None = None
+    ahead: PlannedCommands | None = None
 
 
 class MoveResult(NamedTuple):

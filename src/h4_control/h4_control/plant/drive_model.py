@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from h4_control.errors import ParameterError
-from h4_control.interfaces import AHEAD_CYCLES, DriveStatus
+from h4_control.interfaces import AHEAD_CYCLES, DriveStatus, PlannedCommands
 from h4_control.jit import warm_up
 from h4_control.model.dynamics import H4Dynamics
 from h4_control.model.robot_params import PlantFactors, apply_plant_factors
@@ -166,10 +166,19 @@ class DriveModel:
         self._stale = np.zeros(1, dtype=np.int64)
         self._torque_cmd = np.zeros(4)
         self._no_torque = np.zeros(4)
-        self._ahead = np.zeros((AHEAD_CYCLES, 4))  # V, the commands planned after the last
+        self._ahead = np.zeros((3, AHEAD_CYCLES, 4))  # V, rad, rad/s: the planned cycles
+        self._ahead_gain = np.zeros((2, 4))  # V/rad, V per rad/s
+        self._ahead_vacuum = 0  # bit d: the vacuum of planned cycle d
         self._ahead_n = 0  # rows of _ahead that are valid (-1: in _ahead_src, not read yet)
         self._ahead_i = 0  # the next row to apply
-        self._ahead_src: Sequence[float] | FloatArray = ()
+        self._ahead_src: PlannedCommands | None = None
+        # The encoder samples of the last two ticks' starts (rad) and the tick between them
+        # (s): what the controller would read in a planned cycle, and its rate.
+        self._seen = np.zeros((2, 4))
+        self._seen_dt = 0.0
+        self._tick_dt = 0.0
+        self._planned_v = np.zeros(4)
+        self._rad_per_count = _TWO_PI / robot.motors.encoder_counts_per_rev
         self._fresh = False  # a command came since the last tick
         self.counts_out = np.zeros(4, dtype=np.int64)
         self.reset()
@@ -254,6 +263,7 @@ class DriveModel:
         self._overspeed = False
         self._torque_cmd.fill(0.0)
         self._ahead_n = self._ahead_i = 0
+        self._seen_dt = self._tick_dt = 0.0
         self._fresh = False
         self._out.fill(0.0)
         self._set_vacuum(False)
@@ -330,15 +340,16 @@ class DriveModel:
         *,
         vacuum: bool = False,
         repeat: bool = False,
-        ahead: Sequence[float] | FloatArray = (),
+        ahead: PlannedCommands | None = None,
     ) -> None:
         """Receive an analog command; it is held until the next one (zero-order hold).
 
         A tick that starts without a command since the one before applies instead the next
-        of the commands planned ``ahead`` of the last one, and then holds the last of them
-        (``DriveCommand.voltage_ahead``); a ``repeat`` refreshes the watchdog, the seq, the
-        enable and the vacuum and goes on with that plan. A planned row that is not a
-        number or out of range is a bad command when it is applied.
+        of the cycles planned ``ahead`` of the last one (:class:`PlannedCommands`: its
+        voltage, corrected by the position and rate the controller would have read then,
+        and its vacuum), and then holds the last of them; a ``repeat`` refreshes the
+        watchdog, the seq, the enable and the vacuum and goes on with that plan. A planned
+        cycle that is not a number is a bad command when it is applied.
 
         Args:
             voltages: amplifier input per motor (V), valid range [-10, 10].
@@ -347,8 +358,8 @@ class DriveModel:
             t: arrival time on the drive clock (s); default: now.
             vacuum: the gripper's vacuum output (on: the nacelle carries the payload).
             repeat: the sender's last command again (it had no new sample).
-            ahead: 4 voltages per cycle planned after this command (V), at most
-                ``AHEAD_CYCLES`` cycles, flat or (n, 4); ignored with ``repeat``.
+            ahead: the cycles planned after this command, at most ``AHEAD_CYCLES``; None:
+                hold this command. Ignored with ``repeat``.
         """
         if bool(vacuum) != self._vacuum:
             self._set_vacuum(bool(vacuum))
@@ -373,31 +384,63 @@ class DriveModel:
         if not valid:
             self._latched |= _BAD_COMMAND
             self._torque_cmd.fill(0.0)
-        elif len(ahead):
-            self._plan(ahead)
+        elif ahead is not None:
+            self._ahead_src = ahead  # read when its first cycle is applied (most never are)
+            self._ahead_n = -1
 
-    def _plan(self, ahead: Sequence[float] | FloatArray) -> None:
-        """Keep the rows planned ahead, read when the first is applied (most never are)."""
-        self._ahead_src = ahead
-        self._ahead_n = -1  # not read yet
+    def _read_plan(self, plan: PlannedCommands) -> int:
+        """Copy the planned cycles in; return how many (0: a misshaped plan, none)."""
+        try:
+            rows = [
+                np.asarray(a, dtype=np.float64).reshape(-1, 4)
+                for a in (plan.voltage, plan.position, plan.velocity)
+            ]
+            gain = np.asarray((plan.stiffness, plan.damping), dtype=np.float64).reshape(2, 4)
+            vacuum = int(plan.vacuum)
+        except (TypeError, ValueError, AttributeError):
+            return 0
+        n = min(rows[0].shape[0], AHEAD_CYCLES)
+        if rows[1].shape[0] < n or rows[2].shape[0] < n:
+            return 0
+        for i in range(3):
+            self._ahead[i, :n] = rows[i][:n]
+        self._ahead_gain[:] = gain
+        self._ahead_vacuum = vacuum
+        return n
 
     def _apply_planned(self) -> None:
-        """A tick without a new command: the next planned row, if one is left, held from now."""
-        if self._ahead_n < 0:  # the plan's first use: 4 numbers a row (misshaped: none)
-            try:
-                rows = np.asarray(self._ahead_src, dtype=np.float64).reshape(-1, 4)
-            except (TypeError, ValueError):
-                rows = self._ahead[:0]
-            self._ahead_n = min(rows.shape[0], AHEAD_CYCLES)
-            self._ahead[: self._ahead_n] = rows[: self._ahead_n]
+        """A tick without a new command: the next planned cycle, if one is left, held from now.
+
+        Its voltage with the law's correction for where the encoders are: ``stiffness
+        (position - q) + damping (velocity - qd)`` on the sample of the last tick's start
+        and its rate (the sample and the delay of the controller's own cycle), clipped.
+        """
+        if self._ahead_n < 0:  # the plan's first use
+            self._ahead_n = 0 if self._ahead_src is None else self._read_plan(self._ahead_src)
             if self._ahead_n == 0:
                 return
-        a = self._ahead[self._ahead_i]
+        d = self._ahead_i
         self._ahead_i += 1
-        if not pk.dac(a[0], a[1], a[2], a[3], self._consts, self._torque_cmd):
+        planned, position, velocity = self._ahead[:, d]
+        v = self._planned_v
+        if self._seen_dt > 0.0:
+            q, q_before = self._seen
+            rate = (q - q_before) / self._seen_dt
+            v[:] = planned + self._ahead_gain[0] * (position - q)
+            v += self._ahead_gain[1] * (velocity - rate)
+        else:
+            v[:] = planned
+        limit = self._consts[pk.V_LIMIT]
+        np.clip(v, -limit, limit, out=v)  # NaN stays NaN: a bad command
+        ok = pk.dac(v[0], v[1], v[2], v[3], self._consts, self._torque_cmd)
+        if not ok:
             self._latched |= _BAD_COMMAND
             self._torque_cmd.fill(0.0)
             self._ahead_n = 0
+            return
+        on = bool((self._ahead_vacuum >> d) & 1)
+        if on != self._vacuum:
+            self._set_vacuum(on)
 
     def _set_vacuum(self, on: bool) -> None:
         """Apply the vacuum: the nacelle's translating mass with or without the payload."""
@@ -517,6 +560,12 @@ class DriveModel:
         if not self._fresh and (self._ahead_n < 0 or self._ahead_i < self._ahead_n):
             self._apply_planned()
         self._fresh = False
+        seen = self._seen
+        seen[1] = seen[0]
+        seen[0] = self.counts_out
+        seen[0] *= self._rad_per_count
+        self._seen_dt = self._tick_dt  # the tick between the two samples (0: one sample)
+        self._tick_dt = dt
         # A step longer than the watchdog's remaining time (a stalled caller) is split where
         # the watchdog expires, so the torque goes off at that instant, not at the step's end.
         expiry_ns = self._last_command_ns + self._watchdog_ns + 1

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, NamedTuple, TypeAlias
 
 import numpy as np
 
-from h4_control.interfaces import AHEAD_CYCLES, STATE_ROWS
+from h4_control.interfaces import AHEAD_CYCLES, STATE_ROWS, PlannedCommands
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -25,12 +25,14 @@ Vector4: TypeAlias = 'Sequence[float] | np.ndarray'
 HEADER = b'\x00\x01\x00\x00'  # CDR, little endian
 _NS = 1_000_000_000
 
-_DRIVE_COMMAND = struct.Struct(f'<4siIQ4d???B4x{4 * AHEAD_CYCLES}d')
+_COMMAND_HEAD = struct.Struct('<4siIQ4d???B4x')  # up to the planned cycles
+_AHEAD_VALUES = 3 * 4 * AHEAD_CYCLES + 8  # voltage, position, velocity; stiffness, damping
+_COMMAND_TAIL = struct.Struct('<I')  # vacuum_ahead
 _ENCODER_COUNTS = struct.Struct('<4siIQ4qQiIB?2x')
 _STATE_HEAD = struct.Struct('<4siIQB7x')  # up to the seven arrays
 _STATE_TAIL = struct.Struct('<3dQ')  # lateness, compute_time, speed_scale, trajectory_cycle
 _F8 = np.dtype('<f8')
-DRIVE_COMMAND_SIZE = _DRIVE_COMMAND.size
+DRIVE_COMMAND_SIZE = _COMMAND_HEAD.size + 8 * _AHEAD_VALUES + _COMMAND_TAIL.size
 ENCODER_COUNTS_SIZE = _ENCODER_COUNTS.size
 _BLOCK_SHAPE = (len(STATE_ROWS), 4)  # the state block: rows of interfaces.STATE_ROWS
 CONTROLLER_STATE_SIZE = _STATE_HEAD.size + 8 * 4 * len(STATE_ROWS) + _STATE_TAIL.size
@@ -56,7 +58,7 @@ class Command(NamedTuple):
     enable: bool
     vacuum: bool = False
     repeat: bool = False  # no new sample: the last command again
-    ahead: tuple[float, ...] = ()  # V, 4 per cycle planned after this one (ahead_count cycles)
+    ahead: PlannedCommands | None = None  # the cycles planned after this one (views)
 
 
 def _time(stamp_ns: int) -> tuple[int, int]:
@@ -71,7 +73,7 @@ def encode_drive_command(
     enable: bool,
     vacuum: bool = False,
     repeat: bool = False,
-    ahead: np.ndarray | None = None,
+    ahead: PlannedCommands | None = None,
 ) -> bytes:
     """Serialize a ``DriveCommand``.
 
@@ -82,38 +84,65 @@ def encode_drive_command(
         enable: amplifiers on.
         vacuum: the gripper's vacuum output on.
         repeat: the last command again (no new sample this cycle).
-        ahead: (n, 4) voltages planned for the next n cycles (V), n <= ``AHEAD_CYCLES``;
-            None: none.
+        ahead: the next n cycles planned, n <= ``AHEAD_CYCLES``; None: none.
+
+    Raises:
+        ValueError: more cycles than the message holds, or a misshaped plan.
     """
     v0, v1, v2, v3 = voltage
-    n = 0 if ahead is None else len(ahead)
-    rows = _NO_AHEAD if ahead is None or n == 0 else _ahead_values(ahead, n)
-    return _DRIVE_COMMAND.pack(
-        HEADER, *_time(stamp_ns), seq, v0, v1, v2, v3, enable, vacuum, repeat, n, *rows
+    if ahead is None:
+        n, values, bits = 0, _NO_AHEAD, 0
+    else:
+        n, values, bits = _ahead_values(ahead)
+    return b''.join(
+        (
+            _COMMAND_HEAD.pack(
+                HEADER, *_time(stamp_ns), seq, v0, v1, v2, v3, enable, vacuum, repeat, n
+            ),
+            values,
+            _COMMAND_TAIL.pack(bits),
+        )
     )
 
 
-_NO_AHEAD = (0.0,) * (4 * AHEAD_CYCLES)
+_NO_AHEAD = bytes(8 * _AHEAD_VALUES)
 
 
-def _ahead_values(ahead: np.ndarray, n: int) -> list[float]:
-    """The ``voltage_ahead`` field's 40 numbers: ``n`` rows of 4, then zeros."""
+def _ahead_values(ahead: PlannedCommands) -> tuple[int, bytes, int]:
+    """The count, the bytes of the five arrays (the rows of n cycles, then zeros) and the bits."""
+    n = len(ahead.voltage)
     if n > AHEAD_CYCLES:
         msg = f'at most {AHEAD_CYCLES} cycles ahead, got {n}'
         raise ValueError(msg)
-    values: list[float] = np.asarray(ahead, dtype=np.float64).reshape(-1).tolist()
-    return values + [0.0] * (4 * AHEAD_CYCLES - len(values))
+    block = np.zeros(_AHEAD_VALUES, dtype=_F8)
+    rows = block[: 12 * AHEAD_CYCLES].reshape(3, AHEAD_CYCLES, 4)
+    rows[0, :n] = ahead.voltage
+    rows[1, :n] = ahead.position
+    rows[2, :n] = ahead.velocity
+    block[12 * AHEAD_CYCLES : 12 * AHEAD_CYCLES + 4] = ahead.stiffness
+    block[12 * AHEAD_CYCLES + 4 :] = ahead.damping
+    return n, block.tobytes(), int(ahead.vacuum) & 0xFFFFFFFF
 
 
 def decode_drive_command(data: bytes) -> Command:
-    """Deserialize a ``DriveCommand`` (ValueError for a buffer of another size)."""
+    """Deserialize a ``DriveCommand`` (ValueError for a buffer of another size).
+
+    The planned cycles are read-only views of ``data`` (nothing copied).
+    """
     if len(data) != DRIVE_COMMAND_SIZE:
         msg = f'DriveCommand is {DRIVE_COMMAND_SIZE} bytes, got {len(data)}'
         raise ValueError(msg)
-    _, sec, nanosec, seq, v0, v1, v2, v3, enable, vacuum, repeat, n, *rows = _DRIVE_COMMAND.unpack(
+    _, sec, nanosec, seq, v0, v1, v2, v3, enable, vacuum, repeat, n = _COMMAND_HEAD.unpack_from(
         data
     )
-    ahead = tuple(rows[: 4 * min(n, AHEAD_CYCLES)])
+    ahead = None
+    if n:
+        n = min(n, AHEAD_CYCLES)
+        block = np.frombuffer(data, _F8, _AHEAD_VALUES, _COMMAND_HEAD.size)
+        rows = block[: 12 * AHEAD_CYCLES].reshape(3, AHEAD_CYCLES, 4)
+        gain = block[12 * AHEAD_CYCLES :].reshape(2, 4)
+        (bits,) = _COMMAND_TAIL.unpack_from(data, DRIVE_COMMAND_SIZE - _COMMAND_TAIL.size)
+        ahead = PlannedCommands(rows[0, :n], rows[1, :n], rows[2, :n], gain[0], gain[1], bits)
     return Command(sec * _NS + nanosec, seq, (v0, v1, v2, v3), enable, vacuum, repeat, ahead)
 
 
