@@ -409,6 +409,21 @@ def test_a_planned_cycle_corrects_for_where_the_encoders_are(drive: DriveModel) 
     np.testing.assert_allclose(sample.torque / gain, 10.0, atol=1e-3)
 
 
+def test_a_late_command_is_read_at_its_age(drive: DriveModel) -> None:
+    # Two ticks late: its own voltage and its first planned cycle have had their time; the
+    # next tick applies its second planned cycle, then the rest in turn, the last held.
+    gain = drive.robot.motors.amplifier_gain
+    ahead = _plan([[2.0, 0, 0, 0], [3.0, 0, 0, 0], [4.0, 0, 0, 0]])
+    drive.command([1.0, 0.0, 0.0, 0.0], enable=True, seq=5, ahead=ahead, late=2)
+    torques = [drive.step(DT).torque[0] / gain for _ in range(3)]
+    np.testing.assert_allclose(torques, [3.0, 4.0, 4.0], atol=1e-3)
+    # Later than its plan is long: its last planned cycle. Without a plan: its voltage.
+    drive.command([1.0, 0.0, 0.0, 0.0], enable=True, seq=6, ahead=ahead, late=9)
+    assert drive.step(DT).torque[0] / gain == pytest.approx(4.0, abs=1e-3)
+    drive.command([1.5, 0.0, 0.0, 0.0], enable=True, seq=7, late=3)
+    assert drive.step(DT).torque[0] / gain == pytest.approx(1.5, abs=1e-3)
+
+
 def test_the_planned_cycles_carry_the_vacuum(drive: DriveModel) -> None:
     drive.command([0.0] * 4, enable=True, seq=1, ahead=_plan([[0.0] * 4] * 3, vacuum=0b110))
     vacuum = [drive.step(DT).vacuum for _ in range(4)]

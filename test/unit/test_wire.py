@@ -29,7 +29,7 @@ def test_drive_command_matches_rclpy():
     assert msg.enable is True
     assert len(serialize_message(msg)) == len(data)
     back = wire.decode_drive_command(serialize_message(msg))
-    assert back == (STAMP, 12345678901, (1.5, -9.99, 0.0, 10.0), True, False, False, None)
+    assert back == (STAMP, 12345678901, (1.5, -9.99, 0.0, 10.0), True, False, False, None, 0)
 
 
 def _plan(n: int) -> PlannedCommands:
@@ -41,9 +41,12 @@ def _plan(n: int) -> PlannedCommands:
 
 def test_the_commands_planned_ahead_cross_as_rclpy_reads_them():
     plan = _plan(3)
-    data = wire.encode_drive_command(STAMP, 9, [1.0, 2.0, 3.0, 4.0], True, False, True, plan)
+    data = wire.encode_drive_command(
+        STAMP, 9, [1.0, 2.0, 3.0, 4.0], True, False, True, plan, sample_seq=2**40 + 3
+    )
     msg = deserialize_message(data, DriveCommand)
     assert (msg.repeat, msg.ahead_count, msg.vacuum_ahead) == (True, 3, 0b101)
+    assert msg.sample_seq == 2**40 + 3
     for name, rows in zip(('voltage', 'position', 'velocity'), plan[:3], strict=True):
         field = getattr(msg, f'{name}_ahead')
         assert list(field[:12]) == rows.reshape(-1).tolist()
@@ -56,6 +59,7 @@ def test_the_commands_planned_ahead_cross_as_rclpy_reads_them():
     for got, sent in zip(back.ahead[:5], plan[:5], strict=True):
         assert np.array_equal(got, sent)
     assert back.ahead.vacuum == 0b101
+    assert back.sample_seq == 2**40 + 3
 
 
 def test_more_cycles_ahead_than_the_message_holds_are_refused():

@@ -28,3 +28,7 @@ float64[80] velocity_ahead    # rad/s, the joint rates it expects
 float64[4] ahead_stiffness    # V/rad, the law's torque per position error over the amplifier gain
 float64[4] ahead_damping      # V per rad/s, the same per rate error
 uint32 vacuum_ahead           # bit d: the vacuum output in planned cycle d
+# seq of the EncoderCounts sample this command answers. A command meant for the drive cycle
+# after that sample's next that arrives later (the link was late) is read at its age: the
+# drive applies the planned cycle of now, not the voltage whose time has passed.
+uint64 sample_seq

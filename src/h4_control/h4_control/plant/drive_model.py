@@ -341,6 +341,7 @@ class DriveModel:
         vacuum: bool = False,
         repeat: bool = False,
         ahead: PlannedCommands | None = None,
+        late: int = 0,
     ) -> None:
         """Receive an analog command; it is held until the next one (zero-order hold).
 
@@ -360,6 +361,9 @@ class DriveModel:
             repeat: the sender's last command again (it had no new sample).
             ahead: the cycles planned after this command, at most ``AHEAD_CYCLES``; None:
                 hold this command. Ignored with ``repeat``.
+            late: the ticks this command comes after the one it was meant for (the link
+                was late). From 1 on, with ``ahead``, the next tick applies its planned cycle
+                ``late - 1`` (or the last) instead of its voltage, whose time has passed.
         """
         if bool(vacuum) != self._vacuum:
             self._set_vacuum(bool(vacuum))
@@ -387,6 +391,9 @@ class DriveModel:
         elif ahead is not None:
             self._ahead_src = ahead  # read when its first cycle is applied (most never are)
             self._ahead_n = -1
+            if late > 0:  # read at its age: the next tick is its planned cycle late - 1
+                self._fresh = False
+                self._ahead_i = late - 1
 
     def _read_plan(self, plan: PlannedCommands) -> int:
         """Copy the planned cycles in; return how many (0: a misshaped plan, none)."""
@@ -419,6 +426,7 @@ class DriveModel:
             self._ahead_n = 0 if self._ahead_src is None else self._read_plan(self._ahead_src)
             if self._ahead_n == 0:
                 return
+            self._ahead_i = min(self._ahead_i, self._ahead_n - 1)  # a late plan's last at most
         d = self._ahead_i
         self._ahead_i += 1
         planned, position, velocity = self._ahead[:, d]

@@ -64,7 +64,7 @@ def fixed_layout(typestore: Typestore, msgtype: str) -> np.dtype[Any] | None:
     >>> from h4_control.recording.typestore import h4_typestore
     >>> dt = fixed_layout(h4_typestore(), 'h4_interfaces/msg/DriveCommand')
     >>> dt.fields['seq'][1], dt.fields['voltage'][1], dt.itemsize   # offsets in bytes
-    (12, 20, 2048)
+    (12, 20, 2060)
     >>> fixed_layout(h4_typestore(), 'sensor_msgs/msg/JointState') is None
     True
     """

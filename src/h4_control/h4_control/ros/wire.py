@@ -27,7 +27,7 @@ _NS = 1_000_000_000
 
 _COMMAND_HEAD = struct.Struct('<4siIQ4d???B4x')  # up to the planned cycles
 _AHEAD_VALUES = 3 * 4 * AHEAD_CYCLES + 8  # voltage, position, velocity; stiffness, damping
-_COMMAND_TAIL = struct.Struct('<I')  # vacuum_ahead
+_COMMAND_TAIL = struct.Struct('<I4xQ')  # vacuum_ahead, sample_seq
 _ENCODER_COUNTS = struct.Struct('<4siIQ4qQiIB?2x')
 _STATE_HEAD = struct.Struct('<4siIQB7x')  # up to the seven arrays
 _STATE_TAIL = struct.Struct('<3dQ')  # lateness, compute_time, speed_scale, trajectory_cycle
@@ -59,6 +59,7 @@ class Command(NamedTuple):
     vacuum: bool = False
     repeat: bool = False  # no new sample: the last command again
     ahead: PlannedCommands | None = None  # the cycles planned after this one (views)
+    sample_seq: int = 0  # seq of the encoder sample it answers
 
 
 def _time(stamp_ns: int) -> tuple[int, int]:
@@ -74,6 +75,7 @@ def encode_drive_command(
     vacuum: bool = False,
     repeat: bool = False,
     ahead: PlannedCommands | None = None,
+    sample_seq: int = 0,
 ) -> bytes:
     """Serialize a ``DriveCommand``.
 
@@ -85,6 +87,7 @@ def encode_drive_command(
         vacuum: the gripper's vacuum output on.
         repeat: the last command again (no new sample this cycle).
         ahead: the next n cycles planned, n <= ``AHEAD_CYCLES``; None: none.
+        sample_seq: seq of the encoder sample this command answers.
 
     Raises:
         ValueError: more cycles than the message holds, or a misshaped plan.
@@ -100,7 +103,7 @@ def encode_drive_command(
                 HEADER, *_time(stamp_ns), seq, v0, v1, v2, v3, enable, vacuum, repeat, n
             ),
             values,
-            _COMMAND_TAIL.pack(bits),
+            _COMMAND_TAIL.pack(bits, sample_seq),
         )
     )
 
@@ -135,15 +138,17 @@ def decode_drive_command(data: bytes) -> Command:
     _, sec, nanosec, seq, v0, v1, v2, v3, enable, vacuum, repeat, n = _COMMAND_HEAD.unpack_from(
         data
     )
+    bits, sample_seq = _COMMAND_TAIL.unpack_from(data, DRIVE_COMMAND_SIZE - _COMMAND_TAIL.size)
     ahead = None
     if n:
         n = min(n, AHEAD_CYCLES)
         block = np.frombuffer(data, _F8, _AHEAD_VALUES, _COMMAND_HEAD.size)
         rows = block[: 12 * AHEAD_CYCLES].reshape(3, AHEAD_CYCLES, 4)
         gain = block[12 * AHEAD_CYCLES :].reshape(2, 4)
-        (bits,) = _COMMAND_TAIL.unpack_from(data, DRIVE_COMMAND_SIZE - _COMMAND_TAIL.size)
         ahead = PlannedCommands(rows[0, :n], rows[1, :n], rows[2, :n], gain[0], gain[1], bits)
-    return Command(sec * _NS + nanosec, seq, (v0, v1, v2, v3), enable, vacuum, repeat, ahead)
+    return Command(
+        sec * _NS + nanosec, seq, (v0, v1, v2, v3), enable, vacuum, repeat, ahead, sample_seq
+    )
 
 
 def encode_encoder_counts(

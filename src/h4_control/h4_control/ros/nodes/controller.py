@@ -136,6 +136,7 @@ class Controller(Node):
         self._rt_last_seq = -1
         self._rt_last_command = b''
         self._rt_sample_stamp_ns = 0
+        self._rt_sample_seq = 0  # seq of the newest encoder sample (DriveCommand.sample_seq)
         if self.clock == 'lockstep':
             waiter = SampleWaiter(self._encoder_sub, self.context)
             self._loop = start_rt_loop(self, self._lockstep_cycle, 0.05, p, trigger=waiter.wait)
@@ -230,6 +231,7 @@ class Controller(Node):
             self._rt_status = sample.status
             self._rt_echo = sample.command_seq
             self._rt_sample_stamp_ns = sample.stamp_ns
+            self._rt_sample_seq = sample.seq
             sample_time = self._robot_time.of(
                 sample.seq, cycle - (stamp_ns - sample.stamp_ns) / self._rt_period_ns
             )
@@ -258,6 +260,7 @@ class Controller(Node):
         self._rt_status = sample.status
         self._rt_echo = sample.command_seq
         self._rt_sample_stamp_ns = sample.stamp_ns
+        self._rt_sample_seq = sample.seq
         split.lap(_DECODE)
         self._control(counts, sample.seq, sample.stamp_ns, 0.0)
 
@@ -285,7 +288,14 @@ class Controller(Node):
 
         # The core's cycle, seq and enable are a non-negative int and a bool.
         command = wire.encode_drive_command(
-            stamp_ns, out.seq, out.voltage, out.enable, out.vacuum, out.repeat, out.ahead
+            stamp_ns,
+            out.seq,
+            out.voltage,
+            out.enable,
+            out.vacuum,
+            out.repeat,
+            out.ahead,
+            self._rt_sample_seq,
         )
         split.lap(_ENCODE)
         self._rt_last_command = command

@@ -203,6 +203,8 @@ class Drive(Node):
                 vacuum=c.vacuum,
                 repeat=c.repeat,
                 ahead=c.ahead,
+                # the cycles since the one it was meant for (taken the cycle after its sample's)
+                late=cycle - c.sample_seq - 1,
             )
             self._rt_received_ns = received_ns
         split.end_cycle()
