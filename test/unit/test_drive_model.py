@@ -422,6 +422,9 @@ def test_a_late_command_is_read_at_its_age(drive: DriveModel) -> None:
     assert drive.step(DT).torque[0] / gain == pytest.approx(4.0, abs=1e-3)
     drive.command([1.5, 0.0, 0.0, 0.0], enable=True, seq=7, late=3)
     assert drive.step(DT).torque[0] / gain == pytest.approx(1.5, abs=1e-3)
+    # Later than the watchdog allows (a sender whose sample_seq does not count): new.
+    drive.command([2.5, 0.0, 0.0, 0.0], enable=True, seq=8, ahead=ahead, late=10**6)
+    assert drive.step(DT).torque[0] / gain == pytest.approx(2.5, abs=1e-3)
 
 
 def test_the_planned_cycles_carry_the_vacuum(drive: DriveModel) -> None:

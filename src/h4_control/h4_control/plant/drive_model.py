@@ -362,8 +362,9 @@ class DriveModel:
             ahead: the cycles planned after this command, at most ``AHEAD_CYCLES``; None:
                 hold this command. Ignored with ``repeat``.
             late: the ticks this command comes after the one it was meant for (the link
-                was late). From 1 on, with ``ahead``, the next tick applies its planned cycle
-                ``late - 1`` (or the last) instead of its voltage, whose time has passed.
+                was late). From 1 to ``AHEAD_CYCLES``, with ``ahead``, the next tick applies
+                its planned cycle ``late - 1`` (or the last) instead of its voltage, whose
+                time has passed; later than that (a sender that does not count) it is new.
         """
         if bool(vacuum) != self._vacuum:
             self._set_vacuum(bool(vacuum))
@@ -391,7 +392,7 @@ class DriveModel:
         elif ahead is not None:
             self._ahead_src = ahead  # read when its first cycle is applied (most never are)
             self._ahead_n = -1
-            if late > 0:  # read at its age: the next tick is its planned cycle late - 1
+            if 0 < late <= AHEAD_CYCLES:  # read at its age: the next tick is cycle late - 1
                 self._fresh = False
                 self._ahead_i = late - 1
 
