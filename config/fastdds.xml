@@ -11,11 +11,6 @@
   1 kHz loops stopped; doc/realtime.md, "Fast DDS's shared-memory ports"). Found within the
   first second, ports are new and the open does not wait.
 
-  Lease: a participant that stops announcing itself (a process killed without its goodbye)
-  is dropped after 3 s (Fast DDS's default is 20 s): until then the writers that matched it
-  go on sending to its shared-memory port, and a send to a dead port can sleep in its health
-  check, the sending loop with it (a SIGKILLed recorder stopped the drive's loop for 15 s and
-  left the drive and the controller unable to stop on SIGINT).
   The transports stay rmw_fastrtps's for ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST.
 
   Writers: reliable writers send a heartbeat every 10 ms while data is unacknowledged: each
@@ -29,7 +24,6 @@
     <rtps>
       <builtin>
         <discovery_config>
-          <leaseDuration><sec>3</sec><nanosec>0</nanosec></leaseDuration>
           <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
           <initialAnnouncements>
             <count>10</count>
