@@ -313,49 +313,32 @@ def _run(
             replies.append(Reply(k * dt, k, orders[k], ok, msg))
         counts, status, echo, q, x = rows.sample
         rows.q_true[k], rows.x_true[k] = q, x
-        if start >= 0 and k - start in missed:  # the core stalls: its rows stay as they were
+        rows.status[k] = status
+        stalled = start >= 0 and k - start in missed
+        if stalled:  # the core does not run: its rows stay as they were
             for a in (rows.mode, rows.blocks, rows.enable, rows.compute):
                 a[k] = a[k - 1]
-            if events is not None and k - start in events:
-                vacuum = events[k - start]
-            rows.status[k], rows.vacuum[k] = status, vacuum
-            if rows.pending is not None:  # the last command, sent before the stall
-                p_out, p_vacuum = rows.pending
-                ahead = p_out.ahead
-                if ahead is not None and events is not None:  # this core holds no events
-                    ahead = ahead._replace(vacuum=_planned_vacuum(events, k - start, p_vacuum))
-                drive.command(p_out.voltage, p_out.enable, p_out.seq, vacuum=p_vacuum, ahead=ahead)
-                rows.pending = None
-            sample = drive.step(dt)
-            rows.sample = (
-                sample.counts,
-                int(sample.status),
-                sample.command_seq,
-                sample.q,
-                sample.x,
-            )
-            continue
-        out = core.step(counts, status, echo, k)
-        snap = core.snapshot()
-        rows.mode[k] = int(snap.mode)
-        rows.blocks[k] = snap.block
-        rows.enable[k] = out.enable
-        rows.status[k] = status
-        rows.compute[k] = snap.compute_time
-        if events is not None:
-            if start < 0 and snap.mode == Mode.MOVING:
+        else:
+            out = core.step(counts, status, echo, k)
+            snap = core.snapshot()
+            rows.mode[k] = int(snap.mode)
+            rows.blocks[k] = snap.block
+            rows.enable[k] = out.enable
+            rows.compute[k] = snap.compute_time
+            if start < 0 and events is not None and snap.mode == Mode.MOVING:
                 start = k
-            if start >= 0 and k - start in events:
-                vacuum = events[k - start]
+        if events is not None and start >= 0 and k - start in events:
+            vacuum = events[k - start]
         rows.vacuum[k] = vacuum
-        if rows.pending is not None:
+        if rows.pending is not None:  # in a stall, the last command, sent before it
             p_out, p_vacuum = rows.pending
-            drive.command(
-                p_out.voltage, p_out.enable, p_out.seq, vacuum=p_vacuum, ahead=p_out.ahead
-            )
+            ahead = p_out.ahead
+            if stalled and ahead is not None and events is not None:  # this core has no events
+                ahead = ahead._replace(vacuum=_planned_vacuum(events, k - start, p_vacuum))
+            drive.command(p_out.voltage, p_out.enable, p_out.seq, vacuum=p_vacuum, ahead=ahead)
         sample = drive.step(dt)
         rows.sample = (sample.counts, int(sample.status), sample.command_seq, sample.q, sample.x)
-        rows.pending = (out, vacuum)
+        rows.pending = None if stalled else (out, vacuum)
     return k1
 
 
